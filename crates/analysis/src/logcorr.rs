@@ -1,0 +1,1 @@
+//! Logarithmic corrections to scaling (Appendix B, Eq. eA2).

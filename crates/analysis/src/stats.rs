@@ -1,0 +1,1 @@
+//! Steady-state trim, block-averaging errors (Flyvbjerg–Petersen), jackknife.

@@ -1,0 +1,82 @@
+//! One file per subcommand. Only this module prints.
+
+use std::path::PathBuf;
+
+use clap::{Args, Parser, Subcommand};
+
+pub mod bench;
+pub mod exec;
+pub mod import;
+pub mod report;
+pub mod run;
+pub mod sim;
+pub mod status;
+pub mod store;
+
+/// Shear-driven jamming of soft frictionless disks: simulate, average, fit,
+/// audit, report (Vågberg, Olsson & Teitel, PRE 93, 052902, 2016).
+#[derive(Debug, Parser)]
+#[command(name = "jamming", version, about)]
+pub struct Options {
+    #[command(flatten)]
+    pub global: Global,
+    #[command(subcommand)]
+    pub command: Command,
+}
+
+/// Options every subcommand takes.
+#[derive(Debug, Clone, Args)]
+pub struct Global {
+    /// The content-addressed store.
+    #[arg(long, global = true, default_value = "data")]
+    pub store: PathBuf,
+    /// Where tables, figures and index.html are written.
+    #[arg(long, global = true, default_value = "reports")]
+    pub reports: PathBuf,
+    /// Worker threads (default: all cores).
+    #[arg(long, global = true)]
+    pub threads: Option<usize>,
+}
+
+#[derive(Debug, Subcommand)]
+pub enum Command {
+    /// Plan and run the campaign of a pipeline.toml, then write the reports.
+    Run(run::Args),
+    /// What is cached, missing, or stale by code, per stage.
+    Status(status::Args),
+    /// Regenerate reports/ from the store without recomputing anything.
+    Report(report::Args),
+    /// Inspect and maintain the store.
+    #[command(subcommand)]
+    Store(store::Command),
+    /// Engine throughput and memory at several N.
+    Bench(bench::Args),
+    /// One simulation outside the pipeline.
+    Sim(sim::Args),
+    /// Import averages from another code (CSV) into the store.
+    Import(import::Args),
+    /// Execute one store key (used by cluster jobs).
+    #[command(hide = true)]
+    Exec(exec::Args),
+}
+
+/// Runs the chosen subcommand.
+pub fn dispatch(options: Options) -> anyhow::Result<()> {
+    let Options { global, command } = options;
+    if let Some(n) = global.threads {
+        rayon::ThreadPoolBuilder::new()
+            .num_threads(n)
+            .build_global()
+            .map_err(|e| anyhow::anyhow!("cannot start {n} threads: {e}"))?;
+    }
+    match command {
+        Command::Run(args) => run::run(&global, args),
+        Command::Status(args) => status::run(&global, args),
+        Command::Report(args) => report::run(&global, args),
+        Command::Store(cmd) => store::run(&global, cmd),
+        Command::Bench(args) => bench::run(&global, args),
+        Command::Sim(args) => sim::run(&global, args),
+        Command::Import(args) => import::run(&global, args),
+        Command::Exec(args) => exec::run(&global, args),
+    }
+}

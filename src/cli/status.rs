@@ -1,0 +1,10 @@
+//! `jamming status` (placeholder until its issue lands).
+
+use super::Global;
+
+#[derive(Debug, clap::Args)]
+pub struct Args {}
+
+pub fn run(_global: &Global, _args: Args) -> anyhow::Result<()> {
+    anyhow::bail!("`jamming status` is not built yet")
+}

@@ -1,0 +1,13 @@
+//! `jamming`: reproduces Vågberg, Olsson & Teitel, Phys. Rev. E 93, 052902
+//! (2016) from one command. See `ARCHITECTURE.md` for the map.
+//!
+//! **Invariant:** only `store` touches the filesystem; `sim` and `analysis`
+//! (the two sub-crates re-exported here) do no I/O at all.
+
+pub use jamming_analysis as analysis;
+pub use jamming_sim as sim;
+
+pub mod error;
+pub mod pipeline;
+pub mod report;
+pub mod store;

@@ -1,0 +1,24 @@
+//! The `jamming` command line: parsing and dispatch only; the logic lives in
+//! the library and in one file per subcommand under `cli/`.
+
+mod cli;
+
+use std::process::ExitCode;
+
+use clap::Parser;
+
+fn main() -> ExitCode {
+    let options = cli::Options::parse();
+    match cli::dispatch(options) {
+        Ok(()) => ExitCode::SUCCESS,
+        Err(err) => {
+            eprintln!("error: {err:#}");
+            let code = err
+                .chain()
+                .map(|e| jamming::error::exit_code(e))
+                .max()
+                .unwrap_or(1);
+            ExitCode::from(code)
+        }
+    }
+}

@@ -1,0 +1,1 @@
+//! Figures (plotters), tables and `reports/index.html`.
