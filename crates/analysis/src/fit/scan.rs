@@ -1,0 +1,408 @@
+//! Window grids: every (γ̇_max, x_max) fitted independently and in parallel
+//! (rayon over windows; each window is sequential, so results do not depend
+//! on the thread count), with the self-consistent selection and, for the
+//! corrected model, several starts.
+
+use argmin::core::{CostFunction, Error as ArgminError, Executor};
+use argmin::solver::brent::BrentOpt;
+use rayon::prelude::*;
+
+use super::lm::{LmFit, LmSettings, weighted_lm};
+use super::model::{Corrected, DataPoint, InitialGuess, Plain, Role, ScalingModel, plain_start};
+use super::row::FitRow;
+use super::select::{Attempt, Selection, Window, self_consistent};
+use crate::average::Observable;
+
+/// Everything a window scan needs besides the data.
+#[derive(Debug, Clone, PartialEq)]
+pub struct ScanSettings {
+    /// γ̇_max values, one window column each.
+    pub gdot_max: Vec<f64>,
+    /// x_max values.
+    pub x_max: Vec<f64>,
+    /// Smallest φ used.
+    pub phi_min: f64,
+    /// Largest φ used.
+    pub phi_max: f64,
+    /// Starts for φ_J, q, 1/zν, ω/z (and optionally a₀).
+    pub guess: InitialGuess,
+    /// Optimiser controls.
+    pub lm: LmSettings,
+    /// Most fits in one self-consistent selection (the issue says 10).
+    pub max_fits: usize,
+    /// Extra ω/z starts for the corrected fit, beside the profile minimum.
+    pub omega_starts: Vec<f64>,
+    /// Bracket for the 1-D χ² profile over ω/z that seeds the corrected fit.
+    pub omega_profile: (f64, f64),
+    /// ω/z outside this range is flagged unresolved (local minima at 0 or 30+).
+    pub omega_plausible: (f64, f64),
+    /// Two starts agree when their χ² differ by at most this: 0.01 is a
+    /// hundredth of the Δχ² = 1 one-σ contour, i.e. the same minimum.
+    pub agree_chi2: f64,
+}
+
+impl Default for ScanSettings {
+    /// The paper's grid and φ window, its final exponents as starts.
+    fn default() -> Self {
+        ScanSettings {
+            gdot_max: vec![1e-4, 5e-5, 2e-5, 1e-5, 5e-6, 2e-6, 1e-6, 5e-7],
+            x_max: vec![0.15, 0.2, 0.3, 0.4],
+            phi_min: 0.838,
+            phi_max: 0.846,
+            guess: InitialGuess::default(),
+            lm: LmSettings::default(),
+            max_fits: 10,
+            omega_starts: vec![0.15, 0.35, 0.7, 1.4],
+            omega_profile: (0.05, 2.0),
+            omega_plausible: (0.02, 5.0),
+            agree_chi2: 0.01,
+        }
+    }
+}
+
+impl ScanSettings {
+    /// The windows in table order: γ̇_max as listed, x_max inner.
+    #[must_use]
+    pub fn windows(&self) -> Vec<Window> {
+        self.gdot_max
+            .iter()
+            .flat_map(|&g| {
+                self.x_max.iter().map(move |&x| Window {
+                    gdot_max: g,
+                    x_max: x,
+                    phi_min: self.phi_min,
+                    phi_max: self.phi_max,
+                })
+            })
+            .collect()
+    }
+}
+
+/// Fits `model` to `points` (already one observable) from `start` with mask
+/// `free`, by LM.
+#[must_use]
+pub fn fit_points<M: ScalingModel + ?Sized>(
+    model: &M,
+    points: &[DataPoint],
+    start: &[f64],
+    free: &[bool],
+    lm: &LmSettings,
+) -> LmFit {
+    let y: Vec<f64> = points.iter().map(|p| p.y).collect();
+    let err: Vec<f64> = points.iter().map(|p| p.err).collect();
+    let f = |i: usize, th: &[f64], g: &mut [f64]| model.eval(th, points[i].phi, points[i].gdot, g);
+    weighted_lm(&f, &y, &err, start, free, lm)
+}
+
+/// Fits each start and keeps the best: converged fits before others, then
+/// lowest χ², then the earliest start. `agreed` counts starts whose χ² is
+/// within `agree_chi2` of the best.
+#[must_use]
+pub fn multi_start<M: ScalingModel + ?Sized>(
+    model: &M,
+    points: &[DataPoint],
+    starts: &[Vec<f64>],
+    free: &[bool],
+    lm: &LmSettings,
+    agree_chi2: f64,
+) -> Attempt {
+    let fits: Vec<LmFit> = starts
+        .iter()
+        .map(|s| fit_points(model, points, s, free, lm))
+        .collect();
+    // Rank: converged first (0 before 1), then lowest χ²; strict `<` keeps the earliest on ties.
+    let rank = |f: &LmFit| (u8::from(!f.converged()), f.chi2().unwrap_or(f64::INFINITY));
+    let mut best = 0;
+    for (k, f) in fits.iter().enumerate() {
+        let (a, b) = (rank(f), rank(&fits[best]));
+        if a.0 < b.0 || (a.0 == b.0 && a.1 < b.1) {
+            best = k;
+        }
+    }
+    let best_chi2 = fits.get(best).and_then(LmFit::chi2);
+    let agreed = fits
+        .iter()
+        .filter(|f| match (f.chi2(), best_chi2) {
+            (Some(c), Some(b)) => (c - b).abs() <= agree_chi2,
+            _ => false,
+        })
+        .count();
+    let starts_n = fits.len();
+    let fit = fits.into_iter().nth(best).unwrap_or(LmFit {
+        n_points: points.len(),
+        n_free: free.iter().filter(|f| **f).count(),
+        outcome: Err(super::lm::FitFailure::BadInput {
+            what: "no starts given",
+        }),
+    });
+    Attempt {
+        fit,
+        starts: starts_n,
+        agreed,
+    }
+}
+
+/// One window: self-consistent selection from `start`, a single LM start per
+/// selection. The generic entry for any [`ScalingModel`] (log corrections
+/// included); `free` holds parameters fixed where false.
+#[must_use]
+pub fn fit_window<M: ScalingModel + ?Sized>(
+    model: &M,
+    observable: Observable,
+    points: &[DataPoint],
+    window: &Window,
+    start: &[f64],
+    free: &[bool],
+    settings: &ScanSettings,
+) -> FitRow {
+    let sc = self_consistent(
+        model,
+        points,
+        window,
+        start,
+        settings.max_fits,
+        |pts, st, _| Attempt::single(fit_points(model, pts, st, free, &settings.lm)),
+    );
+    make_row(model, observable, window, free, sc, settings)
+}
+
+fn make_row<M: ScalingModel + ?Sized>(
+    model: &M,
+    observable: Observable,
+    window: &Window,
+    free: &[bool],
+    sc: super::select::SelfConsistent,
+    settings: &ScanSettings,
+) -> FitRow {
+    let omega_resolved = model
+        .index(Role::OmegaZ)
+        .map(|k| match &sc.attempt.fit.outcome {
+            Ok(s) => {
+                let (w, e) = (s.params[k], s.errors[k]);
+                sc.attempt.fit.converged()
+                    && w > settings.omega_plausible.0
+                    && w < settings.omega_plausible.1
+                    && e < w
+            }
+            Err(_) => false,
+        });
+    FitRow {
+        model: model.name().to_owned(),
+        observable,
+        gdot_max: window.gdot_max,
+        x_max: window.x_max,
+        param_names: model.param_names().to_vec(),
+        free: free.to_vec(),
+        fit: sc.attempt.fit,
+        selection: sc.selection,
+        n_fits: sc.n_fits,
+        starts: sc.attempt.starts,
+        starts_agreed: sc.attempt.agreed,
+        omega_resolved,
+    }
+}
+
+/// The plain model over the whole grid. `averages`-order independent: points
+/// are sorted canonically first.
+#[must_use]
+pub fn scan_plain(
+    points: &[DataPoint],
+    observable: Observable,
+    settings: &ScanSettings,
+) -> Vec<FitRow> {
+    let mut pts = points.to_vec();
+    super::model::sort_canonical(&mut pts);
+    let free = vec![true; Plain.n_params()];
+    settings
+        .windows()
+        .par_iter()
+        .map(|w| {
+            // Seed the polynomial from the points the initial guess selects.
+            let mut guess_params = vec![0.0; Plain.n_params()];
+            guess_params[0] = settings.guess.phi_j;
+            guess_params[2] = settings.guess.inv_znu;
+            let sel = super::select::select(&Plain, &guess_params, &pts, w);
+            let subset: Vec<DataPoint> = sel.iter().map(|&i| pts[i]).collect();
+            let start = plain_start(&settings.guess, &subset);
+            fit_window(&Plain, observable, &pts, w, &start, &free, settings)
+        })
+        .collect()
+}
+
+/// b₀ that best explains what the leading term misses, y/γ̇^q − E₁(x) ≈
+/// b₀ γ̇^{ω/z}, by weighted linear least squares (b₁…b₃ = 0): a start on the
+/// right scale whatever the units of the data.
+fn seed_b0(points: &[DataPoint], theta: &[f64]) -> f64 {
+    let (mut num, mut den) = (0.0, 0.0);
+    let mut t = theta.to_vec();
+    t[Corrected::B0] = 0.0;
+    let mut g = vec![0.0; t.len()];
+    for p in points {
+        let lead = Corrected.eval(&t, p.phi, p.gdot, &mut g);
+        let gq = (t[1] * p.gdot.ln()).exp();
+        let basis = gq * (t[3] * p.gdot.ln()).exp();
+        let w = 1.0 / (p.err * p.err);
+        num += w * basis * (p.y - lead);
+        den += w * basis * basis;
+    }
+    if den > 0.0 && (num / den).is_finite() {
+        num / den
+    } else {
+        0.0
+    }
+}
+
+/// Corrected start from a parameter vector of the plain model.
+fn corrected_from_plain(plain: &[f64], omega_z: f64) -> Vec<f64> {
+    let mut t = vec![0.0; Corrected.n_params()];
+    t[0..3].copy_from_slice(&plain[0..3]);
+    t[3] = omega_z;
+    t[Corrected::A0..Corrected::A0 + 5].copy_from_slice(&plain[3..8]);
+    t
+}
+
+/// χ² of the corrected model with ω/z held at a value and everything else
+/// fitted: the profile that argmin's Brent minimiser searches.
+struct OmegaProfile<'a> {
+    points: &'a [DataPoint],
+    base: &'a [f64],
+    lm: &'a LmSettings,
+}
+
+impl OmegaProfile<'_> {
+    fn fit_at(&self, w: f64) -> LmFit {
+        let mut t = self.base.to_vec();
+        t[3] = w;
+        t[Corrected::B0] = seed_b0(self.points, &t);
+        let mut free = vec![true; t.len()];
+        free[3] = false;
+        fit_points(&Corrected, self.points, &t, &free, self.lm)
+    }
+}
+
+impl CostFunction for OmegaProfile<'_> {
+    type Param = f64;
+    type Output = f64;
+    fn cost(&self, w: &f64) -> Result<f64, ArgminError> {
+        // A failed profile point is a wall, not an error: Brent moves away.
+        Ok(self
+            .fit_at(*w)
+            .chi2()
+            .filter(|c| c.is_finite())
+            .unwrap_or(1e300))
+    }
+}
+
+/// ω/z minimising the profile χ² inside the bracket. argmin's Brent is used
+/// because LM alone, started at one ω/z, falls into whichever local minimum is
+/// nearest (ω/z → 0 or → 30+ are common); a 1-D derivative-free search over the
+/// profile puts one start in the right basin, and the grid starts check it.
+fn profile_omega(points: &[DataPoint], base: &[f64], settings: &ScanSettings) -> Option<f64> {
+    let (lo, hi) = settings.omega_profile;
+    let problem = OmegaProfile {
+        points,
+        base,
+        lm: &settings.lm,
+    };
+    let solver = BrentOpt::new(lo, hi).set_tolerance(1e-4, 1e-3);
+    let res = Executor::new(problem, solver)
+        .configure(|s| s.max_iters(40))
+        .run()
+        .ok()?;
+    res.state().best_param.filter(|w| w.is_finite())
+}
+
+/// The multi-start fit of the corrected model on one selected set: starts at
+/// the profile minimum and at each `omega_starts`, each first fitted with ω/z
+/// held (so the other parameters adapt to it) and then with all free.
+fn corrected_multi_start(points: &[DataPoint], base: &[f64], settings: &ScanSettings) -> Attempt {
+    let mut omegas: Vec<f64> = Vec::new();
+    if let Some(w) = profile_omega(points, base, settings) {
+        omegas.push(w);
+    }
+    omegas.extend(settings.omega_starts.iter().copied());
+    let profile = OmegaProfile {
+        points,
+        base,
+        lm: &settings.lm,
+    };
+    let starts: Vec<Vec<f64>> = omegas
+        .iter()
+        .map(|&w| match profile.fit_at(w).outcome {
+            Ok(s) => s.params,
+            Err(_) => {
+                let mut t = base.to_vec();
+                t[3] = w;
+                t[Corrected::B0] = seed_b0(points, &t);
+                t
+            }
+        })
+        .collect();
+    let free = vec![true; Corrected.n_params()];
+    multi_start(
+        &Corrected,
+        points,
+        &starts,
+        &free,
+        &settings.lm,
+        settings.agree_chi2,
+    )
+}
+
+/// The corrected model over the grid, each window started from the plain fit
+/// at the same window (`plain`, as returned by [`scan_plain`] for the same
+/// observable; windows without a usable plain fit start from the guess).
+#[must_use]
+pub fn scan_corrected(
+    points: &[DataPoint],
+    observable: Observable,
+    plain: &[FitRow],
+    settings: &ScanSettings,
+) -> Vec<FitRow> {
+    let mut pts = points.to_vec();
+    super::model::sort_canonical(&mut pts);
+    let free = vec![true; Corrected.n_params()];
+    settings
+        .windows()
+        .par_iter()
+        .map(|w| {
+            let plain_params = plain
+                .iter()
+                .find(|r| {
+                    r.gdot_max.to_bits() == w.gdot_max.to_bits()
+                        && r.x_max.to_bits() == w.x_max.to_bits()
+                })
+                .and_then(|r| r.fit.outcome.as_ref().ok().map(|s| s.params.clone()))
+                .unwrap_or_else(|| {
+                    let mut g = vec![0.0; Plain.n_params()];
+                    g[0] = settings.guess.phi_j;
+                    g[2] = settings.guess.inv_znu;
+                    let sel = super::select::select(&Plain, &g, &pts, w);
+                    let subset: Vec<DataPoint> = sel.iter().map(|&i| pts[i]).collect();
+                    plain_start(&settings.guess, &subset)
+                });
+            let base = corrected_from_plain(&plain_params, settings.guess.omega_z);
+            let sc = self_consistent(
+                &Corrected,
+                &pts,
+                w,
+                &base,
+                settings.max_fits,
+                |sub, st, it| {
+                    if it == 0 {
+                        corrected_multi_start(sub, st, settings)
+                    } else {
+                        Attempt::single(fit_points(&Corrected, sub, st, &free, &settings.lm))
+                    }
+                },
+            );
+            make_row(&Corrected, observable, w, &free, sc, settings)
+        })
+        .collect()
+}
+
+/// Whether a row's selection ended in a way that yields a fit to report.
+#[must_use]
+pub fn has_numbers(row: &FitRow) -> bool {
+    row.fit.outcome.is_ok() && row.selection != Selection::Failed
+}
