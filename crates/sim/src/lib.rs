@@ -5,5 +5,20 @@
 //! clap. Everything that reaches disk goes through explicit record types in the
 //! root crate's `store`.
 
+pub mod checkpoint;
+pub mod configuration;
+pub mod forces;
+pub mod integrator;
+pub mod lees_edwards;
 pub mod model;
+pub mod neighbours;
+pub mod observables;
+pub mod potential;
+pub mod simulation;
 pub mod units;
+
+pub use checkpoint::Checkpoint;
+pub use configuration::{Configuration, Init};
+pub use model::{Model, ModelError, StatePoint};
+pub use observables::{Sample, TimeSeries};
+pub use simulation::{ForceCheck, Length, Progress, RunSpec, SimError, Simulation};

@@ -1,0 +1,766 @@
+//! One run: a [`RunSpec`] turned into a stepping engine.
+
+use rand_xoshiro::Xoshiro256PlusPlus;
+use rand_xoshiro::rand_core::{Rng, SeedableRng};
+use rayon::prelude::*;
+
+use crate::checkpoint::Checkpoint;
+use crate::configuration::{Configuration, Init};
+use crate::forces::{self, Inputs, PairSums};
+use crate::integrator::{HeunVerlet, Integrator};
+use crate::lees_edwards::LeesEdwards;
+use crate::model::{Model, ModelError, StatePoint};
+use crate::neighbours::{self, CHUNK, CellGrid, VerletList};
+use crate::observables::{Sample, TimeSeries};
+use crate::potential::{Harmonic, PairForce, PowerLaw};
+use crate::units;
+
+/// Verlet skin (in d_s). Larger means fewer rebuilds but more pairs checked
+/// per step; 0.3 as in the LAMMPS reference.
+pub const SKIN: f64 = 0.3;
+/// Re-sort particles spatially every this many list builds (cache locality).
+pub const RESORT_EVERY: u64 = 10;
+
+/// Errors of building or resuming a run; each names the offending field.
+#[derive(Debug, Clone, PartialEq, thiserror::Error)]
+pub enum SimError {
+    #[error(transparent)]
+    Model(#[from] ModelError),
+    #[error("initial configuration, {field}: {reason}")]
+    Configuration { field: String, reason: String },
+    #[error("{field}: the run asks for {spec} but {source_name} has {found}")]
+    Mismatch {
+        field: &'static str,
+        spec: String,
+        found: String,
+        source_name: &'static str,
+    },
+    #[error(
+        "box side L = {l} is smaller than two interaction ranges (needs >= {needed}); use more particles or a lower phi"
+    )]
+    BoxTooSmall { l: f64, needed: f64 },
+    #[error("run length: {0}")]
+    Length(String),
+    #[error("sample_every = {0}: must be finite and > 0")]
+    SampleEvery(f64),
+}
+
+/// How long a run is: strain *added* by this run, or a number of steps.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub enum Length {
+    Strain(f64),
+    Steps(u64),
+}
+
+/// Everything that defines a run.
+#[derive(Debug, Clone, PartialEq)]
+pub struct RunSpec {
+    pub model: Model,
+    pub point: StatePoint,
+    pub init: Init,
+    pub length: Length,
+    /// Strain between samples (default 1e-3). At γ̇ = 0 it is read as a time
+    /// interval (strain does not advance).
+    pub sample_every: f64,
+}
+
+impl RunSpec {
+    /// Default sampling interval in strain.
+    pub const DEFAULT_SAMPLE_EVERY: f64 = 1e-3;
+
+    /// A spec with the default sampling interval.
+    #[must_use]
+    pub fn new(model: Model, point: StatePoint, init: Init, length: Length) -> Self {
+        RunSpec {
+            model,
+            point,
+            init,
+            length,
+            sample_every: Self::DEFAULT_SAMPLE_EVERY,
+        }
+    }
+
+    /// Steps in the whole run.
+    pub fn total_steps(&self) -> Result<u64, SimError> {
+        match self.length {
+            Length::Steps(k) => Ok(k),
+            Length::Strain(s) => {
+                if !(s.is_finite() && s >= 0.0) {
+                    return Err(SimError::Length(format!(
+                        "strain {s} must be finite and >= 0"
+                    )));
+                }
+                if self.point.gdot <= 0.0 {
+                    return Err(SimError::Length(
+                        "a strain length needs gdot > 0; give a number of steps".into(),
+                    ));
+                }
+                let k = (s / (self.point.gdot * self.model.dt)).round();
+                if k > 1e15 {
+                    return Err(SimError::Length(format!("strain {s} needs {k} steps")));
+                }
+                Ok(k as u64)
+            }
+        }
+    }
+
+    /// Steps between samples (at least 1).
+    pub fn sample_interval(&self) -> Result<u64, SimError> {
+        let s = self.sample_every;
+        if !(s.is_finite() && s > 0.0) {
+            return Err(SimError::SampleEvery(s));
+        }
+        let per_step = if self.point.gdot > 0.0 {
+            self.point.gdot * self.model.dt
+        } else {
+            self.model.dt
+        };
+        Ok(((s / per_step).round() as u64).max(1))
+    }
+}
+
+/// Where a run stands.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct Progress {
+    pub step: u64,
+    pub total_steps: u64,
+    /// Accumulated strain (including the initial configuration's).
+    pub strain: f64,
+}
+
+/// Forces and pair sums of the current state, from the list or by brute
+/// force: what the neighbour-list test compares.
+#[derive(Debug, Clone, PartialEq)]
+pub struct ForceCheck {
+    /// Force on each particle, original particle order.
+    pub force: Vec<[f64; 2]>,
+    /// Pair sums (each pair counted twice).
+    pub sums: PairSums,
+}
+
+#[derive(Debug, Clone, Copy)]
+enum Potential {
+    Harmonic(Harmonic),
+    Power(PowerLaw),
+}
+
+/// A run in progress. Internal particle order is spatially sorted; every
+/// public view is in the original order.
+#[derive(Debug, Clone)]
+pub struct Simulation {
+    model: Model,
+    point: StatePoint,
+    pot: Potential,
+    kd: f64,
+    l: f64,
+    strain0: f64,
+    d_max: f64,
+    total_steps: u64,
+    sample_interval: u64,
+    step: u64,
+    build_step: u64,
+    builds: u64,
+    /// x, y, ṽ_x, ṽ_y (ṽ: the predicted velocity of the last force call).
+    xv: Vec<[f64; 4]>,
+    vel: Vec<[f64; 2]>,
+    acc: Vec<[f64; 2]>,
+    /// Displacement relative to the affine flow since the last build.
+    u: Vec<[f64; 2]>,
+    d: Vec<f64>,
+    inv_m: Vec<f64>,
+    id: Vec<u32>,
+    list: VerletList,
+    grid: Option<CellGrid>,
+    samples: TimeSeries,
+}
+
+fn uniform(rng: &mut Xoshiro256PlusPlus) -> f64 {
+    (rng.next_u64() >> 11) as f64 * (1.0 / (1u64 << 53) as f64)
+}
+
+fn cfg_err(field: impl Into<String>, reason: impl Into<String>) -> SimError {
+    SimError::Configuration {
+        field: field.into(),
+        reason: reason.into(),
+    }
+}
+
+impl Simulation {
+    /// Validates the spec and prepares the initial state (list built, a(0)
+    /// computed).
+    pub fn new(spec: RunSpec) -> Result<Self, SimError> {
+        spec.model.validate()?;
+        spec.point.validate()?;
+        let total_steps = spec.total_steps()?;
+        let sample_interval = spec.sample_interval()?;
+        let n = spec.point.n;
+        let gdot = spec.point.gdot;
+        let cfg = match spec.init {
+            Init::Random { seed } => {
+                let l = spec.model.box_side(n, spec.point.phi);
+                let mut rng = Xoshiro256PlusPlus::seed_from_u64(seed);
+                let mut c = Configuration {
+                    l,
+                    strain: 0.0,
+                    ..Configuration::default()
+                };
+                for i in 0..n {
+                    let x = (l * uniform(&mut rng)).min(l * (1.0 - f64::EPSILON));
+                    let y = (l * uniform(&mut rng)).min(l * (1.0 - f64::EPSILON));
+                    c.x.push(x);
+                    c.y.push(y);
+                    c.vx.push(gdot * (y - 0.5 * l));
+                    c.vy.push(0.0);
+                    c.d.push(if i < n / 2 {
+                        units::D_SMALL
+                    } else {
+                        units::D_SMALL * spec.model.size_ratio
+                    });
+                }
+                c
+            }
+            Init::From(c) => {
+                Self::check_configuration(&c)?;
+                if c.len() != n {
+                    return Err(SimError::Mismatch {
+                        field: "n",
+                        spec: n.to_string(),
+                        found: c.len().to_string(),
+                        source_name: "the initial configuration",
+                    });
+                }
+                let phi = c.phi();
+                // φ computed from the file's diameters and L differs from the
+                // requested φ by rounding only when they describe the same box.
+                if (phi - spec.point.phi).abs() > 1e-9 * spec.point.phi {
+                    return Err(SimError::Mismatch {
+                        field: "phi",
+                        spec: spec.point.phi.to_string(),
+                        found: phi.to_string(),
+                        source_name: "the initial configuration",
+                    });
+                }
+                c
+            }
+        };
+        let mut sim = Self::empty(&spec.model, &spec.point, &cfg, total_steps, sample_interval)?;
+        let bx = LeesEdwards::new(sim.l, sim.strain0, gdot);
+        for i in 0..n {
+            let (mut x, mut y) = (cfg.x[i], cfg.y[i]);
+            let mut vx = [cfg.vx[i]];
+            bx.wrap(&mut x, &mut y, &mut vx);
+            if !(0.0..sim.l).contains(&x) || !(0.0..sim.l).contains(&y) {
+                return Err(cfg_err(
+                    format!("row {}", i + 1),
+                    "position more than one box side outside the box",
+                ));
+            }
+            sim.xv.push([x, y, vx[0], cfg.vy[i]]);
+            sim.vel.push([vx[0], cfg.vy[i]]);
+        }
+        sim.rebuild(&bx);
+        sim.initial_force(&bx);
+        Ok(sim)
+    }
+
+    fn check_configuration(c: &Configuration) -> Result<(), SimError> {
+        if !(c.l.is_finite() && c.l > 0.0) {
+            return Err(cfg_err("L", format!("{} must be finite and > 0", c.l)));
+        }
+        if !c.strain.is_finite() {
+            return Err(cfg_err("strain", format!("{} must be finite", c.strain)));
+        }
+        let n = c.x.len();
+        for (name, col) in [("y", &c.y), ("vx", &c.vx), ("vy", &c.vy), ("d", &c.d)] {
+            if col.len() != n {
+                return Err(cfg_err(
+                    name,
+                    format!("{} values for {n} particles", col.len()),
+                ));
+            }
+        }
+        for i in 0..n {
+            for (name, v) in [
+                ("x", c.x[i]),
+                ("y", c.y[i]),
+                ("vx", c.vx[i]),
+                ("vy", c.vy[i]),
+            ] {
+                if !v.is_finite() {
+                    return Err(cfg_err(
+                        format!("row {}, {name}", i + 1),
+                        format!("{v} is not finite"),
+                    ));
+                }
+            }
+            if !(c.d[i].is_finite() && c.d[i] > 0.0) {
+                return Err(cfg_err(
+                    format!("row {}, d", i + 1),
+                    format!("{} must be finite and > 0", c.d[i]),
+                ));
+            }
+        }
+        Ok(())
+    }
+
+    /// Engine with scalars set and particle arrays empty (filled by callers).
+    fn empty(
+        model: &Model,
+        point: &StatePoint,
+        cfg: &Configuration,
+        total_steps: u64,
+        sample_interval: u64,
+    ) -> Result<Self, SimError> {
+        let n = point.n;
+        let d_max = cfg.d.iter().copied().fold(0.0, f64::max);
+        let needed = 2.0 * (d_max + SKIN);
+        if cfg.l < needed {
+            return Err(SimError::BoxTooSmall { l: cfg.l, needed });
+        }
+        let pot = if model.alpha.to_bits() == 2.0f64.to_bits() {
+            Potential::Harmonic(Harmonic)
+        } else {
+            Potential::Power(PowerLaw { alpha: model.alpha })
+        };
+        Ok(Simulation {
+            model: *model,
+            point: *point,
+            pot,
+            kd: model.kd(),
+            l: cfg.l,
+            strain0: cfg.strain,
+            d_max,
+            total_steps,
+            sample_interval,
+            step: 0,
+            build_step: 0,
+            builds: 0,
+            xv: Vec::with_capacity(n),
+            vel: Vec::with_capacity(n),
+            acc: vec![[0.0; 2]; n],
+            u: vec![[0.0; 2]; n],
+            inv_m: cfg.d.iter().map(|d| 1.0 / (d * d)).collect(),
+            d: cfg.d.clone(),
+            id: (0..n as u32).collect(),
+            list: VerletList::default(),
+            grid: CellGrid::new(cfg.l, d_max + SKIN),
+            samples: TimeSeries::default(),
+        })
+    }
+
+    /// Resumes a run from a checkpoint taken by [`Simulation::checkpoint`];
+    /// the continuation is bit-identical to the uninterrupted run.
+    pub fn resume(spec: RunSpec, ck: Checkpoint) -> Result<Self, SimError> {
+        spec.model.validate()?;
+        spec.point.validate()?;
+        let total_steps = spec.total_steps()?;
+        let sample_interval = spec.sample_interval()?;
+        let mismatch = |field: &'static str, spec: String, found: String| SimError::Mismatch {
+            field,
+            spec,
+            found,
+            source_name: "the checkpoint",
+        };
+        let same = |a: f64, b: f64| a.to_bits() == b.to_bits();
+        let m = &spec.model;
+        let p = &spec.point;
+        for (field, a, b) in [
+            ("phi", p.phi, ck.phi),
+            ("gdot", p.gdot, ck.gdot),
+            ("alpha", m.alpha, ck.alpha),
+            ("q", m.q, ck.q),
+            ("size_ratio", m.size_ratio, ck.size_ratio),
+            ("dt", m.dt, ck.dt),
+        ] {
+            if !same(a, b) {
+                return Err(mismatch(field, a.to_string(), b.to_string()));
+            }
+        }
+        if p.n as u64 != ck.n {
+            return Err(mismatch("n", p.n.to_string(), ck.n.to_string()));
+        }
+        if total_steps != ck.total_steps {
+            return Err(mismatch(
+                "length",
+                total_steps.to_string(),
+                ck.total_steps.to_string(),
+            ));
+        }
+        if sample_interval != ck.sample_interval {
+            return Err(mismatch(
+                "sample_every",
+                sample_interval.to_string(),
+                ck.sample_interval.to_string(),
+            ));
+        }
+        if let Init::From(c) = &spec.init
+            && (!same(c.l, ck.l) || !same(c.strain, ck.strain0))
+        {
+            return Err(mismatch(
+                "init",
+                format!("L={} strain={}", c.l, c.strain),
+                format!("L={} strain={}", ck.l, ck.strain0),
+            ));
+        }
+        let n = p.n;
+        let cols = [
+            &ck.x, &ck.y, &ck.vx, &ck.vy, &ck.ax, &ck.ay, &ck.ux, &ck.uy, &ck.d,
+        ];
+        if cols.iter().any(|c| c.len() != n)
+            || ck.id.len() != n
+            || ck.list_start.len() != n + 1
+            || ck.list_start[n] as usize != ck.list_j.len()
+            || ck.list_j.iter().any(|&j| j as usize >= n)
+            || ck.list_start.windows(2).any(|w| w[0] > w[1])
+            || ck.step > ck.total_steps
+        {
+            return Err(mismatch(
+                "arrays",
+                "consistent lengths".into(),
+                "inconsistent ones".into(),
+            ));
+        }
+        let cfg = Configuration {
+            l: ck.l,
+            strain: ck.strain0,
+            d: ck.d.clone(),
+            ..Configuration::default()
+        };
+        let mut sim = Self::empty(m, p, &cfg, total_steps, sample_interval)?;
+        sim.step = ck.step;
+        sim.build_step = ck.build_step;
+        sim.builds = ck.builds;
+        sim.id = ck.id;
+        for i in 0..n {
+            sim.xv.push([ck.x[i], ck.y[i], ck.vx[i], ck.vy[i]]);
+            sim.vel.push([ck.vx[i], ck.vy[i]]);
+            sim.acc[i] = [ck.ax[i], ck.ay[i]];
+            sim.u[i] = [ck.ux[i], ck.uy[i]];
+        }
+        sim.list = VerletList {
+            start: ck.list_start,
+            j: ck.list_j,
+        };
+        sim.samples = ck.samples;
+        Ok(sim)
+    }
+
+    /// The full state; see [`Checkpoint`].
+    #[must_use]
+    pub fn checkpoint(&self) -> Checkpoint {
+        let col = |f: &dyn Fn(usize) -> f64| (0..self.xv.len()).map(f).collect::<Vec<f64>>();
+        Checkpoint {
+            n: self.point.n as u64,
+            phi: self.point.phi,
+            gdot: self.point.gdot,
+            alpha: self.model.alpha,
+            q: self.model.q,
+            size_ratio: self.model.size_ratio,
+            dt: self.model.dt,
+            l: self.l,
+            strain0: self.strain0,
+            total_steps: self.total_steps,
+            sample_interval: self.sample_interval,
+            step: self.step,
+            build_step: self.build_step,
+            builds: self.builds,
+            x: col(&|i| self.xv[i][0]),
+            y: col(&|i| self.xv[i][1]),
+            vx: col(&|i| self.vel[i][0]),
+            vy: col(&|i| self.vel[i][1]),
+            ax: col(&|i| self.acc[i][0]),
+            ay: col(&|i| self.acc[i][1]),
+            ux: col(&|i| self.u[i][0]),
+            uy: col(&|i| self.u[i][1]),
+            d: self.d.clone(),
+            id: self.id.clone(),
+            list_start: self.list.start.clone(),
+            list_j: self.list.j.clone(),
+            samples: self.samples.clone(),
+        }
+    }
+
+    fn strain_at(&self, step: u64) -> f64 {
+        self.strain0 + step as f64 * self.point.gdot * self.model.dt
+    }
+
+    fn inputs(&self, bx: LeesEdwards) -> Inputs<'_> {
+        Inputs {
+            xv: &self.xv,
+            d: &self.d,
+            inv_m: &self.inv_m,
+            bx,
+            kd: self.kd,
+        }
+    }
+
+    fn rebuild(&mut self, bx: &LeesEdwards) {
+        if self.builds.is_multiple_of(RESORT_EVERY)
+            && let Some(g) = self.grid.as_mut()
+        {
+            g.bin(&self.xv);
+            let order = g.order().to_vec();
+            permute(&mut self.xv, &order);
+            permute(&mut self.vel, &order);
+            permute(&mut self.acc, &order);
+            permute(&mut self.d, &order);
+            permute(&mut self.inv_m, &order);
+            permute(&mut self.id, &order);
+        }
+        neighbours::build(&mut self.list, &mut self.grid, &self.xv, &self.d, bx, SKIN);
+        self.u.iter_mut().for_each(|u| *u = [0.0; 2]);
+        self.builds += 1;
+        self.build_step = self.step;
+    }
+
+    fn initial_force(&mut self, bx: &LeesEdwards) {
+        let inp = Inputs {
+            xv: &self.xv,
+            d: &self.d,
+            inv_m: &self.inv_m,
+            bx: *bx,
+            kd: self.kd,
+        };
+        match self.pot {
+            Potential::Harmonic(p) => {
+                forces::evaluate::<_, _, false, false>(
+                    p,
+                    HeunVerlet,
+                    inp,
+                    &self.list,
+                    &mut self.vel,
+                    &mut self.acc,
+                    self.model.dt,
+                );
+            }
+            Potential::Power(p) => {
+                forces::evaluate::<_, _, false, false>(
+                    p,
+                    HeunVerlet,
+                    inp,
+                    &self.list,
+                    &mut self.vel,
+                    &mut self.acc,
+                    self.model.dt,
+                );
+            }
+        }
+    }
+
+    /// Runs at most `max_steps` steps; true when the run is complete.
+    /// Callers loop over it to report progress and checkpoint in between;
+    /// how the run is cut into calls does not change any result.
+    pub fn advance(&mut self, max_steps: u64) -> bool {
+        let k = max_steps.min(self.total_steps - self.step);
+        match self.pot {
+            Potential::Harmonic(p) => self.run_steps(p, HeunVerlet, k),
+            Potential::Power(p) => self.run_steps(p, HeunVerlet, k),
+        }
+        self.step == self.total_steps
+    }
+
+    fn run_steps<P: PairForce, I: Integrator>(&mut self, pot: P, integ: I, k: u64) {
+        for _ in 0..k {
+            self.one_step(pot, integ);
+        }
+    }
+
+    fn one_step<P: PairForce, I: Integrator>(&mut self, pot: P, integ: I) {
+        let dt = self.model.dt;
+        let gdot = self.point.gdot;
+        let next = self.step + 1;
+        let bx = LeesEdwards::new(self.l, self.strain_at(next), gdot);
+        let half = 0.5 * self.l;
+        let affine_dx = gdot * dt;
+        // Drift: new positions, predicted velocities, affine-relative
+        // displacement; max |Δu|² per fixed chunk (max is order-free).
+        let max_u2 = self
+            .xv
+            .par_chunks_mut(CHUNK)
+            .zip(self.vel.par_chunks_mut(CHUNK))
+            .zip(self.acc.par_chunks(CHUNK).zip(self.u.par_chunks_mut(CHUNK)))
+            .map(|((xc, vc), (ac, uc))| {
+                let mut m = 0.0f64;
+                for k in 0..xc.len() {
+                    let p = &mut xc[k];
+                    let (disp, vp) = integ.drift(vc[k], ac[k], dt);
+                    let u = &mut uc[k];
+                    let y_ref = p[1] - u[1];
+                    u[0] += disp[0] - affine_dx * (y_ref - half);
+                    u[1] += disp[1];
+                    m = m.max(u[0] * u[0] + u[1] * u[1]);
+                    let (mut x, mut y) = (p[0] + disp[0], p[1] + disp[1]);
+                    let mut vx = [vc[k][0], vp[0]];
+                    bx.wrap(&mut x, &mut y, &mut vx);
+                    vc[k][0] = vx[0];
+                    *p = [x, y, vx[1], vp[1]];
+                }
+                m
+            })
+            .reduce(|| 0.0, f64::max);
+        let m = max_u2.sqrt();
+        let dgamma = gdot * (next - self.build_step) as f64 * dt;
+        self.step = next;
+        if 2.0 * m + dgamma * (self.d_max + 2.0 * m) >= SKIN {
+            self.rebuild(&bx);
+        }
+        let sample = next.is_multiple_of(self.sample_interval);
+        let inp = Inputs {
+            xv: &self.xv,
+            d: &self.d,
+            inv_m: &self.inv_m,
+            bx,
+            kd: self.kd,
+        };
+        if sample {
+            let sums = forces::evaluate::<P, I, true, true>(
+                pot,
+                integ,
+                inp,
+                &self.list,
+                &mut self.vel,
+                &mut self.acc,
+                dt,
+            );
+            self.record(&bx, &sums);
+        } else {
+            forces::evaluate::<P, I, true, false>(
+                pot,
+                integ,
+                inp,
+                &self.list,
+                &mut self.vel,
+                &mut self.acc,
+                dt,
+            );
+        }
+    }
+
+    fn record(&mut self, bx: &LeesEdwards, sums: &PairSums) {
+        let gdot = self.point.gdot;
+        let half = 0.5 * self.l;
+        let kin: Vec<[f64; 3]> = self
+            .xv
+            .par_chunks(CHUNK)
+            .zip(self.vel.par_chunks(CHUNK).zip(self.d.par_chunks(CHUNK)))
+            .map(|(xc, (vc, dc))| {
+                let mut s = [0.0; 3];
+                for k in 0..xc.len() {
+                    let m = dc[k] * dc[k];
+                    let vx = vc[k][0] - gdot * (xc[k][1] - half);
+                    let vy = vc[k][1];
+                    s[0] += m * vx * vx;
+                    s[1] += m * vy * vy;
+                    s[2] += m * vx * vy;
+                }
+                s
+            })
+            .collect();
+        let mut pkin = [0.0; 3];
+        for s in &kin {
+            for c in 0..3 {
+                pkin[c] += s[c];
+            }
+        }
+        let area = bx.l * bx.l;
+        let n = self.xv.len() as f64;
+        let sample = Sample {
+            step: self.step,
+            strain: self.strain_at(self.step),
+            pel: sums.el.map(|v| 0.5 * v / area),
+            pkin: pkin.map(|v| v / area),
+            pdis: sums.dis.map(|v| 0.5 * v / area),
+            energy: 0.5 * sums.energy / n,
+            z: sums.contacts as f64 / n,
+        };
+        self.samples.push(&sample);
+    }
+
+    /// Where the run stands.
+    #[must_use]
+    pub fn progress(&self) -> Progress {
+        Progress {
+            step: self.step,
+            total_steps: self.total_steps,
+            strain: self.strain_at(self.step),
+        }
+    }
+
+    /// The samples so far.
+    #[must_use]
+    pub fn samples(&self) -> &TimeSeries {
+        &self.samples
+    }
+
+    /// The current configuration, original particle order.
+    #[must_use]
+    pub fn configuration(&self) -> Configuration {
+        let n = self.xv.len();
+        let mut c = Configuration {
+            l: self.l,
+            strain: self.strain_at(self.step),
+            x: vec![0.0; n],
+            y: vec![0.0; n],
+            vx: vec![0.0; n],
+            vy: vec![0.0; n],
+            d: vec![0.0; n],
+        };
+        for k in 0..n {
+            let i = self.id[k] as usize;
+            c.x[i] = self.xv[k][0];
+            c.y[i] = self.xv[k][1];
+            c.vx[i] = self.vel[k][0];
+            c.vy[i] = self.vel[k][1];
+            c.d[i] = self.d[k];
+        }
+        c
+    }
+
+    /// Number of neighbour-list builds so far (the initial one included).
+    #[must_use]
+    pub fn list_builds(&self) -> u64 {
+        self.builds
+    }
+
+    /// Box side L.
+    #[must_use]
+    pub fn box_side(&self) -> f64 {
+        self.l
+    }
+
+    /// Forces of the current state (positions, last predicted velocities,
+    /// the offset of the current strain) from the neighbour list or from all
+    /// N² pairs by brute force.
+    #[must_use]
+    pub fn check_forces(&self, brute_force: bool) -> ForceCheck {
+        let bx = LeesEdwards::new(self.l, self.strain_at(self.step), self.point.gdot);
+        let inp = self.inputs(bx);
+        let (f, sums) = match self.pot {
+            Potential::Harmonic(p) => forces::diagnose(p, inp, &self.list, brute_force),
+            Potential::Power(p) => forces::diagnose(p, inp, &self.list, brute_force),
+        };
+        let mut force = vec![[0.0; 2]; f.len()];
+        for (k, fk) in f.into_iter().enumerate() {
+            force[self.id[k] as usize] = fk;
+        }
+        ForceCheck { force, sums }
+    }
+
+    /// Kinetic energy Σ m v²/2 (lab frame) and elastic energy Σ_{i<j} V of
+    /// the current state.
+    #[must_use]
+    pub fn energies(&self) -> (f64, f64) {
+        let kin: f64 = self
+            .vel
+            .iter()
+            .zip(&self.d)
+            .map(|(v, d)| 0.5 * d * d * (v[0] * v[0] + v[1] * v[1]))
+            .sum();
+        (kin, 0.5 * self.check_forces(false).sums.energy)
+    }
+}
+
+fn permute<T: Copy>(v: &mut Vec<T>, order: &[u32]) {
+    let p: Vec<T> = order.iter().map(|&k| v[k as usize]).collect();
+    *v = p;
+}
