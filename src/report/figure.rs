@@ -1,0 +1,741 @@
+//! The figure toolkit: a declarative [`Figure`] of [`Panel`]s, drawn with
+//! plotters into SVG text and PNG bytes, in memory (the store writes them).
+//!
+//! Log axes are drawn in log10 space on linear plotters axes, with tick labels
+//! written as powers of ten: one code path for all four lin/log combinations,
+//! and error bars that reach below zero clip to the axis instead of vanishing.
+//! Text uses DejaVu Sans embedded in the binary, so figures render on a
+//! machine with no fonts installed.
+
+use std::sync::Once;
+
+use plotters::coord::Shift;
+use plotters::prelude::*;
+
+use plotters::element::ComposedElement;
+
+use super::style::Mark;
+
+/// Pixel size of one panel; figures are a grid of these.
+pub const PANEL_W: u32 = 520;
+pub const PANEL_H: u32 = 380;
+/// Height of the strip under the grid that holds the figure's name.
+const FONT: &str = "sans-serif";
+
+/// Registers the embedded font once per process.
+pub fn register_fonts() {
+    static ONCE: Once = Once::new();
+    ONCE.call_once(|| {
+        // The bytes are a valid TTF shipped by the `dejavu` crate; a failure
+        // here would leave text unrendered, which the PNG tests would catch.
+        let _ = plotters::style::register_font(FONT, FontStyle::Normal, dejavu::sans::regular());
+        let _ = plotters::style::register_font(FONT, FontStyle::Bold, dejavu::sans::bold());
+        let _ = plotters::style::register_font(FONT, FontStyle::Italic, dejavu::sans::oblique());
+        let _ = plotters::style::register_font(FONT, FontStyle::Oblique, dejavu::sans::oblique());
+    });
+}
+
+/// Line pattern.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum Dash {
+    Solid,
+    Dashed,
+    Dotted,
+}
+
+/// One axis: label, log or linear, optional fixed range (in data units).
+#[derive(Debug, Clone, PartialEq)]
+pub struct Axis {
+    pub label: String,
+    pub log: bool,
+    pub range: Option<(f64, f64)>,
+}
+
+impl Axis {
+    #[must_use]
+    pub fn lin(label: &str) -> Self {
+        Self {
+            label: label.into(),
+            log: false,
+            range: None,
+        }
+    }
+    #[must_use]
+    pub fn log(label: &str) -> Self {
+        Self {
+            label: label.into(),
+            log: true,
+            range: None,
+        }
+    }
+    fn tr(&self, v: f64) -> Option<f64> {
+        if self.log {
+            (v > 0.0 && v.is_finite()).then(|| v.log10())
+        } else {
+            v.is_finite().then_some(v)
+        }
+    }
+}
+
+/// A data point with an optional one-sigma error on y.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct Pt {
+    pub x: f64,
+    pub y: f64,
+    pub yerr: Option<f64>,
+}
+
+/// Markers (optionally joined) for one data set, e.g. one γ̇.
+#[derive(Debug, Clone, PartialEq)]
+pub struct Series {
+    pub label: String,
+    pub mark: Mark,
+    pub points: Vec<Pt>,
+    pub connect: bool,
+}
+
+/// A curve without markers (a fit, a contour, a reference value).
+#[derive(Debug, Clone, PartialEq)]
+pub struct Line {
+    pub label: Option<String>,
+    pub color: RGBColor,
+    pub dash: Dash,
+    pub points: Vec<(f64, f64)>,
+}
+
+/// Where the legend goes.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum LegendAt {
+    None,
+    UpperLeft,
+    UpperRight,
+    LowerLeft,
+    LowerRight,
+}
+
+/// One panel of a figure.
+#[derive(Debug, Clone, PartialEq)]
+pub struct Panel {
+    pub title: String,
+    pub x: Axis,
+    pub y: Axis,
+    pub series: Vec<Series>,
+    pub lines: Vec<Line>,
+    /// Vertical lines across the panel (x in data units).
+    pub vlines: Vec<(f64, Dash)>,
+    /// Horizontal lines across the panel.
+    pub hlines: Vec<(f64, Dash)>,
+    /// Text lines printed in the upper right corner (fitted values, ...).
+    pub notes: Vec<String>,
+    pub legend: LegendAt,
+    /// When set, the panel says "no data: <reason>" instead of plotting.
+    pub empty: Option<String>,
+}
+
+impl Panel {
+    #[must_use]
+    pub fn new(title: &str, x: Axis, y: Axis) -> Self {
+        Self {
+            title: title.into(),
+            x,
+            y,
+            series: Vec::new(),
+            lines: Vec::new(),
+            vlines: Vec::new(),
+            hlines: Vec::new(),
+            notes: Vec::new(),
+            legend: LegendAt::None,
+            empty: None,
+        }
+    }
+
+    /// A panel that only states why it has no data.
+    #[must_use]
+    pub fn empty(title: &str, x: Axis, y: Axis, reason: &str) -> Self {
+        let mut p = Self::new(title, x, y);
+        p.empty = Some(reason.into());
+        p
+    }
+
+    /// Number of points that would actually be drawn (finite on its axes).
+    #[must_use]
+    pub fn drawable_points(&self) -> usize {
+        self.series
+            .iter()
+            .flat_map(|s| &s.points)
+            .filter(|p| self.x.tr(p.x).is_some() && self.y.tr(p.y).is_some())
+            .count()
+            + self
+                .lines
+                .iter()
+                .flat_map(|l| &l.points)
+                .filter(|&&(x, y)| self.x.tr(x).is_some() && self.y.tr(y).is_some())
+                .count()
+    }
+}
+
+/// A figure of the paper: its label (the file name), caption, panel grid.
+#[derive(Debug, Clone, PartialEq)]
+pub struct Figure {
+    pub name: String,
+    pub caption: String,
+    pub columns: usize,
+    pub panels: Vec<Panel>,
+}
+
+impl Figure {
+    /// Grid size in panels (rows, columns).
+    #[must_use]
+    pub fn grid(&self) -> (usize, usize) {
+        let c = self.columns.max(1);
+        (self.panels.len().div_ceil(c).max(1), c)
+    }
+
+    /// Pixel size of the whole figure.
+    #[must_use]
+    pub fn size(&self) -> (u32, u32) {
+        let (r, c) = self.grid();
+        let r = u32::try_from(r).unwrap_or(u32::MAX / PANEL_H);
+        let c = u32::try_from(c).unwrap_or(u32::MAX / PANEL_W);
+        (PANEL_W * c, PANEL_H * r)
+    }
+
+    /// The figure as an SVG document.
+    ///
+    /// # Errors
+    /// When plotters fails to lay out the drawing.
+    pub fn to_svg(&self) -> Result<String, String> {
+        register_fonts();
+        let mut s = String::new();
+        {
+            let root = SVGBackend::with_string(&mut s, self.size()).into_drawing_area();
+            draw_figure(self, &root)?;
+            root.present().map_err(|e| e.to_string())?;
+        }
+        Ok(s)
+    }
+
+    /// The figure as PNG bytes.
+    ///
+    /// # Errors
+    /// When plotters fails to draw or the PNG encoder fails.
+    pub fn to_png(&self) -> Result<Vec<u8>, String> {
+        register_fonts();
+        let (w, h) = self.size();
+        let mut buf = vec![255u8; (w as usize) * (h as usize) * 3];
+        {
+            let root = BitMapBackend::with_buffer(&mut buf, (w, h)).into_drawing_area();
+            draw_figure(self, &root)?;
+            root.present().map_err(|e| e.to_string())?;
+        }
+        encode_png(&buf, w, h)
+    }
+}
+
+/// Encodes an RGB8 buffer; the encoder has no timestamps, so equal pixels give
+/// equal bytes.
+fn encode_png(rgb: &[u8], w: u32, h: u32) -> Result<Vec<u8>, String> {
+    use image::ImageEncoder;
+    let mut out = Vec::new();
+    image::codecs::png::PngEncoder::new(&mut out)
+        .write_image(rgb, w, h, image::ColorType::Rgb8)
+        .map_err(|e| e.to_string())?;
+    Ok(out)
+}
+
+fn err<E: std::fmt::Display>(e: E) -> String {
+    e.to_string()
+}
+
+fn draw_figure<DB: DrawingBackend>(
+    fig: &Figure,
+    root: &DrawingArea<DB, Shift>,
+) -> Result<(), String>
+where
+    DB::ErrorType: 'static,
+{
+    root.fill(&WHITE).map_err(err)?;
+    let areas = root.split_evenly(fig.grid());
+    for (panel, area) in fig.panels.iter().zip(areas.iter()) {
+        draw_panel(panel, area)?;
+    }
+    Ok(())
+}
+
+fn text(size: u32) -> TextStyle<'static> {
+    (FONT, size).into_font().color(&BLACK)
+}
+
+/// Range of the transformed values, padded by 6 % (a tenth of a decade at
+/// least on log axes, so single points sit inside the frame).
+fn padded(vals: &[f64], log: bool) -> Option<(f64, f64)> {
+    let lo = vals.iter().copied().fold(f64::INFINITY, f64::min);
+    let hi = vals.iter().copied().fold(f64::NEG_INFINITY, f64::max);
+    if !lo.is_finite() || !hi.is_finite() {
+        return None;
+    }
+    let span = hi - lo;
+    let min_pad = if log {
+        0.1
+    } else {
+        (hi.abs().max(lo.abs()) * 0.05).max(1e-12)
+    };
+    let pad = (span * 0.06).max(min_pad);
+    Some((lo - pad, hi + pad))
+}
+
+/// Tick label for a log10-space value: powers of ten when the axis spans a
+/// decade or more, plain numbers otherwise.
+fn log_label(v: f64, span: f64) -> String {
+    if span >= 1.0 {
+        let k = v.round();
+        if (v - k).abs() < 1e-6 {
+            return pow10(k);
+        }
+        return String::new();
+    }
+    short(10f64.powf(v))
+}
+
+fn pow10(k: f64) -> String {
+    #[allow(clippy::cast_possible_truncation)]
+    let k = k as i64;
+    let sup: String = k
+        .to_string()
+        .chars()
+        .map(|c| match c {
+            '-' => '⁻',
+            '0' => '⁰',
+            '1' => '¹',
+            '2' => '²',
+            '3' => '³',
+            '4' => '⁴',
+            '5' => '⁵',
+            '6' => '⁶',
+            '7' => '⁷',
+            '8' => '⁸',
+            _ => '⁹',
+        })
+        .collect();
+    format!("10{sup}")
+}
+
+/// Short tick label for a linear value.
+fn short(v: f64) -> String {
+    let a = v.abs();
+    if a == 0.0 {
+        "0".into()
+    } else if !(1e-3..1e4).contains(&a) {
+        let s = format!("{v:.1e}");
+        s.replace(".0e", "e")
+    } else {
+        let s = format!("{v:.4}");
+        s.trim_end_matches('0').trim_end_matches('.').to_string()
+    }
+}
+
+/// A marker: a filled (or white) polygon with a coloured outline, drawn in
+/// pixel offsets around `at` (a data point, or a legend slot).
+type Marker<C, DB> = ComposedElement<C, DB, Polygon<(i32, i32)>, PathElement<(i32, i32)>>;
+
+fn marker_at<DB: DrawingBackend, C>(at: C, mark: Mark) -> Marker<C, DB> {
+    let pts = mark.shape.outline(4.0);
+    let fill = if mark.filled {
+        mark.color.filled()
+    } else {
+        WHITE.filled()
+    };
+    let mut closed = pts.clone();
+    closed.push(pts[0]);
+    EmptyElement::at(at)
+        + Polygon::new(pts, fill)
+        + PathElement::new(
+            closed,
+            mark.color.stroke_width(if mark.filled { 1 } else { 2 }),
+        )
+}
+
+fn dash_series<DB: DrawingBackend>(
+    chart: &mut ChartContext<
+        '_,
+        DB,
+        Cartesian2d<plotters::coord::types::RangedCoordf64, plotters::coord::types::RangedCoordf64>,
+    >,
+    pts: Vec<(f64, f64)>,
+    color: RGBColor,
+    dash: Dash,
+    label: Option<&str>,
+) -> Result<(), String>
+where
+    DB::ErrorType: 'static,
+{
+    let style = color.stroke_width(2);
+    let ann = match dash {
+        Dash::Solid => chart
+            .draw_series(LineSeries::new(pts, style))
+            .map_err(err)?,
+        Dash::Dashed => chart
+            .draw_series(DashedLineSeries::new(pts, 8, 5, style))
+            .map_err(err)?,
+        Dash::Dotted => chart
+            .draw_series(DashedLineSeries::new(pts, 2, 4, style))
+            .map_err(err)?,
+    };
+    if let Some(l) = label {
+        ann.label(l.to_string()).legend(move |(x, y)| {
+            PathElement::new(vec![(x - 10, y), (x + 10, y)], color.stroke_width(2))
+        });
+    }
+    Ok(())
+}
+
+fn draw_empty<DB: DrawingBackend>(
+    panel: &Panel,
+    area: &DrawingArea<DB, Shift>,
+    reason: &str,
+) -> Result<(), String>
+where
+    DB::ErrorType: 'static,
+{
+    let (w, h) = area.dim_in_pixel();
+    let (w, h) = (i32::try_from(w).unwrap_or(0), i32::try_from(h).unwrap_or(0));
+    area.draw(&Text::new(panel.title.clone(), (12, 8), text(18)))
+        .map_err(err)?;
+    area.draw(&Rectangle::new(
+        [(60, 40), (w - 20, h - 50)],
+        BLACK.stroke_width(1),
+    ))
+    .map_err(err)?;
+    let msg = format!("no data: {reason}");
+    // Wrap the reason so it fits the frame.
+    let max_chars = usize::try_from((w - 100) / 9).unwrap_or(20).max(10);
+    let mut lines = vec![String::new()];
+    for word in msg.split_whitespace() {
+        let cur = lines.last().map_or(0, String::len);
+        if cur > 0 && cur + word.len() + 1 > max_chars {
+            lines.push(String::new());
+        }
+        if let Some(l) = lines.last_mut() {
+            if !l.is_empty() {
+                l.push(' ');
+            }
+            l.push_str(word);
+        }
+    }
+    let y0 = h / 2 - 10 * i32::try_from(lines.len()).unwrap_or(1);
+    for (i, l) in lines.iter().enumerate() {
+        let y = y0 + 22 * i32::try_from(i).unwrap_or(0);
+        area.draw(&Text::new(
+            l.clone(),
+            (75, y),
+            text(16).color(&RGBColor(150, 30, 30)),
+        ))
+        .map_err(err)?;
+    }
+    area.draw(&Text::new(
+        panel.x.label.clone(),
+        (w / 2 - 30, h - 35),
+        text(15),
+    ))
+    .map_err(err)?;
+    Ok(())
+}
+
+#[allow(clippy::too_many_lines)]
+fn draw_panel<DB: DrawingBackend>(
+    panel: &Panel,
+    area: &DrawingArea<DB, Shift>,
+) -> Result<(), String>
+where
+    DB::ErrorType: 'static,
+{
+    if let Some(reason) = &panel.empty {
+        return draw_empty(panel, area, reason);
+    }
+    if panel.drawable_points() == 0 {
+        return draw_empty(panel, area, "nothing finite to plot on these axes");
+    }
+    let (xa, ya) = (&panel.x, &panel.y);
+    // Data extents in transformed space.
+    let mut xs = Vec::new();
+    let mut ys = Vec::new();
+    for s in &panel.series {
+        for p in &s.points {
+            let (Some(x), Some(y)) = (xa.tr(p.x), ya.tr(p.y)) else {
+                continue;
+            };
+            xs.push(x);
+            ys.push(y);
+            if let Some(e) = p.yerr.filter(|e| e.is_finite() && *e > 0.0) {
+                if let Some(v) = ya.tr(p.y + e) {
+                    ys.push(v);
+                }
+                if let Some(v) = ya.tr(p.y - e) {
+                    // On log axes an error bar reaching far below the point
+                    // would squash the plot; allow at most one decade.
+                    ys.push(if ya.log { v.max(y - 1.0) } else { v });
+                }
+            }
+        }
+    }
+    for l in &panel.lines {
+        for &(x, y) in &l.points {
+            if let (Some(x), Some(y)) = (xa.tr(x), ya.tr(y)) {
+                xs.push(x);
+                ys.push(y);
+            }
+        }
+    }
+    for &(x, _) in &panel.vlines {
+        if let Some(x) = xa.tr(x) {
+            xs.push(x);
+        }
+    }
+    for &(y, _) in &panel.hlines {
+        if let Some(y) = ya.tr(y) {
+            ys.push(y);
+        }
+    }
+    let fixed = |a: &Axis| a.range.and_then(|(lo, hi)| Some((a.tr(lo)?, a.tr(hi)?)));
+    let (x0, x1) = fixed(xa)
+        .or_else(|| padded(&xs, xa.log))
+        .unwrap_or((0.0, 1.0));
+    let (y0, y1) = fixed(ya)
+        .or_else(|| padded(&ys, ya.log))
+        .unwrap_or((0.0, 1.0));
+    let (xspan, yspan) = (x1 - x0, y1 - y0);
+
+    let mut chart = ChartBuilder::on(area)
+        .caption(panel.title.clone(), text(18))
+        .margin(10)
+        .margin_right(18)
+        .x_label_area_size(48)
+        .y_label_area_size(74)
+        .build_cartesian_2d(x0..x1, y0..y1)
+        .map_err(err)?;
+    let xfmt = |v: &f64| {
+        if xa.log {
+            log_label(*v, xspan)
+        } else {
+            short(*v)
+        }
+    };
+    let yfmt = |v: &f64| {
+        if ya.log {
+            log_label(*v, yspan)
+        } else {
+            short(*v)
+        }
+    };
+    chart
+        .configure_mesh()
+        .disable_mesh()
+        .x_desc(xa.label.clone())
+        .y_desc(ya.label.clone())
+        .axis_desc_style(text(16))
+        .label_style(text(13))
+        .x_labels(if xa.log { 12 } else { 6 })
+        .y_labels(if ya.log { 12 } else { 6 })
+        .x_label_formatter(&xfmt)
+        .y_label_formatter(&yfmt)
+        .draw()
+        .map_err(err)?;
+
+    let grey = RGBColor(90, 90, 90);
+    for &(x, dash) in &panel.vlines {
+        if let Some(x) = xa.tr(x) {
+            dash_series(&mut chart, vec![(x, y0), (x, y1)], grey, dash, None)?;
+        }
+    }
+    for &(y, dash) in &panel.hlines {
+        if let Some(y) = ya.tr(y) {
+            dash_series(&mut chart, vec![(x0, y), (x1, y)], grey, dash, None)?;
+        }
+    }
+    for l in &panel.lines {
+        // Split at points that cannot be drawn, so a curve never jumps.
+        let mut seg: Vec<(f64, f64)> = Vec::new();
+        let mut segs = Vec::new();
+        for &(x, y) in &l.points {
+            match (xa.tr(x), ya.tr(y)) {
+                (Some(x), Some(y)) if y >= y0 - yspan && y <= y1 + yspan => seg.push((x, y)),
+                _ => segs.push(std::mem::take(&mut seg)),
+            }
+        }
+        segs.push(seg);
+        let mut labelled = false;
+        for s in segs.into_iter().filter(|s| s.len() >= 2) {
+            let label = if labelled { None } else { l.label.as_deref() };
+            labelled = true;
+            dash_series(&mut chart, s, l.color, l.dash, label)?;
+        }
+    }
+    for s in &panel.series {
+        let pts: Vec<(f64, f64, Option<f64>)> = s
+            .points
+            .iter()
+            .filter_map(|p| Some((xa.tr(p.x)?, ya.tr(p.y)?, p.yerr)))
+            .collect();
+        if s.connect && pts.len() >= 2 {
+            let line: Vec<(f64, f64)> = pts.iter().map(|&(x, y, _)| (x, y)).collect();
+            chart
+                .draw_series(LineSeries::new(line, s.mark.color.stroke_width(1)))
+                .map_err(err)?;
+        }
+        let orig: Vec<&Pt> = s
+            .points
+            .iter()
+            .filter(|p| xa.tr(p.x).is_some() && ya.tr(p.y).is_some())
+            .collect();
+        let bars: Vec<PathElement<(f64, f64)>> = pts
+            .iter()
+            .zip(&orig)
+            .filter_map(|(&(x, y, e), p)| {
+                let e = e.filter(|e| e.is_finite() && *e > 0.0)?;
+                let top = ya.tr(p.y + e)?;
+                let bot = ya.tr(p.y - e).unwrap_or(y0).max(y0);
+                let _ = y;
+                Some(PathElement::new(
+                    vec![(x, bot), (x, top.min(y1))],
+                    s.mark.color.stroke_width(1),
+                ))
+            })
+            .collect();
+        chart.draw_series(bars).map_err(err)?;
+        let mark = s.mark;
+        let ann = chart
+            .draw_series(pts.iter().map(|&(x, y, _)| marker_at((x, y), mark)))
+            .map_err(err)?;
+        if panel.legend != LegendAt::None && !s.label.is_empty() {
+            ann.label(s.label.clone())
+                .legend(move |c| marker_at(c, mark));
+        }
+    }
+    let has_labels = panel.legend != LegendAt::None
+        && (panel.series.iter().any(|s| !s.label.is_empty())
+            || panel.lines.iter().any(|l| l.label.is_some()));
+    if has_labels {
+        let pos = match panel.legend {
+            LegendAt::UpperRight => SeriesLabelPosition::UpperRight,
+            LegendAt::LowerLeft => SeriesLabelPosition::LowerLeft,
+            LegendAt::LowerRight => SeriesLabelPosition::LowerRight,
+            _ => SeriesLabelPosition::UpperLeft,
+        };
+        chart
+            .configure_series_labels()
+            .position(pos)
+            .background_style(WHITE.mix(0.85))
+            .border_style(BLACK)
+            .label_font(text(12))
+            .draw()
+            .map_err(err)?;
+    }
+    if !panel.notes.is_empty() {
+        let plot = chart.plotting_area().strip_coord_spec();
+        let (w, _) = plot.dim_in_pixel();
+        let w = i32::try_from(w).unwrap_or(0);
+        let widest = panel
+            .notes
+            .iter()
+            .map(|n| n.chars().count())
+            .max()
+            .unwrap_or(0);
+        let x = (w - 8 * i32::try_from(widest).unwrap_or(0) - 8).max(4);
+        for (i, n) in panel.notes.iter().enumerate() {
+            let y = 6 + 17 * i32::try_from(i).unwrap_or(0);
+            plot.draw(&Text::new(n.clone(), (x, y), text(13)))
+                .map_err(err)?;
+        }
+    }
+    Ok(())
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::report::style::mark;
+
+    fn sample() -> Figure {
+        let mut p = Panel::new("(a)", Axis::lin("φ"), Axis::log("p"));
+        p.series.push(Series {
+            label: "γ̇ = 1e-5".into(),
+            mark: mark(0),
+            points: vec![
+                Pt {
+                    x: 0.83,
+                    y: 1e-5,
+                    yerr: Some(1e-6),
+                },
+                Pt {
+                    x: 0.84,
+                    y: 1e-4,
+                    yerr: Some(2e-4),
+                },
+                Pt {
+                    x: 0.85,
+                    y: 1e-3,
+                    yerr: None,
+                },
+            ],
+            connect: true,
+        });
+        p.vlines.push((0.84335, Dash::Dashed));
+        p.legend = LegendAt::UpperLeft;
+        p.notes.push("φ_J = 0.8434".into());
+        let q = Panel::empty("(b)", Axis::lin("φ"), Axis::log("σ"), "no hard-core points");
+        Figure {
+            name: "t".into(),
+            caption: "c".into(),
+            columns: 2,
+            panels: vec![p, q],
+        }
+    }
+
+    #[test]
+    fn svg_and_png_render_without_system_fonts() {
+        let f = sample();
+        let svg = f.to_svg().expect("svg");
+        assert!(svg.starts_with("<svg"), "{}", &svg[..40.min(svg.len())]);
+        assert!(svg.contains("no data: no hard-core points"));
+        assert!(svg.contains("<polygon"), "markers drawn as polygons");
+        let png = f.to_png().expect("png");
+        assert_eq!(&png[1..4], b"PNG");
+        assert_eq!(f.size(), (2 * PANEL_W, PANEL_H));
+    }
+
+    #[test]
+    fn rendering_is_deterministic() {
+        let f = sample();
+        assert_eq!(f.to_svg().expect("svg"), f.to_svg().expect("svg"));
+        assert_eq!(f.to_png().expect("png"), f.to_png().expect("png"));
+    }
+
+    #[test]
+    fn log_axis_drops_non_positive_values() {
+        let a = Axis::log("p");
+        assert_eq!(a.tr(-1.0), None);
+        assert_eq!(a.tr(0.0), None);
+        assert!((a.tr(1e-3).expect("positive") + 3.0).abs() < 1e-12);
+        let mut p = Panel::new("(a)", Axis::lin("x"), Axis::log("y"));
+        p.series.push(Series {
+            label: String::new(),
+            mark: mark(1),
+            points: vec![Pt {
+                x: 1.0,
+                y: -1.0,
+                yerr: None,
+            }],
+            connect: false,
+        });
+        assert_eq!(p.drawable_points(), 0);
+    }
+
+    #[test]
+    fn tick_labels() {
+        assert_eq!(log_label(-5.0, 3.0), "10⁻⁵");
+        assert_eq!(log_label(-5.5, 3.0), "");
+        assert_eq!(log_label(2f64.log10(), 0.5), "2");
+        assert_eq!(short(0.8433), "0.8433");
+        assert_eq!(short(5e-6), "5e-6");
+    }
+}

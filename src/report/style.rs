@@ -1,0 +1,196 @@
+//! Colours and marker shapes. One style per γ̇ (and per x_max, per φ, per N)
+//! chosen from the *whole campaign's* sorted ladder, so a γ̇ keeps its colour
+//! and symbol in every figure, as in the paper where Fig. `params` is the key.
+
+use plotters::style::RGBColor;
+
+/// Marker shapes, in the order they are handed out.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum Shape {
+    Circle,
+    Square,
+    TriangleUp,
+    Diamond,
+    TriangleDown,
+    Cross,
+    Pentagon,
+    Star,
+}
+
+impl Shape {
+    const ALL: [Shape; 8] = [
+        Shape::Circle,
+        Shape::Square,
+        Shape::TriangleUp,
+        Shape::Diamond,
+        Shape::TriangleDown,
+        Shape::Cross,
+        Shape::Pentagon,
+        Shape::Star,
+    ];
+
+    /// The outline of the marker, in pixels around its centre, radius `r`.
+    #[must_use]
+    pub fn outline(self, r: f64) -> Vec<(i32, i32)> {
+        let poly = |n: usize, phase: f64, rad: f64| -> Vec<(f64, f64)> {
+            (0..n)
+                .map(|k| {
+                    #[allow(clippy::cast_precision_loss)]
+                    let t = phase + std::f64::consts::TAU * k as f64 / n as f64;
+                    (rad * t.cos(), -rad * t.sin())
+                })
+                .collect()
+        };
+        let up = std::f64::consts::FRAC_PI_2;
+        let pts: Vec<(f64, f64)> = match self {
+            Shape::Circle => poly(16, 0.0, r),
+            Shape::Square => poly(4, std::f64::consts::FRAC_PI_4, r * 1.2),
+            Shape::TriangleUp => poly(3, up, r * 1.3),
+            Shape::Diamond => poly(4, 0.0, r * 1.3),
+            Shape::TriangleDown => poly(3, -up, r * 1.3),
+            Shape::Pentagon => poly(5, up, r * 1.15),
+            Shape::Cross => {
+                let (a, b) = (r * 0.35, r * 1.2);
+                vec![
+                    (-a, -b),
+                    (a, -b),
+                    (a, -a),
+                    (b, -a),
+                    (b, a),
+                    (a, a),
+                    (a, b),
+                    (-a, b),
+                    (-a, a),
+                    (-b, a),
+                    (-b, -a),
+                    (-a, -a),
+                ]
+            }
+            Shape::Star => {
+                let outer = poly(5, up, r * 1.4);
+                let inner = poly(5, up + std::f64::consts::PI / 5.0, r * 0.6);
+                outer
+                    .into_iter()
+                    .zip(inner)
+                    .flat_map(|(o, i)| [o, i])
+                    .collect()
+            }
+        };
+        #[allow(clippy::cast_possible_truncation)]
+        pts.into_iter()
+            .map(|(x, y)| (x.round() as i32, y.round() as i32))
+            .collect()
+    }
+}
+
+/// How one data set is drawn.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct Mark {
+    pub color: RGBColor,
+    pub shape: Shape,
+    /// Hollow markers are handed out after the filled ones run out.
+    pub filled: bool,
+}
+
+/// Ten well-separated colours (Tableau 10), readable on white.
+const PALETTE: [RGBColor; 10] = [
+    RGBColor(31, 119, 180),
+    RGBColor(214, 39, 40),
+    RGBColor(44, 160, 44),
+    RGBColor(255, 127, 14),
+    RGBColor(148, 103, 189),
+    RGBColor(140, 86, 75),
+    RGBColor(227, 119, 194),
+    RGBColor(23, 190, 207),
+    RGBColor(127, 127, 127),
+    RGBColor(188, 189, 34),
+];
+
+/// The `i`-th style of a ladder: colour and shape both cycle, with coprime
+/// periods (10, 8), so neighbouring entries differ in both; after 40 entries
+/// markers go hollow.
+#[must_use]
+pub fn mark(i: usize) -> Mark {
+    Mark {
+        color: PALETTE[i % PALETTE.len()],
+        shape: Shape::ALL[i % Shape::ALL.len()],
+        filled: (i / 40) % 2 == 0,
+    }
+}
+
+/// A ladder of values (γ̇, x_max, φ, N), each with its fixed style.
+#[derive(Debug, Clone, Default)]
+pub struct Ladder {
+    values: Vec<f64>,
+}
+
+impl Ladder {
+    /// The distinct finite values of `vals`, sorted **descending** (the paper's
+    /// γ̇ order: largest first).
+    #[must_use]
+    pub fn new(vals: impl IntoIterator<Item = f64>) -> Self {
+        let mut values: Vec<f64> = vals.into_iter().filter(|v| v.is_finite()).collect();
+        values.sort_by(|a, b| b.total_cmp(a));
+        values.dedup_by(|a, b| same(*a, *b));
+        Self { values }
+    }
+
+    /// The values, largest first.
+    #[must_use]
+    pub fn values(&self) -> &[f64] {
+        &self.values
+    }
+
+    /// The style of `v`; values not in the ladder get a style past its end.
+    #[must_use]
+    pub fn mark(&self, v: f64) -> Mark {
+        let i = self
+            .values
+            .iter()
+            .position(|&w| same(v, w))
+            .unwrap_or(self.values.len());
+        mark(i)
+    }
+}
+
+/// Two ladder values are one rung when they agree to 1e-9 relative: values
+/// read back from CSV or recomputed as 5e-6 vs 5.000000000001e-6 are the same
+/// γ̇ to a physicist, but distinct γ̇ in any campaign differ by far more.
+#[must_use]
+pub fn same(a: f64, b: f64) -> bool {
+    (a - b).abs() <= 1e-9 * a.abs().max(b.abs())
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn ladder_styles_are_stable_and_distinct() {
+        let l = Ladder::new([1e-5, 1e-4, 1e-5, 1e-6]);
+        assert_eq!(l.values(), &[1e-4, 1e-5, 1e-6]);
+        assert_eq!(l.mark(1e-5), mark(1));
+        assert_eq!(l.mark(1e-5 * (1.0 + 1e-12)), mark(1));
+        assert_ne!(l.mark(1e-4), l.mark(1e-6));
+        assert_eq!(l.mark(3.0), mark(3), "unknown values go past the end");
+    }
+
+    #[test]
+    fn same_rejects_distinct_rungs() {
+        assert!(same(5e-6, 5e-6 * (1.0 + 1e-12)));
+        assert!(!same(5e-6, 5.001e-6), "a deliberately different rung");
+        assert!(!same(0.8433, 0.8434));
+    }
+
+    #[test]
+    fn every_shape_has_an_outline_around_its_centre() {
+        for s in Shape::ALL {
+            let o = s.outline(4.0);
+            assert!(o.len() >= 3, "{s:?}");
+            assert!(
+                o.iter().all(|&(x, y)| x.abs() <= 6 && y.abs() <= 6),
+                "{s:?}: {o:?}"
+            );
+        }
+    }
+}
