@@ -1,1 +1,412 @@
-//! One file per stage; the registry lists them.
+//! One file per stage; [`registry`] lists the analysis stages.
+//!
+//! # Adding a stage (one new file plus one line)
+//!
+//! 1. Write `src/pipeline/stages/<name>.rs`:
+//!
+//! ```ignore
+//! use serde::{Deserialize, Serialize};
+//! use crate::pipeline::stages::{Context, Stage, StageError};
+//! use crate::store::Table;
+//!
+//! /// Why these defaults: the paper's values (cite the section).
+//! #[derive(Debug, Clone, Serialize, Deserialize)]
+//! #[serde(deny_unknown_fields, default)]
+//! pub struct Settings { pub x_max: Vec<f64> }
+//! impl Default for Settings { fn default() -> Self { Settings { x_max: vec![0.4] } } }
+//!
+//! pub struct FitsPlain;
+//! impl Stage for FitsPlain {
+//!     type Settings = Settings;
+//!     const NAME: &'static str = "fits_plain";
+//!     const VERSION: &'static str = "1.0.0";      // bump on any change of output
+//!     const SETTINGS: &'static str = "fits";      // its table in pipeline.toml: [fits]
+//!     const INPUTS: &'static [&'static str] = &["averages"];
+//!     fn run(&self, ctx: &Context<'_>, s: &Settings) -> Result<Vec<Table>, StageError> {
+//!         let rows = ctx.averages()?;              // Vec<analysis::average::Average>
+//!         let mut t = Table::new("fits_plain");    // first table = primary, exported
+//!         // ... push columns; if nothing usable: zero rows + t.set_reason("…")
+//!         Ok(vec![t])
+//!     }
+//! }
+//! ```
+//!
+//! 2. Add `pub mod <name>;` below and one line `&<name>::Type,` to
+//!    [`registry`], in DAG order (a stage after the stages it reads).
+//!
+//! # What the runner does for you
+//!
+//! - **Settings**: reads the stage's table of `pipeline.toml`
+//!   (`[<SETTINGS>]`; absent → `Default`, which must be the paper's
+//!   values). `deny_unknown_fields` makes a typo exit 2 naming the table
+//!   and the field. [`Stage::validate`] adds range checks. Stages that share
+//!   one table must use one `Settings` type.
+//! - **Key**: blake3 of (NAME, VERSION, the settings as parsed — so writing a
+//!   default explicitly does not change the key —, and the *content hashes*
+//!   of the outputs of every stage in INPUTS). Cached → not run, `reused` in
+//!   the run log; otherwise run, stored atomically, `ran` in the log.
+//!   An identical recomputed upstream leaves your key unchanged (early
+//!   cutoff). A code change reruns nothing unless VERSION changes.
+//! - **Inputs**: `INPUTS` names upstream stages. `"averages"` is the
+//!   averages table whether it came from the simulations or from
+//!   `[source] averages = "file.csv"`. [`Context::table`] gives an input's
+//!   primary table, [`Context::extra`] its other tables by name.
+//! - **Outputs**: return one or more [`Table`]s with distinct names; the
+//!   first is the primary (name it like the stage). Every table of an
+//!   analysis stage is exported to `reports/tables/<table name>.csv` and
+//!   `.md`, also when cached. Give each column a unit and a description.
+//! - **No data is not an error**: a stage that finds no usable data returns
+//!   its usual columns with zero rows and [`Table::set_reason`]. Return
+//!   `Err` only for a bug-like failure; the run then stops with exit 1.
+//! - **Determinism**: same inputs → bit-identical tables for any thread
+//!   count (no scheduling-dependent float reductions), or early cutoff and
+//!   `store verify` comparisons break. Parallel code runs on the rayon pool
+//!   the runner installs ([`Context::threads`] threads).
+
+use std::collections::BTreeMap;
+use std::path::Path;
+
+use serde::Serialize;
+use serde::de::DeserializeOwned;
+
+use crate::analysis::average::Average;
+use crate::store::{Params, Table, TableError};
+
+/// Errors a stage run can end in. Prefer an explained empty table to any
+/// of these when the problem is "no usable data".
+#[derive(Debug, thiserror::Error)]
+pub enum StageError {
+    /// The runner did not provide an input the stage reads (a DAG bug).
+    #[error("stage `{stage}` needs input `{input}`, which the plan did not provide")]
+    MissingInput {
+        /// The stage.
+        stage: &'static str,
+        /// The input it asked for.
+        input: String,
+    },
+    /// An input table lacks a column or has the wrong type.
+    #[error("stage `{stage}`: {source}")]
+    Table {
+        /// The stage.
+        stage: &'static str,
+        /// The table error (names table and column).
+        #[source]
+        source: TableError,
+    },
+    /// Anything else, explained.
+    #[error("stage `{stage}` failed: {reason}")]
+    Failed {
+        /// The stage.
+        stage: &'static str,
+        /// What went wrong.
+        reason: String,
+    },
+}
+
+/// What a stage sees when it runs: its inputs and the environment.
+pub struct Context<'a> {
+    stage: &'static str,
+    inputs: BTreeMap<String, &'a [Table]>,
+    threads: usize,
+    reports: &'a Path,
+}
+
+impl<'a> Context<'a> {
+    /// Built by the runner (and by tests of a stage): `inputs` maps each name
+    /// in `INPUTS` to that stage's output tables, primary first.
+    #[must_use]
+    pub fn new(
+        stage: &'static str,
+        inputs: BTreeMap<String, &'a [Table]>,
+        threads: usize,
+        reports: &'a Path,
+    ) -> Self {
+        Context {
+            stage,
+            inputs,
+            threads,
+            reports,
+        }
+    }
+
+    /// Primary table of input `stage`.
+    pub fn table(&self, stage: &str) -> Result<&'a Table, StageError> {
+        self.inputs
+            .get(stage)
+            .and_then(|t| t.first())
+            .ok_or_else(|| StageError::MissingInput {
+                stage: self.stage,
+                input: stage.to_string(),
+            })
+    }
+
+    /// Table `name` of input `stage` (primary or extra).
+    pub fn extra(&self, stage: &str, name: &str) -> Result<&'a Table, StageError> {
+        self.inputs
+            .get(stage)
+            .and_then(|ts| ts.iter().find(|t| t.name() == name))
+            .ok_or_else(|| StageError::MissingInput {
+                stage: self.stage,
+                input: format!("{stage}/{name}"),
+            })
+    }
+
+    /// The averages as rows (columns `phi,gdot,N,p,p_err,sigma,sigma_err`),
+    /// in table order.
+    pub fn averages(&self) -> Result<Vec<Average>, StageError> {
+        averages_rows(self.table("averages")?).map_err(|source| StageError::Table {
+            stage: self.stage,
+            source,
+        })
+    }
+
+    /// Threads of the rayon pool the stage runs in.
+    #[must_use]
+    pub fn threads(&self) -> usize {
+        self.threads
+    }
+
+    /// The reports directory (for the `report` stage's figures; other
+    /// stages return tables and let the runner export them).
+    #[must_use]
+    pub fn reports(&self) -> &Path {
+        self.reports
+    }
+
+    /// Shorthand for a [`StageError::Failed`] of this stage.
+    #[must_use]
+    pub fn fail(&self, reason: impl Into<String>) -> StageError {
+        StageError::Failed {
+            stage: self.stage,
+            reason: reason.into(),
+        }
+    }
+
+    /// Shorthand for a [`StageError::Table`] of this stage.
+    #[must_use]
+    pub fn table_error(&self, source: TableError) -> StageError {
+        StageError::Table {
+            stage: self.stage,
+            source,
+        }
+    }
+}
+
+/// Parses an averages table into rows.
+pub fn averages_rows(t: &Table) -> Result<Vec<Average>, TableError> {
+    let phi = t.f64("phi")?;
+    let gdot = t.f64("gdot")?;
+    let n = t.u64("N")?;
+    let p = t.f64("p")?;
+    let p_err = t.f64("p_err")?;
+    let sigma = t.f64("sigma")?;
+    let sigma_err = t.f64("sigma_err")?;
+    Ok((0..t.n_rows())
+        .map(|i| Average {
+            phi: phi[i],
+            gdot: gdot[i],
+            n: n[i],
+            p: p[i],
+            p_err: p_err[i],
+            sigma: sigma[i],
+            sigma_err: sigma_err[i],
+        })
+        .collect())
+}
+
+/// An analysis stage. See the module docs for the contract.
+pub trait Stage: Send + Sync + 'static {
+    /// Its settings: serde, `#[serde(deny_unknown_fields, default)]`,
+    /// `Default` = the paper's values.
+    type Settings: Serialize + DeserializeOwned + Default + Clone + Send + Sync;
+    /// Stage name: its store directory and its primary table's name.
+    const NAME: &'static str;
+    /// Semantic version; bump whenever the output could change.
+    const VERSION: &'static str;
+    /// Its settings table in `pipeline.toml` (e.g. `fits` for `[fits]`).
+    const SETTINGS: &'static str;
+    /// Upstream stages it reads (`"averages"` or another stage's NAME).
+    const INPUTS: &'static [&'static str];
+
+    /// Range checks beyond what serde does; the message names the field.
+    /// The runner reports it as bad input (exit 2) before anything runs.
+    fn validate(&self, _settings: &Self::Settings) -> Result<(), String> {
+        Ok(())
+    }
+
+    /// Computes the stage's tables from its inputs.
+    fn run(&self, ctx: &Context<'_>, settings: &Self::Settings) -> Result<Vec<Table>, StageError>;
+}
+
+/// A settings table that did not parse or validate.
+#[derive(Debug, thiserror::Error)]
+#[error("[{table}]: {reason}")]
+pub struct SettingsError {
+    /// The pipeline.toml table.
+    pub table: String,
+    /// What is wrong (serde names the field).
+    pub reason: String,
+}
+
+/// Object-safe form of [`Stage`], implemented for every `Stage`; the
+/// runner works with these.
+pub trait DynStage: Send + Sync {
+    /// [`Stage::NAME`].
+    fn name(&self) -> &'static str;
+    /// [`Stage::VERSION`].
+    fn version(&self) -> &'static str;
+    /// [`Stage::SETTINGS`].
+    fn settings_table(&self) -> &'static str;
+    /// [`Stage::INPUTS`].
+    fn inputs(&self) -> &'static [&'static str];
+    /// Parses and validates the settings (`None` = table absent → defaults)
+    /// and returns them as key parameters.
+    fn settings(&self, table: Option<&toml::Value>) -> Result<Params, SettingsError>;
+    /// Runs with parameters returned by [`DynStage::settings`].
+    fn run_dyn(&self, ctx: &Context<'_>, params: &Params) -> Result<Vec<Table>, StageError>;
+}
+
+impl<S: Stage> DynStage for S {
+    fn name(&self) -> &'static str {
+        S::NAME
+    }
+    fn version(&self) -> &'static str {
+        S::VERSION
+    }
+    fn settings_table(&self) -> &'static str {
+        S::SETTINGS
+    }
+    fn inputs(&self) -> &'static [&'static str] {
+        S::INPUTS
+    }
+    fn settings(&self, table: Option<&toml::Value>) -> Result<Params, SettingsError> {
+        let err = |reason: String| SettingsError {
+            table: S::SETTINGS.to_string(),
+            reason,
+        };
+        let parsed: S::Settings = match table {
+            None => S::Settings::default(),
+            Some(v) => v
+                .clone()
+                .try_into()
+                .map_err(|e: toml::de::Error| err(e.message().to_string()))?,
+        };
+        self.validate(&parsed).map_err(err)?;
+        crate::store::key::params_of(&parsed).map_err(|e| err(e.to_string()))
+    }
+    fn run_dyn(&self, ctx: &Context<'_>, params: &Params) -> Result<Vec<Table>, StageError> {
+        let s: S::Settings =
+            params
+                .clone()
+                .try_into()
+                .map_err(|e: toml::de::Error| StageError::Failed {
+                    stage: S::NAME,
+                    reason: format!("settings do not round-trip: {e}"),
+                })?;
+        self.run(ctx, &s)
+    }
+}
+
+/// The analysis stages, in DAG order (each after the stages it reads).
+/// `simulate`, `trim`, `averages` and `import` are run by the pipeline
+/// itself (they are per-run or source stages), not listed here.
+#[must_use]
+pub fn registry() -> Vec<&'static dyn DynStage> {
+    vec![
+        // One line per analysis stage, e.g. `&fits_plain::FitsPlain,`
+    ]
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[derive(Debug, Clone, Serialize, serde::Deserialize)]
+    #[serde(deny_unknown_fields, default)]
+    struct Toy {
+        x_max: f64,
+    }
+    impl Default for Toy {
+        fn default() -> Self {
+            Toy { x_max: 0.4 }
+        }
+    }
+    struct ToyStage;
+    impl Stage for ToyStage {
+        type Settings = Toy;
+        const NAME: &'static str = "toy";
+        const VERSION: &'static str = "1.0.0";
+        const SETTINGS: &'static str = "fits";
+        const INPUTS: &'static [&'static str] = &["averages"];
+        fn validate(&self, s: &Toy) -> Result<(), String> {
+            if s.x_max > 0.0 {
+                Ok(())
+            } else {
+                Err(format!("x_max = {} must be > 0", s.x_max))
+            }
+        }
+        fn run(&self, ctx: &Context<'_>, s: &Toy) -> Result<Vec<Table>, StageError> {
+            let n = ctx.averages()?.len();
+            let t = Table::new("toy")
+                .with_f64("x_max", "1", "", vec![s.x_max; n])
+                .map_err(|e| ctx.table_error(e))?;
+            Ok(vec![t])
+        }
+    }
+
+    fn avg_table() -> Table {
+        let f = |v: f64| vec![v, v];
+        Table::new("averages")
+            .with_f64("phi", "1", "", f(0.84))
+            .and_then(|t| t.with_f64("gdot", "1", "", f(1e-5)))
+            .and_then(|t| t.with_u64("N", "", "", vec![64, 64]))
+            .and_then(|t| t.with_f64("p", "1", "", f(1e-3)))
+            .and_then(|t| t.with_f64("p_err", "1", "", f(1e-5)))
+            .and_then(|t| t.with_f64("sigma", "1", "", f(1e-4)))
+            .and_then(|t| t.with_f64("sigma_err", "1", "", f(1e-6)))
+            .expect("averages")
+    }
+
+    #[test]
+    fn settings_defaults_explicit_defaults_and_errors() {
+        let st: &dyn DynStage = &ToyStage;
+        let default = st.settings(None).expect("defaults");
+        let explicit = st
+            .settings(Some(&toml::from_str("x_max = 0.4").expect("toml")))
+            .expect("explicit");
+        assert_eq!(
+            default, explicit,
+            "writing the default must not change the key"
+        );
+        let e = st
+            .settings(Some(&toml::from_str("x_mx = 0.4").expect("toml")))
+            .expect_err("unknown field");
+        assert!(
+            e.to_string().starts_with("[fits]: unknown field `x_mx`"),
+            "{e}"
+        );
+        let e = st
+            .settings(Some(&toml::from_str("x_max = -1.0").expect("toml")))
+            .expect_err("range");
+        assert_eq!(e.to_string(), "[fits]: x_max = -1 must be > 0");
+    }
+
+    #[test]
+    fn run_dyn_sees_inputs_and_missing_inputs() {
+        let st: &dyn DynStage = &ToyStage;
+        let params = st.settings(None).expect("defaults");
+        let avg = [avg_table()];
+        let reports = Path::new("reports");
+        let ctx = Context::new(
+            "toy",
+            BTreeMap::from([("averages".to_string(), &avg[..])]),
+            1,
+            reports,
+        );
+        let out = st.run_dyn(&ctx, &params).expect("run");
+        assert_eq!(out[0].n_rows(), 2);
+        let empty = Context::new("toy", BTreeMap::new(), 1, reports);
+        let e = st.run_dyn(&empty, &params).expect_err("missing");
+        assert!(matches!(e, StageError::MissingInput { .. }), "{e}");
+    }
+}

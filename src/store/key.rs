@@ -1,0 +1,284 @@
+//! Keys: blake3 of a canonical encoding of (stage, version, parameters,
+//! input content hashes).
+//!
+//! Parameters are a `toml::Value` tree (stage settings convert to it with
+//! `toml::Value::try_from`), encoded canonically: tables by sorted key,
+//! floats by their exact bit pattern with −0.0 folded to 0.0, NaN and
+//! infinities rejected, integers as i64. So `1e-4` and `0.0001` are one key,
+//! and key order or whitespace in the TOML never matter.
+
+use std::collections::BTreeMap;
+
+/// Why parameters could not be encoded; the path names the field.
+#[derive(Debug, thiserror::Error, PartialEq)]
+pub enum KeyError {
+    /// NaN or an infinity in the parameters.
+    #[error("parameter `{path}` is {value}: keys need finite numbers")]
+    NonFinite {
+        /// Dotted path of the field.
+        path: String,
+        /// The offending value as text.
+        value: String,
+    },
+    /// A TOML datetime (no canonical meaning as a parameter).
+    #[error("parameter `{path}` is a datetime, which cannot be part of a key")]
+    Datetime {
+        /// Dotted path of the field.
+        path: String,
+    },
+    /// The settings did not convert to a TOML value.
+    #[error("parameters do not serialize: {0}")]
+    Serialize(String),
+}
+
+/// A stage's parameters, as they enter its key.
+pub type Params = toml::Value;
+
+/// Converts any serializable settings struct to [`Params`].
+pub fn params_of<T: serde::Serialize>(settings: &T) -> Result<Params, KeyError> {
+    toml::Value::try_from(settings).map_err(|e| KeyError::Serialize(e.to_string()))
+}
+
+fn put_str(out: &mut Vec<u8>, s: &str) {
+    out.extend_from_slice(&(s.len() as u64).to_le_bytes());
+    out.extend_from_slice(s.as_bytes());
+}
+
+fn encode(v: &toml::Value, path: &str, out: &mut Vec<u8>) -> Result<(), KeyError> {
+    match v {
+        toml::Value::String(s) => {
+            out.push(b's');
+            put_str(out, s);
+        }
+        toml::Value::Integer(i) => {
+            out.push(b'i');
+            out.extend_from_slice(&i.to_le_bytes());
+        }
+        toml::Value::Float(f) => {
+            if !f.is_finite() {
+                return Err(KeyError::NonFinite {
+                    path: path.to_string(),
+                    value: f.to_string(),
+                });
+            }
+            // −0.0 == 0.0 is true, so this folds the sign of zero.
+            let f = if *f == 0.0 { 0.0 } else { *f };
+            out.push(b'f');
+            out.extend_from_slice(&f.to_bits().to_le_bytes());
+        }
+        toml::Value::Boolean(b) => {
+            out.push(b'b');
+            out.push(u8::from(*b));
+        }
+        toml::Value::Datetime(_) => {
+            return Err(KeyError::Datetime {
+                path: path.to_string(),
+            });
+        }
+        toml::Value::Array(a) => {
+            out.push(b'a');
+            out.extend_from_slice(&(a.len() as u64).to_le_bytes());
+            for (i, x) in a.iter().enumerate() {
+                encode(x, &format!("{path}[{i}]"), out)?;
+            }
+        }
+        toml::Value::Table(t) => {
+            out.push(b't');
+            let sorted: BTreeMap<&String, &toml::Value> = t.iter().collect();
+            out.extend_from_slice(&(sorted.len() as u64).to_le_bytes());
+            for (k, x) in sorted {
+                put_str(out, k);
+                let p = if path.is_empty() {
+                    k.clone()
+                } else {
+                    format!("{path}.{k}")
+                };
+                encode(x, &p, out)?;
+            }
+        }
+    }
+    Ok(())
+}
+
+/// The canonical bytes of a parameter tree (see the module docs).
+pub fn canonical_params(params: &Params) -> Result<Vec<u8>, KeyError> {
+    let mut out = Vec::new();
+    encode(params, "", &mut out)?;
+    Ok(out)
+}
+
+/// Parameters as JSON for the Parquet metadata and the run log (sorted keys,
+/// −0.0 folded), after the same validation as the key.
+pub fn params_json(params: &Params) -> Result<serde_json::Value, KeyError> {
+    canonical_params(params)?;
+    Ok(to_json(params))
+}
+
+fn to_json(v: &toml::Value) -> serde_json::Value {
+    match v {
+        toml::Value::String(s) => serde_json::Value::String(s.clone()),
+        toml::Value::Integer(i) => serde_json::Value::from(*i),
+        toml::Value::Float(f) => {
+            let f = if *f == 0.0 { 0.0 } else { *f };
+            serde_json::Number::from_f64(f)
+                .map_or(serde_json::Value::Null, serde_json::Value::Number)
+        }
+        toml::Value::Boolean(b) => serde_json::Value::Bool(*b),
+        toml::Value::Datetime(d) => serde_json::Value::String(d.to_string()),
+        toml::Value::Array(a) => serde_json::Value::Array(a.iter().map(to_json).collect()),
+        toml::Value::Table(t) => {
+            let sorted: BTreeMap<&String, &toml::Value> = t.iter().collect();
+            serde_json::Value::Object(
+                sorted
+                    .into_iter()
+                    .map(|(k, x)| (k.clone(), to_json(x)))
+                    .collect(),
+            )
+        }
+    }
+}
+
+/// Parses the JSON written by [`params_json`] back into [`Params`], so that
+/// `store verify` can recompute a key from a file's metadata. JSON numbers
+/// with a fraction or exponent become floats, the others integers, which is
+/// how [`to_json`] wrote them.
+pub fn params_from_json(v: &serde_json::Value) -> Params {
+    match v {
+        serde_json::Value::Null => toml::Value::String(String::new()),
+        serde_json::Value::Bool(b) => toml::Value::Boolean(*b),
+        serde_json::Value::Number(n) => {
+            if let Some(i) = n.as_i64()
+                && !n.to_string().contains(['.', 'e', 'E'])
+            {
+                toml::Value::Integer(i)
+            } else {
+                toml::Value::Float(n.as_f64().unwrap_or(f64::NAN))
+            }
+        }
+        serde_json::Value::String(s) => toml::Value::String(s.clone()),
+        serde_json::Value::Array(a) => toml::Value::Array(a.iter().map(params_from_json).collect()),
+        serde_json::Value::Object(o) => toml::Value::Table(
+            o.iter()
+                .map(|(k, x)| (k.clone(), params_from_json(x)))
+                .collect(),
+        ),
+    }
+}
+
+/// One input of a stage run: its role (e.g. `averages`, `previous`), and the
+/// content hash of the artefact it reads.
+#[derive(Debug, Clone, PartialEq, Eq, PartialOrd, Ord)]
+pub struct InputHash {
+    /// What the input is to the stage.
+    pub role: String,
+    /// Logical content hash of the input artefact.
+    pub content_hash: String,
+}
+
+/// The key of a stage run, hex blake3. Inputs are sorted by role, so the
+/// order a stage lists them in does not matter.
+pub fn key(
+    stage: &str,
+    version: &str,
+    params: &Params,
+    inputs: &[InputHash],
+) -> Result<String, KeyError> {
+    let mut out = Vec::new();
+    out.extend_from_slice(b"jamming.key.v1\0");
+    put_str(&mut out, stage);
+    put_str(&mut out, version);
+    out.extend_from_slice(&canonical_params(params)?);
+    let mut sorted = inputs.to_vec();
+    sorted.sort();
+    out.extend_from_slice(&(sorted.len() as u64).to_le_bytes());
+    for i in &sorted {
+        put_str(&mut out, &i.role);
+        put_str(&mut out, &i.content_hash);
+    }
+    Ok(blake3::hash(&out).to_hex().to_string())
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn p(s: &str) -> Params {
+        toml::from_str::<toml::Value>(s).expect("toml")
+    }
+
+    #[test]
+    fn spelling_order_and_sign_of_zero_do_not_change_keys() {
+        let a = key("s", "1", &p("gdot = 1e-4\nphi = 0.8\nx = -0.0"), &[]).expect("key");
+        let b = key("s", "1", &p("x = 0.0\nphi = 0.80\ngdot = 0.0001"), &[]).expect("key");
+        assert_eq!(a, b);
+        let c = key(
+            "s",
+            "1",
+            &p("gdot = 1.0000000000000001e-4\nphi = 0.8\nx = 0.0"),
+            &[],
+        )
+        .expect("key");
+        // 1.0000000000000001e-4 rounds to the same double as 1e-4; one ulp more must differ.
+        assert_eq!(a, c);
+        let d = key(
+            "s",
+            "1",
+            &p(&format!(
+                "gdot = {:?}\nphi = 0.8\nx = 0.0",
+                f64::from_bits(1e-4f64.to_bits() + 1)
+            )),
+            &[],
+        )
+        .expect("key");
+        assert_ne!(a, d);
+    }
+
+    #[test]
+    fn version_stage_and_inputs_enter_keys() {
+        let params = p("a = 1");
+        let base = key("s", "1", &params, &[]).expect("key");
+        assert_ne!(base, key("s", "2", &params, &[]).expect("key"));
+        assert_ne!(base, key("t", "1", &params, &[]).expect("key"));
+        let i1 = InputHash {
+            role: "a".into(),
+            content_hash: "x".into(),
+        };
+        let i2 = InputHash {
+            role: "b".into(),
+            content_hash: "y".into(),
+        };
+        let k12 = key("s", "1", &params, &[i1.clone(), i2.clone()]).expect("key");
+        let k21 = key("s", "1", &params, &[i2, i1]).expect("key");
+        assert_eq!(k12, k21);
+        assert_ne!(base, k12);
+    }
+
+    #[test]
+    fn non_finite_rejected_with_path() {
+        let mut t = toml::map::Map::new();
+        let mut inner = toml::map::Map::new();
+        inner.insert("gdot".into(), toml::Value::Float(f64::NAN));
+        t.insert("run".into(), toml::Value::Table(inner));
+        let e = key("s", "1", &toml::Value::Table(t), &[]).expect_err("NaN");
+        assert_eq!(
+            e,
+            KeyError::NonFinite {
+                path: "run.gdot".into(),
+                value: "NaN".into()
+            }
+        );
+        let e = canonical_params(&toml::Value::Float(f64::INFINITY)).expect_err("inf");
+        assert!(matches!(e, KeyError::NonFinite { .. }));
+    }
+
+    #[test]
+    fn json_round_trip_preserves_key() {
+        let params = p("a = 1\nb = 2.5e-8\nc = [1.0, 2.0]\n[d]\ne = 'x'\nf = true\ng = 3.0");
+        let json = params_json(&params).expect("json");
+        let back = params_from_json(&json);
+        assert_eq!(
+            key("s", "1", &params, &[]).expect("key"),
+            key("s", "1", &back, &[]).expect("key")
+        );
+    }
+}
