@@ -127,12 +127,11 @@ pub fn blocking(x: &[f64]) -> Blocking {
         })
     };
     let chosen = chosen.and_then(|j0| (j0..d).find(|&j| flat(j)));
-    let max_err = level_errs
-        .iter()
-        .zip(&levels)
-        .filter(|(_, l)| l.len() >= 4)
-        .map(|(e, _)| *e)
-        .fold(f64::NAN, f64::max);
+    // The largest estimate over levels with ≥ 4 blocks (level 0 always has).
+    let j_max = (0..d)
+        .filter(|&k| levels[k].len() >= 4)
+        .max_by(|&a, &b| level_errs[a].total_cmp(&level_errs[b]))
+        .unwrap_or(0);
     match chosen {
         Some(j) if levels[j].len() >= MIN_PLATEAU_BLOCKS => Blocking {
             mean: mean_x,
@@ -143,10 +142,10 @@ pub fn blocking(x: &[f64]) -> Blocking {
             level_errs,
         },
         _ => {
-            let j = level_errs.iter().position(|e| *e == max_err).unwrap_or(0);
+            let j = j_max;
             Blocking {
                 mean: mean_x,
-                err: max_err,
+                err: level_errs[j],
                 level: j,
                 n_blocks: levels[j].len(),
                 plateau: false,
