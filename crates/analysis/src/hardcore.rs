@@ -1,1 +1,661 @@
-//! Hard-core limit: inverted dilatancy law I(φ) and friction law μ(φ).
+//! Hard-core limit: inverted dilatancy law I(φ) and friction law μ(φ)
+//! (paper, "Hard-core limit", Eqs. ec1, emuphi).
+//!
+//! # Selection rule (which state points are in the hard-core limit)
+//!
+//! The hard-core limit is where B_p = p/γ̇² no longer depends on γ̇. Only one
+//! system size is used: [`HardcoreSettings::n`], or by default the N with the
+//! most state points (ties → the larger N), because the finite-size campaign
+//! adds other N at φ ≈ φ_J that must not mix into these fits. At each φ of that
+//! N with at least two γ̇, the two **lowest** γ̇ are compared:
+//!
+//! 1. both must have a relative error of B_p at most `max_rel_err` (default
+//!    0.25); otherwise "agreement within errors" would be vacuous;
+//! 2. |B_p(γ̇₁) − B_p(γ̇₂)| ≤ `agree_sigma` · √(σ₁² + σ₂²) (default 2σ
+//!    combined).
+//!
+//! When both hold, the φ is in the hard-core limit and its **lowest-γ̇** point
+//! is used. Points with a single γ̇, or whose B_p still varies, are kept in the
+//! output with the reason they were rejected, so the figure can show them.
+//! Above φ_J, B_p = p/γ̇² grows as γ̇ falls (p → the yield stress), so rule 2
+//! rejects those φ by itself; after the I fit, any selected φ ≥ φ_J is dropped
+//! as well and the fit repeated (at most [`MAX_REFITS`] times).
+//!
+//! # Fits
+//!
+//! * `I`: ln I = ln C + (1/a) ln(φ_J − φ), I = γ̇/√p (units: m_s = d_s = 1,
+//!   `jamming_sim::units`), weighted by σ_I/I = σ_p/(2p), over
+//!   `i_min ≤ I ≤ i_max` (the paper's I_min ≤ I ≤ 10⁻²). Fitting ln I rather
+//!   than I is the same weighted problem to first order in the relative error
+//!   and is far better conditioned across three decades of I. Free: φ_J, a, C;
+//!   β = 2/a.
+//! * `mu`: μ = μ_J + C_μ (φ_J − φ)^{ων} on the same points, **φ_J fixed at the
+//!   I-fit value**: with φ_J free this fit is degenerate near ων ≈ 1 (φ_J trades
+//!   off against μ_J). The φ_J uncertainty is propagated into ων and μ_J by
+//!   refitting at φ_J ± σ(φ_J) and adding the finite-difference shift in
+//!   quadrature to the covariance error. μ errors are propagated from σ_p and
+//!   σ_σ as if uncorrelated; p and σ are positively correlated, so this errs
+//!   on the large side.
+
+use crate::average::Average;
+use crate::fit::lm::{LmSettings, weighted_lm};
+use std::collections::BTreeMap;
+
+/// Refits after dropping selected points that lie at or above the fitted φ_J.
+pub const MAX_REFITS: usize = 5;
+
+/// Why a result is what it is: the status column of every table of this
+/// crate's paper-analysis stages (hardcore, mu_at_phiJ, logcorr, finite_size,
+/// table1). An empty selection is a result, not an error.
+#[derive(Debug, Clone, PartialEq, Eq)]
+pub enum Outcome {
+    /// A fit or value was produced.
+    Ok,
+    /// Nothing to fit; the string says why (shown in the figure panel).
+    Empty(String),
+    /// A fit was attempted and did not give a trustworthy number.
+    Failed(String),
+    /// Numbers are given, but the selection rule's preconditions did not
+    /// hold (e.g. Table I with no window judged stable); the string says why.
+    Provisional(String),
+}
+
+impl Outcome {
+    /// `ok`, `empty`, `failed` or `provisional`, as written in the `status` column.
+    #[must_use]
+    pub fn status(&self) -> &'static str {
+        match self {
+            Outcome::Ok => "ok",
+            Outcome::Empty(_) => "empty",
+            Outcome::Failed(_) => "failed",
+            Outcome::Provisional(_) => "provisional",
+        }
+    }
+
+    /// The `reason` column: empty for `ok`.
+    #[must_use]
+    pub fn reason(&self) -> &str {
+        match self {
+            Outcome::Ok => "",
+            Outcome::Empty(r) | Outcome::Failed(r) | Outcome::Provisional(r) => r,
+        }
+    }
+
+    /// True for [`Outcome::Ok`].
+    #[must_use]
+    pub fn is_ok(&self) -> bool {
+        matches!(self, Outcome::Ok)
+    }
+}
+
+/// Bad settings: the only error of this module (data never make it fail).
+#[derive(Debug, Clone, PartialEq, thiserror::Error)]
+pub enum HardcoreError {
+    /// A settings field is out of range.
+    #[error("hardcore settings: field `{field}` = {value}: {reason}")]
+    Settings {
+        /// Field name as in the `[hardcore]` table.
+        field: &'static str,
+        /// The rejected value.
+        value: f64,
+        /// Why.
+        reason: &'static str,
+    },
+}
+
+/// Settings of the hard-core analysis; `Default` = the paper's choices.
+#[derive(Debug, Clone, PartialEq)]
+pub struct HardcoreSettings {
+    /// Lower end of the I window (the paper: the smallest I available, so 0).
+    pub i_min: f64,
+    /// Upper end of the I window (the paper, after Peyneau & Roux: 10⁻²).
+    pub i_max: f64,
+    /// Agreement of the two lowest-γ̇ B_p, in combined standard errors.
+    pub agree_sigma: f64,
+    /// Largest relative error of B_p for the agreement test to mean anything.
+    pub max_rel_err: f64,
+    /// System size to use; `None` = the N with the most state points.
+    pub n: Option<u64>,
+}
+
+impl Default for HardcoreSettings {
+    fn default() -> Self {
+        Self {
+            i_min: 0.0,
+            i_max: 1e-2,
+            agree_sigma: 2.0,
+            max_rel_err: 0.25,
+            n: None,
+        }
+    }
+}
+
+impl HardcoreSettings {
+    /// Rejects settings that would make the selection meaningless.
+    ///
+    /// # Errors
+    /// [`HardcoreError::Settings`] naming the field.
+    pub fn validate(&self) -> Result<(), HardcoreError> {
+        let bad = |field, value, reason| {
+            Err(HardcoreError::Settings {
+                field,
+                value,
+                reason,
+            })
+        };
+        if !(self.i_min.is_finite() && self.i_min >= 0.0) {
+            return bad("i_min", self.i_min, "must be finite and >= 0");
+        }
+        if !(self.i_max.is_finite() && self.i_max > self.i_min) {
+            return bad("i_max", self.i_max, "must be finite and > i_min");
+        }
+        if !(self.agree_sigma.is_finite() && self.agree_sigma > 0.0) {
+            return bad("agree_sigma", self.agree_sigma, "must be finite and > 0");
+        }
+        if !(self.max_rel_err.is_finite() && self.max_rel_err > 0.0) {
+            return bad("max_rel_err", self.max_rel_err, "must be finite and > 0");
+        }
+        Ok(())
+    }
+}
+
+/// One φ of the chosen N, with the verdict of the selection rule; the rows of
+/// the figure I-vs-phi / mu-vs-phi (only `selected` ones are fitted).
+#[derive(Debug, Clone, PartialEq)]
+pub struct HardcorePoint {
+    /// Packing fraction.
+    pub phi: f64,
+    /// The γ̇ of the point used (the lowest at this φ).
+    pub gdot: f64,
+    /// System size.
+    pub n: u64,
+    /// Number of γ̇ simulated at this φ.
+    pub n_gdot: usize,
+    /// B_p = p/γ̇² at `gdot`, and its error.
+    pub bp: f64,
+    /// One standard error of `bp`.
+    pub bp_err: f64,
+    /// Inertial number I = γ̇/√p.
+    pub i: f64,
+    /// One standard error of `i`.
+    pub i_err: f64,
+    /// Macroscopic friction μ = σ/p.
+    pub mu: f64,
+    /// One standard error of `mu`.
+    pub mu_err: f64,
+    /// In the hard-core limit by the selection rule.
+    pub hardcore: bool,
+    /// Hard-core, below the fitted φ_J and inside the I window: used in fits.
+    pub selected: bool,
+    /// Why not selected (empty when selected).
+    pub reason: String,
+}
+
+/// Which law a [`HardcoreFit`] row is about.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum Quantity {
+    /// Inverted dilatancy law I = C (φ_J − φ)^{1/a}; exponent = a.
+    I,
+    /// Friction law μ = μ_J + C_μ (φ_J − φ)^{ων}; exponent = ων.
+    Mu,
+}
+
+impl Quantity {
+    /// `I` or `mu`, the `quantity` column of `hardcore.csv`.
+    #[must_use]
+    pub fn name(self) -> &'static str {
+        match self {
+            Quantity::I => "I",
+            Quantity::Mu => "mu",
+        }
+    }
+}
+
+/// One row of `hardcore.csv`. Numbers are NaN when `outcome` is not ok.
+#[derive(Debug, Clone, PartialEq)]
+pub struct HardcoreFit {
+    /// Which law.
+    pub quantity: Quantity,
+    /// φ_J (fitted for `I`; taken from the `I` fit for `mu`).
+    pub phi_j: f64,
+    /// Its standard error.
+    pub phi_j_err: f64,
+    /// a for `I`, ων for `mu`.
+    pub exponent: f64,
+    /// Its standard error (for `mu`: including the φ_J uncertainty).
+    pub exponent_err: f64,
+    /// C for `I`, C_μ for `mu`.
+    pub amplitude: f64,
+    /// Its standard error.
+    pub amplitude_err: f64,
+    /// μ_J (`mu` only; NaN for `I`).
+    pub mu_j: f64,
+    /// Its standard error (including the φ_J uncertainty).
+    pub mu_j_err: f64,
+    /// β = 2/a (`I` only; NaN for `mu`).
+    pub beta: f64,
+    /// Its standard error.
+    pub beta_err: f64,
+    /// χ² per degree of freedom.
+    pub chi2_dof: f64,
+    /// Points fitted.
+    pub n_points: usize,
+    /// Lowest and highest φ fitted.
+    pub phi_min: f64,
+    /// Highest φ fitted.
+    pub phi_max: f64,
+    /// `free` (fitted) or `fixed_from_I` (for `mu`).
+    pub phi_j_source: &'static str,
+    /// Status and reason.
+    pub outcome: Outcome,
+}
+
+impl HardcoreFit {
+    fn empty(quantity: Quantity, outcome: Outcome) -> Self {
+        Self {
+            quantity,
+            phi_j: f64::NAN,
+            phi_j_err: f64::NAN,
+            exponent: f64::NAN,
+            exponent_err: f64::NAN,
+            amplitude: f64::NAN,
+            amplitude_err: f64::NAN,
+            mu_j: f64::NAN,
+            mu_j_err: f64::NAN,
+            beta: f64::NAN,
+            beta_err: f64::NAN,
+            chi2_dof: f64::NAN,
+            n_points: 0,
+            phi_min: f64::NAN,
+            phi_max: f64::NAN,
+            phi_j_source: match quantity {
+                Quantity::I => "free",
+                Quantity::Mu => "fixed_from_I",
+            },
+            outcome,
+        }
+    }
+}
+
+/// Everything the hardcore stage writes.
+#[derive(Debug, Clone, PartialEq)]
+pub struct HardcoreResult {
+    /// Every φ of the chosen N with its verdict, ascending φ.
+    pub points: Vec<HardcorePoint>,
+    /// The `I` row, then the `mu` row.
+    pub fits: Vec<HardcoreFit>,
+}
+
+/// The N with the most state points (ties → larger N); `None` if no data.
+#[must_use]
+pub fn main_n(avgs: &[Average]) -> Option<u64> {
+    let mut count: BTreeMap<u64, usize> = BTreeMap::new();
+    for a in avgs {
+        *count.entry(a.n).or_default() += 1;
+    }
+    // BTreeMap iterates ascending N; `max_by_key` keeps the last maximum.
+    count.into_iter().max_by_key(|&(_, c)| c).map(|(n, _)| n)
+}
+
+/// Groups the chosen N's averages by φ (exact bit pattern; φ comes from a
+/// config or a CSV, never from arithmetic), each group sorted by ascending γ̇.
+fn by_phi(avgs: &[Average], n: u64) -> Vec<Vec<Average>> {
+    let mut groups: BTreeMap<u64, Vec<Average>> = BTreeMap::new();
+    for a in avgs.iter().filter(|a| a.n == n) {
+        // Ordered key for positive finite floats: the bit pattern.
+        groups.entry(a.phi.to_bits()).or_default().push(*a);
+    }
+    let mut out: Vec<Vec<Average>> = groups.into_values().collect();
+    for g in &mut out {
+        g.sort_by(|x, y| x.gdot.total_cmp(&y.gdot));
+    }
+    out.sort_by(|x, y| x[0].phi.total_cmp(&y[0].phi));
+    out
+}
+
+fn usable(a: &Average) -> bool {
+    a.phi.is_finite()
+        && a.gdot.is_finite()
+        && a.gdot > 0.0
+        && a.p.is_finite()
+        && a.p > 0.0
+        && a.p_err.is_finite()
+        && a.p_err > 0.0
+        && a.sigma.is_finite()
+        && a.sigma_err.is_finite()
+        && a.sigma_err >= 0.0
+}
+
+/// μ = σ/p and its error, propagated as uncorrelated (see module docs).
+#[must_use]
+pub fn mu_of(a: &Average) -> (f64, f64) {
+    let mu = a.sigma / a.p;
+    let rel = ((a.sigma_err / a.sigma).powi(2) + (a.p_err / a.p).powi(2)).sqrt();
+    (mu, (mu * rel).abs())
+}
+
+/// Applies the selection rule of the module docs to every φ of the chosen N.
+/// `selected` is provisional here (hard-core and inside the I window); the
+/// φ < φ_J condition is applied by [`analyse`].
+///
+/// # Errors
+/// Bad settings.
+pub fn select(avgs: &[Average], s: &HardcoreSettings) -> Result<Vec<HardcorePoint>, HardcoreError> {
+    s.validate()?;
+    let Some(n) = s.n.or_else(|| main_n(avgs)) else {
+        return Ok(Vec::new());
+    };
+    let mut out = Vec::new();
+    for group in by_phi(avgs, n) {
+        let good: Vec<Average> = group.iter().copied().filter(usable).collect();
+        let Some(lo) = good.first().copied().or(group.first().copied()) else {
+            continue;
+        };
+        let bp = |a: &Average| (a.p / (a.gdot * a.gdot), a.p_err / (a.gdot * a.gdot));
+        let (b1, e1) = bp(&lo);
+        let i = lo.gdot / lo.p.sqrt();
+        let i_err = i * lo.p_err / (2.0 * lo.p);
+        let (mu, mu_err) = mu_of(&lo);
+        let mut reason = String::new();
+        if good.len() < group.len() {
+            reason = format!(
+                "{} of {} γ̇ unusable (non-positive or non-finite p or errors)",
+                group.len() - good.len(),
+                group.len()
+            );
+        }
+        let hardcore = if good.len() < 2 {
+            if reason.is_empty() {
+                reason = "only one γ̇ at this φ: cannot test γ̇-independence of B_p".into();
+            }
+            false
+        } else {
+            let hi = good[1];
+            let (b2, e2) = bp(&hi);
+            let z = (b1 - b2).abs() / (e1 * e1 + e2 * e2).sqrt();
+            if e1 / b1 > s.max_rel_err || e2 / b2 > s.max_rel_err {
+                reason = format!(
+                    "B_p relative error {:.2} / {:.2} above max_rel_err {}",
+                    e1 / b1,
+                    e2 / b2,
+                    s.max_rel_err
+                );
+                false
+            } else if z > s.agree_sigma {
+                reason = format!(
+                    "B_p varies with γ̇: {b1:.4e} at γ̇={:.3e} vs {b2:.4e} at γ̇={:.3e} ({z:.1}σ > {}σ)",
+                    lo.gdot, hi.gdot, s.agree_sigma
+                );
+                false
+            } else {
+                reason.clear();
+                true
+            }
+        };
+        let in_window = i >= s.i_min && i <= s.i_max;
+        if hardcore && !in_window {
+            reason = format!("I = {i:.3e} outside [{}, {}]", s.i_min, s.i_max);
+        }
+        out.push(HardcorePoint {
+            phi: lo.phi,
+            gdot: lo.gdot,
+            n,
+            n_gdot: group.len(),
+            bp: b1,
+            bp_err: e1,
+            i,
+            i_err,
+            mu,
+            mu_err,
+            hardcore,
+            selected: hardcore && in_window,
+            reason,
+        });
+    }
+    Ok(out)
+}
+
+/// Result of one of this module's small fits.
+pub(crate) struct Small {
+    pub(crate) params: Vec<f64>,
+    pub(crate) errs: Vec<f64>,
+    pub(crate) chi2_dof: f64,
+    pub(crate) outcome: Outcome,
+}
+
+/// Fits ln I = ln C + (1/a) ln(φ_J − φ). Parameters (φ_J, a, ln C).
+fn fit_i(pts: &[&HardcorePoint]) -> Small {
+    let phi: Vec<f64> = pts.iter().map(|p| p.phi).collect();
+    let y: Vec<f64> = pts.iter().map(|p| p.i.ln()).collect();
+    let e: Vec<f64> = pts.iter().map(|p| p.i_err / p.i).collect();
+    let w: Vec<f64> = e.iter().map(|v| v.powi(-2)).collect();
+    let phi_max = phi.iter().copied().fold(f64::MIN, f64::max);
+    let phi_min = phi.iter().copied().fold(f64::MAX, f64::min);
+    // Start: scan φ_J above the data, linear weighted regression of ln I on
+    // ln(φ_J − φ) at each, keep the lowest χ². Robust, no guess needed.
+    let span = (phi_max - phi_min).max(1e-4);
+    let mut best = (f64::INFINITY, [phi_max + span, 0.5, 0.0]);
+    for k in 1..=200 {
+        let pj = phi_max + span * 1e-3 * (1.03_f64).powi(k);
+        let x: Vec<f64> = phi.iter().map(|f| (pj - f).ln()).collect();
+        if let Some((b0, b1, chi2)) = linreg(&x, &y, &w)
+            && chi2 < best.0
+            && b1 > 0.0
+        {
+            best = (chi2, [pj, 1.0 / b1, b0]);
+        }
+    }
+    // Below the data (φ_J ≤ φ) the law is undefined; clamping u gives a huge
+    // residual, so MINPACK rejects such a step rather than seeing NaN.
+    let model = |k: usize, p: &[f64], j: &mut [f64]| -> f64 {
+        let (pj, a, lnc) = (p[0], p[1], p[2]);
+        let u = (pj - phi[k]).max(1e-300);
+        j[0] = 1.0 / (a * u);
+        j[1] = -u.ln() / (a * a);
+        j[2] = 1.0;
+        lnc + u.ln() / a
+    };
+    run_lm(&model, &y, &e, &best.1)
+}
+
+/// Fits μ = μ_J + C_μ (φ_J − φ)^{ων} at fixed φ_J. Parameters (μ_J, C_μ, ων).
+fn fit_mu(pts: &[&HardcorePoint], phi_j: f64) -> Small {
+    let u: Vec<f64> = pts.iter().map(|p| (phi_j - p.phi).max(1e-300)).collect();
+    let y: Vec<f64> = pts.iter().map(|p| p.mu).collect();
+    let e: Vec<f64> = pts.iter().map(|p| p.mu_err).collect();
+    let w: Vec<f64> = e.iter().map(|v| v.powi(-2)).collect();
+    // Start: scan ων, μ_J and C_μ are linear given ων.
+    let mut best = (f64::INFINITY, [y[0], 0.0, 1.0]);
+    for k in 1..=120 {
+        let on = 0.05 * f64::from(k);
+        let x: Vec<f64> = u.iter().map(|v| v.powf(on)).collect();
+        if let Some((b0, b1, chi2)) = linreg(&x, &y, &w)
+            && chi2 < best.0
+        {
+            best = (chi2, [b0, b1, on]);
+        }
+    }
+    let model = |k: usize, p: &[f64], j: &mut [f64]| -> f64 {
+        let (muj, cmu, on) = (p[0], p[1], p[2]);
+        let t = u[k].powf(on);
+        j[0] = 1.0;
+        j[1] = t;
+        j[2] = cmu * t * u[k].ln();
+        muj + cmu * t
+    };
+    run_lm(&model, &y, &e, &best.1)
+}
+
+/// Weighted straight line y = b0 + b1 x: (b0, b1, χ²); `None` if degenerate.
+pub(crate) fn linreg(x: &[f64], y: &[f64], w: &[f64]) -> Option<(f64, f64, f64)> {
+    let (mut sw, mut sx, mut sy, mut sxx, mut sxy) = (0.0, 0.0, 0.0, 0.0, 0.0);
+    for ((&xi, &yi), &wi) in x.iter().zip(y).zip(w) {
+        sw += wi;
+        sx += wi * xi;
+        sy += wi * yi;
+        sxx += wi * xi * xi;
+        sxy += wi * xi * yi;
+    }
+    let det = sw * sxx - sx * sx;
+    if !(det.is_finite() && det.abs() > 1e-300 * sw * sxx.abs().max(1.0)) {
+        return None;
+    }
+    let b1 = (sw * sxy - sx * sy) / det;
+    let b0 = (sy - b1 * sx) / sw;
+    let chi2: f64 = x
+        .iter()
+        .zip(y)
+        .zip(w)
+        .map(|((&xi, &yi), &wi)| wi * (yi - b0 - b1 * xi).powi(2))
+        .sum();
+    chi2.is_finite().then_some((b0, b1, chi2))
+}
+
+/// Runs `fit::lm` with every parameter free; a fit that is not converged and
+/// well conditioned becomes [`Outcome::Failed`] with `fit::lm`'s label.
+pub(crate) fn run_lm<F>(model: &F, y: &[f64], err: &[f64], start: &[f64]) -> Small
+where
+    F: Fn(usize, &[f64], &mut [f64]) -> f64 + Sync,
+{
+    let free = vec![true; start.len()];
+    let fit = weighted_lm(model, y, err, start, &free, &LmSettings::default());
+    let label = fit.label();
+    match fit.outcome {
+        Ok(sol) => Small {
+            outcome: if sol.status.is_converged() {
+                Outcome::Ok
+            } else {
+                Outcome::Failed(label)
+            },
+            params: sol.params,
+            errs: sol.errors,
+            chi2_dof: sol.chi2_dof,
+        },
+        Err(_) => Small {
+            params: start.to_vec(),
+            errs: vec![f64::NAN; start.len()],
+            chi2_dof: f64::NAN,
+            outcome: Outcome::Failed(label),
+        },
+    }
+}
+
+/// Selection, I fit, μ fit: the whole hardcore stage on averages.
+///
+/// # Errors
+/// Bad settings only; empty selections come back as [`Outcome::Empty`].
+pub fn analyse(avgs: &[Average], s: &HardcoreSettings) -> Result<HardcoreResult, HardcoreError> {
+    let mut points = select(avgs, s)?;
+    let mut fit_row_i = HardcoreFit::empty(Quantity::I, Outcome::Empty(String::new()));
+    let mut phi_j = f64::NAN;
+    let mut phi_j_err = f64::NAN;
+    for _ in 0..=MAX_REFITS {
+        let used: Vec<&HardcorePoint> = points.iter().filter(|p| p.selected).collect();
+        if used.len() < 4 {
+            let why = empty_reason(&points, used.len());
+            fit_row_i = HardcoreFit::empty(Quantity::I, Outcome::Empty(why));
+            break;
+        }
+        let fit = fit_i(&used);
+        fit_row_i = HardcoreFit::empty(Quantity::I, fit.outcome.clone());
+        fill_range(&mut fit_row_i, &used);
+        if !fit.outcome.is_ok() {
+            break;
+        }
+        let (pj, a, lnc) = (fit.params[0], fit.params[1], fit.params[2]);
+        phi_j = pj;
+        phi_j_err = fit.errs[0];
+        fit_row_i.phi_j = pj;
+        fit_row_i.phi_j_err = fit.errs[0];
+        fit_row_i.exponent = a;
+        fit_row_i.exponent_err = fit.errs[1];
+        fit_row_i.amplitude = lnc.exp();
+        fit_row_i.amplitude_err = lnc.exp() * fit.errs[2];
+        fit_row_i.beta = 2.0 / a;
+        fit_row_i.beta_err = 2.0 * fit.errs[1] / (a * a);
+        fit_row_i.chi2_dof = fit.chi2_dof;
+        // Drop hard-core points at or above the fitted φ_J and refit.
+        let mut dropped = false;
+        for p in points.iter_mut().filter(|p| p.selected && p.phi >= pj) {
+            p.selected = false;
+            p.reason = format!("φ = {} at or above the fitted φ_J = {pj:.5}", p.phi);
+            dropped = true;
+        }
+        if !dropped {
+            break;
+        }
+    }
+    let used: Vec<&HardcorePoint> = points.iter().filter(|p| p.selected).collect();
+    let mut fit_row_mu = if !fit_row_i.outcome.is_ok() {
+        HardcoreFit::empty(
+            Quantity::Mu,
+            Outcome::Empty(format!(
+                "no φ_J from the I fit: {}",
+                fit_row_i.outcome.reason()
+            )),
+        )
+    } else if used.len() < 4 {
+        HardcoreFit::empty(
+            Quantity::Mu,
+            Outcome::Empty(empty_reason(&points, used.len())),
+        )
+    } else {
+        mu_row(&used, phi_j, phi_j_err)
+    };
+    fill_range(&mut fit_row_mu, &used);
+    Ok(HardcoreResult {
+        points,
+        fits: vec![fit_row_i, fit_row_mu],
+    })
+}
+
+fn fill_range(row: &mut HardcoreFit, used: &[&HardcorePoint]) {
+    row.n_points = used.len();
+    if !used.is_empty() {
+        row.phi_min = used.iter().map(|p| p.phi).fold(f64::MAX, f64::min);
+        row.phi_max = used.iter().map(|p| p.phi).fold(f64::MIN, f64::max);
+    }
+}
+
+fn mu_row(used: &[&HardcorePoint], phi_j: f64, phi_j_err: f64) -> HardcoreFit {
+    let fit = fit_mu(used, phi_j);
+    let mut row = HardcoreFit::empty(Quantity::Mu, fit.outcome.clone());
+    if !fit.outcome.is_ok() {
+        return row;
+    }
+    // φ_J uncertainty: refit at φ_J ± σ and take the central difference.
+    let (mut d_on, mut d_muj) = (0.0, 0.0);
+    if phi_j_err.is_finite() && phi_j_err > 0.0 {
+        let up = fit_mu(used, phi_j + phi_j_err);
+        let dn = fit_mu(
+            used,
+            (phi_j - phi_j_err).max(used.iter().map(|p| p.phi).fold(f64::MIN, f64::max) + 1e-12),
+        );
+        if up.outcome.is_ok() && dn.outcome.is_ok() {
+            d_on = 0.5 * (up.params[2] - dn.params[2]);
+            d_muj = 0.5 * (up.params[0] - dn.params[0]);
+        }
+    }
+    row.phi_j = phi_j;
+    row.phi_j_err = phi_j_err;
+    row.mu_j = fit.params[0];
+    row.mu_j_err = fit.errs[0].hypot(d_muj);
+    row.amplitude = fit.params[1];
+    row.amplitude_err = fit.errs[1];
+    row.exponent = fit.params[2];
+    row.exponent_err = fit.errs[2].hypot(d_on);
+    row.chi2_dof = fit.chi2_dof;
+    row
+}
+
+fn empty_reason(points: &[HardcorePoint], n_used: usize) -> String {
+    if points.is_empty() {
+        return "no state points".into();
+    }
+    let hc = points.iter().filter(|p| p.hardcore).count();
+    format!(
+        "{n_used} usable hard-core points (need >= 4 for 3 parameters + 1 dof): \
+         {hc} of {} φ pass the B_p γ̇-independence rule, {n_used} inside the I window and below φ_J",
+        points.len()
+    )
+}

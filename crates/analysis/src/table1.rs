@@ -1,1 +1,472 @@
-//! The paper's Table I for this run.
+//! The paper's Table I for this run, beside the paper's values.
+//!
+//! # Selection rule (the "this run" row)
+//!
+//! Candidates are corrected-scaling fit windows that
+//! 1. converged (and are well conditioned),
+//! 2. have χ²_dof ≤ `chi2_dof_max` (default 2; the paper calls ≲ 1.5
+//!    reasonable),
+//! 3. have ω/z resolved (finite, with error < value), and
+//! 4. are **stable** by the stability audit: the stage marks a window stable
+//!    when the audit's verdict for its (observable, x_max) is `stable` for φ_J,
+//!    q and 1/zν and the window is one of the audited (smallest γ̇_max) ones.
+//!
+//! Windows of p and σ are pooled (the exponents are common to both; y too,
+//! as the paper confirms). For each quantity the value is the
+//! inverse-variance weighted mean over the candidates, and the error is the
+//! larger of (a) the median single-window error and (b) the standard
+//! deviation of the candidates' values. Windows share most of their data, so
+//! their errors are not independent: averaging them must not shrink the error
+//! below one window's, and the spread measures what window dependence
+//! remains — the paper's Table I errors likewise cover the spread over windows.
+//!
+//! When no window passes rule 4, the same combination over the windows that
+//! pass 1–3 at the smallest γ̇_max available per observable is given with
+//! status `provisional`; when none pass 1–3 the row is `empty`.
+//!
+//! The hard-core rows (φ_J and β = 2/a from I(φ), ων from μ(φ)) and the μ(γ̇)
+//! row (ω/z) are independent estimates, listed beside the paper's own values
+//! of the same analyses.
+
+use crate::average::Observable;
+use crate::fit::row::Estimate;
+use crate::hardcore::{HardcoreFit, Outcome, Quantity};
+use crate::mu_at_phij::MuAtPhiJ;
+
+/// The quantities of Table I, in column order.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum Param {
+    /// φ_J.
+    PhiJ,
+    /// q = y/zν.
+    Q,
+    /// 1/zν.
+    InvZnu,
+    /// β = (2 − q)zν.
+    Beta,
+    /// y = q zν.
+    Y,
+    /// ω/z.
+    OmegaZ,
+    /// ων.
+    OmegaNu,
+}
+
+impl Param {
+    /// Column order.
+    pub const ALL: [Param; 7] = [
+        Param::PhiJ,
+        Param::Q,
+        Param::InvZnu,
+        Param::Beta,
+        Param::Y,
+        Param::OmegaZ,
+        Param::OmegaNu,
+    ];
+
+    /// CSV column name (its error column is `<name>_err`).
+    #[must_use]
+    pub fn name(self) -> &'static str {
+        match self {
+            Param::PhiJ => "phiJ",
+            Param::Q => "q",
+            Param::InvZnu => "inv_znu",
+            Param::Beta => "beta",
+            Param::Y => "y",
+            Param::OmegaZ => "omega_z",
+            Param::OmegaNu => "omega_nu",
+        }
+    }
+
+    /// Markdown header, as in the paper.
+    #[must_use]
+    pub fn label(self) -> &'static str {
+        match self {
+            Param::PhiJ => "φ_J",
+            Param::Q => "q",
+            Param::InvZnu => "1/zν",
+            Param::Beta => "β",
+            Param::Y => "y",
+            Param::OmegaZ => "ω/z",
+            Param::OmegaNu => "ων",
+        }
+    }
+}
+
+const NONE: Estimate = Estimate {
+    value: f64::NAN,
+    err: f64::NAN,
+};
+
+/// One corrected-fit window as Table I needs it (read from
+/// `fits_corrected.csv` and `stability.csv` by the stage).
+#[derive(Debug, Clone, PartialEq)]
+pub struct WindowFit {
+    /// Observable fitted.
+    pub observable: Observable,
+    /// γ̇_max of the window.
+    pub gdot_max: f64,
+    /// x_max of the window.
+    pub x_max: f64,
+    /// Converged and well conditioned.
+    pub converged: bool,
+    /// χ²_dof.
+    pub chi2_dof: f64,
+    /// Judged stable by the audit (rule 4).
+    pub stable: bool,
+    /// Values in [`Param::ALL`] order (NaN where missing).
+    pub values: [Estimate; 7],
+}
+
+impl WindowFit {
+    fn get(&self, p: Param) -> Estimate {
+        self.values[p as usize]
+    }
+
+    fn usable(&self, s: &Table1Settings) -> bool {
+        let w = self.get(Param::OmegaZ);
+        self.converged
+            && self.chi2_dof.is_finite()
+            && self.chi2_dof <= s.chi2_dof_max
+            && w.value.is_finite()
+            && w.err.is_finite()
+            && w.err < w.value
+            && Param::ALL
+                .iter()
+                .all(|&p| self.get(p).value.is_finite() && self.get(p).err.is_finite())
+    }
+}
+
+/// Settings of the selection rule.
+#[derive(Debug, Clone, PartialEq)]
+pub struct Table1Settings {
+    /// Largest acceptable χ²_dof (rule 2).
+    pub chi2_dof_max: f64,
+}
+
+impl Default for Table1Settings {
+    fn default() -> Self {
+        Self { chi2_dof_max: 2.0 }
+    }
+}
+
+/// One row of `table1.csv`.
+#[derive(Debug, Clone, PartialEq)]
+pub struct Table1Row {
+    /// Where the numbers come from, e.g. `this run (corrected fits)`.
+    pub source: String,
+    /// Values in [`Param::ALL`] order; NaN where this source has none.
+    pub values: [Estimate; 7],
+    /// Windows combined (0 for single-fit and paper rows).
+    pub n_windows: usize,
+    /// Which rule produced the numbers, in words.
+    pub rule: String,
+    /// Status and reason.
+    pub outcome: Outcome,
+}
+
+impl Table1Row {
+    /// A quantity of the row.
+    #[must_use]
+    pub fn get(&self, p: Param) -> Estimate {
+        self.values[p as usize]
+    }
+}
+
+fn est(value: f64, err: f64) -> Estimate {
+    Estimate { value, err }
+}
+
+/// The paper's rows: Table I (Bagnoldian), and the values its text gives for
+/// the hard-core fits (φ_J = 0.84314 and a = 0.526 ± 0.006 from I(φ), so β =
+/// 2/a = 3.80 ± 0.04; ων = 0.96 ± 0.19 from μ(φ), whose own φ_J was 0.84308)
+/// and for μ(γ̇) at φ = 0.8434 (ω/z = 0.41 ± 0.01). The paper quotes no error
+/// on the hard-core φ_J (NaN here).
+#[must_use]
+pub fn paper_rows() -> Vec<Table1Row> {
+    let mut hc = [NONE; 7];
+    hc[Param::PhiJ as usize] = est(0.84314, f64::NAN);
+    hc[Param::Beta as usize] = est(2.0 / 0.526, 2.0 * 0.006 / (0.526 * 0.526));
+    hc[Param::OmegaNu as usize] = est(0.96, 0.19);
+    let mut mu = [NONE; 7];
+    mu[Param::OmegaZ as usize] = est(0.41, 0.01);
+    vec![
+        Table1Row {
+            source: "paper (Bagnoldian, Table I)".into(),
+            values: [
+                est(0.84335, 0.00010),
+                est(0.38, 0.05),
+                est(0.32, 0.02),
+                est(5.0, 0.4),
+                est(1.15, 0.05),
+                est(0.35, 0.07),
+                est(1.1, 0.3),
+            ],
+            n_windows: 0,
+            rule: "Vågberg, Olsson & Teitel, PRE 93, 052902 (2016), Table I".into(),
+            outcome: Outcome::Ok,
+        },
+        Table1Row {
+            source: "paper (hard-core I(φ), μ(φ))".into(),
+            values: hc,
+            n_windows: 0,
+            rule: "paper, section \"Hard-core limit\"".into(),
+            outcome: Outcome::Ok,
+        },
+        Table1Row {
+            source: "paper (μ(γ̇) at φ = 0.8434)".into(),
+            values: mu,
+            n_windows: 0,
+            rule: "paper, Eq. esop-vs-gdot".into(),
+            outcome: Outcome::Ok,
+        },
+    ]
+}
+
+/// Combines windows per the module rule: weighted mean, error
+/// max(median error, spread).
+#[must_use]
+pub fn combine(values: &[Estimate]) -> Estimate {
+    let good: Vec<Estimate> = values
+        .iter()
+        .copied()
+        .filter(|e| e.value.is_finite() && e.err.is_finite() && e.err > 0.0)
+        .collect();
+    if good.is_empty() {
+        return NONE;
+    }
+    let sw: f64 = good.iter().map(|e| e.err.powi(-2)).sum();
+    let mean = good.iter().map(|e| e.value * e.err.powi(-2)).sum::<f64>() / sw;
+    let mut errs: Vec<f64> = good.iter().map(|e| e.err).collect();
+    errs.sort_by(f64::total_cmp);
+    let m = errs.len();
+    let median = if m % 2 == 1 {
+        errs[m / 2]
+    } else {
+        0.5 * (errs[m / 2 - 1] + errs[m / 2])
+    };
+    let spread = if m > 1 {
+        #[allow(clippy::cast_precision_loss)] // window counts are tiny
+        let mf = m as f64;
+        let avg = good.iter().map(|e| e.value).sum::<f64>() / mf;
+        (good.iter().map(|e| (e.value - avg).powi(2)).sum::<f64>() / (mf - 1.0)).sqrt()
+    } else {
+        0.0
+    };
+    est(mean, median.max(spread))
+}
+
+/// The "this run (corrected fits)" row by the module rule.
+#[must_use]
+pub fn from_windows(windows: &[WindowFit], s: &Table1Settings) -> Table1Row {
+    let usable: Vec<&WindowFit> = windows.iter().filter(|w| w.usable(s)).collect();
+    let stable: Vec<&WindowFit> = usable.iter().copied().filter(|w| w.stable).collect();
+    let (chosen, rule, outcome) = if !stable.is_empty() {
+        (
+            stable,
+            format!(
+                "stable windows of the audit, converged, ω/z resolved, χ²_dof <= {}; p and σ pooled; \
+                 weighted mean, error max(median window error, spread)",
+                s.chi2_dof_max
+            ),
+            Outcome::Ok,
+        )
+    } else if !usable.is_empty() {
+        // Smallest γ̇_max available per observable.
+        let mut pick = Vec::new();
+        for obs in Observable::ALL {
+            let of: Vec<&WindowFit> = usable
+                .iter()
+                .copied()
+                .filter(|w| w.observable == obs)
+                .collect();
+            if let Some(g) = of.iter().map(|w| w.gdot_max).min_by(f64::total_cmp) {
+                pick.extend(of.into_iter().filter(|w| w.gdot_max.to_bits() == g.to_bits()));
+            }
+        }
+        (
+            pick,
+            format!(
+                "fallback: smallest-γ̇_max windows that converged with ω/z resolved and χ²_dof <= {}",
+                s.chi2_dof_max
+            ),
+            Outcome::Provisional(format!(
+                "no window judged stable by the audit ({} of {} windows usable otherwise): \
+                 effective values, not a stable estimate",
+                usable.len(),
+                windows.len()
+            )),
+        )
+    } else {
+        return Table1Row {
+            source: "this run (corrected fits)".into(),
+            values: [NONE; 7],
+            n_windows: 0,
+            rule: String::new(),
+            outcome: Outcome::Empty(format!(
+                "none of {} corrected-fit windows converged with ω/z resolved and χ²_dof <= {}",
+                windows.len(),
+                s.chi2_dof_max
+            )),
+        };
+    };
+    let mut values = [NONE; 7];
+    for p in Param::ALL {
+        let v: Vec<Estimate> = chosen.iter().map(|w| w.get(p)).collect();
+        values[p as usize] = combine(&v);
+    }
+    Table1Row {
+        source: "this run (corrected fits)".into(),
+        values,
+        n_windows: chosen.len(),
+        rule,
+        outcome,
+    }
+}
+
+/// The "this run (hard-core I(φ), μ(φ))" row from the hardcore stage's fits.
+#[must_use]
+pub fn from_hardcore(fits: &[HardcoreFit]) -> Table1Row {
+    let mut values = [NONE; 7];
+    let i = fits.iter().find(|f| f.quantity == Quantity::I);
+    let mu = fits.iter().find(|f| f.quantity == Quantity::Mu);
+    let mut reasons = Vec::new();
+    match i {
+        Some(f) if f.outcome.is_ok() => {
+            values[Param::PhiJ as usize] = est(f.phi_j, f.phi_j_err);
+            values[Param::Beta as usize] = est(f.beta, f.beta_err);
+        }
+        Some(f) => reasons.push(format!("I fit: {}", f.outcome.reason())),
+        None => reasons.push("no I fit".to_owned()),
+    }
+    match mu {
+        Some(f) if f.outcome.is_ok() => {
+            values[Param::OmegaNu as usize] = est(f.exponent, f.exponent_err)
+        }
+        Some(f) => reasons.push(format!("μ fit: {}", f.outcome.reason())),
+        None => reasons.push("no μ fit".to_owned()),
+    }
+    let any = values.iter().any(|e| e.value.is_finite());
+    Table1Row {
+        source: "this run (hard-core I(φ), μ(φ))".into(),
+        values,
+        n_windows: 0,
+        rule: "φ_J and β = 2/a from I = C(φ_J − φ)^{1/a}; ων from μ = μ_J + C_μ(φ_J − φ)^{ων} at that φ_J".into(),
+        outcome: match (any, reasons.is_empty()) {
+            (_, true) => Outcome::Ok,
+            (true, false) => Outcome::Provisional(reasons.join("; ")),
+            (false, false) => Outcome::Empty(reasons.join("; ")),
+        },
+    }
+}
+
+/// The "this run (μ(γ̇) at φ ≈ φ_J)" row.
+#[must_use]
+pub fn from_mu_at_phij(m: &MuAtPhiJ) -> Table1Row {
+    let mut values = [NONE; 7];
+    if m.outcome.is_ok() {
+        values[Param::OmegaZ as usize] = est(m.omega_z, m.omega_z_err);
+    }
+    Table1Row {
+        source: format!("this run (μ(γ̇) at φ = {})", m.phi),
+        values,
+        n_windows: 0,
+        rule: "ω/z from μ = h₁ + h₂ γ̇^{ω/z}".into(),
+        outcome: m.outcome.clone(),
+    }
+}
+
+/// The whole table: this run's rows, each followed by the paper's row of the
+/// same analysis.
+#[must_use]
+pub fn build(
+    windows: &[WindowFit],
+    hardcore: &[HardcoreFit],
+    mu: Option<&MuAtPhiJ>,
+    s: &Table1Settings,
+) -> Vec<Table1Row> {
+    let paper = paper_rows();
+    let mu_row = mu.map_or_else(
+        || Table1Row {
+            source: "this run (μ(γ̇) at φ ≈ φ_J)".into(),
+            values: [NONE; 7],
+            n_windows: 0,
+            rule: String::new(),
+            outcome: Outcome::Empty("no mu_at_phiJ result".into()),
+        },
+        from_mu_at_phij,
+    );
+    let [p0, p1, p2]: [Table1Row; 3] = paper.try_into().unwrap_or_else(|_| unreachable_rows());
+    vec![
+        from_windows(windows, s),
+        p0,
+        from_hardcore(hardcore),
+        p1,
+        mu_row,
+        p2,
+    ]
+}
+
+/// `paper_rows` always has three rows; this keeps `build` panic-free anyway.
+fn unreachable_rows() -> [Table1Row; 3] {
+    let r = Table1Row {
+        source: String::new(),
+        values: [NONE; 7],
+        n_windows: 0,
+        rule: String::new(),
+        outcome: Outcome::Empty("internal: paper rows missing".into()),
+    };
+    [r.clone(), r.clone(), r]
+}
+
+/// "0.84335 ± 0.00010", "5.0 ± 0.4": the error to one significant digit, two
+/// when its leading digit is 1 (so rounding loses at most ~25 % of it), and the
+/// value to the same decimal place — the paper's Table I convention. "—" when
+/// missing, the bare value when the error is.
+#[must_use]
+pub fn format_estimate(e: Estimate) -> String {
+    if !e.value.is_finite() {
+        return "—".into();
+    }
+    if !(e.err.is_finite() && e.err > 0.0) {
+        return format!("{}", e.value);
+    }
+    let mag = e.err.log10().floor();
+    let lead = e.err / 10f64.powf(mag);
+    #[allow(clippy::cast_possible_truncation)] // log10 of a finite positive f64
+    let digits = (-(mag as i32) + i32::from(lead < 2.0)).clamp(0, 12);
+    #[allow(clippy::cast_sign_loss)] // clamped to >= 0
+    let d = digits as usize;
+    format!("{:.d$} ± {:.d$}", e.value, e.err)
+}
+
+/// The Markdown version of `table1.csv`.
+#[must_use]
+pub fn to_markdown(rows: &[Table1Row]) -> String {
+    let mut s = String::from("| source |");
+    for p in Param::ALL {
+        s.push_str(&format!(" {} |", p.label()));
+    }
+    s.push_str(" windows | status |\n|---|");
+    for _ in Param::ALL {
+        s.push_str("---|");
+    }
+    s.push_str("---|---|\n");
+    for r in rows {
+        s.push_str(&format!("| {} |", r.source));
+        for p in Param::ALL {
+            s.push_str(&format!(" {} |", format_estimate(r.get(p))));
+        }
+        let status = if r.outcome.is_ok() {
+            "ok".to_owned()
+        } else {
+            format!("{}: {}", r.outcome.status(), r.outcome.reason())
+        };
+        s.push_str(&format!(
+            " {} | {} |\n",
+            r.n_windows,
+            status.replace('|', "/")
+        ));
+    }
+    s
+}

@@ -1,0 +1,761 @@
+//! The paper's remaining analyses on synthetic averages with known truth:
+//! hard-core I(φ) and μ(φ), μ(γ̇) at φ_J, log corrections, finite size,
+//! Table I.
+
+use jamming_analysis::average::{Average, Observable};
+use jamming_analysis::finite_size::{self, FiniteSizeSettings};
+use jamming_analysis::fit::model::{DataPoint, InitialGuess};
+use jamming_analysis::fit::row::{Estimate, FitRow};
+use jamming_analysis::fit::scan::{ScanSettings, scan_plain};
+use jamming_analysis::hardcore::{self, HardcoreSettings, Outcome, Quantity};
+use jamming_analysis::logcorr::{LogCorr, Variant, scan_logcorr};
+use jamming_analysis::mu_at_phij::{self, MuAtPhiJSettings};
+use jamming_analysis::table1::{self, Param, Table1Settings, WindowFit};
+use rand::{RngExt, SeedableRng};
+use rand_xoshiro::Xoshiro256PlusPlus;
+
+/// Standard normal deviates by Box–Muller (rand_distr is not a dependency).
+struct Gauss(Xoshiro256PlusPlus);
+
+impl Gauss {
+    fn new(seed: u64) -> Self {
+        Gauss(Xoshiro256PlusPlus::seed_from_u64(seed))
+    }
+    fn next(&mut self) -> f64 {
+        let u1: f64 = 1.0 - self.0.random::<f64>(); // (0, 1]
+        let u2: f64 = self.0.random::<f64>();
+        (-2.0 * u1.ln()).sqrt() * (std::f64::consts::TAU * u2).cos()
+    }
+    /// `value` with relative Gaussian noise `rel`, and the error `rel·value`.
+    fn noisy(&mut self, value: f64, rel: f64) -> (f64, f64) {
+        (value * (1.0 + rel * self.next()), rel * value)
+    }
+}
+
+/// |value − truth| ≤ k·err, with err required finite and positive: the test
+/// criterion "recovered within k standard errors".
+fn within_sigma(value: f64, truth: f64, err: f64, k: f64) -> bool {
+    err.is_finite() && err > 0.0 && (value - truth).abs() <= k * err
+}
+
+#[test]
+fn within_sigma_rejects_a_wrong_value_and_a_missing_error() {
+    assert!(within_sigma(1.02, 1.0, 0.01, 3.0));
+    // 5σ off: must fail.
+    assert!(!within_sigma(1.05, 1.0, 0.01, 3.0));
+    // A NaN or zero error is never "within".
+    assert!(!within_sigma(1.0, 1.0, f64::NAN, 3.0));
+    assert!(!within_sigma(1.0, 1.0, 0.0, 3.0));
+}
+
+// ---------------------------------------------------------------- hard core
+
+const PHI_J: f64 = 0.84335;
+const BETA: f64 = 4.0; // a = 2/β = 0.5
+const C_B: f64 = 0.01; // B_p = C_B (φ_J − φ)^{−β}, so I = 10 (φ_J − φ)²
+const MU_J: f64 = 0.1;
+const C_MU: f64 = 1.5;
+const OMEGA_NU: f64 = 1.0;
+
+/// φ whose two γ̇ are both in the hard-core limit.
+fn hardcore_phis() -> Vec<f64> {
+    (0..16).map(|k| 0.812 + 0.002 * f64::from(k)).collect() // up to 0.842
+}
+
+/// φ where B_p still varies with γ̇ (soft core near and above φ_J).
+const SOFT_PHIS: [f64; 3] = [0.8428, 0.8432, 0.8434];
+const ABOVE_PHIS: [f64; 2] = [0.846, 0.85];
+
+/// Synthetic hard-core campaign, N = 4096, two γ̇ per φ, 1 % noise on p and σ.
+/// Soft φ: B_p ∝ γ̇^{-0.3} (19 % apart between γ̇ and 2γ̇). Above φ_J: p tends
+/// to a yield stress, B_p ∝ 1/γ̇². A second N (64) at one φ must be ignored.
+fn hardcore_data(seed: u64) -> Vec<Average> {
+    let mut g = Gauss::new(seed);
+    let mut out = Vec::new();
+    let mut push = |phi: f64, gdot: f64, p: f64, mu: f64, n: u64, g: &mut Gauss| {
+        let (p_n, p_err) = g.noisy(p, 0.01);
+        let (s_n, s_err) = g.noisy(mu * p, 0.01);
+        out.push(Average {
+            phi,
+            gdot,
+            n,
+            p: p_n,
+            p_err,
+            sigma: s_n,
+            sigma_err: s_err,
+        });
+    };
+    for phi in hardcore_phis() {
+        let d: f64 = PHI_J - phi;
+        let bp = C_B * d.powf(-BETA);
+        let mu = MU_J + C_MU * d.powf(OMEGA_NU);
+        for gdot in [1e-6, 2e-6] {
+            push(phi, gdot, bp * gdot * gdot, mu, 4096, &mut g);
+        }
+    }
+    for phi in SOFT_PHIS {
+        let d: f64 = (PHI_J - phi).abs().max(1e-4);
+        for gdot in [1e-6, 2e-6] {
+            let p = C_B * d.powf(-BETA) * gdot * gdot * (gdot / 1e-6_f64).powf(-0.3);
+            push(phi, gdot, p, MU_J, 4096, &mut g);
+        }
+    }
+    for phi in ABOVE_PHIS {
+        for gdot in [1e-6, 2e-6] {
+            push(
+                phi,
+                gdot,
+                1e-3 * (phi - PHI_J) + gdot.powf(0.4),
+                0.12,
+                4096,
+                &mut g,
+            );
+        }
+    }
+    // A small system at a hard-core φ with wildly different values.
+    push(0.83, 1e-6, 1.0, 0.3, 64, &mut g);
+    out
+}
+
+#[test]
+fn hardcore_recovers_phij_a_and_omega_nu_within_3_sigma() {
+    for seed in [1, 2, 3] {
+        let res = hardcore::analyse(&hardcore_data(seed), &HardcoreSettings::default()).unwrap();
+        let i = &res.fits[0];
+        let mu = &res.fits[1];
+        assert_eq!(i.quantity, Quantity::I);
+        assert_eq!(mu.quantity, Quantity::Mu);
+        assert!(i.outcome.is_ok(), "seed {seed}: {:?}", i.outcome);
+        assert!(mu.outcome.is_ok(), "seed {seed}: {:?}", mu.outcome);
+        assert!(
+            within_sigma(i.phi_j, PHI_J, i.phi_j_err, 3.0),
+            "seed {seed}: φ_J {} ± {}",
+            i.phi_j,
+            i.phi_j_err
+        );
+        assert!(
+            within_sigma(i.exponent, 2.0 / BETA, i.exponent_err, 3.0),
+            "seed {seed}: a {} ± {}",
+            i.exponent,
+            i.exponent_err
+        );
+        assert!(
+            within_sigma(i.beta, BETA, i.beta_err, 3.0),
+            "seed {seed}: β {} ± {}",
+            i.beta,
+            i.beta_err
+        );
+        assert!(
+            within_sigma(mu.exponent, OMEGA_NU, mu.exponent_err, 3.0),
+            "seed {seed}: ων {} ± {}",
+            mu.exponent,
+            mu.exponent_err
+        );
+        assert!(
+            within_sigma(mu.mu_j, MU_J, mu.mu_j_err, 3.0),
+            "seed {seed}: μ_J {} ± {}",
+            mu.mu_j,
+            mu.mu_j_err
+        );
+        // The μ row carries the I fit's φ_J, not a second, degenerate one.
+        assert_eq!(mu.phi_j.to_bits(), i.phi_j.to_bits());
+        assert_eq!(mu.phi_j_source, "fixed_from_I");
+        // Errors are unscaled: with the true model and true errors χ²_dof ≈ 1
+        // (13 dof: the 99.9 % range of χ²_dof is about 0.2 to 2.6).
+        assert!(
+            i.chi2_dof > 0.1 && i.chi2_dof < 3.0,
+            "seed {seed}: χ²_dof {}",
+            i.chi2_dof
+        );
+        assert!(
+            mu.chi2_dof > 0.1 && mu.chi2_dof < 3.0,
+            "seed {seed}: χ²_dof {}",
+            mu.chi2_dof
+        );
+    }
+}
+
+#[test]
+fn hardcore_selection_excludes_points_where_bp_varies_with_gdot() {
+    let res = hardcore::analyse(&hardcore_data(7), &HardcoreSettings::default()).unwrap();
+    for p in &res.points {
+        assert_eq!(p.n, 4096, "only the main N is used");
+        if SOFT_PHIS.contains(&p.phi) || ABOVE_PHIS.contains(&p.phi) {
+            assert!(!p.hardcore && !p.selected, "φ = {} must be rejected", p.phi);
+            assert!(p.reason.contains("varies"), "φ = {}: {}", p.phi, p.reason);
+        }
+    }
+    // The 2σ rule rejects a true hard-core φ with probability ≈ 5 %; at
+    // least 13 of the 16 must survive (P(≥ 4 rejections) ≈ 0.7 %).
+    let kept = res
+        .points
+        .iter()
+        .filter(|p| p.selected && hardcore_phis().contains(&p.phi))
+        .count();
+    assert!(kept >= 13, "kept {kept} of 16");
+    assert_eq!(res.fits[0].n_points, kept);
+    // The lowest γ̇ is the one used.
+    // Exact: the γ̇ is copied from the input, not computed.
+    assert!(
+        res.points
+            .iter()
+            .all(|p| p.gdot.to_bits() == 1e-6_f64.to_bits())
+    );
+}
+
+#[test]
+fn hardcore_without_hardcore_points_is_an_explained_empty_result() {
+    // Only soft and above-φ_J points.
+    let data: Vec<Average> = hardcore_data(3)
+        .into_iter()
+        .filter(|a| a.phi > 0.8425)
+        .collect();
+    let res = hardcore::analyse(&data, &HardcoreSettings::default()).unwrap();
+    for f in &res.fits {
+        assert_eq!(f.outcome.status(), "empty", "{:?}", f.outcome);
+        assert!(!f.outcome.reason().is_empty());
+        assert!(f.phi_j.is_nan() && f.exponent.is_nan());
+    }
+    assert!(
+        res.fits[0]
+            .outcome
+            .reason()
+            .contains("0 usable hard-core points"),
+        "{}",
+        res.fits[0].outcome.reason()
+    );
+    // No data at all: still a result.
+    let res = hardcore::analyse(&[], &HardcoreSettings::default()).unwrap();
+    assert_eq!(res.fits[0].outcome.reason(), "no state points");
+    // An I window that excludes everything.
+    let s = HardcoreSettings {
+        i_min: 0.5,
+        i_max: 1.0,
+        ..HardcoreSettings::default()
+    };
+    let res = hardcore::analyse(&hardcore_data(3), &s).unwrap();
+    assert_eq!(res.fits[0].outcome.status(), "empty");
+    assert!(res.points.iter().any(|p| p.reason.contains("outside")));
+}
+
+#[test]
+fn hardcore_bad_settings_name_the_field() {
+    let s = HardcoreSettings {
+        i_max: -1.0,
+        ..HardcoreSettings::default()
+    };
+    let e = hardcore::analyse(&[], &s).unwrap_err();
+    assert!(e.to_string().contains("i_max"), "{e}");
+}
+
+// ------------------------------------------------------------- μ(γ̇) at φ_J
+
+const H1: f64 = 0.11;
+const H2: f64 = 0.8;
+const OMEGA_Z: f64 = 0.35;
+
+fn mu_gdot_data(seed: u64) -> Vec<Average> {
+    let mut g = Gauss::new(seed);
+    let mut out = Vec::new();
+    for phi in [0.8430, 0.8434, 0.8440] {
+        for k in 0..13 {
+            let gdot = 1e-7 * 10f64.powf(0.5 * f64::from(k)); // 1e-7 … 1e-1… capped below
+            if gdot > 1e-3 {
+                continue;
+            }
+            let p = gdot.powf(0.38);
+            let mu = H1 + H2 * gdot.powf(OMEGA_Z) + 50.0 * (phi - 0.8434);
+            let (p_n, p_err) = g.noisy(p, 0.01);
+            let (s_n, s_err) = g.noisy(mu * p, 0.01);
+            out.push(Average {
+                phi,
+                gdot,
+                n: 1024,
+                p: p_n,
+                p_err,
+                sigma: s_n,
+                sigma_err: s_err,
+            });
+        }
+    }
+    out
+}
+
+#[test]
+fn mu_at_phij_recovers_omega_z_within_3_sigma() {
+    for seed in [11, 12, 13] {
+        let r = mu_at_phij::analyse(
+            &mu_gdot_data(seed),
+            &MuAtPhiJSettings::default(),
+            Some(0.84335),
+        )
+        .unwrap();
+        assert!(r.outcome.is_ok(), "{:?}", r.outcome);
+        // Exact: φ is copied from the input row.
+        assert_eq!(
+            r.phi.to_bits(),
+            0.8434_f64.to_bits(),
+            "nearest simulated φ to the fitted φ_J"
+        );
+        assert_eq!(r.phi_source, "fitted_phiJ");
+        assert_eq!(r.n_points, 9);
+        assert!(
+            within_sigma(r.omega_z, OMEGA_Z, r.omega_z_err, 3.0),
+            "seed {seed}: ω/z {} ± {}",
+            r.omega_z,
+            r.omega_z_err
+        );
+        assert!(
+            within_sigma(r.h1, H1, r.h1_err, 3.0),
+            "seed {seed}: h1 {} ± {}",
+            r.h1,
+            r.h1_err
+        );
+        assert!(
+            r.chi2_dof > 0.05 && r.chi2_dof < 4.0,
+            "χ²_dof {}",
+            r.chi2_dof
+        );
+    }
+    // A φ from settings overrides the fitted φ_J.
+    let s = MuAtPhiJSettings {
+        phi: Some(0.8441),
+        ..MuAtPhiJSettings::default()
+    };
+    let r = mu_at_phij::analyse(&mu_gdot_data(11), &s, Some(0.84335)).unwrap();
+    assert_eq!(r.phi.to_bits(), 0.8440_f64.to_bits());
+    assert_eq!(r.phi_source, "settings");
+}
+
+#[test]
+fn mu_at_phij_without_a_phi_near_phij_is_an_explained_empty_result() {
+    let r =
+        mu_at_phij::analyse(&mu_gdot_data(1), &MuAtPhiJSettings::default(), Some(0.80)).unwrap();
+    assert_eq!(r.outcome.status(), "empty");
+    assert!(
+        r.outcome.reason().contains("max_dphi"),
+        "{}",
+        r.outcome.reason()
+    );
+    assert!(r.omega_z.is_nan());
+    let r = mu_at_phij::analyse(&mu_gdot_data(1), &MuAtPhiJSettings::default(), None).unwrap();
+    assert_eq!(r.outcome.status(), "empty");
+    assert!(
+        r.outcome.reason().contains("no fitted φ_J"),
+        "{}",
+        r.outcome.reason()
+    );
+    // Too few γ̇ at every φ.
+    let few: Vec<Average> = mu_gdot_data(1)
+        .into_iter()
+        .filter(|a| a.gdot < 3e-7)
+        .collect();
+    let r = mu_at_phij::analyse(&few, &MuAtPhiJSettings::default(), Some(0.8434)).unwrap();
+    assert_eq!(r.outcome.status(), "empty");
+}
+
+// ----------------------------------------------------------- log corrections
+
+/// Synthetic Eq. eA2 data on a paper-like grid.
+fn logcorr_data(truth: &[f64], rel: f64, seed: u64, obs: Observable) -> Vec<DataPoint> {
+    let mut g = Gauss::new(seed);
+    let model = LogCorr {
+        variant: Variant::Free,
+    };
+    let mut grad = vec![0.0; truth.len()];
+    let mut out = Vec::new();
+    for i in 0..17 {
+        let phi = 0.838 + 0.0005 * f64::from(i);
+        for k in 0..13 {
+            let gdot = 1e-4 * 10f64.powf(-f64::from(k) / 3.0); // 1e-4 … 1e-8
+            use jamming_analysis::fit::model::ScalingModel;
+            let y = model.eval(truth, phi, gdot, &mut grad);
+            let (yn, err) = g.noisy(y, rel);
+            out.push(DataPoint {
+                phi,
+                gdot,
+                y: yn,
+                err,
+            });
+        }
+    }
+    let _ = obs;
+    out
+}
+
+fn logcorr_settings() -> ScanSettings {
+    ScanSettings {
+        gdot_max: vec![1e-4, 1e-5],
+        x_max: vec![0.3],
+        guess: InitialGuess {
+            phi_j: PHI_J,
+            q: 0.38,
+            inv_znu: 0.32,
+            omega_z: 0.35,
+            a0: None,
+        },
+        ..ScanSettings::default()
+    }
+}
+
+fn truth_logcorr(c1: f64, c2: f64) -> Vec<f64> {
+    // φ_J, q, 1/zν, c1, c2, a0..a5
+    vec![PHI_J, 0.38, 0.32, c1, c2, -0.5, 3.0, 1.0, 0.0, 0.0, 0.0]
+}
+
+fn by_name(row: &FitRow, name: &str) -> Estimate {
+    row.param(name).unwrap_or(Estimate {
+        value: f64::NAN,
+        err: f64::NAN,
+    })
+}
+
+#[test]
+fn logcorr_free_recovers_known_c1_and_c2() {
+    let truth = truth_logcorr(0.6, -0.4);
+    let pts = logcorr_data(&truth, 0.005, 21, Observable::P);
+    let s = logcorr_settings();
+    let plain = scan_plain(&pts, Observable::P, &s);
+    let rows = scan_logcorr(Variant::Free, &pts, Observable::P, &plain, &s);
+    assert_eq!(rows.len(), 2);
+    let mut checked = 0;
+    for r in &rows {
+        assert!(r.converged(), "window {}: {}", r.gdot_max, r.status());
+        let (c1, c2, q) = (by_name(r, "c1"), by_name(r, "c2"), by_name(r, "q"));
+        assert!(
+            within_sigma(c1.value, 0.6, c1.err, 3.0),
+            "γ̇max {}: c1 {} ± {}",
+            r.gdot_max,
+            c1.value,
+            c1.err
+        );
+        assert!(
+            within_sigma(c2.value, -0.4, c2.err, 3.0),
+            "γ̇max {}: c2 {} ± {}",
+            r.gdot_max,
+            c2.value,
+            c2.err
+        );
+        assert!(
+            within_sigma(q.value, 0.38, q.err, 3.0),
+            "q {} ± {}",
+            q.value,
+            q.err
+        );
+        assert!(r.chi2_dof().unwrap() < 2.0, "χ²_dof {:?}", r.chi2_dof());
+        checked += 1;
+    }
+    assert_eq!(checked, 2);
+}
+
+#[test]
+fn logcorr_fixed_exponents_fit_visibly_worse_on_data_without_logs() {
+    let truth = truth_logcorr(0.0, 0.0);
+    let pts = logcorr_data(&truth, 0.005, 22, Observable::P);
+    // Four decades of γ̇ (γ̇_max = 1e-4): over narrower ranges |ln γ̇|^c can
+    // mimic a shifted power law, which is the appendix's own caveat.
+    let s = ScanSettings {
+        gdot_max: vec![1e-4],
+        x_max: vec![0.3, 0.5],
+        ..logcorr_settings()
+    };
+    let plain = scan_plain(&pts, Observable::P, &s);
+    let free = scan_logcorr(Variant::Free, &pts, Observable::P, &plain, &s);
+    for v in [Variant::OtsukiHayakawa, Variant::DeGiuli] {
+        let fixed = scan_logcorr(v, &pts, Observable::P, &plain, &s);
+        for (f, x) in free.iter().zip(&fixed) {
+            assert!(x.converged(), "{}: {}", v.name(), x.status());
+            let cf = f.chi2_dof().unwrap();
+            let cx = x.chi2_dof().unwrap();
+            // The free variant holds the true model: χ²_dof ≈ 1. "Visibly
+            // worse": > 2.5× that and > 2; with > 100 dof a χ²_dof of 2 has
+            // p < 1e-9, far beyond noise.
+            assert!(cf < 1.5, "free χ²_dof {cf}");
+            assert!(
+                cx > 2.5 * cf && cx > 2.0,
+                "{}: χ²_dof {cx} vs free {cf} at x_max {}",
+                v.name(),
+                f.x_max
+            );
+            assert!(x.n_points() > 100);
+            // The pinned exponents really are pinned.
+            let (q, s) = v.fixed().unwrap();
+            // Exact: held parameters are returned as given.
+            assert_eq!(by_name(x, "q").value.to_bits(), q.to_bits());
+            assert_eq!(by_name(x, "inv_znu").value.to_bits(), s.to_bits());
+            assert_eq!(by_name(x, "q").err.to_bits(), 0.0_f64.to_bits());
+        }
+    }
+}
+
+#[test]
+fn logcorr_jacobian_matches_finite_differences() {
+    use jamming_analysis::fit::model::ScalingModel;
+    let m = LogCorr {
+        variant: Variant::Free,
+    };
+    let th = vec![
+        PHI_J, 0.38, 0.32, 0.6, -0.4, -0.5, 3.0, 1.0, 0.2, -0.1, 0.05,
+    ];
+    let mut g = vec![0.0; th.len()];
+    let mut scratch = vec![0.0; th.len()];
+    for (phi, gdot) in [(0.840, 1e-5), (0.846, 3e-7), (0.8434, 1e-8)] {
+        let f0 = m.eval(&th, phi, gdot, &mut g);
+        for k in 0..th.len() {
+            let h = 1e-6 * th[k].abs().max(1e-3);
+            let mut tp = th.clone();
+            tp[k] += h;
+            let mut tm = th.clone();
+            tm[k] -= h;
+            let fd = (m.eval(&tp, phi, gdot, &mut scratch) - m.eval(&tm, phi, gdot, &mut scratch))
+                / (2.0 * h);
+            // Central differences: relative error O(h²·f'''/f') ≈ 1e-8 here;
+            // 1e-5 of the function scale leaves room for rounding.
+            assert!(
+                (fd - g[k]).abs() <= 1e-5 * (g[k].abs() + f0.abs()),
+                "param {k} at ({phi}, {gdot}): {fd} vs {}",
+                g[k]
+            );
+        }
+    }
+}
+
+// --------------------------------------------------------------- finite size
+
+fn finite_size_data(seed: u64) -> Vec<Average> {
+    let mut g = Gauss::new(seed);
+    let mut out = Vec::new();
+    // p* per N: plateaus at γ̇ ≲ 3e-5 (N = 64) and ≲ 3e-6 (256); for 1024 and
+    // 4096 p* is far below p(γ̇_min = 1e-7) = 2.2e-3, so no plateau.
+    for (n, pstar) in [(64_u64, 0.02_f64), (256, 0.008), (1024, 3e-4), (4096, 5e-5)] {
+        for k in 0..9 {
+            let gdot = 1e-7 * 10f64.powf(0.5 * f64::from(k));
+            let bulk = gdot.powf(0.38);
+            let p = (pstar.powi(4) + bulk.powi(4)).powf(0.25);
+            let (p_n, p_err) = g.noisy(p, 0.01);
+            let (s_n, s_err) = g.noisy(0.12 * p, 0.01);
+            out.push(Average {
+                phi: 0.8433,
+                gdot,
+                n,
+                p: p_n,
+                p_err,
+                sigma: s_n,
+                sigma_err: s_err,
+            });
+        }
+    }
+    // Another φ that must be ignored.
+    out.push(Average {
+        phi: 0.84,
+        gdot: 1e-6,
+        n: 64,
+        p: 1.0,
+        p_err: 0.01,
+        sigma: 0.1,
+        sigma_err: 0.001,
+    });
+    out
+}
+
+#[test]
+fn finite_size_finds_plateaus_for_small_n_only_and_large_n_agree() {
+    let r = finite_size::analyse(&finite_size_data(5), &FiniteSizeSettings::default()).unwrap();
+    assert!(r.outcome.is_ok());
+    assert_eq!(r.points.len(), 36);
+    let pl = |n: u64| {
+        r.plateaus
+            .iter()
+            .find(|p| p.n == n && p.observable == Observable::P)
+            .unwrap()
+    };
+    let small = pl(64);
+    assert!(small.has_plateau, "{}", small.reason);
+    assert!(
+        within_sigma(small.value, 0.02, small.value_err, 3.0),
+        "p* {} ± {}",
+        small.value,
+        small.value_err
+    );
+    // p(γ̇) leaves p* by 0.6 % at γ̇ = 3e-6 and by 5 % at 1e-5.
+    assert!(
+        small.gdot_star >= 1e-6 && small.gdot_star <= 1e-5,
+        "γ̇* {}",
+        small.gdot_star
+    );
+    for n in [1024, 4096] {
+        assert!(!pl(n).has_plateau, "N = {n}: {}", pl(n).reason);
+    }
+    // p* falls with N where it exists.
+    assert!(pl(256).has_plateau && pl(256).value < small.value);
+    // N = 1024 and 4096 agree within errors (their p* are far below p(γ̇_min)).
+    assert_eq!(r.comparisons.len(), 2);
+    for c in &r.comparisons {
+        assert_eq!((c.n_a, c.n_b), (1024, 4096));
+        assert_eq!(c.n_common, 9);
+        assert!(c.agree, "{c:?}");
+    }
+}
+
+#[test]
+fn finite_size_comparison_flags_a_real_size_effect() {
+    // Deliberately wrong input for the agreement rule: N = 256 vs 4096 data
+    // relabelled as the two largest sizes must disagree.
+    let data: Vec<Average> = finite_size_data(5)
+        .into_iter()
+        .filter(|a| a.n == 256 || a.n == 4096)
+        .collect();
+    let r = finite_size::analyse(&data, &FiniteSizeSettings::default()).unwrap();
+    assert!(
+        r.comparisons
+            .iter()
+            .all(|c| !c.agree && c.max_dev_sigma > 5.0),
+        "{:?}",
+        r.comparisons
+    );
+}
+
+#[test]
+fn finite_size_with_one_size_is_an_explained_empty_result() {
+    let data: Vec<Average> = finite_size_data(5)
+        .into_iter()
+        .filter(|a| a.n == 64)
+        .collect();
+    let r = finite_size::analyse(&data, &FiniteSizeSettings::default()).unwrap();
+    assert_eq!(r.outcome.status(), "empty");
+    assert!(
+        r.outcome.reason().contains(">= 2 N"),
+        "{}",
+        r.outcome.reason()
+    );
+    assert!(r.comparisons.is_empty());
+    // The one size still gets its plateau row.
+    assert_eq!(r.plateaus.len(), 2);
+    let r = finite_size::analyse(&[], &FiniteSizeSettings::default()).unwrap();
+    assert_eq!(r.outcome.status(), "empty");
+}
+
+// ------------------------------------------------------------------ Table I
+
+fn window(obs: Observable, gdot_max: f64, stable: bool, phij: f64, beta: f64) -> WindowFit {
+    let e = |v: f64, err: f64| Estimate { value: v, err };
+    WindowFit {
+        observable: obs,
+        gdot_max,
+        x_max: 0.2,
+        converged: true,
+        chi2_dof: 1.1,
+        stable,
+        values: [
+            e(phij, 1e-4),
+            e(0.38, 0.03),
+            e(0.32, 0.02),
+            e(beta, 0.3),
+            e(1.19, 0.05),
+            e(0.35, 0.05),
+            e(1.1, 0.2),
+        ],
+    }
+}
+
+#[test]
+fn table1_combines_only_stable_windows() {
+    let w = vec![
+        window(Observable::P, 1e-5, true, 0.84330, 5.0),
+        window(Observable::Sigma, 1e-5, true, 0.84340, 5.0),
+        // Unstable outlier: must not move the result.
+        window(Observable::P, 1e-4, false, 0.8500, 9.0),
+    ];
+    let row = table1::from_windows(&w, &Table1Settings::default());
+    assert!(row.outcome.is_ok());
+    assert_eq!(row.n_windows, 2);
+    let pj = row.get(Param::PhiJ);
+    // Equal weights: mean 0.84335; error = max(median 1e-4, spread 7.07e-5).
+    assert!((pj.value - 0.84335).abs() < 1e-12, "{}", pj.value);
+    assert!((pj.err - 1e-4).abs() < 1e-15, "{}", pj.err);
+    assert!((row.get(Param::Beta).value - 5.0).abs() < 1e-12);
+}
+
+#[test]
+fn table1_spread_dominates_when_windows_disagree() {
+    // Two windows 10 errors apart: the spread (7.07 errors) must set the error.
+    let w = vec![
+        window(Observable::P, 1e-5, true, 0.8430, 5.0),
+        window(Observable::P, 5e-6, true, 0.8440, 5.0),
+    ];
+    let row = table1::from_windows(&w, &Table1Settings::default());
+    let pj = row.get(Param::PhiJ);
+    let spread = (0.001_f64 * 0.001 / 2.0).sqrt();
+    assert!((pj.err - spread).abs() < 1e-12, "{} vs {spread}", pj.err);
+}
+
+#[test]
+fn table1_without_stable_windows_is_provisional_and_without_any_is_empty() {
+    let w = vec![
+        window(Observable::P, 1e-4, false, 0.8430, 4.0),
+        window(Observable::P, 1e-5, false, 0.8433, 4.5),
+    ];
+    let row = table1::from_windows(&w, &Table1Settings::default());
+    assert_eq!(row.outcome.status(), "provisional");
+    assert_eq!(row.n_windows, 1, "only the smallest γ̇_max window");
+    assert!((row.get(Param::Beta).value - 4.5).abs() < 1e-12);
+    let mut bad = window(Observable::P, 1e-5, true, 0.8433, 4.5);
+    bad.chi2_dof = 10.0;
+    let row = table1::from_windows(&[bad], &Table1Settings::default());
+    assert_eq!(row.outcome.status(), "empty");
+    assert!(row.get(Param::PhiJ).value.is_nan());
+}
+
+#[test]
+fn table1_full_table_has_this_run_beside_the_paper() {
+    let hc = hardcore::analyse(&hardcore_data(1), &HardcoreSettings::default()).unwrap();
+    let mu = mu_at_phij::analyse(
+        &mu_gdot_data(11),
+        &MuAtPhiJSettings::default(),
+        Some(0.84335),
+    )
+    .unwrap();
+    let w = vec![window(Observable::P, 1e-5, true, 0.84330, 5.0)];
+    let rows = table1::build(&w, &hc.fits, Some(&mu), &Table1Settings::default());
+    assert_eq!(rows.len(), 6);
+    assert_eq!(rows[1].source, "paper (Bagnoldian, Table I)");
+    assert_eq!(rows[1].get(Param::Beta).value.to_bits(), 5.0_f64.to_bits());
+    assert!((rows[2].get(Param::Beta).value - hc.fits[0].beta).abs() < 1e-12);
+    assert!(rows[4].get(Param::OmegaZ).value.is_finite());
+    let md = table1::to_markdown(&rows);
+    assert!(md.contains("0.84335 ± 0.00010"), "{md}");
+    assert!(md.contains("5.0 ± 0.4"), "{md}");
+    assert_eq!(md.lines().count(), 8);
+}
+
+#[test]
+fn format_estimate_rounds_to_the_error() {
+    let e = |value, err| Estimate { value, err };
+    assert_eq!(
+        table1::format_estimate(e(0.843347, 0.000104)),
+        "0.84335 ± 0.00010"
+    );
+    assert_eq!(table1::format_estimate(e(5.04, 0.41)), "5.0 ± 0.4");
+    assert_eq!(table1::format_estimate(e(f64::NAN, 0.1)), "—");
+    // Deliberately wrong expectation must not match.
+    assert_ne!(table1::format_estimate(e(5.04, 0.41)), "5.04 ± 0.41");
+}
+
+#[test]
+fn outcome_columns() {
+    assert_eq!(Outcome::Ok.status(), "ok");
+    assert_eq!(Outcome::Ok.reason(), "");
+    assert_eq!(Outcome::Empty("x".into()).status(), "empty");
+    assert_eq!(Outcome::Provisional("y".into()).reason(), "y");
+}
+
+#[test]
+fn chi2_quantile_matches_tables() {
+    // Tabulated 95 % points: k = 1: 3.841, 9: 16.919, 30: 43.773. Wilson–
+    // Hilferty is 2.5 % low at k = 1 and within 0.1 % from k = 9 on.
+    assert!((finite_size::chi2_quantile_95(9) - 16.919).abs() < 0.02);
+    assert!((finite_size::chi2_quantile_95(30) - 43.773).abs() < 0.05);
+    assert!((finite_size::chi2_quantile_95(1) - 3.841).abs() < 0.1);
+    // A wrong table value must be rejected by the same tolerance.
+    assert!((finite_size::chi2_quantile_95(9) - 15.0).abs() >= 0.02);
+}
