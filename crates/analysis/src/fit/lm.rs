@@ -20,6 +20,11 @@ pub const ILL_CONDITIONED: f64 = 1e12;
 /// parameter or error can be quoted at all.
 pub const SINGULAR: f64 = 1e14;
 
+/// Residual substituted for a non-finite one during the iteration: large
+/// enough that any step reaching it is rejected, small enough that the sum of
+/// squares of a million of them stays finite.
+const NONFINITE_WALL: f64 = 1e100;
+
 /// Convergence controls, passed straight to MINPACK's criteria.
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub struct LmSettings {
@@ -311,8 +316,16 @@ impl<M: PointModel + ?Sized> LeastSquaresProblem<f64, Dyn, Dyn> for Problem<'_, 
     }
 
     fn residuals(&self) -> Option<DVector<f64>> {
-        let (r, _) = self.residuals_and_jacobian(false);
-        r.iter().all(|v| v.is_finite()).then_some(r)
+        let (mut r, _) = self.residuals_and_jacobian(false);
+        // A trial step into a region where the model overflows is a wall,
+        // not the end: a huge finite residual makes MINPACK reject the step
+        // and shrink the trust region, where `None` would abort the fit.
+        for v in r.iter_mut() {
+            if !v.is_finite() {
+                *v = NONFINITE_WALL;
+            }
+        }
+        Some(r)
     }
 
     fn jacobian(&self) -> Option<DMatrix<f64>> {
@@ -393,7 +406,8 @@ pub fn weighted_lm<M: PointModel + ?Sized>(
         free_idx,
         x: x0,
     };
-    if problem.residuals().is_none() || problem.jacobian().is_none() {
+    let (r0, j0) = problem.residuals_and_jacobian(true);
+    if r0.iter().any(|v| !v.is_finite()) || j0.is_none_or(|j| j.iter().any(|v| !v.is_finite())) {
         return LmFit::failed(
             n_points,
             n_free,

@@ -8,7 +8,9 @@
 //! - [`scan`]: window grids (rayon over windows), multi-start for the
 //!   corrected form.
 //! - [`row`]: the per-window result rows with derived β, y, ων.
+//! - [`audit`]: stability of each parameter as the window shrinks.
 
+pub mod audit;
 pub mod lm;
 pub mod model;
 pub mod row;

@@ -59,10 +59,12 @@ impl FitRow {
         self.fit.outcome.as_ref().ok().map(|s| s.chi2_dof)
     }
 
-    /// True only for a converged, well-conditioned fit: the `converged` column.
+    /// The `converged` column: the fit converged, is well conditioned, and
+    /// its data selection is self-consistent (converged or a cycle). A window
+    /// whose selection wandered (`max_iter`, `diverged`) is not a result.
     #[must_use]
     pub fn converged(&self) -> bool {
-        self.fit.converged()
+        self.fit.converged() && self.selection.is_self_consistent()
     }
 
     /// The `status` column: `converged(ftol)`, `ill_conditioned(..)`, `failed: ...`.

@@ -299,14 +299,22 @@ impl CostFunction for OmegaProfile<'_> {
 /// profile puts one start in the right basin, and the grid starts check it.
 fn profile_omega(points: &[DataPoint], base: &[f64], settings: &ScanSettings) -> Option<f64> {
     let (lo, hi) = settings.omega_profile;
+    // The profile only seeds the starts, so it is searched coarsely: ω/z to
+    // ~0.01 and each profile point fitted to 1e-6 relative in χ².
+    let lm = LmSettings {
+        ftol: 1e-6,
+        xtol: 1e-6,
+        patience: 50,
+        ..settings.lm
+    };
     let problem = OmegaProfile {
         points,
         base,
-        lm: &settings.lm,
+        lm: &lm,
     };
-    let solver = BrentOpt::new(lo, hi).set_tolerance(1e-4, 1e-3);
+    let solver = BrentOpt::new(lo, hi).set_tolerance(1e-3, 1e-2);
     let res = Executor::new(problem, solver)
-        .configure(|s| s.max_iters(40))
+        .configure(|s| s.max_iters(20))
         .run()
         .ok()?;
     res.state().best_param.filter(|w| w.is_finite())
@@ -382,7 +390,10 @@ pub fn scan_corrected(
                     plain_start(&settings.guess, &subset)
                 });
             let base = corrected_from_plain(&plain_params, settings.guess.omega_z);
-            let sc = self_consistent(
+            // The multi-start runs on the first selection; its counts are
+            // what the row reports, whichever later refit is chosen.
+            let mut first = None;
+            let mut sc = self_consistent(
                 &Corrected,
                 &pts,
                 w,
@@ -390,12 +401,18 @@ pub fn scan_corrected(
                 settings.max_fits,
                 |sub, st, it| {
                     if it == 0 {
-                        corrected_multi_start(sub, st, settings)
+                        let a = corrected_multi_start(sub, st, settings);
+                        first = Some((a.starts, a.agreed));
+                        a
                     } else {
                         Attempt::single(fit_points(&Corrected, sub, st, &free, &settings.lm))
                     }
                 },
             );
+            if let Some((starts, agreed)) = first {
+                sc.attempt.starts = starts;
+                sc.attempt.agreed = agreed;
+            }
             make_row(&Corrected, observable, w, &free, sc, settings)
         })
         .collect()

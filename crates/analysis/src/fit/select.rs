@@ -55,18 +55,30 @@ pub enum Selection {
     },
     /// Still changing after the maximum number of fits; the last fit is reported.
     MaxIter,
-    /// A fit produced no numbers, so no reselection was possible.
+    /// A refit's window lost so many points that the next fit failed (e.g.
+    /// 1/zν running away: larger 1/zν → larger |x| → fewer points → looser
+    /// 1/zν); the last fit with numbers is reported, flagged by this.
+    Diverged,
+    /// The first fit produced no numbers, so no reselection was possible.
     Failed,
 }
 
 impl Selection {
-    /// `converged`, `cycle(2)`, `max_iter`, `failed` — the table column.
+    /// Whether the selection is self-consistent: converged, or a cycle
+    /// whose members all satisfy the window under their own neighbours.
+    #[must_use]
+    pub fn is_self_consistent(&self) -> bool {
+        matches!(self, Selection::Converged { .. } | Selection::Cycle { .. })
+    }
+
+    /// `converged`, `cycle(2)`, `max_iter`, `diverged`, `failed` — the table column.
     #[must_use]
     pub fn label(&self) -> String {
         match self {
             Selection::Converged { .. } => "converged".to_owned(),
             Selection::Cycle { len } => format!("cycle({len})"),
             Selection::MaxIter => "max_iter".to_owned(),
+            Selection::Diverged => "diverged".to_owned(),
             Selection::Failed => "failed".to_owned(),
         }
     }
@@ -138,6 +150,14 @@ where
         let next = match &attempt.fit.outcome {
             Ok(s) => s.params.clone(),
             Err(_) => {
+                if let Some((selected, previous)) = history.pop() {
+                    return SelfConsistent {
+                        attempt: previous,
+                        selected,
+                        selection: Selection::Diverged,
+                        n_fits: it + 1,
+                    };
+                }
                 return SelfConsistent {
                     attempt,
                     selected: sel,

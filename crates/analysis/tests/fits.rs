@@ -1,0 +1,536 @@
+//! Critical-scaling fits on synthetic averages with known truth.
+
+use jamming_analysis::average::Observable;
+use jamming_analysis::fit::audit::{AuditSettings, Verdict, audit, format_pm};
+use jamming_analysis::fit::lm::{FitFailure, LmSettings, weighted_lm};
+use jamming_analysis::fit::model::{Corrected, DataPoint, Plain, Role, ScalingModel};
+use jamming_analysis::fit::row::FitRow;
+use jamming_analysis::fit::scan::{ScanSettings, fit_window, scan_corrected, scan_plain};
+use jamming_analysis::fit::select::{Selection, Window};
+
+/// splitmix64: a tiny deterministic generator so the synthetic data do not
+/// depend on the `rand` API.
+struct Rng(u64);
+impl Rng {
+    fn next_u64(&mut self) -> u64 {
+        self.0 = self.0.wrapping_add(0x9E37_79B9_7F4A_7C15);
+        let mut z = self.0;
+        z = (z ^ (z >> 30)).wrapping_mul(0xBF58_476D_1CE4_E5B9);
+        z = (z ^ (z >> 27)).wrapping_mul(0x94D0_49BB_1331_11EB);
+        z ^ (z >> 31)
+    }
+    #[allow(clippy::cast_precision_loss)]
+    fn uniform(&mut self) -> f64 {
+        ((self.next_u64() >> 11) as f64 + 0.5) / (1u64 << 53) as f64
+    }
+    /// Box–Muller standard normal.
+    fn normal(&mut self) -> f64 {
+        let (u1, u2) = (self.uniform(), self.uniform());
+        (-2.0 * u1.ln()).sqrt() * (2.0 * std::f64::consts::PI * u2).cos()
+    }
+}
+
+const GDOTS: [f64; 12] = [
+    1e-4, 5e-5, 2e-5, 1e-5, 5e-6, 2e-6, 1e-6, 5e-7, 2e-7, 1e-7, 5e-8, 2e-8,
+];
+
+/// φ grid like the paper's: coarse over 0.838…0.846, fine near φ_J.
+fn phis() -> Vec<f64> {
+    let mut v: Vec<f64> = (0..=16).map(|k| 0.838 + 0.0005 * f64::from(k)).collect();
+    v.extend((0..=30).map(|k| 0.842 + 0.0001 * f64::from(k)));
+    v.sort_by(f64::total_cmp);
+    v.dedup_by(|a, b| (*a - *b).abs() < 1e-9);
+    v
+}
+
+const PLAIN_TRUTH: [f64; 9] = [0.8434, 0.38, 0.32, 0.5, 3.0, 1.0, -0.5, 0.2, 0.1];
+const CORR_TRUTH: [f64; 13] = [
+    0.8434, 0.38, 0.32, 0.35, 0.5, 3.0, 1.0, -0.5, 0.2, 10.0, 1.0, 0.5, 0.1,
+];
+
+/// Points from `model` at `truth` with 1 % Gaussian noise, err = 1 % of the
+/// true value, keeping |x| ≤ 1 (the paper's simulations sit at small x).
+fn synthetic<M: ScalingModel>(model: &M, truth: &[f64], seed: u64) -> Vec<DataPoint> {
+    synthetic_noise(model, truth, seed, 0.01)
+}
+
+/// As [`synthetic`] with relative noise `rel`.
+fn synthetic_noise<M: ScalingModel>(
+    model: &M,
+    truth: &[f64],
+    seed: u64,
+    rel: f64,
+) -> Vec<DataPoint> {
+    let mut rng = Rng(seed);
+    let mut g = vec![0.0; truth.len()];
+    let mut out = Vec::new();
+    for &gdot in &GDOTS {
+        for &phi in &phis() {
+            if model.scaling_x(truth, phi, gdot).abs() > 1.0 {
+                continue;
+            }
+            let f = model.eval(truth, phi, gdot, &mut g);
+            out.push(DataPoint {
+                phi,
+                gdot,
+                y: f * (1.0 + rel * rng.normal()),
+                err: rel * f,
+            });
+        }
+    }
+    out
+}
+
+/// |a − b| ≤ tol·max(|a|, |b|, floor).
+fn close(a: f64, b: f64, rel: f64, floor: f64) -> bool {
+    (a - b).abs() <= rel * a.abs().max(b.abs()).max(floor)
+}
+
+#[test]
+fn close_rejects_a_wrong_value() {
+    assert!(close(1.0, 1.0 + 1e-9, 1e-6, 0.0));
+    assert!(!close(1.0, 1.001, 1e-6, 0.0));
+    assert!(!close(0.0, 1e-3, 1e-6, 1.0));
+}
+
+fn within_sigma(row: &FitRow, name: &str, truth: f64, n_sigma: f64) -> Result<(), String> {
+    let e = row.param(name).ok_or(format!("{name}: no value"))?;
+    let d = (e.value - truth).abs();
+    if d <= n_sigma * e.err {
+        Ok(())
+    } else {
+        Err(format!(
+            "{name} = {} ± {} is {:.1}σ from {truth}",
+            e.value,
+            e.err,
+            d / e.err
+        ))
+    }
+}
+
+#[test]
+fn within_sigma_rejects_a_wrong_truth() {
+    let pts = synthetic(&Plain, &PLAIN_TRUTH, 1);
+    let w = Window {
+        gdot_max: 1e-5,
+        x_max: 0.3,
+        phi_min: 0.838,
+        phi_max: 0.846,
+    };
+    let row = fit_window(
+        &Plain,
+        Observable::P,
+        &pts,
+        &w,
+        &PLAIN_TRUTH,
+        &[true; 9],
+        &ScanSettings::default(),
+    );
+    assert!(within_sigma(&row, "phiJ", PLAIN_TRUTH[0], 3.0).is_ok());
+    // φ_J errors are ~1e-5: 0.01 away is hundreds of σ.
+    assert!(within_sigma(&row, "phiJ", PLAIN_TRUTH[0] + 0.01, 3.0).is_err());
+}
+
+/// Central differences with a step 1e-7 relative to each parameter: the
+/// truncation error ~(h ∂x/∂θ)² (x moves by ≲ 3e-5 for φ_J at γ̇ = 2e-8) and
+/// the rounding ~ε/1e-7 are both ≲ 1e-9 relative, so 1e-5 is a safe bound.
+fn check_jacobian<M: ScalingModel>(model: &M, params: &[f64]) -> Result<(), String> {
+    let n = params.len();
+    let mut g = vec![0.0; n];
+    let mut scratch = vec![0.0; n];
+    for &gdot in &[1e-4, 3e-6, 2e-8] {
+        for &phi in &[0.8390, 0.8431, 0.8434, 0.8440] {
+            let f = model.eval(params, phi, gdot, &mut g);
+            for k in 0..n {
+                let h = 1e-7 * params[k].abs().max(1e-3);
+                let mut tp = params.to_vec();
+                tp[k] += h;
+                let mut tm = params.to_vec();
+                tm[k] -= h;
+                let fd = (model.eval(&tp, phi, gdot, &mut scratch)
+                    - model.eval(&tm, phi, gdot, &mut scratch))
+                    / (2.0 * h);
+                // Judge tiny components (a₅ x⁵ f at small x) against the
+                // function size: the rounding error of the quotient is
+                // ~ε|f|/h ≤ 1e-6|f|, far below the 1e-5|f| floor.
+                let floor = f.abs();
+                if !close(g[k], fd, 1e-5, floor) {
+                    return Err(format!(
+                        "{} d/d{}: analytic {} vs fd {} at phi={phi}, gdot={gdot}",
+                        model.name(),
+                        model.param_names()[k],
+                        g[k],
+                        fd
+                    ));
+                }
+            }
+        }
+    }
+    Ok(())
+}
+
+#[test]
+fn jacobian_matches_finite_differences_plain() {
+    check_jacobian(&Plain, &PLAIN_TRUTH).unwrap_or_else(|e| panic!("{e}"));
+}
+
+#[test]
+fn jacobian_matches_finite_differences_corrected() {
+    check_jacobian(&Corrected, &CORR_TRUTH).unwrap_or_else(|e| panic!("{e}"));
+}
+
+#[test]
+fn jacobian_check_catches_a_wrong_derivative() {
+    /// Plain with ∂f/∂q deliberately off by 1 %.
+    struct Wrong;
+    impl ScalingModel for Wrong {
+        fn name(&self) -> &'static str {
+            "wrong"
+        }
+        fn param_names(&self) -> &[&'static str] {
+            Plain.param_names()
+        }
+        fn index(&self, r: Role) -> Option<usize> {
+            Plain.index(r)
+        }
+        fn eval(&self, p: &[f64], phi: f64, gdot: f64, g: &mut [f64]) -> f64 {
+            let f = Plain.eval(p, phi, gdot, g);
+            g[1] *= 1.01;
+            f
+        }
+        fn scaling_x(&self, p: &[f64], phi: f64, gdot: f64) -> f64 {
+            Plain.scaling_x(p, phi, gdot)
+        }
+    }
+    let r = check_jacobian(&Wrong, &PLAIN_TRUTH);
+    assert!(
+        r.is_err_and(|e| e.contains("d/dq")),
+        "a 1 % error in ∂f/∂q must be caught"
+    );
+}
+
+#[test]
+fn lm_linear_model_has_the_textbook_covariance() {
+    // y = a + b t with errors σᵢ: Cov = (AᵀWA)⁻¹ exactly, independent of the
+    // scatter (not rescaled by χ²_dof).
+    let t: Vec<f64> = (0..10).map(f64::from).collect();
+    let err: Vec<f64> = t.iter().map(|x| 0.1 + 0.01 * x).collect();
+    let y: Vec<f64> = t
+        .iter()
+        .enumerate()
+        .map(|(i, x)| 2.0 + 0.5 * x + if i % 2 == 0 { 0.3 } else { -0.3 })
+        .collect();
+    let model = |i: usize, p: &[f64], g: &mut [f64]| {
+        g[0] = 1.0;
+        g[1] = t[i];
+        p[0] + p[1] * t[i]
+    };
+    let fit = weighted_lm(
+        &model,
+        &y,
+        &err,
+        &[0.0, 0.0],
+        &[true, true],
+        &LmSettings::default(),
+    );
+    let s = fit.outcome.as_ref().expect("linear fit has numbers");
+    let (mut sw, mut swx, mut swxx) = (0.0, 0.0, 0.0);
+    for (x, e) in t.iter().zip(&err) {
+        let w = 1.0 / (e * e);
+        sw += w;
+        swx += w * x;
+        swxx += w * x * x;
+    }
+    let det = sw * swxx - swx * swx;
+    // Covariance from SVD vs closed form: agreement to ~1e-10 relative
+    // (condition ~1e3 costs 3 of 16 digits).
+    assert!(close(s.cov(0, 0), swxx / det, 1e-9, 0.0));
+    assert!(close(s.cov(1, 1), sw / det, 1e-9, 0.0));
+    assert!(close(s.cov(0, 1), -swx / det, 1e-9, 0.0));
+    assert!(fit.converged());
+    // χ²_dof is reported, not folded into the errors: the scatter is ~3σ.
+    assert!(s.chi2_dof > 3.0, "chi2_dof {}", s.chi2_dof);
+}
+
+#[test]
+fn too_few_points_is_a_reported_failure() {
+    let pts = synthetic(&Plain, &PLAIN_TRUTH, 3);
+    // γ̇ ≤ 3e-8 leaves one γ̇ and |x| ≤ 0.05 a handful of φ: fewer than 9.
+    let w = Window {
+        gdot_max: 3e-8,
+        x_max: 0.05,
+        phi_min: 0.838,
+        phi_max: 0.846,
+    };
+    let row = fit_window(
+        &Plain,
+        Observable::P,
+        &pts,
+        &w,
+        &PLAIN_TRUTH,
+        &[true; 9],
+        &ScanSettings::default(),
+    );
+    assert!(!row.converged());
+    assert_eq!(row.selection, Selection::Failed);
+    assert!(
+        matches!(
+            row.fit.outcome,
+            Err(FitFailure::TooFewPoints { n_free: 9, .. })
+        ),
+        "{:?}",
+        row.fit.outcome
+    );
+    assert!(row.param("phiJ").is_none() && row.beta().is_none() && row.chi2_dof().is_none());
+    assert!(row.status().contains("too few points"));
+}
+
+#[test]
+fn singular_jacobian_is_a_reported_failure() {
+    // One γ̇ only: q ln γ̇ and a₀ enter identically, so JᵀWJ is singular.
+    let pts: Vec<DataPoint> = synthetic(&Plain, &PLAIN_TRUTH, 4)
+        .into_iter()
+        .filter(|p| p.gdot == 1e-6)
+        .collect();
+    assert!(
+        pts.len() > 9,
+        "need enough points to reach the Jacobian: {}",
+        pts.len()
+    );
+    let w = Window {
+        gdot_max: 1e-6,
+        x_max: 10.0,
+        phi_min: 0.0,
+        phi_max: 1.0,
+    };
+    let row = fit_window(
+        &Plain,
+        Observable::P,
+        &pts,
+        &w,
+        &PLAIN_TRUTH,
+        &[true; 9],
+        &ScanSettings::default(),
+    );
+    assert!(!row.converged());
+    assert!(
+        matches!(row.fit.outcome, Err(FitFailure::Singular { .. })),
+        "{:?}",
+        row.fit.outcome.as_ref().map(|s| s.condition)
+    );
+}
+
+#[test]
+fn fixed_parameters_stay_fixed_and_have_zero_error() {
+    let pts = synthetic(&Plain, &PLAIN_TRUTH, 5);
+    let w = Window {
+        gdot_max: 1e-5,
+        x_max: 0.3,
+        phi_min: 0.838,
+        phi_max: 0.846,
+    };
+    let mut free = [true; 9];
+    free[1] = false;
+    free[2] = false;
+    let row = fit_window(
+        &Plain,
+        Observable::P,
+        &pts,
+        &w,
+        &PLAIN_TRUTH,
+        &free,
+        &ScanSettings::default(),
+    );
+    assert!(row.converged(), "{}", row.status());
+    let q = row.param("q").expect("q");
+    assert_eq!(q.value.to_bits(), PLAIN_TRUTH[1].to_bits());
+    assert!(q.err.abs() < f64::MIN_POSITIVE);
+    // β = (2 − q)/s is then exact too.
+    let b = row.beta().expect("beta");
+    assert!(close(b.value, (2.0 - 0.38) / 0.32, 1e-12, 0.0));
+    assert!(b.err.abs() < f64::MIN_POSITIVE);
+}
+
+fn small_grid() -> ScanSettings {
+    ScanSettings {
+        gdot_max: vec![1e-5, 1e-6],
+        x_max: vec![0.2, 0.4],
+        ..ScanSettings::default()
+    }
+}
+
+#[test]
+fn plain_fit_recovers_truth_over_windows_and_seeds() {
+    for seed in [11, 12, 13] {
+        let pts = synthetic(&Plain, &PLAIN_TRUTH, seed);
+        let rows = scan_plain(&pts, Observable::P, &small_grid());
+        for row in &rows {
+            assert!(
+                row.converged(),
+                "seed {seed} window {} {}: {}",
+                row.gdot_max,
+                row.x_max,
+                row.status()
+            );
+            for (name, k) in [("phiJ", 0), ("q", 1), ("inv_znu", 2)] {
+                if let Err(e) = within_sigma(row, name, PLAIN_TRUTH[k], 3.0) {
+                    panic!("seed {seed} window {} {}: {e}", row.gdot_max, row.x_max);
+                }
+            }
+            let c = row.chi2_dof().expect("chi2");
+            // χ²_dof of n ≳ 40 points has sd √(2/dof) ≲ 0.22: 0.4…1.7 is > 3 sd.
+            assert!(
+                (0.4..1.7).contains(&c),
+                "seed {seed}: chi2_dof {c} n {}",
+                row.n_points()
+            );
+            let b = row.beta().expect("beta");
+            assert!((b.value - (2.0 - 0.38) / 0.32).abs() <= 3.0 * b.err);
+        }
+    }
+}
+
+/// At 1 % noise the corrected model's likelihood is visibly non-Gaussian in
+/// q and ω/z (over 200 seeds with the window fixed at the truth, the pulls of
+/// q and ω/z had sd 1.9 and 2.6; at 0.1 % noise all four had sd ≈ 1.0 and
+/// mean ≈ 0), so a strict "every window within 3σ" would be a coin toss.
+/// The test asks what a correct fit guarantees: most windows converge with
+/// χ²_dof ≈ 1, at least 90 % of the (window, parameter) pulls lie within 3σ,
+/// and none beyond 6σ. A covariance too small by 2× fails the 90 % bound.
+#[test]
+fn corrected_fit_recovers_truth_over_windows_and_seeds() {
+    let settings = ScanSettings {
+        gdot_max: vec![1e-4, 2e-5],
+        x_max: vec![0.2, 0.3],
+        ..ScanSettings::default()
+    };
+    let (mut rows_total, mut rows_ok, mut within, mut pulls_n) = (0, 0, 0, 0);
+    for seed in [21, 22, 23, 24, 25] {
+        let pts = synthetic(&Corrected, &CORR_TRUTH, seed);
+        let plain = scan_plain(&pts, Observable::Sigma, &settings);
+        let rows = scan_corrected(&pts, Observable::Sigma, &plain, &settings);
+        for row in &rows {
+            rows_total += 1;
+            let at = format!("seed {seed} window {} {}", row.gdot_max, row.x_max);
+            assert!(row.starts >= 2 && row.starts_agreed >= 1, "{at}");
+            if !row.converged() {
+                continue;
+            }
+            rows_ok += 1;
+            let c = row.chi2_dof().expect("chi2");
+            assert!(
+                (0.4..1.7).contains(&c),
+                "{at}: chi2_dof {c} n {}",
+                row.n_points()
+            );
+            for (name, k) in [("phiJ", 0), ("q", 1), ("inv_znu", 2), ("omega_z", 3)] {
+                let e = row.param(name).expect("converged row has numbers");
+                let pull = (e.value - CORR_TRUTH[k]) / e.err;
+                assert!(pull.abs() < 6.0, "{at}: {name} pull {pull}");
+                pulls_n += 1;
+                within += usize::from(pull.abs() <= 3.0);
+            }
+        }
+    }
+    assert!(
+        rows_ok * 10 >= rows_total * 8,
+        "{rows_ok}/{rows_total} windows converged"
+    );
+    assert!(
+        within * 10 >= pulls_n * 9,
+        "{within}/{pulls_n} pulls within 3σ"
+    );
+}
+
+#[test]
+fn result_does_not_depend_on_row_order() {
+    let pts = synthetic(&Corrected, &CORR_TRUTH, 31);
+    let mut rev = pts.clone();
+    rev.reverse();
+    // A deterministic shuffle: interleave halves.
+    let (a, b) = rev.split_at(rev.len() / 2);
+    let shuffled: Vec<DataPoint> = b
+        .iter()
+        .zip(a)
+        .flat_map(|(x, y)| [*x, *y])
+        .chain(b.iter().skip(a.len()).copied())
+        .collect();
+    assert_eq!(shuffled.len(), pts.len());
+    let s = ScanSettings {
+        gdot_max: vec![2e-5],
+        x_max: vec![0.3],
+        ..ScanSettings::default()
+    };
+    let p1 = scan_plain(&pts, Observable::P, &s);
+    let p2 = scan_plain(&shuffled, Observable::P, &s);
+    assert_eq!(p1, p2);
+    let c1 = scan_corrected(&pts, Observable::P, &p1, &s);
+    let c2 = scan_corrected(&shuffled, Observable::P, &p2, &s);
+    assert_eq!(c1, c2);
+}
+
+#[test]
+fn result_does_not_depend_on_thread_count() {
+    let pts = synthetic(&Plain, &PLAIN_TRUTH, 41);
+    let s = small_grid();
+    let run = |threads: usize| {
+        rayon::ThreadPoolBuilder::new()
+            .num_threads(threads)
+            .build()
+            .expect("pool")
+            .install(|| scan_plain(&pts, Observable::P, &s))
+    };
+    assert_eq!(run(1), run(2));
+}
+
+#[test]
+fn plain_fit_to_corrected_data_drifts_and_the_audit_flags_it() {
+    // Strong corrections (b₀ large) so the leading form is visibly wrong at
+    // large γ̇_max, as in the paper's Figs. fitparams.
+    let mut truth = CORR_TRUTH;
+    truth[9] = 40.0;
+    let pts = synthetic(&Corrected, &truth, 51);
+    let settings = ScanSettings {
+        x_max: vec![0.3],
+        ..ScanSettings::default()
+    };
+    let rows = scan_plain(&pts, Observable::P, &settings);
+    let audit_s = AuditSettings {
+        k_smallest: 8,
+        ..AuditSettings::default()
+    };
+    let st = audit(&rows, &audit_s);
+    let drifting: Vec<&str> = st
+        .iter()
+        .filter(|r| r.verdict == Verdict::Drifting)
+        .map(|r| r.parameter.as_str())
+        .collect();
+    assert!(
+        !drifting.is_empty(),
+        "{:#?}",
+        st.iter().map(|r| &r.sentence).collect::<Vec<_>>()
+    );
+    // And the same audit on data that follow the plain model finds no drift.
+    let clean = scan_plain(
+        &synthetic(&Plain, &PLAIN_TRUTH, 52),
+        Observable::P,
+        &settings,
+    );
+    let st2 = audit(&clean, &audit_s);
+    assert!(
+        st2.iter().all(|r| r.verdict != Verdict::Drifting),
+        "{:#?}",
+        st2.iter().map(|r| &r.sentence).collect::<Vec<_>>()
+    );
+    assert!(
+        st2.iter()
+            .any(|r| r.verdict == Verdict::Stable && r.parameter == "beta")
+    );
+}
+
+#[test]
+fn format_pm_rounds_to_the_error() {
+    assert_eq!(format_pm(5.0123, 0.4), "5.0 ± 0.4");
+    assert_eq!(format_pm(0.843_349, 0.000_10), "0.84335 ± 0.00010");
+    assert_ne!(format_pm(5.0123, 0.4), "5.01 ± 0.40");
+}
