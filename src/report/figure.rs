@@ -221,14 +221,42 @@ impl Figure {
     /// When plotters fails to draw or the PNG encoder fails.
     pub fn to_png(&self) -> Result<Vec<u8>, String> {
         register_fonts();
-        let (w, h) = self.size();
+        let fig = self.for_raster();
+        let (w, h) = fig.size();
         let mut buf = vec![255u8; (w as usize) * (h as usize) * 3];
         {
             let root = BitMapBackend::with_buffer(&mut buf, (w, h)).into_drawing_area();
-            draw_figure(self, &root)?;
+            draw_figure(&fig, &root)?;
             root.present().map_err(|e| e.to_string())?;
         }
         encode_png(&buf, w, h)
+    }
+}
+
+impl Figure {
+    /// The same figure with its text adapted to plotters' raster text, which
+    /// places every glyph at its bounding box (ignoring side bearings): a
+    /// combining dot written after γ would land beside it, so for the PNG it
+    /// goes first and lands on γ's shoulder, where it reads as γ̇.
+    fn for_raster(&self) -> Figure {
+        let t = |s: &str| s.replace("γ\u{307}", "\u{307}γ");
+        let mut f = self.clone();
+        for p in &mut f.panels {
+            p.title = t(&p.title);
+            p.x.label = t(&p.x.label);
+            p.y.label = t(&p.y.label);
+            for s in &mut p.series {
+                s.label = t(&s.label);
+            }
+            for l in &mut p.lines {
+                l.label = l.label.as_deref().map(t);
+            }
+            for n in &mut p.notes {
+                *n = t(n);
+            }
+            p.empty = p.empty.as_deref().map(t);
+        }
+        f
     }
 }
 
@@ -275,26 +303,31 @@ fn padded(vals: &[f64], log: bool) -> Option<(f64, f64)> {
         return None;
     }
     let span = hi - lo;
-    let min_pad = if log {
-        0.1
+    let pad = if log {
+        (span * 0.06).max(0.1)
+    } else if span > 1e-12 * hi.abs().max(lo.abs()) {
+        span * 0.06
     } else {
-        (hi.abs().max(lo.abs()) * 0.05).max(1e-12)
+        (hi.abs() * 0.05).max(1e-12)
     };
-    let pad = (span * 0.06).max(min_pad);
     Some((lo - pad, hi + pad))
 }
 
-/// Tick label for a log10-space value: powers of ten when the axis spans a
-/// decade or more, plain numbers otherwise.
+/// Tick label for a log10-space value: powers of ten when the axis spans two
+/// decades or more, plain numbers (two significant digits) otherwise.
 fn log_label(v: f64, span: f64) -> String {
-    if span >= 1.0 {
+    if span >= 2.0 {
         let k = v.round();
         if (v - k).abs() < 1e-6 {
             return pow10(k);
         }
         return String::new();
     }
-    short(10f64.powf(v))
+    let x = 10f64.powf(v);
+    #[allow(clippy::cast_possible_truncation)]
+    let mag = x.log10().floor() as i32;
+    let unit = 10f64.powi(mag - 1);
+    short((x / unit).round() * unit)
 }
 
 fn pow10(k: f64) -> String {
@@ -318,6 +351,11 @@ fn pow10(k: f64) -> String {
         })
         .collect();
     format!("10{sup}")
+}
+
+/// A tick at rounding distance from zero (−1.1e-16 from summing steps) is 0.
+fn snap(v: f64, span: f64) -> f64 {
+    if v.abs() < 1e-9 * span.abs() { 0.0 } else { v }
 }
 
 /// Short tick label for a linear value.
@@ -517,14 +555,14 @@ where
         if xa.log {
             log_label(*v, xspan)
         } else {
-            short(*v)
+            short(snap(*v, xspan))
         }
     };
     let yfmt = |v: &f64| {
         if ya.log {
             log_label(*v, yspan)
         } else {
-            short(*v)
+            short(snap(*v, yspan))
         }
     };
     chart
@@ -534,8 +572,8 @@ where
         .y_desc(ya.label.clone())
         .axis_desc_style(text(16))
         .label_style(text(13))
-        .x_labels(if xa.log { 12 } else { 6 })
-        .y_labels(if ya.log { 12 } else { 6 })
+        .x_labels(if xa.log && xspan >= 2.0 { 12 } else { 6 })
+        .y_labels(if ya.log && yspan >= 2.0 { 12 } else { 6 })
         .x_label_formatter(&xfmt)
         .y_label_formatter(&yfmt)
         .draw()

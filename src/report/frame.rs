@@ -61,7 +61,12 @@ pub fn fmt_num(v: f64) -> String {
         let s = s.trim_end_matches('0').trim_end_matches('.');
         s.to_string()
     } else {
-        format!("{v:.4e}")
+        // Five significant digits, trailing zeros of the mantissa dropped.
+        let s = format!("{v:.4e}");
+        match s.split_once('e') {
+            Some((m, e)) => format!("{}e{e}", m.trim_end_matches('0').trim_end_matches('.')),
+            None => s,
+        }
     }
 }
 
@@ -197,7 +202,8 @@ mod tests {
     #[test]
     fn numbers_format_deterministically() {
         assert_eq!(fmt_num(0.84335), "0.84335");
-        assert_eq!(fmt_num(5e-6), "5.0000e-6");
+        assert_eq!(fmt_num(5e-6), "5e-6");
+        assert_eq!(fmt_num(2.5e-5), "2.5e-5");
         assert_eq!(fmt_num(2.0), "2");
         assert_eq!(fmt_num(0.0), "0");
     }

@@ -1,0 +1,492 @@
+//! `index.html` (self-contained: no network, images are files beside it) and
+//! `report.md` (the same content for a code host), written from the figures
+//! and tables. Deterministic: the only dates printed come from the store.
+
+use std::fmt::Write as _;
+
+use super::figure::Figure;
+use super::frame::{Frame, fmt_num};
+use super::input::ReportInput;
+
+/// The paper's Table I, Bagnoldian row (and the Newtonian row it compares with).
+pub const PAPER_TABLE1: [(&str, [&str; 7]); 2] = [
+    (
+        "paper: Bagnoldian (this model)",
+        [
+            "0.84335 ± 0.00010",
+            "0.38 ± 0.05",
+            "0.32 ± 0.02",
+            "5.0 ± 0.4",
+            "1.15 ± 0.05",
+            "0.35 ± 0.07",
+            "1.1 ± 0.3",
+        ],
+    ),
+    (
+        "paper: Newtonian (Ref. OlssonTeitelScaling)",
+        [
+            "0.8435 ± 0.0002",
+            "0.28 ± 0.02",
+            "0.26 ± 0.02",
+            "2.8 ± 0.3",
+            "1.08 ± 0.03",
+            "0.29 ± 0.03",
+            "1.10 ± 0.06",
+        ],
+    ),
+];
+const T1_COLS: [&str; 7] = ["phiJ", "q", "inv_znu", "beta", "y", "omega_z", "omega_nu"];
+const T1_HEAD: [&str; 7] = ["φ_J", "q", "1/zν", "β = (2 − q)zν", "y = q zν", "ω/z", "ων"];
+
+/// A plain table: header and rows of text.
+struct Grid {
+    head: Vec<String>,
+    rows: Vec<Vec<String>>,
+}
+
+fn esc(s: &str) -> String {
+    s.replace('&', "&amp;")
+        .replace('<', "&lt;")
+        .replace('>', "&gt;")
+        .replace('"', "&quot;")
+}
+
+fn md_cell(s: &str) -> String {
+    s.replace('|', "\\|")
+}
+
+impl Grid {
+    fn html(&self) -> String {
+        let mut s = String::from("<table>\n<thead><tr>");
+        for h in &self.head {
+            let _ = write!(s, "<th>{}</th>", esc(h));
+        }
+        s.push_str("</tr></thead>\n<tbody>\n");
+        for r in &self.rows {
+            s.push_str("<tr>");
+            for c in r {
+                let _ = write!(s, "<td>{}</td>", esc(c));
+            }
+            s.push_str("</tr>\n");
+        }
+        s.push_str("</tbody></table>\n");
+        s
+    }
+
+    fn md(&self) -> String {
+        let mut s = format!(
+            "| {} |\n",
+            self.head
+                .iter()
+                .map(|h| md_cell(h))
+                .collect::<Vec<_>>()
+                .join(" | ")
+        );
+        let _ = writeln!(s, "|{}", "---|".repeat(self.head.len()));
+        for r in &self.rows {
+            let _ = writeln!(
+                s,
+                "| {} |",
+                r.iter().map(|c| md_cell(c)).collect::<Vec<_>>().join(" | ")
+            );
+        }
+        s
+    }
+}
+
+/// Table I: this run's rows (whatever the `table1` stage wrote) beside the
+/// paper's.
+fn table1(input: &ReportInput) -> (Grid, Option<String>) {
+    let mut head = vec!["source".to_string()];
+    head.extend(T1_HEAD.iter().map(|s| (*s).to_string()));
+    head.push("status".into());
+    let mut rows = Vec::new();
+    let mut note = None;
+    match input.table("table1") {
+        Some(t) if t.n_rows() > 0 => {
+            let src = t
+                .strs("source")
+                .unwrap_or_else(|| vec!["this run".into(); t.n_rows()]);
+            let status = t.strs("status");
+            for (i, s) in src.iter().enumerate() {
+                if s.to_lowercase().contains("paper") {
+                    continue; // the paper's values are printed from the paper itself below
+                }
+                let mut r = vec![s.clone()];
+                for c in T1_COLS {
+                    r.push(cell_pm(t, i, c));
+                }
+                r.push(
+                    status
+                        .as_ref()
+                        .and_then(|v| v.get(i).cloned())
+                        .unwrap_or_default(),
+                );
+                rows.push(r);
+            }
+        }
+        Some(t) => {
+            note = Some(
+                t.reason()
+                    .unwrap_or_else(|| "the table1 stage wrote no rows".into()),
+            )
+        }
+        None => note = Some("the store has no table1 output for this campaign".into()),
+    }
+    for (name, vals) in PAPER_TABLE1 {
+        let mut r = vec![name.to_string()];
+        r.extend(vals.iter().map(|v| (*v).to_string()));
+        r.push("published".into());
+        rows.push(r);
+    }
+    (Grid { head, rows }, note)
+}
+
+fn cell_pm(t: &Frame, i: usize, c: &str) -> String {
+    let Some(v) = t
+        .f64s(c)
+        .and_then(|v| v.get(i).copied())
+        .filter(|v| v.is_finite())
+    else {
+        return "—".into();
+    };
+    match t
+        .f64s(&format!("{c}_err"))
+        .and_then(|e| e.get(i).copied())
+        .filter(|e| e.is_finite() && *e > 0.0)
+    {
+        Some(e) => super::figures::pm(v, e),
+        None => fmt_num(v),
+    }
+}
+
+/// The stability audit in words: its `sentence` column (one per model ×
+/// observable × parameter × x_max), grouped by verdict.
+fn stability(input: &ReportInput) -> Vec<String> {
+    let Some(t) = input.table("stability") else {
+        return vec!["No stability audit in the store for this campaign.".into()];
+    };
+    if t.n_rows() == 0 {
+        return vec![
+            t.reason()
+                .unwrap_or_else(|| "The stability audit found no windows to audit.".into()),
+        ];
+    }
+    if let Some(s) = t.strs("sentence") {
+        let verdict = t
+            .strs("verdict")
+            .unwrap_or_else(|| vec![String::new(); s.len()]);
+        let mut out: Vec<(String, String)> =
+            s.into_iter().zip(verdict).map(|(s, v)| (v, s)).collect();
+        // Stable order: by verdict name, then as the stage wrote them.
+        out.sort_by(|a, b| a.0.cmp(&b.0));
+        return out
+            .into_iter()
+            .map(|(v, s)| {
+                if v.is_empty() {
+                    s
+                } else {
+                    format!("[{v}] {s}")
+                }
+            })
+            .collect();
+    }
+    let names: Vec<String> = t.names().map(String::from).collect();
+    (0..t.n_rows())
+        .map(|i| {
+            names
+                .iter()
+                .filter_map(|n| Some(format!("{n} = {}", t.column(n)?.cell(i))))
+                .collect::<Vec<_>>()
+                .join(", ")
+        })
+        .collect()
+}
+
+/// The campaign as run: configured entries plus what the averages show.
+fn campaign(input: &ReportInput) -> Grid {
+    let mut rows: Vec<Vec<String>> = input
+        .campaign
+        .iter()
+        .map(|(k, v)| vec![k.clone(), v.clone()])
+        .collect();
+    if let Some(a) = input.table("averages") {
+        let distinct = |c: &str, desc: bool| -> Option<String> {
+            let mut v = a.f64s(c)?;
+            v.retain(|x| x.is_finite());
+            v.sort_by(|x, y| if desc { y.total_cmp(x) } else { x.total_cmp(y) });
+            v.dedup();
+            Some(v.into_iter().map(fmt_num).collect::<Vec<_>>().join(", "))
+        };
+        let _ = a;
+        if let Some(n) = distinct("N", false) {
+            rows.push(vec!["N (in averages)".into(), n]);
+        }
+        if let Some(p) = distinct("phi", false) {
+            rows.push(vec!["φ (in averages)".into(), p]);
+        }
+        if let Some(g) = distinct("gdot", true) {
+            rows.push(vec!["γ̇ ladder (in averages)".into(), g]);
+        }
+        if let (Some(g), Some(s)) = (a.f64s("gdot"), a.f64s("strain")) {
+            let mut per: Vec<(f64, f64, f64)> = Vec::new();
+            for (g, s) in g.into_iter().zip(s) {
+                match per.iter_mut().find(|e| e.0 == g) {
+                    Some(e) => {
+                        e.1 = e.1.min(s);
+                        e.2 = e.2.max(s);
+                    }
+                    None => per.push((g, s, s)),
+                }
+            }
+            per.sort_by(|a, b| b.0.total_cmp(&a.0));
+            let txt = per
+                .iter()
+                .map(|(g, lo, hi)| {
+                    if lo == hi {
+                        format!("γ̇ {}: {}", fmt_num(*g), fmt_num(*lo))
+                    } else {
+                        format!("γ̇ {}: {}–{}", fmt_num(*g), fmt_num(*lo), fmt_num(*hi))
+                    }
+                })
+                .collect::<Vec<_>>()
+                .join("; ");
+            rows.push(vec!["total strain per γ̇ (in averages)".into(), txt]);
+        }
+        rows.push(vec!["state points".into(), a.n_rows().to_string()]);
+    }
+    Grid {
+        head: vec!["".into(), "".into()],
+        rows,
+    }
+}
+
+/// UTC date of unix seconds (proleptic Gregorian; Howard Hinnant's
+/// days-from-civil inverse), so no date crate is needed.
+#[must_use]
+pub fn utc(secs: u64) -> String {
+    let days = i64::try_from(secs / 86_400).unwrap_or(0);
+    let rem = secs % 86_400;
+    let z = days + 719_468;
+    let era = z.div_euclid(146_097);
+    let doe = z - era * 146_097;
+    let yoe = (doe - doe / 1460 + doe / 36_524 - doe / 146_096) / 365;
+    let y = yoe + era * 400;
+    let doy = doe - (365 * yoe + yoe / 4 - yoe / 100);
+    let mp = (5 * doy + 2) / 153;
+    let d = doy - (153 * mp + 2) / 5 + 1;
+    let m = if mp < 10 { mp + 3 } else { mp - 9 };
+    let y = if m <= 2 { y + 1 } else { y };
+    format!(
+        "{y:04}-{m:02}-{d:02} {:02}:{:02}:{:02} UTC",
+        rem / 3600,
+        (rem % 3600) / 60,
+        rem % 60
+    )
+}
+
+fn provenance(input: &ReportInput) -> Grid {
+    let head = [
+        "stage",
+        "table",
+        "key",
+        "stage version",
+        "program",
+        "wall time",
+        "threads",
+        "written",
+    ];
+    let mut recs = input.provenance.clone();
+    recs.sort_by(|a, b| (&a.stage, &a.table, &a.key).cmp(&(&b.stage, &b.table, &b.key)));
+    let rows = recs
+        .iter()
+        .map(|r| {
+            vec![
+                r.stage.clone(),
+                r.table.clone(),
+                r.key.clone(),
+                r.stage_version.clone(),
+                r.program_version.clone(),
+                format!("{:.2} s", r.wall_s),
+                r.threads.to_string(),
+                if r.created_at == 0 {
+                    String::new()
+                } else {
+                    utc(r.created_at)
+                },
+            ]
+        })
+        .collect();
+    Grid {
+        head: head.iter().map(|s| (*s).to_string()).collect(),
+        rows,
+    }
+}
+
+/// Total wall time per stage (summed over its runs; a stage's tables share
+/// one run, so each key counts once).
+fn wall_per_stage(input: &ReportInput) -> Grid {
+    let mut per: std::collections::BTreeMap<String, (std::collections::BTreeSet<String>, f64)> =
+        Default::default();
+    for r in &input.provenance {
+        let e = per.entry(r.stage.clone()).or_default();
+        if e.0.insert(r.key.clone()) {
+            e.1 += r.wall_s;
+        }
+    }
+    Grid {
+        head: vec!["stage".into(), "runs".into(), "wall time".into()],
+        rows: per
+            .into_iter()
+            .map(|(s, (k, w))| vec![s, k.len().to_string(), format!("{w:.2} s")])
+            .collect(),
+    }
+}
+
+/// Table files the report links to: `tables/<name>.csv` and `.md`.
+fn table_links(input: &ReportInput) -> Vec<String> {
+    input.exports.keys().cloned().collect()
+}
+
+/// The HTML page.
+#[must_use]
+pub fn html(input: &ReportInput, figs: &[Figure]) -> String {
+    let mut s = String::new();
+    let title = "jamming — critical scaling of Bagnold rheology (Vågberg, Olsson &amp; Teitel, PRE 93, 052902, 2016)";
+    let _ = write!(
+        s,
+        "<!DOCTYPE html>\n<html lang=\"en\">\n<head>\n<meta charset=\"utf-8\">\n<title>jamming report</title>\n<style>\n\
+         body {{ font-family: sans-serif; max-width: 1100px; margin: 1em auto; padding: 0 1em; color: #111; }}\n\
+         table {{ border-collapse: collapse; margin: 0.5em 0; font-size: 0.9em; }}\n\
+         th, td {{ border: 1px solid #bbb; padding: 0.2em 0.5em; text-align: left; }}\n\
+         figure {{ margin: 1.5em 0; border-top: 1px solid #ddd; padding-top: 0.5em; }}\n\
+         figure img {{ max-width: 100%; height: auto; }}\n\
+         figcaption {{ font-size: 0.9em; }}\n code {{ font-size: 0.9em; }}\n</style>\n</head>\n<body>\n<h1>{title}</h1>\n"
+    );
+    let _ = writeln!(
+        s,
+        "<p>Written by jamming {} from the store, without recomputing anything.</p>",
+        esc(&input.program_version)
+    );
+    s.push_str("<div id=\"img-status\" data-loaded=\"pending\"></div>\n");
+    s.push_str("<nav><p>");
+    for f in figs {
+        let _ = write!(s, "<a href=\"#{0}\">{0}</a> ", esc(&f.name));
+    }
+    s.push_str("</p></nav>\n<h2 id=\"campaign\">Campaign</h2>\n");
+    s.push_str(&campaign(input).html());
+
+    s.push_str("<h2 id=\"table1\">Table I: critical parameters, this run beside the paper</h2>\n");
+    let (t1, note) = table1(input);
+    if let Some(n) = note {
+        let _ = writeln!(s, "<p><em>This run: {}</em></p>", esc(&n));
+    }
+    s.push_str(&t1.html());
+
+    s.push_str("<h2 id=\"stability\">Stability of the fitted parameters as the window shrinks</h2>\n<ul>\n");
+    for l in stability(input) {
+        let _ = writeln!(s, "<li>{}</li>", esc(&l));
+    }
+    s.push_str("</ul>\n<h2 id=\"figures\">Figures</h2>\n");
+    for f in figs {
+        let _ = write!(
+            s,
+            "<figure id=\"{n}\">\n<img src=\"figures/{n}.png\" alt=\"Fig. {n}\" width=\"{w}\" height=\"{h}\">\n\
+             <figcaption><b>Fig. {n}.</b> {c} <a href=\"figures/{n}.svg\">[SVG]</a></figcaption>\n</figure>\n",
+            n = esc(&f.name),
+            w = f.size().0,
+            h = f.size().1,
+            c = esc(&f.caption)
+        );
+    }
+    s.push_str("<h2 id=\"tables\">Tables</h2>\n<ul>\n");
+    for t in table_links(input) {
+        let _ = writeln!(
+            s,
+            "<li><a href=\"tables/{0}.csv\">{0}.csv</a> (<a href=\"tables/{0}.md\">md</a>)</li>",
+            esc(&t)
+        );
+    }
+    s.push_str("</ul>\n<h2 id=\"provenance\">Provenance</h2>\n");
+    let _ = writeln!(
+        s,
+        "<p>Program version: {}.</p>",
+        esc(&input.program_version)
+    );
+    s.push_str(&wall_per_stage(input).html());
+    s.push_str(&provenance(input).html());
+    // Lets a headless browser (tests/report.rs) read back how many images
+    // actually decoded: it dumps the DOM after the load event.
+    s.push_str(
+        "<script>\nwindow.addEventListener('load', function () {\n  var imgs = document.images, ok = 0;\n  \
+         for (var i = 0; i < imgs.length; i++) { if (imgs[i].complete && imgs[i].naturalWidth > 0) ok++; }\n  \
+         var d = document.getElementById('img-status');\n  d.setAttribute('data-loaded', String(ok));\n  \
+         d.setAttribute('data-total', String(imgs.length));\n  d.textContent = ok + ' of ' + imgs.length + ' figures loaded';\n});\n</script>\n",
+    );
+    s.push_str("</body>\n</html>\n");
+    s
+}
+
+/// The Markdown page, same content.
+#[must_use]
+pub fn markdown(input: &ReportInput, figs: &[Figure]) -> String {
+    let mut s = String::from("# jamming — critical scaling of Bagnold rheology\n\n");
+    let _ = writeln!(
+        s,
+        "Reproduction of Vågberg, Olsson & Teitel, PRE 93, 052902 (2016). Written by jamming {} from the store, without \
+         recomputing anything. Open `index.html` for the same content in a browser.\n",
+        input.program_version
+    );
+    s.push_str("## Campaign\n\n");
+    let c = campaign(input);
+    s.push_str("| | |\n|---|---|\n");
+    for r in &c.rows {
+        let _ = writeln!(s, "| {} | {} |", md_cell(&r[0]), md_cell(&r[1]));
+    }
+    s.push_str("\n## Table I: critical parameters, this run beside the paper\n\n");
+    let (t1, note) = table1(input);
+    if let Some(n) = note {
+        let _ = writeln!(s, "*This run: {n}*\n");
+    }
+    s.push_str(&t1.md());
+    s.push_str("\n## Stability of the fitted parameters as the window shrinks\n\n");
+    for l in stability(input) {
+        let _ = writeln!(s, "- {l}");
+    }
+    s.push_str("\n## Figures\n\n");
+    for f in figs {
+        let _ = writeln!(
+            s,
+            "### Fig. {0}\n\n![Fig. {0}](figures/{0}.svg)\n\n{1} ([PNG](figures/{0}.png))\n",
+            f.name, f.caption
+        );
+    }
+    s.push_str("## Tables\n\n");
+    for t in table_links(input) {
+        let _ = writeln!(s, "- [{t}.csv](tables/{t}.csv) ([md](tables/{t}.md))");
+    }
+    s.push_str("\n## Provenance\n\n");
+    let _ = writeln!(s, "Program version: {}.\n", input.program_version);
+    s.push_str(&wall_per_stage(input).md());
+    s.push('\n');
+    s.push_str(&provenance(input).md());
+    s
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn utc_dates() {
+        assert_eq!(utc(0), "1970-01-01 00:00:00 UTC");
+        assert_eq!(utc(951_782_400), "2000-02-29 00:00:00 UTC");
+        assert_eq!(utc(1_796_083_200 + 3661), "2026-12-01 01:01:01 UTC");
+    }
+
+    #[test]
+    fn escapes_html() {
+        assert_eq!(esc("a<b & \"c\""), "a&lt;b &amp; &quot;c&quot;");
+        assert_eq!(md_cell("a|b"), "a\\|b");
+    }
+}
