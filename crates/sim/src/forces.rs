@@ -81,8 +81,9 @@ fn gather_one<P: PairForce, const STRESS: bool>(
             continue;
         }
         let r = r2.sqrt();
-        let inv_r = 1.0 / r;
-        let (fel, v) = pot.force_energy(r, dij);
+        let inv_dr = 1.0 / (dij * r);
+        let inv_r = dij * inv_dr;
+        let (fel, v) = pot.force_energy(r, r * inv_dr);
         let fdis = -inp.kd * (dvx * dx + dvy * dy) * inv_r;
         let f = (fel + fdis) * inv_r;
         fx += f * dx;

@@ -34,7 +34,8 @@ fn bad(field: &'static str, value: impl std::fmt::Display, reason: &'static str)
 pub struct Model {
     /// Exponent α of the elastic potential (2 = harmonic).
     pub alpha: f64,
-    /// Elasticity parameter Q = τ_d/τ_e; the damping constant is k_d = 1/Q.
+    /// Elasticity parameter Q = τ_d/τ_e; the damping constant is k_d = 1/Q
+    /// (Q = ∞: no dissipation).
     pub q: f64,
     /// Diameter ratio d_b/d_s of the two species (50/50 by number).
     pub size_ratio: f64,
@@ -60,8 +61,9 @@ impl Model {
         if !(self.alpha.is_finite() && self.alpha > 1.0) {
             return Err(bad("alpha", self.alpha, "must be finite and > 1"));
         }
-        if !(self.q.is_finite() && self.q > 0.0) {
-            return Err(bad("q", self.q, "must be finite and > 0"));
+        // Q = ∞ is allowed: k_d = 0, no dissipation (energy-conservation tests).
+        if self.q.is_nan() || self.q <= 0.0 {
+            return Err(bad("q", self.q, "must be > 0 (inf: no dissipation)"));
         }
         if !(self.size_ratio.is_finite() && self.size_ratio >= 1.0) {
             return Err(bad(

@@ -4,8 +4,9 @@
 /// Elastic repulsion between overlapping disks, in units k_e = 1.
 pub trait PairForce: Sync + Send + Copy {
     /// Radial force magnitude f = −dV/dr (> 0: repulsive) at separation
-    /// `r < dij`, and the pair energy V.
-    fn force_energy(&self, r: f64, dij: f64) -> (f64, f64);
+    /// `r < d_ij`, and the pair energy V. Takes 1/d_ij, not d_ij: the hot
+    /// loop gets 1/d_ij and 1/r out of one division.
+    fn force_energy(&self, r: f64, inv_d: f64) -> (f64, f64);
 }
 
 /// α = 2: V = (1/2)(1 − r/d)², f = (1/d)(1 − r/d). The paper's choice, and
@@ -15,8 +16,7 @@ pub struct Harmonic;
 
 impl PairForce for Harmonic {
     #[inline(always)]
-    fn force_energy(&self, r: f64, dij: f64) -> (f64, f64) {
-        let inv_d = 1.0 / dij;
+    fn force_energy(&self, r: f64, inv_d: f64) -> (f64, f64) {
         let delta = 1.0 - r * inv_d;
         (delta * inv_d, 0.5 * delta * delta)
     }
@@ -30,8 +30,7 @@ pub struct PowerLaw {
 
 impl PairForce for PowerLaw {
     #[inline(always)]
-    fn force_energy(&self, r: f64, dij: f64) -> (f64, f64) {
-        let inv_d = 1.0 / dij;
+    fn force_energy(&self, r: f64, inv_d: f64) -> (f64, f64) {
         let delta = 1.0 - r * inv_d;
         let dam1 = delta.powf(self.alpha - 1.0);
         (dam1 * inv_d, dam1 * delta / self.alpha)
@@ -47,7 +46,7 @@ mod tests {
     /// contact (α = 2.5 has a singular V'''), and rounding ε·r/h < 1e-8.
     fn fd_force<P: PairForce>(p: P, r: f64, d: f64) -> f64 {
         let h = 1e-4 * (d - r);
-        -(p.force_energy(r + h, d).1 - p.force_energy(r - h, d).1) / (2.0 * h)
+        -(p.force_energy(r + h, 1.0 / d).1 - p.force_energy(r - h, 1.0 / d).1) / (2.0 * h)
     }
 
     fn agrees(a: f64, b: f64) -> bool {
@@ -61,11 +60,11 @@ mod tests {
         for d in [1.0, 1.2, 1.4] {
             for frac in [0.5, 0.8, 0.95, 0.999] {
                 let r = frac * d;
-                let f = Harmonic.force_energy(r, d).0;
+                let f = Harmonic.force_energy(r, 1.0 / d).0;
                 assert!(agrees(f, fd_force(Harmonic, r, d)), "harmonic d={d} r={r}");
                 for alpha in [2.0, 2.5] {
                     let p = PowerLaw { alpha };
-                    let f = p.force_energy(r, d).0;
+                    let f = p.force_energy(r, 1.0 / d).0;
                     assert!(agrees(f, fd_force(p, r, d)), "alpha={alpha} d={d} r={r}");
                 }
             }
@@ -76,7 +75,7 @@ mod tests {
     fn tolerance_helper_rejects_a_wrong_force() {
         // A force 1 % off must fail the comparison used above.
         let (r, d) = (0.9, 1.2);
-        let f = Harmonic.force_energy(r, d).0;
+        let f = Harmonic.force_energy(r, 1.0 / d).0;
         assert!(!agrees(1.01 * f, fd_force(Harmonic, r, d)));
     }
 

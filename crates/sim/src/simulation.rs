@@ -16,8 +16,8 @@ use crate::potential::{Harmonic, PairForce, PowerLaw};
 use crate::units;
 
 /// Verlet skin (in d_s). Larger means fewer rebuilds but more pairs checked
-/// per step; 0.3 as in the LAMMPS reference.
-pub const SKIN: f64 = 0.3;
+/// per step; 0.2 measured fastest at N = 4096, φ = 0.8434, γ̇ = 1e-4 (0.3: ~10 % slower).
+pub const SKIN: f64 = 0.2;
 /// Re-sort particles spatially every this many list builds (cache locality).
 pub const RESORT_EVERY: u64 = 10;
 
@@ -552,10 +552,13 @@ impl Simulation {
     /// how the run is cut into calls does not change any result.
     pub fn advance(&mut self, max_steps: u64) -> bool {
         let k = max_steps.min(self.total_steps - self.step);
-        match self.pot {
+        // Run the loop on a pool worker: parallel loops started from there
+        // skip the inject-and-block round trip of an outside thread.
+        let pot = self.pot;
+        rayon::scope(|_| match pot {
             Potential::Harmonic(p) => self.run_steps(p, HeunVerlet, k),
             Potential::Power(p) => self.run_steps(p, HeunVerlet, k),
-        }
+        });
         self.step == self.total_steps
     }
 

@@ -1,0 +1,71 @@
+//! Engine throughput without the CLI: `cargo bench -p jamming-sim -- N STEPS`
+//! (defaults 4096, 2000) at φ = 0.8434, γ̇ = 1e-4, after a warm-up of the
+//! same length, on the current rayon pool (`RAYON_NUM_THREADS`).
+
+use std::time::Instant;
+
+use jamming_sim::{Init, Length, Model, RunSpec, Simulation, StatePoint};
+
+fn main() {
+    let args: Vec<u64> = std::env::args()
+        .skip(1)
+        .filter_map(|a| a.parse().ok())
+        .collect();
+    let n = args.first().copied().unwrap_or(4096) as usize;
+    let steps = args.get(1).copied().unwrap_or(2000);
+    let spec = RunSpec::new(
+        Model::default(),
+        StatePoint {
+            n,
+            phi: 0.8434,
+            gdot: 1e-4,
+        },
+        Init::Random { seed: 1 },
+        Length::Steps(6 * steps),
+    );
+    let mut sim = match Simulation::new(spec) {
+        Ok(s) => s,
+        Err(e) => {
+            eprintln!("{e}");
+            return;
+        }
+    };
+    sim.advance(steps);
+    let b0 = sim.list_builds();
+    let ck = sim.checkpoint();
+    eprintln!(
+        "neighbours per particle {:.2}, contacts per particle {:.2}",
+        ck.list_j.len() as f64 / n as f64,
+        sim.check_forces(false).sums.contacts as f64 / n as f64
+    );
+    // Best of five segments: the machine is shared, and contention only
+    // ever slows a segment down.
+    let (mut s, mut cpu) = (f64::INFINITY, f64::INFINITY);
+    for _ in 0..5 {
+        let (t, c) = (Instant::now(), cpu_seconds());
+        sim.advance(steps);
+        s = s.min(t.elapsed().as_secs_f64());
+        cpu = cpu.min(cpu_seconds() - c);
+    }
+    let ps = n as f64 * steps as f64;
+    println!(
+        "N={n} steps={steps} threads={}: {:.2} M particle-steps/s wall, {:.2} M per CPU-second, {} list builds",
+        rayon::current_num_threads(),
+        ps / s / 1e6,
+        ps / cpu / 1e6,
+        sim.list_builds() - b0
+    );
+}
+
+/// User + system CPU time of this process (Linux /proc, 10 ms ticks).
+fn cpu_seconds() -> f64 {
+    let stat = std::fs::read_to_string("/proc/self/stat").unwrap_or_default();
+    let after = stat.rsplit(')').next().unwrap_or("");
+    let f: Vec<f64> = after
+        .split_whitespace()
+        .filter_map(|x| x.parse().ok())
+        .collect();
+    // Fields after the command: state is skipped by the parse filter, so
+    // utime and stime are at 10 and 11 (0-based) of the numeric ones.
+    f.get(10).copied().unwrap_or(0.0) / 100.0 + f.get(11).copied().unwrap_or(0.0) / 100.0
+}
