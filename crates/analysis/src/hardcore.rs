@@ -81,6 +81,19 @@ impl Outcome {
         }
     }
 
+    /// Back from the `status` and `reason` columns (an unknown status is
+    /// read as failed, keeping its text).
+    #[must_use]
+    pub fn from_columns(status: &str, reason: &str) -> Self {
+        match status {
+            "ok" => Outcome::Ok,
+            "empty" => Outcome::Empty(reason.to_owned()),
+            "provisional" => Outcome::Provisional(reason.to_owned()),
+            "failed" => Outcome::Failed(reason.to_owned()),
+            other => Outcome::Failed(format!("unknown status `{other}`: {reason}")),
+        }
+    }
+
     /// True for [`Outcome::Ok`].
     #[must_use]
     pub fn is_ok(&self) -> bool {

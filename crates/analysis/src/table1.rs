@@ -281,7 +281,10 @@ pub fn from_windows(windows: &[WindowFit], s: &Table1Settings) -> Table1Row {
                 .filter(|w| w.observable == obs)
                 .collect();
             if let Some(g) = of.iter().map(|w| w.gdot_max).min_by(f64::total_cmp) {
-                pick.extend(of.into_iter().filter(|w| w.gdot_max.to_bits() == g.to_bits()));
+                pick.extend(
+                    of.into_iter()
+                        .filter(|w| w.gdot_max.to_bits() == g.to_bits()),
+                );
             }
         }
         (
@@ -327,24 +330,47 @@ pub fn from_windows(windows: &[WindowFit], s: &Table1Settings) -> Table1Row {
 /// The "this run (hard-core I(φ), μ(φ))" row from the hardcore stage's fits.
 #[must_use]
 pub fn from_hardcore(fits: &[HardcoreFit]) -> Table1Row {
+    let none = (NONE, NONE, Outcome::Empty("no fit".into()));
+    let i = fits
+        .iter()
+        .find(|f| f.quantity == Quantity::I)
+        .map_or(none.clone(), |f| {
+            (
+                est(f.phi_j, f.phi_j_err),
+                est(f.beta, f.beta_err),
+                f.outcome.clone(),
+            )
+        });
+    let mu = fits
+        .iter()
+        .find(|f| f.quantity == Quantity::Mu)
+        .map_or(none, |f| {
+            (est(f.exponent, f.exponent_err), NONE, f.outcome.clone())
+        });
+    hardcore_row(i.0, i.1, &i.2, mu.0, &mu.2)
+}
+
+/// The hard-core row from its numbers (as read back from `hardcore.csv`).
+#[must_use]
+pub fn hardcore_row(
+    phi_j: Estimate,
+    beta: Estimate,
+    i_outcome: &Outcome,
+    omega_nu: Estimate,
+    mu_outcome: &Outcome,
+) -> Table1Row {
     let mut values = [NONE; 7];
-    let i = fits.iter().find(|f| f.quantity == Quantity::I);
-    let mu = fits.iter().find(|f| f.quantity == Quantity::Mu);
     let mut reasons = Vec::new();
-    match i {
-        Some(f) if f.outcome.is_ok() => {
-            values[Param::PhiJ as usize] = est(f.phi_j, f.phi_j_err);
-            values[Param::Beta as usize] = est(f.beta, f.beta_err);
-        }
-        Some(f) => reasons.push(format!("I fit: {}", f.outcome.reason())),
-        None => reasons.push("no I fit".to_owned()),
+    if i_outcome.is_ok() {
+        values[Param::PhiJ as usize] = phi_j;
+        values[Param::Beta as usize] = beta;
+    } else {
+        reasons.push(format!("I fit: {}", i_outcome.reason()));
     }
-    match mu {
-        Some(f) if f.outcome.is_ok() => {
-            values[Param::OmegaNu as usize] = est(f.exponent, f.exponent_err)
-        }
-        Some(f) => reasons.push(format!("μ fit: {}", f.outcome.reason())),
-        None => reasons.push("no μ fit".to_owned()),
+    if mu_outcome.is_ok() {
+        values[Param::OmegaNu as usize] = omega_nu;
+    } else {
+        reasons.push(format!("μ fit: {}", mu_outcome.reason()));
     }
     let any = values.iter().any(|e| e.value.is_finite());
     Table1Row {
@@ -363,16 +389,26 @@ pub fn from_hardcore(fits: &[HardcoreFit]) -> Table1Row {
 /// The "this run (μ(γ̇) at φ ≈ φ_J)" row.
 #[must_use]
 pub fn from_mu_at_phij(m: &MuAtPhiJ) -> Table1Row {
+    mu_row(m.phi, est(m.omega_z, m.omega_z_err), &m.outcome)
+}
+
+/// The μ(γ̇) row from its numbers (as read back from `mu_at_phiJ.csv`).
+#[must_use]
+pub fn mu_row(phi: f64, omega_z: Estimate, outcome: &Outcome) -> Table1Row {
     let mut values = [NONE; 7];
-    if m.outcome.is_ok() {
-        values[Param::OmegaZ as usize] = est(m.omega_z, m.omega_z_err);
+    if outcome.is_ok() {
+        values[Param::OmegaZ as usize] = omega_z;
     }
     Table1Row {
-        source: format!("this run (μ(γ̇) at φ = {})", m.phi),
+        source: if phi.is_finite() {
+            format!("this run (μ(γ̇) at φ = {phi})")
+        } else {
+            "this run (μ(γ̇) at φ ≈ φ_J)".into()
+        },
         values,
         n_windows: 0,
         rule: "ω/z from μ = h₁ + h₂ γ̇^{ω/z}".into(),
-        outcome: m.outcome.clone(),
+        outcome: outcome.clone(),
     }
 }
 
@@ -385,26 +421,26 @@ pub fn build(
     mu: Option<&MuAtPhiJ>,
     s: &Table1Settings,
 ) -> Vec<Table1Row> {
-    let paper = paper_rows();
-    let mu_row = mu.map_or_else(
-        || Table1Row {
-            source: "this run (μ(γ̇) at φ ≈ φ_J)".into(),
-            values: [NONE; 7],
-            n_windows: 0,
-            rule: String::new(),
-            outcome: Outcome::Empty("no mu_at_phiJ result".into()),
+    let mu = mu.map_or_else(
+        || {
+            mu_row(
+                f64::NAN,
+                NONE,
+                &Outcome::Empty("no mu_at_phiJ result".into()),
+            )
         },
         from_mu_at_phij,
     );
-    let [p0, p1, p2]: [Table1Row; 3] = paper.try_into().unwrap_or_else(|_| unreachable_rows());
-    vec![
-        from_windows(windows, s),
-        p0,
-        from_hardcore(hardcore),
-        p1,
-        mu_row,
-        p2,
-    ]
+    assemble(from_windows(windows, s), from_hardcore(hardcore), mu)
+}
+
+/// Interleaves this run's three rows with the paper's.
+#[must_use]
+pub fn assemble(corrected: Table1Row, hardcore: Table1Row, mu: Table1Row) -> Vec<Table1Row> {
+    let [p0, p1, p2]: [Table1Row; 3] = paper_rows()
+        .try_into()
+        .unwrap_or_else(|_| unreachable_rows());
+    vec![corrected, p0, hardcore, p1, mu, p2]
 }
 
 /// `paper_rows` always has three rows; this keeps `build` panic-free anyway.

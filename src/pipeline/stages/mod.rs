@@ -63,6 +63,12 @@
 //!   `store verify` comparisons break. Parallel code runs on the rayon pool
 //!   the runner installs ([`Context::threads`] threads).
 
+pub mod finite_size;
+pub mod hardcore;
+pub mod logcorr;
+pub mod mu_at_phij;
+pub mod table1;
+
 use std::collections::BTreeMap;
 use std::path::Path;
 
@@ -314,6 +320,11 @@ impl<S: Stage> DynStage for S {
 pub fn registry() -> Vec<&'static dyn DynStage> {
     vec![
         // One line per analysis stage, e.g. `&fits_plain::FitsPlain,`
+        &hardcore::Hardcore,
+        &mu_at_phij::MuAtPhiJStage,
+        &finite_size::FiniteSize,
+        &logcorr::Logcorr,
+        // `&table1::Table1,` goes after fits_corrected and stability (its inputs).
     ]
 }
 

@@ -1,0 +1,375 @@
+//! Stage `hardcore`: the paper's "Hard-core limit" section — the inverted
+//! dilatancy law I(φ) and the friction law μ(φ) on the state points whose
+//! B_p = p/γ̇² no longer depends on γ̇ (rule: `jamming::analysis::hardcore`).
+//!
+//! Tables:
+//! - `hardcore` (primary, `hardcore.csv`): one row per law, `quantity` = `I`
+//!   (exponent a; also C, β = 2/a) or `mu` (exponent ων; also μ_J, C_μ; φ_J
+//!   fixed from the I fit, `phiJ_source` = `fixed_from_I`). Rows whose fit is
+//!   empty or failed carry NaN numbers and `status`/`reason`; when neither law
+//!   could be fitted the table's `reason` metadata says why as well.
+//! - `hardcore_points`: every φ of the chosen N with its verdict
+//!   (`hardcore`, `selected`, `reason`) — the data of Figs. I-vs-phi and
+//!   mu-vs-phi.
+
+use serde::{Deserialize, Serialize};
+
+use crate::analysis::hardcore::{self, HardcoreFit, HardcorePoint, HardcoreSettings, Outcome};
+use crate::pipeline::stages::{Context, Stage, StageError};
+use crate::store::{Table, TableError};
+
+/// `[hardcore]` in pipeline.toml; defaults are the paper's choices (I ≤ 10⁻²
+/// after Peyneau & Roux, lowest γ̇ per φ, 2σ agreement of the two lowest γ̇).
+#[derive(Debug, Clone, Serialize, Deserialize)]
+#[serde(deny_unknown_fields, default)]
+pub struct Settings {
+    /// Lower end of the I window (0: the smallest I available, as the paper).
+    pub i_min: f64,
+    /// Upper end of the I window.
+    pub i_max: f64,
+    /// Agreement of B_p at the two lowest γ̇, in combined standard errors.
+    pub agree_sigma: f64,
+    /// Largest relative error of B_p for the agreement test to mean anything.
+    pub max_rel_err: f64,
+    /// System size; 0 = the N with the most state points.
+    pub n: u64,
+}
+
+impl Default for Settings {
+    fn default() -> Self {
+        let d = HardcoreSettings::default();
+        Settings {
+            i_min: d.i_min,
+            i_max: d.i_max,
+            agree_sigma: d.agree_sigma,
+            max_rel_err: d.max_rel_err,
+            n: 0,
+        }
+    }
+}
+
+impl Settings {
+    fn to_analysis(&self) -> HardcoreSettings {
+        HardcoreSettings {
+            i_min: self.i_min,
+            i_max: self.i_max,
+            agree_sigma: self.agree_sigma,
+            max_rel_err: self.max_rel_err,
+            n: (self.n > 0).then_some(self.n),
+        }
+    }
+}
+
+/// The stage.
+pub struct Hardcore;
+
+impl Stage for Hardcore {
+    type Settings = Settings;
+    const NAME: &'static str = "hardcore";
+    const VERSION: &'static str = "1.0.0";
+    const SETTINGS: &'static str = "hardcore";
+    const INPUTS: &'static [&'static str] = &["averages"];
+
+    fn validate(&self, s: &Settings) -> Result<(), String> {
+        s.to_analysis().validate().map_err(|e| e.to_string())
+    }
+
+    fn run(&self, ctx: &Context<'_>, s: &Settings) -> Result<Vec<Table>, StageError> {
+        let avgs = ctx.averages()?;
+        let res =
+            hardcore::analyse(&avgs, &s.to_analysis()).map_err(|e| ctx.fail(e.to_string()))?;
+        let mut fits = fits_table(&res.fits).map_err(|e| ctx.table_error(e))?;
+        if res.fits.iter().all(|f| !f.outcome.is_ok()) {
+            let why: Vec<String> = res
+                .fits
+                .iter()
+                .map(|f| format!("{}: {}", f.quantity.name(), f.outcome.reason()))
+                .collect();
+            fits.set_reason(why.join("; "));
+        }
+        let points = points_table(&res.points).map_err(|e| ctx.table_error(e))?;
+        Ok(vec![fits, points])
+    }
+}
+
+/// Column builder: keeps the stage code to one line per column.
+pub(crate) struct Cols(Result<Table, TableError>);
+
+impl Cols {
+    pub(crate) fn new(name: &str) -> Self {
+        Cols(Ok(Table::new(name)))
+    }
+    pub(crate) fn f(self, name: &str, unit: &str, desc: &str, v: Vec<f64>) -> Self {
+        Cols(self.0.and_then(|t| t.with_f64(name, unit, desc, v)))
+    }
+    pub(crate) fn u(self, name: &str, desc: &str, v: Vec<u64>) -> Self {
+        Cols(self.0.and_then(|t| t.with_u64(name, "", desc, v)))
+    }
+    pub(crate) fn s(self, name: &str, desc: &str, v: Vec<String>) -> Self {
+        Cols(self.0.and_then(|t| t.with_str(name, "", desc, v)))
+    }
+    pub(crate) fn b(self, name: &str, desc: &str, v: Vec<bool>) -> Self {
+        Cols(self.0.and_then(|t| t.with_bool(name, "", desc, v)))
+    }
+    pub(crate) fn done(self) -> Result<Table, TableError> {
+        self.0
+    }
+}
+
+/// `status` and `reason` columns of an outcome list.
+pub(crate) fn status_cols(c: Cols, outcomes: &[&Outcome]) -> Cols {
+    c.s(
+        "status",
+        "ok, empty (nothing to fit), failed (no trustworthy fit) or provisional",
+        outcomes.iter().map(|o| o.status().to_owned()).collect(),
+    )
+    .s(
+        "reason",
+        "why the status is not ok",
+        outcomes.iter().map(|o| o.reason().to_owned()).collect(),
+    )
+}
+
+#[allow(clippy::cast_possible_truncation)] // usize counts fit in u64
+fn count(v: usize) -> u64 {
+    v as u64
+}
+
+fn fits_table(fits: &[HardcoreFit]) -> Result<Table, TableError> {
+    let col = |g: fn(&HardcoreFit) -> f64| fits.iter().map(g).collect::<Vec<f64>>();
+    let c = Cols::new("hardcore")
+        .s(
+            "quantity",
+            "I: dilatancy law I = C(φ_J − φ)^{1/a}; mu: friction law μ = μ_J + C_μ(φ_J − φ)^{ων}",
+            fits.iter().map(|f| f.quantity.name().to_owned()).collect(),
+        )
+        .f(
+            "phiJ",
+            "1",
+            "φ_J (fitted for I, taken from the I fit for mu)",
+            col(|f| f.phi_j),
+        )
+        .f(
+            "phiJ_err",
+            "1",
+            "standard error of φ_J",
+            col(|f| f.phi_j_err),
+        )
+        .f("exponent", "1", "a for I, ων for mu", col(|f| f.exponent))
+        .f(
+            "exponent_err",
+            "1",
+            "standard error (mu: including the φ_J uncertainty)",
+            col(|f| f.exponent_err),
+        )
+        .u(
+            "n_points",
+            "hard-core points fitted",
+            fits.iter().map(|f| count(f.n_points)).collect(),
+        )
+        .f(
+            "amplitude",
+            "1",
+            "C for I, C_μ for mu",
+            col(|f| f.amplitude),
+        )
+        .f(
+            "amplitude_err",
+            "1",
+            "standard error of the amplitude",
+            col(|f| f.amplitude_err),
+        )
+        .f("mu_J", "1", "μ_J (mu only)", col(|f| f.mu_j))
+        .f(
+            "mu_J_err",
+            "1",
+            "standard error of μ_J, including the φ_J uncertainty",
+            col(|f| f.mu_j_err),
+        )
+        .f("beta", "1", "β = 2/a (I only)", col(|f| f.beta))
+        .f("beta_err", "1", "standard error of β", col(|f| f.beta_err))
+        .f(
+            "chi2_dof",
+            "1",
+            "χ² per degree of freedom (errors not rescaled)",
+            col(|f| f.chi2_dof),
+        )
+        .f("phi_min", "1", "lowest φ fitted", col(|f| f.phi_min))
+        .f("phi_max", "1", "highest φ fitted", col(|f| f.phi_max))
+        .s(
+            "phiJ_source",
+            "free (fitted) or fixed_from_I",
+            fits.iter().map(|f| f.phi_j_source.to_owned()).collect(),
+        );
+    let outcomes: Vec<&Outcome> = fits.iter().map(|f| &f.outcome).collect();
+    status_cols(c, &outcomes).done()
+}
+
+fn points_table(pts: &[HardcorePoint]) -> Result<Table, TableError> {
+    let col = |g: fn(&HardcorePoint) -> f64| pts.iter().map(g).collect::<Vec<f64>>();
+    Cols::new("hardcore_points")
+        .f("phi", "1", "packing fraction", col(|p| p.phi))
+        .f(
+            "gdot",
+            "1/tau_e",
+            "the lowest γ̇ at this φ (the point used)",
+            col(|p| p.gdot),
+        )
+        .u("N", "system size", pts.iter().map(|p| p.n).collect())
+        .u(
+            "n_gdot",
+            "strain rates simulated at this φ",
+            pts.iter().map(|p| count(p.n_gdot)).collect(),
+        )
+        .f(
+            "Bp",
+            "k_e tau_e^2/d_s^2",
+            "B_p = p/γ̇² at gdot",
+            col(|p| p.bp),
+        )
+        .f(
+            "Bp_err",
+            "k_e tau_e^2/d_s^2",
+            "standard error of B_p",
+            col(|p| p.bp_err),
+        )
+        .f(
+            "I",
+            "1",
+            "inertial number γ̇/√p (m_s = d_s = 1)",
+            col(|p| p.i),
+        )
+        .f("I_err", "1", "standard error of I", col(|p| p.i_err))
+        .f("mu", "1", "μ = σ/p", col(|p| p.mu))
+        .f(
+            "mu_err",
+            "1",
+            "standard error of μ (p, σ errors as uncorrelated)",
+            col(|p| p.mu_err),
+        )
+        .b(
+            "hardcore",
+            "B_p independent of γ̇ within errors (two lowest γ̇)",
+            pts.iter().map(|p| p.hardcore).collect(),
+        )
+        .b(
+            "selected",
+            "hard-core, inside the I window and below φ_J: used in the fits",
+            pts.iter().map(|p| p.selected).collect(),
+        )
+        .s(
+            "reason",
+            "why not selected",
+            pts.iter().map(|p| p.reason.clone()).collect(),
+        )
+        .done()
+}
+
+#[cfg(test)]
+pub(crate) mod tests {
+    use super::*;
+    use crate::pipeline::stages::DynStage;
+    use std::collections::BTreeMap;
+    use std::path::Path;
+
+    /// Averages with one N: hard-core points along B_p = 0.01 (φ_J − φ)^{-4}
+    /// (exact values, 1 % error bars) unless `soft`.
+    pub(crate) fn averages(soft: bool) -> Table {
+        let mut cols: [Vec<f64>; 6] = Default::default();
+        for k in 0..12 {
+            let phi = 0.816 + 0.002 * f64::from(k);
+            for gdot in [1e-6, 2e-6] {
+                let d: f64 = 0.84335 - phi;
+                let mut p = 0.01 * d.powi(-4) * gdot * gdot;
+                if soft {
+                    p *= (gdot / 1e-6_f64).powf(-0.3);
+                }
+                let mu = 0.1 + 1.5 * d;
+                for (c, v) in cols
+                    .iter_mut()
+                    .zip([phi, gdot, p, 0.01 * p, mu * p, 0.01 * mu * p])
+                {
+                    c.push(v);
+                }
+            }
+        }
+        let n = cols[0].len();
+        let [phi, gdot, p, pe, s, se] = cols;
+        Table::new("averages")
+            .with_f64("phi", "1", "", phi)
+            .and_then(|t| t.with_f64("gdot", "1", "", gdot))
+            .and_then(|t| t.with_u64("N", "", "", vec![1024; n]))
+            .and_then(|t| t.with_f64("p", "1", "", p))
+            .and_then(|t| t.with_f64("p_err", "1", "", pe))
+            .and_then(|t| t.with_f64("sigma", "1", "", s))
+            .and_then(|t| t.with_f64("sigma_err", "1", "", se))
+            .expect("averages table")
+    }
+
+    pub(crate) fn run_stage(st: &dyn DynStage, inputs: BTreeMap<String, &[Table]>) -> Vec<Table> {
+        let params = st.settings(None).expect("defaults");
+        let ctx = Context::new(st.name(), inputs, 1, Path::new("reports"));
+        st.run_dyn(&ctx, &params).expect("stage runs")
+    }
+
+    #[test]
+    fn hardcore_stage_writes_design_columns_and_points() {
+        let avg = [averages(false)];
+        let out = run_stage(
+            &Hardcore,
+            BTreeMap::from([("averages".to_string(), &avg[..])]),
+        );
+        assert_eq!(out.len(), 2);
+        let t = &out[0];
+        assert_eq!(t.name(), "hardcore");
+        for c in [
+            "quantity",
+            "phiJ",
+            "phiJ_err",
+            "exponent",
+            "exponent_err",
+            "n_points",
+            "status",
+            "reason",
+        ] {
+            assert!(t.has_column(c), "missing {c}");
+        }
+        let q = t.str("quantity").expect("quantity");
+        assert_eq!(q, ["I", "mu"]);
+        let st = t.str("status").expect("status");
+        assert_eq!(st, ["ok", "ok"], "{:?}", t.str("reason"));
+        // Exact data: φ_J and a are recovered to far better than 1e-3.
+        let phij = t.f64("phiJ").expect("phiJ");
+        assert!((phij[0] - 0.84335).abs() < 1e-4, "{}", phij[0]);
+        let a = t.f64("exponent").expect("a");
+        assert!((a[0] - 0.5).abs() < 1e-2, "{}", a[0]);
+        assert!(t.reason().is_none());
+        assert_eq!(out[1].name(), "hardcore_points");
+        assert_eq!(out[1].n_rows(), 12);
+    }
+
+    #[test]
+    fn hardcore_stage_explains_an_empty_result() {
+        let avg = [averages(true)];
+        let out = run_stage(
+            &Hardcore,
+            BTreeMap::from([("averages".to_string(), &avg[..])]),
+        );
+        let t = &out[0];
+        assert_eq!(t.str("status").expect("status"), ["empty", "empty"]);
+        let why = t.reason().expect("reason metadata");
+        assert!(why.contains("hard-core points"), "{why}");
+    }
+
+    #[test]
+    fn hardcore_settings_reject_a_bad_window() {
+        let e = Hardcore
+            .settings(Some(&toml::from_str("i_max = -1.0").expect("toml")))
+            .expect_err("bad i_max");
+        assert!(e.to_string().contains("i_max"), "{e}");
+        let e = Hardcore
+            .settings(Some(&toml::from_str("imax = 1.0").expect("toml")))
+            .expect_err("unknown field");
+        assert!(e.to_string().contains("unknown field"), "{e}");
+    }
+}

@@ -1,0 +1,414 @@
+//! Stage `table1`: the paper's Table I for this run, beside the paper's
+//! values (`reports/tables/table1.csv` and `.md`). The selection rule is
+//! documented in `jamming::analysis::table1`.
+//!
+//! Inputs, read by DESIGN column names:
+//! - `fits_corrected`: `observable, gdot_max, x_max, chi2_dof, converged`,
+//!   and `phiJ, q, inv_znu, beta, y, omega_z, omega_nu` with `_err`;
+//!   rows of another `model` than `corrected` (if that column exists) are
+//!   skipped.
+//! - `stability`: `observable, parameter, x_max, gdot_max_min, gdot_max_max,
+//!   verdict` (and `model` if present). A window is stable when φ_J, q and
+//!   1/zν all have verdict `stable` for its observable and x_max and its
+//!   γ̇_max lies in the audited range. A stability table without these
+//!   columns marks no window stable, and the reason says so.
+//! - `hardcore` and `mu_at_phiJ`: their primary tables.
+//!
+//! Table `table1`: one row per source (`this run (corrected fits)`, the
+//! paper's Table I row, this run's and the paper's hard-core values, this
+//! run's and the paper's μ(γ̇) value), columns `source`, each quantity and
+//! its `_err`, `n_windows`, `status`, `reason`, `rule`. The metadata key
+//! `markdown` holds the table with "value ± error" cells for the report.
+
+use serde::{Deserialize, Serialize};
+
+use super::hardcore::{Cols, status_cols};
+use crate::analysis::average::Observable;
+use crate::analysis::fit::row::Estimate;
+use crate::analysis::hardcore::Outcome;
+use crate::analysis::table1::{self, Param, Table1Row, Table1Settings, WindowFit};
+use crate::pipeline::stages::{Context, Stage, StageError};
+use crate::store::{Table, TableError};
+
+/// `[table1]` in pipeline.toml.
+#[derive(Debug, Clone, Serialize, Deserialize)]
+#[serde(deny_unknown_fields, default)]
+pub struct Settings {
+    /// Largest acceptable χ²_dof of a window (the paper: ≲ 1.5 reasonable).
+    pub chi2_dof_max: f64,
+}
+
+impl Default for Settings {
+    fn default() -> Self {
+        Settings {
+            chi2_dof_max: Table1Settings::default().chi2_dof_max,
+        }
+    }
+}
+
+/// The stage.
+pub struct Table1;
+
+impl Stage for Table1 {
+    type Settings = Settings;
+    const NAME: &'static str = "table1";
+    const VERSION: &'static str = "1.0.0";
+    const SETTINGS: &'static str = "table1";
+    const INPUTS: &'static [&'static str] =
+        &["fits_corrected", "stability", "hardcore", "mu_at_phiJ"];
+
+    fn validate(&self, s: &Settings) -> Result<(), String> {
+        if s.chi2_dof_max.is_finite() && s.chi2_dof_max > 0.0 {
+            Ok(())
+        } else {
+            Err(format!(
+                "chi2_dof_max = {} must be finite and > 0",
+                s.chi2_dof_max
+            ))
+        }
+    }
+
+    fn run(&self, ctx: &Context<'_>, s: &Settings) -> Result<Vec<Table>, StageError> {
+        let te = |e| ctx.table_error(e);
+        let stab = stable_keys(ctx.table("stability")?);
+        let (keys, stab_note) = match stab {
+            Ok(k) => (k, None),
+            Err(e) => (
+                Vec::new(),
+                Some(format!(
+                    "stability table unreadable ({e}): no window marked stable"
+                )),
+            ),
+        };
+        let windows = windows(ctx.table("fits_corrected")?, &keys).map_err(te)?;
+        let mut corrected = table1::from_windows(
+            &windows,
+            &Table1Settings {
+                chi2_dof_max: s.chi2_dof_max,
+            },
+        );
+        if let Some(note) = stab_note {
+            corrected.rule = format!("{}; {note}", corrected.rule);
+        }
+        let hardcore = hardcore_row(ctx.table("hardcore")?).map_err(te)?;
+        let mu = mu_row(ctx.table("mu_at_phiJ")?).map_err(te)?;
+        let rows = table1::assemble(corrected, hardcore, mu);
+        let t = table(&rows)
+            .map_err(te)?
+            .with_meta("markdown", table1::to_markdown(&rows));
+        Ok(vec![t])
+    }
+}
+
+fn observable(name: &str) -> Option<Observable> {
+    Observable::ALL.into_iter().find(|o| o.name() == name)
+}
+
+/// A stable (observable, x_max, γ̇_max range) of the corrected model.
+#[derive(Debug, Clone, PartialEq)]
+struct StableKey {
+    observable: Observable,
+    x_max: f64,
+    gdot_lo: f64,
+    gdot_hi: f64,
+}
+
+/// Keys where φ_J, q and 1/zν are all `stable`.
+fn stable_keys(t: &Table) -> Result<Vec<StableKey>, TableError> {
+    let obs = t.str("observable")?;
+    let par = t.str("parameter")?;
+    let xm = t.f64("x_max")?;
+    let lo = t.f64("gdot_max_min")?;
+    let hi = t.f64("gdot_max_max")?;
+    let verdict = t.str("verdict")?;
+    let model = t.str("model").ok();
+    let mut keys: Vec<StableKey> = Vec::new();
+    for i in 0..t.n_rows() {
+        if model.is_some_and(|m| m[i] != "corrected") || verdict[i] != "stable" || par[i] != "phiJ"
+        {
+            continue;
+        }
+        let Some(o) = observable(&obs[i]) else {
+            continue;
+        };
+        let all = ["q", "inv_znu"].iter().all(|p| {
+            (0..t.n_rows()).any(|j| {
+                par[j] == *p
+                    && obs[j] == obs[i]
+                    && xm[j].to_bits() == xm[i].to_bits()
+                    && verdict[j] == "stable"
+                    && model.is_none_or(|m| m[j] == "corrected")
+            })
+        });
+        if all {
+            keys.push(StableKey {
+                observable: o,
+                x_max: xm[i],
+                gdot_lo: lo[i],
+                gdot_hi: hi[i],
+            });
+        }
+    }
+    Ok(keys)
+}
+
+fn windows(t: &Table, keys: &[StableKey]) -> Result<Vec<WindowFit>, TableError> {
+    let obs = t.str("observable")?;
+    let g = t.f64("gdot_max")?;
+    let xm = t.f64("x_max")?;
+    let chi = t.f64("chi2_dof")?;
+    let conv = t.bool("converged")?;
+    let model = t.str("model").ok();
+    let mut cols: Vec<(&[f64], &[f64])> = Vec::new();
+    for p in Param::ALL {
+        cols.push((t.f64(p.name())?, t.f64(&format!("{}_err", p.name()))?));
+    }
+    let mut out = Vec::new();
+    for i in 0..t.n_rows() {
+        if model.is_some_and(|m| m[i] != "corrected") {
+            continue;
+        }
+        let Some(o) = observable(&obs[i]) else {
+            continue;
+        };
+        let mut values = [Estimate {
+            value: f64::NAN,
+            err: f64::NAN,
+        }; 7];
+        for (k, (v, e)) in cols.iter().enumerate() {
+            values[k] = Estimate {
+                value: v[i],
+                err: e[i],
+            };
+        }
+        let stable = keys.iter().any(|k| {
+            k.observable == o
+                && k.x_max.to_bits() == xm[i].to_bits()
+                && g[i] >= k.gdot_lo
+                && g[i] <= k.gdot_hi
+        });
+        out.push(WindowFit {
+            observable: o,
+            gdot_max: g[i],
+            x_max: xm[i],
+            converged: conv[i],
+            chi2_dof: chi[i],
+            stable,
+            values,
+        });
+    }
+    Ok(out)
+}
+
+fn hardcore_row(t: &Table) -> Result<Table1Row, TableError> {
+    let q = t.str("quantity")?;
+    let st = t.str("status")?;
+    let why = t.str("reason")?;
+    let pj = t.f64("phiJ")?;
+    let pje = t.f64("phiJ_err")?;
+    let ex = t.f64("exponent")?;
+    let exe = t.f64("exponent_err")?;
+    let b = t.f64("beta")?;
+    let be = t.f64("beta_err")?;
+    let find = |name: &str| (0..t.n_rows()).find(|&i| q[i] == name);
+    let missing = || Outcome::Empty("no row".into());
+    let nan = Estimate {
+        value: f64::NAN,
+        err: f64::NAN,
+    };
+    let (phi_j, beta, io) = find("I").map_or((nan, nan, missing()), |i| {
+        (
+            Estimate {
+                value: pj[i],
+                err: pje[i],
+            },
+            Estimate {
+                value: b[i],
+                err: be[i],
+            },
+            Outcome::from_columns(&st[i], &why[i]),
+        )
+    });
+    let (on, mo) = find("mu").map_or((nan, missing()), |i| {
+        (
+            Estimate {
+                value: ex[i],
+                err: exe[i],
+            },
+            Outcome::from_columns(&st[i], &why[i]),
+        )
+    });
+    Ok(table1::hardcore_row(phi_j, beta, &io, on, &mo))
+}
+
+fn mu_row(t: &Table) -> Result<Table1Row, TableError> {
+    if t.n_rows() == 0 {
+        return Ok(table1::mu_row(
+            f64::NAN,
+            Estimate {
+                value: f64::NAN,
+                err: f64::NAN,
+            },
+            &Outcome::Empty(t.reason().unwrap_or("no mu_at_phiJ row").to_owned()),
+        ));
+    }
+    let phi = t.f64("phi")?[0];
+    let w = Estimate {
+        value: t.f64("omega_z")?[0],
+        err: t.f64("omega_z_err")?[0],
+    };
+    let o = Outcome::from_columns(&t.str("status")?[0], &t.str("reason")?[0]);
+    Ok(table1::mu_row(phi, w, &o))
+}
+
+fn table(rows: &[Table1Row]) -> Result<Table, TableError> {
+    let mut c = Cols::new("table1").s(
+        "source",
+        "where the numbers come from",
+        rows.iter().map(|r| r.source.clone()).collect(),
+    );
+    for p in Param::ALL {
+        c = c
+            .f(
+                p.name(),
+                "1",
+                p.label(),
+                rows.iter().map(|r| r.get(p).value).collect(),
+            )
+            .f(
+                &format!("{}_err", p.name()),
+                "1",
+                "standard error",
+                rows.iter().map(|r| r.get(p).err).collect(),
+            );
+    }
+    c = c.u(
+        "n_windows",
+        "fit windows combined",
+        rows.iter()
+            .map(|r| {
+                #[allow(clippy::cast_possible_truncation)] // a window count
+                let n = r.n_windows as u64;
+                n
+            })
+            .collect(),
+    );
+    let outcomes: Vec<&Outcome> = rows.iter().map(|r| &r.outcome).collect();
+    status_cols(c, &outcomes)
+        .s(
+            "rule",
+            "the selection rule that produced the numbers",
+            rows.iter().map(|r| r.rule.clone()).collect(),
+        )
+        .done()
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::pipeline::stages::DynStage;
+    use crate::pipeline::stages::hardcore::Hardcore;
+    use crate::pipeline::stages::hardcore::tests::{averages, run_stage};
+    use crate::pipeline::stages::mu_at_phij::MuAtPhiJStage;
+    use std::collections::BTreeMap;
+
+    fn corrected(stable_phij: f64) -> Table {
+        let n = 2;
+        let mut t = Cols::new("fits_corrected")
+            .s("model", "", vec!["corrected".into(); n])
+            .s("observable", "", vec!["p".into(), "sigma".into()])
+            .f("gdot_max", "1/tau_e", "", vec![1e-5, 1e-5])
+            .f("x_max", "1", "", vec![0.2, 0.2])
+            .f("chi2_dof", "1", "", vec![1.1, 1.2])
+            .b("converged", "", vec![true, true]);
+        let vals = [stable_phij, 0.38, 0.32, 5.0, 1.19, 0.35, 1.1];
+        for (p, v) in Param::ALL.iter().zip(vals) {
+            c_push(&mut t, p.name(), v);
+        }
+        t.done().expect("fits_corrected")
+    }
+
+    fn c_push(t: &mut Cols, name: &str, v: f64) {
+        let old = std::mem::replace(t, Cols::new("x"));
+        *t = old.f(name, "1", "", vec![v, v]).f(
+            &format!("{name}_err"),
+            "1",
+            "",
+            vec![0.1 * v, 0.1 * v],
+        );
+    }
+
+    fn stability(verdict: &str) -> Table {
+        let mut obs = Vec::new();
+        let mut par = Vec::new();
+        for o in ["p", "sigma"] {
+            for p in ["phiJ", "q", "inv_znu"] {
+                obs.push(o.to_owned());
+                par.push(p.to_owned());
+            }
+        }
+        let n = obs.len();
+        Cols::new("stability")
+            .s("model", "", vec!["corrected".into(); n])
+            .s("observable", "", obs)
+            .s("parameter", "", par)
+            .f("x_max", "1", "", vec![0.2; n])
+            .f("gdot_max_min", "1/tau_e", "", vec![5e-7; n])
+            .f("gdot_max_max", "1/tau_e", "", vec![1e-5; n])
+            .s("verdict", "", vec![verdict.to_owned(); n])
+            .done()
+            .expect("stability")
+    }
+
+    fn run(verdict: &str) -> Table {
+        let avg = [averages(false)];
+        let hc = run_stage(
+            &Hardcore,
+            BTreeMap::from([("averages".to_string(), &avg[..])]),
+        );
+        let mu = run_stage(
+            &MuAtPhiJStage,
+            BTreeMap::from([
+                ("averages".to_string(), &avg[..]),
+                ("hardcore".to_string(), &hc[..]),
+            ]),
+        );
+        let fc = [corrected(0.8434)];
+        let sb = [stability(verdict)];
+        let inputs = BTreeMap::from([
+            ("fits_corrected".to_string(), &fc[..]),
+            ("stability".to_string(), &sb[..]),
+            ("hardcore".to_string(), &hc[..]),
+            ("mu_at_phiJ".to_string(), &mu[..]),
+        ]);
+        let st: &dyn DynStage = &Table1;
+        run_stage(st, inputs).remove(0)
+    }
+
+    #[test]
+    fn table1_stage_uses_stable_windows_and_lists_the_paper() {
+        let t = run("stable");
+        assert_eq!(t.n_rows(), 6);
+        let src = t.str("source").expect("source");
+        assert_eq!(src[0], "this run (corrected fits)");
+        assert_eq!(src[1], "paper (Bagnoldian, Table I)");
+        let st = t.str("status").expect("status");
+        assert_eq!(st[0], "ok");
+        assert_eq!(t.u64("n_windows").expect("n")[0], 2);
+        assert!((t.f64("phiJ").expect("phiJ")[0] - 0.8434).abs() < 1e-12);
+        // Hard-core row from the hardcore stage: φ_J near the synthetic 0.84335.
+        assert!((t.f64("phiJ").expect("phiJ")[2] - 0.84335).abs() < 1e-4);
+        // μ(γ̇) row: the synthetic averages have no φ near φ_J: empty, explained.
+        assert_eq!(st[4], "empty");
+        assert!(
+            t.meta("markdown")
+                .is_some_and(|m| m.contains("0.84335 ± 0.00010"))
+        );
+    }
+
+    #[test]
+    fn table1_stage_without_stable_windows_is_provisional() {
+        let t = run("drifting");
+        assert_eq!(t.str("status").expect("status")[0], "provisional");
+    }
+}
