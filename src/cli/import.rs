@@ -1,10 +1,37 @@
-//! `jamming import` (placeholder until its issue lands).
+//! `jamming import averages.csv`: validates a CSV of averages from another
+//! code and stores it as an `import` artefact (and `reports/tables/averages.csv`).
+//! Analyse it with a config holding `[source] averages = "file.csv"`.
+
+use std::path::PathBuf;
+
+use jamming::pipeline;
+use jamming::store::Store;
 
 use super::Global;
 
 #[derive(Debug, clap::Args)]
-pub struct Args {}
+pub struct Args {
+    /// CSV with header phi,gdot,N,p,p_err,sigma,sigma_err.
+    pub csv: PathBuf,
+}
 
-pub fn run(_global: &Global, _args: Args) -> anyhow::Result<()> {
-    anyhow::bail!("`jamming import` is not built yet")
+pub fn run(global: &Global, args: Args) -> anyhow::Result<()> {
+    let store = Store::open(&global.store);
+    let imp = pipeline::import_csv(&store, &args.csv).map_err(super::run::classify)?;
+    if imp.new {
+        println!(
+            "imported {} rows from {}: key {}",
+            imp.rows,
+            args.csv.display(),
+            imp.key
+        );
+    } else {
+        println!("already imported: {} rows, key {}", imp.rows, imp.key);
+    }
+    Store::export_table(&global.reports.join("tables"), &imp.table)?;
+    println!(
+        "analyse with a config holding: [source] averages = \"{}\"",
+        args.csv.display()
+    );
+    Ok(())
 }

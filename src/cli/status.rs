@@ -1,10 +1,73 @@
-//! `jamming status` (placeholder until its issue lands).
+//! `jamming status`: per stage, what the plan finds cached, stale by code,
+//! to run or pending; and every artefact in the store made by other source.
+
+use std::collections::BTreeMap;
+use std::path::PathBuf;
+
+use jamming::pipeline::{Options, Runner, Silent};
+use jamming::store::{ProgramId, Store};
 
 use super::Global;
 
 #[derive(Debug, clap::Args)]
-pub struct Args {}
+pub struct Args {
+    /// The campaign file.
+    #[arg(long, default_value = "pipeline.toml")]
+    pub config: PathBuf,
+    /// Preset.
+    #[arg(long)]
+    pub preset: Option<String>,
+}
 
-pub fn run(_global: &Global, _args: Args) -> anyhow::Result<()> {
-    anyhow::bail!("`jamming status` is not built yet")
+pub fn run(global: &Global, args: Args) -> anyhow::Result<()> {
+    let config = super::run::load(&args.config, args.preset.as_deref())?;
+    let store = Store::open(&global.store);
+    let opts = Options {
+        threads: 1,
+        reports: global.reports.clone(),
+    };
+    let plan = Runner::new(&store, &config, opts, &Silent)
+        .plan()
+        .map_err(super::run::classify)?;
+    println!(
+        "plan of {} (preset `{}`):",
+        config.path.display(),
+        config.preset
+    );
+    super::run::print_plan(&plan);
+    let me = ProgramId::current();
+    let mut by_stage: BTreeMap<String, (usize, usize)> = BTreeMap::new();
+    let mut stale = Vec::new();
+    for e in store.list()? {
+        if e.path != store.primary_path(&e.stage, &e.key) {
+            continue;
+        }
+        let entry = by_stage.entry(e.stage.clone()).or_default();
+        entry.0 += 1;
+        match store.provenance(&e.stage, &e.key) {
+            Ok(p) if p.source_hash != me.source_hash => {
+                entry.1 += 1;
+                stale.push(format!(
+                    "{}/{} (source {}, program {})",
+                    e.stage, e.key, p.source_hash, p.program_version
+                ));
+            }
+            Ok(_) => {}
+            Err(err) => stale.push(format!("{}/{}: unreadable: {err}", e.stage, e.key)),
+        }
+    }
+    println!(
+        "store {} (this program's source: {}):",
+        store.root().display(),
+        me.source_hash
+    );
+    for (s, (n, st)) in &by_stage {
+        println!("  {s:<16} {n:>6} artefacts, {st:>6} stale by code");
+    }
+    for s in &stale {
+        println!("  stale by code: {s}");
+    }
+    // Queued / running / done / failed per unit, when jobs were submitted.
+    super::exec::print_status(global, &config, &plan)?;
+    Ok(())
 }

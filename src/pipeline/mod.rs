@@ -1,4 +1,1037 @@
 //! The DAG: stage definitions, the planner (cached / to run / stale), and the
 //! executors (local thread pool; Slurm).
+//!
+//! ```text
+//! simulate(φ, γ̇, N, seed) ─▶ trim ─▶ averages ─▶ registry stages (fits, hardcore, …, report)
+//!    ▲ chained along γ̇                   ▲
+//!    └── configuration of the larger γ̇   import(CSV) replaces the left part with `[source]`
+//! ```
+//!
+//! A run's key needs the content hash of its inputs, so the plan knows the
+//! keys of a chain only up to its first missing run; later ones are
+//! `Pending` until that run has produced its configuration.
+//!
+//! **Invariant:** a stage runs only if no artefact exists for its key; a
+//! code change without a version bump reruns nothing (it shows as
+//! `stale` in the plan and in `jamming status`).
 
+pub mod config;
+pub mod executor;
 pub mod stages;
+
+use std::collections::BTreeMap;
+use std::path::PathBuf;
+use std::sync::Mutex;
+use std::sync::atomic::{AtomicUsize, Ordering};
+use std::time::Instant;
+
+use config::{Chain, Config};
+use stages::{Context, DynStage, StageError, averages, import, simulate, trim};
+
+use crate::sim::{Init, Length, RunSpec, Simulation, StatePoint};
+use crate::store::{
+    InputHash, InputRef, KeyError, Params, ProgramId, RunRecord, Store, StoreError, Table,
+    TableError, key,
+};
+
+/// Errors of planning or running; each names the stage run.
+#[derive(Debug, thiserror::Error)]
+pub enum PipelineError {
+    /// The store failed.
+    #[error(transparent)]
+    Store(#[from] StoreError),
+    /// A stage failed.
+    #[error(transparent)]
+    Stage(#[from] StageError),
+    /// Parameters could not form a key.
+    #[error("{label}: {source}")]
+    Key {
+        /// The run.
+        label: String,
+        /// Cause.
+        #[source]
+        source: KeyError,
+    },
+    /// The engine refused a run (bad parameters for this N, …).
+    #[error("simulate {label}: {reason}")]
+    Sim {
+        /// The run.
+        label: String,
+        /// Engine message.
+        reason: String,
+    },
+    /// A table was malformed.
+    #[error("{label}: {source}")]
+    Table {
+        /// The run.
+        label: String,
+        /// Cause.
+        #[source]
+        source: TableError,
+    },
+    /// `jamming exec` was given a unit the plan does not have.
+    #[error("no unit `{0}` in this plan (see `jamming run --dry-run`)")]
+    UnknownUnit(String),
+    /// The averages CSV is bad (bad input).
+    #[error(transparent)]
+    Csv(#[from] crate::store::csv::CsvError),
+}
+
+/// Where a planned stage run stands.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, PartialOrd, Ord)]
+pub enum Status {
+    /// In the store, made by this program's source.
+    Cached,
+    /// In the store, made by other source (reported; not rerun).
+    Stale,
+    /// Key known, not in the store.
+    ToRun,
+    /// Key unknown until an upstream run finishes.
+    Pending,
+}
+
+impl Status {
+    /// Lower-case name for tables and logs.
+    #[must_use]
+    pub fn name(self) -> &'static str {
+        match self {
+            Status::Cached => "cached",
+            Status::Stale => "stale",
+            Status::ToRun => "to run",
+            Status::Pending => "pending",
+        }
+    }
+}
+
+/// One stage run of the plan.
+#[derive(Debug, Clone)]
+pub struct PlanItem {
+    /// Unit it belongs to (a chain id, `import`, `analysis`).
+    pub unit: String,
+    /// Stage.
+    pub stage: String,
+    /// Human label.
+    pub label: String,
+    /// Key, when known.
+    pub key: Option<String>,
+    /// Status.
+    pub status: Status,
+    /// N × steps (simulate runs only).
+    pub particle_steps: u64,
+}
+
+/// What `jamming run` would do.
+#[derive(Debug, Clone, Default)]
+pub struct Plan {
+    /// Every stage run, in execution order per unit.
+    pub items: Vec<PlanItem>,
+    /// The execution units: chain ids, then `import` or nothing, then `analysis`.
+    pub units: Vec<String>,
+    /// Particle-steps per core-second used for cost estimates.
+    pub throughput: f64,
+}
+
+impl Plan {
+    /// Counts by (stage, status).
+    #[must_use]
+    pub fn counts(&self) -> BTreeMap<(String, Status), usize> {
+        let mut m = BTreeMap::new();
+        for i in &self.items {
+            *m.entry((i.stage.clone(), i.status)).or_insert(0) += 1;
+        }
+        m
+    }
+
+    /// Particle-steps of the runs still to do.
+    #[must_use]
+    pub fn particle_steps_to_run(&self) -> u64 {
+        self.items
+            .iter()
+            .filter(|i| matches!(i.status, Status::ToRun | Status::Pending))
+            .map(|i| i.particle_steps)
+            .sum()
+    }
+
+    /// Core-hours for [`Plan::particle_steps_to_run`].
+    #[must_use]
+    pub fn core_hours_to_run(&self) -> f64 {
+        self.particle_steps_to_run() as f64 / self.throughput / 3600.0
+    }
+}
+
+/// Progress events (the CLI draws bars from them; tests may ignore them).
+pub trait Observer: Sync {
+    /// A simulation started (`id` is unique while it runs).
+    fn sim_started(&self, _id: &str, _label: &str, _total_steps: u64) {}
+    /// It reached `step`.
+    fn sim_progress(&self, _id: &str, _step: u64) {}
+    /// It finished.
+    fn sim_finished(&self, _id: &str) {}
+    /// A stage run was decided: `ran` true if computed, false if reused.
+    fn stage_done(&self, _stage: &str, _label: &str, _ran: bool) {}
+}
+
+/// An observer that ignores everything.
+pub struct Silent;
+impl Observer for Silent {}
+
+/// How a run is carried out.
+#[derive(Debug, Clone)]
+pub struct Options {
+    /// Threads in all.
+    pub threads: usize,
+    /// Reports directory (tables are exported to `<reports>/tables`).
+    pub reports: PathBuf,
+}
+
+/// What a run did.
+#[derive(Debug, Clone, Default)]
+pub struct Summary {
+    /// Stage runs computed.
+    pub ran: usize,
+    /// Stage runs reused from the store.
+    pub reused: usize,
+    /// Seconds.
+    pub wall_s: f64,
+}
+
+/// A chain's trim outputs: (averages input, γ̇, strain) per run.
+type ChainOut = Vec<(InputRef, f64, f64)>;
+
+/// Runs (parts of) a plan against a store.
+pub struct Runner<'a> {
+    /// The store.
+    pub store: &'a Store,
+    /// The configuration.
+    pub config: &'a Config,
+    /// Options.
+    pub opts: Options,
+    /// Progress sink.
+    pub observer: &'a dyn Observer,
+    program: ProgramId,
+    ran: AtomicUsize,
+    reused: AtomicUsize,
+}
+
+fn f(x: f64) -> toml::Value {
+    toml::Value::Float(x)
+}
+
+fn int(x: u64) -> toml::Value {
+    toml::Value::Integer(i64::try_from(x).unwrap_or(i64::MAX))
+}
+
+fn label_of(ch: &Chain, gdot: f64) -> String {
+    format!("N={} phi={} gdot={:e} seed={}", ch.n, ch.phi, gdot, ch.seed)
+}
+
+impl<'a> Runner<'a> {
+    /// A runner; nothing happens until a method is called.
+    #[must_use]
+    pub fn new(
+        store: &'a Store,
+        config: &'a Config,
+        opts: Options,
+        observer: &'a dyn Observer,
+    ) -> Self {
+        Runner {
+            store,
+            config,
+            opts,
+            observer,
+            program: ProgramId::current(),
+            ran: AtomicUsize::new(0),
+            reused: AtomicUsize::new(0),
+        }
+    }
+
+    fn sim_params(&self, ch: &Chain, i: usize) -> Params {
+        let run = &ch.runs[i];
+        let mut t = toml::map::Map::new();
+        t.insert("model".into(), self.config.model_params.clone());
+        t.insert("n".into(), int(ch.n));
+        t.insert("phi".into(), f(ch.phi));
+        t.insert("gdot".into(), f(run.gdot));
+        t.insert("strain".into(), f(run.strain));
+        t.insert("sample_every".into(), f(self.config.campaign.sample_every));
+        if i == 0 {
+            t.insert("init".into(), toml::Value::String("random".into()));
+            t.insert("seed".into(), int(ch.seed));
+        } else {
+            t.insert("init".into(), toml::Value::String("previous".into()));
+        }
+        toml::Value::Table(t)
+    }
+
+    fn trim_params(&self) -> Params {
+        let mut t = toml::map::Map::new();
+        t.insert("fraction".into(), f(self.config.trim.fraction));
+        toml::Value::Table(t)
+    }
+
+    fn key_of(
+        &self,
+        label: &str,
+        stage: &str,
+        version: &str,
+        params: &Params,
+        inputs: &[InputRef],
+    ) -> Result<String, PipelineError> {
+        let ih: Vec<InputHash> = inputs
+            .iter()
+            .map(|i| InputHash {
+                role: i.role.clone(),
+                content_hash: i.content_hash.clone(),
+            })
+            .collect();
+        key::key(stage, version, params, &ih).map_err(|source| PipelineError::Key {
+            label: label.to_string(),
+            source,
+        })
+    }
+
+    fn status_of(&self, stage: &str, key: &str) -> Result<Status, PipelineError> {
+        if !self.store.exists(stage, key) {
+            return Ok(Status::ToRun);
+        }
+        let prov = self.store.provenance(stage, key)?;
+        Ok(if prov.source_hash == self.program.source_hash {
+            Status::Cached
+        } else {
+            Status::Stale
+        })
+    }
+
+    /// The configuration hash of a stored simulate run.
+    fn configuration_hash(&self, key: &str) -> Result<String, PipelineError> {
+        let p = self
+            .store
+            .extra_path(simulate::NAME, key, simulate::CONFIGURATION);
+        Ok(crate::store::parquet::read_provenance(&p)
+            .map_err(StoreError::from)?
+            .content_hash)
+    }
+
+    /// The plan: every stage run with its status.
+    pub fn plan(&self) -> Result<Plan, PipelineError> {
+        let mut plan = Plan {
+            throughput: self.throughput(),
+            ..Plan::default()
+        };
+        let mut trims: Vec<Option<InputRef>> = Vec::new();
+        for ch in &self.config.chains {
+            let unit = ch.id();
+            plan.units.push(unit.clone());
+            let mut prev: Option<InputRef> = None;
+            let mut known = true;
+            for (i, run) in ch.runs.iter().enumerate() {
+                let label = label_of(ch, run.gdot);
+                let steps = (run.strain / (run.gdot * self.config.model.dt)).round() as u64;
+                let mut item = PlanItem {
+                    unit: unit.clone(),
+                    stage: simulate::NAME.into(),
+                    label: label.clone(),
+                    key: None,
+                    status: Status::Pending,
+                    particle_steps: steps.saturating_mul(ch.n),
+                };
+                let mut trim_item = PlanItem {
+                    particle_steps: 0,
+                    stage: trim::NAME.into(),
+                    ..item.clone()
+                };
+                let mut trim_ref = None;
+                if known && (i == 0 || prev.is_some()) {
+                    let inputs: Vec<InputRef> = prev.iter().cloned().collect();
+                    let k = self.key_of(
+                        &label,
+                        simulate::NAME,
+                        simulate::VERSION,
+                        &self.sim_params(ch, i),
+                        &inputs,
+                    )?;
+                    item.status = self.status_of(simulate::NAME, &k)?;
+                    if item.status == Status::ToRun {
+                        known = false;
+                        prev = None;
+                    } else {
+                        prev = Some(InputRef {
+                            role: "previous".into(),
+                            stage: simulate::NAME.into(),
+                            key: k.clone(),
+                            content_hash: self.configuration_hash(&k)?,
+                        });
+                        let series = self.store.provenance(simulate::NAME, &k)?;
+                        let tin = vec![InputRef {
+                            role: "series".into(),
+                            stage: simulate::NAME.into(),
+                            key: k.clone(),
+                            content_hash: series.content_hash,
+                        }];
+                        let tk = self.key_of(
+                            &label,
+                            trim::NAME,
+                            trim::VERSION,
+                            &self.trim_params(),
+                            &tin,
+                        )?;
+                        trim_item.status = self.status_of(trim::NAME, &tk)?;
+                        if trim_item.status != Status::ToRun {
+                            trim_ref = Some(InputRef {
+                                role: format!("trim {label}"),
+                                stage: trim::NAME.into(),
+                                key: tk.clone(),
+                                content_hash: self.store.provenance(trim::NAME, &tk)?.output_hash,
+                            });
+                        }
+                        trim_item.key = Some(tk);
+                    }
+                    item.key = Some(k);
+                }
+                plan.items.push(item);
+                plan.items.push(trim_item);
+                trims.push(trim_ref);
+            }
+        }
+        let source = if let Some(csv) = &self.config.source {
+            plan.units.push(import::NAME.into());
+            let rows = crate::store::csv::read_averages(csv)?;
+            let (k, hash) = self.import_key(&rows)?;
+            let status = self.status_of(import::NAME, &k)?;
+            plan.items.push(PlanItem {
+                unit: import::NAME.into(),
+                stage: import::NAME.into(),
+                label: csv.display().to_string(),
+                key: Some(k.clone()),
+                status,
+                particle_steps: 0,
+            });
+            let _ = hash;
+            (status != Status::ToRun)
+                .then(|| {
+                    self.store
+                        .provenance(import::NAME, &k)
+                        .map(|p| (k, p.output_hash))
+                })
+                .transpose()?
+        } else {
+            let all: Option<Vec<InputRef>> = trims.into_iter().collect();
+            match all {
+                Some(inputs) => {
+                    let k = self.key_of(
+                        averages::NAME,
+                        averages::NAME,
+                        averages::VERSION,
+                        &toml::Value::Table(Default::default()),
+                        &inputs,
+                    )?;
+                    let status = self.status_of(averages::NAME, &k)?;
+                    plan.items.push(PlanItem {
+                        unit: "analysis".into(),
+                        stage: averages::NAME.into(),
+                        label: format!("{} runs", inputs.len()),
+                        key: Some(k.clone()),
+                        status,
+                        particle_steps: 0,
+                    });
+                    (status != Status::ToRun)
+                        .then(|| {
+                            self.store
+                                .provenance(averages::NAME, &k)
+                                .map(|p| (k, p.output_hash))
+                        })
+                        .transpose()?
+                }
+                None => {
+                    plan.items.push(PlanItem {
+                        unit: "analysis".into(),
+                        stage: averages::NAME.into(),
+                        label: String::new(),
+                        key: None,
+                        status: Status::Pending,
+                        particle_steps: 0,
+                    });
+                    None
+                }
+            }
+        };
+        plan.units.push("analysis".into());
+        let mut done: BTreeMap<String, String> = BTreeMap::new();
+        if let Some((k, h)) = source {
+            done.insert(averages::NAME.into(), h);
+            let _ = k;
+        }
+        for (st, params) in self.config.stages() {
+            let inputs: Option<Vec<InputRef>> = st
+                .inputs()
+                .iter()
+                .map(|i| {
+                    done.get(*i).map(|h| InputRef {
+                        role: (*i).to_string(),
+                        stage: (*i).to_string(),
+                        key: String::new(),
+                        content_hash: h.clone(),
+                    })
+                })
+                .collect();
+            let mut item = PlanItem {
+                unit: "analysis".into(),
+                stage: st.name().into(),
+                label: String::new(),
+                key: None,
+                status: Status::Pending,
+                particle_steps: 0,
+            };
+            if let Some(inputs) = inputs {
+                let k = self.key_of(st.name(), st.name(), st.version(), params, &inputs)?;
+                item.status = self.status_of(st.name(), &k)?;
+                if item.status != Status::ToRun {
+                    done.insert(
+                        st.name().into(),
+                        self.store.provenance(st.name(), &k)?.output_hash,
+                    );
+                }
+                item.key = Some(k);
+            }
+            plan.items.push(item);
+        }
+        Ok(plan)
+    }
+
+    /// Particle-steps per core-second: the store's `bench.json` when
+    /// `jamming bench` recorded one, else `[cost]`.
+    #[must_use]
+    pub fn throughput(&self) -> f64 {
+        let p = self.store.root().join("bench.json");
+        crate::store::read_text(&p)
+            .ok()
+            .and_then(|s| serde_json::from_str::<serde_json::Value>(&s).ok())
+            .and_then(|v| {
+                v.get("particle_steps_per_core_second")
+                    .and_then(serde_json::Value::as_f64)
+            })
+            .filter(|x| x.is_finite() && *x > 0.0)
+            .unwrap_or(self.config.cost.particle_steps_per_core_second)
+    }
+
+    fn import_key(
+        &self,
+        rows: &[crate::analysis::average::Average],
+    ) -> Result<(String, Table), PipelineError> {
+        import_key(rows)
+    }
+
+    /// Writes `tables` under `rec` unless another process did meanwhile,
+    /// logs `ran`, and returns the output hash.
+    fn commit(
+        &self,
+        rec: &RunRecord,
+        tables: &[Table],
+        label: &str,
+    ) -> Result<String, PipelineError> {
+        let h = self.store.write_output(rec, tables, &self.program)?;
+        self.store
+            .log("ran", &rec.stage, &rec.key, label, rec.wall_s)?;
+        self.ran.fetch_add(1, Ordering::Relaxed);
+        self.observer.stage_done(&rec.stage, label, true);
+        Ok(h)
+    }
+
+    fn reuse(&self, stage: &str, key: &str, label: &str) -> Result<(), PipelineError> {
+        self.store.log("reused", stage, key, label, 0.0)?;
+        self.reused.fetch_add(1, Ordering::Relaxed);
+        self.observer.stage_done(stage, label, false);
+        Ok(())
+    }
+
+    /// Runs one chain (simulate + trim per run) on the current rayon pool;
+    /// returns its trim outputs as averages inputs, with (φ, γ̇, N, strain).
+    fn run_chain(&self, ch: &Chain, threads: usize) -> Result<ChainOut, PipelineError> {
+        let mut out = Vec::new();
+        let mut prev: Option<InputRef> = None;
+        for (i, run) in ch.runs.iter().enumerate() {
+            let label = label_of(ch, run.gdot);
+            let params = self.sim_params(ch, i);
+            let inputs: Vec<InputRef> = prev.iter().cloned().collect();
+            let k = self.key_of(&label, simulate::NAME, simulate::VERSION, &params, &inputs)?;
+            let start_strain;
+            {
+                let _lock = self.store.lock(&k)?;
+                if self.store.exists(simulate::NAME, &k) {
+                    self.reuse(simulate::NAME, &k, &label)?;
+                    start_strain = None;
+                } else {
+                    let t0 = Instant::now();
+                    let init = match &prev {
+                        None => Init::Random { seed: ch.seed },
+                        Some(p) => {
+                            let t = self.store.read_output(simulate::NAME, &p.key)?.0;
+                            let ct = t
+                                .iter()
+                                .find(|t| t.name() == simulate::CONFIGURATION)
+                                .ok_or_else(|| PipelineError::Sim {
+                                    label: label.clone(),
+                                    reason: format!("previous run {} has no configuration", p.key),
+                                })?;
+                            Init::From(simulate::configuration_of(ct).map_err(|reason| {
+                                PipelineError::Sim {
+                                    label: label.clone(),
+                                    reason,
+                                }
+                            })?)
+                        }
+                    };
+                    let s0 = match &init {
+                        Init::From(c) => c.strain,
+                        Init::Random { .. } => 0.0,
+                    };
+                    let mut spec = RunSpec::new(
+                        self.config.model,
+                        StatePoint {
+                            n: ch.n as usize,
+                            phi: ch.phi,
+                            gdot: run.gdot,
+                        },
+                        init,
+                        Length::Strain(run.strain),
+                    );
+                    spec.sample_every = self.config.campaign.sample_every;
+                    let sim_err = |e: crate::sim::SimError| PipelineError::Sim {
+                        label: label.clone(),
+                        reason: e.to_string(),
+                    };
+                    let mut sim = Simulation::new(spec).map_err(sim_err)?;
+                    let total = sim.progress().total_steps;
+                    let id = k[..12].to_string();
+                    self.observer.sim_started(&id, &label, total);
+                    // Chunks of ~2e6 particle-steps keep the bars lively
+                    // without measurable overhead; chunking does not change
+                    // results (engine contract).
+                    let chunk = (2_000_000 / ch.n.max(1)).max(10);
+                    while !sim.advance(chunk) {
+                        self.observer.sim_progress(&id, sim.progress().step);
+                    }
+                    self.observer.sim_finished(&id);
+                    let tables = vec![
+                        simulate::series_table(sim.samples()).map_err(|source| {
+                            PipelineError::Table {
+                                label: label.clone(),
+                                source,
+                            }
+                        })?,
+                        simulate::configuration_table(&sim.configuration()).map_err(|source| {
+                            PipelineError::Table {
+                                label: label.clone(),
+                                source,
+                            }
+                        })?,
+                    ];
+                    let rec = RunRecord {
+                        stage: simulate::NAME.into(),
+                        key: k.clone(),
+                        stage_version: simulate::VERSION.into(),
+                        params,
+                        inputs,
+                        wall_s: t0.elapsed().as_secs_f64(),
+                        threads,
+                    };
+                    self.commit(&rec, &tables, &label)?;
+                    self.store.remove_checkpoint(&k)?;
+                    start_strain = Some(s0);
+                }
+            }
+            let chash = self.configuration_hash(&k)?;
+            let series_hash = self.store.provenance(simulate::NAME, &k)?.content_hash;
+            let tin = vec![InputRef {
+                role: "series".into(),
+                stage: simulate::NAME.into(),
+                key: k.clone(),
+                content_hash: series_hash,
+            }];
+            let tk = self.key_of(&label, trim::NAME, trim::VERSION, &self.trim_params(), &tin)?;
+            let _lock = self.store.lock(&tk)?;
+            if self.store.exists(trim::NAME, &tk) {
+                self.reuse(trim::NAME, &tk, &label)?;
+            } else {
+                let t0 = Instant::now();
+                let s0 = match (start_strain, &prev) {
+                    (Some(s), _) => s,
+                    (None, None) => 0.0,
+                    (None, Some(p)) => {
+                        let c = self.store.read_output(simulate::NAME, &p.key)?.0;
+                        c.iter()
+                            .find(|t| t.name() == simulate::CONFIGURATION)
+                            .and_then(|t| t.meta("strain").and_then(|s| s.parse().ok()))
+                            .unwrap_or(0.0)
+                    }
+                };
+                let series = self.store.read_primary(simulate::NAME, &k)?;
+                let t = trim::trim(&series, s0, self.config.trim.fraction).map_err(|source| {
+                    PipelineError::Table {
+                        label: label.clone(),
+                        source,
+                    }
+                })?;
+                let rec = RunRecord {
+                    stage: trim::NAME.into(),
+                    key: tk.clone(),
+                    stage_version: trim::VERSION.into(),
+                    params: self.trim_params(),
+                    inputs: tin,
+                    wall_s: t0.elapsed().as_secs_f64(),
+                    threads: 1,
+                };
+                self.commit(&rec, &[t], &label)?;
+            }
+            let th = self.store.provenance(trim::NAME, &tk)?.output_hash;
+            out.push((
+                InputRef {
+                    role: format!("trim {label}"),
+                    stage: trim::NAME.into(),
+                    key: tk,
+                    content_hash: th,
+                },
+                run.gdot,
+                run.strain,
+            ));
+            prev = Some(InputRef {
+                role: "previous".into(),
+                stage: simulate::NAME.into(),
+                key: k,
+                content_hash: chash,
+            });
+        }
+        Ok(out)
+    }
+
+    /// Runs all chains, `threads` split between concurrently running chains
+    /// (one rayon pool per chain worker, ⌊threads/workers⌋ threads each).
+    fn run_chains(&self, chains: &[&Chain]) -> Result<Vec<ChainOut>, PipelineError> {
+        let total = self.opts.threads.max(1);
+        let workers = total.min(chains.len()).max(1);
+        let per = (total / workers).max(1);
+        let next = AtomicUsize::new(0);
+        let results: Mutex<BTreeMap<usize, Result<ChainOut, PipelineError>>> =
+            Mutex::new(BTreeMap::new());
+        std::thread::scope(|s| {
+            for _ in 0..workers {
+                s.spawn(|| {
+                    let pool = rayon::ThreadPoolBuilder::new().num_threads(per).build();
+                    loop {
+                        let i = next.fetch_add(1, Ordering::Relaxed);
+                        if i >= chains.len() {
+                            break;
+                        }
+                        let r = match &pool {
+                            Ok(p) => p.install(|| self.run_chain(chains[i], per)),
+                            Err(e) => Err(PipelineError::Sim {
+                                label: chains[i].id(),
+                                reason: format!("cannot start {per} threads: {e}"),
+                            }),
+                        };
+                        let failed = r.is_err();
+                        if let Ok(mut m) = results.lock() {
+                            m.insert(i, r);
+                        }
+                        if failed {
+                            // Stop taking new chains; running ones finish.
+                            next.store(chains.len(), Ordering::Relaxed);
+                        }
+                    }
+                });
+            }
+        });
+        let m = results.into_inner().unwrap_or_default();
+        let mut out = Vec::new();
+        for (_, r) in m {
+            out.push(r?);
+        }
+        Ok(out)
+    }
+
+    fn run_stage(
+        &self,
+        st: &'static dyn DynStage,
+        params: &Params,
+        outputs: &BTreeMap<String, (String, String, Vec<Table>)>,
+    ) -> Result<(String, String, Vec<Table>), PipelineError> {
+        let mut inputs = Vec::new();
+        let mut map = BTreeMap::new();
+        for i in st.inputs() {
+            let (k, h, tables) = outputs.get(*i).ok_or_else(|| StageError::MissingInput {
+                stage: st.name(),
+                input: (*i).to_string(),
+            })?;
+            inputs.push(InputRef {
+                role: (*i).to_string(),
+                stage: (*i).to_string(),
+                key: k.clone(),
+                content_hash: h.clone(),
+            });
+            map.insert((*i).to_string(), tables.as_slice());
+        }
+        let k = self.key_of(st.name(), st.name(), st.version(), params, &inputs)?;
+        let _lock = self.store.lock(&k)?;
+        if self.store.exists(st.name(), &k) {
+            self.reuse(st.name(), &k, "")?;
+            let (tables, prov) = self.store.read_output(st.name(), &k)?;
+            return Ok((k, prov.output_hash, tables));
+        }
+        let t0 = Instant::now();
+        let ctx = Context::new(st.name(), map, self.opts.threads, &self.opts.reports);
+        let tables = st.run_dyn(&ctx, params)?;
+        let rec = RunRecord {
+            stage: st.name().into(),
+            key: k.clone(),
+            stage_version: st.version().into(),
+            params: params.clone(),
+            inputs,
+            wall_s: t0.elapsed().as_secs_f64(),
+            threads: self.opts.threads,
+        };
+        let h = self.commit(&rec, &tables, "")?;
+        Ok((k, h, tables))
+    }
+
+    fn export(&self, tables: &[Table]) -> Result<(), PipelineError> {
+        let dir = self.opts.reports.join("tables");
+        for t in tables {
+            Store::export_table(&dir, t)?;
+        }
+        Ok(())
+    }
+
+    /// The averages (from chains or CSV): key, output hash, table.
+    fn run_source(
+        &self,
+        chain_out: Option<Vec<ChainOut>>,
+    ) -> Result<(String, String, Vec<Table>), PipelineError> {
+        if let Some(csv) = &self.config.source {
+            let imp = {
+                let (k, _) = import_key(&crate::store::csv::read_averages(csv)?)?;
+                let _lock = self.store.lock(&k)?;
+                import_csv(self.store, csv)?
+            };
+            if imp.new {
+                self.ran.fetch_add(1, Ordering::Relaxed);
+            } else {
+                self.reused.fetch_add(1, Ordering::Relaxed);
+            }
+            self.observer
+                .stage_done(import::NAME, &csv.display().to_string(), imp.new);
+            let (tables, prov) = self.store.read_output(import::NAME, &imp.key)?;
+            return Ok((imp.key, prov.output_hash, tables));
+        }
+        let chain_out = match chain_out {
+            Some(c) => c,
+            None => {
+                let chains: Vec<&Chain> = self.config.chains.iter().collect();
+                self.run_chains(&chains)?
+            }
+        };
+        let inputs: Vec<InputRef> = chain_out
+            .iter()
+            .flatten()
+            .map(|(r, _, _)| r.clone())
+            .collect();
+        let empty = toml::Value::Table(Default::default());
+        let k = self.key_of(
+            averages::NAME,
+            averages::NAME,
+            averages::VERSION,
+            &empty,
+            &inputs,
+        )?;
+        let _lock = self.store.lock(&k)?;
+        if self.store.exists(averages::NAME, &k) {
+            self.reuse(averages::NAME, &k, "")?;
+        } else {
+            let t0 = Instant::now();
+            let mut loaded = Vec::new();
+            for (ch, runs) in self.config.chains.iter().zip(&chain_out) {
+                for (r, gdot, strain) in runs {
+                    loaded.push((
+                        ch,
+                        *gdot,
+                        *strain,
+                        self.store.read_primary(trim::NAME, &r.key)?,
+                    ));
+                }
+            }
+            let runs: Vec<averages::TrimmedRun<'_>> = loaded
+                .iter()
+                .map(|(ch, gdot, strain, t)| averages::TrimmedRun {
+                    phi: ch.phi,
+                    gdot: *gdot,
+                    n: ch.n,
+                    strain: *strain,
+                    table: t,
+                })
+                .collect();
+            let t = averages::averages(&runs).map_err(|source| PipelineError::Table {
+                label: averages::NAME.into(),
+                source,
+            })?;
+            let rec = RunRecord {
+                stage: averages::NAME.into(),
+                key: k.clone(),
+                stage_version: averages::VERSION.into(),
+                params: empty,
+                inputs,
+                wall_s: t0.elapsed().as_secs_f64(),
+                threads: 1,
+            };
+            self.commit(&rec, &[t], "")?;
+        }
+        let (tables, prov) = self.store.read_output(averages::NAME, &k)?;
+        Ok((k, prov.output_hash, tables))
+    }
+
+    /// Averages plus every registry stage; exports their tables.
+    fn run_analysis(&self, chain_out: Option<Vec<ChainOut>>) -> Result<(), PipelineError> {
+        let avg = self.run_source(chain_out)?;
+        self.export(&avg.2)?;
+        let mut outputs = BTreeMap::new();
+        outputs.insert(averages::NAME.to_string(), avg);
+        let pool = rayon::ThreadPoolBuilder::new()
+            .num_threads(self.opts.threads.max(1))
+            .build()
+            .map_err(|e| StageError::Failed {
+                stage: "analysis",
+                reason: format!("cannot start threads: {e}"),
+            })?;
+        for (st, params) in self.config.stages() {
+            let out = pool.install(|| self.run_stage(st, params, &outputs))?;
+            self.export(&out.2)?;
+            outputs.insert(st.name().to_string(), out);
+        }
+        Ok(())
+    }
+
+    /// Runs everything locally.
+    pub fn run_all(&self) -> Result<Summary, PipelineError> {
+        let t0 = Instant::now();
+        let chains = if self.config.source.is_none() {
+            let refs: Vec<&Chain> = self.config.chains.iter().collect();
+            Some(self.run_chains(&refs)?)
+        } else {
+            None
+        };
+        self.run_analysis(chains)?;
+        Ok(self.summary(t0))
+    }
+
+    /// Runs one unit of the plan: a chain id (its runs), `import`, or
+    /// `analysis` (averages and every registry stage; upstream chains that
+    /// are missing run first). Used by `jamming exec` on cluster nodes.
+    pub fn run_unit(&self, unit: &str) -> Result<Summary, PipelineError> {
+        let t0 = Instant::now();
+        if let Some(ch) = self.config.chains.iter().find(|c| c.id() == unit) {
+            let pool = rayon::ThreadPoolBuilder::new()
+                .num_threads(self.opts.threads.max(1))
+                .build()
+                .map_err(|e| PipelineError::Sim {
+                    label: unit.into(),
+                    reason: e.to_string(),
+                })?;
+            pool.install(|| self.run_chain(ch, self.opts.threads.max(1)))?;
+        } else if unit == "analysis" || (unit == import::NAME && self.config.source.is_some()) {
+            self.run_analysis(None)?;
+        } else {
+            return Err(PipelineError::UnknownUnit(unit.to_string()));
+        }
+        Ok(self.summary(t0))
+    }
+
+    fn summary(&self, t0: Instant) -> Summary {
+        Summary {
+            ran: self.ran.load(Ordering::Relaxed),
+            reused: self.reused.load(Ordering::Relaxed),
+            wall_s: t0.elapsed().as_secs_f64(),
+        }
+    }
+}
+
+/// Entry point for `jamming exec UNIT` on a cluster node: runs one unit of
+/// the plan of `config` against `store` (see [`Runner::run_unit`]).
+pub fn execute_key(
+    store: &Store,
+    config: &Config,
+    unit: &str,
+    opts: Options,
+) -> Result<Summary, PipelineError> {
+    Runner::new(store, config, opts, &Silent).run_unit(unit)
+}
+
+/// The `import` artefact of validated rows: its key and table.
+pub fn import_key(
+    rows: &[crate::analysis::average::Average],
+) -> Result<(String, Table), PipelineError> {
+    let t = import::table(rows).map_err(|source| PipelineError::Table {
+        label: "import".into(),
+        source,
+    })?;
+    let ih = [InputHash {
+        role: "csv".into(),
+        content_hash: t.content_hash(),
+    }];
+    let k = key::key(
+        import::NAME,
+        import::VERSION,
+        &toml::Value::Table(Default::default()),
+        &ih,
+    )
+    .map_err(|source| PipelineError::Key {
+        label: "import".into(),
+        source,
+    })?;
+    Ok((k, t))
+}
+
+/// What `jamming import` did.
+#[derive(Debug, Clone)]
+pub struct Imported {
+    /// The artefact's key.
+    pub key: String,
+    /// Rows.
+    pub rows: usize,
+    /// False when the same content was already in the store.
+    pub new: bool,
+    /// The averages table.
+    pub table: Table,
+}
+
+/// Validates `csv` and stores it as an `import` artefact (nothing is
+/// written if any row is bad).
+pub fn import_csv(store: &Store, csv: &std::path::Path) -> Result<Imported, PipelineError> {
+    let rows = crate::store::csv::read_averages(csv)?;
+    let (k, t) = import_key(&rows)?;
+    let label = csv.display().to_string();
+    let new = !store.exists(import::NAME, &k);
+    if new {
+        let rec = RunRecord {
+            stage: import::NAME.into(),
+            key: k.clone(),
+            stage_version: import::VERSION.into(),
+            params: toml::Value::Table(Default::default()),
+            inputs: vec![InputRef {
+                role: "csv".into(),
+                stage: "csv".into(),
+                key: String::new(),
+                content_hash: t.content_hash(),
+            }],
+            wall_s: 0.0,
+            threads: 1,
+        };
+        store.write_output(&rec, std::slice::from_ref(&t), &ProgramId::current())?;
+        store.log("ran", import::NAME, &k, &label, 0.0)?;
+    } else {
+        store.log("reused", import::NAME, &k, &label, 0.0)?;
+    }
+    Ok(Imported {
+        key: k,
+        rows: rows.len(),
+        new,
+        table: t,
+    })
+}

@@ -17,9 +17,13 @@
 //! either no file or a complete one under each name.
 
 pub mod atomic;
+pub mod checkpoint;
+pub mod configuration;
+pub mod csv;
 pub mod key;
 pub mod parquet;
 pub mod table;
+pub mod timeseries;
 
 use std::collections::BTreeMap;
 use std::fs::{self, File, OpenOptions};

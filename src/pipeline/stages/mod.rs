@@ -78,6 +78,11 @@ use serde::de::DeserializeOwned;
 use crate::analysis::average::Average;
 use crate::store::{Params, Table, TableError};
 
+pub mod averages;
+pub mod import;
+pub mod simulate;
+pub mod trim;
+
 /// Errors a stage run can end in. Prefer an explained empty table to any
 /// of these when the problem is "no usable data".
 #[derive(Debug, thiserror::Error)]

@@ -1,0 +1,652 @@
+//! `pipeline.toml`: the campaign, the source, and every stage's settings,
+//! with presets. Parsing validates everything before anything runs, so bad
+//! input exits 2 and leaves the store untouched.
+//!
+//! Layout: `[model]`, `[campaign]` (with `[campaign.strain]`, the strain
+//! rule, `[[campaign.override]]` and `[[campaign.group]]`), `[source]`,
+//! `[trim]`, `[cost]`, one table per analysis stage (its `SETTINGS` name),
+//! and `[preset.<name>]`, whose tables are merged over the base (tables
+//! recursively, everything else replaced). The default preset is `laptop`
+//! when the file defines it.
+
+use std::collections::{BTreeMap, BTreeSet};
+use std::path::{Path, PathBuf};
+
+use serde::{Deserialize, Serialize};
+
+use super::stages::{self, DynStage};
+use crate::sim::Model;
+use crate::store::Params;
+
+/// Why a config was rejected; every variant names the file.
+#[derive(Debug, thiserror::Error)]
+pub enum ConfigError {
+    /// The file could not be read.
+    #[error("{path}: cannot read: {reason}")]
+    Read {
+        /// File.
+        path: String,
+        /// Cause.
+        reason: String,
+    },
+    /// TOML syntax error (the message carries line and column).
+    #[error("{path}: {message}")]
+    Syntax {
+        /// File.
+        path: String,
+        /// toml's message ("TOML parse error at line L, column C …").
+        message: String,
+    },
+    /// A table or field the program does not know.
+    #[error("{path}: {field}: {reason}")]
+    Field {
+        /// File.
+        path: String,
+        /// Dotted field path, e.g. `[campaign.group][1].gdot[0]`.
+        field: String,
+        /// What is wrong.
+        reason: String,
+    },
+}
+
+/// The strain rule: strain(γ̇, φ) = clamp((far + (near − far)·e^{−|φ−φ_J|/width})
+/// · (γ̇/reference_gdot)^exponent, min, max). Defaults reproduce the paper's
+/// protocol ("Model and Simulation Method"): ~10–30 at γ̇ ≥ 1e-5, 2–10 at
+/// 1e-6, 0.5–2 at 1e-7, 0.5–0.8 at 2e-8, longer nearer φ_J.
+#[derive(Debug, Clone, Serialize, Deserialize, PartialEq)]
+#[serde(deny_unknown_fields, default)]
+pub struct StrainRule {
+    /// Where runs are longest.
+    pub phi_j: f64,
+    /// The γ̇ at which `far` and `near` apply.
+    pub reference_gdot: f64,
+    /// Strain at `reference_gdot` far from φ_J.
+    pub far: f64,
+    /// Strain at `reference_gdot` at φ_J.
+    pub near: f64,
+    /// Strain ∝ γ̇^exponent (the paper's runs get shorter in strain, longer
+    /// in time, as γ̇ falls).
+    pub exponent: f64,
+    /// φ distance over which `near` relaxes to `far`.
+    pub width: f64,
+    /// Bounds.
+    pub min: f64,
+    /// Bounds.
+    pub max: f64,
+}
+
+impl Default for StrainRule {
+    fn default() -> Self {
+        StrainRule {
+            phi_j: 0.8433,
+            reference_gdot: 1e-6,
+            far: 2.0,
+            near: 10.0,
+            exponent: 0.7,
+            width: 0.003,
+            min: 0.5,
+            max: 30.0,
+        }
+    }
+}
+
+impl StrainRule {
+    /// Total strain of the run at (γ̇, φ).
+    #[must_use]
+    pub fn strain(&self, gdot: f64, phi: f64) -> f64 {
+        let w = (-(phi - self.phi_j).abs() / self.width).exp();
+        let base = self.far + (self.near - self.far) * w;
+        (base * (gdot / self.reference_gdot).powf(self.exponent)).clamp(self.min, self.max)
+    }
+}
+
+/// Overrides the rule's strain at one state point (optionally one N/seed).
+#[derive(Debug, Clone, Serialize, Deserialize, PartialEq)]
+#[serde(deny_unknown_fields)]
+pub struct StrainOverride {
+    /// φ of the run.
+    pub phi: f64,
+    /// γ̇ of the run.
+    pub gdot: f64,
+    /// Only this N (default: all).
+    #[serde(default)]
+    pub n: Option<u64>,
+    /// Only this seed (default: all).
+    #[serde(default)]
+    pub seed: Option<u64>,
+    /// The strain.
+    pub strain: f64,
+}
+
+/// A group of chains: every (N, φ, seed) gets the whole γ̇ ladder.
+#[derive(Debug, Clone, Serialize, Deserialize, PartialEq, Default)]
+#[serde(deny_unknown_fields)]
+pub struct Group {
+    /// System sizes.
+    pub n: Vec<u64>,
+    /// Packing fractions (listed).
+    #[serde(default)]
+    pub phi: Vec<f64>,
+    /// Packing fractions as `[from, to, count]` (inclusive, evenly spaced),
+    /// added to `phi`.
+    #[serde(default)]
+    pub phi_linspace: Option<(f64, f64, u64)>,
+    /// The γ̇ ladder (run in decreasing order).
+    pub gdot: Vec<f64>,
+    /// Seeds (default: the campaign's).
+    #[serde(default)]
+    pub seeds: Option<Vec<u64>>,
+}
+
+/// `[campaign]`.
+#[derive(Debug, Clone, Serialize, Deserialize, PartialEq)]
+#[serde(deny_unknown_fields, default)]
+pub struct CampaignSettings {
+    /// Default seeds of every group.
+    pub seeds: Vec<u64>,
+    /// Strain between samples.
+    pub sample_every: f64,
+    /// Wall seconds between checkpoints of a running simulation.
+    pub checkpoint_every_s: f64,
+    /// The strain rule.
+    pub strain: StrainRule,
+    /// Per-state-point strain overrides.
+    #[serde(rename = "override")]
+    pub overrides: Vec<StrainOverride>,
+    /// The chains.
+    pub group: Vec<Group>,
+}
+
+impl Default for CampaignSettings {
+    fn default() -> Self {
+        CampaignSettings {
+            seeds: vec![1],
+            sample_every: 1e-3,
+            checkpoint_every_s: 300.0,
+            strain: StrainRule::default(),
+            overrides: Vec::new(),
+            group: Vec::new(),
+        }
+    }
+}
+
+/// `[model]`; defaults are the paper's model.
+#[derive(Debug, Clone, Serialize, Deserialize, PartialEq)]
+#[serde(deny_unknown_fields, default)]
+pub struct ModelSettings {
+    /// Elasticity parameter Q (k_d = 1/Q).
+    pub q: f64,
+    /// Elastic exponent α.
+    pub alpha: f64,
+    /// d_b/d_s.
+    pub size_ratio: f64,
+    /// Time step.
+    pub dt: f64,
+}
+
+impl Default for ModelSettings {
+    fn default() -> Self {
+        let m = Model::default();
+        ModelSettings {
+            q: m.q,
+            alpha: m.alpha,
+            size_ratio: m.size_ratio,
+            dt: m.dt,
+        }
+    }
+}
+
+/// `[trim]`.
+#[derive(Debug, Clone, Serialize, Deserialize, PartialEq)]
+#[serde(deny_unknown_fields, default)]
+pub struct TrimSettings {
+    /// Fraction of each run's strain discarded as transient (paper: 20 %).
+    pub fraction: f64,
+}
+
+impl Default for TrimSettings {
+    fn default() -> Self {
+        TrimSettings { fraction: 0.2 }
+    }
+}
+
+/// `[cost]`: how `--dry-run` turns particle-steps into core-hours.
+#[derive(Debug, Clone, Serialize, Deserialize, PartialEq)]
+#[serde(deny_unknown_fields, default)]
+pub struct CostSettings {
+    /// Engine throughput per core. Used unless the store holds a
+    /// measurement (`bench.json`, written by `jamming bench`).
+    pub particle_steps_per_core_second: f64,
+}
+
+impl Default for CostSettings {
+    fn default() -> Self {
+        // Measured: see `jamming bench`; a conservative single-core figure
+        // for N ≈ 1000 at φ ≈ φ_J on the 2-core development machine.
+        CostSettings {
+            particle_steps_per_core_second: 5.0e6,
+        }
+    }
+}
+
+/// `[source]`: analyse averages from another code instead of simulating.
+#[derive(Debug, Clone, Serialize, Deserialize, PartialEq)]
+#[serde(deny_unknown_fields)]
+pub struct SourceSettings {
+    /// CSV with header `phi,gdot,N,p,p_err,sigma,sigma_err` (relative to
+    /// the config file).
+    pub averages: PathBuf,
+}
+
+/// One run of a chain.
+#[derive(Debug, Clone, PartialEq)]
+pub struct RunPlan {
+    /// Strain rate.
+    pub gdot: f64,
+    /// Strain added by this run.
+    pub strain: f64,
+}
+
+/// A chain: one (N, φ, seed), γ̇ decreasing, each run starting from the
+/// previous one's final configuration.
+#[derive(Debug, Clone, PartialEq)]
+pub struct Chain {
+    /// Particles.
+    pub n: u64,
+    /// Packing fraction.
+    pub phi: f64,
+    /// Seed of the random initial configuration.
+    pub seed: u64,
+    /// The runs, γ̇ decreasing.
+    pub runs: Vec<RunPlan>,
+}
+
+impl Chain {
+    /// Stable identifier (also the unit id of `jamming exec`).
+    #[must_use]
+    pub fn id(&self) -> String {
+        format!("chain/N={}/phi={:?}/seed={}", self.n, self.phi, self.seed)
+    }
+}
+
+/// A parsed, validated configuration.
+#[derive(Debug, Clone)]
+pub struct Config {
+    /// The file it came from.
+    pub path: PathBuf,
+    /// The preset applied (empty = none).
+    pub preset: String,
+    /// The model.
+    pub model: Model,
+    /// `[model]` as key parameters.
+    pub model_params: Params,
+    /// Sampling, checkpointing.
+    pub campaign: CampaignSettings,
+    /// The chains (empty with a `[source]`).
+    pub chains: Vec<Chain>,
+    /// CSV source, resolved against the config's directory.
+    pub source: Option<PathBuf>,
+    /// Trim settings.
+    pub trim: TrimSettings,
+    /// Cost model for `--dry-run`.
+    pub cost: CostSettings,
+    /// Settings of each registry stage, by stage name.
+    pub stage_settings: BTreeMap<String, Params>,
+    /// `[slurm]` as written (parsed by the Slurm executor).
+    pub slurm: Option<toml::Value>,
+}
+
+const KNOWN: [&str; 8] = [
+    "model", "campaign", "source", "trim", "cost", "preset", "averages", "slurm",
+];
+
+fn merge(base: &mut toml::Value, over: &toml::Value) {
+    match (base, over) {
+        (toml::Value::Table(b), toml::Value::Table(o)) => {
+            for (k, v) in o {
+                match b.get_mut(k) {
+                    Some(bv) if bv.is_table() && v.is_table() => merge(bv, v),
+                    _ => {
+                        b.insert(k.clone(), v.clone());
+                    }
+                }
+            }
+        }
+        (b, o) => *b = o.clone(),
+    }
+}
+
+/// The presets a file defines.
+#[must_use]
+pub fn presets(root: &toml::Value) -> Vec<String> {
+    root.get("preset")
+        .and_then(toml::Value::as_table)
+        .map(|t| t.keys().cloned().collect())
+        .unwrap_or_default()
+}
+
+impl Config {
+    /// Reads and validates `path` with `preset` (None → `laptop` if defined).
+    pub fn load(path: &Path, preset: Option<&str>) -> Result<Config, ConfigError> {
+        let text = crate::store::read_text(path).map_err(|e| ConfigError::Read {
+            path: path.display().to_string(),
+            reason: e.to_string(),
+        })?;
+        Config::from_str(&text, path, preset)
+    }
+
+    /// Parses config text (`path` names it in errors and anchors `[source]`).
+    pub fn from_str(text: &str, path: &Path, preset: Option<&str>) -> Result<Config, ConfigError> {
+        let p = path.display().to_string();
+        let field = |field: &str, reason: String| ConfigError::Field {
+            path: p.clone(),
+            field: field.to_string(),
+            reason,
+        };
+        let mut root: toml::Value = toml::from_str(text).map_err(|e| ConfigError::Syntax {
+            path: p.clone(),
+            message: e.to_string().trim_end().to_string(),
+        })?;
+        let available = presets(&root);
+        let chosen = match preset {
+            Some(name) if !available.iter().any(|a| a == name) => {
+                return Err(field(
+                    "--preset",
+                    format!(
+                        "unknown preset `{name}` (this file defines: {})",
+                        available.join(", ")
+                    ),
+                ));
+            }
+            Some(name) => name.to_string(),
+            None if available.iter().any(|a| a == "laptop") => "laptop".to_string(),
+            None => String::new(),
+        };
+        if !chosen.is_empty()
+            && let Some(over) = root.get("preset").and_then(|t| t.get(&chosen)).cloned()
+        {
+            if !over.is_table() {
+                return Err(field(
+                    &format!("[preset.{chosen}]"),
+                    "must be a table".into(),
+                ));
+            }
+            merge(&mut root, &over);
+        }
+        let registry = stages::registry();
+        let table = root.as_table().cloned().unwrap_or_default();
+        for k in table.keys() {
+            let known =
+                KNOWN.contains(&k.as_str()) || registry.iter().any(|s| s.settings_table() == k);
+            if !known {
+                let mut all: Vec<&str> = KNOWN.to_vec();
+                all.extend(registry.iter().map(|s| s.settings_table()));
+                all.sort_unstable();
+                all.dedup();
+                return Err(field(
+                    &format!("[{k}]"),
+                    format!("unknown table (known: {})", all.join(", ")),
+                ));
+            }
+        }
+        fn section<T: serde::de::DeserializeOwned + Default>(
+            t: &toml::map::Map<String, toml::Value>,
+            name: &str,
+            field: &dyn Fn(&str, String) -> ConfigError,
+        ) -> Result<T, ConfigError> {
+            match t.get(name) {
+                None => Ok(T::default()),
+                Some(v) => v.clone().try_into().map_err(|e: toml::de::Error| {
+                    field(&format!("[{name}]"), e.message().trim_end().to_string())
+                }),
+            }
+        }
+        let model_s: ModelSettings = section(&table, "model", &field)?;
+        let model = Model {
+            alpha: model_s.alpha,
+            q: model_s.q,
+            size_ratio: model_s.size_ratio,
+            dt: model_s.dt,
+        };
+        model
+            .validate()
+            .map_err(|e| field("[model]", e.to_string()))?;
+        let model_params =
+            crate::store::key::params_of(&model_s).map_err(|e| field("[model]", e.to_string()))?;
+        let trim: TrimSettings = section(&table, "trim", &field)?;
+        if !(0.0..1.0).contains(&trim.fraction) {
+            return Err(field(
+                "[trim].fraction",
+                format!("{} must lie in [0, 1)", trim.fraction),
+            ));
+        }
+        let cost: CostSettings = section(&table, "cost", &field)?;
+        if !(cost.particle_steps_per_core_second.is_finite()
+            && cost.particle_steps_per_core_second > 0.0)
+        {
+            return Err(field(
+                "[cost].particle_steps_per_core_second",
+                "must be > 0".into(),
+            ));
+        }
+        if table.contains_key("averages") {
+            return Err(field(
+                "[averages]",
+                "has no settings; averaging follows [trim]".into(),
+            ));
+        }
+        let source = match table.get("source") {
+            None => None,
+            Some(v) => {
+                let s: SourceSettings = v.clone().try_into().map_err(|e: toml::de::Error| {
+                    field("[source]", e.message().trim_end().to_string())
+                })?;
+                let base = path.parent().unwrap_or(Path::new(""));
+                Some(base.join(s.averages))
+            }
+        };
+        let campaign: CampaignSettings = section(&table, "campaign", &field)?;
+        let chains = if source.is_some() {
+            Vec::new()
+        } else {
+            if !table.contains_key("campaign") {
+                return Err(field(
+                    "[campaign]",
+                    "missing: give a campaign or `[source] averages = \"file.csv\"`".into(),
+                ));
+            }
+            chains_of(&campaign, &field)?
+        };
+        let mut stage_settings = BTreeMap::new();
+        for s in &registry {
+            let params = s
+                .settings(table.get(s.settings_table()))
+                .map_err(|e| field(&format!("[{}]", e.table), e.reason))?;
+            stage_settings.insert(s.name().to_string(), params);
+        }
+        Ok(Config {
+            path: path.to_path_buf(),
+            preset: chosen,
+            model,
+            model_params,
+            campaign,
+            chains,
+            source,
+            trim,
+            cost,
+            stage_settings,
+            slurm: table.get("slurm").cloned(),
+        })
+    }
+
+    /// The registry stages with their settings.
+    #[must_use]
+    pub fn stages(&self) -> Vec<(&'static dyn DynStage, &Params)> {
+        stages::registry()
+            .into_iter()
+            .filter_map(|s| self.stage_settings.get(s.name()).map(|p| (s, p)))
+            .collect()
+    }
+}
+
+fn chains_of(
+    c: &CampaignSettings,
+    field: &dyn Fn(&str, String) -> ConfigError,
+) -> Result<Vec<Chain>, ConfigError> {
+    let pos = |name: &str, v: f64| -> Result<(), ConfigError> {
+        if v.is_finite() && v > 0.0 {
+            Ok(())
+        } else {
+            Err(field(name, format!("{v} must be finite and > 0")))
+        }
+    };
+    pos("[campaign].sample_every", c.sample_every)?;
+    pos("[campaign].checkpoint_every_s", c.checkpoint_every_s)?;
+    let r = &c.strain;
+    for (n, v) in [
+        ("reference_gdot", r.reference_gdot),
+        ("far", r.far),
+        ("near", r.near),
+        ("width", r.width),
+        ("min", r.min),
+        ("max", r.max),
+    ] {
+        pos(&format!("[campaign.strain].{n}"), v)?;
+    }
+    if r.min > r.max {
+        return Err(field(
+            "[campaign.strain].min",
+            format!("{} exceeds max = {}", r.min, r.max),
+        ));
+    }
+    if c.group.is_empty() {
+        return Err(field(
+            "[[campaign.group]]",
+            "no groups: the campaign has no chains".into(),
+        ));
+    }
+    for (i, o) in c.overrides.iter().enumerate() {
+        pos(&format!("[[campaign.override]][{i}].strain"), o.strain)?;
+    }
+    let mut chains: Vec<Chain> = Vec::new();
+    let mut seen: BTreeMap<(u64, u64, u64, u64), usize> = BTreeMap::new();
+    for (gi, g) in c.group.iter().enumerate() {
+        let f = |name: &str| format!("[[campaign.group]][{gi}].{name}");
+        if g.n.is_empty() {
+            return Err(field(&f("n"), "empty list".into()));
+        }
+        for (i, &n) in g.n.iter().enumerate() {
+            if n < 2 || n % 2 != 0 {
+                return Err(field(
+                    &format!("{}[{i}]", f("n")),
+                    format!("{n}: N must be even and >= 2 (half small, half big disks)"),
+                ));
+            }
+        }
+        let mut phis = g.phi.clone();
+        if let Some((a, b, k)) = g.phi_linspace {
+            if k < 2 {
+                return Err(field(&f("phi_linspace"), format!("count {k} must be >= 2")));
+            }
+            phis.extend((0..k).map(|i| a + (b - a) * i as f64 / (k - 1) as f64));
+        }
+        if phis.is_empty() {
+            return Err(field(&f("phi"), "no packing fractions".into()));
+        }
+        for (i, &phi) in phis.iter().enumerate() {
+            if !(phi.is_finite() && phi > 0.0 && phi < 1.0) {
+                return Err(field(
+                    &format!("{}[{i}]", f("phi")),
+                    format!("{phi}: φ must lie in (0, 1)"),
+                ));
+            }
+        }
+        if g.gdot.is_empty() {
+            return Err(field(&f("gdot"), "empty γ̇ ladder".into()));
+        }
+        for (i, &gd) in g.gdot.iter().enumerate() {
+            if !(gd.is_finite() && gd > 0.0) {
+                return Err(field(
+                    &format!("{}[{i}]", f("gdot")),
+                    format!("{gd}: γ̇ must be finite and > 0"),
+                ));
+            }
+        }
+        let mut ladder = g.gdot.clone();
+        ladder.sort_by(|a, b| b.total_cmp(a));
+        let seeds = g.seeds.clone().unwrap_or_else(|| c.seeds.clone());
+        if seeds.is_empty() {
+            return Err(field(&f("seeds"), "empty list".into()));
+        }
+        for &n in &g.n {
+            for &phi in &phis {
+                for &seed in &seeds {
+                    let mut runs = Vec::new();
+                    for &gdot in &ladder {
+                        let k = (n, phi.to_bits(), gdot.to_bits(), seed);
+                        if let Some(prev) = seen.insert(k, gi) {
+                            return Err(field(
+                                &f("gdot"),
+                                format!(
+                                    "duplicate state point φ={phi}, γ̇={gdot}, N={n}, seed={seed} (also in group {prev})"
+                                ),
+                            ));
+                        }
+                        let strain = c
+                            .overrides
+                            .iter()
+                            .find(|o| {
+                                o.phi.to_bits() == phi.to_bits()
+                                    && o.gdot.to_bits() == gdot.to_bits()
+                                    && o.n.is_none_or(|x| x == n)
+                                    && o.seed.is_none_or(|x| x == seed)
+                            })
+                            .map_or_else(|| r.strain(gdot, phi), |o| o.strain);
+                        runs.push(RunPlan { gdot, strain });
+                    }
+                    chains.push(Chain { n, phi, seed, runs });
+                }
+            }
+        }
+    }
+    // Chains sharing (N, φ, seed) across groups would share a random start
+    // but not a ladder: ambiguous; refuse.
+    let mut ids = BTreeSet::new();
+    for ch in &chains {
+        if !ids.insert(ch.id()) {
+            return Err(field(
+                "[[campaign.group]]",
+                format!(
+                    "duplicate state point: chain {} appears in two groups",
+                    ch.id()
+                ),
+            ));
+        }
+    }
+    Ok(chains)
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn strain_rule_reproduces_paper_ranges() {
+        let r = StrainRule::default();
+        // (γ̇, far-from-φ_J range, at-φ_J range) from the paper's text, with
+        // 25 % slack because the paper gives ranges, not a formula.
+        let cases = [
+            (1e-5, 10.0, 30.0),
+            (1e-6, 2.0, 10.0),
+            (1e-7, 0.5, 2.0),
+            (2e-8, 0.5, 0.8),
+        ];
+        for (g, far, near) in cases {
+            let sf = r.strain(g, 0.80);
+            let sn = r.strain(g, r.phi_j);
+            assert!((sf / far - 1.0).abs() < 0.25, "γ̇={g}: far {sf} vs {far}");
+            assert!((sn / near - 1.0).abs() < 0.25, "γ̇={g}: near {sn} vs {near}");
+            assert!(sn >= sf, "longer near φ_J");
+        }
+    }
+}

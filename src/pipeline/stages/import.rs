@@ -1,0 +1,80 @@
+//! `import`: averages from another code (CSV, header
+//! `phi,gdot,N,p,p_err,sigma,sigma_err`), validated row by row in
+//! `store::csv`, completed to the averages schema: μ = σ/p with first-order
+//! error propagation (p and σ taken as independent: the CSV carries no
+//! covariance), B = p/γ̇², `strain` NaN and `samples` 0 (unknown).
+
+use crate::analysis::average::Average;
+use crate::store::{Table, TableError};
+
+/// Stage name.
+pub const NAME: &str = "import";
+/// Version.
+pub const VERSION: &str = "1.0.0";
+
+/// The averages table (named `averages`) of validated rows.
+pub fn table(rows: &[Average]) -> Result<Table, TableError> {
+    let col = |f: &dyn Fn(&Average) -> f64| rows.iter().map(f).collect::<Vec<f64>>();
+    let mu = col(&|a| a.sigma / a.p);
+    let mu_err =
+        col(&|a| ((a.sigma_err / a.p).powi(2) + (a.sigma * a.p_err / (a.p * a.p)).powi(2)).sqrt());
+    const ST: &str = "k_e/d_s^2";
+    const B: &str = "m_s/d_s^2";
+    Table::new(super::averages::NAME)
+        .with_f64("phi", "1", "packing fraction", col(&|a| a.phi))?
+        .with_f64("gdot", "1/tau_e", "shear strain rate", col(&|a| a.gdot))?
+        .with_u64(
+            "N",
+            "",
+            "number of particles",
+            rows.iter().map(|a| a.n).collect(),
+        )?
+        .with_f64("p", ST, "mean elastic pressure", col(&|a| a.p))?
+        .with_f64("p_err", ST, "standard error of p", col(&|a| a.p_err))?
+        .with_f64("sigma", ST, "mean elastic shear stress", col(&|a| a.sigma))?
+        .with_f64(
+            "sigma_err",
+            ST,
+            "standard error of sigma",
+            col(&|a| a.sigma_err),
+        )?
+        .with_f64("mu", "1", "macroscopic friction sigma/p", mu)?
+        .with_f64("mu_err", "1", "standard error of mu (propagated)", mu_err)?
+        .with_f64("Bp", B, "p/gdot^2", col(&|a| a.p / (a.gdot * a.gdot)))?
+        .with_f64(
+            "Bp_err",
+            B,
+            "standard error of Bp",
+            col(&|a| a.p_err / (a.gdot * a.gdot)),
+        )?
+        .with_f64(
+            "Bs",
+            B,
+            "sigma/gdot^2",
+            col(&|a| a.sigma / (a.gdot * a.gdot)),
+        )?
+        .with_f64(
+            "Bs_err",
+            B,
+            "standard error of Bs",
+            col(&|a| a.sigma_err / (a.gdot * a.gdot)),
+        )?
+        .with_f64(
+            "strain",
+            "1",
+            "total strain (unknown for imports)",
+            vec![f64::NAN; rows.len()],
+        )?
+        .with_u64(
+            "samples",
+            "",
+            "samples (unknown for imports)",
+            vec![0; rows.len()],
+        )?
+        .with_bool(
+            "plateau",
+            "",
+            "errors supplied by the source",
+            vec![true; rows.len()],
+        )
+}

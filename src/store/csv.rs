@@ -1,0 +1,236 @@
+//! Averages from another code: a CSV with header
+//! `phi,gdot,N,p,p_err,sigma,sigma_err` (extra columns are ignored).
+//!
+//! polars reads the file with every column as text; each row is then
+//! validated here, so an error names the file, the line (1 = header), the
+//! column and the reason, and nothing is written unless every row is valid.
+
+use std::path::Path;
+
+use polars::prelude::*;
+
+use crate::analysis::average::Average;
+
+/// The required columns, in the contract's order.
+pub const COLUMNS: [&str; 7] = ["phi", "gdot", "N", "p", "p_err", "sigma", "sigma_err"];
+
+/// A bad averages CSV.
+#[derive(Debug, thiserror::Error, PartialEq)]
+pub enum CsvError {
+    /// File unreadable or not CSV.
+    #[error("{path}: {reason}")]
+    File {
+        /// File.
+        path: String,
+        /// Why.
+        reason: String,
+    },
+    /// A required column is absent.
+    #[error("{path}: line 1: missing column `{column}` (need {})", COLUMNS.join(","))]
+    MissingColumn {
+        /// File.
+        path: String,
+        /// Column.
+        column: String,
+    },
+    /// One bad value.
+    #[error("{path}: line {line}, column `{column}`: {reason}")]
+    Value {
+        /// File.
+        path: String,
+        /// 1-based line (the header is line 1).
+        line: usize,
+        /// Column.
+        column: String,
+        /// Why.
+        reason: String,
+    },
+}
+
+/// Reads and validates an averages CSV.
+pub fn read_averages(path: &Path) -> Result<Vec<Average>, CsvError> {
+    let p = path.display().to_string();
+    let file = |reason: String| CsvError::File {
+        path: p.clone(),
+        reason,
+    };
+    let bytes = super::read_bytes(path).map_err(|e| file(e.to_string()))?;
+    let df = CsvReadOptions::default()
+        .with_has_header(true)
+        .with_infer_schema_length(Some(0))
+        .into_reader_with_file_handle(std::io::Cursor::new(bytes))
+        .finish()
+        .map_err(|e| file(format!("not a readable CSV: {e}")))?;
+    let mut cols = Vec::new();
+    for c in COLUMNS {
+        let col = df.column(c).map_err(|_| CsvError::MissingColumn {
+            path: p.clone(),
+            column: c.to_string(),
+        })?;
+        let s = col.str().map_err(|e| file(format!("column `{c}`: {e}")))?;
+        cols.push(
+            s.iter()
+                .map(|v| v.map(str::to_string))
+                .collect::<Vec<Option<String>>>(),
+        );
+    }
+    if df.height() == 0 {
+        return Err(file("no data rows".into()));
+    }
+    let mut rows = Vec::with_capacity(df.height());
+    #[allow(clippy::needless_range_loop)] // r indexes all seven columns and numbers the line
+    for r in 0..df.height() {
+        let line = r + 2;
+        let val = |j: usize| -> Result<&str, CsvError> {
+            cols[j][r]
+                .as_deref()
+                .map(str::trim)
+                .filter(|s| !s.is_empty())
+                .ok_or_else(|| CsvError::Value {
+                    path: p.clone(),
+                    line,
+                    column: COLUMNS[j].to_string(),
+                    reason: "empty".into(),
+                })
+        };
+        let num = |j: usize| -> Result<f64, CsvError> {
+            let s = val(j)?;
+            let bad = |reason: String| CsvError::Value {
+                path: p.clone(),
+                line,
+                column: COLUMNS[j].to_string(),
+                reason,
+            };
+            let x: f64 = s
+                .parse()
+                .map_err(|_| bad(format!("`{s}` is not a number")))?;
+            if !x.is_finite() {
+                return Err(bad(format!("`{s}` is not finite")));
+            }
+            Ok(x)
+        };
+        let bad = |j: usize, reason: String| CsvError::Value {
+            path: p.clone(),
+            line,
+            column: COLUMNS[j].to_string(),
+            reason,
+        };
+        let phi = num(0)?;
+        if !(phi > 0.0 && phi < 1.0) {
+            return Err(bad(0, format!("{phi}: φ must lie in (0, 1)")));
+        }
+        let gdot = num(1)?;
+        if gdot <= 0.0 {
+            return Err(bad(1, format!("{gdot}: γ̇ must be > 0")));
+        }
+        let n_text = val(2)?;
+        let n: u64 = n_text
+            .parse()
+            .map_err(|_| bad(2, format!("`{n_text}` is not a positive integer")))?;
+        if n < 2 {
+            return Err(bad(2, format!("{n}: N must be >= 2")));
+        }
+        let (pv, pe, sv, se) = (num(3)?, num(4)?, num(5)?, num(6)?);
+        if pv <= 0.0 {
+            return Err(bad(3, format!("{pv}: p must be > 0")));
+        }
+        for (j, e) in [(4, pe), (6, se)] {
+            if e < 0.0 {
+                return Err(bad(j, format!("{e}: an error cannot be negative")));
+            }
+        }
+        rows.push(Average {
+            phi,
+            gdot,
+            n,
+            p: pv,
+            p_err: pe,
+            sigma: sv,
+            sigma_err: se,
+        });
+    }
+    let mut seen = std::collections::BTreeMap::new();
+    for (i, a) in rows.iter().enumerate() {
+        if let Some(first) = seen.insert((a.n, a.phi.to_bits(), a.gdot.to_bits()), i + 2) {
+            return Err(CsvError::Value {
+                path: p.clone(),
+                line: i + 2,
+                column: "phi,gdot,N".into(),
+                reason: format!("duplicate state point (also on line {first})"),
+            });
+        }
+    }
+    Ok(rows)
+}
+
+/// A Parquet file as polars prints it (for `jamming store show`, and the
+/// proof that the files are readable by polars).
+pub fn show_parquet(path: &Path) -> Result<String, CsvError> {
+    let df = read_parquet_polars(path)?;
+    Ok(format!("{df}"))
+}
+
+/// Reads a Parquet file with polars.
+pub fn read_parquet_polars(path: &Path) -> Result<DataFrame, CsvError> {
+    let file = |reason: String| CsvError::File {
+        path: path.display().to_string(),
+        reason,
+    };
+    let f = std::fs::File::open(path).map_err(|e| file(e.to_string()))?;
+    ParquetReader::new(f)
+        .finish()
+        .map_err(|e| file(format!("polars cannot read it: {e}")))
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn read(text: &str) -> Result<Vec<Average>, CsvError> {
+        let dir = tempfile::tempdir().expect("tmp");
+        let p = dir.path().join("a.csv");
+        std::fs::write(&p, text).expect("write");
+        read_averages(&p)
+    }
+
+    const H: &str = "phi,gdot,N,p,p_err,sigma,sigma_err\n";
+
+    #[test]
+    fn good_file_parses_exactly() {
+        let rows = read(&format!(
+            "{H}0.84,1e-5,1024,0.002,1e-5,0.0005,2e-6\n0.83,1e-5,1024,0.001,1e-5,0.0003,2e-6\n"
+        ))
+        .expect("good");
+        assert_eq!(rows.len(), 2);
+        assert_eq!(rows[0].gdot.to_bits(), 1e-5f64.to_bits());
+        assert_eq!(rows[1].n, 1024);
+    }
+
+    #[test]
+    fn each_bad_value_names_line_and_column() {
+        let e = read("phi,gdot,N,p,p_err,sigma\n0.84,1e-5,64,1,0,1\n").expect_err("missing");
+        assert!(
+            matches!(&e, CsvError::MissingColumn { column, .. } if column == "sigma_err"),
+            "{e}"
+        );
+        let e =
+            read(&format!("{H}0.84,1e-5,64,1,0,1,0\n0.85,fast,64,1,0,1,0\n")).expect_err("text");
+        assert!(
+            e.to_string()
+                .ends_with("line 3, column `gdot`: `fast` is not a number"),
+            "{e}"
+        );
+        let e = read(&format!("{H}0.84,1e-5,64,1,-0.1,1,0\n")).expect_err("negative");
+        assert!(
+            e.to_string()
+                .contains("line 2, column `p_err`: -0.1: an error cannot be negative"),
+            "{e}"
+        );
+        let e = read(&format!("{H}0.84,1e-5,64,NaN,0.1,1,0\n")).expect_err("nan");
+        assert!(
+            e.to_string()
+                .contains("line 2, column `p`: `NaN` is not finite"),
+            "{e}"
+        );
+    }
+}
