@@ -120,7 +120,8 @@ fn hardcore_data(seed: u64) -> Vec<Average> {
 #[test]
 fn hardcore_recovers_phij_a_and_omega_nu_within_3_sigma() {
     for seed in [1, 2, 3] {
-        let res = hardcore::analyse(&hardcore_data(seed), &HardcoreSettings::default()).unwrap();
+        let res = hardcore::analyse(&hardcore_data(seed), &HardcoreSettings::default())
+            .expect("synthetic input");
         let i = &res.fits[0];
         let mu = &res.fits[1];
         assert_eq!(i.quantity, Quantity::I);
@@ -177,7 +178,8 @@ fn hardcore_recovers_phij_a_and_omega_nu_within_3_sigma() {
 
 #[test]
 fn hardcore_selection_excludes_points_where_bp_varies_with_gdot() {
-    let res = hardcore::analyse(&hardcore_data(7), &HardcoreSettings::default()).unwrap();
+    let res = hardcore::analyse(&hardcore_data(7), &HardcoreSettings::default())
+        .expect("synthetic input");
     for p in &res.points {
         assert_eq!(p.n, 4096, "only the main N is used");
         if SOFT_PHIS.contains(&p.phi) || ABOVE_PHIS.contains(&p.phi) {
@@ -210,7 +212,7 @@ fn hardcore_without_hardcore_points_is_an_explained_empty_result() {
         .into_iter()
         .filter(|a| a.phi > 0.8425)
         .collect();
-    let res = hardcore::analyse(&data, &HardcoreSettings::default()).unwrap();
+    let res = hardcore::analyse(&data, &HardcoreSettings::default()).expect("synthetic input");
     for f in &res.fits {
         assert_eq!(f.outcome.status(), "empty", "{:?}", f.outcome);
         assert!(!f.outcome.reason().is_empty());
@@ -225,7 +227,7 @@ fn hardcore_without_hardcore_points_is_an_explained_empty_result() {
         res.fits[0].outcome.reason()
     );
     // No data at all: still a result.
-    let res = hardcore::analyse(&[], &HardcoreSettings::default()).unwrap();
+    let res = hardcore::analyse(&[], &HardcoreSettings::default()).expect("synthetic input");
     assert_eq!(res.fits[0].outcome.reason(), "no state points");
     // An I window that excludes everything.
     let s = HardcoreSettings {
@@ -233,7 +235,7 @@ fn hardcore_without_hardcore_points_is_an_explained_empty_result() {
         i_max: 1.0,
         ..HardcoreSettings::default()
     };
-    let res = hardcore::analyse(&hardcore_data(3), &s).unwrap();
+    let res = hardcore::analyse(&hardcore_data(3), &s).expect("synthetic input");
     assert_eq!(res.fits[0].outcome.status(), "empty");
     assert!(res.points.iter().any(|p| p.reason.contains("outside")));
 }
@@ -244,7 +246,7 @@ fn hardcore_bad_settings_name_the_field() {
         i_max: -1.0,
         ..HardcoreSettings::default()
     };
-    let e = hardcore::analyse(&[], &s).unwrap_err();
+    let e = hardcore::analyse(&[], &s).expect_err("bad settings");
     assert!(e.to_string().contains("i_max"), "{e}");
 }
 
@@ -289,7 +291,7 @@ fn mu_at_phij_recovers_omega_z_within_3_sigma() {
             &MuAtPhiJSettings::default(),
             Some(0.84335),
         )
-        .unwrap();
+        .expect("synthetic input");
         assert!(r.outcome.is_ok(), "{:?}", r.outcome);
         // Exact: φ is copied from the input row.
         assert_eq!(
@@ -322,15 +324,15 @@ fn mu_at_phij_recovers_omega_z_within_3_sigma() {
         phi: Some(0.8441),
         ..MuAtPhiJSettings::default()
     };
-    let r = mu_at_phij::analyse(&mu_gdot_data(11), &s, Some(0.84335)).unwrap();
+    let r = mu_at_phij::analyse(&mu_gdot_data(11), &s, Some(0.84335)).expect("synthetic input");
     assert_eq!(r.phi.to_bits(), 0.8440_f64.to_bits());
     assert_eq!(r.phi_source, "settings");
 }
 
 #[test]
 fn mu_at_phij_without_a_phi_near_phij_is_an_explained_empty_result() {
-    let r =
-        mu_at_phij::analyse(&mu_gdot_data(1), &MuAtPhiJSettings::default(), Some(0.80)).unwrap();
+    let r = mu_at_phij::analyse(&mu_gdot_data(1), &MuAtPhiJSettings::default(), Some(0.80))
+        .expect("synthetic input");
     assert_eq!(r.outcome.status(), "empty");
     assert!(
         r.outcome.reason().contains("max_dphi"),
@@ -338,7 +340,8 @@ fn mu_at_phij_without_a_phi_near_phij_is_an_explained_empty_result() {
         r.outcome.reason()
     );
     assert!(r.omega_z.is_nan());
-    let r = mu_at_phij::analyse(&mu_gdot_data(1), &MuAtPhiJSettings::default(), None).unwrap();
+    let r = mu_at_phij::analyse(&mu_gdot_data(1), &MuAtPhiJSettings::default(), None)
+        .expect("synthetic input");
     assert_eq!(r.outcome.status(), "empty");
     assert!(
         r.outcome.reason().contains("no fitted φ_J"),
@@ -350,7 +353,8 @@ fn mu_at_phij_without_a_phi_near_phij_is_an_explained_empty_result() {
         .into_iter()
         .filter(|a| a.gdot < 3e-7)
         .collect();
-    let r = mu_at_phij::analyse(&few, &MuAtPhiJSettings::default(), Some(0.8434)).unwrap();
+    let r = mu_at_phij::analyse(&few, &MuAtPhiJSettings::default(), Some(0.8434))
+        .expect("synthetic input");
     assert_eq!(r.outcome.status(), "empty");
 }
 
@@ -442,7 +446,11 @@ fn logcorr_free_recovers_known_c1_and_c2() {
             q.value,
             q.err
         );
-        assert!(r.chi2_dof().unwrap() < 2.0, "χ²_dof {:?}", r.chi2_dof());
+        assert!(
+            r.chi2_dof().expect("synthetic input") < 2.0,
+            "χ²_dof {:?}",
+            r.chi2_dof()
+        );
         checked += 1;
     }
     assert_eq!(checked, 2);
@@ -465,8 +473,8 @@ fn logcorr_fixed_exponents_fit_visibly_worse_on_data_without_logs() {
         let fixed = scan_logcorr(v, &pts, Observable::P, &plain, &s);
         for (f, x) in free.iter().zip(&fixed) {
             assert!(x.converged(), "{}: {}", v.name(), x.status());
-            let cf = f.chi2_dof().unwrap();
-            let cx = x.chi2_dof().unwrap();
+            let cf = f.chi2_dof().expect("synthetic input");
+            let cx = x.chi2_dof().expect("synthetic input");
             // The free variant holds the true model: χ²_dof ≈ 1. "Visibly
             // worse": > 2.5× that and > 2; with > 100 dof a χ²_dof of 2 has
             // p < 1e-9, far beyond noise.
@@ -479,7 +487,7 @@ fn logcorr_fixed_exponents_fit_visibly_worse_on_data_without_logs() {
             );
             assert!(x.n_points() > 100);
             // The pinned exponents really are pinned.
-            let (q, s) = v.fixed().unwrap();
+            let (q, s) = v.fixed().expect("synthetic input");
             // Exact: held parameters are returned as given.
             assert_eq!(by_name(x, "q").value.to_bits(), q.to_bits());
             assert_eq!(by_name(x, "inv_znu").value.to_bits(), s.to_bits());
@@ -560,14 +568,15 @@ fn finite_size_data(seed: u64) -> Vec<Average> {
 
 #[test]
 fn finite_size_finds_plateaus_for_small_n_only_and_large_n_agree() {
-    let r = finite_size::analyse(&finite_size_data(5), &FiniteSizeSettings::default()).unwrap();
+    let r = finite_size::analyse(&finite_size_data(5), &FiniteSizeSettings::default())
+        .expect("synthetic input");
     assert!(r.outcome.is_ok());
     assert_eq!(r.points.len(), 36);
     let pl = |n: u64| {
         r.plateaus
             .iter()
             .find(|p| p.n == n && p.observable == Observable::P)
-            .unwrap()
+            .expect("synthetic input")
     };
     let small = pl(64);
     assert!(small.has_plateau, "{}", small.reason);
@@ -605,7 +614,7 @@ fn finite_size_comparison_flags_a_real_size_effect() {
         .into_iter()
         .filter(|a| a.n == 256 || a.n == 4096)
         .collect();
-    let r = finite_size::analyse(&data, &FiniteSizeSettings::default()).unwrap();
+    let r = finite_size::analyse(&data, &FiniteSizeSettings::default()).expect("synthetic input");
     assert!(
         r.comparisons
             .iter()
@@ -621,7 +630,7 @@ fn finite_size_with_one_size_is_an_explained_empty_result() {
         .into_iter()
         .filter(|a| a.n == 64)
         .collect();
-    let r = finite_size::analyse(&data, &FiniteSizeSettings::default()).unwrap();
+    let r = finite_size::analyse(&data, &FiniteSizeSettings::default()).expect("synthetic input");
     assert_eq!(r.outcome.status(), "empty");
     assert!(
         r.outcome.reason().contains(">= 2 N"),
@@ -631,7 +640,7 @@ fn finite_size_with_one_size_is_an_explained_empty_result() {
     assert!(r.comparisons.is_empty());
     // The one size still gets its plateau row.
     assert_eq!(r.plateaus.len(), 2);
-    let r = finite_size::analyse(&[], &FiniteSizeSettings::default()).unwrap();
+    let r = finite_size::analyse(&[], &FiniteSizeSettings::default()).expect("synthetic input");
     assert_eq!(r.outcome.status(), "empty");
 }
 
@@ -708,13 +717,14 @@ fn table1_without_stable_windows_is_provisional_and_without_any_is_empty() {
 
 #[test]
 fn table1_full_table_has_this_run_beside_the_paper() {
-    let hc = hardcore::analyse(&hardcore_data(1), &HardcoreSettings::default()).unwrap();
+    let hc = hardcore::analyse(&hardcore_data(1), &HardcoreSettings::default())
+        .expect("synthetic input");
     let mu = mu_at_phij::analyse(
         &mu_gdot_data(11),
         &MuAtPhiJSettings::default(),
         Some(0.84335),
     )
-    .unwrap();
+    .expect("synthetic input");
     let w = vec![window(Observable::P, 1e-5, true, 0.84330, 5.0)];
     let rows = table1::build(&w, &hc.fits, Some(&mu), &Table1Settings::default());
     assert_eq!(rows.len(), 6);
