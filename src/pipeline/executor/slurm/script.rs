@@ -5,10 +5,12 @@
 //!
 //! Time limits: Slurm sends `USR1` to the batch shell `signal_lead_s` seconds
 //! before the limit (`--signal=B:USR1@…`); the script passes it on to
-//! `jamming exec`, which checkpoints and exits with [`EXIT_REQUEUE`]; the
-//! script then requeues its own job (array task), which resumes from the
-//! checkpoint, while the dependent analysis job keeps waiting (`afterok` is
-//! not satisfied by a requeue).
+//! `jamming exec`, which either checkpoints and exits with [`EXIT_REQUEUE`]
+//! or dies of the signal; either way the script requeues its own job (array
+//! task), which resumes from the latest checkpoint in the store, while the
+//! dependent analysis job keeps waiting (`afterok` is not satisfied by a
+//! requeue). Slurm holds a requeued job for about two minutes before it is
+//! eligible again.
 
 use std::fmt::Write as _;
 
@@ -65,7 +67,11 @@ pub struct ScriptError {
 
 impl std::fmt::Display for ScriptError {
     fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
-        write!(f, "slurm option `{}` = {:?}: {}", self.field, self.value, self.reason)
+        write!(
+            f,
+            "slurm option `{}` = {:?}: {}",
+            self.field, self.value, self.reason
+        )
     }
 }
 
@@ -75,7 +81,8 @@ impl std::error::Error for ScriptError {}
 #[must_use]
 pub fn shell_quote(s: &str) -> String {
     if !s.is_empty()
-        && s.chars().all(|c| c.is_ascii_alphanumeric() || "-_./=:,%@+".contains(c))
+        && s.chars()
+            .all(|c| c.is_ascii_alphanumeric() || "-_./=:,%@+".contains(c))
     {
         return s.to_string();
     }
@@ -85,7 +92,11 @@ pub fn shell_quote(s: &str) -> String {
 /// An `#SBATCH` value must be one line without control characters: a newline
 /// would start a new script line (or end the `#SBATCH` block).
 fn directive_value(field: &str, v: &str) -> Result<(), ScriptError> {
-    let bad = |reason| ScriptError { field: field.to_string(), value: v.to_string(), reason };
+    let bad = |reason| ScriptError {
+        field: field.to_string(),
+        value: v.to_string(),
+        reason,
+    };
     if v.is_empty() {
         return Err(bad("is empty"));
     }
@@ -104,21 +115,38 @@ fn directive_value(field: &str, v: &str) -> Result<(), ScriptError> {
 /// # Errors
 /// The first field whose value would break the script.
 pub fn validate(o: &SbatchOptions) -> Result<(), ScriptError> {
-    for (f, v) in [("partition", &o.partition), ("account", &o.account), ("time", &o.time), ("mem", &o.mem)] {
+    for (f, v) in [
+        ("partition", &o.partition),
+        ("account", &o.account),
+        ("time", &o.time),
+        ("mem", &o.mem),
+    ] {
         if let Some(v) = v {
             directive_value(f, v)?;
         }
     }
     if o.cpus_per_task == Some(0) {
-        return Err(ScriptError { field: "cpus_per_task".into(), value: "0".into(), reason: "must be at least 1" });
+        return Err(ScriptError {
+            field: "cpus_per_task".into(),
+            value: "0".into(),
+            reason: "must be at least 1",
+        });
     }
     if o.array_throttle == Some(0) {
-        return Err(ScriptError { field: "array_throttle".into(), value: "0".into(), reason: "must be at least 1" });
+        return Err(ScriptError {
+            field: "array_throttle".into(),
+            value: "0".into(),
+            reason: "must be at least 1",
+        });
     }
     for e in &o.extra {
         directive_value("extra", e)?;
         if !e.starts_with('-') {
-            return Err(ScriptError { field: "extra".into(), value: e.clone(), reason: "an sbatch flag starts with '-'" });
+            return Err(ScriptError {
+                field: "extra".into(),
+                value: e.clone(),
+                reason: "an sbatch flag starts with '-'",
+            });
         }
     }
     Ok(())
@@ -150,8 +178,15 @@ pub fn render(job: &JobScript<'_>) -> Result<String, ScriptError> {
     };
     d(format!("--job-name={}", job.name));
     d(format!("--comment={}", job.comment));
-    let pattern = if job.array { "%x-%A_%a.out" } else { "%x-%j.out" };
-    d(format!("--output={}/{pattern}", job.log_dir.trim_end_matches('/')));
+    let pattern = if job.array {
+        "%x-%A_%a.out"
+    } else {
+        "%x-%j.out"
+    };
+    d(format!(
+        "--output={}/{pattern}",
+        job.log_dir.trim_end_matches('/')
+    ));
     // A requeued job appends to its log, so the first attempt stays readable.
     d("--open-mode=append".into());
     d("--requeue".into());
@@ -191,7 +226,10 @@ pub fn render(job: &JobScript<'_>) -> Result<String, ScriptError> {
     s.push_str("set -u\n");
     s.push_str("case \"${SLURM_ARRAY_TASK_ID:-0}\" in\n");
     for (i, targets) in job.tasks.iter().enumerate() {
-        let args: Vec<String> = targets.iter().map(|t| format!("--target {}", shell_quote(t))).collect();
+        let args: Vec<String> = targets
+            .iter()
+            .map(|t| format!("--target {}", shell_quote(t)))
+            .collect();
         let _ = writeln!(s, "  {i}) targets=({}) ;;", args.join(" "));
     }
     s.push_str("  *) echo \"jamming: no targets for array task ${SLURM_ARRAY_TASK_ID:-0}\" >&2; exit 2 ;;\nesac\n");
@@ -206,9 +244,12 @@ pub fn render(job: &JobScript<'_>) -> Result<String, ScriptError> {
         "child=$!\n\
          # USR1 comes {lead} s before the time limit: pass it on; `jamming exec`\n\
          # checkpoints and exits {req}, and this job is requeued to resume.\n\
-         trap 'kill -USR1 \"$child\" 2>/dev/null' USR1\n\
+         # An exec that does not handle USR1 dies of it: the job is requeued\n\
+         # all the same and resumes from the last periodic checkpoint.\n\
+         got_usr1=0\n\
+         trap 'got_usr1=1; kill -USR1 \"$child\" 2>/dev/null' USR1\n\
          while :; do\n  wait \"$child\"; rc=$?\n  kill -0 \"$child\" 2>/dev/null || break\ndone\n\
-         if [ \"$rc\" -eq {req} ]; then\n\
+         if [ \"$rc\" -eq {req} ] || {{ [ \"$got_usr1\" = 1 ] && [ \"$rc\" -ne 0 ]; }}; then\n\
          \x20 ref=${{SLURM_ARRAY_JOB_ID:+${{SLURM_ARRAY_JOB_ID}}_${{SLURM_ARRAY_TASK_ID:-}}}}\n\
          \x20 echo \"jamming: checkpointed; requeueing ${{ref:-$SLURM_JOB_ID}}\"\n\
          \x20 scontrol requeue \"${{ref:-$SLURM_JOB_ID}}\" && exit 0\n\
@@ -227,9 +268,16 @@ mod tests {
     use super::*;
 
     fn argv() -> Vec<String> {
-        ["/opt/jam ming/jamming", "--store", "/shared/data", "exec", "--config", "pipeline.toml"]
-            .map(String::from)
-            .to_vec()
+        [
+            "/opt/jam ming/jamming",
+            "--store",
+            "/shared/data",
+            "exec",
+            "--config",
+            "pipeline.toml",
+        ]
+        .map(String::from)
+        .to_vec()
     }
 
     fn opts() -> SbatchOptions {
@@ -256,7 +304,10 @@ mod tests {
 
     #[test]
     fn array_script_has_every_directive_and_task() {
-        let tasks = vec![vec!["chain:a".to_string()], vec!["chain:b".to_string(), "chain:c".to_string()]];
+        let tasks = vec![
+            vec!["chain:a".to_string()],
+            vec!["chain:b".to_string(), "chain:c".to_string()],
+        ];
         let o = opts();
         let after = ["11".to_string(), "12".to_string()];
         let a = argv();
@@ -290,7 +341,7 @@ mod tests {
             "  0) targets=(--target chain:a) ;;\n",
             "  1) targets=(--target chain:b --target chain:c) ;;\n",
             "'/opt/jam ming/jamming' --store /shared/data exec --config pipeline.toml \"${targets[@]}\" &\n",
-            "if [ \"$rc\" -eq 75 ]; then\n",
+            "if [ \"$rc\" -eq 75 ] || { [ \"$got_usr1\" = 1 ] && [ \"$rc\" -ne 0 ]; }; then\n",
         ] {
             assert!(s.contains(line), "missing {line:?} in\n{s}");
         }
@@ -303,7 +354,10 @@ mod tests {
     #[test]
     fn plain_job_has_no_array_and_uses_job_id_in_log() {
         let tasks = vec![vec!["all".to_string()]];
-        let o = SbatchOptions { signal_lead_s: 60, ..SbatchOptions::default() };
+        let o = SbatchOptions {
+            signal_lead_s: 60,
+            ..SbatchOptions::default()
+        };
         let a = argv();
         let s = render(&JobScript {
             name: "jm-ana-x",
@@ -324,13 +378,22 @@ mod tests {
 
     #[test]
     fn newline_in_an_option_is_refused_with_its_field() {
-        let o = SbatchOptions { partition: Some("long\nrm -rf /".into()), ..SbatchOptions::default() };
+        let o = SbatchOptions {
+            partition: Some("long\nrm -rf /".into()),
+            ..SbatchOptions::default()
+        };
         let err = validate(&o).unwrap_err();
         assert_eq!(err.field, "partition");
         assert!(err.to_string().contains("control character"), "{err}");
-        let o = SbatchOptions { extra: vec!["qos=low".into()], ..SbatchOptions::default() };
+        let o = SbatchOptions {
+            extra: vec!["qos=low".into()],
+            ..SbatchOptions::default()
+        };
         assert_eq!(validate(&o).unwrap_err().field, "extra");
-        let o = SbatchOptions { array_throttle: Some(0), ..SbatchOptions::default() };
+        let o = SbatchOptions {
+            array_throttle: Some(0),
+            ..SbatchOptions::default()
+        };
         assert_eq!(validate(&o).unwrap_err().field, "array_throttle");
         assert_eq!(validate(&opts()), Ok(()));
     }
@@ -363,17 +426,32 @@ mod tests {
         let _ = std::fs::remove_dir_all(&dir);
         std::fs::create_dir_all(&dir).expect("temp dir");
         let d = dir.to_string_lossy().to_string();
-        std::fs::write(dir.join("scontrol"), format!("#!/bin/sh\necho \"$@\" > {d}/scontrol.args\n"))
-            .expect("fake scontrol");
-        Command::new("chmod").arg("+x").arg(dir.join("scontrol")).status().expect("chmod");
+        std::fs::write(
+            dir.join("scontrol"),
+            format!("#!/bin/sh\necho \"$@\" > {d}/scontrol.args\n"),
+        )
+        .expect("fake scontrol");
+        Command::new("chmod")
+            .arg("+x")
+            .arg(dir.join("scontrol"))
+            .status()
+            .expect("chmod");
         let fake = vec![
             "bash".to_string(),
             "-c".to_string(),
-            format!("echo \"$@\" > {d}/args; exit $FAKE_RC"),
+            format!(
+                "echo \"$@\" > {d}/args.tmp; mv {d}/args.tmp {d}/args; [ $FAKE_RC = sleep ] && exec sleep 20; exit $FAKE_RC"
+            ),
             "jamming".to_string(),
         ];
-        let tasks = vec![vec!["chain:a".to_string()], vec!["chain:b".to_string(), "c d".to_string()]];
-        let o = SbatchOptions { signal_lead_s: 60, ..SbatchOptions::default() };
+        let tasks = vec![
+            vec!["chain:a".to_string()],
+            vec!["chain:b".to_string(), "c d".to_string()],
+        ];
+        let o = SbatchOptions {
+            signal_lead_s: 60,
+            ..SbatchOptions::default()
+        };
         let s = render(&JobScript {
             name: "jm-sim-t",
             comment: "c",
@@ -402,11 +480,41 @@ mod tests {
         assert_eq!(out.status.code(), Some(3), "{out:?}");
         let args = std::fs::read_to_string(dir.join("args")).expect("args written");
         assert_eq!(args.trim(), "--target chain:b --target c d");
-        assert!(!dir.join("scontrol.args").exists(), "no requeue on a plain failure");
+        assert!(
+            !dir.join("scontrol.args").exists(),
+            "no requeue on a plain failure"
+        );
         let out = run(EXIT_REQUEUE);
         assert_eq!(out.status.code(), Some(0), "{out:?}");
         let sc = std::fs::read_to_string(dir.join("scontrol.args")).expect("requeued");
         assert_eq!(sc.trim(), "requeue 7_1");
+        // USR1 (Slurm's --signal) to the batch shell while exec runs: an exec
+        // that dies of it still gets its job requeued.
+        std::fs::remove_file(dir.join("scontrol.args")).expect("reset");
+        std::fs::remove_file(dir.join("args")).expect("reset");
+        let child = Command::new("bash")
+            .arg(dir.join("job.sh"))
+            .env("PATH", &path)
+            .env("FAKE_RC", "sleep")
+            .env("SLURM_JOB_ID", "9")
+            .stdout(std::process::Stdio::null())
+            .spawn()
+            .expect("bash runs");
+        // Bounded wait (10 s) for the fake exec to start.
+        for _ in 0..200 {
+            if dir.join("args").exists() {
+                break;
+            }
+            std::thread::sleep(std::time::Duration::from_millis(50));
+        }
+        Command::new("kill")
+            .args(["-USR1", &child.id().to_string()])
+            .status()
+            .expect("kill");
+        let out = child.wait_with_output().expect("waits");
+        assert_eq!(out.status.code(), Some(0), "{out:?}");
+        let sc = std::fs::read_to_string(dir.join("scontrol.args")).expect("requeued after USR1");
+        assert_eq!(sc.trim(), "requeue 9");
         let _ = std::fs::remove_dir_all(&dir);
     }
 }
