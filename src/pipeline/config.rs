@@ -136,6 +136,10 @@ pub struct Group {
     /// Seeds (default: the campaign's).
     #[serde(default)]
     pub seeds: Option<Vec<u64>>,
+    /// This group's strain rule (default: the campaign's), e.g. long runs
+    /// far below φ_J for the hard-core limit.
+    #[serde(default)]
+    pub strain: Option<StrainRule>,
 }
 
 /// `[campaign]`.
@@ -489,6 +493,35 @@ impl Config {
     }
 }
 
+fn check_rule(
+    r: &StrainRule,
+    name: &str,
+    field: &dyn Fn(&str, String) -> ConfigError,
+) -> Result<(), ConfigError> {
+    for (n, v) in [
+        ("reference_gdot", r.reference_gdot),
+        ("far", r.far),
+        ("near", r.near),
+        ("width", r.width),
+        ("min", r.min),
+        ("max", r.max),
+    ] {
+        if !(v.is_finite() && v > 0.0) {
+            return Err(field(
+                &format!("{name}.{n}"),
+                format!("{v} must be finite and > 0"),
+            ));
+        }
+    }
+    if r.min > r.max {
+        return Err(field(
+            &format!("{name}.min"),
+            format!("{} exceeds max = {}", r.min, r.max),
+        ));
+    }
+    Ok(())
+}
+
 fn chains_of(
     c: &CampaignSettings,
     field: &dyn Fn(&str, String) -> ConfigError,
@@ -503,16 +536,6 @@ fn chains_of(
     pos("[campaign].sample_every", c.sample_every)?;
     pos("[campaign].checkpoint_every_s", c.checkpoint_every_s)?;
     let r = &c.strain;
-    for (n, v) in [
-        ("reference_gdot", r.reference_gdot),
-        ("far", r.far),
-        ("near", r.near),
-        ("width", r.width),
-        ("min", r.min),
-        ("max", r.max),
-    ] {
-        pos(&format!("[campaign.strain].{n}"), v)?;
-    }
     if r.min > r.max {
         return Err(field(
             "[campaign.strain].min",
@@ -572,6 +595,9 @@ fn chains_of(
                 ));
             }
         }
+        if let Some(gr) = &g.strain {
+            check_rule(gr, &f("strain"), field)?;
+        }
         let mut ladder = g.gdot.clone();
         ladder.sort_by(|a, b| b.total_cmp(a));
         let seeds = g.seeds.clone().unwrap_or_else(|| c.seeds.clone());
@@ -601,7 +627,10 @@ fn chains_of(
                                     && o.n.is_none_or(|x| x == n)
                                     && o.seed.is_none_or(|x| x == seed)
                             })
-                            .map_or_else(|| r.strain(gdot, phi), |o| o.strain);
+                            .map_or_else(
+                                || g.strain.as_ref().unwrap_or(r).strain(gdot, phi),
+                                |o| o.strain,
+                            );
                         runs.push(RunPlan { gdot, strain });
                     }
                     chains.push(Chain { n, phi, seed, runs });
