@@ -440,6 +440,9 @@ fn logcorr_free_recovers_known_c1_and_c2() {
             c2.value,
             c2.err
         );
+        // The recovery is not vacuous: both logs are resolved from zero
+        // (errors ≈ 0.1 here, so c = 0 would be rejected at > 4σ).
+        assert!(c1.value.abs() > 3.0 * c1.err && c2.value.abs() > 3.0 * c2.err);
         assert!(
             within_sigma(q.value, 0.38, q.err, 3.0),
             "q {} ± {}",
@@ -768,4 +771,84 @@ fn chi2_quantile_matches_tables() {
     assert!((finite_size::chi2_quantile_95(1) - 3.841).abs() < 0.1);
     // A wrong table value must be rejected by the same tolerance.
     assert!((finite_size::chi2_quantile_95(9) - 15.0).abs() >= 0.02);
+}
+
+// -------------------------------------------------------------- determinism
+
+fn bits(rows: &[FitRow]) -> Vec<u64> {
+    rows.iter()
+        .flat_map(|r| match &r.fit.outcome {
+            Ok(s) => s
+                .params
+                .iter()
+                .chain(&s.errors)
+                .chain([&s.chi2])
+                .map(|v| v.to_bits())
+                .collect(),
+            Err(_) => vec![u64::MAX],
+        })
+        .collect()
+}
+
+#[test]
+fn logcorr_scan_is_bit_identical_for_any_thread_count() {
+    let pts = logcorr_data(&truth_logcorr(0.6, -0.4), 0.005, 31, Observable::P);
+    let s = ScanSettings {
+        gdot_max: vec![1e-4, 1e-5],
+        x_max: vec![0.3, 0.5],
+        ..logcorr_settings()
+    };
+    let run = |threads: usize| {
+        let pool = rayon::ThreadPoolBuilder::new()
+            .num_threads(threads)
+            .build()
+            .expect("pool");
+        pool.install(|| {
+            let plain = scan_plain(&pts, Observable::P, &s);
+            bits(&scan_logcorr(
+                Variant::Free,
+                &pts,
+                Observable::P,
+                &plain,
+                &s,
+            ))
+        })
+    };
+    let one = run(1);
+    assert_eq!(one, run(2));
+    assert_eq!(one, run(3));
+    // Row order of the input does not matter either (canonical sort).
+    let mut rev = pts.clone();
+    rev.reverse();
+    let plain = scan_plain(&rev, Observable::P, &s);
+    assert_eq!(
+        one,
+        bits(&scan_logcorr(
+            Variant::Free,
+            &rev,
+            Observable::P,
+            &plain,
+            &s
+        ))
+    );
+}
+
+#[test]
+fn hardcore_and_finite_size_do_not_depend_on_row_order() {
+    let data = hardcore_data(4);
+    let mut rev = data.clone();
+    rev.reverse();
+    let s = HardcoreSettings::default();
+    let a = hardcore::analyse(&data, &s).expect("synthetic input");
+    let b = hardcore::analyse(&rev, &s).expect("synthetic input");
+    // Debug text: NaN fields (μ_J of the I row) make `==` false, while
+    // Debug prints every f64 as its shortest round-trip form, i.e. bit-exact.
+    assert_eq!(format!("{a:?}"), format!("{b:?}"));
+    let fs = finite_size_data(4);
+    let mut fs_rev = fs.clone();
+    fs_rev.reverse();
+    let s = FiniteSizeSettings::default();
+    let a = finite_size::analyse(&fs, &s).expect("synthetic input");
+    let b = finite_size::analyse(&fs_rev, &s).expect("synthetic input");
+    assert_eq!(format!("{a:?}"), format!("{b:?}"));
 }
