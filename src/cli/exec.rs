@@ -110,7 +110,10 @@ struct SlurmTableError {
 fn settings(config: &Config, cli: &SlurmArgs) -> anyhow::Result<SlurmConfig> {
     let file: SlurmConfig = match &config.slurm {
         Some(v) => v.clone().try_into().map_err(|e: toml::de::Error| {
-            bad(SlurmTableError { path: config.path.display().to_string(), reason: e.to_string().trim().to_string() })
+            bad(SlurmTableError {
+                path: config.path.display().to_string(),
+                reason: e.to_string().trim().to_string(),
+            })
         })?,
         None => SlurmConfig::default(),
     };
@@ -181,7 +184,11 @@ impl Campaign {
 
     fn context(&self, settings: SlurmConfig) -> anyhow::Result<SubmitContext> {
         let threads = settings.cpus_per_task.unwrap_or(1);
-        Ok(SubmitContext { store: self.store.clone(), exec_argv: self.exec_argv(threads)?, config: settings })
+        Ok(SubmitContext {
+            store: self.store.clone(),
+            exec_argv: self.exec_argv(threads)?,
+            config: settings,
+        })
     }
 }
 
@@ -190,8 +197,17 @@ fn describe(state: &UnitState) -> String {
         UnitState::Done => String::new(),
         UnitState::Queued { job, reason } => format!("job {job} {reason}"),
         UnitState::Running { job, node } => format!("job {job} on {node}"),
-        UnitState::Failed { job, state, reason, log } => {
-            let started = if Path::new(log).exists() { "" } else { " (never started)" };
+        UnitState::Failed {
+            job,
+            state,
+            reason,
+            log,
+        } => {
+            let started = if Path::new(log).exists() {
+                ""
+            } else {
+                " (never started)"
+            };
             format!("job {job} {state} ({reason}), log {log}{started}")
         }
         UnitState::Lost { job, log } => {
@@ -242,12 +258,19 @@ pub fn run_slurm(
     if let Some(j) = &d.extend_analysis {
         println!("  queued analysis job {j} now also waits for the new chains");
     }
-    println!("  done in the store: {} units; logs in {}", d.done.len(), log_dir.display());
+    println!(
+        "  done in the store: {} units; logs in {}",
+        d.done.len(),
+        log_dir.display()
+    );
     if let Some(states) = &out.after_wait {
         println!("slurm: the campaign's jobs have left the queue:");
         print_states(states);
-        let bad: Vec<&str> =
-            states.iter().filter(|(_, s)| *s != UnitState::Done).map(|(u, _)| u.target.as_str()).collect();
+        let bad: Vec<&str> = states
+            .iter()
+            .filter(|(_, s)| *s != UnitState::Done)
+            .map(|(u, _)| u.target.as_str())
+            .collect();
         if !bad.is_empty() {
             anyhow::bail!(
                 "{} of {} units did not complete: {} (fix and rerun `jamming run --executor slurm`; done work is kept)",
@@ -256,7 +279,11 @@ pub fn run_slurm(
                 bad.join(", ")
             );
         }
-        println!("slurm: all {} units done; tables in {}", states.len(), global.reports.join("tables").display());
+        println!(
+            "slurm: all {} units done; tables in {}",
+            states.len(),
+            global.reports.join("tables").display()
+        );
     } else if out.report.submitted.is_empty() {
         println!("slurm: nothing to submit");
     } else {
@@ -283,10 +310,20 @@ pub fn print_status(global: &Global, config: &Config, plan: &Plan) -> anyhow::Re
 
 #[derive(Debug, thiserror::Error)]
 enum ExecError {
-    #[error("{path} changed since submission (hash {now}, submitted {then}); resubmit with `jamming run --executor slurm`")]
-    ConfigChanged { path: String, now: String, then: String },
+    #[error(
+        "{path} changed since submission (hash {now}, submitted {then}); resubmit with `jamming run --executor slurm`"
+    )]
+    ConfigChanged {
+        path: String,
+        now: String,
+        then: String,
+    },
     #[error("injected failure: {var}={prefix} matches target `{target}`")]
-    Injected { var: &'static str, prefix: String, target: String },
+    Injected {
+        var: &'static str,
+        prefix: String,
+        target: String,
+    },
 }
 
 pub fn run(global: &Global, args: Args) -> anyhow::Result<()> {
@@ -294,11 +331,18 @@ pub fn run(global: &Global, args: Args) -> anyhow::Result<()> {
         && !prefix.is_empty()
         && let Some(t) = args.targets.iter().find(|t| t.starts_with(&prefix))
     {
-        return Err(ExecError::Injected { var: FAIL_ENV, prefix, target: t.clone() }.into());
+        return Err(ExecError::Injected {
+            var: FAIL_ENV,
+            prefix,
+            target: t.clone(),
+        }
+        .into());
     }
     let config = super::run::load(&args.config, args.preset.as_deref())?;
     if let Some(then) = &args.config_hash {
-        let now = blake3::hash(&jamming::store::read_bytes(&config.path)?).to_hex().to_string();
+        let now = blake3::hash(&jamming::store::read_bytes(&config.path)?)
+            .to_hex()
+            .to_string();
         if &now != then {
             return Err(bad(ExecError::ConfigChanged {
                 path: config.path.display().to_string(),
@@ -308,10 +352,17 @@ pub fn run(global: &Global, args: Args) -> anyhow::Result<()> {
         }
     }
     let store = Store::open(&global.store);
-    let opts = Options { threads: super::run::threads(global), reports: global.reports.clone() };
+    let opts = Options {
+        threads: super::run::threads(global),
+        reports: global.reports.clone(),
+    };
     for t in &args.targets {
-        let s = jamming::pipeline::execute_key(&store, &config, t, opts.clone()).map_err(super::run::classify)?;
-        println!("exec {t}: ran {}, reused {}, {:.2} s", s.ran, s.reused, s.wall_s);
+        let s = jamming::pipeline::execute_key(&store, &config, t, opts.clone())
+            .map_err(super::run::classify)?;
+        println!(
+            "exec {t}: ran {}, reused {}, {:.2} s",
+            s.ran, s.reused, s.wall_s
+        );
     }
     Ok(())
 }

@@ -911,7 +911,7 @@ mod tests {
         let mut api = FakeSlurm::default();
         let mut c = ctx(dir.path());
         c.config.partition = Some("a\nb".into());
-        let err = submit(&work(), &c, &mut api).unwrap_err();
+        let err = submit(&work(), &c, &mut api).expect_err("must be refused");
         assert!(matches!(err, SlurmError::Option(_)), "{err}");
         assert!(api.scripts.is_empty());
     }
@@ -929,7 +929,8 @@ mod tests {
         assert_eq!(m.partition.as_deref(), Some("long"));
         assert_eq!(m.time.as_deref(), Some("2:00:00"));
         assert_eq!(m.extra, vec!["--qos=x".to_string()]);
-        let err = toml::from_str::<SlurmConfig>("partitoin = \"x\"\n").unwrap_err();
+        let err =
+            toml::from_str::<SlurmConfig>("partitoin = \"x\"\n").expect_err("must be refused");
         assert!(err.to_string().contains("unknown field"), "{err}");
     }
 

@@ -50,7 +50,13 @@ pub fn comment(kind: &str, tasks: &[Vec<&str>]) -> String {
 pub fn comment_ids(comment: &str) -> Option<(&str, Vec<Vec<&str>>)> {
     let rest = comment.strip_prefix(COMMENT_PREFIX)?;
     let (kind, tasks) = rest.split_once(':')?;
-    Some((kind, tasks.split(';').map(|t| t.split(',').filter(|s| !s.is_empty()).collect()).collect()))
+    Some((
+        kind,
+        tasks
+            .split(';')
+            .map(|t| t.split(',').filter(|s| !s.is_empty()).collect())
+            .collect(),
+    ))
 }
 
 /// Expands squeue's `%K` (`3`, `1-2%1`, `0,4-6:2%3`) into task indices;
@@ -58,7 +64,12 @@ pub fn comment_ids(comment: &str) -> Option<(&str, Vec<Vec<&str>>)> {
 /// treat as "every task".
 #[must_use]
 pub fn array_tasks(k: &str) -> Option<Vec<usize>> {
-    let k = k.trim().trim_start_matches('[').split('%').next()?.trim_end_matches(']');
+    let k = k
+        .trim()
+        .trim_start_matches('[')
+        .split('%')
+        .next()?
+        .trim_end_matches(']');
     let mut out = Vec::new();
     for part in k.split(',') {
         let (range, step) = match part.split_once(':') {
@@ -95,9 +106,14 @@ pub struct LiveJob {
 pub fn live_units(queue: &[QueueEntry]) -> BTreeMap<String, LiveJob> {
     let mut out: BTreeMap<String, LiveJob> = BTreeMap::new();
     for e in queue.iter().filter(|e| e.state.is_live()) {
-        let Some((_, tasks)) = comment_ids(&e.comment) else { continue };
+        let Some((_, tasks)) = comment_ids(&e.comment) else {
+            continue;
+        };
         let which = e.array_task.as_deref().and_then(array_tasks);
-        let ids = tasks.iter().enumerate().filter(|(i, _)| which.as_ref().is_none_or(|w| w.contains(i)));
+        let ids = tasks
+            .iter()
+            .enumerate()
+            .filter(|(i, _)| which.as_ref().is_none_or(|w| w.contains(i)));
         for id in ids.flat_map(|(_, t)| t.iter()) {
             let job = LiveJob {
                 dep_id: e.array_job_id.clone(),
@@ -160,7 +176,10 @@ pub fn decide(work: &Work, live: &BTreeMap<String, LiveJob>, bundle: usize) -> D
             pending.push(u.clone());
         }
     }
-    d.chain_tasks = pending.chunks(bundle.max(1)).map(<[Unit]>::to_vec).collect();
+    d.chain_tasks = pending
+        .chunks(bundle.max(1))
+        .map(<[Unit]>::to_vec)
+        .collect();
     let a = &work.analysis;
     if a.done && d.chain_tasks.is_empty() && waits.is_empty() {
         d.done.push(a.target.clone());
@@ -192,12 +211,21 @@ impl Submitted {
     /// The log file of the task that runs `unit`, and its job reference.
     #[must_use]
     pub fn log_of(&self, unit: &str) -> Option<(String, String)> {
-        let task = self.tasks.iter().position(|t| t.iter().any(|u| u == unit))?;
+        let task = self
+            .tasks
+            .iter()
+            .position(|t| t.iter().any(|u| u == unit))?;
         let dir = self.log_dir.trim_end_matches('/');
         Some(if self.array {
-            (format!("{dir}/{}-{}_{task}.out", self.name, self.job_id), format!("{}_{task}", self.job_id))
+            (
+                format!("{dir}/{}-{}_{task}.out", self.name, self.job_id),
+                format!("{}_{task}", self.job_id),
+            )
         } else {
-            (format!("{dir}/{}-{}.out", self.name, self.job_id), self.job_id.to_string())
+            (
+                format!("{dir}/{}-{}.out", self.name, self.job_id),
+                self.job_id.to_string(),
+            )
         })
     }
 }
@@ -206,14 +234,28 @@ impl Submitted {
 #[derive(Debug, Clone, PartialEq, Eq)]
 pub enum UnitState {
     Done,
-    Queued { job: String, reason: String },
-    Running { job: String, node: String },
+    Queued {
+        job: String,
+        reason: String,
+    },
+    Running {
+        job: String,
+        node: String,
+    },
     /// Ended without its outputs: failed, cancelled (a failed dependency),
     /// timed out; `state` is Slurm's word if it still knows the job.
-    Failed { job: String, state: String, reason: String, log: String },
+    Failed {
+        job: String,
+        state: String,
+        reason: String,
+        log: String,
+    },
     /// Submitted earlier, neither in the queue nor done, and Slurm no longer
     /// knows the job (older than MinJobAge, no accounting).
-    Lost { job: String, log: String },
+    Lost {
+        job: String,
+        log: String,
+    },
     NotSubmitted,
 }
 
@@ -249,13 +291,21 @@ pub fn unit_states(
                 UnitState::Done
             } else if let Some(j) = live.get(&u.id) {
                 match j.state {
-                    JobState::Running => UnitState::Running { job: j.job_id.clone(), node: j.reason_or_nodes.clone() },
-                    _ => UnitState::Queued { job: j.job_id.clone(), reason: j.reason_or_nodes.clone() },
+                    JobState::Running => UnitState::Running {
+                        job: j.job_id.clone(),
+                        node: j.reason_or_nodes.clone(),
+                    },
+                    _ => UnitState::Queued {
+                        job: j.job_id.clone(),
+                        reason: j.reason_or_nodes.clone(),
+                    },
                 }
             } else if let Some((log, job)) = ledger.iter().rev().find_map(|s| s.log_of(&u.id)) {
                 match records.get(&job) {
                     Some(r) => UnitState::Failed {
-                        state: r.state().map_or_else(|| "unknown".to_string(), |s| s.to_string()),
+                        state: r
+                            .state()
+                            .map_or_else(|| "unknown".to_string(), |s| s.to_string()),
                         reason: r.get("Reason").unwrap_or("").to_string(),
                         log: r.get("StdOut").map_or(log, str::to_string),
                         job,
@@ -273,9 +323,16 @@ pub fn unit_states(
 /// Job references whose final state `unit_states` wants: the latest job of
 /// every unit that is neither done nor live.
 #[must_use]
-pub fn jobs_to_look_up(units: &[Unit], live: &BTreeMap<String, LiveJob>, ledger: &[Submitted]) -> Vec<String> {
+pub fn jobs_to_look_up(
+    units: &[Unit],
+    live: &BTreeMap<String, LiveJob>,
+    ledger: &[Submitted],
+) -> Vec<String> {
     let mut out = BTreeSet::new();
-    for u in units.iter().filter(|u| !u.done && !live.contains_key(&u.id)) {
+    for u in units
+        .iter()
+        .filter(|u| !u.done && !live.contains_key(&u.id))
+    {
         if let Some((_, job)) = ledger.iter().rev().find_map(|s| s.log_of(&u.id)) {
             out.insert(job);
         }
@@ -289,18 +346,28 @@ mod tests {
     use super::*;
 
     fn unit(t: &str, done: bool) -> Unit {
-        Unit { target: t.to_string(), id: format!("id-{t}"), done }
+        Unit {
+            target: t.to_string(),
+            id: format!("id-{t}"),
+            done,
+        }
     }
 
     fn work(chains: &[(&str, bool)], analysis_done: bool) -> Work {
-        Work { chains: chains.iter().map(|(t, d)| unit(t, *d)).collect(), analysis: unit("all", analysis_done) }
+        Work {
+            chains: chains.iter().map(|(t, d)| unit(t, *d)).collect(),
+            analysis: unit("all", analysis_done),
+        }
     }
 
     #[test]
     fn comment_round_trip_and_foreign_jobs() {
         let c = comment("sim", &[vec!["a", "b"], vec!["c"]]);
         assert_eq!(c, "jamming:v1:sim:a,b;c");
-        assert_eq!(comment_ids(&c), Some(("sim", vec![vec!["a", "b"], vec!["c"]])));
+        assert_eq!(
+            comment_ids(&c),
+            Some(("sim", vec![vec!["a", "b"], vec!["c"]]))
+        );
         assert_eq!(comment_ids("someone else's job"), None);
         assert_eq!(comment_ids("jamming:v0:sim:a"), None);
     }
@@ -320,7 +387,10 @@ mod tests {
         let q = squeue("5_[1-2%1]|5|1-2%1|jm-sim-x|PENDING|(JobArrayTaskLimit)|jamming:v1:sim:id-c0;id-c1;id-c2\n")
             .expect("parses");
         let live = live_units(&q);
-        assert_eq!(live.keys().cloned().collect::<Vec<_>>(), vec!["id-c1".to_string(), "id-c2".to_string()]);
+        assert_eq!(
+            live.keys().cloned().collect::<Vec<_>>(),
+            vec!["id-c1".to_string(), "id-c2".to_string()]
+        );
         assert_eq!(live["id-c1"].dep_id, "5");
     }
 
@@ -361,7 +431,8 @@ mod tests {
     fn rerun_after_a_failure_resubmits_only_the_failed_chain_and_waits_for_the_live_one() {
         // c0 done, c1 failed (not live, not done), c2 still running.
         let w = work(&[("c0", true), ("c1", false), ("c2", false)], false);
-        let q = squeue("9_2|9|2|jm-sim-x|RUNNING|vm|jamming:v1:sim:id-c0;id-c1;id-c2\n").expect("parses");
+        let q = squeue("9_2|9|2|jm-sim-x|RUNNING|vm|jamming:v1:sim:id-c0;id-c1;id-c2\n")
+            .expect("parses");
         let live = live_units(&q);
         let d = decide(&w, &live, 4);
         assert_eq!(d.chain_tasks, vec![vec![unit("c1", false)]]);
@@ -372,7 +443,8 @@ mod tests {
     #[test]
     fn queued_analysis_is_extended_when_a_chain_is_resubmitted() {
         let w = work(&[("c0", false)], false);
-        let q = squeue("6|6|N/A|jm-ana-y|PENDING|(Dependency)|jamming:v1:analysis:id-all\n").expect("parses");
+        let q = squeue("6|6|N/A|jm-ana-y|PENDING|(Dependency)|jamming:v1:analysis:id-all\n")
+            .expect("parses");
         let d = decide(&w, &live_units(&q), 1);
         assert_eq!(d.chain_tasks.len(), 1);
         assert!(!d.submit_analysis);
@@ -381,14 +453,25 @@ mod tests {
 
     #[test]
     fn states_from_store_queue_and_ledger() {
-        let units = vec![unit("c0", true), unit("c1", false), unit("c2", false), unit("all", false), unit("c3", false)];
-        let q = squeue("9_2|9|2|jm-sim-x|RUNNING|vm|jamming:v1:sim:id-c0;id-c1;id-c2\n").expect("parses");
+        let units = vec![
+            unit("c0", true),
+            unit("c1", false),
+            unit("c2", false),
+            unit("all", false),
+            unit("c3", false),
+        ];
+        let q = squeue("9_2|9|2|jm-sim-x|RUNNING|vm|jamming:v1:sim:id-c0;id-c1;id-c2\n")
+            .expect("parses");
         let live = live_units(&q);
         let ledger = vec![
             Submitted {
                 job_id: 9,
                 name: "jm-sim-x".into(),
-                tasks: vec![vec!["id-c0".into()], vec!["id-c1".into()], vec!["id-c2".into()]],
+                tasks: vec![
+                    vec!["id-c0".into()],
+                    vec!["id-c1".into()],
+                    vec!["id-c2".into()],
+                ],
                 array: true,
                 log_dir: "/s/slurm/logs".into(),
             },
@@ -400,12 +483,17 @@ mod tests {
                 log_dir: "/s/slurm/logs/".into(),
             },
         ];
-        assert_eq!(jobs_to_look_up(&units, &live, &ledger), vec!["10".to_string(), "9_1".to_string()]);
+        assert_eq!(
+            jobs_to_look_up(&units, &live, &ledger),
+            vec!["10".to_string(), "9_1".to_string()]
+        );
         let mut records = BTreeMap::new();
         records.insert(
             "9_1".to_string(),
-            super::super::parse::scontrol_jobs("JobId=11 ArrayJobId=9 ArrayTaskId=1 JobState=FAILED Reason=NonZeroExitCode\n")
-                .remove(0),
+            super::super::parse::scontrol_jobs(
+                "JobId=11 ArrayJobId=9 ArrayTaskId=1 JobState=FAILED Reason=NonZeroExitCode\n",
+            )
+            .remove(0),
         );
         let st = unit_states(&units, &live, &ledger, &records);
         assert_eq!(st[0].1, UnitState::Done);
@@ -418,8 +506,20 @@ mod tests {
                 log: "/s/slurm/logs/jm-sim-x-9_1.out".into()
             }
         );
-        assert_eq!(st[2].1, UnitState::Running { job: "9_2".into(), node: "vm".into() });
-        assert_eq!(st[3].1, UnitState::Lost { job: "10".into(), log: "/s/slurm/logs/jm-ana-y-10.out".into() });
+        assert_eq!(
+            st[2].1,
+            UnitState::Running {
+                job: "9_2".into(),
+                node: "vm".into()
+            }
+        );
+        assert_eq!(
+            st[3].1,
+            UnitState::Lost {
+                job: "10".into(),
+                log: "/s/slurm/logs/jm-ana-y-10.out".into()
+            }
+        );
         assert_eq!(st[4].1, UnitState::NotSubmitted);
     }
 }

@@ -47,7 +47,11 @@ impl JobState {
     /// Maps a Slurm state word (`PENDING`, `CANCELLED by 0`, `FAILED`, ...).
     #[must_use]
     pub fn parse(word: &str) -> JobState {
-        let w = word.split_whitespace().next().unwrap_or("").trim_end_matches('+');
+        let w = word
+            .split_whitespace()
+            .next()
+            .unwrap_or("")
+            .trim_end_matches('+');
         match w {
             "PENDING" | "PD" => JobState::Pending,
             "RUNNING" | "R" => JobState::Running,
@@ -64,7 +68,10 @@ impl JobState {
     /// Still in the queue: it may yet produce its outputs.
     #[must_use]
     pub fn is_live(&self) -> bool {
-        matches!(self, JobState::Pending | JobState::Running | JobState::Other(_))
+        matches!(
+            self,
+            JobState::Pending | JobState::Running | JobState::Other(_)
+        )
     }
 
     /// Ended without success.
@@ -108,7 +115,11 @@ pub struct ParseError {
 
 impl fmt::Display for ParseError {
     fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
-        write!(f, "cannot parse {} {:?}: {}", self.what, self.text, self.reason)
+        write!(
+            f,
+            "cannot parse {} {:?}: {}",
+            self.what, self.text, self.reason
+        )
     }
 }
 
@@ -119,7 +130,11 @@ impl std::error::Error for ParseError {}
 /// # Errors
 /// When the first line is not a decimal job id.
 pub fn sbatch_job_id(stdout: &str) -> Result<u64, ParseError> {
-    let line = stdout.lines().map(str::trim).find(|l| !l.is_empty()).unwrap_or("");
+    let line = stdout
+        .lines()
+        .map(str::trim)
+        .find(|l| !l.is_empty())
+        .unwrap_or("");
     let id = line.split(';').next().unwrap_or("");
     id.parse::<u64>().map_err(|e| ParseError {
         what: "sbatch output",
@@ -155,7 +170,11 @@ pub fn squeue(stdout: &str) -> Result<Vec<QueueEntry>, ParseError> {
             name: f[3].trim().to_string(),
             state: JobState::parse(f[4].trim()),
             reason_or_nodes: f[5].trim().to_string(),
-            comment: if f[6].trim() == "(null)" { String::new() } else { f[6].trim().to_string() },
+            comment: if f[6].trim() == "(null)" {
+                String::new()
+            } else {
+                f[6].trim().to_string()
+            },
         });
     }
     Ok(out)
@@ -171,7 +190,10 @@ pub struct JobRecord {
 impl JobRecord {
     #[must_use]
     pub fn get(&self, key: &str) -> Option<&str> {
-        self.fields.get(key).map(String::as_str).filter(|v| *v != "(null)")
+        self.fields
+            .get(key)
+            .map(String::as_str)
+            .filter(|v| *v != "(null)")
     }
 
     /// `JobState` (scontrol and jobcomp both use it).
@@ -210,17 +232,21 @@ fn fields_into(text: &str, fields: &mut BTreeMap<String, String>) {
         let mut last: Option<String> = None;
         for tok in line.split_whitespace() {
             match tok.split_once('=') {
-                Some((k, v)) if !k.is_empty() && k.chars().all(|c| c.is_ascii_alphanumeric() || "/:_-".contains(c)) => {
+                Some((k, v))
+                    if !k.is_empty()
+                        && k.chars()
+                            .all(|c| c.is_ascii_alphanumeric() || "/:_-".contains(c)) =>
+                {
                     // `ReqB:S:C:T=0:0:*:*` and `MinCPUsNode=1` alike: keep as is.
                     fields.insert(k.to_string(), v.to_string());
                     last = Some(k.to_string());
                 }
                 _ => {
-                    if let Some(k) = &last {
-                        if let Some(v) = fields.get_mut(k) {
-                            v.push(' ');
-                            v.push_str(tok);
-                        }
+                    if let Some(k) = &last
+                        && let Some(v) = fields.get_mut(k)
+                    {
+                        v.push(' ');
+                        v.push_str(tok);
                     }
                 }
             }
@@ -267,7 +293,8 @@ mod tests {
     fn sbatch_parsable_with_and_without_cluster() {
         assert_eq!(sbatch_job_id("42\n"), Ok(42));
         assert_eq!(sbatch_job_id("1234;ci\n"), Ok(1234));
-        let err = sbatch_job_id("sbatch: error: Batch job submission failed").unwrap_err();
+        let err = sbatch_job_id("sbatch: error: Batch job submission failed")
+            .expect_err("must be refused");
         assert!(err.to_string().contains("expected a job id"), "{err}");
     }
 
@@ -296,7 +323,7 @@ mod tests {
 
     #[test]
     fn squeue_rejects_a_short_line() {
-        let err = squeue("1|1|N/A|x|PENDING\n").unwrap_err();
+        let err = squeue("1|1|N/A|x|PENDING\n").expect_err("must be refused");
         assert!(err.reason.contains("found 5"), "{err}");
     }
 
@@ -339,7 +366,11 @@ JobId=4 JobName=dep
         assert_eq!(jobs[0].exit_code(), Some((3, 0)));
         assert_eq!(jobs[0].get("Dependency"), None, "(null) reads as absent");
         assert_eq!(jobs[0].get("Comment"), Some("jamming:v1:analysis:ff"));
-        assert_eq!(jobs[0].get("StdOut"), Some("/tmp/my logs/f.out"), "a space in a path survives");
+        assert_eq!(
+            jobs[0].get("StdOut"),
+            Some("/tmp/my logs/f.out"),
+            "a space in a path survives"
+        );
         assert_eq!(jobs[1].state(), Some(JobState::Cancelled));
         assert_eq!(jobs[1].get("Reason"), Some("DependencyNeverSatisfied"));
     }

@@ -382,19 +382,22 @@ mod tests {
             partition: Some("long\nrm -rf /".into()),
             ..SbatchOptions::default()
         };
-        let err = validate(&o).unwrap_err();
+        let err = validate(&o).expect_err("must be refused");
         assert_eq!(err.field, "partition");
         assert!(err.to_string().contains("control character"), "{err}");
         let o = SbatchOptions {
             extra: vec!["qos=low".into()],
             ..SbatchOptions::default()
         };
-        assert_eq!(validate(&o).unwrap_err().field, "extra");
+        assert_eq!(validate(&o).expect_err("must be refused").field, "extra");
         let o = SbatchOptions {
             array_throttle: Some(0),
             ..SbatchOptions::default()
         };
-        assert_eq!(validate(&o).unwrap_err().field, "array_throttle");
+        assert_eq!(
+            validate(&o).expect_err("must be refused").field,
+            "array_throttle"
+        );
         assert_eq!(validate(&opts()), Ok(()));
     }
 
@@ -412,7 +415,7 @@ mod tests {
             after_ok: &[],
             options: &o,
         })
-        .unwrap_err();
+        .expect_err("must be refused");
         assert_eq!(err.field, "tasks");
     }
     /// Runs the rendered script under bash with a stand-in for `jamming exec`
