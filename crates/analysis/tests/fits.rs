@@ -290,7 +290,8 @@ fn singular_jacobian_is_a_reported_failure() {
     // One γ̇ only: q ln γ̇ and a₀ enter identically, so JᵀWJ is singular.
     let pts: Vec<DataPoint> = synthetic(&Plain, &PLAIN_TRUTH, 4)
         .into_iter()
-        .filter(|p| p.gdot == 1e-6)
+        // The grid holds 1e-6 exactly as written, so bit equality selects it.
+        .filter(|p| p.gdot.to_bits() == 1e-6f64.to_bits())
         .collect();
     assert!(
         pts.len() > 9,

@@ -64,9 +64,12 @@
 //!   the runner installs ([`Context::threads`] threads).
 
 pub mod finite_size;
+pub mod fits_corrected;
+pub mod fits_plain;
 pub mod hardcore;
 pub mod logcorr;
 pub mod mu_at_phij;
+pub mod stability;
 pub mod table1;
 
 use std::collections::BTreeMap;
@@ -329,7 +332,10 @@ pub fn registry() -> Vec<&'static dyn DynStage> {
         &mu_at_phij::MuAtPhiJStage,
         &finite_size::FiniteSize,
         &logcorr::Logcorr,
-        // `&table1::Table1,` goes after fits_corrected and stability (its inputs).
+        &fits_plain::FitsPlain,
+        &fits_corrected::FitsCorrected,
+        &stability::Stability,
+        &table1::Table1,
     ]
 }
 

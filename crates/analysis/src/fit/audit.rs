@@ -106,20 +106,75 @@ pub struct StabilityRow {
     pub sentence: String,
 }
 
-fn extract(row: &FitRow, parameter: &str) -> Option<Estimate> {
-    match parameter {
-        "beta" => row.beta(),
-        "y" => row.y(),
-        "omega_nu" => row.omega_nu(),
-        _ => row.param(parameter),
+/// What the audit needs of one fitted window: enough to rebuild it from a
+/// stored table as well as from a [`FitRow`].
+#[derive(Debug, Clone, PartialEq)]
+pub struct AuditPoint {
+    /// Model name.
+    pub model: String,
+    /// Observable.
+    pub observable: Observable,
+    /// γ̇_max of the window.
+    pub gdot_max: f64,
+    /// x_max of the window.
+    pub x_max: f64,
+    /// The `converged` column (fit converged, well conditioned, selection
+    /// self-consistent).
+    pub converged: bool,
+    /// ω/z resolved, for models that have it.
+    pub omega_resolved: Option<bool>,
+    /// Parameter name → estimate, for every audited name the model has.
+    pub values: Vec<(String, Estimate)>,
+}
+
+impl AuditPoint {
+    /// From a fitted row: its parameters plus the derived `beta`, `y`,
+    /// `omega_nu` (errors through the full covariance).
+    #[must_use]
+    pub fn from_row(row: &FitRow) -> Self {
+        // Failed windows keep the names with NaN, so a parameter whose every
+        // window failed is still audited (as unresolved) rather than dropped.
+        let nan = Estimate {
+            value: f64::NAN,
+            err: f64::NAN,
+        };
+        let names = &row.param_names;
+        let mut values: Vec<(String, Estimate)> = names
+            .iter()
+            .map(|n| ((*n).to_owned(), row.param(n).unwrap_or(nan)))
+            .collect();
+        let has = |n: &str| names.contains(&n);
+        if has("q") && has("inv_znu") {
+            values.push(("beta".to_owned(), row.beta().unwrap_or(nan)));
+            values.push(("y".to_owned(), row.y().unwrap_or(nan)));
+        }
+        if has("omega_z") && has("inv_znu") {
+            values.push(("omega_nu".to_owned(), row.omega_nu().unwrap_or(nan)));
+        }
+        AuditPoint {
+            model: row.model.clone(),
+            observable: row.observable,
+            gdot_max: row.gdot_max,
+            x_max: row.x_max,
+            converged: row.converged(),
+            omega_resolved: row.omega_resolved,
+            values,
+        }
+    }
+
+    fn get(&self, parameter: &str) -> Option<Estimate> {
+        self.values
+            .iter()
+            .find(|(n, _)| n == parameter)
+            .map(|(_, e)| *e)
     }
 }
 
-/// Whether the row is usable for this parameter: converged, and for the
+/// Whether the window is usable for this parameter: converged, and for the
 /// ω/z family also resolved; a parameter held fixed (error 0) is not audited.
-fn usable(row: &FitRow, parameter: &str, e: &Estimate) -> bool {
+fn usable(row: &AuditPoint, parameter: &str, e: &Estimate) -> bool {
     let omega = matches!(parameter, "omega_z" | "omega_nu");
-    row.converged()
+    row.converged
         && e.value.is_finite()
         && e.err.is_finite()
         && e.err > 0.0
@@ -143,10 +198,17 @@ pub fn format_pm(value: f64, err: f64) -> String {
 }
 
 /// Audits every (model, observable, parameter, x_max) found in `rows`.
+#[must_use]
+pub fn audit(rows: &[FitRow], settings: &AuditSettings) -> Vec<StabilityRow> {
+    let pts: Vec<AuditPoint> = rows.iter().map(AuditPoint::from_row).collect();
+    audit_points(&pts, settings)
+}
+
+/// Audits every (model, observable, parameter, x_max) found in `rows`.
 /// Output order: model, parameter (settings order), x_max, observable — so
 /// the p and σ rows of one parameter sit together.
 #[must_use]
-pub fn audit(rows: &[FitRow], settings: &AuditSettings) -> Vec<StabilityRow> {
+pub fn audit_points(rows: &[AuditPoint], settings: &AuditSettings) -> Vec<StabilityRow> {
     let mut models: Vec<String> = rows.iter().map(|r| r.model.clone()).collect();
     models.sort();
     models.dedup();
@@ -159,7 +221,7 @@ pub fn audit(rows: &[FitRow], settings: &AuditSettings) -> Vec<StabilityRow> {
             for &x_max in &xs {
                 let mut pair: Vec<StabilityRow> = Vec::new();
                 for obs in Observable::ALL {
-                    let group: Vec<&FitRow> = rows
+                    let group: Vec<&AuditPoint> = rows
                         .iter()
                         .filter(|r| {
                             &r.model == model
@@ -170,14 +232,7 @@ pub fn audit(rows: &[FitRow], settings: &AuditSettings) -> Vec<StabilityRow> {
                     if group.is_empty() {
                         continue;
                     }
-                    let has_param = group.iter().any(|r| {
-                        let names = &r.param_names;
-                        match parameter.as_str() {
-                            "beta" | "y" => names.contains(&"q") && names.contains(&"inv_znu"),
-                            "omega_nu" => names.contains(&"omega_z"),
-                            p => names.contains(&p),
-                        }
-                    });
+                    let has_param = group.iter().any(|r| r.get(parameter).is_some());
                     if !has_param {
                         continue;
                     }
@@ -211,13 +266,13 @@ fn audit_one(
     obs: Observable,
     parameter: &str,
     x_max: f64,
-    group: &[&FitRow],
+    group: &[&AuditPoint],
     settings: &AuditSettings,
 ) -> StabilityRow {
     let mut pts: Vec<(f64, Estimate)> = group
         .iter()
         .filter_map(|r| {
-            let e = extract(r, parameter)?;
+            let e = r.get(parameter)?;
             usable(r, parameter, &e).then_some((r.gdot_max, e))
         })
         .collect();

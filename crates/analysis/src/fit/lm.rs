@@ -41,15 +41,15 @@ pub struct LmSettings {
 }
 
 impl Default for LmSettings {
-    /// MINPACK's recommended tolerances (√ε for `ftol`/`xtol`); `gtol` small
-    /// but nonzero so a fit sitting on a flat valley floor still stops; a
-    /// patience generous enough for the 13-parameter corrected model.
+    /// MINPACK's recommended tolerances (√ε for `ftol`/`xtol`) and budget
+    /// (`maxfev = 100·(n + 1)`); `gtol` small but nonzero so a fit sitting on
+    /// a flat valley floor still stops.
     fn default() -> Self {
         LmSettings {
             ftol: 1.49012e-8,
             xtol: 1.49012e-8,
             gtol: 1e-10,
-            patience: 200,
+            patience: 100,
             stepbound: 100.0,
         }
     }

@@ -196,32 +196,32 @@ impl ScalingModel for Corrected {
         let l = gdot.ln();
         let gs = (-s * l).exp();
         let x = (phi - phij) * gs;
-        let gq = (q * l).exp();
-        let gw = (w * l).exp();
         let (a, da) = poly(&params[4..9], x);
-        let e1 = a.exp();
         // Σ_{n=1..3} bₙxⁿ = x·(b1 + b2 x + b3 x²)
         let (bp, dbp) = poly(&params[10..13], x);
         let b = x * bp;
         let db = bp + x * dbp;
         let b0 = params[9];
-        let e2 = b.exp();
-        let corr = gw * b0 * e2;
-        let f = gq * (e1 + corr);
-        let dfdx = gq * (e1 * da + corr * db);
+        // γ̇^q e^{A} and γ̇^{q+ω/z} e^{B} as single exponentials (three exp
+        // per point instead of five: this is the inner loop of every fit).
+        let t1 = (q * l + a).exp();
+        let t2 = ((q + w) * l + b).exp();
+        let corr = b0 * t2;
+        let f = t1 + corr;
+        let dfdx = t1 * da + corr * db;
         grad[0] = -dfdx * gs;
         grad[1] = f * l;
         grad[2] = -dfdx * x * l;
-        grad[3] = gq * corr * l;
+        grad[3] = corr * l;
         let mut xn = 1.0;
         for g in &mut grad[4..9] {
-            *g = gq * e1 * xn;
+            *g = t1 * xn;
             xn *= x;
         }
-        grad[9] = gq * gw * e2;
+        grad[9] = t2;
         let mut xn = x;
         for g in &mut grad[10..13] {
-            *g = gq * corr * xn;
+            *g = corr * xn;
             xn *= x;
         }
         f

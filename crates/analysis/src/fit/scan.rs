@@ -94,9 +94,16 @@ pub fn fit_points<M: ScalingModel + ?Sized>(
     weighted_lm(&f, &y, &err, start, free, lm)
 }
 
-/// Fits each start and keeps the best: converged fits before others, then
-/// lowest χ², then the earliest start. `agreed` counts starts whose χ² is
-/// within `agree_chi2` of the best.
+/// Evaluation budget per start while screening (`patience`, i.e. 30·(n+1)
+/// evaluations): enough for a start in the right basin to converge, small
+/// enough that starts lost on a plateau (ω/z → 30+) stop early. Only the
+/// best start is then polished with the full settings.
+pub const SCREEN_PATIENCE: usize = 30;
+
+/// Fits each start with a screening budget, keeps the lowest χ² (earliest
+/// on ties) and polishes it with the full `lm` settings. `agreed` counts the
+/// screened starts whose χ² is within `agree_chi2` of the best screened one,
+/// i.e. that found the same minimum.
 #[must_use]
 pub fn multi_start<M: ScalingModel + ?Sized>(
     model: &M,
@@ -106,16 +113,18 @@ pub fn multi_start<M: ScalingModel + ?Sized>(
     lm: &LmSettings,
     agree_chi2: f64,
 ) -> Attempt {
+    let screen = LmSettings {
+        patience: lm.patience.min(SCREEN_PATIENCE),
+        ..*lm
+    };
     let fits: Vec<LmFit> = starts
         .iter()
-        .map(|s| fit_points(model, points, s, free, lm))
+        .map(|s| fit_points(model, points, s, free, &screen))
         .collect();
-    // Rank: converged first (0 before 1), then lowest χ²; strict `<` keeps the earliest on ties.
-    let rank = |f: &LmFit| (u8::from(!f.converged()), f.chi2().unwrap_or(f64::INFINITY));
+    let chi = |f: &LmFit| f.chi2().unwrap_or(f64::INFINITY);
     let mut best = 0;
     for (k, f) in fits.iter().enumerate() {
-        let (a, b) = (rank(f), rank(&fits[best]));
-        if a.0 < b.0 || (a.0 == b.0 && a.1 < b.1) {
+        if chi(f) < chi(&fits[best]) {
             best = k;
         }
     }
@@ -128,13 +137,30 @@ pub fn multi_start<M: ScalingModel + ?Sized>(
         })
         .count();
     let starts_n = fits.len();
-    let fit = fits.into_iter().nth(best).unwrap_or(LmFit {
-        n_points: points.len(),
-        n_free: free.iter().filter(|f| **f).count(),
-        outcome: Err(super::lm::FitFailure::BadInput {
-            what: "no starts given",
-        }),
-    });
+    let Some(screened) = fits.into_iter().nth(best) else {
+        return Attempt {
+            fit: LmFit {
+                n_points: points.len(),
+                n_free: free.iter().filter(|f| **f).count(),
+                outcome: Err(super::lm::FitFailure::BadInput {
+                    what: "no starts given",
+                }),
+            },
+            starts: 0,
+            agreed: 0,
+        };
+    };
+    let fit = match &screened.outcome {
+        Ok(s) => {
+            let polished = fit_points(model, points, &s.params, free, lm);
+            if polished.chi2().is_some_and(|c| c <= s.chi2) {
+                polished
+            } else {
+                screened
+            }
+        }
+        Err(_) => screened,
+    };
     Attempt {
         fit,
         starts: starts_n,
@@ -300,11 +326,13 @@ impl CostFunction for OmegaProfile<'_> {
 fn profile_omega(points: &[DataPoint], base: &[f64], settings: &ScanSettings) -> Option<f64> {
     let (lo, hi) = settings.omega_profile;
     // The profile only seeds the starts, so it is searched coarsely: ω/z to
-    // ~0.01 and each profile point fitted to 1e-6 relative in χ².
+    // ~0.03 in at most 10 Brent steps, each profile point fitted to 1e-6
+    // relative in χ² with a small evaluation budget. The grid starts cover
+    // the other basins.
     let lm = LmSettings {
         ftol: 1e-6,
         xtol: 1e-6,
-        patience: 50,
+        patience: 30,
         ..settings.lm
     };
     let problem = OmegaProfile {
@@ -312,9 +340,9 @@ fn profile_omega(points: &[DataPoint], base: &[f64], settings: &ScanSettings) ->
         base,
         lm: &lm,
     };
-    let solver = BrentOpt::new(lo, hi).set_tolerance(1e-3, 1e-2);
+    let solver = BrentOpt::new(lo, hi).set_tolerance(1e-2, 3e-2);
     let res = Executor::new(problem, solver)
-        .configure(|s| s.max_iters(20))
+        .configure(|s| s.max_iters(10))
         .run()
         .ok()?;
     res.state().best_param.filter(|w| w.is_finite())
@@ -329,10 +357,14 @@ fn corrected_multi_start(points: &[DataPoint], base: &[f64], settings: &ScanSett
         omegas.push(w);
     }
     omegas.extend(settings.omega_starts.iter().copied());
+    let prefit = LmSettings {
+        patience: settings.lm.patience.min(SCREEN_PATIENCE),
+        ..settings.lm
+    };
     let profile = OmegaProfile {
         points,
         base,
-        lm: &settings.lm,
+        lm: &prefit,
     };
     let starts: Vec<Vec<f64>> = omegas
         .iter()
@@ -367,6 +399,28 @@ pub fn scan_corrected(
     plain: &[FitRow],
     settings: &ScanSettings,
 ) -> Vec<FitRow> {
+    let lookup = |w: &Window| {
+        plain
+            .iter()
+            .find(|r| {
+                r.gdot_max.to_bits() == w.gdot_max.to_bits()
+                    && r.x_max.to_bits() == w.x_max.to_bits()
+            })
+            .and_then(|r| r.fit.outcome.as_ref().ok().map(|s| s.params.clone()))
+    };
+    scan_corrected_from(points, observable, &lookup, settings)
+}
+
+/// As [`scan_corrected`], with the plain-model parameter vector of each
+/// window (`phiJ, q, inv_znu, a0..a5`) supplied by `plain_params` — e.g. read
+/// back from a stored `fits_plain` table. `None` → start from the guess.
+#[must_use]
+pub fn scan_corrected_from(
+    points: &[DataPoint],
+    observable: Observable,
+    plain_params: &(dyn Fn(&Window) -> Option<Vec<f64>> + Sync),
+    settings: &ScanSettings,
+) -> Vec<FitRow> {
     let mut pts = points.to_vec();
     super::model::sort_canonical(&mut pts);
     let free = vec![true; Corrected.n_params()];
@@ -374,13 +428,8 @@ pub fn scan_corrected(
         .windows()
         .par_iter()
         .map(|w| {
-            let plain_params = plain
-                .iter()
-                .find(|r| {
-                    r.gdot_max.to_bits() == w.gdot_max.to_bits()
-                        && r.x_max.to_bits() == w.x_max.to_bits()
-                })
-                .and_then(|r| r.fit.outcome.as_ref().ok().map(|s| s.params.clone()))
+            let plain_params = plain_params(w)
+                .filter(|p| p.len() == Plain.n_params() && p.iter().all(|v| v.is_finite()))
                 .unwrap_or_else(|| {
                     let mut g = vec![0.0; Plain.n_params()];
                     g[0] = settings.guess.phi_j;
