@@ -1,10 +1,148 @@
-//! `jamming bench` (placeholder until its issue lands).
+//! `jamming bench`: engine throughput (particle-steps per second, wall and
+//! CPU) and peak resident memory at several N, with one thread and with all
+//! threads, at φ = 0.8434, γ̇ = 1e-4 after a warm-up from a random start.
+//! Compare programs by CPU seconds of runs of two lengths so start-up
+//! cancels; this machine may be shared, so each timing is the best of a few
+//! repeats.
+
+use std::time::Instant;
+
+use jamming::sim::{Init, Length, Model, RunSpec, Simulation, StatePoint};
 
 use super::Global;
 
 #[derive(Debug, clap::Args)]
-pub struct Args {}
+pub struct Args {
+    /// System sizes, comma separated.
+    #[arg(
+        long,
+        value_delimiter = ',',
+        default_value = "1024,4096,16384,65536,262144"
+    )]
+    pub sizes: Vec<usize>,
+    /// Timed steps per repeat.
+    #[arg(long, default_value_t = 1000)]
+    pub steps: u64,
+    /// Warm-up steps before timing (the random start has large overlaps).
+    #[arg(long, default_value_t = 2000)]
+    pub warmup: u64,
+    /// Timed repeats; the best one is reported.
+    #[arg(long, default_value_t = 3)]
+    pub repeats: u64,
+    /// Packing fraction.
+    #[arg(long, default_value_t = 0.8434)]
+    pub phi: f64,
+    /// Shear rate.
+    #[arg(long, default_value_t = 1e-4)]
+    pub gdot: f64,
+}
 
-pub fn run(_global: &Global, _args: Args) -> anyhow::Result<()> {
-    anyhow::bail!("`jamming bench` is not built yet")
+/// CPU seconds used so far by all threads of this process (sum of the
+/// per-thread scheduler run times in /proc, nanosecond resolution).
+fn cpu_seconds() -> f64 {
+    let Ok(tasks) = std::fs::read_dir("/proc/self/task") else {
+        return 0.0;
+    };
+    let mut ns = 0u64;
+    for t in tasks.flatten() {
+        if let Ok(s) = std::fs::read_to_string(t.path().join("schedstat")) {
+            ns += s
+                .split_whitespace()
+                .next()
+                .and_then(|v| v.parse::<u64>().ok())
+                .unwrap_or(0);
+        }
+    }
+    ns as f64 * 1e-9
+}
+
+fn status_kb(field: &str) -> Option<u64> {
+    let s = std::fs::read_to_string("/proc/self/status").ok()?;
+    let line = s.lines().find(|l| l.starts_with(field))?;
+    line.split_whitespace().nth(1)?.parse().ok()
+}
+
+/// Resets VmHWM to the current RSS (Linux ≥ 4.0), so each size reports its
+/// own peak.
+fn reset_peak() {
+    let _ = std::fs::write("/proc/self/clear_refs", "5");
+}
+
+pub fn run(_global: &Global, args: Args) -> anyhow::Result<()> {
+    let all = std::thread::available_parallelism().map_or(1, |n| n.get());
+    let all = rayon::current_num_threads()
+        .max(1)
+        .min(all.max(rayon::current_num_threads()));
+    let mut thread_counts = vec![1];
+    if all > 1 {
+        thread_counts.push(all);
+    }
+    println!(
+        "phi = {}, gdot = {}, warm-up {} steps, best of {} x {} steps",
+        args.phi, args.gdot, args.warmup, args.repeats, args.steps
+    );
+    println!(
+        "{:>8} {:>7} {:>14} {:>14} {:>9} {:>12} {:>10}",
+        "N", "threads", "Mps/s (wall)", "Mps/s (CPU)", "builds", "peak RSS MB", "B/particle"
+    );
+    for &n in &args.sizes {
+        let mut base = 0.0;
+        for &threads in &thread_counts {
+            let pool = rayon::ThreadPoolBuilder::new()
+                .num_threads(threads)
+                .build()?;
+            let rss0 = status_kb("VmRSS:").unwrap_or(0);
+            reset_peak();
+            let (wall, cpu, builds, peak) =
+                pool.install(|| -> anyhow::Result<(f64, f64, u64, u64)> {
+                    let spec = RunSpec::new(
+                        Model::default(),
+                        StatePoint {
+                            n,
+                            phi: args.phi,
+                            gdot: args.gdot,
+                        },
+                        Init::Random { seed: 1 },
+                        Length::Steps(args.warmup + args.repeats * args.steps),
+                    );
+                    let mut sim = Simulation::new(spec).map_err(jamming::error::BadInput::wrap)?;
+                    sim.advance(args.warmup);
+                    let b0 = sim.list_builds();
+                    let (mut wall, mut cpu) = (f64::INFINITY, f64::INFINITY);
+                    for _ in 0..args.repeats {
+                        let (t, c) = (Instant::now(), cpu_seconds());
+                        sim.advance(args.steps);
+                        wall = wall.min(t.elapsed().as_secs_f64());
+                        cpu = cpu.min(cpu_seconds() - c);
+                    }
+                    let peak = status_kb("VmHWM:").unwrap_or(0);
+                    Ok((wall, cpu, sim.list_builds() - b0, peak))
+                })?;
+            let ps = n as f64 * args.steps as f64;
+            let rate = ps / wall / 1e6;
+            if threads == 1 {
+                base = rate;
+            }
+            let extra = (peak.saturating_sub(rss0)) as f64 * 1024.0 / n as f64;
+            let speedup = if threads > 1 && base > 0.0 {
+                format!("  ({:.2}x)", rate / base)
+            } else {
+                String::new()
+            };
+            println!(
+                "{:>8} {:>7} {:>14.2} {:>14.2} {:>9} {:>12.1} {:>10.0}{speedup}",
+                n,
+                threads,
+                rate,
+                ps / cpu.max(1e-9) / 1e6,
+                builds,
+                peak as f64 / 1024.0,
+                extra,
+            );
+        }
+    }
+    println!(
+        "B/particle: peak RSS above the RSS before the run, per particle. CPU rate: per CPU-second of all threads."
+    );
+    Ok(())
 }

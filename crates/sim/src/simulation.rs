@@ -725,6 +725,12 @@ impl Simulation {
         self.builds
     }
 
+    /// Strain of the initial configuration (where this run started).
+    #[must_use]
+    pub fn start_strain(&self) -> f64 {
+        self.strain0
+    }
+
     /// Box side L.
     #[must_use]
     pub fn box_side(&self) -> f64 {
