@@ -613,9 +613,15 @@ fn chains_of(
                         if let Some(prev) = seen.insert(k, gi) {
                             return Err(field(
                                 &f("gdot"),
-                                format!(
-                                    "duplicate state point φ={phi}, γ̇={gdot}, N={n}, seed={seed} (also in group {prev})"
-                                ),
+                                if prev == gi {
+                                    format!(
+                                        "duplicate state point φ={phi}, γ̇={gdot}, N={n}, seed={seed} (listed twice)"
+                                    )
+                                } else {
+                                    format!(
+                                        "duplicate state point φ={phi}, γ̇={gdot}, N={n}, seed={seed} (also in group {prev})"
+                                    )
+                                },
                             ));
                         }
                         let strain = c

@@ -272,6 +272,19 @@ mod tests {
     }
 
     #[test]
+    fn json_round_trip_is_exact_for_awkward_floats() {
+        // Computed values such as linspace points and strain-rule outputs
+        // need every bit back (serde_json's float_roundtrip feature).
+        let mut x = 0.8101_f64;
+        for i in 0..2000 {
+            x = x * 1.000_123_456_7 + 1e-17 * f64::from(i);
+            let v = toml::Value::Float(x);
+            let back = params_from_json(&params_json(&v).expect("json"));
+            assert_eq!(back.as_float().map(f64::to_bits), Some(x.to_bits()), "{x:?}");
+        }
+    }
+
+    #[test]
     fn json_round_trip_preserves_key() {
         let params = p("a = 1\nb = 2.5e-8\nc = [1.0, 2.0]\n[d]\ne = 'x'\nf = true\ng = 3.0");
         let json = params_json(&params).expect("json");

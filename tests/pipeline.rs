@@ -1,0 +1,576 @@
+//! End-to-end tests of the store and the pipeline through the built binary:
+//! caching and the run log, reruns after edits, early cutoff, kill -9,
+//! concurrent runs, bad inputs, and the files' readability by polars and
+//! pyarrow. Each test uses its own temporary store.
+
+use std::collections::BTreeMap;
+use std::path::{Path, PathBuf};
+use std::process::{Command, Output, Stdio};
+use std::time::{Duration, Instant};
+
+use jamming::store::{Store, parquet};
+
+const BIN: &str = env!("CARGO_BIN_EXE_jamming");
+
+fn root() -> PathBuf {
+    PathBuf::from(env!("CARGO_MANIFEST_DIR"))
+}
+
+fn good(name: &str) -> PathBuf {
+    root().join("tests/config/good").join(name)
+}
+
+fn bad(name: &str) -> PathBuf {
+    root().join("tests/config/bad").join(name)
+}
+
+struct Env {
+    _dir: tempfile::TempDir,
+    store: PathBuf,
+    reports: PathBuf,
+    dir: PathBuf,
+}
+
+fn env() -> Env {
+    let dir = tempfile::tempdir().expect("tempdir");
+    Env {
+        store: dir.path().join("data"),
+        reports: dir.path().join("reports"),
+        dir: dir.path().to_path_buf(),
+        _dir: dir,
+    }
+}
+
+impl Env {
+    fn cmd(&self, args: &[&str]) -> Command {
+        let mut c = Command::new(BIN);
+        c.arg("--store")
+            .arg(&self.store)
+            .arg("--reports")
+            .arg(&self.reports)
+            .args(args)
+            .stdin(Stdio::null());
+        c
+    }
+
+    fn jam(&self, args: &[&str]) -> Output {
+        self.cmd(args).output().expect("run jamming")
+    }
+
+    fn ok(&self, args: &[&str]) -> String {
+        let o = self.jam(args);
+        let out = String::from_utf8_lossy(&o.stdout).to_string();
+        assert!(
+            o.status.success(),
+            "jamming {args:?} failed ({:?}):\n{out}\n{}",
+            o.status.code(),
+            String::from_utf8_lossy(&o.stderr)
+        );
+        out
+    }
+
+    fn run(&self, config: &Path) -> String {
+        self.ok(&["run", "--config", config.to_str().expect("utf8")])
+    }
+
+    /// Events of the run log from index `from` on: (event, stage, label, key).
+    fn log_since(&self, from: usize) -> Vec<(String, String, String, String)> {
+        Store::open(&self.store)
+            .read_log()
+            .expect("log")
+            .into_iter()
+            .skip(from)
+            .map(|e| (e.event, e.stage, e.label, e.key))
+            .collect()
+    }
+
+    fn log_len(&self) -> usize {
+        Store::open(&self.store).read_log().expect("log").len()
+    }
+
+    fn write_config(&self, name: &str, text: &str) -> PathBuf {
+        let p = self.dir.join(name);
+        std::fs::write(&p, text).expect("write config");
+        p
+    }
+
+    fn tables(&self) -> BTreeMap<String, Vec<u8>> {
+        snapshot(&self.reports.join("tables"))
+    }
+}
+
+/// Every file under `dir` with its bytes (empty map if `dir` is absent).
+fn snapshot(dir: &Path) -> BTreeMap<String, Vec<u8>> {
+    fn walk(d: &Path, base: &Path, out: &mut BTreeMap<String, Vec<u8>>) {
+        let Ok(rd) = std::fs::read_dir(d) else { return };
+        for e in rd.flatten() {
+            let p = e.path();
+            if p.is_dir() {
+                walk(&p, base, out);
+            } else {
+                let rel = p.strip_prefix(base).expect("prefix").display().to_string();
+                out.insert(rel, std::fs::read(&p).unwrap_or_default());
+            }
+        }
+    }
+    let mut out = BTreeMap::new();
+    walk(dir, dir, &mut out);
+    out
+}
+
+fn ran(events: &[(String, String, String, String)], stage: &str) -> Vec<String> {
+    events
+        .iter()
+        .filter(|e| e.0 == "ran" && e.1 == stage)
+        .map(|e| e.2.clone())
+        .collect()
+}
+
+fn verify_clean(e: &Env) {
+    let out = e.ok(&["store", "verify"]);
+    assert!(out.contains(" 0 problems"), "verify: {out}");
+}
+
+#[test]
+fn smoke_second_run_runs_nothing_and_every_stage_is_non_empty() {
+    let e = env();
+    let cfg = root().join("pipeline.toml");
+    let c = cfg.to_str().expect("utf8");
+    let t0 = Instant::now();
+    e.ok(&["run", "--config", c, "--preset", "smoke"]);
+    let first = t0.elapsed();
+    let n = e.log_len();
+    assert!(n > 0);
+    let t1 = Instant::now();
+    let out = e.ok(&["run", "--config", c, "--preset", "smoke"]);
+    let second = t1.elapsed();
+    let events = e.log_since(n);
+    assert!(!events.is_empty(), "second run logged nothing");
+    assert!(
+        events.iter().all(|ev| ev.0 == "reused"),
+        "second run ran: {:?}",
+        events.iter().filter(|e| e.0 == "ran").collect::<Vec<_>>()
+    );
+    assert!(out.contains("ran 0,"), "{out}");
+    println!(
+        "smoke: first run {first:.2?}, second run {second:.2?} ({} stage runs reused)",
+        events.len()
+    );
+    // Every stage's primary table has rows.
+    let store = Store::open(&e.store);
+    let mut stages = std::collections::BTreeSet::new();
+    for entry in store.list().expect("ls") {
+        if entry.path == store.primary_path(&entry.stage, &entry.key) {
+            let t = store.read_primary(&entry.stage, &entry.key).expect("read");
+            assert!(
+                t.n_rows() > 0,
+                "{}/{} is empty: {:?}",
+                entry.stage,
+                entry.key,
+                t.reason()
+            );
+            stages.insert(entry.stage);
+        }
+    }
+    for s in ["simulate", "trim", "averages"] {
+        assert!(stages.contains(s), "no {s} artefacts: {stages:?}");
+    }
+    for st in jamming::pipeline::stages::registry() {
+        assert!(
+            stages.contains(st.name()),
+            "stage {} wrote nothing",
+            st.name()
+        );
+    }
+    verify_clean(&e);
+}
+
+#[test]
+fn changing_one_strain_reruns_that_run_and_the_rest_of_its_chain_only() {
+    let e = env();
+    let base = std::fs::read_to_string(good("tiny.toml")).expect("tiny");
+    let c0 = e.write_config("c0.toml", &base);
+    e.run(&c0);
+    let n = e.log_len();
+    let c1 = e.write_config(
+        "c1.toml",
+        &format!("{base}\n[[campaign.override]]\nphi = 0.82\ngdot = 3e-4\nstrain = 0.35\n"),
+    );
+    e.run(&c1);
+    let ev = e.log_since(n);
+    let mut sims = ran(&ev, "simulate");
+    sims.sort();
+    assert_eq!(
+        sims,
+        vec![
+            "N=16 phi=0.82 gdot=1e-4 seed=1".to_string(),
+            "N=16 phi=0.82 gdot=3e-4 seed=1".to_string()
+        ],
+        "exactly the edited run and the later run of its chain"
+    );
+    let mut trims = ran(&ev, "trim");
+    trims.sort();
+    assert_eq!(trims, sims, "trim follows simulate");
+    assert_eq!(ran(&ev, "averages").len(), 1);
+    let reused_sims = ev
+        .iter()
+        .filter(|x| x.0 == "reused" && x.1 == "simulate")
+        .count();
+    assert_eq!(
+        reused_sims, 4,
+        "the other chain and the first run are reused"
+    );
+    verify_clean(&e);
+}
+
+#[test]
+fn changing_analysis_settings_reruns_only_analysis() {
+    let e = env();
+    let base = std::fs::read_to_string(good("tiny.toml")).expect("tiny");
+    let c0 = e.write_config("c0.toml", &base);
+    e.run(&c0);
+    // A hardcore setting: hardcore and what reads it rerun; nothing upstream.
+    let n = e.log_len();
+    let c1 = e.write_config(
+        "c1.toml",
+        &format!("{base}\n[hardcore]\nagree_sigma = 2.5\n"),
+    );
+    e.run(&c1);
+    let ev = e.log_since(n);
+    for s in ["simulate", "trim", "averages"] {
+        assert!(ran(&ev, s).is_empty(), "{s} reran for an analysis setting");
+    }
+    assert_eq!(ran(&ev, "hardcore").len(), 1, "{ev:?}");
+    // The trim fraction: trim and averages rerun, never a simulation.
+    let n = e.log_len();
+    let c2 = e.write_config("c2.toml", &format!("{base}\n[trim]\nfraction = 0.3\n"));
+    e.run(&c2);
+    let ev = e.log_since(n);
+    assert!(ran(&ev, "simulate").is_empty());
+    assert_eq!(ran(&ev, "trim").len(), 6);
+    assert_eq!(ran(&ev, "averages").len(), 1);
+    // Writing a default explicitly changes nothing.
+    let n = e.log_len();
+    let c3 = e.write_config("c3.toml", &format!("{base}\n[trim]\nfraction = 0.2\n"));
+    e.run(&c3);
+    assert!(e.log_since(n).iter().all(|x| x.0 == "reused"));
+}
+
+#[test]
+fn deleting_an_artefact_recomputes_it_and_nothing_downstream() {
+    let e = env();
+    let cfg = good("tiny.toml");
+    e.run(&cfg);
+    let store = Store::open(&e.store);
+    let log = store.read_log().expect("log");
+    let victim = log
+        .iter()
+        .find(|x| x.stage == "simulate" && x.label == "N=16 phi=0.84 gdot=3e-4 seed=1")
+        .expect("run in log")
+        .key
+        .clone();
+    let before = e.tables();
+    std::fs::remove_file(store.primary_path("simulate", &victim)).expect("rm");
+    std::fs::remove_file(store.extra_path("simulate", &victim, "configuration")).expect("rm");
+    let n = e.log_len();
+    e.run(&cfg);
+    let ev = e.log_since(n);
+    let all_ran: Vec<_> = ev.iter().filter(|x| x.0 == "ran").collect();
+    assert_eq!(all_ran.len(), 1, "only the deleted run: {all_ran:?}");
+    assert_eq!(
+        (all_ran[0].1.as_str(), all_ran[0].3.as_str()),
+        ("simulate", victim.as_str())
+    );
+    assert_eq!(e.tables(), before, "identical content, identical tables");
+    verify_clean(&e);
+}
+
+#[test]
+fn kill_9_at_random_moments_then_rerun_gives_the_uninterrupted_tables() {
+    let reference = env();
+    let cfg = good("medium.toml");
+    reference.run(&cfg);
+    let want = reference.tables();
+
+    let e = env();
+    // Fixed "random" moments (ms) so a failure reproduces.
+    for ms in [120u64, 450, 260, 800, 60, 1300] {
+        let mut child = e
+            .cmd(&["run", "--config", cfg.to_str().expect("utf8")])
+            .stdout(Stdio::null())
+            .stderr(Stdio::null())
+            .spawn()
+            .expect("spawn");
+        std::thread::sleep(Duration::from_millis(ms));
+        let _ = child.kill(); // SIGKILL on Unix
+        let _ = child.wait();
+    }
+    e.run(&cfg);
+    verify_clean(&e);
+    assert_eq!(
+        e.tables(),
+        want,
+        "tables after kills differ from an uninterrupted run"
+    );
+}
+
+#[test]
+fn two_concurrent_runs_both_finish_and_the_store_verifies() {
+    let reference = env();
+    let cfg = good("medium.toml");
+    reference.run(&cfg);
+    let want = reference.tables();
+    let e = env();
+    let spawn = || {
+        e.cmd(&["run", "--config", cfg.to_str().expect("utf8")])
+            .stdout(Stdio::piped())
+            .stderr(Stdio::piped())
+            .spawn()
+            .expect("spawn")
+    };
+    let (a, b) = (spawn(), spawn());
+    for (name, c) in [("first", a), ("second", b)] {
+        let o = c.wait_with_output().expect("wait");
+        assert!(
+            o.status.success(),
+            "{name} failed: {}",
+            String::from_utf8_lossy(&o.stderr)
+        );
+    }
+    verify_clean(&e);
+    assert_eq!(e.tables(), want);
+    // The lock avoided duplicated work: each simulate key ran once.
+    let ev = e.log_since(0);
+    let mut keys: Vec<_> = ev
+        .iter()
+        .filter(|x| x.0 == "ran" && x.1 == "simulate")
+        .map(|x| x.3.clone())
+        .collect();
+    let n = keys.len();
+    keys.sort();
+    keys.dedup();
+    assert_eq!(keys.len(), n, "a simulation ran twice");
+}
+
+/// The expected message of a bad config: its first line, `#! <message>`.
+fn expected(path: &Path) -> String {
+    let text = std::fs::read_to_string(path).expect("read");
+    text.lines()
+        .next()
+        .and_then(|l| l.strip_prefix("#! "))
+        .unwrap_or_else(|| panic!("{} lacks a `#! expected message` line", path.display()))
+        .to_string()
+}
+
+#[test]
+fn bad_configs_exit_2_with_their_message_and_leave_the_store_alone() {
+    let e = env();
+    // A store with content, to show it is left as it was.
+    e.ok(&["import", good("averages.csv").to_str().expect("utf8")]);
+    let before = snapshot(&e.store);
+    let mut n = 0;
+    for entry in std::fs::read_dir(root().join("tests/config/bad")).expect("ls") {
+        let p = entry.expect("entry").path();
+        if p.extension().is_none_or(|x| x != "toml") {
+            continue;
+        }
+        n += 1;
+        let want = expected(&p);
+        let mut args = vec!["run", "--config", p.to_str().expect("utf8")];
+        if p.file_name().is_some_and(|f| f == "unknown_preset.toml") {
+            args.extend(["--preset", "fast"]);
+        }
+        let o = e.jam(&args);
+        let err = String::from_utf8_lossy(&o.stderr);
+        assert_eq!(
+            o.status.code(),
+            Some(2),
+            "{}: exit {:?}, stderr {err}",
+            p.display(),
+            o.status.code()
+        );
+        assert!(
+            err.contains(&want),
+            "{}: expected `{want}` in:\n{err}",
+            p.display()
+        );
+        let name = p.file_name().and_then(|f| f.to_str()).expect("name");
+        // A config naming a bad CSV is reported at the CSV (its name is in `want`).
+        assert!(
+            err.contains(name) || want.contains(".csv:"),
+            "message names the file: {err}"
+        );
+        assert_eq!(
+            snapshot(&e.store),
+            before,
+            "{} changed the store",
+            p.display()
+        );
+    }
+    assert!(n >= 12, "corpus has {n} files");
+}
+
+#[test]
+fn bad_csvs_exit_2_naming_file_line_column_and_leave_the_store_alone() {
+    let e = env();
+    e.ok(&["import", good("averages.csv").to_str().expect("utf8")]);
+    let before = snapshot(&e.store);
+    let cases = [
+        ("missing_column.csv", "line 1: missing column `sigma_err`"),
+        (
+            "text_in_number.csv",
+            "line 3, column `p`: `high` is not a number",
+        ),
+        (
+            "negative_error.csv",
+            "line 2, column `sigma_err`: -0.000001: an error cannot be negative",
+        ),
+        ("nan.csv", "line 2, column `sigma`: `NaN` is not finite"),
+    ];
+    for (file, want) in cases {
+        let p = bad(file);
+        let o = e.jam(&["import", p.to_str().expect("utf8")]);
+        let err = String::from_utf8_lossy(&o.stderr);
+        assert_eq!(o.status.code(), Some(2), "{file}: {err}");
+        assert!(
+            err.contains(want) && err.contains(file),
+            "{file}: expected `{want}` in {err}"
+        );
+        assert_eq!(snapshot(&e.store), before, "{file} changed the store");
+    }
+}
+
+#[test]
+fn a_source_only_config_runs_every_analysis_stage() {
+    let e = env();
+    let out = e.run(&good("source_only.toml"));
+    assert!(out.contains("done: ran"), "{out}");
+    let ev = e.log_since(0);
+    assert_eq!(ran(&ev, "import").len(), 1);
+    assert!(ran(&ev, "simulate").is_empty());
+    for st in jamming::pipeline::stages::registry() {
+        assert_eq!(
+            ran(&ev, st.name()).len(),
+            1,
+            "stage {} did not run",
+            st.name()
+        );
+    }
+    let avg = std::fs::read_to_string(e.reports.join("tables/averages.csv")).expect("averages.csv");
+    assert!(
+        avg.starts_with(
+            "phi,gdot,N,p,p_err,sigma,sigma_err,mu,mu_err,Bp,Bp_err,Bs,Bs_err,strain,samples"
+        ),
+        "{avg}"
+    );
+    assert_eq!(avg.lines().count(), 9);
+}
+
+#[test]
+fn parquet_files_are_readable_by_polars_and_pyarrow_with_units() {
+    let e = env();
+    e.run(&good("tiny.toml"));
+    let store = Store::open(&e.store);
+    let entry = store
+        .list()
+        .expect("ls")
+        .into_iter()
+        .find(|x| x.stage == "averages")
+        .expect("averages artefact");
+    let df = jamming::store::csv::read_parquet_polars(&entry.path).expect("polars");
+    assert_eq!(df.height(), 6);
+    let names: Vec<String> = df
+        .get_column_names()
+        .iter()
+        .map(|s| s.to_string())
+        .collect();
+    assert_eq!(
+        &names[..7],
+        ["phi", "gdot", "N", "p", "p_err", "sigma", "sigma_err"]
+    );
+    let script = "import sys, pyarrow.parquet as pq\n\
+                  t = pq.read_table(sys.argv[1])\n\
+                  print(t.num_rows, t.schema.field('p').metadata[b'unit'].decode())\n";
+    match Command::new("python3")
+        .args(["-c", "import pyarrow"])
+        .output()
+    {
+        Ok(o) if o.status.success() => {
+            let o = Command::new("python3")
+                .args(["-c", script, entry.path.to_str().expect("utf8")])
+                .output()
+                .expect("python3");
+            let out = String::from_utf8_lossy(&o.stdout);
+            assert_eq!(
+                out.trim(),
+                "6 k_e/d_s^2",
+                "pyarrow: {out} {}",
+                String::from_utf8_lossy(&o.stderr)
+            );
+        }
+        _ => {
+            println!("SKIP pyarrow part: python3 with pyarrow not available (pip install pyarrow)")
+        }
+    }
+}
+
+#[test]
+fn outputs_of_other_code_are_reported_stale_and_not_rerun() {
+    let e = env();
+    let cfg = good("tiny.toml");
+    e.run(&cfg);
+    let store = Store::open(&e.store);
+    let entry = store
+        .list()
+        .expect("ls")
+        .into_iter()
+        .find(|x| x.stage == "averages")
+        .expect("averages");
+    // Pretend another build wrote it: same content, other source hash.
+    let (table, mut prov) = parquet::read(&entry.path).expect("read");
+    prov.source_hash = "0000000000000000".into();
+    let bytes = parquet::encode(&table, &prov).expect("encode");
+    jamming::store::atomic::write_atomic(&entry.path, &bytes).expect("write");
+    let status = e.ok(&["status", "--config", cfg.to_str().expect("utf8")]);
+    assert!(
+        status.contains(&format!("stale by code: averages/{}", entry.key)),
+        "{status}"
+    );
+    let n = e.log_len();
+    let out = e.run(&cfg);
+    assert!(out.contains("stale by code"), "{out}");
+    let ev = e.log_since(n);
+    assert!(
+        ev.iter().all(|x| x.0 == "reused"),
+        "stale output was rerun: {ev:?}"
+    );
+    verify_clean(&e);
+}
+
+#[test]
+fn paper_dry_run_prints_the_plan_and_its_cost_without_touching_the_store() {
+    let e = env();
+    let cfg = root().join("pipeline.toml");
+    let out = e.ok(&[
+        "run",
+        "--config",
+        cfg.to_str().expect("utf8"),
+        "--preset",
+        "paper",
+        "--dry-run",
+    ]);
+    assert!(out.contains("simulate"), "{out}");
+    let line = out
+        .lines()
+        .find(|l| l.contains("core-hours"))
+        .expect("cost line");
+    // 17 φ × 12 γ̇ runs of N = 262144: millions of core-hours, not zero.
+    let hours: f64 = line
+        .split('≈')
+        .nth(1)
+        .and_then(|s| s.split_whitespace().next())
+        .and_then(|s| s.parse().ok())
+        .expect("hours");
+    assert!(hours > 1e4, "{line}");
+    assert!(!e.store.exists(), "dry run created the store");
+}
