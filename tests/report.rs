@@ -308,3 +308,73 @@ fn browser_loads_every_figure() {
         assert!(ink(&png) >= MIN_INK, "the screenshot is blank");
     }
 }
+
+/// `jamming run --preset smoke`, then `jamming report` twice: every figure
+/// exists and is valid, the second report rewrites identical bytes, and a
+/// browser loads every image of the real report.
+#[test]
+fn smoke_campaign_report_end_to_end() {
+    let exe = env!("CARGO_BIN_EXE_jamming");
+    let root = PathBuf::from(env!("CARGO_MANIFEST_DIR"));
+    let tmp = tempfile::tempdir().expect("tempdir");
+    let (store, reports) = (tmp.path().join("data"), tmp.path().join("reports"));
+    let jam = |args: &[&str]| {
+        let out = Command::new(exe)
+            .current_dir(&root)
+            .args(args)
+            .arg("--store")
+            .arg(&store)
+            .arg("--reports")
+            .arg(&reports)
+            .args(["--threads", "2"])
+            .output()
+            .expect("run jamming");
+        assert!(
+            out.status.success(),
+            "jamming {args:?} failed:\n{}\n{}",
+            String::from_utf8_lossy(&out.stdout),
+            String::from_utf8_lossy(&out.stderr)
+        );
+    };
+    jam(&["run", "--preset", "smoke"]);
+    jam(&["report", "--preset", "smoke"]);
+    check_report_dir(&reports);
+    let snapshot = |dir: &Path| -> Vec<(PathBuf, Vec<u8>)> {
+        let mut files = Vec::new();
+        for sub in ["", "figures", "tables"] {
+            let d = dir.join(sub);
+            for e in std::fs::read_dir(&d).expect("ls") {
+                let p = e.expect("entry").path();
+                if p.is_file() {
+                    files.push((p.clone(), std::fs::read(&p).expect("read")));
+                }
+            }
+        }
+        files.sort();
+        files
+    };
+    let first = snapshot(&reports);
+    jam(&["report", "--preset", "smoke"]);
+    let second = snapshot(&reports);
+    assert_eq!(
+        first.len(),
+        second.len(),
+        "the rewrite changed the file set"
+    );
+    for ((p, a), (_, b)) in first.iter().zip(&second) {
+        assert!(a == b, "{} changed on an unchanged store", p.display());
+    }
+    let html = std::fs::read_to_string(reports.join("index.html")).expect("html");
+    assert!(
+        html.contains("smoke"),
+        "the campaign section names the preset"
+    );
+    let shot = target_dir().join("report-screenshot.png");
+    if let Some((loaded, total)) = chromium_check(&reports, &shot) {
+        assert_eq!(total, NAMES.len());
+        assert_eq!(
+            loaded, total,
+            "only {loaded} of {total} images loaded in Chromium"
+        );
+    }
+}

@@ -201,24 +201,37 @@ fn val_err(f: &Frame, row: usize, name: &str) -> Option<(f64, f64)> {
 fn crit_point(input: &ReportInput) -> Crit {
     if let Some(t) = input.find(&["table1"], &["phiJ", "inv_znu", "q"]) {
         let src = t.strs("source").unwrap_or_default();
-        let row = (0..t.n_rows()).find(|&i| {
-            let s = src.get(i).map(|s| s.to_lowercase()).unwrap_or_default();
-            !(s.contains("paper") || s.contains("newton") || s.contains("hard") || s.contains("mu"))
-        });
-        if let Some(i) = row {
-            if let (Some(p), Some(z), Some(q)) = (
+        // This run's scaling row: the corrected-fit row if named so, else
+        // the first row that is neither the paper's nor another analysis'.
+        let lower: Vec<String> = src.iter().map(|s| s.to_lowercase()).collect();
+        let scaling = |s: &str| {
+            !(s.contains("paper")
+                || s.contains("newton")
+                || s.contains("hard")
+                || s.contains("μ")
+                || s.contains("mu"))
+        };
+        let row = (0..t.n_rows())
+            .find(|&i| {
+                lower
+                    .get(i)
+                    .is_some_and(|s| s.contains("corrected") && !s.contains("paper"))
+            })
+            .or_else(|| (0..t.n_rows()).find(|&i| lower.get(i).is_none_or(|s| scaling(s))));
+        if let Some(i) = row
+            && let (Some(p), Some(z), Some(q)) = (
                 val_err(t, i, "phiJ"),
                 val_err(t, i, "inv_znu"),
                 val_err(t, i, "q"),
-            ) {
-                let label = src.get(i).cloned().unwrap_or_default();
-                return Crit {
-                    phi_j: p.0,
-                    inv_znu: z.0,
-                    q: q.0,
-                    source: format!("this run's Table I ({label})"),
-                };
-            }
+            )
+        {
+            let label = src.get(i).cloned().unwrap_or_default();
+            return Crit {
+                phi_j: p.0,
+                inv_znu: z.0,
+                q: q.0,
+                source: format!("this run's Table I ({label})"),
+            };
         }
     }
     Crit {
@@ -320,7 +333,7 @@ fn short_g(g: f64) -> String {
 /// the same decimal place, as a paper prints it.
 #[must_use]
 pub fn pm(v: f64, e: f64) -> String {
-    if !(e.is_finite() && e > 0.0) || !v.is_finite() {
+    if !(e.is_finite() && e > 0.0 && v.is_finite()) {
         return fmt_num(v);
     }
     #[allow(clippy::cast_possible_truncation)]
@@ -755,9 +768,8 @@ fn scaled(c: &Ctx) -> Figure {
 fn reason_of(input: &ReportInput, table: &str) -> String {
     match input.table(table) {
         None => format!("the store has no `{table}` table"),
-        Some(f) if f.n_rows() == 0 => f
-            .reason()
-            .unwrap_or_else(|| format!("`{table}` has no rows")),
+        Some(f) if f.reason().is_some() => f.reason().unwrap_or_default(),
+        Some(f) if f.n_rows() == 0 => format!("`{table}` has no rows"),
         Some(_) => format!("`{table}` lacks the columns this figure needs"),
     }
 }
@@ -910,6 +922,25 @@ fn window_fig(
                 });
             }
             let n_bad = sel.iter().filter(|&&i| !conv[i]).count();
+            if p.series.iter().all(|s| s.points.is_empty()) {
+                let status = t
+                    .strs("status")
+                    .and_then(|s| s.get(sel[0]).cloned())
+                    .unwrap_or_default();
+                let example = if status.is_empty() {
+                    String::new()
+                } else {
+                    format!(" (e.g. {status})")
+                };
+                p.empty = Some(format!(
+                    "none of the {} windows of {} gave a finite {}{example}",
+                    sel.len(),
+                    o.sym(),
+                    param_label(param)
+                ));
+                panels.push(p);
+                continue;
+            }
             if n_bad > 0 {
                 p.notes
                     .push(format!("{n_bad} of {} windows not converged", sel.len()));
@@ -1124,8 +1155,13 @@ fn hardcore_fig(c: &Ctx, name: &str) -> Figure {
     };
     let rows: Vec<usize> = (0..n).filter(|&i| sel[i]).collect();
     if rows.is_empty() {
+        // The fit row says why nothing was selected; the points table's
+        // `reason` column explains single points only.
+        let why = fits
+            .zip(fit_row)
+            .and_then(|(f, i)| f.strs("reason").and_then(|r| r.get(i).cloned()));
         p.empty = Some(
-            t.reason()
+            why.filter(|r| !r.is_empty())
                 .unwrap_or_else(|| "no state point is in the hard-core limit".into()),
         );
         return fig(name, caption, 1, vec![p]);
@@ -1162,6 +1198,11 @@ fn hardcore_fig(c: &Ctx, name: &str) -> Figure {
             let (lo, _) = rows
                 .iter()
                 .fold((f64::INFINITY, 0.0), |(l, h), &i| (l.min(phi[i]), h));
+            let y_min = rows
+                .iter()
+                .map(|&i| yv[i])
+                .filter(|v| *v > 0.0)
+                .fold(f64::INFINITY, f64::min);
             let curve: Vec<(f64, f64)> = (0..=80)
                 .map(|k| {
                     let f = lo + (pj.0 - lo) * f64::from(k) / 80.0;
@@ -1176,6 +1217,9 @@ fn hardcore_fig(c: &Ctx, name: &str) -> Figure {
                     };
                     (f, y)
                 })
+                // I → 0 at φ_J: stop the curve a factor 3 below the lowest
+                // point so the axis stays on the data.
+                .filter(|&(_, y)| !is_i || y >= y_min / 3.0)
                 .collect();
             p.lines.push(Line {
                 label: None,

@@ -119,10 +119,19 @@ impl Frame {
         self.columns.iter().map(|(n, _)| n.as_str())
     }
 
-    /// The column called `name`.
+    /// The column called `name`; failing an exact match, the one whose name
+    /// differs only in ASCII case (stages write `I` or `i`, `mu_J` or `mu_j`).
     #[must_use]
     pub fn column(&self, name: &str) -> Option<&Column> {
-        self.columns.iter().find(|(n, _)| n == name).map(|(_, c)| c)
+        self.columns
+            .iter()
+            .find(|(n, _)| n == name)
+            .or_else(|| {
+                self.columns
+                    .iter()
+                    .find(|(n, _)| n.eq_ignore_ascii_case(name))
+            })
+            .map(|(_, c)| c)
     }
 
     /// A numeric column as f64 (integers and booleans convert; strings do not).
@@ -185,6 +194,11 @@ mod tests {
         assert_eq!(f.bools("ok"), Some(vec![true, false]));
         assert_eq!(f.n_rows(), 2);
         assert!(f.column("missing").is_none());
+        assert_eq!(
+            f.f64s("A"),
+            Some(vec![1.0, -2.0]),
+            "case-insensitive fallback"
+        );
     }
 
     #[test]

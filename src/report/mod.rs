@@ -10,6 +10,7 @@ pub mod figure;
 pub mod figures;
 pub mod frame;
 pub mod input;
+pub mod load;
 pub mod page;
 pub mod style;
 #[doc(hidden)]
@@ -27,6 +28,13 @@ pub enum ReportError {
     Draw {
         figure: String,
         format: &'static str,
+        reason: String,
+    },
+    /// A stored output the plan names could not be read.
+    #[error("cannot read {stage} output {key} from the store: {reason}")]
+    Read {
+        stage: String,
+        key: String,
         reason: String,
     },
     /// A report file could not be written.

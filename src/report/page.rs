@@ -102,16 +102,17 @@ fn table1(input: &ReportInput) -> (Grid, Option<String>) {
     head.push("status".into());
     let mut rows = Vec::new();
     let mut note = None;
+    let mut has_paper = false;
     match input.table("table1") {
         Some(t) if t.n_rows() > 0 => {
             let src = t
                 .strs("source")
                 .unwrap_or_else(|| vec!["this run".into(); t.n_rows()]);
             let status = t.strs("status");
+            // The stage's own paper rows (hard-core, μ(γ̇) analyses) stay;
+            // the published Table I rows are added below when it has none.
+            has_paper = src.iter().any(|s| s.to_lowercase().contains("paper"));
             for (i, s) in src.iter().enumerate() {
-                if s.to_lowercase().contains("paper") {
-                    continue; // the paper's values are printed from the paper itself below
-                }
                 let mut r = vec![s.clone()];
                 for c in T1_COLS {
                     r.push(cell_pm(t, i, c));
@@ -134,6 +135,9 @@ fn table1(input: &ReportInput) -> (Grid, Option<String>) {
         None => note = Some("the store has no table1 output for this campaign".into()),
     }
     for (name, vals) in PAPER_TABLE1 {
+        if has_paper && name.contains("Bagnoldian") {
+            continue;
+        }
         let mut r = vec![name.to_string()];
         r.extend(vals.iter().map(|v| (*v).to_string()));
         r.push("published".into());
@@ -231,7 +235,7 @@ fn campaign(input: &ReportInput) -> Grid {
         if let (Some(g), Some(s)) = (a.f64s("gdot"), a.f64s("strain")) {
             let mut per: Vec<(f64, f64, f64)> = Vec::new();
             for (g, s) in g.into_iter().zip(s) {
-                match per.iter_mut().find(|e| e.0 == g) {
+                match per.iter_mut().find(|e| super::style::same(e.0, g)) {
                     Some(e) => {
                         e.1 = e.1.min(s);
                         e.2 = e.2.max(s);
@@ -243,7 +247,7 @@ fn campaign(input: &ReportInput) -> Grid {
             let txt = per
                 .iter()
                 .map(|(g, lo, hi)| {
-                    if lo == hi {
+                    if super::style::same(*lo, *hi) {
                         format!("γ̇ {}: {}", fmt_num(*g), fmt_num(*lo))
                     } else {
                         format!("γ̇ {}: {}–{}", fmt_num(*g), fmt_num(*lo), fmt_num(*hi))

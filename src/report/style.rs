@@ -114,7 +114,7 @@ pub fn mark(i: usize) -> Mark {
     Mark {
         color: PALETTE[i % PALETTE.len()],
         shape: Shape::ALL[i % Shape::ALL.len()],
-        filled: (i / 40) % 2 == 0,
+        filled: (i / 40).is_multiple_of(2),
     }
 }
 

@@ -1,0 +1,157 @@
+//! Assembling a [`ReportInput`] from the store for one campaign: the plan
+//! names every stage run's key; cached outputs are read, nothing is run.
+
+use std::collections::{BTreeMap, BTreeSet};
+
+use super::ReportError;
+use super::frame::fmt_num;
+use super::input::{ReportInput, StageRecord};
+use crate::pipeline::config::Config;
+use crate::pipeline::{Plan, Status};
+use crate::store::Store;
+
+/// Stages whose outputs are per-run time series: only their provenance
+/// (keys, wall time) enters the report, not their tables.
+const PER_RUN: [&str; 2] = ["simulate", "trim"];
+
+/// The campaign as configured, for the report's "Campaign" section.
+#[must_use]
+pub fn campaign_of(config: &Config) -> BTreeMap<String, String> {
+    let mut m = BTreeMap::new();
+    m.insert("config file".into(), config.path.display().to_string());
+    m.insert(
+        "preset".into(),
+        if config.preset.is_empty() {
+            "(none)".into()
+        } else {
+            config.preset.clone()
+        },
+    );
+    let md = &config.model;
+    m.insert(
+        "model".into(),
+        format!(
+            "α = {}, Q = {}, size ratio = {}, Δt = {} (bidisperse 50/50, frictionless)",
+            fmt_num(md.alpha),
+            fmt_num(md.q),
+            fmt_num(md.size_ratio),
+            fmt_num(md.dt)
+        ),
+    );
+    if let Some(src) = &config.source {
+        m.insert(
+            "averages source".into(),
+            format!("imported from {}", src.display()),
+        );
+    }
+    let list = |mut v: Vec<f64>, desc: bool| {
+        v.sort_by(|a, b| if desc { b.total_cmp(a) } else { a.total_cmp(b) });
+        v.dedup();
+        v.into_iter().map(fmt_num).collect::<Vec<_>>().join(", ")
+    };
+    if !config.chains.is_empty() {
+        #[allow(clippy::cast_precision_loss)]
+        let ns: Vec<f64> = config.chains.iter().map(|c| c.n as f64).collect();
+        m.insert("N (configured)".into(), list(ns, false));
+        m.insert(
+            "φ (configured)".into(),
+            list(config.chains.iter().map(|c| c.phi).collect(), false),
+        );
+        let g: Vec<f64> = config
+            .chains
+            .iter()
+            .flat_map(|c| c.runs.iter().map(|r| r.gdot))
+            .collect();
+        m.insert("γ̇ ladder (configured)".into(), list(g, true));
+        m.insert("chains".into(), config.chains.len().to_string());
+        let seeds: BTreeSet<u64> = config.chains.iter().map(|c| c.seed).collect();
+        m.insert(
+            "seeds".into(),
+            seeds
+                .iter()
+                .map(u64::to_string)
+                .collect::<Vec<_>>()
+                .join(", "),
+        );
+        let mut per: BTreeMap<String, (f64, f64, f64)> = BTreeMap::new();
+        for r in config.chains.iter().flat_map(|c| &c.runs) {
+            let e = per
+                .entry(format!("{:030.20}", 1.0 / r.gdot))
+                .or_insert((r.gdot, r.strain, r.strain));
+            e.1 = e.1.min(r.strain);
+            e.2 = e.2.max(r.strain);
+        }
+        let txt = per
+            .values()
+            .map(|(g, lo, hi)| {
+                if (hi - lo).abs() <= 1e-12 * hi.abs() {
+                    format!("γ̇ {}: {}", fmt_num(*g), fmt_num(*lo))
+                } else {
+                    format!("γ̇ {}: {}–{}", fmt_num(*g), fmt_num(*lo), fmt_num(*hi))
+                }
+            })
+            .collect::<Vec<_>>()
+            .join("; ");
+        m.insert("total strain per γ̇ (configured)".into(), txt);
+    }
+    m.insert(
+        "trimmed transient".into(),
+        format!("first {} of each run", fmt_num(config.trim.fraction)),
+    );
+    m
+}
+
+/// Reads every finished stage output the plan names (per-run stages: their
+/// provenance only). Stages not yet run are listed in the campaign section
+/// and their figures say "no data".
+///
+/// # Errors
+/// When a stored file the plan says exists cannot be read.
+pub fn from_store(store: &Store, plan: &Plan, config: &Config) -> Result<ReportInput, ReportError> {
+    let mut input = ReportInput {
+        program_version: env!("CARGO_PKG_VERSION").to_string(),
+        campaign: campaign_of(config),
+        ..ReportInput::default()
+    };
+    let mut missing: BTreeSet<String> = BTreeSet::new();
+    for item in &plan.items {
+        let (Some(key), true) = (
+            &item.key,
+            matches!(item.status, Status::Cached | Status::Stale),
+        ) else {
+            missing.insert(item.stage.clone());
+            continue;
+        };
+        let read_err = |e: crate::store::StoreError| ReportError::Read {
+            stage: item.stage.clone(),
+            key: key.clone(),
+            reason: e.to_string(),
+        };
+        if PER_RUN.contains(&item.stage.as_str()) {
+            let p = store.provenance(&item.stage, key).map_err(read_err)?;
+            input.provenance.push(StageRecord {
+                stage: p.stage.clone(),
+                table: item.label.clone(),
+                key: p.key.clone(),
+                stage_version: p.stage_version.clone(),
+                program_version: p.program_version.clone(),
+                wall_s: p.wall_s,
+                threads: p.threads,
+                created_at: p.created_at,
+                content_hash: p.content_hash.clone(),
+            });
+            continue;
+        }
+        let (tables, prov) = store.read_output(&item.stage, key).map_err(read_err)?;
+        for t in &tables {
+            input.add_table(t, Some(&prov));
+        }
+    }
+    if !missing.is_empty() {
+        input.campaign.insert(
+            "stages not yet run".into(),
+            missing.into_iter().collect::<Vec<_>>().join(", "),
+        );
+    }
+    Ok(input)
+}
