@@ -448,8 +448,9 @@ fn fit_i(pts: &[&HardcorePoint]) -> Small {
     // ln(φ_J − φ) at each, keep the lowest χ². Robust, no guess needed.
     let span = (phi_max - phi_min).max(1e-4);
     let mut best = (f64::INFINITY, [phi_max + span, 0.5, 0.0]);
-    for k in 1..=200 {
-        let pj = phi_max + span * 1e-3 * (1.03_f64).powi(k);
+    // φ_J − φ_max from 10⁻³ to ~20 times the φ span, in 4 % steps.
+    for k in 1..=250 {
+        let pj = phi_max + span * 1e-3 * (1.04_f64).powi(k);
         let x: Vec<f64> = phi.iter().map(|f| (pj - f).ln()).collect();
         if let Some((b0, b1, chi2)) = linreg(&x, &y, &w)
             && chi2 < best.0

@@ -852,3 +852,27 @@ fn hardcore_and_finite_size_do_not_depend_on_row_order() {
     let b = finite_size::analyse(&fs_rev, &s).expect("synthetic input");
     assert_eq!(format!("{a:?}"), format!("{b:?}"));
 }
+
+#[test]
+fn hardcore_start_reaches_a_phij_far_above_the_data() {
+    // Only φ ≤ 0.826: φ_J − φ_max = 0.017, more than the φ span of the data.
+    let data: Vec<Average> = hardcore_data(5)
+        .into_iter()
+        .filter(|a| a.phi <= 0.8265)
+        .collect();
+    let res = hardcore::analyse(&data, &HardcoreSettings::default()).expect("synthetic input");
+    let i = &res.fits[0];
+    assert!(i.outcome.is_ok(), "{:?}", i.outcome);
+    assert!(
+        within_sigma(i.phi_j, PHI_J, i.phi_j_err, 3.0),
+        "φ_J {} ± {}",
+        i.phi_j,
+        i.phi_j_err
+    );
+    assert!(
+        within_sigma(i.exponent, 2.0 / BETA, i.exponent_err, 3.0),
+        "a {} ± {}",
+        i.exponent,
+        i.exponent_err
+    );
+}

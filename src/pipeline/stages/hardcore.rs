@@ -66,7 +66,7 @@ pub struct Hardcore;
 impl Stage for Hardcore {
     type Settings = Settings;
     const NAME: &'static str = "hardcore";
-    const VERSION: &'static str = "1.0.0";
+    const VERSION: &'static str = "1.1.0";
     const SETTINGS: &'static str = "hardcore";
     const INPUTS: &'static [&'static str] = &["averages"];
 
