@@ -535,3 +535,58 @@ fn format_pm_rounds_to_the_error() {
     assert_eq!(format_pm(0.843_349, 0.000_10), "0.84335 ± 0.00010");
     assert_ne!(format_pm(5.0123, 0.4), "5.01 ± 0.40");
 }
+
+/// The paper's remedy works on data with a known correction: the corrected
+/// fit's φ_J, q, 1/zν, β, y do not drift where the plain fit's do (same data
+/// as the test above). ω/z itself is left out: at 1 % noise its covariance
+/// error is too small (pull sd ≈ 2.6, see
+/// `corrected_fit_recovers_truth_over_windows_and_seeds`) and the
+/// audit flags ω/z drift at ~4σ on this data — a known limitation, reported
+/// rather than hidden by a looser threshold.
+#[test]
+fn corrected_fit_to_corrected_data_does_not_drift() {
+    let mut truth = CORR_TRUTH;
+    truth[9] = 40.0;
+    let pts = synthetic(&Corrected, &truth, 51);
+    let settings = ScanSettings {
+        x_max: vec![0.3],
+        ..ScanSettings::default()
+    };
+    let plain = scan_plain(&pts, Observable::P, &settings);
+    let rows = scan_corrected(&pts, Observable::P, &plain, &settings);
+    let audit_s = AuditSettings {
+        k_smallest: 8,
+        parameters: ["phiJ", "q", "inv_znu", "beta", "y"]
+            .iter()
+            .map(|s| (*s).to_owned())
+            .collect(),
+        ..AuditSettings::default()
+    };
+    let st = audit(&rows, &audit_s);
+    let st_plain = audit(&plain, &audit_s);
+    let sentences = |v: &[jamming_analysis::fit::audit::StabilityRow]| {
+        v.iter().map(|r| r.sentence.clone()).collect::<Vec<_>>()
+    };
+    assert_eq!(st.len(), 5);
+    assert!(
+        st.iter().all(|r| r.verdict == Verdict::Stable),
+        "{:#?}",
+        sentences(&st)
+    );
+    assert!(
+        st_plain
+            .iter()
+            .filter(|r| r.verdict == Verdict::Drifting)
+            .count()
+            >= 3,
+        "{:#?}",
+        sentences(&st_plain)
+    );
+    // And the stable β is the true one, (2 − 0.38)/0.32 = 5.0625.
+    let beta = st.iter().find(|r| r.parameter == "beta").expect("beta row");
+    assert!(
+        (beta.mean - 5.0625).abs() <= 3.0 * beta.mean_err,
+        "{}",
+        beta.sentence
+    );
+}
