@@ -2,7 +2,7 @@
 
 use jamming_analysis::average::Observable;
 use jamming_analysis::fit::audit::{AuditSettings, Verdict, audit, format_pm};
-use jamming_analysis::fit::lm::{FitFailure, LmSettings, weighted_lm};
+use jamming_analysis::fit::lm::{FitFailure, FitStatus, LmSettings, weighted_lm};
 use jamming_analysis::fit::model::{Corrected, DataPoint, Plain, Role, ScalingModel};
 use jamming_analysis::fit::row::FitRow;
 use jamming_analysis::fit::scan::{ScanSettings, fit_window, scan_corrected, scan_plain};
@@ -588,5 +588,192 @@ fn corrected_fit_to_corrected_data_does_not_drift() {
         (beta.mean - 5.0625).abs() <= 3.0 * beta.mean_err,
         "{}",
         beta.sentence
+    );
+}
+
+mod selection {
+    //! The self-consistent loop's outcomes on a toy model whose window is
+    //! |φ − θ₀|·θ₁ ≤ x_max over points at φ = 0, 1, …, 99, with scripted fits.
+    use jamming_analysis::fit::lm::{FitFailure, FitStatus, LmFit, LmSolution};
+    use jamming_analysis::fit::model::{DataPoint, Role, ScalingModel};
+    use jamming_analysis::fit::select::{Attempt, Selection, Window, self_consistent};
+
+    struct Toy;
+    impl ScalingModel for Toy {
+        fn name(&self) -> &'static str {
+            "toy"
+        }
+        fn param_names(&self) -> &[&'static str] {
+            &["c", "s"]
+        }
+        fn index(&self, _: Role) -> Option<usize> {
+            None
+        }
+        fn eval(&self, p: &[f64], _: f64, _: f64, g: &mut [f64]) -> f64 {
+            g[0] = 1.0;
+            g[1] = 0.0;
+            p[0]
+        }
+        fn scaling_x(&self, p: &[f64], phi: f64, _: f64) -> f64 {
+            (phi - p[0]) * p[1]
+        }
+    }
+
+    fn points() -> Vec<DataPoint> {
+        (0..100)
+            .map(|k| DataPoint {
+                phi: f64::from(k),
+                gdot: 1e-6,
+                y: 1.0,
+                err: 0.1,
+            })
+            .collect()
+    }
+
+    const WINDOW: Window = Window {
+        gdot_max: 1.0,
+        x_max: 2.5,
+        phi_min: 0.0,
+        phi_max: 100.0,
+    };
+
+    fn fitted(n_points: usize, params: Vec<f64>, chi2_dof: f64) -> Attempt {
+        Attempt::single(LmFit {
+            n_points,
+            n_free: 2,
+            outcome: Ok(LmSolution {
+                params,
+                errors: vec![0.1, 0.1],
+                covariance: vec![0.01, 0.0, 0.0, 0.01],
+                chi2: chi2_dof,
+                chi2_dof,
+                condition: 1.0,
+                evaluations: 1,
+                status: FitStatus::Converged { reason: "ftol" },
+            }),
+        })
+    }
+
+    #[test]
+    fn a_fixed_point_converges() {
+        let sc = self_consistent(&Toy, &points(), &WINDOW, &[50.0, 1.0], 10, |sub, st, _| {
+            fitted(sub.len(), st.to_vec(), 1.0)
+        });
+        assert_eq!(sc.selection, Selection::Converged { fits: 1 });
+        assert_eq!(sc.selected, vec![48, 49, 50, 51, 52]);
+    }
+
+    #[test]
+    fn a_two_cycle_is_detected_and_the_larger_member_chosen() {
+        // 5 points (48..=52) → centre 50.5 → 6 points (48..=53) → centre 50 → …
+        let sc = self_consistent(&Toy, &points(), &WINDOW, &[50.0, 1.0], 10, |sub, _, _| {
+            let c = if sub.len() == 5 { 50.5 } else { 50.0 };
+            fitted(sub.len(), vec![c, 1.0], 1.0)
+        });
+        assert_eq!(sc.selection, Selection::Cycle { len: 2 });
+        assert_eq!(sc.selected.len(), 6);
+        assert_eq!(sc.n_fits, 2);
+        assert_eq!(sc.selection.label(), "cycle(2)");
+    }
+
+    #[test]
+    fn equal_size_members_go_to_the_lower_chi2() {
+        // 48..=52 ↔ 49..=53, both 5 points; the second has the lower χ²_dof.
+        let sc = self_consistent(&Toy, &points(), &WINDOW, &[50.0, 1.0], 10, |sub, _, _| {
+            let first = sub[0].phi;
+            if first < 48.5 {
+                fitted(5, vec![51.0, 1.0], 2.0)
+            } else {
+                fitted(5, vec![50.0, 1.0], 1.0)
+            }
+        });
+        assert_eq!(sc.selection, Selection::Cycle { len: 2 });
+        assert_eq!(sc.selected[0], 49);
+        assert!(
+            sc.attempt
+                .fit
+                .outcome
+                .as_ref()
+                .is_ok_and(|s| s.chi2_dof < 1.5)
+        );
+    }
+
+    #[test]
+    fn a_wandering_window_stops_at_max_fits() {
+        let sc = self_consistent(&Toy, &points(), &WINDOW, &[10.0, 1.0], 10, |sub, st, _| {
+            fitted(sub.len(), vec![st[0] + 3.0, 1.0], 1.0)
+        });
+        assert_eq!(sc.selection, Selection::MaxIter);
+        assert_eq!(sc.n_fits, 10);
+        assert!(!sc.selection.is_self_consistent());
+    }
+
+    #[test]
+    fn a_shrinking_window_is_reported_as_diverged_with_the_last_numbers() {
+        // Each fit triples the scale: 5 points, then 1 — too few for 2 parameters.
+        let sc = self_consistent(&Toy, &points(), &WINDOW, &[50.0, 1.0], 10, |sub, st, _| {
+            if sub.len() <= 2 {
+                Attempt::single(LmFit {
+                    n_points: sub.len(),
+                    n_free: 2,
+                    outcome: Err(FitFailure::TooFewPoints {
+                        n_points: sub.len(),
+                        n_free: 2,
+                    }),
+                })
+            } else {
+                fitted(sub.len(), vec![50.0, st[1] * 3.0], 1.0)
+            }
+        });
+        assert_eq!(sc.selection, Selection::Diverged);
+        assert_eq!(sc.selected.len(), 5);
+        assert!(sc.attempt.fit.outcome.is_ok());
+    }
+}
+
+/// Two nearly collinear columns t and t + e·t²: the equilibrated condition
+/// number grows like 1/e², so e sweeps a fit through well conditioned,
+/// ill-conditioned (reported with numbers, not converged) and singular
+/// (reported with none).
+#[test]
+fn ill_conditioned_and_singular_fits_are_reported_as_such() {
+    let t: Vec<f64> = (0..20).map(|k| 1.0 + 0.05 * f64::from(k)).collect();
+    let err = vec![0.01; t.len()];
+    let fit = |e: f64| {
+        let y: Vec<f64> = t.iter().map(|x| 2.0 * x + e * x * x).collect();
+        let model = |i: usize, p: &[f64], g: &mut [f64]| {
+            g[0] = t[i];
+            g[1] = t[i] + e * t[i] * t[i];
+            p[0] * g[0] + p[1] * g[1]
+        };
+        weighted_lm(
+            &model,
+            &y,
+            &err,
+            &[0.5, 0.5],
+            &[true, true],
+            &LmSettings::default(),
+        )
+    };
+    let good = fit(0.5);
+    assert!(good.converged(), "{}", good.label());
+    let ill = fit(1e-6);
+    let s = ill
+        .outcome
+        .as_ref()
+        .expect("ill-conditioned fits keep their numbers");
+    assert!(
+        matches!(s.status, FitStatus::IllConditioned { .. }),
+        "{} cond {:.2e}",
+        ill.label(),
+        s.condition
+    );
+    assert!(!ill.converged());
+    assert!(ill.label().starts_with("ill_conditioned"));
+    let singular = fit(1e-9);
+    assert!(
+        matches!(singular.outcome, Err(FitFailure::Singular { .. })),
+        "{}",
+        singular.label()
     );
 }
