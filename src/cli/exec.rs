@@ -252,8 +252,23 @@ pub fn run_slurm(
         };
         println!("  job {id} {name}: {what}");
     }
-    for (t, job) in &d.already_queued {
-        println!("  already queued or running: {t} (job {job})");
+    if d.already_queued.len() <= 8 {
+        for (t, job) in &d.already_queued {
+            println!("  already queued or running: {t} (job {job})");
+        }
+    } else {
+        let mut jobs: Vec<&str> = d
+            .already_queued
+            .iter()
+            .map(|(_, j)| j.split('_').next().unwrap_or(j))
+            .collect();
+        jobs.sort_unstable();
+        jobs.dedup();
+        println!(
+            "  already queued or running: {} units (jobs {})",
+            d.already_queued.len(),
+            jobs.join(", ")
+        );
     }
     if let Some(j) = &d.extend_analysis {
         println!("  queued analysis job {j} now also waits for the new chains");

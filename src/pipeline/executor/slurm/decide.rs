@@ -267,6 +267,8 @@ impl UnitState {
             UnitState::Done => "done",
             UnitState::Queued { .. } => "queued",
             UnitState::Running { .. } => "running",
+            // A dependent that Slurm cancelled because its dependency failed.
+            UnitState::Failed { state, .. } if state == "cancelled" => "cancelled",
             UnitState::Failed { .. } => "failed",
             UnitState::Lost { .. } => "lost",
             UnitState::NotSubmitted => "not submitted",
