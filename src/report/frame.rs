@@ -70,6 +70,12 @@ pub fn fmt_num(v: f64) -> String {
     }
 }
 
+/// Three significant digits (strains are targets, not measurements).
+#[must_use]
+pub fn sig3(v: f64) -> String {
+    fmt_num(format!("{v:.2e}").parse().unwrap_or(v))
+}
+
 /// A table: ordered named columns of equal length, plus metadata.
 #[derive(Debug, Clone, Default, PartialEq)]
 pub struct Frame {

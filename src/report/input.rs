@@ -32,7 +32,8 @@ pub struct ReportInput {
     pub tables: BTreeMap<String, Frame>,
     /// The campaign as configured: preset name, N, φ list, γ̇ ladder, strains,
     /// seeds, ... (free-form key → value, printed in order).
-    pub campaign: BTreeMap<String, String>,
+    /// (in the order given).
+    pub campaign: Vec<(String, String)>,
     /// One record per table read, for the provenance section.
     pub provenance: Vec<StageRecord>,
     /// Version of the program writing the report.

@@ -4,7 +4,7 @@
 use std::collections::{BTreeMap, BTreeSet};
 
 use super::ReportError;
-use super::frame::fmt_num;
+use super::frame::{fmt_num, sig3};
 use super::input::{ReportInput, StageRecord};
 use crate::pipeline::config::Config;
 use crate::pipeline::{Plan, Status};
@@ -14,22 +14,28 @@ use crate::store::Store;
 /// (keys, wall time) enters the report, not their tables.
 const PER_RUN: [&str; 2] = ["simulate", "trim"];
 
+fn add(m: &mut Vec<(String, String)>, k: &str, v: impl Into<String>) {
+    m.push((k.to_string(), v.into()));
+}
+
 /// The campaign as configured, for the report's "Campaign" section.
 #[must_use]
-pub fn campaign_of(config: &Config) -> BTreeMap<String, String> {
-    let mut m = BTreeMap::new();
-    m.insert("config file".into(), config.path.display().to_string());
-    m.insert(
-        "preset".into(),
+pub fn campaign_of(config: &Config) -> Vec<(String, String)> {
+    let mut m: Vec<(String, String)> = Vec::new();
+    add(
+        &mut m,
+        "preset",
         if config.preset.is_empty() {
             "(none)".into()
         } else {
             config.preset.clone()
         },
     );
+    add(&mut m, "config file", config.path.display().to_string());
     let md = &config.model;
-    m.insert(
-        "model".into(),
+    add(
+        &mut m,
+        "model",
         format!(
             "α = {}, Q = {}, size ratio = {}, Δt = {} (bidisperse 50/50, frictionless)",
             fmt_num(md.alpha),
@@ -39,8 +45,9 @@ pub fn campaign_of(config: &Config) -> BTreeMap<String, String> {
         ),
     );
     if let Some(src) = &config.source {
-        m.insert(
-            "averages source".into(),
+        add(
+            &mut m,
+            "averages source",
             format!("imported from {}", src.display()),
         );
     }
@@ -52,9 +59,10 @@ pub fn campaign_of(config: &Config) -> BTreeMap<String, String> {
     if !config.chains.is_empty() {
         #[allow(clippy::cast_precision_loss)]
         let ns: Vec<f64> = config.chains.iter().map(|c| c.n as f64).collect();
-        m.insert("N (configured)".into(), list(ns, false));
-        m.insert(
-            "φ (configured)".into(),
+        add(&mut m, "N (configured)", list(ns, false));
+        add(
+            &mut m,
+            "φ (configured)",
             list(config.chains.iter().map(|c| c.phi).collect(), false),
         );
         let g: Vec<f64> = config
@@ -62,11 +70,12 @@ pub fn campaign_of(config: &Config) -> BTreeMap<String, String> {
             .iter()
             .flat_map(|c| c.runs.iter().map(|r| r.gdot))
             .collect();
-        m.insert("γ̇ ladder (configured)".into(), list(g, true));
-        m.insert("chains".into(), config.chains.len().to_string());
+        add(&mut m, "γ̇ ladder (configured)", list(g, true));
+        add(&mut m, "chains", config.chains.len().to_string());
         let seeds: BTreeSet<u64> = config.chains.iter().map(|c| c.seed).collect();
-        m.insert(
-            "seeds".into(),
+        add(
+            &mut m,
+            "seeds",
             seeds
                 .iter()
                 .map(u64::to_string)
@@ -85,17 +94,18 @@ pub fn campaign_of(config: &Config) -> BTreeMap<String, String> {
             .values()
             .map(|(g, lo, hi)| {
                 if (hi - lo).abs() <= 1e-12 * hi.abs() {
-                    format!("γ̇ {}: {}", fmt_num(*g), fmt_num(*lo))
+                    format!("γ̇ {}: {}", fmt_num(*g), sig3(*lo))
                 } else {
-                    format!("γ̇ {}: {}–{}", fmt_num(*g), fmt_num(*lo), fmt_num(*hi))
+                    format!("γ̇ {}: {}–{}", fmt_num(*g), sig3(*lo), sig3(*hi))
                 }
             })
             .collect::<Vec<_>>()
             .join("; ");
-        m.insert("total strain per γ̇ (configured)".into(), txt);
+        add(&mut m, "total strain per γ̇ (configured)", txt);
     }
-    m.insert(
-        "trimmed transient".into(),
+    add(
+        &mut m,
+        "trimmed transient",
         format!("first {} of each run", fmt_num(config.trim.fraction)),
     );
     m
@@ -148,8 +158,9 @@ pub fn from_store(store: &Store, plan: &Plan, config: &Config) -> Result<ReportI
         }
     }
     if !missing.is_empty() {
-        input.campaign.insert(
-            "stages not yet run".into(),
+        add(
+            &mut input.campaign,
+            "stages not yet run",
             missing.into_iter().collect::<Vec<_>>().join(", "),
         );
     }

@@ -5,7 +5,7 @@
 use std::fmt::Write as _;
 
 use super::figure::Figure;
-use super::frame::{Frame, fmt_num};
+use super::frame::{Frame, fmt_num, sig3};
 use super::input::ReportInput;
 
 /// The paper's Table I, Bagnoldian row (and the Newtonian row it compares with).
@@ -164,47 +164,80 @@ fn cell_pm(t: &Frame, i: usize, c: &str) -> String {
     }
 }
 
-/// The stability audit in words: its `sentence` column (one per model ×
-/// observable × parameter × x_max), grouped by verdict.
-fn stability(input: &ReportInput) -> Vec<String> {
+/// The stability audit in words: a count per verdict, every `stable` and
+/// `drifting` sentence (the informative ones), and the full list of the
+/// stage's `sentence` column (one per model × observable × parameter ×
+/// x_max) for a collapsible block.
+struct Stability {
+    summary: Vec<String>,
+    all: Vec<String>,
+}
+
+fn stability(input: &ReportInput) -> Stability {
+    let one = |s: String| Stability {
+        summary: vec![s],
+        all: Vec::new(),
+    };
     let Some(t) = input.table("stability") else {
-        return vec!["No stability audit in the store for this campaign.".into()];
+        return one("No stability audit in the store for this campaign.".into());
     };
     if t.n_rows() == 0 {
-        return vec![
-            t.reason()
-                .unwrap_or_else(|| "The stability audit found no windows to audit.".into()),
-        ];
+        return one(t
+            .reason()
+            .unwrap_or_else(|| "The stability audit found no windows to audit.".into()));
     }
-    if let Some(s) = t.strs("sentence") {
-        let verdict = t
-            .strs("verdict")
-            .unwrap_or_else(|| vec![String::new(); s.len()]);
-        let mut out: Vec<(String, String)> =
-            s.into_iter().zip(verdict).map(|(s, v)| (v, s)).collect();
-        // Stable order: by verdict name, then as the stage wrote them.
-        out.sort_by(|a, b| a.0.cmp(&b.0));
-        return out
-            .into_iter()
-            .map(|(v, s)| {
-                if v.is_empty() {
-                    s
-                } else {
-                    format!("[{v}] {s}")
-                }
+    let Some(sent) = t.strs("sentence") else {
+        let names: Vec<String> = t.names().map(String::from).collect();
+        let all = (0..t.n_rows())
+            .map(|i| {
+                names
+                    .iter()
+                    .filter_map(|n| Some(format!("{n} = {}", t.column(n)?.cell(i))))
+                    .collect::<Vec<_>>()
+                    .join(", ")
             })
             .collect();
+        return Stability {
+            summary: vec!["The stability table has no `sentence` column; its rows:".into()],
+            all,
+        };
+    };
+    let verdict = t
+        .strs("verdict")
+        .unwrap_or_else(|| vec![String::new(); sent.len()]);
+    let mut counts: std::collections::BTreeMap<&str, usize> = std::collections::BTreeMap::new();
+    for v in &verdict {
+        *counts.entry(v.as_str()).or_default() += 1;
     }
-    let names: Vec<String> = t.names().map(String::from).collect();
-    (0..t.n_rows())
-        .map(|i| {
-            names
-                .iter()
-                .filter_map(|n| Some(format!("{n} = {}", t.column(n)?.cell(i))))
-                .collect::<Vec<_>>()
-                .join(", ")
+    let mut summary = vec![format!(
+        "{} audits: {}.",
+        sent.len(),
+        counts
+            .iter()
+            .map(|(v, n)| format!("{n} {}", if v.is_empty() { "without verdict" } else { v }))
+            .collect::<Vec<_>>()
+            .join(", ")
+    )];
+    for want in ["stable", "drifting"] {
+        summary.extend(
+            sent.iter()
+                .zip(&verdict)
+                .filter(|(_, v)| v.as_str() == want)
+                .map(|(s, v)| format!("[{v}] {s}")),
+        );
+    }
+    let all = sent
+        .iter()
+        .zip(&verdict)
+        .map(|(s, v)| {
+            if v.is_empty() {
+                s.clone()
+            } else {
+                format!("[{v}] {s}")
+            }
         })
-        .collect()
+        .collect();
+    Stability { summary, all }
 }
 
 /// The campaign as run: configured entries plus what the averages show.
@@ -248,9 +281,9 @@ fn campaign(input: &ReportInput) -> Grid {
                 .iter()
                 .map(|(g, lo, hi)| {
                     if super::style::same(*lo, *hi) {
-                        format!("γ̇ {}: {}", fmt_num(*g), fmt_num(*lo))
+                        format!("γ̇ {}: {}", fmt_num(*g), sig3(*lo))
                     } else {
-                        format!("γ̇ {}: {}–{}", fmt_num(*g), fmt_num(*lo), fmt_num(*hi))
+                        format!("γ̇ {}: {}–{}", fmt_num(*g), sig3(*lo), sig3(*hi))
                     }
                 })
                 .collect::<Vec<_>>()
@@ -388,10 +421,23 @@ pub fn html(input: &ReportInput, figs: &[Figure]) -> String {
     s.push_str(&t1.html());
 
     s.push_str("<h2 id=\"stability\">Stability of the fitted parameters as the window shrinks</h2>\n<ul>\n");
-    for l in stability(input) {
-        let _ = writeln!(s, "<li>{}</li>", esc(&l));
+    let st = stability(input);
+    for l in &st.summary {
+        let _ = writeln!(s, "<li>{}</li>", esc(l));
     }
-    s.push_str("</ul>\n<h2 id=\"figures\">Figures</h2>\n");
+    s.push_str("</ul>\n");
+    if !st.all.is_empty() {
+        let _ = writeln!(
+            s,
+            "<details><summary>All {} audit sentences</summary>\n<ul>",
+            st.all.len()
+        );
+        for l in &st.all {
+            let _ = writeln!(s, "<li>{}</li>", esc(l));
+        }
+        s.push_str("</ul></details>\n");
+    }
+    s.push_str("<h2 id=\"figures\">Figures</h2>\n");
     for f in figs {
         let _ = write!(
             s,
@@ -454,8 +500,20 @@ pub fn markdown(input: &ReportInput, figs: &[Figure]) -> String {
     }
     s.push_str(&t1.md());
     s.push_str("\n## Stability of the fitted parameters as the window shrinks\n\n");
-    for l in stability(input) {
+    let st = stability(input);
+    for l in &st.summary {
         let _ = writeln!(s, "- {l}");
+    }
+    if !st.all.is_empty() {
+        let _ = writeln!(
+            s,
+            "\n<details><summary>All {} audit sentences</summary>\n",
+            st.all.len()
+        );
+        for l in &st.all {
+            let _ = writeln!(s, "- {l}");
+        }
+        s.push_str("\n</details>\n");
     }
     s.push_str("\n## Figures\n\n");
     for f in figs {

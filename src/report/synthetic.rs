@@ -231,7 +231,7 @@ pub fn campaign() -> ReportInput {
         program_version: "0.0.0-test".into(),
         ..ReportInput::default()
     };
-    r.campaign.insert("preset".into(), "synthetic".into());
+    r.campaign.push(("preset".into(), "synthetic".into()));
     r.tables.insert("averages".into(), averages());
     r.tables.insert("fits_plain".into(), windows("plain"));
     r.tables
