@@ -320,21 +320,42 @@ pub fn scan_logcorr(
     plain: &[FitRow],
     settings: &ScanSettings,
 ) -> Vec<FitRow> {
+    let lookup = |w: &Window| {
+        plain
+            .iter()
+            .find(|r| {
+                r.observable == observable
+                    && r.gdot_max.to_bits() == w.gdot_max.to_bits()
+                    && r.x_max.to_bits() == w.x_max.to_bits()
+            })
+            .and_then(|r| r.fit.outcome.as_ref().ok().map(|s| s.params.clone()))
+    };
+    scan_logcorr_with(variant, points, observable, &lookup, settings)
+}
+
+/// [`scan_logcorr`] with the plain fit's parameter vector (`phiJ, q,
+/// inv_znu, a0..a5`) of each window supplied by `plain_params` — e.g. read
+/// back from the `fits_plain` table; `None` (or any non-finite entry) = start
+/// from the scan's guess.
+#[must_use]
+pub fn scan_logcorr_with<F>(
+    variant: Variant,
+    points: &[DataPoint],
+    observable: Observable,
+    plain_params: &F,
+    settings: &ScanSettings,
+) -> Vec<FitRow>
+where
+    F: Fn(&Window) -> Option<Vec<f64>> + Sync,
+{
     let mut pts = points.to_vec();
     sort_canonical(&mut pts);
     settings
         .windows()
         .par_iter()
         .map(|w| {
-            let plain_params = plain
-                .iter()
-                .find(|r| {
-                    r.observable == observable
-                        && r.gdot_max.to_bits() == w.gdot_max.to_bits()
-                        && r.x_max.to_bits() == w.x_max.to_bits()
-                })
-                .and_then(|r| r.fit.outcome.as_ref().ok().map(|s| s.params.clone()));
-            let start = start_from_plain(variant, plain_params.as_deref(), &pts, w, settings);
+            let plain = plain_params(w).filter(|p| p.len() == 9 && p.iter().all(|v| v.is_finite()));
+            let start = start_from_plain(variant, plain.as_deref(), &pts, w, settings);
             fit_logcorr_window(variant, observable, &pts, w, &start, settings)
         })
         .collect()

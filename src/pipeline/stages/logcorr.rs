@@ -1,88 +1,27 @@
 //! Stage `logcorr` (Appendix B, Figs. fA1–fA4): the log-correction form
 //! p = γ̇^q |ln γ̇|^{c₁} f̃(δφ/(γ̇^{1/zν}|ln γ̇|^{c₂})) in three variants (all
-//! free; q = 1/zν = 0.4; q = 1/zν = 2/6.7) over the plain fits' window grid,
-//! each window started from the plain fit of the same window with c₁ = c₂ = 0.
-//!
-//! The plain fits used as starts are recomputed here from the averages with
-//! the same grid (the plain scan is deterministic, so they equal the
-//! `fits_plain` stage's whenever `[logcorr]` and `[fits]` hold the same grid;
-//! recomputing keeps this stage independent of that table's layout). The
-//! defaults of `[logcorr]` are the paper's grid, as are those of `[fits]`.
+//! free; q = 1/zν = 0.4; q = 1/zν = 2/6.7) over the plain fits' window grid
+//! (`[fits]`, shared with `fits_plain` and `fits_corrected`), each window
+//! started from the `fits_plain` row of the same window (φ_J, q, 1/zν,
+//! a₀…a₅) with c₁ = c₂ = 0; windows whose plain fit has no numbers start
+//! from the `[fits]` guess.
 //!
 //! Table `logcorr` (`logcorr.csv`): DESIGN's columns
 //! `variant,observable,gdot_max,x_max,n_points,chi2_dof,converged,phiJ,phiJ_err,
 //! q,q_err,inv_znu,inv_znu_err,c1,c1_err,c2,c2_err`, then β and y (with errors
 //! from the full covariance; the pinned exponents have error 0), the fit
 //! `status`, the self-consistent `selection`, and the start bookkeeping.
+//! Rows: observable-major, then variant, then the grid (γ̇_max, x_max).
 
-use serde::{Deserialize, Serialize};
-
+use super::fits_plain::Settings;
 use super::hardcore::Cols;
 use crate::analysis::average::Observable;
-use crate::analysis::fit::model::{DataPoint, InitialGuess};
+use crate::analysis::fit::model::DataPoint;
 use crate::analysis::fit::row::{Estimate, FitRow};
-use crate::analysis::fit::scan::{ScanSettings, scan_plain};
-use crate::analysis::logcorr::{Variant, scan_logcorr};
+use crate::analysis::fit::select::Window;
+use crate::analysis::logcorr::{Variant, scan_logcorr_with};
 use crate::pipeline::stages::{Context, Stage, StageError};
 use crate::store::{Table, TableError};
-
-/// `[logcorr]` in pipeline.toml: the window grid and the starts of the
-/// plain fits that seed each window. Defaults: the paper's.
-#[derive(Debug, Clone, Serialize, Deserialize)]
-#[serde(deny_unknown_fields, default)]
-pub struct Settings {
-    /// γ̇_max of the windows.
-    pub gdot_max: Vec<f64>,
-    /// x_max of the windows.
-    pub x_max: Vec<f64>,
-    /// Smallest φ fitted.
-    pub phi_min: f64,
-    /// Largest φ fitted.
-    pub phi_max: f64,
-    /// φ_J start of the plain fits.
-    pub phi_j: f64,
-    /// q start of the plain fits.
-    pub q: f64,
-    /// 1/zν start of the plain fits.
-    pub inv_znu: f64,
-    /// Most fits in one self-consistent selection.
-    pub max_fits: usize,
-}
-
-impl Default for Settings {
-    fn default() -> Self {
-        let d = ScanSettings::default();
-        Settings {
-            gdot_max: d.gdot_max,
-            x_max: d.x_max,
-            phi_min: d.phi_min,
-            phi_max: d.phi_max,
-            phi_j: d.guess.phi_j,
-            q: d.guess.q,
-            inv_znu: d.guess.inv_znu,
-            max_fits: d.max_fits,
-        }
-    }
-}
-
-impl Settings {
-    fn scan(&self) -> ScanSettings {
-        ScanSettings {
-            gdot_max: self.gdot_max.clone(),
-            x_max: self.x_max.clone(),
-            phi_min: self.phi_min,
-            phi_max: self.phi_max,
-            guess: InitialGuess {
-                phi_j: self.phi_j,
-                q: self.q,
-                inv_znu: self.inv_znu,
-                ..InitialGuess::default()
-            },
-            max_fits: self.max_fits,
-            ..ScanSettings::default()
-        }
-    }
-}
 
 /// The stage.
 pub struct Logcorr;
@@ -90,39 +29,25 @@ pub struct Logcorr;
 impl Stage for Logcorr {
     type Settings = Settings;
     const NAME: &'static str = "logcorr";
-    const VERSION: &'static str = "1.0.0";
-    const SETTINGS: &'static str = "logcorr";
-    const INPUTS: &'static [&'static str] = &["averages"];
+    const VERSION: &'static str = "2.0.0";
+    const SETTINGS: &'static str = "fits";
+    const INPUTS: &'static [&'static str] = &["averages", "fits_plain"];
 
     fn validate(&self, s: &Settings) -> Result<(), String> {
-        if s.gdot_max.is_empty() || s.gdot_max.iter().any(|g| !(g.is_finite() && *g > 0.0)) {
-            return Err("gdot_max: need at least one value, each finite and > 0".into());
-        }
-        if s.x_max.is_empty() || s.x_max.iter().any(|x| !(x.is_finite() && *x > 0.0)) {
-            return Err("x_max: need at least one value, each finite and > 0".into());
-        }
-        if !(s.phi_min.is_finite() && s.phi_max.is_finite() && s.phi_min < s.phi_max) {
-            return Err(format!(
-                "phi_min = {} must be < phi_max = {}",
-                s.phi_min, s.phi_max
-            ));
-        }
-        if s.max_fits == 0 {
-            return Err("max_fits must be >= 1".into());
-        }
-        Ok(())
+        s.check()
     }
 
     fn run(&self, ctx: &Context<'_>, s: &Settings) -> Result<Vec<Table>, StageError> {
         let avgs = ctx.averages()?;
+        let plain = PlainStarts::read(ctx.table("fits_plain")?).map_err(|e| ctx.table_error(e))?;
         let scan = s.scan();
         let mut rows: Vec<(Variant, FitRow)> = Vec::new();
         for obs in Observable::ALL {
             let pts = DataPoint::from_averages(&avgs, obs);
-            let plain = scan_plain(&pts, obs, &scan);
+            let lookup = |w: &Window| plain.get(obs, w);
             for v in Variant::ALL {
                 rows.extend(
-                    scan_logcorr(v, &pts, obs, &plain, &scan)
+                    scan_logcorr_with(v, &pts, obs, &lookup, &scan)
                         .into_iter()
                         .map(|r| (v, r)),
                 );
@@ -139,6 +64,45 @@ impl Stage for Logcorr {
             ));
         }
         Ok(vec![t])
+    }
+}
+
+/// The plain fits' parameter vectors (`phiJ, q, inv_znu, a0..a5`) by window,
+/// read from the `fits_plain` table by DESIGN column names.
+struct PlainStarts(Vec<(String, u64, u64, Vec<f64>)>);
+
+impl PlainStarts {
+    const COLUMNS: [&'static str; 9] = ["phiJ", "q", "inv_znu", "a0", "a1", "a2", "a3", "a4", "a5"];
+
+    fn read(t: &Table) -> Result<Self, TableError> {
+        let obs = t.str("observable")?;
+        let g = t.f64("gdot_max")?;
+        let x = t.f64("x_max")?;
+        let cols = Self::COLUMNS
+            .iter()
+            .map(|c| t.f64(c))
+            .collect::<Result<Vec<_>, _>>()?;
+        Ok(PlainStarts(
+            (0..t.n_rows())
+                .map(|i| {
+                    (
+                        obs[i].clone(),
+                        g[i].to_bits(),
+                        x[i].to_bits(),
+                        cols.iter().map(|c| c[i]).collect(),
+                    )
+                })
+                .collect(),
+        ))
+    }
+
+    fn get(&self, obs: Observable, w: &Window) -> Option<Vec<f64>> {
+        self.0
+            .iter()
+            .find(|(o, g, x, _)| {
+                o == obs.name() && *g == w.gdot_max.to_bits() && *x == w.x_max.to_bits()
+            })
+            .map(|(_, _, _, p)| p.clone())
     }
 }
 
@@ -256,6 +220,7 @@ fn table(rows: &[(Variant, FitRow)]) -> Result<Table, TableError> {
 #[cfg(test)]
 mod tests {
     use super::*;
+    use crate::pipeline::stages::fits_plain::FitsPlain;
     use crate::pipeline::stages::hardcore::tests::{averages, run_stage};
     use std::collections::BTreeMap;
 
@@ -264,9 +229,16 @@ mod tests {
         // Hard-core averages lie far outside the φ window [0.838, 0.846]:
         // every window is empty, the table says so.
         let avg = [averages(false)];
+        let plain = run_stage(
+            &FitsPlain,
+            BTreeMap::from([("averages".to_string(), &avg[..])]),
+        );
         let out = run_stage(
             &Logcorr,
-            BTreeMap::from([("averages".to_string(), &avg[..])]),
+            BTreeMap::from([
+                ("averages".to_string(), &avg[..]),
+                ("fits_plain".to_string(), &plain[..]),
+            ]),
         );
         let t = &out[0];
         for c in [
@@ -290,7 +262,7 @@ mod tests {
         ] {
             assert!(t.has_column(c), "missing {c}");
         }
-        // 3 variants × 2 observables × 8 × 4 windows.
+        // 2 observables × 3 variants × 8 × 4 windows.
         assert_eq!(t.n_rows(), 192);
         assert!(
             t.reason().is_some_and(|r| r.contains("converged")),
