@@ -265,8 +265,8 @@ fn seed_b0(points: &[DataPoint], theta: &[f64]) -> f64 {
     let mut g = vec![0.0; t.len()];
     for p in points {
         let lead = Corrected.eval(&t, p.phi, p.gdot, &mut g);
-        let gq = (t[1] * p.gdot.ln()).exp();
-        let basis = gq * (t[3] * p.gdot.ln()).exp();
+        // ∂f/∂b₀ = γ̇^{q+ω/z} exp(Σ bₙxⁿ): the model is linear in b₀.
+        let basis = g[Corrected::B0];
         let w = 1.0 / (p.err * p.err);
         num += w * basis * (p.y - lead);
         den += w * basis * basis;
@@ -293,16 +293,38 @@ struct OmegaProfile<'a> {
     points: &'a [DataPoint],
     base: &'a [f64],
     lm: &'a LmSettings,
+    /// The last profile solution: each Brent step starts from the optimum
+    /// of the previous ω/z (b₀ re-seeded), which takes far fewer LM steps
+    /// than starting from `base` every time. Deterministic: Brent's sequence
+    /// of ω/z is.
+    warm: std::cell::RefCell<Option<Vec<f64>>>,
 }
 
 impl OmegaProfile<'_> {
+    fn new<'a>(points: &'a [DataPoint], base: &'a [f64], lm: &'a LmSettings) -> OmegaProfile<'a> {
+        OmegaProfile {
+            points,
+            base,
+            lm,
+            warm: std::cell::RefCell::new(None),
+        }
+    }
+
     fn fit_at(&self, w: f64) -> LmFit {
-        let mut t = self.base.to_vec();
+        let mut t = self
+            .warm
+            .borrow()
+            .clone()
+            .unwrap_or_else(|| self.base.to_vec());
         t[3] = w;
         t[Corrected::B0] = seed_b0(self.points, &t);
         let mut free = vec![true; t.len()];
         free[3] = false;
-        fit_points(&Corrected, self.points, &t, &free, self.lm)
+        let fit = fit_points(&Corrected, self.points, &t, &free, self.lm);
+        if let Ok(s) = &fit.outcome {
+            *self.warm.borrow_mut() = Some(s.params.clone());
+        }
+        fit
     }
 }
 
@@ -335,11 +357,7 @@ fn profile_omega(points: &[DataPoint], base: &[f64], settings: &ScanSettings) ->
         patience: 30,
         ..settings.lm
     };
-    let problem = OmegaProfile {
-        points,
-        base,
-        lm: &lm,
-    };
+    let problem = OmegaProfile::new(points, base, &lm);
     let solver = BrentOpt::new(lo, hi).set_tolerance(1e-2, 3e-2);
     let res = Executor::new(problem, solver)
         .configure(|s| s.max_iters(10))
@@ -361,22 +379,21 @@ fn corrected_multi_start(points: &[DataPoint], base: &[f64], settings: &ScanSett
         patience: settings.lm.patience.min(SCREEN_PATIENCE),
         ..settings.lm
     };
-    let profile = OmegaProfile {
-        points,
-        base,
-        lm: &prefit,
-    };
+    // Each start's prefit begins cold from `base`, so the starts stay
+    // independent of one another.
     let starts: Vec<Vec<f64>> = omegas
         .iter()
-        .map(|&w| match profile.fit_at(w).outcome {
-            Ok(s) => s.params,
-            Err(_) => {
-                let mut t = base.to_vec();
-                t[3] = w;
-                t[Corrected::B0] = seed_b0(points, &t);
-                t
-            }
-        })
+        .map(
+            |&w| match OmegaProfile::new(points, base, &prefit).fit_at(w).outcome {
+                Ok(s) => s.params,
+                Err(_) => {
+                    let mut t = base.to_vec();
+                    t[3] = w;
+                    t[Corrected::B0] = seed_b0(points, &t);
+                    t
+                }
+            },
+        )
         .collect();
     let free = vec![true; Corrected.n_params()];
     multi_start(
