@@ -72,10 +72,14 @@ fn gather_one<P: PairForce, const STRESS: bool>(
     let di = inp.d[i];
     let (mut fx, mut fy) = (0.0, 0.0);
     for j in js {
-        let pj = inp.xv[j];
+        debug_assert!(j < inp.xv.len() && j < inp.d.len());
+        // SAFETY: j comes from the neighbour list or from 0..N; every list
+        // entry is < N by construction (`neighbours::build`) or by the check
+        // in `Simulation::resume`, and `xv`, `d` have N entries.
+        let (pj, dj) = unsafe { (*inp.xv.get_unchecked(j), *inp.d.get_unchecked(j)) };
         let (dx, dy, dvx) = inp.bx.image(pi[0] - pj[0], pi[1] - pj[1], pi[2] - pj[2]);
         let dvy = pi[3] - pj[3];
-        let dij = 0.5 * (di + inp.d[j]);
+        let dij = 0.5 * (di + dj);
         let r2 = dx * dx + dy * dy;
         if r2 >= dij * dij {
             continue;

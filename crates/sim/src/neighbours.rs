@@ -35,7 +35,8 @@ use crate::lees_edwards::LeesEdwards;
 pub const CHUNK: usize = 512;
 
 /// The full neighbour list in compressed rows: the neighbours of particle i
-/// are `j[start[i]..start[i + 1]]`.
+/// are `j[start[i]..start[i + 1]]`, every `j < start.len() - 1` (the engine
+/// relies on that for unchecked indexing; `Simulation::resume` verifies it).
 #[derive(Debug, Clone, Default, PartialEq)]
 pub struct VerletList {
     pub start: Vec<u32>,
@@ -145,8 +146,9 @@ impl CellGrid {
 }
 
 /// Builds the full list of pairs closer than d_ij + `skin` (minimum image).
-/// Two passes (count, then fill) so that no second copy of the list is ever
-/// held in memory.
+/// One pass: each fixed chunk of particles collects its rows into its own
+/// buffer, and the buffers are concatenated in chunk order (the list's
+/// content is independent of the thread count).
 pub fn build(
     list: &mut VerletList,
     grid: &mut Option<CellGrid>,
@@ -162,64 +164,46 @@ pub fn build(
         g.bin(xv);
     }
     let grid = grid.as_ref();
-    let is_pair = |i: usize, j: u32| -> bool {
-        let j = j as usize;
-        if i == j {
-            return false;
-        }
-        let (dx, dy, _) = bx.image(xv[i][0] - xv[j][0], xv[i][1] - xv[j][1], 0.0);
-        let r = 0.5 * (d[i] + d[j]) + skin;
-        dx * dx + dy * dy < r * r
-    };
-    let each = |i: usize, out: &mut dyn FnMut(u32)| match grid {
-        Some(g) => g.for_candidates(xv[i][0], xv[i][1], range, bx.offset, |j| {
-            if is_pair(i, j) {
-                out(j);
-            }
-        }),
-        None => {
-            for j in 0..n as u32 {
-                if is_pair(i, j) {
-                    out(j);
+    let chunks: Vec<(Vec<u32>, Vec<u32>)> = (0..n.div_ceil(CHUNK))
+        .into_par_iter()
+        .map(|c| {
+            let lo = c * CHUNK;
+            let hi = (lo + CHUNK).min(n);
+            let mut counts = Vec::with_capacity(hi - lo);
+            let mut js = Vec::with_capacity(8 * (hi - lo));
+            for i in lo..hi {
+                let before = js.len();
+                let (xi, yi, di) = (xv[i][0], xv[i][1], d[i]);
+                let mut test = |j: u32| {
+                    let ju = j as usize;
+                    if ju == i {
+                        return;
+                    }
+                    let (dx, dy, _) = bx.image(xi - xv[ju][0], yi - xv[ju][1], 0.0);
+                    let r = 0.5 * (di + d[ju]) + skin;
+                    if dx * dx + dy * dy < r * r {
+                        js.push(j);
+                    }
+                };
+                match grid {
+                    Some(g) => g.for_candidates(xi, yi, range, bx.offset, &mut test),
+                    None => (0..n as u32).for_each(&mut test),
                 }
+                counts.push((js.len() - before) as u32);
             }
+            (counts, js)
+        })
+        .collect();
+    list.start.clear();
+    list.start.reserve(n + 1);
+    list.start.push(0);
+    list.j.clear();
+    let mut total = 0u32;
+    for (counts, js) in &chunks {
+        for &k in counts {
+            total += k;
+            list.start.push(total);
         }
-    };
-
-    list.start.resize(n + 1, 0);
-    list.start[0] = 0;
-    list.start[1..]
-        .par_chunks_mut(CHUNK)
-        .enumerate()
-        .for_each(|(c, counts)| {
-            for (k, slot) in counts.iter_mut().enumerate() {
-                let mut m = 0u32;
-                each(c * CHUNK + k, &mut |_| m += 1);
-                *slot = m;
-            }
-        });
-    for i in 0..n {
-        list.start[i + 1] += list.start[i];
+        list.j.extend_from_slice(js);
     }
-    let total = list.start[n] as usize;
-    list.j.resize(total, 0);
-    // Cut the flat list into the slices owned by each chunk of particles.
-    let mut slices: Vec<(usize, &mut [u32])> = Vec::with_capacity(n.div_ceil(CHUNK));
-    let mut rest: &mut [u32] = &mut list.j;
-    for c in 0..n.div_ceil(CHUNK) {
-        let lo = list.start[c * CHUNK] as usize;
-        let hi = list.start[((c + 1) * CHUNK).min(n)] as usize;
-        let (head, tail) = std::mem::take(&mut rest).split_at_mut(hi - lo);
-        slices.push((c, head));
-        rest = tail;
-    }
-    slices.into_par_iter().for_each(|(c, out)| {
-        let mut k = 0;
-        for i in c * CHUNK..((c + 1) * CHUNK).min(n) {
-            each(i, &mut |j| {
-                out[k] = j;
-                k += 1;
-            });
-        }
-    });
 }

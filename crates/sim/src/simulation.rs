@@ -16,7 +16,8 @@ use crate::potential::{Harmonic, PairForce, PowerLaw};
 use crate::units;
 
 /// Verlet skin (in d_s). Larger means fewer rebuilds but more pairs checked
-/// per step; 0.2 measured fastest at N = 4096, φ = 0.8434, γ̇ = 1e-4 (0.3: ~10 % slower).
+/// per step. At N = 4096, φ = 0.8434, γ̇ = 1e-4 (CPU-time rates): 0.15 and 0.2
+/// within 4 %, 0.25 ~5 % slower, 0.3 ~10 % slower.
 pub const SKIN: f64 = 0.2;
 /// Re-sort particles spatially every this many list builds (cache locality).
 pub const RESORT_EVERY: u64 = 10;
