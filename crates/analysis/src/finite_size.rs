@@ -54,7 +54,9 @@ impl Default for FiniteSizeSettings {
     fn default() -> Self {
         Self {
             phi: 0.8433,
-            max_dphi: 1e-4,
+            // Half the paper's finest φ spacing near φ_J (10⁻⁴): an N never
+            // borrows its neighbour grid φ (0.8434) for the study φ.
+            max_dphi: 5e-5,
             agree_sigma: 2.0,
         }
     }

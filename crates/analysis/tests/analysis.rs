@@ -556,7 +556,16 @@ fn finite_size_data(seed: u64) -> Vec<Average> {
             });
         }
     }
-    // Another φ that must be ignored.
+    // A neighbouring grid φ of another N, and another φ: both ignored.
+    out.push(Average {
+        phi: 0.8434,
+        gdot: 1e-6,
+        n: 8192,
+        p: 1.0,
+        p_err: 0.01,
+        sigma: 0.1,
+        sigma_err: 0.001,
+    });
     out.push(Average {
         phi: 0.84,
         gdot: 1e-6,
