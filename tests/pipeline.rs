@@ -94,8 +94,14 @@ impl Env {
         p
     }
 
-    fn tables(&self) -> BTreeMap<String, Vec<u8>> {
+    /// The exported tables as text; temp files a killed writer left behind
+    /// (`.name.tmp.pid.n`, never read by anything) are not part of the output.
+    fn tables(&self) -> BTreeMap<String, String> {
         snapshot(&self.reports.join("tables"))
+            .into_iter()
+            .filter(|(k, _)| !k.starts_with('.'))
+            .map(|(k, v)| (k, String::from_utf8_lossy(&v).to_string()))
+            .collect()
     }
 }
 
@@ -312,6 +318,53 @@ fn kill_9_at_random_moments_then_rerun_gives_the_uninterrupted_tables() {
         want,
         "tables after kills differ from an uninterrupted run"
     );
+}
+
+#[test]
+fn a_run_killed_after_a_checkpoint_resumes_to_the_same_result() {
+    let cfg = good("one_long_run.toml");
+    let reference = env();
+    reference.run(&cfg);
+    let want = reference.tables();
+    let e = env();
+    let mut child = e
+        .cmd(&["run", "--config", cfg.to_str().expect("utf8")])
+        .stdout(Stdio::null())
+        .stderr(Stdio::null())
+        .spawn()
+        .expect("spawn");
+    let ckdir = e.store.join("checkpoints");
+    let t0 = Instant::now();
+    let has_ck = || {
+        std::fs::read_dir(&ckdir).is_ok_and(|mut d| {
+            d.any(|f| f.is_ok_and(|f| f.path().extension().is_some_and(|x| x == "ckpt")))
+        })
+    };
+    while !has_ck() && t0.elapsed() < Duration::from_secs(30) {
+        std::thread::sleep(Duration::from_millis(5));
+    }
+    std::thread::sleep(Duration::from_millis(60));
+    let _ = child.kill();
+    let status = child.wait().expect("wait");
+    assert!(
+        !status.success(),
+        "the run finished before it could be killed: make it longer"
+    );
+    assert!(has_ck(), "no checkpoint survived the kill");
+    let n = e.log_len();
+    e.run(&cfg);
+    let ev = e.log_since(n);
+    assert!(
+        ev.iter().any(|x| x.0 == "resumed" && x.1 == "simulate"),
+        "did not resume: {ev:?}"
+    );
+    assert_eq!(
+        e.tables(),
+        want,
+        "resumed run differs from the uninterrupted one"
+    );
+    assert!(!has_ck(), "checkpoint not removed after the run completed");
+    verify_clean(&e);
 }
 
 #[test]

@@ -72,6 +72,14 @@ pub enum PipelineError {
     /// `jamming exec` was given a unit the plan does not have.
     #[error("no unit `{0}` in this plan (see `jamming run --dry-run`)")]
     UnknownUnit(String),
+    /// A stop was requested ([`executor::slurm::request_stop`], on a
+    /// cluster job's time-limit signal): the running simulation wrote its
+    /// checkpoint; a rerun resumes from it.
+    #[error("{label}: stopped on request after writing its checkpoint; rerun to resume")]
+    Interrupted {
+        /// The run that was checkpointed.
+        label: String,
+    },
     /// The averages CSV is bad (bad input).
     #[error(transparent)]
     Csv(#[from] crate::store::csv::CsvError),
@@ -600,16 +608,50 @@ impl<'a> Runner<'a> {
                         label: label.clone(),
                         reason: e.to_string(),
                     };
-                    let mut sim = Simulation::new(spec).map_err(sim_err)?;
+                    // Resume from this key's checkpoint when a killed run
+                    // left one (bit-identical continuation, engine contract);
+                    // an unreadable or foreign checkpoint is ignored.
+                    let resumed = self
+                        .store
+                        .read_checkpoint(&k)?
+                        .and_then(|b| crate::store::checkpoint::decode(&b, &k).ok())
+                        .filter(|(_, tag)| *tag == k)
+                        .and_then(|(ck, _)| Simulation::resume(spec.clone(), ck).ok());
+                    let mut sim = match resumed {
+                        Some(sim) => {
+                            self.store.log("resumed", simulate::NAME, &k, &label, 0.0)?;
+                            sim
+                        }
+                        None => Simulation::new(spec).map_err(sim_err)?,
+                    };
                     let total = sim.progress().total_steps;
                     let id = k[..12].to_string();
                     self.observer.sim_started(&id, &label, total);
+                    self.observer.sim_progress(&id, sim.progress().step);
                     // Chunks of ~2e6 particle-steps keep the bars lively
                     // without measurable overhead; chunking does not change
-                    // results (engine contract).
+                    // results (engine contract). Checkpoints are taken
+                    // between chunks by wall clock, which never touches the
+                    // physics.
                     let chunk = (2_000_000 / ch.n.max(1)).max(10);
+                    let every =
+                        std::time::Duration::from_secs_f64(self.config.campaign.checkpoint_every_s);
+                    let mut last = Instant::now();
                     while !sim.advance(chunk) {
                         self.observer.sim_progress(&id, sim.progress().step);
+                        // A stop request (Slurm's time-limit signal, see
+                        // executor::slurm) checkpoints at once and ends the run.
+                        let stop = executor::slurm::stop_requested();
+                        if stop || last.elapsed() >= every {
+                            self.store.write_checkpoint(
+                                &k,
+                                &crate::store::checkpoint::encode(&sim.checkpoint(), &k),
+                            )?;
+                            last = Instant::now();
+                            if stop {
+                                return Err(PipelineError::Interrupted { label: label.clone() });
+                            }
+                        }
                     }
                     self.observer.sim_finished(&id);
                     let tables = vec![

@@ -143,7 +143,7 @@ pub struct RunRecord {
 /// One event of the run log.
 #[derive(Debug, Clone, PartialEq, serde::Serialize, serde::Deserialize)]
 pub struct LogEvent {
-    /// `ran` or `reused`.
+    /// `ran`, `reused`, or `resumed` (a simulation restarted from its checkpoint).
     pub event: String,
     /// Stage.
     pub stage: String,
