@@ -12,7 +12,7 @@ use jamming::pipeline::executor::Executor;
 use jamming::pipeline::executor::slurm::{
     self, SlurmCli, SlurmConfig, SlurmExecutor, SubmitContext, Unit, UnitState,
 };
-use jamming::pipeline::{Options, Plan, Runner};
+use jamming::pipeline::{Options, PipelineError, Plan, Runner};
 use jamming::store::Store;
 
 use super::Global;
@@ -366,18 +366,31 @@ pub fn run(global: &Global, args: Args) -> anyhow::Result<()> {
             }));
         }
     }
+    // Slurm's `--signal=B:USR1@lead`, passed on by the batch script: the
+    // running simulation checkpoints and this process exits EXIT_REQUEUE.
+    signal_hook::flag::register(signal_hook::consts::SIGUSR1, slurm::stop_flag())?;
     let store = Store::open(&global.store);
     let opts = Options {
         threads: super::run::threads(global),
         reports: global.reports.clone(),
     };
     for t in &args.targets {
-        let s = jamming::pipeline::execute_key(&store, &config, t, opts.clone())
-            .map_err(super::run::classify)?;
-        println!(
-            "exec {t}: ran {}, reused {}, {:.2} s",
-            s.ran, s.reused, s.wall_s
-        );
+        match jamming::pipeline::execute_key(&store, &config, t, opts.clone()) {
+            Ok(s) => println!(
+                "exec {t}: ran {}, reused {}, {:.2} s",
+                s.ran, s.reused, s.wall_s
+            ),
+            Err(e @ PipelineError::Interrupted { .. }) => {
+                eprintln!("exec {t}: {e}");
+                std::process::exit(slurm::EXIT_REQUEUE);
+            }
+            Err(e) => return Err(super::run::classify(e)),
+        }
+        if slurm::stop_requested() {
+            // The signal came between simulations: stop before the next.
+            eprintln!("exec: stop requested after {t}; the rest runs when the job is requeued");
+            std::process::exit(slurm::EXIT_REQUEUE);
+        }
     }
     Ok(())
 }

@@ -35,6 +35,28 @@ use parse::{JobRecord, QueueEntry};
 
 use crate::pipeline::{PipelineError, Plan, Runner, Status, Summary};
 
+static STOP: std::sync::atomic::AtomicBool = std::sync::atomic::AtomicBool::new(false);
+
+/// The flag a `SIGUSR1` handler sets (`jamming exec` registers it): the
+/// running simulation checkpoints at its next chunk and the run ends with
+/// [`PipelineError::Interrupted`]. A static, because a signal handler can
+/// only reach static (or leaked) state.
+#[must_use]
+pub fn stop_flag() -> &'static std::sync::atomic::AtomicBool {
+    &STOP
+}
+
+/// Asks the running simulation to checkpoint and stop.
+pub fn request_stop() {
+    STOP.store(true, std::sync::atomic::Ordering::SeqCst);
+}
+
+/// True once a stop was requested.
+#[must_use]
+pub fn stop_requested() -> bool {
+    STOP.load(std::sync::atomic::Ordering::SeqCst)
+}
+
 /// Default seconds between `USR1` and the time limit: enough to write a
 /// checkpoint of a large system on a busy shared filesystem.
 pub const DEFAULT_SIGNAL_LEAD_S: u32 = 300;
