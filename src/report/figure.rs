@@ -11,6 +11,7 @@ use std::sync::Once;
 
 use plotters::coord::Shift;
 use plotters::prelude::*;
+use plotters::style::text_anchor::{HPos, Pos, VPos};
 
 use plotters::element::ComposedElement;
 
@@ -313,6 +314,37 @@ fn padded(vals: &[f64], log: bool) -> Option<(f64, f64)> {
     Some((lo - pad, hi + pad))
 }
 
+/// Ticks of a log axis spanning [lo, hi] in log10 space: (position, major,
+/// label). Every m × 10^k (m = 1..9) is a tick; decades are labelled, and
+/// on axes shorter than 2.2 decades also 2 and 5, shorter than 0.7 all.
+fn log_ticks(lo: f64, hi: f64) -> Vec<(f64, bool, Option<String>)> {
+    let span = hi - lo;
+    let mut out = Vec::new();
+    if !(span.is_finite() && span > 0.0) {
+        return out;
+    }
+    #[allow(clippy::cast_possible_truncation)]
+    let (k0, k1) = (lo.floor() as i32, hi.ceil() as i32);
+    for k in k0..=k1 {
+        for m in 1..=9u8 {
+            let v = f64::from(k) + f64::from(m).log10();
+            if v < lo || v > hi {
+                continue;
+            }
+            let value = f64::from(m) * 10f64.powi(k);
+            let label = if m == 1 {
+                Some(pow10(f64::from(k)))
+            } else if (span < 2.2 && (m == 2 || m == 5)) || span < 0.7 {
+                Some(short(value))
+            } else {
+                None
+            };
+            out.push((v, m == 1, label));
+        }
+    }
+    out
+}
+
 /// Tick label for a log10-space value: powers of ten when the axis spans two
 /// decades or more, plain numbers (two significant digits) otherwise.
 fn log_label(v: f64, span: f64) -> String {
@@ -572,12 +604,43 @@ where
         .y_desc(ya.label.clone())
         .axis_desc_style(text(16))
         .label_style(text(13))
-        .x_labels(if xa.log && xspan >= 2.0 { 12 } else { 6 })
-        .y_labels(if ya.log && yspan >= 2.0 { 12 } else { 6 })
+        // Log axes get their ticks below, at 1, 2, 5 × 10^k.
+        .x_labels(if xa.log { 0 } else { 6 })
+        .y_labels(if ya.log { 0 } else { 6 })
         .x_label_formatter(&xfmt)
         .y_label_formatter(&yfmt)
         .draw()
         .map_err(err)?;
+    let base = area.get_base_pixel();
+    let to_px = |x: f64, y: f64| {
+        let (a, b) = chart.backend_coord(&(x, y));
+        (a - base.0, b - base.1)
+    };
+    let tick = BLACK.stroke_width(1);
+    if xa.log {
+        for (v, major, label) in log_ticks(x0, x1) {
+            let (px, py) = to_px(v, y0);
+            let len = if major { 6 } else { 3 };
+            area.draw(&PathElement::new(vec![(px, py), (px, py + len)], tick))
+                .map_err(err)?;
+            if let Some(l) = label {
+                let style = text(13).pos(Pos::new(HPos::Center, VPos::Top));
+                area.draw(&Text::new(l, (px, py + 8), style)).map_err(err)?;
+            }
+        }
+    }
+    if ya.log {
+        for (v, major, label) in log_ticks(y0, y1) {
+            let (px, py) = to_px(x0, v);
+            let len = if major { 6 } else { 3 };
+            area.draw(&PathElement::new(vec![(px - len, py), (px, py)], tick))
+                .map_err(err)?;
+            if let Some(l) = label {
+                let style = text(13).pos(Pos::new(HPos::Right, VPos::Center));
+                area.draw(&Text::new(l, (px - 8, py), style)).map_err(err)?;
+            }
+        }
+    }
 
     let grey = RGBColor(90, 90, 90);
     for &(x, dash) in &panel.vlines {
@@ -773,6 +836,23 @@ mod tests {
         assert_eq!(log_label(-5.0, 3.0), "10⁻⁵");
         assert_eq!(log_label(-5.5, 3.0), "");
         assert_eq!(log_label(2f64.log10(), 0.5), "2");
+        let t = log_ticks(-6.0, -4.0 + 1e-9);
+        let labels: Vec<&str> = t.iter().filter_map(|(_, _, l)| l.as_deref()).collect();
+        assert_eq!(
+            labels,
+            ["10⁻⁶", "2e-6", "5e-6", "10⁻⁵", "2e-5", "5e-5", "10⁻⁴"]
+        );
+        assert_eq!(
+            t.len(),
+            19,
+            "nine ticks per decade plus the last decade's 1"
+        );
+        let wide = log_ticks(-8.0, -2.0);
+        assert!(
+            wide.iter()
+                .filter(|(_, _, l)| l.is_some())
+                .all(|(_, major, _)| *major)
+        );
         assert_eq!(short(0.8433), "0.8433");
         assert_eq!(short(5e-6), "5e-6");
     }
