@@ -472,16 +472,26 @@ fn result_does_not_depend_on_row_order() {
 
 #[test]
 fn result_does_not_depend_on_thread_count() {
-    let pts = synthetic(&Plain, &PLAIN_TRUTH, 41);
-    let s = small_grid();
+    let pts = synthetic(&Corrected, &CORR_TRUTH, 41);
+    let s = ScanSettings {
+        gdot_max: vec![1e-4, 1e-5],
+        x_max: vec![0.2, 0.3],
+        ..ScanSettings::default()
+    };
     let run = |threads: usize| {
         rayon::ThreadPoolBuilder::new()
             .num_threads(threads)
             .build()
             .expect("pool")
-            .install(|| scan_plain(&pts, Observable::P, &s))
+            .install(|| {
+                let plain = scan_plain(&pts, Observable::Sigma, &s);
+                let corrected = scan_corrected(&pts, Observable::Sigma, &plain, &s);
+                (plain, corrected)
+            })
     };
-    assert_eq!(run(1), run(2));
+    let (a, b) = (run(1), run(2));
+    assert_eq!(a.1.len(), 4);
+    assert_eq!(a, b);
 }
 
 #[test]
