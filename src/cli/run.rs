@@ -184,6 +184,13 @@ pub fn run(global: &Global, args: Args) -> anyhow::Result<()> {
         .map_err(classify)
         .with_context(|| format!("jamming run ({} executor)", executor.name()))?;
     bars.overall.finish_and_clear();
+    // The plan again, now that everything is in the store: the report
+    // reads the finished outputs through it.
+    let done = Runner::new(&store, &config, runner.opts.clone(), &silent)
+        .plan()
+        .map_err(classify)?;
+    let files = super::report::write(&store, &done, &config, &global.reports)?;
+    println!("report: {files} files in {}", global.reports.display());
     println!(
         "done: ran {}, reused {}, wall time {:.2} s; tables in {}",
         summary.ran,
