@@ -134,7 +134,10 @@ t_time_limit_requeue() {
   done
   slurm_run "$store" --bundle 10 >"$WORK/rq-wait.out" 2>&1 || { cat "$WORK/rq-wait.out"; return 1; }
   log=$(ls "$store"/slurm/logs/*-"$id".out 2>/dev/null | head -1)
-  [ -n "$log" ] && grep -q 'requeueing' "$log" && grep -q 'restart 1' "$log" \
+  # exec stopped cooperatively (checkpoint written mid-run, or between runs),
+  # the script requeued the task, and it ran again.
+  [ -n "$log" ] && grep -qE 'stopped on request after writing its checkpoint|stop requested after' "$log" \
+    && grep -q 'requeueing' "$log" && grep -q 'restart 1' "$log" \
     || { log "task $id was not requeued and restarted (log: ${log:-none})"; cat "$log" 2>/dev/null; return 1; }
   hashes "$store" >"$WORK/rq.hashes"
   diff "$WORK/local.hashes" "$WORK/rq.hashes"
