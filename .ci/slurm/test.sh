@@ -8,6 +8,7 @@
 #   3. an injected failing job (JAMMING_EXEC_FAIL) is reported with its log,
 #      its dependent analysis job is cancelled (not pending forever), and a
 #      rerun resumes and completes with the same hashes;
+#   0. bad options / [slurm] keys / a changed campaign file exit 2, submit nothing;
 #   4. a chain task told it nears its time limit (USR1, as --signal sends) is
 #      requeued, restarts and the campaign completes with the same hashes.
 # Every wait is bounded (JOB_TIMEOUT per campaign). Last line: "slurm e2e: N
@@ -143,6 +144,22 @@ t_time_limit_requeue() {
   diff "$WORK/local.hashes" "$WORK/rq.hashes"
 }
 
+t_bad_input_exits_2() {
+  local rc out
+  # A newline in an option would inject script lines: refused before sbatch.
+  out=$("$JAMMING" --store "$WORK/bad" run --preset smoke --executor slurm --partition "$(printf 'a\nb')" 2>&1); rc=$?
+  [ "$rc" = 2 ] && grep -q 'partition' <<<"$out" || { log "bad --partition: rc=$rc: $out"; return 1; }
+  # An unknown key under [slurm] names the file and the key.
+  cp pipeline.toml "$WORK/bad.toml"; printf '\n[slurm]\npartitoin = "x"\n' >>"$WORK/bad.toml"
+  out=$("$JAMMING" --store "$WORK/bad" run --config "$WORK/bad.toml" --preset smoke --executor slurm 2>&1); rc=$?
+  [ "$rc" = 2 ] && grep -q 'partitoin' <<<"$out" && grep -q 'bad.toml' <<<"$out" || { log "bad [slurm]: rc=$rc: $out"; return 1; }
+  # A job whose campaign file changed since submission refuses to run.
+  out=$("$JAMMING" --store "$WORK/bad" exec --preset smoke --config-hash 00 --target analysis 2>&1); rc=$?
+  [ "$rc" = 2 ] && grep -q 'changed since submission' <<<"$out" || { log "config hash: rc=$rc: $out"; return 1; }
+  [ -z "$(our_jobs)" ] && [ ! -e "$WORK/bad/slurm/jobs" ]
+}
+
+check "bad slurm input exits 2 and submits nothing" t_bad_input_exits_2
 check "local reference run" t_local_reference
 check "slurm = local content hashes; resubmission while queued submits nothing" t_same_hashes
 check "second submission after done submits nothing" t_second_submission_after_done

@@ -57,6 +57,9 @@ pub fn stop_requested() -> bool {
     STOP.load(std::sync::atomic::Ordering::SeqCst)
 }
 
+/// Most tasks per job array (Slurm's default `MaxArraySize` is 1001).
+pub const MAX_ARRAY_TASKS: usize = 1000;
+
 /// Default seconds between `USR1` and the time limit: enough to write a
 /// checkpoint of a large system on a busy shared filesystem.
 pub const DEFAULT_SIGNAL_LEAD_S: u32 = 300;
@@ -422,17 +425,17 @@ pub fn submit(
         source,
     })?;
     let log_dir_s = log_dir.to_string_lossy().to_string();
-    let mut new_chain_job = None;
-    if !decision.chain_tasks.is_empty() {
-        let ids: Vec<Vec<&str>> = decision
-            .chain_tasks
+    // Slurm's default MaxArraySize is 1001: larger campaigns go out as
+    // several arrays, all of which the analysis waits for.
+    let mut new_chain_jobs: Vec<String> = Vec::new();
+    for group in decision.chain_tasks.chunks(MAX_ARRAY_TASKS) {
+        let ids: Vec<Vec<&str>> = group
             .iter()
             .map(|t| t.iter().map(|u| u.id.as_str()).collect())
             .collect();
         let flat: Vec<&str> = ids.iter().flatten().copied().collect();
         let name = format!("jm-sim-{}", &unit_id(&flat)[..12]);
-        let tasks: Vec<Vec<String>> = decision
-            .chain_tasks
+        let tasks: Vec<Vec<String>> = group
             .iter()
             .map(|t| t.iter().map(|u| u.target.clone()).collect())
             .collect();
@@ -455,8 +458,7 @@ pub fn submit(
                 kind: "sim".into(),
                 array: true,
                 log_dir: log_dir_s.clone(),
-                tasks: decision
-                    .chain_tasks
+                tasks: group
                     .iter()
                     .map(|t| t.iter().map(|u| (u.target.clone(), u.id.clone())).collect())
                     .collect(),
@@ -466,10 +468,10 @@ pub fn submit(
         report
             .submitted
             .push((id, name, tasks.len(), tasks.concat()));
-        new_chain_job = Some(id.to_string());
+        new_chain_jobs.push(id.to_string());
     }
     if let Some(job) = &decision.extend_analysis
-        && let Some(new) = &new_chain_job
+        && !new_chain_jobs.is_empty()
     {
         let current = api
             .show_job(job)?
@@ -477,13 +479,13 @@ pub fn submit(
             .and_then(|r| r.get("Dependency").map(str::to_string))
             .unwrap_or_default();
         let current = current.strip_prefix("afterok:").unwrap_or("").to_string();
-        api.add_dependency(job, &current, std::slice::from_ref(new))?;
+        api.add_dependency(job, &current, &new_chain_jobs)?;
     }
     if decision.submit_analysis {
         let a = &work.analysis;
         let name = format!("jm-ana-{}", &a.id[..12.min(a.id.len())]);
         let mut after = decision.wait_for.clone();
-        after.extend(new_chain_job.clone());
+        after.extend(new_chain_jobs.iter().cloned());
         let tasks = vec![vec![a.target.clone()]];
         let text = script::render(&script::JobScript {
             name: &name,
@@ -925,6 +927,34 @@ mod tests {
         assert_eq!(r.submitted.len(), 1);
         assert_eq!(r.submitted[0].3, vec!["chain:2".to_string()]);
         assert_eq!(api.updates, vec!["2:+3".to_string()]);
+    }
+
+    #[test]
+    fn more_chains_than_an_array_holds_make_several_arrays() {
+        let dir = tempfile::tempdir().expect("tempdir");
+        let mut api = FakeSlurm::default();
+        let u = |t: String| Unit {
+            id: unit_id(&["big", &t]),
+            target: t,
+            done: false,
+        };
+        let w = Work {
+            chains: (0..MAX_ARRAY_TASKS + 1)
+                .map(|i| u(format!("chain:{i}")))
+                .collect(),
+            analysis: u("analysis".into()),
+        };
+        let mut c = ctx(dir.path());
+        c.config.bundle = None;
+        let r = submit(&w, &c, &mut api).expect("submits");
+        assert_eq!(r.submitted.len(), 3, "two arrays and the analysis");
+        assert_eq!(r.submitted[0].2, MAX_ARRAY_TASKS);
+        assert_eq!(r.submitted[1].2, 1);
+        assert!(
+            api.scripts[2].contains("#SBATCH --dependency=afterok:1:2\n"),
+            "{}",
+            api.scripts[2]
+        );
     }
 
     #[test]
