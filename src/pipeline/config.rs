@@ -665,6 +665,89 @@ fn chains_of(
 mod tests {
     use super::*;
 
+    fn parse(text: &str, preset: Option<&str>) -> Result<Config, ConfigError> {
+        Config::from_str(text, Path::new("test.toml"), preset)
+    }
+
+    const BASE: &str = "[campaign]\n[[campaign.group]]\nn = [16]\nphi_linspace = [0.80, 0.84, 3]\ngdot = [1e-4, 1e-3]\n";
+
+    #[test]
+    fn chains_ladders_linspace_and_overrides() {
+        let c = parse(
+            &format!("{BASE}[[campaign.override]]\nphi = 0.84\ngdot = 1e-4\nstrain = 7.5\n"),
+            None,
+        )
+        .expect("config");
+        assert_eq!(c.chains.len(), 3);
+        let phis: Vec<f64> = c.chains.iter().map(|ch| ch.phi).collect();
+        // 0.80 + 0.04·i/2: the endpoints are exact, the middle within an ulp.
+        assert!((phis[1] - 0.82).abs() < 1e-15 && phis[0].to_bits() == 0.80f64.to_bits());
+        for ch in &c.chains {
+            assert!(
+                ch.runs[0].gdot > ch.runs[1].gdot,
+                "γ̇ decreasing along a chain"
+            );
+        }
+        let last = &c.chains[2];
+        assert_eq!(
+            last.runs[1].strain.to_bits(),
+            7.5f64.to_bits(),
+            "override hits its run"
+        );
+        let rule = StrainRule::default();
+        assert_eq!(
+            last.runs[0].strain.to_bits(),
+            rule.strain(1e-3, 0.84).to_bits(),
+            "others follow the rule"
+        );
+    }
+
+    #[test]
+    fn presets_merge_over_the_base_and_unknown_ones_are_refused() {
+        let text = format!(
+            "{BASE}[preset.small.campaign]\nsample_every = 0.01\n[preset.laptop.trim]\nfraction = 0.3\n"
+        );
+        let c = parse(&text, Some("small")).expect("small");
+        assert_eq!(c.campaign.sample_every.to_bits(), 0.01f64.to_bits());
+        assert_eq!(
+            c.chains.len(),
+            3,
+            "groups survive a preset that does not name them"
+        );
+        let d = parse(&text, None).expect("default");
+        assert_eq!(d.preset, "laptop");
+        assert_eq!(d.trim.fraction.to_bits(), 0.3f64.to_bits());
+        let e = parse(&text, Some("huge")).expect_err("unknown");
+        assert!(
+            e.to_string()
+                .contains("unknown preset `huge` (this file defines: laptop, small)"),
+            "{e}"
+        );
+    }
+
+    #[test]
+    fn the_shipped_presets_load() {
+        let path = Path::new(env!("CARGO_MANIFEST_DIR")).join("pipeline.toml");
+        for p in ["smoke", "laptop", "paper"] {
+            let c = Config::load(&path, Some(p)).unwrap_or_else(|e| panic!("{p}: {e}"));
+            assert!(!c.chains.is_empty(), "{p} has no chains");
+        }
+        let paper = Config::load(&path, Some("paper")).expect("paper");
+        assert!(paper.chains.iter().all(|c| c.n == 262_144));
+        let gd: Vec<f64> = paper.chains[0].runs.iter().map(|r| r.gdot).collect();
+        assert_eq!(
+            (gd[0].to_bits(), gd[gd.len() - 1].to_bits()),
+            (1e-4f64.to_bits(), 2e-8f64.to_bits())
+        );
+        assert!(
+            paper
+                .chains
+                .iter()
+                .all(|c| (c.phi / 0.8433 - 1.0).abs() <= 0.01),
+            "φ within ±1 % of φ_J"
+        );
+    }
+
     #[test]
     fn strain_rule_reproduces_paper_ranges() {
         let r = StrainRule::default();
