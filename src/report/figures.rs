@@ -923,20 +923,30 @@ fn window_fig(
             }
             let n_bad = sel.iter().filter(|&&i| !conv[i]).count();
             if p.series.iter().all(|s| s.points.is_empty()) {
-                let status = t
-                    .strs("status")
-                    .and_then(|s| s.get(sel[0]).cloned())
-                    .unwrap_or_default();
-                let example = if status.is_empty() {
-                    String::new()
+                // The most common status (up to its first ':'-clause), so
+                // the panel says why the fits failed, not just that they did.
+                let statuses = t.strs("status").unwrap_or_default();
+                let mut counts: BTreeMap<String, usize> = BTreeMap::new();
+                for &i in &sel {
+                    if let Some(s) = statuses.get(i) {
+                        let short: String =
+                            s.split(" (").next().unwrap_or(s).chars().take(90).collect();
+                        *counts.entry(short).or_default() += 1;
+                    }
+                }
+                let top = counts
+                    .into_iter()
+                    .max_by(|a, b| a.1.cmp(&b.1).then(b.0.cmp(&a.0)));
+                let example = top.map_or(String::new(), |(s, n)| format!("; {n}× {s}"));
+                let what = if n_bad == sel.len() {
+                    "converged".to_string()
                 } else {
-                    format!(" (e.g. {status})")
+                    format!("gave a finite {}", param_label(param))
                 };
                 p.empty = Some(format!(
-                    "none of the {} windows of {} gave a finite {}{example}",
+                    "none of the {} windows of {} {what}{example}",
                     sel.len(),
-                    o.sym(),
-                    param_label(param)
+                    o.sym()
                 ));
                 panels.push(p);
                 continue;
@@ -1185,11 +1195,8 @@ fn hardcore_fig(c: &Ctx, name: &str) -> Figure {
             connect: false,
         });
     }
-    p.legend = if is_i {
-        LegendAt::UpperLeft
-    } else {
-        LegendAt::UpperRight
-    };
+    // Both laws fall with φ: the lower left is free (the notes go upper right).
+    p.legend = LegendAt::LowerLeft;
     if let (Some(f), Some(i)) = (fits, fit_row) {
         let get = |n: &str| val_err(f, i, n);
         if let (Some(pj), Some(ex)) = (get("phiJ"), get("exponent")) {
