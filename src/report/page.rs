@@ -464,7 +464,14 @@ pub fn html(input: &ReportInput, figs: &[Figure]) -> String {
         esc(&input.program_version)
     );
     s.push_str(&wall_per_stage(input).html());
-    s.push_str(&provenance(input).html());
+    let prov = provenance(input);
+    let _ = writeln!(
+        s,
+        "<details><summary>Every stored output read ({} files: stage, key, versions, wall time)</summary>",
+        prov.rows.len()
+    );
+    s.push_str(&prov.html());
+    s.push_str("</details>\n");
     // Lets a headless browser (tests/report.rs) read back how many images
     // actually decoded: it dumps the DOM after the load event.
     s.push_str(
@@ -531,7 +538,14 @@ pub fn markdown(input: &ReportInput, figs: &[Figure]) -> String {
     let _ = writeln!(s, "Program version: {}.\n", input.program_version);
     s.push_str(&wall_per_stage(input).md());
     s.push('\n');
-    s.push_str(&provenance(input).md());
+    let prov = provenance(input);
+    let _ = writeln!(
+        s,
+        "<details><summary>Every stored output read ({} files)</summary>\n",
+        prov.rows.len()
+    );
+    s.push_str(&prov.md());
+    s.push_str("\n</details>\n");
     s
 }
 
