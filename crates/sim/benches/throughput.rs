@@ -30,7 +30,9 @@ fn main() {
             return;
         }
     };
+    eprintln!("after new: {}", rss());
     sim.advance(steps);
+    eprintln!("after warm-up: {}", rss());
     let b0 = sim.list_builds();
     let ck = sim.checkpoint();
     eprintln!(
@@ -74,4 +76,12 @@ fn cpu_seconds() -> f64 {
         }
     }
     ns as f64 * 1e-9
+}
+
+fn rss() -> String {
+    let s = std::fs::read_to_string("/proc/self/status").unwrap_or_default();
+    s.lines()
+        .filter(|l| l.starts_with("VmRSS") || l.starts_with("VmHWM"))
+        .collect::<Vec<_>>()
+        .join(" ")
 }

@@ -145,6 +145,11 @@ impl CellGrid {
     }
 }
 
+/// Per-chunk row buffers of [`build`], kept between builds so that a build
+/// allocates nothing once the buffers have grown (repeated large
+/// allocations fragment the heap and made the resident memory creep up).
+pub type BuildScratch = Vec<(Vec<u32>, Vec<u32>)>;
+
 /// Builds the full list of pairs closer than d_ij + `skin` (minimum image).
 /// One pass: each fixed chunk of particles collects its rows into its own
 /// buffer, and the buffers are concatenated in chunk order (the list's
@@ -152,6 +157,7 @@ impl CellGrid {
 pub fn build(
     list: &mut VerletList,
     grid: &mut Option<CellGrid>,
+    scratch: &mut BuildScratch,
     xv: &[[f64; 4]],
     d: &[f64],
     bx: &LeesEdwards,
@@ -164,13 +170,15 @@ pub fn build(
         g.bin(xv);
     }
     let grid = grid.as_ref();
-    let chunks: Vec<(Vec<u32>, Vec<u32>)> = (0..n.div_ceil(CHUNK))
-        .into_par_iter()
-        .map(|c| {
+    scratch.resize_with(n.div_ceil(CHUNK), Default::default);
+    scratch
+        .par_iter_mut()
+        .enumerate()
+        .for_each(|(c, (counts, js))| {
             let lo = c * CHUNK;
             let hi = (lo + CHUNK).min(n);
-            let mut counts = Vec::with_capacity(hi - lo);
-            let mut js = Vec::with_capacity(8 * (hi - lo));
+            counts.clear();
+            js.clear();
             for i in lo..hi {
                 let before = js.len();
                 let (xi, yi, di) = (xv[i][0], xv[i][1], d[i]);
@@ -191,15 +199,14 @@ pub fn build(
                 }
                 counts.push((js.len() - before) as u32);
             }
-            (counts, js)
-        })
-        .collect();
+        });
     list.start.clear();
     list.start.reserve(n + 1);
     list.start.push(0);
     list.j.clear();
+    list.j.reserve(scratch.iter().map(|c| c.1.len()).sum());
     let mut total = 0u32;
-    for (counts, js) in &chunks {
+    for (counts, js) in scratch.iter() {
         for &k in counts {
             total += k;
             list.start.push(total);

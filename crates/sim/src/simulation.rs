@@ -10,7 +10,7 @@ use crate::forces::{self, Inputs, PairSums};
 use crate::integrator::{HeunVerlet, Integrator};
 use crate::lees_edwards::LeesEdwards;
 use crate::model::{Model, ModelError, StatePoint};
-use crate::neighbours::{self, CHUNK, CellGrid, VerletList};
+use crate::neighbours::{self, BuildScratch, CHUNK, CellGrid, VerletList};
 use crate::observables::{Sample, TimeSeries};
 use crate::potential::{Harmonic, PairForce, PowerLaw};
 use crate::units;
@@ -172,6 +172,7 @@ pub struct Simulation {
     id: Vec<u32>,
     list: VerletList,
     grid: Option<CellGrid>,
+    scratch: BuildScratch,
     samples: TimeSeries,
 }
 
@@ -259,6 +260,9 @@ impl Simulation {
             sim.xv.push([x, y, vx[0], cfg.vy[i]]);
             sim.vel.push([vx[0], cfg.vy[i]]);
         }
+        // The engine holds its own copy now; free this one before the list
+        // build so the peak memory is not the sum of both.
+        drop(cfg);
         sim.rebuild(&bx);
         sim.initial_force(&bx);
         Ok(sim)
@@ -345,6 +349,7 @@ impl Simulation {
             id: (0..n as u32).collect(),
             list: VerletList::default(),
             grid: CellGrid::new(cfg.l, d_max + SKIN),
+            scratch: BuildScratch::new(),
             samples: TimeSeries::default(),
         })
     }
@@ -500,15 +505,24 @@ impl Simulation {
             && let Some(g) = self.grid.as_mut()
         {
             g.bin(&self.xv);
-            let order = g.order().to_vec();
-            permute(&mut self.xv, &order);
-            permute(&mut self.vel, &order);
-            permute(&mut self.acc, &order);
-            permute(&mut self.d, &order);
-            permute(&mut self.inv_m, &order);
-            permute(&mut self.id, &order);
+            let order = g.order();
+            let mut seen = Vec::new();
+            permute_in_place(&mut self.xv, order, &mut seen);
+            permute_in_place(&mut self.vel, order, &mut seen);
+            permute_in_place(&mut self.acc, order, &mut seen);
+            permute_in_place(&mut self.d, order, &mut seen);
+            permute_in_place(&mut self.inv_m, order, &mut seen);
+            permute_in_place(&mut self.id, order, &mut seen);
         }
-        neighbours::build(&mut self.list, &mut self.grid, &self.xv, &self.d, bx, SKIN);
+        neighbours::build(
+            &mut self.list,
+            &mut self.grid,
+            &mut self.scratch,
+            &self.xv,
+            &self.d,
+            bx,
+            SKIN,
+        );
         self.u.iter_mut().for_each(|u| *u = [0.0; 2]);
         self.builds += 1;
         self.build_step = self.step;
@@ -770,7 +784,42 @@ impl Simulation {
     }
 }
 
-fn permute<T: Copy>(v: &mut Vec<T>, order: &[u32]) {
-    let p: Vec<T> = order.iter().map(|&k| v[k as usize]).collect();
-    *v = p;
+/// Reorders `v` so that new slot k holds old slot `order[k]`, following the
+/// permutation's cycles: no second copy of the array (one byte per particle
+/// of bookkeeping in `seen`), so a re-sort costs no memory.
+fn permute_in_place<T: Copy>(v: &mut [T], order: &[u32], seen: &mut Vec<bool>) {
+    seen.clear();
+    seen.resize(v.len(), false);
+    for start in 0..v.len() {
+        if seen[start] {
+            continue;
+        }
+        let first = v[start];
+        let mut k = start;
+        loop {
+            seen[k] = true;
+            let src = order[k] as usize;
+            if src == start {
+                v[k] = first;
+                break;
+            }
+            v[k] = v[src];
+            k = src;
+        }
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn permute_in_place_matches_gather() {
+        let order = [3u32, 0, 4, 1, 2, 5];
+        let old = [10, 11, 12, 13, 14, 15];
+        let mut v = old;
+        permute_in_place(&mut v, &order, &mut Vec::new());
+        let want: Vec<i32> = order.iter().map(|&k| old[k as usize]).collect();
+        assert_eq!(v.to_vec(), want);
+    }
 }
