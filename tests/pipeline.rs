@@ -627,3 +627,63 @@ fn paper_dry_run_prints_the_plan_and_its_cost_without_touching_the_store() {
     assert!(hours > 1e4, "{line}");
     assert!(!e.store.exists(), "dry run created the store");
 }
+
+#[test]
+fn thread_count_does_not_change_any_output() {
+    let cfg = good("medium.toml");
+    let c = cfg.to_str().expect("utf8");
+    let one = env();
+    one.ok(&["--threads", "1", "run", "--config", c]);
+    let two = env();
+    two.ok(&["--threads", "3", "run", "--config", c]);
+    assert_eq!(one.tables(), two.tables());
+    let keys = |e: &Env| -> Vec<String> {
+        Store::open(&e.store)
+            .list()
+            .expect("ls")
+            .into_iter()
+            .map(|x| format!("{}/{}", x.stage, x.key))
+            .collect()
+    };
+    assert_eq!(
+        keys(&one),
+        keys(&two),
+        "same keys, so same content hashes upstream"
+    );
+}
+
+#[test]
+fn store_show_ls_and_gc_from_the_command_line() {
+    let e = env();
+    let cfg = good("tiny.toml");
+    e.run(&cfg);
+    let ls = e.ok(&["store", "ls"]);
+    let avg_key = ls
+        .lines()
+        .find(|l| l.starts_with("averages"))
+        .and_then(|l| l.split_whitespace().nth(1))
+        .expect("averages in ls")
+        .to_string();
+    let show = e.ok(&["store", "show", &avg_key[..10]]);
+    assert!(
+        show.contains("shape: (6, 16)") && show.contains("\"stage\": \"averages\""),
+        "{show}"
+    );
+    // A run of another campaign, then gc for the tiny one: only that goes.
+    let other = e.write_config(
+        "other.toml",
+        "[campaign]\n[campaign.strain]\nmin = 0.1\nmax = 0.2\n[[campaign.group]]\nn = [16]\nphi = [0.83]\ngdot = [1e-3]\n",
+    );
+    e.run(&other);
+    let before = Store::open(&e.store).list().expect("ls").len();
+    let out = e.ok(&["store", "gc", "--config", cfg.to_str().expect("utf8")]);
+    let after = Store::open(&e.store).list().expect("ls").len();
+    assert!(after < before, "{out}");
+    let n = e.log_len();
+    e.run(&cfg);
+    assert!(
+        e.log_since(n).iter().all(|x| x.0 == "reused"),
+        "gc removed a live artefact"
+    );
+    verify_clean(&e);
+}
