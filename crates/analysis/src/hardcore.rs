@@ -36,6 +36,9 @@
 //!   quadrature to the covariance error. μ errors are propagated from σ_p and
 //!   σ_σ as if uncorrelated; p and σ are positively correlated, so this errs
 //!   on the large side.
+//! * `mu_free`: the same law with φ_J free as well, the paper's own fit (its
+//!   φ_J ≈ 0.84308, ων ≈ 0.96 ± 0.19), started from the `mu` fit; reported
+//!   as a cross-check whose (large, correlated) errors show the degeneracy.
 
 use crate::average::Average;
 use crate::fit::lm::{LmSettings, weighted_lm};
@@ -211,15 +214,20 @@ pub enum Quantity {
     I,
     /// Friction law μ = μ_J + C_μ (φ_J − φ)^{ων}; exponent = ων.
     Mu,
+    /// The same law with φ_J free too, as the paper fitted it (its φ_J ≈
+    /// 0.84308, ων ≈ 0.96 ± 0.19): degenerate near ων ≈ 1, so it is a
+    /// cross-check beside `mu`, not the estimate; its errors show how much.
+    MuFree,
 }
 
 impl Quantity {
-    /// `I` or `mu`, the `quantity` column of `hardcore.csv`.
+    /// `I`, `mu` or `mu_free`, the `quantity` column of `hardcore.csv`.
     #[must_use]
     pub fn name(self) -> &'static str {
         match self {
             Quantity::I => "I",
             Quantity::Mu => "mu",
+            Quantity::MuFree => "mu_free",
         }
     }
 }
@@ -284,6 +292,7 @@ impl HardcoreFit {
             phi_j_source: match quantity {
                 Quantity::I => "free",
                 Quantity::Mu => "fixed_from_I",
+                Quantity::MuFree => "free",
             },
             outcome,
         }
@@ -295,7 +304,7 @@ impl HardcoreFit {
 pub struct HardcoreResult {
     /// Every φ of the chosen N with its verdict, ascending φ.
     pub points: Vec<HardcorePoint>,
-    /// The `I` row, then the `mu` row.
+    /// The `I` row, the `mu` row, the `mu_free` cross-check row.
     pub fits: Vec<HardcoreFit>,
 }
 
@@ -469,7 +478,7 @@ fn fit_i(pts: &[&HardcorePoint]) -> Small {
         j[2] = 1.0;
         lnc + u.ln() / a
     };
-    run_lm(&model, &y, &e, &best.1)
+    at_wall(run_lm(&model, &y, &e, &best.1), 0, phi_max)
 }
 
 /// Fits μ = μ_J + C_μ (φ_J − φ)^{ων} at fixed φ_J. Parameters (μ_J, C_μ, ων).
@@ -498,6 +507,19 @@ fn fit_mu(pts: &[&HardcorePoint], phi_j: f64) -> Small {
         muj + cmu * t
     };
     run_lm(&model, &y, &e, &best.1)
+}
+
+/// A φ_J that ran onto the highest fitted φ sits on the clamp's wall (u ≈ 0
+/// there), not at a minimum: its "converged" numbers and tiny errors are
+/// meaningless, so the fit is reported as failed.
+fn at_wall(mut fit: Small, k_phi_j: usize, phi_max: f64) -> Small {
+    if fit.outcome.is_ok() && fit.params[k_phi_j] - phi_max <= 1e-9 {
+        fit.outcome = Outcome::Failed(format!(
+            "φ_J = {:.6} ran onto the highest fitted φ = {phi_max}: a boundary, not a minimum",
+            fit.params[k_phi_j]
+        ));
+    }
+    fit
 }
 
 /// Weighted straight line y = b0 + b1 x: (b0, b1, χ²); `None` if degenerate.
@@ -617,10 +639,61 @@ pub fn analyse(avgs: &[Average], s: &HardcoreSettings) -> Result<HardcoreResult,
         mu_row(&used, phi_j, phi_j_err)
     };
     fill_range(&mut fit_row_mu, &used);
+    let mut fit_row_free = if fit_row_mu.outcome.is_ok() && used.len() >= 5 {
+        mu_free_row(&used, &fit_row_mu)
+    } else {
+        HardcoreFit::empty(
+            Quantity::MuFree,
+            Outcome::Empty(if fit_row_mu.outcome.is_ok() {
+                format!("{} points: 4 parameters need >= 5", used.len())
+            } else {
+                format!(
+                    "no fixed-φ_J μ fit to start from: {}",
+                    fit_row_mu.outcome.reason()
+                )
+            }),
+        )
+    };
+    fill_range(&mut fit_row_free, &used);
     Ok(HardcoreResult {
         points,
-        fits: vec![fit_row_i, fit_row_mu],
+        fits: vec![fit_row_i, fit_row_mu, fit_row_free],
     })
+}
+
+/// μ = μ_J + C_μ (φ_J − φ)^{ων} with (μ_J, C_μ, ων, φ_J) all free, started
+/// from the fixed-φ_J fit.
+fn mu_free_row(used: &[&HardcorePoint], fixed: &HardcoreFit) -> HardcoreFit {
+    let phi: Vec<f64> = used.iter().map(|p| p.phi).collect();
+    let y: Vec<f64> = used.iter().map(|p| p.mu).collect();
+    let e: Vec<f64> = used.iter().map(|p| p.mu_err).collect();
+    let model = |k: usize, p: &[f64], j: &mut [f64]| -> f64 {
+        let (muj, cmu, on, pj) = (p[0], p[1], p[2], p[3]);
+        // Clamped as in the I fit: φ_J below a point is a wall, not a NaN.
+        let u = (pj - phi[k]).max(1e-300);
+        let t = u.powf(on);
+        j[0] = 1.0;
+        j[1] = t;
+        j[2] = cmu * t * u.ln();
+        j[3] = cmu * on * t / u;
+        muj + cmu * t
+    };
+    let start = [fixed.mu_j, fixed.amplitude, fixed.exponent, fixed.phi_j];
+    let phi_max = phi.iter().copied().fold(f64::MIN, f64::max);
+    let fit = at_wall(run_lm(&model, &y, &e, &start), 3, phi_max);
+    let mut row = HardcoreFit::empty(Quantity::MuFree, fit.outcome.clone());
+    if fit.outcome.is_ok() {
+        row.mu_j = fit.params[0];
+        row.mu_j_err = fit.errs[0];
+        row.amplitude = fit.params[1];
+        row.amplitude_err = fit.errs[1];
+        row.exponent = fit.params[2];
+        row.exponent_err = fit.errs[2];
+        row.phi_j = fit.params[3];
+        row.phi_j_err = fit.errs[3];
+        row.chi2_dof = fit.chi2_dof;
+    }
+    row
 }
 
 fn fill_range(row: &mut HardcoreFit, used: &[&HardcorePoint]) {

@@ -177,6 +177,51 @@ fn hardcore_recovers_phij_a_and_omega_nu_within_3_sigma() {
 }
 
 #[test]
+fn hardcore_free_phij_friction_fit_is_a_wider_cross_check() {
+    // DESIGN's warning made visible: with φ_J free the fit is degenerate
+    // near ων = 1; on these data φ_J mostly runs onto the highest φ (a
+    // boundary the fit must report as failed, not as a tiny error bar) or
+    // does not converge. When it does converge it must be right within its
+    // (wider) errors.
+    let (mut ok, mut wall) = (0, 0);
+    for seed in 1..=6 {
+        let res = hardcore::analyse(&hardcore_data(seed), &HardcoreSettings::default())
+            .expect("synthetic input");
+        let (mu, free) = (&res.fits[1], &res.fits[2]);
+        assert_eq!(free.quantity, Quantity::MuFree);
+        assert_eq!(free.phi_j_source, "free");
+        if !free.outcome.is_ok() {
+            assert_eq!(free.outcome.status(), "failed");
+            assert!(free.exponent.is_nan(), "no number from a failed fit");
+            wall += usize::from(free.outcome.reason().contains("boundary"));
+            continue;
+        }
+        ok += 1;
+        assert!(
+            within_sigma(free.exponent, OMEGA_NU, free.exponent_err, 3.0),
+            "seed {seed}: ων {} ± {}",
+            free.exponent,
+            free.exponent_err
+        );
+        assert!(
+            within_sigma(free.phi_j, PHI_J, free.phi_j_err, 3.0),
+            "seed {seed}: φ_J {} ± {}",
+            free.phi_j,
+            free.phi_j_err
+        );
+        assert!(
+            free.exponent_err > mu.exponent_err,
+            "freeing φ_J must widen the ων error: {} vs {}",
+            free.exponent_err,
+            mu.exponent_err
+        );
+    }
+    // Both branches are exercised on these seeds (observed: 1 ok, the
+    // boundary guard fires on several).
+    assert!(ok >= 1 && wall >= 1, "ok {ok}, boundary {wall}");
+}
+
+#[test]
 fn hardcore_selection_excludes_points_where_bp_varies_with_gdot() {
     let res = hardcore::analyse(&hardcore_data(7), &HardcoreSettings::default())
         .expect("synthetic input");
