@@ -238,8 +238,15 @@ impl SlurmApi for SlurmCli {
         match run_cmd(Command::new("scontrol").args(["show", "job", job]), None) {
             Ok(out) => Ok(parse::scontrol_jobs(&out)),
             // "Invalid job id specified": older than MinJobAge.
+            // "Invalid job id specified": older than MinJobAge. Accounting
+            // (sacct) still knows it where the cluster has slurmdbd; where it
+            // has none, sacct fails and the job is reported as lost.
             Err(SlurmError::Command { stderr, .. }) if stderr.contains("Invalid job id") => {
-                Ok(Vec::new())
+                let mut sacct = Command::new("sacct");
+                sacct.args(["-n", "-P", "-X", "-j", job, "--format=JobID,State,ExitCode"]);
+                Ok(run_cmd(&mut sacct, None)
+                    .map(|out| parse::sacct(&out))
+                    .unwrap_or_default())
             }
             Err(e) => Err(e),
         }

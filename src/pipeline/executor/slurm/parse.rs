@@ -285,6 +285,26 @@ pub fn jobcomp(text: &str) -> Vec<JobRecord> {
         .collect()
 }
 
+/// Parses `sacct -n -P -X --format=JobID,State,ExitCode` (one `|`-separated
+/// line per job or array task) into records with the scontrol field names.
+#[must_use]
+pub fn sacct(stdout: &str) -> Vec<JobRecord> {
+    stdout
+        .lines()
+        .filter_map(|l| {
+            let f: Vec<&str> = l.trim().split('|').collect();
+            let [id, state, exit] = f.as_slice() else {
+                return None;
+            };
+            let mut rec = JobRecord::default();
+            rec.fields.insert("JobId".into(), (*id).to_string());
+            rec.fields.insert("JobState".into(), (*state).to_string());
+            rec.fields.insert("ExitCode".into(), (*exit).to_string());
+            Some(rec)
+        })
+        .collect()
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;
@@ -373,6 +393,18 @@ JobId=4 JobName=dep
         );
         assert_eq!(jobs[1].state(), Some(JobState::Cancelled));
         assert_eq!(jobs[1].get("Reason"), Some("DependencyNeverSatisfied"));
+    }
+
+    #[test]
+    fn sacct_lines() {
+        // `sacct -n -P -X -j 12_3 --format=JobID,State,ExitCode` on a cluster
+        // with accounting; a line with a missing field is skipped.
+        let recs = sacct("12_3|CANCELLED by 0|0:0\n13|TIMEOUT|0:15\nbad|line\n");
+        assert_eq!(recs.len(), 2);
+        assert_eq!(recs[0].get("JobId"), Some("12_3"));
+        assert_eq!(recs[0].state(), Some(JobState::Cancelled));
+        assert_eq!(recs[1].state(), Some(JobState::Timeout));
+        assert_eq!(recs[1].exit_code(), Some((0, 15)));
     }
 
     #[test]
