@@ -60,8 +60,9 @@ pub struct RunSpec {
     pub point: StatePoint,
     pub init: Init,
     pub length: Length,
-    /// Strain between samples (default 1e-3). At γ̇ = 0 it is read as a time
-    /// interval (strain does not advance).
+    /// Strain between samples (default 1e-3), rounded to a whole number of
+    /// steps (≥ 1). At γ̇ = 0 it is read as a time interval (strain does not
+    /// advance). `Length::Strain` is rounded to whole steps the same way.
     pub sample_every: f64,
 }
 
