@@ -317,9 +317,17 @@ pub fn print_status(global: &Global, config: &Config, plan: &Plan) -> anyhow::Re
     let ctx = campaign.context(SlurmConfig::default())?;
     let executor = SlurmExecutor::new(ctx, campaign.identity(), None);
     let work = executor.work(plan);
-    let states = slurm::status(&work, &executor.ctx, &mut SlurmCli)?;
-    println!("slurm (queue, store and submission records):");
-    print_states(&states);
+    match slurm::status(&work, &executor.ctx, &mut SlurmCli) {
+        Ok(states) => {
+            println!("slurm (queue, store and submission records):");
+            print_states(&states);
+        }
+        // Off the cluster (or with the controller down) the store's view
+        // above is still right; say why the queue's is missing.
+        Err(e) => println!(
+            "slurm: jobs were submitted from this store, but the queue cannot be read: {e}"
+        ),
+    }
     Ok(())
 }
 
