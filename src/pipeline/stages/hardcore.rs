@@ -5,7 +5,9 @@
 //! Tables:
 //! - `hardcore` (primary, `hardcore.csv`): one row per law, `quantity` = `I`
 //!   (exponent a; also C, β = 2/a) or `mu` (exponent ων; also μ_J, C_μ; φ_J
-//!   fixed from the I fit, `phiJ_source` = `fixed_from_I`). Rows whose fit is
+//!   fixed from the I fit, `phiJ_source` = `fixed_from_I`), then `mu_free`
+//!   (the same law with φ_J free, the paper's own fit: a cross-check that is
+//!   often `failed` because of the φ_J–μ_J degeneracy). Rows whose fit is
 //!   empty or failed carry NaN numbers and `status`/`reason`; when neither law
 //!   could be fitted the table's `reason` metadata says why as well.
 //! - `hardcore_points`: every φ of the chosen N with its verdict
@@ -66,7 +68,7 @@ pub struct Hardcore;
 impl Stage for Hardcore {
     type Settings = Settings;
     const NAME: &'static str = "hardcore";
-    const VERSION: &'static str = "1.1.0";
+    const VERSION: &'static str = "1.2.0";
     const SETTINGS: &'static str = "hardcore";
     const INPUTS: &'static [&'static str] = &["averages"];
 
@@ -140,7 +142,8 @@ fn fits_table(fits: &[HardcoreFit]) -> Result<Table, TableError> {
     let c = Cols::new("hardcore")
         .s(
             "quantity",
-            "I: dilatancy law I = C(φ_J − φ)^{1/a}; mu: friction law μ = μ_J + C_μ(φ_J − φ)^{ων}",
+            "I: dilatancy law I = C(φ_J − φ)^{1/a}; mu: friction law μ = μ_J + C_μ(φ_J − φ)^{ων} at the I fit's φ_J; \
+             mu_free: the same with φ_J free (cross-check)",
             fits.iter().map(|f| f.quantity.name().to_owned()).collect(),
         )
         .f(
@@ -335,9 +338,9 @@ pub(crate) mod tests {
             assert!(t.has_column(c), "missing {c}");
         }
         let q = t.str("quantity").expect("quantity");
-        assert_eq!(q, ["I", "mu"]);
+        assert_eq!(q, ["I", "mu", "mu_free"]);
         let st = t.str("status").expect("status");
-        assert_eq!(st, ["ok", "ok"], "{:?}", t.str("reason"));
+        assert_eq!(st[..2], ["ok", "ok"], "{:?}", t.str("reason"));
         // Exact data: φ_J and a are recovered to far better than 1e-3.
         let phij = t.f64("phiJ").expect("phiJ");
         assert!((phij[0] - 0.84335).abs() < 1e-4, "{}", phij[0]);
@@ -356,7 +359,10 @@ pub(crate) mod tests {
             BTreeMap::from([("averages".to_string(), &avg[..])]),
         );
         let t = &out[0];
-        assert_eq!(t.str("status").expect("status"), ["empty", "empty"]);
+        assert_eq!(
+            t.str("status").expect("status"),
+            ["empty", "empty", "empty"]
+        );
         let why = t.reason().expect("reason metadata");
         assert!(why.contains("hard-core points"), "{why}");
     }
