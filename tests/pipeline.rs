@@ -591,7 +591,7 @@ fn outputs_of_other_code_are_reported_stale_and_not_rerun() {
     );
     let n = e.log_len();
     let out = e.run(&cfg);
-    assert!(out.contains("stale by code"), "{out}");
+    assert!(out.contains("stale by code: 1 cached outputs"), "{out}");
     let ev = e.log_since(n);
     assert!(
         ev.iter().all(|x| x.0 == "reused"),

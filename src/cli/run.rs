@@ -77,13 +77,25 @@ pub fn print_plan(plan: &Plan) {
             c(Status::Pending)
         );
     }
-    for i in plan.items.iter().filter(|i| i.status == Status::Stale) {
+    let stale: Vec<_> = plan
+        .items
+        .iter()
+        .filter(|i| i.status == Status::Stale)
+        .collect();
+    if !stale.is_empty() {
         println!(
-            "stale by code (kept, not rerun; bump the stage version or delete it to recompute): {} {} {}",
-            i.stage,
-            i.label,
-            i.key.as_deref().unwrap_or("")
+            "stale by code: {} cached outputs were made by other source; they are kept, not rerun \
+             (bump the stage's version or delete them to recompute; `jamming status` lists them)",
+            stale.len()
         );
+        for i in stale.iter().take(3) {
+            println!(
+                "  e.g. {} {} {}",
+                i.stage,
+                i.label,
+                i.key.as_deref().unwrap_or("")
+            );
+        }
     }
     let ps = plan.particle_steps_to_run();
     println!(

@@ -17,6 +17,9 @@ pub struct Args {
     /// Preset.
     #[arg(long)]
     pub preset: Option<String>,
+    /// List every artefact that is stale by code (default: the first 20).
+    #[arg(long)]
+    pub all: bool,
 }
 
 pub fn run(global: &Global, args: Args) -> anyhow::Result<()> {
@@ -64,8 +67,15 @@ pub fn run(global: &Global, args: Args) -> anyhow::Result<()> {
     for (s, (n, st)) in &by_stage {
         println!("  {s:<16} {n:>6} artefacts, {st:>6} stale by code");
     }
-    for s in &stale {
+    let shown = if args.all { stale.len() } else { 20 };
+    for s in stale.iter().take(shown) {
         println!("  stale by code: {s}");
+    }
+    if stale.len() > shown {
+        println!(
+            "  … and {} more stale by code (`jamming status --all` lists every one)",
+            stale.len() - shown
+        );
     }
     // Queued / running / done / failed per unit, when jobs were submitted.
     super::exec::print_status(global, &config, &plan)?;
