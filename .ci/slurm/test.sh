@@ -72,7 +72,8 @@ t_same_hashes() {
   "$JAMMING" --store "$WORK/slurm" --reports "$WORK/slurm-reports" run --preset smoke --executor slurm \
     >"$WORK/submit2.out" 2>&1 || { cat "$WORK/submit2.out"; return 1; }
   cat "$WORK/submit1.out" "$WORK/submit2.out"
-  grep -q 'submitted 0 jobs' "$WORK/submit2.out" || { log "second submission while queued submitted jobs"; return 1; }
+  grep -q 'submitted 0 jobs' "$WORK/submit2.out" && grep -q 'already queued or running' "$WORK/submit2.out" \
+    || { log "second submission while queued submitted jobs (or did not see them queued)"; return 1; }
   slurm_run "$WORK/slurm" --reports "$WORK/slurm-reports" >"$WORK/wait.out" 2>&1 || { cat "$WORK/wait.out"; return 1; }
   grep -q 'submitted 0 jobs' "$WORK/wait.out" || { log "waiting run submitted jobs"; cat "$WORK/wait.out"; return 1; }
   hashes "$WORK/slurm" >"$WORK/slurm.hashes"

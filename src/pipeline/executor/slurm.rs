@@ -965,6 +965,54 @@ mod tests {
     }
 
     #[test]
+    fn plan_units_become_work_done_only_when_every_item_is_stored() {
+        use crate::pipeline::PlanItem;
+        let item = |unit: &str, status| PlanItem {
+            unit: unit.into(),
+            stage: "s".into(),
+            label: String::new(),
+            key: None,
+            status,
+            particle_steps: 0,
+        };
+        let plan = Plan {
+            items: vec![
+                item("chain/a", Status::Cached),
+                item("chain/a", Status::Stale),
+                item("chain/b", Status::Cached),
+                item("chain/b", Status::Pending),
+                item("import", Status::Cached),
+                item("analysis", Status::Cached),
+            ],
+            units: vec![
+                "chain/a".into(),
+                "chain/b".into(),
+                "import".into(),
+                "analysis".into(),
+            ],
+            throughput: 1.0,
+        };
+        let w = work_from_plan(&plan, &["store", "cfg"]);
+        let t: Vec<(&str, bool)> = w
+            .chains
+            .iter()
+            .map(|u| (u.target.as_str(), u.done))
+            .collect();
+        assert_eq!(
+            t,
+            vec![("chain/a", true), ("chain/b", false)],
+            "import is the analysis job's"
+        );
+        assert_eq!(w.analysis.target, ANALYSIS_UNIT);
+        assert!(
+            !w.analysis.done,
+            "a pending chain item keeps the analysis undone"
+        );
+        let other = work_from_plan(&plan, &["other store", "cfg"]);
+        assert_ne!(w.chains[0].id, other.chains[0].id, "ids separate stores");
+    }
+
+    #[test]
     fn bad_option_is_refused_before_any_submission() {
         let dir = tempfile::tempdir().expect("tempdir");
         let mut api = FakeSlurm::default();
