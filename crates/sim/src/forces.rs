@@ -1,10 +1,16 @@
-//! Contact forces, gathered per particle.
+//! Contact forces from the half neighbour list, each pair computed once.
 //!
-//! Particle i sums f_ij over its own neighbour list in list order and writes
-//! only its own acceleration (and velocity): no scatter, no atomics, so each
-//! force is one fixed sequence of floating-point operations whatever the
-//! thread count. Global sums (stress, energy, contacts) are formed per fixed
-//! chunk of particles ([`CHUNK`]) and the chunks are added in index order.
+//! Determinism without atomics: the force on particle i is the fixed sequence
+//! 0 − f_{p₁} − f_{p₂} − … + f_{q₁} + f_{q₂} + …, where p₁ < p₂ < … are the
+//! pairs (k, i) with k < i (in list order) and q₁, q₂, … the pairs of i's own
+//! row. One thread gets exactly that sequence by walking the rows in order
+//! and scattering −f to the partner j > i (whose sum is not finished yet);
+//! several threads compute every pair force into a per-pair buffer, in fixed
+//! chunks, and then gather each particle's sum in the same order through the
+//! reverse index of the list. Both paths run the same pair function, so the
+//! forces are bit-identical for any thread count. Global sums (stress,
+//! energy, contacts) are formed per fixed chunk of rows ([`CHUNK`]) and the
+//! chunks are added in index order, on both paths.
 //!
 //! For the pair (i, j) with minimum-image separation r_ij (Lees–Edwards offset
 //! of the *same* step as the positions), on overlap r < d_ij:
@@ -45,6 +51,19 @@ impl PairSums {
         self.contacts += o.contacts;
         self.abs_force += o.abs_force;
     }
+
+    /// From sums over unordered pairs to the both-sides convention
+    /// (doubling is exact in floating point).
+    fn doubled(mut self) -> Self {
+        for k in 0..3 {
+            self.el[k] *= 2.0;
+            self.dis[k] *= 2.0;
+        }
+        self.energy *= 2.0;
+        self.contacts *= 2;
+        self.abs_force *= 2.0;
+        self
+    }
 }
 
 /// Read-only inputs of a force evaluation.
@@ -58,89 +77,125 @@ pub(crate) struct Inputs<'a> {
     pub kd: f64,
 }
 
-/// Total force on i from the partners `js`; pair sums into `sums` when
-/// `STRESS`.
+/// Force on i from j (zero unless they overlap); pair sums into `sums` when
+/// `STRESS`. For a cheap potential the overlap test is a select, not a
+/// branch: about a third of the list entries do not touch, in no pattern the
+/// branch predictor could learn, and computing them anyway is cheaper than
+/// the mispredictions.
 #[inline(always)]
-fn gather_one<P: PairForce, const STRESS: bool>(
+fn pair<P: PairForce, const STRESS: bool>(
     pot: P,
     inp: &Inputs<'_>,
-    i: usize,
-    js: impl Iterator<Item = usize>,
+    pi: [f64; 4],
+    di: f64,
+    j: usize,
     sums: &mut PairSums,
 ) -> [f64; 2] {
-    let pi = inp.xv[i];
-    let di = inp.d[i];
-    let (mut fx, mut fy) = (0.0, 0.0);
-    for j in js {
-        debug_assert!(j < inp.xv.len() && j < inp.d.len());
-        // SAFETY: j comes from the neighbour list or from 0..N; every list
-        // entry is < N by construction (`neighbours::build`) or by the check
-        // in `Simulation::resume`, and `xv`, `d` have N entries.
-        let (pj, dj) = unsafe { (*inp.xv.get_unchecked(j), *inp.d.get_unchecked(j)) };
-        let (dx, dy, dvx) = inp.bx.image(pi[0] - pj[0], pi[1] - pj[1], pi[2] - pj[2]);
-        let dvy = pi[3] - pj[3];
-        let dij = 0.5 * (di + dj);
-        let r2 = dx * dx + dy * dy;
-        if r2 >= dij * dij {
-            continue;
-        }
-        let r = r2.sqrt();
-        let inv_dr = 1.0 / (dij * r);
-        let inv_r = dij * inv_dr;
-        let (fel, v) = pot.force_energy(r, r * inv_dr);
-        let fdis = -inp.kd * (dvx * dx + dvy * dy) * inv_r;
-        let f = (fel + fdis) * inv_r;
-        fx += f * dx;
-        fy += f * dy;
-        if STRESS {
-            let el = fel * inv_r;
-            let ds = fdis * inv_r;
-            sums.el[0] += el * dx * dx;
-            sums.el[1] += el * dy * dy;
-            sums.el[2] += el * dx * dy;
-            sums.dis[0] += ds * dx * dx;
-            sums.dis[1] += ds * dy * dy;
-            sums.dis[2] += ds * dx * dy;
-            sums.energy += v;
-            sums.contacts += 1;
-            sums.abs_force += (fel + fdis).abs();
-        }
+    debug_assert!(j < inp.xv.len() && j < inp.d.len());
+    // SAFETY: j comes from the neighbour list or from 0..N; every list
+    // entry is < N by construction (`neighbours::build`) or by the check
+    // in `Simulation::resume`, and `xv`, `d` have N entries.
+    let (pj, dj) = unsafe { (*inp.xv.get_unchecked(j), *inp.d.get_unchecked(j)) };
+    let (dx, dy, dvx) = inp.bx.image(pi[0] - pj[0], pi[1] - pj[1], pi[2] - pj[2]);
+    let dvy = pi[3] - pj[3];
+    let dij = 0.5 * (di + dj);
+    let r2 = dx * dx + dy * dy;
+    let touch = r2 < dij * dij;
+    if !P::CHEAP && !touch {
+        return [0.0, 0.0];
     }
-    [fx, fy]
+    let r = r2.sqrt();
+    let inv_dr = 1.0 / (dij * r);
+    let inv_r = dij * inv_dr;
+    let (fel, v) = pot.force_energy(r, r * inv_dr);
+    let fdis = -inp.kd * (dvx * dx + dvy * dy) * inv_r;
+    // Outside contact the values above may be anything (even NaN for
+    // coincident centres); the selects discard them.
+    let f = if touch { (fel + fdis) * inv_r } else { 0.0 };
+    if STRESS {
+        let el = if touch { fel * inv_r } else { 0.0 };
+        let ds = if touch { fdis * inv_r } else { 0.0 };
+        sums.el[0] += el * dx * dx;
+        sums.el[1] += el * dy * dy;
+        sums.el[2] += el * dx * dy;
+        sums.dis[0] += ds * dx * dx;
+        sums.dis[1] += ds * dy * dy;
+        sums.dis[2] += ds * dx * dy;
+        sums.energy += if touch { v } else { 0.0 };
+        sums.contacts += u64::from(touch);
+        sums.abs_force += if touch { (fel + fdis).abs() } else { 0.0 };
+    }
+    [f * dx, f * dy]
 }
 
-/// New accelerations from the neighbour list. With `KICK`, also completes the
-/// step: v ← kick(v, a_old, a_new); without, only sets a (the initial force).
-pub(crate) fn evaluate<P: PairForce, I: Integrator, const KICK: bool, const STRESS: bool>(
+/// One thread: rows in order, −f scattered to the partner, and `done(i, F_i)`
+/// called as soon as particle i's sum is complete (all its pairs with k < i
+/// came in earlier rows). `force` is scratch of N entries.
+fn serial<P: PairForce, const STRESS: bool>(
     pot: P,
-    integ: I,
-    inp: Inputs<'_>,
+    inp: &Inputs<'_>,
     list: &VerletList,
-    vel: &mut [[f64; 2]],
-    acc: &mut [[f64; 2]],
-    dt: f64,
+    force: &mut Vec<[f64; 2]>,
+    mut done: impl FnMut(usize, [f64; 2]),
 ) -> PairSums {
-    let partial: Vec<PairSums> = vel
-        .par_chunks_mut(CHUNK)
-        .zip(acc.par_chunks_mut(CHUNK))
-        .enumerate()
-        .map(|(c, (vc, ac))| {
+    let n = inp.xv.len();
+    force.clear();
+    force.resize(n, [0.0; 2]);
+    let mut total = PairSums::default();
+    for lo in (0..n).step_by(CHUNK) {
+        let mut sums = PairSums::default();
+        for i in lo..(lo + CHUNK).min(n) {
+            let (pi, di) = (inp.xv[i], inp.d[i]);
+            let mut acc = force[i];
+            for &j in list.of(i) {
+                let j = j as usize;
+                let f = pair::<P, STRESS>(pot, inp, pi, di, j, &mut sums);
+                acc[0] += f[0];
+                acc[1] += f[1];
+                debug_assert!(j > i && j < n);
+                // SAFETY: list entries are < N (see `pair`) and `force` has N.
+                let fj = unsafe { force.get_unchecked_mut(j) };
+                fj[0] -= f[0];
+                fj[1] -= f[1];
+            }
+            done(i, acc);
+        }
+        total.add(&sums);
+    }
+    total.doubled()
+}
+
+/// Several threads, phase 1: every pair force into `pf` (one entry per list
+/// entry), per fixed chunk of rows; returns the per-chunk pair sums in order.
+fn pair_forces<P: PairForce, const STRESS: bool>(
+    pot: P,
+    inp: &Inputs<'_>,
+    list: &VerletList,
+    pf: &mut Vec<[f64; 2]>,
+) -> PairSums {
+    let n = inp.xv.len();
+    pf.clear();
+    pf.resize(list.j.len(), [0.0; 2]);
+    let mut slices = Vec::with_capacity(n.div_ceil(CHUNK));
+    let mut rest = pf.as_mut_slice();
+    for lo in (0..n).step_by(CHUNK) {
+        let hi = (lo + CHUNK).min(n);
+        let len = (list.start[hi] - list.start[lo]) as usize;
+        let (a, b) = rest.split_at_mut(len);
+        slices.push((lo, a));
+        rest = b;
+    }
+    let partial: Vec<PairSums> = slices
+        .into_par_iter()
+        .map(|(lo, out)| {
             let mut sums = PairSums::default();
-            for (k, (v, a)) in vc.iter_mut().zip(ac.iter_mut()).enumerate() {
-                let i = c * CHUNK + k;
-                let f = gather_one::<P, STRESS>(
-                    pot,
-                    &inp,
-                    i,
-                    list.of(i).iter().map(|&j| j as usize),
-                    &mut sums,
-                );
-                let im = inp.inv_m[i];
-                let a_new = [f[0] * im, f[1] * im];
-                if KICK {
-                    *v = integ.kick(*v, *a, a_new, dt);
+            let base = list.start[lo] as usize;
+            for i in lo..(lo + CHUNK).min(n) {
+                let (pi, di) = (inp.xv[i], inp.d[i]);
+                let s = list.start[i] as usize - base;
+                for (k, &j) in list.of(i).iter().enumerate() {
+                    out[s + k] = pair::<P, STRESS>(pot, inp, pi, di, j as usize, &mut sums);
                 }
-                *a = a_new;
             }
             sums
         })
@@ -149,7 +204,66 @@ pub(crate) fn evaluate<P: PairForce, I: Integrator, const KICK: bool, const STRE
     for p in &partial {
         total.add(p);
     }
-    total
+    total.doubled()
+}
+
+/// Phase 2: particle i's sum from the pair buffer, in the serial order.
+#[inline(always)]
+fn gathered(list: &VerletList, pf: &[[f64; 2]], i: usize) -> [f64; 2] {
+    let mut s = [0.0; 2];
+    for &p in list.reverse_of(i) {
+        let f = pf[p as usize];
+        s[0] -= f[0];
+        s[1] -= f[1];
+    }
+    let row = list.start[i] as usize..list.start[i + 1] as usize;
+    for f in &pf[row] {
+        s[0] += f[0];
+        s[1] += f[1];
+    }
+    s
+}
+
+/// New accelerations from the neighbour list. With `KICK`, also completes the
+/// step: v ← kick(v, a_old, a_new); without, only sets a (the initial force).
+/// `scratch` holds the per-particle (one thread) or per-pair (several)
+/// partial forces between calls.
+#[allow(clippy::too_many_arguments)]
+pub(crate) fn evaluate<P: PairForce, I: Integrator, const KICK: bool, const STRESS: bool>(
+    pot: P,
+    integ: I,
+    inp: Inputs<'_>,
+    list: &VerletList,
+    vel: &mut [[f64; 2]],
+    acc: &mut [[f64; 2]],
+    scratch: &mut Vec<[f64; 2]>,
+    dt: f64,
+) -> PairSums {
+    let finish = |i: usize, f: [f64; 2], v: &mut [f64; 2], a: &mut [f64; 2]| {
+        let im = inp.inv_m[i];
+        let a_new = [f[0] * im, f[1] * im];
+        if KICK {
+            *v = integ.kick(*v, *a, a_new, dt);
+        }
+        *a = a_new;
+    };
+    if rayon::current_num_threads() == 1 {
+        return serial::<P, STRESS>(pot, &inp, list, scratch, |i, f| {
+            finish(i, f, &mut vel[i], &mut acc[i]);
+        });
+    }
+    let sums = pair_forces::<P, STRESS>(pot, &inp, list, scratch);
+    let pf = &scratch[..];
+    vel.par_chunks_mut(CHUNK)
+        .zip(acc.par_chunks_mut(CHUNK))
+        .enumerate()
+        .for_each(|(c, (vc, ac))| {
+            for (k, (v, a)) in vc.iter_mut().zip(ac.iter_mut()).enumerate() {
+                let i = c * CHUNK + k;
+                finish(i, gathered(list, pf, i), v, a);
+            }
+        });
+    sums
 }
 
 /// Forces (not accelerations) and pair sums from the list or, with `brute`,
@@ -161,21 +275,19 @@ pub(crate) fn diagnose<P: PairForce>(
     brute: bool,
 ) -> (Vec<[f64; 2]>, PairSums) {
     let n = inp.xv.len();
-    let mut sums = PairSums::default();
-    let f = (0..n)
-        .map(|i| {
-            if brute {
-                gather_one::<P, true>(pot, &inp, i, (0..n).filter(|&j| j != i), &mut sums)
-            } else {
-                gather_one::<P, true>(
-                    pot,
-                    &inp,
-                    i,
-                    list.of(i).iter().map(|&j| j as usize),
-                    &mut sums,
-                )
+    let mut f = vec![[0.0; 2]; n];
+    if brute {
+        let mut sums = PairSums::default();
+        for (i, fi) in f.iter_mut().enumerate() {
+            let (pi, di) = (inp.xv[i], inp.d[i]);
+            for j in (0..n).filter(|&j| j != i) {
+                let fij = pair::<P, true>(pot, &inp, pi, di, j, &mut sums);
+                fi[0] += fij[0];
+                fi[1] += fij[1];
             }
-        })
-        .collect();
+        }
+        return (f, sums);
+    }
+    let sums = serial::<P, true>(pot, &inp, list, &mut Vec::new(), |i, fi| f[i] = fi);
     (f, sums)
 }

@@ -1,10 +1,10 @@
 //! Cell list and Verlet (neighbour) list under Lees–Edwards boundaries.
 //!
-//! The Verlet list is *full*: every pair appears once in the list of each of
-//! its two particles. That costs twice the pair evaluations of a half list
-//! but lets each particle gather its own force with no scatter and no atomics,
-//! in an order fixed by the list alone, which is what makes the forces
-//! bit-identical for any thread count.
+//! The Verlet list is a *half* list: every pair (i, j) appears once, in the
+//! row of i < j, so each pair force is computed once. A reverse index (for
+//! each j, the list entries naming it, ascending) lets `forces` gather each
+//! particle's sum in a fixed order on several threads, which is what makes
+//! the forces bit-identical for any thread count.
 //!
 //! # When to rebuild (proof sketch)
 //!
@@ -34,21 +34,66 @@ use crate::lees_edwards::LeesEdwards;
 /// per-chunk partial sum) does not depend on the number of threads.
 pub const CHUNK: usize = 512;
 
-/// The full neighbour list in compressed rows: the neighbours of particle i
-/// are `j[start[i]..start[i + 1]]`, every `j < start.len() - 1` (the engine
-/// relies on that for unchecked indexing; `Simulation::resume` verifies it).
+/// The half neighbour list in compressed rows: the neighbours of particle i
+/// are `j[start[i]..start[i + 1]]`, every one with `i < j < start.len() - 1`
+/// (the engine relies on that for unchecked indexing and for the order of
+/// its sums; `Simulation::resume` verifies it).
 #[derive(Debug, Clone, Default, PartialEq)]
 pub struct VerletList {
     pub start: Vec<u32>,
     pub j: Vec<u32>,
+    /// Reverse index: entries `rev[rev_start[j]..rev_start[j + 1]]` are the
+    /// positions p (ascending) with `self.j[p] == j`. Derived from the rows.
+    rev_start: Vec<u32>,
+    rev: Vec<u32>,
 }
 
 impl VerletList {
-    /// Neighbours of particle `i`.
+    /// A list from its rows (as stored in a checkpoint), reverse index added.
+    #[must_use]
+    pub fn from_rows(start: Vec<u32>, j: Vec<u32>) -> Self {
+        let mut l = VerletList {
+            start,
+            j,
+            rev_start: Vec::new(),
+            rev: Vec::new(),
+        };
+        l.index();
+        l
+    }
+
+    /// Neighbours j > i of particle `i`.
     #[inline(always)]
     #[must_use]
     pub fn of(&self, i: usize) -> &[u32] {
         &self.j[self.start[i] as usize..self.start[i + 1] as usize]
+    }
+
+    /// Positions in `j` of the pairs (k, i) with k < i, ascending.
+    #[inline(always)]
+    #[must_use]
+    pub fn reverse_of(&self, i: usize) -> &[u32] {
+        &self.rev[self.rev_start[i] as usize..self.rev_start[i + 1] as usize]
+    }
+
+    /// Builds the reverse index (counting sort; ascending by construction).
+    fn index(&mut self) {
+        let n = self.start.len().saturating_sub(1);
+        self.rev_start.clear();
+        self.rev_start.resize(n + 1, 0);
+        for &j in &self.j {
+            self.rev_start[j as usize + 1] += 1;
+        }
+        for k in 0..n {
+            self.rev_start[k + 1] += self.rev_start[k];
+        }
+        self.rev.clear();
+        self.rev.resize(self.j.len(), 0);
+        let mut fill = self.rev_start.clone();
+        for (p, &j) in self.j.iter().enumerate() {
+            self.rev[fill[j as usize] as usize] = p as u32;
+            fill[j as usize] += 1;
+        }
     }
 }
 
@@ -150,7 +195,7 @@ impl CellGrid {
 /// allocations fragment the heap and made the resident memory creep up).
 pub type BuildScratch = Vec<(Vec<u32>, Vec<u32>)>;
 
-/// Builds the full list of pairs closer than d_ij + `skin` (minimum image).
+/// Builds the half list of pairs closer than d_ij + `skin` (minimum image).
 /// One pass: each fixed chunk of particles collects its rows into its own
 /// buffer, and the buffers are concatenated in chunk order (the list's
 /// content is independent of the thread count).
@@ -184,7 +229,7 @@ pub fn build(
                 let (xi, yi, di) = (xv[i][0], xv[i][1], d[i]);
                 let mut test = |j: u32| {
                     let ju = j as usize;
-                    if ju == i {
+                    if ju <= i {
                         return;
                     }
                     let (dx, dy, _) = bx.image(xi - xv[ju][0], yi - xv[ju][1], 0.0);
@@ -213,4 +258,5 @@ pub fn build(
         }
         list.j.extend_from_slice(js);
     }
+    list.index();
 }

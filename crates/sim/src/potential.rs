@@ -7,6 +7,9 @@ pub trait PairForce: Sync + Send + Copy {
     /// `r < d_ij`, and the pair energy V. Takes 1/d_ij, not d_ij: the hot
     /// loop gets 1/d_ij and 1/r out of one division.
     fn force_energy(&self, r: f64, inv_d: f64) -> (f64, f64);
+    /// Cheap enough to evaluate for every list entry and discard outside
+    /// contact (no branch on the overlap test); `powf` is not.
+    const CHEAP: bool = false;
 }
 
 /// α = 2: V = (1/2)(1 − r/d)², f = (1/d)(1 − r/d). The paper's choice, and
@@ -15,6 +18,8 @@ pub trait PairForce: Sync + Send + Copy {
 pub struct Harmonic;
 
 impl PairForce for Harmonic {
+    const CHEAP: bool = true;
+
     #[inline(always)]
     fn force_energy(&self, r: f64, inv_d: f64) -> (f64, f64) {
         let delta = 1.0 - r * inv_d;

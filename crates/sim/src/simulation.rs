@@ -174,6 +174,8 @@ pub struct Simulation {
     list: VerletList,
     grid: Option<CellGrid>,
     scratch: BuildScratch,
+    /// Partial forces of a force evaluation (see `forces::evaluate`).
+    fscratch: Vec<[f64; 2]>,
     samples: TimeSeries,
 }
 
@@ -351,6 +353,7 @@ impl Simulation {
             list: VerletList::default(),
             grid: CellGrid::new(cfg.l, d_max + SKIN),
             scratch: BuildScratch::new(),
+            fscratch: Vec::new(),
             samples: TimeSeries::default(),
         })
     }
@@ -419,6 +422,11 @@ impl Simulation {
             || ck.list_start[n] as usize != ck.list_j.len()
             || ck.list_j.iter().any(|&j| j as usize >= n)
             || ck.list_start.windows(2).any(|w| w[0] > w[1])
+            || !ck.list_start.windows(2).enumerate().all(|(i, w)| {
+                ck.list_j[w[0] as usize..w[1] as usize]
+                    .iter()
+                    .all(|&j| j as usize > i)
+            })
             || ck.step > ck.total_steps
         {
             return Err(mismatch(
@@ -444,10 +452,7 @@ impl Simulation {
             sim.acc[i] = [ck.ax[i], ck.ay[i]];
             sim.u[i] = [ck.ux[i], ck.uy[i]];
         }
-        sim.list = VerletList {
-            start: ck.list_start,
-            j: ck.list_j,
-        };
+        sim.list = VerletList::from_rows(ck.list_start, ck.list_j);
         sim.samples = ck.samples;
         Ok(sim)
     }
@@ -546,6 +551,7 @@ impl Simulation {
                     &self.list,
                     &mut self.vel,
                     &mut self.acc,
+                    &mut self.fscratch,
                     self.model.dt,
                 );
             }
@@ -557,6 +563,7 @@ impl Simulation {
                     &self.list,
                     &mut self.vel,
                     &mut self.acc,
+                    &mut self.fscratch,
                     self.model.dt,
                 );
             }
@@ -639,6 +646,7 @@ impl Simulation {
                 &self.list,
                 &mut self.vel,
                 &mut self.acc,
+                &mut self.fscratch,
                 dt,
             );
             self.record(&bx, &sums);
@@ -650,6 +658,7 @@ impl Simulation {
                 &self.list,
                 &mut self.vel,
                 &mut self.acc,
+                &mut self.fscratch,
                 dt,
             );
         }
