@@ -15,7 +15,7 @@ fn main() -> ExitCode {
             eprintln!("error: {err:#}");
             let code = err
                 .chain()
-                .map(|e| jamming::error::exit_code(e))
+                .map(jamming::error::exit_code)
                 .max()
                 .unwrap_or(1);
             ExitCode::from(code)
