@@ -325,15 +325,21 @@ fn log_ticks(lo: f64, hi: f64) -> Vec<(f64, bool, Option<String>)> {
     }
     #[allow(clippy::cast_possible_truncation)]
     let (k0, k1) = (lo.floor() as i32, hi.ceil() as i32);
+    // At most ~8 decade labels, minor ticks only on axes under 12 decades.
+    #[allow(clippy::cast_possible_truncation)]
+    let every = ((span / 8.0).ceil() as i32).max(1);
     for k in k0..=k1 {
         for m in 1..=9u8 {
+            if m > 1 && span >= 12.0 {
+                continue;
+            }
             let v = f64::from(k) + f64::from(m).log10();
             if v < lo || v > hi {
                 continue;
             }
             let value = f64::from(m) * 10f64.powi(k);
             let label = if m == 1 {
-                Some(pow10(f64::from(k)))
+                (k.rem_euclid(every) == 0).then(|| pow10(f64::from(k)))
             } else if (span < 2.2 && (m == 2 || m == 5)) || span < 0.7 {
                 Some(short(value))
             } else {
@@ -548,7 +554,11 @@ where
             }
         }
     }
-    for l in &panel.lines {
+    // Curves (fits, contours) set the range only when there are no data:
+    // a fitted exp-polynomial extrapolates to absurd values and must not
+    // squash the points it was fitted to.
+    let has_points = !xs.is_empty();
+    for l in panel.lines.iter().filter(|_| !has_points) {
         for &(x, y) in &l.points {
             if let (Some(x), Some(y)) = (xa.tr(x), ya.tr(y)) {
                 xs.push(x);

@@ -732,7 +732,7 @@ fn scaled(c: &Ctx) -> Figure {
                     .collect();
                 let (lo, hi) = xs
                     .iter()
-                    .fold((-xmax, xmax), |(l, h), &x| (l.min(x), h.max(x)));
+                    .fold((f64::INFINITY, f64::NEG_INFINITY), |(l, h), &x| (l.min(x), h.max(x)));
                 let pts = (0..=100)
                     .map(|k| {
                         let x = lo + (hi - lo) * f64::from(k) / 100.0;
