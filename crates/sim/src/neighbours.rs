@@ -176,8 +176,8 @@ impl CellGrid {
                 ry -= nc;
                 shift = -offset;
             }
-            let lo = ((x + shift - range) / self.cell_size).floor() as i64;
-            let hi = ((x + shift + range) / self.cell_size).floor() as i64;
+            let lo = floor_i64((x + shift - range) / self.cell_size);
+            let hi = floor_i64((x + shift + range) / self.cell_size);
             for cx in lo..=hi {
                 let c = (ry * nc + cx.rem_euclid(nc)) as usize;
                 for &j in
@@ -188,6 +188,15 @@ impl CellGrid {
             }
         }
     }
+}
+
+/// ⌊v⌋ for |v| < 2⁶³, inline: `f64::floor` is a libm call on baseline
+/// x86-64 (no SSE4.1 `roundsd`); perf put it at ~4 % of the run time at
+/// N = 262144 early in a run, when the list is rebuilt every few steps.
+#[inline(always)]
+fn floor_i64(v: f64) -> i64 {
+    let t = v as i64;
+    t - i64::from((t as f64) > v)
 }
 
 /// Per-chunk row buffers of [`build`], kept between builds so that a build
@@ -259,4 +268,77 @@ pub fn build(
         list.j.extend_from_slice(js);
     }
     list.index();
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    /// The inline floor agrees with `f64::floor` on negatives, integers,
+    /// values just off integers and zero of either sign.
+    #[test]
+    fn floor_i64_is_floor() {
+        for v in [
+            -3.5,
+            -3.0,
+            -2.999_999_999,
+            -1e-300,
+            -0.0,
+            0.0,
+            1e-300,
+            0.5,
+            2.0,
+            2.000_000_001,
+            7.999_999_999_999_999,
+            -1e15 - 0.5,
+        ] {
+            assert_eq!(floor_i64(v), v.floor() as i64, "{v}");
+        }
+    }
+
+    /// Every pair closer than d_ij + skin appears exactly once, in the row of
+    /// the smaller index, and the reverse index lists each entry under its
+    /// partner, ascending.
+    #[test]
+    fn half_list_has_each_pair_once_and_reverse_index_matches() {
+        let l = 12.0;
+        let bx = LeesEdwards::new(l, 0.37, 1e-2);
+        let mut state = 12345u64;
+        let mut next = || {
+            state = state
+                .wrapping_mul(6364136223846793005)
+                .wrapping_add(1442695040888963407);
+            (state >> 11) as f64 / (1u64 << 53) as f64
+        };
+        let n = 150;
+        let xv: Vec<[f64; 4]> = (0..n).map(|_| [l * next(), l * next(), 0.0, 0.0]).collect();
+        let d: Vec<f64> = (0..n).map(|i| if i % 2 == 0 { 1.0 } else { 1.4 }).collect();
+        let skin = 0.2;
+        let mut list = VerletList::default();
+        let mut grid = CellGrid::new(l, 1.4 + skin);
+        assert!(grid.is_some());
+        build(&mut list, &mut grid, &mut Vec::new(), &xv, &d, &bx, skin);
+        let mut want = Vec::new();
+        for i in 0..n {
+            for j in i + 1..n {
+                let (dx, dy, _) = bx.image(xv[i][0] - xv[j][0], xv[i][1] - xv[j][1], 0.0);
+                let r = 0.5 * (d[i] + d[j]) + skin;
+                if dx * dx + dy * dy < r * r {
+                    want.push((i, j));
+                }
+            }
+        }
+        let mut got: Vec<(usize, usize)> = (0..n)
+            .flat_map(|i| list.of(i).iter().map(move |&j| (i, j as usize)))
+            .collect();
+        got.sort_unstable();
+        assert!(!want.is_empty());
+        assert_eq!(got, want);
+        for j in 0..n {
+            let rev = list.reverse_of(j);
+            assert!(rev.windows(2).all(|w| w[0] < w[1]));
+            assert!(rev.iter().all(|&p| list.j[p as usize] as usize == j));
+            assert_eq!(rev.len(), want.iter().filter(|w| w.1 == j).count());
+        }
+    }
 }
