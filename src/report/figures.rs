@@ -491,6 +491,10 @@ fn params(c: &Ctx) -> Figure {
     }
     p.vlines.push((cr.phi_j, Dash::Dashed));
     p.legend = LegendAt::UpperRight;
+    // Points fill the (φ, γ̇) plane: widen the φ axis so the key (the
+    // legend every later figure refers to) sits beside the data.
+    let span = (phi_hi - plo).max(1e-3);
+    p.x.range = Some((plo - 0.04 * span, phi_hi + 0.45 * span));
     fig("params", caption, 1, vec![p])
 }
 
@@ -732,7 +736,9 @@ fn scaled(c: &Ctx) -> Figure {
                     .collect();
                 let (lo, hi) = xs
                     .iter()
-                    .fold((f64::INFINITY, f64::NEG_INFINITY), |(l, h), &x| (l.min(x), h.max(x)));
+                    .fold((f64::INFINITY, f64::NEG_INFINITY), |(l, h), &x| {
+                        (l.min(x), h.max(x))
+                    });
                 let pts = (0..=100)
                     .map(|k| {
                         let x = lo + (hi - lo) * f64::from(k) / 100.0;
