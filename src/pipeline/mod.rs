@@ -649,7 +649,9 @@ impl<'a> Runner<'a> {
                             )?;
                             last = Instant::now();
                             if stop {
-                                return Err(PipelineError::Interrupted { label: label.clone() });
+                                return Err(PipelineError::Interrupted {
+                                    label: label.clone(),
+                                });
                             }
                         }
                     }

@@ -280,7 +280,11 @@ mod tests {
             x = x * 1.000_123_456_7 + 1e-17 * f64::from(i);
             let v = toml::Value::Float(x);
             let back = params_from_json(&params_json(&v).expect("json"));
-            assert_eq!(back.as_float().map(f64::to_bits), Some(x.to_bits()), "{x:?}");
+            assert_eq!(
+                back.as_float().map(f64::to_bits),
+                Some(x.to_bits()),
+                "{x:?}"
+            );
         }
     }
 

@@ -189,7 +189,12 @@ pub fn analyse(
     let mut phis: Vec<f64> = avgs.iter().filter(usable).map(|a| a.phi).collect();
     phis.sort_by(f64::total_cmp);
     phis.dedup();
-    let count = |phi: f64| avgs.iter().filter(usable).filter(|a| a.phi.to_bits() == phi.to_bits()).count();
+    let count = |phi: f64| {
+        avgs.iter()
+            .filter(usable)
+            .filter(|a| a.phi.to_bits() == phi.to_bits())
+            .count()
+    };
     let nearest = phis
         .iter()
         .copied()
