@@ -832,4 +832,51 @@ mod tests {
         let want: Vec<i32> = order.iter().map(|&k| old[k as usize]).collect();
         assert_eq!(v.to_vec(), want);
     }
+
+    /// A checkpoint whose list is full (every pair in both rows, as written
+    /// by engines before the half list) is refused, not resumed with every
+    /// force doubled; the same checkpoint with its half list resumes.
+    #[test]
+    fn resume_refuses_a_full_neighbour_list() {
+        let spec = RunSpec::new(
+            Model::default(),
+            StatePoint {
+                n: 256,
+                phi: 0.84,
+                gdot: 1e-3,
+            },
+            Init::Random { seed: 5 },
+            Length::Steps(40),
+        );
+        let mut sim = Simulation::new(spec.clone()).expect("valid");
+        sim.advance(20);
+        let ck = sim.checkpoint();
+        assert!(Simulation::resume(spec.clone(), ck.clone()).is_ok());
+        let n = ck.n as usize;
+        let mut rows = vec![Vec::new(); n];
+        for i in 0..n {
+            for &j in sim.list.of(i) {
+                rows[i].push(j);
+                rows[j as usize].push(i as u32);
+            }
+        }
+        let mut full = ck;
+        full.list_start = vec![0];
+        full.list_j.clear();
+        for r in &rows {
+            full.list_j.extend_from_slice(r);
+            full.list_start.push(full.list_j.len() as u32);
+        }
+        let err = Simulation::resume(spec, full).expect_err("a full list must be refused");
+        assert!(
+            matches!(
+                err,
+                SimError::Mismatch {
+                    field: "arrays",
+                    ..
+                }
+            ),
+            "{err}"
+        );
+    }
 }
