@@ -4,7 +4,7 @@
 //!
 //! 1. Write `src/pipeline/stages/<name>.rs`:
 //!
-//! ```ignore
+//! ```text
 //! use serde::{Deserialize, Serialize};
 //! use crate::pipeline::stages::{Context, Stage, StageError};
 //! use crate::store::Table;
