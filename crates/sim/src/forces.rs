@@ -174,7 +174,8 @@ fn pair_forces<P: PairForce, const STRESS: bool>(
     pf: &mut Vec<[f64; 2]>,
 ) -> PairSums {
     let n = inp.xv.len();
-    pf.clear();
+    // Every entry is overwritten below: resize without clearing, so a step
+    // does not pay a memset of the buffer.
     pf.resize(list.j.len(), [0.0; 2]);
     let mut slices = Vec::with_capacity(n.div_ceil(CHUNK));
     let mut rest = pf.as_mut_slice();
