@@ -748,6 +748,37 @@ mod tests {
         );
     }
 
+    /// The shipped file documents `[slurm]` as a commented example: once
+    /// uncommented it must parse with the executor's own (deny-unknown) type,
+    /// so the example cannot drift from the accepted keys.
+    #[test]
+    fn the_shipped_slurm_example_parses_and_paper_sets_mu_phi() {
+        use crate::pipeline::executor::slurm::SlurmConfig;
+        let path = Path::new(env!("CARGO_MANIFEST_DIR")).join("pipeline.toml");
+        let text = std::fs::read_to_string(&path).expect("pipeline.toml");
+        let block: String = text
+            .lines()
+            .skip_while(|l| l.trim() != "# [slurm]")
+            .take_while(|l| l.starts_with('#'))
+            .map(|l| format!("{}\n", l.trim_start_matches('#').trim_start()))
+            .collect();
+        let v: toml::Value = toml::from_str(&block).expect("example is TOML");
+        let cfg: SlurmConfig = v
+            .get("slurm")
+            .expect("a [slurm] table")
+            .clone()
+            .try_into()
+            .expect("every example key is accepted");
+        assert_eq!(cfg.partition.as_deref(), Some("compute"));
+        assert_eq!(cfg.bundle, Some(1));
+        let paper = Config::load(&path, Some("paper")).expect("paper");
+        let phi = paper.stage_settings["mu_at_phiJ"]
+            .get("phi")
+            .and_then(toml::Value::as_float);
+        // Written as the literal 0.8434: exact comparison of the parsed bits.
+        assert_eq!(phi.map(f64::to_bits), Some(0.8434f64.to_bits()));
+    }
+
     #[test]
     fn strain_rule_reproduces_paper_ranges() {
         let r = StrainRule::default();
