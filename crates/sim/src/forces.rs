@@ -208,6 +208,110 @@ fn pair_forces<P: PairForce, const STRESS: bool>(
     total.doubled()
 }
 
+/// Work buffers of [`evaluate`], kept between calls.
+#[derive(Debug, Clone, Default)]
+pub(crate) struct Scratch {
+    /// Per-particle sums (one thread, and the blocks of several).
+    local: Vec<[f64; 2]>,
+    /// Per-pair forces (several threads).
+    pf: Vec<[f64; 2]>,
+}
+
+/// Rows per block of the blocked path: a fixed function of N (never of the
+/// thread count), a whole number of [`CHUNK`]s, about N/16 so that the
+/// pairs reaching into a later block are few.
+fn block_len(n: usize) -> usize {
+    n.div_ceil(16).next_multiple_of(CHUNK).max(CHUNK)
+}
+
+/// Several threads, no pair sums: each block of rows runs the one-thread
+/// walk on its own particles, and only the pairs reaching into a later
+/// block go through the pair buffer (computed first, in parallel). Every
+/// particle still sees 0 − (earlier blocks' pairs, ascending) − (its own
+/// block's, ascending) + (its row), the one-thread sequence.
+fn blocked<P: PairForce>(
+    pot: P,
+    inp: &Inputs<'_>,
+    list: &VerletList,
+    scratch: &mut Scratch,
+    vel: &mut [[f64; 2]],
+    acc: &mut [[f64; 2]],
+    finish: impl Fn(usize, [f64; 2], &mut [f64; 2], &mut [f64; 2]) + Sync,
+) {
+    let n = inp.xv.len();
+    let b = block_len(n);
+    let Scratch { local, pf } = scratch;
+    pf.resize(list.j.len(), [0.0; 2]);
+    local.resize(n, [0.0; 2]);
+    let mut slices = Vec::with_capacity(n.div_ceil(b));
+    let mut rest = pf.as_mut_slice();
+    for lo in (0..n).step_by(b) {
+        let hi = (lo + b).min(n);
+        let len = (list.start[hi] - list.start[lo]) as usize;
+        let (a, r) = rest.split_at_mut(len);
+        slices.push((lo, a));
+        rest = r;
+    }
+    slices.into_par_iter().for_each(|(lo, out)| {
+        let hi = (lo + b).min(n);
+        let base = list.start[lo] as usize;
+        let mut none = PairSums::default();
+        for i in lo..hi {
+            let (pi, di) = (inp.xv[i], inp.d[i]);
+            let s = list.start[i] as usize - base;
+            for (k, &j) in list.of(i).iter().enumerate() {
+                if j as usize >= hi {
+                    out[s + k] = pair::<P, false>(pot, inp, pi, di, j as usize, &mut none);
+                }
+            }
+        }
+    });
+    let pf = &pf[..];
+    local
+        .par_chunks_mut(b)
+        .zip(vel.par_chunks_mut(b).zip(acc.par_chunks_mut(b)))
+        .enumerate()
+        .for_each(|(c, (loc, (vc, ac)))| {
+            let lo = c * b;
+            let hi = lo + loc.len();
+            let first = list.start[lo];
+            let mut none = PairSums::default();
+            for (k, l) in loc.iter_mut().enumerate() {
+                let mut s = [0.0; 2];
+                for &p in list.reverse_of(lo + k) {
+                    if p >= first {
+                        break;
+                    }
+                    let f = pf[p as usize];
+                    s[0] -= f[0];
+                    s[1] -= f[1];
+                }
+                *l = s;
+            }
+            for i in lo..hi {
+                let (pi, di) = (inp.xv[i], inp.d[i]);
+                let mut a = loc[i - lo];
+                let row0 = list.start[i] as usize;
+                for (k, &j) in list.of(i).iter().enumerate() {
+                    let j = j as usize;
+                    if j >= hi {
+                        let f = pf[row0 + k];
+                        a[0] += f[0];
+                        a[1] += f[1];
+                    } else {
+                        let f = pair::<P, false>(pot, inp, pi, di, j, &mut none);
+                        a[0] += f[0];
+                        a[1] += f[1];
+                        let fj = &mut loc[j - lo];
+                        fj[0] -= f[0];
+                        fj[1] -= f[1];
+                    }
+                }
+                finish(i, a, &mut vc[i - lo], &mut ac[i - lo]);
+            }
+        });
+}
+
 /// Phase 2: particle i's sum from the pair buffer, in the serial order.
 #[inline(always)]
 fn gathered(list: &VerletList, pf: &[[f64; 2]], i: usize) -> [f64; 2] {
@@ -237,7 +341,7 @@ pub(crate) fn evaluate<P: PairForce, I: Integrator, const KICK: bool, const STRE
     list: &VerletList,
     vel: &mut [[f64; 2]],
     acc: &mut [[f64; 2]],
-    scratch: &mut Vec<[f64; 2]>,
+    scratch: &mut Scratch,
     dt: f64,
 ) -> PairSums {
     let finish = |i: usize, f: [f64; 2], v: &mut [f64; 2], a: &mut [f64; 2]| {
@@ -249,12 +353,16 @@ pub(crate) fn evaluate<P: PairForce, I: Integrator, const KICK: bool, const STRE
         *a = a_new;
     };
     if rayon::current_num_threads() == 1 {
-        return serial::<P, STRESS>(pot, &inp, list, scratch, |i, f| {
+        return serial::<P, STRESS>(pot, &inp, list, &mut scratch.local, |i, f| {
             finish(i, f, &mut vel[i], &mut acc[i]);
         });
     }
-    let sums = pair_forces::<P, STRESS>(pot, &inp, list, scratch);
-    let pf = &scratch[..];
+    if !STRESS {
+        blocked(pot, &inp, list, scratch, vel, acc, finish);
+        return PairSums::default();
+    }
+    let sums = pair_forces::<P, STRESS>(pot, &inp, list, &mut scratch.pf);
+    let pf = &scratch.pf[..];
     vel.par_chunks_mut(CHUNK)
         .zip(acc.par_chunks_mut(CHUNK))
         .enumerate()
@@ -291,4 +399,80 @@ pub(crate) fn diagnose<P: PairForce>(
     }
     let sums = serial::<P, true>(pot, &inp, list, &mut Vec::new(), |i, fi| f[i] = fi);
     (f, sums)
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::integrator::HeunVerlet;
+    use crate::neighbours::{CellGrid, build};
+    use crate::potential::Harmonic;
+
+    /// One step's kick from a dense random packing, evaluated on pools of 1,
+    /// 2 and 3 threads, with and without pair sums: the one-thread walk, the
+    /// blocked path and the pair-buffer path give the same bits.
+    #[test]
+    fn all_paths_give_identical_bits() {
+        let n = 4096;
+        let l = (n as f64 * std::f64::consts::PI * 0.74 / (2.0 * 0.84)).sqrt();
+        let bx = LeesEdwards::new(l, 0.31, 1e-3);
+        let mut state = 99u64;
+        let mut next = || {
+            state = state
+                .wrapping_mul(6364136223846793005)
+                .wrapping_add(1442695040888963407);
+            (state >> 11) as f64 / (1u64 << 53) as f64
+        };
+        let xv: Vec<[f64; 4]> = (0..n)
+            .map(|_| [l * next(), l * next(), next() - 0.5, next() - 0.5])
+            .collect();
+        let d: Vec<f64> = (0..n).map(|i| if i < n / 2 { 1.0 } else { 1.4 }).collect();
+        let inv_m: Vec<f64> = d.iter().map(|d| 1.0 / (d * d)).collect();
+        let mut list = VerletList::default();
+        let mut grid = CellGrid::new(l, 1.6);
+        build(&mut list, &mut grid, &mut Vec::new(), &xv, &d, &bx, 0.2);
+        assert!(list.j.len() > n, "too few pairs: {}", list.j.len());
+        let inp = Inputs {
+            xv: &xv,
+            d: &d,
+            inv_m: &inv_m,
+            bx,
+            kd: 1.0,
+        };
+        let run = |threads: usize, stress: bool| {
+            let pool = rayon::ThreadPoolBuilder::new()
+                .num_threads(threads)
+                .build()
+                .expect("pool");
+            pool.install(|| {
+                let mut vel: Vec<[f64; 2]> = xv.iter().map(|p| [p[2], p[3]]).collect();
+                let mut acc = vec![[0.25, -0.5]; n];
+                let mut sc = Scratch::default();
+                let f = if stress {
+                    evaluate::<_, _, true, true>
+                } else {
+                    evaluate::<_, _, true, false>
+                };
+                let sums = f(
+                    Harmonic, HeunVerlet, inp, &list, &mut vel, &mut acc, &mut sc, 0.1,
+                );
+                let bits: Vec<u64> = vel
+                    .iter()
+                    .chain(&acc)
+                    .flat_map(|v| [v[0].to_bits(), v[1].to_bits()])
+                    .collect();
+                (bits, sums)
+            })
+        };
+        let one = run(1, false);
+        assert!(one.0.iter().any(|&b| f64::from_bits(b).abs() > 1e-3));
+        assert!(run(2, false).0 == one.0, "blocked path differs");
+        assert!(run(3, false).0 == one.0, "blocked path, 3 threads, differs");
+        let one_s = run(1, true);
+        assert!(one_s.0 == one.0, "pair sums changed the forces");
+        let two_s = run(2, true);
+        assert!(two_s.0 == one.0, "pair-buffer path differs");
+        assert_eq!(two_s.1, one_s.1);
+        assert!(one_s.1.contacts > 0);
+    }
 }

@@ -175,7 +175,7 @@ pub struct Simulation {
     grid: Option<CellGrid>,
     scratch: BuildScratch,
     /// Partial forces of a force evaluation (see `forces::evaluate`).
-    fscratch: Vec<[f64; 2]>,
+    fscratch: forces::Scratch,
     samples: TimeSeries,
 }
 
@@ -353,7 +353,7 @@ impl Simulation {
             list: VerletList::default(),
             grid: CellGrid::new(cfg.l, d_max + SKIN),
             scratch: BuildScratch::new(),
-            fscratch: Vec::new(),
+            fscratch: forces::Scratch::default(),
             samples: TimeSeries::default(),
         })
     }
