@@ -625,7 +625,78 @@ fn paper_dry_run_prints_the_plan_and_its_cost_without_touching_the_store() {
         .and_then(|s| s.parse().ok())
         .expect("hours");
     assert!(hours > 1e4, "{line}");
+    assert!(
+        out.contains("throughput: [cost] of"),
+        "no bench.json: priced with [cost], and says so\n{out}"
+    );
     assert!(!e.store.exists(), "dry run created the store");
+}
+
+#[test]
+fn bench_records_its_rate_and_dry_run_prices_with_it() {
+    let e = env();
+    let cfg = root().join("pipeline.toml");
+    let dry = |e: &Env| {
+        let out = e.ok(&[
+            "run",
+            "--config",
+            cfg.to_str().expect("utf8"),
+            "--preset",
+            "paper",
+            "--dry-run",
+        ]);
+        let rate: f64 = out
+            .lines()
+            .find(|l| l.contains("core-hours"))
+            .and_then(|l| l.split(" at ").nth(1))
+            .and_then(|s| s.split_whitespace().next())
+            .and_then(|s| s.parse().ok())
+            .expect("rate in the cost line");
+        (out, rate)
+    };
+    let (before, cost_rate) = dry(&e);
+    let args = |sizes: &'static str, steps: &'static str| {
+        [
+            "--threads",
+            "1",
+            "bench",
+            "--sizes",
+            sizes,
+            "--steps",
+            steps,
+            "--warmup",
+            "10",
+            "--repeats",
+            "1",
+        ]
+    };
+    let bench = e.ok(&args("512,64", "5000"));
+    assert!(bench.contains("recorded"), "{bench}");
+    // A span too short for the CPU clock is refused, not recorded as ~∞.
+    let short = e.ok(&args("32", "5"));
+    assert!(short.contains("not recorded"), "{short}");
+    let rec = Store::open(&e.store)
+        .read_bench()
+        .expect("bench.json parses")
+        .expect("bench.json written");
+    assert_eq!(rec.n, 512, "the largest N measured, whatever the order");
+    // The engine does ~1e7–1e8 particle-steps per CPU-second on current
+    // cores; outside 1e5–1e10 the CPU clock was misread.
+    let r = rec.particle_steps_per_core_second;
+    assert!((1e5..1e10).contains(&r), "{r}\n{bench}");
+    let (after, bench_rate) = dry(&e);
+    assert!(
+        after.contains("throughput: measured by `jamming bench` (1 thread, N = 512)"),
+        "{after}"
+    );
+    // The cost line prints the rate with 3 significant digits: rounding
+    // error ≤ 0.5 % (mantissa 1.00); a wrong figure is off by far more.
+    let rel = (bench_rate / rec.particle_steps_per_core_second - 1.0).abs();
+    assert!(rel < 1e-2, "{bench_rate} vs {rec:?}\n{before}");
+    assert!(
+        (cost_rate / 2.0e7 - 1.0).abs() < 1e-2,
+        "before bench: pipeline.toml's [cost]"
+    );
 }
 
 #[test]

@@ -35,7 +35,15 @@ pub struct Args {
     /// Shear rate.
     #[arg(long, default_value_t = 1e-4)]
     pub gdot: f64,
+    /// Do not record the result in `<store>/bench.json` (which `run
+    /// --dry-run` prices campaigns with).
+    #[arg(long)]
+    pub no_record: bool,
 }
+
+/// Shortest timed CPU span whose rate is recorded in `bench.json`: ten
+/// scheduler ticks at HZ = 250, so tick granularity errs by ≤ 10 %.
+const MIN_RECORDED_CPU_S: f64 = 0.04;
 
 /// CPU seconds used so far by all threads of this process (sum of the
 /// per-thread scheduler run times in /proc, nanosecond resolution).
@@ -68,7 +76,7 @@ fn reset_peak() {
     let _ = std::fs::write("/proc/self/clear_refs", "5");
 }
 
-pub fn run(_global: &Global, args: Args) -> anyhow::Result<()> {
+pub fn run(global: &Global, args: Args) -> anyhow::Result<()> {
     let all = std::thread::available_parallelism().map_or(1, |n| n.get());
     let all = rayon::current_num_threads()
         .max(1)
@@ -85,6 +93,8 @@ pub fn run(_global: &Global, args: Args) -> anyhow::Result<()> {
         "{:>8} {:>7} {:>14} {:>14} {:>9} {:>12} {:>10}",
         "N", "threads", "Mps/s (wall)", "Mps/s (CPU)", "builds", "peak RSS MB", "B/particle"
     );
+    // (N, particle-steps, CPU seconds) of the 1-thread run at the largest N.
+    let mut record: Option<(usize, f64, f64)> = None;
     for &n in &args.sizes {
         let mut base = 0.0;
         for &threads in &thread_counts {
@@ -122,6 +132,9 @@ pub fn run(_global: &Global, args: Args) -> anyhow::Result<()> {
             let rate = ps / wall / 1e6;
             if threads == 1 {
                 base = rate;
+                if record.is_none_or(|(m, _, _)| n >= m) {
+                    record = Some((n, ps, cpu));
+                }
             }
             let extra = (peak.saturating_sub(rss0)) as f64 * 1024.0 / n as f64;
             let speedup = if threads > 1 && base > 0.0 {
@@ -144,5 +157,32 @@ pub fn run(_global: &Global, args: Args) -> anyhow::Result<()> {
     println!(
         "B/particle: peak RSS above the RSS before the run, per particle. CPU rate: per CPU-second of all threads."
     );
+    if let Some((n, ps, cpu)) = record
+        && !args.no_record
+    {
+        // The kernel adds a running thread's time to schedstat at scheduler
+        // ticks (a few ms): a shorter span reads as ~0 CPU seconds and an
+        // absurd rate, which would price a campaign at nothing.
+        if cpu < MIN_RECORDED_CPU_S {
+            println!(
+                "not recorded: the timed span at N = {n} used {cpu:.4} CPU-s (< {MIN_RECORDED_CPU_S} s); use more --steps"
+            );
+            return Ok(());
+        }
+        let rate = ps / cpu;
+        let store = jamming::store::Store::open(&global.store);
+        store.write_bench(&jamming::store::BenchRecord {
+            particle_steps_per_core_second: rate,
+            n: n as u64,
+            phi: args.phi,
+            gdot: args.gdot,
+            program_version: String::new(),
+            created_at: 0,
+        })?;
+        println!(
+            "recorded {rate:.3e} particle-steps/CPU-s (1 thread, N = {n}) in {}: `run --dry-run` prices with it",
+            store.bench_path().display()
+        );
+    }
     Ok(())
 }

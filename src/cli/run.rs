@@ -166,6 +166,7 @@ pub fn run(global: &Global, args: Args) -> anyhow::Result<()> {
     );
     print_plan(&plan);
     if args.dry_run {
+        println!("throughput: {}", planner.throughput_basis().1);
         return Ok(());
     }
     if args.executor == "slurm" {

@@ -510,16 +510,36 @@ impl<'a> Runner<'a> {
     /// `jamming bench` recorded one, else `[cost]`.
     #[must_use]
     pub fn throughput(&self) -> f64 {
-        let p = self.store.root().join("bench.json");
-        crate::store::read_text(&p)
-            .ok()
-            .and_then(|s| serde_json::from_str::<serde_json::Value>(&s).ok())
-            .and_then(|v| {
-                v.get("particle_steps_per_core_second")
-                    .and_then(serde_json::Value::as_f64)
-            })
-            .filter(|x| x.is_finite() && *x > 0.0)
-            .unwrap_or(self.config.cost.particle_steps_per_core_second)
+        self.throughput_basis().0
+    }
+
+    /// [`Runner::throughput`] and, in words, which figure it is and why, so
+    /// a dry run's cost says what it was priced with.
+    #[must_use]
+    pub fn throughput_basis(&self) -> (f64, String) {
+        let cost = self.config.cost.particle_steps_per_core_second;
+        match self.store.read_bench() {
+            Ok(Some(b)) => (
+                b.particle_steps_per_core_second,
+                format!(
+                    "measured by `jamming bench` (1 thread, N = {}) in {}",
+                    b.n,
+                    self.store.bench_path().display()
+                ),
+            ),
+            Ok(None) => (
+                cost,
+                format!(
+                    "[cost] of {} (no {}; run `jamming bench` to measure)",
+                    self.config.path.display(),
+                    self.store.bench_path().display()
+                ),
+            ),
+            Err(e) => (
+                cost,
+                format!("[cost] of {} ({e})", self.config.path.display()),
+            ),
+        }
     }
 
     fn import_key(

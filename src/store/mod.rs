@@ -61,6 +61,14 @@ pub enum StoreError {
         /// Key.
         key: String,
     },
+    /// `bench.json` exists but does not hold a usable measurement.
+    #[error("{path}: {reason}")]
+    Bench {
+        /// The file.
+        path: PathBuf,
+        /// What is wrong.
+        reason: String,
+    },
     /// A stage output without its primary table, or with two tables of one name.
     #[error("stage `{stage}` output is malformed: {reason}")]
     Output {
@@ -200,6 +208,26 @@ fn unix_now() -> u64 {
         .map_or(0, |d| d.as_secs())
 }
 
+/// `<store>/bench.json`: the engine throughput that `jamming bench` measured
+/// on this machine, which `jamming run --dry-run` prefers over `[cost]` so
+/// the cost of a campaign is priced with the hardware it will run on.
+#[derive(Debug, Clone, PartialEq, serde::Serialize, serde::Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct BenchRecord {
+    /// One-thread particle-steps per CPU-second at `n`.
+    pub particle_steps_per_core_second: f64,
+    /// The largest N measured (the rate that best predicts large runs).
+    pub n: u64,
+    /// Packing fraction and shear rate of the measurement.
+    pub phi: f64,
+    /// Shear rate of the measurement.
+    pub gdot: f64,
+    /// Program version that measured it.
+    pub program_version: String,
+    /// Unix seconds.
+    pub created_at: u64,
+}
+
 /// The store at a root directory. Opening creates nothing: a command that
 /// fails on bad input leaves the store exactly as it was.
 #[derive(Debug, Clone)]
@@ -220,6 +248,50 @@ impl Store {
     #[must_use]
     pub fn root(&self) -> &Path {
         &self.root
+    }
+
+    /// Where [`BenchRecord`] lives.
+    #[must_use]
+    pub fn bench_path(&self) -> PathBuf {
+        self.root.join("bench.json")
+    }
+
+    /// Records a throughput measurement atomically, stamping version and time.
+    pub fn write_bench(&self, rec: &BenchRecord) -> Result<(), StoreError> {
+        let p = self.bench_path();
+        let mut rec = rec.clone();
+        rec.program_version = env!("CARGO_PKG_VERSION").to_string();
+        rec.created_at = unix_now();
+        let mut text = serde_json::to_string_pretty(&rec).map_err(|e| StoreError::Bench {
+            path: p.clone(),
+            reason: e.to_string(),
+        })?;
+        text.push('\n');
+        atomic::write_atomic(&p, text.as_bytes()).map_err(io("cannot write", &p))
+    }
+
+    /// The recorded measurement; `None` when there is none. A file that does
+    /// not parse, or whose rate is not a positive finite number, is an error
+    /// so the caller can say why it fell back.
+    pub fn read_bench(&self) -> Result<Option<BenchRecord>, StoreError> {
+        let p = self.bench_path();
+        let text = match fs::read_to_string(&p) {
+            Ok(t) => t,
+            Err(e) if e.kind() == std::io::ErrorKind::NotFound => return Ok(None),
+            Err(e) => return Err(io("cannot read", &p)(e)),
+        };
+        let bad = |reason: String| StoreError::Bench {
+            path: p.clone(),
+            reason,
+        };
+        let rec: BenchRecord = serde_json::from_str(&text).map_err(|e| bad(e.to_string()))?;
+        let r = rec.particle_steps_per_core_second;
+        if !(r.is_finite() && r > 0.0) {
+            return Err(bad(format!(
+                "particle_steps_per_core_second = {r}: must be finite and > 0"
+            )));
+        }
+        Ok(Some(rec))
     }
 
     /// Path of a stage run's primary table.
@@ -644,6 +716,42 @@ pub fn read_bytes(path: &Path) -> Result<Vec<u8>, StoreError> {
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    #[test]
+    fn bench_record_round_trips_and_bad_ones_are_refused() {
+        let dir = std::env::temp_dir().join(format!("jamming-bench-{}", std::process::id()));
+        let _ = fs::remove_dir_all(&dir);
+        let store = Store::open(&dir);
+        assert!(store.read_bench().expect("absent is fine").is_none());
+        let rec = BenchRecord {
+            particle_steps_per_core_second: 3.25e7,
+            n: 4096,
+            phi: 0.8434,
+            gdot: 1e-4,
+            program_version: String::new(),
+            created_at: 0,
+        };
+        store.write_bench(&rec).expect("write");
+        let back = store.read_bench().expect("read").expect("present");
+        // JSON with float_roundtrip: the exact bits come back.
+        assert_eq!(
+            back.particle_steps_per_core_second.to_bits(),
+            rec.particle_steps_per_core_second.to_bits()
+        );
+        assert_eq!(back.n, 4096);
+        assert_eq!(back.program_version, env!("CARGO_PKG_VERSION"));
+        assert!(back.created_at > 0);
+        for bad in [
+            "{",
+            r#"{"particle_steps_per_core_second": -1.0, "n": 1, "phi": 0.8, "gdot": 1e-4, "program_version": "x", "created_at": 1}"#,
+            r#"{"particle_steps_per_core_second": 1.0, "n": 1, "phi": 0.8, "gdot": 1e-4, "program_version": "x", "created_at": 1, "extra": 2}"#,
+        ] {
+            fs::write(store.bench_path(), bad).expect("write bad");
+            let e = store.read_bench().expect_err(bad);
+            assert!(e.to_string().contains("bench.json"), "{e}");
+        }
+        let _ = fs::remove_dir_all(&dir);
+    }
 
     fn rec(stage: &str, params: &str) -> RunRecord {
         let params: Params = toml::from_str(params).expect("params");
