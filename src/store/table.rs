@@ -142,6 +142,9 @@ pub enum TableError {
 /// Metadata key under which an analysis stage explains an empty result.
 pub const REASON_KEY: &str = "reason";
 
+/// Metadata key of a stage-written Markdown body for [`Table::to_markdown`].
+pub const MARKDOWN_KEY: &str = "markdown";
+
 /// A named table: ordered columns of equal length, plus key-value metadata
 /// that is part of the content (unlike the store's provenance metadata).
 #[derive(Debug, Clone, PartialEq, Default)]
@@ -433,12 +436,20 @@ impl Table {
     }
 
     /// Markdown text: a title, the reason if the table is an explained empty
-    /// result, a pipe table, and the units under it.
+    /// result, a pipe table, and the units under it. A stage that knows a
+    /// better human layout than one column per field (Table I's
+    /// "value ± error" cells) stores it under [`MARKDOWN_KEY`], and that body
+    /// replaces the generated pipe table; the CSV always keeps every column.
     #[must_use]
     pub fn to_markdown(&self) -> String {
         let mut out = format!("# {}\n\n", self.name);
         if let Some(reason) = self.reason() {
             out.push_str(&format!("No rows: {reason}\n\n"));
+        }
+        if let Some(body) = self.meta(MARKDOWN_KEY).filter(|b| !b.trim().is_empty()) {
+            out.push_str(body.trim_end());
+            out.push('\n');
+            return self.push_units(out);
         }
         let names: Vec<&str> = self.columns.iter().map(|c| c.name.as_str()).collect();
         out.push_str(&format!("| {} |\n", names.join(" | ")));
@@ -454,6 +465,10 @@ impl Table {
                 .collect();
             out.push_str(&format!("| {} |\n", cells.join(" | ")));
         }
+        self.push_units(out)
+    }
+
+    fn push_units(&self, mut out: String) -> String {
         out.push_str("\nUnits: ");
         let units: Vec<String> = self
             .columns
@@ -546,6 +561,29 @@ mod tests {
         let line = t.to_csv().lines().nth(1).expect("row").to_string();
         let back: f64 = line.parse().expect("parse");
         assert_eq!(back.to_bits(), x.to_bits());
+    }
+
+    #[test]
+    fn markdown_uses_the_stage_layout_when_given_and_csv_keeps_columns() {
+        let plain = Table::new("table1")
+            .with_f64("phiJ", "1", "", vec![0.84335])
+            .expect("t")
+            .with_f64("phiJ_err", "1", "", vec![1e-4])
+            .expect("t");
+        let csv = plain.to_csv();
+        let body = "| source | φ_J |\n|---|---|\n| this run | 0.84335 ± 0.00010 |\n";
+        let laid = plain.clone().with_meta(MARKDOWN_KEY, body);
+        let md = laid.to_markdown();
+        assert!(md.starts_with("# table1\n\n"), "{md}");
+        assert!(md.contains("| this run | 0.84335 ± 0.00010 |"), "{md}");
+        let generated = "| phiJ | phiJ_err |";
+        assert!(!md.contains(generated), "generated table still there: {md}");
+        assert!(md.contains("Units: "), "{md}");
+        assert_eq!(laid.to_csv(), csv, "CSV unchanged by the layout");
+        // Without the entry, or with a blank one, the generated table stays.
+        assert!(plain.to_markdown().contains(generated));
+        let blank = plain.with_meta(MARKDOWN_KEY, "  \n");
+        assert!(blank.to_markdown().contains(generated));
     }
 
     #[test]
