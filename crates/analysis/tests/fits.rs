@@ -606,7 +606,9 @@ mod selection {
     //! |φ − θ₀|·θ₁ ≤ x_max over points at φ = 0, 1, …, 99, with scripted fits.
     use jamming_analysis::fit::lm::{FitFailure, FitStatus, LmFit, LmSolution};
     use jamming_analysis::fit::model::{DataPoint, Role, ScalingModel};
-    use jamming_analysis::fit::select::{Attempt, Selection, Window, self_consistent};
+    use jamming_analysis::fit::select::{
+        Attempt, Damping, Selection, Window, self_consistent, self_consistent_damped,
+    };
 
     struct Toy;
     impl ScalingModel for Toy {
@@ -718,6 +720,117 @@ mod selection {
         assert!(!sc.selection.is_self_consistent());
     }
 
+    fn too_few(n: usize) -> Attempt {
+        Attempt::single(LmFit {
+            n_points: n,
+            n_free: 2,
+            outcome: Err(FitFailure::TooFewPoints {
+                n_points: n,
+                n_free: 2,
+            }),
+        })
+    }
+
+    /// 4 points per parameter (8 for the toy's 2), no relaxation.
+    const DAMP: Damping = Damping {
+        min_points_per_param: 4.0,
+        max_step_sigma: f64::INFINITY,
+        relax_after: usize::MAX,
+        halvings: 3,
+    };
+
+    /// Half-width h → scale 2.5/h: the toy window is |φ − 50| ≤ h.
+    fn scale(h: f64) -> f64 {
+        2.5 / h
+    }
+
+    /// 21 points (h = 10.2) → the fit says h = 2.2 (5 points, fewer than 8:
+    /// its fit fails) unless it sees ≤ 15 points, then h = 5.5 (11 points,
+    /// a fixed point). Undamped this diverges; damped, the quarter step
+    /// (h = 5.34 → 11 points) lands on the fixed point.
+    fn runaway(sub: &[DataPoint], _: &[f64], _: usize) -> Attempt {
+        let n = sub.len();
+        if n < 8 {
+            too_few(n)
+        } else if n >= 15 {
+            fitted(n, vec![50.0, scale(2.2)], 1.0)
+        } else {
+            fitted(n, vec![50.0, scale(5.5)], 1.0)
+        }
+    }
+
+    #[test]
+    fn a_runaway_diverges_undamped_and_converges_damped() {
+        let start = [50.0, scale(10.2)];
+        let plain = self_consistent(&Toy, &points(), &WINDOW, &start, 10, runaway);
+        assert_eq!(plain.selection, Selection::Diverged);
+        let damped = self_consistent_damped(&Toy, &points(), &WINDOW, &start, 10, &DAMP, runaway);
+        assert_eq!(damped.selection, Selection::Converged { fits: 2 });
+        assert_eq!(damped.selected, (45..=55).collect::<Vec<usize>>());
+        // NONE is the undamped loop, bit for bit.
+        let none = self_consistent_damped(
+            &Toy,
+            &points(),
+            &WINDOW,
+            &start,
+            10,
+            &Damping::NONE,
+            runaway,
+        );
+        assert_eq!(none, plain);
+    }
+
+    #[test]
+    fn a_runaway_no_step_can_tame_is_reported_unstable() {
+        // The fit always says h = 1.2 (3 points). From h = 10.2 the 1/8 step
+        // gives h = 5.26 (11 points); from there even 1/8 gives h = 3.70
+        // (7 points < 8): unstable, with the fit on the 11 points reported.
+        let sc = self_consistent_damped(
+            &Toy,
+            &points(),
+            &WINDOW,
+            &[50.0, scale(10.2)],
+            10,
+            &DAMP,
+            |sub, _, _| fitted(sub.len(), vec![50.0, scale(1.2)], 1.0),
+        );
+        assert_eq!(sc.selection, Selection::Unstable);
+        assert_eq!(sc.selection.label(), "unstable");
+        assert!(!sc.selection.is_self_consistent());
+        assert_eq!(sc.n_fits, 2);
+        assert_eq!(sc.selected.len(), 11);
+        assert!(sc.attempt.fit.outcome.is_ok());
+    }
+
+    #[test]
+    fn relaxation_crosses_a_boundary_a_half_step_never_would() {
+        // The two-cycle of `a_two_cycle_is_detected_and_the_larger_member_chosen`
+        // relaxed from the first fit: the half step (centre 50.25) selects
+        // the same 5 points, so the full step is taken after the stall and
+        // the cycle is still found rather than crept at forever.
+        let relax = Damping {
+            relax_after: 0,
+            ..DAMP
+        };
+        let sc = self_consistent_damped(
+            &Toy,
+            &points(),
+            &WINDOW,
+            &[50.0, 1.0],
+            10,
+            &Damping {
+                min_points_per_param: 0.0,
+                ..relax
+            },
+            |sub, _, _| {
+                let c = if sub.len() == 5 { 50.5 } else { 50.0 };
+                fitted(sub.len(), vec![c, 1.0], 1.0)
+            },
+        );
+        assert_eq!(sc.selection, Selection::Cycle { len: 2 });
+        assert_eq!(sc.selected.len(), 6);
+    }
+
     #[test]
     fn a_shrinking_window_is_reported_as_diverged_with_the_last_numbers() {
         // Each fit triples the scale: 5 points, then 1 — too few for 2 parameters.
@@ -786,4 +899,73 @@ fn ill_conditioned_and_singular_fits_are_reported_as_such() {
         "{}",
         singular.label()
     );
+}
+
+/// The damped corrected selection on the benchmark's data (default grid,
+/// both observables, 64 windows). Measured on this data: 55 of 64 windows
+/// self-consistent undamped (38 converged, 17 cycles; 6 diverged, 3
+/// max_iter), 57 with `scan::CORRECTED_DAMPING`; the bound is the damped count,
+/// so losing the damping (or its stall handling) fails it. Every outcome is
+/// one of the documented labels, and a `converged` window's own estimates
+/// select exactly the points it was fitted to.
+#[test]
+fn damped_corrected_selection_converges_on_more_default_windows() {
+    let settings = ScanSettings::default();
+    let (mut total, mut consistent) = (0, 0);
+    for (obs, seed, scale) in [(Observable::P, 1u64, 1.0), (Observable::Sigma, 2, 0.1)] {
+        let mut pts = bench_data(seed);
+        for p in &mut pts {
+            p.y *= scale;
+            p.err *= scale;
+        }
+        let plain = scan_plain(&pts, obs, &settings);
+        let rows = scan_corrected(&pts, obs, &plain, &settings);
+        for (r, w) in rows.iter().zip(settings.windows()) {
+            total += 1;
+            let label = r.selection.label();
+            assert!(
+                ["converged", "max_iter", "diverged", "unstable"].contains(&label.as_str())
+                    || label.starts_with("cycle("),
+                "{label}"
+            );
+            if let Selection::Converged { .. } = r.selection {
+                let s = r
+                    .fit
+                    .outcome
+                    .as_ref()
+                    .expect("converged selection has numbers");
+                let own = jamming_analysis::fit::select::select(&Corrected, &s.params, &pts, &w);
+                assert_eq!(own.len(), r.n_points(), "{} {}", w.gdot_max, w.x_max);
+            }
+            consistent += usize::from(r.selection.is_self_consistent());
+        }
+    }
+    assert_eq!(total, 64);
+    assert!(consistent >= 57, "{consistent}/64 self-consistent");
+}
+
+/// The benchmark's synthetic data (`benches/fits.rs`): corrected model at
+/// [`CORR_TRUTH`], 1 % noise, splitmix64 seeded by `seed`.
+fn bench_data(seed: u64) -> Vec<DataPoint> {
+    let mut rng = Rng(seed);
+    let mut g = vec![0.0; CORR_TRUTH.len()];
+    let mut out = Vec::new();
+    for &gdot in &GDOTS {
+        for &phi in &phis() {
+            if Corrected.scaling_x(&CORR_TRUTH, phi, gdot).abs() > 1.0 {
+                continue;
+            }
+            let f = Corrected.eval(&CORR_TRUTH, phi, gdot, &mut g);
+            let u1 = rng.uniform();
+            let u2 = rng.uniform();
+            let n = (-2.0 * u1.ln()).sqrt() * (2.0 * std::f64::consts::PI * u2).cos();
+            out.push(DataPoint {
+                phi,
+                gdot,
+                y: f * (1.0 + 0.01 * n),
+                err: 0.01 * f,
+            });
+        }
+    }
+    out
 }

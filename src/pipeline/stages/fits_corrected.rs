@@ -28,7 +28,7 @@ pub struct FitsCorrected;
 impl Stage for FitsCorrected {
     type Settings = Settings;
     const NAME: &'static str = "fits_corrected";
-    const VERSION: &'static str = "1.0.0";
+    const VERSION: &'static str = "1.1.0";
     const SETTINGS: &'static str = "fits";
     const INPUTS: &'static [&'static str] = &["averages", "fits_plain"];
 

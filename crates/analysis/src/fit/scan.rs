@@ -10,7 +10,7 @@ use rayon::prelude::*;
 use super::lm::{LmFit, LmSettings, weighted_lm};
 use super::model::{Corrected, DataPoint, InitialGuess, Plain, Role, ScalingModel, plain_start};
 use super::row::FitRow;
-use super::select::{Attempt, Selection, Window, self_consistent};
+use super::select::{Attempt, Damping, Selection, Window, self_consistent, self_consistent_damped};
 use crate::average::Observable;
 
 /// Everything a window scan needs besides the data.
@@ -406,6 +406,21 @@ fn corrected_multi_start(points: &[DataPoint], base: &[f64], settings: &ScanSett
     )
 }
 
+/// Damping of the corrected fit's reselection (see [`Damping`]). A step
+/// that leaves fewer than 4 points per free parameter (52 for 13) is halved
+/// up to 3 times, else the window is `unstable`: on the paper-like synthetic
+/// grid the runaway windows failed below ~60 points. From the fourth fit on
+/// steps go half way, which settles windows whose set keeps flipping. The
+/// 1/zν step test is off: at 3σ it made small steps that ran into
+/// `max_fits` (self-consistent windows of the default grid, both
+/// observables: 55/64 undamped, 52 with it, 57 with this setting).
+pub const CORRECTED_DAMPING: Damping = Damping {
+    min_points_per_param: 4.0,
+    max_step_sigma: f64::INFINITY,
+    relax_after: 3,
+    halvings: 3,
+};
+
 /// The corrected model over the grid, each window started from the plain fit
 /// at the same window (`plain`, as returned by [`scan_plain`] for the same
 /// observable; windows without a usable plain fit start from the guess).
@@ -459,12 +474,13 @@ pub fn scan_corrected_from(
             // The multi-start runs on the first selection; its counts are
             // what the row reports, whichever later refit is chosen.
             let mut first = None;
-            let mut sc = self_consistent(
+            let mut sc = self_consistent_damped(
                 &Corrected,
                 &pts,
                 w,
                 &base,
                 settings.max_fits,
+                &CORRECTED_DAMPING,
                 |sub, st, it| {
                     if it == 0 {
                         let a = corrected_multi_start(sub, st, settings);

@@ -59,6 +59,11 @@ pub enum Selection {
     /// 1/zν running away: larger 1/zν → larger |x| → fewer points → looser
     /// 1/zν); the last fit with numbers is reported, flagged by this.
     Diverged,
+    /// Even a step damped [`Damping::halvings`] times toward the new
+    /// estimates would have moved 1/zν too far or left too few points: the
+    /// window has no stable selection at this size. The last fit is
+    /// reported, flagged by this.
+    Unstable,
     /// The first fit produced no numbers, so no reselection was possible.
     Failed,
 }
@@ -71,7 +76,8 @@ impl Selection {
         matches!(self, Selection::Converged { .. } | Selection::Cycle { .. })
     }
 
-    /// `converged`, `cycle(2)`, `max_iter`, `diverged`, `failed` — the table column.
+    /// `converged`, `cycle(2)`, `max_iter`, `diverged`, `unstable`, `failed`
+    /// — the table column.
     #[must_use]
     pub fn label(&self) -> String {
         match self {
@@ -79,6 +85,7 @@ impl Selection {
             Selection::Cycle { len } => format!("cycle({len})"),
             Selection::MaxIter => "max_iter".to_owned(),
             Selection::Diverged => "diverged".to_owned(),
+            Selection::Unstable => "unstable".to_owned(),
             Selection::Failed => "failed".to_owned(),
         }
     }
@@ -121,19 +128,169 @@ pub struct SelfConsistent {
 }
 
 /// Runs select → fit → reselect, at most `max_fits` fits, starting from
-/// `start`. `fitter(points, start, iteration)` fits one set; iteration 0 may
-/// do a multi-start, later ones start from the previous fit.
-///
-/// Cycle rule (deterministic): among the members of the cycle that have
-/// numbers, take the one with the most points; ties go to the lowest χ²_dof,
-/// then to the earliest member. More points is preferred because the cycle
-/// flips edge points the window admits under some member's own estimates.
+/// `start`, without damping: [`self_consistent_damped`] with
+/// [`Damping::NONE`]. `fitter(points, start, iteration)` fits one set;
+/// iteration 0 may do a multi-start, later ones start from the previous fit.
 pub fn self_consistent<M, F>(
     model: &M,
     points: &[DataPoint],
     window: &Window,
     start: &[f64],
     max_fits: usize,
+    fitter: F,
+) -> SelfConsistent
+where
+    M: ScalingModel + ?Sized,
+    F: FnMut(&[DataPoint], &[f64], usize) -> Attempt,
+{
+    self_consistent_damped(
+        model,
+        points,
+        window,
+        start,
+        max_fits,
+        &Damping::NONE,
+        fitter,
+    )
+}
+
+/// When a reselection is damped. The corrected fit needs it: its 1/zν is
+/// loose on small windows, a larger 1/zν selects fewer points (|x| grows),
+/// which loosens 1/zν further, and the undamped loop runs away to a window
+/// too small to fit. A damped step selects with parameters part of the way
+/// from the previous selection's toward the new estimates. Damping changes
+/// only the path, never the end test: a window is `converged` only when its
+/// fit's *own* estimates select the set it was fitted to.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct Damping {
+    /// A reselection with fewer than `min_points_per_param · n_free` points
+    /// is damped.
+    pub min_points_per_param: f64,
+    /// A reselection whose 1/zν differs from the one that selected the
+    /// current set by more than this many of the fit's standard errors of
+    /// 1/zν is damped.
+    pub max_step_sigma: f64,
+    /// From this fit on (0-based) every step starts at half the way
+    /// (under-relaxation), which damps a selection that keeps flipping
+    /// between sets; `usize::MAX` never.
+    pub relax_after: usize,
+    /// Halvings of the step tried before giving up with
+    /// [`Selection::Unstable`]; 0 disables damping.
+    pub halvings: usize,
+}
+
+impl Damping {
+    /// No damping: every reselection uses the new estimates as they are.
+    pub const NONE: Damping = Damping {
+        min_points_per_param: 0.0,
+        max_step_sigma: f64::INFINITY,
+        relax_after: usize::MAX,
+        halvings: 0,
+    };
+}
+
+/// Whether selecting with `sel_params` is an acceptable step from `prev`
+/// (the parameters that selected the current set) given the fit `sol`.
+fn step_ok<M: ScalingModel + ?Sized>(
+    model: &M,
+    damping: &Damping,
+    prev: &[f64],
+    sel_params: &[f64],
+    sol: &super::lm::LmSolution,
+    n_free: usize,
+    n_new: usize,
+) -> bool {
+    #[allow(clippy::cast_precision_loss)] // counts ≪ 2⁵³
+    let enough = n_new as f64 >= damping.min_points_per_param * n_free as f64;
+    let small = model.index(super::model::Role::InvZnu).is_none_or(|k| {
+        let e = sol.errors[k];
+        !(e.is_finite() && e > 0.0) || (sel_params[k] - prev[k]).abs() <= damping.max_step_sigma * e
+    });
+    enough && small
+}
+
+/// Most stalls (a damped step that selects the current set again, so the
+/// selection parameters move without a refit) before giving up: each moves
+/// at least 2^−halvings of the remaining way, so 20 cover the step.
+const MAX_STALLS: usize = 20;
+
+/// The next (set, selection parameters) from the current ones toward the
+/// fit's estimates `target` (whose own set is `own`), or `None` when no
+/// tried step is acceptable.
+#[allow(clippy::too_many_arguments)] // one call site; a struct would only rename them
+fn damped_step<M: ScalingModel + ?Sized>(
+    model: &M,
+    points: &[DataPoint],
+    window: &Window,
+    damping: &Damping,
+    current: (&[usize], &[f64]),
+    (own, target): (Vec<usize>, &[f64]),
+    sol: &super::lm::LmSolution,
+    n_free: usize,
+    it: usize,
+) -> Option<(Vec<usize>, Vec<f64>)> {
+    let (sel, mut from) = (current.0, current.1.to_vec());
+    let toward = |from: &[f64], lambda: f64| -> (Vec<usize>, Vec<f64>) {
+        let p: Vec<f64> = from
+            .iter()
+            .zip(target)
+            .map(|(a, b)| a + lambda * (b - a))
+            .collect();
+        (select(model, &p, points, window), p)
+    };
+    let lambda0 = if it >= damping.relax_after { 0.5 } else { 1.0 };
+    let mut cand = if lambda0 < 1.0 {
+        toward(&from, lambda0)
+    } else {
+        (own, target.to_vec())
+    };
+    let mut lambda_start = lambda0;
+    for _ in 0..MAX_STALLS {
+        let mut lambda = lambda_start;
+        let mut tries = 0;
+        while !step_ok(model, damping, &from, &cand.1, sol, n_free, cand.0.len()) {
+            if tries == damping.halvings {
+                return None;
+            }
+            tries += 1;
+            lambda *= 0.5;
+            cand = toward(&from, lambda);
+        }
+        if cand.0 != sel {
+            return Some(cand);
+        }
+        // The accepted step selects the current set again: move the
+        // selection parameters there and step on without a refit, first
+        // with the full step (a half step could creep towards a boundary
+        // it never crosses).
+        from = cand.1;
+        cand = (select(model, target, points, window), target.to_vec());
+        lambda_start = 1.0;
+    }
+    None
+}
+
+/// [`self_consistent`] with damped reselection (see [`Damping`]).
+///
+/// After each fit: if its estimates select the set it was fitted to, the
+/// loop has converged. Otherwise the next set is selected with the new
+/// estimates, or — when that step is too large or leaves too few points —
+/// with parameters moved 1/2, 1/4, … of the way there from the ones that
+/// selected the current set; if no tried step is acceptable the loop stops
+/// as [`Selection::Unstable`]. The next fit always starts from the last
+/// fitted estimates.
+///
+/// Cycle rule (deterministic): among the members of the cycle that have
+/// numbers, take the one with the most points; ties go to the lowest χ²_dof,
+/// then to the earliest member. More points is preferred because the cycle
+/// flips edge points the window admits under some member's own estimates.
+pub fn self_consistent_damped<M, F>(
+    model: &M,
+    points: &[DataPoint],
+    window: &Window,
+    start: &[f64],
+    max_fits: usize,
+    damping: &Damping,
     mut fitter: F,
 ) -> SelfConsistent
 where
@@ -141,6 +298,8 @@ where
     F: FnMut(&[DataPoint], &[f64], usize) -> Attempt,
 {
     let mut params = start.to_vec();
+    // The parameters that selected the current set (for the damping test).
+    let mut sel_params = start.to_vec();
     let mut sel = select(model, &params, points, window);
     let mut history: Vec<(Vec<usize>, Attempt)> = Vec::new();
     let max_fits = max_fits.max(1);
@@ -167,17 +326,42 @@ where
             }
         };
         params = next;
-        let new_sel = select(model, &params, points, window);
-        history.push((sel, attempt));
-        if new_sel == history[history.len() - 1].0 {
-            let (selected, attempt) = history.pop().unwrap_or_else(unreachable_pair);
+        let own_sel = select(model, &params, points, window);
+        if own_sel == sel {
             return SelfConsistent {
                 attempt,
-                selected,
+                selected: sel,
                 selection: Selection::Converged { fits: it + 1 },
                 n_fits: it + 1,
             };
         }
+        let (new_sel, new_sel_params) = if damping.halvings > 0 {
+            let step = attempt.fit.outcome.as_ref().ok().and_then(|sol| {
+                damped_step(
+                    model,
+                    points,
+                    window,
+                    damping,
+                    (&sel, &sel_params),
+                    (own_sel, &params),
+                    sol,
+                    attempt.fit.n_free,
+                    it,
+                )
+            });
+            let Some(step) = step else {
+                return SelfConsistent {
+                    attempt,
+                    selected: sel,
+                    selection: Selection::Unstable,
+                    n_fits: it + 1,
+                };
+            };
+            step
+        } else {
+            (own_sel, params.clone())
+        };
+        history.push((sel, attempt));
         if let Some(j) = history.iter().position(|(s, _)| *s == new_sel) {
             let len = history.len() - j;
             let n_fits = history.len();
@@ -191,6 +375,7 @@ where
             };
         }
         sel = new_sel;
+        sel_params = new_sel_params;
     }
     let n_fits = history.len();
     let (selected, attempt) = history.pop().unwrap_or_else(unreachable_pair);
