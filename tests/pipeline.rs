@@ -735,6 +735,22 @@ fn store_show_ls_and_gc_from_the_command_line() {
         .and_then(|l| l.split_whitespace().nth(1))
         .expect("averages in ls")
         .to_string();
+    // --hashes: the same files, each with its recorded content and output hash.
+    let hashed = e.ok(&["store", "ls", "--hashes"]);
+    assert_eq!(hashed.lines().count(), ls.lines().count(), "{hashed}");
+    for line in hashed.lines() {
+        let f: Vec<&str> = line.split_whitespace().collect();
+        let prov = parquet::read_provenance(Path::new(f[5])).expect("provenance");
+        assert_eq!(
+            (f[1], f[2], f[3]),
+            (
+                prov.key.as_str(),
+                prov.content_hash.as_str(),
+                prov.output_hash.as_str()
+            ),
+            "{line}"
+        );
+    }
     let show = e.ok(&["store", "show", &avg_key[..10]]);
     assert!(
         show.contains("shape: (6, 16)") && show.contains("\"stage\": \"averages\""),

@@ -11,7 +11,13 @@ use super::Global;
 #[derive(Debug, clap::Subcommand)]
 pub enum Command {
     /// List artefacts: stage, key, bytes, file.
-    Ls,
+    Ls {
+        /// Also each file's content hash and its run's output hash, after
+        /// the key (`stage key content_hash output_hash bytes file`): what
+        /// must agree between two stores of one campaign.
+        #[arg(long)]
+        hashes: bool,
+    },
     /// Re-hash every artefact against its recorded content hash and key.
     Verify,
     /// Remove artefacts the plan of a config does not refer to.
@@ -33,10 +39,17 @@ pub enum Command {
 pub fn run(global: &Global, cmd: Command) -> anyhow::Result<()> {
     let store = Store::open(&global.store);
     match cmd {
-        Command::Ls => {
+        Command::Ls { hashes } => {
             for e in store.list()? {
+                let h = if hashes {
+                    let p = jamming::store::parquet::read_provenance(&e.path)
+                        .map_err(jamming::store::StoreError::from)?;
+                    format!("  {} {}", p.content_hash, p.output_hash)
+                } else {
+                    String::new()
+                };
                 println!(
-                    "{:<10} {}  {:>10}  {}",
+                    "{:<10} {}{h}  {:>10}  {}",
                     e.stage,
                     e.key,
                     e.bytes,
