@@ -831,6 +831,57 @@ mod selection {
         assert_eq!(sc.selected.len(), 6);
     }
 
+    /// The toy with its scale s playing 1/zν, so the step test sees it.
+    struct ToyInvZnu;
+    impl ScalingModel for ToyInvZnu {
+        fn name(&self) -> &'static str {
+            "toy_inv_znu"
+        }
+        fn param_names(&self) -> &[&'static str] {
+            &["c", "s"]
+        }
+        fn index(&self, r: Role) -> Option<usize> {
+            (r == Role::InvZnu).then_some(1)
+        }
+        fn eval(&self, p: &[f64], phi: f64, gdot: f64, g: &mut [f64]) -> f64 {
+            Toy.eval(p, phi, gdot, g)
+        }
+        fn scaling_x(&self, p: &[f64], phi: f64, gdot: f64) -> f64 {
+            Toy.scaling_x(p, phi, gdot)
+        }
+    }
+
+    #[test]
+    fn a_step_of_many_sigma_in_inv_znu_is_damped() {
+        // s: 1 → 2 with error 0.1 is a 10σ step. One halving (5σ) is not
+        // enough: unstable. Three are: 1.125 (same set, a stall), then from
+        // there 1.34 (2.2σ, points 49..=51), whose fit selects itself.
+        let sigma = |halvings| Damping {
+            min_points_per_param: 0.0,
+            max_step_sigma: 3.0,
+            relax_after: usize::MAX,
+            halvings,
+        };
+        let run = |d: &Damping| {
+            self_consistent_damped(
+                &ToyInvZnu,
+                &points(),
+                &WINDOW,
+                &[50.0, 1.0],
+                10,
+                d,
+                |sub, _, _| fitted(sub.len(), vec![50.0, 2.0], 1.0),
+            )
+        };
+        assert_eq!(run(&sigma(1)).selection, Selection::Unstable);
+        let three = run(&sigma(3));
+        assert_eq!(three.selection, Selection::Converged { fits: 2 });
+        assert_eq!(three.selected, vec![49, 50, 51]);
+        // Undamped, the same fixed point.
+        let plain = run(&Damping::NONE);
+        assert_eq!(plain.selected, three.selected);
+    }
+
     #[test]
     fn a_shrinking_window_is_reported_as_diverged_with_the_last_numbers() {
         // Each fit triples the scale: 5 points, then 1 — too few for 2 parameters.
