@@ -1,10 +1,12 @@
 //! Critical-scaling fits on synthetic averages with known truth.
 
 use jamming_analysis::average::Observable;
-use jamming_analysis::fit::audit::{AuditSettings, Verdict, audit, format_pm};
+use jamming_analysis::fit::audit::{
+    AuditPoint, AuditSettings, Verdict, audit, audit_points, format_pm,
+};
 use jamming_analysis::fit::lm::{FitFailure, FitStatus, LmSettings, weighted_lm};
 use jamming_analysis::fit::model::{Corrected, DataPoint, Plain, Role, ScalingModel};
-use jamming_analysis::fit::row::FitRow;
+use jamming_analysis::fit::row::{Estimate, FitRow};
 use jamming_analysis::fit::scan::{ScanSettings, fit_window, scan_corrected, scan_plain};
 use jamming_analysis::fit::select::{Selection, Window};
 
@@ -537,6 +539,55 @@ fn plain_fit_to_corrected_data_drifts_and_the_audit_flags_it() {
         st2.iter()
             .any(|r| r.verdict == Verdict::Stable && r.parameter == "beta")
     );
+}
+
+fn audit_group(obs: Observable, centre: f64, wiggle: f64, err: f64) -> Vec<AuditPoint> {
+    [1e-6, 2e-6, 5e-6, 1e-5]
+        .iter()
+        .enumerate()
+        .map(|(k, &g)| AuditPoint {
+            model: "corrected".to_owned(),
+            observable: obs,
+            gdot_max: g,
+            x_max: 0.3,
+            converged: true,
+            omega_resolved: Some(true),
+            values: vec![(
+                "q".to_owned(),
+                Estimate {
+                    value: centre + if k % 2 == 0 { wiggle } else { -wiggle },
+                    err,
+                },
+            )],
+        })
+        .collect()
+}
+
+/// Windows that scatter by ±0.01 while each claims ±0.001 (the corrected
+/// fit's under-covered q): the mean's error is the scatter, sd =
+/// √(4·10⁻⁴/3) = 0.01155, so p = 0.38 and σ = 0.40 agree at 1.2σ instead of
+/// "differing" at 14σ on the single-window errors. When the errors exceed
+/// the scatter, the smallest error stays the mean's error.
+#[test]
+fn audit_mean_error_is_the_windows_scatter_when_larger() {
+    let settings = AuditSettings {
+        parameters: vec!["q".to_owned()],
+        ..AuditSettings::default()
+    };
+    let mut pts = audit_group(Observable::P, 0.38, 0.01, 0.001);
+    pts.extend(audit_group(Observable::Sigma, 0.40, 0.01, 0.001));
+    let st = audit_points(&pts, &settings);
+    assert_eq!(st.len(), 2);
+    let sd = (4e-4f64 / 3.0).sqrt();
+    for r in &st {
+        // Sums of four squares: agreement to ~1e-12 relative.
+        assert!(close(r.mean_err, sd, 1e-9, 0.0), "{}", r.mean_err);
+        assert!(r.p_sigma_diff.abs() < 2.0, "{}", r.sentence);
+        assert!(r.sentence.contains("agrees"), "{}", r.sentence);
+    }
+    let quiet = audit_points(&audit_group(Observable::P, 0.38, 1e-4, 0.001), &settings);
+    assert_eq!(quiet.len(), 1);
+    assert_eq!(quiet[0].mean_err.to_bits(), 0.001f64.to_bits());
 }
 
 #[test]

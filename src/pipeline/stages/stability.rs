@@ -13,7 +13,8 @@
 //!   `gdot_max_min`, `gdot_max_max`: their γ̇_max range;
 //! - `mean`, `mean_err`: weighted mean (weights 1/err²) and, as its error,
 //!   the smallest single-window error (nested windows share data, so
-//!   1/√Σw would claim too much);
+//!   1/√Σw would claim too much), or the windows' scatter (sample sd) when
+//!   larger — the corrected fit's covariance errors under-cover;
 //! - `slope`, `slope_err`: weighted straight line of the parameter against
 //!   log₁₀ γ̇_max (per decade), windows treated as independent — which
 //!   overstates `slope_err` for nested windows, so the drift is conservative;
@@ -66,7 +67,7 @@ pub struct Stability;
 impl Stage for Stability {
     type Settings = Settings;
     const NAME: &'static str = "stability";
-    const VERSION: &'static str = "1.0.0";
+    const VERSION: &'static str = "1.1.0";
     const SETTINGS: &'static str = "stability";
     const INPUTS: &'static [&'static str] = &["fits_plain", "fits_corrected"];
 
@@ -223,7 +224,7 @@ fn table(rows: &[StabilityRow]) -> Result<Table, TableError> {
         .f(
             "mean_err",
             "1",
-            "smallest single-window error (nested windows)",
+            "max(smallest single-window error, sd of the windows)",
             f(|r| r.mean_err),
         )
         .f("slope", "1", "d parameter / d log10 γ̇_max", f(|r| r.slope))

@@ -87,7 +87,11 @@ pub struct StabilityRow {
     pub mean: f64,
     /// Its error: the smallest single-window error, because nested windows
     /// cannot know more than the largest of them (the 1/√Σw of independent
-    /// data would be too small).
+    /// data would be too small) — or, when larger, the windows' scatter
+    /// (sample sd about the mean). The scatter covers fits whose covariance
+    /// errors are known to be too small: the corrected model's q and ω/z at
+    /// 1 % noise have pulls of sd 1.9 and 2.6 (model nonlinearity), so their
+    /// single-window errors alone would overstate agreement tests.
     pub mean_err: f64,
     /// Slope of the parameter per decade of γ̇_max.
     pub slope: f64,
@@ -314,7 +318,15 @@ fn audit_one(
         swxy += w * x * e.value;
     }
     row.mean = swy / sw;
-    row.mean_err = pts.iter().map(|p| p.1.err).fold(f64::INFINITY, f64::min);
+    let min_err = pts.iter().map(|p| p.1.err).fold(f64::INFINITY, f64::min);
+    row.mean_err = if n >= 2 {
+        let ss: f64 = pts.iter().map(|(_, e)| (e.value - row.mean).powi(2)).sum();
+        #[allow(clippy::cast_precision_loss)] // n ≤ a few dozen
+        let scatter = (ss / (n - 1) as f64).sqrt();
+        min_err.max(scatter)
+    } else {
+        min_err
+    };
     if n >= 2 {
         let chi2: f64 = pts
             .iter()
