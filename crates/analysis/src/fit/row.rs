@@ -61,7 +61,8 @@ impl FitRow {
 
     /// The `converged` column: the fit converged, is well conditioned, and
     /// its data selection is self-consistent (converged or a cycle). A window
-    /// whose selection wandered (`max_iter`, `diverged`) is not a result.
+    /// whose selection wandered (`max_iter`, `diverged`, `unstable`) is not a
+    /// result.
     #[must_use]
     pub fn converged(&self) -> bool {
         self.fit.converged() && self.selection.is_self_consistent()
