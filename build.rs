@@ -1,6 +1,10 @@
-//! Records a hash of the source tree as `JAMMING_SOURCE_HASH`, so every
-//! artefact names the code that made it and `jamming status` can report
-//! outputs made by other code (stale by code) without rerunning them.
+//! Records the source the binary was built from, so every artefact names the
+//! code that made it and `jamming status` can report outputs made by other
+//! code (stale by code) without rerunning them:
+//! - `JAMMING_SOURCE_HASH`: the whole tree (the program's identity);
+//! - `JAMMING_SOURCE_FILES`: `path=hash;…` per source file, from which
+//!   `pipeline::source` combines each stage's own hash over the code areas
+//!   it depends on, so an edit to one stage does not mark every output stale.
 
 use std::fs;
 use std::path::{Path, PathBuf};
@@ -24,21 +28,22 @@ fn main() {
         files(Path::new(d), &mut all);
     }
     all.sort();
-    // FNV-1a (64-bit): no build dependency needed; this is an identity tag,
-    // not a security boundary.
-    let mut h: u64 = 0xcbf2_9ce4_8422_2325;
+    let mut tree = blake3::Hasher::new();
+    let mut per_file = Vec::with_capacity(all.len());
     for p in &all {
         let bytes = fs::read(p).unwrap_or_default();
-        for b in p
-            .to_string_lossy()
-            .as_bytes()
-            .iter()
-            .chain(&[0u8])
-            .chain(bytes.iter())
-        {
-            h ^= u64::from(*b);
-            h = h.wrapping_mul(0x0000_0100_0000_01b3);
-        }
+        let path = p.to_string_lossy().replace('\\', "/");
+        let h = blake3::hash(&bytes).to_hex();
+        tree.update(path.as_bytes());
+        tree.update(&[0]);
+        tree.update(h.as_bytes());
+        tree.update(&[0]);
+        per_file.push(format!("{path}={}", &h[..16]));
     }
-    println!("cargo:rustc-env=JAMMING_SOURCE_HASH={h:016x}");
+    let tree = tree.finalize().to_hex();
+    println!("cargo:rustc-env=JAMMING_SOURCE_HASH={}", &tree[..16]);
+    println!(
+        "cargo:rustc-env=JAMMING_SOURCE_FILES={}",
+        per_file.join(";")
+    );
 }

@@ -581,6 +581,15 @@ fn outputs_of_other_code_are_reported_stale_and_not_rerun() {
         .expect("averages");
     // Pretend another build wrote it: same content, other source hash.
     let (table, mut prov) = parquet::read(&entry.path).expect("read");
+    // Each stage records the hash of its own code areas, not the tree's.
+    assert_eq!(
+        prov.source_hash,
+        jamming::pipeline::source::stage_hash("averages")
+    );
+    assert_ne!(
+        prov.source_hash,
+        jamming::pipeline::source::stage_hash("simulate")
+    );
     prov.source_hash = "0000000000000000".into();
     let bytes = parquet::encode(&table, &prov).expect("encode");
     jamming::store::atomic::write_atomic(&entry.path, &bytes).expect("write");

@@ -48,7 +48,7 @@ pub fn run(global: &Global, args: Args) -> anyhow::Result<()> {
         let entry = by_stage.entry(e.stage.clone()).or_default();
         entry.0 += 1;
         match store.provenance(&e.stage, &e.key) {
-            Ok(p) if p.source_hash != me.source_hash => {
+            Ok(p) if p.source_hash != jamming::pipeline::source::stage_hash(&e.stage) => {
                 entry.1 += 1;
                 stale.push(format!(
                     "{}/{} (source {}, program {})",

@@ -17,6 +17,7 @@
 
 pub mod config;
 pub mod executor;
+pub mod source;
 pub mod stages;
 
 use std::collections::BTreeMap;
@@ -126,6 +127,16 @@ pub struct PlanItem {
     pub status: Status,
     /// N × steps (simulate runs only).
     pub particle_steps: u64,
+}
+
+/// `program` as recorded in `stage`'s outputs: its source hash covers only
+/// the code areas the stage depends on ([`source`]).
+#[must_use]
+pub fn program_for(program: &ProgramId, stage: &str) -> ProgramId {
+    ProgramId {
+        version: program.version.clone(),
+        source_hash: source::stage_hash(stage),
+    }
 }
 
 /// What `jamming run` would do.
@@ -303,7 +314,7 @@ impl<'a> Runner<'a> {
             return Ok(Status::ToRun);
         }
         let prov = self.store.provenance(stage, key)?;
-        Ok(if prov.source_hash == self.program.source_hash {
+        Ok(if prov.source_hash == source::stage_hash(stage) {
             Status::Cached
         } else {
             Status::Stale
@@ -557,7 +568,9 @@ impl<'a> Runner<'a> {
         tables: &[Table],
         label: &str,
     ) -> Result<String, PipelineError> {
-        let h = self.store.write_output(rec, tables, &self.program)?;
+        let h = self
+            .store
+            .write_output(rec, tables, &program_for(&self.program, &rec.stage))?;
         self.store
             .log("ran", &rec.stage, &rec.key, label, rec.wall_s)?;
         self.ran.fetch_add(1, Ordering::Relaxed);
@@ -1087,7 +1100,11 @@ pub fn import_csv(store: &Store, csv: &std::path::Path) -> Result<Imported, Pipe
             wall_s: 0.0,
             threads: 1,
         };
-        store.write_output(&rec, std::slice::from_ref(&t), &ProgramId::current())?;
+        store.write_output(
+            &rec,
+            std::slice::from_ref(&t),
+            &program_for(&ProgramId::current(), import::NAME),
+        )?;
         store.log("ran", import::NAME, &k, &label, 0.0)?;
     } else {
         store.log("reused", import::NAME, &k, &label, 0.0)?;
