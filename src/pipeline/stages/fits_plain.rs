@@ -7,7 +7,7 @@
 //! x_max), observable-major: DESIGN's columns
 //! `observable,gdot_max,x_max,n_points,chi2_dof,converged,phiJ,phiJ_err,q,q_err,
 //! inv_znu,inv_znu_err,beta,beta_err,y,y_err`, then `status` (the LM outcome),
-//! `selection` (`converged`, `cycle(k)`, `max_iter`, `diverged`, `failed`),
+//! `selection` (`converged`, `cycle(k)`, `max_iter`, `diverged`, `unstable` (corrected fit: no damped step kept enough points), `failed`),
 //! `n_fits`, `starts`, `starts_agreed`, `condition` (column-equilibrated
 //! condition number of JᵀWJ), `chi2`, and every remaining parameter with its
 //! error (`a0`, `a0_err`, …). A window without numbers has NaN values and
@@ -309,7 +309,7 @@ pub(crate) fn fit_table(name: &str, rows: &[FitRow], corrected: bool) -> Result<
         .s("status", "LM outcome: converged(reason), not_converged(reason), ill_conditioned(cond), failed: why", rows.iter().map(FitRow::status).collect())
         .s(
             "selection",
-            "self-consistent selection: converged, cycle(k) (member with most points, then lowest χ²_dof), max_iter, diverged, failed",
+            "self-consistent selection: converged, cycle(k) (member with most points, then lowest χ²_dof), max_iter, diverged, unstable (damped corrected reselection found no acceptable step), failed",
             rows.iter().map(|r| r.selection.label()).collect(),
         )
         .u("n_fits", "fits in the selection loop", rows.iter().map(|r| count(r.n_fits)).collect())
