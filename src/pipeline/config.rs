@@ -733,7 +733,19 @@ mod tests {
             assert!(!c.chains.is_empty(), "{p} has no chains");
         }
         let paper = Config::load(&path, Some("paper")).expect("paper");
-        assert!(paper.chains.iter().all(|c| c.n == 262_144));
+        // The paper's system size everywhere except the finite-size study
+        // of Appendix A, which sits at φ = 0.8433 only.
+        assert!(
+            paper
+                .chains
+                .iter()
+                .all(|c| c.n == 262_144 || c.phi.to_bits() == 0.8433f64.to_bits()),
+            "a chain with N ≠ 262144 away from the finite-size φ"
+        );
+        assert!(
+            paper.chains.iter().any(|c| c.n == 65_536),
+            "Appendix A sizes missing"
+        );
         let gd: Vec<f64> = paper.chains[0].runs.iter().map(|r| r.gdot).collect();
         assert_eq!(
             (gd[0].to_bits(), gd[gd.len() - 1].to_bits()),
