@@ -55,7 +55,8 @@ our_jobs() { squeue --me -h -o '%i %j %T %k' | grep ' jamming:' || true; }
 
 slurm_run() { # STORE [extra args...]: submit and wait (bounded)
   local store=$1; shift
-  timeout $((JOB_TIMEOUT + 60)) "$JAMMING" --store "$store" run --preset smoke --executor slurm \
+  # --reports: never the checkout's own reports/ (the committed laptop campaign).
+  timeout $((JOB_TIMEOUT + 60)) "$JAMMING" --store "$store" --reports "$store-reports" run --preset smoke --executor slurm \
     --wait --wait-timeout "$JOB_TIMEOUT" "$@"
 }
 
@@ -84,7 +85,7 @@ t_same_hashes() {
 t_second_submission_after_done() {
   local before after
   before=$(ls "$WORK/slurm/slurm/jobs" | wc -l)
-  "$JAMMING" --store "$WORK/slurm" run --preset smoke --executor slurm >"$WORK/submit3.out" 2>&1 \
+  "$JAMMING" --store "$WORK/slurm" --reports "$WORK/slurm-reports" run --preset smoke --executor slurm >"$WORK/submit3.out" 2>&1 \
     || { cat "$WORK/submit3.out"; return 1; }
   after=$(ls "$WORK/slurm/slurm/jobs" | wc -l)
   cat "$WORK/submit3.out"
@@ -117,7 +118,7 @@ t_time_limit_requeue() {
   # --signal=B:USR1@lead sends before the time limit: the task must requeue
   # itself and the campaign still end with the local hashes.
   local store=$WORK/requeue id="" log
-  "$JAMMING" --store "$store" run --preset smoke --executor slurm --bundle 10 >"$WORK/rq.out" 2>&1 \
+  "$JAMMING" --store "$store" --reports "$store-reports" run --preset smoke --executor slurm --bundle 10 >"$WORK/rq.out" 2>&1 \
     || { cat "$WORK/rq.out"; return 1; }
   local deadline=$(( $(now) + 120 ))
   while [ "$(now)" -lt "$deadline" ]; do
