@@ -340,6 +340,29 @@ pub fn registry() -> Vec<&'static dyn DynStage> {
 }
 
 #[cfg(test)]
+pub(crate) mod test_support {
+    //! Fixtures shared by the stages' tests.
+
+    use crate::store::Table;
+
+    /// An averages table (the DESIGN columns `phi,gdot,N,p,p_err,sigma,
+    /// sigma_err`) from its six float columns, all at one N.
+    pub(crate) fn averages_table(cols: [Vec<f64>; 6], n: u64) -> Table {
+        let rows = cols[0].len();
+        let [phi, gdot, p, pe, s, se] = cols;
+        Table::new("averages")
+            .with_f64("phi", "1", "", phi)
+            .and_then(|t| t.with_f64("gdot", "1", "", gdot))
+            .and_then(|t| t.with_u64("N", "", "", vec![n; rows]))
+            .and_then(|t| t.with_f64("p", "1", "", p))
+            .and_then(|t| t.with_f64("p_err", "1", "", pe))
+            .and_then(|t| t.with_f64("sigma", "1", "", s))
+            .and_then(|t| t.with_f64("sigma_err", "1", "", se))
+            .expect("averages table")
+    }
+}
+
+#[cfg(test)]
 mod tests {
     use super::*;
 
@@ -378,15 +401,10 @@ mod tests {
 
     fn avg_table() -> Table {
         let f = |v: f64| vec![v, v];
-        Table::new("averages")
-            .with_f64("phi", "1", "", f(0.84))
-            .and_then(|t| t.with_f64("gdot", "1", "", f(1e-5)))
-            .and_then(|t| t.with_u64("N", "", "", vec![64, 64]))
-            .and_then(|t| t.with_f64("p", "1", "", f(1e-3)))
-            .and_then(|t| t.with_f64("p_err", "1", "", f(1e-5)))
-            .and_then(|t| t.with_f64("sigma", "1", "", f(1e-4)))
-            .and_then(|t| t.with_f64("sigma_err", "1", "", f(1e-6)))
-            .expect("averages")
+        super::test_support::averages_table(
+            [f(0.84), f(1e-5), f(1e-3), f(1e-5), f(1e-4), f(1e-6)],
+            64,
+        )
     }
 
     #[test]

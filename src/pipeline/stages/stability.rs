@@ -309,17 +309,7 @@ mod tests {
                 }
             }
         }
-        let n = cols[0].len();
-        let [phi, gdot, p, pe, s, se] = cols;
-        Table::new("averages")
-            .with_f64("phi", "1", "", phi)
-            .and_then(|t| t.with_f64("gdot", "1", "", gdot))
-            .and_then(|t| t.with_u64("N", "", "", vec![1024; n]))
-            .and_then(|t| t.with_f64("p", "1", "", p))
-            .and_then(|t| t.with_f64("p_err", "1", "", pe))
-            .and_then(|t| t.with_f64("sigma", "1", "", s))
-            .and_then(|t| t.with_f64("sigma_err", "1", "", se))
-            .expect("averages table")
+        crate::pipeline::stages::test_support::averages_table(cols, 1024)
     }
 
     fn settings(stage: &dyn DynStage, toml_text: &str) -> crate::store::Params {
