@@ -213,20 +213,27 @@ fn pair_forces<P: PairForce, const STRESS: bool>(
 pub(crate) struct Scratch {
     /// Per-particle sums (one thread, and the blocks of several).
     local: Vec<[f64; 2]>,
-    /// Per-pair forces (several threads).
+    /// Per-pair forces (several threads, sampled steps).
     pf: Vec<[f64; 2]>,
 }
 
-/// Rows per block of the blocked path: a fixed function of N (never of the
-/// thread count), a whole number of [`CHUNK`]s, about N/16 so that the
-/// pairs reaching into a later block are few.
+/// Blocks of the blocked path: a fixed number (never a function of the
+/// thread count, so the bits cannot depend on it). Each pair reaching into a
+/// later block is computed twice (once by each side), so few, large blocks
+/// keep that duplicate work at the pairs across one cell row per boundary;
+/// four (not two) so that more than two threads still have work to share.
+const BLOCKS: usize = 4;
+
+/// Rows per block: about N/[`BLOCKS`], a whole number of [`CHUNK`]s.
 fn block_len(n: usize) -> usize {
-    n.div_ceil(16).next_multiple_of(CHUNK).max(CHUNK)
+    n.div_ceil(BLOCKS).next_multiple_of(CHUNK).max(CHUNK)
 }
 
 /// Several threads, no pair sums: each block of rows runs the one-thread
-/// walk on its own particles, and only the pairs reaching into a later
-/// block go through the pair buffer (computed first, in parallel). Every
+/// walk on its own particles, in one parallel region without a pair buffer.
+/// A pair (i, j) with i in an earlier block is computed by both blocks from
+/// the same inputs (so with the same bits): j's block subtracts it first,
+/// in ascending list position, and i's block adds it in i's row. Every
 /// particle still sees 0 − (earlier blocks' pairs, ascending) − (its own
 /// block's, ascending) + (its row), the one-thread sequence.
 fn blocked<P: PairForce>(
@@ -240,33 +247,8 @@ fn blocked<P: PairForce>(
 ) {
     let n = inp.xv.len();
     let b = block_len(n);
-    let Scratch { local, pf } = scratch;
-    pf.resize(list.j.len(), [0.0; 2]);
+    let local = &mut scratch.local;
     local.resize(n, [0.0; 2]);
-    let mut slices = Vec::with_capacity(n.div_ceil(b));
-    let mut rest = pf.as_mut_slice();
-    for lo in (0..n).step_by(b) {
-        let hi = (lo + b).min(n);
-        let len = (list.start[hi] - list.start[lo]) as usize;
-        let (a, r) = rest.split_at_mut(len);
-        slices.push((lo, a));
-        rest = r;
-    }
-    slices.into_par_iter().for_each(|(lo, out)| {
-        let hi = (lo + b).min(n);
-        let base = list.start[lo] as usize;
-        let mut none = PairSums::default();
-        for i in lo..hi {
-            let (pi, di) = (inp.xv[i], inp.d[i]);
-            let s = list.start[i] as usize - base;
-            for (k, &j) in list.of(i).iter().enumerate() {
-                if j as usize >= hi {
-                    out[s + k] = pair::<P, false>(pot, inp, pi, di, j as usize, &mut none);
-                }
-            }
-        }
-    });
-    let pf = &pf[..];
     local
         .par_chunks_mut(b)
         .zip(vel.par_chunks_mut(b).zip(acc.par_chunks_mut(b)))
@@ -282,7 +264,9 @@ fn blocked<P: PairForce>(
                     if p >= first {
                         break;
                     }
-                    let f = pf[p as usize];
+                    // The row holding entry p: the last i with start[i] <= p.
+                    let i = list.start[..lo].partition_point(|&st| st <= p) - 1;
+                    let f = pair::<P, false>(pot, inp, inp.xv[i], inp.d[i], lo + k, &mut none);
                     s[0] -= f[0];
                     s[1] -= f[1];
                 }
@@ -291,17 +275,12 @@ fn blocked<P: PairForce>(
             for i in lo..hi {
                 let (pi, di) = (inp.xv[i], inp.d[i]);
                 let mut a = loc[i - lo];
-                let row0 = list.start[i] as usize;
-                for (k, &j) in list.of(i).iter().enumerate() {
+                for &j in list.of(i) {
                     let j = j as usize;
-                    if j >= hi {
-                        let f = pf[row0 + k];
-                        a[0] += f[0];
-                        a[1] += f[1];
-                    } else {
-                        let f = pair::<P, false>(pot, inp, pi, di, j, &mut none);
-                        a[0] += f[0];
-                        a[1] += f[1];
+                    let f = pair::<P, false>(pot, inp, pi, di, j, &mut none);
+                    a[0] += f[0];
+                    a[1] += f[1];
+                    if j < hi {
                         let fj = &mut loc[j - lo];
                         fj[0] -= f[0];
                         fj[1] -= f[1];
