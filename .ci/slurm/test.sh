@@ -123,14 +123,22 @@ t_time_limit_requeue() {
   local deadline=$(( $(now) + 120 ))
   while [ "$(now)" -lt "$deadline" ]; do
     id=$(squeue --me -h -r -t RUNNING -o '%i %j' | awk '$2 ~ /^jm-sim-/ {print $1; exit}')
-    if [ -n "$id" ] && scancel --signal=USR1 --batch "$id" 2>/dev/null; then break; fi
+    # Signal only once exec has finished a target: its handler is surely
+    # set, so the stop is the cooperative one this check is about (a signal
+    # during start-up is handled too, but by the script's fallback).
+    if [ -n "$id" ] && grep -qs '^exec ' "$store"/slurm/logs/*-"$id".out \
+      && scancel --signal=USR1 --batch "$id" 2>/dev/null; then break; fi
     id=""; sleep 0.2
   done
   [ -n "$id" ] || { log "no running chain task to signal"; return 1; }
   log "sent USR1 to $id"
-  # Slurm holds a requeued job ~2 min before it is eligible; release it now.
+  # Slurm holds a requeued job ~2 min before it is eligible; release it
+  # sooner, but not within the second of the requeue: slurmd compares the
+  # revoked credential's time in whole seconds and would kill the restart
+  # ("Job credential revoked", seen here).
   for _ in $(seq 100); do
     if squeue --me -h -r -j "${id%%_*}" -o '%i %T %r' | grep -q "^$id PENDING"; then
+      sleep 2
       scontrol update JobId="$id" StartTime=now >/dev/null 2>&1 && break
     fi
     sleep 0.2

@@ -350,6 +350,11 @@ enum ExecError {
 }
 
 pub fn run(global: &Global, args: Args) -> anyhow::Result<()> {
+    // Slurm's `--signal=B:USR1@lead`, passed on by the batch script: the
+    // running simulation checkpoints and this process exits EXIT_REQUEUE.
+    // Registered first, so that a signal during start-up (config loading,
+    // store checks) is caught rather than killing the process.
+    signal_hook::flag::register(signal_hook::consts::SIGUSR1, slurm::stop_flag())?;
     if let Ok(prefix) = std::env::var(FAIL_ENV)
         && !prefix.is_empty()
         && let Some(t) = args.targets.iter().find(|t| t.starts_with(&prefix))
@@ -374,9 +379,6 @@ pub fn run(global: &Global, args: Args) -> anyhow::Result<()> {
             }));
         }
     }
-    // Slurm's `--signal=B:USR1@lead`, passed on by the batch script: the
-    // running simulation checkpoints and this process exits EXIT_REQUEUE.
-    signal_hook::flag::register(signal_hook::consts::SIGUSR1, slurm::stop_flag())?;
     let store = Store::open(&global.store);
     let opts = Options {
         threads: super::run::threads(global),

@@ -224,6 +224,21 @@ pub fn render(job: &JobScript<'_>) -> Result<String, ScriptError> {
     }
     s.push_str("# Written by `jamming run --executor slurm`: runs `jamming exec` on this task's targets.\n");
     s.push_str("set -u\n");
+    // The trap comes first: a USR1 that arrived before it would kill this
+    // shell (bash's default) and the task would fail instead of being
+    // requeued. A signal that comes before exec exists is passed on as
+    // soon as it does.
+    let _ = write!(
+        s,
+        "# USR1 comes {lead} s before the time limit: pass it on; `jamming exec`\n\
+         # checkpoints and exits {req}, and this job is requeued to resume.\n\
+         # An exec that dies of USR1 (before its handler is set) is requeued\n\
+         # all the same and resumes from the last periodic checkpoint.\n\
+         got_usr1=0; child=\n\
+         trap 'got_usr1=1; [ -n \"$child\" ] && kill -USR1 \"$child\" 2>/dev/null' USR1\n",
+        lead = o.signal_lead_s,
+        req = EXIT_REQUEUE
+    );
     s.push_str("case \"${SLURM_ARRAY_TASK_ID:-0}\" in\n");
     for (i, targets) in job.tasks.iter().enumerate() {
         let args: Vec<String> = targets
@@ -242,12 +257,7 @@ pub fn render(job: &JobScript<'_>) -> Result<String, ScriptError> {
     let _ = write!(
         s,
         "child=$!\n\
-         # USR1 comes {lead} s before the time limit: pass it on; `jamming exec`\n\
-         # checkpoints and exits {req}, and this job is requeued to resume.\n\
-         # An exec that does not handle USR1 dies of it: the job is requeued\n\
-         # all the same and resumes from the last periodic checkpoint.\n\
-         got_usr1=0\n\
-         trap 'got_usr1=1; kill -USR1 \"$child\" 2>/dev/null' USR1\n\
+         [ \"$got_usr1\" = 1 ] && kill -USR1 \"$child\" 2>/dev/null\n\
          while :; do\n  wait \"$child\"; rc=$?\n  kill -0 \"$child\" 2>/dev/null || break\ndone\n\
          if [ \"$rc\" -eq {req} ] || {{ [ \"$got_usr1\" = 1 ] && [ \"$rc\" -ne 0 ]; }}; then\n\
          \x20 ref=${{SLURM_ARRAY_JOB_ID:+${{SLURM_ARRAY_JOB_ID}}_${{SLURM_ARRAY_TASK_ID:-}}}}\n\
@@ -257,7 +267,6 @@ pub fn render(job: &JobScript<'_>) -> Result<String, ScriptError> {
          fi\n\
          echo \"jamming: exit $rc at $(date -u +%FT%TZ)\"\n\
          exit \"$rc\"\n",
-        lead = o.signal_lead_s,
         req = EXIT_REQUEUE
     );
     Ok(s)
