@@ -22,7 +22,7 @@ use rayon::prelude::*;
 
 use crate::integrator::Integrator;
 use crate::lees_edwards::LeesEdwards;
-use crate::neighbours::{CHUNK, VerletList};
+use crate::neighbours::{CHUNK, VerletList, block_len};
 use crate::potential::PairForce;
 
 /// Pair sums of one evaluation, each pair counted from both sides (the
@@ -217,18 +217,6 @@ pub(crate) struct Scratch {
     pf: Vec<[f64; 2]>,
 }
 
-/// Blocks of the blocked path: a fixed number (never a function of the
-/// thread count, so the bits cannot depend on it). Each pair reaching into a
-/// later block is computed twice (once by each side), so few, large blocks
-/// keep that duplicate work at the pairs across one cell row per boundary;
-/// four (not two) so that more than two threads still have work to share.
-const BLOCKS: usize = 4;
-
-/// Rows per block: about N/[`BLOCKS`], a whole number of [`CHUNK`]s.
-fn block_len(n: usize) -> usize {
-    n.div_ceil(BLOCKS).next_multiple_of(CHUNK).max(CHUNK)
-}
-
 /// Several threads, no pair sums: each block of rows runs the one-thread
 /// walk on its own particles, in one parallel region without a pair buffer.
 /// A pair (i, j) with i in an earlier block is computed by both blocks from
@@ -256,21 +244,16 @@ fn blocked<P: PairForce>(
         .for_each(|(c, (loc, (vc, ac)))| {
             let lo = c * b;
             let hi = lo + loc.len();
-            let first = list.start[lo];
             let mut none = PairSums::default();
-            for (k, l) in loc.iter_mut().enumerate() {
-                let mut s = [0.0; 2];
-                for &p in list.reverse_of(lo + k) {
-                    if p >= first {
-                        break;
-                    }
-                    // The row holding entry p: the last i with start[i] <= p.
-                    let i = list.start[..lo].partition_point(|&st| st <= p) - 1;
-                    let f = pair::<P, false>(pot, inp, inp.xv[i], inp.d[i], lo + k, &mut none);
-                    s[0] -= f[0];
-                    s[1] -= f[1];
-                }
-                *l = s;
+            // Pairs with rows in earlier blocks first, in list order: the
+            // serial walk has subtracted them before reaching this block.
+            loc.fill([0.0; 2]);
+            for &[j, i] in list.cross_of(c) {
+                let (i, j) = (i as usize, j as usize);
+                let f = pair::<P, false>(pot, inp, inp.xv[i], inp.d[i], j, &mut none);
+                let l = &mut loc[j - lo];
+                l[0] -= f[0];
+                l[1] -= f[1];
             }
             for i in lo..hi {
                 let (pi, di) = (inp.xv[i], inp.d[i]);
@@ -281,7 +264,9 @@ fn blocked<P: PairForce>(
                     a[0] += f[0];
                     a[1] += f[1];
                     if j < hi {
-                        let fj = &mut loc[j - lo];
+                        debug_assert!(j > i && i >= lo);
+                        // SAFETY: lo <= i < j < hi = lo + loc.len().
+                        let fj = unsafe { loc.get_unchecked_mut(j - lo) };
                         fj[0] -= f[0];
                         fj[1] -= f[1];
                     }

@@ -46,6 +46,26 @@ pub struct VerletList {
     /// positions p (ascending) with `self.j[p] == j`. Derived from the rows.
     rev_start: Vec<u32>,
     rev: Vec<u32>,
+    /// Pairs across blocks (see [`BLOCKS`]): for block b, the entries
+    /// `cross[cross_start[b]..cross_start[b + 1]]` are (j, i) with j in b and
+    /// i in an earlier block, by j and then by list position ascending.
+    /// Derived from the rows, so a step need not scan the reverse index.
+    cross_start: Vec<u32>,
+    cross: Vec<[u32; 2]>,
+}
+
+/// Blocks of rows for the force evaluation on several threads: a fixed
+/// number (never a function of the thread count, so the bits cannot depend
+/// on it). Each pair reaching into a later block is computed twice (once by
+/// each side), so few, large blocks keep that duplicate work at the pairs
+/// across one cell row per boundary; four (not two) so that more than two
+/// threads still have work to share.
+pub const BLOCKS: usize = 4;
+
+/// Rows per block: about N/[`BLOCKS`], a whole number of [`CHUNK`]s.
+#[must_use]
+pub fn block_len(n: usize) -> usize {
+    n.div_ceil(BLOCKS).next_multiple_of(CHUNK).max(CHUNK)
 }
 
 impl VerletList {
@@ -55,8 +75,7 @@ impl VerletList {
         let mut l = VerletList {
             start,
             j,
-            rev_start: Vec::new(),
-            rev: Vec::new(),
+            ..VerletList::default()
         };
         l.index();
         l
@@ -76,7 +95,15 @@ impl VerletList {
         &self.rev[self.rev_start[i] as usize..self.rev_start[i + 1] as usize]
     }
 
-    /// Builds the reverse index (counting sort; ascending by construction).
+    /// The pairs (j, i) of block `b` whose row i lies in an earlier block.
+    #[inline(always)]
+    #[must_use]
+    pub fn cross_of(&self, b: usize) -> &[[u32; 2]] {
+        &self.cross[self.cross_start[b] as usize..self.cross_start[b + 1] as usize]
+    }
+
+    /// Builds the reverse index (counting sort; ascending by construction)
+    /// and the cross-block pairs.
     fn index(&mut self) {
         let n = self.start.len().saturating_sub(1);
         self.rev_start.clear();
@@ -93,6 +120,22 @@ impl VerletList {
         for (p, &j) in self.j.iter().enumerate() {
             self.rev[fill[j as usize] as usize] = p as u32;
             fill[j as usize] += 1;
+        }
+        self.cross.clear();
+        self.cross_start.clear();
+        self.cross_start.push(0);
+        let b = block_len(n);
+        for lo in (0..n).step_by(b) {
+            let first = self.start[lo];
+            for j in lo..(lo + b).min(n) {
+                let rev = &self.rev[self.rev_start[j] as usize..self.rev_start[j + 1] as usize];
+                for &p in rev.iter().take_while(|&&p| p < first) {
+                    // The row holding entry p: the last i with start[i] <= p.
+                    let i = self.start[..lo].partition_point(|&st| st <= p) - 1;
+                    self.cross.push([j as u32, i as u32]);
+                }
+            }
+            self.cross_start.push(self.cross.len() as u32);
         }
     }
 }
