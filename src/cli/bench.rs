@@ -45,23 +45,17 @@ pub struct Args {
 /// scheduler ticks at HZ = 250, so tick granularity errs by ≤ 10 %.
 const MIN_RECORDED_CPU_S: f64 = 0.04;
 
-/// CPU seconds used so far by all threads of this process (sum of the
-/// per-thread scheduler run times in /proc, nanosecond resolution).
+/// CPU seconds used so far by all threads of this process, exited ones
+/// included (the engine's thread team is spawned per stretch of steps, so
+/// summing the live threads in /proc would miss most of its time).
 fn cpu_seconds() -> f64 {
-    let Ok(tasks) = std::fs::read_dir("/proc/self/task") else {
+    // SAFETY: getrusage only writes the struct it is given.
+    let mut ru: libc::rusage = unsafe { std::mem::zeroed() };
+    if unsafe { libc::getrusage(libc::RUSAGE_SELF, &mut ru) } != 0 {
         return 0.0;
-    };
-    let mut ns = 0u64;
-    for t in tasks.flatten() {
-        if let Ok(s) = std::fs::read_to_string(t.path().join("schedstat")) {
-            ns += s
-                .split_whitespace()
-                .next()
-                .and_then(|v| v.parse::<u64>().ok())
-                .unwrap_or(0);
-        }
     }
-    ns as f64 * 1e-9
+    let t = |v: libc::timeval| v.tv_sec as f64 + v.tv_usec as f64 * 1e-6;
+    t(ru.ru_utime) + t(ru.ru_stime)
 }
 
 fn status_kb(field: &str) -> Option<u64> {
@@ -160,9 +154,9 @@ pub fn run(global: &Global, args: Args) -> anyhow::Result<()> {
     if let Some((n, ps, cpu)) = record
         && !args.no_record
     {
-        // The kernel adds a running thread's time to schedstat at scheduler
-        // ticks (a few ms): a shorter span reads as ~0 CPU seconds and an
-        // absurd rate, which would price a campaign at nothing.
+        // CPU time may be accounted at scheduler ticks (a few ms): a shorter
+        // span can read as ~0 CPU seconds and an absurd rate, which would
+        // price a campaign at nothing.
         if cpu < MIN_RECORDED_CPU_S {
             println!(
                 "not recorded: the timed span at N = {n} used {cpu:.4} CPU-s (< {MIN_RECORDED_CPU_S} s); use more --steps"

@@ -59,23 +59,17 @@ fn main() {
     );
 }
 
-/// CPU seconds used so far by all threads of this process (sum of the
-/// per-thread scheduler run times in /proc, nanosecond resolution).
+/// CPU seconds used so far by all threads of this process, exited ones
+/// included (the engine's thread team is spawned per stretch of steps, so
+/// summing the live threads in /proc would miss most of its time).
 fn cpu_seconds() -> f64 {
-    let Ok(tasks) = std::fs::read_dir("/proc/self/task") else {
+    // SAFETY: getrusage only writes the struct it is given.
+    let mut ru: libc::rusage = unsafe { std::mem::zeroed() };
+    if unsafe { libc::getrusage(libc::RUSAGE_SELF, &mut ru) } != 0 {
         return 0.0;
-    };
-    let mut ns = 0u64;
-    for t in tasks.flatten() {
-        if let Ok(s) = std::fs::read_to_string(t.path().join("schedstat")) {
-            ns += s
-                .split_whitespace()
-                .next()
-                .and_then(|v| v.parse::<u64>().ok())
-                .unwrap_or(0);
-        }
     }
-    ns as f64 * 1e-9
+    let t = |v: libc::timeval| v.tv_sec as f64 + v.tv_usec as f64 * 1e-6;
+    t(ru.ru_utime) + t(ru.ru_stime)
 }
 
 fn rss() -> String {

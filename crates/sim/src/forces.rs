@@ -212,7 +212,7 @@ fn pair_forces<P: PairForce, const STRESS: bool>(
 #[derive(Debug, Clone, Default)]
 pub(crate) struct Scratch {
     /// Per-particle sums (one thread, and the blocks of several).
-    local: Vec<[f64; 2]>,
+    pub(crate) local: Vec<[f64; 2]>,
     /// Per-pair forces (several threads, sampled steps).
     pf: Vec<[f64; 2]>,
 }
@@ -241,39 +241,71 @@ fn blocked<P: PairForce>(
         .par_chunks_mut(b)
         .zip(vel.par_chunks_mut(b).zip(acc.par_chunks_mut(b)))
         .enumerate()
-        .for_each(|(c, (loc, (vc, ac)))| {
-            let lo = c * b;
-            let hi = lo + loc.len();
-            let mut none = PairSums::default();
-            // Pairs with rows in earlier blocks first, in list order: the
-            // serial walk has subtracted them before reaching this block.
-            loc.fill([0.0; 2]);
-            for &[j, i] in list.cross_of(c) {
-                let (i, j) = (i as usize, j as usize);
-                let f = pair::<P, false>(pot, inp, inp.xv[i], inp.d[i], j, &mut none);
-                let l = &mut loc[j - lo];
-                l[0] -= f[0];
-                l[1] -= f[1];
+        .for_each(|(c, (loc, (vc, ac)))| block(pot, inp, list, c * b, c, loc, vc, ac, &finish));
+}
+
+/// Block `c` of [`blocked`], particles `lo..lo + loc.len()`: `loc` is its
+/// scratch, `vc`, `ac` its velocities and accelerations. Reads the
+/// positions of every block, writes only its own particles.
+#[allow(clippy::too_many_arguments)]
+#[inline(always)]
+pub(crate) fn block<P: PairForce>(
+    pot: P,
+    inp: &Inputs<'_>,
+    list: &VerletList,
+    lo: usize,
+    c: usize,
+    loc: &mut [[f64; 2]],
+    vc: &mut [[f64; 2]],
+    ac: &mut [[f64; 2]],
+    finish: &impl Fn(usize, [f64; 2], &mut [f64; 2], &mut [f64; 2]),
+) {
+    let hi = lo + loc.len();
+    let mut none = PairSums::default();
+    // Pairs with rows in earlier blocks first, in list order: the
+    // serial walk has subtracted them before reaching this block.
+    loc.fill([0.0; 2]);
+    for &[j, i] in list.cross_of(c) {
+        let (i, j) = (i as usize, j as usize);
+        let f = pair::<P, false>(pot, inp, inp.xv[i], inp.d[i], j, &mut none);
+        let l = &mut loc[j - lo];
+        l[0] -= f[0];
+        l[1] -= f[1];
+    }
+    for i in lo..hi {
+        let (pi, di) = (inp.xv[i], inp.d[i]);
+        let mut a = loc[i - lo];
+        for &j in list.of(i) {
+            let j = j as usize;
+            let f = pair::<P, false>(pot, inp, pi, di, j, &mut none);
+            a[0] += f[0];
+            a[1] += f[1];
+            if j < hi {
+                debug_assert!(j > i && i >= lo);
+                // SAFETY: lo <= i < j < hi = lo + loc.len().
+                let fj = unsafe { loc.get_unchecked_mut(j - lo) };
+                fj[0] -= f[0];
+                fj[1] -= f[1];
             }
-            for i in lo..hi {
-                let (pi, di) = (inp.xv[i], inp.d[i]);
-                let mut a = loc[i - lo];
-                for &j in list.of(i) {
-                    let j = j as usize;
-                    let f = pair::<P, false>(pot, inp, pi, di, j, &mut none);
-                    a[0] += f[0];
-                    a[1] += f[1];
-                    if j < hi {
-                        debug_assert!(j > i && i >= lo);
-                        // SAFETY: lo <= i < j < hi = lo + loc.len().
-                        let fj = unsafe { loc.get_unchecked_mut(j - lo) };
-                        fj[0] -= f[0];
-                        fj[1] -= f[1];
-                    }
-                }
-                finish(i, a, &mut vc[i - lo], &mut ac[i - lo]);
-            }
-        });
+        }
+        finish(i, a, &mut vc[i - lo], &mut ac[i - lo]);
+    }
+}
+
+/// a = F/m for particle i and, with `KICK`, the step's velocity update.
+pub(crate) fn finisher<'a, I: Integrator + 'a, const KICK: bool>(
+    integ: I,
+    inv_m: &'a [f64],
+    dt: f64,
+) -> impl Fn(usize, [f64; 2], &mut [f64; 2], &mut [f64; 2]) + Sync + 'a {
+    move |i: usize, f: [f64; 2], v: &mut [f64; 2], a: &mut [f64; 2]| {
+        let im = inv_m[i];
+        let a_new = [f[0] * im, f[1] * im];
+        if KICK {
+            *v = integ.kick(*v, *a, a_new, dt);
+        }
+        *a = a_new;
+    }
 }
 
 /// Phase 2: particle i's sum from the pair buffer, in the serial order.
@@ -308,14 +340,7 @@ pub(crate) fn evaluate<P: PairForce, I: Integrator, const KICK: bool, const STRE
     scratch: &mut Scratch,
     dt: f64,
 ) -> PairSums {
-    let finish = |i: usize, f: [f64; 2], v: &mut [f64; 2], a: &mut [f64; 2]| {
-        let im = inp.inv_m[i];
-        let a_new = [f[0] * im, f[1] * im];
-        if KICK {
-            *v = integ.kick(*v, *a, a_new, dt);
-        }
-        *a = a_new;
-    };
+    let finish = finisher::<I, KICK>(integ, inp.inv_m, dt);
     if rayon::current_num_threads() == 1 {
         return serial::<P, STRESS>(pot, &inp, list, &mut scratch.local, |i, f| {
             finish(i, f, &mut vel[i], &mut acc[i]);

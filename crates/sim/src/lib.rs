@@ -15,6 +15,7 @@ pub mod neighbours;
 pub mod observables;
 pub mod potential;
 pub mod simulation;
+mod team;
 pub mod units;
 
 pub use checkpoint::Checkpoint;

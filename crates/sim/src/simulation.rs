@@ -13,6 +13,7 @@ use crate::model::{Model, ModelError, StatePoint};
 use crate::neighbours::{self, BuildScratch, CHUNK, CellGrid, VerletList};
 use crate::observables::{Sample, TimeSeries};
 use crate::potential::{Harmonic, PairForce, PowerLaw};
+use crate::team;
 use crate::units;
 
 /// Verlet skin (in d_s). Larger means fewer rebuilds but more pairs checked
@@ -144,6 +145,50 @@ pub struct ForceCheck {
 enum Potential {
     Harmonic(Harmonic),
     Power(PowerLaw),
+}
+
+/// What the drift to a given step needs besides the particles' state.
+#[derive(Debug, Clone, Copy)]
+struct DriftStep {
+    /// The box of the step drifted to (its offset wraps the crossings).
+    bx: LeesEdwards,
+    /// γ̇Δt: the affine flow's x displacement per unit height.
+    affine_dx: f64,
+    half: f64,
+    dt: f64,
+}
+
+impl DriftStep {
+    /// Drifts the particles of `xc` (positions, predicted velocities) from
+    /// their v, a; updates the affine-relative displacement u (measured
+    /// from the height before the step, unwrapped) and, on a boundary
+    /// crossing, v_x. Returns max |u|² (max is order-free).
+    #[inline(always)]
+    fn apply<I: Integrator>(
+        &self,
+        integ: I,
+        xc: &mut [[f64; 4]],
+        vc: &mut [[f64; 2]],
+        ac: &[[f64; 2]],
+        uc: &mut [[f64; 2]],
+    ) -> f64 {
+        let mut m = 0.0f64;
+        for k in 0..xc.len() {
+            let p = &mut xc[k];
+            let (disp, vp) = integ.drift(vc[k], ac[k], self.dt);
+            let u = &mut uc[k];
+            let y_ref = p[1] - u[1];
+            u[0] += disp[0] - self.affine_dx * (y_ref - self.half);
+            u[1] += disp[1];
+            m = m.max(u[0] * u[0] + u[1] * u[1]);
+            let (mut x, mut y) = (p[0] + disp[0], p[1] + disp[1]);
+            let mut vx = [vc[k][0], vp[0]];
+            self.bx.wrap(&mut x, &mut y, &mut vx);
+            vc[k][0] = vx[0];
+            *p = [x, y, vx[1], vp[1]];
+        }
+        m
+    }
 }
 
 /// A run in progress. Internal particle order is spatially sorted; every
@@ -586,48 +631,74 @@ impl Simulation {
     }
 
     fn run_steps<P: PairForce, I: Integrator>(&mut self, pot: P, integ: I, k: u64) {
-        for _ in 0..k {
+        let threads = rayon::current_num_threads();
+        let blocks = self.xv.len().div_ceil(neighbours::block_len(self.xv.len()));
+        let mut left = k;
+        while left > 0 {
+            if threads > 1 && blocks > 1 {
+                let (done, drifted) = self.team_steps(pot, integ, left, threads.min(blocks));
+                left -= done;
+                if let Some(max_u2) = drifted {
+                    // The team stopped after drifting a step that needs a
+                    // list rebuild: finish that step here.
+                    self.finish_step(pot, integ, max_u2);
+                    left -= 1;
+                    continue;
+                }
+                if left == 0 {
+                    break;
+                }
+            }
+            // A step the team does not take (a sampled one), or one thread.
             self.one_step(pot, integ);
+            left -= 1;
         }
     }
 
+    fn box_at(&self, step: u64) -> LeesEdwards {
+        LeesEdwards::new(self.l, self.strain_at(step), self.point.gdot)
+    }
+
+    fn drift_step(&self, step: u64) -> DriftStep {
+        DriftStep {
+            bx: self.box_at(step),
+            affine_dx: self.point.gdot * self.model.dt,
+            half: 0.5 * self.l,
+            dt: self.model.dt,
+        }
+    }
+
+    /// The skin criterion (stated and proved in `neighbours`) for the step
+    /// `next` given the largest affine-relative displacement².
+    fn needs_rebuild(&self, next: u64, max_u2: f64) -> bool {
+        let m = max_u2.sqrt();
+        let dgamma = self.point.gdot * (next - self.build_step) as f64 * self.model.dt;
+        2.0 * m + dgamma * (self.d_max + 2.0 * m) >= SKIN
+    }
+
     fn one_step<P: PairForce, I: Integrator>(&mut self, pot: P, integ: I) {
-        let dt = self.model.dt;
-        let gdot = self.point.gdot;
-        let next = self.step + 1;
-        let bx = LeesEdwards::new(self.l, self.strain_at(next), gdot);
-        let half = 0.5 * self.l;
-        let affine_dx = gdot * dt;
         // Drift: new positions, predicted velocities, affine-relative
         // displacement; max |Δu|² per fixed chunk (max is order-free).
+        let ds = self.drift_step(self.step + 1);
         let max_u2 = self
             .xv
             .par_chunks_mut(CHUNK)
             .zip(self.vel.par_chunks_mut(CHUNK))
             .zip(self.acc.par_chunks(CHUNK).zip(self.u.par_chunks_mut(CHUNK)))
-            .map(|((xc, vc), (ac, uc))| {
-                let mut m = 0.0f64;
-                for k in 0..xc.len() {
-                    let p = &mut xc[k];
-                    let (disp, vp) = integ.drift(vc[k], ac[k], dt);
-                    let u = &mut uc[k];
-                    let y_ref = p[1] - u[1];
-                    u[0] += disp[0] - affine_dx * (y_ref - half);
-                    u[1] += disp[1];
-                    m = m.max(u[0] * u[0] + u[1] * u[1]);
-                    let (mut x, mut y) = (p[0] + disp[0], p[1] + disp[1]);
-                    let mut vx = [vc[k][0], vp[0]];
-                    bx.wrap(&mut x, &mut y, &mut vx);
-                    vc[k][0] = vx[0];
-                    *p = [x, y, vx[1], vp[1]];
-                }
-                m
-            })
+            .map(|((xc, vc), (ac, uc))| ds.apply(integ, xc, vc, ac, uc))
             .reduce(|| 0.0, f64::max);
-        let m = max_u2.sqrt();
-        let dgamma = gdot * (next - self.build_step) as f64 * dt;
+        self.finish_step(pot, integ, max_u2);
+    }
+
+    /// The rest of a step whose drift is done: count it, rebuild the list if
+    /// needed, forces and kick, and the sample if one is due.
+    fn finish_step<P: PairForce, I: Integrator>(&mut self, pot: P, integ: I, max_u2: f64) {
+        let dt = self.model.dt;
+        let next = self.step + 1;
+        let bx = self.box_at(next);
+        let rebuild = self.needs_rebuild(next, max_u2);
         self.step = next;
-        if 2.0 * m + dgamma * (self.d_max + 2.0 * m) >= SKIN {
+        if rebuild {
             self.rebuild(&bx);
         }
         let sample = next.is_multiple_of(self.sample_interval);
@@ -662,6 +733,114 @@ impl Simulation {
                 dt,
             );
         }
+    }
+
+    /// Up to `max` unsampled steps on a team of `team` threads (see
+    /// `crate::team`), each member drifting and then computing the forces
+    /// of the blocks b ≡ member (mod team), with a barrier after each
+    /// phase. Every member takes the same decisions from the same shared
+    /// values, so all leave together: before a sampled step (not drifted),
+    /// or after the drift of a step that needs a list rebuild. Returns the
+    /// steps completed and, in the second case, that step's max |Δu|².
+    /// Same arithmetic per particle as [`Simulation::one_step`], so the
+    /// same bits.
+    fn team_steps<P: PairForce, I: Integrator>(
+        &mut self,
+        pot: P,
+        integ: I,
+        max: u64,
+        team: usize,
+    ) -> (u64, Option<f64>) {
+        let n = self.xv.len();
+        let b = neighbours::block_len(n);
+        let blocks = n.div_ceil(b);
+        let first = self.step + 1;
+        // Steps before the next sampled one (which the team leaves to
+        // `one_step`), at most `max`.
+        let to_sample = self.sample_interval - first % self.sample_interval;
+        let steps = max.min(to_sample % self.sample_interval);
+        if steps == 0 {
+            return (0, None);
+        }
+        self.fscratch.local.resize(n, [0.0; 2]);
+        let xv = team::Shared::new(&mut self.xv);
+        let vel = team::Shared::new(&mut self.vel);
+        let acc = team::Shared::new(&mut self.acc);
+        let u = team::Shared::new(&mut self.u);
+        let local = team::Shared::new(&mut self.fscratch.local);
+        let mut slots = vec![0.0f64; team];
+        let slot = team::Shared::new(&mut slots);
+        let barrier = team::SpinBarrier::new(team);
+        let this = &*self;
+        let member = |me: usize| -> (u64, Option<f64>) {
+            let mine = || {
+                (me..blocks)
+                    .step_by(team)
+                    .map(|c| (c, c * b..((c + 1) * b).min(n)))
+            };
+            for s in 0..steps {
+                let next = first + s;
+                let ds = this.drift_step(next);
+                let mut m = 0.0f64;
+                for (_, r) in mine() {
+                    // SAFETY: block r is this member's alone in the drift
+                    // phase, which reads and writes nothing else; the
+                    // slices outlive the team (scoped threads below).
+                    let (xc, vc, ac, uc) = unsafe {
+                        (
+                            xv.part(r.clone()),
+                            vel.part(r.clone()),
+                            acc.part(r.clone()),
+                            u.part(r),
+                        )
+                    };
+                    m = m.max(ds.apply(integ, xc, vc, ac, uc));
+                }
+                // SAFETY: slot `me` is this member's; read after the barrier.
+                unsafe { slot.part(me..me + 1)[0] = m };
+                barrier.wait();
+                // SAFETY: nobody writes the slots until the next barrier.
+                let max_u2 = unsafe { slot.all() }.iter().copied().fold(0.0, f64::max);
+                if this.needs_rebuild(next, max_u2) {
+                    return (s, Some(max_u2));
+                }
+                // SAFETY: in the force phase nobody writes xv; each block's
+                // velocities, accelerations and scratch are its member's.
+                let inp = Inputs {
+                    xv: unsafe { xv.all() },
+                    d: &this.d,
+                    inv_m: &this.inv_m,
+                    bx: ds.bx,
+                    kd: this.kd,
+                };
+                let finish = forces::finisher::<I, true>(integ, &this.inv_m, ds.dt);
+                for (c, r) in mine() {
+                    let (loc, vc, ac) = unsafe {
+                        (
+                            local.part(r.clone()),
+                            vel.part(r.clone()),
+                            acc.part(r.clone()),
+                        )
+                    };
+                    forces::block(pot, &inp, &this.list, r.start, c, loc, vc, ac, &finish);
+                }
+                barrier.wait();
+            }
+            (steps, None)
+        };
+        let out = std::thread::scope(|sc| {
+            let others: Vec<_> = (1..team).map(|me| sc.spawn(move || member(me))).collect();
+            let out = member(0);
+            for h in others {
+                // A member can only panic on a broken invariant; pass it on.
+                if let Err(e) = h.join() {
+                    std::panic::resume_unwind(e);
+                }
+            }
+            out
+        });
+        self.step += out.0;
+        out
     }
 
     fn record(&mut self, bx: &LeesEdwards, sums: &PairSums) {

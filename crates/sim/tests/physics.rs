@@ -271,8 +271,11 @@ fn config_bits(c: &Configuration) -> Vec<u64> {
         .collect()
 }
 
-/// Same seed with 1 and 2 threads: identical time series and final state,
-/// bit for bit (N spans several work chunks).
+/// Same seed with 1, 2 and 3 threads: identical time series and final
+/// state, bit for bit. N spans the four force blocks, and a sample every 10
+/// steps makes the run alternate between the thread team (the stretches
+/// between samples and list rebuilds), the sampled steps' pair-buffer path,
+/// and rebuilds; 3 threads share 4 blocks unevenly.
 #[test]
 fn one_and_two_threads_are_bit_identical() {
     let run = |threads: usize| {
@@ -282,9 +285,10 @@ fn one_and_two_threads_are_bit_identical() {
             .expect("pool");
         pool.install(|| {
             let mut s = spec(2048, 0.84, 1e-3, 3000, 9);
-            s.sample_every = 1e-4;
+            s.sample_every = 1e-3;
             let mut sim = Simulation::new(s).expect("valid");
-            while !sim.advance(1000) {}
+            // Uneven calls: a stretch may end mid-way between samples.
+            while !sim.advance(777) {}
             (
                 bits(sim.samples()),
                 config_bits(&sim.configuration()),
@@ -294,6 +298,8 @@ fn one_and_two_threads_are_bit_identical() {
     };
     let a = run(1);
     let b = run(2);
+    let c = run(3);
+    assert!(a.0 == c.0 && a.1 == c.1, "3 threads differ");
     assert!(
         a.2 > RESORTS_AT_LEAST,
         "the run must re-sort at least once: {} builds",
