@@ -815,6 +815,7 @@ impl Simulation {
                 };
                 let finish = forces::finisher::<I, true>(integ, &this.inv_m, ds.dt);
                 for (c, r) in mine() {
+                    // SAFETY: as for `inp` above: block r is this member's.
                     let (loc, vc, ac) = unsafe {
                         (
                             local.part(r.clone()),
@@ -832,7 +833,9 @@ impl Simulation {
             let others: Vec<_> = (1..team).map(|me| sc.spawn(move || member(me))).collect();
             let out = member(0);
             for h in others {
-                // A member can only panic on a broken invariant; pass it on.
+                // A member can only panic on a broken invariant (the others
+                // would then wait at the barrier for good: nothing in the
+                // phases can fail on valid state); pass it on.
                 if let Err(e) = h.join() {
                     std::panic::resume_unwind(e);
                 }
