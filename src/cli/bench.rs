@@ -23,8 +23,10 @@ pub struct Args {
     /// Timed steps per repeat.
     #[arg(long, default_value_t = 1000)]
     pub steps: u64,
-    /// Warm-up steps before timing (the random start has large overlaps).
-    #[arg(long, default_value_t = 2000)]
+    /// Warm-up steps before timing. From the random start the particles
+    /// relax and the list is rebuilt every few steps; by strain 0.1 (10 000
+    /// steps at the default rate) rebuilds are ~10× rarer, as in production.
+    #[arg(long, default_value_t = 10000)]
     pub warmup: u64,
     /// Timed repeats; the best one is reported.
     #[arg(long, default_value_t = 3)]
