@@ -619,24 +619,36 @@ impl Simulation {
     /// Callers loop over it to report progress and checkpoint in between;
     /// how the run is cut into calls does not change any result.
     pub fn advance(&mut self, max_steps: u64) -> bool {
+        // The team spins at its barriers, so it is never larger than the
+        // cores this process may use (a pool may be larger: rayon's workers
+        // sleep instead).
+        static CORES: std::sync::OnceLock<usize> = std::sync::OnceLock::new();
+        let cores =
+            *CORES.get_or_init(|| std::thread::available_parallelism().map_or(1, |c| c.get()));
+        self.advance_with_team(max_steps, rayon::current_num_threads().min(cores))
+    }
+
+    /// [`Simulation::advance`] with at most `team` threads in the step team
+    /// (1: none); the results do not depend on it.
+    fn advance_with_team(&mut self, max_steps: u64, team: usize) -> bool {
         let k = max_steps.min(self.total_steps - self.step);
         // Run the loop on a pool worker: parallel loops started from there
         // skip the inject-and-block round trip of an outside thread.
         let pot = self.pot;
         rayon::scope(|_| match pot {
-            Potential::Harmonic(p) => self.run_steps(p, HeunVerlet, k),
-            Potential::Power(p) => self.run_steps(p, HeunVerlet, k),
+            Potential::Harmonic(p) => self.run_steps(p, HeunVerlet, k, team),
+            Potential::Power(p) => self.run_steps(p, HeunVerlet, k, team),
         });
         self.step == self.total_steps
     }
 
-    fn run_steps<P: PairForce, I: Integrator>(&mut self, pot: P, integ: I, k: u64) {
-        let threads = rayon::current_num_threads();
+    fn run_steps<P: PairForce, I: Integrator>(&mut self, pot: P, integ: I, k: u64, team: usize) {
         let blocks = self.xv.len().div_ceil(neighbours::block_len(self.xv.len()));
+        let team = team.min(blocks);
         let mut left = k;
         while left > 0 {
-            if threads > 1 && blocks > 1 {
-                let (done, drifted) = self.team_steps(pot, integ, left, threads.min(blocks));
+            if team > 1 {
+                let (done, drifted) = self.team_steps(pot, integ, left, team);
                 left -= done;
                 if let Some(max_u2) = drifted {
                     // The team stopped after drifting a step that needs a
@@ -649,7 +661,7 @@ impl Simulation {
                     break;
                 }
             }
-            // A step the team does not take (a sampled one), or one thread.
+            // A step the team does not take (a sampled one), or no team.
             self.one_step(pot, integ);
             left -= 1;
         }
@@ -1004,6 +1016,54 @@ fn permute_in_place<T: Copy>(v: &mut [T], order: &[u32], seen: &mut Vec<bool>) {
 #[cfg(test)]
 mod tests {
     use super::*;
+    use crate::configuration::Init;
+
+    /// Teams of 2, 3 and 4 (uneven and one block each; more than this
+    /// machine may have cores, which `advance` would not allow) give the
+    /// bits of the run without a team, on a 1-thread pool so that only the
+    /// team differs. Samples every 10 steps, so the run alternates between
+    /// the team, sampled steps and list rebuilds.
+    #[test]
+    fn team_size_does_not_change_the_bits() {
+        let run = |team: usize| {
+            let mut spec = RunSpec::new(
+                Model::default(),
+                StatePoint {
+                    n: 2048,
+                    phi: 0.84,
+                    gdot: 1e-3,
+                },
+                Init::Random { seed: 5 },
+                Length::Steps(1500),
+            );
+            spec.sample_every = 1e-3;
+            let pool = rayon::ThreadPoolBuilder::new()
+                .num_threads(1)
+                .build()
+                .expect("pool");
+            pool.install(|| {
+                let mut sim = Simulation::new(spec).expect("valid");
+                while !sim.advance_with_team(333, team) {}
+                let c = sim.configuration();
+                let bits: Vec<u64> = [&c.x, &c.y, &c.vx, &c.vy]
+                    .iter()
+                    .flat_map(|col| col.iter().map(|v| v.to_bits()))
+                    .chain(
+                        sim.samples()
+                            .float_columns()
+                            .iter()
+                            .flat_map(|(_, col)| col.iter().map(|v| v.to_bits())),
+                    )
+                    .collect();
+                (bits, sim.list_builds())
+            })
+        };
+        let alone = run(1);
+        assert!(alone.1 > 3, "the run must rebuild its list: {}", alone.1);
+        for team in [2, 3, 4] {
+            assert!(run(team) == alone, "team of {team} differs");
+        }
+    }
 
     #[test]
     fn permute_in_place_matches_gather() {

@@ -21,9 +21,11 @@ pub(crate) struct SpinBarrier {
     generation: AtomicUsize,
 }
 
-/// Spins before each yield; ~10 µs of `spin_loop`, longer than a typical
-/// imbalance between the team's halves of a phase.
-const SPINS: u32 = 1 << 12;
+/// Spins before each yield: ~15 µs of `spin_loop` (a `pause` is ~50 ns on
+/// this machine's Xeon), about the usual imbalance between the members'
+/// halves of a phase; a member that waits longer yields its core, which
+/// matters when the team outnumbers the cores.
+const SPINS: u32 = 1 << 8;
 
 impl SpinBarrier {
     pub(crate) fn new(n: usize) -> Self {

@@ -275,7 +275,8 @@ fn config_bits(c: &Configuration) -> Vec<u64> {
 /// state, bit for bit. N spans the four force blocks, and a sample every 10
 /// steps makes the run alternate between the thread team (the stretches
 /// between samples and list rebuilds), the sampled steps' pair-buffer path,
-/// and rebuilds; 3 threads share 4 blocks unevenly.
+/// and rebuilds. (Teams larger than the machine's cores, which `advance`
+/// never forms, are checked in `simulation`'s unit tests.)
 #[test]
 fn one_and_two_threads_are_bit_identical() {
     let run = |threads: usize| {
