@@ -1018,6 +1018,20 @@ mod tests {
     use super::*;
     use crate::configuration::Init;
 
+    /// A random start at φ = 0.84, γ̇ = 1e-3, seed 5.
+    fn spec(n: usize, steps: u64) -> RunSpec {
+        RunSpec::new(
+            Model::default(),
+            StatePoint {
+                n,
+                phi: 0.84,
+                gdot: 1e-3,
+            },
+            Init::Random { seed: 5 },
+            Length::Steps(steps),
+        )
+    }
+
     /// Teams of 2, 3 and 4 (uneven and one block each; more than this
     /// machine may have cores, which `advance` would not allow) give the
     /// bits of the run without a team, on a 1-thread pool so that only the
@@ -1026,16 +1040,7 @@ mod tests {
     #[test]
     fn team_size_does_not_change_the_bits() {
         let run = |team: usize| {
-            let mut spec = RunSpec::new(
-                Model::default(),
-                StatePoint {
-                    n: 2048,
-                    phi: 0.84,
-                    gdot: 1e-3,
-                },
-                Init::Random { seed: 5 },
-                Length::Steps(1500),
-            );
+            let mut spec = spec(2048, 1500);
             spec.sample_every = 1e-3;
             let pool = rayon::ThreadPoolBuilder::new()
                 .num_threads(1)
@@ -1080,16 +1085,7 @@ mod tests {
     /// force doubled; the same checkpoint with its half list resumes.
     #[test]
     fn resume_refuses_a_full_neighbour_list() {
-        let spec = RunSpec::new(
-            Model::default(),
-            StatePoint {
-                n: 256,
-                phi: 0.84,
-                gdot: 1e-3,
-            },
-            Init::Random { seed: 5 },
-            Length::Steps(40),
-        );
+        let spec = spec(256, 40);
         let mut sim = Simulation::new(spec.clone()).expect("valid");
         sim.advance(20);
         let ck = sim.checkpoint();
