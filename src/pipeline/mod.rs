@@ -783,10 +783,16 @@ impl<'a> Runner<'a> {
 
     /// Runs all chains, `threads` split between concurrently running chains
     /// (one rayon pool per chain worker, ⌊threads/workers⌋ threads each).
+    /// Longest chains first (by particle-steps), so that the campaign does
+    /// not end with one long chain on one core while the others idle; the
+    /// order changes no result, and the output stays in `chains` order.
     fn run_chains(&self, chains: &[&Chain]) -> Result<Vec<ChainOut>, PipelineError> {
         let total = self.opts.threads.max(1);
         let workers = total.min(chains.len()).max(1);
         let per = (total / workers).max(1);
+        let cost = |c: &Chain| c.n as f64 * c.runs.iter().map(|r| r.strain / r.gdot).sum::<f64>();
+        let mut order: Vec<usize> = (0..chains.len()).collect();
+        order.sort_by(|&a, &b| cost(chains[b]).total_cmp(&cost(chains[a])).then(a.cmp(&b)));
         let next = AtomicUsize::new(0);
         let results: Mutex<BTreeMap<usize, Result<ChainOut, PipelineError>>> =
             Mutex::new(BTreeMap::new());
@@ -795,10 +801,10 @@ impl<'a> Runner<'a> {
                 s.spawn(|| {
                     let pool = rayon::ThreadPoolBuilder::new().num_threads(per).build();
                     loop {
-                        let i = next.fetch_add(1, Ordering::Relaxed);
-                        if i >= chains.len() {
+                        let k = next.fetch_add(1, Ordering::Relaxed);
+                        let Some(&i) = order.get(k) else {
                             break;
-                        }
+                        };
                         let r = match &pool {
                             Ok(p) => p.install(|| self.run_chain(chains[i], per)),
                             Err(e) => Err(PipelineError::Sim {
