@@ -405,13 +405,7 @@ mod tests {
         let n = 4096;
         let l = (n as f64 * std::f64::consts::PI * 0.74 / (2.0 * 0.84)).sqrt();
         let bx = LeesEdwards::new(l, 0.31, 1e-3);
-        let mut state = 99u64;
-        let mut next = || {
-            state = state
-                .wrapping_mul(6364136223846793005)
-                .wrapping_add(1442695040888963407);
-            (state >> 11) as f64 / (1u64 << 53) as f64
-        };
+        let mut next = crate::neighbours::tests::uniforms(99);
         let xv: Vec<[f64; 4]> = (0..n)
             .map(|_| [l * next(), l * next(), next() - 0.5, next() - 0.5])
             .collect();

@@ -314,8 +314,20 @@ pub fn build(
 }
 
 #[cfg(test)]
-mod tests {
+pub(crate) mod tests {
     use super::*;
+
+    /// Uniforms in [0, 1) from a 64-bit LCG: a fixed, dependency-free
+    /// stream for the random packings of the unit tests.
+    pub(crate) fn uniforms(seed: u64) -> impl FnMut() -> f64 {
+        let mut state = seed;
+        move || {
+            state = state
+                .wrapping_mul(6364136223846793005)
+                .wrapping_add(1442695040888963407);
+            (state >> 11) as f64 / (1u64 << 53) as f64
+        }
+    }
 
     /// The inline floor agrees with `f64::floor` on negatives, integers,
     /// values just off integers and zero of either sign.
@@ -346,13 +358,7 @@ mod tests {
     fn half_list_has_each_pair_once_and_reverse_index_matches() {
         let l = 12.0;
         let bx = LeesEdwards::new(l, 0.37, 1e-2);
-        let mut state = 12345u64;
-        let mut next = || {
-            state = state
-                .wrapping_mul(6364136223846793005)
-                .wrapping_add(1442695040888963407);
-            (state >> 11) as f64 / (1u64 << 53) as f64
-        };
+        let mut next = crate::neighbours::tests::uniforms(12345);
         let n = 150;
         let xv: Vec<[f64; 4]> = (0..n).map(|_| [l * next(), l * next(), 0.0, 0.0]).collect();
         let d: Vec<f64> = (0..n).map(|i| if i % 2 == 0 { 1.0 } else { 1.4 }).collect();
