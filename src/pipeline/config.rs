@@ -300,6 +300,33 @@ pub struct Config {
     pub slurm: Option<toml::Value>,
 }
 
+/// Settings tables that extend another: `[fits_corrected]` and `[logcorr]`
+/// hold only what is theirs (the corrected grid, the selection option) and
+/// see `[fits]` (φ window, starts, optimiser) as their field `fits`, so the
+/// shared settings are written once and still enter their keys.
+const EXTENDS: [(&str, &str); 2] = [("fits_corrected", "fits"), ("logcorr", "fits")];
+
+/// A stage's settings table, with the table it extends (see [`EXTENDS`])
+/// inserted as its field of that name unless written there explicitly;
+/// `None` when neither is present (the stage's defaults).
+fn with_base(table: &toml::map::Map<String, toml::Value>, name: &str) -> Option<toml::Value> {
+    let own = table.get(name).cloned();
+    let Some(&(_, base)) = EXTENDS.iter().find(|(n, _)| *n == name) else {
+        return own;
+    };
+    let Some(base_value) = table.get(base).cloned() else {
+        return own;
+    };
+    let mut t = match own {
+        Some(toml::Value::Table(t)) => t,
+        // Not a table: the stage reports the type error itself.
+        Some(other) => return Some(other),
+        None => toml::map::Map::new(),
+    };
+    t.entry(base.to_owned()).or_insert(base_value);
+    Some(toml::Value::Table(t))
+}
+
 const KNOWN: [&str; 8] = [
     "model", "campaign", "source", "trim", "cost", "preset", "averages", "slurm",
 ];
@@ -463,8 +490,9 @@ impl Config {
         };
         let mut stage_settings = BTreeMap::new();
         for s in &registry {
+            let own = with_base(&table, s.settings_table());
             let params = s
-                .settings(table.get(s.settings_table()))
+                .settings(own.as_ref())
                 .map_err(|e| field(&format!("[{}]", e.table), e.reason))?;
             stage_settings.insert(s.name().to_string(), params);
         }

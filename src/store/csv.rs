@@ -1,5 +1,8 @@
 //! Averages from another code: a CSV with header
-//! `phi,gdot,N,p,p_err,sigma,sigma_err` (extra columns are ignored).
+//! `phi,gdot,N,p,p_err,sigma,sigma_err`, optionally `mu,mu_err` (μ = σ/p and
+//! its error from the time series, e.g. a jackknife: p and σ are strongly
+//! correlated, so propagating their errors overstates it); both or neither.
+//! Other columns are ignored.
 //!
 //! polars reads the file with every column as text; each row is then
 //! validated here, so an error names the file, the line (1 = header), the
@@ -13,6 +16,9 @@ use crate::analysis::average::Average;
 
 /// The required columns, in the contract's order.
 pub const COLUMNS: [&str; 7] = ["phi", "gdot", "N", "p", "p_err", "sigma", "sigma_err"];
+
+/// The optional columns: μ and its error from the source's time series.
+pub const MU_COLUMNS: [&str; 2] = ["mu", "mu_err"];
 
 /// A bad averages CSV.
 #[derive(Debug, thiserror::Error, PartialEq)]
@@ -74,11 +80,32 @@ pub fn read_averages(path: &Path) -> Result<Vec<Average>, CsvError> {
                 .collect::<Vec<Option<String>>>(),
         );
     }
+    let has_mu = MU_COLUMNS.map(|c| df.column(c).is_ok());
+    if has_mu[0] != has_mu[1] {
+        let missing = MU_COLUMNS[usize::from(has_mu[0])];
+        return Err(file(format!(
+            "line 1: column `{missing}` missing: the optional columns mu,mu_err come together"
+        )));
+    }
+    if has_mu[0] {
+        for c in MU_COLUMNS {
+            let col = df
+                .column(c)
+                .map_err(|e| file(format!("column `{c}`: {e}")))?;
+            let s = col.str().map_err(|e| file(format!("column `{c}`: {e}")))?;
+            cols.push(
+                s.iter()
+                    .map(|v| v.map(str::to_string))
+                    .collect::<Vec<Option<String>>>(),
+            );
+        }
+    }
+    let names: Vec<&str> = COLUMNS.iter().chain(MU_COLUMNS.iter()).copied().collect();
     if df.height() == 0 {
         return Err(file("no data rows".into()));
     }
     let mut rows = Vec::with_capacity(df.height());
-    #[allow(clippy::needless_range_loop)] // r indexes all seven columns and numbers the line
+    #[allow(clippy::needless_range_loop)] // r indexes every column and numbers the line
     for r in 0..df.height() {
         let line = r + 2;
         let val = |j: usize| -> Result<&str, CsvError> {
@@ -89,7 +116,7 @@ pub fn read_averages(path: &Path) -> Result<Vec<Average>, CsvError> {
                 .ok_or_else(|| CsvError::Value {
                     path: p.clone(),
                     line,
-                    column: COLUMNS[j].to_string(),
+                    column: names[j].to_string(),
                     reason: "empty".into(),
                 })
         };
@@ -98,7 +125,7 @@ pub fn read_averages(path: &Path) -> Result<Vec<Average>, CsvError> {
             let bad = |reason: String| CsvError::Value {
                 path: p.clone(),
                 line,
-                column: COLUMNS[j].to_string(),
+                column: names[j].to_string(),
                 reason,
             };
             let x: f64 = s
@@ -112,7 +139,7 @@ pub fn read_averages(path: &Path) -> Result<Vec<Average>, CsvError> {
         let bad = |j: usize, reason: String| CsvError::Value {
             path: p.clone(),
             line,
-            column: COLUMNS[j].to_string(),
+            column: names[j].to_string(),
             reason,
         };
         let phi = num(0)?;
@@ -139,6 +166,15 @@ pub fn read_averages(path: &Path) -> Result<Vec<Average>, CsvError> {
                 return Err(bad(j, format!("{e}: an error cannot be negative")));
             }
         }
+        let (mu, mu_err) = if has_mu[0] {
+            let (m, me) = (num(7)?, num(8)?);
+            if me <= 0.0 {
+                return Err(bad(8, format!("{me}: the error of μ must be > 0")));
+            }
+            (m, me)
+        } else {
+            (f64::NAN, f64::NAN)
+        };
         rows.push(Average {
             phi,
             gdot,
@@ -147,6 +183,8 @@ pub fn read_averages(path: &Path) -> Result<Vec<Average>, CsvError> {
             p_err: pe,
             sigma: sv,
             sigma_err: se,
+            mu,
+            mu_err,
         });
     }
     let mut seen = std::collections::BTreeMap::new();
@@ -232,5 +270,27 @@ mod tests {
                 .contains("line 2, column `p`: `NaN` is not finite"),
             "{e}"
         );
+    }
+
+    #[test]
+    fn optional_mu_columns_are_read_and_checked() {
+        // Without them μ is unknown here (NaN): the analysis then propagates.
+        let rows = read(&format!("{H}0.84,1e-5,1024,0.002,1e-5,0.0005,2e-6\n")).expect("good");
+        assert!(rows[0].mu.is_nan() && rows[0].mu_err.is_nan());
+        let h = "phi,gdot,N,p,p_err,sigma,sigma_err,mu,mu_err\n";
+        let rows = read(&format!(
+            "{h}0.84,1e-5,1024,0.002,1e-5,0.0005,2e-6,0.25,0.001\n"
+        ))
+        .expect("good");
+        assert_eq!(rows[0].mu.to_bits(), 0.25f64.to_bits());
+        assert_eq!(rows[0].mu_err.to_bits(), 0.001f64.to_bits());
+        let e = read(&format!(
+            "{h}0.84,1e-5,1024,0.002,1e-5,0.0005,2e-6,0.25,0\n"
+        ))
+        .expect_err("zero error");
+        assert!(e.to_string().contains("column `mu_err`"), "{e}");
+        let e = read("phi,gdot,N,p,p_err,sigma,sigma_err,mu\n0.84,1e-5,64,1,0,1,0,1\n")
+            .expect_err("mu without mu_err");
+        assert!(e.to_string().contains("`mu_err` missing"), "{e}");
     }
 }

@@ -3,7 +3,8 @@
 /// Steady-state averages at one state point (φ, γ̇, N), in simulation units.
 ///
 /// This is the contract between `averages` (or `import`) and every analysis
-/// stage: columns `phi,gdot,N,p,p_err,sigma,sigma_err` of `averages.csv`.
+/// stage: columns `phi,gdot,N,p,p_err,sigma,sigma_err` of `averages.csv`,
+/// and optionally `mu,mu_err`.
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub struct Average {
     /// Packing fraction φ.
@@ -20,6 +21,12 @@ pub struct Average {
     pub sigma: f64,
     /// One standard error of `sigma`.
     pub sigma_err: f64,
+    /// μ = σ/p from the time series (NaN when the source has no `mu`).
+    pub mu: f64,
+    /// Its block-jackknife error, which keeps the strong p–σ correlation
+    /// (NaN when absent: μ errors then fall back to uncorrelated
+    /// propagation, an upper bound).
+    pub mu_err: f64,
 }
 
 /// Which observable a fit or a figure is about.

@@ -7,19 +7,22 @@
 //! system size is used: [`HardcoreSettings::n`], or by default the N with the
 //! most state points (ties → the larger N), because the finite-size campaign
 //! adds other N at φ ≈ φ_J that must not mix into these fits. At each φ of that
-//! N with at least two γ̇, the two **lowest** γ̇ are compared:
-//!
-//! 1. both must have a relative error of B_p at most `max_rel_err` (default
-//!    0.25); otherwise "agreement within errors" would be vacuous;
-//! 2. |B_p(γ̇₁) − B_p(γ̇₂)| ≤ `agree_sigma` · √(σ₁² + σ₂²) (default 2σ
-//!    combined).
-//!
-//! When both hold, the φ is in the hard-core limit and its **lowest-γ̇** point
-//! is used. Points with a single γ̇, or whose B_p still varies, are kept in the
-//! output with the reason they were rejected, so the figure can show them.
-//! Above φ_J, B_p = p/γ̇² grows as γ̇ falls (p → the yield stress), so rule 2
-//! rejects those φ by itself; after the I fit, any selected φ ≥ φ_J is dropped
-//! as well and the fit repeated (at most [`MAX_REFITS`] times).
+//! N with at least two γ̇, a **plateau** is sought: the longest run of
+//! consecutive rates (ascending γ̇; at least `min_plateau` = 3 where the φ
+//! has them, else all it has) whose B_p agree by a χ² test, χ² about their
+//! weighted mean ≤ dof + `agree_sigma`·√(2 dof) (z = 2: about the 95 %
+//! quantile, [`chi2_bound`]); ties go to the run at the lower rates. The φ is
+//! hard-core when a plateau exists and its mean B_p has a relative error at
+//! most `max_rel_err`; its point is the plateau's weighted mean of B_p (so
+//! I = B_p^{−1/2}) and of μ. Comparing only the two lowest rates, as before,
+//! kept the shortest and noisiest run, the one most exposed to its chain's
+//! start-up; a contaminated lowest rate now fails the test and the plateau
+//! is the run above it. Points without a plateau are kept in the output with
+//! the reason, so the figure can show them. Above φ_J, B_p grows as γ̇ falls
+//! (p → the yield stress), so the test rejects those φ by itself; after the
+//! I fit, any selected φ ≥ φ_J is dropped as well and the fit repeated (at
+//! most [`MAX_REFITS`] times). When no φ has a plateau the result is
+//! [`NOT_REACHED`] with no fit rows.
 //!
 //! # Fits
 //!
@@ -33,9 +36,9 @@
 //!   I-fit value**: with φ_J free this fit is degenerate near ων ≈ 1 (φ_J trades
 //!   off against μ_J). The φ_J uncertainty is propagated into ων and μ_J by
 //!   refitting at φ_J ± σ(φ_J) and adding the finite-difference shift in
-//!   quadrature to the covariance error. μ errors are propagated from σ_p and
-//!   σ_σ as if uncorrelated; p and σ are positively correlated, so this errs
-//!   on the large side.
+//!   quadrature to the covariance error. μ errors are the averages' jackknife
+//!   `mu_err` (p and σ are strongly correlated); averages without that column
+//!   fall back to propagation as if uncorrelated ([`mu_of`]), an upper bound.
 //! * `mu_free`: the same law with φ_J free as well, the paper's own fit (its
 //!   φ_J ≈ 0.84308, ων ≈ 0.96 ± 0.19), started from the `mu` fit; reported
 //!   as a cross-check whose (large, correlated) errors show the degeneracy.
@@ -126,10 +129,13 @@ pub struct HardcoreSettings {
     pub i_min: f64,
     /// Upper end of the I window (the paper, after Peyneau & Roux: 10⁻²).
     pub i_max: f64,
-    /// Agreement of the two lowest-γ̇ B_p, in combined standard errors.
+    /// z of the plateau's χ² test: the B_p of a run agree when χ² ≤ dof +
+    /// z·√(2 dof) (z = 2: about the 95 % quantile).
     pub agree_sigma: f64,
-    /// Largest relative error of B_p for the agreement test to mean anything.
+    /// Largest relative error of the plateau's B_p for the test to mean anything.
     pub max_rel_err: f64,
+    /// Shortest plateau, in rates, where a φ has that many (else all it has).
+    pub min_plateau: usize,
     /// System size to use; `None` = the N with the most state points.
     pub n: Option<u64>,
 }
@@ -141,6 +147,7 @@ impl Default for HardcoreSettings {
             i_max: 1e-2,
             agree_sigma: 2.0,
             max_rel_err: 0.25,
+            min_plateau: 3,
             n: None,
         }
     }
@@ -171,6 +178,11 @@ impl HardcoreSettings {
         if !(self.max_rel_err.is_finite() && self.max_rel_err > 0.0) {
             return bad("max_rel_err", self.max_rel_err, "must be finite and > 0");
         }
+        if self.min_plateau < 2 {
+            #[allow(clippy::cast_precision_loss)] // a small count
+            let v = self.min_plateau as f64;
+            return bad("min_plateau", v, "must be >= 2 (a plateau needs two rates)");
+        }
         Ok(())
     }
 }
@@ -181,21 +193,27 @@ impl HardcoreSettings {
 pub struct HardcorePoint {
     /// Packing fraction.
     pub phi: f64,
-    /// The γ̇ of the point used (the lowest at this φ).
+    /// Lowest γ̇ of the plateau (without one: the lowest γ̇ at this φ).
     pub gdot: f64,
+    /// Highest γ̇ of the plateau (without one: `gdot`).
+    pub gdot_hi: f64,
     /// System size.
     pub n: u64,
     /// Number of γ̇ simulated at this φ.
     pub n_gdot: usize,
-    /// B_p = p/γ̇² at `gdot`, and its error.
+    /// Rates on the plateau (0: none).
+    pub n_plateau: usize,
+    /// B_p = p/γ̇²: the plateau's weighted mean (without one: at `gdot`).
     pub bp: f64,
     /// One standard error of `bp`.
     pub bp_err: f64,
-    /// Inertial number I = γ̇/√p.
+    /// χ² of the plateau's B_p about their mean (NaN without one).
+    pub plateau_chi2: f64,
+    /// Inertial number I = γ̇/√p = B_p^{−1/2} (m_s = d_s = 1).
     pub i: f64,
     /// One standard error of `i`.
     pub i_err: f64,
-    /// Macroscopic friction μ = σ/p.
+    /// Macroscopic friction μ = σ/p (the plateau's weighted mean).
     pub mu: f64,
     /// One standard error of `mu`.
     pub mu_err: f64,
@@ -299,13 +317,20 @@ impl HardcoreFit {
     }
 }
 
+/// The verdict when no φ has a B_p plateau: there is nothing to fit.
+pub const NOT_REACHED: &str = "hard-core limit not reached";
+
 /// Everything the hardcore stage writes.
 #[derive(Debug, Clone, PartialEq)]
 pub struct HardcoreResult {
     /// Every φ of the chosen N with its verdict, ascending φ.
     pub points: Vec<HardcorePoint>,
-    /// The `I` row, the `mu` row, the `mu_free` cross-check row.
+    /// The `I` row, the `mu` row, the `mu_free` cross-check row; none when
+    /// the hard-core limit is not reached (fitting noise would be worse).
     pub fits: Vec<HardcoreFit>,
+    /// [`NOT_REACHED`] with the reason when no φ has a plateau; `None` when
+    /// the fits were attempted.
+    pub not_reached: Option<String>,
 }
 
 /// The N with the most state points (ties → larger N); `None` if no data.
@@ -356,6 +381,76 @@ pub fn mu_of(a: &Average) -> (f64, f64) {
     (mu, (mu * rel).abs())
 }
 
+/// B_p = p/γ̇² and its error at one state point.
+fn bp_of(a: &Average) -> (f64, f64) {
+    (a.p / (a.gdot * a.gdot), a.p_err / (a.gdot * a.gdot))
+}
+
+/// Weighted mean of `v ± e`, its error and χ² about it.
+fn weighted_mean(v: &[(f64, f64)]) -> (f64, f64, f64) {
+    let sw: f64 = v.iter().map(|(_, e)| e.powi(-2)).sum();
+    let mean = v.iter().map(|(x, e)| x * e.powi(-2)).sum::<f64>() / sw;
+    let chi2 = v.iter().map(|(x, e)| ((x - mean) / e).powi(2)).sum();
+    (mean, sw.sqrt().recip(), chi2)
+}
+
+/// The χ² acceptance bound for `dof` degrees of freedom: dof + z·√(2 dof),
+/// the normal approximation to the χ² distribution. For z = 2 it is the 95 %
+/// quantile to within 3.5 % for dof = 1…10 (3.83 vs 3.84 at dof 1, 18.9 vs
+/// 18.3 at dof 10), with no special function to carry.
+#[must_use]
+pub fn chi2_bound(dof: usize, z: f64) -> f64 {
+    #[allow(clippy::cast_precision_loss)] // a handful of rates
+    let d = dof as f64;
+    d + z * (2.0 * d).sqrt()
+}
+
+/// A plateau found at one φ: indices `[lo, hi]` into its rates (ascending γ̇).
+#[derive(Debug, Clone, Copy)]
+struct Plateau {
+    lo: usize,
+    hi: usize,
+    bp: f64,
+    bp_err: f64,
+    chi2: f64,
+}
+
+/// The longest run of consecutive rates (ascending γ̇, at least `min_len`)
+/// whose B_p agree by the χ² test; ties go to the run at the lower γ̇ (the
+/// closer to the hard-core limit). A contaminated lowest rate (the shortest
+/// run, the most exposed to its chain's start-up) fails the test with its
+/// neighbours and leaves the run to the rates above it.
+fn plateau(good: &[Average], min_len: usize, z: f64) -> Option<Plateau> {
+    let n = good.len();
+    for len in (min_len.max(2)..=n).rev() {
+        for lo in 0..=n - len {
+            let v: Vec<(f64, f64)> = good[lo..lo + len].iter().map(bp_of).collect();
+            let (bp, bp_err, chi2) = weighted_mean(&v);
+            if chi2 <= chi2_bound(len - 1, z) {
+                return Some(Plateau {
+                    lo,
+                    hi: lo + len - 1,
+                    bp,
+                    bp_err,
+                    chi2,
+                });
+            }
+        }
+    }
+    None
+}
+
+/// μ and its error at one state point: the jackknife `mu_err` of the
+/// averages when present, else [`mu_of`]'s uncorrelated upper bound.
+#[must_use]
+pub fn mu_with_err(a: &Average) -> (f64, f64) {
+    if a.mu.is_finite() && a.mu_err.is_finite() && a.mu_err > 0.0 {
+        (a.mu, a.mu_err)
+    } else {
+        mu_of(a)
+    }
+}
+
 /// Applies the selection rule of the module docs to every φ of the chosen N.
 /// `selected` is provisional here (hard-core and inside the I window); the
 /// φ < φ_J condition is applied by [`analyse`].
@@ -370,14 +465,9 @@ pub fn select(avgs: &[Average], s: &HardcoreSettings) -> Result<Vec<HardcorePoin
     let mut out = Vec::new();
     for group in by_phi(avgs, n) {
         let good: Vec<Average> = group.iter().copied().filter(usable).collect();
-        let Some(lo) = good.first().copied().or(group.first().copied()) else {
+        let Some(lowest) = good.first().copied().or(group.first().copied()) else {
             continue;
         };
-        let bp = |a: &Average| (a.p / (a.gdot * a.gdot), a.p_err / (a.gdot * a.gdot));
-        let (b1, e1) = bp(&lo);
-        let i = lo.gdot / lo.p.sqrt();
-        let i_err = i * lo.p_err / (2.0 * lo.p);
-        let (mu, mu_err) = mu_of(&lo);
         let mut reason = String::new();
         if good.len() < group.len() {
             reason = format!(
@@ -386,45 +476,80 @@ pub fn select(avgs: &[Average], s: &HardcoreSettings) -> Result<Vec<HardcorePoin
                 group.len()
             );
         }
-        let hardcore = if good.len() < 2 {
+        // At least three rates where the campaign has them, two otherwise.
+        let min_len = s.min_plateau.min(good.len()).max(2);
+        let found = if good.len() < 2 {
             if reason.is_empty() {
                 reason = "only one γ̇ at this φ: cannot test γ̇-independence of B_p".into();
             }
-            false
+            None
         } else {
-            let hi = good[1];
-            let (b2, e2) = bp(&hi);
-            let z = (b1 - b2).abs() / (e1 * e1 + e2 * e2).sqrt();
-            if e1 / b1 > s.max_rel_err || e2 / b2 > s.max_rel_err {
-                reason = format!(
-                    "B_p relative error {:.2} / {:.2} above max_rel_err {}",
-                    e1 / b1,
-                    e2 / b2,
-                    s.max_rel_err
-                );
-                false
-            } else if z > s.agree_sigma {
-                reason = format!(
-                    "B_p varies with γ̇: {b1:.4e} at γ̇={:.3e} vs {b2:.4e} at γ̇={:.3e} ({z:.1}σ > {}σ)",
-                    lo.gdot, hi.gdot, s.agree_sigma
-                );
-                false
-            } else {
-                reason.clear();
-                true
+            match plateau(&good, min_len, s.agree_sigma) {
+                None => {
+                    let v: Vec<(f64, f64)> = good[..min_len].iter().map(bp_of).collect();
+                    let (_, _, chi2) = weighted_mean(&v);
+                    reason = format!(
+                        "B_p varies with γ̇: no {min_len} consecutive rates agree (lowest {min_len}: χ² = {chi2:.1} > {:.1})",
+                        chi2_bound(min_len - 1, s.agree_sigma)
+                    );
+                    None
+                }
+                Some(pl) if pl.bp_err / pl.bp > s.max_rel_err => {
+                    reason = format!(
+                        "B_p plateau relative error {:.2} above max_rel_err {}",
+                        pl.bp_err / pl.bp,
+                        s.max_rel_err
+                    );
+                    None
+                }
+                Some(pl) => {
+                    reason.clear();
+                    Some(pl)
+                }
             }
         };
+        // The value used: the plateau's weighted means (B_p, μ), or the
+        // lowest rate's own values where there is no plateau (for the figure).
+        let (gdot, gdot_hi, n_plateau, bp, bp_err, chi2, mu, mu_err) = match found {
+            Some(pl) => {
+                let run = &good[pl.lo..=pl.hi];
+                let m: Vec<(f64, f64)> = run.iter().map(mu_with_err).collect();
+                let (mu, mu_err, _) = weighted_mean(&m);
+                (
+                    run[0].gdot,
+                    run[run.len() - 1].gdot,
+                    run.len(),
+                    pl.bp,
+                    pl.bp_err,
+                    pl.chi2,
+                    mu,
+                    mu_err,
+                )
+            }
+            None => {
+                let (b, e) = bp_of(&lowest);
+                let (mu, mu_err) = mu_with_err(&lowest);
+                (lowest.gdot, lowest.gdot, 0, b, e, f64::NAN, mu, mu_err)
+            }
+        };
+        // In the hard-core limit p = B_p γ̇², so I = γ̇/√p = B_p^{−1/2}.
+        let i = bp.sqrt().recip();
+        let i_err = i * bp_err / (2.0 * bp);
+        let hardcore = found.is_some();
         let in_window = i >= s.i_min && i <= s.i_max;
         if hardcore && !in_window {
             reason = format!("I = {i:.3e} outside [{}, {}]", s.i_min, s.i_max);
         }
         out.push(HardcorePoint {
-            phi: lo.phi,
-            gdot: lo.gdot,
+            phi: lowest.phi,
+            gdot,
+            gdot_hi,
             n,
             n_gdot: group.len(),
-            bp: b1,
-            bp_err: e1,
+            n_plateau,
+            bp,
+            bp_err,
+            plateau_chi2: chi2,
             i,
             i_err,
             mu,
@@ -582,6 +707,22 @@ where
 /// Bad settings only; empty selections come back as [`Outcome::Empty`].
 pub fn analyse(avgs: &[Average], s: &HardcoreSettings) -> Result<HardcoreResult, HardcoreError> {
     let mut points = select(avgs, s)?;
+    if !points.iter().any(|p| p.hardcore) {
+        let why = if points.is_empty() {
+            "no state points".to_owned()
+        } else {
+            format!(
+                "none of the {} φ has a B_p plateau over its lowest rates (χ² test, at least {} rates where available)",
+                points.len(),
+                s.min_plateau
+            )
+        };
+        return Ok(HardcoreResult {
+            points,
+            fits: Vec::new(),
+            not_reached: Some(why),
+        });
+    }
     let mut fit_row_i = HardcoreFit::empty(Quantity::I, Outcome::Empty(String::new()));
     let mut phi_j = f64::NAN;
     let mut phi_j_err = f64::NAN;
@@ -658,6 +799,7 @@ pub fn analyse(avgs: &[Average], s: &HardcoreSettings) -> Result<HardcoreResult,
     Ok(HardcoreResult {
         points,
         fits: vec![fit_row_i, fit_row_mu, fit_row_free],
+        not_reached: None,
     })
 }
 

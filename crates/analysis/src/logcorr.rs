@@ -10,6 +10,11 @@
 //! those of the plain and corrected fits (see [`fit_logcorr_window`] for the
 //! one addition: a re-seeded second start at each selection).
 //!
+//! Selection, as the paper's appendix describes, by default: the window's
+//! points are selected once, with the plain fit's φ_J and 1/zν and c₂ = 0,
+//! and fitted without reselection (`selection = once`); iterating the
+//! selection with the fitted c₂ is an option ([`scan_logcorr_mode`]).
+//!
 //! Starts, as the paper's appendix describes: at each window the plain fit of
 //! the same window (φ_J, q, 1/zν, a₀…a₅) with c₁ = c₂ = 0. For the fixed
 //! variants the pinned q and 1/zν change the scale of x, so a₀…a₅ are
@@ -272,26 +277,57 @@ pub fn fit_logcorr_window(
     start: &[f64],
     settings: &ScanSettings,
 ) -> FitRow {
+    fit_logcorr_window_with(variant, observable, points, window, start, None, settings)
+}
+
+/// [`fit_logcorr_window`], or — with `once = Some(plain)` — the paper's
+/// procedure: the window's points selected once, with the plain fit's φ_J
+/// and 1/zν and c₂ = 0 (x = (φ − φ_J)/γ̇^{1/zν}), then fitted without
+/// reselection (selection `once`). Iterating the selection with the fitted
+/// c₂ is a feedback the appendix does not have.
+#[must_use]
+pub fn fit_logcorr_window_with(
+    variant: Variant,
+    observable: Observable,
+    points: &[DataPoint],
+    window: &Window,
+    start: &[f64],
+    once: Option<&[f64]>,
+    settings: &ScanSettings,
+) -> FitRow {
     let model = LogCorr { variant };
     let free = variant.free_mask();
-    let sc = self_consistent(
-        &model,
-        points,
-        window,
-        start,
-        settings.max_fits,
-        |sub, st, _| {
-            let starts = [st.to_vec(), reseed_poly(&model, sub, st)];
-            multi_start(
-                &model,
-                sub,
-                &starts,
-                &free,
-                &settings.lm,
-                settings.agree_chi2,
-            )
-        },
-    );
+    let fitter = |sub: &[DataPoint], st: &[f64], _: usize| {
+        let starts = [st.to_vec(), reseed_poly(&model, sub, st)];
+        multi_start(
+            &model,
+            sub,
+            &starts,
+            &free,
+            &settings.lm,
+            settings.agree_chi2,
+        )
+    };
+    let sc = match once {
+        Some(plain) => {
+            let selected = select(&Plain, plain, points, window);
+            let sub: Vec<DataPoint> = selected.iter().map(|&i| points[i]).collect();
+            let attempt = fitter(&sub, start, 0);
+            let failed = attempt.fit.outcome.is_err();
+            crate::fit::select::SelfConsistent {
+                attempt,
+                selected,
+                selection: if failed {
+                    crate::fit::select::Selection::Failed
+                } else {
+                    crate::fit::select::Selection::Once
+                },
+                n_fits: 1,
+                cycle_spread: None,
+            }
+        }
+        None => self_consistent(&model, points, window, start, settings.max_fits, fitter),
+    };
     FitRow {
         model: model.name().to_owned(),
         observable,
@@ -305,6 +341,8 @@ pub fn fit_logcorr_window(
         starts: sc.attempt.starts,
         starts_agreed: sc.attempt.agreed,
         omega_resolved: None,
+        cycle_spread: sc.cycle_spread,
+        phi_used: crate::fit::scan::phi_range(points, &sc.selected),
     }
 }
 
@@ -348,6 +386,25 @@ pub fn scan_logcorr_with<F>(
 where
     F: Fn(&Window) -> Option<Vec<f64>> + Sync,
 {
+    scan_logcorr_mode(variant, points, observable, plain_params, false, settings)
+}
+
+/// [`scan_logcorr_with`] with the selection mode: `iterate = false` is the
+/// paper's single selection from the plain fit's window (windows without a
+/// plain fit select once from the start instead); `true` iterates the
+/// selection with the fitted parameters.
+#[must_use]
+pub fn scan_logcorr_mode<F>(
+    variant: Variant,
+    points: &[DataPoint],
+    observable: Observable,
+    plain_params: &F,
+    iterate: bool,
+    settings: &ScanSettings,
+) -> Vec<FitRow>
+where
+    F: Fn(&Window) -> Option<Vec<f64>> + Sync,
+{
     let mut pts = points.to_vec();
     sort_canonical(&mut pts);
     settings
@@ -356,7 +413,17 @@ where
         .map(|w| {
             let plain = plain_params(w).filter(|p| p.len() == 9 && p.iter().all(|v| v.is_finite()));
             let start = start_from_plain(variant, plain.as_deref(), &pts, w, settings);
-            fit_logcorr_window(variant, observable, &pts, w, &start, settings)
+            if iterate {
+                return fit_logcorr_window(variant, observable, &pts, w, &start, settings);
+            }
+            // The selection parameters: the plain fit's (or the guess), c₂ = 0.
+            let sel = plain.unwrap_or_else(|| {
+                let mut g = vec![0.0; Plain.n_params()];
+                g[0] = settings.guess.phi_j;
+                g[2] = settings.guess.inv_znu;
+                g
+            });
+            fit_logcorr_window_with(variant, observable, &pts, w, &start, Some(&sel), settings)
         })
         .collect()
 }

@@ -14,11 +14,12 @@
 //!
 //! All three of h₁, h₂, ω/z are free; the start scans ω/z on a grid with h₁, h₂
 //! from the linear least-squares solution at each ω/z, so no guess is needed.
-//! μ errors are propagated from p and σ as if uncorrelated
-//! ([`crate::hardcore::mu_of`]), which overestimates them.
+//! μ errors are the averages' jackknife `mu_err`, which keeps the strong
+//! p–σ correlation; without it they are propagated as if uncorrelated
+//! ([`crate::hardcore::mu_of`]), an upper bound.
 
 use crate::average::Average;
-use crate::hardcore::{Outcome, linreg, main_n, mu_of, run_lm};
+use crate::hardcore::{Outcome, linreg, main_n, mu_with_err, run_lm};
 
 /// Three parameters and at least one degree of freedom.
 pub const MIN_POINTS: usize = 4;
@@ -225,7 +226,7 @@ pub fn analyse(
     out.points = rows
         .iter()
         .map(|a| {
-            let (mu, mu_err) = mu_of(a);
+            let (mu, mu_err) = mu_with_err(a);
             MuPoint {
                 gdot: a.gdot,
                 mu,

@@ -11,6 +11,11 @@
 //!    when the audit's verdict for its (observable, x_max) is `stable` for φ_J,
 //!    q and 1/zν and the window is one of the audited (smallest γ̇_max) ones.
 //!
+//! Only windows whose `verdict` is `ok` count as converged, and windows that
+//! are the same fit (same observable, number of points and χ²: e.g. the
+//! x_max = 0.3 and 1.0 windows of one γ̇_max when both select the same 37
+//! points) count once.
+//!
 //! Windows of p and σ are pooled (the exponents are common to both; y too,
 //! as the paper confirms). For each quantity the value is the
 //! inverse-variance weighted mean over the candidates, and the error is the
@@ -24,9 +29,10 @@
 //! pass 1–3 at the smallest γ̇_max available per observable is given with
 //! status `provisional`; when none pass 1–3 the row is `empty`.
 //!
-//! The hard-core rows (φ_J and β = 2/a from I(φ), ων from μ(φ)) and the μ(γ̇)
-//! row (ω/z) are independent estimates, listed beside the paper's own values
-//! of the same analyses.
+//! The hard-core rows (φ_J and β = 2/a from I(φ) with ων from μ(φ) at that
+//! φ_J; and μ(φ) with φ_J free, the paper's own fit) and the μ(γ̇) row (ω/z)
+//! are independent estimates, each listed beside the paper's value of the same
+//! analysis; the paper's Newtonian comparison row follows its Bagnoldian one.
 
 use crate::average::Observable;
 use crate::fit::row::Estimate;
@@ -114,6 +120,10 @@ pub struct WindowFit {
     pub chi2_dof: f64,
     /// Judged stable by the audit (rule 4).
     pub stable: bool,
+    /// (points, χ² bits): two windows of one observable with the same
+    /// identity are the same fit (a cycle or a window whose edge selects no
+    /// extra point); Table I counts it once.
+    pub identity: (u64, u64),
     /// Values in [`Param::ALL`] order (NaN where missing).
     pub values: [Estimate; 7],
 }
@@ -153,6 +163,11 @@ impl Default for Table1Settings {
 /// One row of `table1.csv`.
 #[derive(Debug, Clone, PartialEq)]
 pub struct Table1Row {
+    /// Which fit the row is, as a stable identifier (the `row` column):
+    /// `corrected`, `paper_bagnoldian`, `paper_newtonian`,
+    /// `hardcore_phiJ_fixed`, `hardcore_phiJ_free`, `paper_hardcore_I`,
+    /// `paper_hardcore_mu_phiJ_free`, `mu_gdot`, `paper_mu_gdot`.
+    pub key: &'static str,
     /// Where the numbers come from, e.g. `this run (corrected fits)`.
     pub source: String,
     /// Values in [`Param::ALL`] order; NaN where this source has none.
@@ -177,23 +192,36 @@ fn est(value: f64, err: f64) -> Estimate {
     Estimate { value, err }
 }
 
-/// The paper's rows: Table I (Bagnoldian), and the values its text gives for
-/// the hard-core fits (φ_J = 0.84314 and a = 0.526 ± 0.006 from I(φ), so β =
-/// 2/a = 3.80 ± 0.04; ων = 0.96 ± 0.19 from μ(φ), whose own φ_J was 0.84308)
-/// and for μ(γ̇) at φ = 0.8434 (ω/z = 0.41 ± 0.01). The paper quotes no error
-/// on the hard-core φ_J (NaN here).
+/// The paper's rows: Table I (Bagnoldian, and the Newtonian row of Ref.
+/// OlssonTeitelScaling it compares with, where β = (1 − q)zν), the values its
+/// text gives for the hard-core fits — I(φ): φ_J = 0.84314 and a = 0.526 ±
+/// 0.006, so β = 2/a = 3.80 ± 0.04; μ(φ) with φ_J free: φ_J = 0.84308, ων =
+/// 0.96 ± 0.19 — and μ(γ̇) at φ = 0.8434 (ω/z = 0.41 ± 0.01). The paper
+/// quotes no error on the hard-core φ_J (NaN here). In the order of
+/// [`assemble`]: Bagnoldian, Newtonian, hard-core I(φ), hard-core μ(φ), μ(γ̇).
 #[must_use]
 pub fn paper_rows() -> Vec<Table1Row> {
-    let mut hc = [NONE; 7];
-    hc[Param::PhiJ as usize] = est(0.84314, f64::NAN);
-    hc[Param::Beta as usize] = est(2.0 / 0.526, 2.0 * 0.006 / (0.526 * 0.526));
-    hc[Param::OmegaNu as usize] = est(0.96, 0.19);
+    let mut hc_i = [NONE; 7];
+    hc_i[Param::PhiJ as usize] = est(0.84314, f64::NAN);
+    hc_i[Param::Beta as usize] = est(2.0 / 0.526, 2.0 * 0.006 / (0.526 * 0.526));
+    let mut hc_mu = [NONE; 7];
+    hc_mu[Param::PhiJ as usize] = est(0.84308, f64::NAN);
+    hc_mu[Param::OmegaNu as usize] = est(0.96, 0.19);
     let mut mu = [NONE; 7];
     mu[Param::OmegaZ as usize] = est(0.41, 0.01);
+    let row = |key, source: &str, values, rule: &str| Table1Row {
+        key,
+        source: source.into(),
+        values,
+        n_windows: 0,
+        rule: rule.into(),
+        outcome: Outcome::Ok,
+    };
     vec![
-        Table1Row {
-            source: "paper (Bagnoldian, Table I)".into(),
-            values: [
+        row(
+            "paper_bagnoldian",
+            "paper (Bagnoldian, Table I)",
+            [
                 est(0.84335, 0.00010),
                 est(0.38, 0.05),
                 est(0.32, 0.02),
@@ -202,24 +230,40 @@ pub fn paper_rows() -> Vec<Table1Row> {
                 est(0.35, 0.07),
                 est(1.1, 0.3),
             ],
-            n_windows: 0,
-            rule: "Vågberg, Olsson & Teitel, PRE 93, 052902 (2016), Table I".into(),
-            outcome: Outcome::Ok,
-        },
-        Table1Row {
-            source: "paper (hard-core I(φ), μ(φ))".into(),
-            values: hc,
-            n_windows: 0,
-            rule: "paper, section \"Hard-core limit\"".into(),
-            outcome: Outcome::Ok,
-        },
-        Table1Row {
-            source: "paper (μ(γ̇) at φ = 0.8434)".into(),
-            values: mu,
-            n_windows: 0,
-            rule: "paper, Eq. esop-vs-gdot".into(),
-            outcome: Outcome::Ok,
-        },
+            "Vågberg, Olsson & Teitel, PRE 93, 052902 (2016), Table I",
+        ),
+        row(
+            "paper_newtonian",
+            "paper (Newtonian comparison, Table I)",
+            [
+                est(0.8435, 0.0002),
+                est(0.28, 0.02),
+                est(0.26, 0.02),
+                est(2.8, 0.3),
+                est(1.08, 0.03),
+                est(0.29, 0.03),
+                est(1.10, 0.06),
+            ],
+            "paper, Table I, from Olsson & Teitel (Newtonian rheology, n = 1: β = (1 − q)zν)",
+        ),
+        row(
+            "paper_hardcore_I",
+            "paper (hard-core I(φ))",
+            hc_i,
+            "paper, section \"Hard-core limit\": I = C(φ_J − φ)^{1/a}",
+        ),
+        row(
+            "paper_hardcore_mu_phiJ_free",
+            "paper (hard-core μ(φ), φ_J free)",
+            hc_mu,
+            "paper, section \"Hard-core limit\": μ = μ_J + C_μ(φ_J − φ)^{ων} with φ_J free",
+        ),
+        row(
+            "paper_mu_gdot",
+            "paper (μ(γ̇) at φ = 0.8434)",
+            mu,
+            "paper, Eq. esop-vs-gdot",
+        ),
     ]
 }
 
@@ -256,10 +300,26 @@ pub fn combine(values: &[Estimate]) -> Estimate {
     est(mean, median.max(spread))
 }
 
+/// The first of each set of windows that are the same fit (same observable
+/// and [`WindowFit::identity`]), in input order; a stable duplicate marks
+/// the kept one stable.
+fn distinct(ws: Vec<&WindowFit>) -> Vec<&WindowFit> {
+    let mut out: Vec<&WindowFit> = Vec::new();
+    for w in ws {
+        let same = |o: &&WindowFit| o.observable == w.observable && o.identity == w.identity;
+        match out.iter().position(same) {
+            Some(k) if w.stable && !out[k].stable => out[k] = w,
+            Some(_) => {}
+            None => out.push(w),
+        }
+    }
+    out
+}
+
 /// The "this run (corrected fits)" row by the module rule.
 #[must_use]
 pub fn from_windows(windows: &[WindowFit], s: &Table1Settings) -> Table1Row {
-    let usable: Vec<&WindowFit> = windows.iter().filter(|w| w.usable(s)).collect();
+    let usable: Vec<&WindowFit> = distinct(windows.iter().filter(|w| w.usable(s)).collect());
     let stable: Vec<&WindowFit> = usable.iter().copied().filter(|w| w.stable).collect();
     let (chosen, rule, outcome) = if !stable.is_empty() {
         (
@@ -302,6 +362,7 @@ pub fn from_windows(windows: &[WindowFit], s: &Table1Settings) -> Table1Row {
         )
     } else {
         return Table1Row {
+            key: "corrected",
             source: "this run (corrected fits)".into(),
             values: [NONE; 7],
             n_windows: 0,
@@ -319,6 +380,7 @@ pub fn from_windows(windows: &[WindowFit], s: &Table1Settings) -> Table1Row {
         values[p as usize] = combine(&v);
     }
     Table1Row {
+        key: "corrected",
         source: "this run (corrected fits)".into(),
         values,
         n_windows: chosen.len(),
@@ -327,30 +389,37 @@ pub fn from_windows(windows: &[WindowFit], s: &Table1Settings) -> Table1Row {
     }
 }
 
-/// The "this run (hard-core I(φ), μ(φ))" row from the hardcore stage's fits.
+/// The two hard-core rows from the hardcore stage's fits: I(φ) with μ(φ)
+/// at the I fit's φ_J, and μ(φ) with φ_J free (the paper's own fit).
 #[must_use]
-pub fn from_hardcore(fits: &[HardcoreFit]) -> Table1Row {
-    let none = (NONE, NONE, Outcome::Empty("no fit".into()));
-    let i = fits
-        .iter()
-        .find(|f| f.quantity == Quantity::I)
-        .map_or(none.clone(), |f| {
-            (
-                est(f.phi_j, f.phi_j_err),
-                est(f.beta, f.beta_err),
-                f.outcome.clone(),
-            )
-        });
-    let mu = fits
-        .iter()
-        .find(|f| f.quantity == Quantity::Mu)
-        .map_or(none, |f| {
-            (est(f.exponent, f.exponent_err), NONE, f.outcome.clone())
-        });
-    hardcore_row(i.0, i.1, &i.2, mu.0, &mu.2)
+pub fn from_hardcore(fits: &[HardcoreFit]) -> [Table1Row; 2] {
+    let find = |q: Quantity| fits.iter().find(|f| f.quantity == q);
+    let none = || Outcome::Empty("no fit".into());
+    let i = find(Quantity::I).map_or((NONE, NONE, none()), |f| {
+        (
+            est(f.phi_j, f.phi_j_err),
+            est(f.beta, f.beta_err),
+            f.outcome.clone(),
+        )
+    });
+    let mu = find(Quantity::Mu).map_or((NONE, none()), |f| {
+        (est(f.exponent, f.exponent_err), f.outcome.clone())
+    });
+    let free = find(Quantity::MuFree).map_or((NONE, NONE, none()), |f| {
+        (
+            est(f.phi_j, f.phi_j_err),
+            est(f.exponent, f.exponent_err),
+            f.outcome.clone(),
+        )
+    });
+    [
+        hardcore_row(i.0, i.1, &i.2, mu.0, &mu.1),
+        hardcore_free_row(free.0, free.1, &free.2),
+    ]
 }
 
-/// The hard-core row from its numbers (as read back from `hardcore.csv`).
+/// The hard-core row from its numbers (as read back from `hardcore.csv`):
+/// φ_J and β from I(φ), ων from μ(φ) with φ_J fixed at the I fit's.
 #[must_use]
 pub fn hardcore_row(
     phi_j: Estimate,
@@ -374,7 +443,8 @@ pub fn hardcore_row(
     }
     let any = values.iter().any(|e| e.value.is_finite());
     Table1Row {
-        source: "this run (hard-core I(φ), μ(φ))".into(),
+        key: "hardcore_phiJ_fixed",
+        source: "this run (hard-core I(φ); μ(φ) with φ_J fixed from I(φ))".into(),
         values,
         n_windows: 0,
         rule: "φ_J and β = 2/a from I = C(φ_J − φ)^{1/a}; ων from μ = μ_J + C_μ(φ_J − φ)^{ων} at that φ_J".into(),
@@ -383,6 +453,24 @@ pub fn hardcore_row(
             (true, false) => Outcome::Provisional(reasons.join("; ")),
             (false, false) => Outcome::Empty(reasons.join("; ")),
         },
+    }
+}
+
+/// The hard-core μ(φ) fit with φ_J free, beside the paper's (its φ_J and ων).
+#[must_use]
+pub fn hardcore_free_row(phi_j: Estimate, omega_nu: Estimate, outcome: &Outcome) -> Table1Row {
+    let mut values = [NONE; 7];
+    if outcome.is_ok() {
+        values[Param::PhiJ as usize] = phi_j;
+        values[Param::OmegaNu as usize] = omega_nu;
+    }
+    Table1Row {
+        key: "hardcore_phiJ_free",
+        source: "this run (hard-core μ(φ), φ_J free)".into(),
+        values,
+        n_windows: 0,
+        rule: "φ_J and ων from μ = μ_J + C_μ(φ_J − φ)^{ων} with φ_J free (degenerate with μ_J near ων ≈ 1)".into(),
+        outcome: outcome.clone(),
     }
 }
 
@@ -400,6 +488,7 @@ pub fn mu_row(phi: f64, omega_z: Estimate, outcome: &Outcome) -> Table1Row {
         values[Param::OmegaZ as usize] = omega_z;
     }
     Table1Row {
+        key: "mu_gdot",
         source: if phi.is_finite() {
             format!("this run (μ(γ̇) at φ = {phi})")
         } else {
@@ -434,25 +523,28 @@ pub fn build(
     assemble(from_windows(windows, s), from_hardcore(hardcore), mu)
 }
 
-/// Interleaves this run's three rows with the paper's.
+/// Interleaves this run's rows with the paper's: corrected fits, the paper's
+/// Bagnoldian and Newtonian rows; hard-core with φ_J fixed from I(φ), the
+/// paper's I(φ); hard-core μ(φ) with φ_J free, the paper's; μ(γ̇), the paper's.
 #[must_use]
-pub fn assemble(corrected: Table1Row, hardcore: Table1Row, mu: Table1Row) -> Vec<Table1Row> {
-    let [p0, p1, p2]: [Table1Row; 3] = paper_rows()
-        .try_into()
-        .unwrap_or_else(|_| unreachable_rows());
-    vec![corrected, p0, hardcore, p1, mu, p2]
+pub fn assemble(corrected: Table1Row, hardcore: [Table1Row; 2], mu: Table1Row) -> Vec<Table1Row> {
+    let mut paper = paper_rows().into_iter();
+    let mut next = || paper.next().unwrap_or_else(missing_paper_row);
+    let [fixed, free] = hardcore;
+    let (bag, newt, hc_i, hc_mu, mu_p) = (next(), next(), next(), next(), next());
+    vec![corrected, bag, newt, fixed, hc_i, free, hc_mu, mu, mu_p]
 }
 
-/// `paper_rows` always has three rows; this keeps `build` panic-free anyway.
-fn unreachable_rows() -> [Table1Row; 3] {
-    let r = Table1Row {
+/// `paper_rows` always has five rows; this keeps `assemble` panic-free anyway.
+fn missing_paper_row() -> Table1Row {
+    Table1Row {
+        key: "missing",
         source: String::new(),
         values: [NONE; 7],
         n_windows: 0,
         rule: String::new(),
         outcome: Outcome::Empty("internal: paper rows missing".into()),
-    };
-    [r.clone(), r.clone(), r]
+    }
 }
 
 /// "0.84335 ± 0.00010", "5.0 ± 0.4": the error to one significant digit, two

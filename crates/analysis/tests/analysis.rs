@@ -83,6 +83,8 @@ fn hardcore_data(seed: u64) -> Vec<Average> {
             p_err,
             sigma: s_n,
             sigma_err: s_err,
+            mu: f64::NAN,
+            mu_err: f64::NAN,
         });
     };
     for phi in hardcore_phis() {
@@ -250,30 +252,114 @@ fn hardcore_selection_excludes_points_where_bp_varies_with_gdot() {
     );
 }
 
+/// One hard-core φ with `rates` γ̇ on the plateau B_p = `bp` (1 % errors, no
+/// noise), the lowest rate optionally `contaminated` by a factor (the start-up
+/// of its chain) and a soft-core rate on top (B_p 30 % below: the plateau's end).
+fn plateau_phi(phi: f64, bp: f64, rates: &[f64], contaminated: f64) -> Vec<Average> {
+    let mut out = Vec::new();
+    for (k, &gdot) in rates.iter().enumerate() {
+        let mut b = bp;
+        if k == 0 {
+            b *= contaminated;
+        }
+        if k + 1 == rates.len() {
+            b *= 0.7;
+        }
+        let p = b * gdot * gdot;
+        out.push(Average {
+            phi,
+            gdot,
+            n: 512,
+            p,
+            p_err: 0.01 * p,
+            sigma: 0.2 * p,
+            sigma_err: 0.002 * p,
+            mu: f64::NAN,
+            mu_err: f64::NAN,
+        });
+    }
+    out
+}
+
 #[test]
-fn hardcore_without_hardcore_points_is_an_explained_empty_result() {
+fn hardcore_plateau_skips_a_contaminated_lowest_rate() {
+    // Rates 1e-6 … 1e-4; B_p = 100 on 2e-6…4e-5, the lowest rate 2× off (the
+    // laptop data's 200-230 against a plateau of 85-130), the highest soft.
+    let rates = [1e-6, 2e-6, 5e-6, 1e-5, 4e-5, 1e-4];
+    let data = plateau_phi(0.80, 100.0, &rates, 2.0);
+    let pts = hardcore::select(&data, &HardcoreSettings::default()).expect("settings");
+    assert_eq!(pts.len(), 1);
+    let p = &pts[0];
+    assert!(p.hardcore, "{}", p.reason);
+    // The plateau is the four rates 2e-6 … 4e-5: neither the contaminated
+    // lowest nor the soft highest one.
+    assert_eq!(p.n_plateau, 4);
+    assert_eq!(p.gdot.to_bits(), 2e-6_f64.to_bits());
+    assert_eq!(p.gdot_hi.to_bits(), 4e-5_f64.to_bits());
+    // Exact data on the plateau: its weighted mean is 100 to rounding.
+    assert!((p.bp - 100.0).abs() < 1e-9, "{}", p.bp);
+    assert!((p.i - 0.1).abs() < 1e-12, "I = B_p^-1/2: {}", p.i);
+    // A clean lowest rate joins the plateau.
+    let clean = plateau_phi(0.80, 100.0, &rates, 1.0);
+    let q = &hardcore::select(&clean, &HardcoreSettings::default()).expect("settings")[0];
+    assert_eq!((q.n_plateau, q.gdot.to_bits()), (5, 1e-6_f64.to_bits()));
+}
+
+#[test]
+fn hardcore_plateau_needs_three_rates_where_there_are_three() {
+    // Three rates, each 10 % from the next (10σ): no two-rate run may pass
+    // for a plateau, since three are available.
+    let mut data = Vec::new();
+    for (k, gdot) in [1e-6, 2e-6, 4e-6].into_iter().enumerate() {
+        let p = 100.0 * (1.0 + 0.1 * f64::from(u8::try_from(k).unwrap_or(0))) * gdot * gdot;
+        data.push(Average {
+            phi: 0.80,
+            gdot,
+            n: 512,
+            p,
+            p_err: 0.01 * p,
+            sigma: 0.2 * p,
+            sigma_err: 0.002 * p,
+            mu: f64::NAN,
+            mu_err: f64::NAN,
+        });
+    }
+    let pts = hardcore::select(&data, &HardcoreSettings::default()).expect("settings");
+    assert!(!pts[0].hardcore);
+    assert!(
+        pts[0].reason.contains("no 3 consecutive"),
+        "{}",
+        pts[0].reason
+    );
+}
+
+#[test]
+fn chi2_bound_is_the_95_percent_quantile_within_4_percent() {
+    // Tabulated 95 % points of χ²: dof 1: 3.841, 2: 5.991, 5: 11.070, 10: 18.307.
+    for (dof, q) in [(1, 3.841), (2, 5.991), (5, 11.070), (10, 18.307)] {
+        let b = hardcore::chi2_bound(dof, 2.0);
+        assert!((b - q).abs() <= 0.04 * q, "dof {dof}: {b} vs {q}");
+    }
+    // A wrong quantile (the 99 % point at dof 1, 6.63) is not within 4 %.
+    assert!((hardcore::chi2_bound(1, 2.0) - 6.635).abs() > 0.04 * 6.635);
+}
+
+#[test]
+fn hardcore_without_hardcore_points_says_the_limit_is_not_reached() {
     // Only soft and above-φ_J points.
     let data: Vec<Average> = hardcore_data(3)
         .into_iter()
         .filter(|a| a.phi > 0.8425)
         .collect();
     let res = hardcore::analyse(&data, &HardcoreSettings::default()).expect("synthetic input");
-    for f in &res.fits {
-        assert_eq!(f.outcome.status(), "empty", "{:?}", f.outcome);
-        assert!(!f.outcome.reason().is_empty());
-        assert!(f.phi_j.is_nan() && f.exponent.is_nan());
-    }
-    assert!(
-        res.fits[0]
-            .outcome
-            .reason()
-            .contains("0 usable hard-core points"),
-        "{}",
-        res.fits[0].outcome.reason()
-    );
+    // No fit of noise: no rows, and the verdict.
+    assert!(res.fits.is_empty());
+    let why = res.not_reached.as_deref().expect("not reached");
+    assert!(why.contains("none of the 5 φ"), "{why}");
+    assert_eq!(hardcore::NOT_REACHED, "hard-core limit not reached");
     // No data at all: still a result.
     let res = hardcore::analyse(&[], &HardcoreSettings::default()).expect("synthetic input");
-    assert_eq!(res.fits[0].outcome.reason(), "no state points");
+    assert_eq!(res.not_reached.as_deref(), Some("no state points"));
     // An I window that excludes everything.
     let s = HardcoreSettings {
         i_min: 0.5,
@@ -283,6 +369,72 @@ fn hardcore_without_hardcore_points_is_an_explained_empty_result() {
     let res = hardcore::analyse(&hardcore_data(3), &s).expect("synthetic input");
     assert_eq!(res.fits[0].outcome.status(), "empty");
     assert!(res.points.iter().any(|p| p.reason.contains("outside")));
+}
+
+#[test]
+fn mu_errors_are_the_jackknife_of_correlated_series() {
+    // σ_t = μ p_t (1 + 0.001 ε_t) with p_t fluctuating by 5 %: p and σ are
+    // almost perfectly correlated, μ is known to 0.1 % per sample, while
+    // propagating p and σ errors as independent gives ~5 %·√2 per sample.
+    let mut g = Gauss::new(5);
+    let n = 4000;
+    let (mut ps, mut ss) = (Vec::new(), Vec::new());
+    for _ in 0..n {
+        let p = 1.0 + 0.05 * g.next();
+        ps.push(p);
+        ss.push(0.3 * p * (1.0 + 0.001 * g.next()));
+    }
+    let (mu, mu_err) = jamming_analysis::stats::jackknife(&ss, &ps, 40, |s, p| s / p);
+    let se = |x: &[f64]| {
+        let m = x.iter().sum::<f64>() / x.len() as f64;
+        (x.iter().map(|v| (v - m).powi(2)).sum::<f64>() / (x.len() as f64 * (x.len() as f64 - 1.0)))
+            .sqrt()
+    };
+    let a = Average {
+        phi: 0.8433,
+        gdot: 1e-5,
+        n: 512,
+        p: ps.iter().sum::<f64>() / n as f64,
+        p_err: se(&ps),
+        sigma: ss.iter().sum::<f64>() / n as f64,
+        sigma_err: se(&ss),
+        mu,
+        mu_err,
+    };
+    let (_, used) = hardcore::mu_with_err(&a);
+    assert_eq!(
+        used.to_bits(),
+        mu_err.to_bits(),
+        "the jackknife error is used as is"
+    );
+    let (_, propagated) = hardcore::mu_of(&a);
+    // The uncorrelated propagation overstates it by far (here ~50×).
+    assert!(propagated > 10.0 * mu_err, "{propagated} vs {mu_err}");
+    // Without the column the propagated upper bound is the fallback.
+    let bare = Average {
+        mu: f64::NAN,
+        mu_err: f64::NAN,
+        ..a
+    };
+    assert_eq!(
+        hardcore::mu_with_err(&bare).1.to_bits(),
+        propagated.to_bits()
+    );
+    // And μ(γ̇) at φ_J weights its points by it.
+    let mut rows = Vec::new();
+    for (k, gdot) in [1e-6, 2e-6, 5e-6, 1e-5, 2e-5].into_iter().enumerate() {
+        let mut r = a;
+        r.gdot = gdot;
+        r.mu = 0.3 + 0.01 * f64::from(u8::try_from(k).unwrap_or(0));
+        rows.push(r);
+    }
+    let m =
+        mu_at_phij::analyse(&rows, &MuAtPhiJSettings::default(), Some(0.8433)).expect("settings");
+    assert!(
+        m.points
+            .iter()
+            .all(|p| p.mu_err.to_bits() == mu_err.to_bits())
+    );
 }
 
 #[test]
@@ -322,6 +474,8 @@ fn mu_gdot_data(seed: u64) -> Vec<Average> {
                 p_err,
                 sigma: s_n,
                 sigma_err: s_err,
+                mu: f64::NAN,
+                mu_err: f64::NAN,
             });
         }
     }
@@ -598,6 +752,8 @@ fn finite_size_data(seed: u64) -> Vec<Average> {
                 p_err,
                 sigma: s_n,
                 sigma_err: s_err,
+                mu: f64::NAN,
+                mu_err: f64::NAN,
             });
         }
     }
@@ -610,6 +766,8 @@ fn finite_size_data(seed: u64) -> Vec<Average> {
         p_err: 0.01,
         sigma: 0.1,
         sigma_err: 0.001,
+        mu: f64::NAN,
+        mu_err: f64::NAN,
     });
     out.push(Average {
         phi: 0.84,
@@ -619,6 +777,8 @@ fn finite_size_data(seed: u64) -> Vec<Average> {
         p_err: 0.01,
         sigma: 0.1,
         sigma_err: 0.001,
+        mu: f64::NAN,
+        mu_err: f64::NAN,
     });
     out
 }
@@ -712,6 +872,8 @@ fn window(obs: Observable, gdot_max: f64, stable: bool, phij: f64, beta: f64) ->
         converged: true,
         chi2_dof: 1.1,
         stable,
+        // Distinct fits unless a test says otherwise.
+        identity: (40, gdot_max.to_bits() ^ phij.to_bits()),
         values: [
             e(phij, 1e-4),
             e(0.38, 0.03),
@@ -740,6 +902,23 @@ fn table1_combines_only_stable_windows() {
     assert!((pj.value - 0.84335).abs() < 1e-12, "{}", pj.value);
     assert!((pj.err - 1e-4).abs() < 1e-15, "{}", pj.err);
     assert!((row.get(Param::Beta).value - 5.0).abs() < 1e-12);
+}
+
+#[test]
+fn table1_counts_a_fit_shared_by_two_windows_once() {
+    // The x_max = 0.3 and 1.0 windows of one γ̇_max that selected the same
+    // points are one fit: pooling it twice would double its weight.
+    let mut same = window(Observable::P, 1e-5, true, 0.84330, 5.0);
+    same.x_max = 0.3;
+    let mut twin = same.clone();
+    twin.x_max = 1.0;
+    let other = window(Observable::Sigma, 1e-5, true, 0.84340, 5.0);
+    let row = table1::from_windows(&[same, twin, other], &Table1Settings::default());
+    assert_eq!(row.n_windows, 2);
+    // Equal weights over the two distinct fits: mean 0.84335 exactly
+    // (a double count would give 0.843333…).
+    let pj = row.get(Param::PhiJ);
+    assert!((pj.value - 0.84335).abs() < 1e-12, "{}", pj.value);
 }
 
 #[test]
@@ -784,15 +963,28 @@ fn table1_full_table_has_this_run_beside_the_paper() {
     .expect("synthetic input");
     let w = vec![window(Observable::P, 1e-5, true, 0.84330, 5.0)];
     let rows = table1::build(&w, &hc.fits, Some(&mu), &Table1Settings::default());
-    assert_eq!(rows.len(), 6);
+    assert_eq!(rows.len(), 9);
     assert_eq!(rows[1].source, "paper (Bagnoldian, Table I)");
     assert_eq!(rows[1].get(Param::Beta).value.to_bits(), 5.0_f64.to_bits());
-    assert!((rows[2].get(Param::Beta).value - hc.fits[0].beta).abs() < 1e-12);
-    assert!(rows[4].get(Param::OmegaZ).value.is_finite());
+    assert_eq!(rows[2].key, "paper_newtonian");
+    // The hard-core row is the fit with φ_J fixed from I(φ), labelled so.
+    assert_eq!(rows[3].key, "hardcore_phiJ_fixed");
+    assert!((rows[3].get(Param::Beta).value - hc.fits[0].beta).abs() < 1e-12);
+    assert!((rows[3].get(Param::OmegaNu).value - hc.fits[1].exponent).abs() < 1e-12);
+    // Beside the paper's φ_J-free fit, this run's φ_J-free one.
+    assert_eq!(rows[5].key, "hardcore_phiJ_free");
+    assert_eq!(rows[5].outcome.status(), hc.fits[2].outcome.status());
+    assert_eq!(rows[6].key, "paper_hardcore_mu_phiJ_free");
+    assert_eq!(
+        rows[6].get(Param::PhiJ).value.to_bits(),
+        0.84308_f64.to_bits()
+    );
+    assert!(rows[7].get(Param::OmegaZ).value.is_finite());
     let md = table1::to_markdown(&rows);
     assert!(md.contains("0.84335 ± 0.00010"), "{md}");
     assert!(md.contains("5.0 ± 0.4"), "{md}");
-    assert_eq!(md.lines().count(), 8);
+    assert!(md.contains("0.96 ± 0.19"), "{md}");
+    assert_eq!(md.lines().count(), 11);
 }
 
 #[test]

@@ -6,7 +6,7 @@ use jamming_analysis::fit::audit::{
 };
 use jamming_analysis::fit::lm::{FitFailure, FitStatus, LmSettings, weighted_lm};
 use jamming_analysis::fit::model::{Corrected, DataPoint, Plain, Role, ScalingModel};
-use jamming_analysis::fit::row::{Estimate, FitRow};
+use jamming_analysis::fit::row::{Estimate, FitRow, FitVerdict};
 use jamming_analysis::fit::scan::{ScanSettings, fit_window, scan_corrected, scan_plain};
 use jamming_analysis::fit::select::{Selection, Window};
 
@@ -363,6 +363,53 @@ fn small_grid() -> ScanSettings {
 }
 
 #[test]
+fn verdict_labels_implausible_and_non_self_consistent_fits() {
+    let pts = synthetic(&Plain, &PLAIN_TRUTH, 11);
+    let rows = scan_plain(&pts, Observable::P, &small_grid());
+    let row = rows[0].clone();
+    assert_eq!(row.verdict(), (FitVerdict::Ok, String::new()));
+    // Its points span the data's φ, which contains φ_J.
+    assert!(row.phi_used.0 < PLAIN_TRUTH[0] && row.phi_used.1 > PLAIN_TRUTH[0]);
+    let with = |f: &dyn Fn(&mut FitRow)| {
+        let mut r = row.clone();
+        f(&mut r);
+        r.verdict()
+    };
+    let set = |k: usize, v: f64, e: f64| {
+        move |r: &mut FitRow| {
+            if let Ok(s) = &mut r.fit.outcome {
+                s.params[k] = v;
+                s.errors[k] = e;
+            }
+        }
+    };
+    // φ_J beyond every point it used: an extrapolation.
+    let v = with(&|r| r.phi_used = (0.838, 0.842));
+    assert_eq!(v.0, FitVerdict::Implausible, "{}", v.1);
+    assert!(v.1.contains("outside"), "{}", v.1);
+    // q < 0, 1/zν ≤ 0, an error larger than the value.
+    for (k, val, err) in [(1, -0.1, 0.01), (2, -0.3, 0.01), (2, 0.3, 0.31)] {
+        let v = with(&set(k, val, err));
+        assert_eq!(v.0, FitVerdict::Implausible, "param {k}: {}", v.1);
+    }
+    // A value just inside the rule stays ok.
+    assert_eq!(with(&set(2, 0.3, 0.29)).0, FitVerdict::Ok);
+    // A cycle whose members disagree is not self-consistent; one whose
+    // members agree within errors is a result.
+    let cyc = |d: f64| {
+        move |r: &mut FitRow| {
+            r.selection = Selection::Cycle { len: 2 };
+            r.cycle_spread = Some(d);
+        }
+    };
+    assert_eq!(with(&cyc(3.0)).0, FitVerdict::NotSelfConsistent);
+    assert_eq!(with(&cyc(0.4)).0, FitVerdict::Ok);
+    // Labels are the contract's words.
+    assert_eq!(FitVerdict::NotSelfConsistent.label(), "not_self_consistent");
+    assert_eq!(FitVerdict::NotConverged.label(), "not_converged");
+}
+
+#[test]
 fn plain_fit_recovers_truth_over_windows_and_seeds() {
     for seed in [11, 12, 13] {
         let pts = synthetic(&Plain, &PLAIN_TRUTH, seed);
@@ -552,6 +599,7 @@ fn audit_group(obs: Observable, centre: f64, wiggle: f64, err: f64) -> Vec<Audit
             x_max: 0.3,
             converged: true,
             omega_resolved: Some(true),
+            narrow: Vec::new(),
             values: vec![(
                 "q".to_owned(),
                 Estimate {
@@ -669,8 +717,9 @@ mod selection {
         fn param_names(&self) -> &[&'static str] {
             &["c", "s"]
         }
-        fn index(&self, _: Role) -> Option<usize> {
-            None
+        fn index(&self, r: Role) -> Option<usize> {
+            // The centre plays φ_J, so cycles are judged on it.
+            (r == Role::PhiJ).then_some(0)
         }
         fn eval(&self, p: &[f64], _: f64, _: f64, g: &mut [f64]) -> f64 {
             g[0] = 1.0;
@@ -737,6 +786,9 @@ mod selection {
         assert_eq!(sc.selected.len(), 6);
         assert_eq!(sc.n_fits, 2);
         assert_eq!(sc.selection.label(), "cycle(2)");
+        // Centres 50.5 and 50.0, errors 0.1 each: 0.5/√0.02 = 3.54σ apart.
+        let d = sc.cycle_spread.expect("a cycle has a spread");
+        assert!((d - 0.5 / 0.02_f64.sqrt()).abs() < 1e-12, "{d}");
     }
 
     #[test]
@@ -1044,6 +1096,110 @@ fn damped_corrected_selection_converges_on_more_default_windows() {
     }
     assert_eq!(total, 64);
     assert!(consistent >= 57, "{consistent}/64 self-consistent");
+}
+
+/// Agreement of one window's corrected fit with a reference: MINPACK's LM
+/// (the same `levenberg-marquardt` port, called directly) from the known
+/// truth with a 20× evaluation budget, on the points the window selects
+/// under its own converged parameters (or under the truth when it has none).
+/// Returns `None` when the window has fewer than 4 points per parameter
+/// or the reference does not converge (not eligible), else whether ours
+/// converged to the same minimum: φ_J, q, 1/zν, ω/z within 0.2 reference σ.
+fn agrees_with_reference(
+    pts: &[DataPoint],
+    truth: &[f64],
+    row: &FitRow,
+    w: &Window,
+) -> Option<bool> {
+    let own = row
+        .fit
+        .outcome
+        .as_ref()
+        .ok()
+        .filter(|_| row.converged())
+        .map(|s| s.params.clone());
+    let sel =
+        jamming_analysis::fit::select::select(&Corrected, own.as_deref().unwrap_or(truth), pts, w);
+    if sel.len() < 4 * Corrected.n_params() {
+        return None;
+    }
+    let sub: Vec<DataPoint> = sel.iter().map(|&i| pts[i]).collect();
+    let lm = LmSettings {
+        patience: 2000,
+        ..LmSettings::default()
+    };
+    let free = vec![true; Corrected.n_params()];
+    let reference = jamming_analysis::fit::scan::fit_points(&Corrected, &sub, truth, &free, &lm);
+    let r = reference
+        .outcome
+        .as_ref()
+        .ok()
+        .filter(|_| reference.converged())?;
+    let Some(ours) = own else {
+        return Some(false);
+    };
+    Some((0..4).all(|k| (ours[k] - r.params[k]).abs() <= 0.2 * r.errors[k]))
+}
+
+/// (agreeing, eligible, disagreeing windows with their selection) of the
+/// corrected scan over `seeds` on the paper's corrected grid (γ̇_max ≥
+/// 5·10⁻⁶).
+fn convergence_rate(seeds: &[u64]) -> (usize, usize, Vec<(String, Selection)>) {
+    let settings = ScanSettings {
+        gdot_max: vec![1e-4, 5e-5, 2e-5, 1e-5, 5e-6],
+        x_max: vec![0.2, 0.3, 0.4],
+        ..ScanSettings::default()
+    };
+    let (mut agree, mut eligible, mut bad) = (0, 0, Vec::new());
+    for &seed in seeds {
+        let pts = synthetic(&Corrected, &CORR_TRUTH, seed);
+        let plain = scan_plain(&pts, Observable::P, &settings);
+        let rows = scan_corrected(&pts, Observable::P, &plain, &settings);
+        for (row, w) in rows.iter().zip(settings.windows()) {
+            if let Some(ok) = agrees_with_reference(&pts, &CORR_TRUTH, row, &w) {
+                eligible += 1;
+                agree += usize::from(ok);
+                if !ok {
+                    bad.push((
+                        format!(
+                            "seed {seed} γ̇_max {} x_max {}: {} / {}",
+                            w.gdot_max,
+                            w.x_max,
+                            row.status(),
+                            row.selection.label()
+                        ),
+                        row.selection,
+                    ));
+                }
+            }
+        }
+    }
+    (agree, eligible, bad)
+}
+
+/// Measured on three synthetic sets (seeds 61–63, 1 % noise, p): 34 of 45
+/// eligible windows agree with the reference; every one of the 11 others
+/// is a selection that did not settle (9 cycles, 2 max_iter), whose
+/// reported fit is not on its own selection — none ends on the LM's
+/// evaluation budget, and restarting a fit from its end point (a larger
+/// budget) changed none of them. So: wherever our selection converges, the
+/// fit is the reference's minimum; the shortfall is the selection's, and
+/// the `verdict` column keeps cycles whose members disagree out of the
+/// results.
+#[test]
+fn corrected_fits_converge_where_a_reference_lm_converges() {
+    let (agree, eligible, bad) = convergence_rate(&[61, 62, 63]);
+    eprintln!("corrected vs reference LM: {agree}/{eligible} agree");
+    assert!(eligible >= 30, "only {eligible} eligible windows");
+    for (what, sel) in &bad {
+        assert!(
+            !matches!(sel, Selection::Converged { .. }),
+            "a converged selection away from the reference minimum: {what}"
+        );
+    }
+    // The measured rate; a regression in the optimiser or the selection
+    // drops it.
+    assert!(agree >= 34, "{agree}/{eligible}: {bad:#?}");
 }
 
 /// The benchmark's synthetic data (`benches/fits.rs`): corrected model at

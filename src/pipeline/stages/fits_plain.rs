@@ -21,11 +21,12 @@
 use serde::{Deserialize, Serialize};
 
 use super::hardcore::Cols;
-use crate::analysis::average::Observable;
+use crate::analysis::average::{Average, Observable};
 use crate::analysis::fit::lm::LmSettings;
 use crate::analysis::fit::model::{DataPoint, InitialGuess};
 use crate::analysis::fit::row::{Estimate, FitRow};
-use crate::analysis::fit::scan::{ScanSettings, scan_plain};
+use crate::analysis::fit::scan::{ScanSettings, narrow_refits, scan_plain};
+use crate::analysis::hardcore::main_n;
 use crate::pipeline::stages::{Context, Stage, StageError};
 use crate::store::{Table, TableError};
 
@@ -72,6 +73,18 @@ pub struct Settings {
     pub gtol: f64,
     /// Evaluation budget factor: `patience·(n_free + 1)` evaluations.
     pub patience: usize,
+    /// System size fitted; 0 = the campaign's main N (the one with the most
+    /// state points, ties → the larger). The paper fits one N: other sizes
+    /// belong to the finite-size stage, and at φ ≈ φ_J a small N is off by
+    /// far more than the errors.
+    pub n: u64,
+    /// Fit averages whose drift test failed (`steady == false`) as well.
+    /// Off by default: a run still relaxing is not a steady-state point.
+    pub include_unsteady: bool,
+    /// The narrower-φ-window check (paper l. 409): each result window is
+    /// refitted with this fraction of the φ span cut from either end (0.25:
+    /// the middle half); the `*_narrow` columns, audited by `stability`.
+    pub narrow_phi_fraction: f64,
 }
 
 impl Default for Settings {
@@ -96,6 +109,9 @@ impl Default for Settings {
             xtol: d.lm.xtol,
             gtol: d.lm.gtol,
             patience: d.lm.patience,
+            n: 0,
+            include_unsteady: false,
+            narrow_phi_fraction: 0.25,
         }
     }
 }
@@ -176,6 +192,15 @@ impl Settings {
                 return Err(format!("{name} = [{lo}, {hi}] must be finite with lo < hi"));
             }
         }
+        if !(self.narrow_phi_fraction.is_finite()
+            && self.narrow_phi_fraction > 0.0
+            && self.narrow_phi_fraction < 0.5)
+        {
+            return Err(format!(
+                "narrow_phi_fraction = {} must lie in (0, 0.5)",
+                self.narrow_phi_fraction
+            ));
+        }
         if !(self.agree_chi2.is_finite() && self.agree_chi2 >= 0.0) {
             return Err(format!(
                 "agree_chi2 = {} must be finite and >= 0",
@@ -192,7 +217,7 @@ pub struct FitsPlain;
 impl Stage for FitsPlain {
     type Settings = Settings;
     const NAME: &'static str = "fits_plain";
-    const VERSION: &'static str = "1.0.0";
+    const VERSION: &'static str = "2.0.0";
     const SETTINGS: &'static str = "fits";
     const INPUTS: &'static [&'static str] = &["averages"];
 
@@ -201,26 +226,100 @@ impl Stage for FitsPlain {
     }
 
     fn run(&self, ctx: &Context<'_>, s: &Settings) -> Result<Vec<Table>, StageError> {
-        let avgs = ctx.averages()?;
+        let data = FitData::read(ctx, s)?;
+        let avgs = &data.rows;
         let scan = s.scan();
         let mut rows = Vec::new();
+        let mut narrow = Vec::new();
         for obs in Observable::ALL {
-            let pts = DataPoint::from_averages(&avgs, obs);
-            rows.extend(scan_plain(&pts, obs, &scan));
+            let pts = DataPoint::from_averages(avgs, obs);
+            let r = scan_plain(&pts, obs, &scan);
+            narrow.extend(narrow_refits(false, &pts, &r, s.narrow_phi_fraction, &scan));
+            rows.extend(r);
         }
-        let mut t = fit_table(Self::NAME, &rows, false).map_err(|e| ctx.table_error(e))?;
+        let mut t =
+            fit_table(Self::NAME, &rows, false, Some(&narrow)).map_err(|e| ctx.table_error(e))?;
         explain_if_empty(&mut t, &rows, avgs.len());
+        data.annotate(&mut t);
         let cov = covariance_table(&format!("{}_covariance", Self::NAME), &rows)
             .map_err(|e| ctx.table_error(e))?;
         Ok(vec![t, cov])
     }
 }
 
+/// The averages a scaling fit sees: one system size, steady rows only
+/// (unless `include_unsteady`), with what was left out for the metadata.
+pub(crate) struct FitData {
+    /// The rows fitted.
+    pub(crate) rows: Vec<Average>,
+    /// Their N (0 when there are no averages).
+    pub(crate) n: u64,
+    /// Rows of other N left out.
+    pub(crate) other_n: usize,
+    /// Rows left out because `steady == false`.
+    pub(crate) unsteady: usize,
+}
+
+impl FitData {
+    /// Reads `averages` and keeps N = `s.n` (0: the main N) and, unless
+    /// `s.include_unsteady`, the rows whose `steady` column (when the table
+    /// has one: imports do not) is true.
+    pub(crate) fn read(ctx: &Context<'_>, s: &Settings) -> Result<Self, StageError> {
+        let t = ctx.table("averages")?;
+        let all = ctx.averages()?;
+        let steady: Option<Vec<bool>> = if t.has_column("steady") {
+            Some(t.bool("steady").map_err(|e| ctx.table_error(e))?.to_vec())
+        } else {
+            None
+        };
+        Ok(Self::select(
+            &all,
+            steady.as_deref(),
+            s.n,
+            s.include_unsteady,
+        ))
+    }
+
+    /// The selection of [`FitData::read`] on rows already parsed.
+    pub(crate) fn select(
+        all: &[Average],
+        steady: Option<&[bool]>,
+        n: u64,
+        include_unsteady: bool,
+    ) -> Self {
+        let n = if n > 0 { n } else { main_n(all).unwrap_or(0) };
+        let mut out = FitData {
+            rows: Vec::new(),
+            n,
+            other_n: 0,
+            unsteady: 0,
+        };
+        for (i, a) in all.iter().enumerate() {
+            if a.n != n {
+                out.other_n += 1;
+            } else if !include_unsteady && steady.is_some_and(|st| !st[i]) {
+                out.unsteady += 1;
+            } else {
+                out.rows.push(*a);
+            }
+        }
+        out
+    }
+
+    /// Records N and the rows left out in the table's metadata (`N`,
+    /// `rows_other_N`, `rows_unsteady`).
+    pub(crate) fn annotate(&self, t: &mut Table) {
+        t.set_meta("N", self.n.to_string());
+        t.set_meta("rows_other_N", self.other_n.to_string());
+        t.set_meta("rows_unsteady", self.unsteady.to_string());
+    }
+}
+
 /// A reason on the table when no window gave a result.
 pub(crate) fn explain_if_empty(t: &mut Table, rows: &[FitRow], n_averages: usize) {
-    if !rows.iter().any(FitRow::converged) {
+    if !rows.iter().any(FitRow::is_ok) {
         t.set_reason(format!(
-            "none of the {} windows gave a converged, self-consistent fit ({} averages; first window: {})",
+            "none of the {} windows gave a converged, self-consistent, plausible fit ({} averages; first window: {})",
             rows.len(),
             n_averages,
             rows.first().map_or_else(|| "no windows".to_owned(), FitRow::status)
@@ -234,7 +333,14 @@ fn count(v: usize) -> u64 {
 }
 
 /// The per-window table shared by `fits_plain` and `fits_corrected`.
-pub(crate) fn fit_table(name: &str, rows: &[FitRow], corrected: bool) -> Result<Table, TableError> {
+/// `narrow`: the narrower-φ-window refits aligned with `rows` (columns
+/// `<param>_narrow` for φ_J, q, 1/zν, β, y, and ω/z, ων when corrected).
+pub(crate) fn fit_table(
+    name: &str,
+    rows: &[FitRow],
+    corrected: bool,
+    narrow: Option<&[Option<FitRow>]>,
+) -> Result<Table, TableError> {
     let nan = Estimate {
         value: f64::NAN,
         err: f64::NAN,
@@ -242,6 +348,7 @@ pub(crate) fn fit_table(name: &str, rows: &[FitRow], corrected: bool) -> Result<
     let est = |f: &dyn Fn(&FitRow) -> Option<Estimate>| -> Vec<Estimate> {
         rows.iter().map(|r| f(r).unwrap_or(nan)).collect()
     };
+    let verdicts: Vec<_> = rows.iter().map(FitRow::verdict).collect();
     let mut c = Cols::new(name)
         .s(
             "observable",
@@ -305,12 +412,55 @@ pub(crate) fn fit_table(name: &str, rows: &[FitRow], corrected: bool) -> Result<
                 e.iter().map(|e| e.err).collect(),
             );
     }
+    if let Some(nr) = narrow {
+        let ne = |f: &dyn Fn(&FitRow) -> Option<Estimate>| -> Vec<f64> {
+            nr.iter()
+                .map(|r| r.as_ref().and_then(f).map_or(f64::NAN, |e| e.value))
+                .collect()
+        };
+        let mut cols: Vec<(&str, Vec<f64>)> = vec![
+            ("phiJ", ne(&|r| r.param("phiJ"))),
+            ("q", ne(&|r| r.param("q"))),
+            ("inv_znu", ne(&|r| r.param("inv_znu"))),
+            ("beta", ne(&FitRow::beta)),
+            ("y", ne(&FitRow::y)),
+        ];
+        if corrected {
+            cols.push(("omega_z", ne(&|r| r.param("omega_z"))));
+            cols.push(("omega_nu", ne(&FitRow::omega_nu)));
+        }
+        for (col, v) in cols {
+            c = c.f(
+                &format!("{col}_narrow"),
+                "1",
+                "the same window refitted on the middle of the φ range (narrow_phi_fraction cut from each end); NaN when not a result",
+                v,
+            );
+        }
+    }
     c = c
         .s("status", "LM outcome: converged(reason), not_converged(reason), ill_conditioned(cond), failed: why", rows.iter().map(FitRow::status).collect())
         .s(
             "selection",
             "self-consistent selection: converged, cycle(k) (member with most points, then lowest χ²_dof), max_iter, diverged, unstable (damped corrected reselection found no acceptable step), failed",
             rows.iter().map(|r| r.selection.label()).collect(),
+        )
+        .s(
+            "verdict",
+            "ok (a result), not_self_consistent (the selection cycles between sets whose fits differ beyond their errors), \
+             implausible (φ_J outside its points' φ, an exponent of the wrong sign or with error above its value), not_converged",
+            verdicts.iter().map(|v| v.0.label().to_owned()).collect(),
+        )
+        .s(
+            "verdict_reason",
+            "why the verdict is not ok (empty for ok)",
+            verdicts.iter().map(|v| v.1.clone()).collect(),
+        )
+        .f(
+            "cycle_spread",
+            "1",
+            "cycle selections: largest disagreement of the members' φ_J, q, 1/zν in combined errors (NaN otherwise)",
+            rows.iter().map(|r| r.cycle_spread.unwrap_or(f64::NAN)).collect(),
         )
         .u("n_fits", "fits in the selection loop", rows.iter().map(|r| count(r.n_fits)).collect())
         .u("starts", "starts tried on the first selection", rows.iter().map(|r| count(r.starts)).collect())
@@ -393,4 +543,151 @@ pub(crate) fn covariance_table(name: &str, rows: &[FitRow]) -> Result<Table, Tab
             v,
         )
         .done()
+}
+
+#[cfg(test)]
+mod tests {
+    use std::collections::BTreeMap;
+    use std::path::Path;
+
+    use super::*;
+    use crate::pipeline::stages::DynStage;
+    use crate::pipeline::stages::stability::tests::averages;
+
+    const GRID: &str = "gdot_max = [1e-5, 2e-6]\nx_max = [0.3]\nphi_min = 0.842\nphi_max = 0.846";
+
+    fn run(avg: Table, extra: &str) -> Table {
+        let params = FitsPlain
+            .settings(Some(
+                &toml::from_str(&format!("{GRID}\n{extra}")).expect("toml"),
+            ))
+            .expect("settings");
+        let inputs = [avg];
+        let ctx = Context::new(
+            "fits_plain",
+            BTreeMap::from([("averages".to_owned(), &inputs[..])]),
+            1,
+            Path::new("reports"),
+        );
+        FitsPlain
+            .run_dyn(&ctx, &params)
+            .expect("fits_plain")
+            .remove(0)
+    }
+
+    /// The averages with rows appended: `n` copies of the first `k` rows at
+    /// another N, pressure and stress 1.7× (a small system off at φ_J).
+    fn with_other_n(t: &Table, n: u64, k: usize) -> Table {
+        let rows = crate::pipeline::stages::averages_rows(t).expect("rows");
+        let mut cols: [Vec<f64>; 6] = Default::default();
+        for a in &rows {
+            for (c, v) in cols
+                .iter_mut()
+                .zip([a.phi, a.gdot, a.p, a.p_err, a.sigma, a.sigma_err])
+            {
+                c.push(v);
+            }
+        }
+        let main = rows.len();
+        for a in rows.iter().take(k) {
+            for (c, v) in cols.iter_mut().zip([
+                a.phi,
+                a.gdot,
+                1.7 * a.p,
+                a.p_err,
+                1.7 * a.sigma,
+                a.sigma_err,
+            ]) {
+                c.push(v);
+            }
+        }
+        let ns: Vec<u64> = (0..main + k)
+            .map(|i| if i < main { 1024 } else { n })
+            .collect();
+        let mut t = crate::pipeline::stages::test_support::averages_table(cols, 1024);
+        // Replace N: the helper writes one N for all rows.
+        let mut out = Table::new("averages");
+        for c in ["phi", "gdot"] {
+            out = out
+                .with_f64(c, "1", "", t.f64(c).expect("col").to_vec())
+                .expect("col");
+        }
+        out = out.with_u64("N", "", "", ns).expect("N");
+        for c in ["p", "p_err", "sigma", "sigma_err"] {
+            out = out
+                .with_f64(c, "1", "", t.f64(c).expect("col").to_vec())
+                .expect("col");
+        }
+        std::mem::swap(&mut t, &mut out);
+        t
+    }
+
+    fn numbers(t: &Table) -> Vec<u64> {
+        let mut v: Vec<u64> = t.u64("n_points").expect("n").to_vec();
+        for c in ["phiJ", "q", "inv_znu", "chi2"] {
+            v.extend(t.f64(c).expect("col").iter().map(|x| x.to_bits()));
+        }
+        v
+    }
+
+    #[test]
+    fn adding_another_system_size_changes_no_fit() {
+        let base = averages(false);
+        let a = run(base.clone(), "");
+        // 40 rows of N = 128 (the main N keeps the most rows).
+        let b = run(with_other_n(&base, 128, 40), "");
+        assert!(a.str("verdict").expect("verdict").iter().any(|v| v == "ok"));
+        assert_eq!(numbers(&a), numbers(&b), "another N's rows entered a fit");
+        assert_eq!(b.meta("N"), Some("1024"));
+        assert_eq!(b.meta("rows_other_N"), Some("40"));
+        // Asking for the other N fits it instead (and finds far fewer points).
+        let c = run(with_other_n(&base, 128, 40), "n = 128");
+        assert_eq!(c.meta("N"), Some("128"));
+        assert_ne!(numbers(&a), numbers(&c));
+    }
+
+    #[test]
+    fn unsteady_rows_are_left_out_unless_asked_for() {
+        let base = averages(false);
+        let n = base.n_rows();
+        // Mark one row in ten unsteady and make those rows wrong by 50 %.
+        let steady: Vec<bool> = (0..n).map(|i| i % 10 != 3).collect();
+        let p: Vec<f64> = base
+            .f64("p")
+            .expect("p")
+            .iter()
+            .zip(&steady)
+            .map(|(v, s)| if *s { *v } else { 1.5 * v })
+            .collect();
+        let mut t = Table::new("averages");
+        for c in ["phi", "gdot"] {
+            t = t
+                .with_f64(c, "1", "", base.f64(c).expect("c").to_vec())
+                .expect("c");
+        }
+        t = t
+            .with_u64("N", "", "", base.u64("N").expect("N").to_vec())
+            .expect("N");
+        t = t.with_f64("p", "1", "", p).expect("p");
+        for c in ["p_err", "sigma", "sigma_err"] {
+            t = t
+                .with_f64(c, "1", "", base.f64(c).expect("c").to_vec())
+                .expect("c");
+        }
+        let unsteady = steady.iter().filter(|s| !**s).count();
+        let t = t.with_bool("steady", "", "", steady).expect("steady");
+        let clean = run(base, "");
+        let def = run(t.clone(), "");
+        assert_eq!(
+            def.meta("rows_unsteady"),
+            Some(unsteady.to_string().as_str())
+        );
+        // Only the σ fits are untouched by the wrong p: compare all p rows' counts.
+        let pts = |t: &Table| t.u64("n_points").expect("n").to_vec();
+        assert!(pts(&def).iter().zip(pts(&clean)).all(|(a, b)| *a <= b));
+        let inc = run(t, "include_unsteady = true");
+        assert_eq!(inc.meta("rows_unsteady"), Some("0"));
+        // With the wrong rows in, the p fits differ from the clean ones.
+        assert_ne!(numbers(&inc), numbers(&clean));
+    }
 }

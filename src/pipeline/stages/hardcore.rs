@@ -21,7 +21,7 @@ use crate::pipeline::stages::{Context, Stage, StageError};
 use crate::store::{Table, TableError};
 
 /// `[hardcore]` in pipeline.toml; defaults are the paper's choices (I ≤ 10⁻²
-/// after Peyneau & Roux, lowest γ̇ per φ, 2σ agreement of the two lowest γ̇).
+/// after Peyneau & Roux, a B_p plateau of >= 3 consecutive rates by a 2σ χ² test).
 #[derive(Debug, Clone, Serialize, Deserialize)]
 #[serde(deny_unknown_fields, default)]
 pub struct Settings {
@@ -29,10 +29,13 @@ pub struct Settings {
     pub i_min: f64,
     /// Upper end of the I window.
     pub i_max: f64,
-    /// Agreement of B_p at the two lowest γ̇, in combined standard errors.
+    /// z of the plateau's χ² test: B_p of a run agree when χ² ≤ dof +
+    /// z·√(2 dof) (2: about the 95 % quantile).
     pub agree_sigma: f64,
-    /// Largest relative error of B_p for the agreement test to mean anything.
+    /// Largest relative error of the plateau's B_p for the test to mean anything.
     pub max_rel_err: f64,
+    /// Shortest plateau in rates, where a φ has that many (else all it has).
+    pub min_plateau: usize,
     /// System size; 0 = the N with the most state points.
     pub n: u64,
 }
@@ -45,6 +48,7 @@ impl Default for Settings {
             i_max: d.i_max,
             agree_sigma: d.agree_sigma,
             max_rel_err: d.max_rel_err,
+            min_plateau: d.min_plateau,
             n: 0,
         }
     }
@@ -57,6 +61,7 @@ impl Settings {
             i_max: self.i_max,
             agree_sigma: self.agree_sigma,
             max_rel_err: self.max_rel_err,
+            min_plateau: self.min_plateau,
             n: (self.n > 0).then_some(self.n),
         }
     }
@@ -68,7 +73,7 @@ pub struct Hardcore;
 impl Stage for Hardcore {
     type Settings = Settings;
     const NAME: &'static str = "hardcore";
-    const VERSION: &'static str = "1.2.0";
+    const VERSION: &'static str = "2.0.0";
     const SETTINGS: &'static str = "hardcore";
     const INPUTS: &'static [&'static str] = &["averages"];
 
@@ -78,10 +83,15 @@ impl Stage for Hardcore {
 
     fn run(&self, ctx: &Context<'_>, s: &Settings) -> Result<Vec<Table>, StageError> {
         let avgs = ctx.averages()?;
+        let mu_source = mu_err_source(ctx.table("averages")?);
         let res =
             hardcore::analyse(&avgs, &s.to_analysis()).map_err(|e| ctx.fail(e.to_string()))?;
         let mut fits = fits_table(&res.fits).map_err(|e| ctx.table_error(e))?;
-        if res.fits.iter().all(|f| !f.outcome.is_ok()) {
+        fits.set_meta("mu_err_source", mu_source.clone());
+        if let Some(why) = &res.not_reached {
+            fits.set_meta("verdict", hardcore::NOT_REACHED);
+            fits.set_reason(format!("{}: {why}", hardcore::NOT_REACHED));
+        } else if res.fits.iter().all(|f| !f.outcome.is_ok()) {
             let why: Vec<String> = res
                 .fits
                 .iter()
@@ -89,9 +99,19 @@ impl Stage for Hardcore {
                 .collect();
             fits.set_reason(why.join("; "));
         }
-        let points = points_table(&res.points).map_err(|e| ctx.table_error(e))?;
+        let mut points = points_table(&res.points).map_err(|e| ctx.table_error(e))?;
+        points.set_meta("mu_err_source", mu_source);
         Ok(vec![fits, points])
     }
+}
+
+/// Where the averages' μ errors come from (the `mu_err_source` metadata
+/// of an import; our own averages use the block jackknife).
+pub(crate) fn mu_err_source(averages: &Table) -> String {
+    averages
+        .meta("mu_err_source")
+        .unwrap_or("block jackknife of the time series (keeps the p–σ correlation)")
+        .to_owned()
 }
 
 /// Column builder: keeps the stage code to one line per column.
@@ -215,8 +235,14 @@ fn points_table(pts: &[HardcorePoint]) -> Result<Table, TableError> {
         .f(
             "gdot",
             "1/tau_e",
-            "the lowest γ̇ at this φ (the point used)",
+            "lowest γ̇ of the B_p plateau (without one: the lowest γ̇ at this φ)",
             col(|p| p.gdot),
+        )
+        .f(
+            "gdot_hi",
+            "1/tau_e",
+            "highest γ̇ of the plateau (without one: gdot)",
+            col(|p| p.gdot_hi),
         )
         .u("N", "system size", pts.iter().map(|p| p.n).collect())
         .u(
@@ -224,11 +250,22 @@ fn points_table(pts: &[HardcorePoint]) -> Result<Table, TableError> {
             "strain rates simulated at this φ",
             pts.iter().map(|p| count(p.n_gdot)).collect(),
         )
+        .u(
+            "n_plateau",
+            "consecutive rates on the B_p plateau (0: none)",
+            pts.iter().map(|p| count(p.n_plateau)).collect(),
+        )
         .f(
             "Bp",
             "k_e tau_e^2/d_s^2",
-            "B_p = p/γ̇² at gdot",
+            "B_p = p/γ̇²: weighted mean over the plateau (without one: at gdot)",
             col(|p| p.bp),
+        )
+        .f(
+            "plateau_chi2",
+            "1",
+            "χ² of the plateau's B_p about their mean (accepted when <= dof + agree_sigma·√(2 dof))",
+            col(|p| p.plateau_chi2),
         )
         .f(
             "Bp_err",
@@ -239,7 +276,7 @@ fn points_table(pts: &[HardcorePoint]) -> Result<Table, TableError> {
         .f(
             "I",
             "1",
-            "inertial number γ̇/√p (m_s = d_s = 1)",
+            "inertial number γ̇/√p = B_p^(-1/2) (m_s = d_s = 1)",
             col(|p| p.i),
         )
         .f("I_err", "1", "standard error of I", col(|p| p.i_err))
@@ -247,12 +284,12 @@ fn points_table(pts: &[HardcorePoint]) -> Result<Table, TableError> {
         .f(
             "mu_err",
             "1",
-            "standard error of μ (p, σ errors as uncorrelated)",
+            "standard error of μ (the averages' mu_err; see metadata mu_err_source)",
             col(|p| p.mu_err),
         )
         .b(
             "hardcore",
-            "B_p independent of γ̇ within errors (two lowest γ̇)",
+            "on a B_p plateau: the longest run of consecutive rates whose B_p agree by the χ² test",
             pts.iter().map(|p| p.hardcore).collect(),
         )
         .b(
@@ -262,7 +299,7 @@ fn points_table(pts: &[HardcorePoint]) -> Result<Table, TableError> {
         )
         .s(
             "reason",
-            "why not selected",
+            "why not hard-core or not selected (empty when selected)",
             pts.iter().map(|p| p.reason.clone()).collect(),
         )
         .done()
@@ -349,12 +386,21 @@ pub(crate) mod tests {
             BTreeMap::from([("averages".to_string(), &avg[..])]),
         );
         let t = &out[0];
-        assert_eq!(
-            t.str("status").expect("status"),
-            ["empty", "empty", "empty"]
-        );
+        // No plateau anywhere: no fit rows, the verdict in the metadata.
+        assert_eq!(t.n_rows(), 0);
+        assert!(t.has_column("status"), "the columns stay");
+        assert_eq!(t.meta("verdict"), Some("hard-core limit not reached"));
         let why = t.reason().expect("reason metadata");
-        assert!(why.contains("hard-core points"), "{why}");
+        assert!(why.contains("no") && why.contains("plateau"), "{why}");
+        // Every φ says why it is not hard-core.
+        let pts = &out[1];
+        assert!(pts.bool("hardcore").expect("hardcore").iter().all(|h| !h));
+        assert!(
+            pts.str("reason")
+                .expect("reason")
+                .iter()
+                .all(|r| r.contains("varies"))
+        );
     }
 
     #[test]

@@ -1,8 +1,10 @@
 //! `import`: averages from another code (CSV, header
 //! `phi,gdot,N,p,p_err,sigma,sigma_err`), validated row by row in
-//! `store::csv`, completed to the averages schema: μ = σ/p with first-order
-//! error propagation (p and σ taken as independent: the CSV carries no
-//! covariance), B = p/γ̇², `strain` NaN and `samples` 0 (unknown).
+//! `store::csv`, completed to the averages schema: μ and `mu_err` from the
+//! CSV's optional `mu,mu_err` columns, else μ = σ/p with first-order error
+//! propagation (p and σ taken as independent: an upper bound, recorded in
+//! the metadata key `mu_err_source`), B = p/γ̇², `strain` NaN and `samples`
+//! 0 (unknown).
 
 use crate::analysis::average::Average;
 use crate::store::{Table, TableError};
@@ -10,14 +12,27 @@ use crate::store::{Table, TableError};
 /// Stage name.
 pub const NAME: &str = "import";
 /// Version.
-pub const VERSION: &str = "1.0.0";
+pub const VERSION: &str = "1.1.0";
 
 /// The averages table (named `averages`) of validated rows.
 pub fn table(rows: &[Average]) -> Result<Table, TableError> {
     let col = |f: &dyn Fn(&Average) -> f64| rows.iter().map(f).collect::<Vec<f64>>();
-    let mu = col(&|a| a.sigma / a.p);
-    let mu_err =
-        col(&|a| ((a.sigma_err / a.p).powi(2) + (a.sigma * a.p_err / (a.p * a.p)).powi(2)).sqrt());
+    // μ and its error from the CSV when it has them (a jackknife keeps the
+    // p–σ correlation), else propagated as independent: an upper bound.
+    let given = !rows.is_empty() && rows.iter().all(|a| a.mu_err.is_finite());
+    let mu = col(&|a| if given { a.mu } else { a.sigma / a.p });
+    let mu_err = col(&|a| {
+        if given {
+            a.mu_err
+        } else {
+            ((a.sigma_err / a.p).powi(2) + (a.sigma * a.p_err / (a.p * a.p)).powi(2)).sqrt()
+        }
+    });
+    let mu_source = if given {
+        "from the source (mu_err column)"
+    } else {
+        "propagated from p_err and sigma_err as uncorrelated: an upper bound"
+    };
     const ST: &str = "k_e/d_s^2";
     const B: &str = "m_s/d_s^2";
     Table::new(super::averages::NAME)
@@ -39,7 +54,7 @@ pub fn table(rows: &[Average]) -> Result<Table, TableError> {
             col(&|a| a.sigma_err),
         )?
         .with_f64("mu", "1", "macroscopic friction sigma/p", mu)?
-        .with_f64("mu_err", "1", "standard error of mu (propagated)", mu_err)?
+        .with_f64("mu_err", "1", "standard error of mu", mu_err)?
         .with_f64("Bp", B, "p/gdot^2", col(&|a| a.p / (a.gdot * a.gdot)))?
         .with_f64(
             "Bp_err",
@@ -77,4 +92,5 @@ pub fn table(rows: &[Average]) -> Result<Table, TableError> {
             "errors supplied by the source",
             vec![true; rows.len()],
         )
+        .map(|t| t.with_meta("mu_err_source", mu_source))
 }

@@ -6,6 +6,10 @@
 //! a₀…a₅) with c₁ = c₂ = 0; windows whose plain fit has no numbers start
 //! from the `[fits]` guess.
 //!
+//! The window's points are selected once, from the plain fit's φ_J and 1/zν
+//! with c₂ = 0, then fitted (`selection = once`), as the appendix does;
+//! `[logcorr] iterate = true` reselects with the fitted parameters instead.
+//!
 //! Table `logcorr` (`logcorr.csv`): DESIGN's columns
 //! `variant,observable,gdot_max,x_max,n_points,chi2_dof,converged,phiJ,phiJ_err,
 //! q,q_err,inv_znu,inv_znu_err,c1,c1_err,c2,c2_err`, then β and y (with errors
@@ -13,15 +17,29 @@
 //! `status`, the self-consistent `selection`, and the start bookkeeping.
 //! Rows: observable-major, then variant, then the grid (γ̇_max, x_max).
 
-use super::fits_plain::Settings;
+use serde::{Deserialize, Serialize};
+
+use super::fits_plain::{FitData, Settings as FitsSettings};
 use super::hardcore::Cols;
 use crate::analysis::average::Observable;
 use crate::analysis::fit::model::DataPoint;
 use crate::analysis::fit::row::{Estimate, FitRow};
 use crate::analysis::fit::select::Window;
-use crate::analysis::logcorr::{Variant, scan_logcorr_with};
+use crate::analysis::logcorr::{Variant, scan_logcorr_mode};
 use crate::pipeline::stages::{Context, Stage, StageError};
 use crate::store::{Table, TableError};
+
+/// `[logcorr]` in pipeline.toml; `[fits]` (grid, φ window, optimiser)
+/// arrives as its field `fits` (see `config::EXTENDS`).
+#[derive(Debug, Clone, Default, Serialize, Deserialize)]
+#[serde(deny_unknown_fields, default)]
+pub struct Settings {
+    /// Iterate the selection with the fitted parameters (c₂ included)
+    /// instead of the paper's single selection from the plain fit's window.
+    pub iterate: bool,
+    /// The `[fits]` settings.
+    pub fits: FitsSettings,
+}
 
 /// The stage.
 pub struct Logcorr;
@@ -29,31 +47,34 @@ pub struct Logcorr;
 impl Stage for Logcorr {
     type Settings = Settings;
     const NAME: &'static str = "logcorr";
-    const VERSION: &'static str = "2.0.0";
-    const SETTINGS: &'static str = "fits";
+    const VERSION: &'static str = "3.0.0";
+    const SETTINGS: &'static str = "logcorr";
     const INPUTS: &'static [&'static str] = &["averages", "fits_plain"];
 
     fn validate(&self, s: &Settings) -> Result<(), String> {
-        s.check()
+        s.fits.check().map_err(|e| format!("fits.{e}"))
     }
 
-    fn run(&self, ctx: &Context<'_>, s: &Settings) -> Result<Vec<Table>, StageError> {
-        let avgs = ctx.averages()?;
+    fn run(&self, ctx: &Context<'_>, settings: &Settings) -> Result<Vec<Table>, StageError> {
+        let s = &settings.fits;
+        let data = FitData::read(ctx, s)?;
+        let avgs = &data.rows;
         let plain = PlainStarts::read(ctx.table("fits_plain")?).map_err(|e| ctx.table_error(e))?;
         let scan = s.scan();
         let mut rows: Vec<(Variant, FitRow)> = Vec::new();
         for obs in Observable::ALL {
-            let pts = DataPoint::from_averages(&avgs, obs);
+            let pts = DataPoint::from_averages(avgs, obs);
             let lookup = |w: &Window| plain.get(obs, w);
             for v in Variant::ALL {
                 rows.extend(
-                    scan_logcorr_with(v, &pts, obs, &lookup, &scan)
+                    scan_logcorr_mode(v, &pts, obs, &lookup, settings.iterate, &scan)
                         .into_iter()
                         .map(|r| (v, r)),
                 );
             }
         }
         let mut t = table(&rows).map_err(|e| ctx.table_error(e))?;
+        data.annotate(&mut t);
         if !rows.iter().any(|(_, r)| r.converged()) {
             t.set_reason(format!(
                 "none of the {} log-correction fits converged ({} averages; e.g. {})",
@@ -187,6 +208,16 @@ fn table(rows: &[(Variant, FitRow)]) -> Result<Table, TableError> {
         .f("y", "1", "y = q/(1/zν)", y.iter().map(|e| e.value).collect())
         .f("y_err", "1", "standard error of y (full covariance)", y.iter().map(|e| e.err).collect())
         .s("status", "fit status from fit::lm", rows.iter().map(|(_, r)| r.status()).collect())
+        .s(
+            "verdict",
+            "ok (a result), not_self_consistent, implausible (φ_J outside its points' φ, q or 1/zν of the wrong sign or with error above its value), not_converged",
+            rows.iter().map(|(_, r)| r.verdict().0.label().to_owned()).collect(),
+        )
+        .s(
+            "verdict_reason",
+            "why the verdict is not ok (empty for ok)",
+            rows.iter().map(|(_, r)| r.verdict().1).collect(),
+        )
         .s(
             "selection",
             "how the self-consistent selection ended",

@@ -215,6 +215,10 @@ pub fn averages_rows(t: &Table) -> Result<Vec<Average>, TableError> {
     let p_err = t.f64("p_err")?;
     let sigma = t.f64("sigma")?;
     let sigma_err = t.f64("sigma_err")?;
+    // Optional: μ and its (jackknife) error; NaN when absent.
+    let nan = vec![f64::NAN; t.n_rows()];
+    let mu = t.f64("mu").unwrap_or(&nan[..]);
+    let mu_err = t.f64("mu_err").unwrap_or(&nan[..]);
     Ok((0..t.n_rows())
         .map(|i| Average {
             phi: phi[i],
@@ -224,6 +228,8 @@ pub fn averages_rows(t: &Table) -> Result<Vec<Average>, TableError> {
             p_err: p_err[i],
             sigma: sigma[i],
             sigma_err: sigma_err[i],
+            mu: mu[i],
+            mu_err: mu_err[i],
         })
         .collect())
 }

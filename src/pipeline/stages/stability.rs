@@ -8,8 +8,9 @@
 //! - `model` (`plain`, `corrected`), `observable`, `parameter` (`phiJ`, `q`,
 //!   `inv_znu`, `beta`, `y`, and for `corrected` also `omega_z`, `omega_nu`),
 //!   `x_max`;
-//! - `n_windows`: converged windows used — the `k_smallest` smallest γ̇_max
-//!   with `converged = true` (for ω/z and ων also `omega_resolved`);
+//! - `n_windows`: windows used — the `k_smallest` smallest γ̇_max whose
+//!   `verdict` is `ok` (converged, self-consistent, plausible; for ω/z and
+//!   ων also `omega_resolved`);
 //!   `gdot_max_min`, `gdot_max_max`: their γ̇_max range;
 //! - `mean`, `mean_err`: weighted mean (weights 1/err²) and, as its error,
 //!   the smallest single-window error (nested windows share data, so
@@ -21,6 +22,10 @@
 //! - `drift_sigma` = |slope|/slope_err; `chi2_const`: χ²/dof of the windows
 //!   about their mean;
 //! - `p_sigma_diff`: (this − other observable)/√(err² + err²) of the means;
+//! - `narrow_phi_sigma`: the paper's narrower-φ-window check (l. 409): the
+//!   largest |change| of the parameter, in its error, over the windows used,
+//!   when each is refitted on the middle of its φ range (the fits tables'
+//!   `*_narrow` columns); ≤ 1 means unchanged within errors;
 //! - `verdict`: `drifting` if drift_sigma > `drift_sigma` (default 3),
 //!   `unresolved` if fewer than `min_windows` windows or the error exceeds
 //!   the value, else `stable`;
@@ -67,7 +72,7 @@ pub struct Stability;
 impl Stage for Stability {
     type Settings = Settings;
     const NAME: &'static str = "stability";
-    const VERSION: &'static str = "1.1.0";
+    const VERSION: &'static str = "2.0.0";
     const SETTINGS: &'static str = "stability";
     const INPUTS: &'static [&'static str] = &["fits_plain", "fits_corrected"];
 
@@ -130,15 +135,27 @@ fn read_points(
     let g = t.f64("gdot_max")?;
     let x = t.f64("x_max")?;
     let conv = t.bool("converged")?;
+    // Only `ok` windows are results; tables from before the verdict column
+    // fall back to `converged`.
+    let verdict = if t.has_column("verdict") {
+        Some(t.str("verdict")?)
+    } else {
+        None
+    };
     let resolved = if t.has_column("omega_resolved") {
         Some(t.bool("omega_resolved")?)
     } else {
         None
     };
     let mut cols: Vec<(&str, &[f64], &[f64])> = Vec::new();
+    let mut narrow: Vec<(&str, &[f64])> = Vec::new();
     for p in parameters {
         if t.has_column(p) {
             cols.push((p.as_str(), t.f64(p)?, t.f64(&format!("{p}_err"))?));
+        }
+        let n = format!("{p}_narrow");
+        if t.has_column(&n) {
+            narrow.push((p.as_str(), t.f64(&n)?));
         }
     }
     let mut out = Vec::new();
@@ -153,7 +170,7 @@ fn read_points(
             observable,
             gdot_max: g[i],
             x_max: x[i],
-            converged: conv[i],
+            converged: conv[i] && verdict.is_none_or(|v| v[i] == "ok"),
             omega_resolved: resolved.map(|r| r[i]),
             values: cols
                 .iter()
@@ -163,6 +180,18 @@ fn read_points(
                         Estimate {
                             value: v[i],
                             err: e[i],
+                        },
+                    )
+                })
+                .collect(),
+            narrow: narrow
+                .iter()
+                .map(|(n, v)| {
+                    (
+                        (*n).to_owned(),
+                        Estimate {
+                            value: v[i],
+                            err: f64::NAN,
                         },
                     )
                 })
@@ -252,6 +281,12 @@ fn table(rows: &[StabilityRow]) -> Result<Table, TableError> {
             "(this − other observable) in combined standard errors",
             f(|r| r.p_sigma_diff),
         )
+        .f(
+            "narrow_phi_sigma",
+            "1",
+            "narrower-φ-window check: largest |change| of the parameter, in its error, when the windows used are refitted on the middle of the φ range (≤ 1: unchanged; NaN: no refit)",
+            f(|r| r.narrow_sigma),
+        )
         .s(
             "verdict",
             "stable, drifting or unresolved",
@@ -266,7 +301,7 @@ fn table(rows: &[StabilityRow]) -> Result<Table, TableError> {
 }
 
 #[cfg(test)]
-mod tests {
+pub(crate) mod tests {
     use std::collections::BTreeMap;
     use std::path::Path;
 
@@ -278,7 +313,7 @@ mod tests {
 
     /// Averages from the plain model (σ = p/10) on a paper-like grid, with
     /// 1 % deterministic pseudo-noise.
-    fn averages(empty: bool) -> Table {
+    pub(crate) fn averages(empty: bool) -> Table {
         let truth = [0.8434, 0.38, 0.32, 0.5, 3.0, 1.0, -0.5, 0.2, 0.1];
         let mut cols: [Vec<f64>; 6] = Default::default();
         let mut state = 7u64;
@@ -340,8 +375,9 @@ mod tests {
             1,
             reports,
         );
+        let corr_settings = format!("gdot_max = [1e-5, 5e-6, 2e-6, 1e-6]\n[fits]\n{grid}");
         let corr = FitsCorrected
-            .run_dyn(&ctx, &settings(&FitsCorrected, grid))
+            .run_dyn(&ctx, &settings(&FitsCorrected, &corr_settings))
             .expect("fits_corrected");
         let ctx = Context::new(
             "stability",

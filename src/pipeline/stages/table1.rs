@@ -14,10 +14,14 @@
 //!   columns marks no window stable, and the reason says so.
 //! - `hardcore` and `mu_at_phiJ`: their primary tables.
 //!
-//! Table `table1`: one row per source (`this run (corrected fits)`, the
-//! paper's Table I row, this run's and the paper's hard-core values, this
-//! run's and the paper's μ(γ̇) value), columns `source`, each quantity and
-//! its `_err`, `n_windows`, `status`, `reason`, `rule`. The metadata key
+//! Table `table1`: one row per fit, in this order (`row` column): this run's
+//! corrected fits, the paper's Bagnoldian and Newtonian Table I rows; this
+//! run's hard-core I(φ) with μ(φ) at φ_J fixed from I(φ), the paper's I(φ);
+//! this run's hard-core μ(φ) with φ_J free, the paper's (φ_J = 0.84308, ων =
+//! 0.96 ± 0.19); this run's and the paper's μ(γ̇). Columns `row`, `source`,
+//! each quantity and its `_err`, `n_windows`, `status`, `reason`, `rule`.
+//! A `hardcore` table without fit rows (hard-core limit not reached) gives
+//! empty hard-core rows with its reason. The metadata key
 //! `markdown` holds the table with "value ± error" cells for the report.
 
 use serde::{Deserialize, Serialize};
@@ -52,7 +56,7 @@ pub struct Table1;
 impl Stage for Table1 {
     type Settings = Settings;
     const NAME: &'static str = "table1";
-    const VERSION: &'static str = "1.0.0";
+    const VERSION: &'static str = "2.0.0";
     const SETTINGS: &'static str = "table1";
     const INPUTS: &'static [&'static str] =
         &["fits_corrected", "stability", "hardcore", "mu_at_phiJ"];
@@ -90,7 +94,7 @@ impl Stage for Table1 {
         if let Some(note) = stab_note {
             corrected.rule = format!("{}; {note}", corrected.rule);
         }
-        let hardcore = hardcore_row(ctx.table("hardcore")?).map_err(te)?;
+        let hardcore = hardcore_rows(ctx.table("hardcore")?).map_err(te)?;
         let mu = mu_row(ctx.table("mu_at_phiJ")?).map_err(te)?;
         let rows = table1::assemble(corrected, hardcore, mu);
         let t = table(&rows)
@@ -159,6 +163,10 @@ fn windows(t: &Table, keys: &[StableKey]) -> Result<Vec<WindowFit>, TableError> 
     let chi = t.f64("chi2_dof")?;
     let conv = t.bool("converged")?;
     let model = t.str("model").ok();
+    // Only `ok` windows are results (tables without the column: `converged`).
+    let verdict = t.str("verdict").ok();
+    let n_points = t.u64("n_points").ok();
+    let chi2 = t.f64("chi2").ok();
     let mut cols: Vec<(&[f64], &[f64])> = Vec::new();
     for p in Param::ALL {
         cols.push((t.f64(p.name())?, t.f64(&format!("{}_err", p.name()))?));
@@ -191,8 +199,12 @@ fn windows(t: &Table, keys: &[StableKey]) -> Result<Vec<WindowFit>, TableError> 
             observable: o,
             gdot_max: g[i],
             x_max: xm[i],
-            converged: conv[i],
+            converged: conv[i] && verdict.is_none_or(|v| v[i] == "ok"),
             chi2_dof: chi[i],
+            identity: (
+                n_points.map_or(0, |n| n[i]),
+                chi2.map_or(chi[i], |c| c[i]).to_bits(),
+            ),
             stable,
             values,
         });
@@ -200,7 +212,26 @@ fn windows(t: &Table, keys: &[StableKey]) -> Result<Vec<WindowFit>, TableError> 
     Ok(out)
 }
 
-fn hardcore_row(t: &Table) -> Result<Table1Row, TableError> {
+/// The two hard-core rows from `hardcore.csv`. A table with no fit rows
+/// (the hard-core limit not reached) gives two empty rows carrying its
+/// reason.
+fn hardcore_rows(t: &Table) -> Result<[Table1Row; 2], TableError> {
+    let nan = Estimate {
+        value: f64::NAN,
+        err: f64::NAN,
+    };
+    if t.n_rows() == 0 {
+        let why = Outcome::Empty(
+            t.reason()
+                .or(t.meta("verdict"))
+                .unwrap_or("no hard-core fit")
+                .to_owned(),
+        );
+        return Ok([
+            table1::hardcore_row(nan, nan, &why, nan, &why),
+            table1::hardcore_free_row(nan, nan, &why),
+        ]);
+    }
     let q = t.str("quantity")?;
     let st = t.str("status")?;
     let why = t.str("reason")?;
@@ -212,33 +243,31 @@ fn hardcore_row(t: &Table) -> Result<Table1Row, TableError> {
     let be = t.f64("beta_err")?;
     let find = |name: &str| (0..t.n_rows()).find(|&i| q[i] == name);
     let missing = || Outcome::Empty("no row".into());
-    let nan = Estimate {
-        value: f64::NAN,
-        err: f64::NAN,
+    let e = |v: &[f64], err: &[f64], i: usize| Estimate {
+        value: v[i],
+        err: err[i],
     };
     let (phi_j, beta, io) = find("I").map_or((nan, nan, missing()), |i| {
         (
-            Estimate {
-                value: pj[i],
-                err: pje[i],
-            },
-            Estimate {
-                value: b[i],
-                err: be[i],
-            },
+            e(pj, pje, i),
+            e(b, be, i),
             Outcome::from_columns(&st[i], &why[i]),
         )
     });
     let (on, mo) = find("mu").map_or((nan, missing()), |i| {
+        (e(ex, exe, i), Outcome::from_columns(&st[i], &why[i]))
+    });
+    let (fpj, fon, fo) = find("mu_free").map_or((nan, nan, missing()), |i| {
         (
-            Estimate {
-                value: ex[i],
-                err: exe[i],
-            },
+            e(pj, pje, i),
+            e(ex, exe, i),
             Outcome::from_columns(&st[i], &why[i]),
         )
     });
-    Ok(table1::hardcore_row(phi_j, beta, &io, on, &mo))
+    Ok([
+        table1::hardcore_row(phi_j, beta, &io, on, &mo),
+        table1::hardcore_free_row(fpj, fon, &fo),
+    ])
 }
 
 fn mu_row(t: &Table) -> Result<Table1Row, TableError> {
@@ -262,11 +291,18 @@ fn mu_row(t: &Table) -> Result<Table1Row, TableError> {
 }
 
 fn table(rows: &[Table1Row]) -> Result<Table, TableError> {
-    let mut c = Cols::new("table1").s(
-        "source",
-        "where the numbers come from",
-        rows.iter().map(|r| r.source.clone()).collect(),
-    );
+    let mut c = Cols::new("table1")
+        .s(
+            "row",
+            "which fit the row is: corrected, paper_bagnoldian, paper_newtonian, hardcore_phiJ_fixed, \
+             paper_hardcore_I, hardcore_phiJ_free, paper_hardcore_mu_phiJ_free, mu_gdot, paper_mu_gdot",
+            rows.iter().map(|r| r.key.to_owned()).collect(),
+        )
+        .s(
+            "source",
+            "where the numbers come from, in words",
+            rows.iter().map(|r| r.source.clone()).collect(),
+        );
     for p in Param::ALL {
         c = c
             .f(
@@ -388,22 +424,72 @@ mod tests {
     #[test]
     fn table1_stage_uses_stable_windows_and_lists_the_paper() {
         let t = run("stable");
-        assert_eq!(t.n_rows(), 6);
+        assert_eq!(t.n_rows(), 9);
+        let key = t.str("row").expect("row");
+        assert_eq!(
+            key,
+            [
+                "corrected",
+                "paper_bagnoldian",
+                "paper_newtonian",
+                "hardcore_phiJ_fixed",
+                "paper_hardcore_I",
+                "hardcore_phiJ_free",
+                "paper_hardcore_mu_phiJ_free",
+                "mu_gdot",
+                "paper_mu_gdot"
+            ]
+        );
         let src = t.str("source").expect("source");
         assert_eq!(src[0], "this run (corrected fits)");
         assert_eq!(src[1], "paper (Bagnoldian, Table I)");
+        assert!(src[2].contains("Newtonian"), "{}", src[2]);
+        assert!(src[3].contains("φ_J fixed from I(φ)"), "{}", src[3]);
+        assert!(src[5].contains("φ_J free"), "{}", src[5]);
         let st = t.str("status").expect("status");
         assert_eq!(st[0], "ok");
         assert_eq!(t.u64("n_windows").expect("n")[0], 2);
-        assert!((t.f64("phiJ").expect("phiJ")[0] - 0.8434).abs() < 1e-12);
+        let phij = t.f64("phiJ").expect("phiJ");
+        assert!((phij[0] - 0.8434).abs() < 1e-12);
         // Hard-core row from the hardcore stage: φ_J near the synthetic 0.84335.
-        assert!((t.f64("phiJ").expect("phiJ")[2] - 0.84335).abs() < 1e-4);
+        assert!((phij[3] - 0.84335).abs() < 1e-4);
+        // The paper's rows: Newtonian β = 2.8, μ(φ) with φ_J free 0.84308,
+        // ων = 0.96 ± 0.19 (exact copies of the paper's numbers).
+        assert_eq!(t.f64("beta").expect("beta")[2].to_bits(), 2.8_f64.to_bits());
+        assert_eq!(phij[6].to_bits(), 0.84308_f64.to_bits());
+        let on = t.f64("omega_nu").expect("omega_nu");
+        let one = t.f64("omega_nu_err").expect("err");
+        assert_eq!(
+            (on[6].to_bits(), one[6].to_bits()),
+            (0.96_f64.to_bits(), 0.19_f64.to_bits())
+        );
         // μ(γ̇) row: the synthetic averages have no φ near φ_J: empty, explained.
-        assert_eq!(st[4], "empty");
+        assert_eq!(st[7], "empty");
         assert!(
             t.meta("markdown")
                 .is_some_and(|m| m.contains("0.84335 ± 0.00010"))
         );
+    }
+
+    #[test]
+    fn table1_stage_explains_a_hardcore_limit_not_reached() {
+        // A hardcore table with no fit rows: both hard-core rows empty, with
+        // the verdict as their reason.
+        let mut hc = Cols::new("hardcore")
+            .s("quantity", "", vec![])
+            .done()
+            .expect("hardcore");
+        hc.set_meta("verdict", "hard-core limit not reached");
+        hc.set_reason("hard-core limit not reached: none of the 3 φ has a B_p plateau");
+        let rows = hardcore_rows(&hc).expect("rows");
+        for r in &rows {
+            assert_eq!(r.outcome.status(), "empty");
+            assert!(
+                r.outcome.reason().contains("not reached"),
+                "{}",
+                r.outcome.reason()
+            );
+        }
     }
 
     #[test]

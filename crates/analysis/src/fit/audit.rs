@@ -104,6 +104,11 @@ pub struct StabilityRow {
     /// (this − other observable)/√(err² + err²) for the same model,
     /// parameter and x_max; NaN when the other has no mean.
     pub p_sigma_diff: f64,
+    /// The paper's narrower-φ-window check: the largest |change| of the
+    /// parameter, in its error, when each window used is refitted on the
+    /// middle of its φ range (NaN when no refit was available). ≤ 1: the
+    /// narrower window leaves it unchanged within errors.
+    pub narrow_sigma: f64,
     /// The verdict.
     pub verdict: Verdict,
     /// One sentence for the report.
@@ -129,6 +134,8 @@ pub struct AuditPoint {
     pub omega_resolved: Option<bool>,
     /// Parameter name → estimate, for every audited name the model has.
     pub values: Vec<(String, Estimate)>,
+    /// The same from the fit on a narrower φ window (empty when not done).
+    pub narrow: Vec<(String, Estimate)>,
 }
 
 impl AuditPoint {
@@ -160,10 +167,21 @@ impl AuditPoint {
             observable: row.observable,
             gdot_max: row.gdot_max,
             x_max: row.x_max,
-            converged: row.converged(),
+            converged: row.is_ok(),
             omega_resolved: row.omega_resolved,
             values,
+            narrow: Vec::new(),
         }
+    }
+
+    /// Adds the narrower-φ-window refit's values (see
+    /// [`super::scan::narrow_refits`]).
+    #[must_use]
+    pub fn with_narrow(mut self, narrow: Option<&FitRow>) -> Self {
+        if let Some(n) = narrow {
+            self.narrow = Self::from_row(n).values;
+        }
+        self
     }
 
     fn get(&self, parameter: &str) -> Option<Estimate> {
@@ -171,6 +189,12 @@ impl AuditPoint {
             .iter()
             .find(|(n, _)| n == parameter)
             .map(|(_, e)| *e)
+    }
+
+    /// |narrow − full| / full error, when the narrow refit has the value.
+    fn narrow_shift(&self, parameter: &str, full: &Estimate) -> Option<f64> {
+        let n = self.narrow.iter().find(|(k, _)| k == parameter)?.1;
+        (n.value.is_finite() && full.err > 0.0).then(|| (n.value - full.value).abs() / full.err)
     }
 }
 
@@ -273,15 +297,20 @@ fn audit_one(
     group: &[&AuditPoint],
     settings: &AuditSettings,
 ) -> StabilityRow {
-    let mut pts: Vec<(f64, Estimate)> = group
+    let mut used: Vec<(f64, Estimate, Option<f64>)> = group
         .iter()
         .filter_map(|r| {
             let e = r.get(parameter)?;
-            usable(r, parameter, &e).then_some((r.gdot_max, e))
+            usable(r, parameter, &e).then(|| (r.gdot_max, e, r.narrow_shift(parameter, &e)))
         })
         .collect();
-    pts.sort_by(|a, b| a.0.total_cmp(&b.0));
-    pts.truncate(settings.k_smallest);
+    used.sort_by(|a, b| a.0.total_cmp(&b.0));
+    used.truncate(settings.k_smallest);
+    let narrow_sigma = used
+        .iter()
+        .filter_map(|u| u.2)
+        .fold(f64::NAN, |m, v| if m.is_nan() { v } else { m.max(v) });
+    let pts: Vec<(f64, Estimate)> = used.iter().map(|u| (u.0, u.1)).collect();
     let n = pts.len();
     let nan = f64::NAN;
     let mut row = StabilityRow {
@@ -299,6 +328,7 @@ fn audit_one(
         drift_sigma: nan,
         chi2_const: nan,
         p_sigma_diff: nan,
+        narrow_sigma,
         verdict: Verdict::Unresolved,
         sentence: String::new(),
     };
@@ -360,6 +390,17 @@ fn audit_one(
     } else {
         row.verdict = Verdict::Stable;
         row.sentence = format!("{head}: stable at {pm} over the {n} smallest windows");
+    }
+    if row.narrow_sigma.is_finite() {
+        let word = if row.narrow_sigma <= 1.0 {
+            "unchanged"
+        } else {
+            "changed"
+        };
+        row.sentence.push_str(&format!(
+            "; a narrower φ window leaves it {word} (at most {:.1}σ)",
+            row.narrow_sigma
+        ));
     }
     row
 }

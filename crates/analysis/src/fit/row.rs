@@ -44,7 +44,47 @@ pub struct FitRow {
     /// For models with ω/z: whether it is resolved (inside the plausible
     /// range and more than one standard error from zero). `None` otherwise.
     pub omega_resolved: Option<bool>,
+    /// For a selection that ended in a cycle: the members' largest
+    /// disagreement in combined errors ([`super::select::SelfConsistent::cycle_spread`]).
+    pub cycle_spread: Option<f64>,
+    /// Smallest and largest φ of the points fitted (NaN when none): a φ_J
+    /// outside this range is an extrapolation, not a critical point.
+    pub phi_used: (f64, f64),
 }
+
+/// Whether a window is a result: the `verdict` column of the fits tables.
+/// Only [`FitVerdict::Ok`] rows enter the stability audit and Table I.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum FitVerdict {
+    /// Converged, self-consistent, physically plausible.
+    Ok,
+    /// The selection cycles between sets whose fits disagree beyond their
+    /// errors: no set is selected by its own fit.
+    NotSelfConsistent,
+    /// Numbers that cannot be the critical point: φ_J outside the φ of its
+    /// points, an exponent of the wrong sign or with an error above its value.
+    Implausible,
+    /// The optimiser or the selection loop did not converge, or the fit is
+    /// ill conditioned.
+    NotConverged,
+}
+
+impl FitVerdict {
+    /// `ok`, `not_self_consistent`, `implausible`, `not_converged`.
+    #[must_use]
+    pub fn label(self) -> &'static str {
+        match self {
+            FitVerdict::Ok => "ok",
+            FitVerdict::NotSelfConsistent => "not_self_consistent",
+            FitVerdict::Implausible => "implausible",
+            FitVerdict::NotConverged => "not_converged",
+        }
+    }
+}
+
+/// Cycle members further apart than this many combined standard errors
+/// disagree: within 1σ the flipped edge points do not change the answer.
+pub const CYCLE_AGREE_SIGMA: f64 = 1.0;
 
 impl FitRow {
     /// Points in the chosen fit.
@@ -66,6 +106,90 @@ impl FitRow {
     #[must_use]
     pub fn converged(&self) -> bool {
         self.fit.converged() && self.selection.is_self_consistent()
+    }
+
+    /// The `verdict` and `verdict_reason` columns (reason empty for `ok`).
+    #[must_use]
+    pub fn verdict(&self) -> (FitVerdict, String) {
+        let Ok(sol) = &self.fit.outcome else {
+            return (
+                FitVerdict::NotConverged,
+                format!("no fit: {}", self.status()),
+            );
+        };
+        if !self.fit.converged() {
+            return (
+                FitVerdict::NotConverged,
+                format!("the optimiser ended {}", self.status()),
+            );
+        }
+        if !self.selection.is_self_consistent() {
+            return (
+                FitVerdict::NotConverged,
+                format!(
+                    "the data selection did not settle ({})",
+                    self.selection.label()
+                ),
+            );
+        }
+        if let Some(d) = self.cycle_spread {
+            if !(d <= CYCLE_AGREE_SIGMA) {
+                return (
+                    FitVerdict::NotSelfConsistent,
+                    format!(
+                        "the selection cycles ({}) between sets whose fits differ by {d:.1}σ: no set is selected by its own fit",
+                        self.selection.label()
+                    ),
+                );
+            }
+        }
+        let (lo, hi) = self.phi_used;
+        if let Some(pj) = self.role(Role::PhiJ) {
+            if !(pj.value >= lo && pj.value <= hi) {
+                return (
+                    FitVerdict::Implausible,
+                    format!(
+                        "φ_J = {:.5} outside the φ range [{lo}, {hi}] of its points",
+                        pj.value
+                    ),
+                );
+            }
+        }
+        for (role, name) in [
+            (Role::Q, "q"),
+            (Role::InvZnu, "1/zν"),
+            (Role::OmegaZ, "ω/z"),
+        ] {
+            let Some(k) = self.role_index(role) else {
+                continue;
+            };
+            let (v, e) = (sol.params[k], sol.errors[k]);
+            let free = self.free.get(k).copied().unwrap_or(true);
+            let wrong_sign = if role == Role::InvZnu {
+                v <= 0.0
+            } else {
+                v < 0.0
+            };
+            if wrong_sign {
+                return (
+                    FitVerdict::Implausible,
+                    format!("{name} = {v:.3} has the wrong sign"),
+                );
+            }
+            if free && !(e <= v.abs()) {
+                return (
+                    FitVerdict::Implausible,
+                    format!("{name} = {v:.3} ± {e:.3}: the error exceeds the value"),
+                );
+            }
+        }
+        (FitVerdict::Ok, String::new())
+    }
+
+    /// True when the window is a result (`verdict == ok`).
+    #[must_use]
+    pub fn is_ok(&self) -> bool {
+        self.verdict().0 == FitVerdict::Ok
     }
 
     /// The `status` column: `converged(ftol)`, `ill_conditioned(..)`, `failed: ...`.

@@ -189,7 +189,19 @@ pub fn fit_window<M: ScalingModel + ?Sized>(
         settings.max_fits,
         |pts, st, _| Attempt::single(fit_points(model, pts, st, free, &settings.lm)),
     );
-    make_row(model, observable, window, free, sc, settings)
+    make_row(model, observable, window, free, sc, points, settings)
+}
+
+/// Smallest and largest φ of the points `selected` (indices into `points`).
+#[must_use]
+pub fn phi_range(points: &[DataPoint], selected: &[usize]) -> (f64, f64) {
+    let mut r = (f64::NAN, f64::NAN);
+    for &i in selected {
+        let phi = points[i].phi;
+        r.0 = if r.0.is_nan() { phi } else { r.0.min(phi) };
+        r.1 = if r.1.is_nan() { phi } else { r.1.max(phi) };
+    }
+    r
 }
 
 fn make_row<M: ScalingModel + ?Sized>(
@@ -198,8 +210,10 @@ fn make_row<M: ScalingModel + ?Sized>(
     window: &Window,
     free: &[bool],
     sc: super::select::SelfConsistent,
+    points: &[DataPoint],
     settings: &ScanSettings,
 ) -> FitRow {
+    let phi_used = phi_range(points, &sc.selected);
     let omega_resolved = model
         .index(Role::OmegaZ)
         .map(|k| match &sc.attempt.fit.outcome {
@@ -225,6 +239,8 @@ fn make_row<M: ScalingModel + ?Sized>(
         starts: sc.attempt.starts,
         starts_agreed: sc.attempt.agreed,
         omega_resolved,
+        cycle_spread: sc.cycle_spread,
+        phi_used,
     }
 }
 
@@ -495,7 +511,7 @@ pub fn scan_corrected_from(
                 sc.attempt.starts = starts;
                 sc.attempt.agreed = agreed;
             }
-            make_row(&Corrected, observable, w, &free, sc, settings)
+            make_row(&Corrected, observable, w, &free, sc, &pts, settings)
         })
         .collect()
 }
@@ -504,4 +520,58 @@ pub fn scan_corrected_from(
 #[must_use]
 pub fn has_numbers(row: &FitRow) -> bool {
     row.fit.outcome.is_ok() && row.selection != Selection::Failed
+}
+
+/// The paper's check that a narrower φ window leaves the parameters
+/// unchanged (l. 409: "restricting the data to a narrower window in φ does
+/// not change our results"): each `ok` row refitted on the middle of its φ
+/// range, `fraction` of the span cut from either end (0.25: the middle
+/// half), with its own self-consistent selection started from the row's
+/// parameters (one start; the corrected model with its damping). `None` for
+/// rows that are not results or whose refit has no numbers. Rayon over rows,
+/// each sequential: thread-count independent.
+#[must_use]
+pub fn narrow_refits(
+    corrected: bool,
+    points: &[DataPoint],
+    rows: &[FitRow],
+    fraction: f64,
+    settings: &ScanSettings,
+) -> Vec<Option<FitRow>> {
+    let mut pts = points.to_vec();
+    super::model::sort_canonical(&mut pts);
+    rows.par_iter()
+        .map(|row| {
+            if !row.is_ok() {
+                return None;
+            }
+            let start = row.fit.outcome.as_ref().ok()?.params.clone();
+            let span = settings.phi_max - settings.phi_min;
+            let w = Window {
+                gdot_max: row.gdot_max,
+                x_max: row.x_max,
+                phi_min: settings.phi_min + fraction * span,
+                phi_max: settings.phi_max - fraction * span,
+            };
+            let r = if corrected {
+                let free = vec![true; Corrected.n_params()];
+                let sc = self_consistent_damped(
+                    &Corrected,
+                    &pts,
+                    &w,
+                    &start,
+                    settings.max_fits,
+                    &CORRECTED_DAMPING,
+                    |sub, st, _| {
+                        Attempt::single(fit_points(&Corrected, sub, st, &free, &settings.lm))
+                    },
+                );
+                make_row(&Corrected, row.observable, &w, &free, sc, &pts, settings)
+            } else {
+                let free = vec![true; Plain.n_params()];
+                fit_window(&Plain, row.observable, &pts, &w, &start, &free, settings)
+            };
+            r.fit.outcome.is_ok().then_some(r)
+        })
+        .collect()
 }

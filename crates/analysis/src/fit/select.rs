@@ -66,6 +66,10 @@ pub enum Selection {
     Unstable,
     /// The first fit produced no numbers, so no reselection was possible.
     Failed,
+    /// Selected once, from another fit's parameters, and fitted without
+    /// reselection: Appendix B's procedure (the window of the plain fit with
+    /// c₁ = c₂ = 0). Consistent by construction, not by iteration.
+    Once,
 }
 
 impl Selection {
@@ -73,10 +77,13 @@ impl Selection {
     /// whose members all satisfy the window under their own neighbours.
     #[must_use]
     pub fn is_self_consistent(&self) -> bool {
-        matches!(self, Selection::Converged { .. } | Selection::Cycle { .. })
+        matches!(
+            self,
+            Selection::Converged { .. } | Selection::Cycle { .. } | Selection::Once
+        )
     }
 
-    /// `converged`, `cycle(2)`, `max_iter`, `diverged`, `unstable`, `failed`
+    /// `converged`, `cycle(2)`, `max_iter`, `diverged`, `unstable`, `failed`, `once`
     /// — the table column.
     #[must_use]
     pub fn label(&self) -> String {
@@ -87,6 +94,7 @@ impl Selection {
             Selection::Diverged => "diverged".to_owned(),
             Selection::Unstable => "unstable".to_owned(),
             Selection::Failed => "failed".to_owned(),
+            Selection::Once => "once".to_owned(),
         }
     }
 }
@@ -125,6 +133,12 @@ pub struct SelfConsistent {
     pub selection: Selection,
     /// Fits performed.
     pub n_fits: usize,
+    /// For a cycle: the largest disagreement between two of its members'
+    /// fits, max over φ_J, q, 1/zν of |a − b|/√(σ_a² + σ_b²). A cycle whose
+    /// members agree within their errors (≤ 1) flips edge points that do not
+    /// matter; one that disagrees has no self-consistent answer. `None`
+    /// otherwise (or when fewer than two members have numbers).
+    pub cycle_spread: Option<f64>,
 }
 
 /// Runs select → fit → reselect, at most `max_fits` fits, starting from
@@ -315,6 +329,7 @@ where
                         selected,
                         selection: Selection::Diverged,
                         n_fits: it + 1,
+                        cycle_spread: None,
                     };
                 }
                 return SelfConsistent {
@@ -322,6 +337,7 @@ where
                     selected: sel,
                     selection: Selection::Failed,
                     n_fits: it + 1,
+                    cycle_spread: None,
                 };
             }
         };
@@ -333,6 +349,7 @@ where
                 selected: sel,
                 selection: Selection::Converged { fits: it + 1 },
                 n_fits: it + 1,
+                cycle_spread: None,
             };
         }
         let (new_sel, new_sel_params) = if damping.halvings > 0 {
@@ -355,6 +372,7 @@ where
                     selected: sel,
                     selection: Selection::Unstable,
                     n_fits: it + 1,
+                    cycle_spread: None,
                 };
             };
             step
@@ -366,12 +384,14 @@ where
             let len = history.len() - j;
             let n_fits = history.len();
             let members = history.split_off(j);
+            let cycle_spread = spread(model, &members);
             let (selected, attempt) = choose_member(members);
             return SelfConsistent {
                 attempt,
                 selected,
                 selection: Selection::Cycle { len },
                 n_fits,
+                cycle_spread,
             };
         }
         sel = new_sel;
@@ -384,7 +404,39 @@ where
         selected,
         selection: Selection::MaxIter,
         n_fits,
+        cycle_spread: None,
     }
+}
+
+/// Largest pairwise disagreement of the members' φ_J, q and 1/zν in combined
+/// standard errors (see [`SelfConsistent::cycle_spread`]).
+fn spread<M: ScalingModel + ?Sized>(model: &M, members: &[(Vec<usize>, Attempt)]) -> Option<f64> {
+    let sols: Vec<&super::lm::LmSolution> = members
+        .iter()
+        .filter_map(|(_, a)| a.fit.outcome.as_ref().ok())
+        .collect();
+    if sols.len() < 2 {
+        return None;
+    }
+    let roles = [
+        super::model::Role::PhiJ,
+        super::model::Role::Q,
+        super::model::Role::InvZnu,
+    ];
+    let mut worst: f64 = 0.0;
+    for (i, a) in sols.iter().enumerate() {
+        for b in &sols[i + 1..] {
+            for k in roles.iter().filter_map(|&r| model.index(r)) {
+                let d = (a.params[k] - b.params[k]).abs();
+                let e = a.errors[k].hypot(b.errors[k]);
+                // A parameter held fixed has error 0 in both and no difference.
+                if d > 0.0 {
+                    worst = worst.max(if e > 0.0 { d / e } else { f64::INFINITY });
+                }
+            }
+        }
+    }
+    Some(worst)
 }
 
 /// Placeholder for branches the loop structure rules out (history is never
