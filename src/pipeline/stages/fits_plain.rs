@@ -8,11 +8,19 @@
 //! `observable,gdot_max,x_max,n_points,chi2_dof,converged,phiJ,phiJ_err,q,q_err,
 //! inv_znu,inv_znu_err,beta,beta_err,y,y_err`, then `status` (the LM outcome),
 //! `selection` (`converged`, `cycle(k)`, `max_iter`, `diverged`, `unstable` (corrected fit: no damped step kept enough points), `failed`),
+//! `verdict` (`ok`, `not_self_consistent`, `implausible`, `not_converged`:
+//! only `ok` windows are results) and `verdict_reason`, `cycle_spread`,
 //! `n_fits`, `starts`, `starts_agreed`, `condition` (column-equilibrated
 //! condition number of JᵀWJ), `chi2`, and every remaining parameter with its
 //! error (`a0`, `a0_err`, …). A window without numbers has NaN values and
 //! `converged = false`; `converged` is true only for a converged,
 //! well-conditioned fit with a self-consistent selection.
+//!
+//! After the main columns, `<param>_narrow`: each `ok` window refitted on the
+//! middle of the φ range (the paper's narrower-φ-window check). Only the
+//! campaign's main N (`[fits] n`) is fitted, and `steady == false` averages
+//! are left out unless `include_unsteady`; metadata `N`, `rows_other_N`,
+//! `rows_unsteady` say what was fitted.
 //!
 //! Table `fits_plain_covariance`: the full covariance (JᵀWJ)⁻¹ of every
 //! window with numbers, long format `observable,gdot_max,x_max,row,col,cov`

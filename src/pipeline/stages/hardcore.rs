@@ -9,10 +9,15 @@
 //!   (the same law with φ_J free, the paper's own fit: a cross-check that is
 //!   often `failed` because of the φ_J–μ_J degeneracy). Rows whose fit is
 //!   empty or failed carry NaN numbers and `status`/`reason`; when neither law
-//!   could be fitted the table's `reason` metadata says why as well.
+//!   could be fitted the table's `reason` metadata says why as well. When no
+//!   φ has a B_p plateau the table has no rows, its metadata `verdict` is
+//!   "hard-core limit not reached" and `reason` says why. Metadata
+//!   `mu_err_source` says where the μ errors come from (the averages'
+//!   jackknife, or an import's uncorrelated propagation: an upper bound).
 //! - `hardcore_points`: every φ of the chosen N with its verdict
-//!   (`hardcore`, `selected`, `reason`) — the data of Figs. I-vs-phi and
-//!   mu-vs-phi.
+//!   (`hardcore`: on a B_p plateau; `selected`; `reason`), the plateau
+//!   (`gdot`…`gdot_hi`, `n_plateau`, `plateau_chi2`) and its weighted means
+//!   B_p, I = B_p^{−1/2}, μ — the data of Figs. I-vs-phi and mu-vs-phi.
 
 use serde::{Deserialize, Serialize};
 
