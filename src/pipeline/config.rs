@@ -731,6 +731,49 @@ mod tests {
     }
 
     #[test]
+    fn fits_corrected_and_logcorr_see_fits_and_their_own_grid() {
+        // Without [fits_corrected]: the [fits] settings as its field, the
+        // paper's corrected grid rule (γ̇_max >= 5e-6) applied to [fits].
+        let c = parse(
+            &format!("{BASE}[fits]\nphi_min = 0.83\ngdot_max = [1e-4, 1e-5, 5e-6, 1e-6, 5e-7]\n"),
+            None,
+        )
+        .expect("config");
+        let fc = &c.stage_settings["fits_corrected"];
+        assert_eq!(fc["fits"]["phi_min"].as_float(), Some(0.83));
+        let parsed: crate::pipeline::stages::fits_corrected::Settings =
+            fc.clone().try_into().expect("round trip");
+        assert_eq!(parsed.grid(), [1e-4, 1e-5, 5e-6]);
+        assert_eq!(parsed.scan().gdot_max, [1e-4, 1e-5, 5e-6]);
+        assert_eq!(
+            c.stage_settings["logcorr"]["fits"]["phi_min"].as_float(),
+            Some(0.83)
+        );
+        assert_eq!(
+            c.stage_settings["logcorr"]["iterate"].as_bool(),
+            Some(false)
+        );
+        // Its own grid wins; a wrong field in it is refused by name.
+        let c = parse(
+            &format!("{BASE}[fits]\nphi_min = 0.83\n[fits_corrected]\ngdot_max = [1e-3]\n"),
+            None,
+        )
+        .expect("config");
+        let parsed: crate::pipeline::stages::fits_corrected::Settings =
+            c.stage_settings["fits_corrected"]
+                .clone()
+                .try_into()
+                .expect("round trip");
+        assert_eq!(parsed.grid(), [1e-3]);
+        let e = parse(
+            &format!("{BASE}[fits_corrected]\nphi_minimum = 0.8\n"),
+            None,
+        )
+        .expect_err("unknown field");
+        assert!(e.to_string().contains("phi_minimum"), "{e}");
+    }
+
+    #[test]
     fn presets_merge_over_the_base_and_unknown_ones_are_refused() {
         let text = format!(
             "{BASE}[preset.small.campaign]\nsample_every = 0.01\n[preset.laptop.trim]\nfraction = 0.3\n"

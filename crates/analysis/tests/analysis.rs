@@ -614,6 +614,53 @@ fn by_name(row: &FitRow, name: &str) -> Estimate {
 }
 
 #[test]
+fn logcorr_selects_once_from_the_plain_fit_by_default() {
+    // The appendix: the window's points come from the plain fit's φ_J and
+    // 1/zν with c₂ = 0, once; no reselection with the fitted c₂.
+    let truth = truth_logcorr(0.6, -0.4);
+    let pts = logcorr_data(&truth, 0.005, 21, Observable::P);
+    let s = logcorr_settings();
+    let plain = scan_plain(&pts, Observable::P, &s);
+    let rows = scan_logcorr(Variant::Free, &pts, Observable::P, &plain, &s);
+    for (r, p) in rows.iter().zip(&plain) {
+        assert_eq!(r.selection.label(), "once", "{}", r.status());
+        assert_eq!(r.n_fits, 1);
+        // Exactly the plain fit's own window.
+        let pp = &p.fit.outcome.as_ref().expect("plain fit").params;
+        let w = s.windows()[rows.iter().position(|x| std::ptr::eq(x, r)).unwrap_or(0)];
+        let want = jamming_analysis::fit::select::select(
+            &jamming_analysis::fit::model::Plain,
+            pp,
+            &{
+                let mut v = pts.clone();
+                jamming_analysis::fit::model::sort_canonical(&mut v);
+                v
+            },
+            &w,
+        );
+        assert_eq!(r.n_points(), want.len());
+    }
+    // The iteration is an option, and it does reselect.
+    let it = jamming_analysis::logcorr::scan_logcorr_mode(
+        Variant::Free,
+        &pts,
+        Observable::P,
+        &|w: &jamming_analysis::fit::select::Window| {
+            plain
+                .iter()
+                .find(|r| {
+                    r.gdot_max.to_bits() == w.gdot_max.to_bits()
+                        && r.x_max.to_bits() == w.x_max.to_bits()
+                })
+                .and_then(|r| r.fit.outcome.as_ref().ok().map(|o| o.params.clone()))
+        },
+        true,
+        &s,
+    );
+    assert!(it.iter().all(|r| r.selection.label() != "once"));
+}
+
+#[test]
 fn logcorr_free_recovers_known_c1_and_c2() {
     let truth = truth_logcorr(0.6, -0.4);
     let pts = logcorr_data(&truth, 0.005, 21, Observable::P);

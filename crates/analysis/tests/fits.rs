@@ -639,6 +639,56 @@ fn audit_mean_error_is_the_windows_scatter_when_larger() {
 }
 
 #[test]
+fn audit_reports_the_narrower_phi_window_check() {
+    let settings = AuditSettings {
+        parameters: vec!["q".to_owned()],
+        ..AuditSettings::default()
+    };
+    let shifted = |d: f64| -> Vec<AuditPoint> {
+        audit_group(Observable::P, 0.38, 1e-4, 0.01)
+            .into_iter()
+            .map(|mut a| {
+                let v = a.values[0].1;
+                a.narrow = vec![(
+                    "q".to_owned(),
+                    Estimate {
+                        value: v.value + d,
+                        err: f64::NAN,
+                    },
+                )];
+                a
+            })
+            .collect()
+    };
+    // Narrow refits 0.5σ away: unchanged; 3σ away: changed, and it says so.
+    let ok = &audit_points(&shifted(0.005), &settings)[0];
+    assert!(
+        close(ok.narrow_sigma, 0.5, 1e-9, 0.0),
+        "{}",
+        ok.narrow_sigma
+    );
+    assert!(
+        ok.sentence.contains("leaves it unchanged"),
+        "{}",
+        ok.sentence
+    );
+    let bad = &audit_points(&shifted(0.03), &settings)[0];
+    assert!(
+        close(bad.narrow_sigma, 3.0, 1e-9, 0.0),
+        "{}",
+        bad.narrow_sigma
+    );
+    assert!(
+        bad.sentence.contains("changed (at most 3.0σ)"),
+        "{}",
+        bad.sentence
+    );
+    // Without refits the column is NaN.
+    let none = &audit_points(&audit_group(Observable::P, 0.38, 1e-4, 0.01), &settings)[0];
+    assert!(none.narrow_sigma.is_nan());
+}
+
+#[test]
 fn format_pm_rounds_to_the_error() {
     assert_eq!(format_pm(5.0123, 0.4), "5.0 ± 0.4");
     assert_eq!(format_pm(0.843_349, 0.000_10), "0.84335 ± 0.00010");
