@@ -132,28 +132,30 @@ impl FitRow {
                 ),
             );
         }
-        if let Some(d) = self.cycle_spread {
-            if !(d <= CYCLE_AGREE_SIGMA) {
-                return (
-                    FitVerdict::NotSelfConsistent,
-                    format!(
-                        "the selection cycles ({}) between sets whose fits differ by {d:.1}σ: no set is selected by its own fit",
-                        self.selection.label()
-                    ),
-                );
-            }
+        // NaN disagreement counts as disagreement: hence the `is_some_and`.
+        if let Some(d) = self.cycle_spread
+            && !d.partial_cmp(&CYCLE_AGREE_SIGMA).is_some_and(|o| o.is_le())
+        {
+            return (
+                FitVerdict::NotSelfConsistent,
+                format!(
+                    "the selection cycles ({}) between sets whose fits differ by {d:.1}σ: no set is selected by its own fit",
+                    self.selection.label()
+                ),
+            );
         }
         let (lo, hi) = self.phi_used;
-        if let Some(pj) = self.role(Role::PhiJ) {
-            if !(pj.value >= lo && pj.value <= hi) {
-                return (
-                    FitVerdict::Implausible,
-                    format!(
-                        "φ_J = {:.5} outside the φ range [{lo}, {hi}] of its points",
-                        pj.value
-                    ),
-                );
-            }
+        // A NaN φ_J or range is outside too.
+        if let Some(pj) = self.role(Role::PhiJ)
+            && !(lo..=hi).contains(&pj.value)
+        {
+            return (
+                FitVerdict::Implausible,
+                format!(
+                    "φ_J = {:.5} outside the φ range [{lo}, {hi}] of its points",
+                    pj.value
+                ),
+            );
         }
         for (role, name) in [
             (Role::Q, "q"),
@@ -176,7 +178,8 @@ impl FitRow {
                     format!("{name} = {v:.3} has the wrong sign"),
                 );
             }
-            if free && !(e <= v.abs()) {
+            // A NaN error is not a bound either.
+            if free && !e.partial_cmp(&v.abs()).is_some_and(|o| o.is_le()) {
                 return (
                     FitVerdict::Implausible,
                     format!("{name} = {v:.3} ± {e:.3}: the error exceeds the value"),
