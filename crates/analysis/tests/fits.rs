@@ -1228,14 +1228,15 @@ fn convergence_rate(seeds: &[u64]) -> (usize, usize, Vec<(String, Selection)>) {
 }
 
 /// Measured on three synthetic sets (seeds 61–63, 1 % noise, p): 34 of 45
-/// eligible windows agree with the reference; every one of the 11 others
-/// is a selection that did not settle (9 cycles, 2 max_iter), whose
-/// reported fit is not on its own selection — none ends on the LM's
-/// evaluation budget, and restarting a fit from its end point (a larger
-/// budget) changed none of them. So: wherever our selection converges, the
-/// fit is the reference's minimum; the shortfall is the selection's, and
-/// the `verdict` column keeps cycles whose members disagree out of the
-/// results.
+/// eligible windows agreed with the reference before the continuation pass
+/// (`scan::scan_corrected_from` restarts a window whose selection did not
+/// converge from its converged grid neighbours), 35 with it. Every other one
+/// is a selection that did not settle (cycles, max_iter), whose reported fit
+/// is not on its own selection — none ends on the LM's evaluation budget,
+/// and restarting a fit from its end point (a larger budget) changed none of
+/// them. So: wherever our selection converges, the fit is the reference's
+/// minimum; the shortfall is the selection's, and the `verdict` column keeps
+/// cycles whose members disagree out of the results.
 #[test]
 fn corrected_fits_converge_where_a_reference_lm_converges() {
     let (agree, eligible, bad) = convergence_rate(&[61, 62, 63]);
@@ -1249,7 +1250,7 @@ fn corrected_fits_converge_where_a_reference_lm_converges() {
     }
     // The measured rate; a regression in the optimiser or the selection
     // drops it.
-    assert!(agree >= 34, "{agree}/{eligible}: {bad:#?}");
+    assert!(agree >= 35, "{agree}/{eligible}: {bad:#?}");
 }
 
 /// The benchmark's synthetic data (`benches/fits.rs`): corrected model at

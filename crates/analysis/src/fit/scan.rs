@@ -472,7 +472,7 @@ pub fn scan_corrected_from(
     let mut pts = points.to_vec();
     super::model::sort_canonical(&mut pts);
     let free = vec![true; Corrected.n_params()];
-    settings
+    let first_pass: Vec<FitRow> = settings
         .windows()
         .par_iter()
         .map(|w| {
@@ -512,6 +512,80 @@ pub fn scan_corrected_from(
                 sc.attempt.agreed = agreed;
             }
             make_row(&Corrected, observable, w, &free, sc, &pts, settings)
+        })
+        .collect();
+    continuation(&pts, observable, first_pass, settings)
+}
+
+/// Second pass over the corrected grid: a window whose selection did not
+/// converge (a cycle, max_iter, diverged, unstable) is started again from
+/// each neighbour on the grid (adjacent γ̇_max at the same x_max, then
+/// adjacent x_max at the same γ̇_max) whose selection converged, with one
+/// start per selection; the first restart that converges replaces it. The
+/// pass reads only first-pass rows, so the order of work never matters.
+fn continuation(
+    pts: &[DataPoint],
+    observable: Observable,
+    first: Vec<FitRow>,
+    settings: &ScanSettings,
+) -> Vec<FitRow> {
+    let (ng, nx) = (settings.gdot_max.len(), settings.x_max.len());
+    let windows = settings.windows();
+    let free = vec![true; Corrected.n_params()];
+    let converged = |r: &FitRow| matches!(r.selection, Selection::Converged { .. });
+    (0..first.len())
+        .into_par_iter()
+        .map(|k| {
+            let row = &first[k];
+            if converged(row) || row.fit.outcome.is_err() && row.selection == Selection::Failed {
+                return row.clone();
+            }
+            let (g, x) = (k / nx, k % nx);
+            let mut neighbours = Vec::new();
+            for (gg, xx) in [
+                (g.wrapping_sub(1), x),
+                (g + 1, x),
+                (g, x.wrapping_sub(1)),
+                (g, x + 1),
+            ] {
+                if gg < ng && xx < nx {
+                    neighbours.push(gg * nx + xx);
+                }
+            }
+            for j in neighbours {
+                let n = &first[j];
+                let Ok(sol) = &n.fit.outcome else { continue };
+                if !converged(n) {
+                    continue;
+                }
+                let sc = self_consistent_damped(
+                    &Corrected,
+                    pts,
+                    &windows[k],
+                    &sol.params,
+                    settings.max_fits,
+                    &CORRECTED_DAMPING,
+                    |sub, st, _| {
+                        Attempt::single(fit_points(&Corrected, sub, st, &free, &settings.lm))
+                    },
+                );
+                if matches!(sc.selection, Selection::Converged { .. }) && sc.attempt.fit.converged()
+                {
+                    let mut r = make_row(
+                        &Corrected,
+                        observable,
+                        &windows[k],
+                        &free,
+                        sc,
+                        pts,
+                        settings,
+                    );
+                    r.starts = row.starts;
+                    r.starts_agreed = row.starts_agreed;
+                    return r;
+                }
+            }
+            row.clone()
         })
         .collect()
 }
