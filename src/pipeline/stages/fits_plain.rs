@@ -612,8 +612,8 @@ mod tests {
         let ns: Vec<u64> = (0..main + k)
             .map(|i| if i < main { 1024 } else { n })
             .collect();
-        let mut t = crate::pipeline::stages::test_support::averages_table(cols, 1024);
-        // Replace N: the helper writes one N for all rows.
+        // The helper writes one N for every row: rebuild with per-row N.
+        let t = crate::pipeline::stages::test_support::averages_table(cols, 1024);
         let mut out = Table::new("averages");
         for c in ["phi", "gdot"] {
             out = out
@@ -626,8 +626,7 @@ mod tests {
                 .with_f64(c, "1", "", t.f64(c).expect("col").to_vec())
                 .expect("col");
         }
-        std::mem::swap(&mut t, &mut out);
-        t
+        out
     }
 
     fn numbers(t: &Table) -> Vec<u64> {
@@ -690,7 +689,7 @@ mod tests {
             def.meta("rows_unsteady"),
             Some(unsteady.to_string().as_str())
         );
-        // Only the σ fits are untouched by the wrong p: compare all p rows' counts.
+        // Leaving rows out can only shrink a window.
         let pts = |t: &Table| t.u64("n_points").expect("n").to_vec();
         assert!(pts(&def).iter().zip(pts(&clean)).all(|(a, b)| *a <= b));
         let inc = run(t, "include_unsteady = true");

@@ -59,7 +59,7 @@ pub struct MuAtPhiJStage;
 impl Stage for MuAtPhiJStage {
     type Settings = Settings;
     const NAME: &'static str = "mu_at_phiJ";
-    const VERSION: &'static str = "1.0.0";
+    const VERSION: &'static str = "2.0.0";
     const SETTINGS: &'static str = "mu_at_phiJ";
     const INPUTS: &'static [&'static str] = &["averages", "hardcore"];
 
@@ -72,7 +72,9 @@ impl Stage for MuAtPhiJStage {
         let phi_j = fitted_phi_j(ctx.table("hardcore")?).map_err(|e| ctx.table_error(e))?;
         let r = mu_at_phij::analyse(&avgs, &s.to_analysis(), phi_j)
             .map_err(|e| ctx.fail(e.to_string()))?;
+        let mu_source = super::hardcore::mu_err_source(ctx.table("averages")?);
         let mut main = row_table(&r).map_err(|e| ctx.table_error(e))?;
+        main.set_meta("mu_err_source", mu_source.clone());
         if !r.outcome.is_ok() {
             main.set_reason(r.outcome.reason());
         }
@@ -92,12 +94,13 @@ impl Stage for MuAtPhiJStage {
             .f(
                 "mu_err",
                 "1",
-                "standard error of μ (p, σ errors as uncorrelated)",
+                "standard error of μ (the averages' mu_err; see metadata mu_err_source)",
                 r.points.iter().map(|p| p.mu_err).collect(),
             )
             .done()
             .map_err(|e| ctx.table_error(e))?
-            .with_meta("phi", format!("{}", r.phi));
+            .with_meta("phi", format!("{}", r.phi))
+            .with_meta("mu_err_source", mu_source);
         Ok(vec![main, pts])
     }
 }
