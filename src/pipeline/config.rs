@@ -300,6 +300,33 @@ pub struct Config {
     pub slurm: Option<toml::Value>,
 }
 
+/// Settings tables that extend another: `[fits_corrected]` and `[logcorr]`
+/// hold only what is theirs (the corrected grid, the selection option) and
+/// see `[fits]` (φ window, starts, optimiser) as their field `fits`, so the
+/// shared settings are written once and still enter their keys.
+const EXTENDS: [(&str, &str); 2] = [("fits_corrected", "fits"), ("logcorr", "fits")];
+
+/// A stage's settings table, with the table it extends (see [`EXTENDS`])
+/// inserted as its field of that name unless written there explicitly;
+/// `None` when neither is present (the stage's defaults).
+fn with_base(table: &toml::map::Map<String, toml::Value>, name: &str) -> Option<toml::Value> {
+    let own = table.get(name).cloned();
+    let Some(&(_, base)) = EXTENDS.iter().find(|(n, _)| *n == name) else {
+        return own;
+    };
+    let Some(base_value) = table.get(base).cloned() else {
+        return own;
+    };
+    let mut t = match own {
+        Some(toml::Value::Table(t)) => t,
+        // Not a table: the stage reports the type error itself.
+        Some(other) => return Some(other),
+        None => toml::map::Map::new(),
+    };
+    t.entry(base.to_owned()).or_insert(base_value);
+    Some(toml::Value::Table(t))
+}
+
 const KNOWN: [&str; 8] = [
     "model", "campaign", "source", "trim", "cost", "preset", "averages", "slurm",
 ];
@@ -463,8 +490,9 @@ impl Config {
         };
         let mut stage_settings = BTreeMap::new();
         for s in &registry {
+            let own = with_base(&table, s.settings_table());
             let params = s
-                .settings(table.get(s.settings_table()))
+                .settings(own.as_ref())
                 .map_err(|e| field(&format!("[{}]", e.table), e.reason))?;
             stage_settings.insert(s.name().to_string(), params);
         }
@@ -700,6 +728,49 @@ mod tests {
             rule.strain(1e-3, 0.84).to_bits(),
             "others follow the rule"
         );
+    }
+
+    #[test]
+    fn fits_corrected_and_logcorr_see_fits_and_their_own_grid() {
+        // Without [fits_corrected]: the [fits] settings as its field, the
+        // paper's corrected grid rule (γ̇_max >= 5e-6) applied to [fits].
+        let c = parse(
+            &format!("{BASE}[fits]\nphi_min = 0.83\ngdot_max = [1e-4, 1e-5, 5e-6, 1e-6, 5e-7]\n"),
+            None,
+        )
+        .expect("config");
+        let fc = &c.stage_settings["fits_corrected"];
+        assert_eq!(fc["fits"]["phi_min"].as_float(), Some(0.83));
+        let parsed: crate::pipeline::stages::fits_corrected::Settings =
+            fc.clone().try_into().expect("round trip");
+        assert_eq!(parsed.grid(), [1e-4, 1e-5, 5e-6]);
+        assert_eq!(parsed.scan().gdot_max, [1e-4, 1e-5, 5e-6]);
+        assert_eq!(
+            c.stage_settings["logcorr"]["fits"]["phi_min"].as_float(),
+            Some(0.83)
+        );
+        assert_eq!(
+            c.stage_settings["logcorr"]["iterate"].as_bool(),
+            Some(false)
+        );
+        // Its own grid wins; a wrong field in it is refused by name.
+        let c = parse(
+            &format!("{BASE}[fits]\nphi_min = 0.83\n[fits_corrected]\ngdot_max = [1e-3]\n"),
+            None,
+        )
+        .expect("config");
+        let parsed: crate::pipeline::stages::fits_corrected::Settings =
+            c.stage_settings["fits_corrected"]
+                .clone()
+                .try_into()
+                .expect("round trip");
+        assert_eq!(parsed.grid(), [1e-3]);
+        let e = parse(
+            &format!("{BASE}[fits_corrected]\nphi_minimum = 0.8\n"),
+            None,
+        )
+        .expect_err("unknown field");
+        assert!(e.to_string().contains("phi_minimum"), "{e}");
     }
 
     #[test]
