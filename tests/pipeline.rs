@@ -479,6 +479,10 @@ fn bad_csvs_exit_2_naming_file_line_column_and_leave_the_store_alone() {
             "line 2, column `sigma_err`: -0.000001: an error cannot be negative",
         ),
         ("nan.csv", "line 2, column `sigma`: `NaN` is not finite"),
+        (
+            "zero_error.csv",
+            "line 2, column `p_err`: 0: a zero error would give this point infinite weight in the fits",
+        ),
     ];
     for (file, want) in cases {
         let p = bad(file);
@@ -560,6 +564,14 @@ fn parquet_files_are_readable_by_polars_and_pyarrow_with_units() {
                 "pyarrow: {out} {}",
                 String::from_utf8_lossy(&o.stderr)
             );
+        }
+        // CI promises both readers (.ci/run installs pyarrow and sets
+        // CI=true): there a missing pyarrow is a failure, not a skip.
+        _ if std::env::var("CI").is_ok_and(|v| v == "true" || v == "1") => {
+            panic!(
+                "CI={}: python3 with pyarrow is required here (pip install pyarrow)",
+                std::env::var("CI").unwrap_or_default()
+            )
         }
         _ => {
             println!("SKIP pyarrow part: python3 with pyarrow not available (pip install pyarrow)")
@@ -749,7 +761,8 @@ fn store_show_ls_and_gc_from_the_command_line() {
     assert_eq!(hashed.lines().count(), ls.lines().count(), "{hashed}");
     for line in hashed.lines() {
         let f: Vec<&str> = line.split_whitespace().collect();
-        let prov = parquet::read_provenance(Path::new(f[5])).expect("provenance");
+        let file = f.last().expect("a file column");
+        let prov = parquet::read_provenance(Path::new(file)).expect("provenance");
         assert_eq!(
             (f[1], f[2], f[3]),
             (
@@ -768,7 +781,7 @@ fn store_show_ls_and_gc_from_the_command_line() {
     // A run of another campaign, then gc for the tiny one: only that goes.
     let other = e.write_config(
         "other.toml",
-        "[campaign]\n[campaign.strain]\nmin = 0.1\nmax = 0.2\n[[campaign.group]]\nn = [16]\nphi = [0.83]\ngdot = [1e-3]\n",
+        "[campaign]\n[campaign.strain]\nmin = 0.1\nmax = 0.2\n[[campaign.group]]\nn = [16]\nphi = [0.83]\ngdot = [1e-3]\n[fits]\nphi_min = 0.82\nphi_max = 0.84\ngdot_max = [1e-3]\n",
     );
     e.run(&other);
     let before = Store::open(&e.store).list().expect("ls").len();

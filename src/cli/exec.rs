@@ -106,17 +106,10 @@ struct SlurmTableError {
     reason: String,
 }
 
-/// `[slurm]` of the campaign file, with the command line over it.
-fn settings(config: &Config, cli: &SlurmArgs) -> anyhow::Result<SlurmConfig> {
-    let file: SlurmConfig = match &config.slurm {
-        Some(v) => v.clone().try_into().map_err(|e: toml::de::Error| {
-            bad(SlurmTableError {
-                path: config.path.display().to_string(),
-                reason: e.to_string().trim().to_string(),
-            })
-        })?,
-        None => SlurmConfig::default(),
-    };
+/// `[slurm]` of the campaign file (checked at load), with the command line
+/// over it.
+pub(crate) fn settings(config: &Config, cli: &SlurmArgs) -> anyhow::Result<SlurmConfig> {
+    let file = config.slurm.clone().unwrap_or_default();
     let merged = file.overridden_by(&cli.as_config());
     slurm::script::validate(&merged.sbatch_options()).map_err(bad)?;
     if merged.bundle == Some(0) {
@@ -130,7 +123,7 @@ fn settings(config: &Config, cli: &SlurmArgs) -> anyhow::Result<SlurmConfig> {
 
 /// The campaign's identity and the paths jobs use: absolute, so any node
 /// and working directory resolve them alike.
-struct Campaign {
+pub(crate) struct Campaign {
     store: PathBuf,
     reports: PathBuf,
     config: PathBuf,
@@ -139,7 +132,7 @@ struct Campaign {
 }
 
 impl Campaign {
-    fn of(global: &Global, config: &Config) -> anyhow::Result<Campaign> {
+    pub(crate) fn of(global: &Global, config: &Config) -> anyhow::Result<Campaign> {
         let bytes = jamming::store::read_bytes(&config.path)?;
         Ok(Campaign {
             store: slurm::absolute(&global.store)?,
@@ -150,7 +143,7 @@ impl Campaign {
         })
     }
 
-    fn identity(&self) -> Vec<String> {
+    pub(crate) fn identity(&self) -> Vec<String> {
         vec![
             self.store.display().to_string(),
             self.config.display().to_string(),
@@ -182,7 +175,7 @@ impl Campaign {
         Ok(v)
     }
 
-    fn context(&self, settings: SlurmConfig) -> anyhow::Result<SubmitContext> {
+    pub(crate) fn context(&self, settings: SlurmConfig) -> anyhow::Result<SubmitContext> {
         let threads = settings.cpus_per_task.unwrap_or(1);
         Ok(SubmitContext {
             store: self.store.clone(),
@@ -219,7 +212,7 @@ fn describe(state: &UnitState) -> String {
 
 fn print_states(states: &[(Unit, UnitState)]) {
     for (u, st) in states {
-        println!("  {:<14} {:<44} {}", st.word(), u.target, describe(st));
+        outln!("  {:<14} {:<44} {}", st.word(), u.target, describe(st));
     }
 }
 
@@ -243,18 +236,18 @@ pub fn run_slurm(
         anyhow::bail!("the Slurm executor reported nothing");
     };
     let d = &out.report.decision;
-    println!("slurm: submitted {} jobs", out.report.submitted.len());
+    outln!("slurm: submitted {} jobs", out.report.submitted.len());
     for (id, name, tasks, targets) in &out.report.submitted {
         let what = if *tasks > 1 || name.starts_with("jm-sim") {
             format!("array of {tasks} tasks: {} chains", targets.len())
         } else {
             targets.join(", ")
         };
-        println!("  job {id} {name}: {what}");
+        outln!("  job {id} {name}: {what}");
     }
     if d.already_queued.len() <= 8 {
         for (t, job) in &d.already_queued {
-            println!("  already queued or running: {t} (job {job})");
+            outln!("  already queued or running: {t} (job {job})");
         }
     } else {
         let mut jobs: Vec<&str> = d
@@ -264,22 +257,22 @@ pub fn run_slurm(
             .collect();
         jobs.sort_unstable();
         jobs.dedup();
-        println!(
+        outln!(
             "  already queued or running: {} units (jobs {})",
             d.already_queued.len(),
             jobs.join(", ")
         );
     }
     if let Some(j) = &d.extend_analysis {
-        println!("  queued analysis job {j} now also waits for the new chains");
+        outln!("  queued analysis job {j} now also waits for the new chains");
     }
-    println!(
+    outln!(
         "  done in the store: {} units; logs in {}",
         d.done.len(),
         log_dir.display()
     );
     if let Some(states) = &out.after_wait {
-        println!("slurm: the campaign's jobs have left the queue:");
+        outln!("slurm: the campaign's jobs have left the queue:");
         print_states(states);
         let bad: Vec<&str> = states
             .iter()
@@ -294,15 +287,15 @@ pub fn run_slurm(
                 bad.join(", ")
             );
         }
-        println!(
+        outln!(
             "slurm: all {} units done; tables in {}",
             states.len(),
             global.reports.join("tables").display()
         );
     } else if out.report.submitted.is_empty() {
-        println!("slurm: nothing to submit");
+        outln!("slurm: nothing to submit");
     } else {
-        println!("slurm: see `jamming status` for progress");
+        outln!("slurm: see `jamming status` for progress");
     }
     Ok(())
 }
@@ -319,14 +312,14 @@ pub fn print_status(global: &Global, config: &Config, plan: &Plan) -> anyhow::Re
     let work = executor.work(plan);
     match slurm::status(&work, &executor.ctx, &mut SlurmCli) {
         Ok(states) => {
-            println!("slurm (queue, store and submission records):");
+            outln!("slurm (queue, store and submission records):");
             print_states(&states);
         }
         // Off the cluster (or with the controller down) the store's view
         // above is still right; say why the queue's is missing.
-        Err(e) => println!(
-            "slurm: jobs were submitted from this store, but the queue cannot be read: {e}"
-        ),
+        Err(e) => {
+            outln!("slurm: jobs were submitted from this store, but the queue cannot be read: {e}")
+        }
     }
     Ok(())
 }
@@ -386,9 +379,11 @@ pub fn run(global: &Global, args: Args) -> anyhow::Result<()> {
     };
     for t in &args.targets {
         match jamming::pipeline::execute_key(&store, &config, t, opts.clone()) {
-            Ok(s) => println!(
+            Ok(s) => outln!(
                 "exec {t}: ran {}, reused {}, {:.2} s",
-                s.ran, s.reused, s.wall_s
+                s.ran,
+                s.reused,
+                s.wall_s
             ),
             Err(e @ PipelineError::Interrupted { .. }) => {
                 eprintln!("exec {t}: {e}");

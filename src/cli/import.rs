@@ -19,17 +19,17 @@ pub fn run(global: &Global, args: Args) -> anyhow::Result<()> {
     let store = Store::open(&global.store);
     let imp = pipeline::import_csv(&store, &args.csv).map_err(super::run::classify)?;
     if imp.new {
-        println!(
+        outln!(
             "imported {} rows from {}: key {}",
             imp.rows,
             args.csv.display(),
             imp.key
         );
     } else {
-        println!("already imported: {} rows, key {}", imp.rows, imp.key);
+        outln!("already imported: {} rows, key {}", imp.rows, imp.key);
     }
     Store::export_table(&global.reports.join("tables"), &imp.table)?;
-    println!(
+    outln!(
         "analyse with a config holding: [source] averages = \"{}\"",
         args.csv.display()
     );

@@ -1,17 +1,50 @@
-//! One file per subcommand. Only this module prints.
+//! One file per subcommand. Only this module prints, through [`outln!`].
 
 use std::path::PathBuf;
 
 use clap::{Args, Parser, Subcommand};
 
+/// `println!` that survives a closed stdout: `jamming store ls | head -1`
+/// ends quietly with exit 0 once the reader is gone, instead of panicking
+/// (exit 101) as `println!` does on a broken pipe. SIGPIPE stays ignored
+/// (Rust's default), so pipes to child processes (`sbatch`) still report
+/// their errors instead of killing this process.
+macro_rules! outln {
+    () => {
+        $crate::cli::out_line(format_args!(""))
+    };
+    ($($t:tt)*) => {
+        $crate::cli::out_line(format_args!($($t)*))
+    };
+}
+
+/// Writes one line to stdout; see [`outln!`].
+pub fn out_line(args: std::fmt::Arguments<'_>) {
+    use std::io::Write as _;
+    let mut out = std::io::stdout().lock();
+    if let Err(e) = out.write_fmt(args).and_then(|()| out.write_all(b"\n")) {
+        if e.kind() == std::io::ErrorKind::BrokenPipe {
+            // The reader has what it wanted; nothing is half-written in the
+            // store (every artefact is an atomic rename).
+            std::process::exit(0);
+        }
+        eprintln!("error: cannot write to stdout: {e}");
+        std::process::exit(1);
+    }
+}
+
 pub mod bench;
 pub mod exec;
 pub mod import;
+pub mod init;
+pub mod presets;
 pub mod report;
 pub mod run;
 pub mod sim;
+pub mod slurm_dry;
 pub mod status;
 pub mod store;
+pub mod store_ls;
 
 /// Shear-driven jamming of soft frictionless disks: simulate, average, fit,
 /// audit, report (Vågberg, Olsson & Teitel, PRE 93, 052902, 2016).
@@ -55,6 +88,10 @@ pub enum Command {
     Sim(sim::Args),
     /// Import averages from another code (CSV) into the store.
     Import(import::Args),
+    /// The presets of a pipeline.toml: chains, runs, particle-steps, cost.
+    Presets(presets::Args),
+    /// Start a campaign elsewhere: write a commented pipeline.toml into DIR.
+    Init(init::Args),
     /// Execute one store key (used by cluster jobs).
     #[command(hide = true)]
     Exec(exec::Args),
@@ -77,6 +114,8 @@ pub fn dispatch(options: Options) -> anyhow::Result<()> {
         Command::Bench(args) => bench::run(&global, args),
         Command::Sim(args) => sim::run(&global, args),
         Command::Import(args) => import::run(&global, args),
+        Command::Presets(args) => presets::run(&global, args),
+        Command::Init(args) => init::run(&global, args),
         Command::Exec(args) => exec::run(&global, args),
     }
 }

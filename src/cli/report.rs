@@ -29,8 +29,8 @@ pub fn run(global: &Global, args: Args) -> anyhow::Result<()> {
         .plan()
         .map_err(classify)?;
     let written = write(&store, &plan, &config, &global.reports)?;
-    println!("report: {} files in {}", written, global.reports.display());
-    println!("open {}", global.reports.join("index.html").display());
+    outln!("report: {} files in {}", written, global.reports.display());
+    outln!("open {}", global.reports.join("index.html").display());
     Ok(())
 }
 

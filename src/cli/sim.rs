@@ -267,7 +267,7 @@ pub fn run(_global: &Global, args: Args) -> anyhow::Result<()> {
 fn print_summary(sim: &Simulation, samples: usize, wall: f64) {
     let ts = sim.samples();
     let p = sim.progress();
-    println!(
+    outln!(
         "N = {}, L = {:.6}, strain {:.6}, {} steps, {} samples, {:.1} s",
         sim.configuration().len(),
         sim.box_side(),
@@ -281,7 +281,7 @@ fn print_summary(sim: &Simulation, samples: usize, wall: f64) {
     let pr: Vec<f64> = ts.pressure()[cut..].to_vec();
     let sg: Vec<f64> = ts.shear_stress()[cut..].to_vec();
     if pr.len() < 2 {
-        println!(
+        outln!(
             "too few samples after discarding 20 % ({}) for averages",
             pr.len()
         );
@@ -297,8 +297,8 @@ fn print_summary(sim: &Simulation, samples: usize, wall: f64) {
             " (no plateau: lower bound)"
         }
     };
-    println!("averages over the last 80 % ({} samples):", pr.len());
-    println!("  p     = {:.6e} ± {:.2e}{}", bp.mean, bp.err, flag(&bp));
-    println!("  sigma = {:.6e} ± {:.2e}{}", bs.mean, bs.err, flag(&bs));
-    println!("  mu    = {:.6e} ± {:.2e}", mu, mu_err);
+    outln!("averages over the last 80 % ({} samples):", pr.len());
+    outln!("  p     = {:.6e} ± {:.2e}{}", bp.mean, bp.err, flag(&bp));
+    outln!("  sigma = {:.6e} ± {:.2e}{}", bs.mean, bs.err, flag(&bs));
+    outln!("  mu    = {:.6e} ± {:.2e}", mu, mu_err);
 }

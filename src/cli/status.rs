@@ -1,5 +1,7 @@
 //! `jamming status`: per stage, what the plan finds cached, stale by code,
 //! to run or pending; and every artefact in the store made by other source.
+//! Without a pipeline.toml (none given, none in the working directory) it
+//! reports the store alone.
 
 use std::collections::BTreeMap;
 use std::path::PathBuf;
@@ -9,35 +11,57 @@ use jamming::store::{ProgramId, Store};
 
 use super::Global;
 
+const DEFAULT_CONFIG: &str = "pipeline.toml";
+
 #[derive(Debug, clap::Args)]
 pub struct Args {
-    /// The campaign file.
-    #[arg(long, default_value = "pipeline.toml")]
-    pub config: PathBuf,
+    /// The campaign file (default `pipeline.toml`; when that does not
+    /// exist, the store alone is reported).
+    #[arg(long)]
+    pub config: Option<PathBuf>,
     /// Preset.
     #[arg(long)]
     pub preset: Option<String>,
     /// List every artefact that is stale by code (default: the first 20).
     #[arg(long)]
     pub all: bool,
+    /// Each stage run of the plan with its reason (see `run --explain`).
+    #[arg(long)]
+    pub explain: bool,
+    /// One JSON object instead of text: `plan` (null without a config) and
+    /// `store`.
+    #[arg(long)]
+    pub json: bool,
 }
 
 pub fn run(global: &Global, args: Args) -> anyhow::Result<()> {
-    let config = super::run::load(&args.config, args.preset.as_deref())?;
     let store = Store::open(&global.store);
+    let path = match &args.config {
+        Some(p) => Some(p.clone()),
+        None => {
+            let p = PathBuf::from(DEFAULT_CONFIG);
+            p.exists().then_some(p)
+        }
+    };
+    let config = match &path {
+        Some(p) => Some(super::run::load(p, args.preset.as_deref())?),
+        None if args.preset.is_some() => anyhow::bail!(
+            "--preset needs a campaign file: no {DEFAULT_CONFIG} here (give --config)"
+        ),
+        None => None,
+    };
     let opts = Options {
         threads: 1,
         reports: global.reports.clone(),
     };
-    let plan = Runner::new(&store, &config, opts, &Silent)
-        .plan()
-        .map_err(super::run::classify)?;
-    println!(
-        "plan of {} (preset `{}`):",
-        config.path.display(),
-        config.preset
-    );
-    super::run::print_plan(&plan);
+    let plan = match &config {
+        Some(c) => Some(
+            Runner::new(&store, c, opts, &Silent)
+                .plan()
+                .map_err(super::run::classify)?,
+        ),
+        None => None,
+    };
     let me = ProgramId::current();
     let mut by_stage: BTreeMap<String, (usize, usize)> = BTreeMap::new();
     let mut stale = Vec::new();
@@ -59,25 +83,81 @@ pub fn run(global: &Global, args: Args) -> anyhow::Result<()> {
             Err(err) => stale.push(format!("{}/{}: unreadable: {err}", e.stage, e.key)),
         }
     }
-    println!(
+    if args.json {
+        let plan_v = match (&plan, &config) {
+            (Some(p), Some(c)) => {
+                let basis = Runner::new(
+                    &store,
+                    c,
+                    Options {
+                        threads: 1,
+                        reports: global.reports.clone(),
+                    },
+                    &Silent,
+                )
+                .throughput_basis()
+                .1;
+                super::run::plan_json(p, c, &store, &basis)
+            }
+            _ => serde_json::Value::Null,
+        };
+        let stages: serde_json::Map<String, serde_json::Value> = by_stage
+            .iter()
+            .map(|(s, (n, st))| {
+                (
+                    s.clone(),
+                    serde_json::json!({"artefacts": n, "stale_by_code": st}),
+                )
+            })
+            .collect();
+        outln!(
+            "{}",
+            serde_json::to_string_pretty(&serde_json::json!({
+                "plan": plan_v,
+                "store": {
+                    "root": store.root().display().to_string(),
+                    "source_hash": me.source_hash,
+                    "stages": stages,
+                    "stale_by_code": stale,
+                },
+            }))?
+        );
+        return Ok(());
+    }
+    match (&config, &plan) {
+        (Some(c), Some(p)) => {
+            outln!("plan of {} (preset `{}`):", c.path.display(), c.preset);
+            super::run::print_plan(p);
+            if args.explain {
+                super::run::print_explain(p);
+            }
+        }
+        _ => outln!("no {DEFAULT_CONFIG} here (give --config for the plan): the store alone"),
+    }
+    outln!(
         "store {} (this program's source: {}):",
         store.root().display(),
         me.source_hash
     );
+    if by_stage.is_empty() {
+        outln!("  empty");
+    }
     for (s, (n, st)) in &by_stage {
-        println!("  {s:<16} {n:>6} artefacts, {st:>6} stale by code");
+        outln!("  {s:<16} {n:>6} artefacts, {st:>6} stale by code");
     }
     let shown = if args.all { stale.len() } else { 20 };
     for s in stale.iter().take(shown) {
-        println!("  stale by code: {s}");
+        outln!("  stale by code: {s}");
     }
     if stale.len() > shown {
-        println!(
+        outln!(
             "  … and {} more stale by code (`jamming status --all` lists every one)",
             stale.len() - shown
         );
     }
     // Queued / running / done / failed per unit, when jobs were submitted.
-    super::exec::print_status(global, &config, &plan)?;
+    if let (Some(c), Some(p)) = (&config, &plan) {
+        super::exec::print_status(global, c, p)?;
+    }
     Ok(())
 }

@@ -10,14 +10,8 @@ use super::Global;
 
 #[derive(Debug, clap::Subcommand)]
 pub enum Command {
-    /// List artefacts: stage, key, bytes, file.
-    Ls {
-        /// Also each file's content hash and its run's output hash, after
-        /// the key (`stage key content_hash output_hash bytes file`): what
-        /// must agree between two stores of one campaign.
-        #[arg(long)]
-        hashes: bool,
-    },
+    /// List artefacts: stage, key, φ, γ̇, N, strain, bytes, file.
+    Ls(super::store_ls::Args),
     /// Re-hash every artefact against its recorded content hash and key.
     Verify,
     /// Remove artefacts the plan of a config does not refer to.
@@ -39,36 +33,19 @@ pub enum Command {
 pub fn run(global: &Global, cmd: Command) -> anyhow::Result<()> {
     let store = Store::open(&global.store);
     match cmd {
-        Command::Ls { hashes } => {
-            for e in store.list()? {
-                let h = if hashes {
-                    let p = jamming::store::parquet::read_provenance(&e.path)
-                        .map_err(jamming::store::StoreError::from)?;
-                    format!("  {} {}", p.content_hash, p.output_hash)
-                } else {
-                    String::new()
-                };
-                println!(
-                    "{:<10} {}{h}  {:>10}  {}",
-                    e.stage,
-                    e.key,
-                    e.bytes,
-                    e.path.display()
-                );
-            }
-        }
+        Command::Ls(args) => super::store_ls::run(&store, &args)?,
         Command::Verify => {
             let rep = store.verify()?;
             for p in &rep.problems {
-                println!("BAD {p}");
+                outln!("BAD {p}");
             }
             for l in &rep.leftovers {
-                println!(
+                outln!(
                     "leftover temp file (harmless; `jamming store gc` removes it): {}",
                     l.display()
                 );
             }
-            println!("{} files verified, {} problems", rep.ok, rep.problems.len());
+            outln!("{} files verified, {} problems", rep.ok, rep.problems.len());
             if !rep.problems.is_empty() {
                 anyhow::bail!("store {} failed verification", store.root().display());
             }
@@ -85,9 +62,9 @@ pub fn run(global: &Global, cmd: Command) -> anyhow::Result<()> {
             let live: BTreeSet<String> = plan.items.iter().filter_map(|i| i.key.clone()).collect();
             let removed = store.gc(&live)?;
             for r in &removed {
-                println!("removed {}", r.display());
+                outln!("removed {}", r.display());
             }
-            println!("{} files removed, {} keys kept", removed.len(), live.len());
+            outln!("{} files removed, {} keys kept", removed.len(), live.len());
         }
         Command::Show { key } => {
             let matches: Vec<_> = store
@@ -103,7 +80,7 @@ pub fn run(global: &Global, cmd: Command) -> anyhow::Result<()> {
                 anyhow::bail!("key prefix {key} is ambiguous ({} keys)", keys.len());
             }
             for e in &matches {
-                println!(
+                outln!(
                     "{}:\n{}",
                     e.path.display(),
                     jamming::store::csv::show_parquet(&e.path)?
@@ -111,7 +88,7 @@ pub fn run(global: &Global, cmd: Command) -> anyhow::Result<()> {
             }
             let e = &matches[0];
             let prov = store.provenance(&e.stage, &e.key)?;
-            println!("{}", serde_json::to_string_pretty(&prov)?);
+            outln!("{}", serde_json::to_string_pretty(&prov)?);
         }
     }
     Ok(())

@@ -37,15 +37,19 @@ pub enum ConfigError {
         /// toml's message ("TOML parse error at line L, column C …").
         message: String,
     },
-    /// A table or field the program does not know.
-    #[error("{path}: {field}: {reason}")]
+    /// A table or field the program does not know, or a bad value.
+    #[error("{path}{}: {field}: {reason}", .line.map_or_else(String::new, |l| format!(":{l}")))]
     Field {
         /// File.
         path: String,
-        /// Dotted field path, e.g. `[campaign.group][1].gdot[0]`.
+        /// Where it is in the file, e.g. `[[campaign.group]][1].gdot[0]`,
+        /// or `[[preset.smoke.campaign.group]][1].gdot[0]` when a preset
+        /// set it.
         field: String,
         /// What is wrong.
         reason: String,
+        /// 1-based line of the table (or key) in the file, when found.
+        line: Option<usize>,
     },
 }
 
@@ -296,8 +300,9 @@ pub struct Config {
     pub cost: CostSettings,
     /// Settings of each registry stage, by stage name.
     pub stage_settings: BTreeMap<String, Params>,
-    /// `[slurm]` as written (parsed by the Slurm executor).
-    pub slurm: Option<toml::Value>,
+    /// `[slurm]`, parsed and checked at load (the command line may still
+    /// override each field at submission).
+    pub slurm: Option<crate::pipeline::executor::slurm::SlurmConfig>,
 }
 
 const KNOWN: [&str; 8] = [
@@ -340,12 +345,19 @@ impl Config {
     }
 
     /// Parses config text (`path` names it in errors and anchors `[source]`).
+    /// A bad field is reported where it is written: in the preset table
+    /// that set it, when one did, with its line.
     pub fn from_str(text: &str, path: &Path, preset: Option<&str>) -> Result<Config, ConfigError> {
+        Config::from_merged(text, path, preset).map_err(|e| locate(e, text, preset))
+    }
+
+    fn from_merged(text: &str, path: &Path, preset: Option<&str>) -> Result<Config, ConfigError> {
         let p = path.display().to_string();
         let field = |field: &str, reason: String| ConfigError::Field {
             path: p.clone(),
             field: field.to_string(),
             reason,
+            line: None,
         };
         let mut root: toml::Value = toml::from_str(text).map_err(|e| ConfigError::Syntax {
             path: p.clone(),
@@ -459,7 +471,7 @@ impl Config {
                     "missing: give a campaign or `[source] averages = \"file.csv\"`".into(),
                 ));
             }
-            chains_of(&campaign, &field)?
+            chains_of(&campaign, &model, &field)?
         };
         let mut stage_settings = BTreeMap::new();
         for s in &registry {
@@ -468,6 +480,11 @@ impl Config {
                 .map_err(|e| field(&format!("[{}]", e.table), e.reason))?;
             stage_settings.insert(s.name().to_string(), params);
         }
+        check_fit_window(&chains, &stage_settings, &field)?;
+        let slurm = match table.get("slurm") {
+            None => None,
+            Some(v) => Some(slurm_of(v, &field)?),
+        };
         Ok(Config {
             path: path.to_path_buf(),
             preset: chosen,
@@ -479,7 +496,7 @@ impl Config {
             trim,
             cost,
             stage_settings,
-            slurm: table.get("slurm").cloned(),
+            slurm,
         })
     }
 
@@ -490,6 +507,134 @@ impl Config {
             .into_iter()
             .filter_map(|s| self.stage_settings.get(s.name()).map(|p| (s, p)))
             .collect()
+    }
+}
+
+/// `e` with its field named where the file sets it (the chosen preset's
+/// table when the preset defines it, else the base table) and that table's
+/// (or key's) line. Errors that are not about a field pass unchanged.
+fn locate(e: ConfigError, text: &str, preset: Option<&str>) -> ConfigError {
+    let ConfigError::Field {
+        path,
+        field,
+        reason,
+        line: None,
+    } = e
+    else {
+        return e;
+    };
+    let unchanged = |field: String, reason: String| ConfigError::Field {
+        path: path.clone(),
+        field,
+        reason,
+        line: None,
+    };
+    let Ok(root) = toml::from_str::<toml::Value>(text) else {
+        return unchanged(field, reason);
+    };
+    // `[[a.b]][i]rest`, `[a.b]rest`, or anything else (`--preset`).
+    let (array, table, index, rest) = if let Some(r) = field.strip_prefix("[[") {
+        let Some((t, after)) = r.split_once("]]") else {
+            return unchanged(field, reason);
+        };
+        let (idx, rest) = match after
+            .strip_prefix('[')
+            .and_then(|a| a.split_once(']'))
+            .and_then(|(i, rest)| i.parse::<usize>().ok().map(|i| (Some(i), rest)))
+        {
+            Some(x) => x,
+            None => (None, after),
+        };
+        (true, t.to_string(), idx, rest.to_string())
+    } else if let Some(r) = field.strip_prefix('[') {
+        let Some((t, rest)) = r.split_once(']') else {
+            return unchanged(field, reason);
+        };
+        (false, t.to_string(), None, rest.to_string())
+    } else {
+        return unchanged(field, reason);
+    };
+    let available = presets(&root);
+    let chosen = match preset {
+        Some(p) => Some(p.to_string()),
+        None => available
+            .iter()
+            .any(|a| a == "laptop")
+            .then(|| "laptop".into()),
+    };
+    let keys: Vec<&str> = table.split('.').collect();
+    let walk = |v: &toml::Value, path: &[&str]| {
+        let mut cur = v;
+        for k in path {
+            cur = cur.get(*k)?;
+        }
+        Some(cur.clone())
+    };
+    // The first key of `rest` (`.min`, `.n[0]` → `min`, `n`).
+    let leaf: Option<String> = rest
+        .strip_prefix('.')
+        .map(|r| r.split(['.', '[']).next().unwrap_or("").to_string())
+        .filter(|l| !l.is_empty());
+    let over = chosen
+        .as_deref()
+        .and_then(|c| root.get("preset").and_then(|p| p.get(c)).cloned());
+    let in_preset = over.as_ref().is_some_and(|o| match walk(o, &keys) {
+        None => false,
+        // An array of tables is replaced whole by a preset; a table only
+        // where the preset sets the key.
+        Some(_) if array => true,
+        Some(t) => leaf.as_ref().is_none_or(|l| t.get(l.as_str()).is_some()),
+    });
+    let full = match (&chosen, in_preset) {
+        (Some(c), true) => format!("preset.{c}.{table}"),
+        _ => table.clone(),
+    };
+    let header = if array {
+        format!("[[{full}]]")
+    } else {
+        format!("[{full}]")
+    };
+    let lines: Vec<&str> = text.lines().collect();
+    let is_header = |l: &str| {
+        let t = l.trim_start();
+        t.starts_with('[')
+    };
+    let strip = |l: &str| l.split('#').next().unwrap_or("").trim().replace(' ', "");
+    let want = header.replace(' ', "");
+    let mut at = None;
+    let mut seen = 0usize;
+    for (i, l) in lines.iter().enumerate() {
+        if strip(l) == want {
+            if !array || index.is_none_or(|k| k == seen) {
+                at = Some(i);
+                break;
+            }
+            seen += 1;
+        }
+    }
+    // The key's own line inside its table, when it is written there.
+    let line = at.map(|h| {
+        leaf.as_ref()
+            .and_then(|k| {
+                lines[h + 1..]
+                    .iter()
+                    .take_while(|l| !is_header(l))
+                    .position(|l| {
+                        let t = l.trim_start();
+                        t.strip_prefix(k.as_str())
+                            .is_some_and(|r| r.trim_start().starts_with('='))
+                    })
+                    .map(|j| h + 1 + j)
+            })
+            .unwrap_or(h)
+            + 1
+    });
+    let index_part = index.map_or_else(String::new, |i| format!("[{i}]"));
+    ConfigError::Field {
+        path,
+        field: format!("{header}{index_part}{rest}"),
+        reason,
+        line,
     }
 }
 
@@ -522,8 +667,99 @@ fn check_rule(
     Ok(())
 }
 
+/// `[slurm]` with the executor's own (deny-unknown) type and its script
+/// checks, so a bad value exits 2 at load, not at submission.
+fn slurm_of(
+    v: &toml::Value,
+    field: &dyn Fn(&str, String) -> ConfigError,
+) -> Result<crate::pipeline::executor::slurm::SlurmConfig, ConfigError> {
+    let cfg: crate::pipeline::executor::slurm::SlurmConfig = v
+        .clone()
+        .try_into()
+        .map_err(|e: toml::de::Error| field("[slurm]", e.message().trim_end().to_string()))?;
+    if let Err(e) = crate::pipeline::executor::slurm::script::validate(&cfg.sbatch_options()) {
+        return Err(field(
+            &format!("[slurm].{}", e.field),
+            format!("{:?}: {}", e.value, e.reason),
+        ));
+    }
+    if cfg.bundle == Some(0) {
+        return Err(field("[slurm].bundle", "must be at least 1".into()));
+    }
+    Ok(cfg)
+}
+
+/// A fit window that holds no state point of the campaign would only show
+/// up as an empty fit table after every simulation ran: refuse it at load.
+/// Only the union of the windows is checked (φ in [phi_min, phi_max],
+/// γ̇ ≤ the largest gdot_max): single windows may be empty by design, the
+/// fits label them.
+fn check_fit_window(
+    chains: &[Chain],
+    settings: &BTreeMap<String, Params>,
+    field: &dyn Fn(&str, String) -> ConfigError,
+) -> Result<(), ConfigError> {
+    let Some(fits) = settings.get(<stages::fits_plain::FitsPlain as stages::Stage>::NAME) else {
+        return Ok(());
+    };
+    if chains.is_empty() {
+        return Ok(());
+    }
+    let num = |k: &str| fits.get(k).and_then(toml::Value::as_float);
+    let (Some(lo), Some(hi)) = (num("phi_min"), num("phi_max")) else {
+        return Ok(());
+    };
+    let gmax = fits
+        .get("gdot_max")
+        .and_then(toml::Value::as_array)
+        .map(|a| {
+            a.iter()
+                .filter_map(toml::Value::as_float)
+                .fold(f64::NEG_INFINITY, f64::max)
+        })
+        .unwrap_or(f64::INFINITY);
+    let inside = chains
+        .iter()
+        .any(|c| (lo..=hi).contains(&c.phi) && c.runs.iter().any(|r| r.gdot <= gmax));
+    if inside {
+        return Ok(());
+    }
+    let (plo, phi_hi) = chains
+        .iter()
+        .fold((f64::INFINITY, f64::NEG_INFINITY), |(a, b), c| {
+            (a.min(c.phi), b.max(c.phi))
+        });
+    let gmin = chains
+        .iter()
+        .flat_map(|c| c.runs.iter().map(|r| r.gdot))
+        .fold(f64::INFINITY, f64::min);
+    Err(field(
+        "[fits]",
+        format!(
+            "empty fit window: no state point has φ in [{lo}, {hi}] and γ̇ ≤ {gmax:e} \
+             (the campaign spans φ {plo}–{phi_hi}, γ̇ down to {gmin:e}); set phi_min, phi_max, gdot_max"
+        ),
+    ))
+}
+
+/// The smallest box the engine accepts: two interaction ranges (largest
+/// diameter plus the neighbour-list skin), as `Simulation::new` checks it.
+fn box_error(model: &Model, n: u64, phi: f64) -> Option<String> {
+    let n_us = usize::try_from(n).ok()?;
+    let l = model.box_side(n_us, phi);
+    let d_max = crate::sim::units::D_SMALL * model.size_ratio.max(1.0);
+    let needed = 2.0 * (d_max + crate::sim::simulation::SKIN);
+    (l < needed).then(|| {
+        format!(
+            "N={n} at φ={phi}: box side L = {l:.3} is smaller than two interaction ranges \
+             (needs >= {needed:.3}); use more particles or a lower φ"
+        )
+    })
+}
+
 fn chains_of(
     c: &CampaignSettings,
+    model: &Model,
     field: &dyn Fn(&str, String) -> ConfigError,
 ) -> Result<Vec<Chain>, ConfigError> {
     let pos = |name: &str, v: f64| -> Result<(), ConfigError> {
@@ -551,6 +787,7 @@ fn chains_of(
     for (i, o) in c.overrides.iter().enumerate() {
         pos(&format!("[[campaign.override]][{i}].strain"), o.strain)?;
     }
+    let mut used = vec![false; c.overrides.len()];
     let mut chains: Vec<Chain> = Vec::new();
     let mut seen: BTreeMap<(u64, u64, u64, u64), usize> = BTreeMap::new();
     for (gi, g) in c.group.iter().enumerate() {
@@ -598,6 +835,23 @@ fn chains_of(
         if let Some(gr) = &g.strain {
             check_rule(gr, &f("strain"), field)?;
         }
+        for (i, &n) in g.n.iter().enumerate() {
+            for &phi in &phis {
+                for &gdot in &g.gdot {
+                    let point = crate::sim::StatePoint {
+                        n: usize::try_from(n).unwrap_or(usize::MAX),
+                        phi,
+                        gdot,
+                    };
+                    point
+                        .validate()
+                        .map_err(|e| field(&format!("{}[{i}]", f("n")), e.to_string()))?;
+                }
+                if let Some(reason) = box_error(model, n, phi) {
+                    return Err(field(&format!("{}[{i}]", f("n")), reason));
+                }
+            }
+        }
         let mut ladder = g.gdot.clone();
         ladder.sort_by(|a, b| b.total_cmp(a));
         let seeds = g.seeds.clone().unwrap_or_else(|| c.seeds.clone());
@@ -624,25 +878,41 @@ fn chains_of(
                                 },
                             ));
                         }
-                        let strain = c
-                            .overrides
-                            .iter()
-                            .find(|o| {
-                                o.phi.to_bits() == phi.to_bits()
-                                    && o.gdot.to_bits() == gdot.to_bits()
-                                    && o.n.is_none_or(|x| x == n)
-                                    && o.seed.is_none_or(|x| x == seed)
-                            })
-                            .map_or_else(
-                                || g.strain.as_ref().unwrap_or(r).strain(gdot, phi),
-                                |o| o.strain,
-                            );
+                        let hit = c.overrides.iter().position(|o| {
+                            o.phi.to_bits() == phi.to_bits()
+                                && o.gdot.to_bits() == gdot.to_bits()
+                                && o.n.is_none_or(|x| x == n)
+                                && o.seed.is_none_or(|x| x == seed)
+                        });
+                        if let Some(i) = hit {
+                            used[i] = true;
+                        }
+                        let strain = hit.map_or_else(
+                            || g.strain.as_ref().unwrap_or(r).strain(gdot, phi),
+                            |i| c.overrides[i].strain,
+                        );
                         runs.push(RunPlan { gdot, strain });
                     }
                     chains.push(Chain { n, phi, seed, runs });
                 }
             }
         }
+    }
+    if let Some(i) = used.iter().position(|u| !u) {
+        let o = &c.overrides[i];
+        let only = match (o.n, o.seed) {
+            (None, None) => String::new(),
+            (Some(n), None) => format!(", N={n}"),
+            (None, Some(s)) => format!(", seed={s}"),
+            (Some(n), Some(s)) => format!(", N={n}, seed={s}"),
+        };
+        return Err(field(
+            &format!("[[campaign.override]][{i}]"),
+            format!(
+                "φ={}, γ̇={}{only} matches no state point of the campaign (φ and γ̇ must equal a group's values exactly)",
+                o.phi, o.gdot
+            ),
+        ));
     }
     // Chains sharing (N, φ, seed) across groups would share a random start
     // but not a ladder: ambiguous; refuse.

@@ -127,6 +127,152 @@ pub struct PlanItem {
     pub status: Status,
     /// N × steps (simulate runs only).
     pub particle_steps: u64,
+    /// The parameters the key is (or will be) computed from.
+    pub params: Params,
+    /// The inputs the key was computed from (empty while `Pending`).
+    pub inputs: Vec<InputRef>,
+    /// Why it runs or not (see [`Reason`]); set by [`Runner::plan`].
+    pub reason: Reason,
+}
+
+/// One setting that differs from the earlier output of the same stage run.
+#[derive(Debug, Clone, PartialEq, Eq, serde::Serialize)]
+pub struct Change {
+    /// Dotted parameter name (`strain`, `model.dt`, `phi_min`).
+    pub key: String,
+    /// Its value in the earlier output (`-` when absent).
+    pub old: String,
+    /// Its value now (`-` when absent).
+    pub new: String,
+}
+
+/// Why a planned stage run runs (or does not): what `--explain` prints and
+/// the run log records. "Earlier output of the same stage run" is the
+/// latest output the store's log records for the same stage and label
+/// (simulate and trim: N, φ, γ̇, seed; analysis stages: the stage).
+#[derive(Debug, Clone, Default, PartialEq, Eq, serde::Serialize)]
+#[serde(tag = "reason", rename_all = "snake_case")]
+pub enum Reason {
+    /// In the store, made by this program's source.
+    #[default]
+    Cached,
+    /// In the store, made by other source: kept, not rerun.
+    StaleByCode,
+    /// No earlier output of this stage run in the store's log.
+    New,
+    /// Its output was in the store under this very key and was removed.
+    Removed,
+    /// Settings differ from the earlier output's.
+    ChangedSetting {
+        /// The settings that differ.
+        changes: Vec<Change>,
+    },
+    /// Same settings as the earlier output, other inputs: an upstream
+    /// output changed (`roles` names which), or, while pending, an upstream
+    /// run must finish first.
+    UpstreamChanged {
+        /// The input roles whose content differs (empty while pending).
+        roles: Vec<String>,
+    },
+    /// Planned to run after an upstream run, but the recomputed input came
+    /// out identical, so its key was in the store already (known only while
+    /// running).
+    ReusedIdentical,
+}
+
+impl Reason {
+    /// One word for tables and JSON (`cached`, `stale`, `new`, `removed`,
+    /// `changed`, `upstream`, `identical`).
+    #[must_use]
+    pub fn word(&self) -> &'static str {
+        match self {
+            Reason::Cached => "cached",
+            Reason::StaleByCode => "stale",
+            Reason::New => "new",
+            Reason::Removed => "removed",
+            Reason::ChangedSetting { .. } => "changed",
+            Reason::UpstreamChanged { .. } => "upstream",
+            Reason::ReusedIdentical => "identical",
+        }
+    }
+}
+
+impl std::fmt::Display for Reason {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        match self {
+            Reason::Cached => write!(f, "cached"),
+            Reason::StaleByCode => {
+                write!(f, "stale by code: made by other source; kept, not rerun")
+            }
+            Reason::New => write!(f, "new: no earlier output of this run in the store"),
+            Reason::Removed => write!(f, "removed: its output was in the store and is gone"),
+            Reason::ChangedSetting { changes } => {
+                write!(f, "changed setting: ")?;
+                for (i, c) in changes.iter().enumerate() {
+                    let sep = if i == 0 { "" } else { ", " };
+                    write!(f, "{sep}{} {} -> {}", c.key, c.old, c.new)?;
+                }
+                Ok(())
+            }
+            Reason::UpstreamChanged { roles } if roles.is_empty() => {
+                write!(f, "upstream changed: waits for an upstream run")
+            }
+            Reason::UpstreamChanged { roles } => {
+                write!(f, "upstream changed: {}", roles.join(", "))
+            }
+            Reason::ReusedIdentical => write!(
+                f,
+                "reused: its recomputed input came out identical, so its output was already stored"
+            ),
+        }
+    }
+}
+
+/// The label a stage run carries in the store's log: the run's label for
+/// simulate, trim and import; empty for averages and the registry stages
+/// (one run each per campaign).
+#[must_use]
+pub fn log_label<'s>(stage: &str, label: &'s str) -> &'s str {
+    if stage == simulate::NAME || stage == trim::NAME || stage == import::NAME {
+        label
+    } else {
+        ""
+    }
+}
+
+/// Leaves of a JSON value as dotted names → compact text.
+fn flatten(prefix: &str, v: &serde_json::Value, out: &mut BTreeMap<String, String>) {
+    match v {
+        serde_json::Value::Object(m) => {
+            for (k, x) in m {
+                let name = if prefix.is_empty() {
+                    k.clone()
+                } else {
+                    format!("{prefix}.{k}")
+                };
+                flatten(&name, x, out);
+            }
+        }
+        other => {
+            out.insert(prefix.to_string(), other.to_string());
+        }
+    }
+}
+
+/// The settings that differ between two parameter sets.
+fn changes(old: &serde_json::Value, new: &serde_json::Value) -> Vec<Change> {
+    let (mut a, mut b) = (BTreeMap::new(), BTreeMap::new());
+    flatten("", old, &mut a);
+    flatten("", new, &mut b);
+    let keys: std::collections::BTreeSet<&String> = a.keys().chain(b.keys()).collect();
+    keys.into_iter()
+        .filter(|k| a.get(*k) != b.get(*k))
+        .map(|k| Change {
+            key: k.clone(),
+            old: a.get(k).cloned().unwrap_or_else(|| "-".into()),
+            new: b.get(k).cloned().unwrap_or_else(|| "-".into()),
+        })
+        .collect()
 }
 
 /// `program` as recorded in `stage`'s outputs: its source hash covers only
@@ -230,6 +376,8 @@ pub struct Runner<'a> {
     program: ProgramId,
     ran: AtomicUsize,
     reused: AtomicUsize,
+    /// (stage, log label) → planned status and reason, for the run log.
+    why: BTreeMap<(String, String), (Status, String)>,
 }
 
 fn f(x: f64) -> toml::Value {
@@ -261,7 +409,25 @@ impl<'a> Runner<'a> {
             program: ProgramId::current(),
             ran: AtomicUsize::new(0),
             reused: AtomicUsize::new(0),
+            why: BTreeMap::new(),
         }
+    }
+
+    /// This runner, recording in the run log why each stage run of `plan`
+    /// ran or was reused.
+    #[must_use]
+    pub fn explaining(mut self, plan: &Plan) -> Self {
+        self.why = plan
+            .items
+            .iter()
+            .map(|i| {
+                (
+                    (i.stage.clone(), log_label(&i.stage, &i.label).to_string()),
+                    (i.status, i.reason.to_string()),
+                )
+            })
+            .collect();
+        self
     }
 
     fn sim_params(&self, ch: &Chain, i: usize) -> Params {
@@ -353,10 +519,14 @@ impl<'a> Runner<'a> {
                     key: None,
                     status: Status::Pending,
                     particle_steps: steps.saturating_mul(ch.n),
+                    params: self.sim_params(ch, i),
+                    inputs: Vec::new(),
+                    reason: Reason::Cached,
                 };
                 let mut trim_item = PlanItem {
                     particle_steps: 0,
                     stage: trim::NAME.into(),
+                    params: self.trim_params(),
                     ..item.clone()
                 };
                 let mut trim_ref = None;
@@ -366,9 +536,10 @@ impl<'a> Runner<'a> {
                         &label,
                         simulate::NAME,
                         simulate::VERSION,
-                        &self.sim_params(ch, i),
+                        &item.params,
                         &inputs,
                     )?;
+                    item.inputs = inputs;
                     item.status = self.status_of(simulate::NAME, &k)?;
                     if item.status == Status::ToRun {
                         known = false;
@@ -395,6 +566,7 @@ impl<'a> Runner<'a> {
                             &tin,
                         )?;
                         trim_item.status = self.status_of(trim::NAME, &tk)?;
+                        trim_item.inputs = tin;
                         if trim_item.status != Status::ToRun {
                             trim_ref = Some(InputRef {
                                 role: format!("trim {label}"),
@@ -424,6 +596,9 @@ impl<'a> Runner<'a> {
                 key: Some(k.clone()),
                 status,
                 particle_steps: 0,
+                params: toml::Value::Table(Default::default()),
+                inputs: Vec::new(),
+                reason: Reason::Cached,
             });
             let _ = hash;
             (status != Status::ToRun)
@@ -452,6 +627,9 @@ impl<'a> Runner<'a> {
                         key: Some(k.clone()),
                         status,
                         particle_steps: 0,
+                        params: toml::Value::Table(Default::default()),
+                        inputs,
+                        reason: Reason::Cached,
                     });
                     (status != Status::ToRun)
                         .then(|| {
@@ -469,6 +647,9 @@ impl<'a> Runner<'a> {
                         key: None,
                         status: Status::Pending,
                         particle_steps: 0,
+                        params: toml::Value::Table(Default::default()),
+                        inputs: Vec::new(),
+                        reason: Reason::Cached,
                     });
                     None
                 }
@@ -500,9 +681,13 @@ impl<'a> Runner<'a> {
                 key: None,
                 status: Status::Pending,
                 particle_steps: 0,
+                params: params.clone(),
+                inputs: Vec::new(),
+                reason: Reason::Cached,
             };
             if let Some(inputs) = inputs {
                 let k = self.key_of(st.name(), st.name(), st.version(), params, &inputs)?;
+                item.inputs = inputs;
                 item.status = self.status_of(st.name(), &k)?;
                 if item.status != Status::ToRun {
                     done.insert(
@@ -514,7 +699,67 @@ impl<'a> Runner<'a> {
             }
             plan.items.push(item);
         }
+        self.explain(&mut plan)?;
         Ok(plan)
+    }
+
+    /// Sets each item's [`Reason`] from the store's log and the earlier
+    /// output's recorded parameters and inputs.
+    fn explain(&self, plan: &mut Plan) -> Result<(), PipelineError> {
+        // (stage, label) → keys logged, oldest first, each once.
+        let mut history: BTreeMap<(String, String), Vec<String>> = BTreeMap::new();
+        for ev in self.store.read_log()? {
+            if ev.event == "ran" || ev.event == "reused" {
+                let keys = history.entry((ev.stage, ev.label)).or_default();
+                keys.retain(|k| *k != ev.key);
+                keys.push(ev.key);
+            }
+        }
+        for item in &mut plan.items {
+            item.reason = match item.status {
+                Status::Cached => Reason::Cached,
+                Status::Stale => Reason::StaleByCode,
+                Status::ToRun | Status::Pending => {
+                    let id = (
+                        item.stage.clone(),
+                        log_label(&item.stage, &item.label).to_string(),
+                    );
+                    let keys = history.get(&id).map_or(&[][..], Vec::as_slice);
+                    let current = item.key.as_deref();
+                    let earlier = keys
+                        .iter()
+                        .rev()
+                        .filter(|k| Some(k.as_str()) != current)
+                        .find(|k| self.store.exists(&item.stage, k));
+                    if current.is_some_and(|c| keys.iter().any(|k| k == c)) {
+                        Reason::Removed
+                    } else if let Some(k) = earlier {
+                        let prov = self.store.provenance(&item.stage, k)?;
+                        let now = serde_json::to_value(&item.params).unwrap_or_default();
+                        let changed = changes(&prov.params, &now);
+                        if changed.is_empty() {
+                            let mut roles: Vec<String> = item
+                                .inputs
+                                .iter()
+                                .filter(|i| {
+                                    !prov.inputs.iter().any(|o| {
+                                        o.role == i.role && o.content_hash == i.content_hash
+                                    })
+                                })
+                                .map(|i| i.role.clone())
+                                .collect();
+                            roles.dedup();
+                            Reason::UpstreamChanged { roles }
+                        } else {
+                            Reason::ChangedSetting { changes: changed }
+                        }
+                    } else {
+                        Reason::New
+                    }
+                }
+            };
+        }
+        Ok(())
     }
 
     /// Particle-steps per core-second: the store's `bench.json` when
@@ -571,15 +816,29 @@ impl<'a> Runner<'a> {
         let h = self
             .store
             .write_output(rec, tables, &program_for(&self.program, &rec.stage))?;
+        let why = self
+            .why
+            .get(&(rec.stage.clone(), log_label(&rec.stage, label).to_string()))
+            .map_or("", |(_, w)| w.as_str());
         self.store
-            .log("ran", &rec.stage, &rec.key, label, rec.wall_s)?;
+            .log_because("ran", &rec.stage, &rec.key, label, rec.wall_s, why)?;
         self.ran.fetch_add(1, Ordering::Relaxed);
         self.observer.stage_done(&rec.stage, label, true);
         Ok(h)
     }
 
     fn reuse(&self, stage: &str, key: &str, label: &str) -> Result<(), PipelineError> {
-        self.store.log("reused", stage, key, label, 0.0)?;
+        let why = match self
+            .why
+            .get(&(stage.to_string(), log_label(stage, label).to_string()))
+        {
+            Some((Status::Pending, _)) => Reason::ReusedIdentical.to_string(),
+            Some((Status::ToRun, _)) => "reused: written meanwhile by another run".to_string(),
+            Some((_, w)) => w.clone(),
+            None => String::new(),
+        };
+        self.store
+            .log_because("reused", stage, key, label, 0.0, &why)?;
         self.reused.fetch_add(1, Ordering::Relaxed);
         self.observer.stage_done(stage, label, false);
         Ok(())
@@ -736,10 +995,19 @@ impl<'a> Runner<'a> {
                     (None, None) => 0.0,
                     (None, Some(p)) => {
                         let c = self.store.read_output(simulate::NAME, &p.key)?.0;
+                        // The previous run's final strain is where this
+                        // one's starts: trimming from 0 instead would keep
+                        // the transient, so a missing value is an error.
                         c.iter()
                             .find(|t| t.name() == simulate::CONFIGURATION)
                             .and_then(|t| t.meta("strain").and_then(|s| s.parse().ok()))
-                            .unwrap_or(0.0)
+                            .ok_or_else(|| PipelineError::Sim {
+                                label: label.clone(),
+                                reason: format!(
+                                    "previous run {} has no start strain (`strain` in its configuration's metadata)",
+                                    p.key
+                                ),
+                            })?
                     }
                 };
                 let series = self.store.read_primary(simulate::NAME, &k)?;

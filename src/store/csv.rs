@@ -138,6 +138,12 @@ pub fn read_averages(path: &Path) -> Result<Vec<Average>, CsvError> {
             if e < 0.0 {
                 return Err(bad(j, format!("{e}: an error cannot be negative")));
             }
+            if e <= 0.0 {
+                return Err(bad(
+                    j,
+                    format!("{e}: a zero error would give this point infinite weight in the fits"),
+                ));
+            }
         }
         rows.push(Average {
             phi,
@@ -213,8 +219,10 @@ mod tests {
             matches!(&e, CsvError::MissingColumn { column, .. } if column == "sigma_err"),
             "{e}"
         );
-        let e =
-            read(&format!("{H}0.84,1e-5,64,1,0,1,0\n0.85,fast,64,1,0,1,0\n")).expect_err("text");
+        let e = read(&format!(
+            "{H}0.84,1e-5,64,1,0.1,1,0.1\n0.85,fast,64,1,0,1,0\n"
+        ))
+        .expect_err("text");
         assert!(
             e.to_string()
                 .ends_with("line 3, column `gdot`: `fast` is not a number"),
@@ -224,6 +232,13 @@ mod tests {
         assert!(
             e.to_string()
                 .contains("line 2, column `p_err`: -0.1: an error cannot be negative"),
+            "{e}"
+        );
+        let e = read(&format!("{H}0.84,1e-5,64,1,0.1,1,0\n")).expect_err("zero");
+        assert!(
+            e.to_string().contains(
+                "line 2, column `sigma_err`: 0: a zero error would give this point infinite weight in the fits"
+            ),
             "{e}"
         );
         let e = read(&format!("{H}0.84,1e-5,64,NaN,0.1,1,0\n")).expect_err("nan");

@@ -169,6 +169,10 @@ pub struct LogEvent {
     /// Unix seconds.
     #[serde(default)]
     pub t: u64,
+    /// Why it ran or was reused (`jamming run --explain`'s reason); absent
+    /// in older logs.
+    #[serde(default, skip_serializing_if = "String::is_empty")]
+    pub reason: String,
 }
 
 /// An entry of `store ls`.
@@ -480,6 +484,19 @@ impl Store {
         label: &str,
         wall_s: f64,
     ) -> Result<(), StoreError> {
+        self.log_because(event, stage, key, label, wall_s, "")
+    }
+
+    /// [`Store::log`] with the reason the planner gave (empty: none).
+    pub fn log_because(
+        &self,
+        event: &str,
+        stage: &str,
+        key: &str,
+        label: &str,
+        wall_s: f64,
+        reason: &str,
+    ) -> Result<(), StoreError> {
         fs::create_dir_all(&self.root).map_err(io("cannot create", &self.root))?;
         let p = self.root.join("log.jsonl");
         let ev = LogEvent {
@@ -490,6 +507,7 @@ impl Store {
             wall_s,
             pid: std::process::id(),
             t: unix_now(),
+            reason: reason.to_string(),
         };
         let mut line = serde_json::to_string(&ev).map_err(|e| StoreError::Output {
             stage: stage.to_string(),

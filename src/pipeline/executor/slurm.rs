@@ -974,6 +974,9 @@ mod tests {
             key: None,
             status,
             particle_steps: 0,
+            params: toml::Value::Table(Default::default()),
+            inputs: Vec::new(),
+            reason: crate::pipeline::Reason::Cached,
         };
         let plan = Plan {
             items: vec![

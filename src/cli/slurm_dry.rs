@@ -1,0 +1,451 @@
+//! `jamming run --executor slurm --dry-run`: what a submission would send,
+//! priced so a cluster user can act on it — the job arrays and their sizes,
+//! each task's expected wall time against `--time` (with a warning when a
+//! task will rely on checkpoint-and-requeue), memory and disk per task, the
+//! critical path, and with `--show-scripts` the sbatch scripts themselves.
+//! Nothing is submitted and nothing is written.
+
+use std::collections::BTreeMap;
+
+use jamming::pipeline::config::Config;
+use jamming::pipeline::executor::slurm::{self, MAX_ARRAY_TASKS, SlurmApi as _, SlurmCli, script};
+use jamming::pipeline::{Plan, Runner, Status};
+
+use super::Global;
+use super::run::Args;
+
+/// Resident memory of one `jamming exec` beyond its particles: the program,
+/// the thread pool, the store's buffers (measured RSS of a small run ≈ 20
+/// MiB; doubled for headroom).
+const BASE_MEM_BYTES: f64 = 40.0 * 1024.0 * 1024.0;
+/// Engine memory per particle: positions, velocities, forces, cells, the
+/// Verlet list and the checkpoint being encoded. `jamming bench` prints
+/// the measured B/particle (≈ 300–500 on the development machine); 1 KiB
+/// keeps the estimate on the safe side of a `--mem` request.
+const MEM_BYTES_PER_PARTICLE: f64 = 1024.0;
+/// Columns of a stored series (step, strain, energy, z, three pressure
+/// tensors): its size per sample, uncompressed — an upper bound on disk.
+const SERIES_BYTES_PER_SAMPLE: f64 = 16.0 * 8.0;
+/// A stored configuration per particle (x, y, vx, vy, d); a checkpoint is
+/// about the same again.
+const CONFIG_BYTES_PER_PARTICLE: f64 = 5.0 * 8.0;
+
+/// Seconds of a Slurm time limit (`MM`, `MM:SS`, `HH:MM:SS`, `D-HH`,
+/// `D-HH:MM`, `D-HH:MM:SS`); `None` for `infinite` or an unreadable value.
+#[must_use]
+pub fn slurm_seconds(t: &str) -> Option<f64> {
+    let (days, rest) = match t.split_once('-') {
+        Some((d, r)) => (d.parse::<f64>().ok()?, r),
+        None => (0.0, t),
+    };
+    let parts: Vec<f64> = rest
+        .split(':')
+        .map(|p| p.parse::<f64>().ok())
+        .collect::<Option<_>>()?;
+    let s = match (t.contains('-'), parts.as_slice()) {
+        (false, [m]) => m * 60.0,
+        (false, [m, s]) => m * 60.0 + s,
+        (_, [h, m, s]) => h * 3600.0 + m * 60.0 + s,
+        (true, [h]) => h * 3600.0,
+        (true, [h, m]) => h * 3600.0 + m * 60.0,
+        _ => return None,
+    };
+    Some(days * 86400.0 + s)
+}
+
+/// Bytes of a Slurm memory value (`4G`, `500M`, `2T`, plain = MiB).
+#[must_use]
+pub fn slurm_bytes(m: &str) -> Option<f64> {
+    let m = m.trim();
+    let (num, unit) = match m.char_indices().find(|(_, c)| c.is_ascii_alphabetic()) {
+        Some((i, _)) => (&m[..i], &m[i..]),
+        None => (m, "M"),
+    };
+    let x: f64 = num.parse().ok()?;
+    let k = 1024.0_f64;
+    let f = match unit.to_ascii_uppercase().as_str() {
+        "K" | "KB" => k,
+        "M" | "MB" => k * k,
+        "G" | "GB" => k * k * k,
+        "T" | "TB" => k * k * k * k,
+        _ => return None,
+    };
+    Some(x * f)
+}
+
+/// `h:mm:ss` (days as hours).
+#[must_use]
+pub fn hms(s: f64) -> String {
+    let s = s.max(0.0).round() as u64;
+    format!("{}:{:02}:{:02}", s / 3600, (s / 60) % 60, s % 60)
+}
+
+fn mib(b: f64) -> String {
+    if b >= 1024.0 * 1024.0 * 1024.0 {
+        format!("{:.1} GiB", b / (1024.0 * 1024.0 * 1024.0))
+    } else {
+        format!("{:.0} MiB", (b / (1024.0 * 1024.0)).ceil())
+    }
+}
+
+/// Amdahl's speed-up on `p` cores with serial share `s` (`s = 0`: perfect
+/// scaling).
+#[must_use]
+pub fn speedup(p: f64, s: f64) -> f64 {
+    1.0 / (s + (1.0 - s) / p.max(1.0))
+}
+
+/// What one chain still has to do.
+#[derive(Debug, Clone, Default)]
+struct ChainCost {
+    n: u64,
+    phi: f64,
+    seed: u64,
+    particle_steps: u64,
+    samples: f64,
+    label: String,
+}
+
+/// `serial_share` of the store's bench record, read from the raw JSON so
+/// that this works before and after the field exists (engine contract:
+/// fraction of 1-thread wall time in serial sections at the largest N).
+fn serial_share(store: &jamming::store::Store) -> Option<(f64, u64)> {
+    let text = std::fs::read_to_string(store.bench_path()).ok()?;
+    let v: serde_json::Value = serde_json::from_str(&text).ok()?;
+    let s = v.get("serial_share")?.as_f64()?;
+    let n = v.get("n").and_then(serde_json::Value::as_u64).unwrap_or(0);
+    (s.is_finite() && (0.0..=1.0).contains(&s)).then_some((s, n))
+}
+
+pub fn run(
+    global: &Global,
+    args: &Args,
+    config: &Config,
+    planner: &Runner<'_>,
+    plan: &Plan,
+) -> anyhow::Result<()> {
+    let settings = super::exec::settings(config, &args.slurm)?;
+    let campaign = super::exec::Campaign::of(global, config)?;
+    let ctx = campaign.context(settings.clone())?;
+    let options = settings.sbatch_options();
+    let identity = campaign.identity();
+    let id: Vec<&str> = identity.iter().map(String::as_str).collect();
+    let work = slurm::work_from_plan(plan, &id);
+    // The queue, when this machine can read it: queued units are not
+    // submitted twice.
+    let (live, queue_note) = match SlurmCli.squeue() {
+        Ok(q) => (
+            slurm::decide::live_units(&q),
+            "the queue was read".to_string(),
+        ),
+        Err(e) => (
+            BTreeMap::new(),
+            format!("the queue could not be read ({e}); assuming nothing is queued"),
+        ),
+    };
+    let bundle = settings.bundle.unwrap_or(1);
+    let decision = slurm::decide::decide(&work, &live, bundle);
+
+    // Cost per chain unit from the plan.
+    let mut cost: BTreeMap<&str, ChainCost> = BTreeMap::new();
+    for ch in &config.chains {
+        let id = ch.id();
+        let mut c = ChainCost {
+            n: ch.n,
+            phi: ch.phi,
+            seed: ch.seed,
+            label: id.clone(),
+            ..ChainCost::default()
+        };
+        let todo: Vec<_> = plan
+            .items
+            .iter()
+            .filter(|i| {
+                i.unit == id
+                    && i.stage == "simulate"
+                    && matches!(i.status, Status::ToRun | Status::Pending)
+            })
+            .collect();
+        c.particle_steps = todo.iter().map(|i| i.particle_steps).sum();
+        for r in &ch.runs {
+            let label = format!(
+                "N={} phi={} gdot={:e} seed={}",
+                ch.n, ch.phi, r.gdot, ch.seed
+            );
+            if todo.iter().any(|i| i.label == label) {
+                c.samples += r.strain / config.campaign.sample_every;
+            }
+        }
+        if let Some(u) = plan.units.iter().find(|u| **u == id) {
+            cost.insert(u.as_str(), c);
+        }
+    }
+    let cpus = f64::from(settings.cpus_per_task.unwrap_or(1));
+    let (rate, basis) = planner.throughput_basis();
+    let share = serial_share(planner.store);
+    let s = share.map_or(0.0, |(s, _)| s);
+    let scaling = match share {
+        Some((s, n)) => format!(
+            "Amdahl with serial share {s:.3} (bench.json, N = {n}): {:.2}x on {cpus} CPUs",
+            speedup(cpus, s)
+        ),
+        None => format!(
+            "perfect scaling assumed ({cpus}x on {cpus} CPUs): the store's bench.json has no serial_share"
+        ),
+    };
+    let wall_of = |ps: u64| ps as f64 / (rate * speedup(cpus, s));
+    let limit = options.time.as_deref().and_then(slurm_seconds);
+    let lead = f64::from(options.signal_lead_s);
+    let mem_limit = options.mem.as_deref().and_then(slurm_bytes);
+
+    let mut json_jobs = Vec::new();
+    let mut text: Vec<String> = Vec::new();
+    text.push(format!(
+        "slurm dry run: nothing submitted ({queue_note}); bundle {bundle}, --cpus-per-task {}, --time {}, --mem {}",
+        cpus,
+        options.time.as_deref().unwrap_or("(partition default)"),
+        options.mem.as_deref().unwrap_or("(partition default)")
+    ));
+    let mut warnings = Vec::new();
+    let mut scripts = Vec::new();
+    let log_dir = ctx.log_dir().display().to_string();
+    let mut array_names = Vec::new();
+    for (ai, group) in decision.chain_tasks.chunks(MAX_ARRAY_TASKS).enumerate() {
+        let ids: Vec<Vec<&str>> = group
+            .iter()
+            .map(|t| t.iter().map(|u| u.id.as_str()).collect())
+            .collect();
+        let flat: Vec<&str> = ids.iter().flatten().copied().collect();
+        let name = format!("jm-sim-{}", &slurm::unit_id(&flat)[..12]);
+        let mut walls = Vec::new();
+        let mut mem_max: f64 = 0.0;
+        let mut disk_max: f64 = 0.0;
+        let mut disk_sum: f64 = 0.0;
+        let mut requeue_tasks = 0usize;
+        let mut requeues_max = 0u64;
+        for task in group {
+            let cs: Vec<&ChainCost> = task
+                .iter()
+                .filter_map(|u| cost.get(u.target.as_str()))
+                .collect();
+            let ps: u64 = cs.iter().map(|c| c.particle_steps).sum();
+            let w = wall_of(ps);
+            walls.push(w);
+            let n_max = cs.iter().map(|c| c.n).max().unwrap_or(0) as f64;
+            mem_max = mem_max.max(BASE_MEM_BYTES + n_max * MEM_BYTES_PER_PARTICLE);
+            let disk: f64 = cs
+                .iter()
+                .map(|c| {
+                    2.0 * c.samples * SERIES_BYTES_PER_SAMPLE
+                        + 2.0 * c.n as f64 * CONFIG_BYTES_PER_PARTICLE * 2.0
+                })
+                .sum();
+            disk_max = disk_max.max(disk);
+            disk_sum += disk;
+            if let Some(t) = limit {
+                let usable = (t - lead).max(1.0);
+                if w > usable {
+                    requeue_tasks += 1;
+                    requeues_max = requeues_max.max((w / usable).ceil() as u64 - 1);
+                }
+            }
+        }
+        let (wmin, wmax) = walls
+            .iter()
+            .fold((f64::INFINITY, 0.0_f64), |(a, b), &w| (a.min(w), b.max(w)));
+        text.push(format!(
+            "  job array {} ({}): {} tasks of {} chain(s) each{}",
+            ai + 1,
+            name,
+            group.len(),
+            bundle,
+            options
+                .array_throttle
+                .map_or(String::new(), |t| format!(", at most {t} at once"))
+        ));
+        text.push(format!(
+            "    expected wall per task: {} .. {} (limit {}); memory per task ≈ {} (estimate); disk per task ≤ {}, all tasks ≤ {}",
+            hms(wmin),
+            hms(wmax),
+            options.time.as_deref().unwrap_or("partition default"),
+            mib(mem_max),
+            mib(disk_max),
+            mib(disk_sum)
+        ));
+        if requeue_tasks > 0 {
+            let w = format!(
+                "warning: {requeue_tasks} of {} tasks of {name} cannot finish within --time {} (minus the {lead} s signal lead): they checkpoint and rely on requeues (up to {requeues_max} each, ~2 min in the queue per requeue); raise --time or --cpus-per-task",
+                group.len(),
+                options.time.as_deref().unwrap_or("")
+            );
+            text.push(format!("    {w}"));
+            warnings.push(w);
+        }
+        if let Some(m) = mem_limit
+            && mem_max > m
+        {
+            let w = format!(
+                "warning: {name}: a task may need ≈ {} but --mem is {}",
+                mib(mem_max),
+                options.mem.as_deref().unwrap_or("")
+            );
+            text.push(format!("    {w}"));
+            warnings.push(w);
+        }
+        let tasks: Vec<Vec<String>> = group
+            .iter()
+            .map(|t| t.iter().map(|u| u.target.clone()).collect())
+            .collect();
+        if args.show_scripts {
+            scripts.push(script::render(&script::JobScript {
+                name: &name,
+                comment: &slurm::decide::comment("sim", &ids),
+                log_dir: &log_dir,
+                exec_argv: &ctx.exec_argv,
+                tasks: &tasks,
+                array: true,
+                after_ok: &[],
+                options: &options,
+            })?);
+        }
+        json_jobs.push(serde_json::json!({
+            "name": name, "kind": "sim", "tasks": group.len(),
+            "wall_s_min": wmin, "wall_s_max": wmax,
+            "requeue_tasks": requeue_tasks, "mem_bytes": mem_max, "disk_bytes_max": disk_max,
+            "targets": tasks,
+        }));
+        array_names.push(name);
+    }
+    if decision.submit_analysis {
+        let a = &work.analysis;
+        let name = format!("jm-ana-{}", &a.id[..12.min(a.id.len())]);
+        let mut after = decision.wait_for.clone();
+        after.extend(array_names.iter().cloned());
+        text.push(format!(
+            "  job {name}: the analysis (averages, fits, report tables), after {}",
+            if after.is_empty() {
+                "nothing (every chain is done)".to_string()
+            } else {
+                format!("afterok:{}", after.join(":"))
+            }
+        ));
+        if args.show_scripts {
+            let tasks = vec![vec![a.target.clone()]];
+            // The array job ids are known only after sbatch: the script
+            // shows the arrays' names in their place.
+            scripts.push(script::render(&script::JobScript {
+                name: &name,
+                comment: &slurm::decide::comment("analysis", &[vec![a.id.as_str()]]),
+                log_dir: &log_dir,
+                exec_argv: &ctx.exec_argv,
+                tasks: &tasks,
+                array: false,
+                after_ok: &after,
+                options: &options,
+            })?);
+        }
+        json_jobs.push(
+            serde_json::json!({"name": name, "kind": "analysis", "tasks": 1, "after_ok": after}),
+        );
+    }
+    if decision.is_empty() {
+        text.push("  nothing to submit".to_string());
+    }
+    text.push(format!(
+        "  done in the store: {} units; already queued: {}",
+        decision.done.len(),
+        decision.already_queued.len()
+    ));
+    // The critical path: the longest chain still to run, its runs one after
+    // the other (each starts from the previous one's configuration).
+    let crit = cost
+        .values()
+        .filter(|c| c.particle_steps > 0)
+        .max_by(|a, b| {
+            a.particle_steps
+                .cmp(&b.particle_steps)
+                .then(b.label.cmp(&a.label))
+        });
+    let total_ps: u64 = cost.values().map(|c| c.particle_steps).sum();
+    match crit {
+        Some(c) => text.push(format!(
+            "critical path: chain N={} φ={} seed={}: {:.3e} particle-steps ≈ {} wall at {} CPUs ({scaling}), then the analysis job",
+            c.n,
+            c.phi,
+            c.seed,
+            c.particle_steps as f64,
+            hms(wall_of(c.particle_steps)),
+            cpus
+        )),
+        None => text.push("critical path: no simulation left to run".to_string()),
+    }
+    text.push(format!(
+        "campaign: {:.3e} particle-steps ≈ {:.1} core-hours; throughput {rate:.2e} particle-steps/core-s, {basis}",
+        total_ps as f64,
+        total_ps as f64 / rate / 3600.0
+    ));
+    let n_max = config.chains.iter().map(|c| c.n).max().unwrap_or(0);
+    let bench_n = planner.store.read_bench().ok().flatten().map(|b| b.n);
+    if bench_n != Some(n_max) && n_max > 0 {
+        let w = format!(
+            "note: the rate was not measured at the campaign's largest N = {n_max}{}; run `jamming bench --sizes {n_max}` on a compute node for a price that holds",
+            bench_n.map_or(String::new(), |n| format!(" (bench.json: N = {n})"))
+        );
+        text.push(w.clone());
+        warnings.push(w);
+    }
+    for sc in &scripts {
+        text.push(format!("---- sbatch script ----\n{sc}"));
+    }
+    if args.json {
+        outln!(
+            "{}",
+            serde_json::to_string_pretty(&serde_json::json!({
+                "jobs": json_jobs,
+                "critical_path": crit.map(|c| serde_json::json!({
+                    "n": c.n, "phi": c.phi, "seed": c.seed,
+                    "particle_steps": c.particle_steps,
+                    "wall_s": wall_of(c.particle_steps),
+                })),
+                "cpus_per_task": cpus,
+                "serial_share": share.map(|(s, _)| s),
+                "warnings": warnings,
+                "scripts": scripts,
+            }))?
+        );
+    } else {
+        for l in &text {
+            outln!("{l}");
+        }
+    }
+    Ok(())
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn slurm_time_and_memory_formats() {
+        assert_eq!(slurm_seconds("30"), Some(1800.0));
+        assert_eq!(slurm_seconds("30:15"), Some(1815.0));
+        assert_eq!(slurm_seconds("2:00:00"), Some(7200.0));
+        assert_eq!(slurm_seconds("1-00:00:00"), Some(86400.0));
+        assert_eq!(slurm_seconds("1-2"), Some(93600.0));
+        assert_eq!(slurm_seconds("1-2:30"), Some(95400.0));
+        assert_eq!(slurm_seconds("infinite"), None);
+        assert_eq!(slurm_seconds("1:2:3:4"), None);
+        assert_eq!(slurm_bytes("4G"), Some(4.0 * 1024.0 * 1024.0 * 1024.0));
+        assert_eq!(slurm_bytes("500"), Some(500.0 * 1024.0 * 1024.0));
+        assert_eq!(slurm_bytes("4Q"), None);
+        assert_eq!(hms(3725.4), "1:02:05");
+    }
+
+    #[test]
+    fn amdahl_speedup() {
+        // Exact in binary: 1/(0 + 1/4) and 1/(0.5 + 0.5/4) = 1/0.625.
+        assert_eq!(speedup(4.0, 0.0).to_bits(), 4.0f64.to_bits());
+        assert_eq!(speedup(4.0, 0.5).to_bits(), 1.6f64.to_bits());
+        assert_eq!(speedup(16.0, 1.0).to_bits(), 1.0f64.to_bits());
+    }
+}

@@ -1,0 +1,549 @@
+//! The user's workflow at the command line (issue 15): `--explain` with its
+//! reasons, in the plan and in the run log; `--json`, `--quiet`; `presets`;
+//! `status` and `store` from the store alone; `store ls` columns and a
+//! closed stdout; the Slurm dry run; `init`. Exact outputs are asserted,
+//! with runs of whitespace collapsed where a column is padded.
+
+use std::io::Read as _;
+use std::path::{Path, PathBuf};
+use std::process::{Command, Output, Stdio};
+
+use jamming::store::Store;
+
+const BIN: &str = env!("CARGO_BIN_EXE_jamming");
+
+fn root() -> PathBuf {
+    PathBuf::from(env!("CARGO_MANIFEST_DIR"))
+}
+
+fn good(name: &str) -> PathBuf {
+    root().join("tests/config/good").join(name)
+}
+
+struct Env {
+    _dir: tempfile::TempDir,
+    store: PathBuf,
+    reports: PathBuf,
+    dir: PathBuf,
+}
+
+fn env() -> Env {
+    let dir = tempfile::tempdir().expect("tempdir");
+    Env {
+        store: dir.path().join("data"),
+        reports: dir.path().join("reports"),
+        dir: dir.path().to_path_buf(),
+        _dir: dir,
+    }
+}
+
+/// Runs of whitespace as one space, per line, trimmed.
+fn squash(s: &str) -> Vec<String> {
+    s.lines()
+        .map(|l| l.split_whitespace().collect::<Vec<_>>().join(" "))
+        .collect()
+}
+
+impl Env {
+    fn cmd(&self, args: &[&str]) -> Command {
+        let mut c = Command::new(BIN);
+        c.arg("--store")
+            .arg(&self.store)
+            .arg("--reports")
+            .arg(&self.reports)
+            .args(args)
+            .current_dir(&self.dir)
+            .stdin(Stdio::null());
+        c
+    }
+
+    fn jam(&self, args: &[&str]) -> Output {
+        self.cmd(args).output().expect("run jamming")
+    }
+
+    fn ok(&self, args: &[&str]) -> String {
+        let o = self.jam(args);
+        let out = String::from_utf8_lossy(&o.stdout).to_string();
+        assert!(
+            o.status.success(),
+            "jamming {args:?} failed ({:?}):\n{out}\n{}",
+            o.status.code(),
+            String::from_utf8_lossy(&o.stderr)
+        );
+        out
+    }
+
+    fn write(&self, name: &str, text: &str) -> PathBuf {
+        let p = self.dir.join(name);
+        std::fs::write(&p, text).expect("write config");
+        p
+    }
+}
+
+fn s(p: &Path) -> &str {
+    p.to_str().expect("utf8")
+}
+
+fn tiny() -> String {
+    std::fs::read_to_string(good("tiny.toml")).expect("tiny.toml")
+}
+
+#[test]
+fn explain_says_new_changed_setting_upstream_removed_and_identical() {
+    let e = env();
+    let c0 = e.write("c0.toml", &tiny());
+    // A fresh store: every run is new; later runs of a chain wait.
+    let dry = squash(&e.ok(&["run", "--config", s(&c0), "--dry-run", "--explain"]));
+    assert!(
+        dry.contains(&"explain: 0 cached stage runs reused; the others:".to_string()),
+        "{dry:?}"
+    );
+    assert!(
+        dry.contains(&"to run simulate N=16 phi=0.82 gdot=1e-3 seed=1 new: no earlier output of this run in the store".to_string()),
+        "{dry:?}"
+    );
+    assert!(
+        dry.contains(&"pending simulate N=16 phi=0.84 gdot=1e-4 seed=1 new: no earlier output of this run in the store".to_string()),
+        "{dry:?}"
+    );
+    e.ok(&["run", "--config", s(&c0)]);
+
+    // One strain changed: that run says which setting, its dependents wait.
+    let c1 = e.write(
+        "c1.toml",
+        &format!(
+            "{}\n[[campaign.override]]\nphi = 0.82\ngdot = 3e-4\nstrain = 0.35\n",
+            tiny()
+        ),
+    );
+    let dry = squash(&e.ok(&["run", "--config", s(&c1), "--dry-run", "--explain"]));
+    let want = [
+        "to run simulate N=16 phi=0.82 gdot=3e-4 seed=1 changed setting: strain 0.3 -> 0.35",
+        "pending trim N=16 phi=0.82 gdot=3e-4 seed=1 upstream changed: waits for an upstream run",
+        "pending simulate N=16 phi=0.82 gdot=1e-4 seed=1 upstream changed: waits for an upstream run",
+        "pending averages - upstream changed: waits for an upstream run",
+    ];
+    for w in want {
+        assert!(dry.contains(&w.to_string()), "`{w}` not in {dry:#?}");
+    }
+    // 2 + 1 simulate and trim runs cached on the other chain and before.
+    assert!(
+        dry.contains(&"explain: 8 cached stage runs reused; the others:".to_string()),
+        "{dry:#?}"
+    );
+    // The run: what ran and why, in the output and in the run log.
+    let log0 = Store::open(&e.store).read_log().expect("log").len();
+    let out = squash(&e.ok(&["run", "--config", s(&c1), "--explain"]));
+    assert!(
+        out.contains(
+            &"ran simulate N=16 phi=0.82 gdot=3e-4 seed=1 changed setting: strain 0.3 -> 0.35"
+                .to_string()
+        ),
+        "{out:#?}"
+    );
+    let log = Store::open(&e.store).read_log().expect("log");
+    let ev = log[log0..]
+        .iter()
+        .find(|x| x.event == "ran" && x.stage == "simulate")
+        .expect("a simulate ran");
+    assert_eq!(ev.label, "N=16 phi=0.82 gdot=3e-4 seed=1");
+    assert_eq!(ev.reason, "changed setting: strain 0.3 -> 0.35");
+
+    // A removed trim output: recomputed bit-identically, so everything
+    // downstream is reused after an identical recomputation.
+    let store = Store::open(&e.store);
+    let trim = store
+        .list()
+        .expect("ls")
+        .into_iter()
+        .find(|x| {
+            x.stage == "trim"
+                && store.provenance("trim", &x.key).is_ok_and(|p| {
+                    p.inputs.iter().any(|i| {
+                        store.provenance("simulate", &i.key).is_ok_and(|sp| {
+                            sp.params.get("phi").and_then(serde_json::Value::as_f64) == Some(0.84)
+                                && sp.params.get("gdot").and_then(serde_json::Value::as_f64)
+                                    == Some(1e-4)
+                        })
+                    })
+                })
+        })
+        .expect("the trim of phi=0.84 gdot=1e-4");
+    std::fs::remove_file(&trim.path).expect("rm");
+    let dry = squash(&e.ok(&["run", "--config", s(&c1), "--dry-run", "--explain"]));
+    assert!(
+        dry.contains(&"to run trim N=16 phi=0.84 gdot=1e-4 seed=1 removed: its output was in the store and is gone".to_string()),
+        "{dry:#?}"
+    );
+    let out = squash(&e.ok(&["run", "--config", s(&c1), "--explain"]));
+    let stages = out
+        .iter()
+        .filter(|l| l.starts_with("reused ") && l.ends_with("reused: its recomputed input came out identical, so its output was already stored"))
+        .count();
+    // averages and every registry stage downstream of it.
+    let registry = out
+        .iter()
+        .find(|l| l.starts_with("ran 1 stage runs; "))
+        .unwrap_or_else(|| panic!("no summary in {out:#?}"));
+    assert_eq!(
+        registry,
+        &format!("ran 1 stage runs; {stages} skipped after an identical recomputation:"),
+        "{out:#?}"
+    );
+    assert!(stages >= 5, "{out:#?}");
+    assert!(
+        out.contains(&"ran trim N=16 phi=0.84 gdot=1e-4 seed=1 removed: its output was in the store and is gone".to_string()),
+        "{out:#?}"
+    );
+    assert!(
+        out.contains(&"reused averages - reused: its recomputed input came out identical, so its output was already stored".to_string()),
+        "{out:#?}"
+    );
+}
+
+#[test]
+fn an_analysis_setting_names_its_key_and_quiet_prints_nothing() {
+    let e = env();
+    let c0 = e.write("c0.toml", &tiny());
+    let quiet = e.jam(&["run", "--config", s(&c0), "--quiet"]);
+    assert!(quiet.status.success());
+    assert_eq!(
+        String::from_utf8_lossy(&quiet.stdout),
+        "",
+        "--quiet printed"
+    );
+    let c1 = e.write("c1.toml", &format!("{}\n[trim]\nfraction = 0.3\n", tiny()));
+    let dry = squash(&e.ok(&["run", "--config", s(&c1), "--dry-run", "--explain"]));
+    assert!(
+        dry.contains(
+            &"to run trim N=16 phi=0.84 gdot=3e-4 seed=1 changed setting: fraction 0.2 -> 0.3"
+                .to_string()
+        ),
+        "{dry:#?}"
+    );
+}
+
+#[test]
+fn json_for_the_dry_run_status_and_store_ls() {
+    let e = env();
+    let c0 = good("tiny.toml");
+    let plan: serde_json::Value =
+        serde_json::from_str(&e.ok(&["run", "--config", s(&c0), "--dry-run", "--json"]))
+            .expect("dry-run JSON");
+    assert_eq!(plan["counts"]["simulate"]["to_run"], 2);
+    assert_eq!(plan["counts"]["simulate"]["pending"], 4);
+    // 2 chains × (3000 + 10000 + 30000 steps) × N = 16.
+    assert_eq!(plan["particle_steps_to_run"], 2 * 43_000 * 16);
+    assert_eq!(plan["items"][0]["reason"], "new");
+    assert_eq!(plan["items"][0]["label"], "N=16 phi=0.82 gdot=1e-3 seed=1");
+    e.ok(&["run", "--config", s(&c0), "--quiet"]);
+    let st: serde_json::Value =
+        serde_json::from_str(&e.ok(&["status", "--config", s(&c0), "--json"])).expect("status");
+    assert_eq!(st["plan"]["counts"]["simulate"]["cached"], 6);
+    assert_eq!(st["store"]["stages"]["simulate"]["artefacts"], 6);
+    let ls: serde_json::Value =
+        serde_json::from_str(&e.ok(&["store", "ls", "--stage", "trim", "--json"])).expect("ls");
+    let rows = ls.as_array().expect("array");
+    assert_eq!(rows.len(), 6, "{ls}");
+    let mut points: Vec<(f64, f64, u64, f64)> = rows
+        .iter()
+        .map(|r| {
+            assert_eq!(r["stage"], "trim");
+            (
+                r["phi"].as_f64().expect("phi"),
+                r["gdot"].as_f64().expect("gdot"),
+                r["N"].as_u64().expect("N"),
+                r["strain"].as_f64().expect("strain"),
+            )
+        })
+        .collect();
+    points.sort_by(|a, b| a.0.total_cmp(&b.0).then(a.1.total_cmp(&b.1)));
+    let mut want = Vec::new();
+    for phi in [0.82, 0.84] {
+        for gdot in [1e-4, 3e-4, 1e-3] {
+            want.push((phi, gdot, 16, 0.3));
+        }
+    }
+    // Parsed back from the recorded parameters: the config's literals.
+    assert_eq!(format!("{points:?}"), format!("{want:?}"));
+    // Text: the same columns; an unknown stage lists nothing and says so.
+    let text = e.ok(&["store", "ls", "--stage", "simulate"]);
+    // Two files per run (series, configuration), in key order.
+    assert_eq!(text.lines().count(), 12, "{text}");
+    let cols: Vec<Vec<&str>> = text
+        .lines()
+        .map(|l| l.split_whitespace().collect())
+        .collect();
+    assert!(
+        cols.iter().all(|c| c[0] == "simulate" && c.len() == 8),
+        "{text}"
+    );
+    let hits = cols
+        .iter()
+        .filter(|c| c[2..6] == ["0.82", "1e-3", "16", "0.3000"])
+        .count();
+    assert_eq!(hits, 2, "{text}");
+    let none = e.jam(&["store", "ls", "--stage", "simulat"]);
+    assert!(none.status.success());
+    assert_eq!(String::from_utf8_lossy(&none.stdout), "");
+    assert!(
+        String::from_utf8_lossy(&none.stderr).contains("no artefacts of stage `simulat` in")
+            && String::from_utf8_lossy(&none.stderr).contains("(it has: averages, "),
+        "{}",
+        String::from_utf8_lossy(&none.stderr)
+    );
+}
+
+#[test]
+fn a_closed_stdout_ends_every_printing_command_quietly() {
+    let e = env();
+    let c0 = good("tiny.toml");
+    e.ok(&["run", "--config", s(&c0), "--quiet"]);
+    let pipeline = root().join("pipeline.toml");
+    let commands: Vec<Vec<&str>> = vec![
+        vec!["store", "ls"],
+        vec!["store", "ls", "--json"],
+        vec!["store", "verify"],
+        vec!["status", "--config", s(&c0)],
+        vec!["run", "--config", s(&c0), "--dry-run", "--explain"],
+        vec!["presets", "--config", s(&pipeline)],
+        vec!["report", "--config", s(&c0)],
+    ];
+    for args in commands {
+        let mut child = e
+            .cmd(&args)
+            .stdout(Stdio::piped())
+            .stderr(Stdio::piped())
+            .spawn()
+            .expect("spawn");
+        // The reader goes away before the first line, as `| head -0` would.
+        drop(child.stdout.take());
+        let mut err = String::new();
+        child
+            .stderr
+            .take()
+            .expect("stderr")
+            .read_to_string(&mut err)
+            .expect("read stderr");
+        let status = child.wait().expect("wait");
+        assert_eq!(status.code(), Some(0), "{args:?}: {err}");
+        assert!(!err.contains("panicked"), "{args:?}: {err}");
+    }
+}
+
+#[test]
+fn status_and_store_work_from_the_store_alone() {
+    let e = env();
+    e.ok(&["run", "--config", s(&good("tiny.toml")), "--quiet"]);
+    // The working directory (e.dir) has no pipeline.toml.
+    let out = e.ok(&["status"]);
+    let lines = squash(&out);
+    assert_eq!(
+        lines[0],
+        "no pipeline.toml here (give --config for the plan): the store alone"
+    );
+    assert!(
+        lines.contains(&"simulate 6 artefacts, 0 stale by code".to_string()),
+        "{out}"
+    );
+    let st: serde_json::Value = serde_json::from_str(&e.ok(&["status", "--json"])).expect("json");
+    assert_eq!(st["plan"], serde_json::Value::Null);
+    assert_eq!(st["store"]["stages"]["trim"]["artefacts"], 6);
+    let o = e.jam(&["status", "--preset", "smoke"]);
+    assert_eq!(o.status.code(), Some(1));
+    assert!(String::from_utf8_lossy(&o.stderr).contains("--preset needs a campaign file"));
+    // An explicit file that is missing is an error, not the store view.
+    let o = e.jam(&["status", "--config", "nowhere.toml"]);
+    assert_eq!(o.status.code(), Some(2));
+    assert!(String::from_utf8_lossy(&o.stderr).contains("nowhere.toml: cannot read"));
+    assert!(e.ok(&["store", "verify"]).ends_with("problems\n"));
+}
+
+#[test]
+fn presets_lists_the_shipped_presets_with_their_size() {
+    let e = env();
+    let p = root().join("pipeline.toml");
+    let v: serde_json::Value =
+        serde_json::from_str(&e.ok(&["presets", "--config", s(&p), "--json"])).expect("json");
+    let got: Vec<(String, u64, u64, bool)> = v
+        .as_array()
+        .expect("array")
+        .iter()
+        .map(|r| {
+            (
+                r["name"].as_str().expect("name").to_string(),
+                r["chains"].as_u64().expect("chains"),
+                r["runs"].as_u64().expect("runs"),
+                r["default"].as_bool().expect("default"),
+            )
+        })
+        .collect();
+    // laptop: 16 φ × 5 γ̇ + 3 φ × 6 + 3 N × 5 = 113 runs (README); smoke:
+    // 11 × 5 + 3 × 5 + 5 × 3; paper: 17 × 12 + 6 × 12 + 4 × 10.
+    assert_eq!(
+        got,
+        vec![
+            ("laptop".to_string(), 22, 113, true),
+            ("paper".to_string(), 27, 316, false),
+            ("smoke".to_string(), 19, 85, false),
+        ]
+    );
+    let text = squash(&e.ok(&["presets", "--config", s(&p)]));
+    assert_eq!(
+        text[0],
+        "preset chains runs N part-steps core-hours description"
+    );
+    assert!(text[1].starts_with("laptop* 22 113 128–1024 "), "{text:#?}");
+    assert!(
+        text[3].ends_with("smoke: every stage non-empty in seconds. Tiny N (box ≥ two interaction"),
+        "{text:#?}"
+    );
+}
+
+#[test]
+fn init_writes_a_campaign_that_loads_and_never_overwrites() {
+    let e = env();
+    let dir = e.dir.join("mine");
+    let out = e.ok(&["init", s(&dir)]);
+    let file = dir.join("pipeline.toml");
+    assert_eq!(
+        out,
+        format!(
+            "wrote {}\nnext: cd {} && jamming presets && jamming run --preset small\n",
+            file.display(),
+            dir.display()
+        )
+    );
+    let written = std::fs::read_to_string(&file).expect("written");
+    let template = std::fs::read_to_string(root().join("src/cli/init.toml")).expect("template");
+    assert_eq!(written, template);
+    let v: serde_json::Value =
+        serde_json::from_str(&e.ok(&["presets", "--config", s(&file), "--json"])).expect("json");
+    assert_eq!(v[0]["name"], "small");
+    assert_eq!(v[0]["chains"], 19);
+    // The base campaign and the preset both plan.
+    for args in [
+        vec!["run", "--config", s(&file), "--dry-run"],
+        vec![
+            "run",
+            "--config",
+            s(&file),
+            "--preset",
+            "small",
+            "--dry-run",
+        ],
+    ] {
+        e.ok(&args);
+    }
+    let again = e.jam(&["init", s(&dir)]);
+    assert_eq!(again.status.code(), Some(2));
+    assert_eq!(
+        String::from_utf8_lossy(&again.stderr),
+        format!(
+            "error: {}: already exists; `jamming init` does not overwrite (remove it or choose another DIR)\n",
+            file.display()
+        )
+    );
+    assert_eq!(std::fs::read_to_string(&file).expect("kept"), template);
+}
+
+#[test]
+fn slurm_dry_run_prices_jobs_requeues_and_the_critical_path() {
+    let e = env();
+    std::fs::create_dir_all(&e.store).expect("store");
+    // 1e4 particle-steps per core-second at the campaign's N = 16.
+    std::fs::write(
+        e.store.join("bench.json"),
+        r#"{"particle_steps_per_core_second": 1e4, "n": 16, "phi": 0.84, "gdot": 1e-4, "program_version": "", "created_at": 0}"#,
+    )
+    .expect("bench");
+    let c0 = good("tiny.toml");
+    let args = [
+        "run",
+        "--config",
+        s(&c0),
+        "--executor",
+        "slurm",
+        "--dry-run",
+        "--time",
+        "0:00:30",
+        "--signal-lead",
+        "10",
+        "--cpus-per-task",
+        "2",
+        "--mem",
+        "1G",
+    ];
+    let out = e.ok(&args);
+    let lines = squash(&out);
+    let at = lines
+        .iter()
+        .position(|l| l.starts_with("slurm dry run: nothing submitted ("))
+        .unwrap_or_else(|| panic!("{out}"));
+    assert!(
+        lines[at].ends_with("bundle 1, --cpus-per-task 2, --time 0:00:30, --mem 1G"),
+        "{out}"
+    );
+    assert!(lines[at + 1].starts_with("job array 1 (jm-sim-"), "{out}");
+    assert!(
+        lines[at + 1].ends_with("): 2 tasks of 1 chain(s) each"),
+        "{out}"
+    );
+    // Each chain: 43 000 steps × 16 = 688 000 particle-steps at 2 × 1e4/s
+    // = 34.4 s; 40 MiB + 16 KiB memory; 2 × 450 samples × 128 B + 2 × 16
+    // × 40 B × 2 ≤ 1 MiB of disk.
+    assert_eq!(
+        lines[at + 2],
+        "expected wall per task: 0:00:34 .. 0:00:34 (limit 0:00:30); memory per task ≈ 41 MiB (estimate); disk per task ≤ 1 MiB, all tasks ≤ 1 MiB"
+    );
+    // 30 s − 10 s lead = 20 s usable: one requeue each.
+    assert!(
+        lines[at + 3].starts_with("warning: 2 of 2 tasks of jm-sim-"),
+        "{out}"
+    );
+    assert!(
+        lines[at + 3].ends_with("cannot finish within --time 0:00:30 (minus the 10 s signal lead): they checkpoint and rely on requeues (up to 1 each, ~2 min in the queue per requeue); raise --time or --cpus-per-task"),
+        "{out}"
+    );
+    assert!(lines[at + 4].starts_with("job jm-ana-"), "{out}");
+    assert!(lines[at + 4].contains("after afterok:jm-sim-"), "{out}");
+    assert_eq!(
+        lines[at + 5],
+        "done in the store: 0 units; already queued: 0"
+    );
+    assert_eq!(
+        lines[at + 6],
+        "critical path: chain N=16 φ=0.82 seed=1: 6.880e5 particle-steps ≈ 0:00:34 wall at 2 CPUs (perfect scaling assumed (2x on 2 CPUs): the store's bench.json has no serial_share), then the analysis job"
+    );
+    // The scripts, and the same as JSON.
+    let mut with = args.to_vec();
+    with.push("--show-scripts");
+    let out = e.ok(&with);
+    assert_eq!(out.matches("---- sbatch script ----").count(), 2, "{out}");
+    assert!(out.contains("#SBATCH --time=0:00:30"), "{out}");
+    assert!(out.contains("#SBATCH --array=0-1"), "{out}");
+    let mut js = args.to_vec();
+    js.push("--json");
+    let v: serde_json::Value = serde_json::from_str(&e.ok(&js)).expect("json");
+    assert_eq!(v["jobs"][0]["tasks"], 2);
+    assert_eq!(v["jobs"][0]["requeue_tasks"], 2);
+    assert_eq!(v["jobs"][1]["kind"], "analysis");
+    assert_eq!(v["critical_path"]["particle_steps"], 688_000);
+    assert_eq!(v["serial_share"], serde_json::Value::Null);
+    assert_eq!(v["warnings"].as_array().map(Vec::len), Some(1));
+    // Nothing was submitted or written.
+    assert!(!e.store.join("slurm").exists());
+}
+
+#[test]
+fn a_bad_executor_is_refused_with_the_choices() {
+    let e = env();
+    let o = e.jam(&["run", "--executor", "pbs", "--dry-run"]);
+    assert_eq!(o.status.code(), Some(2));
+    let err = String::from_utf8_lossy(&o.stderr);
+    assert!(
+        err.contains("invalid value 'pbs' for '--executor <EXECUTOR>'")
+            && err.contains("[possible values: local, slurm]"),
+        "{err}"
+    );
+}
