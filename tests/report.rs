@@ -21,7 +21,6 @@ fn ink(png: &[u8]) -> f64 {
         .pixels()
         .filter(|p| p.0.iter().any(|&c| c < 200))
         .count();
-    #[allow(clippy::cast_precision_loss)]
     let f = dark as f64 / (f64::from(img.width()) * f64::from(img.height()));
     f
 }

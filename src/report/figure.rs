@@ -323,10 +323,8 @@ fn log_ticks(lo: f64, hi: f64) -> Vec<(f64, bool, Option<String>)> {
     if !(span.is_finite() && span > 0.0) {
         return out;
     }
-    #[allow(clippy::cast_possible_truncation)]
     let (k0, k1) = (lo.floor() as i32, hi.ceil() as i32);
     // At most ~8 decade labels, minor ticks only on axes under 12 decades.
-    #[allow(clippy::cast_possible_truncation)]
     let every = ((span / 8.0).ceil() as i32).max(1);
     for k in k0..=k1 {
         for m in 1..=9u8 {
@@ -362,14 +360,12 @@ fn log_label(v: f64, span: f64) -> String {
         return String::new();
     }
     let x = 10f64.powf(v);
-    #[allow(clippy::cast_possible_truncation)]
     let mag = x.log10().floor() as i32;
     let unit = 10f64.powi(mag - 1);
     short((x / unit).round() * unit)
 }
 
 fn pow10(k: f64) -> String {
-    #[allow(clippy::cast_possible_truncation)]
     let k = k as i64;
     let sup: String = k
         .to_string()

@@ -336,7 +336,6 @@ pub fn pm(v: f64, e: f64) -> String {
     if !(e.is_finite() && e > 0.0 && v.is_finite()) {
         return fmt_num(v);
     }
-    #[allow(clippy::cast_possible_truncation)]
     let mag = e.log10().floor() as i32;
     let decimals = (1 - mag).clamp(0, 12);
     let d = usize::try_from(decimals).unwrap_or(0);
@@ -905,7 +904,6 @@ fn window_fig(
             let xl = Ladder::new(sel.iter().map(|&i| x[i]));
             let k = xl.values().len();
             for (j, &xm) in xl.values().iter().enumerate() {
-                #[allow(clippy::cast_precision_loss)]
                 let shift = 10f64.powf(0.02 * (j as f64 - (k as f64 - 1.0) / 2.0));
                 let mut pts: Vec<Pt> = sel
                     .iter()

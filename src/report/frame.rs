@@ -143,7 +143,6 @@ impl Frame {
     /// A numeric column as f64 (integers and booleans convert; strings do not).
     #[must_use]
     pub fn f64s(&self, name: &str) -> Option<Vec<f64>> {
-        #[allow(clippy::cast_precision_loss)]
         match self.column(name)? {
             Column::F64(v) => Some(v.clone()),
             Column::I64(v) => Some(v.iter().map(|&x| x as f64).collect()),

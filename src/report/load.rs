@@ -57,7 +57,6 @@ pub fn campaign_of(config: &Config) -> Vec<(String, String)> {
         v.into_iter().map(fmt_num).collect::<Vec<_>>().join(", ")
     };
     if !config.chains.is_empty() {
-        #[allow(clippy::cast_precision_loss)]
         let ns: Vec<f64> = config.chains.iter().map(|c| c.n as f64).collect();
         add(&mut m, "N (configured)", list(ns, false));
         add(

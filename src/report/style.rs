@@ -35,7 +35,6 @@ impl Shape {
         let poly = |n: usize, phase: f64, rad: f64| -> Vec<(f64, f64)> {
             (0..n)
                 .map(|k| {
-                    #[allow(clippy::cast_precision_loss)]
                     let t = phase + std::f64::consts::TAU * k as f64 / n as f64;
                     (rad * t.cos(), -rad * t.sin())
                 })
@@ -76,7 +75,6 @@ impl Shape {
                     .collect()
             }
         };
-        #[allow(clippy::cast_possible_truncation)]
         pts.into_iter()
             .map(|(x, y)| (x.round() as i32, y.round() as i32))
             .collect()

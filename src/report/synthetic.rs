@@ -71,7 +71,6 @@ pub fn averages() -> Frame {
     let [phi, gdot, n, p, pe, s, se, mu, mue, bp, bpe, strain] = c;
     let bs: Vec<f64> = s.iter().zip(&gdot).map(|(s, g)| s / (g * g)).collect();
     let bse: Vec<f64> = bs.iter().map(|b| 0.01 * b).collect();
-    #[allow(clippy::cast_possible_truncation, clippy::cast_sign_loss)]
     let n_u: Vec<u64> = n.iter().map(|&v| v as u64).collect();
     let samples = vec![800u64; phi.len()];
     Frame::new()
@@ -110,7 +109,6 @@ fn windows(kind: &str) -> Frame {
                     // with the truth the averages were built from.
                     let d = (g / 5e-6).log10();
                     let os = if o == "p" { 1.0 } else { -1.0 };
-                    #[allow(clippy::cast_precision_loss)]
                     let jf = j as f64;
                     let (phi_j, q, z) =
                         (TRUTH.0 - 0.0001 * d, TRUTH.1 + 0.02 * d, TRUTH.2 + 0.01 * d);

@@ -321,7 +321,6 @@ pub fn chi2_quantile_95(k: usize) -> f64 {
     if k == 0 {
         return f64::NAN;
     }
-    #[allow(clippy::cast_precision_loss)] // small counts
     let k = k as f64;
     let z = 1.644_853_626_951_472_2; // Φ⁻¹(0.95)
     let c = 2.0 / (9.0 * k);

@@ -246,7 +246,6 @@ pub fn combine(values: &[Estimate]) -> Estimate {
         0.5 * (errs[m / 2 - 1] + errs[m / 2])
     };
     let spread = if m > 1 {
-        #[allow(clippy::cast_precision_loss)] // window counts are tiny
         let mf = m as f64;
         let avg = good.iter().map(|e| e.value).sum::<f64>() / mf;
         (good.iter().map(|e| (e.value - avg).powi(2)).sum::<f64>() / (mf - 1.0)).sqrt()
@@ -469,9 +468,7 @@ pub fn format_estimate(e: Estimate) -> String {
     }
     let mag = e.err.log10().floor();
     let lead = e.err / 10f64.powf(mag);
-    #[allow(clippy::cast_possible_truncation)] // log10 of a finite positive f64
     let digits = (-(mag as i32) + i32::from(lead < 2.0)).clamp(0, 12);
-    #[allow(clippy::cast_sign_loss)] // clamped to >= 0
     let d = digits as usize;
     format!("{:.d$} ± {:.d$}", e.value, e.err)
 }

@@ -55,7 +55,6 @@ impl Settings {
 /// The stage.
 pub struct FiniteSize;
 
-#[allow(clippy::cast_possible_truncation)] // counts fit in u64
 fn count(v: usize) -> u64 {
     v as u64
 }

@@ -228,7 +228,6 @@ pub(crate) fn explain_if_empty(t: &mut Table, rows: &[FitRow], n_averages: usize
     }
 }
 
-#[allow(clippy::cast_possible_truncation)] // counts fit in u64
 fn count(v: usize) -> u64 {
     v as u64
 }

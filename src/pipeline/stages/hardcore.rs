@@ -132,7 +132,6 @@ pub(crate) fn status_cols(c: Cols, outcomes: &[&Outcome]) -> Cols {
     )
 }
 
-#[allow(clippy::cast_possible_truncation)] // usize counts fit in u64
 fn count(v: usize) -> u64 {
     v as u64
 }

@@ -146,7 +146,6 @@ fn table(rows: &[(Variant, FitRow)]) -> Result<Table, TableError> {
             "points in the chosen fit",
             rows.iter()
                 .map(|(_, r)| {
-                    #[allow(clippy::cast_possible_truncation)] // a point count
                     let n = r.n_points() as u64;
                     n
                 })
@@ -197,7 +196,6 @@ fn table(rows: &[(Variant, FitRow)]) -> Result<Table, TableError> {
             "fits in the selection loop",
             rows.iter()
                 .map(|(_, r)| {
-                    #[allow(clippy::cast_possible_truncation)] // small counts
                     let n = r.n_fits as u64;
                     n
                 })
@@ -208,7 +206,6 @@ fn table(rows: &[(Variant, FitRow)]) -> Result<Table, TableError> {
             "of the two starts per selection (previous, re-seeded polynomial), how many reached the best χ²",
             rows.iter()
                 .map(|(_, r)| {
-                    #[allow(clippy::cast_possible_truncation)] // small counts
                     let n = r.starts_agreed as u64;
                     n
                 })

@@ -113,7 +113,6 @@ pub(crate) fn fitted_phi_j(t: &Table) -> Result<Option<f64>, TableError> {
 }
 
 fn row_table(r: &MuAtPhiJ) -> Result<Table, TableError> {
-    #[allow(clippy::cast_possible_truncation)] // a point count
     let n_points = r.n_points as u64;
     let c = Cols::new("mu_at_phiJ")
         .f(

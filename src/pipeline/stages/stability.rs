@@ -172,7 +172,6 @@ fn read_points(
     Ok(out)
 }
 
-#[allow(clippy::cast_possible_truncation)] // counts fit in u64
 fn count(v: usize) -> u64 {
     v as u64
 }
@@ -293,7 +292,6 @@ mod tests {
                 state = state
                     .wrapping_mul(6_364_136_223_846_793_005)
                     .wrapping_add(1_442_695_040_888_963_407);
-                #[allow(clippy::cast_precision_loss)]
                 let u = ((state >> 11) as f64) / ((1u64 << 53) as f64) - 0.5;
                 // Uniform on ±√3·1 %: standard deviation 1 %.
                 let noise = 1.0 + 0.01 * 3f64.sqrt() * 2.0 * u;

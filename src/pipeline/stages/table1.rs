@@ -287,7 +287,6 @@ fn table(rows: &[Table1Row]) -> Result<Table, TableError> {
         "fit windows combined",
         rows.iter()
             .map(|r| {
-                #[allow(clippy::cast_possible_truncation)] // a window count
                 let n = r.n_windows as u64;
                 n
             })

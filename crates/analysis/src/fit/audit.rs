@@ -192,7 +192,6 @@ pub fn format_pm(value: f64, err: f64) -> String {
     if !(err.is_finite() && err > 0.0) {
         return format!("{value:.4}");
     }
-    #[allow(clippy::cast_possible_truncation)] // |log10| of an f64 fits in i32
     let mag = err.log10().floor() as i32;
     let lead = err / 10f64.powi(mag);
     // Two significant digits when the error starts with 1 or 2, else one.
@@ -321,7 +320,6 @@ fn audit_one(
     let min_err = pts.iter().map(|p| p.1.err).fold(f64::INFINITY, f64::min);
     row.mean_err = if n >= 2 {
         let ss: f64 = pts.iter().map(|(_, e)| (e.value - row.mean).powi(2)).sum();
-        #[allow(clippy::cast_precision_loss)] // n ≤ a few dozen
         let scatter = (ss / (n - 1) as f64).sqrt();
         min_err.max(scatter)
     } else {
@@ -332,7 +330,6 @@ fn audit_one(
             .iter()
             .map(|(_, e)| ((e.value - row.mean) / e.err).powi(2))
             .sum();
-        #[allow(clippy::cast_precision_loss)] // n ≤ a few dozen
         let dof = (n - 1) as f64;
         row.chi2_const = chi2 / dof;
         let det = sw * swxx - swx * swx;

@@ -496,7 +496,6 @@ pub fn weighted_lm<M: PointModel + ?Sized>(
     } else {
         FitStatus::Converged { reason }
     };
-    #[allow(clippy::cast_precision_loss)] // counts are far below 2^52
     let chi2_dof = chi2 / (n_points - n_free) as f64;
     LmFit {
         n_points,

@@ -200,7 +200,6 @@ fn step_ok<M: ScalingModel + ?Sized>(
     n_free: usize,
     n_new: usize,
 ) -> bool {
-    #[allow(clippy::cast_precision_loss)] // counts ≪ 2⁵³
     let enough = n_new as f64 >= damping.min_points_per_param * n_free as f64;
     let small = model.index(super::model::Role::InvZnu).is_none_or(|k| {
         let e = sol.errors[k];
