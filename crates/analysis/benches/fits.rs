@@ -23,8 +23,7 @@ fn data(seed: u64, scale: f64) -> Vec<DataPoint> {
         let mut z = state;
         z = (z ^ (z >> 30)).wrapping_mul(0xBF58_476D_1CE4_E5B9);
         z = (z ^ (z >> 27)).wrapping_mul(0x94D0_49BB_1331_11EB);
-        let u = (((z ^ (z >> 31)) >> 11) as f64 + 0.5) / (1u64 << 53) as f64;
-        u
+        (((z ^ (z >> 31)) >> 11) as f64 + 0.5) / (1u64 << 53) as f64
     };
     let mut phis: Vec<f64> = (0..=16).map(|k| 0.838 + 0.0005 * f64::from(k)).collect();
     phis.extend((0..=30).map(|k| 0.842 + 0.0001 * f64::from(k)));
