@@ -21,8 +21,7 @@ fn ink(png: &[u8]) -> f64 {
         .pixels()
         .filter(|p| p.0.iter().any(|&c| c < 200))
         .count();
-    let f = dark as f64 / (f64::from(img.width()) * f64::from(img.height()));
-    f
+    dark as f64 / (f64::from(img.width()) * f64::from(img.height()))
 }
 
 /// Coloured (non-grey) pixels: data markers and curves; axes and text are

@@ -144,12 +144,7 @@ fn table(rows: &[(Variant, FitRow)]) -> Result<Table, TableError> {
         .u(
             "n_points",
             "points in the chosen fit",
-            rows.iter()
-                .map(|(_, r)| {
-                    let n = r.n_points() as u64;
-                    n
-                })
-                .collect(),
+            rows.iter().map(|(_, r)| r.n_points() as u64).collect(),
         )
         .f(
             "chi2_dof",
@@ -195,20 +190,14 @@ fn table(rows: &[(Variant, FitRow)]) -> Result<Table, TableError> {
             "n_fits",
             "fits in the selection loop",
             rows.iter()
-                .map(|(_, r)| {
-                    let n = r.n_fits as u64;
-                    n
-                })
+                .map(|(_, r)| r.n_fits as u64)
                 .collect(),
         )
         .u(
             "starts_agreed",
             "of the two starts per selection (previous, re-seeded polynomial), how many reached the best χ²",
             rows.iter()
-                .map(|(_, r)| {
-                    let n = r.starts_agreed as u64;
-                    n
-                })
+                .map(|(_, r)| r.starts_agreed as u64)
                 .collect(),
         )
         .done()

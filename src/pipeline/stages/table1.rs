@@ -285,12 +285,7 @@ fn table(rows: &[Table1Row]) -> Result<Table, TableError> {
     c = c.u(
         "n_windows",
         "fit windows combined",
-        rows.iter()
-            .map(|r| {
-                let n = r.n_windows as u64;
-                n
-            })
-            .collect(),
+        rows.iter().map(|r| r.n_windows as u64).collect(),
     );
     let outcomes: Vec<&Outcome> = rows.iter().map(|r| &r.outcome).collect();
     status_cols(c, &outcomes)
