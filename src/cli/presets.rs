@@ -115,16 +115,21 @@ pub fn run(_global: &Global, args: Args) -> anyhow::Result<()> {
         outln!(
             "{:<10} {:>7} {:>6} {:>15} {:>11.3e} {:>11.3}  {}",
             shown,
-            r["chains"],
-            r["runs"],
+            r["chains"].as_u64().unwrap_or(0),
+            r["runs"].as_u64().unwrap_or(0),
             format!("{}–{}", r["n_min"], r["n_max"]),
             r["particle_steps"].as_f64().unwrap_or(0.0),
             r["core_hours"].as_f64().unwrap_or(0.0),
             r["description"].as_str().unwrap_or("")
         );
     }
+    let default = if names.iter().any(|n| n == "laptop") {
+        "* the default (`jamming run` without --preset). "
+    } else {
+        "No default: `jamming run` without --preset runs the base tables. "
+    };
     outln!(
-        "* the default (`jamming run` without --preset). Core-hours at [cost] of {} ({:.2e} particle-steps/core-s); `run --preset NAME --dry-run` prices with bench.json",
+        "{default}Core-hours at [cost] of {} ({:.2e} particle-steps/core-s); `run --preset NAME --dry-run` prices with bench.json",
         args.config.display(),
         super::run::load(&args.config, names.first().map(String::as_str))?
             .cost
