@@ -165,13 +165,7 @@ fn table(rows: &[(Variant, FitRow)]) -> Result<Table, TableError> {
         .u(
             "n_points",
             "points in the chosen fit",
-            rows.iter()
-                .map(|(_, r)| {
-                    #[allow(clippy::cast_possible_truncation)] // a point count
-                    let n = r.n_points() as u64;
-                    n
-                })
-                .collect(),
+            rows.iter().map(|(_, r)| r.n_points() as u64).collect(),
         )
         .f(
             "chi2_dof",
@@ -227,22 +221,14 @@ fn table(rows: &[(Variant, FitRow)]) -> Result<Table, TableError> {
             "n_fits",
             "fits in the selection loop",
             rows.iter()
-                .map(|(_, r)| {
-                    #[allow(clippy::cast_possible_truncation)] // small counts
-                    let n = r.n_fits as u64;
-                    n
-                })
+                .map(|(_, r)| r.n_fits as u64)
                 .collect(),
         )
         .u(
             "starts_agreed",
             "of the two starts per selection (previous, re-seeded polynomial), how many reached the best χ²",
             rows.iter()
-                .map(|(_, r)| {
-                    #[allow(clippy::cast_possible_truncation)] // small counts
-                    let n = r.starts_agreed as u64;
-                    n
-                })
+                .map(|(_, r)| r.starts_agreed as u64)
                 .collect(),
         )
         .done()
