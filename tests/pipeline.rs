@@ -291,26 +291,84 @@ fn deleting_an_artefact_recomputes_it_and_nothing_downstream() {
     verify_clean(&e);
 }
 
+/// A key whose lock another process holds and whose run is not yet in the
+/// store: a stage run in progress (the runner holds a key's lock from the
+/// decision to compute it until its primary table is written).
+fn run_in_progress(store: &Path) -> Option<String> {
+    let locks = std::fs::read_dir(store.join("locks")).ok()?;
+    for f in locks.flatten() {
+        let name = f.file_name().to_string_lossy().to_string();
+        let Some(key) = name.strip_suffix(".lock") else {
+            continue;
+        };
+        if name.starts_with('.') || name.starts_with("campaign.") {
+            continue;
+        }
+        let Ok(file) = std::fs::OpenOptions::new().write(true).open(f.path()) else {
+            continue;
+        };
+        if file.try_lock().is_ok() {
+            continue;
+        }
+        let done = std::fs::read_dir(store)
+            .ok()?
+            .flatten()
+            .any(|d| d.path().join(format!("{key}.parquet")).is_file());
+        if !done {
+            return Some(key.to_string());
+        }
+    }
+    None
+}
+
 #[test]
 fn kill_9_at_random_moments_then_rerun_gives_the_uninterrupted_tables() {
+    use std::os::unix::process::ExitStatusExt;
     let reference = env();
     let cfg = good("medium.toml");
     reference.run(&cfg);
     let want = reference.tables();
 
     let e = env();
-    // Fixed "random" moments (ms) so a failure reproduces.
-    for ms in [120u64, 450, 260, 800, 60, 1300] {
+    // Fixed "random" moments (ms) so a failure reproduces. Each kill waits
+    // at least that long, then for a stage run in progress (a held key lock
+    // on a key not yet in the store), and lands at once: every kill
+    // interrupts work, so the test cannot pass vacuously on a fast machine.
+    let mut interrupted = Vec::new();
+    for ms in [120u64, 300, 60, 450, 30, 200] {
         let mut child = e
             .cmd(&["run", "--config", cfg.to_str().expect("utf8")])
             .stdout(Stdio::null())
             .stderr(Stdio::null())
             .spawn()
             .expect("spawn");
-        std::thread::sleep(Duration::from_millis(ms));
+        let t0 = Instant::now();
+        let key = loop {
+            if let Some(status) = child.try_wait().expect("try_wait") {
+                panic!(
+                    "kill {}: the run ended ({status}) before a kill could land mid-run after {ms} ms; \
+                     make the campaign longer",
+                    interrupted.len() + 1
+                );
+            }
+            if t0.elapsed() >= Duration::from_millis(ms)
+                && let Some(k) = run_in_progress(&e.store)
+            {
+                break k;
+            }
+            std::thread::sleep(Duration::from_millis(1));
+        };
         let _ = child.kill(); // SIGKILL on Unix
-        let _ = child.wait();
+        let status = child.wait().expect("wait");
+        assert_eq!(
+            status.signal(),
+            Some(9),
+            "kill {}: the process was not killed mid-run ({status})",
+            interrupted.len() + 1
+        );
+        interrupted.push(key);
     }
+    assert_eq!(interrupted.len(), 6);
     e.run(&cfg);
     verify_clean(&e);
     assert_eq!(

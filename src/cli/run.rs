@@ -145,6 +145,9 @@ impl Observer for Bars {
             self.overall.set_message(format!("{stage} {label}"));
         }
     }
+    fn warning(&self, message: &str) {
+        self.multi.suspend(|| eprintln!("warning: {message}"));
+    }
 }
 
 pub fn run(global: &Global, args: Args) -> anyhow::Result<()> {

@@ -1,10 +1,11 @@
 //! `jamming store ls|verify|gc|show`.
 
-use std::collections::BTreeSet;
+use std::collections::{BTreeMap, BTreeSet};
 use std::path::PathBuf;
 
+use jamming::error::BadInput;
 use jamming::pipeline::{Options, Runner, Silent};
-use jamming::store::Store;
+use jamming::store::{GcPlan, Store, StoreError};
 
 use super::Global;
 
@@ -18,16 +19,32 @@ pub enum Command {
         #[arg(long)]
         hashes: bool,
     },
-    /// Re-hash every artefact against its recorded content hash and key.
-    Verify,
-    /// Remove artefacts the plan of a config does not refer to.
+    /// Re-hash every artefact against the bytes written, its recorded
+    /// content hash and key; report missing companion files.
+    Verify {
+        /// Move every damaged run (and orphaned companion table) to
+        /// `<store>/quarantine/`, so the next `jamming run` recomputes it.
+        #[arg(long)]
+        repair: bool,
+    },
+    /// Remove artefacts that no preset of a config refers to.
+    ///
+    /// By default every preset of the file is kept; `--only-preset P` keeps
+    /// P's alone. Refuses to remove more than half of the store unless
+    /// `--yes` or a preset is named. Keys a running campaign holds are kept.
     Gc {
         /// The campaign whose artefacts are kept.
         #[arg(long, default_value = "pipeline.toml")]
         config: PathBuf,
-        /// Preset.
+        /// Keep only this preset's artefacts (naming it is the confirmation).
+        #[arg(long, visible_alias = "preset", value_name = "P")]
+        only_preset: Option<String>,
+        /// Print what would go and what stays, per stage; remove nothing.
         #[arg(long)]
-        preset: Option<String>,
+        dry_run: bool,
+        /// Remove even when that is more than half of the store.
+        #[arg(long)]
+        yes: bool,
     },
     /// Print one artefact's table (polars) and provenance.
     Show {
@@ -57,8 +74,8 @@ pub fn run(global: &Global, cmd: Command) -> anyhow::Result<()> {
                 );
             }
         }
-        Command::Verify => {
-            let rep = store.verify()?;
+        Command::Verify { repair } => {
+            let rep = store.verify().map_err(bad_store)?;
             for p in &rep.problems {
                 println!("BAD {p}");
             }
@@ -68,22 +85,89 @@ pub fn run(global: &Global, cmd: Command) -> anyhow::Result<()> {
                     l.display()
                 );
             }
+            if rep.without_manifest > 0 {
+                println!(
+                    "{} runs have no manifest (written before manifests): checked by decoding; \
+                     the next `jamming run` that reuses them records one",
+                    rep.without_manifest
+                );
+            }
             println!("{} files verified, {} problems", rep.ok, rep.problems.len());
-            if !rep.problems.is_empty() {
-                anyhow::bail!("store {} failed verification", store.root().display());
+            if repair && !rep.problems.is_empty() {
+                let moved = store.repair(&rep)?;
+                for m in &moved {
+                    println!("quarantined {}", m.display());
+                }
+                println!(
+                    "repaired: {} damaged runs and {} orphaned tables moved to {} ({} files); \
+                     `jamming run` recomputes them",
+                    rep.damaged.len(),
+                    rep.orphans.len(),
+                    store.root().join("quarantine").display(),
+                    moved.len()
+                );
+            } else if !rep.problems.is_empty() {
+                anyhow::bail!(
+                    "store {} failed verification (`jamming store verify --repair` quarantines the damaged runs)",
+                    store.root().display()
+                );
             }
         }
-        Command::Gc { config, preset } => {
-            let config = super::run::load(&config, preset.as_deref())?;
-            let opts = Options {
-                threads: 1,
-                reports: global.reports.clone(),
+        Command::Gc {
+            config,
+            only_preset,
+            dry_run,
+            yes,
+        } => {
+            store.require_existing().map_err(bad_store)?;
+            let presets = match &only_preset {
+                Some(p) => vec![Some(p.clone())],
+                None => all_presets(&config),
             };
-            let plan = Runner::new(&store, &config, opts, &Silent)
-                .plan()
-                .map_err(super::run::classify)?;
-            let live: BTreeSet<String> = plan.items.iter().filter_map(|i| i.key.clone()).collect();
-            let removed = store.gc(&live)?;
+            let mut live: BTreeSet<String> = BTreeSet::new();
+            for p in &presets {
+                let config = super::run::load(&config, p.as_deref())?;
+                let opts = Options {
+                    threads: 1,
+                    reports: global.reports.clone(),
+                };
+                let plan = Runner::new(&store, &config, opts, &Silent)
+                    .plan()
+                    .map_err(super::run::classify)?;
+                live.extend(plan.items.iter().filter_map(|i| i.key.clone()));
+            }
+            let kept_for = match &only_preset {
+                Some(p) => format!("preset `{p}` of {}", config.display()),
+                None => format!(
+                    "every preset of {} ({})",
+                    config.display(),
+                    presets
+                        .iter()
+                        .map(|p| p.as_deref().unwrap_or("(base)"))
+                        .collect::<Vec<_>>()
+                        .join(", ")
+                ),
+            };
+            let plan = store.gc_plan(&live)?;
+            print_gc_plan(&plan, &kept_for);
+            let (go, all) = artefact_share(&plan);
+            if dry_run {
+                println!("dry run: nothing removed");
+                return Ok(());
+            }
+            if !yes && only_preset.is_none() && (2 * go.0 > all.0 || 2 * go.1 > all.1) {
+                return Err(anyhow::Error::new(BadInput::wrap(Refused(format!(
+                    "gc would remove {} of the {} artefact files ({} of {} bytes) in {}: more than half, \
+                     so nothing was removed. Check with `--dry-run`, then pass `--yes`, or name the \
+                     campaign to keep with `--only-preset P`",
+                    go.0,
+                    all.0,
+                    go.1,
+                    all.1,
+                    store.root().display()
+                )))));
+            }
+            let removed = store.gc_apply(&plan)?;
             for r in &removed {
                 println!("removed {}", r.display());
             }
@@ -115,4 +199,77 @@ pub fn run(global: &Global, cmd: Command) -> anyhow::Result<()> {
         }
     }
     Ok(())
+}
+
+/// `gc` refused to act without confirmation (exit 2: the arguments decide).
+#[derive(Debug, thiserror::Error)]
+#[error("{0}")]
+struct Refused(String);
+
+/// A missing store is bad input (a mistyped `--store`): exit 2.
+fn bad_store(e: StoreError) -> anyhow::Error {
+    match e {
+        e @ StoreError::NoStore { .. } => anyhow::Error::new(BadInput::wrap(e)),
+        other => anyhow::Error::new(other),
+    }
+}
+
+/// Every preset the file defines (or the base alone when it defines none).
+fn all_presets(config: &std::path::Path) -> Vec<Option<String>> {
+    // Parse errors are reported by `load` with file and field.
+    let names = jamming::store::read_text(config)
+        .ok()
+        .and_then(|t| toml::from_str::<toml::Value>(&t).ok())
+        .map(|v| jamming::pipeline::config::presets(&v))
+        .unwrap_or_default();
+    if names.is_empty() {
+        vec![None]
+    } else {
+        names.into_iter().map(Some).collect()
+    }
+}
+
+/// (files, bytes) of artefact tables to remove, and in the whole store.
+fn artefact_share(plan: &GcPlan) -> ((usize, u64), (usize, u64)) {
+    let sum = |it: &mut dyn Iterator<Item = &jamming::store::GcItem>| {
+        it.filter(|i| i.artefact)
+            .fold((0usize, 0u64), |(n, b), i| (n + 1, b + i.bytes))
+    };
+    let go = sum(&mut plan.remove.iter());
+    let keep = sum(&mut plan.keep.iter());
+    (go, (go.0 + keep.0, go.1 + keep.1))
+}
+
+/// Per stage: files and bytes that go, files and bytes that stay.
+fn print_gc_plan(plan: &GcPlan, kept_for: &str) {
+    let mut by: BTreeMap<&str, [(usize, u64); 2]> = BTreeMap::new();
+    for (k, items) in [(0, &plan.remove), (1, &plan.keep)] {
+        for i in items {
+            let e = &mut by.entry(i.stage.as_str()).or_default()[k];
+            e.0 += 1;
+            e.1 += i.bytes;
+        }
+    }
+    println!("gc keeps the artefacts of {kept_for}");
+    println!(
+        "{:<16} {:>8} {:>12} {:>8} {:>12}",
+        "stage", "remove", "bytes", "keep", "bytes"
+    );
+    for (stage, [go, keep]) in &by {
+        println!(
+            "{:<16} {:>8} {:>12} {:>8} {:>12}",
+            stage, go.0, go.1, keep.0, keep.1
+        );
+    }
+    let (go, all) = artefact_share(plan);
+    println!(
+        "to remove: {} of {} artefact files, {} of {} bytes",
+        go.0, all.0, go.1, all.1
+    );
+    if !plan.held.is_empty() {
+        println!(
+            "kept because a running process holds them: {} keys",
+            plan.held.len()
+        );
+    }
 }

@@ -31,7 +31,7 @@ use stages::{Context, DynStage, StageError, averages, import, simulate, trim};
 
 use crate::sim::{Init, Length, RunSpec, Simulation, StatePoint};
 use crate::store::{
-    InputHash, InputRef, KeyError, Params, ProgramId, RunRecord, Store, StoreError, Table,
+    Health, InputHash, InputRef, KeyError, Params, ProgramId, RunRecord, Store, StoreError, Table,
     TableError, key,
 };
 
@@ -188,6 +188,9 @@ pub trait Observer: Sync {
     fn sim_finished(&self, _id: &str) {}
     /// A stage run was decided: `ran` true if computed, false if reused.
     fn stage_done(&self, _stage: &str, _label: &str, _ran: bool) {}
+    /// Something the user must hear about that did not stop the run (a
+    /// damaged artefact moved to the quarantine and recomputed).
+    fn warning(&self, _message: &str) {}
 }
 
 /// An observer that ignores everything.
@@ -310,7 +313,9 @@ impl<'a> Runner<'a> {
     }
 
     fn status_of(&self, stage: &str, key: &str) -> Result<Status, PipelineError> {
-        if !self.store.exists(stage, key) {
+        // Planning only reads: a damaged run is simply "to run" here; the
+        // runner quarantines it when it gets there (`present`).
+        if self.store.check_run(stage, key)? != Health::Good {
             return Ok(Status::ToRun);
         }
         let prov = self.store.provenance(stage, key)?;
@@ -578,6 +583,76 @@ impl<'a> Runner<'a> {
         Ok(h)
     }
 
+    /// True when `stage/key` is in the store and every file of it is what
+    /// was written. A damaged run is moved to the quarantine (run-log line,
+    /// warning naming the file and what was wrong) and reported absent, so
+    /// the caller recomputes it; by early cutoff nothing downstream reruns
+    /// when the recomputed content is the same. A good run written before
+    /// manifests gets one here.
+    fn present(&self, stage: &str, key: &str, label: &str) -> Result<bool, PipelineError> {
+        match self.store.check_run(stage, key)? {
+            Health::Missing => Ok(false),
+            Health::Good => {
+                self.store.adopt(stage, key);
+                Ok(true)
+            }
+            Health::Damaged(damages) => {
+                let moved = self.store.quarantine(stage, key, label, &damages)?;
+                let what: Vec<String> = damages.iter().map(ToString::to_string).collect();
+                self.observer.warning(&format!(
+                    "damaged artefact {}; moved the run's {} files to {}; recomputing {stage} {}",
+                    what.join("; "),
+                    moved.len(),
+                    self.store.root().join("quarantine").join(stage).display(),
+                    if label.is_empty() { key } else { label },
+                ));
+                Ok(false)
+            }
+        }
+    }
+
+    /// The simulation of run `k` resumed from its checkpoint, if one is
+    /// there and usable. A damaged, foreign or unfitting checkpoint is moved
+    /// to the quarantine with a warning, and the run starts again from its
+    /// initial state (the previous run's configuration, itself checked):
+    /// the last good state.
+    fn resume_from_checkpoint(
+        &self,
+        k: &str,
+        label: &str,
+        spec: &RunSpec,
+    ) -> Result<Option<Simulation>, PipelineError> {
+        let Some(bytes) = self.store.read_checkpoint(k)? else {
+            return Ok(None);
+        };
+        let path = self.store.checkpoint_path(k);
+        let why = match crate::store::checkpoint::decode(&bytes, &path.display().to_string()) {
+            Err(e) => e.to_string(),
+            Ok((_, tag)) if tag != k => format!("it belongs to run {tag}, not {k}"),
+            Ok((ck, _)) => match Simulation::resume(spec.clone(), ck) {
+                Ok(sim) => return Ok(Some(sim)),
+                Err(e) => format!("it does not fit this run: {e}"),
+            },
+        };
+        let to = self
+            .store
+            .quarantine_file(&path, "checkpoints", k, label, &why)?;
+        self.observer.warning(&format!(
+            "unusable checkpoint {}: {why}; moved to {}; {label} restarts from its initial state",
+            path.display(),
+            to.map_or_else(|| "(already gone)".into(), |t| t.display().to_string()),
+        ));
+        Ok(None)
+    }
+
+    /// Holds the plan's keys against `gc` for as long as the value lives.
+    fn hold_campaign(&self) -> Result<crate::store::CampaignLock, PipelineError> {
+        let plan = self.plan()?;
+        let keys: std::collections::BTreeSet<String> =
+            plan.items.iter().filter_map(|i| i.key.clone()).collect();
+        Ok(self.store.campaign_lock(&keys)?)
+    }
+
     fn reuse(&self, stage: &str, key: &str, label: &str) -> Result<(), PipelineError> {
         self.store.log("reused", stage, key, label, 0.0)?;
         self.reused.fetch_add(1, Ordering::Relaxed);
@@ -598,7 +673,7 @@ impl<'a> Runner<'a> {
             let start_strain;
             {
                 let _lock = self.store.lock(&k)?;
-                if self.store.exists(simulate::NAME, &k) {
+                if self.present(simulate::NAME, &k, &label)? {
                     self.reuse(simulate::NAME, &k, &label)?;
                     start_strain = None;
                 } else {
@@ -644,12 +719,7 @@ impl<'a> Runner<'a> {
                     // Resume from this key's checkpoint when a killed run
                     // left one (bit-identical continuation, engine contract);
                     // an unreadable or foreign checkpoint is ignored.
-                    let resumed = self
-                        .store
-                        .read_checkpoint(&k)?
-                        .and_then(|b| crate::store::checkpoint::decode(&b, &k).ok())
-                        .filter(|(_, tag)| *tag == k)
-                        .and_then(|(ck, _)| Simulation::resume(spec.clone(), ck).ok());
+                    let resumed = self.resume_from_checkpoint(&k, &label, &spec)?;
                     let mut sim = match resumed {
                         Some(sim) => {
                             self.store.log("resumed", simulate::NAME, &k, &label, 0.0)?;
@@ -727,7 +797,7 @@ impl<'a> Runner<'a> {
             }];
             let tk = self.key_of(&label, trim::NAME, trim::VERSION, &self.trim_params(), &tin)?;
             let _lock = self.store.lock(&tk)?;
-            if self.store.exists(trim::NAME, &tk) {
+            if self.present(trim::NAME, &tk, &label)? {
                 self.reuse(trim::NAME, &tk, &label)?;
             } else {
                 let t0 = Instant::now();
@@ -855,7 +925,7 @@ impl<'a> Runner<'a> {
         }
         let k = self.key_of(st.name(), st.name(), st.version(), params, &inputs)?;
         let _lock = self.store.lock(&k)?;
-        if self.store.exists(st.name(), &k) {
+        if self.present(st.name(), &k, "")? {
             self.reuse(st.name(), &k, "")?;
             let (tables, prov) = self.store.read_output(st.name(), &k)?;
             return Ok((k, prov.output_hash, tables));
@@ -893,6 +963,9 @@ impl<'a> Runner<'a> {
             let imp = {
                 let (k, _) = import_key(&crate::store::csv::read_averages(csv)?)?;
                 let _lock = self.store.lock(&k)?;
+                // A damaged import is quarantined here (with a warning) and
+                // imported again from the CSV.
+                self.present(import::NAME, &k, &csv.display().to_string())?;
                 import_csv(self.store, csv)?
             };
             if imp.new {
@@ -926,7 +999,7 @@ impl<'a> Runner<'a> {
             &inputs,
         )?;
         let _lock = self.store.lock(&k)?;
-        if self.store.exists(averages::NAME, &k) {
+        if self.present(averages::NAME, &k, "")? {
             self.reuse(averages::NAME, &k, "")?;
         } else {
             let t0 = Instant::now();
@@ -994,6 +1067,7 @@ impl<'a> Runner<'a> {
     /// Runs everything locally.
     pub fn run_all(&self) -> Result<Summary, PipelineError> {
         let t0 = Instant::now();
+        let _held = self.hold_campaign()?;
         let chains = if self.config.source.is_none() {
             let refs: Vec<&Chain> = self.config.chains.iter().collect();
             Some(self.run_chains(&refs)?)
@@ -1009,6 +1083,7 @@ impl<'a> Runner<'a> {
     /// are missing run first). Used by `jamming exec` on cluster nodes.
     pub fn run_unit(&self, unit: &str) -> Result<Summary, PipelineError> {
         let t0 = Instant::now();
+        let _held = self.hold_campaign()?;
         if let Some(ch) = self.config.chains.iter().find(|c| c.id() == unit) {
             let pool = rayon::ThreadPoolBuilder::new()
                 .num_threads(self.opts.threads.max(1))
@@ -1090,7 +1165,15 @@ pub fn import_csv(store: &Store, csv: &std::path::Path) -> Result<Imported, Pipe
     let rows = crate::store::csv::read_averages(csv)?;
     let (k, t) = import_key(&rows)?;
     let label = csv.display().to_string();
-    let new = !store.exists(import::NAME, &k);
+    // A damaged import is quarantined and imported again from the CSV.
+    let new = match store.check_run(import::NAME, &k)? {
+        Health::Good => false,
+        Health::Missing => true,
+        Health::Damaged(d) => {
+            store.quarantine(import::NAME, &k, &label, &d)?;
+            true
+        }
+    };
     if new {
         let rec = RunRecord {
             stage: import::NAME.into(),

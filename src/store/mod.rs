@@ -7,10 +7,18 @@
 //!   tables of the same run sit beside it as `<stage>/<key>.<table>.parquet`
 //!   and are written *before* the primary, so a killed run never looks
 //!   complete.
+//!   Between the companions and the primary the writer puts
+//!   `<stage>/<key>.manifest.json`: every file's size and blake3 as written
+//!   ([`integrity`]), which every reuse checks before trusting the run.
 //! - `checkpoints/<key>.ckpt` — resumable state of a long simulation.
 //! - `locks/<key>.lock` — advisory locks that only avoid duplicated work;
 //!   correctness comes from content addressing plus atomic renames.
-//! - `log.jsonl` — the run log: one JSON object per `ran`/`reused` event.
+//!   `locks/campaign.<pid>.<n>.lock` — held by a running campaign, listing
+//!   the keys it needs, so `gc` leaves them alone.
+//! - `quarantine/<stage>/<file>.<stamp>` — damaged files moved aside (never
+//!   deleted by the program); the run log says what was wrong.
+//! - `log.jsonl` — the run log: one JSON object per `ran`/`reused`/
+//!   `resumed`/`quarantined` event.
 //!
 //! **Invariant:** every file is written with [`atomic::write_atomic`] (or, for
 //! the log, one `O_APPEND` write per line), so a kill at any moment leaves
@@ -20,15 +28,19 @@ pub mod atomic;
 pub mod checkpoint;
 pub mod configuration;
 pub mod csv;
+pub mod integrity;
 pub mod key;
 pub mod parquet;
 pub mod table;
 pub mod timeseries;
 
-use std::collections::BTreeMap;
+use std::collections::{BTreeMap, BTreeSet};
 use std::fs::{self, File, OpenOptions};
 use std::io::Write;
 use std::path::{Path, PathBuf};
+use std::sync::{Arc, Mutex};
+
+pub use integrity::{Damage, Health};
 
 pub use key::{InputHash, KeyError, Params};
 pub use parquet::{InputRef, Provenance};
@@ -68,6 +80,22 @@ pub enum StoreError {
         path: PathBuf,
         /// What is wrong.
         reason: String,
+    },
+    /// A stored file is not what was written (see [`integrity`]).
+    #[error(
+        "{path}: {what} (`jamming run` quarantines and recomputes it; `jamming store verify --repair` quarantines it)"
+    )]
+    Damaged {
+        /// The file.
+        path: PathBuf,
+        /// What is wrong.
+        what: String,
+    },
+    /// The store directory does not exist (a mistyped `--store`?).
+    #[error("no store at {root}: the directory does not exist")]
+    NoStore {
+        /// The root given.
+        root: PathBuf,
     },
     /// A stage output without its primary table, or with two tables of one name.
     #[error("stage `{stage}` output is malformed: {reason}")]
@@ -169,6 +197,9 @@ pub struct LogEvent {
     /// Unix seconds.
     #[serde(default)]
     pub t: u64,
+    /// For `quarantined`: what was wrong and where the files went.
+    #[serde(default, skip_serializing_if = "String::is_empty")]
+    pub detail: String,
 }
 
 /// An entry of `store ls`.
@@ -193,6 +224,13 @@ pub struct VerifyReport {
     pub problems: Vec<String>,
     /// Temp files left by killed writers (harmless; `gc` removes them).
     pub leftovers: Vec<PathBuf>,
+    /// Runs with at least one damaged or missing file (what `--repair`
+    /// quarantines): stage, key, damages.
+    pub damaged: Vec<(String, String, Vec<Damage>)>,
+    /// Companion tables whose primary is missing (interrupted writes).
+    pub orphans: Vec<PathBuf>,
+    /// Runs written before manifests, checked logically only.
+    pub without_manifest: usize,
 }
 
 /// A held advisory lock on one key; released on drop (and by the OS when
@@ -200,6 +238,78 @@ pub struct VerifyReport {
 #[derive(Debug)]
 pub struct KeyLock {
     _file: File,
+}
+
+/// A running campaign's hold on the keys it needs: `gc` keeps them, and any
+/// file written after the hold was taken (keys the plan could not know yet).
+/// Released on drop or by the OS when the process dies.
+#[derive(Debug)]
+pub struct CampaignLock {
+    file: Option<File>,
+    path: PathBuf,
+}
+
+impl Drop for CampaignLock {
+    fn drop(&mut self) {
+        // Unlink while still holding the lock, so `gc` never sees a file
+        // that is neither held nor stale.
+        let _ = fs::remove_file(&self.path);
+        self.file.take();
+    }
+}
+
+/// One file `gc` would remove or keep.
+#[derive(Debug, Clone)]
+pub struct GcItem {
+    /// Stage directory (or `checkpoints`, `locks`).
+    pub stage: String,
+    /// Key the file belongs to (empty for campaign locks).
+    pub key: String,
+    /// The file.
+    pub path: PathBuf,
+    /// Its size.
+    pub bytes: u64,
+    /// True for a stage run's Parquet table (what "half the store" counts).
+    pub artefact: bool,
+}
+
+/// What `gc` would do: nothing is removed until [`Store::gc_apply`].
+#[derive(Debug, Clone, Default)]
+pub struct GcPlan {
+    /// Files to remove.
+    pub remove: Vec<GcItem>,
+    /// Files kept.
+    pub keep: Vec<GcItem>,
+    /// Keys kept only because a running process holds them (a key lock or
+    /// a campaign lock).
+    pub held: BTreeSet<String>,
+}
+
+static SEQ: std::sync::atomic::AtomicU64 = std::sync::atomic::AtomicU64::new(0);
+
+fn seq() -> u64 {
+    SEQ.fetch_add(1, std::sync::atomic::Ordering::Relaxed)
+}
+
+fn decode_reason(e: &parquet::ParquetError) -> String {
+    match e {
+        parquet::ParquetError::Decode { reason, .. } => reason.clone(),
+        parquet::ParquetError::Open { source, .. } => source.to_string(),
+        other => other.to_string(),
+    }
+}
+
+/// The key a file name in a stage directory belongs to (temp files
+/// `.<key>.….tmp.<pid>.<n>` included).
+fn key_of_name(name: &str) -> &str {
+    name.trim_start_matches('.')
+        .split('.')
+        .next()
+        .unwrap_or_default()
+}
+
+fn is_temp(name: &str) -> bool {
+    name.starts_with('.') && name.contains(".tmp.")
 }
 
 fn unix_now() -> u64 {
@@ -230,18 +340,38 @@ pub struct BenchRecord {
 
 /// The store at a root directory. Opening creates nothing: a command that
 /// fails on bad input leaves the store exactly as it was.
+///
+/// Runs found good are remembered for the life of the value (and its
+/// clones), so planning, running and reporting in one process hash each
+/// file once; the flag says whether the run has a manifest.
 #[derive(Debug, Clone)]
 pub struct Store {
     root: PathBuf,
+    verified: Arc<Mutex<BTreeMap<(String, String), bool>>>,
 }
 
-const RESERVED: [&str; 2] = ["checkpoints", "locks"];
+const RESERVED: [&str; 3] = ["checkpoints", "locks", "quarantine"];
 
 impl Store {
     /// The store under `root`.
     #[must_use]
     pub fn open(root: impl Into<PathBuf>) -> Self {
-        Store { root: root.into() }
+        Store {
+            root: root.into(),
+            verified: Arc::default(),
+        }
+    }
+
+    /// Errors with [`StoreError::NoStore`] unless the root is a directory:
+    /// for commands that only make sense on an existing store.
+    pub fn require_existing(&self) -> Result<(), StoreError> {
+        if self.root.is_dir() {
+            Ok(())
+        } else {
+            Err(StoreError::NoStore {
+                root: self.root.clone(),
+            })
+        }
     }
 
     /// The root directory.
@@ -312,8 +442,17 @@ impl Store {
         self.primary_path(stage, key).is_file()
     }
 
-    /// Writes a stage output: extra tables first, the primary (the first
-    /// table) last, each atomically. Returns the output hash.
+    /// Path of a run's manifest ([`integrity`]).
+    #[must_use]
+    pub fn manifest_path(&self, stage: &str, key: &str) -> PathBuf {
+        self.root.join(stage).join(format!("{key}.manifest.json"))
+    }
+
+    /// Writes a stage output: extra tables first, then the manifest, the
+    /// primary (the first table) last, each atomically. Returns the output
+    /// hash. When a write fails (full disk, I/O error, read-only store) the
+    /// files this call already wrote are removed again, so a failed write
+    /// leaves the store as it was.
     pub fn write_output(
         &self,
         rec: &RunRecord,
@@ -336,6 +475,7 @@ impl Store {
         let out_hash = output_hash(tables);
         let params = key::params_json(&rec.params).map_err(|e| bad(e.to_string()))?;
         let order = (0..tables.len()).filter(|&i| i != primary).chain([primary]);
+        let mut files: Vec<(PathBuf, Vec<u8>)> = Vec::new();
         for i in order {
             let t = &tables[i];
             let prov = Provenance {
@@ -358,12 +498,320 @@ impl Store {
             } else {
                 self.extra_path(&rec.stage, &rec.key, t.name())
             };
-            atomic::write_atomic(&path, &bytes).map_err(io("cannot write", &path))?;
+            files.push((path, bytes));
         }
+        let manifest = integrity::Manifest {
+            version: integrity::MANIFEST_VERSION,
+            files: files
+                .iter()
+                .map(|(p, b)| integrity::FileHash {
+                    name: p
+                        .file_name()
+                        .map(|n| n.to_string_lossy().into_owned())
+                        .unwrap_or_default(),
+                    bytes: b.len() as u64,
+                    blake3: integrity::hash_bytes(b),
+                })
+                .collect(),
+        };
+        let (primary_file, extras) = files.split_last().ok_or_else(|| bad("no tables".into()))?;
+        let mp = self.manifest_path(&rec.stage, &rec.key);
+        let mut written: Vec<&Path> = Vec::new();
+        let mut result = Ok(());
+        for (path, bytes) in extras {
+            result = atomic::write_atomic(path, bytes).map_err(io("cannot write", path));
+            if result.is_err() {
+                break;
+            }
+            written.push(path);
+        }
+        if result.is_ok() {
+            result = atomic::write_atomic(&mp, integrity::manifest_text(&manifest).as_bytes())
+                .map_err(io("cannot write", &mp));
+            written.push(&mp);
+        }
+        if result.is_ok() {
+            result = atomic::write_atomic(&primary_file.0, &primary_file.1)
+                .map_err(io("cannot write", &primary_file.0));
+        }
+        if let Err(e) = result {
+            if !primary_file.0.is_file() {
+                for p in written {
+                    let _ = fs::remove_file(p);
+                }
+            }
+            return Err(e);
+        }
+        self.remember(&rec.stage, &rec.key, true);
         Ok(out_hash)
     }
 
-    /// Provenance of a run's primary table (footer only).
+    fn remember(&self, stage: &str, key: &str, manifest: bool) {
+        if let Ok(mut m) = self.verified.lock() {
+            m.insert((stage.to_string(), key.to_string()), manifest);
+        }
+    }
+
+    fn forget(&self, stage: &str, key: &str) {
+        if let Ok(mut m) = self.verified.lock() {
+            m.remove(&(stage.to_string(), key.to_string()));
+        }
+    }
+
+    fn remembered(&self, stage: &str, key: &str) -> Option<bool> {
+        self.verified
+            .lock()
+            .ok()
+            .and_then(|m| m.get(&(stage.to_string(), key.to_string())).copied())
+    }
+
+    /// The companion tables of a run on disk (sorted; temp files excluded).
+    fn extra_files(&self, stage: &str, key: &str) -> Result<Vec<PathBuf>, StoreError> {
+        let dir = self.root.join(stage);
+        let prefix = format!("{key}.");
+        let primary = format!("{key}.parquet");
+        let mut extras: Vec<PathBuf> = fs::read_dir(&dir)
+            .map_err(io("cannot list", &dir))?
+            .filter_map(Result::ok)
+            .map(|e| e.path())
+            .filter(|p| {
+                p.file_name().and_then(|n| n.to_str()).is_some_and(|n| {
+                    n.starts_with(&prefix) && n.ends_with(".parquet") && n != primary
+                })
+            })
+            .collect();
+        extras.sort();
+        Ok(extras)
+    }
+
+    /// Is the run `stage/key` in the store, and is every file of it what was
+    /// written? With a manifest: sizes and blake3 of the bytes; without one
+    /// (older stores): every table decodes to its recorded content hash and
+    /// together they give the recorded output hash. Reads only; a good run
+    /// is remembered, so a second check in this process costs nothing.
+    pub fn check_run(&self, stage: &str, key: &str) -> Result<Health, StoreError> {
+        let primary = self.primary_path(stage, key);
+        if !primary.is_file() {
+            self.forget(stage, key);
+            return Ok(Health::Missing);
+        }
+        if self.remembered(stage, key).is_some() {
+            return Ok(Health::Good);
+        }
+        let name = format!("{key}.parquet");
+        let (damages, manifest) = match integrity::read_manifest(&self.manifest_path(stage, key)) {
+            Ok(Some(m)) if m.files.iter().any(|f| f.name == name) => {
+                (integrity::check_against(&self.root.join(stage), &m), true)
+            }
+            // No manifest, or one that cannot be used: the logical check
+            // decides (a damaged manifest alone never costs a rerun).
+            _ => (self.logical_check(stage, key)?, false),
+        };
+        if damages.is_empty() {
+            self.remember(stage, key, manifest);
+            Ok(Health::Good)
+        } else {
+            Ok(Health::Damaged(damages))
+        }
+    }
+
+    /// The check of runs without a usable manifest (see [`Store::check_run`]).
+    fn logical_check(&self, stage: &str, key: &str) -> Result<Vec<Damage>, StoreError> {
+        let primary = self.primary_path(stage, key);
+        let mut out = Vec::new();
+        let mut tables = Vec::new();
+        let mut recorded = None;
+        for path in std::iter::once(primary.clone()).chain(self.extra_files(stage, key)?) {
+            let bad = |what: String| Damage {
+                path: path.clone(),
+                what,
+            };
+            match parquet::read(&path) {
+                Err(e) => out.push(bad(decode_reason(&e))),
+                Ok((t, prov)) => {
+                    if t.content_hash() != prov.content_hash {
+                        out.push(bad(format!(
+                            "its content hash {} differs from the recorded {}",
+                            t.content_hash(),
+                            prov.content_hash
+                        )));
+                    }
+                    if path == primary {
+                        if prov.key != key || prov.stage != stage {
+                            out.push(bad(format!(
+                                "records {}/{} but is filed as {stage}/{key}",
+                                prov.stage, prov.key
+                            )));
+                        }
+                        recorded = Some(prov.output_hash.clone());
+                    }
+                    tables.push(t);
+                }
+            }
+        }
+        if out.is_empty()
+            && let Some(rec) = recorded
+            && output_hash(&tables) != rec
+        {
+            let names: Vec<&str> = tables.iter().map(Table::name).collect();
+            out.push(Damage {
+                path: primary,
+                what: format!(
+                    "the run's tables on disk ({}) do not give its recorded output hash: a companion table is missing",
+                    names.join(", ")
+                ),
+            });
+        }
+        Ok(out)
+    }
+
+    /// Gives a run found good by the logical check (no manifest) a manifest
+    /// from its current bytes, so later checks are a hash pass. Best effort:
+    /// a read-only store simply stays without one. Returns true if written.
+    pub fn adopt(&self, stage: &str, key: &str) -> bool {
+        if self.remembered(stage, key) != Some(false) {
+            return false;
+        }
+        let Ok(extras) = self.extra_files(stage, key) else {
+            return false;
+        };
+        let mut files = Vec::new();
+        for p in extras.into_iter().chain([self.primary_path(stage, key)]) {
+            let Ok((bytes, blake3)) = integrity::hash_file(&p) else {
+                return false;
+            };
+            files.push(integrity::FileHash {
+                name: p
+                    .file_name()
+                    .map(|n| n.to_string_lossy().into_owned())
+                    .unwrap_or_default(),
+                bytes,
+                blake3,
+            });
+        }
+        let m = integrity::Manifest {
+            version: integrity::MANIFEST_VERSION,
+            files,
+        };
+        let ok = atomic::write_atomic(
+            &self.manifest_path(stage, key),
+            integrity::manifest_text(&m).as_bytes(),
+        )
+        .is_ok();
+        if ok {
+            self.remember(stage, key, true);
+        }
+        ok
+    }
+
+    fn quarantine_dir(&self, sub: &str) -> Result<PathBuf, StoreError> {
+        let d = self.root.join("quarantine").join(sub);
+        fs::create_dir_all(&d).map_err(io("cannot create", &d))?;
+        Ok(d)
+    }
+
+    fn move_aside(
+        &self,
+        from: &Path,
+        qdir: &Path,
+        stamp: &str,
+    ) -> Result<Option<PathBuf>, StoreError> {
+        let name = from
+            .file_name()
+            .map(|n| n.to_string_lossy().into_owned())
+            .unwrap_or_default();
+        let to = qdir.join(format!("{name}.{stamp}"));
+        match fs::rename(from, &to) {
+            Ok(()) => Ok(Some(to)),
+            Err(e) if e.kind() == std::io::ErrorKind::NotFound => Ok(None),
+            Err(e) => Err(io("cannot move to quarantine", from)(e)),
+        }
+    }
+
+    /// Moves every file of a damaged run to `<store>/quarantine/<stage>/`
+    /// (primary first, so the run stops counting as present at once) and
+    /// logs a `quarantined` line saying what was wrong. Returns where the
+    /// files went.
+    pub fn quarantine(
+        &self,
+        stage: &str,
+        key: &str,
+        label: &str,
+        damages: &[Damage],
+    ) -> Result<Vec<PathBuf>, StoreError> {
+        let qdir = self.quarantine_dir(stage)?;
+        let stamp = format!("{}-{}-{}", unix_now(), std::process::id(), seq());
+        let mut moved = Vec::new();
+        let files = std::iter::once(self.primary_path(stage, key))
+            .chain(self.extra_files(stage, key)?)
+            .chain([self.manifest_path(stage, key)]);
+        for f in files {
+            moved.extend(self.move_aside(&f, &qdir, &stamp)?);
+        }
+        self.forget(stage, key);
+        let what: Vec<String> = damages.iter().map(ToString::to_string).collect();
+        self.log_detail(
+            "quarantined",
+            stage,
+            key,
+            label,
+            0.0,
+            &format!("{} -> {}/*.{stamp}", what.join("; "), qdir.display()),
+        )?;
+        Ok(moved)
+    }
+
+    /// Moves one file (an unusable checkpoint, an orphaned companion) to
+    /// `<store>/quarantine/<sub>/` and logs why. Returns where it went.
+    pub fn quarantine_file(
+        &self,
+        path: &Path,
+        sub: &str,
+        key: &str,
+        label: &str,
+        why: &str,
+    ) -> Result<Option<PathBuf>, StoreError> {
+        let qdir = self.quarantine_dir(sub)?;
+        let stamp = format!("{}-{}-{}", unix_now(), std::process::id(), seq());
+        let to = self.move_aside(path, &qdir, &stamp)?;
+        if let Some(t) = &to {
+            self.log_detail(
+                "quarantined",
+                sub,
+                key,
+                label,
+                0.0,
+                &format!("{}: {why} -> {}", path.display(), t.display()),
+            )?;
+        }
+        Ok(to)
+    }
+
+    /// [`Store::check_run`] as a precondition of reading.
+    fn ensure_good(&self, stage: &str, key: &str) -> Result<(), StoreError> {
+        match self.check_run(stage, key)? {
+            Health::Good => Ok(()),
+            Health::Missing => Err(self.missing(stage, key)),
+            Health::Damaged(d) => {
+                let what: Vec<String> = d.iter().skip(1).map(ToString::to_string).collect();
+                let first = d
+                    .into_iter()
+                    .next()
+                    .ok_or_else(|| self.missing(stage, key))?;
+                Err(StoreError::Damaged {
+                    path: first.path,
+                    what: if what.is_empty() {
+                        first.what
+                    } else {
+                        format!("{}; also {}", first.what, what.join("; "))
+                    },
+                })
+            }
+        }
+    }
+
+    /// Provenance of a run's primary table (footer only; not verified: a
+    /// caller that trusts the run checks it first with [`Store::check_run`]).
     pub fn provenance(&self, stage: &str, key: &str) -> Result<Provenance, StoreError> {
         let p = self.primary_path(stage, key);
         if !p.is_file() {
@@ -380,43 +828,23 @@ impl Store {
         }
     }
 
-    /// The primary table of a run.
+    /// The primary table of a run, after [`Store::check_run`].
     pub fn read_primary(&self, stage: &str, key: &str) -> Result<Table, StoreError> {
-        let p = self.primary_path(stage, key);
-        if !p.is_file() {
-            return Err(self.missing(stage, key));
-        }
-        Ok(parquet::read(&p)?.0)
+        self.ensure_good(stage, key)?;
+        Ok(parquet::read(&self.primary_path(stage, key))?.0)
     }
 
-    /// All tables of a run, primary first, and the primary's provenance.
+    /// All tables of a run, primary first, and the primary's provenance,
+    /// after [`Store::check_run`].
     pub fn read_output(
         &self,
         stage: &str,
         key: &str,
     ) -> Result<(Vec<Table>, Provenance), StoreError> {
-        let p = self.primary_path(stage, key);
-        if !p.is_file() {
-            return Err(self.missing(stage, key));
-        }
-        let (primary, prov) = parquet::read(&p)?;
+        self.ensure_good(stage, key)?;
+        let (primary, prov) = parquet::read(&self.primary_path(stage, key))?;
         let mut tables = vec![primary];
-        let dir = self.root.join(stage);
-        let prefix = format!("{key}.");
-        let mut extras: Vec<PathBuf> = fs::read_dir(&dir)
-            .map_err(io("cannot list", &dir))?
-            .filter_map(Result::ok)
-            .map(|e| e.path())
-            .filter(|p| {
-                p.file_name().and_then(|n| n.to_str()).is_some_and(|n| {
-                    n.starts_with(&prefix)
-                        && n.ends_with(".parquet")
-                        && n != format!("{key}.parquet")
-                })
-            })
-            .collect();
-        extras.sort();
-        for e in extras {
+        for e in self.extra_files(stage, key)? {
             tables.push(parquet::read(&e)?.0);
         }
         Ok((tables, prov))
@@ -470,6 +898,40 @@ impl Store {
         Ok(KeyLock { _file: f })
     }
 
+    /// Holds the keys of a running campaign against `gc` until dropped.
+    /// The file is prepared under a temp name, locked, filled and only then
+    /// renamed into place, so `gc` never sees an unlocked campaign file of
+    /// a live process.
+    pub fn campaign_lock<'k>(
+        &self,
+        keys: impl IntoIterator<Item = &'k String>,
+    ) -> Result<CampaignLock, StoreError> {
+        let dir = self.root.join("locks");
+        fs::create_dir_all(&dir).map_err(io("cannot create", &dir))?;
+        let name = format!("campaign.{}.{}.lock", std::process::id(), seq());
+        let tmp = dir.join(format!(".{name}.tmp.{}.0", std::process::id()));
+        let path = dir.join(name);
+        let mut f = File::create(&tmp).map_err(io("cannot create", &tmp))?;
+        f.lock().map_err(io("cannot lock", &tmp))?;
+        let mut text = String::new();
+        for k in keys {
+            text.push_str(k);
+            text.push('\n');
+        }
+        let result = f
+            .write_all(text.as_bytes())
+            .map_err(io("cannot write", &tmp))
+            .and_then(|()| fs::rename(&tmp, &path).map_err(io("cannot rename", &tmp)));
+        if let Err(e) = result {
+            let _ = fs::remove_file(&tmp);
+            return Err(e);
+        }
+        Ok(CampaignLock {
+            file: Some(f),
+            path,
+        })
+    }
+
     /// Appends one event to the run log. One `write` per line on an
     /// `O_APPEND` file: concurrent processes interleave whole lines.
     pub fn log(
@@ -479,6 +941,19 @@ impl Store {
         key: &str,
         label: &str,
         wall_s: f64,
+    ) -> Result<(), StoreError> {
+        self.log_detail(event, stage, key, label, wall_s, "")
+    }
+
+    /// [`Store::log`] with a detail (what a quarantine found).
+    pub fn log_detail(
+        &self,
+        event: &str,
+        stage: &str,
+        key: &str,
+        label: &str,
+        wall_s: f64,
+        detail: &str,
     ) -> Result<(), StoreError> {
         fs::create_dir_all(&self.root).map_err(io("cannot create", &self.root))?;
         let p = self.root.join("log.jsonl");
@@ -490,6 +965,7 @@ impl Store {
             wall_s,
             pid: std::process::id(),
             t: unix_now(),
+            detail: detail.to_string(),
         };
         let mut line = serde_json::to_string(&ev).map_err(|e| StoreError::Output {
             stage: stage.to_string(),
@@ -505,13 +981,20 @@ impl Store {
             .map_err(io("cannot append to", &p))
     }
 
-    /// The run log (lines that do not parse, e.g. cut by a kill, are skipped).
+    /// The run log. A line cut by a kill or a full disk is skipped; the
+    /// whole line appended after it (glued to the cut one, with no newline
+    /// between) is recovered.
     pub fn read_log(&self) -> Result<Vec<LogEvent>, StoreError> {
         let p = self.root.join("log.jsonl");
         match fs::read_to_string(&p) {
             Ok(s) => Ok(s
                 .lines()
-                .filter_map(|l| serde_json::from_str(l).ok())
+                .filter_map(|l| {
+                    serde_json::from_str(l).ok().or_else(|| {
+                        let at = l.rfind("{\"event\":").filter(|&i| i > 0)?;
+                        serde_json::from_str(&l[at..]).ok()
+                    })
+                })
                 .collect()),
             Err(e) if e.kind() == std::io::ErrorKind::NotFound => Ok(Vec::new()),
             Err(e) => Err(io("cannot read", &p)(e)),
@@ -593,15 +1076,26 @@ impl Store {
     /// Re-reads every artefact and checks: the file decodes; its recomputed
     /// content hash equals the recorded one; the recorded key equals the
     /// file name and is what stage, version, parameters and input hashes
-    /// give; each extra table belongs to a complete run.
+    /// give; each extra table belongs to a complete run; and, per run, every
+    /// file its manifest lists is there with the bytes that were written
+    /// (without a manifest: the tables present give the recorded output
+    /// hash, so a lost companion is found either way). A store directory
+    /// that does not exist is an error, not "0 problems".
     pub fn verify(&self) -> Result<VerifyReport, StoreError> {
+        self.require_existing()?;
         let mut rep = VerifyReport::default();
+        let mut per_run: BTreeMap<(String, String), Vec<Damage>> = BTreeMap::new();
         for e in self.list()? {
-            let name = e.path.display().to_string();
             let (table, prov) = match parquet::read(&e.path) {
                 Ok(x) => x,
                 Err(err) => {
-                    rep.problems.push(format!("{name}: {err}"));
+                    per_run
+                        .entry((e.stage.clone(), e.key.clone()))
+                        .or_default()
+                        .push(Damage {
+                            path: e.path.clone(),
+                            what: decode_reason(&err),
+                        });
                     continue;
                 }
             };
@@ -641,57 +1135,268 @@ impl Store {
                 Err(err) => bad.push(err.to_string()),
             }
             if e.path != self.primary_path(&e.stage, &e.key) && !self.exists(&e.stage, &e.key) {
-                bad.push("extra table of a run whose primary table is missing (interrupted write; gc removes it)".into());
+                rep.orphans.push(e.path.clone());
+                rep.problems.push(format!(
+                    "{}: extra table of a run whose primary table is missing (interrupted write; gc removes it)",
+                    e.path.display()
+                ));
+                continue;
             }
-            if bad.is_empty() {
-                rep.ok += 1;
-            } else {
-                rep.problems.push(format!("{name}: {}", bad.join("; ")));
+            if !bad.is_empty() {
+                per_run
+                    .entry((e.stage.clone(), e.key.clone()))
+                    .or_default()
+                    .push(Damage {
+                        path: e.path.clone(),
+                        what: bad.join("; "),
+                    });
             }
+        }
+        // Per run: the manifest (bytes, sizes, missing companions).
+        for e in self.list()? {
+            if e.path != self.primary_path(&e.stage, &e.key) {
+                continue;
+            }
+            let name = format!("{}.parquet", e.key);
+            let found = match integrity::read_manifest(&self.manifest_path(&e.stage, &e.key)) {
+                Ok(Some(m)) if m.files.iter().any(|f| f.name == name) => {
+                    integrity::check_against(&self.root.join(&e.stage), &m)
+                }
+                _ => {
+                    rep.without_manifest += 1;
+                    self.logical_check(&e.stage, &e.key)?
+                }
+            };
+            let ds = per_run.entry((e.stage.clone(), e.key.clone())).or_default();
+            for d in found {
+                if !ds.iter().any(|x| x.path == d.path && x.what == d.what) {
+                    ds.push(d);
+                }
+            }
+        }
+        let damaged_files: BTreeSet<PathBuf> =
+            per_run.values().flatten().map(|d| d.path.clone()).collect();
+        rep.ok = self
+            .list()?
+            .iter()
+            .filter(|e| !damaged_files.contains(&e.path) && !rep.orphans.contains(&e.path))
+            .count();
+        for ((stage, key), mut ds) in per_run {
+            if ds.is_empty() {
+                continue;
+            }
+            ds.sort_by(|a, b| a.path.cmp(&b.path));
+            // One line per file, naming every problem found in it.
+            let mut by_file: BTreeMap<&Path, Vec<&str>> = BTreeMap::new();
+            for d in &ds {
+                by_file.entry(&d.path).or_default().push(&d.what);
+            }
+            for (f, whats) in by_file {
+                rep.problems
+                    .push(format!("{}: {}", f.display(), whats.join("; ")));
+            }
+            rep.damaged.push((stage, key, ds));
         }
         rep.leftovers = self.leftovers();
         Ok(rep)
     }
 
-    /// Removes every artefact whose key is not in `live`, plus temp files of
-    /// killed writers, orphaned checkpoints and lock files. Returns what was
-    /// removed.
-    pub fn gc(
+    /// What `store verify --repair` does with a report: every damaged run
+    /// and every orphaned companion is moved to the quarantine (nothing is
+    /// deleted), with a run-log line each. Returns the files moved.
+    pub fn repair(&self, rep: &VerifyReport) -> Result<Vec<PathBuf>, StoreError> {
+        let mut moved = Vec::new();
+        for (stage, key, ds) in &rep.damaged {
+            moved.extend(self.quarantine(stage, key, "store verify --repair", ds)?);
+        }
+        for o in &rep.orphans {
+            let stage = o
+                .parent()
+                .and_then(Path::file_name)
+                .map(|n| n.to_string_lossy().into_owned())
+                .unwrap_or_default();
+            let key = o
+                .file_name()
+                .and_then(|n| n.to_str())
+                .map(key_of_name)
+                .unwrap_or_default()
+                .to_string();
+            moved.extend(self.quarantine_file(
+                o,
+                &stage,
+                &key,
+                "store verify --repair",
+                "companion table of a run whose primary table is missing",
+            )?);
+        }
+        Ok(moved)
+    }
+
+    /// Keys held by running processes: (key locks held, campaign-lock keys,
+    /// the earliest start of a held campaign lock), and the stale lock
+    /// files (held by nobody).
+    fn held(
         &self,
-        live: &std::collections::BTreeSet<String>,
-    ) -> Result<Vec<PathBuf>, StoreError> {
-        let mut removed = Vec::new();
-        for e in self.list()? {
-            if !live.contains(&e.key) {
-                fs::remove_file(&e.path).map_err(io("cannot remove", &e.path))?;
-                removed.push(e.path);
-            }
-        }
-        for p in self.leftovers() {
-            fs::remove_file(&p).map_err(io("cannot remove", &p))?;
-            removed.push(p);
-        }
-        for sub in RESERVED {
-            let d = self.root.join(sub);
-            let Ok(files) = fs::read_dir(&d) else {
+    ) -> (
+        BTreeSet<String>,
+        Option<std::time::SystemTime>,
+        Vec<PathBuf>,
+    ) {
+        let mut held = BTreeSet::new();
+        let mut since: Option<std::time::SystemTime> = None;
+        let mut stale = Vec::new();
+        let dir = self.root.join("locks");
+        let Ok(rd) = fs::read_dir(&dir) else {
+            return (held, since, stale);
+        };
+        let mut files: Vec<PathBuf> = rd.filter_map(Result::ok).map(|e| e.path()).collect();
+        files.sort();
+        for f in files {
+            let Some(name) = f.file_name().and_then(|n| n.to_str()).map(str::to_string) else {
                 continue;
             };
-            for f in files.filter_map(Result::ok).map(|e| e.path()) {
-                let key = f
-                    .file_stem()
-                    .and_then(|n| n.to_str())
-                    .unwrap_or_default()
-                    .to_string();
-                if !live.contains(&key) || sub == "locks" {
-                    // A lock file is recreated on demand; removing one that a
-                    // live process holds only lets a second process duplicate
-                    // work, never corrupt the store.
-                    fs::remove_file(&f).map_err(io("cannot remove", &f))?;
-                    removed.push(f);
+            if !(is_temp(&name) || name.ends_with(".lock")) {
+                continue;
+            }
+            let Ok(file) = OpenOptions::new().read(true).write(true).open(&f) else {
+                continue;
+            };
+            match file.try_lock() {
+                Ok(()) => stale.push(f),
+                // A campaign lock being set up under its temp name.
+                Err(_) if is_temp(&name) => {}
+                Err(_) if name.starts_with("campaign.") => {
+                    if let Ok(text) = fs::read_to_string(&f) {
+                        held.extend(text.lines().map(str::to_string));
+                    }
+                    if let Ok(t) = fs::metadata(&f).and_then(|m| m.modified()) {
+                        since = Some(since.map_or(t, |s| s.min(t)));
+                    }
+                }
+                Err(_) => {
+                    held.insert(name.trim_end_matches(".lock").to_string());
                 }
             }
         }
+        (held, since, stale)
+    }
+
+    /// What `gc` would remove to keep only the runs whose keys are in
+    /// `live`: artefacts (tables and manifests) of other keys, temp files of
+    /// killed writers, checkpoints of other keys, and lock files nobody
+    /// holds. Kept whatever `live` says: keys a running process holds a lock
+    /// on, every file written since a running campaign started, and the
+    /// quarantine. Removes nothing.
+    pub fn gc_plan(&self, live: &BTreeSet<String>) -> Result<GcPlan, StoreError> {
+        let (held, since, stale) = self.held();
+        let since = since.map(|t| t - std::time::Duration::from_secs(2));
+        let mut plan = GcPlan::default();
+        let Ok(rd) = fs::read_dir(&self.root) else {
+            return Ok(plan);
+        };
+        let mut dirs: Vec<PathBuf> = rd
+            .filter_map(Result::ok)
+            .map(|e| e.path())
+            .filter(|p| p.is_dir())
+            .collect();
+        dirs.sort();
+        for dir in dirs {
+            let stage = dir
+                .file_name()
+                .map(|n| n.to_string_lossy().into_owned())
+                .unwrap_or_default();
+            if stage == "quarantine" || stage == "locks" {
+                continue;
+            }
+            let mut files: Vec<PathBuf> = fs::read_dir(&dir)
+                .map_err(io("cannot list", &dir))?
+                .filter_map(Result::ok)
+                .map(|e| e.path())
+                .filter(|p| p.is_file())
+                .collect();
+            files.sort();
+            for path in files {
+                let Some(name) = path.file_name().and_then(|n| n.to_str()) else {
+                    continue;
+                };
+                let temp = is_temp(name);
+                let ours = temp
+                    || (stage == "checkpoints" && name.ends_with(".ckpt"))
+                    || (stage != "checkpoints"
+                        && (name.ends_with(".parquet") || name.ends_with(".manifest.json")));
+                if !ours {
+                    continue;
+                }
+                let key = key_of_name(name).to_string();
+                let md = fs::metadata(&path).ok();
+                let item = GcItem {
+                    stage: stage.clone(),
+                    key: key.clone(),
+                    bytes: md.as_ref().map_or(0, fs::Metadata::len),
+                    artefact: !temp && stage != "checkpoints" && name.ends_with(".parquet"),
+                    path,
+                };
+                let recent = since.is_some_and(|s| {
+                    md.as_ref()
+                        .and_then(|m| m.modified().ok())
+                        .is_some_and(|t| t >= s)
+                });
+                let holds = held.contains(&key);
+                if holds && !live.contains(&key) {
+                    plan.held.insert(key.clone());
+                }
+                if holds || recent || (!temp && live.contains(&key)) {
+                    plan.keep.push(item);
+                } else {
+                    plan.remove.push(item);
+                }
+            }
+        }
+        for f in stale {
+            let name = f
+                .file_name()
+                .and_then(|n| n.to_str())
+                .unwrap_or_default()
+                .to_string();
+            plan.remove.push(GcItem {
+                stage: "locks".into(),
+                key: if name.starts_with("campaign.") {
+                    String::new()
+                } else {
+                    name.trim_end_matches(".lock").to_string()
+                },
+                bytes: fs::metadata(&f).map_or(0, |m| m.len()),
+                artefact: false,
+                path: f,
+            });
+        }
+        Ok(plan)
+    }
+
+    /// Removes what [`Store::gc_plan`] listed (primary tables first, so an
+    /// interrupted gc leaves incomplete runs, never a complete-looking one
+    /// without its companions). Returns what was removed.
+    pub fn gc_apply(&self, plan: &GcPlan) -> Result<Vec<PathBuf>, StoreError> {
+        let mut order: Vec<&GcItem> = plan.remove.iter().collect();
+        order.sort_by_key(|i| {
+            let primary = i.artefact && i.path == self.primary_path(&i.stage, &i.key);
+            (!primary, i.path.clone())
+        });
+        let mut removed = Vec::new();
+        for i in order {
+            match fs::remove_file(&i.path) {
+                Ok(()) => removed.push(i.path.clone()),
+                Err(e) if e.kind() == std::io::ErrorKind::NotFound => {}
+                Err(e) => return Err(io("cannot remove", &i.path)(e)),
+            }
+        }
         Ok(removed)
+    }
+
+    /// [`Store::gc_plan`] then [`Store::gc_apply`].
+    pub fn gc(&self, live: &BTreeSet<String>) -> Result<Vec<PathBuf>, StoreError> {
+        let plan = self.gc_plan(live)?;
+        self.gc_apply(&plan)
     }
 
     /// Exports a table as `<dir>/<name>.csv` and `<dir>/<name>.md`.

@@ -1,0 +1,869 @@
+//! A store that heals and never loses work by accident (issue 13), through
+//! the built binary: damaged artefacts of every kind are quarantined and
+//! recomputed, `verify` tells the whole truth and `--repair` quarantines, a
+//! full disk fails cleanly and the next run completes, and `gc` asks first,
+//! keeps every preset and respects a running campaign. Each test has its
+//! own temporary store.
+
+use std::collections::{BTreeMap, BTreeSet};
+use std::path::{Path, PathBuf};
+use std::process::{Command, Output, Stdio};
+
+use jamming::store::{Store, parquet};
+
+const BIN: &str = env!("CARGO_BIN_EXE_jamming");
+
+fn root() -> PathBuf {
+    PathBuf::from(env!("CARGO_MANIFEST_DIR"))
+}
+
+fn good(name: &str) -> PathBuf {
+    root().join("tests/config/good").join(name)
+}
+
+struct Env {
+    _dir: tempfile::TempDir,
+    store: PathBuf,
+    reports: PathBuf,
+    dir: PathBuf,
+}
+
+fn env() -> Env {
+    let dir = tempfile::tempdir().expect("tempdir");
+    Env {
+        store: dir.path().join("data"),
+        reports: dir.path().join("reports"),
+        dir: dir.path().to_path_buf(),
+        _dir: dir,
+    }
+}
+
+fn text(o: &Output) -> (String, String) {
+    (
+        String::from_utf8_lossy(&o.stdout).to_string(),
+        String::from_utf8_lossy(&o.stderr).to_string(),
+    )
+}
+
+impl Env {
+    fn cmd(&self, args: &[&str]) -> Command {
+        let mut c = Command::new(BIN);
+        c.arg("--store")
+            .arg(&self.store)
+            .arg("--reports")
+            .arg(&self.reports)
+            .args(args)
+            .stdin(Stdio::null());
+        c
+    }
+
+    fn jam(&self, args: &[&str]) -> Output {
+        self.cmd(args).output().expect("run jamming")
+    }
+
+    /// Runs and asserts exit 0; returns (stdout, stderr).
+    fn ok(&self, args: &[&str]) -> (String, String) {
+        let o = self.jam(args);
+        let (out, err) = text(&o);
+        assert!(
+            o.status.success(),
+            "jamming {args:?} failed ({:?}):\n{out}\n{err}",
+            o.status.code()
+        );
+        (out, err)
+    }
+
+    fn store(&self) -> Store {
+        Store::open(&self.store)
+    }
+
+    fn log_len(&self) -> usize {
+        self.store().read_log().expect("log").len()
+    }
+
+    /// (event, stage, key) of the log from `from` on.
+    fn log_since(&self, from: usize) -> Vec<(String, String, String)> {
+        self.store()
+            .read_log()
+            .expect("log")
+            .into_iter()
+            .skip(from)
+            .map(|e| (e.event, e.stage, e.key))
+            .collect()
+    }
+
+    fn write_config(&self, name: &str, text: &str) -> PathBuf {
+        let p = self.dir.join(name);
+        std::fs::write(&p, text).expect("write config");
+        p
+    }
+
+    fn tables(&self) -> BTreeMap<String, String> {
+        let mut out = BTreeMap::new();
+        let dir = self.reports.join("tables");
+        for e in std::fs::read_dir(&dir).expect("tables").flatten() {
+            let name = e.file_name().to_string_lossy().to_string();
+            if !name.starts_with('.') {
+                out.insert(name, std::fs::read_to_string(e.path()).expect("read table"));
+            }
+        }
+        out
+    }
+
+    fn verify_clean(&self) {
+        let (out, _) = self.ok(&["store", "verify"]);
+        assert!(out.contains(" 0 problems"), "verify: {out}");
+    }
+
+    /// Names of the files under `<store>/quarantine/<sub>/`.
+    fn quarantined(&self, sub: &str) -> Vec<String> {
+        std::fs::read_dir(self.store.join("quarantine").join(sub))
+            .map(|d| {
+                d.flatten()
+                    .map(|e| e.file_name().to_string_lossy().to_string())
+                    .collect()
+            })
+            .unwrap_or_default()
+    }
+}
+
+fn keys_ran(ev: &[(String, String, String)], stage: &str) -> BTreeSet<String> {
+    ev.iter()
+        .filter(|e| e.0 == "ran" && e.1 == stage)
+        .map(|e| e.2.clone())
+        .collect()
+}
+
+#[derive(Debug, Clone, Copy)]
+enum Harm {
+    /// Four bytes inverted in the middle of the file.
+    Flip,
+    /// The last third cut off.
+    Truncate,
+}
+
+fn harm(path: &Path, how: Harm) {
+    let mut b = std::fs::read(path).expect("read victim");
+    match how {
+        Harm::Flip => {
+            let at = b.len() / 2;
+            for x in &mut b[at..at + 4] {
+                *x ^= 0xff;
+            }
+        }
+        Harm::Truncate => b.truncate(b.len() - b.len() / 3),
+    }
+    std::fs::write(path, b).expect("write victim");
+}
+
+/// A checkpoint file as the engine writes one (tagged with `key`), for a
+/// small run: real layout and hash, so the damage is what makes it unusable.
+fn checkpoint_bytes(key: &str) -> Vec<u8> {
+    use jamming::sim::{Init, Length, Model, RunSpec, Simulation, StatePoint};
+    let spec = RunSpec::new(
+        Model::default(),
+        StatePoint {
+            n: 32,
+            phi: 0.84,
+            gdot: 1e-3,
+        },
+        Init::Random { seed: 5 },
+        Length::Steps(200),
+    );
+    let mut sim = Simulation::new(spec).expect("valid run");
+    sim.advance(100);
+    jamming::store::checkpoint::encode(&sim.checkpoint(), key)
+}
+
+/// Simulate runs that start from the previous run's configuration.
+fn chained_sims(store: &Store) -> Vec<String> {
+    store
+        .list()
+        .expect("ls")
+        .into_iter()
+        .filter(|e| e.stage == "simulate" && e.path == store.primary_path("simulate", &e.key))
+        .filter(|e| {
+            store
+                .provenance("simulate", &e.key)
+                .expect("provenance")
+                .params
+                .get("init")
+                .and_then(|v| v.as_str())
+                == Some("previous")
+        })
+        .map(|e| e.key)
+        .collect()
+}
+
+fn primary_key(store: &Store, stage: &str) -> String {
+    store
+        .list()
+        .expect("ls")
+        .into_iter()
+        .find(|e| e.stage == stage && e.path == store.primary_path(stage, &e.key))
+        .unwrap_or_else(|| panic!("no {stage} artefact"))
+        .key
+}
+
+fn remove_run(store: &Store, stage: &str, key: &str) {
+    for e in store.list().expect("ls") {
+        if e.stage == stage && e.key == key {
+            std::fs::remove_file(&e.path).expect("rm");
+        }
+    }
+    let _ = std::fs::remove_file(store.manifest_path(stage, key));
+}
+
+#[test]
+fn every_kind_of_damaged_artefact_is_quarantined_and_recomputed() {
+    let e = env();
+    let cfg = root().join("pipeline.toml");
+    let c = cfg.to_str().expect("utf8");
+    let args = ["run", "--config", c, "--preset", "smoke"];
+    e.ok(&args);
+    let want = e.tables();
+    let store = e.store();
+    let chained = chained_sims(&store);
+    assert!(chained.len() >= 6, "smoke has chains: {}", chained.len());
+    for (round, how) in [Harm::Flip, Harm::Truncate].into_iter().enumerate() {
+        // One artefact of each kind; distinct simulate runs per round.
+        let series_key = chained[3 * round].clone();
+        let config_key = chained[3 * round + 1].clone();
+        let ckpt_key = chained[3 * round + 2].clone();
+        let avg = primary_key(&store, "averages");
+        let fit = primary_key(&store, "fits_plain");
+        let fig = primary_key(&store, "finite_size");
+        let victims: Vec<(&str, &str, PathBuf)> = vec![
+            (
+                "time series",
+                "simulate",
+                store.primary_path("simulate", &series_key),
+            ),
+            (
+                "configuration",
+                "simulate",
+                store.extra_path("simulate", &config_key, "configuration"),
+            ),
+            ("averages", "averages", store.primary_path("averages", &avg)),
+            (
+                "fit table",
+                "fits_plain",
+                store.primary_path("fits_plain", &fit),
+            ),
+            (
+                "figure input",
+                "finite_size",
+                store.extra_path("finite_size", &fig, "finite_size_points"),
+            ),
+        ];
+        for (_, _, p) in &victims {
+            harm(p, how);
+        }
+        // The checkpoint: its run is not in the store (as after a kill),
+        // and the checkpoint it left is damaged.
+        remove_run(&store, "simulate", &ckpt_key);
+        let ck = store.checkpoint_path(&ckpt_key);
+        std::fs::create_dir_all(ck.parent().expect("dir")).expect("mkdir");
+        std::fs::write(&ck, checkpoint_bytes(&ckpt_key)).expect("write checkpoint");
+        harm(&ck, how);
+
+        let n = e.log_len();
+        let (out, err) = e.ok(&args);
+        let ev = e.log_since(n);
+        for (kind, stage, p) in &victims {
+            let shown = format!("warning: damaged artefact {}", p.display());
+            assert!(
+                err.contains(&shown),
+                "{how:?} {kind}: no warning naming {}:\n{err}",
+                p.display()
+            );
+            let name = p.file_name().and_then(|n| n.to_str()).expect("name");
+            assert!(
+                e.quarantined(stage).iter().any(|q| q.starts_with(name)),
+                "{how:?} {kind}: {name} not in quarantine/{stage}: {:?}",
+                e.quarantined(stage)
+            );
+        }
+        // What was wrong is said, in the warning and in the run log.
+        let why = match how {
+            Harm::Flip => "bytes differ from those written",
+            Harm::Truncate => "were written (truncated or overwritten)",
+        };
+        assert!(err.contains(why), "{how:?}: {err}");
+        let log = store.read_log().expect("log");
+        let q: Vec<_> = log[n..]
+            .iter()
+            .filter(|x| x.event == "quarantined")
+            .collect();
+        assert_eq!(q.len(), 6, "{how:?}: one quarantine line per victim: {q:?}");
+        assert!(q.iter().all(|x| !x.detail.is_empty()), "{q:?}");
+        assert!(
+            err.contains(&format!("unusable checkpoint {}", ck.display())),
+            "{how:?}: {err}"
+        );
+        assert!(!ck.exists(), "the damaged checkpoint was left in place");
+        assert!(!e.quarantined("checkpoints").is_empty());
+        // Recomputed: exactly the damaged runs; early cutoff spares the rest
+        // (the chains resume from the last good configuration).
+        assert_eq!(
+            keys_ran(&ev, "simulate"),
+            BTreeSet::from([series_key, config_key, ckpt_key]),
+            "{how:?}"
+        );
+        assert!(keys_ran(&ev, "trim").is_empty(), "{how:?}: trim reran");
+        for (stage, key) in [
+            ("averages", &avg),
+            ("fits_plain", &fit),
+            ("finite_size", &fig),
+        ] {
+            assert_eq!(
+                keys_ran(&ev, stage),
+                BTreeSet::from([key.clone()]),
+                "{how:?} {stage}"
+            );
+        }
+        for stage in ["fits_corrected", "stability", "logcorr", "table1"] {
+            assert!(keys_ran(&ev, stage).is_empty(), "{how:?}: {stage} reran");
+        }
+        assert!(out.contains("done: ran 6,"), "{how:?}: {out}");
+        assert_eq!(e.tables(), want, "{how:?}: tables differ from a clean run");
+        e.verify_clean();
+    }
+}
+
+#[test]
+fn verify_reports_damage_and_missing_companions_and_repair_quarantines() {
+    let e = env();
+    let cfg = good("tiny.toml");
+    let c = cfg.to_str().expect("utf8");
+    e.ok(&["run", "--config", c]);
+    let want = e.tables();
+    let store = e.store();
+    let avg = primary_key(&store, "averages");
+    let sim = chained_sims(&store)[0].clone();
+    let avg_path = store.primary_path("averages", &avg);
+    let conf = store.extra_path("simulate", &sim, "configuration");
+    harm(&avg_path, Harm::Flip);
+    std::fs::remove_file(&conf).expect("rm configuration");
+
+    let o = e.jam(&["store", "verify"]);
+    let (out, _) = text(&o);
+    assert_eq!(o.status.code(), Some(1), "{out}");
+    let line = |p: &Path| {
+        out.lines()
+            .find(|l| l.starts_with(&format!("BAD {}", p.display())))
+            .unwrap_or_else(|| panic!("no BAD line for {}:\n{out}", p.display()))
+            .to_string()
+    };
+    assert!(line(&avg_path).contains("bytes differ"), "{out}");
+    assert!(
+        line(&conf).contains("missing: the run's manifest lists it"),
+        "{out}"
+    );
+
+    let (out, _) = e.ok(&["store", "verify", "--repair"]);
+    assert!(out.contains("repaired: 2 damaged runs"), "{out}");
+    assert!(!avg_path.exists() && !store.exists("simulate", &sim));
+    assert!(
+        e.quarantined("averages")
+            .iter()
+            .any(|q| q.starts_with(&format!("{avg}.parquet."))),
+        "{out}"
+    );
+    e.verify_clean();
+    let n = e.log_len();
+    e.ok(&["run", "--config", c]);
+    let ev = e.log_since(n);
+    assert_eq!(keys_ran(&ev, "simulate"), BTreeSet::from([sim]));
+    assert_eq!(keys_ran(&ev, "averages"), BTreeSet::from([avg]));
+    assert_eq!(e.tables(), want);
+    e.verify_clean();
+}
+
+#[test]
+fn a_store_written_before_manifests_keeps_working_and_damage_is_still_found() {
+    let e = env();
+    let cfg = good("tiny.toml");
+    let c = cfg.to_str().expect("utf8");
+    e.ok(&["run", "--config", c]);
+    let want = e.tables();
+    let store = e.store();
+    let manifests = || -> Vec<PathBuf> {
+        store
+            .list()
+            .expect("ls")
+            .into_iter()
+            .map(|x| store.manifest_path(&x.stage, &x.key))
+            .filter(|p| p.is_file())
+            .collect::<BTreeSet<_>>()
+            .into_iter()
+            .collect()
+    };
+    let all = manifests();
+    assert!(all.len() > 10, "{all:?}");
+    for m in &all {
+        std::fs::remove_file(m).expect("rm manifest");
+    }
+    let (out, _) = e.ok(&["store", "verify"]);
+    assert!(out.contains("have no manifest"), "{out}");
+    // An old store is reused as it is (checked by decoding) and gets its
+    // manifests back.
+    let n = e.log_len();
+    e.ok(&["run", "--config", c]);
+    assert!(e.log_since(n).iter().all(|x| x.0 == "reused"));
+    assert_eq!(manifests(), all, "manifests adopted");
+    // Without manifests, a lost companion and a flipped table are found.
+    for m in &all {
+        std::fs::remove_file(m).expect("rm manifest");
+    }
+    let sim = chained_sims(&store)[1].clone();
+    std::fs::remove_file(store.extra_path("simulate", &sim, "configuration")).expect("rm");
+    let avg = primary_key(&store, "averages");
+    harm(&store.primary_path("averages", &avg), Harm::Flip);
+    let n = e.log_len();
+    let (_, err) = e.ok(&["run", "--config", c]);
+    assert!(err.contains("a companion table is missing"), "{err}");
+    let ev = e.log_since(n);
+    assert_eq!(keys_ran(&ev, "simulate"), BTreeSet::from([sim]));
+    assert_eq!(keys_ran(&ev, "averages"), BTreeSet::from([avg]));
+    assert_eq!(e.tables(), want);
+    e.verify_clean();
+}
+
+#[test]
+fn verify_and_gc_of_a_store_that_does_not_exist_are_errors() {
+    let e = env();
+    for args in [
+        vec!["store", "verify"],
+        vec![
+            "store",
+            "gc",
+            "--config",
+            good("tiny.toml").to_str().expect("utf8"),
+        ],
+    ] {
+        let o = e.jam(&args);
+        let (out, err) = text(&o);
+        assert_eq!(o.status.code(), Some(2), "{args:?}: {out}{err}");
+        assert!(
+            err.contains(&format!("no store at {}", e.store.display())),
+            "{err}"
+        );
+        assert!(!e.store.exists(), "{args:?} created the store");
+    }
+}
+
+// ---------------------------------------------------------------- full disk
+
+/// A filesystem of `bytes` mounted at `dir` (tmpfs), unmounted on drop.
+struct Mount(PathBuf);
+
+impl Mount {
+    fn tmpfs(dir: &Path, bytes: u64) -> Result<Mount, String> {
+        std::fs::create_dir_all(dir).map_err(|e| e.to_string())?;
+        let o = Command::new("mount")
+            .args(["-t", "tmpfs", "-o", &format!("size={bytes}"), "tmpfs"])
+            .arg(dir)
+            .output()
+            .map_err(|e| format!("cannot run mount: {e}"))?;
+        if o.status.success() {
+            Ok(Mount(dir.to_path_buf()))
+        } else {
+            Err(String::from_utf8_lossy(&o.stderr).trim().to_string())
+        }
+    }
+
+    fn grow(&self, bytes: u64) {
+        let o = Command::new("mount")
+            .args(["-o", &format!("remount,size={bytes}")])
+            .arg(&self.0)
+            .output()
+            .expect("mount");
+        assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+    }
+}
+
+impl Drop for Mount {
+    fn drop(&mut self) {
+        let _ = Command::new("umount").arg("-l").arg(&self.0).status();
+    }
+}
+
+/// Every table and manifest of the store with its bytes.
+fn artefacts(store: &Path) -> BTreeMap<PathBuf, Vec<u8>> {
+    let mut out = BTreeMap::new();
+    for d in std::fs::read_dir(store).into_iter().flatten().flatten() {
+        let name = d.file_name().to_string_lossy().to_string();
+        if !d.path().is_dir() || ["checkpoints", "locks", "quarantine"].contains(&name.as_str()) {
+            continue;
+        }
+        for f in std::fs::read_dir(d.path()).expect("ls").flatten() {
+            out.insert(f.path(), std::fs::read(f.path()).expect("read"));
+        }
+    }
+    out
+}
+
+fn no_temp_files(store: &Path) {
+    fn walk(d: &Path) {
+        for f in std::fs::read_dir(d).into_iter().flatten().flatten() {
+            let name = f.file_name().to_string_lossy().to_string();
+            assert!(
+                !name.contains(".tmp."),
+                "partial file left: {}",
+                f.path().display()
+            );
+            if f.path().is_dir() {
+                walk(&f.path());
+            }
+        }
+    }
+    walk(store);
+}
+
+#[test]
+fn a_write_that_fails_ends_the_run_cleanly_and_the_next_run_completes() {
+    let cfg = good("medium.toml");
+    let c = cfg.to_str().expect("utf8");
+    let reference = env();
+    reference.ok(&["run", "--config", c]);
+    let want = reference.tables();
+    let full: u64 = artefacts(&reference.store)
+        .values()
+        .map(|b| b.len() as u64)
+        .sum();
+
+    let e = env();
+    let small = e.dir.join("small");
+    // A filesystem of 40 % of what the campaign stores fills up mid-campaign.
+    let size = (full * 2 / 5).max(64 * 1024);
+    let (mount, how) = match Mount::tmpfs(&small, size) {
+        Ok(m) => (Some(m), "tmpfs"),
+        Err(why) => {
+            println!("no tmpfs ({why}): falling back to RLIMIT_FSIZE");
+            (None, "RLIMIT_FSIZE")
+        }
+    };
+    let store = small.join("data");
+    let run = |limit: Option<u64>| -> Output {
+        let mut c = match limit {
+            // Ignore SIGXFSZ so an oversized write fails with EFBIG.
+            Some(blocks) => {
+                let mut c = Command::new("sh");
+                c.arg("-c")
+                    .arg(format!("trap '' XFSZ; ulimit -f {blocks}; exec \"$@\""))
+                    .arg("sh")
+                    .arg(BIN);
+                c
+            }
+            None => Command::new(BIN),
+        };
+        c.arg("--store")
+            .arg(&store)
+            .arg("--reports")
+            .arg(&e.reports)
+            .args(["run", "--config", c_str(&cfg)])
+            .stdin(Stdio::null())
+            .output()
+            .expect("run")
+    };
+    fn c_str(p: &Path) -> &str {
+        p.to_str().expect("utf8")
+    }
+    let biggest = artefacts(&reference.store)
+        .values()
+        .map(|b| b.len() as u64)
+        .max()
+        .unwrap_or(0);
+    if mount.is_none() {
+        std::fs::create_dir_all(&small).expect("mkdir");
+    }
+    let o = run(mount.is_none().then_some(biggest / 4 / 512));
+    let (out, err) = text(&o);
+    assert_eq!(o.status.code(), Some(1), "{how}: {out}\n{err}");
+    let reason = if mount.is_some() {
+        "No space left on device"
+    } else {
+        "File too large"
+    };
+    assert!(err.contains(reason), "{how}: {err}");
+    assert!(
+        err.contains(&format!("{}/", store.display())),
+        "{how}: the message names the path: {err}"
+    );
+    no_temp_files(&store);
+    let kept = artefacts(&store);
+    assert!(
+        !kept.is_empty(),
+        "{how}: nothing was written before the disk filled"
+    );
+    // What is stored is complete and verifies.
+    let v = Command::new(BIN)
+        .arg("--store")
+        .arg(&store)
+        .args(["store", "verify"])
+        .output()
+        .expect("verify");
+    let (vout, _) = text(&v);
+    assert!(v.status.success() && vout.contains(" 0 problems"), "{vout}");
+    // With space, the next run completes with the uninterrupted tables and
+    // nothing stored before was lost or rewritten.
+    if let Some(m) = &mount {
+        m.grow(64 << 20);
+    }
+    let o = run(None);
+    let (out, err) = text(&o);
+    assert!(o.status.success(), "{how}: {out}\n{err}");
+    assert_eq!(e.tables(), want, "{how}");
+    let after = artefacts(&store);
+    for (p, b) in &kept {
+        assert!(
+            after.get(p) == Some(b),
+            "{how}: {} lost or rewritten",
+            p.display()
+        );
+    }
+    no_temp_files(&store);
+    println!("full-disk test ran with {how} ({size} bytes of {full})");
+}
+
+#[test]
+fn full_disk_test_can_run_here() {
+    // Under CI the full-disk test must not silently degrade: tmpfs or the
+    // RLIMIT_FSIZE fallback (a POSIX shell) must be available.
+    let sh = Command::new("sh").args(["-c", "ulimit -f 1"]).status();
+    let ok = sh.is_ok_and(|s| s.success());
+    if !ok {
+        assert!(
+            std::env::var("CI").as_deref() != Ok("true"),
+            "CI=true: neither tmpfs nor `sh -c ulimit -f` is available for the full-disk test"
+        );
+        println!("SKIP: no POSIX shell with ulimit; the full-disk test cannot run here");
+    }
+}
+
+// ---------------------------------------------------------------- gc
+
+/// Two presets over the tiny campaign: `a` and `b` share nothing.
+const PRESETS: &str = "[campaign]\nsample_every = 2e-3\n\
+[campaign.strain]\nreference_gdot = 1e-3\nfar = 0.3\nnear = 0.3\nexponent = 0.0\nmin = 0.1\nmax = 1.0\n\
+[[preset.a.campaign.group]]\nn = [16]\nphi = [0.82, 0.84]\ngdot = [1e-3, 3e-4]\n\
+[[preset.b.campaign.group]]\nn = [16]\nphi = [0.83, 0.85]\ngdot = [1e-3, 3e-4]\n";
+
+fn artefact_count(e: &Env) -> usize {
+    e.store().list().expect("ls").len()
+}
+
+#[test]
+fn gc_keeps_every_preset_by_default_and_only_preset_narrows() {
+    let e = env();
+    let cfg = e.write_config("p.toml", PRESETS);
+    let c = cfg.to_str().expect("utf8");
+    e.ok(&["run", "--config", c, "--preset", "a"]);
+    let a_files = artefact_count(&e);
+    e.ok(&["run", "--config", c, "--preset", "b"]);
+    let both = artefact_count(&e);
+    assert!(both > a_files);
+    // Default: both presets are live; nothing goes.
+    let (out, _) = e.ok(&["store", "gc", "--config", c]);
+    assert!(out.contains("0 files removed"), "{out}");
+    assert!(
+        out.contains("every preset of") && out.contains("a, b"),
+        "{out}"
+    );
+    assert_eq!(artefact_count(&e), both);
+    // Narrowed to `a`: b's go (more than half of nothing is asked: the
+    // preset is named), a's stay and are reused.
+    let (out, _) = e.ok(&["store", "gc", "--config", c, "--only-preset", "a"]);
+    assert!(out.contains("preset `a`"), "{out}");
+    assert_eq!(artefact_count(&e), a_files, "{out}");
+    let n = e.log_len();
+    e.ok(&["run", "--config", c, "--preset", "a"]);
+    assert!(e.log_since(n).iter().all(|x| x.0 == "reused"));
+    e.verify_clean();
+}
+
+#[test]
+fn gc_of_a_smoke_store_with_the_default_config_removes_nothing() {
+    // The issue's report: a `--preset smoke` store and `gc` without a
+    // preset deleted every file. Planning every preset of pipeline.toml
+    // (paper included) is cheap: keys are known up to the first missing run.
+    let e = env();
+    let cfg = root().join("pipeline.toml");
+    let c = cfg.to_str().expect("utf8");
+    e.ok(&["run", "--config", c, "--preset", "smoke"]);
+    let before = artefact_count(&e);
+    let (out, _) = e.ok(&["store", "gc", "--config", c]);
+    assert!(out.contains("0 files removed"), "{out}");
+    assert_eq!(artefact_count(&e), before);
+}
+
+#[test]
+fn gc_dry_run_summarises_per_stage_and_removes_nothing() {
+    let e = env();
+    let cfg = e.write_config("p.toml", PRESETS);
+    let c = cfg.to_str().expect("utf8");
+    e.ok(&["run", "--config", c, "--preset", "a"]);
+    e.ok(&["run", "--config", c, "--preset", "b"]);
+    let before = artefacts(&e.store);
+    let (out, _) = e.ok(&[
+        "store",
+        "gc",
+        "--config",
+        c,
+        "--only-preset",
+        "a",
+        "--dry-run",
+    ]);
+    assert!(out.contains("dry run: nothing removed"), "{out}");
+    assert_eq!(artefacts(&e.store), before, "dry run removed something");
+    // The summary: one line per stage, with files and bytes that go and stay.
+    let store = e.store();
+    let mut go: BTreeMap<String, usize> = BTreeMap::new();
+    let b_keys: BTreeSet<String> = {
+        let tmp = env();
+        tmp.ok(&["run", "--config", c, "--preset", "b"]);
+        tmp.store()
+            .list()
+            .expect("ls")
+            .into_iter()
+            .map(|x| x.key)
+            .collect()
+    };
+    for x in store.list().expect("ls") {
+        if b_keys.contains(&x.key) {
+            *go.entry(x.stage.clone()).or_default() += 1;
+        }
+    }
+    for (stage, n) in &go {
+        let line = out
+            .lines()
+            .find(|l| l.split_whitespace().next() == Some(stage.as_str()))
+            .unwrap_or_else(|| panic!("no line for {stage}:\n{out}"));
+        let f: Vec<&str> = line.split_whitespace().collect();
+        // Tables plus one manifest per run go.
+        let manifests = go_runs(&store, stage, &b_keys);
+        assert_eq!(f[1].parse::<usize>().ok(), Some(n + manifests), "{line}");
+        assert!(f[2].parse::<u64>().is_ok_and(|b| b > 0), "{line}");
+    }
+    assert!(out.contains("to remove:"), "{out}");
+}
+
+fn go_runs(store: &Store, stage: &str, keys: &BTreeSet<String>) -> usize {
+    keys.iter()
+        .filter(|k| store.manifest_path(stage, k).is_file())
+        .count()
+}
+
+#[test]
+fn gc_refuses_to_remove_more_than_half_without_yes() {
+    let e = env();
+    let tiny = good("tiny.toml");
+    e.ok(&["run", "--config", tiny.to_str().expect("utf8")]);
+    let before = artefacts(&e.store);
+    // Another campaign: everything of tiny's would go.
+    let other = e.write_config("o.toml", PRESETS);
+    let o = other.to_str().expect("utf8");
+    let r = e.jam(&["store", "gc", "--config", o]);
+    let (out, err) = text(&r);
+    assert_eq!(r.status.code(), Some(2), "{out}{err}");
+    assert!(
+        err.contains("more than half") && err.contains("--yes"),
+        "{err}"
+    );
+    assert_eq!(artefacts(&e.store), before, "refused, yet removed");
+    let (out, _) = e.ok(&["store", "gc", "--config", o, "--yes"]);
+    assert!(artefacts(&e.store).is_empty(), "{out}");
+}
+
+#[test]
+fn gc_keeps_what_a_running_campaign_holds() {
+    let e = env();
+    let cfg = e.write_config("p.toml", PRESETS);
+    let c = cfg.to_str().expect("utf8");
+    e.ok(&["run", "--config", c, "--preset", "a"]);
+    e.ok(&["run", "--config", c, "--preset", "b"]);
+    let store = e.store();
+    let all: BTreeSet<String> = store
+        .list()
+        .expect("ls")
+        .into_iter()
+        .map(|x| x.key)
+        .collect();
+    // This process plays a running campaign of preset b: it holds b's keys
+    // (as `jamming run` does for its whole run) and one key lock (a stage
+    // run in progress).
+    let b_keys: BTreeSet<String> = {
+        let tmp = env();
+        tmp.ok(&["run", "--config", c, "--preset", "b"]);
+        tmp.store()
+            .list()
+            .expect("ls")
+            .into_iter()
+            .map(|x| x.key)
+            .collect()
+    };
+    let (first, rest): (Vec<String>, Vec<String>) = {
+        let v: Vec<String> = b_keys.iter().cloned().collect();
+        (vec![v[0].clone()], v[1..].to_vec())
+    };
+    // gc also keeps files written since a held campaign started (keys its
+    // plan could not know yet), with 2 s of slack: wait past that, so what
+    // keeps b's files here is the list of held keys, not their age.
+    std::thread::sleep(std::time::Duration::from_millis(2100));
+    let key_lock = store.lock(&first[0]).expect("key lock");
+    let held = store.campaign_lock(rest.iter()).expect("campaign lock");
+    let (out, _) = e.ok(&["store", "gc", "--config", c, "--only-preset", "a"]);
+    assert!(
+        out.contains(&format!(
+            "kept because a running process holds them: {} keys",
+            b_keys.len()
+        )),
+        "{out}"
+    );
+    let now: BTreeSet<String> = store
+        .list()
+        .expect("ls")
+        .into_iter()
+        .map(|x| x.key)
+        .collect();
+    assert_eq!(now, all, "gc removed a held artefact");
+    drop(key_lock);
+    drop(held);
+    e.ok(&["store", "gc", "--config", c, "--only-preset", "a"]);
+    let now: BTreeSet<String> = store
+        .list()
+        .expect("ls")
+        .into_iter()
+        .map(|x| x.key)
+        .collect();
+    assert!(now.is_disjoint(&b_keys), "released, b's artefacts go");
+    // And the run's own hold: while `jamming run` runs, its keys are held.
+    assert!(
+        !e.store
+            .join("locks")
+            .read_dir()
+            .expect("locks")
+            .flatten()
+            .any(|f| f.file_name().to_string_lossy().starts_with("campaign.")),
+        "a finished run left its campaign lock"
+    );
+}
+
+#[test]
+fn a_parquet_file_keeps_its_provenance_readable_after_adoption() {
+    // Adoption writes only a manifest; the artefact's bytes are untouched.
+    let e = env();
+    let cfg = good("tiny.toml");
+    let c = cfg.to_str().expect("utf8");
+    e.ok(&["run", "--config", c]);
+    let store = e.store();
+    let avg = primary_key(&store, "averages");
+    let p = store.primary_path("averages", &avg);
+    let bytes = std::fs::read(&p).expect("read");
+    std::fs::remove_file(store.manifest_path("averages", &avg)).expect("rm");
+    e.ok(&["run", "--config", c]);
+    assert_eq!(std::fs::read(&p).expect("read"), bytes);
+    assert!(store.manifest_path("averages", &avg).is_file());
+    assert_eq!(parquet::read_provenance(&p).expect("prov").key, avg);
+}
