@@ -650,6 +650,18 @@ const PRESETS: &str = "[campaign]\nsample_every = 2e-3\n\
 [[preset.a.campaign.group]]\nn = [16]\nphi = [0.82, 0.84]\ngdot = [1e-3, 3e-4]\n\
 [[preset.b.campaign.group]]\nn = [16]\nphi = [0.83, 0.85]\ngdot = [1e-3, 3e-4]\n";
 
+/// The keys a fresh store holds after running `preset` of `config`.
+fn preset_keys(config: &str, preset: &str) -> BTreeSet<String> {
+    let tmp = env();
+    tmp.ok(&["run", "--config", config, "--preset", preset]);
+    tmp.store()
+        .list()
+        .expect("ls")
+        .into_iter()
+        .map(|x| x.key)
+        .collect()
+}
+
 fn artefact_count(e: &Env) -> usize {
     e.store().list().expect("ls").len()
 }
@@ -666,7 +678,7 @@ fn gc_keeps_every_preset_by_default_and_only_preset_narrows() {
     assert!(both > a_files);
     // Default: both presets are live; nothing goes.
     let (out, _) = e.ok(&["store", "gc", "--config", c]);
-    assert!(out.contains("0 files removed"), "{out}");
+    assert!(out.contains("removed 0 artefact files"), "{out}");
     assert!(
         out.contains("every preset of") && out.contains("a, b"),
         "{out}"
@@ -694,7 +706,7 @@ fn gc_of_a_smoke_store_with_the_default_config_removes_nothing() {
     e.ok(&["run", "--config", c, "--preset", "smoke"]);
     let before = artefact_count(&e);
     let (out, _) = e.ok(&["store", "gc", "--config", c]);
-    assert!(out.contains("0 files removed"), "{out}");
+    assert!(out.contains("removed 0 artefact files"), "{out}");
     assert_eq!(artefact_count(&e), before);
 }
 
@@ -720,16 +732,13 @@ fn gc_dry_run_summarises_per_stage_and_removes_nothing() {
     // The summary: one line per stage, with files and bytes that go and stay.
     let store = e.store();
     let mut go: BTreeMap<String, usize> = BTreeMap::new();
-    let b_keys: BTreeSet<String> = {
-        let tmp = env();
-        tmp.ok(&["run", "--config", c, "--preset", "b"]);
-        tmp.store()
-            .list()
-            .expect("ls")
-            .into_iter()
-            .map(|x| x.key)
-            .collect()
-    };
+    // Keys of b that a does not share (runs with equal inputs, e.g. two
+    // empty stability tables, share a key).
+    let b_keys: BTreeSet<String> = preset_keys(c, "b")
+        .difference(&preset_keys(c, "a"))
+        .cloned()
+        .collect();
+    assert!(b_keys.len() >= 10, "{b_keys:?}");
     for x in store.list().expect("ls") {
         if b_keys.contains(&x.key) {
             *go.entry(x.stage.clone()).or_default() += 1;
@@ -772,8 +781,22 @@ fn gc_refuses_to_remove_more_than_half_without_yes() {
         "{err}"
     );
     assert_eq!(artefacts(&e.store), before, "refused, yet removed");
+    // Confirmed: what goes is exactly tiny's runs that the presets do not
+    // share (some of tiny's simulations are also preset a's).
+    let live: BTreeSet<String> = preset_keys(o, "a")
+        .union(&preset_keys(o, "b"))
+        .cloned()
+        .collect();
     let (out, _) = e.ok(&["store", "gc", "--config", o, "--yes"]);
-    assert!(artefacts(&e.store).is_empty(), "{out}");
+    let left: BTreeSet<String> = e
+        .store()
+        .list()
+        .expect("ls")
+        .into_iter()
+        .map(|x| x.key)
+        .collect();
+    assert!(!left.is_empty() && left.is_subset(&live), "{out}");
+    assert!(artefacts(&e.store).len() < before.len() / 2, "{out}");
 }
 
 #[test]
@@ -793,16 +816,12 @@ fn gc_keeps_what_a_running_campaign_holds() {
     // This process plays a running campaign of preset b: it holds b's keys
     // (as `jamming run` does for its whole run) and one key lock (a stage
     // run in progress).
-    let b_keys: BTreeSet<String> = {
-        let tmp = env();
-        tmp.ok(&["run", "--config", c, "--preset", "b"]);
-        tmp.store()
-            .list()
-            .expect("ls")
-            .into_iter()
-            .map(|x| x.key)
-            .collect()
-    };
+    // Keys of b that a does not share (runs with equal inputs, e.g. two
+    // empty stability tables, share a key).
+    let b_keys: BTreeSet<String> = preset_keys(c, "b")
+        .difference(&preset_keys(c, "a"))
+        .cloned()
+        .collect();
     let (first, rest): (Vec<String>, Vec<String>) = {
         let v: Vec<String> = b_keys.iter().cloned().collect();
         (vec![v[0].clone()], v[1..].to_vec())

@@ -171,7 +171,14 @@ pub fn run(global: &Global, cmd: Command) -> anyhow::Result<()> {
             for r in &removed {
                 println!("removed {}", r.display());
             }
-            println!("{} files removed, {} keys kept", removed.len(), live.len());
+            println!(
+                "removed {} artefact files ({} bytes) and {} other files (manifests, stale locks, \
+                 temp files, checkpoints); {} live keys",
+                go.0,
+                go.1,
+                removed.len().saturating_sub(go.0),
+                live.len()
+            );
         }
         Command::Show { key } => {
             let matches: Vec<_> = store
