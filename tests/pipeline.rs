@@ -651,6 +651,9 @@ fn outputs_of_other_code_are_reported_stale_and_not_rerun() {
     prov.source_hash = "0000000000000000".into();
     let bytes = parquet::encode(&table, &prov).expect("encode");
     jamming::store::atomic::write_atomic(&entry.path, &bytes).expect("write");
+    // Another build records its own manifest; without one the store checks
+    // the file by decoding it (as for stores from before manifests).
+    std::fs::remove_file(store.manifest_path(&entry.stage, &entry.key)).expect("rm manifest");
     let status = e.ok(&["status", "--config", cfg.to_str().expect("utf8")]);
     assert!(
         status.contains(&format!("stale by code: averages/{}", entry.key)),
