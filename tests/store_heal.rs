@@ -586,7 +586,11 @@ fn a_write_that_fails_ends_the_run_cleanly_and_the_next_run_completes() {
     } else {
         "File too large"
     };
-    assert!(err.contains(reason), "{how}: {err}");
+    assert_eq!(
+        err.matches(reason).count(),
+        1,
+        "{how}: the reason, once: {err}"
+    );
     assert!(
         err.contains(&format!("{}/", store.display())),
         "{how}: the message names the path: {err}"

@@ -1,6 +1,12 @@
 //! Atomic file writes: temp file in the same directory, fsync, rename, fsync
 //! of the directory. A killed process leaves either the old file or the new
 //! one, never a partial file under the final name.
+//!
+//! A file that already holds exactly the bytes to write is left alone: a
+//! no-op rerun rewrites the same report and table files, and their two
+//! fsyncs each, not the hashing, were what it waited on. (Every file under
+//! its final name was fsynced before its rename, so leaving it is as
+//! durable as rewriting it.)
 
 use std::fs::{self, File};
 use std::io::{self, Write};
@@ -15,6 +21,11 @@ pub fn write_atomic(path: &Path, bytes: &[u8]) -> io::Result<()> {
         .parent()
         .filter(|p| !p.as_os_str().is_empty())
         .unwrap_or(Path::new("."));
+    if fs::metadata(path).is_ok_and(|m| m.is_file() && m.len() == bytes.len() as u64)
+        && fs::read(path).is_ok_and(|old| old == bytes)
+    {
+        return Ok(());
+    }
     fs::create_dir_all(dir)?;
     let name = path
         .file_name()
@@ -56,5 +67,19 @@ mod tests {
             .map(|e| e.expect("entry").file_name())
             .collect();
         assert_eq!(names.len(), 1, "temp files left behind: {names:?}");
+    }
+
+    #[test]
+    fn identical_bytes_are_not_rewritten_and_other_bytes_are() {
+        use std::os::unix::fs::MetadataExt;
+        let dir = tempfile::tempdir().expect("tempdir");
+        let p = dir.path().join("a.bin");
+        write_atomic(&p, b"same").expect("first");
+        let ino = fs::metadata(&p).expect("md").ino();
+        write_atomic(&p, b"same").expect("again");
+        assert_eq!(fs::metadata(&p).expect("md").ino(), ino, "rewritten");
+        write_atomic(&p, b"diff").expect("other bytes, same length");
+        assert_ne!(fs::metadata(&p).expect("md").ino(), ino, "not replaced");
+        assert_eq!(fs::read(&p).expect("read"), b"diff");
     }
 }

@@ -50,15 +50,17 @@ pub use table::{Column, ColumnData, Table, TableError};
 #[derive(Debug, thiserror::Error)]
 pub enum StoreError {
     /// A filesystem operation failed.
-    #[error("{action} {path}: {source}")]
+    /// The cause is part of the message, not a separate link of the error
+    /// chain: the binary prints the chain, and "No space left on device"
+    /// once is enough.
+    #[error("{action} {path}: {cause}")]
     Io {
         /// What was being done ("cannot write", …).
         action: &'static str,
         /// The path.
         path: PathBuf,
         /// Cause.
-        #[source]
-        source: std::io::Error,
+        cause: std::io::Error,
     },
     /// Parquet encoding or decoding failed.
     #[error(transparent)]
@@ -108,10 +110,10 @@ pub enum StoreError {
 }
 
 fn io<'a>(action: &'static str, path: &'a Path) -> impl FnOnce(std::io::Error) -> StoreError + 'a {
-    move |source| StoreError::Io {
+    move |cause| StoreError::Io {
         action,
         path: path.to_path_buf(),
-        source,
+        cause,
     }
 }
 
@@ -1546,6 +1548,23 @@ mod tests {
         assert_eq!(
             (ev[0].event.as_str(), ev[1].event.as_str()),
             ("ran", "reused")
+        );
+
+        // A line cut by a full disk or a kill (no newline) is skipped, and
+        // the whole line appended after it is still read.
+        let mut f = OpenOptions::new()
+            .append(true)
+            .open(dir.path().join("log.jsonl"))
+            .expect("open log");
+        f.write_all(br#"{"event":"ran","stage":"tr"#)
+            .expect("cut line");
+        drop(f);
+        s.log("ran", "averages", "k2", "", 0.1).expect("log");
+        let ev = s.read_log().expect("read");
+        assert_eq!(ev.len(), 3, "{ev:?}");
+        assert_eq!(
+            (ev[2].stage.as_str(), ev[2].key.as_str()),
+            ("averages", "k2")
         );
 
         let g = s.lock("k").expect("lock");
