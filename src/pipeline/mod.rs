@@ -718,7 +718,7 @@ impl<'a> Runner<'a> {
                     };
                     // Resume from this key's checkpoint when a killed run
                     // left one (bit-identical continuation, engine contract);
-                    // an unreadable or foreign checkpoint is ignored.
+                    // an unusable one is quarantined and the run starts over.
                     let resumed = self.resume_from_checkpoint(&k, &label, &spec)?;
                     let mut sim = match resumed {
                         Some(sim) => {
