@@ -614,12 +614,16 @@ impl<'a> Runner<'a> {
                                     label: label.clone(),
                                     reason: format!("previous run {} has no configuration", p.key),
                                 })?;
-                            Init::From(simulate::configuration_of(ct).map_err(|reason| {
+                            let mut c = simulate::configuration_of(ct).map_err(|reason| {
                                 PipelineError::Sim {
                                     label: label.clone(),
                                     reason,
                                 }
-                            })?)
+                            })?;
+                            // The bulk still flows at the previous run's rate:
+                            // start on the new rate's affine profile.
+                            c.hand_off(run.gdot);
+                            Init::From(c)
                         }
                     };
                     let s0 = match &init {

@@ -2,7 +2,8 @@
 //! table, columns per DESIGN "Simulation time series") plus the final
 //! configuration (`configuration`, the next run's start). The key holds the
 //! model, N, φ, γ̇, strain, sampling and either the seed (first run of a
-//! chain) or the content hash of the previous run's configuration.
+//! chain) or the content hash of the previous run's configuration, whose
+//! velocities the run moves to its own γ̇'s affine profile before starting.
 
 use crate::sim::{Configuration, TimeSeries};
 use crate::store::{ColumnData, Table, TableError};
@@ -10,7 +11,9 @@ use crate::store::{ColumnData, Table, TableError};
 /// Stage name (store directory).
 pub const NAME: &str = "simulate";
 /// Bump whenever the engine's output for given parameters could change.
-pub const VERSION: &str = "1.0.0";
+/// 1.1.0: a chained run starts on its own rate's affine profile
+/// (`Configuration::hand_off`), not the previous run's.
+pub const VERSION: &str = "1.1.0";
 /// Name of the configuration table.
 pub const CONFIGURATION: &str = "configuration";
 
