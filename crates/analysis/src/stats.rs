@@ -202,6 +202,91 @@ pub fn jackknife<F: Fn(f64, f64) -> f64>(a: &[f64], b: &[f64], block: usize, f: 
     (full, var.sqrt())
 }
 
+/// Largest |drift|/error for which a kept series still counts as steady.
+/// Each statistic is ≈ N(0, 1) in a steady series; with two tests on each of
+/// p and σ, 3 flags a steady run by chance about 1 % of the time, while a
+/// transient worth one error bar over the kept series shows as ≳ 3.
+pub const DRIFT_LIMIT: f64 = 3.0;
+
+/// The steady-state check of one kept (trimmed) series. Both statistics
+/// are judged against one noise scale: the blocking error `e₂` of the
+/// second half's mean, taken about that half's own least-squares line. The
+/// second half is the part a run's protocol presumes steady; taking the
+/// error there, detrended, keeps the drift being tested for out of the
+/// error it is tested against (a drift inflates the blocking error of the
+/// raw series in proportion, so a ramp of any size would read as ≈ 1.5
+/// errors, and a transient at the start of the series would hide itself).
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct Drift {
+    /// (second-half mean − first-half mean) / (√2·e₂).
+    pub halves: f64,
+    /// Change over the kept strain of the least-squares line in strain,
+    /// divided by its error √12·e₂/√2 (for uncorrelated blocks the slope's
+    /// variance is 12·Var(mean)/S² over a span S, and Var(mean) of the
+    /// whole series is e₂²/2).
+    pub trend: f64,
+}
+
+impl Drift {
+    /// The larger of |halves| and |trend| (NaN if either is NaN).
+    #[must_use]
+    pub fn worst(&self) -> f64 {
+        if self.halves.is_nan() || self.trend.is_nan() {
+            return f64::NAN;
+        }
+        self.halves.abs().max(self.trend.abs())
+    }
+
+    /// True when both statistics lie within [`DRIFT_LIMIT`]; a NaN (too
+    /// short a series, no fluctuations) is not steady.
+    #[must_use]
+    pub fn steady(&self) -> bool {
+        self.worst() <= DRIFT_LIMIT
+    }
+}
+
+/// Least-squares slope of `x` against `t` (NaN when `t` does not vary).
+fn slope(t: &[f64], x: &[f64]) -> f64 {
+    let (mt, mx) = (mean(t), mean(x));
+    let stt: f64 = t.iter().map(|s| (s - mt) * (s - mt)).sum();
+    let stx: f64 = t.iter().zip(x).map(|(s, v)| (s - mt) * (v - mx)).sum();
+    if stt > 0.0 { stx / stt } else { f64::NAN }
+}
+
+/// Drift of series `x` sampled at `strain` ([`Drift`]): a level that still
+/// moves between the halves, or a slope in strain.
+#[must_use]
+pub fn drift(x: &[f64], strain: &[f64]) -> Drift {
+    let n = x.len().min(strain.len());
+    let nan = Drift {
+        halves: f64::NAN,
+        trend: f64::NAN,
+    };
+    if n < 2 * MIN_SAMPLES {
+        return nan;
+    }
+    let (x, strain) = (&x[..n], &strain[..n]);
+    let h = n / 2;
+    let (x2, s2) = (&x[h..], &strain[h..]);
+    let b2 = slope(s2, x2);
+    let (ms2, mx2) = (mean(s2), mean(x2));
+    let resid: Vec<f64> = x2
+        .iter()
+        .zip(s2)
+        .map(|(v, s)| v - mx2 - b2 * (s - ms2))
+        .collect();
+    let e2 = blocking(&resid).err;
+    let b = slope(strain, x);
+    let span = strain[n - 1] - strain[0];
+    if !(e2 > 0.0 && b.is_finite() && span > 0.0) {
+        return nan;
+    }
+    Drift {
+        halves: (mean(x2) - mean(&x[..h])) / (2f64.sqrt() * e2),
+        trend: b * span / (6f64.sqrt() * e2),
+    }
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;
@@ -324,5 +409,52 @@ mod tests {
         // 400 blocks: the jackknife error is itself uncertain by ~4 %.
         assert!(rel(e, prop) < 0.15, "jackknife {e} vs propagated {prop}");
         assert!(jackknife(&a[..1], &b[..1], 1, |x, y| x / y).1.is_nan());
+    }
+
+    #[test]
+    fn steady_ar1_passes_the_drift_test() {
+        // Eight steady AR(1) series (τ_int up to 19.5 samples, 2^15 samples):
+        // each statistic is ≈ N(0, 1), so all must stay within the limit
+        // (chance of a false flag ≈ 0.5 % per series).
+        for seed in 20..28 {
+            let x = ar1(0.95, 1 << 15, seed);
+            let strain: Vec<f64> = (0..x.len()).map(|i| 1.0 + 1e-3 * i as f64).collect();
+            let d = drift(&x, &strain);
+            assert!(d.steady(), "seed {seed}: {d:?}");
+        }
+    }
+
+    #[test]
+    fn a_transient_or_a_trend_is_flagged() {
+        let x = ar1(0.95, 1 << 15, 30);
+        let n = x.len();
+        let strain: Vec<f64> = (0..n).map(|i| 1e-3 * i as f64).collect();
+        let err = blocking(&x).err;
+        // A linear ramp worth 16 error bars of the mean over the series:
+        // the trend statistic is ≈ 16/√12 ≈ 4.6, the halves one ≈ 8/2 = 4.
+        let ramp: Vec<f64> = x
+            .iter()
+            .enumerate()
+            .map(|(i, v)| v + 16.0 * err * i as f64 / n as f64)
+            .collect();
+        let d = drift(&ramp, &strain);
+        assert!(!d.steady() && d.trend > DRIFT_LIMIT, "{d:?}");
+        // An exponential relaxation from 30 errors above, decaying over the
+        // first tenth of the series (an unfinished transient): ≈ 6 errors
+        // on the first half's mean, ≈ 3 on the halves statistic, more on
+        // the trend.
+        let relax: Vec<f64> = x
+            .iter()
+            .zip(&strain)
+            .map(|(v, s)| v + 30.0 * err * (-s / (0.1 * strain[n - 1])).exp())
+            .collect();
+        let d = drift(&relax, &strain);
+        assert!(
+            !d.steady() && d.halves < 0.0 && d.trend < -DRIFT_LIMIT,
+            "{d:?}"
+        );
+        // Too short or constant: not steady, not a number.
+        assert!(!drift(&x[..40], &strain[..40]).steady());
+        assert!(drift(&vec![1.0; 128], &strain[..128]).worst().is_nan());
     }
 }
