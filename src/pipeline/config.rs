@@ -73,6 +73,9 @@ pub struct StrainRule {
     pub min: f64,
     /// Bounds.
     pub max: f64,
+    /// Least strain of a chain's first run, which starts from a random
+    /// packing and must reach steady state before the trim ends (0: none).
+    pub first_min: f64,
 }
 
 impl Default for StrainRule {
@@ -86,6 +89,7 @@ impl Default for StrainRule {
             width: 0.003,
             min: 0.5,
             max: 30.0,
+            first_min: 0.0,
         }
     }
 }
@@ -118,7 +122,31 @@ pub struct StrainOverride {
     pub strain: f64,
 }
 
-/// A group of chains: every (N, φ, seed) gets the whole γ̇ ladder.
+/// The paper's narrowing φ window (its Fig. params): a state point is
+/// simulated only where the scaling variable x = δφ/γ̇^{1/zν} is small,
+/// |φ − φ_J| ≤ x_cover·γ̇^{1/zν}, so that small-x expansions of the scaling
+/// functions apply; the window shrinks as γ̇ falls.
+#[derive(Debug, Clone, Serialize, Deserialize, PartialEq)]
+#[serde(deny_unknown_fields)]
+pub struct PhiWindow {
+    /// Centre of the window (the paper's φ_J = 0.84335).
+    pub phi_j: f64,
+    /// 1/zν (the paper's 0.32).
+    pub inv_znu: f64,
+    /// Largest |x| simulated.
+    pub x_cover: f64,
+}
+
+impl PhiWindow {
+    /// Whether (φ, γ̇) lies inside the window.
+    #[must_use]
+    pub fn contains(&self, phi: f64, gdot: f64) -> bool {
+        (phi - self.phi_j).abs() <= self.x_cover * gdot.powf(self.inv_znu)
+    }
+}
+
+/// A group of chains: every (N, φ, seed) gets the whole γ̇ ladder (or, with
+/// a `window`, the part of it inside the window).
 #[derive(Debug, Clone, Serialize, Deserialize, PartialEq, Default)]
 #[serde(deny_unknown_fields)]
 pub struct Group {
@@ -140,6 +168,11 @@ pub struct Group {
     /// far below φ_J for the hard-core limit.
     #[serde(default)]
     pub strain: Option<StrainRule>,
+    /// Keep only the state points inside this φ window. A chain's ladder
+    /// then ends where its φ leaves the window (it only narrows with γ̇);
+    /// a φ outside at every γ̇ gets no chain.
+    #[serde(default)]
+    pub window: Option<PhiWindow>,
 }
 
 /// `[campaign]`.
@@ -519,7 +552,22 @@ fn check_rule(
             format!("{} exceeds max = {}", r.min, r.max),
         ));
     }
-    Ok(())
+    check_first_min(r, name, field)
+}
+
+fn check_first_min(
+    r: &StrainRule,
+    name: &str,
+    field: &dyn Fn(&str, String) -> ConfigError,
+) -> Result<(), ConfigError> {
+    if r.first_min.is_finite() && r.first_min >= 0.0 {
+        Ok(())
+    } else {
+        Err(field(
+            &format!("{name}.first_min"),
+            format!("{} must be finite and >= 0", r.first_min),
+        ))
+    }
 }
 
 fn chains_of(
@@ -542,6 +590,7 @@ fn chains_of(
             format!("{} exceeds max = {}", r.min, r.max),
         ));
     }
+    check_first_min(r, "[campaign.strain]", field)?;
     if c.group.is_empty() {
         return Err(field(
             "[[campaign.group]]",
@@ -598,6 +647,22 @@ fn chains_of(
         if let Some(gr) = &g.strain {
             check_rule(gr, &f("strain"), field)?;
         }
+        if let Some(w) = &g.window {
+            for (n, v) in [("x_cover", w.x_cover), ("inv_znu", w.inv_znu)] {
+                if !(v.is_finite() && v > 0.0) {
+                    return Err(field(
+                        &f(&format!("window.{n}")),
+                        format!("{v} must be finite and > 0"),
+                    ));
+                }
+            }
+            if !(w.phi_j.is_finite() && w.phi_j > 0.0 && w.phi_j < 1.0) {
+                return Err(field(
+                    &f("window.phi_j"),
+                    format!("{}: φ_J must lie in (0, 1)", w.phi_j),
+                ));
+            }
+        }
         let mut ladder = g.gdot.clone();
         ladder.sort_by(|a, b| b.total_cmp(a));
         let seeds = g.seeds.clone().unwrap_or_else(|| c.seeds.clone());
@@ -609,6 +674,11 @@ fn chains_of(
                 for &seed in &seeds {
                     let mut runs = Vec::new();
                     for &gdot in &ladder {
+                        if g.window.as_ref().is_some_and(|w| !w.contains(phi, gdot)) {
+                            // The window only narrows as γ̇ falls: the
+                            // chain ends here.
+                            break;
+                        }
                         let k = (n, phi.to_bits(), gdot.to_bits(), seed);
                         if let Some(prev) = seen.insert(k, gi) {
                             return Err(field(
@@ -624,6 +694,7 @@ fn chains_of(
                                 },
                             ));
                         }
+                        let rule = g.strain.as_ref().unwrap_or(r);
                         let strain = c
                             .overrides
                             .iter()
@@ -634,12 +705,22 @@ fn chains_of(
                                     && o.seed.is_none_or(|x| x == seed)
                             })
                             .map_or_else(
-                                || g.strain.as_ref().unwrap_or(r).strain(gdot, phi),
+                                || {
+                                    let s = rule.strain(gdot, phi);
+                                    // A random start must reach steady state.
+                                    if runs.is_empty() {
+                                        s.max(rule.first_min)
+                                    } else {
+                                        s
+                                    }
+                                },
                                 |o| o.strain,
                             );
                         runs.push(RunPlan { gdot, strain });
                     }
-                    chains.push(Chain { n, phi, seed, runs });
+                    if !runs.is_empty() {
+                        chains.push(Chain { n, phi, seed, runs });
+                    }
                 }
             }
         }
@@ -746,10 +827,31 @@ mod tests {
             paper.chains.iter().any(|c| c.n == 65_536),
             "Appendix A sizes missing"
         );
-        let gd: Vec<f64> = paper.chains[0].runs.iter().map(|r| r.gdot).collect();
+        // The window: φ = 0.835 (|δφ| = 0.00835) leaves it below
+        // γ̇ = (0.00835/0.5)^{1/0.32} ≈ 2.8e-6; φ_J's neighbours never do.
+        let ladder = |phi: f64| -> Vec<f64> {
+            paper
+                .chains
+                .iter()
+                .find(|c| c.n == 262_144 && (c.phi - phi).abs() < 1e-9)
+                .map(|c| c.runs.iter().map(|r| r.gdot).collect())
+                .unwrap_or_default()
+        };
+        assert_eq!(ladder(0.835), vec![1e-4, 5e-5, 2e-5, 1e-5, 5e-6]);
+        let gd = ladder(0.8433);
         assert_eq!(
             (gd[0].to_bits(), gd[gd.len() - 1].to_bits()),
             (1e-4f64.to_bits(), 2e-8f64.to_bits())
+        );
+        // The hard-core group reaches the lowest rate at φ = 0.8425.
+        assert_eq!(ladder(0.8425).last().map(|g| g.to_bits()), Some(2e-8f64.to_bits()));
+        let laptop = Config::load(&path, Some("laptop")).expect("laptop");
+        assert!(
+            laptop
+                .chains
+                .iter()
+                .any(|c| c.n == 512 && c.phi.to_bits() == 0.8433f64.to_bits()),
+            "N = 512 in the finite-size group"
         );
         assert!(
             paper
@@ -809,5 +911,38 @@ mod tests {
             assert!((sn / near - 1.0).abs() < 0.25, "γ̇={g}: near {sn} vs {near}");
             assert!(sn >= sf, "longer near φ_J");
         }
+    }
+
+    #[test]
+    fn a_phi_window_narrows_the_ladder_and_first_runs_get_first_min() {
+        // φ_J = 0.84, 1/zν = 0.5, x_cover = 1: |δφ| ≤ √γ̇, i.e. 0.01 at
+        // 1e-4 and 0.001 at 1e-6.
+        let text = "[campaign]\n[campaign.strain]\nfirst_min = 3.0\nmin = 0.1\nmax = 2.0\n\
+            [[campaign.group]]\nn = [16]\nphi = [0.8405, 0.845, 0.86]\n\
+            gdot = [1e-4, 1e-5, 1e-6]\n\
+            window = { phi_j = 0.84, inv_znu = 0.5, x_cover = 1.0 }\n";
+        let c = parse(text, None).expect("config");
+        let ladders: Vec<(f64, Vec<f64>)> = c
+            .chains
+            .iter()
+            .map(|ch| (ch.phi, ch.runs.iter().map(|r| r.gdot).collect()))
+            .collect();
+        // 0.8405 (δφ = 5e-4) stays at every rate; 0.845 (5e-3) only at 1e-4
+        // (√1e-5 ≈ 3.2e-3 < 5e-3); 0.86 (0.02) never: no chain.
+        assert_eq!(
+            ladders,
+            vec![(0.8405, vec![1e-4, 1e-5, 1e-6]), (0.845, vec![1e-4])]
+        );
+        for ch in &c.chains {
+            // The rule's max is 2: only the first run is lifted to 3.
+            assert_eq!(ch.runs[0].strain.to_bits(), 3.0f64.to_bits());
+            assert!(ch.runs[1..].iter().all(|r| r.strain <= 2.0));
+        }
+        let bad = text.replace("x_cover = 1.0", "x_cover = -1.0");
+        let e = parse(&bad, None).expect_err("negative x_cover");
+        assert!(e.to_string().contains("window.x_cover"), "{e}");
+        let bad = text.replace("first_min = 3.0", "first_min = -1.0");
+        let e = parse(&bad, None).expect_err("negative first_min");
+        assert!(e.to_string().contains("first_min"), "{e}");
     }
 }
