@@ -11,3 +11,4 @@ pub mod error;
 pub mod pipeline;
 pub mod report;
 pub mod store;
+pub mod validate;

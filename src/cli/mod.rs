@@ -12,6 +12,7 @@ pub mod run;
 pub mod sim;
 pub mod status;
 pub mod store;
+pub mod validate;
 
 /// Shear-driven jamming of soft frictionless disks: simulate, average, fit,
 /// audit, report (Vågberg, Olsson & Teitel, PRE 93, 052902, 2016).
@@ -55,6 +56,8 @@ pub enum Command {
     Sim(sim::Args),
     /// Import averages from another code (CSV) into the store.
     Import(import::Args),
+    /// Validation tier: our engine vs LAMMPS at several Δt (slow).
+    Validate(validate::Args),
     /// Execute one store key (used by cluster jobs).
     #[command(hide = true)]
     Exec(exec::Args),
@@ -77,6 +80,7 @@ pub fn dispatch(options: Options) -> anyhow::Result<()> {
         Command::Bench(args) => bench::run(&global, args),
         Command::Sim(args) => sim::run(&global, args),
         Command::Import(args) => import::run(&global, args),
+        Command::Validate(args) => validate::run(&global, args),
         Command::Exec(args) => exec::run(&global, args),
     }
 }

@@ -1,0 +1,216 @@
+//! `jamming validate`: the validation tier. Runs our engine and LAMMPS
+//! (`lmp`, Debian's `lammps` package) from the same random starts at every
+//! (φ, Δt, seed) of the spec, and writes `validation.{csv,md}`,
+//! `validation_limits.{csv,md}` and `validation.svg` to `--out`. The full
+//! spec is the default; `--reduced` is the configuration a shared 2-core
+//! machine affords (the outputs name the one that produced them).
+
+use std::collections::BTreeMap;
+use std::path::{Path, PathBuf};
+use std::process::Command;
+use std::time::Instant;
+
+use anyhow::Context;
+use jamming::error::BadInput;
+use jamming::store::{Store, atomic, read_text};
+use jamming::validate::{self, Key, RunMeans, Spec};
+use rayon::prelude::*;
+
+use super::Global;
+
+#[derive(Debug, Clone, clap::Args)]
+pub struct Args {
+    /// The reduced configuration (N = 256, strain 4, two seeds) instead of
+    /// the full one (N = 1024, strain 10, four seeds).
+    #[arg(long)]
+    pub reduced: bool,
+    /// Override N (the outputs then name the configuration "custom").
+    #[arg(long)]
+    pub n: Option<usize>,
+    /// Override the strain per run.
+    #[arg(long)]
+    pub strain: Option<f64>,
+    /// Override the seeds (comma-separated).
+    #[arg(long, value_delimiter = ',')]
+    pub seeds: Option<Vec<u64>>,
+    /// Our engine only (no LAMMPS): the Δt table of one code.
+    #[arg(long)]
+    pub no_lammps: bool,
+    /// The LAMMPS executable.
+    #[arg(long, default_value = "lmp")]
+    pub lmp: PathBuf,
+    /// The LAMMPS input (the model; see the file's header).
+    #[arg(long, default_value = "tests/validation/in.shear")]
+    pub input: PathBuf,
+    /// Where the tables and the figure go.
+    #[arg(long, default_value = "reports/validation")]
+    pub out: PathBuf,
+    /// Scratch directory for LAMMPS' data and dump files (removed per run).
+    #[arg(long, default_value = "/tmp/jamming-validate")]
+    pub work: PathBuf,
+}
+
+fn bad(msg: String) -> anyhow::Error {
+    #[derive(Debug, thiserror::Error)]
+    #[error("{0}")]
+    struct Msg(String);
+    BadInput::wrap(Msg(msg)).into()
+}
+
+/// One LAMMPS run from `c`: writes the data file, runs `lmp`, parses the
+/// dump, and removes both files.
+fn run_lammps(
+    args: &Args,
+    spec: &Spec,
+    c: &jamming::sim::Configuration,
+    dt: f64,
+    tag: &str,
+) -> anyhow::Result<validate::Series2> {
+    let data = args.work.join(format!("{tag}.data"));
+    let dump = args.work.join(format!("{tag}.dump"));
+    let log = args.work.join(format!("{tag}.log"));
+    atomic::write_atomic(&data, validate::lammps_data(c).as_bytes())
+        .with_context(|| format!("cannot write {}", data.display()))?;
+    let mut cmd = Command::new(&args.lmp);
+    cmd.env("OMP_NUM_THREADS", "1")
+        .arg("-in")
+        .arg(&args.input)
+        .args(["-log", "none", "-nocite", "-screen"])
+        .arg(&log);
+    for (k, v) in validate::lammps_vars(spec, c, dt) {
+        cmd.args(["-var", &k, &v]);
+    }
+    cmd.arg("-var").arg("DATA").arg(&data);
+    cmd.arg("-var").arg("DUMP").arg(&dump);
+    let status = cmd
+        .status()
+        .with_context(|| format!("cannot run {}", args.lmp.display()))?;
+    if !status.success() {
+        let tail = read_text(&log).unwrap_or_default();
+        let tail: Vec<&str> = tail.lines().rev().take(5).collect();
+        anyhow::bail!("{tag}: lmp failed ({status}): {}", tail.join(" | "));
+    }
+    let text = read_text(&dump)?;
+    let frames = validate::parse_dump(&text).with_context(|| dump.display().to_string())?;
+    for f in [&data, &dump, &log] {
+        let _ = std::fs::remove_file(f);
+    }
+    Ok(validate::lammps_series(spec, &frames, &c.d))
+}
+
+pub fn run(_global: &Global, args: Args) -> anyhow::Result<()> {
+    let mut spec = if args.reduced {
+        Spec::reduced()
+    } else {
+        Spec::full()
+    };
+    if args.n.is_some() || args.strain.is_some() || args.seeds.is_some() {
+        spec.name = format!("custom (from {})", spec.name);
+        spec.n = args.n.unwrap_or(spec.n);
+        spec.strain = args.strain.unwrap_or(spec.strain);
+        spec.seeds = args.seeds.clone().unwrap_or(spec.seeds);
+    }
+    if spec.n < 2
+        || spec.n % 2 != 0
+        || !(spec.strain.is_finite() && spec.strain > 0.0)
+        || spec.seeds.is_empty()
+    {
+        return Err(bad(format!(
+            "--n {} must be even and >= 2, --strain {} > 0, --seeds non-empty",
+            spec.n, spec.strain
+        )));
+    }
+    if !args.no_lammps && !args.input.is_file() {
+        return Err(bad(format!(
+            "--input {}: no such file (the LAMMPS input; run from the repository root)",
+            args.input.display()
+        )));
+    }
+    std::fs::create_dir_all(&args.work)
+        .with_context(|| format!("cannot create {}", args.work.display()))?;
+    eprintln!("validate: {}", spec.describe());
+    let codes: Vec<&str> = if args.no_lammps {
+        vec![validate::CODES[0]]
+    } else {
+        validate::CODES.to_vec()
+    };
+    let mut jobs = Vec::new();
+    for &phi in &spec.phis {
+        for &dt in &spec.dts {
+            for &seed in &spec.seeds {
+                for &code in &codes {
+                    jobs.push((code, phi, dt, seed));
+                }
+            }
+        }
+    }
+    let t0 = Instant::now();
+    // Each job is one process or one engine run; the pool runs as many at
+    // once as it has threads.
+    let results: Vec<anyhow::Result<(Key, RunMeans)>> = jobs
+        .par_iter()
+        .map(|&(code, phi, dt, seed)| {
+            let c = validate::start(&spec, phi, seed)?;
+            let tag = format!("{code}-phi{phi}-dt{dt}-seed{seed}");
+            let t = Instant::now();
+            let series = if code == "lammps" {
+                run_lammps(&args, &spec, &c, dt, &tag)?
+            } else {
+                validate::run_ours(&spec, &c, dt)?
+            };
+            let m = series.means();
+            eprintln!(
+                "  {tag}: p = {:.4e} ± {:.1e} ({} samples, {:.0} s)",
+                m.p,
+                m.p_blk,
+                series.p.len(),
+                t.elapsed().as_secs_f64()
+            );
+            Ok(((code.to_string(), phi.to_bits(), dt.to_bits()), m))
+        })
+        .collect();
+    let mut by_key: BTreeMap<Key, Vec<RunMeans>> = BTreeMap::new();
+    for r in results {
+        let (k, m) = r?;
+        by_key.entry(k).or_default().push(m);
+    }
+    let rows: BTreeMap<Key, validate::Row> = by_key
+        .iter()
+        .map(|(k, v)| (k.clone(), validate::combine(v)))
+        .collect();
+    let table = validate::rows_table(&spec, &rows)?;
+    let limits = validate::limits_table(&spec, &rows)?;
+    std::fs::create_dir_all(&args.out)
+        .with_context(|| format!("cannot create {}", args.out.display()))?;
+    Store::export_table(&args.out, &table)?;
+    Store::export_table(&args.out, &limits)?;
+    let fig = validate::figure(&spec, &rows);
+    let svg = fig.to_svg().map_err(|e| anyhow::anyhow!("figure: {e}"))?;
+    let path: &Path = &args.out.join("validation.svg");
+    atomic::write_atomic(path, svg.as_bytes())
+        .with_context(|| format!("cannot write {}", path.display()))?;
+    let readme = args.out.join("README.md");
+    let text = format!(
+        "# Validation: jamming vs LAMMPS, Δt → 0\n\nProduced by `jamming validate{}` in {:.0} s wall.\n\n{}\n\n\
+         Rows: mean over seeds; `*_err` = max(seed scatter, blocking); `p_scatter_over_blocking` > 1 means\n\
+         one run's blocking error understates the run-to-run scatter.\n\n{}\n\n\
+         ## Δt → 0 limits (weighted straight line in Δt) and the Δt = 0.1 bias of each code\n\n{}\n\n![p vs Δt](validation.svg)\n",
+        std::env::args()
+            .skip(2)
+            .map(|a| format!(" {a}"))
+            .collect::<String>(),
+        t0.elapsed().as_secs_f64(),
+        spec.describe(),
+        table.to_markdown(),
+        limits.to_markdown()
+    );
+    atomic::write_atomic(&readme, text.as_bytes())
+        .with_context(|| format!("cannot write {}", readme.display()))?;
+    println!(
+        "validate: {} runs in {:.0} s; tables and figure in {}",
+        jobs.len(),
+        t0.elapsed().as_secs_f64(),
+        args.out.display()
+    );
+    Ok(())
+}
