@@ -17,8 +17,12 @@ use crate::store::{Table, TableError};
 /// Stage name; also the name of the table every analysis stage reads.
 pub const NAME: &str = "averages";
 /// Version.
-/// 1.1.0: `drift` and `steady` columns.
+/// 1.1.0: `drift` and `steady` columns; with ≥ 3 seeds the error is the
+/// seeds' scatter where it exceeds blocking (`p_scatter_ratio`).
 pub const VERSION: &str = "1.1.0";
+
+/// Fewest seeds at a state point for their scatter to count as an error.
+pub const SCATTER_MIN_SEEDS: usize = 3;
 
 /// One trimmed run and where it sits.
 pub struct TrimmedRun<'a> {
@@ -91,12 +95,29 @@ pub fn averages(runs: &[TrimmedRun<'_>]) -> Result<Table, TableError> {
     let mut c: BTreeMap<&str, Vec<f64>> = BTreeMap::new();
     let (mut ns, mut samples, mut plateau) = (Vec::new(), Vec::new(), Vec::new());
     let (mut drift, mut steady) = (Vec::new(), Vec::new());
+    let mut scatter_ratio = Vec::new();
     for ((n, phi, gdot), rows) in &by_point {
         let (phi, gdot) = (f64::from_bits(*phi), f64::from_bits(*gdot));
         let k = rows.len() as f64;
         let m = |f: &dyn Fn(&Row) -> f64| rows.iter().map(f).sum::<f64>() / k;
         let e = |f: &dyn Fn(&Row) -> f64| rows.iter().map(|r| f(r).powi(2)).sum::<f64>().sqrt() / k;
-        let (p, p_err, s, s_err) = (m(&|r| r.p), e(&|r| r.p_err), m(&|r| r.s), e(&|r| r.s_err));
+        let (p, p_blk, s, s_blk) = (m(&|r| r.p), e(&|r| r.p_err), m(&|r| r.s), e(&|r| r.s_err));
+        // Seeds are independent runs: their scatter measures the error of
+        // the mean directly. Where it exceeds what blocking claims (a
+        // blocking plateau not reached, correlations longer than the run),
+        // the scatter is the error. From three seeds up (two degrees of
+        // freedom; one would make max() a coin toss).
+        let scatter = |f: &dyn Fn(&Row) -> f64, mean: f64| {
+            if rows.len() < SCATTER_MIN_SEEDS {
+                return f64::NAN;
+            }
+            let v = rows.iter().map(|r| (f(r) - mean).powi(2)).sum::<f64>() / (k - 1.0);
+            (v / k).sqrt()
+        };
+        let (p_sc, s_sc) = (scatter(&|r| r.p, p), scatter(&|r| r.s, s));
+        let p_err = if p_sc > p_blk { p_sc } else { p_blk };
+        let s_err = if s_sc > s_blk { s_sc } else { s_blk };
+        scatter_ratio.push(p_sc / p_blk);
         let g2 = gdot * gdot;
         for (name, v) in [
             ("phi", phi),
@@ -136,7 +157,12 @@ pub fn averages(runs: &[TrimmedRun<'_>]) -> Result<Table, TableError> {
         .with_f64("gdot", "1/tau_e", "shear strain rate", take("gdot"))?
         .with_u64("N", "", "number of particles", ns)?
         .with_f64("p", ST, "mean elastic pressure", take("p"))?
-        .with_f64("p_err", ST, "standard error of p (blocking)", take("p_err"))?
+        .with_f64(
+            "p_err",
+            ST,
+            "standard error of p (blocking, or the seeds' scatter where larger)",
+            take("p_err"),
+        )?
         .with_f64("sigma", ST, "mean elastic shear stress", take("sigma"))?
         .with_f64(
             "sigma_err",
@@ -162,6 +188,12 @@ pub fn averages(runs: &[TrimmedRun<'_>]) -> Result<Table, TableError> {
             "",
             "blocking found an error plateau for p and sigma",
             plateau,
+        )?
+        .with_f64(
+            "p_scatter_ratio",
+            "1",
+            "seeds' scatter / blocking error of p (NaN below 3 seeds; > 1: the scatter is p_err)",
+            scatter_ratio,
         )?
         .with_f64(
             "drift",
@@ -242,5 +274,43 @@ mod tests {
         let d = t.f64("drift").expect("drift");
         assert_eq!(st, &[true, false], "drift {d:?}");
         assert!(d[0] <= stats::DRIFT_LIMIT && d[1] > stats::DRIFT_LIMIT);
+    }
+
+    /// Three seeds whose means differ by far more than their blocking
+    /// errors (offsets 0, 0.1, 0.2 on p against errors ≈ 1e-3): p_err
+    /// becomes the scatter's standard error, 0.1/√3; two seeds keep
+    /// blocking.
+    #[test]
+    fn seed_scatter_beyond_blocking_becomes_the_error() {
+        let shifted = |seed: u64, dp: f64| {
+            let t = run_table(seed, 0.0);
+            let p: Vec<f64> = t.f64("p").expect("p").iter().map(|v| v + dp).collect();
+            Table::new("trim")
+                .with_f64("strain", "1", "", t.f64("strain").expect("s").to_vec())
+                .and_then(|x| x.with_f64("p", "", "", p))
+                .and_then(|x| x.with_f64("sigma", "", "", t.f64("sigma").expect("σ").to_vec()))
+                .expect("table")
+        };
+        let tables = [shifted(3, 0.0), shifted(4, 0.1), shifted(5, 0.2)];
+        let runs: Vec<TrimmedRun<'_>> = tables
+            .iter()
+            .map(|t| TrimmedRun {
+                phi: 0.80,
+                gdot: 1e-4,
+                n: 64,
+                strain: 5.0,
+                table: t,
+            })
+            .collect();
+        let t = averages(&runs).expect("averages");
+        let e = t.f64("p_err").expect("p_err")[0];
+        // sd of (0, 0.1, 0.2) is 0.1 exactly; the AR(1) noise moves the
+        // means by ~1e-3, i.e. ~1 % of the scatter.
+        assert!((e - 0.1 / 3f64.sqrt()).abs() < 0.02 * e, "p_err {e}");
+        assert!(t.f64("p_scatter_ratio").expect("ratio")[0] > 10.0);
+        let two = averages(&runs[..2]).expect("averages");
+        let e2 = two.f64("p_err").expect("p_err")[0];
+        assert!(e2 < 0.01, "two seeds keep the blocking error: {e2}");
+        assert!(two.f64("p_scatter_ratio").expect("ratio")[0].is_nan());
     }
 }
