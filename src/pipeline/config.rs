@@ -844,7 +844,10 @@ mod tests {
             (1e-4f64.to_bits(), 2e-8f64.to_bits())
         );
         // The hard-core group reaches the lowest rate at φ = 0.8425.
-        assert_eq!(ladder(0.8425).last().map(|g| g.to_bits()), Some(2e-8f64.to_bits()));
+        assert_eq!(
+            ladder(0.8425).last().map(|g| g.to_bits()),
+            Some(2e-8f64.to_bits())
+        );
         let laptop = Config::load(&path, Some("laptop")).expect("laptop");
         assert!(
             laptop
