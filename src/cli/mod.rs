@@ -45,6 +45,7 @@ pub mod slurm_dry;
 pub mod status;
 pub mod store;
 pub mod store_ls;
+pub mod validate;
 
 /// Shear-driven jamming of soft frictionless disks: simulate, average, fit,
 /// audit, report (Vågberg, Olsson & Teitel, PRE 93, 052902, 2016).
@@ -92,6 +93,8 @@ pub enum Command {
     Presets(presets::Args),
     /// Start a campaign elsewhere: write a commented pipeline.toml into DIR.
     Init(init::Args),
+    /// Validation tier: our engine vs LAMMPS at several Δt (slow).
+    Validate(validate::Args),
     /// Execute one store key (used by cluster jobs).
     #[command(hide = true)]
     Exec(exec::Args),
@@ -116,6 +119,7 @@ pub fn dispatch(options: Options) -> anyhow::Result<()> {
         Command::Import(args) => import::run(&global, args),
         Command::Presets(args) => presets::run(&global, args),
         Command::Init(args) => init::run(&global, args),
+        Command::Validate(args) => validate::run(&global, args),
         Command::Exec(args) => exec::run(&global, args),
     }
 }
