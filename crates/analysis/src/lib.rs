@@ -6,6 +6,7 @@
 pub mod average;
 pub mod finite_size;
 pub mod fit;
+pub mod forecast;
 pub mod hardcore;
 pub mod logcorr;
 pub mod mu_at_phij;

@@ -1,0 +1,553 @@
+//! The noise model: how large the blocking error of p and σ of one run will
+//! be, before the run exists.
+//!
+//! A run's mean has relative error² = 2τ_int·var/(mean²·n): with the
+//! correlation *strain* τ_c, n independent pieces ≈ γ_kept/τ_c, and each
+//! piece averages over ≈ N/ξ^d independent regions, so
+//! `(err/value)² = τ/(N·γ_kept)` with an effective τ(φ, γ̇) that carries the
+//! correlation strain, the relative fluctuation and the correlation volume.
+//! Near jamming these depend on (φ, γ̇) through the scaling variable
+//! x = (φ − φ_J)/γ̇^{1/zν} and a power of γ̇, so the fitted form is
+//!
+//!   ln τ = c₀ + c₁ ln γ̇ + Σ_{k=1..d} c_{k+1} xᵏ,
+//!
+//! by least squares on ln τ of every run with a blocking plateau (a run
+//! without one has an error that is a lower bound, not a measurement). The
+//! residual scatter of ln τ is the model's own uncertainty per run (it
+//! includes the ~18 % error of a blocking error at 16 blocks); the
+//! coefficient covariance adds the uncertainty of the mean prediction.
+//! Outside the calibrated x range the polynomial is frozen at the edge (a
+//! polynomial extrapolates wildly) and the prediction is flagged.
+//!
+//! Measured on the committed laptop campaign (N = 512, γ̇ ≥ 5·10⁻⁶): ln N
+//! as an extra regressor gets a coefficient −0.05…−0.09, i.e. the 1/N law
+//! holds; ln γ_kept as one gets a coefficient far from significant, i.e. the
+//! 1/γ_kept law holds. Both are therefore fixed, so scaling strains or N in
+//! a what-if means exactly what the formula says.
+
+use nalgebra::{DMatrix, DVector};
+
+use super::{Exponents, ForecastError};
+use crate::average::Observable;
+
+/// Column-equilibrated condition number of XᵀX above which the calibration
+/// is refused: the coefficients would carry no digits worth quoting.
+const DEGENERATE: f64 = 1e12;
+
+/// One measured run, as the calibration sees it.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct Run {
+    /// φ.
+    pub phi: f64,
+    /// γ̇.
+    pub gdot: f64,
+    /// N.
+    pub n: u64,
+    /// Mean pressure.
+    pub p: f64,
+    /// Its blocking error.
+    pub p_err: f64,
+    /// Mean shear stress.
+    pub sigma: f64,
+    /// Its blocking error.
+    pub sigma_err: f64,
+    /// Strain averaged over (after the trim), summed over seeds.
+    pub strain_kept: f64,
+    /// Blocking reached a plateau (and the run is steady): the error is a
+    /// measurement. Unreliable runs are predicted, never fitted.
+    pub reliable: bool,
+}
+
+impl Run {
+    fn of(&self, obs: Observable) -> (f64, f64) {
+        match obs {
+            Observable::P => (self.p, self.p_err),
+            Observable::Sigma => (self.sigma, self.sigma_err),
+        }
+    }
+
+    /// ln τ = ln((err/value)²·N·γ_kept), if every factor is positive.
+    #[must_use]
+    pub fn ln_tau(&self, obs: Observable) -> Option<f64> {
+        let (v, e) = self.of(obs);
+        #[allow(clippy::cast_precision_loss)] // N ≪ 2^52
+        let n = self.n as f64;
+        let ok = |x: f64| x.is_finite() && x > 0.0;
+        (ok(v) && ok(e) && ok(self.strain_kept) && ok(self.gdot) && self.phi.is_finite() && n > 0.0)
+            .then(|| (2.0 * (e / v).ln()) + n.ln() + self.strain_kept.ln())
+    }
+
+    /// Measured relative error.
+    #[must_use]
+    pub fn rel_err(&self, obs: Observable) -> f64 {
+        let (v, e) = self.of(obs);
+        e / v
+    }
+}
+
+/// The fitted τ(φ, γ̇) of one observable.
+#[derive(Debug, Clone, PartialEq)]
+pub struct TauModel {
+    /// c₀ (constant), c₁ (ln γ̇), then the coefficients of x¹…x^d.
+    pub coeffs: Vec<f64>,
+    /// Covariance of `coeffs`, row-major, s²(XᵀX)⁻¹.
+    pub cov: Vec<f64>,
+    /// Residual standard deviation of ln τ about the fit (per run).
+    pub scatter: f64,
+    /// Runs fitted.
+    pub n_runs: usize,
+    /// x range of the runs fitted (the polynomial is frozen outside).
+    pub x_range: (f64, f64),
+    /// γ̇ range of the runs fitted.
+    pub gdot_range: (f64, f64),
+    /// N range of the runs fitted.
+    pub n_range: (u64, u64),
+}
+
+/// A predicted relative error.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct Predicted {
+    /// Predicted err/value.
+    pub rel: f64,
+    /// One-σ uncertainty of ln(rel): run-to-run scatter and the fit's own
+    /// uncertainty, combined.
+    pub ln_sd: f64,
+    /// Outside the calibrated x, γ̇ or N range.
+    pub extrapolated: bool,
+}
+
+/// τ models for p and σ and the x they are written in.
+#[derive(Debug, Clone, PartialEq)]
+pub struct NoiseModel {
+    /// φ_J of the x the polynomial is in.
+    pub phi_j: f64,
+    /// 1/zν of that x.
+    pub inv_znu: f64,
+    /// Degree d of the polynomial in x.
+    pub degree: usize,
+    /// τ of p.
+    pub p: TauModel,
+    /// τ of σ.
+    pub sigma: TauModel,
+}
+
+/// The paper's exponents define x; degree 4 is where the held-out error of
+/// the laptop campaign stops improving (degree 3 → 4: 81 → 85 % within a
+/// factor 1.5; 5: 87 % for p but no gain for σ).
+pub const DEFAULT_DEGREE: usize = 4;
+
+/// Least squares with column equilibration: coefficients, (XᵀX)⁻¹ and the
+/// equilibrated condition number.
+fn lstsq(x: &DMatrix<f64>, y: &DVector<f64>) -> Option<(DVector<f64>, DMatrix<f64>, f64)> {
+    let k = x.ncols();
+    let mut xs = x.clone();
+    let mut scale = vec![0.0; k];
+    for (c, sc) in scale.iter_mut().enumerate() {
+        let norm = x.column(c).norm();
+        if !(norm.is_finite() && norm > 0.0) {
+            return None;
+        }
+        *sc = 1.0 / norm;
+        xs.column_mut(c).scale_mut(*sc);
+    }
+    let svd = xs.clone().svd(true, true);
+    let (Some(u), Some(v_t)) = (svd.u.as_ref(), svd.v_t.as_ref()) else {
+        return None;
+    };
+    let s = &svd.singular_values;
+    let (smax, smin) = (s.max(), s.min());
+    let condition = if smin > 0.0 {
+        (smax / smin).powi(2)
+    } else {
+        f64::INFINITY
+    };
+    if !condition.is_finite() {
+        return None;
+    }
+    let uty = u.transpose() * y;
+    let mut beta = DVector::zeros(k);
+    let mut inv = DMatrix::zeros(k, k);
+    for a in 0..k {
+        let mut acc = 0.0;
+        for j in 0..k {
+            acc += v_t[(j, a)] * uty[j] / s[j];
+        }
+        beta[a] = acc * scale[a];
+        for b in 0..k {
+            let mut c = 0.0;
+            for j in 0..k {
+                c += v_t[(j, a)] * v_t[(j, b)] / (s[j] * s[j]);
+            }
+            inv[(a, b)] = c * scale[a] * scale[b];
+        }
+    }
+    Some((beta, inv, condition))
+}
+
+impl NoiseModel {
+    /// Regressors of one run: 1, ln γ̇, x, …, x^d (x frozen to `clamp`).
+    fn features(&self, phi: f64, gdot: f64, clamp: Option<(f64, f64)>) -> Vec<f64> {
+        features(self.phi_j, self.inv_znu, self.degree, phi, gdot, clamp)
+    }
+
+    /// The τ model of an observable.
+    #[must_use]
+    pub fn tau(&self, obs: Observable) -> &TauModel {
+        match obs {
+            Observable::P => &self.p,
+            Observable::Sigma => &self.sigma,
+        }
+    }
+
+    /// Fits τ(φ, γ̇) for p and σ to the reliable runs, x written with
+    /// `x_exponents` (φ_J and 1/zν; the others are unused).
+    ///
+    /// # Errors
+    /// Too few reliable runs, or runs that do not constrain the polynomial.
+    pub fn calibrate(
+        runs: &[Run],
+        x_exponents: &Exponents,
+        degree: usize,
+    ) -> Result<NoiseModel, ForecastError> {
+        if !(x_exponents.phi_j.is_finite()
+            && x_exponents.inv_znu.is_finite()
+            && x_exponents.inv_znu > 0.0)
+        {
+            return Err(ForecastError::BadInput {
+                field: "x exponents",
+                reason: "φ_J must be finite and 1/zν finite and > 0".into(),
+            });
+        }
+        let fit = |obs: Observable| -> Result<TauModel, ForecastError> {
+            let used: Vec<(&Run, f64)> = runs
+                .iter()
+                .filter(|r| r.reliable)
+                .filter_map(|r| r.ln_tau(obs).map(|t| (r, t)))
+                .collect();
+            let k = degree + 2;
+            if used.len() < k + 3 {
+                return Err(ForecastError::TooFewRuns {
+                    observable: obs.name(),
+                    n: used.len(),
+                    need: k,
+                });
+            }
+            let m = used.len();
+            let mut x = DMatrix::zeros(m, k);
+            let mut y = DVector::zeros(m);
+            let (mut xlo, mut xhi) = (f64::INFINITY, f64::NEG_INFINITY);
+            let (mut glo, mut ghi) = (f64::INFINITY, f64::NEG_INFINITY);
+            let (mut nlo, mut nhi) = (u64::MAX, 0);
+            for (i, (r, t)) in used.iter().enumerate() {
+                let f = features(
+                    x_exponents.phi_j,
+                    x_exponents.inv_znu,
+                    degree,
+                    r.phi,
+                    r.gdot,
+                    None,
+                );
+                for (c, v) in f.iter().enumerate() {
+                    x[(i, c)] = *v;
+                }
+                y[i] = *t;
+                let xv = x_exponents.x(r.phi, r.gdot);
+                xlo = xlo.min(xv);
+                xhi = xhi.max(xv);
+                glo = glo.min(r.gdot);
+                ghi = ghi.max(r.gdot);
+                nlo = nlo.min(r.n);
+                nhi = nhi.max(r.n);
+            }
+            let degenerate = |reason: String| ForecastError::Degenerate {
+                observable: obs.name(),
+                reason,
+            };
+            let (beta, inv, condition) =
+                lstsq(&x, &y).ok_or_else(|| degenerate("a regressor is zero everywhere".into()))?;
+            if condition > DEGENERATE {
+                return Err(degenerate(format!(
+                    "condition number {condition:.2e} of the regressors (runs at too few distinct x or γ̇)"
+                )));
+            }
+            let resid = &y - &x * &beta;
+            #[allow(clippy::cast_precision_loss)]
+            let s2 = resid.norm_squared() / (m - k) as f64;
+            Ok(TauModel {
+                coeffs: beta.iter().copied().collect(),
+                cov: (inv * s2).iter().copied().collect::<Vec<f64>>(),
+                scatter: s2.sqrt(),
+                n_runs: m,
+                x_range: (xlo, xhi),
+                gdot_range: (glo, ghi),
+                n_range: (nlo, nhi),
+            })
+        };
+        Ok(NoiseModel {
+            phi_j: x_exponents.phi_j,
+            inv_znu: x_exponents.inv_znu,
+            degree,
+            p: fit(Observable::P)?,
+            sigma: fit(Observable::Sigma)?,
+        })
+    }
+
+    /// Predicted relative error of `obs` for a run at (φ, γ̇, N) averaged over
+    /// `strain_kept`.
+    #[must_use]
+    pub fn predict(
+        &self,
+        obs: Observable,
+        phi: f64,
+        gdot: f64,
+        n: u64,
+        strain_kept: f64,
+    ) -> Predicted {
+        let t = self.tau(obs);
+        let f = self.features(phi, gdot, Some(t.x_range));
+        let k = f.len();
+        let ln_tau: f64 = f.iter().zip(&t.coeffs).map(|(a, b)| a * b).sum();
+        let mut var_mean = 0.0;
+        for a in 0..k {
+            for b in 0..k {
+                var_mean += f[a] * t.cov[a * k + b] * f[b];
+            }
+        }
+        #[allow(clippy::cast_precision_loss)]
+        let nf = n as f64;
+        let rel = (0.5 * (ln_tau - nf.ln() - strain_kept.ln())).exp();
+        let x = self.x(phi, gdot);
+        // Relative slack of 1e-9: planned γ̇ equal to a calibrated one up to
+        // the last digits of a parsed decimal is inside the range.
+        let inside =
+            |v: f64, (lo, hi): (f64, f64)| v >= lo - 1e-9 * lo.abs() && v <= hi + 1e-9 * hi.abs();
+        let extrapolated = !(inside(x, t.x_range)
+            && inside(gdot, t.gdot_range)
+            && n >= t.n_range.0
+            && n <= t.n_range.1);
+        Predicted {
+            rel,
+            ln_sd: 0.5 * (t.scatter * t.scatter + var_mean.max(0.0)).sqrt(),
+            extrapolated,
+        }
+    }
+
+    /// x of this model.
+    #[must_use]
+    pub fn x(&self, phi: f64, gdot: f64) -> f64 {
+        (phi - self.phi_j) * (-self.inv_znu * gdot.ln()).exp()
+    }
+}
+
+fn features(
+    phi_j: f64,
+    inv_znu: f64,
+    degree: usize,
+    phi: f64,
+    gdot: f64,
+    clamp: Option<(f64, f64)>,
+) -> Vec<f64> {
+    let mut x = (phi - phi_j) * (-inv_znu * gdot.ln()).exp();
+    if let Some((lo, hi)) = clamp {
+        x = x.clamp(lo, hi);
+    }
+    let mut f = Vec::with_capacity(degree + 2);
+    f.push(1.0);
+    f.push(gdot.ln());
+    let mut xn = 1.0;
+    for _ in 0..degree {
+        xn *= x;
+        f.push(xn);
+    }
+    f
+}
+
+/// How well a calibration predicts runs it did not see.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct Validation {
+    /// Predictions compared (runs × observables).
+    pub compared: usize,
+    /// Of those, within `factor` of the measured error.
+    pub within: usize,
+    /// `within / compared`.
+    pub fraction: f64,
+    /// The factor.
+    pub factor: f64,
+    /// Median of |ln(predicted/measured)|.
+    pub median_abs_ln: f64,
+}
+
+/// Compares predictions to measured errors for both observables of `runs`
+/// (`reliable_only`: only runs whose error is a measurement).
+#[must_use]
+pub fn validate(model: &NoiseModel, runs: &[Run], factor: f64, reliable_only: bool) -> Validation {
+    let mut ln_ratios = Vec::new();
+    for r in runs.iter().filter(|r| r.reliable || !reliable_only) {
+        for obs in Observable::ALL {
+            if r.ln_tau(obs).is_none() {
+                continue;
+            }
+            let p = model.predict(obs, r.phi, r.gdot, r.n, r.strain_kept);
+            ln_ratios.push((p.rel / r.rel_err(obs)).ln().abs());
+        }
+    }
+    ln_ratios.sort_by(f64::total_cmp);
+    let within = ln_ratios.iter().filter(|v| **v <= factor.ln()).count();
+    let compared = ln_ratios.len();
+    #[allow(clippy::cast_precision_loss)]
+    Validation {
+        compared,
+        within,
+        fraction: if compared == 0 {
+            f64::NAN
+        } else {
+            within as f64 / compared as f64
+        },
+        factor,
+        median_abs_ln: ln_ratios.get(compared / 2).copied().unwrap_or(f64::NAN),
+    }
+}
+
+/// Runs sorted by (φ, γ̇, N) and dealt alternately into two halves: every φ
+/// and every γ̇ lands in both, and the split is the same for any input order.
+#[must_use]
+pub fn halves(runs: &[Run]) -> (Vec<Run>, Vec<Run>) {
+    let mut sorted = runs.to_vec();
+    sorted.sort_by(|a, b| {
+        a.phi
+            .total_cmp(&b.phi)
+            .then(a.gdot.total_cmp(&b.gdot))
+            .then(a.n.cmp(&b.n))
+    });
+    let (mut a, mut b) = (Vec::new(), Vec::new());
+    for (i, r) in sorted.into_iter().enumerate() {
+        if i % 2 == 0 { a.push(r) } else { b.push(r) }
+    }
+    (a, b)
+}
+
+/// Mean and 10th percentile of the held-out fraction within `factor` over
+/// `splits` random halvings (seeded, deterministic), calibrating on one half
+/// and predicting the reliable runs of the other; the alternating split of
+/// [`halves`] is one draw of this distribution.
+///
+/// # Errors
+/// When a half cannot be calibrated.
+pub fn random_halves(
+    runs: &[Run],
+    x_exponents: &Exponents,
+    degree: usize,
+    factor: f64,
+    splits: usize,
+    seed: u64,
+) -> Result<(f64, f64), ForecastError> {
+    use rand::SeedableRng;
+    use rand::seq::SliceRandom;
+    let mut rng = rand_xoshiro::Xoshiro256PlusPlus::seed_from_u64(seed);
+    let mut fr = Vec::with_capacity(splits);
+    let mut idx: Vec<usize> = (0..runs.len()).collect();
+    for _ in 0..splits {
+        idx.shuffle(&mut rng);
+        let (a, b) = idx.split_at(runs.len() / 2);
+        let cal: Vec<Run> = a.iter().map(|&i| runs[i]).collect();
+        let val: Vec<Run> = b.iter().map(|&i| runs[i]).collect();
+        let m = NoiseModel::calibrate(&cal, x_exponents, degree)?;
+        fr.push(validate(&m, &val, factor, true).fraction);
+    }
+    fr.sort_by(f64::total_cmp);
+    #[allow(clippy::cast_precision_loss)]
+    let mean = fr.iter().sum::<f64>() / fr.len().max(1) as f64;
+    Ok((mean, fr.get(fr.len() / 10).copied().unwrap_or(f64::NAN)))
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use rand::SeedableRng;
+
+    /// Runs from a known τ law with lognormal scatter `s` on the error.
+    fn synthetic(s: f64, seed: u64) -> Vec<Run> {
+        let mut rng = rand_xoshiro::Xoshiro256PlusPlus::seed_from_u64(seed);
+        let e = Exponents::paper();
+        let mut out = Vec::new();
+        for i in 0..16 {
+            let phi = 0.80 + 0.004 * f64::from(i);
+            for &gdot in &[1e-3, 4e-4, 1e-4, 4e-5, 1e-5] {
+                let x = e.x(phi, gdot);
+                let ln_tau = -3.0 - 0.45 * gdot.ln() - 4.0 * x - 2.0 * x * x;
+                let strain_kept = 1.0 + 10.0 * gdot.sqrt();
+                let n = 512;
+                let rel = (0.5 * (ln_tau - 512f64.ln() - strain_kept.ln())).exp()
+                    * (s * super::super::normal(&mut rng)).exp();
+                out.push(Run {
+                    phi,
+                    gdot,
+                    n,
+                    p: 1.0,
+                    p_err: rel,
+                    sigma: 2.0,
+                    sigma_err: 2.0 * rel,
+                    strain_kept,
+                    reliable: true,
+                });
+            }
+        }
+        out
+    }
+
+    #[test]
+    fn recovers_a_known_tau_law_and_its_scatter() {
+        let runs = synthetic(0.1, 3);
+        let m = NoiseModel::calibrate(&runs, &Exponents::paper(), 2).expect("calibrates");
+        // 80 runs, 4 coefficients, ln-τ scatter 0.2 (twice the 0.1 on the
+        // error): the slope of ln γ̇ is known to ~0.03; 0.1 is > 3σ.
+        assert!((m.p.coeffs[1] + 0.45).abs() < 0.1, "{:?}", m.p.coeffs);
+        // The scatter estimate of 76 dof is within ~8 %: allow 25 %.
+        assert!((m.p.scatter / 0.2 - 1.0).abs() < 0.25, "{}", m.p.scatter);
+        let v = validate(&m, &runs, 1.5, true);
+        // ln 1.5 = 0.405 is 4σ of a 0.1 scatter: essentially all within.
+        assert!(v.fraction > 0.97, "{v:?}");
+    }
+
+    #[test]
+    fn a_wrong_law_fails_validation() {
+        // The deliberately wrong input: predictions for N four times larger
+        // than measured are a factor 2 too small, outside 1.5 for all.
+        let runs = synthetic(0.02, 5);
+        let m = NoiseModel::calibrate(&runs, &Exponents::paper(), 2).expect("calibrates");
+        let wrong: Vec<Run> = runs
+            .iter()
+            .map(|r| Run {
+                n: r.n * 4,
+                p_err: r.p_err,
+                ..*r
+            })
+            .collect();
+        let v = validate(&m, &wrong, 1.5, true);
+        assert!(v.fraction < 0.05, "{v:?}");
+    }
+
+    #[test]
+    fn extrapolation_is_flagged_and_frozen() {
+        let runs = synthetic(0.05, 7);
+        let m = NoiseModel::calibrate(&runs, &Exponents::paper(), 2).expect("calibrates");
+        let inside = m.predict(Observable::P, 0.84, 1e-4, 512, 1.0);
+        assert!(!inside.extrapolated);
+        let far = m.predict(Observable::P, 0.99, 1e-4, 512, 1.0);
+        let edge = m.predict(Observable::P, 0.86, 1e-4, 512, 100.0);
+        assert!(far.extrapolated && !edge.extrapolated);
+        // Twice the N at four times the strain: exactly √8 smaller (no
+        // calibration uncertainty enters a ratio at the same (φ, γ̇)).
+        let a = m.predict(Observable::P, 0.84, 1e-4, 512, 1.0);
+        let b = m.predict(Observable::P, 0.84, 1e-4, 1024, 4.0);
+        assert!((a.rel / b.rel - 8f64.sqrt()).abs() < 1e-12);
+        assert!(m.predict(Observable::P, 0.84, 1e-8, 512, 1.0).extrapolated);
+    }
+
+    #[test]
+    fn too_few_runs_is_an_error_naming_the_observable() {
+        let runs: Vec<Run> = synthetic(0.1, 1).into_iter().take(5).collect();
+        let e = NoiseModel::calibrate(&runs, &Exponents::paper(), 4).expect_err("too few");
+        assert!(e.to_string().contains("p:"), "{e}");
+    }
+}
