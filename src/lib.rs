@@ -8,6 +8,7 @@ pub use jamming_analysis as analysis;
 pub use jamming_sim as sim;
 
 pub mod error;
+pub mod forecast;
 pub mod pipeline;
 pub mod report;
 pub mod store;

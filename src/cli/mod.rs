@@ -6,6 +6,7 @@ use clap::{Args, Parser, Subcommand};
 
 pub mod bench;
 pub mod exec;
+pub mod forecast;
 pub mod import;
 pub mod report;
 pub mod run;
@@ -55,6 +56,8 @@ pub enum Command {
     Sim(sim::Args),
     /// Import averages from another code (CSV) into the store.
     Import(import::Args),
+    /// Predicted point and Table I errors of a campaign, before running it.
+    Forecast(forecast::Args),
     /// Execute one store key (used by cluster jobs).
     #[command(hide = true)]
     Exec(exec::Args),
@@ -77,6 +80,7 @@ pub fn dispatch(options: Options) -> anyhow::Result<()> {
         Command::Bench(args) => bench::run(&global, args),
         Command::Sim(args) => sim::run(&global, args),
         Command::Import(args) => import::run(&global, args),
+        Command::Forecast(args) => forecast::run(&global, args),
         Command::Exec(args) => exec::run(&global, args),
     }
 }

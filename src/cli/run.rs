@@ -29,6 +29,9 @@ pub struct Args {
     /// Print the plan and its cost, run nothing.
     #[arg(long)]
     pub dry_run: bool,
+    /// With --dry-run: also the predicted point and Table I errors (`jamming forecast`).
+    #[arg(long, requires = "dry_run")]
+    pub forecast: bool,
     #[command(flatten)]
     pub slurm: super::exec::SlurmArgs,
 }
@@ -167,6 +170,9 @@ pub fn run(global: &Global, args: Args) -> anyhow::Result<()> {
     print_plan(&plan);
     if args.dry_run {
         println!("throughput: {}", planner.throughput_basis().1);
+        if args.forecast {
+            super::forecast::dry_run(global, &config, plan.throughput)?;
+        }
         return Ok(());
     }
     if args.executor == "slurm" {

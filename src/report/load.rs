@@ -157,6 +157,7 @@ pub fn from_store(store: &Store, plan: &Plan, config: &Config) -> Result<ReportI
             input.add_table(t, Some(&prov));
         }
     }
+    super::forecast::add_budget(&mut input, config, plan.throughput);
     if !missing.is_empty() {
         add(
             &mut input.campaign,

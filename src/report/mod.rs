@@ -8,6 +8,7 @@
 
 pub mod figure;
 pub mod figures;
+pub mod forecast;
 pub mod frame;
 pub mod input;
 pub mod load;
@@ -58,7 +59,8 @@ pub struct Output {
 /// # Errors
 /// When a figure cannot be drawn.
 pub fn render(input: &ReportInput) -> Result<Vec<Output>, ReportError> {
-    let figs = figures::all(input);
+    let mut figs = figures::all(input);
+    figs.extend(forecast::figure(input));
     let mut out = Vec::new();
     for f in &figs {
         let svg = f.to_svg().map_err(|reason| ReportError::Draw {

@@ -1,0 +1,436 @@
+//! `jamming forecast`: predicted point errors and Table I errors of a
+//! campaign before it runs; `--calibrate … --write …` regenerates the noise
+//! calibration from measured runs.
+
+use std::path::{Path, PathBuf};
+
+use jamming::analysis::forecast::{PAPER_TABLE_I, QUANTITIES};
+use jamming::error::BadInput;
+use jamming::forecast::{self as fc, Calibration, Forecast, Variant};
+use jamming::pipeline::config::Config;
+use jamming::pipeline::{Options, Runner, Silent};
+use jamming::store::Store;
+
+use super::Global;
+use super::run::{load, threads};
+
+#[derive(Debug, clap::Args)]
+pub struct Args {
+    /// The campaign file.
+    #[arg(long, default_value = "pipeline.toml")]
+    pub config: PathBuf,
+    /// A preset defined in the file (`smoke`, `laptop`, `paper`); default `laptop`.
+    #[arg(long)]
+    pub preset: Option<String>,
+    /// Noise calibration (TOML); default: the one shipped, made from the
+    /// committed laptop campaign.
+    #[arg(long)]
+    pub calibration: Option<PathBuf>,
+    /// Calibrate from measured runs instead of forecasting: an averages CSV
+    /// (`reports/tables/averages.csv`) or a store directory (every averages
+    /// table in it). Needs --write.
+    #[arg(long, requires = "write")]
+    pub calibrate: Option<PathBuf>,
+    /// Where --calibrate writes the calibration.
+    #[arg(long, requires = "calibrate")]
+    pub write: Option<PathBuf>,
+    /// What-if: multiply every run's strain.
+    #[arg(long, default_value_t = 1.0)]
+    pub scale_strain: f64,
+    /// What-if: drop the k lowest γ̇ of the ladder.
+    #[arg(long, default_value_t = 0)]
+    pub drop_lowest_gdot: usize,
+    /// What-if: every chain at this N.
+    #[arg(long)]
+    pub n: Option<u64>,
+    /// Synthetic draws refitted per window to check the Fisher errors (0: none).
+    #[arg(long, default_value_t = fc::DEFAULT_DRAWS)]
+    pub draws: usize,
+    /// Refit-check every window (default: the two ends of the grid).
+    #[arg(long)]
+    pub check_all: bool,
+    /// Seed of the synthetic draws.
+    #[arg(long, default_value_t = 17)]
+    pub seed: u64,
+    /// Also scan the standard variants (strain ×¼…×4, N ÷16…×4, lowest γ̇
+    /// dropped): cost against the best β and ω/z errors.
+    #[arg(long)]
+    pub budget: bool,
+    /// Directory for the tables (default: <reports>/forecast).
+    #[arg(long)]
+    pub out: Option<PathBuf>,
+}
+
+fn bad(e: fc::ForecastFileError) -> anyhow::Error {
+    anyhow::Error::new(BadInput::wrap(e))
+}
+
+/// The calibration: `--calibration FILE` or the shipped one.
+fn calibration(path: Option<&Path>) -> anyhow::Result<Calibration> {
+    match path {
+        None => Ok(fc::Calibration::shipped()?),
+        Some(p) => {
+            let text =
+                jamming::store::read_text(p).map_err(|e| anyhow::Error::new(BadInput::wrap(e)))?;
+            Calibration::parse(&text, &p.display().to_string()).map_err(bad)
+        }
+    }
+}
+
+fn run_calibrate(src: &Path, dest: &Path, trim: f64) -> anyhow::Result<()> {
+    let runs = if src.is_dir() {
+        fc::runs_from_store(&Store::open(src), trim).map_err(bad)?
+    } else {
+        fc::runs_from_csv(src, trim).map_err(bad)?
+    };
+    let cal = fc::calibrate(&runs, trim, &src.display().to_string()).map_err(bad)?;
+    let text = cal.to_toml()?;
+    jamming::store::atomic::write_atomic(dest, text.as_bytes())
+        .map_err(|e| anyhow::anyhow!("cannot write {}: {e}", dest.display()))?;
+    print_calibration(&cal);
+    println!("calibration written to {}", dest.display());
+    Ok(())
+}
+
+fn print_calibration(c: &Calibration) {
+    println!(
+        "noise calibration: {} runs from {} ({} with a blocking plateau, fitted); x with φ_J = {}, 1/zν = {}, degree {}",
+        c.runs, c.source, c.reliable_runs, c.exponents[0], c.exponents[2], c.degree
+    );
+    for (name, t) in [("p", &c.p), ("σ", &c.sigma)] {
+        println!(
+            "  τ({name}): ln τ = {:.3} {:+.3}·ln γ̇ + poly(x), scatter of ln(err) {:.3} (factor {:.2}); x ∈ [{:.2}, {:.2}], γ̇ ∈ [{:.0e}, {:.0e}], N ∈ [{}, {}]",
+            t.coeffs[0],
+            t.coeffs[1],
+            t.scatter / 2.0,
+            (t.scatter / 2.0).exp(),
+            t.x_range[0],
+            t.x_range[1],
+            t.gdot_range[0],
+            t.gdot_range[1],
+            t.n_range[0],
+            t.n_range[1]
+        );
+    }
+    let v = &c.validation;
+    println!(
+        "  held-out validation (calibrate on alternate half, predict the other): {}/{} = {:.0} % of plateau runs within ×{} (all runs: {:.0} %); median |ln ratio| {:.2}; {} random halvings: mean {:.0} %, 10th percentile {:.0} %",
+        v.within,
+        v.compared,
+        100.0 * v.fraction,
+        v.factor,
+        100.0 * v.fraction_all_runs,
+        v.median_abs_ln,
+        v.random_splits,
+        100.0 * v.random_mean,
+        100.0 * v.random_p10
+    );
+    for (name, s) in [("p", &c.shape_p), ("σ", &c.shape_sigma)] {
+        println!(
+            "  reference shapes ({name}, exponents held at Table I, {} runs with |x| ≤ {}): χ²_dof plain {:.2}, corrected {:.2}",
+            s.n_points,
+            fc::REFERENCE_X_MAX,
+            s.plain_chi2_dof,
+            s.corrected_chi2_dof
+        );
+    }
+}
+
+fn e(v: Option<f64>) -> String {
+    match v {
+        Some(v) if v.is_finite() => format!("{v:.2e}"),
+        _ => "—".into(),
+    }
+}
+
+/// Prints a forecast: points, Table I per window, refit check, drift.
+pub fn print_forecast(f: &Forecast) {
+    println!(
+        "forecast: {} — {} state points, {:.4} core-hours",
+        f.variant.label(),
+        f.points.len(),
+        f.core_hours
+    );
+    println!(
+        "{:>8} {:>9} {:>7} {:>8} {:>7} {:>10} {:>8} {:>10} {:>8}  note",
+        "phi", "gdot", "N", "strain", "x", "p_err", "p_rel", "sigma_err", "s_rel"
+    );
+    for p in &f.points {
+        println!(
+            "{:>8.5} {:>9.2e} {:>7} {:>8.3} {:>7.3} {:>10.3e} {:>8.4} {:>10.3e} {:>8.4}  {}",
+            p.planned.phi,
+            p.planned.gdot,
+            p.planned.n,
+            p.planned.strain_kept,
+            p.x,
+            p.p * p.p_rel,
+            p.p_rel,
+            p.sigma * p.sigma_rel,
+            p.sigma_rel,
+            if p.extrapolated { "extrapolated" } else { "" }
+        );
+    }
+    let extr = f.points.iter().filter(|p| p.extrapolated).count();
+    if extr > 0 {
+        println!(
+            "  {extr} of {} points lie outside the calibrated (x, γ̇, N) range: τ frozen at the x edge, power law in γ̇; their errors are extrapolations",
+            f.points.len()
+        );
+    }
+    println!();
+    println!("predicted Table I errors (Fisher at the reference), per window:");
+    let head: Vec<String> = QUANTITIES.iter().map(|q| format!("{q:>9}")).collect();
+    println!(
+        "{:<10} {:<5} {:>8} {:>5} {:>4} {}  refit/Fisher",
+        "model",
+        "obs",
+        "gdot_max",
+        "x_max",
+        "n",
+        head.join(" ")
+    );
+    for w in &f.windows {
+        let errs: Vec<String> = w.errors.iter().map(|v| format!("{:>9}", e(*v))).collect();
+        let chk = match (&w.check, &w.failure) {
+            (_, Some(why)) => format!("no forecast: {why}"),
+            (Some(c), None) => {
+                let ratios: Vec<String> = c
+                    .fisher
+                    .iter()
+                    .zip(&c.scatter)
+                    .filter_map(|(f, s)| match (f, s) {
+                        (Some(f), Some(s)) if *f > 0.0 => Some(format!("{:.2}", s / f)),
+                        _ => None,
+                    })
+                    .collect();
+                format!(
+                    "{} ({} of {} refits)",
+                    ratios.join(" "),
+                    c.converged,
+                    c.draws
+                )
+            }
+            (None, None) => String::new(),
+        };
+        println!(
+            "{:<10} {:<5} {:>8.1e} {:>5} {:>4} {}  {}",
+            w.model,
+            w.observable.name(),
+            w.window.gdot_max,
+            w.window.x_max,
+            w.n_points,
+            errs.join(" "),
+            chk
+        );
+    }
+    let paper: Vec<String> = PAPER_TABLE_I
+        .iter()
+        .map(|v| format!("{:>9}", e(Some(v.err))))
+        .collect();
+    println!(
+        "{:<10} {:<5} {:>8} {:>5} {:>4} {}",
+        "paper",
+        "",
+        "",
+        "",
+        "",
+        paper.join(" ")
+    );
+    let mut n_cmp = 0;
+    let mut n_ok = 0;
+    for c in f.windows.iter().filter_map(|w| w.check.as_ref()) {
+        for (fe, s) in c.fisher.iter().zip(&c.scatter) {
+            if let (Some(fe), Some(s)) = (fe, s)
+                && *s > 0.0
+            {
+                n_cmp += 1;
+                if (fe / s - 1.0).abs() <= 0.3 {
+                    n_ok += 1;
+                }
+            }
+        }
+    }
+    if n_cmp > 0 {
+        println!(
+            "refit check ({} windows, --check-all for every one): Fisher within 30 % of the refit scatter for {n_ok} of {n_cmp} (window, quantity) pairs; where not, the fit is nonlinear on that window (or the {}-draw scatter is itself off by chance) and the scatter is the better error",
+            f.windows.iter().filter(|w| w.check.is_some()).count(),
+            f.windows
+                .iter()
+                .find_map(|w| w.check.as_ref().map(|c| c.draws))
+                .unwrap_or(0)
+        );
+    }
+    println!();
+    println!(
+        "expected drift of the plain fits with γ̇_max when the truth is the corrected reference (the paper's central finding):"
+    );
+    for d in fc::drift_summary(f) {
+        if !matches!(d.quantity, "phiJ" | "q" | "inv_znu" | "beta") {
+            continue;
+        }
+        let r = d.ratio();
+        println!(
+            "  {:<5} x_max {:<4} {:<8} γ̇_max {:.0e} → {:.0e}: drift {:+.3e}, error {:.2e}: {:.1}× — {}",
+            d.observable.name(),
+            d.x_max,
+            d.quantity,
+            d.gdot_hi,
+            d.gdot_lo,
+            d.drift,
+            d.err,
+            r,
+            if r > 2.0 {
+                "exceeds its errors"
+            } else if r > 1.0 {
+                "marginally exceeds its errors"
+            } else {
+                "within its errors"
+            }
+        );
+    }
+}
+
+/// Prints a budget scan.
+fn print_budget(t: &jamming::store::Table) -> anyhow::Result<()> {
+    let s = |c: &str| t.str(c).map(<[String]>::to_vec);
+    let f = |c: &str| t.f64(c).map(<[f64]>::to_vec);
+    let (fam, var, ch) = (s("family")?, s("variant")?, f("core_hours")?);
+    let (bp, bs, bpl, wp, ws) = (
+        f("beta_err_corrected_p")?,
+        f("beta_err_corrected_sigma")?,
+        f("beta_err_plain_p")?,
+        f("omega_z_err_corrected_p")?,
+        f("omega_z_err_corrected_sigma")?,
+    );
+    println!();
+    println!("budget (best window of the grid, Fisher):");
+    println!(
+        "{:<14} {:<26} {:>11} {:>11} {:>11} {:>11} {:>11} {:>11}",
+        "family",
+        "variant",
+        "core-hours",
+        "β corr p",
+        "β corr σ",
+        "β plain p",
+        "ω/z corr p",
+        "ω/z corr σ"
+    );
+    for i in 0..fam.len() {
+        println!(
+            "{:<14} {:<26} {:>11.3} {:>11} {:>11} {:>11} {:>11} {:>11}",
+            fam[i],
+            var[i],
+            ch[i],
+            e(Some(bp[i])),
+            e(Some(bs[i])),
+            e(Some(bpl[i])),
+            e(Some(wp[i])),
+            e(Some(ws[i]))
+        );
+    }
+    Ok(())
+}
+
+/// The forecast of a loaded campaign (shared with `run --dry-run --forecast`).
+pub fn forecast_config(
+    config: &Config,
+    cal: &Calibration,
+    variant: &Variant,
+    draws: usize,
+    check_all: bool,
+    seed: u64,
+    throughput: f64,
+) -> anyhow::Result<Forecast> {
+    variant.check().map_err(bad)?;
+    if config.chains.is_empty() {
+        return Err(bad(fc::ForecastFileError::Setting {
+            field: "[campaign]".into(),
+            reason: format!(
+                "{} plans no simulations (an imported campaign has nothing to forecast)",
+                config.path.display()
+            ),
+        }));
+    }
+    let windows = fc::windows(config).map_err(bad)?;
+    let planned = fc::planned(config, variant);
+    let opts = fc::Options {
+        draws,
+        seed,
+        throughput,
+        check_all,
+    };
+    Ok(fc::forecast(cal, variant, &planned, &windows, &opts))
+}
+
+/// Writes the forecast's tables under `dir`.
+fn write_tables(f: &Forecast, dir: &Path) -> anyhow::Result<()> {
+    for t in [
+        fc::points_table(f)?,
+        fc::windows_table(f)?,
+        fc::drift_table(f)?,
+    ] {
+        Store::export_table(dir, &t)?;
+    }
+    Ok(())
+}
+
+/// `run --dry-run --forecast`: the default forecast of the planned campaign.
+pub fn dry_run(global: &Global, config: &Config, throughput: f64) -> anyhow::Result<()> {
+    let cal = fc::Calibration::shipped()?;
+    let f = forecast_config(
+        config,
+        &cal,
+        &Variant::default(),
+        fc::DEFAULT_DRAWS,
+        false,
+        17,
+        throughput,
+    )?;
+    println!();
+    print_forecast(&f);
+    let dir = global.reports.join("forecast");
+    write_tables(&f, &dir)?;
+    println!("forecast tables in {}", dir.display());
+    Ok(())
+}
+
+pub fn run(global: &Global, args: Args) -> anyhow::Result<()> {
+    let config = load(&args.config, args.preset.as_deref())?;
+    if let (Some(src), Some(dest)) = (&args.calibrate, &args.write) {
+        return run_calibrate(src, dest, config.trim.fraction);
+    }
+    let cal = calibration(args.calibration.as_deref())?;
+    print_calibration(&cal);
+    println!();
+    let store = Store::open(&global.store);
+    let opts = Options {
+        threads: threads(global),
+        reports: global.reports.clone(),
+    };
+    let (throughput, basis) = Runner::new(&store, &config, opts, &Silent).throughput_basis();
+    println!("throughput: {throughput:.2e} particle-steps/core-s ({basis})");
+    let variant = Variant {
+        strain_scale: args.scale_strain,
+        drop_lowest: args.drop_lowest_gdot,
+        n: args.n,
+    };
+    let f = forecast_config(
+        &config,
+        &cal,
+        &variant,
+        args.draws,
+        args.check_all,
+        args.seed,
+        throughput,
+    )?;
+    print_forecast(&f);
+    let dir = args.out.unwrap_or_else(|| global.reports.join("forecast"));
+    write_tables(&f, &dir)?;
+    if args.budget {
+        let t = fc::budget_table(&cal, &config, throughput).map_err(bad)?;
+        print_budget(&t)?;
+        Store::export_table(&dir, &t)?;
+    }
+    println!("forecast tables in {}", dir.display());
+    Ok(())
+}
