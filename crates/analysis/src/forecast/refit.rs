@@ -213,6 +213,11 @@ pub struct RefitCheck {
     pub converged: usize,
     /// Standard deviation over the converged refits, [`QUANTITIES`] order.
     pub scatter: Vec<Option<f64>>,
+    /// Robust scatter, 1.4826·median |θ̂ − median θ̂| (= σ for a Gaussian):
+    /// the core of the refit distribution, blind to the few refits that a
+    /// nonlinear window sends to a secondary minimum (which inflate
+    /// `scatter`; the two disagreeing is the sign of it).
+    pub robust: Vec<Option<f64>>,
     /// Fisher prediction, same order.
     pub fisher: Vec<Option<f64>>,
 }
@@ -283,10 +288,23 @@ pub fn check<M: ScalingModel + ?Sized>(
             })
         })
         .collect();
+    let robust = (0..QUANTITIES.len())
+        .map(|k| {
+            let mut v: Vec<f64> = ok.iter().filter_map(|q| q[k]).collect();
+            (v.len() >= 3).then(|| {
+                v.sort_by(f64::total_cmp);
+                let med = v[v.len() / 2];
+                let mut dev: Vec<f64> = v.iter().map(|x| (x - med).abs()).collect();
+                dev.sort_by(f64::total_cmp);
+                1.4826 * dev[dev.len() / 2]
+            })
+        })
+        .collect();
     RefitCheck {
         draws,
         converged: ok.len(),
         scatter,
+        robust,
         fisher: quantity_errors(model, theta, fisher),
     }
 }
