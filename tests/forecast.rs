@@ -261,3 +261,66 @@ fn forecast_cli_recalibrates_and_writes_its_tables() {
         assert!(out.join(format!("{t}.csv")).is_file(), "{t}");
     }
 }
+
+#[test]
+fn reference_from_the_campaigns_own_fits_predicts_its_widest_window_errors() {
+    // The committed laptop fits as reference: the plain fit of p on the
+    // widest window (γ̇_max = 1e-3, x_max = 1) is itself the reference, so the
+    // forecast of that window's errors must reproduce the errors that fit
+    // quoted, up to the noise model (×1.29 per point, averaged over 65
+    // points): within ×1.5.
+    let dir = root().join("reports/tables");
+    let cal = Calibration::shipped().expect("shipped");
+    let (cal, choices) = fc::reference_from_fits(&cal, &dir).expect("reads fits");
+    assert!(
+        choices
+            .iter()
+            .any(|c| c.model == "plain" && c.window == Some((1e-3, 1.0))),
+        "{choices:?}"
+    );
+    let config = laptop();
+    let windows: Vec<_> = fc::windows(&config)
+        .expect("windows")
+        .into_iter()
+        .filter(|w| (w.gdot_max - 1e-3).abs() < 1e-15 && (w.x_max - 1.0).abs() < 1e-15)
+        .collect();
+    let opts = fc::Options {
+        draws: 0,
+        seed: 0,
+        throughput: 2e7,
+        check_all: false,
+    };
+    let f = fc::forecast(
+        &cal,
+        &Variant::default(),
+        &fc::planned(&config, &Variant::default()),
+        &windows,
+        &opts,
+    );
+    let w = f
+        .windows
+        .iter()
+        .find(|w| w.model == "plain" && w.observable.name() == "p")
+        .expect("window");
+    let text = std::fs::read_to_string(dir.join("fits_plain.csv")).expect("fits");
+    let head: Vec<&str> = text.lines().next().expect("header").split(',').collect();
+    let row: Vec<&str> = text
+        .lines()
+        .skip(1)
+        .map(|l| l.split(',').collect::<Vec<_>>())
+        .find(|r| r[0] == "p" && r[1] == "0.001" && r[2] == "1.0")
+        .expect("row");
+    for (k, q) in ["phiJ", "q", "inv_znu", "beta"].iter().enumerate() {
+        let i = head
+            .iter()
+            .position(|h| *h == format!("{q}_err"))
+            .expect("column");
+        let measured: f64 = row[i].parse().expect("number");
+        let predicted = w.errors[k].expect("forecast");
+        let r = predicted / measured;
+        assert!(
+            (1.0 / 1.5..1.5).contains(&r),
+            "{q}: forecast {predicted:.3e} vs fit {measured:.3e}"
+        );
+    }
+}

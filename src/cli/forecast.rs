@@ -46,6 +46,11 @@ pub struct Args {
     /// Synthetic draws refitted per window to check the Fisher errors (0: none).
     #[arg(long, default_value_t = fc::DEFAULT_DRAWS)]
     pub draws: usize,
+    /// Reference parameters from a finished campaign's fits instead of
+    /// Table I: a directory with fits_plain.csv and fits_corrected.csv
+    /// (e.g. reports/tables).
+    #[arg(long)]
+    pub reference: Option<PathBuf>,
     /// Refit-check every window (default: the two ends of the grid).
     #[arg(long)]
     pub check_all: bool,
@@ -399,8 +404,28 @@ pub fn run(global: &Global, args: Args) -> anyhow::Result<()> {
     if let (Some(src), Some(dest)) = (&args.calibrate, &args.write) {
         return run_calibrate(src, dest, config.trim.fraction);
     }
-    let cal = calibration(args.calibration.as_deref())?;
+    let mut cal = calibration(args.calibration.as_deref())?;
     print_calibration(&cal);
+    if let Some(dir) = &args.reference {
+        let (c, choices) = fc::reference_from_fits(&cal, dir).map_err(bad)?;
+        cal = c;
+        for ch in choices {
+            match ch.window {
+                Some((g, x)) => println!(
+                    "  reference {} {}: fitted θ of window (γ̇_max {g:e}, x_max {x}) from {}",
+                    ch.model,
+                    ch.observable.name(),
+                    dir.display()
+                ),
+                None => println!(
+                    "  reference {} {}: no converged (resolved) fit in {}; Table I shape kept",
+                    ch.model,
+                    ch.observable.name(),
+                    dir.display()
+                ),
+            }
+        }
+    }
     println!();
     let store = Store::open(&global.store);
     let opts = Options {

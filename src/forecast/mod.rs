@@ -1548,3 +1548,103 @@ fn table_err(e: TableError) -> ForecastFileError {
 pub fn paper_error(k: usize) -> f64 {
     PAPER_TABLE_I[k].err
 }
+
+/// Where a reference θ came from, for printing.
+#[derive(Debug, Clone, PartialEq)]
+pub struct ReferenceChoice {
+    /// `plain` or `corrected`.
+    pub model: &'static str,
+    /// Observable.
+    pub observable: Observable,
+    /// The window of the fit used, or `None` when the calibration's Table I
+    /// shape was kept (no usable fit).
+    pub window: Option<(f64, f64)>,
+}
+
+/// Replaces the calibration's reference shapes with fitted parameter
+/// vectors from a directory holding `fits_plain.csv` and `fits_corrected.csv`
+/// (a `reports/tables` of a finished campaign): per model and observable the
+/// converged row with the most points (corrected: ω/z in (0.02, 5), i.e.
+/// resolved). Where none qualifies the Table I shape stays, and says so.
+///
+/// # Errors
+/// A missing file or column, naming it.
+pub fn reference_from_fits(
+    cal: &Calibration,
+    dir: &Path,
+) -> Result<(Calibration, Vec<ReferenceChoice>), ForecastFileError> {
+    use polars::prelude::*;
+    let mut out = cal.clone();
+    let mut choices = Vec::new();
+    for (model, file, names) in [
+        ("plain", "fits_plain.csv", Plain.param_names().to_vec()),
+        (
+            "corrected",
+            "fits_corrected.csv",
+            Corrected.param_names().to_vec(),
+        ),
+    ] {
+        let path = dir.join(file);
+        let p = path.display().to_string();
+        let ferr = |reason: String| ForecastFileError::File {
+            path: p.clone(),
+            reason,
+        };
+        let bytes = crate::store::read_bytes(&path).map_err(|e| ferr(e.to_string()))?;
+        let df = CsvReadOptions::default()
+            .with_has_header(true)
+            .with_infer_schema_length(Some(0))
+            .into_reader_with_file_handle(std::io::Cursor::new(bytes))
+            .finish()
+            .map_err(|e| ferr(format!("not a readable CSV: {e}")))?;
+        let text = |c: &str| -> Result<Vec<String>, ForecastFileError> {
+            let col = df.column(c).map_err(|_| ForecastFileError::MissingColumn {
+                path: p.clone(),
+                column: c.to_string(),
+            })?;
+            let s = col.str().map_err(|e| ferr(format!("column `{c}`: {e}")))?;
+            Ok(s.iter()
+                .map(|v| v.unwrap_or_default().trim().to_string())
+                .collect())
+        };
+        let num = |c: &str| -> Result<Vec<f64>, ForecastFileError> {
+            Ok(text(c)?
+                .iter()
+                .map(|s| s.parse().unwrap_or(f64::NAN))
+                .collect())
+        };
+        let obs = text("observable")?;
+        let conv = text("converged")?;
+        let npts = num("n_points")?;
+        let (g, x) = (num("gdot_max")?, num("x_max")?);
+        let mut cols = Vec::new();
+        for n in &names {
+            cols.push(num(n)?);
+        }
+        for o in Observable::ALL {
+            let best = (0..obs.len())
+                .filter(|&i| obs[i] == o.name() && conv[i] == "true")
+                .filter(|&i| cols.iter().all(|c| c[i].is_finite()))
+                .filter(|&i| model == "plain" || (cols[3][i] > 0.02 && cols[3][i] < 5.0))
+                .max_by(|&a, &b| npts[a].total_cmp(&npts[b]).then(b.cmp(&a)));
+            let shape = match o {
+                Observable::P => &mut out.shape_p,
+                Observable::Sigma => &mut out.shape_sigma,
+            };
+            if let Some(i) = best {
+                let theta: Vec<f64> = cols.iter().map(|c| c[i]).collect();
+                if model == "plain" {
+                    shape.plain = theta;
+                } else {
+                    shape.corrected = theta;
+                }
+            }
+            choices.push(ReferenceChoice {
+                model,
+                observable: o,
+                window: best.map(|i| (g[i], x[i])),
+            });
+        }
+    }
+    Ok((out, choices))
+}
