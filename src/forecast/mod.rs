@@ -1303,6 +1303,18 @@ pub fn windows_table(f: &Forecast) -> Result<Table, TableError> {
                 .collect(),
         )?;
     }
+    for (k, q) in QUANTITIES.iter().enumerate() {
+        t = t.with_f64(
+            &format!("{q}_refit_robust"),
+            "1",
+            &format!(
+                "robust scatter of {q} over the refits, 1.4826·MAD (differs from {q}_refit where refits have tails)"
+            ),
+            w.iter()
+                .map(|r| r.check.as_ref().map_or(f64::NAN, |c| opt(c.robust[k])))
+                .collect(),
+        )?;
+    }
     t = t
         .with_u64(
             "draws",
