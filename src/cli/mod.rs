@@ -35,6 +35,7 @@ pub fn out_line(args: std::fmt::Arguments<'_>) {
 
 pub mod bench;
 pub mod exec;
+pub mod forecast;
 pub mod import;
 pub mod init;
 pub mod presets;
@@ -95,6 +96,8 @@ pub enum Command {
     Init(init::Args),
     /// Validation tier: our engine vs LAMMPS at several Δt (slow).
     Validate(validate::Args),
+    /// Predicted point and Table I errors of a campaign, before running it.
+    Forecast(forecast::Args),
     /// Execute one store key (used by cluster jobs).
     #[command(hide = true)]
     Exec(exec::Args),
@@ -120,6 +123,7 @@ pub fn dispatch(options: Options) -> anyhow::Result<()> {
         Command::Presets(args) => presets::run(&global, args),
         Command::Init(args) => init::run(&global, args),
         Command::Validate(args) => validate::run(&global, args),
+        Command::Forecast(args) => forecast::run(&global, args),
         Command::Exec(args) => exec::run(&global, args),
     }
 }

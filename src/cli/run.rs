@@ -55,6 +55,9 @@ pub struct Args {
     /// With `--executor slurm --dry-run`: print the sbatch scripts.
     #[arg(long, requires = "dry_run")]
     pub show_scripts: bool,
+    /// With --dry-run: also the predicted point and Table I errors (`jamming forecast`).
+    #[arg(long, requires = "dry_run")]
+    pub forecast: bool,
     #[command(flatten)]
     pub slurm: super::exec::SlurmArgs,
 }
@@ -275,6 +278,9 @@ pub fn run(global: &Global, args: Args) -> anyhow::Result<()> {
             return super::slurm_dry::run(global, &args, &config, &planner, &plan);
         }
         outln!("throughput: {}", planner.throughput_basis().1);
+        if args.forecast {
+            super::forecast::dry_run(global, &config, plan.throughput)?;
+        }
         return Ok(());
     }
     if args.executor == ExecutorKind::Slurm {
