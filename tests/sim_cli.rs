@@ -186,3 +186,55 @@ fn bad_input_exits_2_naming_the_field() {
         "/nonexistent/x.csv",
     );
 }
+
+/// `jamming sim` with 1, 2, 3, 8, 16 and 64 threads (oversubscribed here:
+/// this checks the bits, not the speed) writes the same time series (same
+/// content hash; the file's provenance holds the wall time and thread
+/// count) and byte-identical final configurations. N = 2048 has 11 blocks, a sample every 10
+/// steps and 3000 steps mix the thread team, sampled steps and rebuilds.
+#[test]
+fn outputs_are_identical_for_any_thread_count() {
+    let dir = tempfile::tempdir().expect("tempdir");
+    let d = dir.path();
+    let run = |threads: &str| {
+        let (out, fin) = (
+            d.join(format!("t{threads}.parquet")),
+            d.join(format!("t{threads}.csv")),
+        );
+        let o = jamming()
+            .args([
+                "sim",
+                "--n",
+                "2048",
+                "--phi",
+                "0.84",
+                "--gdot",
+                "1e-3",
+                "--steps",
+                "3000",
+                "--sample-every",
+                "1e-3",
+                "--quiet",
+                "--threads",
+                threads,
+            ])
+            .args(["--out", out.to_str().expect("utf8")])
+            .args(["--final", fin.to_str().expect("utf8")])
+            .output()
+            .expect("spawn jamming");
+        assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+        let (t, _) = jamming::store::parquet::read(&out).expect("series");
+        assert_eq!(t.n_rows(), 300);
+        (t.content_hash(), std::fs::read(&fin).expect("final"))
+    };
+    let one = run("1");
+    assert!(!one.1.is_empty());
+    for t in ["2", "3", "8", "16", "64"] {
+        let other = run(t);
+        assert!(other.0 == one.0, "time series with {t} threads differs");
+        assert!(
+            other.1 == one.1,
+            "final configuration with {t} threads differs"
+        );
+    }
+}

@@ -3,9 +3,16 @@
 //! threads, at φ = 0.8434, γ̇ = 1e-4 after a warm-up from a random start.
 //! Compare programs by CPU seconds of runs of two lengths so start-up
 //! cancels; this machine may be shared, so each timing is the best of a few
-//! repeats.
+//! repeats. Per N it also prints the share of the list's pairs that cross a
+//! block boundary (`cross %`) and the share of the 1-thread wall time spent
+//! in serial sections (`serial %`, the Amdahl ceiling of strong scaling).
+//!
+//! `--under-load` measures what a busy machine does to the thread team: it
+//! starts busy processes of its own (bounded in time, ended by their PIDs)
+//! and compares 1 thread with all threads, interleaved, median of repeats.
 
-use std::time::Instant;
+use std::process::{Child, Command, Stdio};
+use std::time::{Duration, Instant};
 
 use jamming::sim::{Init, Length, Model, RunSpec, Simulation, StatePoint};
 
@@ -41,6 +48,18 @@ pub struct Args {
     /// --dry-run` prices campaigns with).
     #[arg(long)]
     pub no_record: bool,
+    /// Compare 1 thread and all threads on a machine made busy by
+    /// `--load` processes this command starts (and ends) itself; nothing is
+    /// recorded. Each of `--repeats` rounds times both, in alternating order.
+    #[arg(long)]
+    pub under_load: bool,
+    /// Busy processes for `--under-load` (default: one per core).
+    #[arg(long)]
+    pub load: Option<usize>,
+    /// Internal: spin for this many seconds and exit (the busy process of
+    /// `--under-load`).
+    #[arg(long, hide = true)]
+    pub burn: Option<f64>,
 }
 
 /// Shortest timed CPU span whose rate is recorded in `bench.json`: ten
@@ -73,6 +92,13 @@ fn reset_peak() {
 }
 
 pub fn run(global: &Global, args: Args) -> anyhow::Result<()> {
+    if let Some(secs) = args.burn {
+        burn(secs);
+        return Ok(());
+    }
+    if args.under_load {
+        return under_load(&args);
+    }
     let all = std::thread::available_parallelism().map_or(1, |n| n.get());
     let all = rayon::current_num_threads()
         .max(1)
@@ -86,11 +112,20 @@ pub fn run(global: &Global, args: Args) -> anyhow::Result<()> {
         args.phi, args.gdot, args.warmup, args.repeats, args.steps
     );
     println!(
-        "{:>8} {:>7} {:>14} {:>14} {:>9} {:>12} {:>10}",
-        "N", "threads", "Mps/s (wall)", "Mps/s (CPU)", "builds", "peak RSS MB", "B/particle"
+        "{:>8} {:>7} {:>14} {:>14} {:>9} {:>12} {:>10} {:>8} {:>8}",
+        "N",
+        "threads",
+        "Mps/s (wall)",
+        "Mps/s (CPU)",
+        "builds",
+        "peak RSS MB",
+        "B/particle",
+        "cross %",
+        "serial %"
     );
-    // (N, particle-steps, CPU seconds) of the 1-thread run at the largest N.
-    let mut record: Option<(usize, f64, f64)> = None;
+    // (N, particle-steps, CPU seconds, serial share) of the 1-thread run at
+    // the largest N.
+    let mut record: Option<(usize, f64, f64, f64)> = None;
     for &n in &args.sizes {
         let mut base = 0.0;
         for &threads in &thread_counts {
@@ -99,8 +134,8 @@ pub fn run(global: &Global, args: Args) -> anyhow::Result<()> {
                 .build()?;
             let rss0 = status_kb("VmRSS:").unwrap_or(0);
             reset_peak();
-            let (wall, cpu, builds, peak) =
-                pool.install(|| -> anyhow::Result<(f64, f64, u64, u64)> {
+            let (wall, cpu, builds, peak, cross, serial) =
+                pool.install(|| -> anyhow::Result<(f64, f64, u64, u64, f64, f64)> {
                     let spec = RunSpec::new(
                         Model::default(),
                         StatePoint {
@@ -115,21 +150,32 @@ pub fn run(global: &Global, args: Args) -> anyhow::Result<()> {
                     sim.advance(args.warmup);
                     let b0 = sim.list_builds();
                     let (mut wall, mut cpu) = (f64::INFINITY, f64::INFINITY);
+                    // Serial share of the repeat with the best wall time.
+                    let mut serial = 0.0;
                     for _ in 0..args.repeats {
-                        let (t, c) = (Instant::now(), cpu_seconds());
+                        let (t, c, s) = (
+                            Instant::now(),
+                            cpu_seconds(),
+                            jamming::sim::serial_seconds(),
+                        );
                         sim.advance(args.steps);
-                        wall = wall.min(t.elapsed().as_secs_f64());
+                        let w = t.elapsed().as_secs_f64();
+                        if w < wall {
+                            wall = w;
+                            serial = (jamming::sim::serial_seconds() - s) / w.max(1e-12);
+                        }
                         cpu = cpu.min(cpu_seconds() - c);
                     }
                     let peak = status_kb("VmHWM:").unwrap_or(0);
-                    Ok((wall, cpu, sim.list_builds() - b0, peak))
+                    let cross = sim.cross_fraction();
+                    Ok((wall, cpu, sim.list_builds() - b0, peak, cross, serial))
                 })?;
             let ps = n as f64 * args.steps as f64;
             let rate = ps / wall / 1e6;
             if threads == 1 {
                 base = rate;
-                if record.is_none_or(|(m, _, _)| n >= m) {
-                    record = Some((n, ps, cpu));
+                if record.is_none_or(|(m, ..)| n >= m) {
+                    record = Some((n, ps, cpu, serial));
                 }
             }
             let extra = (peak.saturating_sub(rss0)) as f64 * 1024.0 / n as f64;
@@ -138,8 +184,13 @@ pub fn run(global: &Global, args: Args) -> anyhow::Result<()> {
             } else {
                 String::new()
             };
+            let serial = if threads == 1 {
+                format!("{:>8.2}", 100.0 * serial)
+            } else {
+                format!("{:>8}", "-")
+            };
             println!(
-                "{:>8} {:>7} {:>14.2} {:>14.2} {:>9} {:>12.1} {:>10.0}{speedup}",
+                "{:>8} {:>7} {:>14.2} {:>14.2} {:>9} {:>12.1} {:>10.0} {:>8.1} {serial}{speedup}",
                 n,
                 threads,
                 rate,
@@ -147,13 +198,17 @@ pub fn run(global: &Global, args: Args) -> anyhow::Result<()> {
                 builds,
                 peak as f64 / 1024.0,
                 extra,
+                100.0 * cross,
             );
         }
     }
     println!(
         "B/particle: peak RSS above the RSS before the run, per particle. CPU rate: per CPU-second of all threads."
     );
-    if let Some((n, ps, cpu)) = record
+    println!(
+        "cross %: list pairs across a block boundary (computed once into the cross buffer, not twice). serial %: share of the 1-thread wall time in serial sections; strong scaling on p threads is at most 1/(s + (1-s)/p)."
+    );
+    if let Some((n, ps, cpu, serial)) = record
         && !args.no_record
     {
         // CPU time may be accounted at scheduler ticks (a few ms): a shorter
@@ -174,11 +229,169 @@ pub fn run(global: &Global, args: Args) -> anyhow::Result<()> {
             gdot: args.gdot,
             program_version: String::new(),
             created_at: 0,
+            serial_share: Some(serial),
         })?;
         println!(
             "recorded {rate:.3e} particle-steps/CPU-s (1 thread, N = {n}) in {}: `run --dry-run` prices with it",
             store.bench_path().display()
         );
     }
+    Ok(())
+}
+
+/// The busy process of `--under-load`: spins on one core until `secs` have
+/// passed (so it ends even if its parent dies without ending it).
+fn burn(secs: f64) {
+    let end = Instant::now() + Duration::from_secs_f64(secs.clamp(0.0, 3600.0));
+    let mut x = 1u64;
+    while Instant::now() < end {
+        for _ in 0..10_000 {
+            x = std::hint::black_box(x.wrapping_mul(6364136223846793005).wrapping_add(1));
+        }
+    }
+}
+
+/// Busy processes started by `--under-load`, each ended by its PID (kill,
+/// then reaped) when this is dropped, however the measurement ends.
+struct Load(Vec<Child>);
+
+impl Load {
+    fn start(k: usize, secs: f64) -> anyhow::Result<Load> {
+        let exe = std::env::current_exe()?;
+        let mut load = Load(Vec::new());
+        for _ in 0..k {
+            load.0.push(
+                Command::new(&exe)
+                    .args(["bench", "--burn", &format!("{secs}")])
+                    .stdin(Stdio::null())
+                    .stdout(Stdio::null())
+                    .stderr(Stdio::null())
+                    .spawn()?,
+            );
+        }
+        Ok(load)
+    }
+
+    fn pids(&self) -> Vec<u32> {
+        self.0.iter().map(Child::id).collect()
+    }
+}
+
+impl Drop for Load {
+    fn drop(&mut self) {
+        for c in &mut self.0 {
+            let _ = c.kill();
+            let _ = c.wait();
+        }
+    }
+}
+
+fn median(v: &mut [f64]) -> f64 {
+    v.sort_by(f64::total_cmp);
+    let m = v.len() / 2;
+    if v.len() % 2 == 1 {
+        v[m]
+    } else {
+        0.5 * (v[m - 1] + v[m])
+    }
+}
+
+/// `--under-load`: per N, a 1-thread and an all-threads run warmed up on
+/// the idle machine, timed `repeats` times idle and `repeats` times under
+/// the load, the two thread counts alternating (which goes first flips
+/// every round), so that both see the same machine.
+fn under_load(args: &Args) -> anyhow::Result<()> {
+    let cores = std::thread::available_parallelism().map_or(1, |n| n.get());
+    let all = rayon::current_num_threads().max(2);
+    let k = args.load.unwrap_or(cores);
+    let reps = args.repeats.max(1);
+    println!(
+        "phi = {}, gdot = {}, warm-up {} steps, {} x {} steps per thread count, idle then under {k} busy processes; {cores} cores",
+        args.phi, args.gdot, args.warmup, reps, args.steps
+    );
+    println!(
+        "{:>8} {:>7} {:>22} {:>22} {:>24}",
+        "N",
+        "threads",
+        "idle Mps/s med (range)",
+        "load Mps/s med (range)",
+        "load speed-up med (range)"
+    );
+    for &n in &args.sizes {
+        let mut runs = Vec::new();
+        for threads in [1, all] {
+            let pool = rayon::ThreadPoolBuilder::new()
+                .num_threads(threads)
+                .build()?;
+            let spec = RunSpec::new(
+                Model::default(),
+                StatePoint {
+                    n,
+                    phi: args.phi,
+                    gdot: args.gdot,
+                },
+                Init::Random { seed: 1 },
+                Length::Steps(args.warmup + 2 * reps * args.steps),
+            );
+            let mut sim = Simulation::new(spec).map_err(jamming::error::BadInput::wrap)?;
+            pool.install(|| sim.advance(args.warmup));
+            runs.push((threads, pool, sim));
+        }
+        let ps = n as f64 * args.steps as f64;
+        let time_rounds = |runs: &mut Vec<(usize, rayon::ThreadPool, Simulation)>| {
+            let mut rates = vec![Vec::new(); runs.len()];
+            for r in 0..reps {
+                for q in 0..runs.len() {
+                    let q = if r % 2 == 0 { q } else { runs.len() - 1 - q };
+                    let (_, pool, sim) = &mut runs[q];
+                    let t = Instant::now();
+                    pool.install(|| sim.advance(args.steps));
+                    rates[q].push(ps / t.elapsed().as_secs_f64() / 1e6);
+                }
+            }
+            rates
+        };
+        let idle = time_rounds(&mut runs);
+        // Long enough for the timed rounds at a tenth of the idle rate,
+        // and at least a minute; ended by PID below in any case.
+        let slowest = idle.iter().flatten().copied().fold(f64::INFINITY, f64::min);
+        let bound = (60.0f64).max(20.0 * reps as f64 * ps / 1e6 / slowest.max(1e-9));
+        let load = Load::start(k, bound)?;
+        std::thread::sleep(Duration::from_millis(300));
+        let loaded = time_rounds(&mut runs);
+        let pids = load.pids();
+        drop(load);
+        let range = |v: &[f64]| {
+            let mut w = v.to_vec();
+            let m = median(&mut w);
+            format!("{m:.2} ({:.2}-{:.2})", w[0], w[w.len() - 1])
+        };
+        for (q, (threads, ..)) in runs.iter().enumerate() {
+            let speedup = if q == 0 {
+                String::new()
+            } else {
+                // Per round: this thread count's rate over 1 thread's.
+                let mut s: Vec<f64> = loaded[q]
+                    .iter()
+                    .zip(&loaded[0])
+                    .map(|(a, b)| a / b)
+                    .collect();
+                let m = median(&mut s);
+                format!("{m:.2}x ({:.2}-{:.2})", s[0], s[s.len() - 1])
+            };
+            println!(
+                "{:>8} {:>7} {:>22} {:>22} {:>24}",
+                n,
+                threads,
+                range(&idle[q]),
+                range(&loaded[q]),
+                speedup
+            );
+        }
+        println!("  load: PIDs {pids:?}, ended");
+    }
+    println!(
+        "idle and load: wall-time rates; the load is one busy process per core unless --load says otherwise (a `cargo build` on every core, say)."
+    );
     Ok(())
 }

@@ -226,6 +226,11 @@ pub struct BenchRecord {
     pub program_version: String,
     /// Unix seconds.
     pub created_at: u64,
+    /// Fraction of the 1-thread wall time at `n` spent in serial sections
+    /// (Amdahl's s): a run on p threads is at most 1/(s + (1 − s)/p) times
+    /// faster. Absent in records of engines that did not measure it.
+    #[serde(default)]
+    pub serial_share: Option<f64>,
 }
 
 /// The store at a root directory. Opening creates nothing: a command that
@@ -730,6 +735,7 @@ mod tests {
             gdot: 1e-4,
             program_version: String::new(),
             created_at: 0,
+            serial_share: Some(0.03),
         };
         store.write_bench(&rec).expect("write");
         let back = store.read_bench().expect("read").expect("present");
@@ -739,8 +745,17 @@ mod tests {
             rec.particle_steps_per_core_second.to_bits()
         );
         assert_eq!(back.n, 4096);
+        assert_eq!(back.serial_share, Some(0.03));
         assert_eq!(back.program_version, env!("CARGO_PKG_VERSION"));
         assert!(back.created_at > 0);
+        // A record written before `serial_share` existed still parses.
+        fs::write(
+            store.bench_path(),
+            r#"{"particle_steps_per_core_second": 1.0, "n": 1, "phi": 0.8, "gdot": 1e-4, "program_version": "x", "created_at": 1}"#,
+        )
+        .expect("write old");
+        let old = store.read_bench().expect("old parses").expect("present");
+        assert_eq!(old.serial_share, None);
         for bad in [
             "{",
             r#"{"particle_steps_per_core_second": -1.0, "n": 1, "phi": 0.8, "gdot": 1e-4, "program_version": "x", "created_at": 1}"#,

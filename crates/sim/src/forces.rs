@@ -22,7 +22,7 @@ use rayon::prelude::*;
 
 use crate::integrator::Integrator;
 use crate::lees_edwards::LeesEdwards;
-use crate::neighbours::{CHUNK, VerletList, block_len};
+use crate::neighbours::{CHUNK, VerletList, block_len, blocks};
 use crate::potential::PairForce;
 
 /// Pair sums of one evaluation, each pair counted from both sides (the
@@ -201,11 +201,13 @@ fn pair_forces<P: PairForce, const STRESS: bool>(
             sums
         })
         .collect();
-    let mut total = PairSums::default();
-    for p in &partial {
-        total.add(p);
-    }
-    total.doubled()
+    crate::profile::serial(|| {
+        let mut total = PairSums::default();
+        for p in &partial {
+            total.add(p);
+        }
+        total.doubled()
+    })
 }
 
 /// Work buffers of [`evaluate`], kept between calls.
@@ -215,15 +217,15 @@ pub(crate) struct Scratch {
     pub(crate) local: Vec<[f64; 2]>,
     /// Per-pair forces (several threads, sampled steps).
     pf: Vec<[f64; 2]>,
+    /// Forces of the pairs across blocks (several threads, the other
+    /// steps), one slot per `VerletList::out_of` entry.
+    pub(crate) xf: Vec<[f64; 2]>,
 }
 
-/// Several threads, no pair sums: each block of rows runs the one-thread
-/// walk on its own particles, in one parallel region without a pair buffer.
-/// A pair (i, j) with i in an earlier block is computed by both blocks from
-/// the same inputs (so with the same bits): j's block subtracts it first,
-/// in ascending list position, and i's block adds it in i's row. Every
-/// particle still sees 0 − (earlier blocks' pairs, ascending) − (its own
-/// block's, ascending) + (its row), the one-thread sequence.
+/// Several threads, no pair sums: the forces of the pairs across blocks
+/// into the cross buffer, then each block of rows runs the one-thread walk
+/// on its own particles (see [`block`]); two parallel loops, no pair
+/// computed twice.
 fn blocked<P: PairForce>(
     pot: P,
     inp: &Inputs<'_>,
@@ -234,25 +236,62 @@ fn blocked<P: PairForce>(
     finish: impl Fn(usize, [f64; 2], &mut [f64; 2], &mut [f64; 2]) + Sync,
 ) {
     let n = inp.xv.len();
-    let b = block_len(n);
+    let (b, nb) = (block_len(n), blocks(n));
+    scratch.xf.resize(list.cross_len(), [0.0; 2]);
+    let mut parts = Vec::with_capacity(nb);
+    let mut rest = scratch.xf.as_mut_slice();
+    for a in 0..nb {
+        let (x, r) = rest.split_at_mut(list.out_range(a).len());
+        parts.push((a, x));
+        rest = r;
+    }
+    parts
+        .into_par_iter()
+        .for_each(|(a, x)| cross_forces(pot, inp, list, a, x));
+    let xf = &scratch.xf[..];
     let local = &mut scratch.local;
     local.resize(n, [0.0; 2]);
     local
         .par_chunks_mut(b)
         .zip(vel.par_chunks_mut(b).zip(acc.par_chunks_mut(b)))
         .enumerate()
-        .for_each(|(c, (loc, (vc, ac)))| block(pot, inp, list, c * b, c, loc, vc, ac, &finish));
+        .for_each(|(c, (loc, (vc, ac)))| {
+            block(pot, inp, list, xf, c * b, c, loc, vc, ac, &finish);
+        });
+}
+
+/// The forces of block `a`'s outgoing cross pairs into `x` (its part of the
+/// cross buffer), each from the same inputs as in the one-thread walk.
+#[inline(always)]
+pub(crate) fn cross_forces<P: PairForce>(
+    pot: P,
+    inp: &Inputs<'_>,
+    list: &VerletList,
+    a: usize,
+    x: &mut [[f64; 2]],
+) {
+    let mut none = PairSums::default();
+    for (f, &[i, j]) in x.iter_mut().zip(list.out_of(a)) {
+        let i = i as usize;
+        *f = pair::<P, false>(pot, inp, inp.xv[i], inp.d[i], j as usize, &mut none);
+    }
 }
 
 /// Block `c` of [`blocked`], particles `lo..lo + loc.len()`: `loc` is its
-/// scratch, `vc`, `ac` its velocities and accelerations. Reads the
-/// positions of every block, writes only its own particles.
+/// scratch, `vc`, `ac` its velocities and accelerations, `xf` the whole
+/// cross buffer (complete). Reads the positions of every block, writes only
+/// its own particles. Every particle still sees the one-thread sequence
+/// 0 − (pairs from earlier blocks, ascending) − (its own block's,
+/// ascending) + (its row): the incoming cross pairs are subtracted first,
+/// in list order, and a row takes its outgoing pairs' forces from the
+/// buffer where it would have computed them, with the same bits.
 #[allow(clippy::too_many_arguments)]
 #[inline(always)]
 pub(crate) fn block<P: PairForce>(
     pot: P,
     inp: &Inputs<'_>,
     list: &VerletList,
+    xf: &[[f64; 2]],
     lo: usize,
     c: usize,
     loc: &mut [[f64; 2]],
@@ -262,34 +301,39 @@ pub(crate) fn block<P: PairForce>(
 ) {
     let hi = lo + loc.len();
     let mut none = PairSums::default();
-    // Pairs with rows in earlier blocks first, in list order: the
-    // serial walk has subtracted them before reaching this block.
     loc.fill([0.0; 2]);
-    for &[j, i] in list.cross_of(c) {
-        let (i, j) = (i as usize, j as usize);
-        let f = pair::<P, false>(pot, inp, inp.xv[i], inp.d[i], j, &mut none);
-        let l = &mut loc[j - lo];
+    for &[j, k] in list.inc_of(c) {
+        let f = xf[k as usize];
+        let l = &mut loc[j as usize - lo];
         l[0] -= f[0];
         l[1] -= f[1];
     }
+    let mine = &xf[list.out_range(c)];
+    let mut next = 0;
     for i in lo..hi {
         let (pi, di) = (inp.xv[i], inp.d[i]);
         let mut a = loc[i - lo];
         for &j in list.of(i) {
             let j = j as usize;
-            let f = pair::<P, false>(pot, inp, pi, di, j, &mut none);
-            a[0] += f[0];
-            a[1] += f[1];
             if j < hi {
+                let f = pair::<P, false>(pot, inp, pi, di, j, &mut none);
+                a[0] += f[0];
+                a[1] += f[1];
                 debug_assert!(j > i && i >= lo);
                 // SAFETY: lo <= i < j < hi = lo + loc.len().
                 let fj = unsafe { loc.get_unchecked_mut(j - lo) };
                 fj[0] -= f[0];
                 fj[1] -= f[1];
+            } else {
+                let f = mine[next];
+                next += 1;
+                a[0] += f[0];
+                a[1] += f[1];
             }
         }
         finish(i, a, &mut vc[i - lo], &mut ac[i - lo]);
     }
+    debug_assert_eq!(next, mine.len());
 }
 
 /// a = F/m for particle i and, with `KICK`, the step's velocity update.
@@ -398,7 +442,7 @@ mod tests {
     use crate::potential::Harmonic;
 
     /// One step's kick from a dense random packing, evaluated on pools of 1,
-    /// 2 and 3 threads, with and without pair sums: the one-thread walk, the
+    /// 2, 3, 8 and 64 threads (16 blocks at N = 4096), with and without pair sums: the one-thread walk, the
     /// blocked path and the pair-buffer path give the same bits.
     #[test]
     fn all_paths_give_identical_bits() {
@@ -450,7 +494,12 @@ mod tests {
         let one = run(1, false);
         assert!(one.0.iter().any(|&b| f64::from_bits(b).abs() > 1e-3));
         assert!(run(2, false).0 == one.0, "blocked path differs");
-        assert!(run(3, false).0 == one.0, "blocked path, 3 threads, differs");
+        for t in [3, 8, 64] {
+            assert!(
+                run(t, false).0 == one.0,
+                "blocked path, {t} threads, differs"
+            );
+        }
         let one_s = run(1, true);
         assert!(one_s.0 == one.0, "pair sums changed the forces");
         let two_s = run(2, true);

@@ -46,26 +46,46 @@ pub struct VerletList {
     /// positions p (ascending) with `self.j[p] == j`. Derived from the rows.
     rev_start: Vec<u32>,
     rev: Vec<u32>,
-    /// Pairs across blocks (see [`BLOCKS`]): for block b, the entries
-    /// `cross[cross_start[b]..cross_start[b + 1]]` are (j, i) with j in b and
-    /// i in an earlier block, by j and then by list position ascending.
-    /// Derived from the rows, so a step need not scan the reverse index.
-    cross_start: Vec<u32>,
-    cross: Vec<[u32; 2]>,
+    /// Pairs across blocks (see [`block_len`]), each computed once per
+    /// step into a buffer before the blocks run. Outgoing: for block a,
+    /// `out[out_start[a]..out_start[a + 1]]` are the (i, j) of the rows i in
+    /// a whose partner j lies in a later block, in list order; a pair's
+    /// index in `out` is its slot in the buffer. Incoming: for block c,
+    /// `inc[inc_start[c]..inc_start[c + 1]]` are (j, slot) with j in c, for
+    /// the pairs whose row lies in an earlier block, by j and then by list
+    /// position. Derived from the rows.
+    out_start: Vec<u32>,
+    out: Vec<[u32; 2]>,
+    inc_start: Vec<u32>,
+    inc: Vec<[u32; 2]>,
 }
 
-/// Blocks of rows for the force evaluation on several threads: a fixed
-/// number (never a function of the thread count, so the bits cannot depend
-/// on it). Each pair reaching into a later block is computed twice (once by
-/// each side), so few, large blocks keep that duplicate work at the pairs
-/// across one cell row per boundary; four (not two) so that more than two
-/// threads still have work to share.
-pub const BLOCKS: usize = 4;
+/// Rows per block, per √N (see [`block_len`]).
+const BLOCK_ROWS_PER_SQRT_N: f64 = 4.0;
 
-/// Rows per block: about N/[`BLOCKS`], a whole number of [`CHUNK`]s.
+/// Rows per block of the multi-thread force evaluation and of the thread
+/// team: a function of N alone, so neither the bits nor the work split can
+/// depend on the thread count. 4·√N rows, a multiple of 64 (at least 64).
+/// In spatial order a block is then about 4·√N / (N/L) ≈ 4.7 d_s high at
+/// φ ≈ 0.84 whatever N, so the share of list pairs that cross a block
+/// boundary (computed once into the cross buffer instead of being
+/// scattered in place) is about the same at every N, ≈ 13 % by estimate
+/// (mean |Δy| of a listed pair ≈ 0.6 d_s over 4.7 d_s; measured by
+/// [`VerletList::cross_fraction`], printed by `jamming bench`). The number
+/// of blocks grows as √N/4: 16 at N = 4096, 64 at 65536, 128 at 262144:
+/// enough for 64+ threads at the largest N, and a member descheduled while
+/// holding one block delays its phase by a small part of a step. No pair is
+/// computed twice.
 #[must_use]
 pub fn block_len(n: usize) -> usize {
-    n.div_ceil(BLOCKS).next_multiple_of(CHUNK).max(CHUNK)
+    let target = (BLOCK_ROWS_PER_SQRT_N * (n as f64).sqrt()).ceil() as usize;
+    target.next_multiple_of(64).max(64)
+}
+
+/// Number of blocks of [`block_len`] rows at N (at least 1).
+#[must_use]
+pub fn blocks(n: usize) -> usize {
+    n.div_ceil(block_len(n)).max(1)
 }
 
 impl VerletList {
@@ -95,49 +115,209 @@ impl VerletList {
         &self.rev[self.rev_start[i] as usize..self.rev_start[i + 1] as usize]
     }
 
-    /// The pairs (j, i) of block `b` whose row i lies in an earlier block.
+    /// The outgoing cross pairs (i, j) of block `a`, in list order.
     #[inline(always)]
     #[must_use]
-    pub fn cross_of(&self, b: usize) -> &[[u32; 2]] {
-        &self.cross[self.cross_start[b] as usize..self.cross_start[b + 1] as usize]
+    pub fn out_of(&self, a: usize) -> &[[u32; 2]] {
+        &self.out[self.out_range(a)]
     }
 
-    /// Builds the reverse index (counting sort; ascending by construction)
-    /// and the cross-block pairs.
-    fn index(&mut self) {
-        let n = self.start.len().saturating_sub(1);
-        self.rev_start.clear();
-        self.rev_start.resize(n + 1, 0);
-        for &j in &self.j {
-            self.rev_start[j as usize + 1] += 1;
-        }
-        for k in 0..n {
-            self.rev_start[k + 1] += self.rev_start[k];
-        }
-        self.rev.clear();
-        self.rev.resize(self.j.len(), 0);
-        let mut fill = self.rev_start.clone();
-        for (p, &j) in self.j.iter().enumerate() {
-            self.rev[fill[j as usize] as usize] = p as u32;
-            fill[j as usize] += 1;
-        }
-        self.cross.clear();
-        self.cross_start.clear();
-        self.cross_start.push(0);
-        let b = block_len(n);
-        for lo in (0..n).step_by(b) {
-            let first = self.start[lo];
-            for j in lo..(lo + b).min(n) {
-                let rev = &self.rev[self.rev_start[j] as usize..self.rev_start[j + 1] as usize];
-                for &p in rev.iter().take_while(|&&p| p < first) {
-                    // The row holding entry p: the last i with start[i] <= p.
-                    let i = self.start[..lo].partition_point(|&st| st <= p) - 1;
-                    self.cross.push([j as u32, i as u32]);
-                }
-            }
-            self.cross_start.push(self.cross.len() as u32);
+    /// Buffer slots of the outgoing cross pairs of block `a`.
+    #[inline(always)]
+    #[must_use]
+    pub fn out_range(&self, a: usize) -> std::ops::Range<usize> {
+        self.out_start[a] as usize..self.out_start[a + 1] as usize
+    }
+
+    /// Cross pairs in all (the size of the cross buffer).
+    #[must_use]
+    pub fn cross_len(&self) -> usize {
+        self.out.len()
+    }
+
+    /// The incoming cross pairs (j, slot) of block `c`, by j and then list
+    /// position.
+    #[inline(always)]
+    #[must_use]
+    pub fn inc_of(&self, c: usize) -> &[[u32; 2]] {
+        &self.inc[self.inc_start[c] as usize..self.inc_start[c + 1] as usize]
+    }
+
+    /// Share of the list's pairs that cross a block boundary (0 for an
+    /// empty list).
+    #[must_use]
+    pub fn cross_fraction(&self) -> f64 {
+        if self.j.is_empty() {
+            0.0
+        } else {
+            self.out.len() as f64 / self.j.len() as f64
         }
     }
+
+    /// Builds the reverse index and the cross pairs, one block per work
+    /// item: the result does not depend on the thread count (each block's
+    /// part is its own, and the parts are joined in block order).
+    fn index(&mut self) {
+        let n = self.start.len().saturating_sub(1);
+        let (b, nb) = (block_len(n), blocks(n));
+        let (start, j) = (&self.start, &self.j);
+        let rows = |a: usize| (a * b).min(n)..((a + 1) * b).min(n);
+        // Per block: its rows' pairs into later blocks, (i, j) and list
+        // position, in list order.
+        let outs: Vec<(Vec<[u32; 2]>, Vec<u32>)> = (0..nb)
+            .into_par_iter()
+            .map(|a| {
+                let hi = rows(a).end;
+                let (mut o, mut pos) = (Vec::new(), Vec::new());
+                for i in rows(a) {
+                    for p in start[i] as usize..start[i + 1] as usize {
+                        if j[p] as usize >= hi {
+                            o.push([i as u32, j[p]]);
+                            pos.push(p as u32);
+                        }
+                    }
+                }
+                (o, pos)
+            })
+            .collect();
+        // The blocks each block's pairs reach (a few: the spatial sort
+        // keeps partners near), and from those the sources of each block.
+        let reach: Vec<Vec<usize>> = outs
+            .par_iter()
+            .map(|(o, _)| {
+                let mut t: Vec<usize> = o.iter().map(|e| e[1] as usize / b).collect();
+                t.sort_unstable();
+                t.dedup();
+                t
+            })
+            .collect();
+        let (sources, slot0) = crate::profile::serial(|| {
+            let mut sources = vec![Vec::new(); nb];
+            for (a, t) in reach.iter().enumerate() {
+                for &c in t {
+                    sources[c].push(a);
+                }
+            }
+            let mut slot0 = Vec::with_capacity(nb + 1);
+            slot0.push(0usize);
+            for (o, _) in &outs {
+                slot0.push(slot0[slot0.len() - 1] + o.len());
+            }
+            (sources, slot0)
+        });
+        // Per block c: the incoming pairs by j then position, and the
+        // reverse rows of its particles (the incoming positions, all before
+        // the block's first row, then the block's own, ascending).
+        let parts: Vec<(Vec<[u32; 2]>, Vec<u32>, Vec<u32>)> = (0..nb)
+            .into_par_iter()
+            .map(|c| {
+                let r = rows(c);
+                let (lo, hi) = (r.start, r.end);
+                // (j, slot, position), gathered by source block and
+                // position ascending: a stable sort by j leaves positions
+                // ascending within each j.
+                let mut inc: Vec<(u32, u32, u32)> = Vec::new();
+                for &a in &sources[c] {
+                    let (o, pos) = &outs[a];
+                    for (k, e) in o.iter().enumerate() {
+                        if e[1] as usize / b == c {
+                            inc.push((e[1], (slot0[a] + k) as u32, pos[k]));
+                        }
+                    }
+                }
+                inc.sort_by_key(|e| e.0);
+                let mut count = vec![0u32; hi - lo + 1];
+                for e in &inc {
+                    count[e.0 as usize - lo + 1] += 1;
+                }
+                for &jj in &j[start[lo] as usize..start[hi] as usize] {
+                    if (jj as usize) < hi {
+                        count[jj as usize - lo + 1] += 1;
+                    }
+                }
+                for k in 0..hi - lo {
+                    count[k + 1] += count[k];
+                }
+                let mut rev = vec![0u32; count[hi - lo] as usize];
+                let mut fill = count.clone();
+                for e in &inc {
+                    let f = &mut fill[e.0 as usize - lo];
+                    rev[*f as usize] = e.2;
+                    *f += 1;
+                }
+                for p in start[lo] as usize..start[hi] as usize {
+                    let jj = j[p] as usize;
+                    if jj < hi {
+                        let f = &mut fill[jj - lo];
+                        rev[*f as usize] = p as u32;
+                        *f += 1;
+                    }
+                }
+                let inc = inc.into_iter().map(|e| [e.0, e.1]).collect();
+                (inc, rev, count)
+            })
+            .collect();
+        concat(
+            outs.iter().map(|o| &o.0[..]),
+            &mut self.out,
+            &mut self.out_start,
+        );
+        concat(
+            parts.iter().map(|p| &p.0[..]),
+            &mut self.inc,
+            &mut self.inc_start,
+        );
+        let mut rev_base = Vec::new();
+        concat(parts.iter().map(|p| &p.1[..]), &mut self.rev, &mut rev_base);
+        self.rev_start.clear();
+        self.rev_start.resize(n + 1, 0);
+        self.rev_start[..n]
+            .par_chunks_mut(b)
+            .zip(&parts)
+            .zip(&rev_base)
+            .for_each(|((rs, p), &base)| {
+                for (r, &c) in rs.iter_mut().zip(&p.2) {
+                    *r = base + c;
+                }
+            });
+        self.rev_start[n] = self.j.len() as u32;
+    }
+}
+
+/// Joins `parts` in order into `all` (in parallel: each part is copied
+/// into its own place), with `start[k]` the offset of part k and a final
+/// entry for the end.
+fn concat<'a, T: Copy + Send + Sync + 'a>(
+    parts: impl Iterator<Item = &'a [T]>,
+    all: &mut Vec<T>,
+    start: &mut Vec<u32>,
+) {
+    let t = std::time::Instant::now();
+    let parts: Vec<&[T]> = parts.collect();
+    start.clear();
+    start.push(0);
+    for p in &parts {
+        start.push(start[start.len() - 1] + p.len() as u32);
+    }
+    let total = start[start.len() - 1] as usize;
+    all.clear();
+    all.reserve(total);
+    let mut dst = Vec::with_capacity(parts.len());
+    let mut rest = &mut all.spare_capacity_mut()[..total];
+    for p in &parts {
+        let (a, r) = rest.split_at_mut(p.len());
+        dst.push(a);
+        rest = r;
+    }
+    crate::profile::add_serial(t);
+    dst.into_par_iter().zip(parts).for_each(|(d, p)| {
+        for (d, &v) in d.iter_mut().zip(p) {
+            d.write(v);
+        }
+    });
+    // SAFETY: the capacity was reserved and all `total` elements were
+    // initialised above (the parts tile 0..total).
+    unsafe { all.set_len(total) };
 }
 
 /// A square grid of cells at least `range` wide; `None` from [`CellGrid::new`]
@@ -149,6 +329,9 @@ pub struct CellGrid {
     cell_size: f64,
     cell_start: Vec<u32>,
     members: Vec<u32>,
+    /// Scratch of `bin`: each particle's cell, and the particles by row.
+    cell: Vec<u32>,
+    by_row: Vec<u32>,
 }
 
 impl CellGrid {
@@ -165,6 +348,8 @@ impl CellGrid {
             cell_size: l / nc as f64,
             cell_start: vec![0; nc * nc + 1],
             members: Vec::new(),
+            cell: Vec::new(),
+            by_row: Vec::new(),
         })
     }
 
@@ -174,24 +359,107 @@ impl CellGrid {
     }
 
     /// Counting sort of the particles into cells (stable: within a cell,
-    /// by particle index).
+    /// by particle index), in parallel: first by cell row over fixed
+    /// chunks of particles (each chunk's share of a row goes to its own
+    /// place, chunks in order), then each row by column. The chunks depend
+    /// on N alone, and the result is the one serial counting sort's.
     pub fn bin(&mut self, xv: &[[f64; 4]]) {
         let nc = self.nc;
-        self.cell_start.iter_mut().for_each(|c| *c = 0);
-        for p in xv {
-            let c = self.coord(p[1]) * nc + self.coord(p[0]);
-            self.cell_start[c + 1] += 1;
+        let n = xv.len();
+        // At most 64 chunks: the row histograms take 64·nc counters.
+        let chunk = n.div_ceil(64).max(CHUNK);
+        let (cell, members) = (&mut self.cell, &mut self.members);
+        cell.resize(n, 0);
+        let size = self.cell_size;
+        let coord = |v: f64| ((v / size) as usize).min(nc - 1);
+        cell.par_chunks_mut(CHUNK)
+            .zip(xv.par_chunks(CHUNK))
+            .for_each(|(c, p)| {
+                for (c, p) in c.iter_mut().zip(p) {
+                    *c = (coord(p[1]) * nc + coord(p[0])) as u32;
+                }
+            });
+        let cell = &*cell;
+        let hist: Vec<Vec<u32>> = cell
+            .par_chunks(chunk)
+            .map(|cs| {
+                let mut h = vec![0u32; nc];
+                for &c in cs {
+                    h[c as usize / nc] += 1;
+                }
+                h
+            })
+            .collect();
+        // Where chunk k's particles of row r go: rows in order, and within
+        // a row the chunks in order.
+        let (mut at, row_start) = crate::profile::serial(|| {
+            let mut at = vec![vec![0u32; nc]; hist.len()];
+            let mut row_start = vec![0u32; nc + 1];
+            let mut total = 0u32;
+            for r in 0..nc {
+                row_start[r] = total;
+                for (k, h) in hist.iter().enumerate() {
+                    at[k][r] = total;
+                    total += h[r];
+                }
+            }
+            row_start[nc] = total;
+            (at, row_start)
+        });
+        let by_row = &mut self.by_row;
+        by_row.resize(n, 0);
+        let out = crate::team::Shared::new(by_row);
+        cell.par_chunks(chunk)
+            .zip(at.par_iter_mut())
+            .enumerate()
+            .for_each(|(k, (cs, at))| {
+                for (q, &c) in cs.iter().enumerate() {
+                    let r = c as usize / nc;
+                    // SAFETY: slot at[r] lies in chunk k's own range of row
+                    // r, which no other chunk writes; `by_row` outlives
+                    // this loop.
+                    unsafe {
+                        out.part(at[r] as usize..at[r] as usize + 1)[0] = (k * chunk + q) as u32
+                    };
+                    at[r] += 1;
+                }
+            });
+        let by_row = &*by_row;
+        self.cell_start.resize(nc * nc + 1, 0);
+        members.resize(n, 0);
+        let t = std::time::Instant::now();
+        let mut dst = Vec::with_capacity(nc);
+        let mut rest = members.as_mut_slice();
+        for r in 0..nc {
+            let (a, b) = rest.split_at_mut((row_start[r + 1] - row_start[r]) as usize);
+            dst.push(a);
+            rest = b;
         }
-        for c in 0..nc * nc {
-            self.cell_start[c + 1] += self.cell_start[c];
-        }
-        self.members.resize(xv.len(), 0);
-        let mut fill = self.cell_start.clone();
-        for (i, p) in xv.iter().enumerate() {
-            let c = self.coord(p[1]) * nc + self.coord(p[0]);
-            self.members[fill[c] as usize] = i as u32;
-            fill[c] += 1;
-        }
+        crate::profile::add_serial(t);
+        self.cell_start[..nc * nc]
+            .par_chunks_mut(nc)
+            .zip(dst)
+            .enumerate()
+            .for_each(|(r, (cs, m))| {
+                let base = row_start[r];
+                let src = &by_row[base as usize..row_start[r + 1] as usize];
+                let mut count = vec![0u32; nc + 1];
+                for &i in src {
+                    count[cell[i as usize] as usize % nc + 1] += 1;
+                }
+                for x in 0..nc {
+                    count[x + 1] += count[x];
+                }
+                for x in 0..nc {
+                    cs[x] = base + count[x];
+                }
+                for &i in src {
+                    let f = &mut count[cell[i as usize] as usize % nc];
+                    m[*f as usize] = i;
+                    *f += 1;
+                }
+            });
+        self.cell_start[nc * nc] = n as u32;
     }
 
     /// Particle indices in cell order (row-major): the spatial sort order.
@@ -261,7 +529,7 @@ pub fn build(
     skin: f64,
 ) {
     let n = xv.len();
-    let d_max = d.iter().copied().fold(0.0, f64::max);
+    let d_max = d.par_iter().copied().reduce(|| 0.0, f64::max);
     let range = d_max + skin;
     if let Some(g) = grid.as_mut() {
         g.bin(xv);
@@ -297,19 +565,21 @@ pub fn build(
                 counts.push((js.len() - before) as u32);
             }
         });
+    let mut offsets = Vec::new();
+    concat(scratch.iter().map(|c| &c.1[..]), &mut list.j, &mut offsets);
     list.start.clear();
-    list.start.reserve(n + 1);
-    list.start.push(0);
-    list.j.clear();
-    list.j.reserve(scratch.iter().map(|c| c.1.len()).sum());
-    let mut total = 0u32;
-    for (counts, js) in scratch.iter() {
-        for &k in counts {
-            total += k;
-            list.start.push(total);
-        }
-        list.j.extend_from_slice(js);
-    }
+    list.start.resize(n + 1, 0);
+    list.start[1..]
+        .par_chunks_mut(CHUNK)
+        .zip(scratch.par_iter())
+        .zip(offsets.par_iter())
+        .for_each(|((st, (counts, _)), &base)| {
+            let mut total = base;
+            for (s, &k) in st.iter_mut().zip(counts) {
+                total += k;
+                *s = total;
+            }
+        });
     list.index();
 }
 
@@ -389,5 +659,104 @@ pub(crate) mod tests {
             assert!(rev.iter().all(|&p| list.j[p as usize] as usize == j));
             assert_eq!(rev.len(), want.iter().filter(|w| w.1 == j).count());
         }
+    }
+
+    /// A random packing at φ ≈ 0.84 in a sheared box, N particles.
+    fn packing(n: usize, seed: u64) -> (Vec<[f64; 4]>, Vec<f64>, LeesEdwards) {
+        let l = (n as f64 * std::f64::consts::PI * 0.74 / (2.0 * 0.84)).sqrt();
+        let mut next = uniforms(seed);
+        let xv = (0..n).map(|_| [l * next(), l * next(), 0.0, 0.0]).collect();
+        let d = (0..n).map(|i| if i < n / 2 { 1.0 } else { 1.4 }).collect();
+        (xv, d, LeesEdwards::new(l, 0.21, 1e-3))
+    }
+
+    /// The work split is a function of N alone: the list (rows, reverse
+    /// index, cross pairs) built on pools of 1, 2 and 7 threads is the same,
+    /// and the blocks are fine enough for 64 threads at N = 262144.
+    #[test]
+    fn split_does_not_depend_on_the_thread_count() {
+        let n = 3000;
+        let (xv, d, bx) = packing(n, 7);
+        let lists: Vec<VerletList> = [1, 2, 7]
+            .iter()
+            .map(|&t| {
+                let pool = rayon::ThreadPoolBuilder::new()
+                    .num_threads(t)
+                    .build()
+                    .expect("pool");
+                pool.install(|| {
+                    let mut list = VerletList::default();
+                    let mut grid = CellGrid::new(bx.l, 1.6);
+                    build(&mut list, &mut grid, &mut Vec::new(), &xv, &d, &bx, 0.2);
+                    list
+                })
+            })
+            .collect();
+        assert!(lists[0].cross_len() > 0);
+        assert!(lists[1] == lists[0] && lists[2] == lists[0]);
+        assert!(blocks(262_144) >= 128, "{}", blocks(262_144));
+        assert!(blocks(4096) >= 8, "{}", blocks(4096));
+        for n in [1, 63, 64, 65, 1000, 4096, 1 << 20] {
+            assert!(blocks(n) * block_len(n) >= n && (blocks(n) - 1) * block_len(n) < n);
+        }
+    }
+
+    /// The cross pairs are exactly the list pairs whose rows lie in an
+    /// earlier block than their partner: each once among the outgoing pairs
+    /// of its row's block in list order, and once among the incoming pairs
+    /// of its partner's block, by partner and list position, naming its
+    /// slot.
+    #[test]
+    fn cross_pairs_are_the_pairs_across_blocks() {
+        let n = 3000;
+        let (xv, d, bx) = packing(n, 11);
+        let mut list = VerletList::default();
+        build(
+            &mut list,
+            &mut CellGrid::new(bx.l, 1.6),
+            &mut Vec::new(),
+            &xv,
+            &d,
+            &bx,
+            0.2,
+        );
+        let b = block_len(n);
+        let mut want_out = Vec::new();
+        for i in 0..n {
+            for (p, &j) in list.of(i).iter().enumerate() {
+                if j as usize / b > i / b {
+                    want_out.push((i / b, [i as u32, j], list.start[i] as usize + p));
+                }
+            }
+        }
+        let mut got_out = Vec::new();
+        for a in 0..blocks(n) {
+            got_out.extend(list.out_of(a).iter().map(|&e| (a, e)));
+            assert_eq!(list.out_range(a).len(), list.out_of(a).len());
+        }
+        assert!(!want_out.is_empty());
+        assert_eq!(
+            got_out,
+            want_out.iter().map(|w| (w.0, w.1)).collect::<Vec<_>>()
+        );
+        for c in 0..blocks(n) {
+            let got: Vec<(u32, usize)> = list
+                .inc_of(c)
+                .iter()
+                .map(|&[j, k]| {
+                    assert_eq!(want_out[k as usize].1[1], j, "slot {k} is not j's");
+                    (j, want_out[k as usize].2)
+                })
+                .collect();
+            let mut want: Vec<(u32, usize)> = want_out
+                .iter()
+                .filter(|w| w.1[1] as usize / b == c)
+                .map(|w| (w.1[1], w.2))
+                .collect();
+            want.sort_unstable();
+            assert_eq!(got, want, "block {c}");
+        }
+        let f = list.cross_fraction();
+        assert!(f > 0.0 && f < 1.0, "{f}");
     }
 }

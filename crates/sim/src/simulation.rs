@@ -221,6 +221,8 @@ pub struct Simulation {
     scratch: BuildScratch,
     /// Partial forces of a force evaluation (see `forces::evaluate`).
     fscratch: forces::Scratch,
+    /// Team size per stretch; changes no result.
+    tuner: team::Tuner,
     samples: TimeSeries,
 }
 
@@ -399,6 +401,7 @@ impl Simulation {
             grid: CellGrid::new(cfg.l, d_max + SKIN),
             scratch: BuildScratch::new(),
             fscratch: forces::Scratch::default(),
+            tuner: team::Tuner::default(),
             samples: TimeSeries::default(),
         })
     }
@@ -557,13 +560,12 @@ impl Simulation {
         {
             g.bin(&self.xv);
             let order = g.order();
-            let mut seen = Vec::new();
-            permute_in_place(&mut self.xv, order, &mut seen);
-            permute_in_place(&mut self.vel, order, &mut seen);
-            permute_in_place(&mut self.acc, order, &mut seen);
-            permute_in_place(&mut self.d, order, &mut seen);
-            permute_in_place(&mut self.inv_m, order, &mut seen);
-            permute_in_place(&mut self.id, order, &mut seen);
+            permute(&mut self.xv, order);
+            permute(&mut self.vel, order);
+            permute(&mut self.acc, order);
+            permute(&mut self.d, order);
+            permute(&mut self.inv_m, order);
+            permute(&mut self.id, order);
         }
         neighbours::build(
             &mut self.list,
@@ -574,7 +576,7 @@ impl Simulation {
             bx,
             SKIN,
         );
-        self.u.iter_mut().for_each(|u| *u = [0.0; 2]);
+        self.u.par_iter_mut().for_each(|u| *u = [0.0; 2]);
         self.builds += 1;
         self.build_step = self.step;
     }
@@ -619,13 +621,18 @@ impl Simulation {
     /// Callers loop over it to report progress and checkpoint in between;
     /// how the run is cut into calls does not change any result.
     pub fn advance(&mut self, max_steps: u64) -> bool {
-        // The team spins at its barriers, so it is never larger than the
-        // cores this process may use (a pool may be larger: rayon's workers
-        // sleep instead).
+        // A team member beyond the cores this process may use adds nothing
+        // but waits for members preempted while holding a block, and one
+        // beyond the blocks has nothing to do: the team is at most both (a
+        // pool may be larger; its other workers sit the stretch out).
         static CORES: std::sync::OnceLock<usize> = std::sync::OnceLock::new();
         let cores =
             *CORES.get_or_init(|| std::thread::available_parallelism().map_or(1, |c| c.get()));
-        self.advance_with_team(max_steps, rayon::current_num_threads().min(cores))
+        let blocks = neighbours::blocks(self.xv.len());
+        self.advance_with_team(
+            max_steps,
+            rayon::current_num_threads().min(cores).min(blocks),
+        )
     }
 
     /// [`Simulation::advance`] with at most `team` threads in the step team
@@ -643,12 +650,18 @@ impl Simulation {
     }
 
     fn run_steps<P: PairForce, I: Integrator>(&mut self, pot: P, integ: I, k: u64, team: usize) {
-        let blocks = self.xv.len().div_ceil(neighbours::block_len(self.xv.len()));
-        let team = team.min(blocks);
+        let n = self.xv.len();
         let mut left = k;
         while left > 0 {
             if team > 1 {
-                let (done, drifted) = self.team_steps(pot, integ, left, team);
+                // A stretch as a team or alone (see `team::Tuner`); timed
+                // to the end of its team phases.
+                let whole = self.tuner.team_next();
+                let size = if whole { team } else { 1 };
+                let max = left.min(self.tuner.stretch_steps(n));
+                let t = std::time::Instant::now();
+                let (done, drifted) = self.team_steps(pot, integ, max, size);
+                self.tuner.record(whole, n, done, t.elapsed().as_secs_f64());
                 left -= done;
                 if let Some(max_u2) = drifted {
                     // The team stopped after drifting a step that needs a
@@ -657,8 +670,10 @@ impl Simulation {
                     left -= 1;
                     continue;
                 }
-                if left == 0 {
-                    break;
+                if done > 0 {
+                    // Stopped at `max` or before a sampled step: the next
+                    // round finds out which.
+                    continue;
                 }
             }
             // A step the team does not take (a sampled one), or no team.
@@ -747,15 +762,16 @@ impl Simulation {
         }
     }
 
-    /// Up to `max` unsampled steps on a team of `team` threads (see
-    /// `crate::team`), each member drifting and then computing the forces
-    /// of the blocks b ≡ member (mod team), with a barrier after each
-    /// phase. Every member takes the same decisions from the same shared
-    /// values, so all leave together: before a sampled step (not drifted),
-    /// or after the drift of a step that needs a list rebuild. Returns the
-    /// steps completed and, in the second case, that step's max |Δu|².
+    /// Up to `max` unsampled steps on a team of up to `team` threads of
+    /// the current pool (see `crate::team`). Each step is three phases over
+    /// the blocks of `neighbours::block_len`: drift, the forces of the pairs
+    /// across blocks, then each block's forces and kick. The member that
+    /// closes a drift phase decides from the blocks' max |Δu|² whether the
+    /// list must be rebuilt, and the team leaves before a sampled step (not
+    /// drifted) or after the drift of a step that needs a rebuild. Returns
+    /// the steps completed and, in the second case, that step's max |Δu|².
     /// Same arithmetic per particle as [`Simulation::one_step`], so the
-    /// same bits.
+    /// same bits, whoever runs which block.
     fn team_steps<P: PairForce, I: Integrator>(
         &mut self,
         pot: P,
@@ -764,40 +780,44 @@ impl Simulation {
         team: usize,
     ) -> (u64, Option<f64>) {
         let n = self.xv.len();
-        let b = neighbours::block_len(n);
-        let blocks = n.div_ceil(b);
+        let (b, nb) = (neighbours::block_len(n), neighbours::blocks(n));
         let first = self.step + 1;
         // Steps before the next sampled one (which the team leaves to
-        // `one_step`), at most `max`.
+        // `one_step`), at most `max`, and few enough that three phases per
+        // step stay countable.
         let to_sample = self.sample_interval - first % self.sample_interval;
-        let steps = max.min(to_sample % self.sample_interval);
+        let steps = max.min(to_sample % self.sample_interval).min(1 << 30);
         if steps == 0 {
             return (0, None);
         }
         self.fscratch.local.resize(n, [0.0; 2]);
+        self.fscratch.xf.resize(self.list.cross_len(), [0.0; 2]);
         let xv = team::Shared::new(&mut self.xv);
         let vel = team::Shared::new(&mut self.vel);
         let acc = team::Shared::new(&mut self.acc);
         let u = team::Shared::new(&mut self.u);
         let local = team::Shared::new(&mut self.fscratch.local);
-        let mut slots = vec![0.0f64; team];
+        let xf = team::Shared::new(&mut self.fscratch.xf);
+        let mut slots = vec![0.0f64; nb];
         let slot = team::Shared::new(&mut slots);
-        let barrier = team::SpinBarrier::new(team);
+        let result = std::sync::Mutex::new((steps, None));
+        let phases = team::Phases::new(nb);
         let this = &*self;
-        let member = |me: usize| -> (u64, Option<f64>) {
-            let mine = || {
-                (me..blocks)
-                    .step_by(team)
-                    .map(|c| (c, c * b..((c + 1) * b).min(n)))
-            };
-            for s in 0..steps {
-                let next = first + s;
-                let ds = this.drift_step(next);
-                let mut m = 0.0f64;
-                for (_, r) in mine() {
-                    // SAFETY: block r is this member's alone in the drift
-                    // phase, which reads and writes nothing else; the
-                    // slices outlive the team (scoped threads below).
+        let rows = |c: usize| c * b..((c + 1) * b).min(n);
+        // SAFETY (all the `Shared` accesses below): the slices outlive the
+        // team (it ends inside this function); in a drift phase block c's
+        // rows of xv, vel, acc, u and slot c are its claimer's alone and
+        // nothing else is touched; in a cross phase xv is only read and
+        // block c's part of xf written; in a force phase xv and xf are only
+        // read and block c's rows of vel, acc, local written. The phases
+        // order everything else (`team::Phases::run`).
+        let work = |p: u32, c: usize| {
+            let next = first + u64::from(p / 3);
+            let bx = this.box_at(next);
+            match p % 3 {
+                0 => {
+                    let ds = this.drift_step(next);
+                    let r = rows(c);
                     let (xc, vc, ac, uc) = unsafe {
                         (
                             xv.part(r.clone()),
@@ -806,28 +826,29 @@ impl Simulation {
                             u.part(r),
                         )
                     };
-                    m = m.max(ds.apply(integ, xc, vc, ac, uc));
+                    unsafe { slot.part(c..c + 1)[0] = ds.apply(integ, xc, vc, ac, uc) };
                 }
-                // SAFETY: slot `me` is this member's; read after the barrier.
-                unsafe { slot.part(me..me + 1)[0] = m };
-                barrier.wait();
-                // SAFETY: nobody writes the slots until the next barrier.
-                let max_u2 = unsafe { slot.all() }.iter().copied().fold(0.0, f64::max);
-                if this.needs_rebuild(next, max_u2) {
-                    return (s, Some(max_u2));
+                1 => {
+                    let inp = Inputs {
+                        xv: unsafe { xv.all() },
+                        d: &this.d,
+                        inv_m: &this.inv_m,
+                        bx,
+                        kd: this.kd,
+                    };
+                    let x = unsafe { xf.part(this.list.out_range(c)) };
+                    forces::cross_forces(pot, &inp, &this.list, c, x);
                 }
-                // SAFETY: in the force phase nobody writes xv; each block's
-                // velocities, accelerations and scratch are its member's.
-                let inp = Inputs {
-                    xv: unsafe { xv.all() },
-                    d: &this.d,
-                    inv_m: &this.inv_m,
-                    bx: ds.bx,
-                    kd: this.kd,
-                };
-                let finish = forces::finisher::<I, true>(integ, &this.inv_m, ds.dt);
-                for (c, r) in mine() {
-                    // SAFETY: as for `inp` above: block r is this member's.
+                _ => {
+                    let inp = Inputs {
+                        xv: unsafe { xv.all() },
+                        d: &this.d,
+                        inv_m: &this.inv_m,
+                        bx,
+                        kd: this.kd,
+                    };
+                    let finish = forces::finisher::<I, true>(integ, &this.inv_m, this.model.dt);
+                    let r = rows(c);
                     let (loc, vc, ac) = unsafe {
                         (
                             local.part(r.clone()),
@@ -835,25 +856,48 @@ impl Simulation {
                             acc.part(r.clone()),
                         )
                     };
-                    forces::block(pot, &inp, &this.list, r.start, c, loc, vc, ac, &finish);
+                    let xf = unsafe { xf.all() };
+                    forces::block(pot, &inp, &this.list, xf, r.start, c, loc, vc, ac, &finish);
                 }
-                barrier.wait();
             }
-            (steps, None)
         };
-        let out = std::thread::scope(|sc| {
-            let others: Vec<_> = (1..team).map(|me| sc.spawn(move || member(me))).collect();
-            let out = member(0);
-            for h in others {
-                // A member can only panic on a broken invariant (the others
-                // would then wait at the barrier for good: nothing in the
-                // phases can fail on valid state); pass it on.
-                if let Err(e) = h.join() {
-                    std::panic::resume_unwind(e);
+        let close = |p: u32| -> bool {
+            let s = u64::from(p / 3);
+            let t = std::time::Instant::now();
+            let more = match p % 3 {
+                0 => {
+                    // SAFETY: every block of the phase is done; nobody
+                    // writes the slots until the next drift phase.
+                    let max_u2 = unsafe { slot.all() }.iter().copied().fold(0.0, f64::max);
+                    let rebuild = this.needs_rebuild(first + s, max_u2);
+                    if rebuild {
+                        *result
+                            .lock()
+                            .unwrap_or_else(std::sync::PoisonError::into_inner) = (s, Some(max_u2));
+                    }
+                    !rebuild
                 }
-            }
-            out
-        });
+                1 => true,
+                _ => s + 1 < steps,
+            };
+            crate::profile::add_serial(t);
+            more
+        };
+        if team == 1 {
+            phases.run(&work, &close);
+        } else {
+            // The calling worker and the team − 1 workers after it.
+            let me = rayon::current_thread_index().unwrap_or(0);
+            let pool = rayon::current_num_threads();
+            rayon::broadcast(|ctx| {
+                if (ctx.index() + pool - me) % pool < team {
+                    phases.run(&work, &close);
+                }
+            });
+        }
+        let out = result
+            .into_inner()
+            .unwrap_or_else(std::sync::PoisonError::into_inner);
         self.step += out.0;
         out
     }
@@ -878,6 +922,7 @@ impl Simulation {
                 s
             })
             .collect();
+        let t = std::time::Instant::now();
         let mut pkin = [0.0; 3];
         for s in &kin {
             for c in 0..3 {
@@ -896,6 +941,7 @@ impl Simulation {
             z: sums.contacts as f64 / n,
         };
         self.samples.push(&sample);
+        crate::profile::add_serial(t);
     }
 
     /// Where the run stands.
@@ -936,6 +982,13 @@ impl Simulation {
             c.d[i] = self.d[k];
         }
         c
+    }
+
+    /// Share of the neighbour list's pairs that cross a block boundary
+    /// (see `neighbours::block_len`).
+    #[must_use]
+    pub fn cross_fraction(&self) -> f64 {
+        self.list.cross_fraction()
     }
 
     /// Number of neighbour-list builds so far (the initial one included).
@@ -988,29 +1041,16 @@ impl Simulation {
     }
 }
 
-/// Reorders `v` so that new slot k holds old slot `order[k]`, following the
-/// permutation's cycles: no second copy of the array (one byte per particle
-/// of bookkeeping in `seen`), so a re-sort costs no memory.
-fn permute_in_place<T: Copy>(v: &mut [T], order: &[u32], seen: &mut Vec<bool>) {
-    seen.clear();
-    seen.resize(v.len(), false);
-    for start in 0..v.len() {
-        if seen[start] {
-            continue;
-        }
-        let first = v[start];
-        let mut k = start;
-        loop {
-            seen[k] = true;
-            let src = order[k] as usize;
-            if src == start {
-                v[k] = first;
-                break;
-            }
-            v[k] = v[src];
-            k = src;
-        }
-    }
+/// Reorders `v` so that new slot k holds old slot `order[k]`: a parallel
+/// gather into a new array (one array's worth of memory for the moment of
+/// the copy; the serial in-place cycle walk it replaced was ~2 % of the run
+/// time at N = 262144 and could not use a second core).
+fn permute<T: Copy + Send + Sync>(v: &mut Vec<T>, order: &[u32]) {
+    let new: Vec<T> = order
+        .par_chunks(CHUNK)
+        .flat_map_iter(|o| o.iter().map(|&k| v[k as usize]))
+        .collect();
+    *v = new;
 }
 
 #[cfg(test)]
@@ -1032,18 +1072,18 @@ mod tests {
         )
     }
 
-    /// Teams of 2, 3 and 4 (uneven and one block each; more than this
-    /// machine may have cores, which `advance` would not allow) give the
-    /// bits of the run without a team, on a 1-thread pool so that only the
-    /// team differs. Samples every 10 steps, so the run alternates between
-    /// the team, sampled steps and list rebuilds.
+    /// Pools and teams of 2, 3, 8, 16 and 64 threads (more than this
+    /// machine's cores, which `advance` would not form, and more than the
+    /// 11 blocks at N = 2048) give the bits of the 1-thread run. Samples
+    /// every 10 steps, so the run alternates between the team, sampled
+    /// steps (pair-buffer path), list rebuilds and the rayon blocked path.
     #[test]
     fn team_size_does_not_change_the_bits() {
         let run = |team: usize| {
             let mut spec = spec(2048, 1500);
             spec.sample_every = 1e-3;
             let pool = rayon::ThreadPoolBuilder::new()
-                .num_threads(1)
+                .num_threads(team)
                 .build()
                 .expect("pool");
             pool.install(|| {
@@ -1065,19 +1105,19 @@ mod tests {
         };
         let alone = run(1);
         assert!(alone.1 > 3, "the run must rebuild its list: {}", alone.1);
-        for team in [2, 3, 4] {
+        assert!(neighbours::blocks(2048) > 3);
+        for team in [2, 3, 8, 16, 64] {
             assert!(run(team) == alone, "team of {team} differs");
         }
     }
 
     #[test]
-    fn permute_in_place_matches_gather() {
+    fn permute_gathers() {
         let order = [3u32, 0, 4, 1, 2, 5];
-        let old = [10, 11, 12, 13, 14, 15];
-        let mut v = old;
-        permute_in_place(&mut v, &order, &mut Vec::new());
-        let want: Vec<i32> = order.iter().map(|&k| old[k as usize]).collect();
-        assert_eq!(v.to_vec(), want);
+        let old = vec![10, 11, 12, 13, 14, 15];
+        let mut v = old.clone();
+        permute(&mut v, &order);
+        assert_eq!(v, vec![13, 10, 14, 11, 12, 15]);
     }
 
     /// A checkpoint whose list is full (every pair in both rows, as written

@@ -1,66 +1,236 @@
-//! A fixed team of threads that stays together over many steps.
+//! The thread team of a stretch of steps: a phase sequencer over fixed
+//! blocks of work, run on the threads of the current rayon pool.
 //!
-//! A step has two parallel phases (drift, then forces) with a barrier in
-//! between, and at N ≈ 10⁴ a phase lasts ~0.2 ms. Run as two rayon
-//! parallel loops, each step paid two fork-joins; on this 2-vCPU VM the
-//! idle worker often falls asleep between them and waking it costs tens of
-//! µs (~10 % of the step, measured). A team of OS threads that spins on a
-//! barrier between phases pays ~1 µs instead. Which thread does which block
-//! never changes a result: every particle's arithmetic is the same whoever
-//! does it (see `forces`), so the bits do not depend on the team size.
+//! A step has two parallel phases (drift, then forces) over the blocks of
+//! `neighbours::block_len`. Members do not own blocks: each *claims* the
+//! next unclaimed block of the current phase, and the member that completes
+//! a phase's last block closes the phase (reduces, decides whether the team
+//! goes on) and opens the next. So a phase waits only for the blocks, never
+//! for a member that is not running: on a loaded machine a descheduled
+//! member simply finds the work done when it comes back, and the others
+//! have done it. The one wait left is a member descheduled *while holding*
+//! a block, which is why blocks are small (see `neighbours::block_len`).
+//!
+//! A member that finds no block to claim spins briefly (the phases last
+//! 10–500 µs, and on an idle machine the next one opens within a few µs),
+//! then sleeps on a condition variable (a futex on Linux) so that its core
+//! goes to whoever else needs it. The earlier team met at a barrier that
+//! needed every member to arrive and yielded in a loop; under a competing
+//! `cargo build` a 2-thread run took 7× as long as a 1-thread one (issue 18).
+//!
+//! Which member runs which block never changes a result: every particle's
+//! arithmetic is the same whoever does it (see `forces`), so the bits do not
+//! depend on the team size or on the scheduling.
+//!
+//! The team's threads are the pool's (`rayon::broadcast`): persistent, so a
+//! stretch spawns nothing.
 
-use std::sync::atomic::{AtomicUsize, Ordering};
+use std::panic::{AssertUnwindSafe, catch_unwind, resume_unwind};
+use std::sync::atomic::{AtomicU64, AtomicUsize, Ordering};
+use std::sync::{Condvar, Mutex, PoisonError};
 
-/// A reusable barrier for a fixed number of threads that spins (then
-/// yields, so an oversubscribed machine still makes progress) instead of
-/// sleeping: the phases it separates are far shorter than a futex wake-up.
+/// Phase number of the "stretch is over" state.
+const FINISHED: u32 = u32::MAX;
+
+/// Spins of `spin_loop` (a `pause`, ~50 ns on this machine's Xeon, so
+/// ~25 µs in all) before a member without work sleeps: longer than the
+/// usual gap between a phase's last block and the next phase on an idle
+/// machine, far shorter than a scheduler time slice under load.
+const SPINS: u32 = 1 << 9;
+
+/// The sequencer of one stretch: phases 0, 1, 2, … of `blocks` blocks each.
 #[derive(Debug)]
-pub(crate) struct SpinBarrier {
-    n: usize,
-    arrived: AtomicUsize,
-    generation: AtomicUsize,
+pub(crate) struct Phases {
+    blocks: u32,
+    /// `(phase << 32) | next unclaimed block`; one word, so that a claim
+    /// can never take a block of a phase other than the one it read.
+    state: AtomicU64,
+    /// Blocks of the current phase completed.
+    done: AtomicUsize,
+    /// Members asleep (or about to sleep) on `wake`.
+    sleepers: AtomicUsize,
+    lock: Mutex<()>,
+    wake: Condvar,
 }
 
-/// Spins before each yield: ~15 µs of `spin_loop` (a `pause` is ~50 ns on
-/// this machine's Xeon), about the usual imbalance between the members'
-/// halves of a phase; a member that waits longer yields its core, which
-/// matters when the team outnumbers the cores.
-const SPINS: u32 = 1 << 8;
-
-impl SpinBarrier {
-    pub(crate) fn new(n: usize) -> Self {
-        SpinBarrier {
-            n,
-            arrived: AtomicUsize::new(0),
-            generation: AtomicUsize::new(0),
+impl Phases {
+    /// A sequencer at phase 0 with `blocks` (≥ 1) blocks per phase.
+    pub(crate) fn new(blocks: usize) -> Self {
+        assert!(blocks >= 1 && blocks < u32::MAX as usize);
+        Phases {
+            blocks: blocks as u32,
+            state: AtomicU64::new(0),
+            done: AtomicUsize::new(0),
+            sleepers: AtomicUsize::new(0),
+            lock: Mutex::new(()),
+            wake: Condvar::new(),
         }
     }
 
-    /// Returns once all `n` threads have called it. Everything a thread
-    /// wrote before `wait` is visible to every thread after it (the last
-    /// arrival's Release on `generation`, every waiter's Acquire on it,
-    /// and the AcqRel `arrived` chain that orders the earlier arrivals).
-    pub(crate) fn wait(&self) {
-        let g = self.generation.load(Ordering::Acquire);
-        if self.arrived.fetch_add(1, Ordering::AcqRel) + 1 == self.n {
-            self.arrived.store(0, Ordering::Relaxed);
-            self.generation.fetch_add(1, Ordering::Release);
+    /// One member's loop: `work(phase, block)` for every block it claims
+    /// until the stretch is over. The member completing a phase calls
+    /// `close(phase)`, which sees every write of the phase's blocks and
+    /// returns whether phase + 1 follows. Any number of threads may run
+    /// this concurrently (one alone does every block); each returns when
+    /// `close` has returned false, or when a member panicked (the panic is
+    /// passed on in that member, and the others stop instead of waiting for
+    /// a phase that would never close).
+    pub(crate) fn run(&self, work: impl Fn(u32, usize), close: impl Fn(u32) -> bool) {
+        loop {
+            let s = self.state.load(Ordering::Acquire);
+            let (phase, next) = ((s >> 32) as u32, s as u32);
+            if phase == FINISHED {
+                return;
+            }
+            if next >= self.blocks {
+                self.wait_for_phase_after(phase);
+                continue;
+            }
+            // Acquire: the claim synchronises with the Release that opened
+            // the phase, so the block sees everything the earlier phases
+            // wrote.
+            if self
+                .state
+                .compare_exchange_weak(s, s + 1, Ordering::Acquire, Ordering::Relaxed)
+                .is_err()
+            {
+                continue;
+            }
+            let r = catch_unwind(AssertUnwindSafe(|| {
+                work(phase, next as usize);
+                // AcqRel: the completions form one release sequence, so the
+                // last one sees every block's writes.
+                if self.done.fetch_add(1, Ordering::AcqRel) + 1 == self.blocks as usize {
+                    self.done.store(0, Ordering::Relaxed);
+                    let more = close(phase) && phase + 1 < FINISHED;
+                    self.open(if more { phase + 1 } else { FINISHED });
+                }
+            }));
+            if let Err(e) = r {
+                self.open(FINISHED);
+                resume_unwind(e);
+            }
+        }
+    }
+
+    /// Publishes `phase` with no block claimed and wakes the sleepers.
+    fn open(&self, phase: u32) {
+        // SeqCst store and SeqCst load of `sleepers`, against the sleeper's
+        // SeqCst increment and load of `state`: one of the two sees the
+        // other, so no sleeper can miss this phase.
+        self.state.store(u64::from(phase) << 32, Ordering::SeqCst);
+        if self.sleepers.load(Ordering::SeqCst) > 0 {
+            let _g = self.lock.lock().unwrap_or_else(PoisonError::into_inner);
+            self.wake.notify_all();
+        }
+    }
+
+    fn wait_for_phase_after(&self, phase: u32) {
+        let current = |o| (self.state.load(o) >> 32) as u32 == phase;
+        for _ in 0..SPINS {
+            if !current(Ordering::Acquire) {
+                return;
+            }
+            std::hint::spin_loop();
+        }
+        let mut g = self.lock.lock().unwrap_or_else(PoisonError::into_inner);
+        self.sleepers.fetch_add(1, Ordering::SeqCst);
+        while current(Ordering::SeqCst) {
+            g = self.wake.wait(g).unwrap_or_else(PoisonError::into_inner);
+        }
+        self.sleepers.fetch_sub(1, Ordering::SeqCst);
+    }
+}
+
+/// Picks the team size of each stretch, 1 or the whole team, from the rates
+/// the two have measured (issue 18: on a loaded machine a member
+/// descheduled while holding a block stalls its phase until the scheduler
+/// runs it again, and more members can then be slower than one). Which size
+/// runs never changes a bit. The size that measured faster runs; the other
+/// is tried again after 8 stretches, then after twice as many each time it
+/// loses (at most 256), so a wrong choice costs little on a steady machine;
+/// and at once when the chosen size runs at under half its usual rate (the
+/// load changed).
+#[derive(Debug, Clone, Default)]
+pub(crate) struct Tuner {
+    /// Particle-steps per second, alone and as a team (0: not measured):
+    /// each new stretch's rate averaged half and half with the old value.
+    rate: [f64; 2],
+    /// Stretches until the size not chosen is tried again, and the next
+    /// such wait.
+    until_try: u32,
+    wait: u32,
+    /// Size of the stretch being timed.
+    trying: bool,
+}
+
+/// Wall time a stretch aims at: long enough that its start (waking the
+/// pool, ~50 µs) is negligible, short enough to follow the load.
+const STRETCH_S: f64 = 0.02;
+
+impl Tuner {
+    /// Whether the next stretch runs as a team (else one member alone).
+    pub(crate) fn team_next(&mut self) -> bool {
+        let best_is_team = self.rate[1] >= self.rate[0];
+        if self.rate[1] == 0.0 {
+            return true;
+        }
+        if self.rate[0] == 0.0 {
+            self.wait = 8;
+            self.until_try = 8;
+            return false;
+        }
+        if self.until_try == 0 {
+            self.trying = true;
+            return !best_is_team;
+        }
+        self.until_try -= 1;
+        best_is_team
+    }
+
+    /// Steps for the next stretch at `n` particles (the team may stop
+    /// earlier, at a sample or a list rebuild).
+    pub(crate) fn stretch_steps(&self, n: usize) -> u64 {
+        let r = self.rate[0].max(self.rate[1]);
+        if r == 0.0 {
+            return 16;
+        }
+        ((STRETCH_S * r / n.max(1) as f64) as u64).clamp(4, 1 << 20)
+    }
+
+    /// Records a stretch of `steps` steps at `n` that took `secs`, run as a
+    /// team or not. Stretches of fewer than 4 steps are too short to time.
+    pub(crate) fn record(&mut self, team: bool, n: usize, steps: u64, secs: f64) {
+        let trial = std::mem::take(&mut self.trying);
+        if steps < 4 || secs <= 0.0 {
             return;
         }
-        let mut spins = 0u32;
-        while self.generation.load(Ordering::Acquire) == g {
-            if spins < SPINS {
-                spins += 1;
-                std::hint::spin_loop();
+        let r = n as f64 * steps as f64 / secs;
+        let k = usize::from(team);
+        let before = self.rate[0] != 0.0 && self.rate[1] != 0.0 && (self.rate[1] >= self.rate[0]);
+        let old = self.rate[k];
+        self.rate[k] = if old == 0.0 { r } else { 0.5 * (old + r) };
+        if !trial && r < 0.5 * old {
+            // The chosen size just ran at under half its usual rate: the
+            // load changed, so try the other one next.
+            self.until_try = 0;
+        }
+        if trial {
+            let after = self.rate[1] >= self.rate[0];
+            // Lost again: wait twice as long; won: the choice flips, and
+            // the old one is retried soon.
+            self.wait = if after == before {
+                (self.wait * 2).min(256)
             } else {
-                std::thread::yield_now();
-            }
+                8
+            };
+            self.until_try = self.wait;
         }
     }
 }
 
 /// A slice that team members share, each taking disjoint parts mutably (or
-/// the whole immutably) in a phase, with a [`SpinBarrier`] between phases.
+/// the whole immutably) in a phase, with the phases (`Phases`) ordering the accesses.
 #[derive(Debug, Clone, Copy)]
 pub(crate) struct Shared<T> {
     ptr: *mut T,
@@ -107,35 +277,129 @@ impl<T> Shared<T> {
 #[cfg(test)]
 mod tests {
     use super::*;
+    use std::sync::atomic::AtomicU64;
 
-    /// Each round every thread writes its own slot, and after the barrier
-    /// reads every slot: a barrier that let a thread through early (or
-    /// lost a write) shows a stale value.
-    #[test]
-    fn barrier_orders_rounds() {
-        let t = 3;
-        let rounds = 2000;
-        let barrier = SpinBarrier::new(t);
-        let mut slots = vec![0usize; t];
-        let shared = Shared::new(&mut slots);
+    /// Runs `rounds` phases of `blocks` blocks on `members` threads. Block
+    /// k of phase p stores p·B + k + 1 in slot k and first checks that every
+    /// slot holds a value of phase p − 1 or p (a block run before the
+    /// previous phase closed, or a lost write, shows another); `close` sees
+    /// every slot of its phase. Returns the closes and the blocks run.
+    fn run_phases(members: usize, blocks: usize, rounds: u32) -> (Vec<u32>, usize) {
+        let ph = Phases::new(blocks);
+        let slots: Vec<AtomicU64> = (0..blocks).map(|_| AtomicU64::new(0)).collect();
+        let closed = Mutex::new(Vec::new());
+        let ran = AtomicUsize::new(0);
+        let b = blocks as u64;
+        let work = |p: u32, k: usize| {
+            let p = u64::from(p);
+            for (j, s) in slots.iter().enumerate() {
+                let v = s.load(Ordering::Relaxed);
+                let old = if p == 0 {
+                    0
+                } else {
+                    (p - 1) * b + j as u64 + 1
+                };
+                assert!(
+                    v == old || v == p * b + j as u64 + 1,
+                    "phase {p} slot {j}: {v}"
+                );
+            }
+            slots[k].store(p * b + k as u64 + 1, Ordering::Relaxed);
+            ran.fetch_add(1, Ordering::Relaxed);
+        };
+        let close = |p: u32| {
+            for (j, s) in slots.iter().enumerate() {
+                let want = u64::from(p) * b + j as u64 + 1;
+                assert_eq!(s.load(Ordering::Relaxed), want, "close {p}, slot {j}");
+            }
+            closed.lock().unwrap().push(p);
+            p + 1 < rounds
+        };
         std::thread::scope(|s| {
-            for me in 0..t {
-                let (barrier, shared) = (&barrier, shared);
-                s.spawn(move || {
-                    for r in 1..=rounds {
-                        // SAFETY: slot `me` is this thread's alone in this phase.
-                        unsafe { shared.part(me..me + 1)[0] = r * t + me };
-                        barrier.wait();
-                        // SAFETY: no thread writes until the next barrier.
-                        let all = unsafe { shared.all() };
-                        for (k, &v) in all.iter().enumerate() {
-                            assert_eq!(v, r * t + k, "round {r}, slot {k}");
-                        }
-                        barrier.wait();
-                    }
-                });
+            for _ in 0..members {
+                s.spawn(|| ph.run(work, close));
             }
         });
-        assert_eq!(slots, (0..t).map(|k| rounds * t + k).collect::<Vec<_>>());
+        (closed.into_inner().unwrap(), ran.into_inner())
+    }
+
+    /// Every phase closes once, in order, after all its blocks, for teams
+    /// smaller and larger than the number of blocks.
+    #[test]
+    fn phases_close_in_order_after_all_blocks() {
+        for (members, blocks) in [(1, 5), (2, 5), (3, 7), (8, 3), (4, 1)] {
+            let (closed, ran) = run_phases(members, blocks, 300);
+            assert_eq!(
+                closed,
+                (0..300).collect::<Vec<_>>(),
+                "{members} on {blocks}"
+            );
+            assert_eq!(ran, 300 * blocks, "{members} on {blocks}");
+        }
+    }
+
+    /// A member that is not running holds nothing up: one thread finishes
+    /// the whole stretch before the others start, and they then return at
+    /// once (what makes a descheduled member harmless, issue 18).
+    #[test]
+    fn absent_members_do_not_hold_the_phases() {
+        let ph = Phases::new(4);
+        let count = AtomicUsize::new(0);
+        let work = |_: u32, _: usize| {
+            count.fetch_add(1, Ordering::Relaxed);
+        };
+        let close = |p: u32| p + 1 < 50;
+        std::thread::scope(|s| {
+            s.spawn(|| ph.run(work, close)).join().unwrap();
+            assert_eq!(count.load(Ordering::Relaxed), 200);
+            for _ in 0..3 {
+                s.spawn(|| ph.run(work, close));
+            }
+        });
+        assert_eq!(count.into_inner(), 200);
+    }
+
+    /// A panicking block ends the stretch for everyone (no member waits for
+    /// a phase that cannot close) and the panic reaches its thread.
+    #[test]
+    fn a_panic_ends_the_stretch() {
+        let ph = Phases::new(3);
+        let work = |p: u32, k: usize| assert!(!(p == 5 && k == 1), "deliberate");
+        let close = |_: u32| true;
+        let panics = std::thread::scope(|s| {
+            let hs: Vec<_> = (0..3).map(|_| s.spawn(|| ph.run(work, close))).collect();
+            hs.into_iter()
+                .map(|h| h.join().is_err())
+                .filter(|&e| e)
+                .count()
+        });
+        assert_eq!(panics, 1);
+    }
+
+    /// With the team twice as fast, almost every stretch runs as a team
+    /// (the lone tries get rarer); when the team turns 5× slower than one
+    /// thread (a loaded machine), the tuner switches within a few tries and
+    /// then runs alone almost always.
+    #[test]
+    fn tuner_follows_the_faster_size() {
+        let mut t = Tuner::default();
+        let n = 4096;
+        let run = |t: &mut Tuner, team_secs: f64, rounds: usize| {
+            let mut teams = 0;
+            for _ in 0..rounds {
+                let team = t.team_next();
+                teams += usize::from(team);
+                t.record(team, n, 100, if team { team_secs } else { 1.0 });
+            }
+            teams
+        };
+        let idle = run(&mut t, 0.5, 1000);
+        assert!(idle > 970, "{idle} of 1000 as a team");
+        // The load arrives: a team now takes 5 s where one thread takes 1.
+        let first = run(&mut t, 5.0, 300);
+        let later = run(&mut t, 5.0, 1000);
+        assert!(first < 20, "{first} of the first 300 as a team under load");
+        assert!(later < 30, "{later} of 1000 as a team under load");
+        assert!(t.stretch_steps(n) >= 4);
     }
 }
