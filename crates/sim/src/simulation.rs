@@ -221,8 +221,10 @@ pub struct Simulation {
     scratch: BuildScratch,
     /// Partial forces of a force evaluation (see `forces::evaluate`).
     fscratch: forces::Scratch,
-    /// Team size per stretch; changes no result.
+    /// Whole pool or one thread per chunk of steps; changes no result.
     tuner: team::Tuner,
+    /// The 1-thread pool of the chunks the tuner runs alone.
+    solo: Option<std::sync::Arc<rayon::ThreadPool>>,
     samples: TimeSeries,
 }
 
@@ -402,6 +404,7 @@ impl Simulation {
             scratch: BuildScratch::new(),
             fscratch: forces::Scratch::default(),
             tuner: team::Tuner::default(),
+            solo: None,
             samples: TimeSeries::default(),
         })
     }
@@ -649,19 +652,60 @@ impl Simulation {
         self.step == self.total_steps
     }
 
+    /// `k` steps in chunks of ~20 ms, each run either on the whole pool
+    /// (thread team, parallel loops) or on this run's own 1-thread pool,
+    /// whichever `team::Tuner` measured faster. On a loaded machine any
+    /// parallel section (the team's phases, but also rayon's fork-joins of
+    /// the sampled steps and list rebuilds) can wait for a preempted thread;
+    /// timing whole chunks, the tuner sees all of that. The bits are the
+    /// same on either pool.
     fn run_steps<P: PairForce, I: Integrator>(&mut self, pot: P, integ: I, k: u64, team: usize) {
+        if team <= 1 {
+            self.plain_steps(pot, integ, k, team);
+            return;
+        }
         let n = self.xv.len();
         let mut left = k;
         while left > 0 {
+            let whole = self.tuner.team_next();
+            let chunk = left.min(self.tuner.stretch_steps(n));
+            let t = std::time::Instant::now();
+            if whole {
+                self.plain_steps(pot, integ, chunk, team);
+            } else {
+                let solo = self.solo_pool();
+                match solo {
+                    Some(pool) => pool.install(|| self.plain_steps(pot, integ, chunk, 1)),
+                    None => self.plain_steps(pot, integ, chunk, 1),
+                }
+            }
+            self.tuner
+                .record(whole, n, chunk, t.elapsed().as_secs_f64());
+            left -= chunk;
+        }
+    }
+
+    /// This run's 1-thread pool, started on first use (`None` if the OS
+    /// refuses a thread: then the steps run on the current pool's thread
+    /// with the team of one, still correct).
+    fn solo_pool(&mut self) -> Option<std::sync::Arc<rayon::ThreadPool>> {
+        if self.solo.is_none() {
+            self.solo = rayon::ThreadPoolBuilder::new()
+                .num_threads(1)
+                .build()
+                .ok()
+                .map(std::sync::Arc::new);
+        }
+        self.solo.clone()
+    }
+
+    /// `k` steps with a team of up to `team` threads: the team takes the
+    /// stretches between samples and rebuilds, `one_step` the rest.
+    fn plain_steps<P: PairForce, I: Integrator>(&mut self, pot: P, integ: I, k: u64, team: usize) {
+        let mut left = k;
+        while left > 0 {
             if team > 1 {
-                // A stretch as a team or alone (see `team::Tuner`); timed
-                // to the end of its team phases.
-                let whole = self.tuner.team_next();
-                let size = if whole { team } else { 1 };
-                let max = left.min(self.tuner.stretch_steps(n));
-                let t = std::time::Instant::now();
-                let (done, drifted) = self.team_steps(pot, integ, max, size);
-                self.tuner.record(whole, n, done, t.elapsed().as_secs_f64());
+                let (done, drifted) = self.team_steps(pot, integ, left, team);
                 left -= done;
                 if let Some(max_u2) = drifted {
                     // The team stopped after drifting a step that needs a
@@ -670,10 +714,8 @@ impl Simulation {
                     left -= 1;
                     continue;
                 }
-                if done > 0 {
-                    // Stopped at `max` or before a sampled step: the next
-                    // round finds out which.
-                    continue;
+                if left == 0 {
+                    break;
                 }
             }
             // A step the team does not take (a sampled one), or no team.
@@ -883,18 +925,17 @@ impl Simulation {
             crate::profile::add_serial(t);
             more
         };
-        if team == 1 {
+        // The calling worker and team − 1 spawned jobs that idle workers
+        // take. A job no worker took by the end of the stretch is run by
+        // the caller while it waits for the scope, and returns at once: a
+        // worker the scheduler has not run holds nothing up (a broadcast
+        // would wait for every worker to run its part).
+        rayon::scope(|sc| {
+            for _ in 1..team {
+                sc.spawn(|_| phases.run(&work, &close));
+            }
             phases.run(&work, &close);
-        } else {
-            // The calling worker and the team − 1 workers after it.
-            let me = rayon::current_thread_index().unwrap_or(0);
-            let pool = rayon::current_num_threads();
-            rayon::broadcast(|ctx| {
-                if (ctx.index() + pool - me) % pool < team {
-                    phases.run(&work, &close);
-                }
-            });
-        }
+        });
         let out = result
             .into_inner()
             .unwrap_or_else(std::sync::PoisonError::into_inner);

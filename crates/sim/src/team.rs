@@ -22,8 +22,8 @@
 //! arithmetic is the same whoever does it (see `forces`), so the bits do not
 //! depend on the team size or on the scheduling.
 //!
-//! The team's threads are the pool's (`rayon::broadcast`): persistent, so a
-//! stretch spawns nothing.
+//! The team's threads are the rayon pool's (jobs spawned in a scope, see
+//! `Simulation::team_steps`): persistent, so a stretch starts no thread.
 
 use std::panic::{AssertUnwindSafe, catch_unwind, resume_unwind};
 use std::sync::atomic::{AtomicU64, AtomicUsize, Ordering};
@@ -142,12 +142,12 @@ impl Phases {
     }
 }
 
-/// Picks the team size of each stretch, 1 or the whole team, from the rates
-/// the two have measured (issue 18: on a loaded machine a member
-/// descheduled while holding a block stalls its phase until the scheduler
-/// runs it again, and more members can then be slower than one). Which size
-/// runs never changes a bit. The size that measured faster runs; the other
-/// is tried again after 8 stretches, then after twice as many each time it
+/// Picks, per chunk of steps, the whole pool or one thread, from the rates
+/// the two have measured (issue 18: on a loaded machine a thread
+/// descheduled inside a parallel section stalls it until the scheduler runs
+/// it again, and more threads can then be slower than one). Which runs
+/// never changes a bit. The faster one runs; the other is tried again after
+/// 8 chunks, then after twice as many each time it
 /// loses (at most 256), so a wrong choice costs little on a steady machine;
 /// and at once when the chosen size runs at under half its usual rate (the
 /// load changed).
@@ -160,16 +160,16 @@ pub(crate) struct Tuner {
     /// such wait.
     until_try: u32,
     wait: u32,
-    /// Size of the stretch being timed.
+    /// Whether the chunk being timed is a try of the size not chosen.
     trying: bool,
 }
 
-/// Wall time a stretch aims at: long enough that its start (waking the
-/// pool, ~50 µs) is negligible, short enough to follow the load.
+/// Wall time a chunk aims at: long enough that its start (waking a pool,
+/// ~50 µs) is negligible, short enough to follow the load.
 const STRETCH_S: f64 = 0.02;
 
 impl Tuner {
-    /// Whether the next stretch runs as a team (else one member alone).
+    /// Whether the next chunk runs on the whole pool (else on one thread).
     pub(crate) fn team_next(&mut self) -> bool {
         let best_is_team = self.rate[1] >= self.rate[0];
         if self.rate[1] == 0.0 {
