@@ -296,9 +296,9 @@ fn median(v: &mut [f64]) -> f64 {
     }
 }
 
-/// `--under-load`: per N, a 1-thread and an all-threads run warmed up on
-/// the idle machine, timed `repeats` times idle and `repeats` times under
-/// the load, the two thread counts alternating (which goes first flips
+/// `--under-load`: per N, a 1-thread and an all-threads run warmed up
+/// before the load starts, timed `repeats` times without it and `repeats`
+/// times with it, the two thread counts alternating (which goes first flips
 /// every round), so that both see the same machine.
 fn under_load(args: &Args) -> anyhow::Result<()> {
     let cores = std::thread::available_parallelism().map_or(1, |n| n.get());
@@ -306,11 +306,11 @@ fn under_load(args: &Args) -> anyhow::Result<()> {
     let k = args.load.unwrap_or(cores);
     let reps = args.repeats.max(1);
     println!(
-        "phi = {}, gdot = {}, warm-up {} steps, {} x {} steps per thread count, idle then under {k} busy processes; {cores} cores",
+        "phi = {}, gdot = {}, warm-up {} steps, {} x {} steps per thread count, without and then with {k} busy processes; {cores} cores",
         args.phi, args.gdot, args.warmup, reps, args.steps
     );
     println!(
-        "{:>8} {:>7} {:>22} {:>22} {:>24}",
+        "{:>8} {:>7} {:>25} {:>22} {:>24}",
         "N",
         "threads",
         "idle Mps/s med (range)",
@@ -380,7 +380,7 @@ fn under_load(args: &Args) -> anyhow::Result<()> {
                 format!("{m:.2}x ({:.2}-{:.2})", s[0], s[s.len() - 1])
             };
             println!(
-                "{:>8} {:>7} {:>22} {:>22} {:>24}",
+                "{:>8} {:>7} {:>25} {:>22} {:>24}",
                 n,
                 threads,
                 range(&idle[q]),
@@ -391,7 +391,7 @@ fn under_load(args: &Args) -> anyhow::Result<()> {
         println!("  load: PIDs {pids:?}, ended");
     }
     println!(
-        "idle and load: wall-time rates; the load is one busy process per core unless --load says otherwise (a `cargo build` on every core, say)."
+        "wall-time rates; no load: the machine as it is (other users' processes included), load: with the busy processes added (one per core unless --load says otherwise, like a `cargo build` on every core). load speed-up: per round, all threads' rate over 1 thread's."
     );
     Ok(())
 }
