@@ -60,6 +60,10 @@ pub struct VerletList {
     inc: Vec<[u32; 2]>,
 }
 
+/// One block's incoming cross pairs (j, slot), reverse rows, and the
+/// offsets of its particles' reverse rows.
+type BlockIndex = (Vec<[u32; 2]>, Vec<u32>, Vec<u32>);
+
 /// Rows per block, per √N (see [`block_len`]).
 const BLOCK_ROWS_PER_SQRT_N: f64 = 4.0;
 
@@ -170,10 +174,11 @@ impl VerletList {
                 let hi = rows(a).end;
                 let (mut o, mut pos) = (Vec::new(), Vec::new());
                 for i in rows(a) {
-                    for p in start[i] as usize..start[i + 1] as usize {
-                        if j[p] as usize >= hi {
-                            o.push([i as u32, j[p]]);
-                            pos.push(p as u32);
+                    let s = start[i] as usize;
+                    for (q, &jj) in j[s..start[i + 1] as usize].iter().enumerate() {
+                        if jj as usize >= hi {
+                            o.push([i as u32, jj]);
+                            pos.push((s + q) as u32);
                         }
                     }
                 }
@@ -208,7 +213,7 @@ impl VerletList {
         // Per block c: the incoming pairs by j then position, and the
         // reverse rows of its particles (the incoming positions, all before
         // the block's first row, then the block's own, ascending).
-        let parts: Vec<(Vec<[u32; 2]>, Vec<u32>, Vec<u32>)> = (0..nb)
+        let parts: Vec<BlockIndex> = (0..nb)
             .into_par_iter()
             .map(|c| {
                 let r = rows(c);
@@ -245,11 +250,12 @@ impl VerletList {
                     rev[*f as usize] = e.2;
                     *f += 1;
                 }
-                for p in start[lo] as usize..start[hi] as usize {
-                    let jj = j[p] as usize;
+                let s = start[lo] as usize;
+                for (q, &jj) in j[s..start[hi] as usize].iter().enumerate() {
+                    let jj = jj as usize;
                     if jj < hi {
                         let f = &mut fill[jj - lo];
-                        rev[*f as usize] = p as u32;
+                        rev[*f as usize] = (s + q) as u32;
                         *f += 1;
                     }
                 }

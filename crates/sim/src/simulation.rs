@@ -932,9 +932,9 @@ impl Simulation {
         // would wait for every worker to run its part).
         rayon::scope(|sc| {
             for _ in 1..team {
-                sc.spawn(|_| phases.run(&work, &close));
+                sc.spawn(|_| phases.run(work, close));
             }
-            phases.run(&work, &close);
+            phases.run(work, close);
         });
         let out = result
             .into_inner()
@@ -1084,8 +1084,8 @@ impl Simulation {
 
 /// Reorders `v` so that new slot k holds old slot `order[k]`: a parallel
 /// gather into a new array (one array's worth of memory for the moment of
-/// the copy; the serial in-place cycle walk it replaced was ~2 % of the run
-/// time at N = 262144 and could not use a second core).
+/// the copy, which the serial in-place cycle walk it replaced did not need;
+/// that walk was a serial section of every tenth rebuild).
 fn permute<T: Copy + Send + Sync>(v: &mut Vec<T>, order: &[u32]) {
     let new: Vec<T> = order
         .par_chunks(CHUNK)

@@ -312,7 +312,7 @@ mod tests {
                 let want = u64::from(p) * b + j as u64 + 1;
                 assert_eq!(s.load(Ordering::Relaxed), want, "close {p}, slot {j}");
             }
-            closed.lock().unwrap().push(p);
+            closed.lock().expect("not poisoned").push(p);
             p + 1 < rounds
         };
         std::thread::scope(|s| {
@@ -320,7 +320,7 @@ mod tests {
                 s.spawn(|| ph.run(work, close));
             }
         });
-        (closed.into_inner().unwrap(), ran.into_inner())
+        (closed.into_inner().expect("not poisoned"), ran.into_inner())
     }
 
     /// Every phase closes once, in order, after all its blocks, for teams
@@ -350,7 +350,9 @@ mod tests {
         };
         let close = |p: u32| p + 1 < 50;
         std::thread::scope(|s| {
-            s.spawn(|| ph.run(work, close)).join().unwrap();
+            s.spawn(|| ph.run(work, close))
+                .join()
+                .expect("the lone member finishes");
             assert_eq!(count.load(Ordering::Relaxed), 200);
             for _ in 0..3 {
                 s.spawn(|| ph.run(work, close));
