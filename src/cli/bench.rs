@@ -107,11 +107,11 @@ pub fn run(global: &Global, args: Args) -> anyhow::Result<()> {
     if all > 1 {
         thread_counts.push(all);
     }
-    println!(
+    outln!(
         "phi = {}, gdot = {}, warm-up {} steps, best of {} x {} steps",
         args.phi, args.gdot, args.warmup, args.repeats, args.steps
     );
-    println!(
+    outln!(
         "{:>8} {:>7} {:>14} {:>14} {:>9} {:>12} {:>10} {:>8} {:>8}",
         "N",
         "threads",
@@ -189,7 +189,7 @@ pub fn run(global: &Global, args: Args) -> anyhow::Result<()> {
             } else {
                 format!("{:>8}", "-")
             };
-            println!(
+            outln!(
                 "{:>8} {:>7} {:>14.2} {:>14.2} {:>9} {:>12.1} {:>10.0} {:>8.1} {serial}{speedup}",
                 n,
                 threads,
@@ -202,10 +202,10 @@ pub fn run(global: &Global, args: Args) -> anyhow::Result<()> {
             );
         }
     }
-    println!(
+    outln!(
         "B/particle: peak RSS above the RSS before the run, per particle. CPU rate: per CPU-second of all threads."
     );
-    println!(
+    outln!(
         "cross %: list pairs across a block boundary (computed once into the cross buffer, not twice). serial %: share of the 1-thread wall time in serial sections; strong scaling on p threads is at most 1/(s + (1-s)/p)."
     );
     if let Some((n, ps, cpu, serial)) = record
@@ -215,7 +215,7 @@ pub fn run(global: &Global, args: Args) -> anyhow::Result<()> {
         // span can read as ~0 CPU seconds and an absurd rate, which would
         // price a campaign at nothing.
         if cpu < MIN_RECORDED_CPU_S {
-            println!(
+            outln!(
                 "not recorded: the timed span at N = {n} used {cpu:.4} CPU-s (< {MIN_RECORDED_CPU_S} s); use more --steps"
             );
             return Ok(());
@@ -231,7 +231,7 @@ pub fn run(global: &Global, args: Args) -> anyhow::Result<()> {
             created_at: 0,
             serial_share: Some(serial),
         })?;
-        println!(
+        outln!(
             "recorded {rate:.3e} particle-steps/CPU-s (1 thread, N = {n}) in {}: `run --dry-run` prices with it",
             store.bench_path().display()
         );
@@ -305,11 +305,11 @@ fn under_load(args: &Args) -> anyhow::Result<()> {
     let all = rayon::current_num_threads().max(2);
     let k = args.load.unwrap_or(cores);
     let reps = args.repeats.max(1);
-    println!(
+    outln!(
         "phi = {}, gdot = {}, warm-up {} steps, {} x {} steps per thread count, without and then with {k} busy processes; {cores} cores",
         args.phi, args.gdot, args.warmup, reps, args.steps
     );
-    println!(
+    outln!(
         "{:>8} {:>7} {:>25} {:>22} {:>24}",
         "N",
         "threads",
@@ -379,7 +379,7 @@ fn under_load(args: &Args) -> anyhow::Result<()> {
                 let m = median(&mut s);
                 format!("{m:.2}x ({:.2}-{:.2})", s[0], s[s.len() - 1])
             };
-            println!(
+            outln!(
                 "{:>8} {:>7} {:>25} {:>22} {:>24}",
                 n,
                 threads,
@@ -388,9 +388,9 @@ fn under_load(args: &Args) -> anyhow::Result<()> {
                 speedup
             );
         }
-        println!("  load: PIDs {pids:?}, ended");
+        outln!("  load: PIDs {pids:?}, ended");
     }
-    println!(
+    outln!(
         "wall-time rates; no load: the machine as it is (other users' processes included), load: with the busy processes added (one per core unless --load says otherwise, like a `cargo build` on every core). load speed-up: per round, all threads' rate over 1 thread's."
     );
     Ok(())

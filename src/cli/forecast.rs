@@ -93,17 +93,17 @@ fn run_calibrate(src: &Path, dest: &Path, trim: f64) -> anyhow::Result<()> {
     jamming::store::atomic::write_atomic(dest, text.as_bytes())
         .map_err(|e| anyhow::anyhow!("cannot write {}: {e}", dest.display()))?;
     print_calibration(&cal);
-    println!("calibration written to {}", dest.display());
+    outln!("calibration written to {}", dest.display());
     Ok(())
 }
 
 fn print_calibration(c: &Calibration) {
-    println!(
+    outln!(
         "noise calibration: {} runs from {} ({} with a blocking plateau, fitted); x with φ_J = {}, 1/zν = {}, degree {}",
         c.runs, c.source, c.reliable_runs, c.exponents[0], c.exponents[2], c.degree
     );
     for (name, t) in [("p", &c.p), ("σ", &c.sigma)] {
-        println!(
+        outln!(
             "  τ({name}): ln τ = {:.3} {:+.3}·ln γ̇ + poly(x), scatter of ln(err) {:.3} (factor {:.2}); x ∈ [{:.2}, {:.2}], γ̇ ∈ [{:.0e}, {:.0e}], N ∈ [{}, {}]",
             t.coeffs[0],
             t.coeffs[1],
@@ -118,7 +118,7 @@ fn print_calibration(c: &Calibration) {
         );
     }
     let v = &c.validation;
-    println!(
+    outln!(
         "  held-out validation (calibrate on alternate half, predict the other): {}/{} = {:.0} % of plateau runs within ×{} (all runs: {:.0} %); median |ln ratio| {:.2}; {} random halvings: mean {:.0} %, 10th percentile {:.0} %",
         v.within,
         v.compared,
@@ -131,7 +131,7 @@ fn print_calibration(c: &Calibration) {
         100.0 * v.random_p10
     );
     for (name, s) in [("p", &c.shape_p), ("σ", &c.shape_sigma)] {
-        println!(
+        outln!(
             "  reference shapes ({name}, exponents held at Table I, {} runs with |x| ≤ {}): χ²_dof plain {:.2}, corrected {:.2}",
             s.n_points,
             fc::REFERENCE_X_MAX,
@@ -150,18 +150,18 @@ fn e(v: Option<f64>) -> String {
 
 /// Prints a forecast: points, Table I per window, refit check, drift.
 pub fn print_forecast(f: &Forecast) {
-    println!(
+    outln!(
         "forecast: {} — {} state points, {:.4} core-hours",
         f.variant.label(),
         f.points.len(),
         f.core_hours
     );
-    println!(
+    outln!(
         "{:>8} {:>9} {:>7} {:>8} {:>7} {:>10} {:>8} {:>10} {:>8}  note",
         "phi", "gdot", "N", "strain", "x", "p_err", "p_rel", "sigma_err", "s_rel"
     );
     for p in &f.points {
-        println!(
+        outln!(
             "{:>8.5} {:>9.2e} {:>7} {:>8.3} {:>7.3} {:>10.3e} {:>8.4} {:>10.3e} {:>8.4}  {}",
             p.planned.phi,
             p.planned.gdot,
@@ -177,15 +177,15 @@ pub fn print_forecast(f: &Forecast) {
     }
     let extr = f.points.iter().filter(|p| p.extrapolated).count();
     if extr > 0 {
-        println!(
+        outln!(
             "  {extr} of {} points lie outside the calibrated (x, γ̇, N) range: τ frozen at the x edge, power law in γ̇; their errors are extrapolations",
             f.points.len()
         );
     }
-    println!();
-    println!("predicted Table I errors (Fisher at the reference), per window:");
+    outln!();
+    outln!("predicted Table I errors (Fisher at the reference), per window:");
     let head: Vec<String> = QUANTITIES.iter().map(|q| format!("{q:>9}")).collect();
-    println!(
+    outln!(
         "{:<10} {:<5} {:>8} {:>5} {:>4} {}  refit/Fisher",
         "model",
         "obs",
@@ -217,7 +217,7 @@ pub fn print_forecast(f: &Forecast) {
             }
             (None, None) => String::new(),
         };
-        println!(
+        outln!(
             "{:<10} {:<5} {:>8.1e} {:>5} {:>4} {}  {}",
             w.model,
             w.observable.name(),
@@ -232,7 +232,7 @@ pub fn print_forecast(f: &Forecast) {
         .iter()
         .map(|v| format!("{:>9}", e(Some(v.err))))
         .collect();
-    println!(
+    outln!(
         "{:<10} {:<5} {:>8} {:>5} {:>4} {}",
         "paper",
         "",
@@ -256,7 +256,7 @@ pub fn print_forecast(f: &Forecast) {
         }
     }
     if n_cmp > 0 {
-        println!(
+        outln!(
             "refit check ({} windows, --check-all for every one): Fisher within 30 % of the refit scatter for {n_ok} of {n_cmp} (window, quantity) pairs; where not, the fit is nonlinear on that window (or the {}-draw scatter is itself off by chance) and the scatter is the better error",
             f.windows.iter().filter(|w| w.check.is_some()).count(),
             f.windows
@@ -265,8 +265,8 @@ pub fn print_forecast(f: &Forecast) {
                 .unwrap_or(0)
         );
     }
-    println!();
-    println!(
+    outln!();
+    outln!(
         "expected drift of the plain fits with γ̇_max when the truth is the corrected reference (the paper's central finding):"
     );
     for d in fc::drift_summary(f) {
@@ -274,7 +274,7 @@ pub fn print_forecast(f: &Forecast) {
             continue;
         }
         let r = d.ratio();
-        println!(
+        outln!(
             "  {:<5} x_max {:<4} {:<8} γ̇_max {:.0e} → {:.0e}: drift {:+.3e}, error {:.2e}: {:.1}× — {}",
             d.observable.name(),
             d.x_max,
@@ -307,9 +307,9 @@ fn print_budget(t: &jamming::store::Table) -> anyhow::Result<()> {
         f("omega_z_err_corrected_p")?,
         f("omega_z_err_corrected_sigma")?,
     );
-    println!();
-    println!("budget (best window of the grid, Fisher):");
-    println!(
+    outln!();
+    outln!("budget (best window of the grid, Fisher):");
+    outln!(
         "{:<14} {:<26} {:>11} {:>11} {:>11} {:>11} {:>11} {:>11}",
         "family",
         "variant",
@@ -321,7 +321,7 @@ fn print_budget(t: &jamming::store::Table) -> anyhow::Result<()> {
         "ω/z corr σ"
     );
     for i in 0..fam.len() {
-        println!(
+        outln!(
             "{:<14} {:<26} {:>11.3} {:>11} {:>11} {:>11} {:>11} {:>11}",
             fam[i],
             var[i],
@@ -391,11 +391,11 @@ pub fn dry_run(global: &Global, config: &Config, throughput: f64) -> anyhow::Res
         17,
         throughput,
     )?;
-    println!();
+    outln!();
     print_forecast(&f);
     let dir = global.reports.join("forecast");
     write_tables(&f, &dir)?;
-    println!("forecast tables in {}", dir.display());
+    outln!("forecast tables in {}", dir.display());
     Ok(())
 }
 
@@ -411,13 +411,13 @@ pub fn run(global: &Global, args: Args) -> anyhow::Result<()> {
         cal = c;
         for ch in choices {
             match ch.window {
-                Some((g, x)) => println!(
+                Some((g, x)) => outln!(
                     "  reference {} {}: fitted θ of window (γ̇_max {g:e}, x_max {x}) from {}",
                     ch.model,
                     ch.observable.name(),
                     dir.display()
                 ),
-                None => println!(
+                None => outln!(
                     "  reference {} {}: no converged (resolved) fit in {}; Table I shape kept",
                     ch.model,
                     ch.observable.name(),
@@ -426,14 +426,14 @@ pub fn run(global: &Global, args: Args) -> anyhow::Result<()> {
             }
         }
     }
-    println!();
+    outln!();
     let store = Store::open(&global.store);
     let opts = Options {
         threads: threads(global),
         reports: global.reports.clone(),
     };
     let (throughput, basis) = Runner::new(&store, &config, opts, &Silent).throughput_basis();
-    println!("throughput: {throughput:.2e} particle-steps/core-s ({basis})");
+    outln!("throughput: {throughput:.2e} particle-steps/core-s ({basis})");
     let variant = Variant {
         strain_scale: args.scale_strain,
         drop_lowest: args.drop_lowest_gdot,
@@ -456,6 +456,6 @@ pub fn run(global: &Global, args: Args) -> anyhow::Result<()> {
         print_budget(&t)?;
         Store::export_table(&dir, &t)?;
     }
-    println!("forecast tables in {}", dir.display());
+    outln!("forecast tables in {}", dir.display());
     Ok(())
 }

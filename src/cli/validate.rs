@@ -206,7 +206,7 @@ pub fn run(_global: &Global, args: Args) -> anyhow::Result<()> {
     );
     atomic::write_atomic(&readme, text.as_bytes())
         .with_context(|| format!("cannot write {}", readme.display()))?;
-    println!(
+    outln!(
         "validate: {} runs in {:.0} s; tables and figure in {}",
         jobs.len(),
         t0.elapsed().as_secs_f64(),
