@@ -5,8 +5,13 @@
 use std::path::{Path, PathBuf};
 use std::process::Command;
 
-use jamming::report::figures::NAMES;
-use jamming::report::{ReportInput, render, synthetic, write_all};
+#[cfg(feature = "png-from-svg")]
+use jamming::report::figure::rasterise;
+use jamming::report::figure::{Axis, Figure, LegendAt, Panel, Pt, Series, legend_labels};
+use jamming::report::figures::{self, NAMES};
+use jamming::report::frame::Column;
+use jamming::report::style::mark;
+use jamming::report::{ReportInput, render, synthetic, verdict, write_all};
 
 /// Fraction of non-white pixels a PNG must have to count as "plot content".
 /// Axes, ticks and labels of one panel alone cover ~1 % of its pixels, and a
@@ -377,4 +382,347 @@ fn smoke_campaign_report_end_to_end() {
             "only {loaded} of {total} images loaded in Chromium"
         );
     }
+}
+
+fn figure<'a>(figs: &'a [Figure], name: &str) -> &'a Figure {
+    figs.iter()
+        .find(|f| f.name == name)
+        .unwrap_or_else(|| panic!("no figure {name}"))
+}
+
+/// x-range of the filled (result) points of a panel.
+fn filled_x_range(p: &Panel) -> (f64, f64) {
+    p.series
+        .iter()
+        .filter(|s| s.mark.filled)
+        .flat_map(|s| &s.points)
+        .fold((f64::INFINITY, f64::NEG_INFINITY), |(l, h), q| {
+            (l.min(q.x), h.max(q.x))
+        })
+}
+
+#[test]
+fn fit_curves_lie_within_their_windows() {
+    let figs = figures::all(&synthetic::campaign());
+    // p-s-scaled: the scaling function only over the window's |x| ≤ x_max
+    // (the dashed lines). Relative slack 1e-9: the curve's ends are data x.
+    let scaled = figure(&figs, "p-s-scaled");
+    for p in &scaled.panels {
+        let xmax = p.vlines.iter().map(|v| v.0.abs()).fold(0.0, f64::max);
+        assert!(xmax > 0.0, "{}: no window lines", p.title);
+        assert!(!p.lines.is_empty(), "{}: no fitted curve", p.title);
+        for l in &p.lines {
+            for &(x, _) in &l.points {
+                assert!(
+                    x.abs() <= xmax * (1.0 + 1e-9),
+                    "{}: curve at x = {x} outside |x| ≤ {xmax}",
+                    p.title
+                );
+            }
+        }
+    }
+    // I(φ), μ(φ): over the fitted points' φ, not beyond (and not to φ_J).
+    for name in ["I-vs-phi", "mu-vs-phi"] {
+        let p = &figure(&figs, name).panels[0];
+        let (lo, hi) = filled_x_range(p);
+        assert!(!p.lines.is_empty(), "{name}: no fit drawn");
+        for l in &p.lines {
+            for &(x, _) in &l.points {
+                assert!(
+                    x >= lo - 1e-12 && x <= hi + 1e-12,
+                    "{name}: curve at φ = {x} outside the fitted {lo}..{hi}"
+                );
+            }
+        }
+    }
+    let p = &figure(&figs, "sop-vs-gdot").panels[0];
+    let (lo, hi) = filled_x_range(p);
+    for &(x, _) in p.lines.iter().flat_map(|l| &l.points) {
+        assert!(
+            x >= lo * (1.0 - 1e-9) && x <= hi * (1.0 + 1e-9),
+            "μ(γ̇) fit at γ̇ = {x}"
+        );
+    }
+}
+
+#[test]
+fn implausible_and_inconsistent_fits_are_marked() {
+    let input = synthetic::campaign();
+    let t = &input.tables["fits_plain"];
+    let v = t.strs("verdict").expect("verdict");
+    let obs = t.strs("observable").expect("observable");
+    let not_ok_drawn = (0..v.len())
+        .filter(|&i| obs[i] == "p" && (v[i] == "implausible" || v[i] == "not_self_consistent"))
+        .count();
+    assert!(not_ok_drawn > 0, "the fixture must carry a non-ok fit");
+    let figs = figures::all(&input);
+    // Every window-scan panel of p shows exactly those fits, hollow.
+    let fp = figure(&figs, "fitparams");
+    let hollow = fp.panels[0]
+        .series
+        .iter()
+        .filter(|s| !s.mark.filled)
+        .map(|s| s.points.len())
+        .sum::<usize>();
+    assert_eq!(hollow, not_ok_drawn, "hollow points in fitparams (a)");
+    assert!(fp.panels[0].notes.iter().any(|n| n.contains("hollow")));
+    // No line joins across a failed window: three windows of one x_max,
+    // the middle one implausible, leave no joined series spanning it.
+    let mut three = input.clone();
+    let n3 = |v: Vec<f64>| Column::F64(v);
+    three.tables.insert(
+        "fits_plain".into(),
+        jamming::report::frame::Frame::new()
+            .with("observable", Column::Str(vec!["p".into(); 3]))
+            .with("gdot_max", n3(vec![1e-5, 1e-4, 1e-3]))
+            .with("x_max", n3(vec![0.4; 3]))
+            .with("chi2_dof", n3(vec![1.0, 1.1, 1.2]))
+            .with("phiJ", n3(vec![0.843, 0.842, 0.841]))
+            .with("phiJ_err", n3(vec![1e-4; 3]))
+            .with(
+                "verdict",
+                Column::Str(vec!["ok".into(), "implausible".into(), "ok".into()]),
+            ),
+    );
+    let figs3 = figures::all(&three);
+    let panel = &figure(&figs3, "fitparams").panels[0];
+    for s in panel.series.iter().filter(|s| s.connect) {
+        let lo = s.points.iter().map(|q| q.x).fold(f64::INFINITY, f64::min);
+        let hi = s.points.iter().map(|q| q.x).fold(0.0, f64::max);
+        assert!(
+            !(lo < 1.5e-5 && hi > 0.7e-3),
+            "a line joins across the failed window"
+        );
+        assert!(s.mark.filled);
+    }
+    assert_eq!(
+        panel
+            .series
+            .iter()
+            .filter(|s| !s.mark.filled)
+            .map(|s| s.points.len())
+            .sum::<usize>(),
+        1,
+        "the implausible window is drawn, hollow"
+    );
+    // With no ok plain fit of p, the collapse still shows the best window
+    // but marks its curve as not a result.
+    let mut bad = input.clone();
+    let f = bad.tables.get_mut("fits_plain").expect("fits_plain");
+    f.push("verdict", Column::Str(vec!["implausible".into(); v.len()]));
+    let figs = figures::all(&bad);
+    let p = &figure(&figs, "p-s-scaled").panels[0];
+    assert!(
+        p.notes
+            .iter()
+            .any(|n| n.contains("implausible") && n.contains("not a result")),
+        "{:?}",
+        p.notes
+    );
+    let l = p.lines.first().expect("a curve");
+    assert!(
+        l.label
+            .as_deref()
+            .is_some_and(|s| s.contains("implausible")),
+        "{:?}",
+        l.label
+    );
+    assert_ne!(
+        l.color,
+        plotters::style::RGBColor(200, 30, 30),
+        "not in the fit red"
+    );
+    // The state point that failed the drift test is hollow in p-s-raw.
+    let raw = figure(&figs, "p-s-raw");
+    assert!(
+        raw.panels[0]
+            .series
+            .iter()
+            .any(|s| !s.mark.filled && s.label.is_empty())
+    );
+    assert!(raw.caption.contains("Hollow markers"));
+}
+
+#[test]
+fn every_legend_entry_has_a_drawn_series() {
+    // A labelled series with nothing drawable (negative on a log axis) must
+    // not reach the legend; one with points must.
+    let mut p = Panel::new("(a)", Axis::lin("x"), Axis::log("y"));
+    p.legend = LegendAt::UpperLeft;
+    p.series.push(Series {
+        label: "drawn series".into(),
+        mark: mark(0),
+        points: vec![
+            Pt {
+                x: 1.0,
+                y: 1.0,
+                yerr: None,
+            },
+            Pt {
+                x: 2.0,
+                y: 3.0,
+                yerr: None,
+            },
+        ],
+        connect: true,
+    });
+    p.series.push(Series {
+        label: "ghost series".into(),
+        mark: mark(1),
+        points: vec![Pt {
+            x: 1.0,
+            y: -1.0,
+            yerr: None,
+        }],
+        connect: false,
+    });
+    assert_eq!(legend_labels(&p), ["drawn series"]);
+    let f = Figure {
+        name: "t".into(),
+        caption: String::new(),
+        columns: 1,
+        panels: vec![p],
+    };
+    let svg = f.to_svg().expect("svg");
+    assert!(svg.contains("drawn series"));
+    assert!(
+        !svg.contains("ghost series"),
+        "a legend entry without a drawn series"
+    );
+    // Every figure of the synthetic campaign: each legend label is drawn as
+    // text, and each label not in the legend (empty series) is not.
+    for f in figures::all(&synthetic::campaign()) {
+        let svg = f.to_svg().expect("svg");
+        for p in &f.panels {
+            if p.empty.is_some() {
+                continue;
+            }
+            let shown = legend_labels(p);
+            for s in p.series.iter().filter(|s| !s.label.is_empty()) {
+                let drawn = s.points.iter().any(|q| q.y.is_finite() && q.x.is_finite());
+                if !drawn {
+                    assert!(!shown.contains(&s.label), "{}: {}", f.name, s.label);
+                }
+            }
+            for l in &shown {
+                let first = l.split("_{").next().unwrap_or(l);
+                assert!(
+                    svg.contains(first),
+                    "{}: legend label {l:?} not in the SVG",
+                    f.name
+                );
+            }
+        }
+    }
+}
+
+/// Mean row of the dark pixels of a PNG (text is black on white).
+#[cfg(feature = "png-from-svg")]
+fn ink_centroid_y(png: &[u8]) -> f64 {
+    let img = image::load_from_memory(png).expect("png").to_rgb8();
+    let (mut sum, mut n) = (0.0, 0.0);
+    for (_, y, p) in img.enumerate_pixels() {
+        if p.0.iter().all(|&c| c < 128) {
+            sum += f64::from(y);
+            n += 1.0;
+        }
+    }
+    assert!(n > 0.0, "no text was rasterised");
+    sum / n
+}
+
+#[cfg(feature = "png-from-svg")]
+fn text_svg(content: &str) -> String {
+    format!(
+        "<svg width=\"120\" height=\"60\" viewBox=\"0 0 120 60\" xmlns=\"http://www.w3.org/2000/svg\">\
+         <rect width=\"120\" height=\"60\" fill=\"#FFFFFF\"/>\
+         <text x=\"20\" y=\"45\" font-family=\"sans-serif\" font-size=\"32\" fill=\"#000000\">{content}</text></svg>"
+    )
+}
+
+#[cfg(feature = "png-from-svg")]
+#[test]
+fn png_text_is_the_svg_text_rasterised() {
+    // The PNG is the SVG rasterised: same glyphs by construction.
+    let f = figures::all(&synthetic::campaign()).remove(0);
+    let svg = f.to_svg().expect("svg");
+    assert_eq!(rasterise(&svg).expect("raster"), f.to_png().expect("png"));
+    // A decimal point sits on the baseline, a middle dot half a digit up
+    // (the old bitmap path drew `0.81` as `0·81`): the ink of "." is lower
+    // (larger y) than that of "·" by several pixels at 32 px.
+    let period = ink_centroid_y(&rasterise(&text_svg(".")).expect("raster"));
+    let middot = ink_centroid_y(&rasterise(&text_svg("·")).expect("raster"));
+    assert!(
+        period > middot + 5.0,
+        "period at y = {period}, middle dot at y = {middot}"
+    );
+    // The embedded font is found with no system fonts: a word has ink.
+    assert!(ink(&rasterise(&text_svg("0.81")).expect("raster")) > 0.01);
+    // A superscript is raised: "x^{2}" puts the 2 higher than "x2".
+    let sup = jamming::report::figure::markup(&text_svg("x^{2}"));
+    assert!(sup.contains("<tspan") && sup.contains("dy="), "{sup}");
+    let raised = ink_centroid_y(&rasterise(&sup).expect("raster"));
+    let flat = ink_centroid_y(&rasterise(&text_svg("x2")).expect("raster"));
+    assert!(
+        raised < flat - 2.0,
+        "superscript centroid {raised} vs inline {flat}"
+    );
+}
+
+#[test]
+fn banner_and_table1_say_what_this_run_is() {
+    let input = synthetic::campaign();
+    let out = render(&input).expect("render");
+    let get = |name: &str| {
+        String::from_utf8(
+            out.iter()
+                .find(|o| o.path == Path::new(name))
+                .expect(name)
+                .bytes
+                .clone(),
+        )
+        .expect("utf8")
+    };
+    let (html, md) = (get("index.html"), get("report.md"));
+    let v = verdict::verdicts(&input);
+    let t1 = v
+        .iter()
+        .find(|v| v.analysis == "Table I")
+        .expect("Table I verdict");
+    assert_eq!(
+        t1.text,
+        "provisional — no window judged stable by the audit"
+    );
+    for page in [&html, &md] {
+        assert!(page.contains("What this run is"));
+        assert!(page.contains("provisional — no window judged stable by the audit"));
+        assert!(page.contains("Departures from the paper"));
+        assert!(
+            page.contains("Fit φ window 0.82–0.86 (paper: 0.838–0.846)"),
+            "φ window"
+        );
+        assert!(page.contains("N = 1024 (paper: 262144)"));
+        // Table I's own status and reason columns.
+        assert!(page.contains(">reason<") || page.contains("| reason |"));
+    }
+    assert!(html.find("What this run is") < html.find("Table I: critical parameters"));
+    assert!(
+        v.iter()
+            .any(|v| v.analysis == "plain fits" && v.text.contains("implausible"))
+    );
+}
+
+#[test]
+fn bitmap_labels_use_unicode_scripts_where_they_exist() {
+    use jamming::report::figure::unicode_scripts;
+    assert_eq!(unicode_scripts("τ_{e}⁻¹"), "τₑ⁻¹");
+    assert_eq!(unicode_scripts("γ̇_{max}"), "γ̇ₘₐₓ");
+    assert_eq!(
+        unicode_scripts("χ²_{dof}"),
+        "χ²_(dof)",
+        "no subscript d in Unicode"
+    );
+    assert_eq!(unicode_scripts("p/γ̇^{q}"), "p/γ̇^q");
+    assert_eq!(unicode_scripts("φ_{J}"), "φ_J");
+    assert_eq!(unicode_scripts("x^{2}"), "x²");
 }

@@ -3,6 +3,7 @@
 use std::path::PathBuf;
 
 use jamming::pipeline::{Options, Runner, Silent};
+use jamming::report::verdict::Verdict;
 use jamming::store::Store;
 
 use super::Global;
@@ -28,20 +29,36 @@ pub fn run(global: &Global, args: Args) -> anyhow::Result<()> {
     let plan = Runner::new(&store, &config, opts, &Silent)
         .plan()
         .map_err(classify)?;
-    let written = write(&store, &plan, &config, &global.reports)?;
+    let (written, verdicts) = write(&store, &plan, &config, &global.reports)?;
     println!("report: {} files in {}", written, global.reports.display());
+    print_verdicts(&verdicts);
     println!("open {}", global.reports.join("index.html").display());
     Ok(())
 }
 
 /// Reads the campaign's finished outputs and writes every report file;
-/// `jamming run` calls this after its last stage. Returns the file count.
+/// `jamming run` calls this after its last stage. Returns the file count
+/// and the report banner's verdicts, for the terminal.
 pub fn write(
     store: &Store,
     plan: &jamming::pipeline::Plan,
     config: &jamming::pipeline::config::Config,
     reports: &std::path::Path,
-) -> anyhow::Result<usize> {
+) -> anyhow::Result<(usize, Vec<Verdict>)> {
     let input = jamming::report::load::from_store(store, plan, config)?;
-    Ok(jamming::report::write_all(&input, reports)?.len())
+    let verdicts = jamming::report::verdict::verdicts(&input);
+    Ok((jamming::report::write_all(&input, reports)?.len(), verdicts))
+}
+
+/// The banner's verdicts, one line each, as the report shows them.
+pub fn print_verdicts(verdicts: &[Verdict]) {
+    println!("verdicts:");
+    for v in verdicts {
+        println!("  {}: {}", v.analysis, plain_math(&v.text));
+    }
+}
+
+/// The report's `_{…}`/`^{…}` markup removed for a terminal.
+fn plain_math(s: &str) -> String {
+    jamming::report::figure::plain(s)
 }

@@ -202,7 +202,7 @@ pub fn run(global: &Global, args: Args) -> anyhow::Result<()> {
     let done = Runner::new(&store, &config, runner.opts.clone(), &silent)
         .plan()
         .map_err(classify)?;
-    let files = super::report::write(&store, &done, &config, &global.reports)?;
+    let (files, verdicts) = super::report::write(&store, &done, &config, &global.reports)?;
     println!("report: {files} files in {}", global.reports.display());
     println!(
         "done: ran {}, reused {}, wall time {:.2} s; tables in {}",
@@ -211,5 +211,7 @@ pub fn run(global: &Global, args: Args) -> anyhow::Result<()> {
         summary.wall_s,
         global.reports.join("tables").display()
     );
+    super::report::print_verdicts(&verdicts);
+    println!("open {}", global.reports.join("index.html").display());
     Ok(())
 }

@@ -201,7 +201,8 @@ impl Figure {
         (PANEL_W * c, PANEL_H * r)
     }
 
-    /// The figure as an SVG document.
+    /// The figure as an SVG document. Labels may carry `_{…}` and `^{…}`
+    /// (sub- and superscripts); they become `<tspan>`s here (see [`markup`]).
     ///
     /// # Errors
     /// When plotters fails to lay out the drawing.
@@ -213,13 +214,27 @@ impl Figure {
             draw_figure(self, &root)?;
             root.present().map_err(|e| e.to_string())?;
         }
-        Ok(s)
+        Ok(markup(&s))
     }
 
-    /// The figure as PNG bytes.
+    /// The figure as PNG bytes: its SVG, rasterised. One text path for both
+    /// formats, so the PNG shows the SVG's shaped text (combining dots,
+    /// decimal points, sub- and superscripts) and not plotters' bitmap text,
+    /// which placed glyphs by their bounding boxes (`0·81`, `γ ̇`).
+    ///
+    /// # Errors
+    /// When the SVG cannot be drawn or rasterised.
+    #[cfg(feature = "png-from-svg")]
+    pub fn to_png(&self) -> Result<Vec<u8>, String> {
+        rasterise(&self.to_svg()?)
+    }
+
+    /// The figure as PNG bytes, drawn by plotters' bitmap backend (the
+    /// default build; `--features png-from-svg` rasterises the SVG instead).
     ///
     /// # Errors
     /// When plotters fails to draw or the PNG encoder fails.
+    #[cfg(not(feature = "png-from-svg"))]
     pub fn to_png(&self) -> Result<Vec<u8>, String> {
         register_fonts();
         let fig = self.for_raster();
@@ -232,15 +247,15 @@ impl Figure {
         }
         encode_png(&buf, w, h)
     }
-}
 
-impl Figure {
     /// The same figure with its text adapted to plotters' raster text, which
     /// places every glyph at its bounding box (ignoring side bearings): a
-    /// combining dot written after γ would land beside it, so for the PNG it
-    /// goes first and lands on γ's shoulder, where it reads as γ̇.
+    /// combining dot written after γ would land beside it, so it goes first
+    /// and lands on γ's shoulder; `_{…}`/`^{…}` become Unicode sub- and
+    /// superscripts where Unicode has them, else `_x`/`^x`.
+    #[cfg(not(feature = "png-from-svg"))]
     fn for_raster(&self) -> Figure {
-        let t = |s: &str| s.replace("γ\u{307}", "\u{307}γ");
+        let t = |s: &str| unicode_scripts(s).replace("γ\u{307}", "\u{307}γ");
         let mut f = self.clone();
         for p in &mut f.panels {
             p.title = t(&p.title);
@@ -259,6 +274,234 @@ impl Figure {
         }
         f
     }
+}
+
+/// `_{…}` and `^{…}` as Unicode sub-/superscript characters when every
+/// character of the group has one, else as `_x` / `^x` (`_(…)` for longer
+/// groups), for text paths without markup (the bitmap PNGs, a terminal).
+#[must_use]
+pub fn unicode_scripts(s: &str) -> String {
+    const SUP: [(char, char); 16] = [
+        ('0', '⁰'),
+        ('1', '¹'),
+        ('2', '²'),
+        ('3', '³'),
+        ('4', '⁴'),
+        ('5', '⁵'),
+        ('6', '⁶'),
+        ('7', '⁷'),
+        ('8', '⁸'),
+        ('9', '⁹'),
+        ('-', '⁻'),
+        ('−', '⁻'),
+        ('+', '⁺'),
+        ('n', 'ⁿ'),
+        ('i', 'ⁱ'),
+        ('q', '𐞥'),
+    ];
+    const SUB: [(char, char); 20] = [
+        ('0', '₀'),
+        ('1', '₁'),
+        ('2', '₂'),
+        ('3', '₃'),
+        ('4', '₄'),
+        ('5', '₅'),
+        ('6', '₆'),
+        ('7', '₇'),
+        ('8', '₈'),
+        ('9', '₉'),
+        ('a', 'ₐ'),
+        ('e', 'ₑ'),
+        ('m', 'ₘ'),
+        ('x', 'ₓ'),
+        ('n', 'ₙ'),
+        ('p', 'ₚ'),
+        ('s', 'ₛ'),
+        ('o', 'ₒ'),
+        ('i', 'ᵢ'),
+        ('j', 'ⱼ'),
+    ];
+    let mut out = String::with_capacity(s.len());
+    let mut chars = s.chars().peekable();
+    while let Some(c) = chars.next() {
+        if (c == '_' || c == '^') && chars.peek() == Some(&'{') {
+            chars.next();
+            let mut group = String::new();
+            let mut depth = 1;
+            for g in chars.by_ref() {
+                match g {
+                    '{' => depth += 1,
+                    '}' => depth -= 1,
+                    _ => {}
+                }
+                if depth == 0 {
+                    break;
+                }
+                group.push(g);
+            }
+            let table: &[(char, char)] = if c == '^' { &SUP } else { &SUB };
+            let mapped: Option<String> = group
+                .chars()
+                .map(|g| table.iter().find(|(a, _)| *a == g).map(|(_, b)| *b))
+                .collect();
+            // 𐞥 (superscript q) is missing from DejaVu: spell it out.
+            match mapped.filter(|m| !m.contains('𐞥')) {
+                Some(m) => out.push_str(&m),
+                None if group.chars().count() == 1 => {
+                    out.push(c);
+                    out.push_str(&group);
+                }
+                None => {
+                    out.push(c);
+                    out.push('(');
+                    out.push_str(&group);
+                    out.push(')');
+                }
+            }
+        } else {
+            out.push(c);
+        }
+    }
+    out
+}
+
+/// Relative size and baseline offsets (in units of the font size) of sub-
+/// and superscripts, about those of TeX's script style.
+const SCRIPT_SIZE: f64 = 0.72;
+const SUP_RISE: f64 = 0.38;
+const SUB_DROP: f64 = 0.22;
+
+/// Rewrites each `<text>` whose content carries `_{…}` or `^{…}` into
+/// `<tspan>`s with a smaller font and a shifted baseline (`dy`, which
+/// Chromium, Firefox and resvg all honour, unlike `baseline-shift`).
+#[must_use]
+pub fn markup(svg: &str) -> String {
+    let mut out = String::with_capacity(svg.len() + svg.len() / 16);
+    let mut rest = svg;
+    while let Some(start) = rest.find("<text") {
+        let Some(open_end) = rest[start..].find('>').map(|i| start + i + 1) else {
+            break;
+        };
+        let Some(close) = rest[open_end..].find("</text>").map(|i| open_end + i) else {
+            break;
+        };
+        out.push_str(&rest[..open_end]);
+        let content = &rest[open_end..close];
+        if content.contains("_{") || content.contains("^{") {
+            let size = attr(&rest[start..open_end], "font-size")
+                .and_then(|v| v.parse::<f64>().ok())
+                .unwrap_or(12.0);
+            out.push_str(&scripts(content, size));
+        } else {
+            out.push_str(content);
+        }
+        rest = &rest[close..];
+    }
+    out.push_str(rest);
+    out
+}
+
+fn attr<'a>(tag: &'a str, name: &str) -> Option<&'a str> {
+    let key = format!(" {name}=\"");
+    let i = tag.find(&key)? + key.len();
+    let j = tag[i..].find('"')?;
+    Some(&tag[i..i + j])
+}
+
+/// The runs of one text's content as `<tspan>`s: (offset, script) per run,
+/// `dy` moving from the previous run's baseline to this one's.
+fn scripts(content: &str, size: f64) -> String {
+    let mut runs: Vec<(f64, bool, String)> = vec![(0.0, false, String::new())];
+    let mut chars = content.chars().peekable();
+    while let Some(c) = chars.next() {
+        if (c == '_' || c == '^') && chars.peek() == Some(&'{') {
+            chars.next();
+            let mut group = String::new();
+            let mut depth = 1;
+            for g in chars.by_ref() {
+                match g {
+                    '{' => depth += 1,
+                    '}' => depth -= 1,
+                    _ => {}
+                }
+                if depth == 0 {
+                    break;
+                }
+                group.push(g);
+            }
+            let off = if c == '^' { -SUP_RISE } else { SUB_DROP };
+            runs.push((off, true, group));
+            runs.push((0.0, false, String::new()));
+        } else if let Some(r) = runs.last_mut() {
+            r.2.push(c);
+        }
+    }
+    let mut s = String::new();
+    let mut at = 0.0;
+    for (off, script, text) in runs.into_iter().filter(|r| !r.2.is_empty()) {
+        let dy = (off - at) * size;
+        at = off;
+        s.push_str("<tspan");
+        if dy.abs() > 1e-9 {
+            s.push_str(&format!(" dy=\"{dy:.2}\""));
+        }
+        if script {
+            s.push_str(&format!(" font-size=\"{:.2}\"", size * SCRIPT_SIZE));
+        }
+        s.push('>');
+        s.push_str(&text);
+        s.push_str("</tspan>");
+    }
+    s
+}
+
+/// The label with its markup removed (`φ_{J}` → `φJ`), for measuring and
+/// for plain-text uses.
+#[must_use]
+pub fn plain(label: &str) -> String {
+    label.replace("_{", "").replace("^{", "").replace('}', "")
+}
+
+/// Rasterises an SVG written by [`Figure::to_svg`] with the embedded DejaVu
+/// faces as the only fonts (`sans-serif` → DejaVu Sans), on white.
+///
+/// # Errors
+/// When the SVG does not parse or has no area.
+#[cfg(feature = "png-from-svg")]
+pub fn rasterise(svg: &str) -> Result<Vec<u8>, String> {
+    use resvg::{tiny_skia, usvg};
+    static FONTS: std::sync::OnceLock<std::sync::Arc<usvg::fontdb::Database>> =
+        std::sync::OnceLock::new();
+    let fonts = FONTS.get_or_init(|| {
+        let mut db = usvg::fontdb::Database::new();
+        for face in [
+            dejavu::sans::regular(),
+            dejavu::sans::bold(),
+            dejavu::sans::oblique(),
+        ] {
+            db.load_font_data(face.to_vec());
+        }
+        db.set_sans_serif_family("DejaVu Sans");
+        std::sync::Arc::new(db)
+    });
+    let opt = usvg::Options {
+        font_family: "DejaVu Sans".into(),
+        fontdb: fonts.clone(),
+        ..usvg::Options::default()
+    };
+    let tree = usvg::Tree::from_str(svg, &opt).map_err(err)?;
+    let size = tree.size().to_int_size();
+    let (w, h) = (size.width(), size.height());
+    let mut pix = tiny_skia::Pixmap::new(w, h).ok_or_else(|| "figure has no area".to_string())?;
+    pix.fill(tiny_skia::Color::WHITE);
+    resvg::render(&tree, tiny_skia::Transform::default(), &mut pix.as_mut());
+    // Opaque (white underneath), so premultiplied RGBA is plain RGB.
+    let rgb: Vec<u8> = pix
+        .data()
+        .chunks_exact(4)
+        .flat_map(|p| [p[0], p[1], p[2]])
+        .collect();
+    encode_png(&rgb, w, h)
 }
 
 /// Encodes an RGB8 buffer; the encoder has no timestamps, so equal pixels give
@@ -328,6 +571,10 @@ fn log_ticks(lo: f64, hi: f64) -> Vec<(f64, bool, Option<String>)> {
     // At most ~8 decade labels, minor ticks only on axes under 12 decades.
     #[allow(clippy::cast_possible_truncation)]
     let every = ((span / 8.0).ceil() as i32).max(1);
+    // One style per axis: plain decimals when the whole axis lies in
+    // [10⁻², 10³] (0.1, 0.2, 1, 2), else 10ᵏ and m×10ᵏ throughout.
+    let plain_axis = lo >= -2.0 - 1e-9 && hi <= 3.0 + 1e-9;
+    let fmt = |value: f64| if plain_axis { short(value) } else { sci(value) };
     for k in k0..=k1 {
         for m in 1..=9u8 {
             if m > 1 && span >= 12.0 {
@@ -339,9 +586,9 @@ fn log_ticks(lo: f64, hi: f64) -> Vec<(f64, bool, Option<String>)> {
             }
             let value = f64::from(m) * 10f64.powi(k);
             let label = if m == 1 {
-                (k.rem_euclid(every) == 0).then(|| pow10(f64::from(k)))
+                (k.rem_euclid(every) == 0).then(|| fmt(value))
             } else if (span < 2.2 && (m == 2 || m == 5)) || span < 0.7 {
-                Some(short(value))
+                Some(fmt(value))
             } else {
                 None
             };
@@ -365,7 +612,12 @@ fn log_label(v: f64, span: f64) -> String {
     #[allow(clippy::cast_possible_truncation)]
     let mag = x.log10().floor() as i32;
     let unit = 10f64.powi(mag - 1);
-    short((x / unit).round() * unit)
+    let r = (x / unit).round() * unit;
+    if (1e-2..=1e3).contains(&r) {
+        short(r)
+    } else {
+        sci(r)
+    }
 }
 
 fn pow10(k: f64) -> String {
@@ -396,18 +648,49 @@ fn snap(v: f64, span: f64) -> f64 {
     if v.abs() < 1e-9 * span.abs() { 0.0 } else { v }
 }
 
-/// Short tick label for a linear value.
+/// Short tick label for a linear value: decimals in [10⁻³, 10⁴), else
+/// `m×10ᵏ` (never `5e-5`), and a real minus sign.
 fn short(v: f64) -> String {
     let a = v.abs();
     if a == 0.0 {
         "0".into()
     } else if !(1e-3..1e4).contains(&a) {
-        let s = format!("{v:.1e}");
-        s.replace(".0e", "e")
+        sci(v)
     } else {
         let s = format!("{v:.4}");
-        s.trim_end_matches('0').trim_end_matches('.').to_string()
+        s.trim_end_matches('0')
+            .trim_end_matches('.')
+            .replace('-', "\u{2212}")
     }
+}
+
+/// `m×10ᵏ` with up to two significant digits in m, `10ᵏ` when m = 1: the
+/// paper's tick style.
+#[must_use]
+pub fn sci(v: f64) -> String {
+    if v == 0.0 || !v.is_finite() {
+        return short_plain(v);
+    }
+    #[allow(clippy::cast_possible_truncation)]
+    let mut k = v.abs().log10().floor() as i32;
+    let mut m = (v.abs() / 10f64.powi(k) * 10.0).round() / 10.0;
+    if m >= 10.0 {
+        m /= 10.0;
+        k += 1;
+    }
+    let sign = if v < 0.0 { "\u{2212}" } else { "" };
+    let p = pow10(f64::from(k));
+    if (m - 1.0).abs() < 1e-9 {
+        format!("{sign}{p}")
+    } else {
+        let ms = format!("{m:.1}");
+        let ms = ms.trim_end_matches('0').trim_end_matches('.');
+        format!("{sign}{ms}×{p}")
+    }
+}
+
+fn short_plain(v: f64) -> String {
+    if v == 0.0 { "0".into() } else { format!("{v}") }
 }
 
 /// A marker: a filled (or white) polygon with a coloured outline, drawn in
@@ -482,7 +765,13 @@ where
         BLACK.stroke_width(1),
     ))
     .map_err(err)?;
-    let msg = format!("no data: {reason}");
+    // A panel with one fit or none states it; "no data" is for data that
+    // are missing.
+    let msg = if reason.starts_with("only one") || reason.starts_with("none of") {
+        reason.to_string()
+    } else {
+        format!("no data: {reason}")
+    };
     // Wrap the reason so it fits the frame.
     let max_chars = usize::try_from((w - 100) / 9).unwrap_or(20).max(10);
     let mut lines = vec![String::new()];
@@ -580,9 +869,44 @@ where
     let (x0, x1) = fixed(xa)
         .or_else(|| padded(&xs, xa.log))
         .unwrap_or((0.0, 1.0));
-    let (y0, y1) = fixed(ya)
+    let (y0, mut y1) = fixed(ya)
         .or_else(|| padded(&ys, ya.log))
         .unwrap_or((0.0, 1.0));
+    // Legend and notes go to the corners with the fewest data; when every
+    // corner they could take holds data, the y axis grows headroom for them.
+    let obstacles = obstacles(panel);
+    let (aw, ah) = area.dim_in_pixel();
+    let title_h = if panel.title.is_empty() { 10.0 } else { 34.0 };
+    let plot_px = (
+        (f64::from(aw) - 74.0 - 28.0).max(50.0),
+        (f64::from(ah) - 48.0 - 10.0 - title_h).max(50.0),
+    );
+    let legend_box = legend_entries(panel).map(|(n, chars)| {
+        #[allow(clippy::cast_precision_loss)]
+        let (n, chars) = (n as f64, chars as f64);
+        (36.0 + 7.0 * chars, 10.0 + 17.0 * n)
+    });
+    let notes_box = (!panel.notes.is_empty()).then(|| {
+        let widest = panel
+            .notes
+            .iter()
+            .map(|n| plain(n).chars().count())
+            .max()
+            .unwrap_or(0);
+        #[allow(clippy::cast_precision_loss)]
+        let (w, n) = (widest as f64, panel.notes.len() as f64);
+        (7.6 * w + 12.0, 8.0 + 17.0 * n)
+    });
+    let place = Placement::choose(
+        &obstacles,
+        (x0, x1),
+        (y0, y1),
+        plot_px,
+        legend_box,
+        notes_box,
+        ya.range.is_none(),
+    );
+    y1 = y0 + (y1 - y0) * place.y_stretch;
     let (xspan, yspan) = (x1 - x0, y1 - y0);
 
     let mut chart = ChartBuilder::on(area)
@@ -717,48 +1041,216 @@ where
         let ann = chart
             .draw_series(pts.iter().map(|&(x, y, _)| marker_at((x, y), mark)))
             .map_err(err)?;
-        if panel.legend != LegendAt::None && !s.label.is_empty() {
+        if panel.legend != LegendAt::None && !s.label.is_empty() && !pts.is_empty() {
             ann.label(s.label.clone())
                 .legend(move |c| marker_at(c, mark));
         }
     }
-    let has_labels = panel.legend != LegendAt::None
-        && (panel.series.iter().any(|s| !s.label.is_empty())
-            || panel.lines.iter().any(|l| l.label.is_some()));
-    if has_labels {
-        let pos = match panel.legend {
-            LegendAt::UpperRight => SeriesLabelPosition::UpperRight,
-            LegendAt::LowerLeft => SeriesLabelPosition::LowerLeft,
-            LegendAt::LowerRight => SeriesLabelPosition::LowerRight,
-            _ => SeriesLabelPosition::UpperLeft,
-        };
+    if let Some(corner) = place.legend {
         chart
             .configure_series_labels()
-            .position(pos)
-            .background_style(WHITE.mix(0.85))
+            .position(corner.series_pos())
+            .background_style(WHITE.mix(0.9))
             .border_style(BLACK)
             .label_font(text(12))
             .draw()
             .map_err(err)?;
     }
-    if !panel.notes.is_empty() {
+    if let (Some(corner), Some((bw, bh))) = (place.notes, notes_box) {
         let plot = chart.plotting_area().strip_coord_spec();
-        let (w, _) = plot.dim_in_pixel();
-        let w = i32::try_from(w).unwrap_or(0);
-        let widest = panel
-            .notes
-            .iter()
-            .map(|n| n.chars().count())
-            .max()
-            .unwrap_or(0);
-        let x = (w - 8 * i32::try_from(widest).unwrap_or(0) - 8).max(4);
+        let (w, h) = plot.dim_in_pixel();
+        let (w, h) = (i32::try_from(w).unwrap_or(0), i32::try_from(h).unwrap_or(0));
+        #[allow(clippy::cast_possible_truncation)]
+        let (bw, bh) = (bw as i32, bh as i32);
+        let x = if corner.right() { (w - bw).max(4) } else { 6 };
+        let y = if corner.top() { 4 } else { (h - bh).max(4) };
+        plot.draw(&Rectangle::new(
+            [(x - 4, y), (x + bw - 6, y + bh - 2)],
+            WHITE.mix(0.9).filled(),
+        ))
+        .map_err(err)?;
         for (i, n) in panel.notes.iter().enumerate() {
-            let y = 6 + 17 * i32::try_from(i).unwrap_or(0);
-            plot.draw(&Text::new(n.clone(), (x, y), text(13)))
+            let yy = y + 4 + 17 * i32::try_from(i).unwrap_or(0);
+            plot.draw(&Text::new(n.clone(), (x, yy), text(13)))
                 .map_err(err)?;
         }
     }
     Ok(())
+}
+
+/// A corner of the plotting area.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum Corner {
+    UpperLeft,
+    UpperRight,
+    LowerLeft,
+    LowerRight,
+}
+
+impl Corner {
+    const ALL: [Corner; 4] = [
+        Corner::UpperRight,
+        Corner::UpperLeft,
+        Corner::LowerLeft,
+        Corner::LowerRight,
+    ];
+    fn right(self) -> bool {
+        matches!(self, Corner::UpperRight | Corner::LowerRight)
+    }
+    fn top(self) -> bool {
+        matches!(self, Corner::UpperLeft | Corner::UpperRight)
+    }
+    fn series_pos(self) -> SeriesLabelPosition {
+        match self {
+            Corner::UpperLeft => SeriesLabelPosition::UpperLeft,
+            Corner::UpperRight => SeriesLabelPosition::UpperRight,
+            Corner::LowerLeft => SeriesLabelPosition::LowerLeft,
+            Corner::LowerRight => SeriesLabelPosition::LowerRight,
+        }
+    }
+}
+
+/// Where a panel's legend and notes go, and how much the y range grows
+/// (a factor on its span, 1 = not at all) to keep them off the data.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct Placement {
+    pub legend: Option<Corner>,
+    pub notes: Option<Corner>,
+    pub y_stretch: f64,
+}
+
+impl Placement {
+    /// `pts` in transformed data space; boxes in pixels of a plot of
+    /// `plot_px`. Each box takes the free corner holding fewest points;
+    /// when a box would cover any point, both go to the top and the y span
+    /// grows until the data stay below the taller box (if `may_stretch`).
+    #[must_use]
+    pub fn choose(
+        pts: &[(f64, f64)],
+        (x0, x1): (f64, f64),
+        (y0, y1): (f64, f64),
+        plot_px: (f64, f64),
+        legend: Option<(f64, f64)>,
+        notes: Option<(f64, f64)>,
+        may_stretch: bool,
+    ) -> Placement {
+        let frac: Vec<(f64, f64)> = pts
+            .iter()
+            .map(|&(x, y)| ((x - x0) / (x1 - x0), (y - y0) / (y1 - y0)))
+            .filter(|(fx, fy)| (0.0..=1.0).contains(fx) && (0.0..=1.0).contains(fy))
+            .collect();
+        let inside = |c: Corner, (bw, bh): (f64, f64), stretch: f64| {
+            let (fw, fh) = (bw / plot_px.0, bh / plot_px.1);
+            frac.iter()
+                .filter(|&&(fx, fy)| {
+                    let fy = fy / stretch;
+                    let inx = if c.right() { fx >= 1.0 - fw } else { fx <= fw };
+                    let iny = if c.top() { fy >= 1.0 - fh } else { fy <= fh };
+                    inx && iny
+                })
+                .count()
+        };
+        let best = |b: (f64, f64), taken: Option<Corner>, top_only: bool, stretch: f64| {
+            Corner::ALL
+                .into_iter()
+                .filter(|&c| Some(c) != taken && (!top_only || c.top()))
+                .min_by_key(|&c| inside(c, b, stretch))
+                .map(|c| (c, inside(c, b, stretch)))
+        };
+        let l = legend.and_then(|b| best(b, None, false, 1.0));
+        let n = notes.and_then(|b| best(b, l.map(|x| x.0), false, 1.0));
+        let clash = l.is_some_and(|x| x.1 > 0) || n.is_some_and(|x| x.1 > 0);
+        if !clash || !may_stretch {
+            return Placement {
+                legend: l.map(|x| x.0),
+                notes: n.map(|x| x.0),
+                y_stretch: 1.0,
+            };
+        }
+        // Headroom: the data keep the bottom (1 − h) of the new span, h the
+        // taller box's share of the plot (capped so data keep 40 %).
+        let h = [legend, notes]
+            .iter()
+            .flatten()
+            .map(|b| (b.1 + 6.0) / plot_px.1)
+            .fold(0.0, f64::max)
+            .min(0.6);
+        let stretch = 1.0 / (1.0 - h);
+        let l = legend.and_then(|b| best(b, None, true, stretch));
+        let n = notes.and_then(|b| best(b, l.map(|x| x.0), true, stretch));
+        Placement {
+            legend: l.map(|x| x.0),
+            notes: n.map(|x| x.0),
+            y_stretch: stretch,
+        }
+    }
+}
+
+/// Every drawn point and curve vertex, in transformed data space.
+fn obstacles(panel: &Panel) -> Vec<(f64, f64)> {
+    let (xa, ya) = (&panel.x, &panel.y);
+    let mut v: Vec<(f64, f64)> = panel
+        .series
+        .iter()
+        .flat_map(|s| &s.points)
+        .filter_map(|p| Some((xa.tr(p.x)?, ya.tr(p.y)?)))
+        .collect();
+    v.extend(
+        panel
+            .lines
+            .iter()
+            .flat_map(|l| &l.points)
+            .filter_map(|&(x, y)| Some((xa.tr(x)?, ya.tr(y)?))),
+    );
+    v
+}
+
+/// The legend's entries (count, widest label in characters): labelled
+/// series with a drawable point and labelled curves with a drawable
+/// segment; `None` when the panel has no legend or nothing to list.
+#[must_use]
+pub fn legend_entries(panel: &Panel) -> Option<(usize, usize)> {
+    if panel.legend == LegendAt::None {
+        return None;
+    }
+    let labels = legend_labels(panel);
+    let widest = labels.iter().map(|l| plain(l).chars().count()).max()?;
+    Some((labels.len(), widest))
+}
+
+/// The labels the legend shows, in order: only series and curves that are
+/// drawn (a legend lists nothing that is not on the plot).
+#[must_use]
+pub fn legend_labels(panel: &Panel) -> Vec<String> {
+    if panel.legend == LegendAt::None {
+        return Vec::new();
+    }
+    let (xa, ya) = (&panel.x, &panel.y);
+    let mut out: Vec<String> = panel
+        .lines
+        .iter()
+        .filter(|l| {
+            l.points
+                .iter()
+                .filter(|&&(x, y)| xa.tr(x).is_some() && ya.tr(y).is_some())
+                .count()
+                >= 2
+        })
+        .filter_map(|l| l.label.clone())
+        .collect();
+    out.extend(
+        panel
+            .series
+            .iter()
+            .filter(|s| !s.label.is_empty())
+            .filter(|s| {
+                s.points
+                    .iter()
+                    .any(|p| xa.tr(p.x).is_some() && ya.tr(p.y).is_some())
+            })
+            .map(|s| s.label.clone()),
+    );
+    out
 }
 
 #[cfg(test)]
@@ -850,7 +1342,24 @@ mod tests {
         let labels: Vec<&str> = t.iter().filter_map(|(_, _, l)| l.as_deref()).collect();
         assert_eq!(
             labels,
-            ["10⁻⁶", "2e-6", "5e-6", "10⁻⁵", "2e-5", "5e-5", "10⁻⁴"]
+            [
+                "10⁻⁶",
+                "2×10⁻⁶",
+                "5×10⁻⁶",
+                "10⁻⁵",
+                "2×10⁻⁵",
+                "5×10⁻⁵",
+                "10⁻⁴"
+            ]
+        );
+        let mid: Vec<String> = log_ticks(-1.0, 0.5)
+            .into_iter()
+            .filter_map(|(_, _, l)| l)
+            .collect();
+        assert_eq!(
+            mid,
+            ["0.1", "0.2", "0.5", "1", "2"],
+            "plain on a [0.1, 3] axis"
         );
         assert_eq!(
             t.len(),
@@ -864,6 +1373,10 @@ mod tests {
                 .all(|(_, major, _)| *major)
         );
         assert_eq!(short(0.8433), "0.8433");
-        assert_eq!(short(5e-6), "5e-6");
+        assert_eq!(short(5e-6), "5×10⁻⁶");
+        assert_eq!(short(-0.25), "−0.25", "a real minus sign");
+        assert_eq!(sci(1e-4), "10⁻⁴");
+        assert_eq!(sci(2.5e-5), "2.5×10⁻⁵");
+        assert_eq!(sci(9.96e-5), "10⁻⁴", "rounding carries into the exponent");
     }
 }

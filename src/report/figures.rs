@@ -13,9 +13,10 @@
 use std::collections::BTreeMap;
 
 use super::figure::{Axis, Dash, Figure, LegendAt, Line, Panel, Pt, Series};
+use super::figure::{plain, sci};
 use super::frame::{Frame, fmt_num};
 use super::input::ReportInput;
-use super::style::{Ladder, mark, same};
+use super::style::{Ladder, hollow, phi_color, ramp_mark, same};
 use plotters::style::RGBColor;
 
 /// The paper's values (Table I, Bagnoldian), used where this run has none,
@@ -52,8 +53,16 @@ pub const NAMES: [&str; 21] = [
 ];
 
 const GD: &str = "γ̇";
+/// Axis labels with their units (crates/sim/src/units.rs: lengths d_s,
+/// times τ_e, stresses k_e/d_s² in 2D).
+const GD_AXIS: &str = "γ̇ [τ_{e}⁻¹]";
+const GDMAX_AXIS: &str = "γ̇_{max} [τ_{e}⁻¹]";
+const STRESS_UNIT: &str = " [k_{e}/d_{s}²]";
+const BAGNOLD_UNIT: &str = " [m_{s}/d_{s}²]";
 const BLACK: RGBColor = RGBColor(0, 0, 0);
 const FIT_RED: RGBColor = RGBColor(200, 30, 30);
+/// Fits and points that are shown but are not results.
+const GREY: RGBColor = RGBColor(130, 130, 130);
 
 /// One state point of `averages`.
 #[derive(Debug, Clone, Copy)]
@@ -67,6 +76,10 @@ struct Avg {
     sigma_err: f64,
     mu: f64,
     mu_err: f64,
+    /// Passed the steady-state drift test (`steady`, issue 10) and found an
+    /// error plateau in blocking (`plateau`); either column may be absent
+    /// (an import), which counts as passed.
+    steady: bool,
 }
 
 impl Avg {
@@ -143,6 +156,8 @@ fn read_avgs(f: &Frame) -> Result<Vec<Avg>, String> {
     let n = col(f, "N").unwrap_or_else(|| vec![f64::NAN; phi.len()]);
     let mu = col(f, "mu");
     let mue = col(f, "mu_err");
+    let steady = f.bools("steady").unwrap_or_else(|| vec![true; phi.len()]);
+    let plateau = f.bools("plateau").unwrap_or_else(|| vec![true; phi.len()]);
     Ok((0..phi.len())
         .map(|i| {
             // μ = σ/p comes from the averages stage (jackknife); only if a
@@ -167,6 +182,7 @@ fn read_avgs(f: &Frame) -> Result<Vec<Avg>, String> {
                 sigma_err: se[i],
                 mu: m,
                 mu_err: me,
+                steady: steady[i] && plateau[i],
             }
         })
         .collect())
@@ -292,25 +308,42 @@ impl<'a> Ctx<'a> {
         })
     }
 
-    /// One series per γ̇ (largest first), points sorted by x.
+    /// One series per γ̇ (largest first), points sorted by x; state points
+    /// that failed the steady-state or plateau check go into a second,
+    /// hollow, unlabelled and unjoined series of the same colour.
     fn by_gdot_xy(&self, rows: &[Avg], pt: impl Fn(&Avg) -> Pt) -> Vec<Series> {
-        self.gdots
-            .values()
-            .iter()
-            .filter_map(|&g| {
-                let mut pts: Vec<Pt> = rows.iter().filter(|a| same(a.gdot, g)).map(&pt).collect();
+        let mut out = Vec::new();
+        for &g in self.gdots.values() {
+            for steady in [true, false] {
+                let mut pts: Vec<Pt> = rows
+                    .iter()
+                    .filter(|a| same(a.gdot, g) && a.steady == steady)
+                    .map(&pt)
+                    .collect();
                 if pts.is_empty() {
-                    return None;
+                    continue;
                 }
                 pts.sort_by(|a, b| a.x.total_cmp(&b.x));
-                Some(Series {
-                    label: format!("{GD} = {}", short_g(g)),
-                    mark: self.gdots.mark(g),
+                let m = self.gdots.mark(g);
+                out.push(Series {
+                    label: if steady {
+                        format!("{GD} = {}", short_g(g))
+                    } else {
+                        String::new()
+                    },
+                    mark: if steady { m } else { hollow(m) },
                     points: pts,
-                    connect: true,
-                })
-            })
-            .collect()
+                    connect: steady,
+                });
+            }
+        }
+        out
+    }
+
+    /// State points drawn hollow (not steady or no error plateau), for the
+    /// panel's note and the caption.
+    fn n_unsteady(&self) -> usize {
+        self.avgs.iter().filter(|a| !a.steady).count()
     }
 
     fn no_avgs(&self) -> Option<String> {
@@ -320,13 +353,9 @@ impl<'a> Ctx<'a> {
     }
 }
 
+/// A γ̇ (or other small number) as the paper writes it: 10⁻⁵, 5×10⁻⁶.
 fn short_g(g: f64) -> String {
-    let s = format!("{g:.0e}");
-    if (s.parse::<f64>().unwrap_or(f64::NAN) - g).abs() <= 1e-9 * g.abs() {
-        s
-    } else {
-        format!("{g:.2e}")
-    }
+    sci(g)
 }
 
 /// `value ± error` with the error to two significant digits and the value to
@@ -433,12 +462,12 @@ fn fig(name: &str, caption: String, columns: usize, panels: Vec<Panel>) -> Figur
 }
 
 fn params(c: &Ctx) -> Figure {
-    let mut p = Panel::new("", Axis::lin("φ"), Axis::log(GD));
+    let mut p = Panel::new("", Axis::lin("φ"), Axis::log(GD_AXIS));
     let cr = &c.crit;
     let caption = format!(
         "Control parameter phase space (φ, {GD}){}. Data points indicate the state points simulated; points with the same \
          shape and colour are at a common {GD} (this key holds in every figure). Dotted curves: contours of constant \
-         |x| = |δφ|/{GD}^(1/zν) = 0.2, 0.4. Dashed line: φ_J (x = 0). φ_J = {} and 1/zν = {} from {}.",
+         |x| = |δφ|/{GD}^{{1/zν}} = 0.2, 0.4 (Eq. (11)). Dashed line: φ_{{J}} (x = 0). φ_{{J}} = {} and 1/zν = {} from {}.",
         c.n_label(),
         fmt_num(cr.phi_j),
         fmt_num(cr.inv_znu),
@@ -503,16 +532,25 @@ fn raw(c: &Ctx, name: &str) -> Figure {
     let bagnold = name == "Bp-Bs";
     let caption = if bagnold {
         format!(
-            "Bagnold coefficients (a) B_p ≡ p/{GD}² and (b) B_σ ≡ σ/{GD}² vs packing fraction φ at different {GD}{}; \
-             {GD} increases from top to bottom below φ_J, where the curves collapse in the hard-core limit. Dashed line: φ_J = {} ({}).",
+            "Bagnold coefficients (a) B_{{p}} ≡ p/{GD}² and (b) B_{{σ}} ≡ σ/{GD}² vs packing fraction φ at different {GD}{}; \
+             {GD} increases from top to bottom. In the hard-core limit (φ < φ_{{J}}, {GD} → 0) the curves collapse onto \
+             a γ̇-independent B_{{p}}(φ); {} Dashed line: φ_{{J}} = {} ({}).",
             c.n_label(),
+            match hardcore_verdict(c.input) {
+                Some(v) => format!("in this campaign: {v}."),
+                None if c.input.table("hardcore_points").is_some() => {
+                    "the points this campaign finds on a B_{p} plateau are those of Fig. I-vs-phi."
+                        .to_string()
+                }
+                None => "this campaign has no hard-core analysis.".to_string(),
+            },
             fmt_num(c.crit.phi_j),
             c.crit.source
         )
     } else {
         format!(
             "(a) Pressure p and (b) shear stress σ vs packing fraction φ at different strain rates {GD}{}; {GD} decreases \
-             from top to bottom. Dashed line: φ_J = {} ({}).",
+             from top to bottom. Dashed line: φ_{{J}} = {} ({}).",
             c.n_label(),
             fmt_num(c.crit.phi_j),
             c.crit.source
@@ -522,9 +560,9 @@ fn raw(c: &Ctx, name: &str) -> Figure {
         .iter()
         .map(|&o| {
             let ylab = match (bagnold, o) {
-                (true, Obs::P) => format!("B_p = p/{GD}²"),
-                (true, Obs::Sigma) => format!("B_σ = σ/{GD}²"),
-                (false, o) => o.sym().to_string(),
+                (true, Obs::P) => format!("B_{{p}} = p/{GD}²{BAGNOLD_UNIT}"),
+                (true, Obs::Sigma) => format!("B_{{σ}} = σ/{GD}²{BAGNOLD_UNIT}"),
+                (false, o) => format!("{}{STRESS_UNIT}", o.sym()),
             };
             let mut p = Panel::new(&o.letter(0), Axis::lin("φ"), Axis::log(&ylab));
             if let Some(r) = c.no_avgs() {
@@ -541,21 +579,29 @@ fn raw(c: &Ctx, name: &str) -> Figure {
             });
             p.vlines.push((c.crit.phi_j, Dash::Dashed));
             if o == Obs::P {
-                p.legend = if bagnold {
-                    LegendAt::UpperLeft
-                } else {
-                    LegendAt::LowerRight
-                };
+                p.legend = LegendAt::UpperLeft;
             }
             p
         })
         .collect();
-    fig(name, caption, 2, panels)
+    fig(name, caption + &unsteady_sentence(c), 2, panels)
+}
+
+/// The caption's sentence on hollow state points (none: nothing said).
+fn unsteady_sentence(c: &Ctx) -> String {
+    match c.n_unsteady() {
+        0 => String::new(),
+        n => format!(
+            " Hollow markers: the {n} state point{} that failed the steady-state (drift) test or whose blocking \
+             found no error plateau (errors are lower bounds); they are shown, not used as results.",
+            if n == 1 { "" } else { "s" }
+        ),
+    }
 }
 
 fn sop(c: &Ctx) -> Figure {
     let caption = format!(
-        "Macroscopic friction μ ≡ σ/p vs packing fraction φ for different {GD}{}. Dashed line: φ_J = {} ({}). \
+        "Macroscopic friction μ ≡ σ/p vs packing fraction φ for different {GD}{}. Dashed line: φ_{{J}} = {} ({}). \
          {GD} decreases from top to bottom.",
         c.n_label(),
         fmt_num(c.crit.phi_j),
@@ -569,93 +615,204 @@ fn sop(c: &Ctx) -> Figure {
         p.vlines.push((c.crit.phi_j, Dash::Dashed));
         p.legend = LegendAt::UpperRight;
     }
-    fig("sop", caption, 1, vec![p])
+    fig("sop", caption + &unsteady_sentence(c), 1, vec![p])
 }
 
 fn sogdotq(c: &Ctx) -> Figure {
     let q = c.crit.q;
-    let caption = format!(
-        "(a) p/{GD}^q and (b) σ/{GD}^q vs {GD} for different φ{}, with q = {} from {}. φ decreases from top to bottom. \
-         Dashed lines: the small-{GD} limit exactly at φ_J, exp(a0) of the corrected fit's leading scaling function f1(0), \
-         when the fit table carries a0.",
-        c.n_label(),
-        fmt_num(q),
-        c.crit.source
-    );
-    let phis = Ladder::new(c.avgs.iter().map(|a| a.phi));
+    let in_range = |f: f64| f >= FIT_PHI.0 - 1e-9 && f <= FIT_PHI.1 + 1e-9;
+    let phis = Ladder::new(c.avgs.iter().map(|a| a.phi).filter(|&f| in_range(f)));
+    let n_out = Ladder::new(c.avgs.iter().map(|a| a.phi).filter(|&f| !in_range(f)))
+        .values()
+        .len();
     let fits = c.input.find(&["fits_corrected"], &["observable", "a0"]);
+    let mut drawn_a0 = false;
     let panels = Obs::BOTH
         .iter()
         .map(|&o| {
             let mut p = Panel::new(
                 &o.letter(0),
-                Axis::log(GD),
-                Axis::log(&format!("{}/{GD}^q", o.sym())),
+                Axis::log(GD_AXIS),
+                Axis::log(&format!("{}/{GD}^{{q}}", o.sym())),
             );
             if let Some(r) = c.no_avgs() {
                 p.empty = Some(r);
                 return p;
             }
-            for (i, &f) in phis.values().iter().enumerate() {
-                let mut pts: Vec<Pt> = c
-                    .avgs
-                    .iter()
-                    .filter(|a| same(a.phi, f))
-                    .map(|a| {
-                        let (v, e) = a.obs(o);
-                        let s = a.gdot.powf(q);
-                        Pt {
-                            x: a.gdot,
-                            y: v / s,
-                            yerr: Some(e / s),
-                        }
-                    })
-                    .collect();
-                pts.sort_by(|a, b| a.x.total_cmp(&b.x));
-                p.series.push(Series {
-                    label: format!("φ = {}", fmt_num(f)),
-                    mark: mark(i),
-                    points: pts,
-                    connect: true,
-                });
+            if phis.values().is_empty() {
+                p.empty = Some(format!(
+                    "no state point has {} ≤ φ ≤ {}, the paper's range for this figure",
+                    FIT_PHI.0, FIT_PHI.1
+                ));
+                return p;
+            }
+            // Largest φ first (top of the plot), each φ its colour on the
+            // viridis scale over the paper's range.
+            for &f in phis.values() {
+                for steady in [true, false] {
+                    let mut pts: Vec<Pt> = c
+                        .avgs
+                        .iter()
+                        .filter(|a| same(a.phi, f) && a.steady == steady)
+                        .map(|a| {
+                            let (v, e) = a.obs(o);
+                            let s = a.gdot.powf(q);
+                            Pt {
+                                x: a.gdot,
+                                y: v / s,
+                                yerr: Some(e / s),
+                            }
+                        })
+                        .collect();
+                    if pts.is_empty() {
+                        continue;
+                    }
+                    pts.sort_by(|a, b| a.x.total_cmp(&b.x));
+                    let m = super::style::Mark {
+                        color: phi_color(f, FIT_PHI),
+                        shape: super::style::Shape::Circle,
+                        filled: true,
+                    };
+                    p.series.push(Series {
+                        label: if steady {
+                            format!("φ = {}", fmt_num(f))
+                        } else {
+                            String::new()
+                        },
+                        mark: if steady { m } else { hollow(m) },
+                        points: pts,
+                        connect: steady,
+                    });
+                }
             }
             if let Some(t) = fits
-                && let Some(i) = chosen_window(t, o)
+                && let Some((i, _)) = chosen_window(t, o)
+                && is_ok(t, i)
                 && let Some((a0, _)) = val_err(t, i, "a0")
             {
                 p.hlines.push((a0.exp(), Dash::Dashed));
+                drawn_a0 = true;
             }
-            if o == Obs::P && phis.values().len() <= 14 {
-                p.legend = LegendAt::UpperLeft;
-            }
+            p.legend = LegendAt::UpperLeft;
             p
         })
         .collect();
+    let mut caption = format!(
+        "(a) p/{GD}^{{q}} and (b) σ/{GD}^{{q}} vs {GD} for {} ≤ φ ≤ {} (the paper's range; colour runs from dark, low φ, \
+         to yellow, high φ){}, with q = {} from {}. φ decreases from top to bottom.",
+        FIT_PHI.0,
+        FIT_PHI.1,
+        c.n_label(),
+        fmt_num(q),
+        c.crit.source
+    );
+    if n_out > 0 {
+        caption.push_str(&format!(
+            " {n_out} simulated φ outside that range are not shown."
+        ));
+    }
+    if drawn_a0 {
+        caption.push_str(&format!(
+            " Dashed lines: the small-{GD} limit exactly at φ_{{J}}, exp(a_{{0}}) = f_{{1}}(0) of the corrected fit (Eq. 19)."
+        ));
+    } else {
+        caption.push_str(
+            " No dashed small-γ̇ limit is drawn: no corrected fit with verdict ok carries a_{0}.",
+        );
+    }
+    caption.push_str(&unsteady_sentence(c));
     fig("p-sogdotq", caption, 2, panels)
 }
 
-/// The window a collapse is drawn with: the paper's (γ̇_max = 5e-6,
-/// x_max = 0.4) when that fit converged; else the converged window with the
-/// most points (ties: smaller χ²_dof, then the earlier row).
-fn chosen_window(t: &Frame, o: Obs) -> Option<usize> {
+/// The fit's verdict (issue 11's `verdict`); tables without it: `ok` when
+/// converged, else `not_converged`.
+fn verdicts(t: &Frame) -> Vec<String> {
+    t.strs("verdict").unwrap_or_else(|| {
+        t.bools("converged")
+            .unwrap_or_else(|| vec![true; t.n_rows()])
+            .into_iter()
+            .map(|c| if c { "ok" } else { "not_converged" }.to_string())
+            .collect()
+    })
+}
+
+fn is_ok(t: &Frame, i: usize) -> bool {
+    verdicts(t).get(i).is_some_and(|v| v == "ok")
+}
+
+/// The verdict in words, for notes and captions.
+fn verdict_words(v: &str) -> String {
+    match v {
+        "ok" => "ok".into(),
+        "not_self_consistent" => "not self-consistent".into(),
+        "implausible" => "implausible".into(),
+        "not_converged" => "not converged".into(),
+        other => other.replace('_', " "),
+    }
+}
+
+/// The window a collapse is drawn with, and the rule that chose it: the
+/// paper's (γ̇_max = 5×10⁻⁶, x_max = 0.4) when that fit is ok; else the
+/// smallest ok window (fewest points, then smaller γ̇_max) with χ²_dof ≤ 2;
+/// else the ok window of smallest χ²_dof; else (no ok fit) the converged
+/// window of smallest χ²_dof, which the figure then marks as not a result.
+fn chosen_window(t: &Frame, o: Obs) -> Option<(usize, String)> {
     let obs = t.strs("observable")?;
     let g = col(t, "gdot_max")?;
     let x = col(t, "x_max")?;
-    let conv = t
-        .bools("converged")
-        .unwrap_or_else(|| vec![true; obs.len()]);
+    let verdict = verdicts(t);
     let n = col(t, "n_points").unwrap_or_else(|| vec![0.0; obs.len()]);
     let chi = col(t, "chi2_dof").unwrap_or_else(|| vec![f64::NAN; obs.len()]);
-    let ok: Vec<usize> = (0..obs.len())
-        .filter(|&i| obs[i] == o.name() && conv[i])
+    let mine: Vec<usize> = (0..obs.len()).filter(|&i| obs[i] == o.name()).collect();
+    let ok: Vec<usize> = mine
+        .iter()
+        .copied()
+        .filter(|&i| verdict[i] == "ok")
         .collect();
     if let Some(&i) = ok.iter().find(|&&i| same(g[i], 5e-6) && same(x[i], 0.4)) {
-        return Some(i);
+        return Some((i, "the paper's window".into()));
     }
-    ok.into_iter().max_by(|&a, &b| {
-        n[a].total_cmp(&n[b])
-            .then(chi[b].total_cmp(&chi[a]))
-            .then(b.cmp(&a))
+    let smallest = ok
+        .iter()
+        .copied()
+        .filter(|&i| chi[i] <= 2.0)
+        .min_by(|&a, &b| {
+            n[a].total_cmp(&n[b])
+                .then(g[a].total_cmp(&g[b]))
+                .then(a.cmp(&b))
+        });
+    if let Some(i) = smallest {
+        return Some((
+            i,
+            "the paper's window has no ok fit; the smallest ok window with χ²_{dof} ≤ 2".into(),
+        ));
+    }
+    let least_chi = |set: &[usize]| {
+        set.iter()
+            .copied()
+            .filter(|&i| chi[i].is_finite())
+            .min_by(|&a, &b| chi[a].total_cmp(&chi[b]).then(a.cmp(&b)))
+    };
+    if let Some(i) = least_chi(&ok) {
+        return Some((
+            i,
+            "no ok window has χ²_{dof} ≤ 2; the ok window of smallest χ²_{dof}".into(),
+        ));
+    }
+    let converged: Vec<usize> = mine
+        .iter()
+        .copied()
+        .filter(|&i| verdict[i] != "not_converged")
+        .collect();
+    least_chi(&converged).map(|i| {
+        (
+            i,
+            format!(
+                "no fit of {} is ok; the window of smallest χ²_{{dof}}, {}",
+                o.sym(),
+                verdict_words(&verdict[i])
+            ),
+        )
     })
 }
 
@@ -664,23 +821,14 @@ fn scaled(c: &Ctx) -> Figure {
         &["fits_plain"],
         &["observable", "gdot_max", "x_max", "phiJ", "q", "inv_znu"],
     );
-    let mut caption = format!(
-        "Scaling collapse (a) p/{GD}^q and (b) σ/{GD}^q vs x = (φ − φ_J)/{GD}^(1/zν){}, from the plain fit (no \
-         corrections to scaling) of each observable. Data restricted to {} ≤ φ ≤ {} and {GD} ≤ {GD}_max of the chosen \
-         window: the paper's ({GD}_max = 5e-6, x_max = 0.4) when that fit exists and converged, else the converged window \
-         with most points. Only |x| ≤ x_max (between the dashed lines) entered the fit; all x are shown. Red: the fitted \
-         scaling function exp(Σ a_n x^n).",
-        c.n_label(),
-        FIT_PHI.0,
-        FIT_PHI.1
-    );
+    let mut chosen_txt: Vec<String> = Vec::new();
     let panels: Vec<Panel> = Obs::BOTH
         .iter()
         .map(|&o| {
             let mut p = Panel::new(
                 &o.letter(0),
-                Axis::lin("x = (φ − φ_J)/γ̇^(1/zν)"),
-                Axis::log(&format!("{}/{GD}^q", o.sym())),
+                Axis::lin(&format!("x = (φ − φ_{{J}})/{GD}^{{1/zν}}")),
+                Axis::log(&format!("{}/{GD}^{{q}}", o.sym())),
             );
             if let Some(r) = c.no_avgs() {
                 p.empty = Some(r);
@@ -690,13 +838,27 @@ fn scaled(c: &Ctx) -> Figure {
                 p.empty = Some(reason_of(c.input, "fits_plain"));
                 return p;
             };
-            let Some(i) = chosen_window(t, o) else {
+            let Some((i, why)) = chosen_window(t, o) else {
                 p.empty = Some(format!("no converged plain fit of {}", o.sym()));
                 return p;
             };
+            let ok = is_ok(t, i);
+            let verdict = verdicts(t).get(i).cloned().unwrap_or_default();
             let get = |n: &str| val_err(t, i, n).unwrap_or((f64::NAN, f64::NAN));
             let (pj, q, z, gmax) = (get("phiJ"), get("q"), get("inv_znu"), get("gdot_max").0);
             let xmax = get("x_max").0;
+            chosen_txt.push(format!(
+                "({}) {}: {why} ({GD}_{{max}} = {}, x_{{max}} = {}{})",
+                if o == Obs::P { 'a' } else { 'b' },
+                o.sym(),
+                short_g(gmax),
+                fmt_num(xmax),
+                if ok {
+                    String::new()
+                } else {
+                    format!("; verdict: {}", verdict_words(&verdict))
+                }
+            ));
             let rows: Vec<Avg> = c
                 .avgs
                 .iter()
@@ -729,45 +891,81 @@ fn scaled(c: &Ctx) -> Figure {
                 .map_while(|k| val_err(t, i, &format!("a{k}")).map(|v| v.0))
                 .collect();
             if !coeffs.is_empty() {
+                // The scaling function exists only where it was fitted:
+                // the window's |x| ≤ x_max, and within the data's x.
                 let xs: Vec<f64> = p
                     .series
                     .iter()
                     .flat_map(|s| s.points.iter().map(|q| q.x))
+                    .filter(|x| x.abs() <= xmax)
                     .collect();
                 let (lo, hi) = xs
                     .iter()
                     .fold((f64::INFINITY, f64::NEG_INFINITY), |(l, h), &x| {
                         (l.min(x), h.max(x))
                     });
-                let pts = (0..=100)
-                    .map(|k| {
-                        let x = lo + (hi - lo) * f64::from(k) / 100.0;
-                        let e: f64 = coeffs.iter().rev().fold(0.0, |acc, a| acc * x + a);
-                        (x, e.exp())
-                    })
-                    .collect();
-                p.lines.push(Line {
-                    label: None,
-                    color: FIT_RED,
-                    dash: Dash::Solid,
-                    points: pts,
-                });
+                if lo < hi {
+                    p.lines.push(Line {
+                        label: Some(if ok {
+                            "fit, Eq. (35)".to_string()
+                        } else {
+                            format!("fit ({}): not a result", verdict_words(&verdict))
+                        }),
+                        color: if ok { FIT_RED } else { GREY },
+                        dash: if ok { Dash::Solid } else { Dash::Dashed },
+                        points: curve(lo, hi, 100, |x| {
+                            coeffs.iter().rev().fold(0.0, |acc, a| acc * x + a).exp()
+                        }),
+                    });
+                }
             }
             let beta = val_err(t, i, "beta").unwrap_or_else(|| ((2.0 - q.0) / z.0, f64::NAN));
             p.notes = vec![
-                format!("{GD}_max = {}, x_max = {}", short_g(gmax), fmt_num(xmax)),
-                format!("φ_J = {}", pm(pj.0, pj.1)),
+                format!(
+                    "{GD}_{{max}} = {}, x_{{max}} = {}",
+                    short_g(gmax),
+                    fmt_num(xmax)
+                ),
+                format!("φ_{{J}} = {}", pm(pj.0, pj.1)),
                 format!("q = {}", pm(q.0, q.1)),
                 format!("1/zν = {}", pm(z.0, z.1)),
                 format!("β = {}", pm(beta.0, beta.1)),
             ];
+            if !ok {
+                p.notes
+                    .insert(0, format!("fit {}: not a result", verdict_words(&verdict)));
+            }
+            p.legend = LegendAt::UpperLeft;
             p
         })
         .collect();
+    let mut caption = format!(
+        "Scaling collapse (a) p/{GD}^{{q}} and (b) σ/{GD}^{{q}} vs x = (φ − φ_{{J}})/{GD}^{{1/zν}}{}, from the plain fit \
+         (Eq. (11) with w = 0, no corrections to scaling) of each observable. Data restricted to {} ≤ φ ≤ {} and \
+         {GD} ≤ {GD}_{{max}} of the window shown; only |x| ≤ x_{{max}} (between the dashed lines) entered the fit, all x \
+         are shown. Red: the fitted scaling function f_{{1}}(x) = exp(Σ a_{{n}} x^{{n}}) (Eq. (35)), drawn only over the \
+         fitted |x| ≤ x_{{max}}; a grey dashed curve is a fit whose verdict is not ok.",
+        c.n_label(),
+        FIT_PHI.0,
+        FIT_PHI.1
+    );
     if fits.is_none() {
         caption.push_str(" (No plain fits in this run.)");
+    } else if !chosen_txt.is_empty() {
+        caption.push_str(&format!(" Windows shown: {}.", chosen_txt.join("; ")));
     }
+    caption.push_str(&unsteady_sentence(c));
     fig("p-s-scaled", caption, 2, panels)
+}
+
+/// `n + 1` points of `f` on [lo, hi].
+fn curve(lo: f64, hi: f64, n: u32, f: impl Fn(f64) -> f64) -> Vec<(f64, f64)> {
+    (0..=n)
+        .map(|k| {
+            let x = lo + (hi - lo) * f64::from(k) / f64::from(n);
+            (x, f(x))
+        })
+        .collect()
 }
 
 /// Why a table is missing or empty, for a panel.
@@ -800,7 +998,7 @@ impl Variant {
     }
     fn describe(self) -> &'static str {
         match self {
-            Variant::Free => "with φ_J, q, 1/zν, c1, c2 all free",
+            Variant::Free => "with φ_{J}, q, 1/zν, c_{1}, c_{2} all free",
             Variant::Oh => "with q = 1/zν = 0.4 fixed (Otsuki–Hayakawa)",
             Variant::DeGiuli => "with β = 5.7, y = 1 fixed, i.e. q = 1/zν = 2/6.7 (DeGiuli et al.)",
         }
@@ -809,15 +1007,15 @@ impl Variant {
 
 fn param_label(p: &str) -> String {
     match p {
-        "chi2_dof" => "χ²_dof".into(),
-        "phiJ" => "φ_J".into(),
+        "chi2_dof" => "χ²_{dof}".into(),
+        "phiJ" => "φ_{J}".into(),
         "inv_znu" => "1/zν".into(),
         "beta" => "β = (2 − q)zν".into(),
         "y" => "y = q zν".into(),
         "omega_z" => "ω/z".into(),
         "omega_nu" => "ων".into(),
-        "c1" => "c₁".into(),
-        "c2" => "c₂".into(),
+        "c1" => "c_{1}".into(),
+        "c2" => "c_{2}".into(),
         other => other.into(),
     }
 }
@@ -833,23 +1031,26 @@ fn window_fig(
     params: &[&str],
 ) -> Figure {
     let model = match table {
-        "fits_plain" => "the scaling form without corrections to scaling (Eq. escale1 with w = 0; f1 = exp of a 5th-order polynomial)".to_string(),
-        "fits_corrected" => "the scaling form with the leading correction to scaling (Eq. ecorrection; f1, f2 as Eq. escalfun2)".to_string(),
+        "fits_plain" => "the scaling form without corrections to scaling (Eq. (11) with w = 0; f_{1} = exp of a 5th-order polynomial, Eq. (35))".to_string(),
+        "fits_corrected" => "the scaling form with the leading correction to scaling (Eq. (18); f_{1}, f_{2} as in Eq. (36))".to_string(),
         _ => format!(
-            "the scaling form with logarithmic corrections (Eq. eA2) {}",
+            "the scaling form with logarithmic corrections (Eq. (47)) {}",
             variant.map_or("", Variant::describe)
         ),
     };
     let what: Vec<String> = params.iter().map(|p| param_label(p)).collect();
     let mut caption = format!(
         "{} from fits of pressure p (left column) and shear stress σ (right column) to {model}, vs the strain-rate cutoff \
-         {GD}_max (only {GD} ≤ {GD}_max used), one curve per cutoff x_max on |x| = |δφ|/{GD}^(1/zν). Error bars: one \
-         standard error from the covariance (JᵀWJ)⁻¹, not rescaled by χ²_dof. Only converged fits are drawn; curves are \
-         shifted slightly along {GD}_max so error bars do not overlap.",
+         {GD}_{{max}} (only {GD} ≤ {GD}_{{max}} used), one colour and marker per cutoff x_{{max}} on |x| = \
+         |δφ|/{GD}^{{1/zν}} (dark: small x_{{max}}; this key is not the {GD} key of Fig. params). Error bars: one standard \
+         error from the covariance (JᵀWJ)⁻¹, not rescaled by χ²_{{dof}}. Filled markers joined by lines: fits with verdict \
+         ok; hollow, unjoined: converged fits that are not self-consistent or implausible (shown, not results); fits \
+         that did not converge are not drawn and break the line. Markers are shifted slightly along {GD}_{{max}} so \
+         error bars do not overlap.",
         what.join(", ")
     );
     if name == "fA4" {
-        caption.push_str(" χ²_dof is on a log axis, as in the paper.");
+        caption.push_str(" χ²_{dof} is on a log axis, as in the paper.");
     }
     let frame = c.input.find(&[table], &["observable", "gdot_max", "x_max"]);
     let rows = frame.map(|t| {
@@ -868,7 +1069,7 @@ fn window_fig(
             let ylab = param_label(param);
             let mut p = Panel::new(
                 &o.letter(r),
-                Axis::log(&format!("{GD}_max")),
+                Axis::log(GDMAX_AXIS),
                 if log_y {
                     Axis::log(&ylab)
                 } else {
@@ -896,70 +1097,99 @@ fn window_fig(
                 panels.push(p);
                 continue;
             }
-            let conv = t
-                .bools("converged")
-                .unwrap_or_else(|| vec![true; t.n_rows()]);
+            let verdict = verdicts(t);
             let g = col(t, "gdot_max").unwrap_or_default();
             let x = col(t, "x_max").unwrap_or_default();
             let values = derived(t, param);
-            let xl = Ladder::new(sel.iter().map(|&i| x[i]));
+            // x_max keeps its mark across the panels of the figure: the
+            // ladder is the whole table's, not this panel's.
+            let xl = Ladder::new(
+                (0..t.n_rows())
+                    .filter(|&i| keep[i])
+                    .map(|i| x.get(i).copied().unwrap_or(f64::NAN)),
+            );
             let k = xl.values().len();
+            let (mut n_ok, mut n_hollow) = (0usize, 0usize);
             for (j, &xm) in xl.values().iter().enumerate() {
                 #[allow(clippy::cast_precision_loss)]
                 let shift = 10f64.powf(0.02 * (j as f64 - (k as f64 - 1.0) / 2.0));
-                let mut pts: Vec<Pt> = sel
-                    .iter()
-                    .filter(|&&i| same(x[i], xm) && conv[i])
-                    .filter_map(|&i| {
-                        let (v, e) = values.get(i).copied().flatten()?;
-                        Some(Pt {
-                            x: g[i] * shift,
-                            y: v,
-                            yerr: (param != "chi2_dof").then_some(e),
-                        })
-                    })
-                    .collect();
-                pts.sort_by(|a, b| a.x.total_cmp(&b.x));
-                p.series.push(Series {
-                    label: format!("x_max = {}", fmt_num(xm)),
-                    mark: mark(j),
-                    points: pts,
-                    connect: true,
-                });
-            }
-            let n_bad = sel.iter().filter(|&&i| !conv[i]).count();
-            if p.series.iter().all(|s| s.points.is_empty()) {
-                // The most common status (up to its first ':'-clause), so
-                // the panel says why the fits failed, not just that they did.
-                let statuses = t.strs("status").unwrap_or_default();
-                let mut counts: BTreeMap<String, usize> = BTreeMap::new();
-                for &i in &sel {
-                    if let Some(s) = statuses.get(i) {
-                        let short: String =
-                            s.split(" (").next().unwrap_or(s).chars().take(90).collect();
-                        *counts.entry(short).or_default() += 1;
+                let m = ramp_mark(k - 1 - j, k);
+                let mut rows: Vec<usize> =
+                    sel.iter().copied().filter(|&i| same(x[i], xm)).collect();
+                rows.sort_by(|&a, &b| g[a].total_cmp(&g[b]));
+                // Runs of consecutive ok windows are joined; a window that
+                // failed (any verdict but ok) breaks the line.
+                let mut runs: Vec<Vec<Pt>> = vec![Vec::new()];
+                let mut bad: Vec<Pt> = Vec::new();
+                for &i in &rows {
+                    let pt = values.get(i).copied().flatten().map(|(v, e)| Pt {
+                        x: g[i] * shift,
+                        y: v,
+                        yerr: (param != "chi2_dof").then_some(e),
+                    });
+                    match (verdict[i].as_str(), pt) {
+                        ("ok", Some(pt)) => {
+                            if let Some(r) = runs.last_mut() {
+                                r.push(pt);
+                            }
+                        }
+                        (v, pt) => {
+                            runs.push(Vec::new());
+                            if let (false, Some(pt)) = (v == "not_converged", pt) {
+                                bad.push(pt);
+                            }
+                        }
                     }
                 }
-                let top = counts
-                    .into_iter()
-                    .max_by(|a, b| a.1.cmp(&b.1).then(b.0.cmp(&a.0)));
-                let example = top.map_or(String::new(), |(s, n)| format!("; {n}× {s}"));
-                let what = if n_bad == sel.len() {
-                    "converged".to_string()
-                } else {
-                    format!("gave a finite {}", param_label(param))
-                };
-                p.empty = Some(format!(
-                    "none of the {} windows of {} {what}{example}",
-                    sel.len(),
-                    o.sym()
-                ));
+                let label = format!("x_{{max}} = {}", fmt_num(xm));
+                let mut labelled = false;
+                for run in runs.into_iter().filter(|r| !r.is_empty()) {
+                    n_ok += run.len();
+                    p.series.push(Series {
+                        label: if labelled {
+                            String::new()
+                        } else {
+                            label.clone()
+                        },
+                        mark: m,
+                        points: run,
+                        connect: true,
+                    });
+                    labelled = true;
+                }
+                if !bad.is_empty() {
+                    n_hollow += bad.len();
+                    p.series.push(Series {
+                        label: if labelled {
+                            String::new()
+                        } else {
+                            format!("{label} (none ok)")
+                        },
+                        mark: hollow(m),
+                        points: bad,
+                        connect: false,
+                    });
+                }
+            }
+            let n_bad = sel
+                .iter()
+                .filter(|&&i| verdict[i] == "not_converged")
+                .count();
+            if n_ok + n_hollow <= 1 {
+                p.empty = Some(single_or_none(t, &sel, &verdict, param, o, n_bad));
+                p.series.clear();
                 panels.push(p);
                 continue;
             }
             if n_bad > 0 {
                 p.notes
-                    .push(format!("{n_bad} of {} windows not converged", sel.len()));
+                    .push(format!("{n_bad} of {} not converged", sel.len()));
+            }
+            if n_hollow > 0 {
+                p.notes.push(format!("{n_hollow} hollow: not ok"));
+            }
+            if n_ok == 0 {
+                p.notes.push("no window ok".into());
             }
             if param == "chi2_dof" {
                 p.hlines.push((1.0, Dash::Dotted));
@@ -971,6 +1201,71 @@ fn window_fig(
         }
     }
     fig(name, caption, 2, panels)
+}
+
+/// The sentence of a window-scan panel with one drawable window or none.
+fn single_or_none(
+    t: &Frame,
+    sel: &[usize],
+    verdict: &[String],
+    param: &str,
+    o: Obs,
+    n_bad: usize,
+) -> String {
+    let values = derived(t, param);
+    let g = col(t, "gdot_max").unwrap_or_default();
+    let x = col(t, "x_max").unwrap_or_default();
+    let drawn: Vec<usize> = sel
+        .iter()
+        .copied()
+        .filter(|&i| verdict[i] != "not_converged" && values.get(i).copied().flatten().is_some())
+        .collect();
+    if let [i] = drawn[..] {
+        let (v, e) = values[i].unwrap_or((f64::NAN, f64::NAN));
+        return format!(
+            "only one of the {} windows of {} gave a value: {} = {} at γ̇_max = {}, x_max = {} (verdict: {}); \
+             a single window cannot show a trend",
+            sel.len(),
+            o.sym(),
+            plain(&param_label(param)),
+            if param == "chi2_dof" {
+                fmt_num(v)
+            } else {
+                pm(v, e)
+            },
+            short_g(g[i]),
+            fmt_num(x[i]),
+            verdict_words(&verdict[i])
+        );
+    }
+    // The most common reason (up to its first clause), so the panel says
+    // why the fits failed, not just that they did.
+    let reasons = t
+        .strs("verdict_reason")
+        .filter(|r| r.iter().any(|s| !s.is_empty()))
+        .or_else(|| t.strs("status"))
+        .unwrap_or_default();
+    let mut counts: BTreeMap<String, usize> = BTreeMap::new();
+    for &i in sel {
+        if let Some(s) = reasons.get(i).filter(|s| !s.is_empty()) {
+            let short: String = s.split(" (").next().unwrap_or(s).chars().take(90).collect();
+            *counts.entry(short).or_default() += 1;
+        }
+    }
+    let top = counts
+        .into_iter()
+        .max_by(|a, b| a.1.cmp(&b.1).then(b.0.cmp(&a.0)));
+    let example = top.map_or(String::new(), |(s, n)| format!("; {n}× {s}"));
+    let what = if n_bad == sel.len() {
+        "converged".to_string()
+    } else {
+        format!("gave a finite {}", plain(&param_label(param)))
+    };
+    format!(
+        "none of the {} windows of {} {what}{example}",
+        sel.len(),
+        o.sym()
+    )
 }
 
 /// A parameter column with its error, per row; β and y are formed from q and
@@ -1017,7 +1312,7 @@ fn sop_vs_gdot(c: &Ctx) -> Figure {
     let phi = fit
         .and_then(|t| col(t, "phi"))
         .and_then(|v| v.first().copied());
-    let mut p = Panel::new("", Axis::log(GD), Axis::lin("μ = σ/p"));
+    let mut p = Panel::new("", Axis::log(GD_AXIS), Axis::lin("μ = σ/p"));
     let (pts, phi_used): (Vec<Pt>, Option<f64>) = if let Some(t) = pts_tab {
         let (g, m, e) = (
             col(t, "gdot").unwrap_or_default(),
@@ -1055,9 +1350,17 @@ fn sop_vs_gdot(c: &Ctx) -> Figure {
     let phi_txt = phi_used.map_or("the φ chosen by the mu_at_phiJ stage".to_string(), |f| {
         format!("φ = {}", fmt_num(f))
     });
+    let pj = c.crit.phi_j;
+    let near = phi_used.map_or(String::new(), |f| {
+        format!(
+            " (φ_{{J}} = {} from {}; φ − φ_{{J}} = {})",
+            fmt_num(pj),
+            c.crit.source,
+            sci(f - pj)
+        )
+    });
     let mut caption = format!(
-        "Macroscopic friction μ ≡ σ/p vs shear strain rate {GD} at {phi_txt} ≈ φ_J{}. Red: the fit of Eq. esop-vs-gdot, \
-         μ = h1 + h2 {GD}^(ω/z).",
+        "Macroscopic friction μ ≡ σ/p vs shear strain rate {GD} at {phi_txt}{near}{}.",
         c.n_label()
     );
     if pts.is_empty() {
@@ -1065,12 +1368,16 @@ fn sop_vs_gdot(c: &Ctx) -> Figure {
     } else {
         let mut pts = pts;
         pts.sort_by(|a, b| a.x.total_cmp(&b.x));
-        p.series.push(Series {
-            label: phi_txt.clone(),
-            mark: mark(0),
-            points: pts.clone(),
-            connect: false,
-        });
+        // Each point in its γ̇'s mark (the key of Fig. params); the axis
+        // already names γ̇, so the legend lists only the fit.
+        for q in &pts {
+            p.series.push(Series {
+                label: String::new(),
+                mark: c.gdots.mark(q.x),
+                points: vec![*q],
+                connect: false,
+            });
+        }
         if let Some(t) = fit {
             let g = |n: &str| val_err(t, 0, n);
             if let (Some(h1), Some(h2), Some(w)) = (g("h1"), g("h2"), g("omega_z")) {
@@ -1084,23 +1391,39 @@ fn sop_vs_gdot(c: &Ctx) -> Figure {
                     })
                     .collect();
                 p.lines.push(Line {
-                    label: None,
+                    label: Some(format!("fit, Eq. (38)")),
                     color: FIT_RED,
                     dash: Dash::Solid,
                     points: curve,
                 });
                 p.notes.push(format!("ω/z = {}", pm(w.0, w.1)));
-                p.notes.push(format!("h1 = {}", pm(h1.0, h1.1)));
+                p.notes.push(format!("h_{{1}} = {}", pm(h1.0, h1.1)));
                 caption.push_str(&format!(
-                    " This run: ω/z = {} (paper: 0.41 ± 0.01).",
+                    " Red: the fit of Eq. (38), μ = h_{{1}} + h_{{2}} {GD}^{{ω/z}}, over the data's {GD} range. This run: \
+                     ω/z = {} (paper: 0.41 ± 0.01).",
                     pm(w.0, w.1)
                 ));
+                p.legend = LegendAt::UpperLeft;
             }
         }
     }
     fig("sop-vs-gdot", caption, 1, vec![p])
 }
 
+/// The hard-core analysis' overall verdict: the `verdict` column or
+/// metadata of the `hardcore` table (issue 11: "hard-core limit not
+/// reached"), else `None`.
+fn hardcore_verdict(input: &ReportInput) -> Option<String> {
+    let t = input.table("hardcore")?;
+    if let Some(v) = t.meta.get("verdict").filter(|v| !v.is_empty()) {
+        return Some(v.clone());
+    }
+    t.strs("verdict")?
+        .into_iter()
+        .find(|v| !v.is_empty() && v != "ok")
+}
+
+#[allow(clippy::too_many_lines)]
 fn hardcore_fig(c: &Ctx, name: &str) -> Figure {
     let is_i = name == "I-vs-phi";
     let pts_tab = c
@@ -1131,22 +1454,27 @@ fn hardcore_fig(c: &Ctx, name: &str) -> Figure {
     );
     let mut caption = if is_i {
         format!(
-            "Inertial number I = {GD}/√p vs packing fraction φ for the data in the hard-core limit (φ < φ_J, B_p independent \
-             of {GD}){}. Red: fit of I = C(φ_J − φ)^(1/a) (Eq. ec1 inverted); dashed: its φ_J.",
+            "Inertial number I = {GD}/√p vs packing fraction φ in the hard-core limit (φ < φ_{{J}}, B_{{p}} independent \
+             of {GD}){}. Filled: state points on a B_{{p}} plateau (used in the fit); hollow: points that are not. Red: \
+             fit of I = C(φ_{{J}} − φ)^{{1/a}} (Eq. (25) inverted) over the fitted φ range; dashed: its φ_{{J}}.",
             c.n_label()
         )
     } else {
         format!(
-            "Macroscopic friction μ ≡ σ/p vs packing fraction φ for the same hard-core points as Fig. I-vs-phi{}. Red: fit of \
-             μ = μ_J + C_μ(φ_J − φ)^(ων) (Eq. emuphi); dashed: its φ_J.",
+            "Macroscopic friction μ ≡ σ/p vs packing fraction φ for the same hard-core points as Fig. I-vs-phi{}. Filled: \
+             on a B_{{p}} plateau (used in the fit); hollow: not. Red: fit of μ = μ_{{J}} + C_{{μ}}(φ_{{J}} − φ)^{{ων}} \
+             (Eq. (32)) over the fitted φ range; dashed: its φ_{{J}}.",
             c.n_label()
         )
     };
+    let verdict = hardcore_verdict(c.input);
     let Some(t) = pts_tab else {
-        p.empty = Some(match fits.and_then(Frame::reason) {
-            Some(r) => r,
-            None => reason_of(c.input, "hardcore_points"),
-        });
+        p.empty = Some(
+            verdict
+                .clone()
+                .or_else(|| fits.and_then(Frame::reason))
+                .unwrap_or_else(|| reason_of(c.input, "hardcore_points")),
+        );
         return fig(name, caption, 1, vec![p]);
     };
     let n = t.n_rows();
@@ -1171,91 +1499,119 @@ fn hardcore_fig(c: &Ctx, name: &str) -> Figure {
     };
     let rows: Vec<usize> = (0..n).filter(|&i| sel[i]).collect();
     if rows.is_empty() {
-        // The fit row says why nothing was selected; the points table's
-        // `reason` column explains single points only.
         let why = fits
             .zip(fit_row)
             .and_then(|(f, i)| f.strs("reason").and_then(|r| r.get(i).cloned()));
         p.empty = Some(
-            why.filter(|r| !r.is_empty())
-                .unwrap_or_else(|| "no state point is in the hard-core limit".into()),
+            verdict
+                .clone()
+                .or_else(|| why.filter(|r| !r.is_empty()))
+                .unwrap_or_else(|| {
+                    "hard-core limit not reached: no state point is on a B_p plateau".into()
+                }),
         );
         return fig(name, caption, 1, vec![p]);
     }
-    let gl = Ladder::new(rows.iter().map(|&i| g[i]));
+    let gl = Ladder::new((0..n).map(|i| g[i]));
     for &gv in gl.values() {
-        let mut pts: Vec<Pt> = rows
-            .iter()
-            .filter(|&&i| same(g[i], gv))
-            .map(|&i| Pt {
-                x: phi[i],
-                y: yv[i],
-                yerr: Some(ye[i]),
-            })
-            .collect();
-        pts.sort_by(|a, b| a.x.total_cmp(&b.x));
-        p.series.push(Series {
-            label: format!("{GD} = {}", short_g(gv)),
-            mark: c.gdots.mark(gv),
-            points: pts,
-            connect: false,
-        });
+        for on in [true, false] {
+            let mut pts: Vec<Pt> = (0..n)
+                .filter(|&i| sel[i] == on && same(g[i], gv))
+                .map(|i| Pt {
+                    x: phi[i],
+                    y: yv[i],
+                    yerr: Some(ye[i]),
+                })
+                .collect();
+            if pts.is_empty() {
+                continue;
+            }
+            pts.sort_by(|a, b| a.x.total_cmp(&b.x));
+            let m = c.gdots.mark(gv);
+            p.series.push(Series {
+                label: if on {
+                    format!("{GD} = {}", short_g(gv))
+                } else {
+                    String::new()
+                },
+                mark: if on { m } else { hollow(m) },
+                points: pts,
+                connect: false,
+            });
+        }
     }
-    // Both laws fall with φ: the lower left is free (the notes go upper right).
     p.legend = LegendAt::LowerLeft;
     if let (Some(f), Some(i)) = (fits, fit_row) {
         let get = |n: &str| val_err(f, i, n);
+        let status = f
+            .strs("status")
+            .and_then(|v| v.get(i).cloned())
+            .unwrap_or_else(|| "ok".into());
+        let ok = status == "ok" || status.is_empty();
         if let (Some(pj), Some(ex)) = (get("phiJ"), get("exponent")) {
             let amp = get("amplitude").or_else(|| get("c")).map(|v| v.0);
             let mu_j = get("mu_j").map(|v| v.0);
-            let (lo, _) = rows
+            // The law holds where it was fitted: over the selected points'
+            // φ (the stage's phi_min..phi_max when it records them).
+            let (lo, hi) = rows
                 .iter()
-                .fold((f64::INFINITY, 0.0), |(l, h), &i| (l.min(phi[i]), h));
-            let y_min = rows
-                .iter()
-                .map(|&i| yv[i])
-                .filter(|v| *v > 0.0)
-                .fold(f64::INFINITY, f64::min);
-            let curve: Vec<(f64, f64)> = (0..=80)
-                .map(|k| {
-                    let f = lo + (pj.0 - lo) * f64::from(k) / 80.0;
-                    let d = pj.0 - f;
-                    let y = if is_i {
-                        amp.map_or(f64::NAN, |a| a * d.powf(1.0 / ex.0))
+                .fold((f64::INFINITY, f64::NEG_INFINITY), |(l, h), &i| {
+                    (l.min(phi[i]), h.max(phi[i]))
+                });
+            let lo = get("phi_min").map_or(lo, |v| v.0);
+            let hi = get("phi_max").map_or(hi, |v| v.0).min(pj.0);
+            if lo < hi {
+                p.lines.push(Line {
+                    label: Some(if ok {
+                        "fit".to_string()
                     } else {
-                        match (mu_j, amp) {
-                            (Some(m), Some(a)) => m + a * d.powf(ex.0),
-                            _ => f64::NAN,
+                        format!("fit ({status}): not a result")
+                    }),
+                    color: if ok { FIT_RED } else { GREY },
+                    dash: if ok { Dash::Solid } else { Dash::Dashed },
+                    points: curve(lo, hi, 80, |f| {
+                        let d = pj.0 - f;
+                        if is_i {
+                            amp.map_or(f64::NAN, |a| a * d.powf(1.0 / ex.0))
+                        } else {
+                            match (mu_j, amp) {
+                                (Some(m), Some(a)) => m + a * d.powf(ex.0),
+                                _ => f64::NAN,
+                            }
                         }
-                    };
-                    (f, y)
-                })
-                // I → 0 at φ_J: stop the curve a factor 3 below the lowest
-                // point so the axis stays on the data.
-                .filter(|&(_, y)| !is_i || y >= y_min / 3.0)
-                .collect();
-            p.lines.push(Line {
-                label: None,
-                color: FIT_RED,
-                dash: Dash::Solid,
-                points: curve,
-            });
+                    }),
+                });
+            }
             p.vlines.push((pj.0, Dash::Dashed));
             let (sym, paper) = if is_i {
-                ("a", "φ_J = 0.84314, a = 0.526 ± 0.006")
+                ("a", "φ_{J} = 0.84314, a = 0.526 ± 0.006")
             } else {
-                ("ων", "φ_J ≈ 0.84308, ων = 0.96 ± 0.19")
+                ("ων", "φ_{J} ≈ 0.84308, ων = 0.96 ± 0.19")
             };
-            p.notes.push(format!("φ_J = {}", pm(pj.0, pj.1)));
+            p.notes.push(format!("φ_{{J}} = {}", pm(pj.0, pj.1)));
             p.notes.push(format!("{sym} = {}", pm(ex.0, ex.1)));
+            if !ok {
+                p.notes.push(format!("fit {status}: not a result"));
+            }
             caption.push_str(&format!(
-                " This run: φ_J = {}, {sym} = {} (paper: {paper}).",
+                " This run: φ_{{J}} = {}, {sym} = {} (paper: {paper}){}.",
                 pm(pj.0, pj.1),
-                pm(ex.0, ex.1)
+                pm(ex.0, ex.1),
+                if ok {
+                    String::new()
+                } else {
+                    format!("; fit status {status}")
+                }
             ));
+            if let Some(src) = f.strs("phiJ_source").and_then(|v| v.get(i).cloned())
+                && src.contains("fixed")
+            {
+                caption.push_str(" φ_{J} was fixed from the I(φ) fit.");
+            }
         }
-    } else if let Some(r) = fits.and_then(Frame::reason) {
+    } else if let Some(r) = verdict.clone().or_else(|| fits.and_then(Frame::reason)) {
         p.notes.push(format!("no fit: {r}"));
+        caption.push_str(&format!(" No fit is drawn: {r}."));
     }
     fig(name, caption, 1, vec![p])
 }
@@ -1266,44 +1622,85 @@ fn finitesize(c: &Ctx) -> Figure {
     let phi = t
         .and_then(|t| col(t, "phi"))
         .and_then(|v| v.first().copied());
-    let caption = format!(
-        "(a) Pressure p and (b) shear stress σ vs shear strain rate {GD} for different numbers of particles N at φ = {}, just \
-         below φ_J. A plateau at small {GD} signals the correlation length reaching the box size.",
+    // The campaign's main N belongs in the comparison: taken from the
+    // averages at the same φ when the stage's table lacks it.
+    let mut rows: Vec<(f64, f64, f64, f64, f64, f64)> = Vec::new();
+    if let Some(t) = t {
+        let data = |n: &str| col(t, n).unwrap_or_default();
+        let (ns, g, pv, pe, sv, se) = (
+            data("N"),
+            data("gdot"),
+            data("p"),
+            data("p_err"),
+            data("sigma"),
+            data("sigma_err"),
+        );
+        for i in 0..ns.len() {
+            rows.push((ns[i], g[i], pv[i], pe[i], sv[i], se[i]));
+        }
+    }
+    let mut added_main = false;
+    if let (Some(f), Some(n)) = (phi, c.main_n.filter(|n| n.is_finite()))
+        && !rows.iter().any(|r| same(r.0, n))
+    {
+        for a in c.avgs.iter().filter(|a| same(a.phi, f)) {
+            rows.push((n, a.gdot, a.p, a.p_err, a.sigma, a.sigma_err));
+            added_main = true;
+        }
+    }
+    let rel = phi.map_or(String::new(), |f| {
+        let pj = c.crit.phi_j;
+        let side = if f < pj { "below" } else { "above" };
+        format!(", {side} φ_{{J}} = {} ({})", fmt_num(pj), c.crit.source)
+    });
+    let mut caption = format!(
+        "(a) Pressure p and (b) shear stress σ vs shear strain rate {GD} for different numbers of particles N at φ = {}{rel}. \
+         A plateau at small {GD} signals the correlation length reaching the box size. Marker and colour key N (dark: \
+         small N); it is not the {GD} key of Fig. params.",
         phi.map_or("0.8433 (none simulated)".into(), fmt_num)
     );
+    if added_main {
+        caption.push_str(" The campaign's main N is taken from the averages at that φ.");
+    }
+    let nl = Ladder::new(rows.iter().map(|r| r.0));
+    let k = nl.values().len();
     let panels = Obs::BOTH
         .iter()
         .map(|&o| {
-            let mut p = Panel::new(&o.letter(0), Axis::log(GD), Axis::log(o.sym()));
-            let Some(t) = t else {
+            let mut p = Panel::new(
+                &o.letter(0),
+                Axis::log(GD_AXIS),
+                Axis::log(&format!("{}{STRESS_UNIT}", o.sym())),
+            );
+            if t.is_none() {
                 p.empty = Some(reason_of(c.input, "finite_size"));
                 return p;
-            };
-            let data = |n: &str| col(t, n).unwrap_or_default();
-            let (ns, g, v, e) = (
-                data("N"),
-                data("gdot"),
-                data(o.name()),
-                data(&format!("{}_err", o.name())),
-            );
-            let nl = Ladder::new(ns.iter().copied());
-            if nl.values().is_empty() {
-                p.empty = Some(t.reason().unwrap_or_else(|| "no finite-size points".into()));
+            }
+            if k == 0 {
+                p.empty = Some(
+                    t.and_then(Frame::reason)
+                        .unwrap_or_else(|| "no finite-size points".into()),
+                );
                 return p;
             }
+            // Smallest N first (darkest).
             for (j, &nv) in nl.values().iter().rev().enumerate() {
-                let mut pts: Vec<Pt> = (0..ns.len())
-                    .filter(|&i| same(ns[i], nv))
-                    .map(|i| Pt {
-                        x: g[i],
-                        y: v[i],
-                        yerr: Some(e[i]),
+                let mut pts: Vec<Pt> = rows
+                    .iter()
+                    .filter(|r| same(r.0, nv))
+                    .map(|r| {
+                        let (v, e) = if o == Obs::P { (r.2, r.3) } else { (r.4, r.5) };
+                        Pt {
+                            x: r.1,
+                            y: v,
+                            yerr: Some(e),
+                        }
                     })
                     .collect();
                 pts.sort_by(|a, b| a.x.total_cmp(&b.x));
                 p.series.push(Series {
                     label: format!("N = {nv}"),
-                    mark: mark(j),
+                    mark: ramp_mark(j, k),
                     points: pts,
                     connect: true,
                 });
@@ -1341,13 +1738,14 @@ mod tests {
     }
 
     #[test]
-    fn chosen_window_prefers_the_papers_then_the_largest() {
+    fn chosen_window_prefers_the_papers_then_the_smallest_good_one() {
         let input = super::super::synthetic::campaign();
         let t = &input.tables["fits_plain"];
-        let i = chosen_window(t, Obs::P).expect("a window");
+        let (i, why) = chosen_window(t, Obs::P).expect("a window");
         assert!(
             same(col(t, "gdot_max").expect("g")[i], 5e-6)
-                && same(col(t, "x_max").expect("x")[i], 0.4)
+                && same(col(t, "x_max").expect("x")[i], 0.4),
+            "{why}"
         );
         let mut only_big = t.clone();
         let g: Vec<f64> = col(t, "gdot_max")
@@ -1356,18 +1754,33 @@ mod tests {
             .map(|g| g * 10.0)
             .collect();
         only_big.push("gdot_max", super::super::frame::Column::F64(g));
-        let j = chosen_window(&only_big, Obs::Sigma).expect("a window");
+        let (j, why) = chosen_window(&only_big, Obs::Sigma).expect("a window");
+        assert!(why.contains("smallest ok window"), "{why}");
         let n = col(t, "n_points").expect("n");
+        let chi = col(t, "chi2_dof").expect("chi");
         let obs = t.strs("observable").expect("obs");
-        let conv = t.bools("converged").expect("conv");
-        let best = (0..n.len())
-            .filter(|&k| obs[k] == "sigma" && conv[k])
+        let v = verdicts(t);
+        let least = (0..n.len())
+            .filter(|&k| obs[k] == "sigma" && v[k] == "ok" && chi[k] <= 2.0)
             .map(|k| n[k])
-            .fold(0.0, f64::max);
+            .fold(f64::INFINITY, f64::min);
+        assert_eq!(v[j], "ok");
+        assert!(chi[j] <= 2.0, "χ²_dof = {}", chi[j]);
         assert!(
-            (n[j] - best).abs() < 1e-9,
-            "took n = {} not the largest {best}",
+            (n[j] - least).abs() < 1e-9,
+            "took n = {} not the smallest {least}",
             n[j]
+        );
+        // With no ok fit at all the figure falls back and says so.
+        let mut none_ok = t.clone();
+        none_ok.push(
+            "verdict",
+            super::super::frame::Column::Str(vec!["implausible".into(); t.n_rows()]),
+        );
+        let (_, why) = chosen_window(&none_ok, Obs::P).expect("a window");
+        assert!(
+            why.contains("no fit of p is ok") && why.contains("implausible"),
+            "{why}"
         );
     }
 

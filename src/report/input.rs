@@ -41,6 +41,10 @@ pub struct ReportInput {
     /// Table exports to write and link: name → (CSV text, Markdown text),
     /// from the store's own writers, so they match what `jamming run` exports.
     pub exports: BTreeMap<String, (String, String)>,
+    /// Stage settings as configured, flattened to `stage.key` → value text
+    /// (`fits_plain.phi_min`, `hardcore.i_max`, ...), for the banner's
+    /// departures from the paper.
+    pub settings: BTreeMap<String, String>,
 }
 
 impl ReportInput {

@@ -111,6 +111,31 @@ pub fn campaign_of(config: &Config) -> Vec<(String, String)> {
     m
 }
 
+/// The stage settings, flattened to `stage.key` → value (numbers as the
+/// tables print them, arrays comma-separated).
+#[must_use]
+pub fn settings_of(config: &Config) -> BTreeMap<String, String> {
+    fn text(v: &toml::Value) -> String {
+        match v {
+            toml::Value::Float(f) => fmt_num(*f),
+            #[allow(clippy::cast_precision_loss)]
+            toml::Value::Integer(i) => fmt_num(*i as f64),
+            toml::Value::String(s) => s.clone(),
+            toml::Value::Array(a) => a.iter().map(text).collect::<Vec<_>>().join(", "),
+            other => other.to_string(),
+        }
+    }
+    let mut out = BTreeMap::new();
+    for (stage, params) in &config.stage_settings {
+        if let toml::Value::Table(t) = params {
+            for (k, v) in t {
+                out.insert(format!("{stage}.{k}"), text(v));
+            }
+        }
+    }
+    out
+}
+
 /// Reads every finished stage output the plan names (per-run stages: their
 /// provenance only). Stages not yet run are listed in the campaign section
 /// and their figures say "no data".
@@ -121,6 +146,7 @@ pub fn from_store(store: &Store, plan: &Plan, config: &Config) -> Result<ReportI
     let mut input = ReportInput {
         program_version: env!("CARGO_PKG_VERSION").to_string(),
         campaign: campaign_of(config),
+        settings: settings_of(config),
         ..ReportInput::default()
     };
     let mut missing: BTreeSet<String> = BTreeSet::new();

@@ -15,6 +15,7 @@ pub mod page;
 pub mod style;
 #[doc(hidden)]
 pub mod synthetic;
+pub mod verdict;
 
 use std::path::{Path, PathBuf};
 

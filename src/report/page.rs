@@ -7,6 +7,7 @@ use std::fmt::Write as _;
 use super::figure::Figure;
 use super::frame::{Frame, fmt_num, sig3};
 use super::input::ReportInput;
+use super::verdict;
 
 /// The paper's Table I, Bagnoldian row (and the Newtonian row it compares with).
 pub const PAPER_TABLE1: [(&str, [&str; 7]); 2] = [
@@ -51,6 +52,37 @@ fn esc(s: &str) -> String {
         .replace('"', "&quot;")
 }
 
+/// Escaped text with the figures' `_{…}` / `^{…}` markup as HTML
+/// `<sub>` / `<sup>` (captions and table cells read like the figures).
+fn esc_math(s: &str) -> String {
+    let e = esc(s);
+    let mut out = String::with_capacity(e.len());
+    let mut chars = e.chars().peekable();
+    while let Some(c) = chars.next() {
+        if (c == '_' || c == '^') && chars.peek() == Some(&'{') {
+            chars.next();
+            let mut depth = 1;
+            let mut group = String::new();
+            for g in chars.by_ref() {
+                match g {
+                    '{' => depth += 1,
+                    '}' => depth -= 1,
+                    _ => {}
+                }
+                if depth == 0 {
+                    break;
+                }
+                group.push(g);
+            }
+            let tag = if c == '_' { "sub" } else { "sup" };
+            let _ = write!(out, "<{tag}>{group}</{tag}>");
+        } else {
+            out.push(c);
+        }
+    }
+    out
+}
+
 fn md_cell(s: &str) -> String {
     s.replace('|', "\\|")
 }
@@ -59,13 +91,13 @@ impl Grid {
     fn html(&self) -> String {
         let mut s = String::from("<table>\n<thead><tr>");
         for h in &self.head {
-            let _ = write!(s, "<th>{}</th>", esc(h));
+            let _ = write!(s, "<th>{}</th>", esc_math(h));
         }
         s.push_str("</tr></thead>\n<tbody>\n");
         for r in &self.rows {
             s.push_str("<tr>");
             for c in r {
-                let _ = write!(s, "<td>{}</td>", esc(c));
+                let _ = write!(s, "<td>{}</td>", esc_math(c));
             }
             s.push_str("</tr>\n");
         }
@@ -78,7 +110,7 @@ impl Grid {
             "| {} |\n",
             self.head
                 .iter()
-                .map(|h| md_cell(h))
+                .map(|h| md_cell(&esc_math(h)))
                 .collect::<Vec<_>>()
                 .join(" | ")
         );
@@ -87,7 +119,10 @@ impl Grid {
             let _ = writeln!(
                 s,
                 "| {} |",
-                r.iter().map(|c| md_cell(c)).collect::<Vec<_>>().join(" | ")
+                r.iter()
+                    .map(|c| md_cell(&esc_math(c)))
+                    .collect::<Vec<_>>()
+                    .join(" | ")
             );
         }
         s
@@ -100,6 +135,7 @@ fn table1(input: &ReportInput) -> (Grid, Option<String>) {
     let mut head = vec!["source".to_string()];
     head.extend(T1_HEAD.iter().map(|s| (*s).to_string()));
     head.push("status".into());
+    head.push("reason".into());
     let mut rows = Vec::new();
     let mut note = None;
     let mut has_paper = false;
@@ -109,6 +145,7 @@ fn table1(input: &ReportInput) -> (Grid, Option<String>) {
                 .strs("source")
                 .unwrap_or_else(|| vec!["this run".into(); t.n_rows()]);
             let status = t.strs("status");
+            let reason = t.strs("reason");
             // The stage's own paper rows (hard-core, μ(γ̇) analyses) stay;
             // the published Table I rows are added below when it has none.
             has_paper = src.iter().any(|s| s.to_lowercase().contains("paper"));
@@ -117,12 +154,20 @@ fn table1(input: &ReportInput) -> (Grid, Option<String>) {
                 for c in T1_COLS {
                     r.push(cell_pm(t, i, c));
                 }
-                r.push(
-                    status
-                        .as_ref()
-                        .and_then(|v| v.get(i).cloned())
-                        .unwrap_or_default(),
-                );
+                let st = status
+                    .as_ref()
+                    .and_then(|v| v.get(i).cloned())
+                    .unwrap_or_default();
+                // A table without `reason` carries it after the status' first ':'.
+                let (st, why) = match reason.as_ref().and_then(|v| v.get(i).cloned()) {
+                    Some(r) => (st, r),
+                    None => match st.split_once(':') {
+                        Some((a, b)) => (a.trim().to_string(), b.trim().to_string()),
+                        None => (st, String::new()),
+                    },
+                };
+                r.push(st);
+                r.push(why);
                 rows.push(r);
             }
         }
@@ -141,6 +186,7 @@ fn table1(input: &ReportInput) -> (Grid, Option<String>) {
         let mut r = vec![name.to_string()];
         r.extend(vals.iter().map(|v| (*v).to_string()));
         r.push("published".into());
+        r.push(String::new());
         rows.push(r);
     }
     (Grid { head, rows }, note)
@@ -385,6 +431,55 @@ fn table_links(input: &ReportInput) -> Vec<String> {
     input.exports.keys().cloned().collect()
 }
 
+/// The banner: what this run is, how it departs from the paper, and one
+/// verdict per analysis (the same lines `jamming run` prints at its end).
+fn banner_html(input: &ReportInput) -> String {
+    let mut s = String::from("<section id=\"banner\">\n<h2>What this run is</h2>\n");
+    for l in verdict::campaign(input) {
+        let _ = writeln!(s, "<p>{}</p>", esc_math(&l));
+    }
+    let dep = verdict::departures(input);
+    if !dep.is_empty() {
+        s.push_str("<p><b>Departures from the paper:</b></p>\n<ul>\n");
+        for d in dep {
+            let _ = writeln!(s, "<li>{}</li>", esc_math(&d));
+        }
+        s.push_str("</ul>\n");
+    }
+    s.push_str("<p><b>Verdicts:</b></p>\n<ul id=\"verdicts\">\n");
+    for v in verdict::verdicts(input) {
+        let _ = writeln!(
+            s,
+            "<li><b>{}:</b> {}</li>",
+            esc_math(&v.analysis),
+            esc_math(&v.text)
+        );
+    }
+    s.push_str("</ul>\n</section>\n");
+    s
+}
+
+fn banner_md(input: &ReportInput) -> String {
+    let mut s = String::from("## What this run is\n\n");
+    for l in verdict::campaign(input) {
+        let _ = writeln!(s, "{}\n", esc_math(&l));
+    }
+    let dep = verdict::departures(input);
+    if !dep.is_empty() {
+        s.push_str("**Departures from the paper:**\n\n");
+        for d in dep {
+            let _ = writeln!(s, "- {}", esc_math(&d));
+        }
+        s.push('\n');
+    }
+    s.push_str("**Verdicts:**\n\n");
+    for v in verdict::verdicts(input) {
+        let _ = writeln!(s, "- **{}:** {}", esc_math(&v.analysis), esc_math(&v.text));
+    }
+    s.push('\n');
+    s
+}
+
 /// The HTML page.
 #[must_use]
 pub fn html(input: &ReportInput, figs: &[Figure]) -> String {
@@ -398,7 +493,9 @@ pub fn html(input: &ReportInput, figs: &[Figure]) -> String {
          th, td {{ border: 1px solid #bbb; padding: 0.2em 0.5em; text-align: left; }}\n\
          figure {{ margin: 1.5em 0; border-top: 1px solid #ddd; padding-top: 0.5em; }}\n\
          figure img {{ max-width: 100%; height: auto; }}\n\
-         figcaption {{ font-size: 0.9em; }}\n code {{ font-size: 0.9em; }}\n</style>\n</head>\n<body>\n<h1>{title}</h1>\n"
+         figcaption {{ font-size: 0.9em; }}\n code {{ font-size: 0.9em; }}\n\
+         #banner {{ border: 2px solid #b60; background: #fff8ee; padding: 0.3em 1em; margin: 1em 0; }}\n\
+         #banner h2 {{ margin: 0.3em 0; font-size: 1.2em; }}\n #banner ul {{ margin: 0.2em 0; }}\n</style>\n</head>\n<body>\n<h1>{title}</h1>\n"
     );
     let _ = writeln!(
         s,
@@ -406,6 +503,7 @@ pub fn html(input: &ReportInput, figs: &[Figure]) -> String {
         esc(&input.program_version)
     );
     s.push_str("<div id=\"img-status\" data-loaded=\"pending\"></div>\n");
+    s.push_str(&banner_html(input));
     s.push_str("<nav><p>");
     for f in figs {
         let _ = write!(s, "<a href=\"#{0}\">{0}</a> ", esc(&f.name));
@@ -446,7 +544,7 @@ pub fn html(input: &ReportInput, figs: &[Figure]) -> String {
             n = esc(&f.name),
             w = f.size().0,
             h = f.size().1,
-            c = esc(&f.caption)
+            c = esc_math(&f.caption)
         );
     }
     s.push_str("<h2 id=\"tables\">Tables</h2>\n<ul>\n");
@@ -494,6 +592,7 @@ pub fn markdown(input: &ReportInput, figs: &[Figure]) -> String {
          recomputing anything. Open `index.html` for the same content in a browser.\n",
         input.program_version
     );
+    s.push_str(&banner_md(input));
     s.push_str("## Campaign\n\n");
     let c = campaign(input);
     s.push_str("| | |\n|---|---|\n");
@@ -527,7 +626,8 @@ pub fn markdown(input: &ReportInput, figs: &[Figure]) -> String {
         let _ = writeln!(
             s,
             "### Fig. {0}\n\n![Fig. {0}](figures/{0}.svg)\n\n{1} ([PNG](figures/{0}.png))\n",
-            f.name, f.caption
+            f.name,
+            esc_math(&f.caption)
         );
     }
     s.push_str("## Tables\n\n");

@@ -118,6 +118,78 @@ pub fn mark(i: usize) -> Mark {
     }
 }
 
+/// Marks of a second key (x_max in the window scans, N in finitesize):
+/// a sequential dark-to-light ramp (order reads as size) with shapes
+/// taken from the end of the list, so they never look like a γ̇ of Fig.
+/// params (Tableau colours).
+#[must_use]
+pub fn ramp_mark(i: usize, n: usize) -> Mark {
+    // Five stops of matplotlib's "plasma", darkest first.
+    const STOPS: [(f64, f64, f64); 5] = [
+        (13.0, 8.0, 135.0),
+        (126.0, 3.0, 168.0),
+        (204.0, 71.0, 120.0),
+        (248.0, 149.0, 64.0),
+        (220.0, 190.0, 20.0),
+    ];
+    #[allow(clippy::cast_precision_loss)]
+    let t = if n <= 1 {
+        0.0
+    } else {
+        i as f64 / (n - 1) as f64
+    };
+    let color = lerp(&STOPS, t);
+    let shapes = [
+        Shape::Square,
+        Shape::Diamond,
+        Shape::TriangleDown,
+        Shape::Pentagon,
+        Shape::Star,
+        Shape::Cross,
+    ];
+    Mark {
+        color,
+        shape: shapes[i % shapes.len()],
+        filled: true,
+    }
+}
+
+/// The colour of φ on a continuous scale over `range` ("viridis", dark =
+/// low φ), clamped at its ends: φ reads off a colour bar, not a list.
+#[must_use]
+pub fn phi_color(phi: f64, range: (f64, f64)) -> RGBColor {
+    const STOPS: [(f64, f64, f64); 5] = [
+        (68.0, 1.0, 84.0),
+        (59.0, 82.0, 139.0),
+        (33.0, 145.0, 140.0),
+        (94.0, 201.0, 98.0),
+        (223.0, 210.0, 30.0),
+    ];
+    let t = ((phi - range.0) / (range.1 - range.0)).clamp(0.0, 1.0);
+    lerp(&STOPS, if t.is_finite() { t } else { 0.0 })
+}
+
+fn lerp(stops: &[(f64, f64, f64)], t: f64) -> RGBColor {
+    #[allow(clippy::cast_precision_loss)]
+    let x = t * (stops.len() - 1) as f64;
+    #[allow(clippy::cast_possible_truncation, clippy::cast_sign_loss)]
+    let i = (x.floor() as usize).min(stops.len() - 2);
+    #[allow(clippy::cast_precision_loss)]
+    let f = x - i as f64;
+    let (a, b) = (stops[i], stops[i + 1]);
+    #[allow(clippy::cast_possible_truncation, clippy::cast_sign_loss)]
+    let c = |u: f64, v: f64| (u + (v - u) * f).round().clamp(0.0, 255.0) as u8;
+    RGBColor(c(a.0, b.0), c(a.1, b.1), c(a.2, b.2))
+}
+
+/// The same mark drawn hollow: a point that is shown but is not a result
+/// (a fit that is not self-consistent or implausible, a state point that
+/// failed the steady-state or error-plateau check).
+#[must_use]
+pub fn hollow(m: Mark) -> Mark {
+    Mark { filled: false, ..m }
+}
+
 /// A ladder of values (γ̇, x_max, φ, N), each with its fixed style.
 #[derive(Debug, Clone, Default)]
 pub struct Ladder {
@@ -180,6 +252,18 @@ mod tests {
         assert!(same(5e-6, 5e-6 * (1.0 + 1e-12)));
         assert!(!same(5e-6, 5.001e-6), "a deliberately different rung");
         assert!(!same(0.8433, 0.8434));
+    }
+
+    #[test]
+    fn ramps_run_dark_to_light_and_clamp() {
+        let lum =
+            |c: RGBColor| 0.3 * f64::from(c.0) + 0.59 * f64::from(c.1) + 0.11 * f64::from(c.2);
+        assert!(lum(ramp_mark(0, 4).color) < lum(ramp_mark(3, 4).color));
+        let r = (0.838, 0.846);
+        assert!(lum(phi_color(0.838, r)) < lum(phi_color(0.846, r)));
+        assert_eq!(phi_color(0.80, r), phi_color(0.838, r), "clamped below");
+        assert_ne!(phi_color(0.842, r), phi_color(0.846, r));
+        assert!(!PALETTE.contains(&ramp_mark(1, 4).color), "not a γ̇ colour");
     }
 
     #[test]

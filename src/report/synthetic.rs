@@ -74,6 +74,14 @@ pub fn averages() -> Frame {
     #[allow(clippy::cast_possible_truncation, clippy::cast_sign_loss)]
     let n_u: Vec<u64> = n.iter().map(|&v| v as u64).collect();
     let samples = vec![800u64; phi.len()];
+    // Issue 10's columns: the smallest γ̇ at the lowest φ failed the drift
+    // test (drawn hollow); `drift` is |drift|/error of the worse half.
+    let steady: Vec<bool> = phi
+        .iter()
+        .zip(&gdot)
+        .map(|(&f, &g)| !((f - 0.834).abs() < 1e-9 && (g - 1e-6).abs() < 1e-12))
+        .collect();
+    let drift: Vec<f64> = steady.iter().map(|&s| if s { 0.7 } else { 4.2 }).collect();
     Frame::new()
         .with("phi", f64c(phi))
         .with("gdot", f64c(gdot))
@@ -90,6 +98,8 @@ pub fn averages() -> Frame {
         .with("Bs_err", f64c(bse))
         .with("strain", f64c(strain))
         .with("samples", Column::U64(samples))
+        .with("steady", Column::Bool(steady))
+        .with("drift", f64c(drift))
 }
 
 /// A window-scan table (plain, corrected or logcorr) whose parameters drift
@@ -102,6 +112,7 @@ fn windows(kind: &str) -> Frame {
     };
     let mut cols: std::collections::BTreeMap<&str, Vec<f64>> = Default::default();
     let (mut obs, mut var, mut conv) = (Vec::new(), Vec::new(), Vec::new());
+    let (mut verdict, mut reason) = (Vec::new(), Vec::new());
     for v in &variants {
         for o in ["p", "sigma"] {
             for &g in &GDOTS[..6] {
@@ -161,8 +172,22 @@ fn windows(kind: &str) -> Frame {
                     cols.entry("omega_nu_err").or_default().push(0.1);
                     obs.push(o);
                     var.push(*v);
-                    // One window per observable fails, as real scans do.
-                    conv.push(!(j == 3 && g == GDOTS[5]));
+                    // One window per observable fails, as real scans do;
+                    // one is implausible and one not self-consistent
+                    // (issue 11's verdicts).
+                    let c = !(j == 3 && g == GDOTS[5]);
+                    conv.push(c);
+                    let (v, r) = if !c {
+                        ("not_converged", "the minimiser hit its iteration limit")
+                    } else if j == 1 && g == GDOTS[2] {
+                        ("implausible", "φ_J outside the data's φ range")
+                    } else if j == 2 && g == GDOTS[0] {
+                        ("not_self_consistent", "the window selection cycled")
+                    } else {
+                        ("ok", "")
+                    };
+                    verdict.push(v);
+                    reason.push(r);
                 }
             }
         }
@@ -192,6 +217,8 @@ fn windows(kind: &str) -> Frame {
         f.push(k, f64c(cols[k].clone()));
     }
     f.push("converged", Column::Bool(conv));
+    f.push("verdict", strc(verdict));
+    f.push("verdict_reason", strc(reason));
     let extra: &[&str] = match kind {
         "corrected" => &[
             "omega_z",
@@ -232,6 +259,13 @@ pub fn campaign() -> ReportInput {
         ..ReportInput::default()
     };
     r.campaign.push(("preset".into(), "synthetic".into()));
+    for (k, v) in [
+        ("fits_plain.phi_min", "0.82"),
+        ("fits_plain.phi_max", "0.86"),
+        ("hardcore.i_max", "0.1"),
+    ] {
+        r.settings.insert(k.into(), v.into());
+    }
     r.tables.insert("averages".into(), averages());
     r.tables.insert("fits_plain".into(), windows("plain"));
     r.tables
@@ -239,7 +273,8 @@ pub fn campaign() -> ReportInput {
     r.tables.insert("logcorr".into(), windows("logcorr"));
     let (pj, _, _) = TRUTH;
     // Hard-core points: below φ_J at the smallest γ̇.
-    let phis = [0.834, 0.836, 0.838, 0.840];
+    // The last is off the B_p plateau (issue 11's `hardcore` = false).
+    let phis = [0.834, 0.836, 0.838, 0.840, 0.842];
     let i: Vec<f64> = phis
         .iter()
         .map(|f: &f64| 0.05 * (pj - f).powf(1.0 / 0.5))
@@ -249,12 +284,29 @@ pub fn campaign() -> ReportInput {
         "hardcore_points".into(),
         Frame::new()
             .with("phi", f64c(phis.to_vec()))
-            .with("gdot", f64c(vec![1e-6; 4]))
+            .with("gdot", f64c(vec![1e-6; 5]))
             .with("i", f64c(i.clone()))
             .with("i_err", f64c(i.iter().map(|v| 0.01 * v).collect()))
             .with("mu", f64c(mu.clone()))
-            .with("mu_err", f64c(vec![0.002; 4]))
-            .with("selected", Column::Bool(vec![true; 4])),
+            .with("mu_err", f64c(vec![0.002; 5]))
+            .with(
+                "hardcore",
+                Column::Bool(vec![true, true, true, true, false]),
+            )
+            .with(
+                "selected",
+                Column::Bool(vec![true, true, true, true, false]),
+            )
+            .with(
+                "reason",
+                strc(vec![
+                    "",
+                    "",
+                    "",
+                    "",
+                    "B_p still falls with γ̇ at the lowest rates",
+                ]),
+            ),
     );
     r.tables.insert(
         "hardcore".into(),
@@ -316,7 +368,8 @@ pub fn campaign() -> ReportInput {
             .with("q_err", f64c(vec![0.04]))
             .with("inv_znu", f64c(vec![0.32]))
             .with("inv_znu_err", f64c(vec![0.02]))
-            .with("status", strc(vec!["ok"])),
+            .with("status", strc(vec!["provisional"]))
+            .with("reason", strc(vec!["no window judged stable by the audit"])),
     );
     r.tables.insert(
         "stability".into(),

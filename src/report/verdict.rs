@@ -1,0 +1,464 @@
+//! What this run is, in a few lines: the banner at the top of `index.html`
+//! and `report.md`, and what `jamming run` prints at its end. The campaign,
+//! every way it departs from the paper, and one verdict per analysis, read
+//! from the stage tables' status columns (absent columns: said so, not
+//! guessed).
+
+use std::collections::BTreeMap;
+
+use super::figure::sci;
+use super::frame::{Frame, fmt_num};
+use super::input::ReportInput;
+use super::style::same;
+
+/// The paper's campaign (Sec. "Model and simulation method", "Results").
+pub const PAPER_N: u64 = 262_144;
+pub const PAPER_GDOT: (f64, f64) = (2e-8, 1e-4);
+pub const PAPER_PHI_WINDOW: (f64, f64) = (0.838, 0.846);
+/// The paper's chosen window (Fig. p-s-scaled).
+pub const PAPER_WINDOW: (f64, f64) = (5e-6, 0.4);
+/// Upper end of the inertial numbers of the paper's hard-core fits.
+pub const PAPER_I_MAX: f64 = 1e-2;
+
+/// One analysis' verdict, one line.
+#[derive(Debug, Clone, PartialEq, Eq)]
+pub struct Verdict {
+    pub analysis: String,
+    pub text: String,
+}
+
+fn distinct(v: &[f64], desc: bool) -> Vec<f64> {
+    let mut v: Vec<f64> = v.iter().copied().filter(|x| x.is_finite()).collect();
+    v.sort_by(|a, b| if desc { b.total_cmp(a) } else { a.total_cmp(b) });
+    v.dedup_by(|a, b| same(*a, *b));
+    v
+}
+
+fn list(v: &[f64], f: impl Fn(f64) -> String) -> String {
+    v.iter().map(|&x| f(x)).collect::<Vec<_>>().join(", ")
+}
+
+/// The campaign's main N: the one with most state points (as the figures).
+fn main_n(a: &Frame) -> Option<f64> {
+    let ns = a.f64s("N")?;
+    let mut counts: Vec<(f64, usize)> = Vec::new();
+    for n in ns {
+        match counts.iter_mut().find(|(m, _)| same(*m, n)) {
+            Some(c) => c.1 += 1,
+            None => counts.push((n, 1)),
+        }
+    }
+    counts
+        .into_iter()
+        .max_by(|a, b| a.1.cmp(&b.1).then(a.0.total_cmp(&b.0)))
+        .map(|(n, _)| n)
+}
+
+/// The campaign in one or two lines: N, γ̇ range, strain, core-hours.
+#[must_use]
+pub fn campaign(input: &ReportInput) -> Vec<String> {
+    let mut out = Vec::new();
+    let preset = input
+        .campaign
+        .iter()
+        .find(|(k, _)| k == "preset")
+        .map_or("(none)", |(_, v)| v.as_str());
+    let Some(a) = input.table("averages") else {
+        out.push(format!("preset `{preset}`: no averages in the store yet."));
+        return out;
+    };
+    let ns = distinct(&a.f64s("N").unwrap_or_default(), false);
+    let main = main_n(a);
+    let g = distinct(&a.f64s("gdot").unwrap_or_default(), true);
+    let phis = distinct(&a.f64s("phi").unwrap_or_default(), false);
+    let mut line = format!("preset `{preset}`: {} state points", a.n_rows());
+    if let Some(m) = main {
+        let others: Vec<f64> = ns.iter().copied().filter(|n| !same(*n, m)).collect();
+        line.push_str(&format!(", N = {}", fmt_num(m)));
+        if !others.is_empty() {
+            line.push_str(&format!(
+                " (also N = {} for finite size)",
+                list(&others, fmt_num)
+            ));
+        }
+    }
+    if let (Some(lo), Some(hi)) = (g.last(), g.first()) {
+        line.push_str(&format!(
+            ", {} ≤ γ̇ ≤ {} ({} rates)",
+            sci(*lo),
+            sci(*hi),
+            g.len()
+        ));
+    }
+    if let (Some(lo), Some(hi)) = (phis.first(), phis.last()) {
+        line.push_str(&format!(", {} ≤ φ ≤ {}", fmt_num(*lo), fmt_num(*hi)));
+    }
+    if let Some(st) = a.f64s("strain") {
+        let total: f64 = st.iter().filter(|s| s.is_finite()).sum();
+        let d = distinct(&st, false);
+        if let (Some(lo), Some(hi)) = (d.first(), d.last()) {
+            line.push_str(&format!(
+                ", strain per run {}–{} (total {})",
+                fmt_num(*lo),
+                fmt_num(*hi),
+                fmt_num(total.round())
+            ));
+        }
+    }
+    out.push(line + ".");
+    let sims: f64 = {
+        // One record per simulate run; wall time × threads is its core time.
+        let mut seen: BTreeMap<&str, f64> = BTreeMap::new();
+        for r in input.provenance.iter().filter(|r| r.stage == "simulate") {
+            #[allow(clippy::cast_precision_loss)]
+            let core_s = r.wall_s * r.threads.max(1) as f64;
+            seen.insert(r.key.as_str(), core_s);
+        }
+        seen.values().sum()
+    };
+    if sims > 0.0 {
+        out.push(format!(
+            "Simulation cost: {} core-hours (wall time × threads of the stored runs).",
+            fmt_num((sims / 3600.0 * 1000.0).round() / 1000.0)
+        ));
+    } else if input.campaign.iter().any(|(k, _)| k == "averages source") {
+        out.push("Averages imported from CSV: no simulation cost recorded here.".into());
+    }
+    out
+}
+
+fn setting(input: &ReportInput, keys: &[&str]) -> Option<String> {
+    keys.iter().find_map(|k| input.settings.get(*k).cloned())
+}
+
+/// Every way this run departs from the paper's.
+#[must_use]
+pub fn departures(input: &ReportInput) -> Vec<String> {
+    let mut out = Vec::new();
+    if let Some(a) = input.table("averages") {
+        if let Some(m) = main_n(a) {
+            #[allow(clippy::cast_precision_loss)]
+            let paper = PAPER_N as f64;
+            if !same(m, paper) {
+                out.push(format!(
+                    "N = {} (paper: {PAPER_N}); finite-size effects are not excluded (Fig. finitesize).",
+                    fmt_num(m)
+                ));
+            }
+        }
+        let g = distinct(&a.f64s("gdot").unwrap_or_default(), true);
+        if let (Some(lo), Some(hi)) = (g.last(), g.first())
+            && (!same(*lo, PAPER_GDOT.0) || !same(*hi, PAPER_GDOT.1))
+        {
+            out.push(format!(
+                "γ̇ from {} to {} (paper: {} to {}).",
+                sci(*lo),
+                sci(*hi),
+                sci(PAPER_GDOT.0),
+                sci(PAPER_GDOT.1)
+            ));
+        }
+    }
+    let window = match (
+        setting(input, &["fits_plain.phi_min", "fits.phi_min"]),
+        setting(input, &["fits_plain.phi_max", "fits.phi_max"]),
+    ) {
+        (Some(lo), Some(hi)) => Some(format!("{lo}–{hi}")),
+        _ => None,
+    };
+    let paper_window = format!("{}–{}", PAPER_PHI_WINDOW.0, PAPER_PHI_WINDOW.1);
+    match window {
+        Some(w) if w != paper_window => {
+            out.push(format!("Fit φ window {w} (paper: {paper_window})."));
+        }
+        Some(_) => {}
+        None => out.push(format!(
+            "Fit φ window not recorded in the report's settings (paper: {paper_window})."
+        )),
+    }
+    if let Some(t) = input.table("fits_plain") {
+        let g = distinct(&t.f64s("gdot_max").unwrap_or_default(), true);
+        let x = distinct(&t.f64s("x_max").unwrap_or_default(), false);
+        let has_paper = g.iter().any(|v| same(*v, PAPER_WINDOW.0))
+            && x.iter().any(|v| same(*v, PAPER_WINDOW.1));
+        if !g.is_empty() && !has_paper {
+            out.push(format!(
+                "γ̇_max grid {}, x_max grid {}: the paper's window (γ̇_max = {}, x_max = {}) is not among them.",
+                list(&g, sci),
+                list(&x, fmt_num),
+                sci(PAPER_WINDOW.0),
+                fmt_num(PAPER_WINDOW.1)
+            ));
+        }
+    }
+    if let Some(i) = setting(input, &["hardcore.i_max"])
+        && i.parse::<f64>().is_ok_and(|v| !same(v, PAPER_I_MAX))
+    {
+        out.push(format!(
+            "Hard-core points up to I_max = {i} (paper: I ≤ {}).",
+            sci(PAPER_I_MAX)
+        ));
+    }
+    if input.campaign.iter().any(|(k, _)| k == "averages source") {
+        out.push("The averages are imported, not simulated by this program.".into());
+    }
+    out
+}
+
+/// Counts of a fits table's `verdict` column (or `converged` when absent).
+fn fit_counts(t: &Frame) -> (usize, BTreeMap<String, usize>, bool) {
+    let (v, has) = match t.strs("verdict") {
+        Some(v) => (v, true),
+        None => (
+            t.bools("converged")
+                .unwrap_or_else(|| vec![true; t.n_rows()])
+                .into_iter()
+                .map(|c| if c { "ok" } else { "not_converged" }.to_string())
+                .collect(),
+            false,
+        ),
+    };
+    let mut m: BTreeMap<String, usize> = BTreeMap::new();
+    for x in &v {
+        *m.entry(x.replace('_', " ")).or_default() += 1;
+    }
+    (v.len(), m, has)
+}
+
+fn fits_line(t: &Frame) -> String {
+    let (n, m, has) = fit_counts(t);
+    if n == 0 {
+        return t.reason().unwrap_or_else(|| "no windows".into());
+    }
+    let ok = m.get("ok").copied().unwrap_or(0);
+    let rest: Vec<String> = m
+        .iter()
+        .filter(|(k, _)| k.as_str() != "ok")
+        .map(|(k, c)| format!("{c} {k}"))
+        .collect();
+    let head = if ok == 0 {
+        "no window gives a result".to_string()
+    } else {
+        format!("{ok} of {n} windows ok")
+    };
+    let mut s = if rest.is_empty() {
+        head
+    } else {
+        format!("{head} ({})", rest.join(", "))
+    };
+    if !has {
+        s.push_str("; no `verdict` column: only convergence is known");
+    }
+    s
+}
+
+/// One line per analysis.
+#[must_use]
+pub fn verdicts(input: &ReportInput) -> Vec<Verdict> {
+    let mut out = Vec::new();
+    let mut push = |a: &str, t: String| {
+        out.push(Verdict {
+            analysis: a.into(),
+            text: t,
+        });
+    };
+    match input.table("table1") {
+        Some(t) if t.n_rows() > 0 => {
+            let src = t.strs("source").unwrap_or_default();
+            let st = t.strs("status").unwrap_or_default();
+            let why = t.strs("reason").unwrap_or_default();
+            let row = (0..t.n_rows()).find(|&i| {
+                src.get(i).is_some_and(|s| {
+                    let s = s.to_lowercase();
+                    s.contains("this run") && (s.contains("corrected") || !s.contains('('))
+                })
+            });
+            let text = match row {
+                Some(i) => {
+                    let s = st.get(i).cloned().unwrap_or_else(|| "no status".into());
+                    let (s, r) = match why.get(i).filter(|r| !r.is_empty()) {
+                        Some(r) => (s, r.clone()),
+                        None => match s.split_once(':') {
+                            Some((a, b)) => (a.trim().to_string(), b.trim().to_string()),
+                            None => (s, String::new()),
+                        },
+                    };
+                    if r.is_empty() {
+                        s
+                    } else {
+                        format!("{s} — {r}")
+                    }
+                }
+                None => "no row of this run's scaling fit".into(),
+            };
+            push("Table I", text);
+        }
+        Some(t) => push("Table I", t.reason().unwrap_or_else(|| "no rows".into())),
+        None => push("Table I", "not computed".into()),
+    }
+    for (name, table) in [
+        ("plain fits", "fits_plain"),
+        ("corrected fits", "fits_corrected"),
+        ("log corrections", "logcorr"),
+    ] {
+        if let Some(t) = input.table(table) {
+            push(name, fits_line(t));
+        }
+    }
+    if let Some(t) = input.table("stability") {
+        let v = t.strs("verdict").unwrap_or_default();
+        let mut m: BTreeMap<&str, usize> = BTreeMap::new();
+        for x in &v {
+            *m.entry(x.as_str()).or_default() += 1;
+        }
+        let stable = m.get("stable").copied().unwrap_or(0);
+        let txt = if v.is_empty() {
+            t.reason().unwrap_or_else(|| "nothing audited".into())
+        } else if stable == 0 {
+            format!(
+                "no parameter stable as the window shrinks ({})",
+                m.iter()
+                    .map(|(k, c)| format!("{c} {k}"))
+                    .collect::<Vec<_>>()
+                    .join(", ")
+            )
+        } else {
+            m.iter()
+                .map(|(k, c)| format!("{c} {k}"))
+                .collect::<Vec<_>>()
+                .join(", ")
+        };
+        push("stability", txt);
+    }
+    if input.table("hardcore").is_some() || input.table("hardcore_points").is_some() {
+        push("hard-core", hardcore_line(input));
+    }
+    if let Some(t) = input.table("mu_at_phiJ") {
+        let st = t.strs("status").and_then(|v| v.first().cloned());
+        let w = t.f64s("omega_z").and_then(|v| v.first().copied());
+        let we = t.f64s("omega_z_err").and_then(|v| v.first().copied());
+        let txt = match (st.as_deref(), w) {
+            (Some(s), _) if s != "ok" => format!(
+                "{s}{}",
+                t.reason().map_or(String::new(), |r| format!(" — {r}"))
+            ),
+            (_, Some(w)) if w.is_finite() => format!(
+                "ω/z = {} (paper: 0.41 ± 0.01)",
+                super::figures::pm(w, we.unwrap_or(f64::NAN))
+            ),
+            _ => t.reason().unwrap_or_else(|| "no fit".into()),
+        };
+        push("μ(γ̇) at φ_J", txt);
+    }
+    if let Some(t) = input.table("finite_size")
+        && let (Some(ns), Some(pl)) = (t.f64s("N"), t.bools("has_plateau"))
+    {
+        let mut with: Vec<f64> = Vec::new();
+        let mut without: Vec<f64> = Vec::new();
+        for (n, p) in ns.iter().zip(&pl) {
+            if *p { with.push(*n) } else { without.push(*n) }
+        }
+        let (with, without) = (distinct(&with, false), distinct(&without, false));
+        let without: Vec<f64> = without
+            .into_iter()
+            .filter(|n| !with.iter().any(|w| same(*w, *n)))
+            .collect();
+        push(
+            "finite size",
+            format!(
+                "low-γ̇ plateau (L ~ ξ) for N = {}; none for N = {}",
+                if with.is_empty() {
+                    "none".into()
+                } else {
+                    list(&with, fmt_num)
+                },
+                if without.is_empty() {
+                    "none".into()
+                } else {
+                    list(&without, fmt_num)
+                }
+            ),
+        );
+    }
+    out
+}
+
+fn hardcore_line(input: &ReportInput) -> String {
+    if let Some(t) = input.table("hardcore") {
+        if let Some(v) = t
+            .meta
+            .get("verdict")
+            .cloned()
+            .filter(|v| !v.is_empty())
+            .or_else(|| {
+                t.strs("verdict")?
+                    .into_iter()
+                    .find(|v| !v.is_empty() && v != "ok")
+            })
+        {
+            return v;
+        }
+        if let Some(q) = t.strs("quantity")
+            && let Some(i) = q.iter().position(|q| q.eq_ignore_ascii_case("I"))
+        {
+            let st = t
+                .strs("status")
+                .and_then(|v| v.get(i).cloned())
+                .unwrap_or_else(|| "ok".into());
+            let get = |c: &str| t.f64s(c).and_then(|v| v.get(i).copied());
+            let pm = |c: &str| match (get(c), get(&format!("{c}_err"))) {
+                (Some(v), Some(e)) => super::figures::pm(v, e),
+                (Some(v), None) => fmt_num(v),
+                _ => "—".into(),
+            };
+            let n =
+                get("n_points").map_or(String::new(), |n| format!(" from {} points", fmt_num(n)));
+            return format!(
+                "{st}: φ_J = {}, a = {}{n} (paper: φ_J = 0.84314, a = 0.526 ± 0.006)",
+                pm("phiJ"),
+                pm("exponent")
+            );
+        }
+        if let Some(r) = t.reason() {
+            return r;
+        }
+    }
+    "no hard-core fit".into()
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::report::frame::Column;
+
+    #[test]
+    fn fit_counts_read_the_verdict_column() {
+        let t = Frame::new().with(
+            "verdict",
+            Column::Str(vec!["ok".into(), "implausible".into(), "ok".into()]),
+        );
+        assert_eq!(fits_line(&t), "2 of 3 windows ok (1 implausible)");
+        let none = Frame::new().with("verdict", Column::Str(vec!["not_self_consistent".into()]));
+        assert_eq!(
+            fits_line(&none),
+            "no window gives a result (1 not self consistent)"
+        );
+        let old = Frame::new().with("converged", Column::Bool(vec![true, false]));
+        assert!(fits_line(&old).contains("only convergence is known"));
+    }
+
+    #[test]
+    fn hardcore_verdict_from_metadata_wins() {
+        let mut input = ReportInput::default();
+        input.tables.insert(
+            "hardcore".into(),
+            Frame::new().with_meta("verdict", "hard-core limit not reached"),
+        );
+        let v = verdicts(&input);
+        let h = v
+            .iter()
+            .find(|v| v.analysis == "hard-core")
+            .expect("a line");
+        assert_eq!(h.text, "hard-core limit not reached");
+    }
+}
