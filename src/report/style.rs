@@ -133,10 +133,11 @@ pub fn ramp_mark(i: usize, n: usize) -> Mark {
         (220.0, 190.0, 20.0),
     ];
     #[allow(clippy::cast_precision_loss)]
+    // Up to 0.8 of the ramp: its yellow end is unreadable on white.
     let t = if n <= 1 {
         0.0
     } else {
-        i as f64 / (n - 1) as f64
+        0.8 * i as f64 / (n - 1) as f64
     };
     let color = lerp(&STOPS, t);
     let shapes = [
