@@ -318,7 +318,7 @@ pub fn run(global: &Global, args: Args) -> anyhow::Result<()> {
     let done = Runner::new(&store, &config, runner.opts.clone(), &silent)
         .plan()
         .map_err(classify)?;
-    let files = super::report::write(&store, &done, &config, &global.reports)?;
+    let (files, verdicts) = super::report::write(&store, &done, &config, &global.reports)?;
     if args.quiet {
         return Ok(());
     }
@@ -333,6 +333,8 @@ pub fn run(global: &Global, args: Args) -> anyhow::Result<()> {
         summary.wall_s,
         global.reports.join("tables").display()
     );
+    super::report::print_verdicts(&verdicts);
+    outln!("open {}", global.reports.join("index.html").display());
     Ok(())
 }
 
