@@ -52,9 +52,9 @@ pub fn write(
 
 /// The banner's verdicts, one line each, as the report shows them.
 pub fn print_verdicts(verdicts: &[Verdict]) {
-    println!("verdicts:");
+    outln!("verdicts:");
     for v in verdicts {
-        println!("  {}: {}", v.analysis, plain_math(&v.text));
+        outln!("  {}: {}", v.analysis, plain_math(&v.text));
     }
 }
 
