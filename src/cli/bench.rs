@@ -109,7 +109,11 @@ pub fn run(global: &Global, args: Args) -> anyhow::Result<()> {
     }
     outln!(
         "phi = {}, gdot = {}, warm-up {} steps, best of {} x {} steps",
-        args.phi, args.gdot, args.warmup, args.repeats, args.steps
+        args.phi,
+        args.gdot,
+        args.warmup,
+        args.repeats,
+        args.steps
     );
     outln!(
         "{:>8} {:>7} {:>14} {:>14} {:>9} {:>12} {:>10} {:>8} {:>8}",
@@ -307,7 +311,11 @@ fn under_load(args: &Args) -> anyhow::Result<()> {
     let reps = args.repeats.max(1);
     outln!(
         "phi = {}, gdot = {}, warm-up {} steps, {} x {} steps per thread count, without and then with {k} busy processes; {cores} cores",
-        args.phi, args.gdot, args.warmup, reps, args.steps
+        args.phi,
+        args.gdot,
+        args.warmup,
+        reps,
+        args.steps
     );
     outln!(
         "{:>8} {:>7} {:>25} {:>22} {:>24}",

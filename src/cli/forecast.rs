@@ -100,7 +100,12 @@ fn run_calibrate(src: &Path, dest: &Path, trim: f64) -> anyhow::Result<()> {
 fn print_calibration(c: &Calibration) {
     outln!(
         "noise calibration: {} runs from {} ({} with a blocking plateau, fitted); x with φ_J = {}, 1/zν = {}, degree {}",
-        c.runs, c.source, c.reliable_runs, c.exponents[0], c.exponents[2], c.degree
+        c.runs,
+        c.source,
+        c.reliable_runs,
+        c.exponents[0],
+        c.exponents[2],
+        c.degree
     );
     for (name, t) in [("p", &c.p), ("σ", &c.sigma)] {
         outln!(
@@ -158,7 +163,15 @@ pub fn print_forecast(f: &Forecast) {
     );
     outln!(
         "{:>8} {:>9} {:>7} {:>8} {:>7} {:>10} {:>8} {:>10} {:>8}  note",
-        "phi", "gdot", "N", "strain", "x", "p_err", "p_rel", "sigma_err", "s_rel"
+        "phi",
+        "gdot",
+        "N",
+        "strain",
+        "x",
+        "p_err",
+        "p_rel",
+        "sigma_err",
+        "s_rel"
     );
     for p in &f.points {
         outln!(

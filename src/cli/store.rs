@@ -237,18 +237,29 @@ fn print_gc_plan(plan: &GcPlan, kept_for: &str) {
     outln!("gc keeps the artefacts of {kept_for}");
     outln!(
         "{:<16} {:>8} {:>12} {:>8} {:>12}",
-        "stage", "remove", "bytes", "keep", "bytes"
+        "stage",
+        "remove",
+        "bytes",
+        "keep",
+        "bytes"
     );
     for (stage, [go, keep]) in &by {
         outln!(
             "{:<16} {:>8} {:>12} {:>8} {:>12}",
-            stage, go.0, go.1, keep.0, keep.1
+            stage,
+            go.0,
+            go.1,
+            keep.0,
+            keep.1
         );
     }
     let (go, all) = artefact_share(plan);
     outln!(
         "to remove: {} of {} artefact files, {} of {} bytes",
-        go.0, all.0, go.1, all.1
+        go.0,
+        all.0,
+        go.1,
+        all.1
     );
     if !plan.held.is_empty() {
         outln!(
