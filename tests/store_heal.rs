@@ -649,7 +649,8 @@ fn full_disk_test_can_run_here() {
 // ---------------------------------------------------------------- gc
 
 /// Two presets over the tiny campaign: `a` and `b` share nothing.
-const PRESETS: &str = "[campaign]\nsample_every = 2e-3\n\
+const PRESETS: &str = "[fits]\nphi_min = 0.82\nphi_max = 0.85\ngdot_max = [1e-3]\n\
+[campaign]\nsample_every = 2e-3\n\
 [campaign.strain]\nreference_gdot = 1e-3\nfar = 0.3\nnear = 0.3\nexponent = 0.0\nmin = 0.1\nmax = 1.0\n\
 [[preset.a.campaign.group]]\nn = [16]\nphi = [0.82, 0.84]\ngdot = [1e-3, 3e-4]\n\
 [[preset.b.campaign.group]]\nn = [16]\nphi = [0.83, 0.85]\ngdot = [1e-3, 3e-4]\n";

@@ -378,13 +378,15 @@ fn presets_lists_the_shipped_presets_with_their_size() {
             )
         })
         .collect();
-    // laptop: 16 φ × 5 γ̇ + 3 φ × 6 + 3 N × 5 = 113 runs (README); smoke:
-    // 11 × 5 + 3 × 5 + 5 × 3; paper: 17 × 12 + 6 × 12 + 4 × 10.
+    // laptop: 16 φ × 5 γ̇ + 3 φ × 6 + 4 N × 5 = 118 runs (README); smoke:
+    // 11 × 5 + 3 × 5 + 5 × 3; paper: the main grid inside the window
+    // |φ − φ_J| ≤ x_cover·γ̇^{1/zν} (143 runs in 17 chains) + 6 × 12 at φ_J +
+    // 4 × 10 finite size + 6 hard-core chains (33 runs).
     assert_eq!(
         got,
         vec![
-            ("laptop".to_string(), 22, 113, true),
-            ("paper".to_string(), 27, 316, false),
+            ("laptop".to_string(), 23, 118, true),
+            ("paper".to_string(), 33, 288, false),
             ("smoke".to_string(), 19, 85, false),
         ]
     );
@@ -393,7 +395,7 @@ fn presets_lists_the_shipped_presets_with_their_size() {
         text[0],
         "preset chains runs N part-steps core-hours description"
     );
-    assert!(text[1].starts_with("laptop* 22 113 128–1024 "), "{text:#?}");
+    assert!(text[1].starts_with("laptop* 23 118 128–1024 "), "{text:#?}");
     assert!(
         text[3].ends_with("smoke: every stage non-empty in seconds. Tiny N (box ≥ two interaction"),
         "{text:#?}"

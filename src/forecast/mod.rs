@@ -396,13 +396,14 @@ pub fn runs_from_csv(path: &Path, trim: f64) -> Result<Vec<Run>, ForecastFileErr
             }
             v[j] = x;
         }
-        if !(v[1] > 0.0) {
+        // Every value is finite here (checked above), so `<=` is the negation.
+        if v[1] <= 0.0 {
             return Err(bad("gdot", format!("{} must be > 0", v[1])));
         }
         if !(v[2] >= 1.0 && v[2].fract() == 0.0) {
             return Err(bad("N", format!("{} is not a positive integer", v[2])));
         }
-        if !(v[7] > 0.0) {
+        if v[7] <= 0.0 {
             return Err(bad("strain", format!("{} must be > 0", v[7])));
         }
         let flag =
@@ -573,8 +574,8 @@ pub fn calibrate(runs: &[Run], trim: f64, source: &str) -> Result<Calibration, F
     let (random_mean, random_p10) =
         noise::random_halves(runs, &e, degree, 1.5, VALIDATION_SPLITS, VALIDATION_SEED)
             .map_err(wrap)?;
-    let shape_sigma = shapes.pop().unwrap_or_else(|| unreachable_shape());
-    let shape_p = shapes.pop().unwrap_or_else(|| unreachable_shape());
+    let shape_sigma = shapes.pop().unwrap_or_else(unreachable_shape);
+    let shape_p = shapes.pop().unwrap_or_else(unreachable_shape);
     Ok(Calibration {
         version: FILE_VERSION,
         source: source.to_string(),

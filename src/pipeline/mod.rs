@@ -738,8 +738,12 @@ impl<'a> Runner<'a> {
                         .find(|k| self.store.exists(&item.stage, k));
                     if current.is_some_and(|c| keys.iter().any(|k| k == c)) {
                         Reason::Removed
-                    } else if let Some(k) = earlier {
-                        let prov = self.store.provenance(&item.stage, k)?;
+                    } else if let Some(prov) = earlier
+                        // An explanation never fails a plan: an earlier output
+                        // that cannot be read (damaged; the run quarantines
+                        // it when it gets there) explains nothing.
+                        .and_then(|k| self.store.provenance(&item.stage, k).ok())
+                    {
                         let now = serde_json::to_value(&item.params).unwrap_or_default();
                         let changed = changes(&prov.params, &now);
                         if changed.is_empty() {

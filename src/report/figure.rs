@@ -559,7 +559,8 @@ fn padded(vals: &[f64], log: bool) -> Option<(f64, f64)> {
 
 /// Ticks of a log axis spanning [lo, hi] in log10 space: (position, major,
 /// label). Every m × 10^k (m = 1..9) is a tick; decades are labelled, and
-/// on axes shorter than 2.2 decades also 2 and 5, shorter than 0.7 all.
+/// on axes shorter than 2.2 decades also 2 and 5, shorter than 0.7 all
+/// (plain decimals) or the even m (m×10ᵏ labels, which are wider).
 fn log_ticks(lo: f64, hi: f64) -> Vec<(f64, bool, Option<String>)> {
     let span = hi - lo;
     let mut out = Vec::new();
@@ -585,7 +586,11 @@ fn log_ticks(lo: f64, hi: f64) -> Vec<(f64, bool, Option<String>)> {
             let value = f64::from(m) * 10f64.powi(k);
             let label = if m == 1 {
                 (k.rem_euclid(every) == 0).then(|| fmt(value))
-            } else if (span < 2.2 && (m == 2 || m == 5)) || span < 0.7 {
+            } else if (span < 0.7 && (plain_axis || m % 2 == 0))
+                || ((0.7..2.2).contains(&span) && (m == 2 || m == 5))
+            {
+                // Under 0.7 decades every mantissa would be labelled, but the
+                // wide m×10ᵏ labels then overlap: even m only (2, 4, 6, 8).
                 Some(fmt(value))
             } else {
                 None
@@ -1362,6 +1367,13 @@ mod tests {
             19,
             "nine ticks per decade plus the last decade's 1"
         );
+        // Half a decade of m×10ᵏ labels (fA1's γ̇_max axis, 3.5×10⁻⁴–1.2×10⁻³):
+        // the even mantissas and the decade, not all nine (they overlapped).
+        let short_sci: Vec<String> = log_ticks(3.5e-4f64.log10(), 1.2e-3f64.log10())
+            .into_iter()
+            .filter_map(|(_, _, l)| l)
+            .collect();
+        assert_eq!(short_sci, ["4×10⁻⁴", "6×10⁻⁴", "8×10⁻⁴", "10⁻³"]);
         let wide = log_ticks(-8.0, -2.0);
         assert!(
             wide.iter()

@@ -559,8 +559,11 @@ fn raw(c: &Ctx, name: &str) -> Figure {
         .iter()
         .map(|&o| {
             let ylab = match (bagnold, o) {
-                (true, Obs::P) => format!("B_{{p}} = p/{GD}²{BAGNOLD_UNIT}"),
-                (true, Obs::Sigma) => format!("B_{{σ}} = σ/{GD}²{BAGNOLD_UNIT}"),
+                // γ̇ in the label's first run: resvg loses the glyphs around
+                // a combining mark (the dot of γ̇) that follows a sub- or
+                // superscript ("B_p = p/γ̇²" rasterised as "B_p = p/[…").
+                (true, Obs::P) => format!("p/{GD}^{{2}} ≡ B_{{p}}{BAGNOLD_UNIT}"),
+                (true, Obs::Sigma) => format!("σ/{GD}^{{2}} ≡ B_{{σ}}{BAGNOLD_UNIT}"),
                 (false, o) => format!("{}{STRESS_UNIT}", o.sym()),
             };
             let mut p = Panel::new(&o.letter(0), Axis::lin("φ"), Axis::log(&ylab));
@@ -826,7 +829,8 @@ fn scaled(c: &Ctx) -> Figure {
         .map(|&o| {
             let mut p = Panel::new(
                 &o.letter(0),
-                Axis::lin(&format!("x = (φ − φ_{{J}})/{GD}^{{1/zν}}")),
+                // δφ = φ − φ_J (caption): γ̇ before any subscript, as above.
+                Axis::lin(&format!("x = δφ/{GD}^{{1/zν}}")),
                 Axis::log(&format!("{}/{GD}^{{q}}", o.sym())),
             );
             if let Some(r) = c.no_avgs() {
@@ -939,7 +943,7 @@ fn scaled(c: &Ctx) -> Figure {
         })
         .collect();
     let mut caption = format!(
-        "Scaling collapse (a) p/{GD}^{{q}} and (b) σ/{GD}^{{q}} vs x = (φ − φ_{{J}})/{GD}^{{1/zν}}{}, from the plain fit \
+        "Scaling collapse (a) p/{GD}^{{q}} and (b) σ/{GD}^{{q}} vs x = δφ/{GD}^{{1/zν}} (δφ = φ − φ_{{J}}){}, from the plain fit \
          (Eq. (11) with w = 0, no corrections to scaling) of each observable. Data restricted to {} ≤ φ ≤ {} and \
          {GD} ≤ {GD}_{{max}} of the window shown; only |x| ≤ x_{{max}} (between the dashed lines) entered the fit, all x \
          are shown. Red: the fitted scaling function f_{{1}}(x) = exp(Σ a_{{n}} x^{{n}}) (Eq. (35)), drawn only over the \
@@ -1389,7 +1393,7 @@ fn sop_vs_gdot(c: &Ctx) -> Figure {
                     })
                     .collect();
                 p.lines.push(Line {
-                    label: Some(format!("fit, Eq. (38)")),
+                    label: Some("fit, Eq. (38)".to_string()),
                     color: FIT_RED,
                     dash: Dash::Solid,
                     points: curve,

@@ -24,7 +24,7 @@ pub const PAPER_TABLE1: [(&str, [&str; 7]); 2] = [
         ],
     ),
     (
-        "paper: Newtonian (Ref. OlssonTeitelScaling)",
+        "paper: Newtonian comparison (Table I)",
         [
             "0.8435 ± 0.0002",
             "0.28 ± 0.02",
@@ -138,7 +138,7 @@ fn table1(input: &ReportInput) -> (Grid, Option<String>) {
     head.push("reason".into());
     let mut rows = Vec::new();
     let mut note = None;
-    let mut has_paper = false;
+    let mut stage_sources: Vec<String> = Vec::new();
     match input.table("table1") {
         Some(t) if t.n_rows() > 0 => {
             let src = t
@@ -148,7 +148,7 @@ fn table1(input: &ReportInput) -> (Grid, Option<String>) {
             let reason = t.strs("reason");
             // The stage's own paper rows (hard-core, μ(γ̇) analyses) stay;
             // the published Table I rows are added below when it has none.
-            has_paper = src.iter().any(|s| s.to_lowercase().contains("paper"));
+            stage_sources = src.iter().map(|s| s.to_lowercase()).collect();
             for (i, s) in src.iter().enumerate() {
                 let mut r = vec![s.clone()];
                 for c in T1_COLS {
@@ -180,7 +180,17 @@ fn table1(input: &ReportInput) -> (Grid, Option<String>) {
         None => note = Some("the store has no table1 output for this campaign".into()),
     }
     for (name, vals) in PAPER_TABLE1 {
-        if has_paper && name.contains("Bagnoldian") {
+        // The stage writes the published rows itself (table1 2.0.0); an
+        // older store's table lacks them, and only then are they added here.
+        let kind = if name.contains("Bagnoldian") {
+            "bagnoldian"
+        } else {
+            "newtonian"
+        };
+        if stage_sources
+            .iter()
+            .any(|s| s.contains("paper") && s.contains(kind))
+        {
             continue;
         }
         let mut r = vec![name.to_string()];

@@ -186,7 +186,20 @@ fn lerp(stops: &[(f64, f64, f64)], t: f64) -> RGBColor {
 /// failed the steady-state or error-plateau check).
 #[must_use]
 pub fn hollow(m: Mark) -> Mark {
-    Mark { filled: false, ..m }
+    // A cross is drawn with lines only: "hollow" would look the same, so it
+    // is drawn pale instead (halfway to white), still in its γ̇ colour.
+    let color = if m.shape == Shape::Cross {
+        let RGBColor(r, g, b) = m.color;
+        let pale = |c: u8| c / 2 + 128;
+        RGBColor(pale(r), pale(g), pale(b))
+    } else {
+        m.color
+    };
+    Mark {
+        filled: false,
+        color,
+        ..m
+    }
 }
 
 /// A ladder of values (γ̇, x_max, φ, N), each with its fixed style.
@@ -235,6 +248,26 @@ pub fn same(a: f64, b: f64) -> bool {
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    /// Every shape's hollow mark must differ visibly from its filled one:
+    /// a line-only cross cannot be "unfilled", so it changes colour.
+    #[test]
+    fn hollow_marks_differ_from_filled_ones() {
+        for shape in Shape::ALL {
+            let m = Mark {
+                color: RGBColor(140, 86, 75),
+                shape,
+                filled: true,
+            };
+            let h = hollow(m);
+            assert!(!h.filled);
+            if shape == Shape::Cross {
+                assert_ne!(h.color, m.color, "a hollow cross must be pale");
+            } else {
+                assert_eq!(h.color, m.color, "{shape:?} keeps its colour");
+            }
+        }
+    }
 
     #[test]
     fn ladder_styles_are_stable_and_distinct() {
