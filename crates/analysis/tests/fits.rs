@@ -393,6 +393,20 @@ fn verdict_labels_implausible_and_non_self_consistent_fits() {
     }
     // A value just inside the rule stays ok.
     assert_eq!(with(&set(2, 0.3, 0.29)).0, FitVerdict::Ok);
+    // Impossible numbers are named even when the selection also failed
+    // (the table shows them); a failed selection with possible numbers,
+    // however large their errors, stays not_converged.
+    let unsettled = |r: &mut FitRow| r.selection = Selection::Unstable;
+    let v = with(&|r| {
+        unsettled(r);
+        set(2, -0.3, 0.01)(r);
+    });
+    assert_eq!(v.0, FitVerdict::Implausible, "{}", v.1);
+    let v = with(&|r| {
+        unsettled(r);
+        set(2, 0.3, 0.31)(r);
+    });
+    assert_eq!(v.0, FitVerdict::NotConverged, "{}", v.1);
     // A cycle whose members disagree is not self-consistent; one whose
     // members agree within errors is a result.
     let cyc = |d: f64| {

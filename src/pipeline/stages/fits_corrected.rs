@@ -116,7 +116,7 @@ pub struct FitsCorrected;
 impl Stage for FitsCorrected {
     type Settings = Settings;
     const NAME: &'static str = "fits_corrected";
-    const VERSION: &'static str = "2.0.0";
+    const VERSION: &'static str = "2.1.0";
     const SETTINGS: &'static str = "fits_corrected";
     const INPUTS: &'static [&'static str] = &["averages", "fits_plain"];
 

@@ -225,7 +225,7 @@ pub struct FitsPlain;
 impl Stage for FitsPlain {
     type Settings = Settings;
     const NAME: &'static str = "fits_plain";
-    const VERSION: &'static str = "2.0.0";
+    const VERSION: &'static str = "2.1.0";
     const SETTINGS: &'static str = "fits";
     const INPUTS: &'static [&'static str] = &["averages"];
 

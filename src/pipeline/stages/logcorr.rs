@@ -47,7 +47,7 @@ pub struct Logcorr;
 impl Stage for Logcorr {
     type Settings = Settings;
     const NAME: &'static str = "logcorr";
-    const VERSION: &'static str = "3.0.0";
+    const VERSION: &'static str = "3.1.0";
     const SETTINGS: &'static str = "logcorr";
     const INPUTS: &'static [&'static str] = &["averages", "fits_plain"];
 

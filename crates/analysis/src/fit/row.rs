@@ -109,6 +109,12 @@ impl FitRow {
     }
 
     /// The `verdict` and `verdict_reason` columns (reason empty for `ok`).
+    ///
+    /// Impossible numbers (φ_J outside its points' φ range, an exponent of
+    /// the wrong sign) are named first, whenever the fit has numbers at all:
+    /// a table row that shows them must say they are impossible, whether or
+    /// not the optimiser or the selection also failed. Convergence comes
+    /// next, then self-consistency, then errors larger than their values.
     #[must_use]
     pub fn verdict(&self) -> (FitVerdict, String) {
         let Ok(sol) = &self.fit.outcome else {
@@ -117,6 +123,9 @@ impl FitRow {
                 format!("no fit: {}", self.status()),
             );
         };
+        if let Some(why) = self.impossible(sol) {
+            return (FitVerdict::Implausible, why);
+        }
         if !self.fit.converged() {
             return (
                 FitVerdict::NotConverged,
@@ -144,40 +153,9 @@ impl FitRow {
                 ),
             );
         }
-        let (lo, hi) = self.phi_used;
-        // A NaN φ_J or range is outside too.
-        if let Some(pj) = self.role(Role::PhiJ)
-            && !(lo..=hi).contains(&pj.value)
-        {
-            return (
-                FitVerdict::Implausible,
-                format!(
-                    "φ_J = {:.5} outside the φ range [{lo}, {hi}] of its points",
-                    pj.value
-                ),
-            );
-        }
-        for (role, name) in [
-            (Role::Q, "q"),
-            (Role::InvZnu, "1/zν"),
-            (Role::OmegaZ, "ω/z"),
-        ] {
-            let Some(k) = self.role_index(role) else {
-                continue;
-            };
+        for (k, name) in self.exponents() {
             let (v, e) = (sol.params[k], sol.errors[k]);
             let free = self.free.get(k).copied().unwrap_or(true);
-            let wrong_sign = if role == Role::InvZnu {
-                v <= 0.0
-            } else {
-                v < 0.0
-            };
-            if wrong_sign {
-                return (
-                    FitVerdict::Implausible,
-                    format!("{name} = {v:.3} has the wrong sign"),
-                );
-            }
             // A NaN error is not a bound either.
             if free && !e.partial_cmp(&v.abs()).is_some_and(|o| o.is_le()) {
                 return (
@@ -187,6 +165,37 @@ impl FitRow {
             }
         }
         (FitVerdict::Ok, String::new())
+    }
+
+    /// The exponents a verdict checks, with their index in the parameters.
+    fn exponents(&self) -> impl Iterator<Item = (usize, &'static str)> + '_ {
+        [
+            (Role::Q, "q"),
+            (Role::InvZnu, "1/zν"),
+            (Role::OmegaZ, "ω/z"),
+        ]
+        .into_iter()
+        .filter_map(|(role, name)| Some((self.role_index(role)?, name)))
+    }
+
+    /// Why the fitted numbers cannot be physical, if they cannot: φ_J
+    /// outside the φ range of its points (NaN included), q or ω/z < 0,
+    /// 1/zν ≤ 0.
+    fn impossible(&self, sol: &super::lm::LmSolution) -> Option<String> {
+        let (lo, hi) = self.phi_used;
+        if let Some(pj) = self.role(Role::PhiJ)
+            && !(lo..=hi).contains(&pj.value)
+        {
+            return Some(format!(
+                "φ_J = {:.5} outside the φ range [{lo}, {hi}] of its points",
+                pj.value
+            ));
+        }
+        self.exponents().find_map(|(k, name)| {
+            let v = sol.params[k];
+            let wrong_sign = if name == "1/zν" { v <= 0.0 } else { v < 0.0 };
+            wrong_sign.then(|| format!("{name} = {v:.3} has the wrong sign"))
+        })
     }
 
     /// True when the window is a result (`verdict == ok`).
