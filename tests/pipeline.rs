@@ -10,35 +10,11 @@ use std::time::{Duration, Instant};
 
 use jamming::store::{Store, parquet};
 
-const BIN: &str = env!("CARGO_BIN_EXE_jamming");
-
-fn root() -> PathBuf {
-    PathBuf::from(env!("CARGO_MANIFEST_DIR"))
-}
-
-fn good(name: &str) -> PathBuf {
-    root().join("tests/config/good").join(name)
-}
+mod common;
+use common::{BIN, Env, env, good, root};
 
 fn bad(name: &str) -> PathBuf {
     root().join("tests/config/bad").join(name)
-}
-
-struct Env {
-    _dir: tempfile::TempDir,
-    store: PathBuf,
-    reports: PathBuf,
-    dir: PathBuf,
-}
-
-fn env() -> Env {
-    let dir = tempfile::tempdir().expect("tempdir");
-    Env {
-        store: dir.path().join("data"),
-        reports: dir.path().join("reports"),
-        dir: dir.path().to_path_buf(),
-        _dir: dir,
-    }
 }
 
 impl Env {

@@ -11,32 +11,8 @@ use std::process::{Command, Output, Stdio};
 
 use jamming::store::{Store, parquet};
 
-const BIN: &str = env!("CARGO_BIN_EXE_jamming");
-
-fn root() -> PathBuf {
-    PathBuf::from(env!("CARGO_MANIFEST_DIR"))
-}
-
-fn good(name: &str) -> PathBuf {
-    root().join("tests/config/good").join(name)
-}
-
-struct Env {
-    _dir: tempfile::TempDir,
-    store: PathBuf,
-    reports: PathBuf,
-    dir: PathBuf,
-}
-
-fn env() -> Env {
-    let dir = tempfile::tempdir().expect("tempdir");
-    Env {
-        store: dir.path().join("data"),
-        reports: dir.path().join("reports"),
-        dir: dir.path().to_path_buf(),
-        _dir: dir,
-    }
-}
+mod common;
+use common::{BIN, Env, env, good, root};
 
 fn text(o: &Output) -> (String, String) {
     (
