@@ -276,6 +276,42 @@ impl Figure {
     }
 }
 
+/// The pieces of a label's `_{…}` / `^{…}` markup, in order: `(None, text)`
+/// for plain text, `(Some('_'), group)` for a subscript, `(Some('^'), group)`
+/// for a superscript (nested braces stay in the group). The one parser of
+/// the markup: SVG tspans, Unicode scripts and HTML `<sub>`/`<sup>` all read
+/// these runs.
+#[must_use]
+pub fn script_runs(s: &str) -> Vec<(Option<char>, String)> {
+    let mut runs: Vec<(Option<char>, String)> = Vec::new();
+    let mut chars = s.chars().peekable();
+    while let Some(c) = chars.next() {
+        if (c == '_' || c == '^') && chars.peek() == Some(&'{') {
+            chars.next();
+            let mut group = String::new();
+            let mut depth = 1;
+            for g in chars.by_ref() {
+                match g {
+                    '{' => depth += 1,
+                    '}' => depth -= 1,
+                    _ => {}
+                }
+                if depth == 0 {
+                    break;
+                }
+                group.push(g);
+            }
+            runs.push((Some(c), group));
+        } else {
+            match runs.last_mut() {
+                Some((None, text)) => text.push(c),
+                _ => runs.push((None, c.to_string())),
+            }
+        }
+    }
+    runs
+}
+
 /// `_{…}` and `^{…}` as Unicode sub-/superscript characters when every
 /// character of the group has one, else as `_x` / `^x` (`_(…)` for longer
 /// groups), for text paths without markup (the bitmap PNGs, a terminal).
@@ -322,44 +358,29 @@ pub fn unicode_scripts(s: &str) -> String {
         ('j', 'ⱼ'),
     ];
     let mut out = String::with_capacity(s.len());
-    let mut chars = s.chars().peekable();
-    while let Some(c) = chars.next() {
-        if (c == '_' || c == '^') && chars.peek() == Some(&'{') {
-            chars.next();
-            let mut group = String::new();
-            let mut depth = 1;
-            for g in chars.by_ref() {
-                match g {
-                    '{' => depth += 1,
-                    '}' => depth -= 1,
-                    _ => {}
-                }
-                if depth == 0 {
-                    break;
-                }
-                group.push(g);
+    for (tag, group) in script_runs(s) {
+        let Some(c) = tag else {
+            out.push_str(&group);
+            continue;
+        };
+        let table: &[(char, char)] = if c == '^' { &SUP } else { &SUB };
+        let mapped: Option<String> = group
+            .chars()
+            .map(|g| table.iter().find(|(a, _)| *a == g).map(|(_, b)| *b))
+            .collect();
+        // 𐞥 (superscript q) is missing from DejaVu: spell it out.
+        match mapped.filter(|m| !m.contains('𐞥')) {
+            Some(m) => out.push_str(&m),
+            None if group.chars().count() == 1 => {
+                out.push(c);
+                out.push_str(&group);
             }
-            let table: &[(char, char)] = if c == '^' { &SUP } else { &SUB };
-            let mapped: Option<String> = group
-                .chars()
-                .map(|g| table.iter().find(|(a, _)| *a == g).map(|(_, b)| *b))
-                .collect();
-            // 𐞥 (superscript q) is missing from DejaVu: spell it out.
-            match mapped.filter(|m| !m.contains('𐞥')) {
-                Some(m) => out.push_str(&m),
-                None if group.chars().count() == 1 => {
-                    out.push(c);
-                    out.push_str(&group);
-                }
-                None => {
-                    out.push(c);
-                    out.push('(');
-                    out.push_str(&group);
-                    out.push(')');
-                }
+            None => {
+                out.push(c);
+                out.push('(');
+                out.push_str(&group);
+                out.push(')');
             }
-        } else {
-            out.push(c);
         }
     }
     out
@@ -411,34 +432,16 @@ fn attr<'a>(tag: &'a str, name: &str) -> Option<&'a str> {
 /// The runs of one text's content as `<tspan>`s: (offset, script) per run,
 /// `dy` moving from the previous run's baseline to this one's.
 fn scripts(content: &str, size: f64) -> String {
-    let mut runs: Vec<(f64, bool, String)> = vec![(0.0, false, String::new())];
-    let mut chars = content.chars().peekable();
-    while let Some(c) = chars.next() {
-        if (c == '_' || c == '^') && chars.peek() == Some(&'{') {
-            chars.next();
-            let mut group = String::new();
-            let mut depth = 1;
-            for g in chars.by_ref() {
-                match g {
-                    '{' => depth += 1,
-                    '}' => depth -= 1,
-                    _ => {}
-                }
-                if depth == 0 {
-                    break;
-                }
-                group.push(g);
-            }
-            let off = if c == '^' { -SUP_RISE } else { SUB_DROP };
-            runs.push((off, true, group));
-            runs.push((0.0, false, String::new()));
-        } else if let Some(r) = runs.last_mut() {
-            r.2.push(c);
-        }
-    }
+    let runs = script_runs(content)
+        .into_iter()
+        .map(|(tag, text)| match tag {
+            Some('^') => (-SUP_RISE, true, text),
+            Some(_) => (SUB_DROP, true, text),
+            None => (0.0, false, text),
+        });
     let mut s = String::new();
     let mut at = 0.0;
-    for (off, script, text) in runs.into_iter().filter(|r| !r.2.is_empty()) {
+    for (off, script, text) in runs.filter(|r| !r.2.is_empty()) {
         let dy = (off - at) * size;
         at = off;
         s.push_str("<tspan");

@@ -55,29 +55,14 @@ fn esc(s: &str) -> String {
 /// Escaped text with the figures' `_{…}` / `^{…}` markup as HTML
 /// `<sub>` / `<sup>` (captions and table cells read like the figures).
 fn esc_math(s: &str) -> String {
-    let e = esc(s);
-    let mut out = String::with_capacity(e.len());
-    let mut chars = e.chars().peekable();
-    while let Some(c) = chars.next() {
-        if (c == '_' || c == '^') && chars.peek() == Some(&'{') {
-            chars.next();
-            let mut depth = 1;
-            let mut group = String::new();
-            for g in chars.by_ref() {
-                match g {
-                    '{' => depth += 1,
-                    '}' => depth -= 1,
-                    _ => {}
-                }
-                if depth == 0 {
-                    break;
-                }
-                group.push(g);
+    let mut out = String::new();
+    for (tag, text) in super::figure::script_runs(&esc(s)) {
+        match tag {
+            Some(c) => {
+                let tag = if c == '_' { "sub" } else { "sup" };
+                let _ = write!(out, "<{tag}>{text}</{tag}>");
             }
-            let tag = if c == '_' { "sub" } else { "sup" };
-            let _ = write!(out, "<{tag}>{group}</{tag}>");
-        } else {
-            out.push(c);
+            None => out.push_str(&text),
         }
     }
     out
