@@ -302,16 +302,44 @@ fn kill_9_at_random_moments_then_rerun_gives_the_uninterrupted_tables() {
     use std::os::unix::process::ExitStatusExt;
     let reference = env();
     let cfg = good("medium.toml");
+    let t_ref = Instant::now();
     reference.run(&cfg);
+    let wall = t_ref.elapsed();
     let want = reference.tables();
 
     let e = env();
-    // Fixed "random" moments (ms) so a failure reproduces. Each kill waits
-    // at least that long, then for a stage run in progress (a held key lock
-    // on a key not yet in the store), and lands at once: every kill
-    // interrupts work, so the test cannot pass vacuously on a fast machine.
+    // Fixed "random" moments so a failure reproduces, set by the campaign's
+    // progress rather than by the clock: kill i lands once `done[i]` more
+    // stage outputs are in the store than at its start, at least `frac[i]`
+    // of the uninterrupted run's wall time has passed, and a stage run is in
+    // progress (a held key lock on a key not yet in the store). Fixed
+    // milliseconds let a fast CI machine finish the campaign before the
+    // fifth kill, and time fractions alone fail when the reference run was
+    // slowed by the tests beside it; the outputs counted here bound the work
+    // each attempt completes (its `done[i]` plus what finishes between the
+    // check and the kill), and the campaign (12 simulations and their
+    // analysis) has more than the six attempts can finish. Every kill
+    // interrupts work, so the test cannot pass vacuously.
+    let outputs = |store: &Path| -> usize {
+        std::fs::read_dir(store).map_or(0, |d| {
+            d.flatten()
+                .filter_map(|s| std::fs::read_dir(s.path()).ok())
+                .flat_map(|d| d.flatten())
+                .filter(|f| f.path().extension().is_some_and(|x| x == "parquet"))
+                .count()
+        })
+    };
     let mut interrupted = Vec::new();
-    for ms in [120u64, 300, 60, 450, 30, 200] {
+    for (done, frac) in [
+        (2usize, 0.04f64),
+        (0, 0.08),
+        (3, 0.02),
+        (1, 0.06),
+        (0, 0.01),
+        (2, 0.05),
+    ] {
+        let ms = (wall.as_secs_f64() * frac * 1e3) as u64;
+        let before = outputs(&e.store);
         let mut child = e
             .cmd(&["run", "--config", cfg.to_str().expect("utf8")])
             .stdout(Stdio::null())
@@ -322,12 +350,13 @@ fn kill_9_at_random_moments_then_rerun_gives_the_uninterrupted_tables() {
         let key = loop {
             if let Some(status) = child.try_wait().expect("try_wait") {
                 panic!(
-                    "kill {}: the run ended ({status}) before a kill could land mid-run after {ms} ms; \
-                     make the campaign longer",
+                    "kill {}: the run ended ({status}) before a kill could land mid-run \
+                     ({done} new outputs, {ms} ms); make the campaign longer",
                     interrupted.len() + 1
                 );
             }
             if t0.elapsed() >= Duration::from_millis(ms)
+                && outputs(&e.store) >= before + done
                 && let Some(k) = run_in_progress(&e.store)
             {
                 break k;
