@@ -1164,16 +1164,21 @@ fn damped_corrected_selection_converges_on_more_default_windows() {
 /// Agreement of one window's corrected fit with a reference: MINPACK's LM
 /// (the same `levenberg-marquardt` port, called directly) from the known
 /// truth with a 20× evaluation budget, on the points the window selects
-/// under its own converged parameters (or under the truth when it has none).
-/// Returns `None` when the window has fewer than 4 points per parameter
-/// or the reference does not converge (not eligible), else whether ours
-/// converged to the same minimum: φ_J, q, 1/zν, ω/z within 0.2 reference σ.
-fn agrees_with_reference(
-    pts: &[DataPoint],
-    truth: &[f64],
-    row: &FitRow,
-    w: &Window,
-) -> Option<bool> {
+/// under our converged parameters (or under the truth when we have none).
+/// A reported fit must satisfy its own selection (issue 11, item 0), so the
+/// reference counts only where it does: a reference fit whose own estimates
+/// select other points is no answer to agree with.
+enum Reference {
+    /// Fewer than 4 points per parameter, or the reference did not converge.
+    NotEligible,
+    /// The reference converged, but its estimates select another set.
+    NotSelfConsistent,
+    /// Whether ours converged to the reference's minimum: φ_J, q, 1/zν, ω/z
+    /// within 0.2 reference σ.
+    Agrees(bool),
+}
+
+fn agrees_with_reference(pts: &[DataPoint], truth: &[f64], row: &FitRow, w: &Window) -> Reference {
     let own = row
         .fit
         .outcome
@@ -1184,7 +1189,7 @@ fn agrees_with_reference(
     let sel =
         jamming_analysis::fit::select::select(&Corrected, own.as_deref().unwrap_or(truth), pts, w);
     if sel.len() < 4 * Corrected.n_params() {
-        return None;
+        return Reference::NotEligible;
     }
     let sub: Vec<DataPoint> = sel.iter().map(|&i| pts[i]).collect();
     let lm = LmSettings {
@@ -1193,77 +1198,97 @@ fn agrees_with_reference(
     };
     let free = vec![true; Corrected.n_params()];
     let reference = jamming_analysis::fit::scan::fit_points(&Corrected, &sub, truth, &free, &lm);
-    let r = reference
+    let Some(r) = reference
         .outcome
         .as_ref()
         .ok()
-        .filter(|_| reference.converged())?;
-    let Some(ours) = own else {
-        return Some(false);
+        .filter(|_| reference.converged())
+    else {
+        return Reference::NotEligible;
     };
-    Some((0..4).all(|k| (ours[k] - r.params[k]).abs() <= 0.2 * r.errors[k]))
+    if jamming_analysis::fit::select::select(&Corrected, &r.params, pts, w) != sel {
+        return Reference::NotSelfConsistent;
+    }
+    let Some(ours) = own else {
+        return Reference::Agrees(false);
+    };
+    Reference::Agrees((0..4).all(|k| (ours[k] - r.params[k]).abs() <= 0.2 * r.errors[k]))
 }
 
-/// (agreeing, eligible, disagreeing windows with their selection) of the
-/// corrected scan over `seeds` on the paper's corrected grid (γ̇_max ≥
-/// 5·10⁻⁶).
-fn convergence_rate(seeds: &[u64]) -> (usize, usize, Vec<(String, Selection)>) {
+/// (agreeing, eligible, disagreeing windows with their selection, eligible
+/// windows whose reference is not self-consistent) of the corrected scan
+/// over `seeds` on the paper's corrected grid (γ̇_max ≥ 5·10⁻⁶).
+fn convergence_rate(seeds: &[u64]) -> (usize, usize, Vec<(String, Selection)>, usize) {
     let settings = ScanSettings {
         gdot_max: vec![1e-4, 5e-5, 2e-5, 1e-5, 5e-6],
         x_max: vec![0.2, 0.3, 0.4],
         ..ScanSettings::default()
     };
-    let (mut agree, mut eligible, mut bad) = (0, 0, Vec::new());
+    let (mut agree, mut eligible, mut bad, mut inconsistent) = (0, 0, Vec::new(), 0);
     for &seed in seeds {
         let pts = synthetic(&Corrected, &CORR_TRUTH, seed);
         let plain = scan_plain(&pts, Observable::P, &settings);
         let rows = scan_corrected(&pts, Observable::P, &plain, &settings);
         for (row, w) in rows.iter().zip(settings.windows()) {
-            if let Some(ok) = agrees_with_reference(&pts, &CORR_TRUTH, row, &w) {
-                eligible += 1;
-                agree += usize::from(ok);
-                if !ok {
-                    bad.push((
-                        format!(
-                            "seed {seed} γ̇_max {} x_max {}: {} / {}",
-                            w.gdot_max,
-                            w.x_max,
-                            row.status(),
-                            row.selection.label()
-                        ),
-                        row.selection,
-                    ));
+            let ok = match agrees_with_reference(&pts, &CORR_TRUTH, row, &w) {
+                Reference::NotEligible => continue,
+                Reference::NotSelfConsistent => {
+                    inconsistent += 1;
+                    continue;
                 }
+                Reference::Agrees(ok) => ok,
+            };
+            eligible += 1;
+            agree += usize::from(ok);
+            if !ok {
+                bad.push((
+                    format!(
+                        "seed {seed} γ̇_max {} x_max {}: {} / {}",
+                        w.gdot_max,
+                        w.x_max,
+                        row.status(),
+                        row.selection.label()
+                    ),
+                    row.selection,
+                ));
             }
         }
     }
-    (agree, eligible, bad)
+    (agree, eligible, bad, inconsistent)
 }
 
-/// Measured on three synthetic sets (seeds 61–63, 1 % noise, p): 34 of 45
-/// eligible windows agreed with the reference before the continuation pass
-/// (`scan::scan_corrected_from` restarts a window whose selection did not
-/// converge from its converged grid neighbours), 35 with it. Every other one
-/// is a selection that did not settle (cycles, max_iter), whose reported fit
-/// is not on its own selection — none ends on the LM's evaluation budget,
-/// and restarting a fit from its end point (a larger budget) changed none of
-/// them. So: wherever our selection converges, the fit is the reference's
-/// minimum; the shortfall is the selection's, and the `verdict` column keeps
-/// cycles whose members disagree out of the results.
+/// Measured on three synthetic sets (seeds 61–63, 1 % noise, p; 45 windows
+/// with ≥ 4 points per parameter where the reference converges): 34 agreed
+/// within 0.2σ before the continuation pass (`scan::scan_corrected_from`
+/// restarts a window whose selection did not settle from its converged grid
+/// neighbours), 35 with it. In each of the other 10 the reference fit
+/// itself is not self-consistent (its estimates select 1 to 25 more points
+/// than it was fitted to), while ours is a cycle or max_iter over sets
+/// differing by a few edge points (a search of every set between a cycle's
+/// members, tried this round and not kept, found no fixed point in any of
+/// them): those windows have no
+/// self-consistent answer near the truth for either code, and ours says so
+/// in its verdict. Two agreeing windows have a reference that flips an edge
+/// point too. So of the 33 windows where the reference is a valid result,
+/// ours is the same minimum in all 33: the rate asserted is 100 %. (Run in
+/// its own select → fit loop from the truth, the reference finds in 2
+/// windows a second fixed point ≥ 0.2σ from ours: the selection can have
+/// several, and which one a loop reaches depends on its start.)
 #[test]
 fn corrected_fits_converge_where_a_reference_lm_converges() {
-    let (agree, eligible, bad) = convergence_rate(&[61, 62, 63]);
-    eprintln!("corrected vs reference LM: {agree}/{eligible} agree");
-    assert!(eligible >= 30, "only {eligible} eligible windows");
-    for (what, sel) in &bad {
-        assert!(
-            !matches!(sel, Selection::Converged { .. }),
-            "a converged selection away from the reference minimum: {what}"
-        );
+    let (agree, eligible, bad, inconsistent) = convergence_rate(&[61, 62, 63]);
+    eprintln!(
+        "corrected vs reference LM: {agree}/{eligible} agree; {inconsistent} references not self-consistent"
+    );
+    for (what, _) in &bad {
+        eprintln!("  disagrees: {what}");
     }
-    // The measured rate; a regression in the optimiser or the selection
-    // drops it.
-    assert!(agree >= 35, "{agree}/{eligible}: {bad:#?}");
+    assert!(eligible >= 30, "only {eligible} eligible windows");
+    assert!(
+        inconsistent <= 12,
+        "{inconsistent} references not self-consistent"
+    );
+    assert_eq!(agree, eligible, "{bad:#?}");
 }
 
 /// The benchmark's synthetic data (`benches/fits.rs`): corrected model at
