@@ -450,11 +450,52 @@ pub fn err_of(r: &Row, q: usize) -> f64 {
     }
 }
 
-/// Weighted straight line y = a + b·Δt through the rows of one code and φ;
-/// returns (a, err a, b): the Δt → 0 limit, its error, and the slope. Both codes' leading Δt error is
-/// first order (the contact-onset error of the velocity used in the damping).
+/// A weighted straight line y = a + b·Δt through the rows of one code and
+/// φ: `a` is the Δt → 0 limit. Both codes' leading Δt error is first order
+/// (the contact-onset error of the velocity used in the damping).
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct DtLine {
+    /// The Δt → 0 limit.
+    pub a: f64,
+    /// Its standard error.
+    pub a_err: f64,
+    /// The slope in Δt.
+    pub b: f64,
+    /// Its standard error.
+    pub b_err: f64,
+    /// cov(a, b).
+    pub cov_ab: f64,
+}
+
+impl DtLine {
+    const NAN: DtLine = DtLine {
+        a: f64::NAN,
+        a_err: f64::NAN,
+        b: f64::NAN,
+        b_err: f64::NAN,
+        cov_ab: f64::NAN,
+    };
+
+    /// The relative bias at `dt` against the limit, (a + b·Δt)/a − 1 =
+    /// b·Δt/a, and its standard error by the delta method with cov(a, b):
+    /// the bias is a ratio of two correlated estimates of the same line.
+    #[must_use]
+    pub fn bias(&self, dt: f64) -> (f64, f64) {
+        let (a, b) = (self.a, self.b);
+        let bias = b * dt / a;
+        // ∂/∂a = −b·Δt/a², ∂/∂b = Δt/a.
+        let (da, db) = (-b * dt / (a * a), dt / a);
+        let var = da * da * self.a_err * self.a_err
+            + db * db * self.b_err * self.b_err
+            + 2.0 * da * db * self.cov_ab;
+        (bias, var.max(0.0).sqrt())
+    }
+}
+
+/// The weighted least-squares [`DtLine`] through (Δt, y, error) points;
+/// all NaN with fewer than two points or a degenerate design.
 #[must_use]
-pub fn limit(points: &[(f64, f64, f64)]) -> (f64, f64, f64) {
+pub fn limit(points: &[(f64, f64, f64)]) -> DtLine {
     // Weighted least squares with w = 1/e².
     let (mut s, mut sx, mut sy, mut sxx, mut sxy) = (0.0, 0.0, 0.0, 0.0, 0.0);
     for &(x, y, e) in points {
@@ -467,11 +508,15 @@ pub fn limit(points: &[(f64, f64, f64)]) -> (f64, f64, f64) {
     }
     let det = s * sxx - sx * sx;
     if points.len() < 2 || !(det.is_finite() && det > 0.0) {
-        return (f64::NAN, f64::NAN, f64::NAN);
+        return DtLine::NAN;
     }
-    let a = (sxx * sy - sx * sxy) / det;
-    let b = (s * sxy - sx * sy) / det;
-    (a, (sxx / det).sqrt(), b)
+    DtLine {
+        a: (sxx * sy - sx * sxy) / det,
+        a_err: (sxx / det).sqrt(),
+        b: (s * sxy - sx * sy) / det,
+        b_err: (s / det).sqrt(),
+        cov_ab: -sx / det,
+    }
 }
 
 /// Key of a result: (code, φ bits, Δt bits).
@@ -546,16 +591,17 @@ pub fn rows_table(spec: &Spec, rows: &BTreeMap<Key, Row>) -> Result<Table, Table
         .with_meta("configuration", spec.describe()))
 }
 
-/// The Δt → 0 table: per φ and quantity, each code's limit, each code's
-/// relative Δt = 0.1 bias against its own limit, and the two limits'
-/// difference in combined errors.
-pub fn limits_table(spec: &Spec, rows: &BTreeMap<Key, Row>) -> Result<Table, TableError> {
-    let mut names = Vec::new();
-    let mut cols: BTreeMap<&str, Vec<f64>> = BTreeMap::new();
+/// Per φ and quantity (index into p, σ, μ): each code's [`DtLine`] and its
+/// Δt = 0.1 bias with error (NaN where the code has no Δt = 0.1 row).
+fn lines(
+    spec: &Spec,
+    rows: &BTreeMap<Key, Row>,
+) -> Vec<(f64, usize, [DtLine; 2], [(f64, f64); 2])> {
+    let mut out = Vec::new();
     for &phi in &spec.phis {
-        for (q, name) in QUANT.iter().enumerate() {
-            let mut lim = [(f64::NAN, f64::NAN, f64::NAN); 2];
-            let mut bias = [f64::NAN; 2];
+        for q in 0..QUANT.len() {
+            let mut lim = [DtLine::NAN; 2];
+            let mut bias = [(f64::NAN, f64::NAN); 2];
             for (ci, c) in CODES.iter().enumerate() {
                 let pts: Vec<(f64, f64, f64)> = spec
                     .dts
@@ -566,24 +612,90 @@ pub fn limits_table(spec: &Spec, rows: &BTreeMap<Key, Row>) -> Result<Table, Tab
                     })
                     .collect();
                 lim[ci] = limit(&pts);
-                if let Some(&(_, y, _)) = pts.iter().find(|p| p.0.to_bits() == 0.1f64.to_bits()) {
-                    bias[ci] = y / lim[ci].0 - 1.0;
+                if pts.iter().any(|p| p.0.to_bits() == 0.1f64.to_bits()) {
+                    bias[ci] = lim[ci].bias(0.1);
                 }
             }
-            names.push((*name).to_string());
-            let z = (lim[0].0 - lim[1].0) / (lim[0].1.powi(2) + lim[1].1.powi(2)).sqrt();
-            for (k, v) in [
-                ("phi", phi),
-                ("ours_limit", lim[0].0),
-                ("ours_limit_err", lim[0].1),
-                ("lammps_limit", lim[1].0),
-                ("lammps_limit_err", lim[1].1),
-                ("ours_bias_dt01", bias[0]),
-                ("lammps_bias_dt01", bias[1]),
-                ("limit_diff_sigmas", z),
-            ] {
-                cols.entry(k).or_default().push(v);
-            }
+            out.push((phi, q, lim, bias));
+        }
+    }
+    out
+}
+
+/// The table's reading in words, for the README: per state point the
+/// Δt = 0.1 bias of p and σ in each code with its error, and whether the
+/// two Δt → 0 limits agree within 2 combined σ; then the overall verdict.
+#[must_use]
+pub fn reading(spec: &Spec, rows: &BTreeMap<Key, Row>) -> String {
+    let pct = |(v, e): (f64, f64)| {
+        if v.is_finite() {
+            format!("{:+.0} ± {:.0} %", 100.0 * v, 100.0 * e)
+        } else {
+            "—".to_owned()
+        }
+    };
+    let mut text = String::new();
+    let (mut disagree, mut compared) = (Vec::new(), 0);
+    for (phi, q, lim, bias) in lines(spec, rows) {
+        let z = (lim[0].a - lim[1].a) / lim[0].a_err.hypot(lim[1].a_err);
+        compared += usize::from(z.is_finite());
+        // NaN (a code without a limit) is not agreement: it is no comparison.
+        if z.abs() > 2.0 {
+            disagree.push(format!("{} at φ = {phi} ({z:+.1}σ)", QUANT[q]));
+        }
+        if q == 2 {
+            continue;
+        }
+        let diff = if z.is_finite() {
+            format!("limits differ by {z:+.1}σ")
+        } else {
+            "limits not compared".to_owned()
+        };
+        text.push_str(&format!(
+            "- φ = {phi}, {}: Δt = 0.1 bias jamming {}, LAMMPS {}; {diff}\n",
+            QUANT[q],
+            pct(bias[0]),
+            pct(bias[1])
+        ));
+    }
+    text.push('\n');
+    if compared == 0 {
+        text.push_str("No Δt → 0 limit of both codes to compare (LAMMPS not run).\n");
+    } else if disagree.is_empty() {
+        text.push_str(&format!(
+            "All {compared} Δt → 0 limits compared (p, σ, μ per φ) agree between the two codes within 2 combined σ.\n"
+        ));
+    } else {
+        text.push_str(&format!(
+            "Limits that differ by more than 2 combined σ: {}.\n",
+            disagree.join(", ")
+        ));
+    }
+    text
+}
+
+/// The Δt → 0 table: per φ and quantity, each code's limit, each code's
+/// relative Δt = 0.1 bias against its own limit, and the two limits'
+/// difference in combined errors.
+pub fn limits_table(spec: &Spec, rows: &BTreeMap<Key, Row>) -> Result<Table, TableError> {
+    let mut names = Vec::new();
+    let mut cols: BTreeMap<&str, Vec<f64>> = BTreeMap::new();
+    for (phi, q, lim, bias) in lines(spec, rows) {
+        names.push(QUANT[q].to_string());
+        let z = (lim[0].a - lim[1].a) / lim[0].a_err.hypot(lim[1].a_err);
+        for (k, v) in [
+            ("phi", phi),
+            ("ours_limit", lim[0].a),
+            ("ours_limit_err", lim[0].a_err),
+            ("lammps_limit", lim[1].a),
+            ("lammps_limit_err", lim[1].a_err),
+            ("ours_bias_dt01", bias[0].0),
+            ("ours_bias_dt01_err", bias[0].1),
+            ("lammps_bias_dt01", bias[1].0),
+            ("lammps_bias_dt01_err", bias[1].1),
+            ("limit_diff_sigmas", z),
+        ] {
+            cols.entry(k).or_default().push(v);
         }
     }
     let mut take = |k: &str| cols.remove(k).unwrap_or_default();
@@ -607,14 +719,26 @@ pub fn limits_table(spec: &Spec, rows: &BTreeMap<Key, Row>) -> Result<Table, Tab
         .with_f64(
             "ours_bias_dt01",
             "1",
-            "jamming at dt = 0.1 / its limit - 1",
+            "jamming's line at dt = 0.1 / its limit - 1",
             take("ours_bias_dt01"),
+        )?
+        .with_f64(
+            "ours_bias_dt01_err",
+            "1",
+            "its error (delta method with the line's covariance)",
+            take("ours_bias_dt01_err"),
         )?
         .with_f64(
             "lammps_bias_dt01",
             "1",
-            "LAMMPS at dt = 0.1 / its limit - 1",
+            "LAMMPS' line at dt = 0.1 / its limit - 1",
             take("lammps_bias_dt01"),
+        )?
+        .with_f64(
+            "lammps_bias_dt01_err",
+            "1",
+            "its error",
+            take("lammps_bias_dt01_err"),
         )?
         .with_f64(
             "limit_diff_sigmas",
@@ -648,7 +772,7 @@ pub fn figure(spec: &Spec, rows: &BTreeMap<Key, Row>) -> Figure {
                         })
                 })
                 .collect();
-            let (a, _, b) = limit(
+            let DtLine { a, b, .. } = limit(
                 &pts.iter()
                     .map(|p| (p.x, p.y, p.yerr.unwrap_or(1.0)))
                     .collect::<Vec<_>>(),
@@ -761,14 +885,94 @@ mod tests {
         assert!(parse_dump(&text[..text.len() - 6]).is_err(), "truncated");
     }
 
+    /// Rows for one φ: jamming on p = 1 + Δt, LAMMPS on `lammps_at_0` +
+    /// 4Δt, errors 0.01 (σ, μ the same lines scaled, so each agrees or
+    /// disagrees with p).
+    fn rows_for(lammps_at_0: f64) -> (Spec, BTreeMap<Key, Row>) {
+        let spec = Spec {
+            phis: vec![0.8],
+            ..Spec::reduced()
+        };
+        let mut rows = BTreeMap::new();
+        for &dt in &spec.dts {
+            for (code, y) in [("jamming", 1.0 + dt), ("lammps", lammps_at_0 + 4.0 * dt)] {
+                rows.insert(
+                    (code.to_string(), 0.8f64.to_bits(), dt.to_bits()),
+                    Row {
+                        mean: [y, 0.3 * y, 0.3],
+                        scatter: [0.01, 0.003, 0.001],
+                        blocking: [0.01, 0.003, 0.001],
+                        seeds: 2,
+                    },
+                );
+            }
+        }
+        (spec, rows)
+    }
+
+    #[test]
+    fn reading_states_each_codes_bias_and_flags_disagreeing_limits() {
+        let (spec, rows) = rows_for(1.0);
+        let text = reading(&spec, &rows);
+        // jamming: 0.1/1 = +10 %; LAMMPS 0.4/1 = +40 %.
+        assert!(text.contains("jamming +10 ±"), "{text}");
+        assert!(text.contains("LAMMPS +40 ±"), "{text}");
+        assert!(text.contains("All 3 Δt → 0 limits compared"), "{text}");
+        // LAMMPS' limit 10 % higher with ~1 % errors: far beyond 2σ.
+        let (spec, rows) = rows_for(1.1);
+        let text = reading(&spec, &rows);
+        assert!(
+            text.contains("differ by more than 2 combined σ: p at φ = 0.8"),
+            "{text}"
+        );
+        assert!(!text.contains("agree between"), "{text}");
+    }
+
     #[test]
     fn limit_recovers_a_line_and_combine_scatters() {
         // y = 2 − 3Δt exactly: the limit is 2.
         let pts = [(0.1, 1.7, 0.01), (0.05, 1.85, 0.01), (0.025, 1.925, 0.01)];
-        let (a, e, b) = limit(&pts);
-        assert!((a - 2.0).abs() < 1e-12 && (b + 3.0).abs() < 1e-9 && e > 0.0 && e < 0.05);
+        let l = limit(&pts);
+        assert!((l.a - 2.0).abs() < 1e-12 && (l.b + 3.0).abs() < 1e-9);
+        assert!(l.a_err > 0.0 && l.a_err < 0.05 && l.b_err > 0.0);
         let wrong = [(0.1, 1.7, 0.01), (0.05, 1.85, 0.01), (0.025, 2.5, 0.01)];
-        assert!((limit(&wrong).0 - 2.0).abs() > 0.1);
+        assert!((limit(&wrong).a - 2.0).abs() > 0.1);
+        // The bias at Δt = 0.1 is −0.3/2 = −15 %. Its error against a
+        // Monte Carlo of the same line (4000 draws of the three points with
+        // their errors, deterministic): the delta method's first-order
+        // error is within 5 % of the draws' sd at 0.5 % relative errors
+        // (4000 draws know an sd to ±1.1 %), and ignoring cov(a, b) would
+        // be off by more than that.
+        let (bias, err) = l.bias(0.1);
+        assert!((bias + 0.15).abs() < 1e-9, "{bias}");
+        let mut state = 7u64;
+        let mut normal = || {
+            let mut u = || {
+                state = state
+                    .wrapping_mul(6_364_136_223_846_793_005)
+                    .wrapping_add(1);
+                ((state >> 11) as f64 + 0.5) / (1u64 << 53) as f64
+            };
+            let (u1, u2) = (u(), u());
+            (-2.0 * u1.ln()).sqrt() * (2.0 * std::f64::consts::PI * u2).cos()
+        };
+        let draws: Vec<f64> = (0..4000)
+            .map(|_| {
+                let p: Vec<(f64, f64, f64)> = pts
+                    .iter()
+                    .map(|&(x, y, e)| (x, y + e * normal(), e))
+                    .collect();
+                limit(&p).bias(0.1).0
+            })
+            .collect();
+        let mean = draws.iter().sum::<f64>() / 4000.0;
+        let sd = (draws.iter().map(|d| (d - mean).powi(2)).sum::<f64>() / 3999.0).sqrt();
+        assert!((err / sd - 1.0).abs() < 0.05, "delta {err} vs draws {sd}");
+        let no_cov = DtLine { cov_ab: 0.0, ..l }.bias(0.1).1;
+        assert!(
+            (no_cov / sd - 1.0).abs() > 0.05,
+            "without cov(a, b): {no_cov} vs {sd}"
+        );
         let r = combine(&[
             RunMeans {
                 p: 1.0,

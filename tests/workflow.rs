@@ -525,3 +525,44 @@ fn a_bad_executor_is_refused_with_the_choices() {
         "{err}"
     );
 }
+
+/// `jamming validate --no-lammps` at a toy size: our engine's Δt table,
+/// the limits table with each code's Δt = 0.1 bias and its error, and the
+/// README with its reading in words; LAMMPS' columns are empty (NaN).
+#[test]
+fn validate_without_lammps_writes_the_dt_tables_and_their_reading() {
+    let e = env();
+    let out = e.dir.join("val");
+    e.ok(&[
+        "validate",
+        "--no-lammps",
+        "--n",
+        "16",
+        "--strain",
+        "0.05",
+        "--seeds",
+        "1,2",
+        "--out",
+        s(&out),
+        "--work",
+        s(&e.dir.join("work")),
+    ]);
+    let limits = std::fs::read_to_string(out.join("validation_limits.csv")).expect("limits");
+    let head: Vec<&str> = limits.lines().next().expect("header").split(',').collect();
+    for col in [
+        "ours_bias_dt01",
+        "ours_bias_dt01_err",
+        "lammps_bias_dt01_err",
+    ] {
+        assert!(head.contains(&col), "{col} missing: {head:?}");
+    }
+    // Four φ × (p, σ, μ).
+    assert_eq!(limits.lines().count(), 1 + 12);
+    let readme = std::fs::read_to_string(out.join("README.md")).expect("readme");
+    assert!(readme.contains("## Reading"), "{readme}");
+    assert!(
+        readme.contains("- φ = 0.8, p: Δt = 0.1 bias jamming "),
+        "{readme}"
+    );
+    assert!(out.join("validation.svg").is_file());
+}

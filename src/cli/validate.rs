@@ -194,7 +194,8 @@ pub fn run(_global: &Global, args: Args) -> anyhow::Result<()> {
         "# Validation: jamming vs LAMMPS, Δt → 0\n\nProduced by `jamming validate{}` in {:.0} s wall.\n\n{}\n\n\
          Rows: mean over seeds; `*_err` = max(seed scatter, blocking); `p_scatter_over_blocking` > 1 means\n\
          one run's blocking error understates the run-to-run scatter.\n\n{}\n\n\
-         ## Δt → 0 limits (weighted straight line in Δt) and the Δt = 0.1 bias of each code\n\n{}\n\n![p vs Δt](validation.svg)\n",
+         ## Δt → 0 limits (weighted straight line in Δt) and the Δt = 0.1 bias of each code\n\n{}\n\n\
+         ## Reading\n\n{}\n![p vs Δt](validation.svg)\n",
         std::env::args()
             .skip(2)
             .map(|a| format!(" {a}"))
@@ -202,7 +203,8 @@ pub fn run(_global: &Global, args: Args) -> anyhow::Result<()> {
         t0.elapsed().as_secs_f64(),
         spec.describe(),
         table.to_markdown(),
-        limits.to_markdown()
+        limits.to_markdown(),
+        validate::reading(&spec, &rows)
     );
     atomic::write_atomic(&readme, text.as_bytes())
         .with_context(|| format!("cannot write {}", readme.display()))?;
