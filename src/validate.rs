@@ -591,12 +591,18 @@ pub fn rows_table(spec: &Spec, rows: &BTreeMap<Key, Row>) -> Result<Table, Table
         .with_meta("configuration", spec.describe()))
 }
 
-/// Per φ and quantity (index into p, σ, μ): each code's [`DtLine`] and its
-/// Δt = 0.1 bias with error (NaN where the code has no Δt = 0.1 row).
-fn lines(
-    spec: &Spec,
-    rows: &BTreeMap<Key, Row>,
-) -> Vec<(f64, usize, [DtLine; 2], [(f64, f64); 2])> {
+/// One state point and quantity: each code's [`DtLine`] and its Δt = 0.1
+/// bias with error (NaN where the code has no Δt = 0.1 row), in
+/// [`CODES`] order.
+struct Lines {
+    phi: f64,
+    /// Index into p, σ, μ.
+    q: usize,
+    lim: [DtLine; 2],
+    bias: [(f64, f64); 2],
+}
+
+fn lines(spec: &Spec, rows: &BTreeMap<Key, Row>) -> Vec<Lines> {
     let mut out = Vec::new();
     for &phi in &spec.phis {
         for q in 0..QUANT.len() {
@@ -616,7 +622,7 @@ fn lines(
                     bias[ci] = lim[ci].bias(0.1);
                 }
             }
-            out.push((phi, q, lim, bias));
+            out.push(Lines { phi, q, lim, bias });
         }
     }
     out
@@ -636,7 +642,7 @@ pub fn reading(spec: &Spec, rows: &BTreeMap<Key, Row>) -> String {
     };
     let mut text = String::new();
     let (mut disagree, mut compared) = (Vec::new(), 0);
-    for (phi, q, lim, bias) in lines(spec, rows) {
+    for Lines { phi, q, lim, bias } in lines(spec, rows) {
         let z = (lim[0].a - lim[1].a) / lim[0].a_err.hypot(lim[1].a_err);
         compared += usize::from(z.is_finite());
         // NaN (a code without a limit) is not agreement: it is no comparison.
@@ -680,7 +686,7 @@ pub fn reading(spec: &Spec, rows: &BTreeMap<Key, Row>) -> String {
 pub fn limits_table(spec: &Spec, rows: &BTreeMap<Key, Row>) -> Result<Table, TableError> {
     let mut names = Vec::new();
     let mut cols: BTreeMap<&str, Vec<f64>> = BTreeMap::new();
-    for (phi, q, lim, bias) in lines(spec, rows) {
+    for Lines { phi, q, lim, bias } in lines(spec, rows) {
         names.push(QUANT[q].to_string());
         let z = (lim[0].a - lim[1].a) / lim[0].a_err.hypot(lim[1].a_err);
         for (k, v) in [
