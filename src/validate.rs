@@ -415,6 +415,94 @@ pub struct Row {
     pub seeds: usize,
 }
 
+/// A bad row table given to `jamming validate --rows`.
+#[derive(Debug, thiserror::Error)]
+#[error("{path}, line {line}, column `{column}`: {reason}")]
+pub struct RowsError {
+    pub path: String,
+    pub line: usize,
+    pub column: String,
+    pub reason: String,
+}
+
+/// The rows of a `validation.csv` written by an earlier run (what
+/// [`rows_table`] exports), so limits, reading and figure can be derived
+/// again without rerunning either code. `path` names the file in errors.
+pub fn rows_from_csv(text: &str, path: &str) -> Result<BTreeMap<Key, Row>, RowsError> {
+    let err = |line: usize, column: &str, reason: String| RowsError {
+        path: path.to_owned(),
+        line,
+        column: column.to_owned(),
+        reason,
+    };
+    let mut lines = text.lines();
+    let head: Vec<&str> = lines
+        .next()
+        .ok_or_else(|| err(1, "", "empty file".into()))?
+        .split(',')
+        .collect();
+    let col = |name: &str| {
+        head.iter()
+            .position(|h| *h == name)
+            .ok_or_else(|| err(1, name, "missing column".into()))
+    };
+    let (code, phi, dt, seeds) = (col("code")?, col("phi")?, col("dt")?, col("seeds")?);
+    let mut idx = [[0usize; 3]; 3];
+    for (q, name) in QUANT.iter().enumerate() {
+        idx[q] = [
+            col(name)?,
+            col(&format!("{name}_scatter"))?,
+            col(&format!("{name}_blocking"))?,
+        ];
+    }
+    let mut rows = BTreeMap::new();
+    for (k, l) in lines.enumerate() {
+        let line = k + 2;
+        let f: Vec<&str> = l.split(',').collect();
+        if f.len() != head.len() {
+            return Err(err(
+                line,
+                "",
+                format!("{} fields, header has {}", f.len(), head.len()),
+            ));
+        }
+        let num = |c: usize| -> Result<f64, RowsError> {
+            // NaN is written for a scatter of one seed; anything else must parse.
+            f[c].parse::<f64>()
+                .map_err(|e| err(line, head[c], format!("`{}` is not a number: {e}", f[c])))
+        };
+        if !CODES.contains(&f[code]) {
+            return Err(err(
+                line,
+                "code",
+                format!("`{}` is not one of {CODES:?}", f[code]),
+            ));
+        }
+        let mut r = Row {
+            mean: [0.0; 3],
+            scatter: [0.0; 3],
+            blocking: [0.0; 3],
+            seeds: f[seeds]
+                .parse()
+                .map_err(|e| err(line, "seeds", format!("`{}`: {e}", f[seeds])))?,
+        };
+        for (q, [m, sc, bl]) in idx.iter().enumerate() {
+            r.mean[q] = num(*m)?;
+            r.scatter[q] = num(*sc)?;
+            r.blocking[q] = num(*bl)?;
+        }
+        let key = (f[code].to_owned(), num(phi)?.to_bits(), num(dt)?.to_bits());
+        if rows.insert(key, r).is_some() {
+            return Err(err(
+                line,
+                "code",
+                "a second row for this (code, phi, dt)".into(),
+            ));
+        }
+    }
+    Ok(rows)
+}
+
 /// Combines seeds' means.
 #[must_use]
 pub fn combine(runs: &[RunMeans]) -> Row {
@@ -914,6 +1002,44 @@ mod tests {
             }
         }
         (spec, rows)
+    }
+
+    #[test]
+    fn rows_round_trip_through_the_exported_csv_and_bad_rows_name_line_and_column() {
+        let (spec, rows) = rows_for(1.0);
+        let dir = tempfile::tempdir().expect("tmp");
+        crate::store::Store::export_table(dir.path(), &rows_table(&spec, &rows).expect("table"))
+            .expect("export");
+        let text = std::fs::read_to_string(dir.path().join("validation.csv")).expect("csv");
+        // Bit-exact: the export writes the shortest round-trip decimal.
+        assert_eq!(rows_from_csv(&text, "v.csv").expect("parses"), rows);
+        let bad = text.replacen("jamming", "gromacs", 1);
+        let e = rows_from_csv(&bad, "v.csv").expect_err("unknown code");
+        assert!(
+            e.to_string().starts_with("v.csv, line 2, column `code`"),
+            "{e}"
+        );
+        let mut lines: Vec<String> = text.lines().map(str::to_owned).collect();
+        let head: Vec<&str> = lines[0].split(',').collect();
+        let k = head
+            .iter()
+            .position(|h| *h == "sigma_blocking")
+            .expect("col");
+        let mut f: Vec<String> = lines[3].split(',').map(str::to_owned).collect();
+        f[k] = "x1".into();
+        lines[3] = f.join(",");
+        let e = rows_from_csv(&lines.join("\n"), "v.csv").expect_err("bad number");
+        assert!(
+            e.to_string()
+                .contains("line 4, column `sigma_blocking`: `x1`"),
+            "{e}"
+        );
+        let no_col = text.replacen("p_scatter", "p_spread", 1);
+        let e = rows_from_csv(&no_col, "v.csv").expect_err("missing column");
+        assert!(
+            e.to_string().contains("column `p_scatter`: missing column"),
+            "{e}"
+        );
     }
 
     #[test]

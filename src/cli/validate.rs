@@ -33,6 +33,11 @@ pub struct Args {
     /// Override the seeds (comma-separated).
     #[arg(long, value_delimiter = ',')]
     pub seeds: Option<Vec<u64>>,
+    /// Derive the limits, the reading and the figure again from the rows
+    /// (`validation.csv`) of an earlier run instead of running either code;
+    /// give the same spec flags as that run (they name the configuration).
+    #[arg(long, value_name = "CSV")]
+    pub rows: Option<PathBuf>,
     /// Our engine only (no LAMMPS): the Δt table of one code.
     #[arg(long)]
     pub no_lammps: bool,
@@ -120,6 +125,69 @@ pub fn run(_global: &Global, args: Args) -> anyhow::Result<()> {
             spec.n, spec.strain
         )));
     }
+    let t0 = Instant::now();
+    let (rows, provenance) = if let Some(csv) = &args.rows {
+        let text = read_text(csv)?;
+        let rows =
+            validate::rows_from_csv(&text, &csv.display().to_string()).map_err(BadInput::wrap)?;
+        let provenance = format!(
+            "Limits, reading and figure derived by `jamming validate{}` from the rows of `{}` (an earlier run of both codes; that file's history names it).",
+            command_line(),
+            csv.display()
+        );
+        (rows, provenance)
+    } else {
+        let (rows, n_jobs) = run_codes(&args, &spec)?;
+        let provenance = format!(
+            "Produced by `jamming validate{}` in {:.0} s wall ({n_jobs} runs).",
+            command_line(),
+            t0.elapsed().as_secs_f64()
+        );
+        (rows, provenance)
+    };
+    let table = validate::rows_table(&spec, &rows)?;
+    let limits = validate::limits_table(&spec, &rows)?;
+    std::fs::create_dir_all(&args.out)
+        .with_context(|| format!("cannot create {}", args.out.display()))?;
+    Store::export_table(&args.out, &table)?;
+    Store::export_table(&args.out, &limits)?;
+    let fig = validate::figure(&spec, &rows);
+    let svg = fig.to_svg().map_err(|e| anyhow::anyhow!("figure: {e}"))?;
+    let path: &Path = &args.out.join("validation.svg");
+    atomic::write_atomic(path, svg.as_bytes())
+        .with_context(|| format!("cannot write {}", path.display()))?;
+    let readme = args.out.join("README.md");
+    let text = format!(
+        "# Validation: jamming vs LAMMPS, Δt → 0\n\n{}\n\n{}\n\n\
+         Rows: mean over seeds; `*_err` = max(seed scatter, blocking); `p_scatter_over_blocking` > 1 means\n\
+         one run's blocking error understates the run-to-run scatter.\n\n{}\n\n\
+         ## Δt → 0 limits (weighted straight line in Δt) and the Δt = 0.1 bias of each code\n\n{}\n\n\
+         ## Reading\n\n{}\n![p vs Δt](validation.svg)\n",
+        provenance,
+        spec.describe(),
+        table.to_markdown(),
+        limits.to_markdown(),
+        validate::reading(&spec, &rows)
+    );
+    atomic::write_atomic(&readme, text.as_bytes())
+        .with_context(|| format!("cannot write {}", readme.display()))?;
+    outln!(
+        "validate: {} rows in {:.0} s; tables and figure in {}",
+        rows.len(),
+        t0.elapsed().as_secs_f64(),
+        args.out.display()
+    );
+    Ok(())
+}
+
+/// The arguments after `jamming`'s global ones, as typed (for provenance).
+fn command_line() -> String {
+    std::env::args().skip(2).map(|a| format!(" {a}")).collect()
+}
+
+/// Runs both codes (or ours alone) at every (φ, Δt, seed) of `spec`;
+/// returns the rows over seeds and the number of runs.
+fn run_codes(args: &Args, spec: &Spec) -> anyhow::Result<(BTreeMap<Key, validate::Row>, usize)> {
     if !args.no_lammps && !args.input.is_file() {
         return Err(bad(format!(
             "--input {}: no such file (the LAMMPS input; run from the repository root)",
@@ -144,19 +212,18 @@ pub fn run(_global: &Global, args: Args) -> anyhow::Result<()> {
             }
         }
     }
-    let t0 = Instant::now();
     // Each job is one process or one engine run; the pool runs as many at
     // once as it has threads.
     let results: Vec<anyhow::Result<(Key, RunMeans)>> = jobs
         .par_iter()
         .map(|&(code, phi, dt, seed)| {
-            let c = validate::start(&spec, phi, seed)?;
+            let c = validate::start(spec, phi, seed)?;
             let tag = format!("{code}-phi{phi}-dt{dt}-seed{seed}");
             let t = Instant::now();
             let series = if code == "lammps" {
-                run_lammps(&args, &spec, &c, dt, &tag)?
+                run_lammps(args, spec, &c, dt, &tag)?
             } else {
-                validate::run_ours(&spec, &c, dt)?
+                validate::run_ours(spec, &c, dt)?
             };
             let m = series.means();
             eprintln!(
@@ -178,41 +245,5 @@ pub fn run(_global: &Global, args: Args) -> anyhow::Result<()> {
         .iter()
         .map(|(k, v)| (k.clone(), validate::combine(v)))
         .collect();
-    let table = validate::rows_table(&spec, &rows)?;
-    let limits = validate::limits_table(&spec, &rows)?;
-    std::fs::create_dir_all(&args.out)
-        .with_context(|| format!("cannot create {}", args.out.display()))?;
-    Store::export_table(&args.out, &table)?;
-    Store::export_table(&args.out, &limits)?;
-    let fig = validate::figure(&spec, &rows);
-    let svg = fig.to_svg().map_err(|e| anyhow::anyhow!("figure: {e}"))?;
-    let path: &Path = &args.out.join("validation.svg");
-    atomic::write_atomic(path, svg.as_bytes())
-        .with_context(|| format!("cannot write {}", path.display()))?;
-    let readme = args.out.join("README.md");
-    let text = format!(
-        "# Validation: jamming vs LAMMPS, Δt → 0\n\nProduced by `jamming validate{}` in {:.0} s wall.\n\n{}\n\n\
-         Rows: mean over seeds; `*_err` = max(seed scatter, blocking); `p_scatter_over_blocking` > 1 means\n\
-         one run's blocking error understates the run-to-run scatter.\n\n{}\n\n\
-         ## Δt → 0 limits (weighted straight line in Δt) and the Δt = 0.1 bias of each code\n\n{}\n\n\
-         ## Reading\n\n{}\n![p vs Δt](validation.svg)\n",
-        std::env::args()
-            .skip(2)
-            .map(|a| format!(" {a}"))
-            .collect::<String>(),
-        t0.elapsed().as_secs_f64(),
-        spec.describe(),
-        table.to_markdown(),
-        limits.to_markdown(),
-        validate::reading(&spec, &rows)
-    );
-    atomic::write_atomic(&readme, text.as_bytes())
-        .with_context(|| format!("cannot write {}", readme.display()))?;
-    outln!(
-        "validate: {} runs in {:.0} s; tables and figure in {}",
-        jobs.len(),
-        t0.elapsed().as_secs_f64(),
-        args.out.display()
-    );
-    Ok(())
+    Ok((rows, jobs.len()))
 }
