@@ -130,16 +130,33 @@ pub fn run(_global: &Global, args: Args) -> anyhow::Result<()> {
         let text = read_text(csv)?;
         let rows =
             validate::rows_from_csv(&text, &csv.display().to_string()).map_err(BadInput::wrap)?;
+        // The run that made the rows is named by the README beside them,
+        // when there is one: keep its line.
+        let earlier = csv
+            .parent()
+            .and_then(|d| std::fs::read_to_string(d.join("README.md")).ok())
+            .and_then(|t| {
+                t.lines()
+                    .find(|l| l.starts_with("Produced by") || l.starts_with("Rows produced by"))
+                    .map(|l| {
+                        l.trim_start_matches("Rows p")
+                            .trim_start_matches('P')
+                            .to_owned()
+                    })
+            })
+            .map_or_else(
+                || "an earlier run, not named beside them".to_owned(),
+                |l| format!("p{l}"),
+            );
         let provenance = format!(
-            "Limits, reading and figure derived by `jamming validate{}` from the rows of `{}` (an earlier run of both codes; that file's history names it).",
-            command_line(),
-            csv.display()
+            "Rows {earlier}\n\nLimits, reading and figure derived from them by `{}`.",
+            command_line()
         );
         (rows, provenance)
     } else {
         let (rows, n_jobs) = run_codes(&args, &spec)?;
         let provenance = format!(
-            "Produced by `jamming validate{}` in {:.0} s wall ({n_jobs} runs).",
+            "Produced by `{}` in {:.0} s wall ({n_jobs} runs).",
             command_line(),
             t0.elapsed().as_secs_f64()
         );
@@ -180,9 +197,12 @@ pub fn run(_global: &Global, args: Args) -> anyhow::Result<()> {
     Ok(())
 }
 
-/// The arguments after `jamming`'s global ones, as typed (for provenance).
+/// The command line as typed, global options included (for provenance).
 fn command_line() -> String {
-    std::env::args().skip(2).map(|a| format!(" {a}")).collect()
+    std::iter::once("jamming".to_owned())
+        .chain(std::env::args().skip(1))
+        .collect::<Vec<_>>()
+        .join(" ")
 }
 
 /// Runs both codes (or ours alone) at every (φ, Δt, seed) of `spec`;
