@@ -5,6 +5,7 @@
 use std::path::PathBuf;
 use std::process::Command;
 
+use jamming::analysis::fit::model::{Corrected, Plain, ScalingModel};
 use jamming::analysis::forecast::noise::{self, NoiseModel};
 use jamming::analysis::forecast::{Exponents, QUANTITIES};
 use jamming::forecast::{self as fc, Calibration, Variant};
@@ -29,17 +30,51 @@ fn laptop() -> Config {
 #[test]
 fn held_out_laptop_runs_are_predicted_within_a_factor_1_5() {
     let runs = laptop_runs();
-    let (a, b) = noise::halves(&runs);
+    // Only steady runs with a blocking plateau are fitted and validated
+    // against (an unsteady run's error holds its drift, a plateau-less
+    // one's is a lower bound); every other run is counted by reason.
+    let ex = noise::exclusions(&runs);
+    assert_eq!(
+        ex.fitted + ex.not_steady + ex.no_plateau - ex.both,
+        ex.runs,
+        "{ex:?}"
+    );
+    assert!(ex.fitted >= 80 && ex.not_steady > 0, "{ex:?}");
+    let (a, b) = noise::reliable_halves(&runs);
     let m =
         NoiseModel::calibrate(&a, &Exponents::paper(), noise::DEFAULT_DEGREE).expect("calibrates");
     let v = noise::validate(&m, &b, 1.5, true);
-    // The issue asks for ≥ 90 %. The blocking errors themselves scatter by
-    // ≥ 18 % (16 blocks) and the model's residual is ~0.25 in ln(err), so
-    // the achieved fraction on the committed campaign is ~85 %: the test
-    // holds the line there (a regression of the model drops it well below)
-    // and the note reports the gap to 90 %.
+    let spread = noise::random_halves(
+        &runs,
+        &Exponents::paper(),
+        noise::DEFAULT_DEGREE,
+        1.5,
+        200,
+        17,
+    )
+    .expect("halvings calibrate");
+    eprintln!("{ex:?}\nalternating halves: {v:?}\nrandom halvings: {spread:?}");
     assert!(v.compared >= 80, "{v:?}");
-    assert!(v.fraction >= 0.8, "held-out fraction within ×1.5: {v:?}");
+    // The issue asks for ≥ 90 %. Achieved on the committed campaign
+    // (degree 5, NOTES-h17.md): 94/104 = 0.90 on the alternating halves;
+    // over 200 random halvings mean 0.88, 10th percentile 0.83, median
+    // 0.88, 90th percentile 0.92 (degree 4, the earlier form: mean 0.86).
+    // What limits it: the residual of ln(err) about the model, 0.245 (p)
+    // and 0.236 (σ) overall, ∝ 1/√γ_kept (0.15 at strain 8, 0.3 at 2–3);
+    // the scatter of a blocking error alone (≥ 16 blocks: ≤ 0.183) would
+    // allow 97 %, so ≥ 90 % is not excluded by it — the rest is misfit of
+    // the τ form near φ_J and at the shortest runs. Asserted: 5 points below
+    // each (about 1.3 binomial sd of ~100 correlated p/σ predictions), so a
+    // regenerated campaign of the same quality passes.
+    assert!(v.fraction >= 0.85, "held-out fraction within ×1.5: {v:?}");
+    assert!(spread.mean >= 0.83, "random halvings: {spread:?}");
+    // The model's own per-run uncertainty must predict its hit rate: the
+    // expected fraction within counting noise of the measured one (the
+    // random-halving mean averages the noise of single splits down).
+    assert!(
+        (spread.mean - spread.expected_mean).abs() < 0.05,
+        "stated uncertainty is not honest: {spread:?}"
+    );
     // A deliberately wrong calibration (errors of a campaign at a quarter
     // of the strain) must fail the same check.
     let wrong: Vec<noise::Run> = a
@@ -51,7 +86,11 @@ fn held_out_laptop_runs_are_predicted_within_a_factor_1_5() {
         .collect();
     let mw = NoiseModel::calibrate(&wrong, &Exponents::paper(), noise::DEFAULT_DEGREE)
         .expect("calibrates");
-    assert!(noise::validate(&mw, &b, 1.5, true).fraction < 0.3);
+    let vw = noise::validate(&mw, &b, 1.5, true);
+    assert!(vw.fraction < 0.3, "{vw:?}");
+    // …and the honesty check catches it: its expected fraction stays high
+    // while the measured one collapses.
+    assert!(vw.expected - vw.fraction > 0.4, "{vw:?}");
 }
 
 #[test]
@@ -59,6 +98,19 @@ fn shipped_calibration_parses_and_is_the_laptop_campaign() {
     let c = Calibration::shipped().expect("shipped calibration");
     assert_eq!(c.degree, noise::DEFAULT_DEGREE);
     assert!(c.reliable_runs >= 50 && c.reliable_runs <= c.runs, "{c:?}");
+    // The exclusions add up, and the recorded validation is the one the
+    // held-out test asserts (calibrated on the same file).
+    let ex = &c.excluded;
+    assert_eq!(
+        c.reliable_runs + ex.not_steady + ex.no_plateau - ex.both,
+        c.runs,
+        "{ex:?}"
+    );
+    let v = &c.validation;
+    assert!(v.fraction >= 0.85 && v.random_mean >= 0.83, "{v:?}");
+    assert!(v.random_min <= v.random_p10 && v.random_p10 <= v.random_median);
+    assert!(v.random_median <= v.random_p90 && v.random_p90 <= v.random_max);
+    assert!((v.blocking_floor_fraction - 0.973).abs() < 1e-3, "{v:?}");
     // Power of γ̇ in τ: negative and of order −½ (the correlation volume
     // grows as γ̇ falls); a sign error would flip every extrapolation.
     assert!(
@@ -70,69 +122,106 @@ fn shipped_calibration_parses_and_is_the_laptop_campaign() {
     assert_eq!(again, c);
 }
 
+/// The window nonlinearity (`WindowForecast::nonlinearity`: the largest
+/// Fisher error of q, 1/zν, ω/z times ln(γ̇_max/γ̇_min), or the one-σ shift
+/// of x at the smallest γ̇ by φ_J relative to x_max) up to which the Fisher
+/// matrix is asserted to be the refit scatter: a one-σ move of an exponent
+/// then changes ln γ̇^{exponent} by at most ½ across the window, so the
+/// second-order terms the Fisher matrix drops stay ≲ ¼ of the first.
+const LINEAR: f64 = 0.5;
+
+/// Fewest points per parameter for the check to be asserted: first-order
+/// (Fisher) theory of a nonlinear least-squares fit is asymptotic in the
+/// degrees of freedom; at 21 points for the 9 of the plain model the
+/// refits of (4e-5, 0.3) grow tails (φ_J: sd 1.6× Fisher, robust 1.06×).
+const POINTS_PER_PARAMETER: usize = 3;
+
 #[test]
 fn laptop_fisher_errors_match_synthetic_refits_for_both_models() {
     let cal = Calibration::shipped().expect("shipped");
     let config = laptop();
     let windows = fc::windows(&config).expect("windows");
     let planned = fc::planned(&config, &Variant::default());
-    // Several windows of the laptop grid, 80 draws each: the refit scatter
-    // is then known to ±8 %, so 30 % is a > 3.5σ band.
-    let picked: Vec<_> = windows
-        .iter()
-        .filter(|w| (w.x_max - 0.6).abs() < 1e-12 || (w.x_max - 1.0).abs() < 1e-12)
-        .filter(|w| w.gdot_max >= 1e-4)
-        .copied()
-        .collect();
-    assert!(picked.len() >= 3, "{picked:?}");
+    // Every window of the laptop grid, 80 draws each: the refit scatter is
+    // then known to ±8 %, so 30 % is a 3.8σ band. The refits are on the
+    // window's fixed point set (the one the reference selects), like the
+    // Fisher matrix: no re-selection between draws.
     let opts = fc::Options {
         draws: 80,
         seed: 3,
         throughput: 2e7,
         check_all: true,
+        fit_n: fc::fit_n(&config, &planned),
     };
-    let f = fc::forecast(&cal, &Variant::default(), &planned, &picked, &opts);
-    let mut compared = 0;
+    let f = fc::forecast(&cal, &Variant::default(), &planned, &windows, &opts);
+    let (mut compared, mut asserted_windows, mut outside) = (0, 0, 0);
+    let mut bad = Vec::new();
     for w in f.windows.iter().filter(|w| w.observable.name() == "p") {
         let c = w.check.as_ref().expect("checked");
-        assert!(c.converged >= 70, "{} {:?}: {c:?}", w.model, w.window);
-        // φ_J, q, 1/zν (and ω/z for the corrected model) where the refit is
-        // in its linear regime: relative error below 30 % (larger errors
-        // make the fit visibly nonlinear, which is what the check reports).
-        // The asserted windows: the widest x_max (most points, the fit
-        // closest to linear) at every γ̇_max ≥ 1e-4, and the largest window
-        // at x_max = 0.6. Elsewhere at x_max = 0.6 a few corrected refits of
-        // 80 fall into secondary minima and the sd exceeds Fisher (e.g. q on
-        // (4e-4, 0.6): sd 1.9e-2, Fisher 1.1e-2, robust σ 1.0e-2): printed,
-        // reported in the note, not asserted.
-        let asserted = (w.window.x_max - 1.0).abs() < 1e-12 || w.window.gdot_max >= 1e-3;
+        // Asserted where the fit is linear over its errors and has enough
+        // points per parameter (criteria above) and ≥ 90 % of the refits
+        // converge. Elsewhere printed only: there the refit scatter, not
+        // Fisher, is the forecast. On the committed calibration that leaves
+        // out every corrected window with x_max ≤ 0.6 below γ̇_max = 1e-3
+        // and the corrected windows at γ̇_max = 4e-5 (nonlinearity 0.54–1.46:
+        // the ω/z refits have tails, sd up to 14× Fisher while the robust
+        // scatter stays within 20 % of it — refits falling into secondary
+        // minima of (ω/z, b₀…), not a wrong Fisher matrix), and the plain
+        // (4e-5, 0.3) window (21 points).
+        let n_params = if w.model == "plain" {
+            Plain.n_params()
+        } else {
+            Corrected.n_params()
+        };
+        let asserted = w.nonlinearity <= LINEAR
+            && w.n_points >= POINTS_PER_PARAMETER * n_params
+            && c.converged * 10 >= c.draws * 9;
+        eprintln!(
+            "{} {:?} n {} nonlinearity {:.2} converged {}/{} {}",
+            w.model,
+            w.window,
+            w.n_points,
+            w.nonlinearity,
+            c.converged,
+            c.draws,
+            if asserted { "ASSERTED" } else { "" }
+        );
+        asserted_windows += usize::from(asserted);
         for k in [0usize, 1, 2, 5] {
             if let (Some(fe), Some(sd), Some(rob)) = (c.fisher[k], c.scatter[k], c.robust[k]) {
                 eprintln!(
-                    "{} {:?} {}: Fisher {fe:.3e} sd {sd:.3e} robust {rob:.3e}",
-                    w.model, w.window, QUANTITIES[k]
+                    "    {}: Fisher {fe:.3e} sd {sd:.3e} robust {rob:.3e} sd/Fisher {:.2}",
+                    QUANTITIES[k],
+                    sd / fe
                 );
                 if !asserted {
+                    outside += usize::from((fe / sd - 1.0).abs() >= 0.3);
                     continue;
                 }
                 compared += 1;
-                // The sd of 80 draws is known to ±8 %: 30 % is a 3.8σ band.
-                // A corrected refit that falls into a secondary minimum
-                // inflates the sd alone (laptop calibration of this round,
-                // (1e-4, 1) φ_J: Fisher 4.4e-4, sd 6.4e-4, robust 4.7e-4):
-                // there the robust scatter of the main minimum is compared.
-                let main_minimum = w.model == "corrected" && (fe / rob - 1.0).abs() < 0.3;
-                assert!(
-                    (fe / sd - 1.0).abs() < 0.3 || main_minimum,
-                    "{} window {:?} {}: Fisher {fe:.3e} vs refit scatter {sd:.3e}",
-                    w.model,
-                    w.window,
-                    QUANTITIES[k]
-                );
+                if (fe / sd - 1.0).abs() >= 0.3 {
+                    bad.push(format!(
+                        "{} window {:?} {} (nonlinearity {:.2}): Fisher {fe:.3e} vs refit scatter {sd:.3e}",
+                        w.model,
+                        w.window,
+                        QUANTITIES[k],
+                        w.nonlinearity
+                    ));
+                }
             }
         }
     }
-    assert!(compared >= 4 * 3 + 4 * 4, "{compared}");
+    eprintln!(
+        "asserted windows {asserted_windows}, compared {compared}, outside the band elsewhere {outside}"
+    );
+    assert!(bad.is_empty(), "{bad:#?}");
+    // The criterion must leave a real test: on the committed calibration 15
+    // windows (11 plain, 4 corrected: x_max = 1 at γ̇_max ≥ 1e-4 and
+    // (1e-3, 0.6)), 49 (window, quantity) pairs.
+    assert!(
+        asserted_windows >= 12 && compared >= 40,
+        "{asserted_windows} {compared}"
+    );
 }
 
 #[test]
@@ -145,6 +234,7 @@ fn forecast_is_deterministic_and_what_ifs_move_errors_the_right_way() {
         seed: 1,
         throughput: 2e7,
         check_all: false,
+        fit_n: 0,
     };
     let base = Variant::default();
     let f1 = fc::forecast(&cal, &base, &fc::planned(&config, &base), &windows, &opts);
@@ -289,19 +379,15 @@ fn reference_from_the_campaigns_own_fits_predicts_its_widest_window_errors() {
         .into_iter()
         .filter(|w| (w.gdot_max - 1e-3).abs() < 1e-15 && (w.x_max - 1.0).abs() < 1e-15)
         .collect();
+    let planned = fc::planned(&config, &Variant::default());
     let opts = fc::Options {
         draws: 0,
         seed: 0,
         throughput: 2e7,
         check_all: false,
+        fit_n: fc::fit_n(&config, &planned),
     };
-    let f = fc::forecast(
-        &cal,
-        &Variant::default(),
-        &fc::planned(&config, &Variant::default()),
-        &windows,
-        &opts,
-    );
+    let f = fc::forecast(&cal, &Variant::default(), &planned, &windows, &opts);
     let w = f
         .windows
         .iter()
@@ -315,20 +401,34 @@ fn reference_from_the_campaigns_own_fits_predicts_its_widest_window_errors() {
         .map(|l| l.split(',').collect::<Vec<_>>())
         .find(|r| r[0] == "p" && r[1] == "0.001" && r[2] == "1.0")
         .expect("row");
-    // The fit used fewer points than the forecast window selects (runs that
-    // failed the steady-state check are left out of fits, and the forecast
-    // plans every run as if it passes): compare at the fit's point count,
-    // errors ∝ 1/√n for points of similar weight.
+    // The fit used fewer points than the forecast window selects: runs
+    // that failed the steady-state check are left out of fits. The forecast
+    // takes the window's points at the fits' N and expects the calibration's
+    // steady fraction of them to survive (`expected_fit_points`): that must
+    // be the fit's count, up to the chance of which runs fail (binomial sd
+    // of ~6 unsteady of ~64: ±2.4, i.e. ±4 %; 15 % allowed). The errors are
+    // compared at the fit's actual count, errors ∝ 1/√n for points of
+    // similar weight.
     let n_fit: f64 = row[head
         .iter()
         .position(|h| *h == "n_points")
         .expect("n_points")]
     .parse()
     .expect("number");
+    eprintln!(
+        "forecast window {} points, expected in the fit {:.1}, fit {n_fit}",
+        w.n_points, w.expected_fit_points
+    );
+    assert!(
+        (w.expected_fit_points / n_fit - 1.0).abs() < 0.15,
+        "forecast expects {:.1} of {} points in the fit, the fit had {n_fit}",
+        w.expected_fit_points,
+        w.n_points
+    );
     #[allow(clippy::cast_precision_loss)]
     let thin = (w.n_points as f64 / n_fit).sqrt();
     assert!(
-        (1.0..2.0).contains(&thin),
+        (1.0..1.3).contains(&thin),
         "forecast window {} points vs fit {n_fit}",
         w.n_points
     );

@@ -99,21 +99,25 @@ fn run_calibrate(src: &Path, dest: &Path, trim: f64) -> anyhow::Result<()> {
 
 fn print_calibration(c: &Calibration) {
     outln!(
-        "noise calibration: {} runs from {} ({} with a blocking plateau, fitted); x with φ_J = {}, 1/zν = {}, degree {}",
+        "noise calibration: {} runs from {}, {} fitted (steady, with a blocking plateau); left out: {} unsteady (drift test failed: the error holds the drift), {} without a blocking plateau (the error is a lower bound), {} both; x with φ_J = {}, 1/zν = {}, degree {}",
         c.runs,
         c.source,
         c.reliable_runs,
+        c.excluded.not_steady,
+        c.excluded.no_plateau,
+        c.excluded.both,
         c.exponents[0],
         c.exponents[2],
         c.degree
     );
     for (name, t) in [("p", &c.p), ("σ", &c.sigma)] {
         outln!(
-            "  τ({name}): ln τ = {:.3} {:+.3}·ln γ̇ + poly(x), scatter of ln(err) {:.3} (factor {:.2}); x ∈ [{:.2}, {:.2}], γ̇ ∈ [{:.0e}, {:.0e}], N ∈ [{}, {}]",
+            "  τ({name}): ln τ = {:.3} {:+.3}·ln γ̇ + poly(x), scatter of ln(err) {:.3} (factor {:.2}) at kept strain {:.2}, ∝ 1/√strain; x ∈ [{:.2}, {:.2}], γ̇ ∈ [{:.0e}, {:.0e}], N ∈ [{}, {}]",
             t.coeffs[0],
             t.coeffs[1],
             t.scatter / 2.0,
             (t.scatter / 2.0).exp(),
+            t.strain_ref,
             t.x_range[0],
             t.x_range[1],
             t.gdot_range[0],
@@ -124,16 +128,23 @@ fn print_calibration(c: &Calibration) {
     }
     let v = &c.validation;
     outln!(
-        "  held-out validation (calibrate on alternate half, predict the other): {}/{} = {:.0} % of plateau runs within ×{} (all runs: {:.0} %); median |ln ratio| {:.2}; {} random halvings: mean {:.0} %, 10th percentile {:.0} %",
+        "  held-out validation (calibrate on alternate half of the fitted runs, predict the other): {}/{} = {:.0} % within ×{} (the model's own uncertainty expects {:.0} %); median |ln ratio| {:.2}; {} random halvings: mean {:.0} % (expected {:.0} %), min {:.0} %, 10th percentile {:.0} %, median {:.0} %, 90th {:.0} %, max {:.0} %; a perfect model limited by the scatter of a 16-block blocking error alone: {:.0} %; runs not fitted, predicted for the record: {:.0} % within",
         v.within,
         v.compared,
         100.0 * v.fraction,
         v.factor,
-        100.0 * v.fraction_all_runs,
+        100.0 * v.expected,
         v.median_abs_ln,
         v.random_splits,
         100.0 * v.random_mean,
-        100.0 * v.random_p10
+        100.0 * v.random_expected,
+        100.0 * v.random_min,
+        100.0 * v.random_p10,
+        100.0 * v.random_median,
+        100.0 * v.random_p90,
+        100.0 * v.random_max,
+        100.0 * v.blocking_floor_fraction,
+        100.0 * v.fraction_excluded_runs
     );
     for (name, s) in [("p", &c.shape_p), ("σ", &c.shape_sigma)] {
         outln!(
@@ -196,15 +207,18 @@ pub fn print_forecast(f: &Forecast) {
         );
     }
     outln!();
-    outln!("predicted Table I errors (Fisher at the reference), per window:");
+    outln!(
+        "predicted Table I errors (Fisher at the reference), per window; n: planned points at the fits' N, ~fit: of those expected to pass the steady-state check (as many of the calibration's runs did; the errors are for all n, ×√(n/~fit) for the fitted ones):"
+    );
     let head: Vec<String> = QUANTITIES.iter().map(|q| format!("{q:>9}")).collect();
     outln!(
-        "{:<10} {:<5} {:>8} {:>5} {:>4} {}  refit/Fisher",
+        "{:<10} {:<5} {:>8} {:>5} {:>4} {:>5} {}  refit/Fisher",
         "model",
         "obs",
         "gdot_max",
         "x_max",
         "n",
+        "~fit",
         head.join(" ")
     );
     for w in &f.windows {
@@ -222,21 +236,23 @@ pub fn print_forecast(f: &Forecast) {
                     })
                     .collect();
                 format!(
-                    "{} ({} of {} refits)",
+                    "{} ({} of {} refits; nonlinearity {:.2})",
                     ratios.join(" "),
                     c.converged,
-                    c.draws
+                    c.draws,
+                    w.nonlinearity
                 )
             }
             (None, None) => String::new(),
         };
         outln!(
-            "{:<10} {:<5} {:>8.1e} {:>5} {:>4} {}  {}",
+            "{:<10} {:<5} {:>8.1e} {:>5} {:>4} {:>5.0} {}  {}",
             w.model,
             w.observable.name(),
             w.window.gdot_max,
             w.window.x_max,
             w.n_points,
+            w.expected_fit_points,
             errs.join(" "),
             chk
         );
@@ -246,32 +262,39 @@ pub fn print_forecast(f: &Forecast) {
         .map(|v| format!("{:>9}", e(Some(v.err))))
         .collect();
     outln!(
-        "{:<10} {:<5} {:>8} {:>5} {:>4} {}",
+        "{:<10} {:<5} {:>8} {:>5} {:>4} {:>5} {}",
         "paper",
+        "",
         "",
         "",
         "",
         "",
         paper.join(" ")
     );
-    let mut n_cmp = 0;
-    let mut n_ok = 0;
-    for c in f.windows.iter().filter_map(|w| w.check.as_ref()) {
+    // Split at the nonlinearity up to which tests/forecast.rs asserts the
+    // check (0.5, with ≥ 3 points per parameter).
+    let (mut lin, mut nonlin) = ((0, 0), (0, 0));
+    for w in &f.windows {
+        let Some(c) = w.check.as_ref() else { continue };
+        let linear = w.nonlinearity <= 0.5;
         for (fe, s) in c.fisher.iter().zip(&c.scatter) {
             if let (Some(fe), Some(s)) = (fe, s)
                 && *s > 0.0
             {
-                n_cmp += 1;
-                if (fe / s - 1.0).abs() <= 0.3 {
-                    n_ok += 1;
-                }
+                let t = if linear { &mut lin } else { &mut nonlin };
+                t.0 += 1;
+                t.1 += usize::from((fe / s - 1.0).abs() <= 0.3);
             }
         }
     }
-    if n_cmp > 0 {
+    if lin.0 + nonlin.0 > 0 {
         outln!(
-            "refit check ({} windows, --check-all for every one): Fisher within 30 % of the refit scatter for {n_ok} of {n_cmp} (window, quantity) pairs; where not, the fit is nonlinear on that window (or the {}-draw scatter is itself off by chance) and the scatter is the better error",
+            "refit check ({} windows, --check-all for every one): Fisher within 30 % of the refit scatter for {} of {} (window, quantity) pairs where the window's nonlinearity is ≤ 0.5, {} of {} where it is larger; there the fit is nonlinear over its errors (refits with tails, secondary minima of ω/z) and the scatter, not Fisher, is the error to expect (with {} draws the scatter itself is uncertain by ~1/√(2·draws))",
             f.windows.iter().filter(|w| w.check.is_some()).count(),
+            lin.1,
+            lin.0,
+            nonlin.1,
+            nonlin.0,
             f.windows
                 .iter()
                 .find_map(|w| w.check.as_ref().map(|c| c.draws))
@@ -376,6 +399,7 @@ pub fn forecast_config(
         seed,
         throughput,
         check_all,
+        fit_n: fc::fit_n(config, &planned),
     };
     Ok(fc::forecast(cal, variant, &planned, &windows, &opts))
 }

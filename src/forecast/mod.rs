@@ -15,7 +15,7 @@ use std::path::Path;
 use serde::{Deserialize, Serialize};
 
 use crate::analysis::average::Observable;
-use crate::analysis::fit::model::{Corrected, DataPoint, Plain, ScalingModel};
+use crate::analysis::fit::model::{Corrected, DataPoint, Plain, Role, ScalingModel};
 use crate::analysis::forecast::fisher::{fisher, quantities, quantity_errors, window_points};
 use crate::analysis::forecast::noise::{self, NoiseModel, Run, TauModel};
 use crate::analysis::forecast::refit::{self, RefitCheck};
@@ -40,7 +40,7 @@ pub const REFERENCE_X_MAX: f64 = 1.0;
 pub const DEFAULT_DRAWS: usize = 24;
 
 /// Format version of the calibration file.
-const FILE_VERSION: u32 = 1;
+const FILE_VERSION: u32 = 2;
 
 /// Errors of reading runs or a calibration; each names the file.
 #[derive(Debug, thiserror::Error)]
@@ -101,8 +101,10 @@ pub struct TauFile {
     pub coeffs: Vec<f64>,
     /// Their covariance, row-major.
     pub cov: Vec<f64>,
-    /// Residual sd of ln τ.
+    /// Residual sd of ln τ at kept strain `strain_ref` (∝ 1/√γ_kept).
     pub scatter: f64,
+    /// Kept strain of `scatter`.
+    pub strain_ref: f64,
     /// Runs fitted.
     pub n_runs: usize,
     /// Calibrated x range.
@@ -119,6 +121,7 @@ impl TauFile {
             coeffs: t.coeffs.clone(),
             cov: t.cov.clone(),
             scatter: t.scatter,
+            strain_ref: t.strain_ref,
             n_runs: t.n_runs,
             x_range: [t.x_range.0, t.x_range.1],
             gdot_range: [t.gdot_range.0, t.gdot_range.1],
@@ -130,6 +133,7 @@ impl TauFile {
             coeffs: self.coeffs.clone(),
             cov: self.cov.clone(),
             scatter: self.scatter,
+            strain_ref: self.strain_ref,
             n_runs: self.n_runs,
             x_range: (self.x_range[0], self.x_range[1]),
             gdot_range: (self.gdot_range[0], self.gdot_range[1]),
@@ -154,29 +158,63 @@ pub struct ShapeFile {
     pub n_points: usize,
 }
 
-/// Held-out validation of the noise model, recorded with the calibration.
+/// Held-out validation of the noise model, recorded with the calibration:
+/// calibrate on half of the reliable (steady, plateau) runs, predict the
+/// other half.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 #[serde(deny_unknown_fields)]
 pub struct ValidationFile {
     /// The factor (1.5).
     pub factor: f64,
-    /// Alternating halves: predictions of plateau runs compared.
+    /// Alternating halves of the reliable runs: predictions compared.
     pub compared: usize,
     /// Of those within the factor.
     pub within: usize,
-    /// Fraction within, plateau runs.
+    /// Fraction within.
     pub fraction: f64,
-    /// Fraction within over every run of the held-out half (runs without a
-    /// blocking plateau have lower-bound errors).
-    pub fraction_all_runs: f64,
-    /// Median |ln(predicted/measured)|, plateau runs.
+    /// The fraction the model's own per-run uncertainty expects within the
+    /// factor (equal to `fraction` up to counting noise when that
+    /// uncertainty is honest).
+    pub expected: f64,
+    /// The same calibration predicting the held-out half's runs that were
+    /// *not* fitted (unsteady or without a plateau): fraction within, for
+    /// the record (their errors are not measurements of the noise).
+    pub fraction_excluded_runs: f64,
+    /// Median |ln(predicted/measured)|.
     pub median_abs_ln: f64,
-    /// Random halvings: mean fraction within.
+    /// Random halvings of the reliable runs: mean fraction within.
     pub random_mean: f64,
+    /// Random halvings: smallest.
+    pub random_min: f64,
     /// Random halvings: 10th percentile.
     pub random_p10: f64,
+    /// Random halvings: median.
+    pub random_median: f64,
+    /// Random halvings: 90th percentile.
+    pub random_p90: f64,
+    /// Random halvings: largest.
+    pub random_max: f64,
+    /// Random halvings: mean expected fraction.
+    pub random_expected: f64,
     /// Random halvings made.
     pub random_splits: usize,
+    /// Fraction within the factor that the blocking error's own scatter
+    /// at the fewest blocks a plateau has (16: 1/√30 = 0.183 in ln err)
+    /// would allow a perfect model.
+    pub blocking_floor_fraction: f64,
+}
+
+/// Runs the calibration left out, and why.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct ExcludedFile {
+    /// Failed the drift test after the trim (still relaxing): their error
+    /// contains the drift. The fits leave these out too.
+    pub not_steady: usize,
+    /// Blocking without a plateau: their error is a lower bound.
+    pub no_plateau: usize,
+    /// Counted in both.
+    pub both: usize,
 }
 
 /// The calibration file.
@@ -189,8 +227,10 @@ pub struct Calibration {
     pub source: String,
     /// Rows read.
     pub runs: usize,
-    /// Rows with a blocking plateau (and steady), the ones fitted.
+    /// Rows with a blocking plateau and steady, the ones fitted.
     pub reliable_runs: usize,
+    /// The rows left out, by reason.
+    pub excluded: ExcludedFile,
     /// Trim fraction: kept strain = (1 − trim)·strain.
     pub trim_fraction: f64,
     /// Degree of the polynomial in x.
@@ -416,7 +456,7 @@ pub fn runs_from_csv(path: &Path, trim: f64) -> Result<Vec<Run>, ForecastFileErr
                     }
                 }
             };
-        let reliable = flag(&plateau, "plateau")? && flag(&steady, "steady")?;
+        let (plateau, steady) = (flag(&plateau, "plateau")?, flag(&steady, "steady")?);
         #[allow(clippy::cast_possible_truncation, clippy::cast_sign_loss)] // checked integer ≥ 1
         runs.push(Run {
             phi: v[0],
@@ -427,7 +467,8 @@ pub fn runs_from_csv(path: &Path, trim: f64) -> Result<Vec<Run>, ForecastFileErr
             sigma: v[5],
             sigma_err: v[6],
             strain_kept: (1.0 - trim) * v[7],
-            reliable,
+            plateau,
+            steady,
         });
     }
     Ok(runs)
@@ -494,7 +535,8 @@ pub fn runs_from_store(
                 sigma: s[i],
                 sigma_err: se[i],
                 strain_kept: (1.0 - trim) * strain[i],
-                reliable: ok(&plateau) && ok(&steady),
+                plateau: ok(&plateau),
+                steady: ok(&steady),
             });
         }
     }
@@ -511,7 +553,7 @@ pub fn runs_from_store(
 fn shape_points(runs: &[Run], e: &Exponents, obs: Observable) -> Vec<DataPoint> {
     let mut pts: Vec<DataPoint> = runs
         .iter()
-        .filter(|r| r.reliable && e.x(r.phi, r.gdot).abs() <= REFERENCE_X_MAX)
+        .filter(|r| r.reliable() && e.x(r.phi, r.gdot).abs() <= REFERENCE_X_MAX)
         .filter_map(|r| {
             let (y, err) = match obs {
                 Observable::P => (r.p, r.p_err),
@@ -567,20 +609,28 @@ pub fn calibrate(runs: &[Run], trim: f64, source: &str) -> Result<Calibration, F
             n_points: r.n_points,
         });
     }
-    let (a, b) = noise::halves(runs);
+    let (a, b) = noise::reliable_halves(runs);
     let half = NoiseModel::calibrate(&a, &e, degree).map_err(wrap)?;
     let v = noise::validate(&half, &b, 1.5, true);
-    let v_all = noise::validate(&half, &b, 1.5, false);
-    let (random_mean, random_p10) =
-        noise::random_halves(runs, &e, degree, 1.5, VALIDATION_SPLITS, VALIDATION_SEED)
-            .map_err(wrap)?;
+    // The other half's runs that were not fitted, predicted by the same half.
+    let (_, b_all) = noise::halves(runs);
+    let b_excluded: Vec<Run> = b_all.into_iter().filter(|r| !r.reliable()).collect();
+    let v_excluded = noise::validate(&half, &b_excluded, 1.5, false);
+    let spread = noise::random_halves(runs, &e, degree, 1.5, VALIDATION_SPLITS, VALIDATION_SEED)
+        .map_err(wrap)?;
+    let ex = noise::exclusions(runs);
     let shape_sigma = shapes.pop().unwrap_or_else(unreachable_shape);
     let shape_p = shapes.pop().unwrap_or_else(unreachable_shape);
     Ok(Calibration {
         version: FILE_VERSION,
         source: source.to_string(),
         runs: runs.len(),
-        reliable_runs: runs.iter().filter(|r| r.reliable).count(),
+        reliable_runs: ex.fitted,
+        excluded: ExcludedFile {
+            not_steady: ex.not_steady,
+            no_plateau: ex.no_plateau,
+            both: ex.both,
+        },
         trim_fraction: trim,
         degree,
         exponents: [e.phi_j, e.q, e.inv_znu, e.omega_z],
@@ -593,11 +643,21 @@ pub fn calibrate(runs: &[Run], trim: f64, source: &str) -> Result<Calibration, F
             compared: v.compared,
             within: v.within,
             fraction: v.fraction,
-            fraction_all_runs: v_all.fraction,
+            expected: v.expected,
+            fraction_excluded_runs: v_excluded.fraction,
             median_abs_ln: v.median_abs_ln,
-            random_mean,
-            random_p10,
+            random_mean: spread.mean,
+            random_min: spread.min,
+            random_p10: spread.p10,
+            random_median: spread.median,
+            random_p90: spread.p90,
+            random_max: spread.max,
+            random_expected: spread.expected_mean,
             random_splits: VALIDATION_SPLITS,
+            blocking_floor_fraction: noise::within_probability(
+                1.5f64.ln(),
+                noise::blocking_error_scatter(crate::analysis::stats::MIN_PLATEAU_BLOCKS),
+            ),
         },
     })
 }
@@ -776,6 +836,40 @@ pub fn windows(config: &Config) -> Result<Vec<ForecastWindow>, ForecastFileError
         .collect())
 }
 
+/// The system size the campaign's scaling fits use: `[fits] n` (when the
+/// plan has points there), or (0, the default) the main N of the planned points — the one with the most state
+/// points, ties → the larger — as the fits stage picks it from the
+/// averages. Other sizes belong to the finite-size stage and are not in any
+/// fit window.
+#[must_use]
+pub fn fit_n(config: &Config, planned: &[Planned]) -> u64 {
+    let set = config
+        .stage_settings
+        .get("fits_plain")
+        .and_then(|s| s.get("n"))
+        .and_then(toml::Value::as_integer)
+        .and_then(|n| u64::try_from(n).ok())
+        .unwrap_or(0);
+    // A what-if at another N plans no point at the configured one.
+    if set > 0 && planned.iter().any(|p| p.n == set) {
+        return set;
+    }
+    main_n(planned)
+}
+
+/// The N with the most planned state points (ties → the larger); 0 for none.
+#[must_use]
+pub fn main_n(planned: &[Planned]) -> u64 {
+    let mut count: BTreeMap<u64, usize> = BTreeMap::new();
+    for p in planned {
+        *count.entry(p.n).or_default() += 1;
+    }
+    count
+        .into_iter()
+        .max_by(|a, b| a.1.cmp(&b.1).then(a.0.cmp(&b.0)))
+        .map_or(0, |(n, _)| n)
+}
+
 /// Predicted errors at one planned point.
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub struct PointForecast {
@@ -808,13 +902,28 @@ pub struct WindowForecast {
     pub observable: Observable,
     /// The window.
     pub window: ForecastWindow,
-    /// Points it selects at the reference.
+    /// Planned points it selects at the reference (at the fits' N).
     pub n_points: usize,
+    /// Of those, how many the fits are expected to keep: `n_points` times
+    /// the fraction of the calibration's runs that passed the steady-state
+    /// check (the fits leave unsteady runs out; the errors here are those
+    /// of all `n_points`, ×√(n_points/expected) for the expected subset).
+    pub expected_fit_points: f64,
     /// Predicted errors, [`QUANTITIES`] order (`None`: not in this model,
     /// or no forecast).
     pub errors: Vec<Option<f64>>,
     /// Condition number of JᵀWJ.
     pub condition: f64,
+    /// How nonlinear the fit is over its one-σ region: the largest Fisher
+    /// error of an exponent (q, 1/zν, ω/z) times ln(γ̇_max/γ̇_min) of the
+    /// window's points — the change of ln γ̇^{exponent} across the window
+    /// when the exponent moves by one σ — or, if larger, the shift of x at
+    /// the smallest γ̇ by one σ of φ_J, σ(φ_J)·γ̇_min^{−1/zν}, relative to
+    /// the window's x_max. Well below 1 the model is linear
+    /// over the errors and (JᵀWJ)⁻¹ is the fit's covariance; near or above
+    /// ~½ the refit scatter departs from it (skewed, long-tailed ω/z and
+    /// b₀…), and the refit check, not the Fisher error, is the forecast.
+    pub nonlinearity: f64,
     /// Why there is no forecast, if none.
     pub failure: Option<String>,
     /// Synthetic-refit check, if made.
@@ -867,6 +976,24 @@ pub struct Options {
     /// (largest x_max at the largest and at the smallest γ̇_max), which
     /// keeps the laptop forecast under a second.
     pub check_all: bool,
+    /// The N the fit windows take points of ([`fit_n`]); 0: the main N of
+    /// the planned points.
+    pub fit_n: u64,
+}
+
+impl Calibration {
+    /// Fraction of the calibration's runs that passed the steady-state
+    /// check: what a planned point's chance of entering the fits is taken
+    /// to be (the laptop campaign: 106 of 118).
+    #[must_use]
+    pub fn steady_fraction(&self) -> f64 {
+        if self.runs == 0 {
+            return 1.0;
+        }
+        #[allow(clippy::cast_precision_loss)]
+        let f = 1.0 - self.excluded.not_steady as f64 / self.runs as f64;
+        f
+    }
 }
 
 fn point_forecasts(cal: &Calibration, planned: &[Planned]) -> Vec<PointForecast> {
@@ -922,6 +1049,7 @@ fn model_points<M: ScalingModel>(
     out
 }
 
+#[allow(clippy::too_many_arguments)]
 fn window_forecast<M: ScalingModel>(
     m: &M,
     theta: &[f64],
@@ -930,25 +1058,46 @@ fn window_forecast<M: ScalingModel>(
     w: &ForecastWindow,
     draws: usize,
     seed: u64,
+    keep: f64,
 ) -> WindowForecast {
     let sel = window_points(m, theta, all, w);
+    #[allow(clippy::cast_precision_loss)]
+    let expected_fit_points = keep * sel.len() as f64;
     let base = WindowForecast {
         model: m.name(),
         observable: obs,
         window: *w,
         n_points: sel.len(),
+        expected_fit_points,
         errors: vec![None; QUANTITIES.len()],
         condition: f64::NAN,
+        nonlinearity: f64::NAN,
         failure: None,
         check: None,
     };
+    let (g_lo, g_hi) = sel.iter().fold((f64::INFINITY, 0.0f64), |(lo, hi), p| {
+        (lo.min(p.gdot), hi.max(p.gdot))
+    });
     match fisher(m, theta, &sel) {
-        Ok(f) => WindowForecast {
-            errors: quantity_errors(m, theta, &f),
-            condition: f.condition,
-            check: (draws > 0).then(|| refit::check(m, theta, &sel, &f, draws, seed)),
-            ..base
-        },
+        Ok(f) => {
+            let errors = quantity_errors(m, theta, &f);
+            // q, 1/zν, ω/z: the exponents, in the model as γ̇^q, γ̇^{−1/zν}
+            // (inside x) and γ̇^{ω/z}; φ_J shifts x by σ·γ̇^{−1/zν}, most at
+            // the smallest γ̇, against the window's x extent.
+            let worst = [1usize, 2, 5]
+                .iter()
+                .filter_map(|&k| errors[k])
+                .fold(0.0f64, f64::max);
+            let inv_znu = m.index(Role::InvZnu).map_or(f64::NAN, |i| theta[i]);
+            let shift = errors[0].unwrap_or(f64::NAN) * (-inv_znu * g_lo.ln()).exp() / w.x_max;
+            WindowForecast {
+                nonlinearity: (worst * (g_hi / g_lo).ln()).max(shift),
+                errors,
+                condition: f.condition,
+                check: (draws > 0).then(|| refit::check(m, theta, &sel, &f, draws, seed)),
+                ..base
+            }
+        }
         Err(e) => WindowForecast {
             failure: Some(e.to_string()),
             ..base
@@ -967,6 +1116,17 @@ pub fn forecast(
 ) -> Forecast {
     use rayon::prelude::*;
     let points = point_forecasts(cal, planned);
+    let n_fit = if opts.fit_n > 0 {
+        opts.fit_n
+    } else {
+        main_n(planned)
+    };
+    let fit_points: Vec<PointForecast> = points
+        .iter()
+        .filter(|p| p.planned.n == n_fit)
+        .copied()
+        .collect();
+    let keep = cal.steady_fraction();
     let mut jobs = Vec::new();
     for obs in Observable::ALL {
         for (wi, w) in windows.iter().enumerate() {
@@ -981,8 +1141,8 @@ pub fn forecast(
             let s = cal.shape(obs);
             (
                 obs,
-                model_points(&Plain, &s.plain, &points, obs),
-                model_points(&Corrected, &s.corrected, &points, obs),
+                model_points(&Plain, &s.plain, &fit_points, obs),
+                model_points(&Corrected, &s.corrected, &fit_points, obs),
             )
         })
         .collect();
@@ -1024,9 +1184,9 @@ pub fn forecast(
                 .wrapping_add(10_000 * wi as u64)
                 .wrapping_add(u64::from(corrected) * 5_000);
             Some(if corrected {
-                window_forecast(&Corrected, &s.corrected, cp, obs, &w, draws, seed)
+                window_forecast(&Corrected, &s.corrected, cp, obs, &w, draws, seed, keep)
             } else {
-                window_forecast(&Plain, &s.plain, pp, obs, &w, draws, seed)
+                window_forecast(&Plain, &s.plain, pp, obs, &w, draws, seed, keep)
             })
         })
         .collect();
@@ -1277,14 +1437,26 @@ pub fn windows_table(f: &Forecast) -> Result<Table, TableError> {
         .with_u64(
             "n_points",
             "1",
-            "planned points in the window",
+            "planned points in the window (at the fits' N)",
             w.iter().map(|r| r.n_points as u64).collect(),
+        )?
+        .with_f64(
+            "expected_fit_points",
+            "1",
+            "of those, expected to pass the steady-state check (the fraction of the calibration's runs that did)",
+            w.iter().map(|r| r.expected_fit_points).collect(),
         )?
         .with_f64(
             "condition",
             "1",
             "condition number of JᵀWJ",
             w.iter().map(|r| r.condition).collect(),
+        )?
+        .with_f64(
+            "nonlinearity",
+            "1",
+            "max of: largest Fisher error of q, 1/zν, ω/z times ln(γ̇_max/γ̇_min) of the window; σ(φ_J)·γ̇_min^(−1/zν)/x_max. ≪ 1: linear regime, Fisher = fit covariance",
+            w.iter().map(|r| r.nonlinearity).collect(),
         )?;
     for (k, q) in QUANTITIES.iter().enumerate() {
         t = t.with_f64(
@@ -1474,15 +1646,17 @@ pub fn budget_table(
             reason: "no planned simulations (an imported campaign has nothing to forecast)".into(),
         });
     }
-    let opts = Options {
-        draws: 0,
-        seed: 0,
-        throughput,
-        check_all: false,
-    };
     let mut rows = Vec::new();
     for (family, v) in budget_variants(config) {
-        let f = forecast(cal, &v, &planned(config, &v), &ws, &opts);
+        let pl = planned(config, &v);
+        let opts = Options {
+            draws: 0,
+            seed: 0,
+            throughput,
+            check_all: false,
+            fit_n: fit_n(config, &pl),
+        };
+        let f = forecast(cal, &v, &pl, &ws, &opts);
         rows.push((family, v.label(), f));
     }
     let col = |model: &str, obs: Observable, k: usize| -> Vec<f64> {

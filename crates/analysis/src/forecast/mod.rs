@@ -24,7 +24,7 @@ pub mod refit;
 pub enum ForecastError {
     /// Too few usable runs to fit the noise model.
     #[error(
-        "noise calibration of {observable}: {n} usable runs (plateau, positive value and error) for {need} coefficients; need at least {need} + 3"
+        "noise calibration of {observable}: {n} usable runs (steady, blocking plateau, positive value and error) for {need} coefficients; need at least {need} + 3"
     )]
     TooFewRuns {
         /// `p` or `sigma`.

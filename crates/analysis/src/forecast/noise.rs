@@ -11,11 +11,21 @@
 //!
 //!   ln τ = c₀ + c₁ ln γ̇ + Σ_{k=1..d} c_{k+1} xᵏ,
 //!
-//! by least squares on ln τ of every run with a blocking plateau (a run
-//! without one has an error that is a lower bound, not a measurement). The
-//! residual scatter of ln τ is the model's own uncertainty per run (it
-//! includes the ~18 % error of a blocking error at 16 blocks); the
-//! coefficient covariance adds the uncertainty of the mean prediction.
+//! by least squares on ln τ of every run that is steady *and* whose blocking
+//! reached a plateau ([`Run::reliable`]). A run that failed the drift test
+//! is still relaxing: its blocking error contains the drift, not the noise
+//! of the steady state. A run without a plateau has an error that is a lower
+//! bound (the blocking curve was still rising), not a measurement of the
+//! noise. Both are predicted, never fitted ([`Exclusions`] counts them).
+//!
+//! The residual scatter of ln τ is the model's own uncertainty per run; the
+//! coefficient covariance adds the uncertainty of the mean prediction. The
+//! scatter is not the same for every run: a blocking error estimated from
+//! n_b independent blocks is itself uncertain by 1/√(2(n_b − 1)) relative,
+//! and n_b ∝ γ_kept/τ_c, so var(ln err) ∝ 1/γ_kept. The calibration fixes
+//! that exponent (measured on the laptop campaign: −1.4 ± 0.5 for p,
+//! −0.9 ± 0.5 for σ, both consistent with −1) and fits the amplitude, so a
+//! short run is predicted with a wider band than a long one.
 //! Outside the calibrated x range the polynomial is frozen at the edge (a
 //! polynomial extrapolates wildly) and the prediction is flagged.
 //!
@@ -53,12 +63,21 @@ pub struct Run {
     pub sigma_err: f64,
     /// Strain averaged over (after the trim), summed over seeds.
     pub strain_kept: f64,
-    /// Blocking reached a plateau (and the run is steady): the error is a
-    /// measurement. Unreliable runs are predicted, never fitted.
-    pub reliable: bool,
+    /// Blocking reached a plateau for p and σ: the error is a measurement,
+    /// not a lower bound.
+    pub plateau: bool,
+    /// The drift test after the trim passed: the run is in steady state.
+    pub steady: bool,
 }
 
 impl Run {
+    /// Steady and with a blocking plateau: the error measures the noise of
+    /// the steady state. Only these are fitted and validated against.
+    #[must_use]
+    pub fn reliable(&self) -> bool {
+        self.plateau && self.steady
+    }
+
     fn of(&self, obs: Observable) -> (f64, f64) {
         match obs {
             Observable::P => (self.p, self.p_err),
@@ -92,8 +111,13 @@ pub struct TauModel {
     pub coeffs: Vec<f64>,
     /// Covariance of `coeffs`, row-major, s²(XᵀX)⁻¹.
     pub cov: Vec<f64>,
-    /// Residual standard deviation of ln τ about the fit (per run).
+    /// Residual standard deviation of ln τ about the fit for a run of kept
+    /// strain `strain_ref`; a run of kept strain γ has
+    /// `scatter·√(strain_ref/γ)` (see the module doc).
     pub scatter: f64,
+    /// Kept strain at which `scatter` applies (geometric mean of the runs
+    /// fitted).
+    pub strain_ref: f64,
     /// Runs fitted.
     pub n_runs: usize,
     /// x range of the runs fitted (the polynomial is frozen outside).
@@ -131,10 +155,51 @@ pub struct NoiseModel {
     pub sigma: TauModel,
 }
 
-/// The paper's exponents define x; degree 4 is where the held-out error of
-/// the laptop campaign stops improving (degree 3 → 4: 81 → 85 % within a
-/// factor 1.5; 5: 87 % for p but no gain for σ).
-pub const DEFAULT_DEGREE: usize = 4;
+/// The paper's exponents define x. Degree 5: on the 104 steady plateau runs
+/// of the laptop campaign each added power up to x⁵ is significant (F-test
+/// of degree d against d − 1: p 26, 53 and σ 25, 16 for d = 4, 5; the 1 %
+/// point of F(1, 98) is 6.9), x⁶ is not (F < 0.5 for both); the residual
+/// sd of ln(err) falls from 0.30 to 0.245 (p) and from 0.25 to 0.24 (σ).
+pub const DEFAULT_DEGREE: usize = 5;
+
+/// Exponent of the kept strain in the variance of a run's ln(err) about the
+/// model: −1, the error of a blocking error with n_b ∝ γ_kept independent
+/// blocks (module doc).
+pub const SCATTER_STRAIN_EXPONENT: f64 = -1.0;
+
+/// Relative uncertainty of a blocking error estimated from `n_blocks`
+/// independent blocks, 1/√(2(n_b − 1)): the floor of any noise model's
+/// scatter in ln(err) (`MIN_PLATEAU_BLOCKS` = 16 gives 0.183).
+#[must_use]
+pub fn blocking_error_scatter(n_blocks: usize) -> f64 {
+    #[allow(clippy::cast_precision_loss)]
+    let n = n_blocks as f64;
+    if n_blocks < 2 {
+        f64::INFINITY
+    } else {
+        1.0 / (2.0 * (n - 1.0)).sqrt()
+    }
+}
+
+/// Probability that a normal deviate with standard deviation `sd` lies
+/// within ±`half_width`: erf(w/(√2·sd)), Abramowitz & Stegun 7.1.26
+/// (absolute error < 1.5·10⁻⁷).
+#[must_use]
+pub fn within_probability(half_width: f64, sd: f64) -> f64 {
+    if sd.is_nan() || half_width.is_nan() {
+        return f64::NAN;
+    }
+    if sd <= 0.0 {
+        return 1.0;
+    }
+    let z = half_width.abs() / (std::f64::consts::SQRT_2 * sd);
+    let t = 1.0 / (1.0 + 0.327_591_1 * z);
+    let poly = t
+        * (0.254_829_592
+            + t * (-0.284_496_736
+                + t * (1.421_413_741 + t * (-1.453_152_027 + t * 1.061_405_429))));
+    1.0 - poly * (-z * z).exp()
+}
 
 /// Least squares with column equilibration: coefficients, (XᵀX)⁻¹ and the
 /// equilibrated condition number.
@@ -221,7 +286,7 @@ impl NoiseModel {
         let fit = |obs: Observable| -> Result<TauModel, ForecastError> {
             let used: Vec<(&Run, f64)> = runs
                 .iter()
-                .filter(|r| r.reliable)
+                .filter(|r| r.reliable())
                 .filter_map(|r| r.ln_tau(obs).map(|t| (r, t)))
                 .collect();
             let k = degree + 2;
@@ -273,10 +338,22 @@ impl NoiseModel {
             let resid = &y - &x * &beta;
             #[allow(clippy::cast_precision_loss)]
             let s2 = resid.norm_squared() / (m - k) as f64;
+            // Per-run variance s²·(γ/γ_ref)^e with γ_ref the geometric mean
+            // kept strain; the amplitude is such that the variances average
+            // to the unbiased s² of the residuals.
+            #[allow(clippy::cast_precision_loss)]
+            let ln_ref = used.iter().map(|(r, _)| r.strain_kept.ln()).sum::<f64>() / m as f64;
+            #[allow(clippy::cast_precision_loss)]
+            let shape = used
+                .iter()
+                .map(|(r, _)| (SCATTER_STRAIN_EXPONENT * (r.strain_kept.ln() - ln_ref)).exp())
+                .sum::<f64>()
+                / m as f64;
             Ok(TauModel {
                 coeffs: beta.iter().copied().collect(),
                 cov: (inv * s2).iter().copied().collect::<Vec<f64>>(),
-                scatter: s2.sqrt(),
+                scatter: (s2 / shape).sqrt(),
+                strain_ref: ln_ref.exp(),
                 n_runs: m,
                 x_range: (xlo, xhi),
                 gdot_range: (glo, ghi),
@@ -325,9 +402,12 @@ impl NoiseModel {
             && inside(gdot, t.gdot_range)
             && n >= t.n_range.0
             && n <= t.n_range.1);
+        let run_var = t.scatter
+            * t.scatter
+            * (SCATTER_STRAIN_EXPONENT * (strain_kept / t.strain_ref).ln()).exp();
         Predicted {
             rel,
-            ln_sd: 0.5 * (t.scatter * t.scatter + var_mean.max(0.0)).sqrt(),
+            ln_sd: 0.5 * (run_var + var_mean.max(0.0)).sqrt(),
             extrapolated,
         }
     }
@@ -375,36 +455,76 @@ pub struct Validation {
     pub factor: f64,
     /// Median of |ln(predicted/measured)|.
     pub median_abs_ln: f64,
+    /// The fraction the model's own per-run uncertainty (`ln_sd`) expects
+    /// within the factor, averaged over the predictions compared: equal to
+    /// `fraction` up to counting noise when the stated uncertainty is
+    /// honest.
+    pub expected: f64,
 }
 
 /// Compares predictions to measured errors for both observables of `runs`
-/// (`reliable_only`: only runs whose error is a measurement).
+/// (`reliable_only`: only steady runs with a plateau, whose error is a
+/// measurement).
 #[must_use]
 pub fn validate(model: &NoiseModel, runs: &[Run], factor: f64, reliable_only: bool) -> Validation {
     let mut ln_ratios = Vec::new();
-    for r in runs.iter().filter(|r| r.reliable || !reliable_only) {
+    let mut expected = 0.0;
+    for r in runs.iter().filter(|r| r.reliable() || !reliable_only) {
         for obs in Observable::ALL {
             if r.ln_tau(obs).is_none() {
                 continue;
             }
             let p = model.predict(obs, r.phi, r.gdot, r.n, r.strain_kept);
             ln_ratios.push((p.rel / r.rel_err(obs)).ln().abs());
+            expected += within_probability(factor.ln(), p.ln_sd);
         }
     }
     ln_ratios.sort_by(f64::total_cmp);
     let within = ln_ratios.iter().filter(|v| **v <= factor.ln()).count();
     let compared = ln_ratios.len();
     #[allow(clippy::cast_precision_loss)]
+    let per = |v: f64| {
+        if compared == 0 {
+            f64::NAN
+        } else {
+            v / compared as f64
+        }
+    };
+    #[allow(clippy::cast_precision_loss)]
     Validation {
         compared,
         within,
-        fraction: if compared == 0 {
-            f64::NAN
-        } else {
-            within as f64 / compared as f64
-        },
+        fraction: per(within as f64),
         factor,
         median_abs_ln: ln_ratios.get(compared / 2).copied().unwrap_or(f64::NAN),
+        expected: per(expected),
+    }
+}
+
+/// Runs left out of a calibration, by reason.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub struct Exclusions {
+    /// Runs offered.
+    pub runs: usize,
+    /// Failed the drift test (still relaxing after the trim).
+    pub not_steady: usize,
+    /// Blocking without a plateau (the error is a lower bound).
+    pub no_plateau: usize,
+    /// Both of the above (counted in each).
+    pub both: usize,
+    /// Runs left to fit.
+    pub fitted: usize,
+}
+
+/// Counts the runs [`NoiseModel::calibrate`] leaves out and why.
+#[must_use]
+pub fn exclusions(runs: &[Run]) -> Exclusions {
+    Exclusions {
+        runs: runs.len(),
+        not_steady: runs.iter().filter(|r| !r.steady).count(),
+        no_plateau: runs.iter().filter(|r| !r.plateau).count(),
+        both: runs.iter().filter(|r| !r.steady && !r.plateau).count(),
+        fitted: runs.iter().filter(|r| r.reliable()).count(),
     }
 }
 
@@ -426,10 +546,40 @@ pub fn halves(runs: &[Run]) -> (Vec<Run>, Vec<Run>) {
     (a, b)
 }
 
-/// Mean and 10th percentile of the held-out fraction within `factor` over
-/// `splits` random halvings (seeded, deterministic), calibrating on one half
-/// and predicting the reliable runs of the other; the alternating split of
-/// [`halves`] is one draw of this distribution.
+/// The reliable runs ([`Run::reliable`]) halved by [`halves`]: the
+/// deterministic held-out check (calibrate on one, predict the other).
+#[must_use]
+pub fn reliable_halves(runs: &[Run]) -> (Vec<Run>, Vec<Run>) {
+    let reliable: Vec<Run> = runs.iter().filter(|r| r.reliable()).copied().collect();
+    halves(&reliable)
+}
+
+/// The distribution of the held-out fraction within a factor over random
+/// halvings of the reliable runs.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct HalvingSpread {
+    /// Halvings made.
+    pub splits: usize,
+    /// Mean fraction within.
+    pub mean: f64,
+    /// Smallest.
+    pub min: f64,
+    /// 10th percentile.
+    pub p10: f64,
+    /// Median.
+    pub median: f64,
+    /// 90th percentile.
+    pub p90: f64,
+    /// Largest.
+    pub max: f64,
+    /// Mean of the fraction the models' own uncertainties expect
+    /// ([`Validation::expected`]).
+    pub expected_mean: f64,
+}
+
+/// `splits` random halvings (seeded, deterministic) of the reliable runs:
+/// calibrate on one half, predict the other; the split of
+/// [`reliable_halves`] is one draw of this distribution.
 ///
 /// # Errors
 /// When a half cannot be calibrated.
@@ -440,24 +590,46 @@ pub fn random_halves(
     factor: f64,
     splits: usize,
     seed: u64,
-) -> Result<(f64, f64), ForecastError> {
+) -> Result<HalvingSpread, ForecastError> {
     use rand::SeedableRng;
     use rand::seq::SliceRandom;
+    let reliable: Vec<Run> = runs.iter().filter(|r| r.reliable()).copied().collect();
     let mut rng = rand_xoshiro::Xoshiro256PlusPlus::seed_from_u64(seed);
     let mut fr = Vec::with_capacity(splits);
-    let mut idx: Vec<usize> = (0..runs.len()).collect();
+    let mut expected = 0.0;
+    let mut idx: Vec<usize> = (0..reliable.len()).collect();
     for _ in 0..splits {
         idx.shuffle(&mut rng);
-        let (a, b) = idx.split_at(runs.len() / 2);
-        let cal: Vec<Run> = a.iter().map(|&i| runs[i]).collect();
-        let val: Vec<Run> = b.iter().map(|&i| runs[i]).collect();
+        let (a, b) = idx.split_at(reliable.len() / 2);
+        let cal: Vec<Run> = a.iter().map(|&i| reliable[i]).collect();
+        let val: Vec<Run> = b.iter().map(|&i| reliable[i]).collect();
         let m = NoiseModel::calibrate(&cal, x_exponents, degree)?;
-        fr.push(validate(&m, &val, factor, true).fraction);
+        let v = validate(&m, &val, factor, true);
+        fr.push(v.fraction);
+        expected += v.expected;
     }
     fr.sort_by(f64::total_cmp);
     #[allow(clippy::cast_precision_loss)]
-    let mean = fr.iter().sum::<f64>() / fr.len().max(1) as f64;
-    Ok((mean, fr.get(fr.len() / 10).copied().unwrap_or(f64::NAN)))
+    let n = fr.len().max(1) as f64;
+    let q = |p: f64| {
+        #[allow(
+            clippy::cast_precision_loss,
+            clippy::cast_possible_truncation,
+            clippy::cast_sign_loss
+        )]
+        let i = ((fr.len().saturating_sub(1)) as f64 * p).round() as usize;
+        fr.get(i).copied().unwrap_or(f64::NAN)
+    };
+    Ok(HalvingSpread {
+        splits,
+        mean: fr.iter().sum::<f64>() / n,
+        min: q(0.0),
+        p10: q(0.1),
+        median: q(0.5),
+        p90: q(0.9),
+        max: q(1.0),
+        expected_mean: expected / n,
+    })
 }
 
 #[cfg(test)]
@@ -488,7 +660,8 @@ mod tests {
                     sigma: 2.0,
                     sigma_err: 2.0 * rel,
                     strain_kept,
-                    reliable: true,
+                    plateau: true,
+                    steady: true,
                 });
             }
         }
@@ -542,6 +715,105 @@ mod tests {
         let b = m.predict(Observable::P, 0.84, 1e-4, 1024, 4.0);
         assert!((a.rel / b.rel - 8f64.sqrt()).abs() < 1e-12);
         assert!(m.predict(Observable::P, 0.84, 1e-8, 512, 1.0).extrapolated);
+    }
+
+    #[test]
+    fn within_probability_matches_the_normal_distribution() {
+        // Φ(1) − Φ(−1) = 0.682689, Φ(2) − Φ(−2) = 0.954500 (tables).
+        assert!((within_probability(1.0, 1.0) - 0.682_689).abs() < 1e-6);
+        assert!((within_probability(0.8, 0.4) - 0.954_500).abs() < 1e-6);
+        // ln 1.5 at the 16-block floor 0.183: 97.3 %.
+        let floor = blocking_error_scatter(16);
+        assert!((floor - 1.0 / 30f64.sqrt()).abs() < 1e-15);
+        assert!((within_probability(1.5f64.ln(), floor) - 0.973).abs() < 1e-3);
+        // Deliberately wrong input: a sd twice too large gives Φ(½)-ish, far
+        // from the 1σ value.
+        assert!((within_probability(1.0, 2.0) - 0.682_689).abs() > 0.2);
+        // No scatter: certainly within; an undefined one: undefined.
+        assert!((within_probability(1.0, 0.0) - 1.0).abs() < 1e-15);
+        assert!(within_probability(1.0, f64::NAN).is_nan());
+        assert!(blocking_error_scatter(1).is_infinite());
+    }
+
+    #[test]
+    fn scatter_shrinks_with_kept_strain_as_the_blocking_error_does() {
+        // Runs whose ln(err) scatter is 0.2·√(4/γ): the model must quote the
+        // 16× longer run with a band 4× narrower.
+        let mut rng = rand_xoshiro::Xoshiro256PlusPlus::seed_from_u64(11);
+        let e = Exponents::paper();
+        let mut runs = Vec::new();
+        for i in 0..20u32 {
+            let phi = 0.80 + 0.003 * f64::from(i);
+            for (j, &gdot) in [1e-3, 4e-4, 1e-4, 4e-5, 1e-5].iter().enumerate() {
+                let strain_kept: f64 = [1.0, 2.0, 4.0, 8.0, 16.0][(i as usize + j) % 5];
+                let x = e.x(phi, gdot);
+                let ln_tau = -3.0 - 0.45 * gdot.ln() - 4.0 * x - 2.0 * x * x;
+                let sd = 0.2 * (4.0 / strain_kept).sqrt();
+                let rel = (0.5 * (ln_tau - 512f64.ln() - strain_kept.ln())).exp()
+                    * (sd * super::super::normal(&mut rng)).exp();
+                runs.push(Run {
+                    phi,
+                    gdot,
+                    n: 512,
+                    p: 1.0,
+                    p_err: rel,
+                    sigma: 1.0,
+                    sigma_err: rel,
+                    strain_kept,
+                    plateau: true,
+                    steady: true,
+                });
+            }
+        }
+        let m = NoiseModel::calibrate(&runs, &e, 2).expect("calibrates");
+        let short = m.predict(Observable::P, 0.84, 1e-4, 512, 1.0).ln_sd;
+        let long = m.predict(Observable::P, 0.84, 1e-4, 512, 16.0).ln_sd;
+        // 100 runs: the amplitude is known to ~7 %; the ratio is exact up to
+        // the (small) coefficient uncertainty added in quadrature.
+        assert!((short / long - 4.0).abs() < 0.4, "{short} {long}");
+        assert!((short / 0.4 - 1.0).abs() < 0.2, "{short}");
+        // Its stated uncertainty predicts its own hit rate.
+        let v = validate(&m, &runs, 1.5, true);
+        assert!((v.fraction - v.expected).abs() < 0.08, "{v:?}");
+    }
+
+    #[test]
+    fn unsteady_and_plateau_less_runs_are_counted_and_not_fitted() {
+        let mut runs = synthetic(0.05, 9);
+        let clean = NoiseModel::calibrate(&runs, &Exponents::paper(), 2).expect("calibrates");
+        // Deliberately wrong errors on the excluded runs: ten times larger.
+        for (i, r) in runs.iter_mut().enumerate().take(12) {
+            r.steady = i % 3 != 0;
+            r.plateau = i % 3 == 0 || i % 4 == 1;
+            if !r.reliable() {
+                r.p_err *= 10.0;
+            }
+        }
+        let ex = exclusions(&runs);
+        assert_eq!(
+            (ex.runs, ex.not_steady, ex.no_plateau, ex.both, ex.fitted),
+            (80, 4, 6, 0, 70),
+            "{ex:?}"
+        );
+        let m = NoiseModel::calibrate(&runs, &Exponents::paper(), 2).expect("calibrates");
+        assert_eq!(m.p.n_runs, 70);
+        // Excluded, the corrupted runs (φ = 0.80…0.808) leave the prediction
+        // there where the clean fit has it (ln-err scatter 0.05 over 70
+        // runs: ~0.02); fitted, they would move it by ~ln 10 · 10/80 ≈ 0.3.
+        let ln_rel = |m: &NoiseModel| m.predict(Observable::P, 0.80, 1e-4, 512, 1.0).rel.ln();
+        assert!((ln_rel(&m) - ln_rel(&clean)).abs() < 0.08);
+        let fitted_anyway: Vec<Run> = runs
+            .iter()
+            .map(|r| Run {
+                plateau: true,
+                steady: true,
+                ..*r
+            })
+            .collect();
+        let bad = NoiseModel::calibrate(&fitted_anyway, &Exponents::paper(), 2).expect("fits");
+        assert!((ln_rel(&bad) - ln_rel(&clean)).abs() > 0.15);
+        let (a, b) = reliable_halves(&runs);
+        assert_eq!((a.len(), b.len()), (35, 35));
     }
 
     #[test]
