@@ -319,7 +319,9 @@ impl Calibration {
             "# Noise model and reference shapes of `jamming forecast` (issue 17).\n\
              # Regenerate: jamming forecast --calibrate <averages.csv | store dir> --write <this file>\n\
              # rel. error of a run = sqrt(tau/(N * strain_kept)),\n\
-             # ln tau = coeffs . [1, ln gdot, x, x^2, ..., x^degree],  x = (phi - phiJ)/gdot^(1/znu).\n\n{body}"
+             # ln tau = coeffs . [1, ln gdot, x, x^2, ..., x^degree],  x = (phi - phiJ)/gdot^(1/znu);\n\
+             # sd of ln tau for one run = scatter * sqrt(strain_ref/strain_kept) (plus the coefficients' cov).\n\
+             # Fitted on the steady runs with a blocking plateau only ([excluded] counts the others).\n\n{body}"
         ))
     }
 
