@@ -1722,6 +1722,13 @@ pub fn budget_table(
     Ok(t.with_meta(
         "throughput",
         format!("{throughput:e} particle-steps per core-second"),
+    )
+    .with_meta(
+        "steady_check",
+        format!(
+            "{} of {} calibration runs",
+            cal.excluded.not_steady, cal.runs
+        ),
     ))
 }
 

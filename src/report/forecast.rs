@@ -30,15 +30,24 @@ pub fn add_budget(input: &mut ReportInput, config: &Config, throughput: f64) {
 /// The figure, when the report has a `forecast_budget` table.
 #[must_use]
 pub fn figure(input: &ReportInput) -> Option<Figure> {
-    let caption = "Forecast before you spend (`jamming forecast --budget`): predicted one-σ error of β (left) \
+    let t = input.table("forecast_budget")?;
+    let base = "Forecast before you spend (`jamming forecast --budget`): predicted one-σ error of β (left) \
                    and ω/z (right) of the corrected fits to p, best window of the campaign's grid, from the Fisher \
                    matrix at the paper's Table I exponents with point errors from the noise model calibrated on \
                    the laptop campaign, against the core-hours of the whole campaign: the preset (single marker), its \
                    strains scaled by ¼…4, N divided by 4 and 16 or multiplied by 4, and the lowest one or two γ̇ \
-                   dropped. Dashed: the paper's quoted errors (β ± 0.4, ω/z ± 0.07)."
-        .to_string();
+                   dropped. Dashed: the paper's quoted errors (β ± 0.4, ω/z ± 0.07).";
+    // The errors are for every planned point at the fits' N; the fits drop
+    // the runs that turn out unsteady.
+    let lost = t.meta.get("steady_check").map_or_else(String::new, |lost| {
+        format!(
+            " Errors for every planned point at the fits' N; the fits leave out runs that fail the \
+             steady-state check ({lost} did), which raises their errors by about the square root of the \
+             inverse surviving fraction."
+        )
+    });
+    let caption = format!("{base}{lost}");
     let x = Axis::log("core-hours");
-    let t = input.table("forecast_budget")?;
     let (fam, ch) = (
         t.strs("family").unwrap_or_default(),
         t.f64s("core_hours").unwrap_or_default(),
