@@ -347,7 +347,10 @@ pub fn run(global: &Global, args: Args) -> anyhow::Result<()> {
     // running simulation checkpoints and this process exits EXIT_REQUEUE.
     // Registered first, so that a signal during start-up (config loading,
     // store checks) is caught rather than killing the process.
-    signal_hook::flag::register(signal_hook::consts::SIGUSR1, slurm::stop_flag())?;
+    signal_hook::flag::register(
+        signal_hook::consts::SIGUSR1,
+        jamming::pipeline::interrupt::stop_flag(),
+    )?;
     if let Ok(prefix) = std::env::var(FAIL_ENV)
         && !prefix.is_empty()
         && let Some(t) = args.targets.iter().find(|t| t.starts_with(&prefix))
@@ -391,7 +394,7 @@ pub fn run(global: &Global, args: Args) -> anyhow::Result<()> {
             }
             Err(e) => return Err(super::run::classify(e)),
         }
-        if slurm::stop_requested() {
+        if jamming::pipeline::interrupt::stop_requested() {
             // The signal came between simulations: stop before the next.
             eprintln!("exec: stop requested after {t}; the rest runs when the job is requeued");
             std::process::exit(slurm::EXIT_REQUEUE);

@@ -17,19 +17,19 @@
 
 pub mod config;
 pub mod executor;
+pub mod interrupt;
 pub mod source;
 pub mod stages;
 
 use std::collections::BTreeMap;
 use std::path::PathBuf;
-use std::sync::Mutex;
 use std::sync::atomic::{AtomicUsize, Ordering};
 use std::time::Instant;
 
 use config::{Chain, Config};
+use stages::simulate::ChainOut;
 use stages::{Context, DynStage, StageError, averages, import, simulate, trim};
 
-use crate::sim::{Init, Length, RunSpec, Simulation, StatePoint};
 use crate::store::{
     Health, InputHash, InputRef, KeyError, Params, ProgramId, RunRecord, Store, StoreError, Table,
     TableError, key,
@@ -73,7 +73,7 @@ pub enum PipelineError {
     /// `jamming exec` was given a unit the plan does not have.
     #[error("no unit `{0}` in this plan (see `jamming run --dry-run`)")]
     UnknownUnit(String),
-    /// A stop was requested ([`executor::slurm::request_stop`], on a
+    /// A stop was requested ([`interrupt::request_stop`], on a
     /// cluster job's time-limit signal): the running simulation wrote its
     /// checkpoint; a rerun resumes from it.
     #[error("{label}: stopped on request after writing its checkpoint; rerun to resume")]
@@ -363,8 +363,58 @@ pub struct Summary {
     pub wall_s: f64,
 }
 
-/// A chain's trim outputs: (averages input, γ̇, strain) per run.
-type ChainOut = Vec<(InputRef, f64, f64)>;
+/// What a stage run's key is computed from: stage, version, parameters and
+/// inputs. The planner and the runners build a node the same way (the
+/// `*_node` builders of [`Runner`]) and take its key from [`node_key`], so a
+/// plan's keys (and the Slurm executor's "done" decisions made from them)
+/// are the keys the runs will be stored under.
+#[derive(Debug, Clone)]
+pub struct Node {
+    /// Stage name.
+    pub stage: &'static str,
+    /// Stage version.
+    pub version: &'static str,
+    /// Key parameters.
+    pub params: Params,
+    /// Inputs; only their roles and content hashes enter the key.
+    pub inputs: Vec<InputRef>,
+}
+
+impl Node {
+    /// The run record of this node's output stored under `key`.
+    fn record(&self, key: &str, wall_s: f64, threads: usize) -> RunRecord {
+        RunRecord {
+            stage: self.stage.into(),
+            key: key.to_string(),
+            stage_version: self.version.into(),
+            params: self.params.clone(),
+            inputs: self.inputs.clone(),
+            wall_s,
+            threads,
+        }
+    }
+}
+
+/// The key of a stage run: the one place a key is computed. `label` names
+/// the run in the error.
+pub fn node_key(label: &str, node: &Node) -> Result<String, PipelineError> {
+    let ih: Vec<InputHash> = node
+        .inputs
+        .iter()
+        .map(|i| InputHash {
+            role: i.role.clone(),
+            content_hash: i.content_hash.clone(),
+        })
+        .collect();
+    key::key(node.stage, node.version, &node.params, &ih).map_err(|source| PipelineError::Key {
+        label: label.to_string(),
+        source,
+    })
+}
+
+fn no_params() -> Params {
+    toml::Value::Table(Default::default())
+}
 
 /// Runs (parts of) a plan against a store.
 pub struct Runner<'a> {
@@ -457,24 +507,89 @@ impl<'a> Runner<'a> {
         toml::Value::Table(t)
     }
 
-    fn key_of(
-        &self,
-        label: &str,
-        stage: &str,
-        version: &str,
+    /// Run `i` of chain `ch`; `prev` is the previous run's configuration
+    /// ([`Runner::previous_ref`]), `None` for the first run.
+    fn sim_node(&self, ch: &Chain, i: usize, prev: Option<&InputRef>) -> Node {
+        Node {
+            stage: simulate::NAME,
+            version: simulate::VERSION,
+            params: self.sim_params(ch, i),
+            inputs: prev.into_iter().cloned().collect(),
+        }
+    }
+
+    /// The next run's `previous` input: stored simulate run `sim_key`'s
+    /// configuration.
+    fn previous_ref(&self, sim_key: &str) -> Result<InputRef, PipelineError> {
+        Ok(InputRef {
+            role: "previous".into(),
+            stage: simulate::NAME.into(),
+            key: sim_key.to_string(),
+            content_hash: self.configuration_hash(sim_key)?,
+        })
+    }
+
+    /// The trim of stored simulate run `sim_key`.
+    fn trim_node(&self, sim_key: &str) -> Result<Node, PipelineError> {
+        let series = self.store.provenance(simulate::NAME, sim_key)?;
+        Ok(Node {
+            stage: trim::NAME,
+            version: trim::VERSION,
+            params: self.trim_params(),
+            inputs: vec![InputRef {
+                role: "series".into(),
+                stage: simulate::NAME.into(),
+                key: sim_key.to_string(),
+                content_hash: series.content_hash,
+            }],
+        })
+    }
+
+    /// The averages' input for stored trim `trim_key` of run `label`.
+    fn trim_ref(&self, label: &str, trim_key: &str) -> Result<InputRef, PipelineError> {
+        Ok(InputRef {
+            role: format!("trim {label}"),
+            stage: trim::NAME.into(),
+            key: trim_key.to_string(),
+            content_hash: self.store.provenance(trim::NAME, trim_key)?.output_hash,
+        })
+    }
+
+    /// The averages of the chains' trims ([`Runner::trim_ref`]), in chain order.
+    fn averages_node(inputs: Vec<InputRef>) -> Node {
+        Node {
+            stage: averages::NAME,
+            version: averages::VERSION,
+            params: no_params(),
+            inputs,
+        }
+    }
+
+    /// Registry stage `st` with `params`, given the (key, output hash) of
+    /// each finished upstream stage; `Err` names the first input not there.
+    fn stage_node(
+        st: &'static dyn DynStage,
         params: &Params,
-        inputs: &[InputRef],
-    ) -> Result<String, PipelineError> {
-        let ih: Vec<InputHash> = inputs
+        upstream: &BTreeMap<String, (String, String)>,
+    ) -> Result<Node, &'static str> {
+        let inputs = st
+            .inputs()
             .iter()
-            .map(|i| InputHash {
-                role: i.role.clone(),
-                content_hash: i.content_hash.clone(),
+            .map(|i| {
+                let (k, h) = upstream.get(*i).ok_or(*i)?;
+                Ok(InputRef {
+                    role: (*i).to_string(),
+                    stage: (*i).to_string(),
+                    key: k.clone(),
+                    content_hash: h.clone(),
+                })
             })
-            .collect();
-        key::key(stage, version, params, &ih).map_err(|source| PipelineError::Key {
-            label: label.to_string(),
-            source,
+            .collect::<Result<_, &'static str>>()?;
+        Ok(Node {
+            stage: st.name(),
+            version: st.version(),
+            params: params.clone(),
+            inputs,
         })
     }
 
@@ -517,6 +632,7 @@ impl<'a> Runner<'a> {
             for (i, run) in ch.runs.iter().enumerate() {
                 let label = label_of(ch, run.gdot);
                 let steps = (run.strain / (run.gdot * self.config.model.dt)).round() as u64;
+                let node = self.sim_node(ch, i, prev.as_ref());
                 let mut item = PlanItem {
                     unit: unit.clone(),
                     stage: simulate::NAME.into(),
@@ -524,7 +640,7 @@ impl<'a> Runner<'a> {
                     key: None,
                     status: Status::Pending,
                     particle_steps: steps.saturating_mul(ch.n),
-                    params: self.sim_params(ch, i),
+                    params: node.params.clone(),
                     inputs: Vec::new(),
                     reason: Reason::Cached,
                 };
@@ -536,49 +652,20 @@ impl<'a> Runner<'a> {
                 };
                 let mut trim_ref = None;
                 if known && (i == 0 || prev.is_some()) {
-                    let inputs: Vec<InputRef> = prev.iter().cloned().collect();
-                    let k = self.key_of(
-                        &label,
-                        simulate::NAME,
-                        simulate::VERSION,
-                        &item.params,
-                        &inputs,
-                    )?;
-                    item.inputs = inputs;
+                    let k = node_key(&label, &node)?;
+                    item.inputs = node.inputs;
                     item.status = self.status_of(simulate::NAME, &k)?;
                     if item.status == Status::ToRun {
                         known = false;
                         prev = None;
                     } else {
-                        prev = Some(InputRef {
-                            role: "previous".into(),
-                            stage: simulate::NAME.into(),
-                            key: k.clone(),
-                            content_hash: self.configuration_hash(&k)?,
-                        });
-                        let series = self.store.provenance(simulate::NAME, &k)?;
-                        let tin = vec![InputRef {
-                            role: "series".into(),
-                            stage: simulate::NAME.into(),
-                            key: k.clone(),
-                            content_hash: series.content_hash,
-                        }];
-                        let tk = self.key_of(
-                            &label,
-                            trim::NAME,
-                            trim::VERSION,
-                            &self.trim_params(),
-                            &tin,
-                        )?;
+                        prev = Some(self.previous_ref(&k)?);
+                        let tn = self.trim_node(&k)?;
+                        let tk = node_key(&label, &tn)?;
                         trim_item.status = self.status_of(trim::NAME, &tk)?;
-                        trim_item.inputs = tin;
+                        trim_item.inputs = tn.inputs;
                         if trim_item.status != Status::ToRun {
-                            trim_ref = Some(InputRef {
-                                role: format!("trim {label}"),
-                                stage: trim::NAME.into(),
-                                key: tk.clone(),
-                                content_hash: self.store.provenance(trim::NAME, &tk)?.output_hash,
-                            });
+                            trim_ref = Some(self.trim_ref(&label, &tk)?);
                         }
                         trim_item.key = Some(tk);
                     }
@@ -592,7 +679,7 @@ impl<'a> Runner<'a> {
         let source = if let Some(csv) = &self.config.source {
             plan.units.push(import::NAME.into());
             let rows = crate::store::csv::read_averages(csv)?;
-            let (k, hash) = self.import_key(&rows)?;
+            let (k, _) = import_key(&rows)?;
             let status = self.status_of(import::NAME, &k)?;
             plan.items.push(PlanItem {
                 unit: import::NAME.into(),
@@ -605,7 +692,6 @@ impl<'a> Runner<'a> {
                 inputs: Vec::new(),
                 reason: Reason::Cached,
             });
-            let _ = hash;
             (status != Status::ToRun)
                 .then(|| {
                     self.store
@@ -617,23 +703,18 @@ impl<'a> Runner<'a> {
             let all: Option<Vec<InputRef>> = trims.into_iter().collect();
             match all {
                 Some(inputs) => {
-                    let k = self.key_of(
-                        averages::NAME,
-                        averages::NAME,
-                        averages::VERSION,
-                        &toml::Value::Table(Default::default()),
-                        &inputs,
-                    )?;
+                    let node = Self::averages_node(inputs);
+                    let k = node_key(averages::NAME, &node)?;
                     let status = self.status_of(averages::NAME, &k)?;
                     plan.items.push(PlanItem {
                         unit: "analysis".into(),
                         stage: averages::NAME.into(),
-                        label: format!("{} runs", inputs.len()),
+                        label: format!("{} runs", node.inputs.len()),
                         key: Some(k.clone()),
                         status,
                         particle_steps: 0,
-                        params: toml::Value::Table(Default::default()),
-                        inputs,
+                        params: node.params,
+                        inputs: node.inputs,
                         reason: Reason::Cached,
                     });
                     (status != Status::ToRun)
@@ -661,24 +742,12 @@ impl<'a> Runner<'a> {
             }
         };
         plan.units.push("analysis".into());
-        let mut done: BTreeMap<String, String> = BTreeMap::new();
-        if let Some((k, h)) = source {
-            done.insert(averages::NAME.into(), h);
-            let _ = k;
+        // Finished upstream stages: name → (key, output hash).
+        let mut done: BTreeMap<String, (String, String)> = BTreeMap::new();
+        if let Some(kh) = source {
+            done.insert(averages::NAME.into(), kh);
         }
         for (st, params) in self.config.stages() {
-            let inputs: Option<Vec<InputRef>> = st
-                .inputs()
-                .iter()
-                .map(|i| {
-                    done.get(*i).map(|h| InputRef {
-                        role: (*i).to_string(),
-                        stage: (*i).to_string(),
-                        key: String::new(),
-                        content_hash: h.clone(),
-                    })
-                })
-                .collect();
             let mut item = PlanItem {
                 unit: "analysis".into(),
                 stage: st.name().into(),
@@ -690,15 +759,13 @@ impl<'a> Runner<'a> {
                 inputs: Vec::new(),
                 reason: Reason::Cached,
             };
-            if let Some(inputs) = inputs {
-                let k = self.key_of(st.name(), st.name(), st.version(), params, &inputs)?;
-                item.inputs = inputs;
+            if let Ok(node) = Self::stage_node(st, params, &done) {
+                let k = node_key(st.name(), &node)?;
+                item.inputs = node.inputs;
                 item.status = self.status_of(st.name(), &k)?;
                 if item.status != Status::ToRun {
-                    done.insert(
-                        st.name().into(),
-                        self.store.provenance(st.name(), &k)?.output_hash,
-                    );
+                    let h = self.store.provenance(st.name(), &k)?.output_hash;
+                    done.insert(st.name().into(), (k.clone(), h));
                 }
                 item.key = Some(k);
             }
@@ -807,13 +874,6 @@ impl<'a> Runner<'a> {
         }
     }
 
-    fn import_key(
-        &self,
-        rows: &[crate::analysis::average::Average],
-    ) -> Result<(String, Table), PipelineError> {
-        import_key(rows)
-    }
-
     /// Writes `tables` under `rec` unless another process did meanwhile,
     /// logs `ran`, and returns the output hash.
     fn commit(
@@ -864,40 +924,6 @@ impl<'a> Runner<'a> {
         }
     }
 
-    /// The simulation of run `k` resumed from its checkpoint, if one is
-    /// there and usable. A damaged, foreign or unfitting checkpoint is moved
-    /// to the quarantine with a warning, and the run starts again from its
-    /// initial state (the previous run's configuration, itself checked):
-    /// the last good state.
-    fn resume_from_checkpoint(
-        &self,
-        k: &str,
-        label: &str,
-        spec: &RunSpec,
-    ) -> Result<Option<Simulation>, PipelineError> {
-        let Some(bytes) = self.store.read_checkpoint(k)? else {
-            return Ok(None);
-        };
-        let path = self.store.checkpoint_path(k);
-        let why = match crate::store::checkpoint::decode(&bytes, &path.display().to_string()) {
-            Err(e) => e.to_string(),
-            Ok((_, tag)) if tag != k => format!("it belongs to run {tag}, not {k}"),
-            Ok((ck, _)) => match Simulation::resume(spec.clone(), ck) {
-                Ok(sim) => return Ok(Some(sim)),
-                Err(e) => format!("it does not fit this run: {e}"),
-            },
-        };
-        let to = self
-            .store
-            .quarantine_file(&path, "checkpoints", k, label, &why)?;
-        self.observer.warning(&format!(
-            "unusable checkpoint {}: {why}; moved to {}; {label} restarts from its initial state",
-            path.display(),
-            to.map_or_else(|| "(already gone)".into(), |t| t.display().to_string()),
-        ));
-        Ok(None)
-    }
-
     /// Holds the plan's keys against `gc` for as long as the value lives.
     fn hold_campaign(&self) -> Result<crate::store::CampaignLock, PipelineError> {
         let plan = self.plan()?;
@@ -923,283 +949,31 @@ impl<'a> Runner<'a> {
         Ok(())
     }
 
-    /// Runs one chain (simulate + trim per run) on the current rayon pool;
-    /// returns its trim outputs as averages inputs, with (φ, γ̇, N, strain).
-    fn run_chain(&self, ch: &Chain, threads: usize) -> Result<ChainOut, PipelineError> {
-        let mut out = Vec::new();
-        let mut prev: Option<InputRef> = None;
-        for (i, run) in ch.runs.iter().enumerate() {
-            let label = label_of(ch, run.gdot);
-            let params = self.sim_params(ch, i);
-            let inputs: Vec<InputRef> = prev.iter().cloned().collect();
-            let k = self.key_of(&label, simulate::NAME, simulate::VERSION, &params, &inputs)?;
-            let start_strain;
-            {
-                let _lock = self.store.lock(&k)?;
-                if self.present(simulate::NAME, &k, &label)? {
-                    self.reuse(simulate::NAME, &k, &label)?;
-                    start_strain = None;
-                } else {
-                    let t0 = Instant::now();
-                    let init = match &prev {
-                        None => Init::Random { seed: ch.seed },
-                        Some(p) => {
-                            let t = self.store.read_output(simulate::NAME, &p.key)?.0;
-                            let ct = t
-                                .iter()
-                                .find(|t| t.name() == simulate::CONFIGURATION)
-                                .ok_or_else(|| PipelineError::Sim {
-                                    label: label.clone(),
-                                    reason: format!("previous run {} has no configuration", p.key),
-                                })?;
-                            let mut c = simulate::configuration_of(ct).map_err(|reason| {
-                                PipelineError::Sim {
-                                    label: label.clone(),
-                                    reason,
-                                }
-                            })?;
-                            // The bulk still flows at the previous run's rate:
-                            // start on the new rate's affine profile.
-                            c.hand_off(run.gdot);
-                            Init::From(c)
-                        }
-                    };
-                    let s0 = match &init {
-                        Init::From(c) => c.strain,
-                        Init::Random { .. } => 0.0,
-                    };
-                    let mut spec = RunSpec::new(
-                        self.config.model,
-                        StatePoint {
-                            n: ch.n as usize,
-                            phi: ch.phi,
-                            gdot: run.gdot,
-                        },
-                        init,
-                        Length::Strain(run.strain),
-                    );
-                    spec.sample_every = self.config.campaign.sample_every;
-                    let sim_err = |e: crate::sim::SimError| PipelineError::Sim {
-                        label: label.clone(),
-                        reason: e.to_string(),
-                    };
-                    // Resume from this key's checkpoint when a killed run
-                    // left one (bit-identical continuation, engine contract);
-                    // an unusable one is quarantined and the run starts over.
-                    let resumed = self.resume_from_checkpoint(&k, &label, &spec)?;
-                    let mut sim = match resumed {
-                        Some(sim) => {
-                            self.store.log("resumed", simulate::NAME, &k, &label, 0.0)?;
-                            sim
-                        }
-                        None => Simulation::new(spec).map_err(sim_err)?,
-                    };
-                    let total = sim.progress().total_steps;
-                    let id = k[..12].to_string();
-                    self.observer.sim_started(&id, &label, total);
-                    self.observer.sim_progress(&id, sim.progress().step);
-                    // Chunks of ~2e6 particle-steps keep the bars lively
-                    // without measurable overhead; chunking does not change
-                    // results (engine contract). Checkpoints are taken
-                    // between chunks by wall clock, which never touches the
-                    // physics.
-                    let chunk = (2_000_000 / ch.n.max(1)).max(10);
-                    let every =
-                        std::time::Duration::from_secs_f64(self.config.campaign.checkpoint_every_s);
-                    let mut last = Instant::now();
-                    while !sim.advance(chunk) {
-                        self.observer.sim_progress(&id, sim.progress().step);
-                        // A stop request (Slurm's time-limit signal, see
-                        // executor::slurm) checkpoints at once and ends the run.
-                        let stop = executor::slurm::stop_requested();
-                        if stop || last.elapsed() >= every {
-                            self.store.write_checkpoint(
-                                &k,
-                                &crate::store::checkpoint::encode(&sim.checkpoint(), &k),
-                            )?;
-                            last = Instant::now();
-                            if stop {
-                                return Err(PipelineError::Interrupted {
-                                    label: label.clone(),
-                                });
-                            }
-                        }
-                    }
-                    self.observer.sim_finished(&id);
-                    let tables = vec![
-                        simulate::series_table(sim.samples()).map_err(|source| {
-                            PipelineError::Table {
-                                label: label.clone(),
-                                source,
-                            }
-                        })?,
-                        simulate::configuration_table(&sim.configuration()).map_err(|source| {
-                            PipelineError::Table {
-                                label: label.clone(),
-                                source,
-                            }
-                        })?,
-                    ];
-                    let rec = RunRecord {
-                        stage: simulate::NAME.into(),
-                        key: k.clone(),
-                        stage_version: simulate::VERSION.into(),
-                        params,
-                        inputs,
-                        wall_s: t0.elapsed().as_secs_f64(),
-                        threads,
-                    };
-                    self.commit(&rec, &tables, &label)?;
-                    self.store.remove_checkpoint(&k)?;
-                    start_strain = Some(s0);
-                }
-            }
-            let chash = self.configuration_hash(&k)?;
-            let series_hash = self.store.provenance(simulate::NAME, &k)?.content_hash;
-            let tin = vec![InputRef {
-                role: "series".into(),
-                stage: simulate::NAME.into(),
-                key: k.clone(),
-                content_hash: series_hash,
-            }];
-            let tk = self.key_of(&label, trim::NAME, trim::VERSION, &self.trim_params(), &tin)?;
-            let _lock = self.store.lock(&tk)?;
-            if self.present(trim::NAME, &tk, &label)? {
-                self.reuse(trim::NAME, &tk, &label)?;
-            } else {
-                let t0 = Instant::now();
-                let s0 = match (start_strain, &prev) {
-                    (Some(s), _) => s,
-                    (None, None) => 0.0,
-                    (None, Some(p)) => {
-                        let c = self.store.read_output(simulate::NAME, &p.key)?.0;
-                        // The previous run's final strain is where this
-                        // one's starts: trimming from 0 instead would keep
-                        // the transient, so a missing value is an error.
-                        c.iter()
-                            .find(|t| t.name() == simulate::CONFIGURATION)
-                            .and_then(|t| t.meta("strain").and_then(|s| s.parse().ok()))
-                            .ok_or_else(|| PipelineError::Sim {
-                                label: label.clone(),
-                                reason: format!(
-                                    "previous run {} has no start strain (`strain` in its configuration's metadata)",
-                                    p.key
-                                ),
-                            })?
-                    }
-                };
-                let series = self.store.read_primary(simulate::NAME, &k)?;
-                let t = trim::trim(&series, s0, self.config.trim.fraction).map_err(|source| {
-                    PipelineError::Table {
-                        label: label.clone(),
-                        source,
-                    }
-                })?;
-                let rec = RunRecord {
-                    stage: trim::NAME.into(),
-                    key: tk.clone(),
-                    stage_version: trim::VERSION.into(),
-                    params: self.trim_params(),
-                    inputs: tin,
-                    wall_s: t0.elapsed().as_secs_f64(),
-                    threads: 1,
-                };
-                self.commit(&rec, &[t], &label)?;
-            }
-            let th = self.store.provenance(trim::NAME, &tk)?.output_hash;
-            out.push((
-                InputRef {
-                    role: format!("trim {label}"),
-                    stage: trim::NAME.into(),
-                    key: tk,
-                    content_hash: th,
-                },
-                run.gdot,
-                run.strain,
-            ));
-            prev = Some(InputRef {
-                role: "previous".into(),
-                stage: simulate::NAME.into(),
-                key: k,
-                content_hash: chash,
-            });
-        }
-        Ok(out)
-    }
-
-    /// Runs all chains, `threads` split between concurrently running chains
-    /// (one rayon pool per chain worker, ⌊threads/workers⌋ threads each).
-    /// Longest chains first (by particle-steps), so that the campaign does
-    /// not end with one long chain on one core while the others idle; the
-    /// order changes no result, and the output stays in `chains` order.
-    fn run_chains(&self, chains: &[&Chain]) -> Result<Vec<ChainOut>, PipelineError> {
-        let total = self.opts.threads.max(1);
-        let workers = total.min(chains.len()).max(1);
-        let per = (total / workers).max(1);
-        let cost = |c: &Chain| c.n as f64 * c.runs.iter().map(|r| r.strain / r.gdot).sum::<f64>();
-        let mut order: Vec<usize> = (0..chains.len()).collect();
-        order.sort_by(|&a, &b| cost(chains[b]).total_cmp(&cost(chains[a])).then(a.cmp(&b)));
-        let next = AtomicUsize::new(0);
-        let results: Mutex<BTreeMap<usize, Result<ChainOut, PipelineError>>> =
-            Mutex::new(BTreeMap::new());
-        std::thread::scope(|s| {
-            for _ in 0..workers {
-                s.spawn(|| {
-                    let pool = rayon::ThreadPoolBuilder::new().num_threads(per).build();
-                    loop {
-                        let k = next.fetch_add(1, Ordering::Relaxed);
-                        let Some(&i) = order.get(k) else {
-                            break;
-                        };
-                        let r = match &pool {
-                            Ok(p) => p.install(|| self.run_chain(chains[i], per)),
-                            Err(e) => Err(PipelineError::Sim {
-                                label: chains[i].id(),
-                                reason: format!("cannot start {per} threads: {e}"),
-                            }),
-                        };
-                        let failed = r.is_err();
-                        if let Ok(mut m) = results.lock() {
-                            m.insert(i, r);
-                        }
-                        if failed {
-                            // Stop taking new chains; running ones finish.
-                            next.store(chains.len(), Ordering::Relaxed);
-                        }
-                    }
-                });
-            }
-        });
-        let m = results.into_inner().unwrap_or_default();
-        let mut out = Vec::new();
-        for (_, r) in m {
-            out.push(r?);
-        }
-        Ok(out)
-    }
-
     fn run_stage(
         &self,
         st: &'static dyn DynStage,
         params: &Params,
         outputs: &BTreeMap<String, (String, String, Vec<Table>)>,
     ) -> Result<(String, String, Vec<Table>), PipelineError> {
-        let mut inputs = Vec::new();
-        let mut map = BTreeMap::new();
-        for i in st.inputs() {
-            let (k, h, tables) = outputs.get(*i).ok_or_else(|| StageError::MissingInput {
+        let upstream: BTreeMap<String, (String, String)> = outputs
+            .iter()
+            .map(|(name, (k, h, _))| (name.clone(), (k.clone(), h.clone())))
+            .collect();
+        let node =
+            Self::stage_node(st, params, &upstream).map_err(|i| StageError::MissingInput {
                 stage: st.name(),
-                input: (*i).to_string(),
+                input: i.to_string(),
             })?;
-            inputs.push(InputRef {
-                role: (*i).to_string(),
-                stage: (*i).to_string(),
-                key: k.clone(),
-                content_hash: h.clone(),
-            });
-            map.insert((*i).to_string(), tables.as_slice());
-        }
-        let k = self.key_of(st.name(), st.name(), st.version(), params, &inputs)?;
+        let map: BTreeMap<String, &[Table]> = st
+            .inputs()
+            .iter()
+            .filter_map(|i| {
+                outputs
+                    .get(*i)
+                    .map(|(_, _, t)| ((*i).to_string(), t.as_slice()))
+            })
+            .collect();
+        let k = node_key(st.name(), &node)?;
         let _lock = self.store.lock(&k)?;
         if self.present(st.name(), &k, "")? {
             self.reuse(st.name(), &k, "")?;
@@ -1209,15 +983,7 @@ impl<'a> Runner<'a> {
         let t0 = Instant::now();
         let ctx = Context::new(st.name(), map, self.opts.threads, &self.opts.reports);
         let tables = st.run_dyn(&ctx, params)?;
-        let rec = RunRecord {
-            stage: st.name().into(),
-            key: k.clone(),
-            stage_version: st.version().into(),
-            params: params.clone(),
-            inputs,
-            wall_s: t0.elapsed().as_secs_f64(),
-            threads: self.opts.threads,
-        };
+        let rec = node.record(&k, t0.elapsed().as_secs_f64(), self.opts.threads);
         let h = self.commit(&rec, &tables, "")?;
         Ok((k, h, tables))
     }
@@ -1261,19 +1027,14 @@ impl<'a> Runner<'a> {
                 self.run_chains(&chains)?
             }
         };
-        let inputs: Vec<InputRef> = chain_out
-            .iter()
-            .flatten()
-            .map(|(r, _, _)| r.clone())
-            .collect();
-        let empty = toml::Value::Table(Default::default());
-        let k = self.key_of(
-            averages::NAME,
-            averages::NAME,
-            averages::VERSION,
-            &empty,
-            &inputs,
-        )?;
+        let node = Self::averages_node(
+            chain_out
+                .iter()
+                .flatten()
+                .map(|(r, _, _)| r.clone())
+                .collect(),
+        );
+        let k = node_key(averages::NAME, &node)?;
         let _lock = self.store.lock(&k)?;
         if self.present(averages::NAME, &k, "")? {
             self.reuse(averages::NAME, &k, "")?;
@@ -1304,16 +1065,7 @@ impl<'a> Runner<'a> {
                 label: averages::NAME.into(),
                 source,
             })?;
-            let rec = RunRecord {
-                stage: averages::NAME.into(),
-                key: k.clone(),
-                stage_version: averages::VERSION.into(),
-                params: empty,
-                inputs,
-                wall_s: t0.elapsed().as_secs_f64(),
-                threads: 1,
-            };
-            self.commit(&rec, &[t], "")?;
+            self.commit(&node.record(&k, t0.elapsed().as_secs_f64(), 1), &[t], "")?;
         }
         let (tables, prov) = self.store.read_output(averages::NAME, &k)?;
         Ok((k, prov.output_hash, tables))
@@ -1405,21 +1157,23 @@ pub fn import_key(
         label: "import".into(),
         source,
     })?;
-    let ih = [InputHash {
-        role: "csv".into(),
-        content_hash: t.content_hash(),
-    }];
-    let k = key::key(
-        import::NAME,
-        import::VERSION,
-        &toml::Value::Table(Default::default()),
-        &ih,
-    )
-    .map_err(|source| PipelineError::Key {
-        label: "import".into(),
-        source,
-    })?;
+    let k = node_key("import", &import_node(&t))?;
     Ok((k, t))
+}
+
+/// The import of averages table `t` (its content is the only input).
+fn import_node(t: &Table) -> Node {
+    Node {
+        stage: import::NAME,
+        version: import::VERSION,
+        params: no_params(),
+        inputs: vec![InputRef {
+            role: "csv".into(),
+            stage: "csv".into(),
+            key: String::new(),
+            content_hash: t.content_hash(),
+        }],
+    }
 }
 
 /// What `jamming import` did.
@@ -1451,20 +1205,7 @@ pub fn import_csv(store: &Store, csv: &std::path::Path) -> Result<Imported, Pipe
         }
     };
     if new {
-        let rec = RunRecord {
-            stage: import::NAME.into(),
-            key: k.clone(),
-            stage_version: import::VERSION.into(),
-            params: toml::Value::Table(Default::default()),
-            inputs: vec![InputRef {
-                role: "csv".into(),
-                stage: "csv".into(),
-                key: String::new(),
-                content_hash: t.content_hash(),
-            }],
-            wall_s: 0.0,
-            threads: 1,
-        };
+        let rec = import_node(&t).record(&k, 0.0, 1);
         store.write_output(
             &rec,
             std::slice::from_ref(&t),

@@ -35,28 +35,6 @@ use parse::{JobRecord, QueueEntry};
 
 use crate::pipeline::{PipelineError, Plan, Runner, Status, Summary};
 
-static STOP: std::sync::atomic::AtomicBool = std::sync::atomic::AtomicBool::new(false);
-
-/// The flag a `SIGUSR1` handler sets (`jamming exec` registers it): the
-/// running simulation checkpoints at its next chunk and the run ends with
-/// [`PipelineError::Interrupted`]. A static, because a signal handler can
-/// only reach static (or leaked) state.
-#[must_use]
-pub fn stop_flag() -> &'static std::sync::atomic::AtomicBool {
-    &STOP
-}
-
-/// Asks the running simulation to checkpoint and stop.
-pub fn request_stop() {
-    STOP.store(true, std::sync::atomic::Ordering::SeqCst);
-}
-
-/// True once a stop was requested.
-#[must_use]
-pub fn stop_requested() -> bool {
-    STOP.load(std::sync::atomic::Ordering::SeqCst)
-}
-
 /// Most tasks per job array (Slurm's default `MaxArraySize` is 1001).
 pub const MAX_ARRAY_TASKS: usize = 1000;
 

@@ -4,9 +4,21 @@
 //! model, N, φ, γ̇, strain, sampling and either the seed (first run of a
 //! chain) or the content hash of the previous run's configuration, whose
 //! velocities the run moves to its own γ̇'s affine profile before starting.
+//!
+//! The chain driver ([`Runner::run_chain`]) lives here too: how a run is
+//! started, chunked, checkpointed and handed to the next is part of what
+//! the stage's outputs depend on, so it shares the stage's source area
+//! ([`crate::pipeline::source`]).
 
-use crate::sim::{Configuration, TimeSeries};
-use crate::store::{ColumnData, Table, TableError};
+use std::collections::BTreeMap;
+use std::sync::Mutex;
+use std::sync::atomic::{AtomicUsize, Ordering};
+use std::time::Instant;
+
+use crate::pipeline::config::Chain;
+use crate::pipeline::{PipelineError, Runner, interrupt, label_of, node_key};
+use crate::sim::{Configuration, Init, Length, RunSpec, Simulation, StatePoint, TimeSeries};
+use crate::store::{ColumnData, InputRef, Table, TableError};
 
 /// Stage name (store directory).
 pub const NAME: &str = "simulate";
@@ -82,6 +94,233 @@ pub fn p_sigma(t: &Table) -> Result<(Vec<f64>, Vec<f64>), TableError> {
     let p = xx.iter().zip(yy).map(|(a, b)| 0.5 * (a + b)).collect();
     let s = xy.iter().map(|v| -v).collect();
     Ok((p, s))
+}
+
+/// A chain's trim outputs: (averages input, γ̇, strain) per run.
+pub(in crate::pipeline) type ChainOut = Vec<(InputRef, f64, f64)>;
+
+impl Runner<'_> {
+    /// The simulation of run `k` resumed from its checkpoint, if one is
+    /// there and usable. A damaged, foreign or unfitting checkpoint is moved
+    /// to the quarantine with a warning, and the run starts again from its
+    /// initial state (the previous run's configuration, itself checked):
+    /// the last good state.
+    fn resume_from_checkpoint(
+        &self,
+        k: &str,
+        label: &str,
+        spec: &RunSpec,
+    ) -> Result<Option<Simulation>, PipelineError> {
+        let Some(bytes) = self.store.read_checkpoint(k)? else {
+            return Ok(None);
+        };
+        let path = self.store.checkpoint_path(k);
+        let why = match crate::store::checkpoint::decode(&bytes, &path.display().to_string()) {
+            Err(e) => e.to_string(),
+            Ok((_, tag)) if tag != k => format!("it belongs to run {tag}, not {k}"),
+            Ok((ck, _)) => match Simulation::resume(spec.clone(), ck) {
+                Ok(sim) => return Ok(Some(sim)),
+                Err(e) => format!("it does not fit this run: {e}"),
+            },
+        };
+        let to = self
+            .store
+            .quarantine_file(&path, "checkpoints", k, label, &why)?;
+        self.observer.warning(&format!(
+            "unusable checkpoint {}: {why}; moved to {}; {label} restarts from its initial state",
+            path.display(),
+            to.map_or_else(|| "(already gone)".into(), |t| t.display().to_string()),
+        ));
+        Ok(None)
+    }
+
+    /// Runs one chain (simulate, then [`Runner::run_trim`], per run) on the current rayon pool;
+    /// returns its trim outputs as averages inputs, with (φ, γ̇, N, strain).
+    pub(in crate::pipeline) fn run_chain(
+        &self,
+        ch: &Chain,
+        threads: usize,
+    ) -> Result<ChainOut, PipelineError> {
+        let mut out = Vec::new();
+        let mut prev: Option<InputRef> = None;
+        for (i, run) in ch.runs.iter().enumerate() {
+            let label = label_of(ch, run.gdot);
+            let node = self.sim_node(ch, i, prev.as_ref());
+            let k = node_key(&label, &node)?;
+            let start_strain;
+            {
+                let _lock = self.store.lock(&k)?;
+                if self.present(NAME, &k, &label)? {
+                    self.reuse(NAME, &k, &label)?;
+                    start_strain = None;
+                } else {
+                    let t0 = Instant::now();
+                    let init = match &prev {
+                        None => Init::Random { seed: ch.seed },
+                        Some(p) => {
+                            let t = self.store.read_output(NAME, &p.key)?.0;
+                            let ct =
+                                t.iter()
+                                    .find(|t| t.name() == CONFIGURATION)
+                                    .ok_or_else(|| PipelineError::Sim {
+                                        label: label.clone(),
+                                        reason: format!(
+                                            "previous run {} has no configuration",
+                                            p.key
+                                        ),
+                                    })?;
+                            let mut c =
+                                configuration_of(ct).map_err(|reason| PipelineError::Sim {
+                                    label: label.clone(),
+                                    reason,
+                                })?;
+                            // The bulk still flows at the previous run's rate:
+                            // start on the new rate's affine profile.
+                            c.hand_off(run.gdot);
+                            Init::From(c)
+                        }
+                    };
+                    let s0 = match &init {
+                        Init::From(c) => c.strain,
+                        Init::Random { .. } => 0.0,
+                    };
+                    let mut spec = RunSpec::new(
+                        self.config.model,
+                        StatePoint {
+                            n: ch.n as usize,
+                            phi: ch.phi,
+                            gdot: run.gdot,
+                        },
+                        init,
+                        Length::Strain(run.strain),
+                    );
+                    spec.sample_every = self.config.campaign.sample_every;
+                    let sim_err = |e: crate::sim::SimError| PipelineError::Sim {
+                        label: label.clone(),
+                        reason: e.to_string(),
+                    };
+                    // Resume from this key's checkpoint when a killed run
+                    // left one (bit-identical continuation, engine contract);
+                    // an unusable one is quarantined and the run starts over.
+                    let resumed = self.resume_from_checkpoint(&k, &label, &spec)?;
+                    let mut sim = match resumed {
+                        Some(sim) => {
+                            self.store.log("resumed", NAME, &k, &label, 0.0)?;
+                            sim
+                        }
+                        None => Simulation::new(spec).map_err(sim_err)?,
+                    };
+                    let total = sim.progress().total_steps;
+                    let id = k[..12].to_string();
+                    self.observer.sim_started(&id, &label, total);
+                    self.observer.sim_progress(&id, sim.progress().step);
+                    // Chunks of ~2e6 particle-steps keep the bars lively
+                    // without measurable overhead; chunking does not change
+                    // results (engine contract). Checkpoints are taken
+                    // between chunks by wall clock, which never touches the
+                    // physics.
+                    let chunk = (2_000_000 / ch.n.max(1)).max(10);
+                    let every =
+                        std::time::Duration::from_secs_f64(self.config.campaign.checkpoint_every_s);
+                    let mut last = Instant::now();
+                    while !sim.advance(chunk) {
+                        self.observer.sim_progress(&id, sim.progress().step);
+                        // A stop request (Slurm's time-limit signal, see
+                        // executor::slurm) checkpoints at once and ends the run.
+                        let stop = interrupt::stop_requested();
+                        if stop || last.elapsed() >= every {
+                            self.store.write_checkpoint(
+                                &k,
+                                &crate::store::checkpoint::encode(&sim.checkpoint(), &k),
+                            )?;
+                            last = Instant::now();
+                            if stop {
+                                return Err(PipelineError::Interrupted {
+                                    label: label.clone(),
+                                });
+                            }
+                        }
+                    }
+                    self.observer.sim_finished(&id);
+                    let tables = vec![
+                        series_table(sim.samples()).map_err(|source| PipelineError::Table {
+                            label: label.clone(),
+                            source,
+                        })?,
+                        configuration_table(&sim.configuration()).map_err(|source| {
+                            PipelineError::Table {
+                                label: label.clone(),
+                                source,
+                            }
+                        })?,
+                    ];
+                    let rec = node.record(&k, t0.elapsed().as_secs_f64(), threads);
+                    self.commit(&rec, &tables, &label)?;
+                    self.store.remove_checkpoint(&k)?;
+                    start_strain = Some(s0);
+                }
+            }
+            let next_prev = self.previous_ref(&k)?;
+            let trimmed = self.run_trim(&label, &k, prev.as_ref(), start_strain)?;
+            out.push((trimmed, run.gdot, run.strain));
+            prev = Some(next_prev);
+        }
+        Ok(out)
+    }
+
+    /// Runs all chains, `threads` split between concurrently running chains
+    /// (one rayon pool per chain worker, ⌊threads/workers⌋ threads each).
+    /// Longest chains first (by particle-steps), so that the campaign does
+    /// not end with one long chain on one core while the others idle; the
+    /// order changes no result, and the output stays in `chains` order.
+    pub(in crate::pipeline) fn run_chains(
+        &self,
+        chains: &[&Chain],
+    ) -> Result<Vec<ChainOut>, PipelineError> {
+        let total = self.opts.threads.max(1);
+        let workers = total.min(chains.len()).max(1);
+        let per = (total / workers).max(1);
+        let cost = |c: &Chain| c.n as f64 * c.runs.iter().map(|r| r.strain / r.gdot).sum::<f64>();
+        let mut order: Vec<usize> = (0..chains.len()).collect();
+        order.sort_by(|&a, &b| cost(chains[b]).total_cmp(&cost(chains[a])).then(a.cmp(&b)));
+        let next = AtomicUsize::new(0);
+        let results: Mutex<BTreeMap<usize, Result<ChainOut, PipelineError>>> =
+            Mutex::new(BTreeMap::new());
+        std::thread::scope(|s| {
+            for _ in 0..workers {
+                s.spawn(|| {
+                    let pool = rayon::ThreadPoolBuilder::new().num_threads(per).build();
+                    loop {
+                        let k = next.fetch_add(1, Ordering::Relaxed);
+                        let Some(&i) = order.get(k) else {
+                            break;
+                        };
+                        let r = match &pool {
+                            Ok(p) => p.install(|| self.run_chain(chains[i], per)),
+                            Err(e) => Err(PipelineError::Sim {
+                                label: chains[i].id(),
+                                reason: format!("cannot start {per} threads: {e}"),
+                            }),
+                        };
+                        let failed = r.is_err();
+                        if let Ok(mut m) = results.lock() {
+                            m.insert(i, r);
+                        }
+                        if failed {
+                            // Stop taking new chains; running ones finish.
+                            next.store(chains.len(), Ordering::Relaxed);
+                        }
+                    }
+                });
+            }
+        });
+        let m = results.into_inner().unwrap_or_default();
+        let mut out = Vec::new();
+        for (_, r) in m {
+            out.push(r?);
+        }
+        Ok(out)
+    }
 }
 
 #[cfg(test)]

@@ -2,8 +2,11 @@
 //! a change of γ̇) and keeps what averaging needs: p = (p_xx+p_yy)/2,
 //! σ = −p_xy, energy and z, by sample.
 
+use std::time::Instant;
+
 use crate::analysis::stats;
-use crate::store::{Table, TableError};
+use crate::pipeline::{PipelineError, Runner, node_key};
+use crate::store::{InputRef, Table, TableError};
 
 use super::simulate;
 
@@ -60,6 +63,58 @@ pub fn trim(series: &Table, start_strain: f64, fraction: f64) -> Result<Table, T
                 .with_meta("end_strain", format!("{end:?}"))
                 .with_meta("fraction", format!("{fraction:?}"))
         })
+}
+
+impl Runner<'_> {
+    /// Trims stored simulate run `sim_key` of run `label` (or reuses its
+    /// trim) and returns the trim as an averages input. `start_strain` is
+    /// the run's start strain when this process just simulated it; else it
+    /// is read from `prev`, the previous run's configuration (none: 0).
+    pub(in crate::pipeline) fn run_trim(
+        &self,
+        label: &str,
+        sim_key: &str,
+        prev: Option<&InputRef>,
+        start_strain: Option<f64>,
+    ) -> Result<InputRef, PipelineError> {
+        let tn = self.trim_node(sim_key)?;
+        let tk = node_key(label, &tn)?;
+        let _lock = self.store.lock(&tk)?;
+        if self.present(NAME, &tk, label)? {
+            self.reuse(NAME, &tk, label)?;
+        } else {
+            let t0 = Instant::now();
+            let s0 = match (start_strain, prev) {
+                (Some(s), _) => s,
+                (None, None) => 0.0,
+                (None, Some(p)) => {
+                    let c = self.store.read_output(simulate::NAME, &p.key)?.0;
+                    // The previous run's final strain is where this
+                    // one's starts: trimming from 0 instead would keep
+                    // the transient, so a missing value is an error.
+                    c.iter()
+                        .find(|t| t.name() == simulate::CONFIGURATION)
+                        .and_then(|t| t.meta("strain").and_then(|s| s.parse().ok()))
+                        .ok_or_else(|| PipelineError::Sim {
+                            label: label.to_string(),
+                            reason: format!(
+                                "previous run {} has no start strain (`strain` in its configuration's metadata)",
+                                p.key
+                            ),
+                        })?
+                }
+            };
+            let series = self.store.read_primary(simulate::NAME, sim_key)?;
+            let t = trim(&series, s0, self.config.trim.fraction).map_err(|source| {
+                PipelineError::Table {
+                    label: label.to_string(),
+                    source,
+                }
+            })?;
+            self.commit(&tn.record(&tk, t0.elapsed().as_secs_f64(), 1), &[t], label)?;
+        }
+        self.trim_ref(label, &tk)
+    }
 }
 
 #[cfg(test)]
