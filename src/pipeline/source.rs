@@ -15,8 +15,7 @@
 //!
 //! "Its stage files" are the stage's own file and every stage file that one
 //! uses, directly or through another (`fits_corrected` reads the settings
-//! and table builders of `fits_plain.rs`, and that one `hardcore.rs`'s
-//! column names): derived by `build.rs` from the `super::…`/`stages::…`
+//! and table builders of `fits_plain.rs`, and that one uses `columns.rs`): derived by `build.rs` from the `super::…`/`stages::…`
 //! paths in the files' non-test code, so a helper moved into another file
 //! takes its users' staleness with it and no list has to follow.
 //!
@@ -203,8 +202,8 @@ mod tests {
 
     /// A helper shared between stages marks every stage that uses it, also
     /// through another stage file: `fits_corrected` and `logcorr` build
-    /// their tables with `fits_plain.rs`'s code, which names `hardcore.rs`'s
-    /// columns; the chain driver in `simulate.rs` hands runs to `trim.rs`'s
+    /// their tables with `fits_plain.rs`'s code, and every analysis stage
+    /// with `columns.rs`'s; the chain driver in `simulate.rs` hands runs to `trim.rs`'s
     /// driver, which reads `simulate.rs`'s series.
     #[test]
     fn an_edit_to_a_shared_stage_file_marks_every_user() {
@@ -227,7 +226,8 @@ mod tests {
             .iter()
             .map(|s| s.name())
             .collect();
-        assert_eq!(changed("src/pipeline/stages/hardcore.rs"), registry);
+        assert_eq!(changed("src/pipeline/stages/columns.rs"), registry);
+        assert_eq!(changed("src/pipeline/stages/hardcore.rs"), ["hardcore"]);
         assert_eq!(
             changed("src/pipeline/stages/simulate.rs"),
             ["simulate", "trim"]

@@ -19,11 +19,13 @@ use super::input::ReportInput;
 use super::style::{Ladder, hollow, phi_color, ramp_mark, same};
 use plotters::style::RGBColor;
 
+use crate::analysis::paper;
+
 /// The paper's values (Table I, Bagnoldian), used where this run has none,
 /// and always named as such in the caption.
-pub const PAPER_PHIJ: f64 = 0.84335;
-pub const PAPER_INV_ZNU: f64 = 0.32;
-pub const PAPER_Q: f64 = 0.38;
+pub const PAPER_PHIJ: f64 = paper::BAGNOLDIAN[0].value;
+pub const PAPER_INV_ZNU: f64 = paper::BAGNOLDIAN[2].value;
+pub const PAPER_Q: f64 = paper::BAGNOLDIAN[1].value;
 /// The φ window of the paper's fits (Sec. "Without corrections-to-scaling").
 pub const FIT_PHI: (f64, f64) = (0.838, 0.846);
 
@@ -1402,8 +1404,9 @@ fn sop_vs_gdot(c: &Ctx) -> Figure {
                 p.notes.push(format!("h_{{1}} = {}", pm(h1.0, h1.1)));
                 caption.push_str(&format!(
                     " Red: the fit of Eq. (38), μ = h_{{1}} + h_{{2}} {GD}^{{ω/z}}, over the data's {GD} range. This run: \
-                     ω/z = {} (paper: 0.41 ± 0.01).",
-                    pm(w.0, w.1)
+                     ω/z = {} (paper: {}).",
+                    pm(w.0, w.1),
+                    paper::MU_GDOT_OMEGA_Z.printed
                 ));
                 p.legend = LegendAt::UpperLeft;
             }
@@ -1586,9 +1589,23 @@ fn hardcore_fig(c: &Ctx, name: &str) -> Figure {
             }
             p.vlines.push((pj.0, Dash::Dashed));
             let (sym, paper) = if is_i {
-                ("a", "φ_{J} = 0.84314, a = 0.526 ± 0.006")
+                (
+                    "a",
+                    format!(
+                        "φ_{{J}} = {}, a = {}",
+                        paper::HARDCORE_I_PHIJ,
+                        paper::HARDCORE_I_A.printed
+                    ),
+                )
             } else {
-                ("ων", "φ_{J} ≈ 0.84308, ων = 0.96 ± 0.19")
+                (
+                    "ων",
+                    format!(
+                        "φ_{{J}} ≈ {}, ων = {}",
+                        paper::HARDCORE_MU_PHIJ,
+                        paper::HARDCORE_MU_OMEGA_NU.printed
+                    ),
+                )
             };
             p.notes.push(format!("φ_{{J}} = {}", pm(pj.0, pj.1)));
             p.notes.push(format!("{sym} = {}", pm(ex.0, ex.1)));

@@ -4,37 +4,17 @@
 
 use std::fmt::Write as _;
 
+use crate::analysis::paper::{self, Published};
+
 use super::figure::Figure;
 use super::frame::{Frame, fmt_num, sig3};
 use super::input::ReportInput;
 use super::verdict;
 
 /// The paper's Table I, Bagnoldian row (and the Newtonian row it compares with).
-pub const PAPER_TABLE1: [(&str, [&str; 7]); 2] = [
-    (
-        "paper: Bagnoldian (this model)",
-        [
-            "0.84335 ± 0.00010",
-            "0.38 ± 0.05",
-            "0.32 ± 0.02",
-            "5.0 ± 0.4",
-            "1.15 ± 0.05",
-            "0.35 ± 0.07",
-            "1.1 ± 0.3",
-        ],
-    ),
-    (
-        "paper: Newtonian comparison (Table I)",
-        [
-            "0.8435 ± 0.0002",
-            "0.28 ± 0.02",
-            "0.26 ± 0.02",
-            "2.8 ± 0.3",
-            "1.08 ± 0.03",
-            "0.29 ± 0.03",
-            "1.10 ± 0.06",
-        ],
-    ),
+pub const PAPER_TABLE1: [(&str, [Published; 7]); 2] = [
+    ("paper: Bagnoldian (this model)", paper::BAGNOLDIAN),
+    ("paper: Newtonian comparison (Table I)", paper::NEWTONIAN),
 ];
 const T1_COLS: [&str; 7] = ["phiJ", "q", "inv_znu", "beta", "y", "omega_z", "omega_nu"];
 const T1_HEAD: [&str; 7] = ["φ_J", "q", "1/zν", "β = (2 − q)zν", "y = q zν", "ω/z", "ων"];
@@ -179,7 +159,7 @@ fn table1(input: &ReportInput) -> (Grid, Option<String>) {
             continue;
         }
         let mut r = vec![name.to_string()];
-        r.extend(vals.iter().map(|v| (*v).to_string()));
+        r.extend(vals.iter().map(|v| v.printed.to_string()));
         r.push("published".into());
         r.push(String::new());
         rows.push(r);

@@ -1,4 +1,8 @@
-//! The averages of one state point: the data every analysis stage consumes.
+//! The averages of one state point: the data every analysis stage consumes,
+//! and the per-point quantities several analyses read off them (μ with its
+//! error, the main N of a campaign).
+
+use std::collections::BTreeMap;
 
 /// Steady-state averages at one state point (φ, γ̇, N), in simulation units.
 ///
@@ -58,5 +62,35 @@ impl Observable {
             Observable::P => (a.p, a.p_err),
             Observable::Sigma => (a.sigma, a.sigma_err),
         }
+    }
+}
+
+/// The N with the most state points (ties → larger N); `None` if no data.
+#[must_use]
+pub fn main_n(avgs: &[Average]) -> Option<u64> {
+    let mut count: BTreeMap<u64, usize> = BTreeMap::new();
+    for a in avgs {
+        *count.entry(a.n).or_default() += 1;
+    }
+    // BTreeMap iterates ascending N; `max_by_key` keeps the last maximum.
+    count.into_iter().max_by_key(|&(_, c)| c).map(|(n, _)| n)
+}
+
+/// μ = σ/p and its error, propagated as uncorrelated (see module docs).
+#[must_use]
+pub fn mu_of(a: &Average) -> (f64, f64) {
+    let mu = a.sigma / a.p;
+    let rel = ((a.sigma_err / a.sigma).powi(2) + (a.p_err / a.p).powi(2)).sqrt();
+    (mu, (mu * rel).abs())
+}
+
+/// μ and its error at one state point: the jackknife `mu_err` of the
+/// averages when present, else [`mu_of`]'s uncorrelated upper bound.
+#[must_use]
+pub fn mu_with_err(a: &Average) -> (f64, f64) {
+    if a.mu.is_finite() && a.mu_err.is_finite() && a.mu_err > 0.0 {
+        (a.mu, a.mu_err)
+    } else {
+        mu_of(a)
     }
 }

@@ -21,7 +21,7 @@
 //! effect in a third of nine-point comparisons by chance alone.
 
 use crate::average::{Average, Observable};
-use crate::hardcore::Outcome;
+use crate::outcome::Outcome;
 use std::collections::BTreeMap;
 
 /// Bad settings: the only error of this module.

@@ -38,74 +38,19 @@
 //!   refitting at φ_J ± σ(φ_J) and adding the finite-difference shift in
 //!   quadrature to the covariance error. μ errors are the averages' jackknife
 //!   `mu_err` (p and σ are strongly correlated); averages without that column
-//!   fall back to propagation as if uncorrelated ([`mu_of`]), an upper bound.
+//!   fall back to propagation as if uncorrelated ([`crate::average::mu_of`]), an
+//!   upper bound.
 //! * `mu_free`: the same law with φ_J free as well, the paper's own fit (its
 //!   φ_J ≈ 0.84308, ων ≈ 0.96 ± 0.19), started from the `mu` fit; reported
 //!   as a cross-check whose (large, correlated) errors show the degeneracy.
 
-use crate::average::Average;
-use crate::fit::lm::{LmSettings, weighted_lm};
+use crate::average::{Average, main_n, mu_with_err};
+use crate::fit::small::{Small, linreg, run_lm};
+use crate::outcome::Outcome;
 use std::collections::BTreeMap;
 
 /// Refits after dropping selected points that lie at or above the fitted φ_J.
 pub const MAX_REFITS: usize = 5;
-
-/// Why a result is what it is: the status column of every table of this
-/// crate's paper-analysis stages (hardcore, mu_at_phiJ, logcorr, finite_size,
-/// table1). An empty selection is a result, not an error.
-#[derive(Debug, Clone, PartialEq, Eq)]
-pub enum Outcome {
-    /// A fit or value was produced.
-    Ok,
-    /// Nothing to fit; the string says why (shown in the figure panel).
-    Empty(String),
-    /// A fit was attempted and did not give a trustworthy number.
-    Failed(String),
-    /// Numbers are given, but the selection rule's preconditions did not
-    /// hold (e.g. Table I with no window judged stable); the string says why.
-    Provisional(String),
-}
-
-impl Outcome {
-    /// `ok`, `empty`, `failed` or `provisional`, as written in the `status` column.
-    #[must_use]
-    pub fn status(&self) -> &'static str {
-        match self {
-            Outcome::Ok => "ok",
-            Outcome::Empty(_) => "empty",
-            Outcome::Failed(_) => "failed",
-            Outcome::Provisional(_) => "provisional",
-        }
-    }
-
-    /// The `reason` column: empty for `ok`.
-    #[must_use]
-    pub fn reason(&self) -> &str {
-        match self {
-            Outcome::Ok => "",
-            Outcome::Empty(r) | Outcome::Failed(r) | Outcome::Provisional(r) => r,
-        }
-    }
-
-    /// Back from the `status` and `reason` columns (an unknown status is
-    /// read as failed, keeping its text).
-    #[must_use]
-    pub fn from_columns(status: &str, reason: &str) -> Self {
-        match status {
-            "ok" => Outcome::Ok,
-            "empty" => Outcome::Empty(reason.to_owned()),
-            "provisional" => Outcome::Provisional(reason.to_owned()),
-            "failed" => Outcome::Failed(reason.to_owned()),
-            other => Outcome::Failed(format!("unknown status `{other}`: {reason}")),
-        }
-    }
-
-    /// True for [`Outcome::Ok`].
-    #[must_use]
-    pub fn is_ok(&self) -> bool {
-        matches!(self, Outcome::Ok)
-    }
-}
 
 /// Bad settings: the only error of this module (data never make it fail).
 #[derive(Debug, Clone, PartialEq, thiserror::Error)]
@@ -333,17 +278,6 @@ pub struct HardcoreResult {
     pub not_reached: Option<String>,
 }
 
-/// The N with the most state points (ties → larger N); `None` if no data.
-#[must_use]
-pub fn main_n(avgs: &[Average]) -> Option<u64> {
-    let mut count: BTreeMap<u64, usize> = BTreeMap::new();
-    for a in avgs {
-        *count.entry(a.n).or_default() += 1;
-    }
-    // BTreeMap iterates ascending N; `max_by_key` keeps the last maximum.
-    count.into_iter().max_by_key(|&(_, c)| c).map(|(n, _)| n)
-}
-
 /// Groups the chosen N's averages by φ (exact bit pattern; φ comes from a
 /// config or a CSV, never from arithmetic), each group sorted by ascending γ̇.
 fn by_phi(avgs: &[Average], n: u64) -> Vec<Vec<Average>> {
@@ -371,14 +305,6 @@ fn usable(a: &Average) -> bool {
         && a.sigma.is_finite()
         && a.sigma_err.is_finite()
         && a.sigma_err >= 0.0
-}
-
-/// μ = σ/p and its error, propagated as uncorrelated (see module docs).
-#[must_use]
-pub fn mu_of(a: &Average) -> (f64, f64) {
-    let mu = a.sigma / a.p;
-    let rel = ((a.sigma_err / a.sigma).powi(2) + (a.p_err / a.p).powi(2)).sqrt();
-    (mu, (mu * rel).abs())
 }
 
 /// B_p = p/γ̇² and its error at one state point.
@@ -438,17 +364,6 @@ fn plateau(good: &[Average], min_len: usize, z: f64) -> Option<Plateau> {
         }
     }
     None
-}
-
-/// μ and its error at one state point: the jackknife `mu_err` of the
-/// averages when present, else [`mu_of`]'s uncorrelated upper bound.
-#[must_use]
-pub fn mu_with_err(a: &Average) -> (f64, f64) {
-    if a.mu.is_finite() && a.mu_err.is_finite() && a.mu_err > 0.0 {
-        (a.mu, a.mu_err)
-    } else {
-        mu_of(a)
-    }
 }
 
 /// Applies the selection rule of the module docs to every φ of the chosen N.
@@ -562,14 +477,6 @@ pub fn select(avgs: &[Average], s: &HardcoreSettings) -> Result<Vec<HardcorePoin
     Ok(out)
 }
 
-/// Result of one of this module's small fits.
-pub(crate) struct Small {
-    pub(crate) params: Vec<f64>,
-    pub(crate) errs: Vec<f64>,
-    pub(crate) chi2_dof: f64,
-    pub(crate) outcome: Outcome,
-}
-
 /// Fits ln I = ln C + (1/a) ln(φ_J − φ). Parameters (φ_J, a, ln C).
 fn fit_i(pts: &[&HardcorePoint]) -> Small {
     let phi: Vec<f64> = pts.iter().map(|p| p.phi).collect();
@@ -645,60 +552,6 @@ fn at_wall(mut fit: Small, k_phi_j: usize, phi_max: f64) -> Small {
         ));
     }
     fit
-}
-
-/// Weighted straight line y = b0 + b1 x: (b0, b1, χ²); `None` if degenerate.
-pub(crate) fn linreg(x: &[f64], y: &[f64], w: &[f64]) -> Option<(f64, f64, f64)> {
-    let (mut sw, mut sx, mut sy, mut sxx, mut sxy) = (0.0, 0.0, 0.0, 0.0, 0.0);
-    for ((&xi, &yi), &wi) in x.iter().zip(y).zip(w) {
-        sw += wi;
-        sx += wi * xi;
-        sy += wi * yi;
-        sxx += wi * xi * xi;
-        sxy += wi * xi * yi;
-    }
-    let det = sw * sxx - sx * sx;
-    if !(det.is_finite() && det.abs() > 1e-300 * sw * sxx.abs().max(1.0)) {
-        return None;
-    }
-    let b1 = (sw * sxy - sx * sy) / det;
-    let b0 = (sy - b1 * sx) / sw;
-    let chi2: f64 = x
-        .iter()
-        .zip(y)
-        .zip(w)
-        .map(|((&xi, &yi), &wi)| wi * (yi - b0 - b1 * xi).powi(2))
-        .sum();
-    chi2.is_finite().then_some((b0, b1, chi2))
-}
-
-/// Runs `fit::lm` with every parameter free; a fit that is not converged and
-/// well conditioned becomes [`Outcome::Failed`] with `fit::lm`'s label.
-pub(crate) fn run_lm<F>(model: &F, y: &[f64], err: &[f64], start: &[f64]) -> Small
-where
-    F: Fn(usize, &[f64], &mut [f64]) -> f64 + Sync,
-{
-    let free = vec![true; start.len()];
-    let fit = weighted_lm(model, y, err, start, &free, &LmSettings::default());
-    let label = fit.label();
-    match fit.outcome {
-        Ok(sol) => Small {
-            outcome: if sol.status.is_converged() {
-                Outcome::Ok
-            } else {
-                Outcome::Failed(label)
-            },
-            params: sol.params,
-            errs: sol.errors,
-            chi2_dof: sol.chi2_dof,
-        },
-        Err(_) => Small {
-            params: start.to_vec(),
-            errs: vec![f64::NAN; start.len()],
-            chi2_dof: f64::NAN,
-            outcome: Outcome::Failed(label),
-        },
-    }
 }
 
 /// Selection, I fit, μ fit: the whole hardcore stage on averages.

@@ -10,5 +10,7 @@ pub mod forecast;
 pub mod hardcore;
 pub mod logcorr;
 pub mod mu_at_phij;
+pub mod outcome;
+pub mod paper;
 pub mod stats;
 pub mod table1;

@@ -16,10 +16,12 @@
 //! from the linear least-squares solution at each ω/z, so no guess is needed.
 //! μ errors are the averages' jackknife `mu_err`, which keeps the strong
 //! p–σ correlation; without it they are propagated as if uncorrelated
-//! ([`crate::hardcore::mu_of`]), an upper bound.
+//! ([`crate::average::mu_of`]), an upper bound.
 
 use crate::average::Average;
-use crate::hardcore::{Outcome, linreg, main_n, mu_with_err, run_lm};
+use crate::average::{main_n, mu_with_err};
+use crate::fit::small::{Small, linreg, run_lm};
+use crate::outcome::Outcome;
 
 /// Three parameters and at least one degree of freedom.
 pub const MIN_POINTS: usize = 4;
@@ -250,7 +252,7 @@ pub fn analyse(
 }
 
 /// μ = h₁ + h₂ γ̇^{ω/z}; parameters (h₁, h₂, ω/z).
-fn fit_mu_gdot(pts: &[MuPoint]) -> crate::hardcore::Small {
+fn fit_mu_gdot(pts: &[MuPoint]) -> Small {
     let lg: Vec<f64> = pts.iter().map(|p| p.gdot.ln()).collect();
     let y: Vec<f64> = pts.iter().map(|p| p.mu).collect();
     let e: Vec<f64> = pts.iter().map(|p| p.mu_err).collect();

@@ -36,8 +36,10 @@
 
 use crate::average::Observable;
 use crate::fit::row::Estimate;
-use crate::hardcore::{HardcoreFit, Outcome, Quantity};
+use crate::hardcore::{HardcoreFit, Quantity};
 use crate::mu_at_phij::MuAtPhiJ;
+use crate::outcome::Outcome;
+use crate::paper;
 
 /// The quantities of Table I, in column order.
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
@@ -201,14 +203,16 @@ fn est(value: f64, err: f64) -> Estimate {
 /// [`assemble`]: Bagnoldian, Newtonian, hard-core I(φ), hard-core μ(φ), μ(γ̇).
 #[must_use]
 pub fn paper_rows() -> Vec<Table1Row> {
+    let published = |v: &paper::Published| est(v.value, v.err);
+    let (a, a_err) = (paper::HARDCORE_I_A.value, paper::HARDCORE_I_A.err);
     let mut hc_i = [NONE; 7];
-    hc_i[Param::PhiJ as usize] = est(0.84314, f64::NAN);
-    hc_i[Param::Beta as usize] = est(2.0 / 0.526, 2.0 * 0.006 / (0.526 * 0.526));
+    hc_i[Param::PhiJ as usize] = est(paper::HARDCORE_I_PHIJ, f64::NAN);
+    hc_i[Param::Beta as usize] = est(2.0 / a, 2.0 * a_err / (a * a));
     let mut hc_mu = [NONE; 7];
-    hc_mu[Param::PhiJ as usize] = est(0.84308, f64::NAN);
-    hc_mu[Param::OmegaNu as usize] = est(0.96, 0.19);
+    hc_mu[Param::PhiJ as usize] = est(paper::HARDCORE_MU_PHIJ, f64::NAN);
+    hc_mu[Param::OmegaNu as usize] = published(&paper::HARDCORE_MU_OMEGA_NU);
     let mut mu = [NONE; 7];
-    mu[Param::OmegaZ as usize] = est(0.41, 0.01);
+    mu[Param::OmegaZ as usize] = published(&paper::MU_GDOT_OMEGA_Z);
     let row = |key, source: &str, values, rule: &str| Table1Row {
         key,
         source: source.into(),
@@ -221,29 +225,13 @@ pub fn paper_rows() -> Vec<Table1Row> {
         row(
             "paper_bagnoldian",
             "paper (Bagnoldian, Table I)",
-            [
-                est(0.84335, 0.00010),
-                est(0.38, 0.05),
-                est(0.32, 0.02),
-                est(5.0, 0.4),
-                est(1.15, 0.05),
-                est(0.35, 0.07),
-                est(1.1, 0.3),
-            ],
+            paper::BAGNOLDIAN.map(|v| published(&v)),
             "Vågberg, Olsson & Teitel, PRE 93, 052902 (2016), Table I",
         ),
         row(
             "paper_newtonian",
             "paper (Newtonian comparison, Table I)",
-            [
-                est(0.8435, 0.0002),
-                est(0.28, 0.02),
-                est(0.26, 0.02),
-                est(2.8, 0.3),
-                est(1.08, 0.03),
-                est(0.29, 0.03),
-                est(1.10, 0.06),
-            ],
+            paper::NEWTONIAN.map(|v| published(&v)),
             "paper, Table I, from Olsson & Teitel (Newtonian rheology, n = 1: β = (1 − q)zν)",
         ),
         row(
@@ -260,7 +248,7 @@ pub fn paper_rows() -> Vec<Table1Row> {
         ),
         row(
             "paper_mu_gdot",
-            "paper (μ(γ̇) at φ = 0.8434)",
+            &format!("paper (μ(γ̇) at φ = {})", paper::MU_GDOT_PHI),
             mu,
             "paper, Eq. esop-vs-gdot",
         ),

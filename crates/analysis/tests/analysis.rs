@@ -2,14 +2,16 @@
 //! hard-core I(φ) and μ(φ), μ(γ̇) at φ_J, log corrections, finite size,
 //! Table I.
 
+use jamming_analysis::average;
 use jamming_analysis::average::{Average, Observable};
 use jamming_analysis::finite_size::{self, FiniteSizeSettings};
 use jamming_analysis::fit::model::{DataPoint, InitialGuess};
 use jamming_analysis::fit::row::{Estimate, FitRow};
 use jamming_analysis::fit::scan::{ScanSettings, scan_plain};
-use jamming_analysis::hardcore::{self, HardcoreSettings, Outcome, Quantity};
+use jamming_analysis::hardcore::{self, HardcoreSettings, Quantity};
 use jamming_analysis::logcorr::{LogCorr, Variant, scan_logcorr};
 use jamming_analysis::mu_at_phij::{self, MuAtPhiJSettings};
+use jamming_analysis::outcome::Outcome;
 use jamming_analysis::table1::{self, Param, Table1Settings, WindowFit};
 use rand::{RngExt, SeedableRng};
 use rand_xoshiro::Xoshiro256PlusPlus;
@@ -401,13 +403,13 @@ fn mu_errors_are_the_jackknife_of_correlated_series() {
         mu,
         mu_err,
     };
-    let (_, used) = hardcore::mu_with_err(&a);
+    let (_, used) = average::mu_with_err(&a);
     assert_eq!(
         used.to_bits(),
         mu_err.to_bits(),
         "the jackknife error is used as is"
     );
-    let (_, propagated) = hardcore::mu_of(&a);
+    let (_, propagated) = average::mu_of(&a);
     // The uncorrelated propagation overstates it by far (here ~50×).
     assert!(propagated > 10.0 * mu_err, "{propagated} vs {mu_err}");
     // Without the column the propagated upper bound is the fallback.
@@ -417,7 +419,7 @@ fn mu_errors_are_the_jackknife_of_correlated_series() {
         ..a
     };
     assert_eq!(
-        hardcore::mu_with_err(&bare).1.to_bits(),
+        average::mu_with_err(&bare).1.to_bits(),
         propagated.to_bits()
     );
     // And μ(γ̇) at φ_J weights its points by it.

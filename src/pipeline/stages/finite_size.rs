@@ -14,7 +14,7 @@
 
 use serde::{Deserialize, Serialize};
 
-use super::hardcore::Cols;
+use super::columns::{Cols, count};
 use crate::analysis::finite_size::{self, FiniteSizeSettings};
 use crate::pipeline::stages::{Context, Stage, StageError};
 use crate::store::Table;
@@ -54,10 +54,6 @@ impl Settings {
 
 /// The stage.
 pub struct FiniteSize;
-
-fn count(v: usize) -> u64 {
-    v as u64
-}
 
 impl Stage for FiniteSize {
     type Settings = Settings;
@@ -213,7 +209,7 @@ impl Stage for FiniteSize {
 #[cfg(test)]
 mod tests {
     use super::*;
-    use crate::pipeline::stages::hardcore::tests::{averages, run_stage};
+    use crate::pipeline::stages::test_support::{averages, run_stage};
     use std::collections::BTreeMap;
 
     #[test]

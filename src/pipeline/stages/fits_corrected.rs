@@ -19,14 +19,14 @@
 use serde::{Deserialize, Serialize};
 
 use super::fits_plain::{
-    FitData, Settings as FitsSettings, covariance_table, explain_if_empty, fit_table,
+    FitData, PlainStarts, Settings as FitsSettings, covariance_table, explain_if_empty, fit_table,
 };
 use crate::analysis::average::Observable;
-use crate::analysis::fit::model::{DataPoint, Plain, ScalingModel};
+use crate::analysis::fit::model::DataPoint;
 use crate::analysis::fit::scan::{narrow_refits, scan_corrected_from};
 use crate::analysis::fit::select::Window;
 use crate::pipeline::stages::{Context, Stage, StageError};
-use crate::store::{Table, TableError};
+use crate::store::Table;
 
 /// `[fits_corrected]` in pipeline.toml: the corrected fits' own window
 /// grid; `[fits]` (φ window, starts, optimiser) arrives as its field `fits`
@@ -134,7 +134,7 @@ impl Stage for FitsCorrected {
         let mut narrow = Vec::new();
         for obs in Observable::ALL {
             let pts = DataPoint::from_averages(avgs, obs);
-            let lookup = |w: &Window| plain.get(obs, w);
+            let lookup = |w: &Window| plain.nearest(obs, w);
             let r = scan_corrected_from(&pts, obs, &lookup, &scan);
             narrow.extend(narrow_refits(true, &pts, &r, s.narrow_phi_fraction, &scan));
             rows.extend(r);
@@ -146,55 +146,5 @@ impl Stage for FitsCorrected {
         let cov = covariance_table(&format!("{}_covariance", Self::NAME), &rows)
             .map_err(|e| ctx.table_error(e))?;
         Ok(vec![t, cov])
-    }
-}
-
-/// The plain parameter vectors of the `fits_plain` table, by window.
-struct PlainStarts {
-    rows: Vec<(String, u64, u64, Vec<f64>)>,
-}
-
-impl PlainStarts {
-    fn read(t: &Table) -> Result<Self, TableError> {
-        let obs = t.str("observable")?;
-        let g = t.f64("gdot_max")?;
-        let x = t.f64("x_max")?;
-        let cols: Vec<&[f64]> = Plain
-            .param_names()
-            .iter()
-            .map(|n| t.f64(n))
-            .collect::<Result<_, _>>()?;
-        let rows = (0..t.n_rows())
-            .map(|i| {
-                (
-                    obs[i].clone(),
-                    g[i].to_bits(),
-                    x[i].to_bits(),
-                    cols.iter().map(|c| c[i]).collect(),
-                )
-            })
-            .collect();
-        Ok(PlainStarts { rows })
-    }
-
-    /// The plain fit of the same window, or — the corrected grid being its
-    /// own — of the plain window of the same x_max nearest in log γ̇_max
-    /// (ties → the larger γ̇_max), or of the nearest x_max. NaN vectors
-    /// (failed windows) are skipped; `None` → the scan starts from the guess.
-    fn get(&self, obs: Observable, w: &Window) -> Option<Vec<f64>> {
-        let dist = |g: u64, x: u64| {
-            let (g, x) = (f64::from_bits(g), f64::from_bits(x));
-            ((x / w.x_max).ln().abs(), (g / w.gdot_max).ln().abs(), -g)
-        };
-        self.rows
-            .iter()
-            .filter(|(o, _, _, p)| o == obs.name() && p.iter().all(|v| v.is_finite()))
-            .min_by(|a, b| {
-                let (da, db) = (dist(a.1, a.2), dist(b.1, b.2));
-                da.0.total_cmp(&db.0)
-                    .then(da.1.total_cmp(&db.1))
-                    .then(da.2.total_cmp(&db.2))
-            })
-            .map(|r| r.3.clone())
     }
 }

@@ -28,13 +28,14 @@
 
 use serde::{Deserialize, Serialize};
 
-use super::hardcore::Cols;
+use super::columns::{Cols, count};
+use crate::analysis::average::main_n;
 use crate::analysis::average::{Average, Observable};
 use crate::analysis::fit::lm::LmSettings;
-use crate::analysis::fit::model::{DataPoint, InitialGuess};
+use crate::analysis::fit::model::{DataPoint, InitialGuess, Plain, ScalingModel};
 use crate::analysis::fit::row::{Estimate, FitRow};
 use crate::analysis::fit::scan::{ScanSettings, narrow_refits, scan_plain};
-use crate::analysis::hardcore::main_n;
+use crate::analysis::fit::select::Window;
 use crate::pipeline::stages::{Context, Stage, StageError};
 use crate::store::{Table, TableError};
 
@@ -335,8 +336,68 @@ pub(crate) fn explain_if_empty(t: &mut Table, rows: &[FitRow], n_averages: usize
     }
 }
 
-fn count(v: usize) -> u64 {
-    v as u64
+/// The plain fits' parameter vectors (`phiJ, q, inv_znu, a0..a5`) by
+/// observable and window, read back from the `fits_plain` table by DESIGN
+/// column names: the starts of the `fits_corrected` and `logcorr` scans.
+pub(crate) struct PlainStarts {
+    /// (observable, γ̇_max bits, x_max bits, parameters).
+    rows: Vec<(String, u64, u64, Vec<f64>)>,
+}
+
+impl PlainStarts {
+    pub(crate) fn read(t: &Table) -> Result<Self, TableError> {
+        let obs = t.str("observable")?;
+        let g = t.f64("gdot_max")?;
+        let x = t.f64("x_max")?;
+        let cols: Vec<&[f64]> = Plain
+            .param_names()
+            .iter()
+            .map(|n| t.f64(n))
+            .collect::<Result<_, _>>()?;
+        let rows = (0..t.n_rows())
+            .map(|i| {
+                (
+                    obs[i].clone(),
+                    g[i].to_bits(),
+                    x[i].to_bits(),
+                    cols.iter().map(|c| c[i]).collect(),
+                )
+            })
+            .collect();
+        Ok(PlainStarts { rows })
+    }
+
+    /// The plain fit of exactly this window (NaN vectors included: the
+    /// caller's scan decides what a failed start means).
+    pub(crate) fn exact(&self, obs: Observable, w: &Window) -> Option<Vec<f64>> {
+        self.rows
+            .iter()
+            .find(|(o, g, x, _)| {
+                o == obs.name() && *g == w.gdot_max.to_bits() && *x == w.x_max.to_bits()
+            })
+            .map(|(_, _, _, p)| p.clone())
+    }
+
+    /// The plain fit of the same window, or — the corrected grid being its
+    /// own — of the plain window of the same x_max nearest in log γ̇_max
+    /// (ties → the larger γ̇_max), or of the nearest x_max. NaN vectors
+    /// (failed windows) are skipped; `None` → the scan starts from the guess.
+    pub(crate) fn nearest(&self, obs: Observable, w: &Window) -> Option<Vec<f64>> {
+        let dist = |g: u64, x: u64| {
+            let (g, x) = (f64::from_bits(g), f64::from_bits(x));
+            ((x / w.x_max).ln().abs(), (g / w.gdot_max).ln().abs(), -g)
+        };
+        self.rows
+            .iter()
+            .filter(|(o, _, _, p)| o == obs.name() && p.iter().all(|v| v.is_finite()))
+            .min_by(|a, b| {
+                let (da, db) = (dist(a.1, a.2), dist(b.1, b.2));
+                da.0.total_cmp(&db.0)
+                    .then(da.1.total_cmp(&db.1))
+                    .then(da.2.total_cmp(&db.2))
+            })
+            .map(|r| r.3.clone())
+    }
 }
 
 /// The per-window table shared by `fits_plain` and `fits_corrected`.

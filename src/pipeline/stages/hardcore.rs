@@ -21,8 +21,10 @@
 
 use serde::{Deserialize, Serialize};
 
-use crate::analysis::hardcore::{self, HardcoreFit, HardcorePoint, HardcoreSettings, Outcome};
-use crate::pipeline::stages::{Context, Stage, StageError};
+use crate::analysis::hardcore::{self, HardcoreFit, HardcorePoint, HardcoreSettings};
+use crate::analysis::outcome::Outcome;
+use crate::pipeline::stages::columns::{Cols, count, status_cols};
+use crate::pipeline::stages::{Context, Stage, StageError, mu_err_source};
 use crate::store::{Table, TableError};
 
 /// `[hardcore]` in pipeline.toml; defaults are the paper's choices (I ≤ 10⁻²
@@ -108,57 +110,6 @@ impl Stage for Hardcore {
         points.set_meta("mu_err_source", mu_source);
         Ok(vec![fits, points])
     }
-}
-
-/// Where the averages' μ errors come from (the `mu_err_source` metadata
-/// of an import; our own averages use the block jackknife).
-pub(crate) fn mu_err_source(averages: &Table) -> String {
-    averages
-        .meta("mu_err_source")
-        .unwrap_or("block jackknife of the time series (keeps the p–σ correlation)")
-        .to_owned()
-}
-
-/// Column builder: keeps the stage code to one line per column.
-pub(crate) struct Cols(Result<Table, TableError>);
-
-impl Cols {
-    pub(crate) fn new(name: &str) -> Self {
-        Cols(Ok(Table::new(name)))
-    }
-    pub(crate) fn f(self, name: &str, unit: &str, desc: &str, v: Vec<f64>) -> Self {
-        Cols(self.0.and_then(|t| t.with_f64(name, unit, desc, v)))
-    }
-    pub(crate) fn u(self, name: &str, desc: &str, v: Vec<u64>) -> Self {
-        Cols(self.0.and_then(|t| t.with_u64(name, "", desc, v)))
-    }
-    pub(crate) fn s(self, name: &str, desc: &str, v: Vec<String>) -> Self {
-        Cols(self.0.and_then(|t| t.with_str(name, "", desc, v)))
-    }
-    pub(crate) fn b(self, name: &str, desc: &str, v: Vec<bool>) -> Self {
-        Cols(self.0.and_then(|t| t.with_bool(name, "", desc, v)))
-    }
-    pub(crate) fn done(self) -> Result<Table, TableError> {
-        self.0
-    }
-}
-
-/// `status` and `reason` columns of an outcome list.
-pub(crate) fn status_cols(c: Cols, outcomes: &[&Outcome]) -> Cols {
-    c.s(
-        "status",
-        "ok, empty (nothing to fit), failed (no trustworthy fit) or provisional",
-        outcomes.iter().map(|o| o.status().to_owned()).collect(),
-    )
-    .s(
-        "reason",
-        "why the status is not ok",
-        outcomes.iter().map(|o| o.reason().to_owned()).collect(),
-    )
-}
-
-fn count(v: usize) -> u64 {
-    v as u64
 }
 
 fn fits_table(fits: &[HardcoreFit]) -> Result<Table, TableError> {
@@ -310,41 +261,11 @@ fn points_table(pts: &[HardcorePoint]) -> Result<Table, TableError> {
 }
 
 #[cfg(test)]
-pub(crate) mod tests {
+mod tests {
     use super::*;
     use crate::pipeline::stages::DynStage;
+    use crate::pipeline::stages::test_support::{averages, run_stage};
     use std::collections::BTreeMap;
-    use std::path::Path;
-
-    /// Averages with one N: hard-core points along B_p = 0.01 (φ_J − φ)^{-4}
-    /// (exact values, 1 % error bars) unless `soft`.
-    pub(crate) fn averages(soft: bool) -> Table {
-        let mut cols: [Vec<f64>; 6] = Default::default();
-        for k in 0..12 {
-            let phi = 0.816 + 0.002 * f64::from(k);
-            for gdot in [1e-6, 2e-6] {
-                let d: f64 = 0.84335 - phi;
-                let mut p = 0.01 * d.powi(-4) * gdot * gdot;
-                if soft {
-                    p *= (gdot / 1e-6_f64).powf(-0.3);
-                }
-                let mu = 0.1 + 1.5 * d;
-                for (c, v) in cols
-                    .iter_mut()
-                    .zip([phi, gdot, p, 0.01 * p, mu * p, 0.01 * mu * p])
-                {
-                    c.push(v);
-                }
-            }
-        }
-        crate::pipeline::stages::test_support::averages_table(cols, 1024)
-    }
-
-    pub(crate) fn run_stage(st: &dyn DynStage, inputs: BTreeMap<String, &[Table]>) -> Vec<Table> {
-        let params = st.settings(None).expect("defaults");
-        let ctx = Context::new(st.name(), inputs, 1, Path::new("reports"));
-        st.run_dyn(&ctx, &params).expect("stage runs")
-    }
 
     #[test]
     fn hardcore_stage_writes_design_columns_and_points() {

@@ -19,8 +19,8 @@
 
 use serde::{Deserialize, Serialize};
 
-use super::fits_plain::{FitData, Settings as FitsSettings};
-use super::hardcore::Cols;
+use super::columns::Cols;
+use super::fits_plain::{FitData, PlainStarts, Settings as FitsSettings};
 use crate::analysis::average::Observable;
 use crate::analysis::fit::model::DataPoint;
 use crate::analysis::fit::row::{Estimate, FitRow};
@@ -64,7 +64,7 @@ impl Stage for Logcorr {
         let mut rows: Vec<(Variant, FitRow)> = Vec::new();
         for obs in Observable::ALL {
             let pts = DataPoint::from_averages(avgs, obs);
-            let lookup = |w: &Window| plain.get(obs, w);
+            let lookup = |w: &Window| plain.exact(obs, w);
             for v in Variant::ALL {
                 rows.extend(
                     scan_logcorr_mode(v, &pts, obs, &lookup, settings.iterate, &scan)
@@ -85,45 +85,6 @@ impl Stage for Logcorr {
             ));
         }
         Ok(vec![t])
-    }
-}
-
-/// The plain fits' parameter vectors (`phiJ, q, inv_znu, a0..a5`) by window,
-/// read from the `fits_plain` table by DESIGN column names.
-struct PlainStarts(Vec<(String, u64, u64, Vec<f64>)>);
-
-impl PlainStarts {
-    const COLUMNS: [&'static str; 9] = ["phiJ", "q", "inv_znu", "a0", "a1", "a2", "a3", "a4", "a5"];
-
-    fn read(t: &Table) -> Result<Self, TableError> {
-        let obs = t.str("observable")?;
-        let g = t.f64("gdot_max")?;
-        let x = t.f64("x_max")?;
-        let cols = Self::COLUMNS
-            .iter()
-            .map(|c| t.f64(c))
-            .collect::<Result<Vec<_>, _>>()?;
-        Ok(PlainStarts(
-            (0..t.n_rows())
-                .map(|i| {
-                    (
-                        obs[i].clone(),
-                        g[i].to_bits(),
-                        x[i].to_bits(),
-                        cols.iter().map(|c| c[i]).collect(),
-                    )
-                })
-                .collect(),
-        ))
-    }
-
-    fn get(&self, obs: Observable, w: &Window) -> Option<Vec<f64>> {
-        self.0
-            .iter()
-            .find(|(o, g, x, _)| {
-                o == obs.name() && *g == w.gdot_max.to_bits() && *x == w.x_max.to_bits()
-            })
-            .map(|(_, _, _, p)| p.clone())
     }
 }
 
@@ -238,7 +199,7 @@ fn table(rows: &[(Variant, FitRow)]) -> Result<Table, TableError> {
 mod tests {
     use super::*;
     use crate::pipeline::stages::fits_plain::FitsPlain;
-    use crate::pipeline::stages::hardcore::tests::{averages, run_stage};
+    use crate::pipeline::stages::test_support::{averages, run_stage};
     use std::collections::BTreeMap;
 
     #[test]

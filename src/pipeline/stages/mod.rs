@@ -63,6 +63,7 @@
 //!   `store verify` comparisons break. Parallel code runs on the rayon pool
 //!   the runner installs ([`Context::threads`] threads).
 
+pub mod columns;
 pub mod finite_size;
 pub mod fits_corrected;
 pub mod fits_plain;
@@ -204,6 +205,15 @@ impl<'a> Context<'a> {
             source,
         }
     }
+}
+
+/// Where the averages' μ errors come from (the `mu_err_source` metadata
+/// of an import; our own averages use the block jackknife).
+pub(crate) fn mu_err_source(averages: &Table) -> String {
+    averages
+        .meta("mu_err_source")
+        .unwrap_or("block jackknife of the time series (keeps the p–σ correlation)")
+        .to_owned()
 }
 
 /// Parses an averages table into rows.
@@ -349,7 +359,41 @@ pub fn registry() -> Vec<&'static dyn DynStage> {
 pub(crate) mod test_support {
     //! Fixtures shared by the stages' tests.
 
+    use std::collections::BTreeMap;
+    use std::path::Path;
+
+    use super::{Context, DynStage};
     use crate::store::Table;
+
+    /// Averages with one N: hard-core points along B_p = 0.01 (φ_J − φ)^{-4}
+    /// (exact values, 1 % error bars) unless `soft`.
+    pub(crate) fn averages(soft: bool) -> Table {
+        let mut cols: [Vec<f64>; 6] = Default::default();
+        for k in 0..12 {
+            let phi = 0.816 + 0.002 * f64::from(k);
+            for gdot in [1e-6, 2e-6] {
+                let d: f64 = 0.84335 - phi;
+                let mut p = 0.01 * d.powi(-4) * gdot * gdot;
+                if soft {
+                    p *= (gdot / 1e-6_f64).powf(-0.3);
+                }
+                let mu = 0.1 + 1.5 * d;
+                for (c, v) in cols
+                    .iter_mut()
+                    .zip([phi, gdot, p, 0.01 * p, mu * p, 0.01 * mu * p])
+                {
+                    c.push(v);
+                }
+            }
+        }
+        averages_table(cols, 1024)
+    }
+
+    pub(crate) fn run_stage(st: &dyn DynStage, inputs: BTreeMap<String, &[Table]>) -> Vec<Table> {
+        let params = st.settings(None).expect("defaults");
+        let ctx = Context::new(st.name(), inputs, 1, Path::new("reports"));
+        st.run_dyn(&ctx, &params).expect("stage runs")
+    }
 
     /// An averages table (the DESIGN columns `phi,gdot,N,p,p_err,sigma,
     /// sigma_err`) from its six float columns, all at one N.

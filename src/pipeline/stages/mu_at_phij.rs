@@ -12,7 +12,7 @@
 
 use serde::{Deserialize, Serialize};
 
-use super::hardcore::{Cols, status_cols};
+use super::columns::{Cols, status_cols};
 use crate::analysis::mu_at_phij::{self, MuAtPhiJ, MuAtPhiJSettings};
 use crate::pipeline::stages::{Context, Stage, StageError};
 use crate::store::{Table, TableError};
@@ -72,7 +72,7 @@ impl Stage for MuAtPhiJStage {
         let phi_j = fitted_phi_j(ctx.table("hardcore")?).map_err(|e| ctx.table_error(e))?;
         let r = mu_at_phij::analyse(&avgs, &s.to_analysis(), phi_j)
             .map_err(|e| ctx.fail(e.to_string()))?;
-        let mu_source = super::hardcore::mu_err_source(ctx.table("averages")?);
+        let mu_source = super::mu_err_source(ctx.table("averages")?);
         let mut main = row_table(&r).map_err(|e| ctx.table_error(e))?;
         main.set_meta("mu_err_source", mu_source.clone());
         if !r.outcome.is_ok() {
@@ -156,7 +156,7 @@ fn row_table(r: &MuAtPhiJ) -> Result<Table, TableError> {
 mod tests {
     use super::*;
     use crate::pipeline::stages::hardcore::Hardcore;
-    use crate::pipeline::stages::hardcore::tests::{averages, run_stage};
+    use crate::pipeline::stages::test_support::{averages, run_stage};
     use std::collections::BTreeMap;
 
     #[test]

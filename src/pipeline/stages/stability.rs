@@ -35,7 +35,7 @@
 
 use serde::{Deserialize, Serialize};
 
-use super::hardcore::Cols;
+use super::columns::{Cols, count};
 use crate::analysis::average::Observable;
 use crate::analysis::fit::audit::{AuditPoint, AuditSettings, StabilityRow, audit_points};
 use crate::analysis::fit::row::Estimate;
@@ -199,10 +199,6 @@ fn read_points(
         });
     }
     Ok(out)
-}
-
-fn count(v: usize) -> u64 {
-    v as u64
 }
 
 fn table(rows: &[StabilityRow]) -> Result<Table, TableError> {

@@ -26,10 +26,10 @@
 
 use serde::{Deserialize, Serialize};
 
-use super::hardcore::{Cols, status_cols};
+use super::columns::{Cols, status_cols};
 use crate::analysis::average::Observable;
 use crate::analysis::fit::row::Estimate;
-use crate::analysis::hardcore::Outcome;
+use crate::analysis::outcome::Outcome;
 use crate::analysis::table1::{self, Param, Table1Row, Table1Settings, WindowFit};
 use crate::pipeline::stages::{Context, Stage, StageError};
 use crate::store::{Table, TableError};
@@ -338,8 +338,8 @@ mod tests {
     use super::*;
     use crate::pipeline::stages::DynStage;
     use crate::pipeline::stages::hardcore::Hardcore;
-    use crate::pipeline::stages::hardcore::tests::{averages, run_stage};
     use crate::pipeline::stages::mu_at_phij::MuAtPhiJStage;
+    use crate::pipeline::stages::test_support::{averages, run_stage};
     use std::collections::BTreeMap;
 
     fn corrected(stable_phij: f64) -> Table {

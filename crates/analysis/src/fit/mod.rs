@@ -9,6 +9,7 @@
 //!   corrected form.
 //! - [`row`]: the per-window result rows with derived β, y, ων.
 //! - [`audit`]: stability of each parameter as the window shrinks.
+//! - [`small`]: the few-parameter fits of the hard-core and μ(γ̇) analyses.
 
 pub mod audit;
 pub mod lm;
@@ -16,3 +17,4 @@ pub mod model;
 pub mod row;
 pub mod scan;
 pub mod select;
+pub mod small;
