@@ -12,7 +12,7 @@ use jamming::pipeline::{Options, Runner, Silent};
 use jamming::store::Store;
 
 use super::Global;
-use super::run::{load, threads};
+use super::common::{load, threads};
 
 #[derive(Debug, clap::Args)]
 pub struct Args {

@@ -17,7 +17,7 @@ pub struct Args {
 
 pub fn run(global: &Global, args: Args) -> anyhow::Result<()> {
     let store = Store::open(&global.store);
-    let imp = pipeline::import_csv(&store, &args.csv).map_err(super::run::classify)?;
+    let imp = pipeline::import_csv(&store, &args.csv).map_err(super::common::classify)?;
     if imp.new {
         outln!(
             "imported {} rows from {}: key {}",

@@ -34,14 +34,17 @@ pub fn out_line(args: std::fmt::Arguments<'_>) {
 }
 
 pub mod bench;
+pub mod common;
 pub mod exec;
 pub mod forecast;
 pub mod import;
 pub mod init;
+pub mod plan;
 pub mod presets;
 pub mod report;
 pub mod run;
 pub mod sim;
+pub mod slurm;
 pub mod slurm_dry;
 pub mod status;
 pub mod store;

@@ -58,7 +58,7 @@ pub fn run(_global: &Global, args: Args) -> anyhow::Result<()> {
     let names = config::presets(&root);
     let mut rows = Vec::new();
     for name in &names {
-        let c = super::run::load(&args.config, Some(name))?;
+        let c = super::common::load(&args.config, Some(name))?;
         let runs: usize = c.chains.iter().map(|ch| ch.runs.len()).sum();
         let ps: f64 = c
             .chains
@@ -131,7 +131,7 @@ pub fn run(_global: &Global, args: Args) -> anyhow::Result<()> {
     outln!(
         "{default}Core-hours at [cost] of {} ({:.2e} particle-steps/core-s); `run --preset NAME --dry-run` prices with bench.json",
         args.config.display(),
-        super::run::load(&args.config, names.first().map(String::as_str))?
+        super::common::load(&args.config, names.first().map(String::as_str))?
             .cost
             .particle_steps_per_core_second
     );

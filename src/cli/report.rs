@@ -7,7 +7,7 @@ use jamming::report::verdict::Verdict;
 use jamming::store::Store;
 
 use super::Global;
-use super::run::{classify, load, threads};
+use super::common::{classify, load, threads};
 
 #[derive(Debug, clap::Args)]
 pub struct Args {
@@ -29,25 +29,11 @@ pub fn run(global: &Global, args: Args) -> anyhow::Result<()> {
     let plan = Runner::new(&store, &config, opts, &Silent)
         .plan()
         .map_err(classify)?;
-    let (written, verdicts) = write(&store, &plan, &config, &global.reports)?;
+    let (written, verdicts) = jamming::report::write(&store, &plan, &config, &global.reports)?;
     outln!("report: {} files in {}", written, global.reports.display());
     print_verdicts(&verdicts);
     outln!("open {}", global.reports.join("index.html").display());
     Ok(())
-}
-
-/// Reads the campaign's finished outputs and writes every report file;
-/// `jamming run` calls this after its last stage. Returns the file count
-/// and the report banner's verdicts, for the terminal.
-pub fn write(
-    store: &Store,
-    plan: &jamming::pipeline::Plan,
-    config: &jamming::pipeline::config::Config,
-    reports: &std::path::Path,
-) -> anyhow::Result<(usize, Vec<Verdict>)> {
-    let input = jamming::report::load::from_store(store, plan, config)?;
-    let verdicts = jamming::report::verdict::verdicts(&input);
-    Ok((jamming::report::write_all(&input, reports)?.len(), verdicts))
 }
 
 /// The banner's verdicts, one line each, as the report shows them.

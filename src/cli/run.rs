@@ -7,13 +7,13 @@ use std::sync::Mutex;
 use anyhow::Context as _;
 use indicatif::{MultiProgress, ProgressBar, ProgressStyle};
 
-use jamming::error::BadInput;
-use jamming::pipeline::config::Config;
 use jamming::pipeline::executor::{Executor, Local};
-use jamming::pipeline::{Observer, Options, PipelineError, Plan, Runner, Status};
+use jamming::pipeline::{Observer, Options, Runner};
 use jamming::store::Store;
 
 use super::Global;
+use super::common::{classify, load, threads};
+use super::plan::{plan_json, print_explain, print_plan};
 
 /// Where `jamming run` runs the campaign.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, clap::ValueEnum)]
@@ -59,143 +59,7 @@ pub struct Args {
     #[arg(long, requires = "dry_run")]
     pub forecast: bool,
     #[command(flatten)]
-    pub slurm: super::exec::SlurmArgs,
-}
-
-/// Threads: `--threads`, else all cores.
-pub fn threads(global: &Global) -> usize {
-    global
-        .threads
-        .unwrap_or_else(|| std::thread::available_parallelism().map_or(1, std::num::NonZero::get))
-}
-
-/// Loads a config, marking every failure as bad input (exit 2).
-pub fn load(path: &std::path::Path, preset: Option<&str>) -> anyhow::Result<Config> {
-    Config::load(path, preset).map_err(|e| anyhow::Error::new(BadInput::wrap(e)))
-}
-
-/// Marks CSV errors as bad input; everything else stays exit 1.
-pub fn classify(e: PipelineError) -> anyhow::Error {
-    match e {
-        PipelineError::Csv(c) => anyhow::Error::new(BadInput::wrap(c)),
-        other => anyhow::Error::new(other),
-    }
-}
-
-/// Prints the plan: counts per stage and status, stale runs by name.
-pub fn print_plan(plan: &Plan) {
-    let counts = plan.counts();
-    let mut stages: Vec<String> = Vec::new();
-    for i in &plan.items {
-        if !stages.contains(&i.stage) {
-            stages.push(i.stage.clone());
-        }
-    }
-    outln!(
-        "{:<16} {:>7} {:>7} {:>7} {:>8}",
-        "stage",
-        "cached",
-        "stale",
-        "to run",
-        "pending"
-    );
-    for s in &stages {
-        let c = |st: Status| counts.get(&(s.clone(), st)).copied().unwrap_or(0);
-        outln!(
-            "{:<16} {:>7} {:>7} {:>7} {:>8}",
-            s,
-            c(Status::Cached),
-            c(Status::Stale),
-            c(Status::ToRun),
-            c(Status::Pending)
-        );
-    }
-    let stale: Vec<_> = plan
-        .items
-        .iter()
-        .filter(|i| i.status == Status::Stale)
-        .collect();
-    if !stale.is_empty() {
-        outln!(
-            "stale by code: {} cached outputs were made by other source; they are kept, not rerun \
-             (bump the stage's version or delete them to recompute; `jamming status` lists them)",
-            stale.len()
-        );
-        for i in stale.iter().take(3) {
-            outln!(
-                "  e.g. {} {} {}",
-                i.stage,
-                i.label,
-                i.key.as_deref().unwrap_or("")
-            );
-        }
-    }
-    let ps = plan.particle_steps_to_run();
-    outln!(
-        "to simulate: {:.3e} particle-steps ≈ {:.3} core-hours at {:.2e} particle-steps/core-s",
-        ps as f64,
-        plan.core_hours_to_run(),
-        plan.throughput
-    );
-}
-
-/// `--explain`: every stage run that is not cached, with its reason;
-/// cached runs as one count.
-pub fn print_explain(plan: &Plan) {
-    let cached = plan
-        .items
-        .iter()
-        .filter(|i| i.status == Status::Cached)
-        .count();
-    outln!("explain: {cached} cached stage runs reused; the others:");
-    for i in plan.items.iter().filter(|i| i.status != Status::Cached) {
-        let label = if i.label.is_empty() { "-" } else { &i.label };
-        outln!(
-            "  {:<8} {:<16} {:<44} {}",
-            i.status.name(),
-            i.stage,
-            label,
-            i.reason
-        );
-    }
-}
-
-/// One stage run of the plan as JSON.
-fn item_json(i: &jamming::pipeline::PlanItem) -> serde_json::Value {
-    serde_json::json!({
-        "unit": i.unit,
-        "stage": i.stage,
-        "label": i.label,
-        "key": i.key,
-        "status": i.status.name(),
-        "reason": i.reason.word(),
-        "why": i.reason.to_string(),
-        "detail": i.reason,
-        "particle_steps": i.particle_steps,
-    })
-}
-
-/// The plan as one JSON object: what `--dry-run --json` and `status --json`
-/// print.
-pub fn plan_json(plan: &Plan, config: &Config, store: &Store, basis: &str) -> serde_json::Value {
-    let mut counts = serde_json::Map::new();
-    for ((stage, status), n) in plan.counts() {
-        let e = counts.entry(stage).or_insert_with(
-            || serde_json::json!({"cached": 0, "stale": 0, "to_run": 0, "pending": 0}),
-        );
-        e[status.name().replace(' ', "_")] = serde_json::json!(n);
-    }
-    serde_json::json!({
-        "config": config.path.display().to_string(),
-        "preset": config.preset,
-        "store": store.root().display().to_string(),
-        "counts": counts,
-        "particle_steps_to_run": plan.particle_steps_to_run(),
-        "core_hours_to_run": plan.core_hours_to_run(),
-        "particle_steps_per_core_second": plan.throughput,
-        "throughput_basis": basis,
-        "items": plan.items.iter().map(item_json).collect::<Vec<_>>(),
-    })
+    pub slurm: super::slurm::SlurmArgs,
 }
 
 struct Bars {
@@ -275,7 +139,15 @@ pub fn run(global: &Global, args: Args) -> anyhow::Result<()> {
     }
     if args.dry_run {
         if args.executor == ExecutorKind::Slurm {
-            return super::slurm_dry::run(global, &args, &config, &planner, &plan);
+            return super::slurm_dry::run(
+                global,
+                &args.slurm,
+                args.show_scripts,
+                args.json,
+                &config,
+                &planner,
+                &plan,
+            );
         }
         outln!("throughput: {}", planner.throughput_basis().1);
         if args.forecast {
@@ -284,11 +156,11 @@ pub fn run(global: &Global, args: Args) -> anyhow::Result<()> {
         return Ok(());
     }
     if args.executor == ExecutorKind::Slurm {
-        // Submits and returns (or waits with --wait); see cli/exec.rs.
+        // Submits and returns (or waits with --wait); see cli/slurm.rs.
         let runner = Runner::new(&store, &config, opts, &silent).explaining(&plan);
-        return super::exec::run_slurm(global, &args.slurm, &config, &runner, &plan);
+        return super::slurm::run_slurm(global, &args.slurm, &config, &runner, &plan);
     }
-    let executor: Box<dyn Executor> = Box::new(Local);
+    let executor = Local;
     let log_start = store.read_log().map(|l| l.len()).unwrap_or(0);
     let multi = if args.quiet {
         MultiProgress::with_draw_target(indicatif::ProgressDrawTarget::hidden())
@@ -318,7 +190,7 @@ pub fn run(global: &Global, args: Args) -> anyhow::Result<()> {
     let done = Runner::new(&store, &config, runner.opts.clone(), &silent)
         .plan()
         .map_err(classify)?;
-    let (files, verdicts) = super::report::write(&store, &done, &config, &global.reports)?;
+    let (files, verdicts) = jamming::report::write(&store, &done, &config, &global.reports)?;
     if args.quiet {
         return Ok(());
     }

@@ -12,7 +12,7 @@ use jamming::pipeline::executor::slurm::{self, MAX_ARRAY_TASKS, SlurmApi as _, S
 use jamming::pipeline::{Plan, Runner, Status};
 
 use super::Global;
-use super::run::Args;
+use super::slurm::SlurmArgs;
 
 /// Resident memory of one `jamming exec` beyond its particles: the program,
 /// the thread pool, the store's buffers (measured RSS of a small run ≈ 20
@@ -117,15 +117,20 @@ fn serial_share(store: &jamming::store::Store) -> Option<(f64, u64)> {
     (s.is_finite() && (0.0..=1.0).contains(&s)).then_some((s, n))
 }
 
+/// `jamming run --executor slurm --dry-run`: the jobs, their sizes, wall
+/// times and the critical path (`show_scripts`: and their sbatch scripts;
+/// `json`: as one JSON object).
 pub fn run(
     global: &Global,
-    args: &Args,
+    slurm_args: &SlurmArgs,
+    show_scripts: bool,
+    json: bool,
     config: &Config,
     planner: &Runner<'_>,
     plan: &Plan,
 ) -> anyhow::Result<()> {
-    let settings = super::exec::settings(config, &args.slurm)?;
-    let campaign = super::exec::Campaign::of(global, config)?;
+    let settings = super::slurm::settings(config, slurm_args)?;
+    let campaign = super::slurm::Campaign::of(global, config)?;
     let ctx = campaign.context(settings.clone())?;
     let options = settings.sbatch_options();
     let identity = campaign.identity();
@@ -296,7 +301,7 @@ pub fn run(
             .iter()
             .map(|t| t.iter().map(|u| u.target.clone()).collect())
             .collect();
-        if args.show_scripts {
+        if show_scripts {
             scripts.push(script::render(&script::JobScript {
                 name: &name,
                 comment: &slurm::decide::comment("sim", &ids),
@@ -329,7 +334,7 @@ pub fn run(
                 format!("afterok:{}", after.join(":"))
             }
         ));
-        if args.show_scripts {
+        if show_scripts {
             let tasks = vec![vec![a.target.clone()]];
             // The array job ids are known only after sbatch: the script
             // shows the arrays' names in their place.
@@ -397,7 +402,7 @@ pub fn run(
     for sc in &scripts {
         text.push(format!("---- sbatch script ----\n{sc}"));
     }
-    if args.json {
+    if json {
         outln!(
             "{}",
             serde_json::to_string_pretty(&serde_json::json!({

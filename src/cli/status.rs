@@ -44,7 +44,7 @@ pub fn run(global: &Global, args: Args) -> anyhow::Result<()> {
         }
     };
     let config = match &path {
-        Some(p) => Some(super::run::load(p, args.preset.as_deref())?),
+        Some(p) => Some(super::common::load(p, args.preset.as_deref())?),
         None if args.preset.is_some() => anyhow::bail!(
             "--preset needs a campaign file: no {DEFAULT_CONFIG} here (give --config)"
         ),
@@ -58,7 +58,7 @@ pub fn run(global: &Global, args: Args) -> anyhow::Result<()> {
         Some(c) => Some(
             Runner::new(&store, c, opts, &Silent)
                 .plan()
-                .map_err(super::run::classify)?,
+                .map_err(super::common::classify)?,
         ),
         None => None,
     };
@@ -97,7 +97,7 @@ pub fn run(global: &Global, args: Args) -> anyhow::Result<()> {
                 )
                 .throughput_basis()
                 .1;
-                super::run::plan_json(p, c, &store, &basis)
+                super::plan::plan_json(p, c, &store, &basis)
             }
             _ => serde_json::Value::Null,
         };
@@ -127,9 +127,9 @@ pub fn run(global: &Global, args: Args) -> anyhow::Result<()> {
     match (&config, &plan) {
         (Some(c), Some(p)) => {
             outln!("plan of {} (preset `{}`):", c.path.display(), c.preset);
-            super::run::print_plan(p);
+            super::plan::print_plan(p);
             if args.explain {
-                super::run::print_explain(p);
+                super::plan::print_explain(p);
             }
         }
         _ => outln!("no {DEFAULT_CONFIG} here (give --config for the plan): the store alone"),
@@ -157,7 +157,7 @@ pub fn run(global: &Global, args: Args) -> anyhow::Result<()> {
     }
     // Queued / running / done / failed per unit, when jobs were submitted.
     if let (Some(c), Some(p)) = (&config, &plan) {
-        super::exec::print_status(global, c, p)?;
+        super::slurm::print_status(global, c, p)?;
     }
     Ok(())
 }

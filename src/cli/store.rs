@@ -103,14 +103,14 @@ pub fn run(global: &Global, cmd: Command) -> anyhow::Result<()> {
             };
             let mut live: BTreeSet<String> = BTreeSet::new();
             for p in &presets {
-                let config = super::run::load(&config, p.as_deref())?;
+                let config = super::common::load(&config, p.as_deref())?;
                 let opts = Options {
                     threads: 1,
                     reports: global.reports.clone(),
                 };
                 let plan = Runner::new(&store, &config, opts, &Silent)
                     .plan()
-                    .map_err(super::run::classify)?;
+                    .map_err(super::common::classify)?;
                 live.extend(plan.items.iter().filter_map(|i| i.key.clone()));
             }
             let kept_for = match &only_preset {

@@ -124,3 +124,22 @@ pub fn write_all(input: &ReportInput, dir: &Path) -> Result<Vec<PathBuf>, Report
     }
     Ok(written)
 }
+
+/// Reads the campaign's finished outputs (through `plan`, as the store has
+/// them) and writes every report file into `reports`; what `jamming report`
+/// does and `jamming run` does after its last stage. Returns the file count
+/// and the report banner's verdicts, for the terminal.
+///
+/// # Errors
+/// A stored output that cannot be read, a figure that cannot be drawn, a
+/// file that cannot be written.
+pub fn write(
+    store: &crate::store::Store,
+    plan: &crate::pipeline::Plan,
+    config: &crate::pipeline::config::Config,
+    reports: &Path,
+) -> Result<(usize, Vec<verdict::Verdict>), ReportError> {
+    let input = load::from_store(store, plan, config)?;
+    let verdicts = verdict::verdicts(&input);
+    Ok((write_all(&input, reports)?.len(), verdicts))
+}

@@ -1,0 +1,122 @@
+//! A plan on the terminal and as JSON: what `jamming run` prints before it
+//! runs and `jamming status` prints instead of running.
+
+use jamming::pipeline::config::Config;
+use jamming::pipeline::{Plan, PlanItem, Status};
+use jamming::store::Store;
+
+/// Prints the plan: counts per stage and status, stale runs by name.
+pub fn print_plan(plan: &Plan) {
+    let counts = plan.counts();
+    let mut stages: Vec<String> = Vec::new();
+    for i in &plan.items {
+        if !stages.contains(&i.stage) {
+            stages.push(i.stage.clone());
+        }
+    }
+    outln!(
+        "{:<16} {:>7} {:>7} {:>7} {:>8}",
+        "stage",
+        "cached",
+        "stale",
+        "to run",
+        "pending"
+    );
+    for s in &stages {
+        let c = |st: Status| counts.get(&(s.clone(), st)).copied().unwrap_or(0);
+        outln!(
+            "{:<16} {:>7} {:>7} {:>7} {:>8}",
+            s,
+            c(Status::Cached),
+            c(Status::Stale),
+            c(Status::ToRun),
+            c(Status::Pending)
+        );
+    }
+    let stale: Vec<_> = plan
+        .items
+        .iter()
+        .filter(|i| i.status == Status::Stale)
+        .collect();
+    if !stale.is_empty() {
+        outln!(
+            "stale by code: {} cached outputs were made by other source; they are kept, not rerun \
+             (bump the stage's version or delete them to recompute; `jamming status` lists them)",
+            stale.len()
+        );
+        for i in stale.iter().take(3) {
+            outln!(
+                "  e.g. {} {} {}",
+                i.stage,
+                i.label,
+                i.key.as_deref().unwrap_or("")
+            );
+        }
+    }
+    let ps = plan.particle_steps_to_run();
+    outln!(
+        "to simulate: {:.3e} particle-steps ≈ {:.3} core-hours at {:.2e} particle-steps/core-s",
+        ps as f64,
+        plan.core_hours_to_run(),
+        plan.throughput
+    );
+}
+
+/// `--explain`: every stage run that is not cached, with its reason;
+/// cached runs as one count.
+pub fn print_explain(plan: &Plan) {
+    let cached = plan
+        .items
+        .iter()
+        .filter(|i| i.status == Status::Cached)
+        .count();
+    outln!("explain: {cached} cached stage runs reused; the others:");
+    for i in plan.items.iter().filter(|i| i.status != Status::Cached) {
+        let label = if i.label.is_empty() { "-" } else { &i.label };
+        outln!(
+            "  {:<8} {:<16} {:<44} {}",
+            i.status.name(),
+            i.stage,
+            label,
+            i.reason
+        );
+    }
+}
+
+/// One stage run of the plan as JSON.
+fn item_json(i: &PlanItem) -> serde_json::Value {
+    serde_json::json!({
+        "unit": i.unit,
+        "stage": i.stage,
+        "label": i.label,
+        "key": i.key,
+        "status": i.status.name(),
+        "reason": i.reason.word(),
+        "why": i.reason.to_string(),
+        "detail": i.reason,
+        "particle_steps": i.particle_steps,
+    })
+}
+
+/// The plan as one JSON object: what `--dry-run --json` and `status --json`
+/// print.
+pub fn plan_json(plan: &Plan, config: &Config, store: &Store, basis: &str) -> serde_json::Value {
+    let mut counts = serde_json::Map::new();
+    for ((stage, status), n) in plan.counts() {
+        let e = counts.entry(stage).or_insert_with(
+            || serde_json::json!({"cached": 0, "stale": 0, "to_run": 0, "pending": 0}),
+        );
+        e[status.name().replace(' ', "_")] = serde_json::json!(n);
+    }
+    serde_json::json!({
+        "config": config.path.display().to_string(),
+        "preset": config.preset,
+        "store": store.root().display().to_string(),
+        "counts": counts,
+        "particle_steps_to_run": plan.particle_steps_to_run(),
+        "core_hours_to_run": plan.core_hours_to_run(),
+        "particle_steps_per_core_second": plan.throughput,
+        "throughput_basis": basis,
+        "items": plan.items.iter().map(item_json).collect::<Vec<_>>(),
+    })
+}
