@@ -86,7 +86,7 @@ pub fn print_explain(plan: &Plan) {
 /// One stage run of the plan as JSON.
 fn item_json(i: &PlanItem) -> serde_json::Value {
     serde_json::json!({
-        "unit": i.unit,
+        "unit": i.unit.name(),
         "stage": i.stage,
         "label": i.label,
         "key": i.key,

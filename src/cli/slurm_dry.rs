@@ -166,7 +166,7 @@ pub fn run(
             .items
             .iter()
             .filter(|i| {
-                i.unit == id
+                i.unit.name() == id
                     && i.stage == "simulate"
                     && matches!(i.status, Status::ToRun | Status::Pending)
             })
@@ -181,8 +181,8 @@ pub fn run(
                 c.samples += r.strain / config.campaign.sample_every;
             }
         }
-        if let Some(u) = plan.units.iter().find(|u| **u == id) {
-            cost.insert(u.as_str(), c);
+        if let Some(u) = plan.units.iter().find(|u| u.name() == id) {
+            cost.insert(u.name(), c);
         }
     }
     let cpus = f64::from(settings.cpus_per_task.unwrap_or(1));

@@ -20,6 +20,7 @@ pub mod executor;
 pub mod interrupt;
 pub mod source;
 pub mod stages;
+pub mod unit;
 
 use std::collections::BTreeMap;
 use std::path::PathBuf;
@@ -29,6 +30,7 @@ use std::time::Instant;
 use config::{Chain, Config};
 use stages::simulate::ChainOut;
 use stages::{Context, DynStage, StageError, averages, import, simulate, trim};
+pub use unit::Unit;
 
 use crate::store::{
     Health, InputHash, InputRef, KeyError, Params, ProgramId, RunRecord, Store, StoreError, Table,
@@ -115,8 +117,8 @@ impl Status {
 /// One stage run of the plan.
 #[derive(Debug, Clone)]
 pub struct PlanItem {
-    /// Unit it belongs to (a chain id, `import`, `analysis`).
-    pub unit: String,
+    /// Unit it belongs to.
+    pub unit: Unit,
     /// Stage.
     pub stage: String,
     /// Human label.
@@ -290,8 +292,8 @@ pub fn program_for(program: &ProgramId, stage: &str) -> ProgramId {
 pub struct Plan {
     /// Every stage run, in execution order per unit.
     pub items: Vec<PlanItem>,
-    /// The execution units: chain ids, then `import` or nothing, then `analysis`.
-    pub units: Vec<String>,
+    /// The execution units: chains, then the import or nothing, then the analysis.
+    pub units: Vec<Unit>,
     /// Particle-steps per core-second used for cost estimates.
     pub throughput: f64,
 }
@@ -625,7 +627,7 @@ impl<'a> Runner<'a> {
         };
         let mut trims: Vec<Option<InputRef>> = Vec::new();
         for ch in &self.config.chains {
-            let unit = ch.id();
+            let unit = Unit::Chain(ch.id());
             plan.units.push(unit.clone());
             let mut prev: Option<InputRef> = None;
             let mut known = true;
@@ -677,12 +679,12 @@ impl<'a> Runner<'a> {
             }
         }
         let source = if let Some(csv) = &self.config.source {
-            plan.units.push(import::NAME.into());
+            plan.units.push(Unit::Import);
             let rows = crate::store::csv::read_averages(csv)?;
             let (k, _) = import_key(&rows)?;
             let status = self.status_of(import::NAME, &k)?;
             plan.items.push(PlanItem {
-                unit: import::NAME.into(),
+                unit: Unit::Import,
                 stage: import::NAME.into(),
                 label: csv.display().to_string(),
                 key: Some(k.clone()),
@@ -707,7 +709,7 @@ impl<'a> Runner<'a> {
                     let k = node_key(averages::NAME, &node)?;
                     let status = self.status_of(averages::NAME, &k)?;
                     plan.items.push(PlanItem {
-                        unit: "analysis".into(),
+                        unit: Unit::Analysis,
                         stage: averages::NAME.into(),
                         label: format!("{} runs", node.inputs.len()),
                         key: Some(k.clone()),
@@ -727,7 +729,7 @@ impl<'a> Runner<'a> {
                 }
                 None => {
                     plan.items.push(PlanItem {
-                        unit: "analysis".into(),
+                        unit: Unit::Analysis,
                         stage: averages::NAME.into(),
                         label: String::new(),
                         key: None,
@@ -741,7 +743,7 @@ impl<'a> Runner<'a> {
                 }
             }
         };
-        plan.units.push("analysis".into());
+        plan.units.push(Unit::Analysis);
         // Finished upstream stages: name → (key, output hash).
         let mut done: BTreeMap<String, (String, String)> = BTreeMap::new();
         if let Some(kh) = source {
@@ -749,7 +751,7 @@ impl<'a> Runner<'a> {
         }
         for (st, params) in self.config.stages() {
             let mut item = PlanItem {
-                unit: "analysis".into(),
+                unit: Unit::Analysis,
                 stage: st.name().into(),
                 label: String::new(),
                 key: None,
@@ -1121,7 +1123,9 @@ impl<'a> Runner<'a> {
                     reason: e.to_string(),
                 })?;
             pool.install(|| self.run_chain(ch, self.opts.threads.max(1)))?;
-        } else if unit == "analysis" || (unit == import::NAME && self.config.source.is_some()) {
+        } else if unit == Unit::Analysis.name()
+            || (unit == Unit::Import.name() && self.config.source.is_some())
+        {
             self.run_analysis(None)?;
         } else {
             return Err(PipelineError::UnknownUnit(unit.to_string()));

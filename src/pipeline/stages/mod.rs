@@ -457,6 +457,40 @@ mod tests {
         )
     }
 
+    /// The runner executes the registry in its order, feeding each stage
+    /// the outputs of those before it: every input must be `averages` or an
+    /// earlier stage, and names (store directories) must be unique. The
+    /// order itself is pinned, since reports and the plan list stages in it.
+    #[test]
+    fn registry_is_in_dag_order() {
+        let reg = registry();
+        let names: Vec<&str> = reg.iter().map(|s| s.name()).collect();
+        assert_eq!(
+            names,
+            [
+                "hardcore",
+                "mu_at_phiJ",
+                "finite_size",
+                "fits_plain",
+                "logcorr",
+                "fits_corrected",
+                "stability",
+                "table1"
+            ]
+        );
+        for (i, st) in reg.iter().enumerate() {
+            assert!(!names[..i].contains(&st.name()), "{} twice", st.name());
+            assert!(!st.inputs().is_empty(), "{} reads nothing", st.name());
+            for input in st.inputs() {
+                assert!(
+                    *input == averages::NAME || names[..i].contains(input),
+                    "{} reads `{input}`, which does not run before it",
+                    st.name()
+                );
+            }
+        }
+    }
+
     #[test]
     fn settings_defaults_explicit_defaults_and_errors() {
         let st: &dyn DynStage = &ToyStage;

@@ -97,7 +97,7 @@ pub fn absolute(p: &Path) -> Result<PathBuf, SlurmError> {
 
 /// The unit the analysis job runs (averages, or the import, and every
 /// registry stage), as [`crate::pipeline::Runner::run_unit`] names it.
-pub const ANALYSIS_UNIT: &str = "analysis";
+pub const ANALYSIS_UNIT: &str = crate::pipeline::unit::ANALYSIS;
 
 /// The cluster view of a plan: one unit per chain plus the analysis; a unit
 /// is done when every stage run of it is in the store (cached or stale by
@@ -109,7 +109,7 @@ pub fn work_from_plan(plan: &Plan, identity: &[&str]) -> Work {
     let done_of = |unit: Option<&str>| {
         plan.items
             .iter()
-            .filter(|i| unit.is_none_or(|u| i.unit == u))
+            .filter(|i| unit.is_none_or(|u| i.unit.name() == u))
             .all(|i| matches!(i.status, Status::Cached | Status::Stale))
     };
     let id_of = |unit: &str| {
@@ -120,8 +120,9 @@ pub fn work_from_plan(plan: &Plan, identity: &[&str]) -> Work {
     let chains = plan
         .units
         .iter()
-        .filter(|u| {
-            u.as_str() != ANALYSIS_UNIT && u.as_str() != crate::pipeline::stages::import::NAME
+        .filter_map(|u| match u {
+            crate::pipeline::Unit::Chain(c) => Some(c),
+            crate::pipeline::Unit::Import | crate::pipeline::Unit::Analysis => None,
         })
         .map(|u| Unit {
             target: u.clone(),
@@ -323,8 +324,13 @@ mod tests {
     #[test]
     fn plan_units_become_work_done_only_when_every_item_is_stored() {
         use crate::pipeline::PlanItem;
+        let unit_of = |u: &str| match u {
+            "import" => crate::pipeline::Unit::Import,
+            "analysis" => crate::pipeline::Unit::Analysis,
+            chain => crate::pipeline::Unit::Chain(chain.into()),
+        };
         let item = |unit: &str, status| PlanItem {
-            unit: unit.into(),
+            unit: unit_of(unit),
             stage: "s".into(),
             label: String::new(),
             key: None,
@@ -343,12 +349,10 @@ mod tests {
                 item("import", Status::Cached),
                 item("analysis", Status::Cached),
             ],
-            units: vec![
-                "chain/a".into(),
-                "chain/b".into(),
-                "import".into(),
-                "analysis".into(),
-            ],
+            units: ["chain/a", "chain/b", "import", "analysis"]
+                .into_iter()
+                .map(unit_of)
+                .collect(),
             throughput: 1.0,
         };
         let w = work_from_plan(&plan, &["store", "cfg"]);
