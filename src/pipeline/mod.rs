@@ -400,14 +400,7 @@ impl Node {
 /// The key of a stage run: the one place a key is computed. `label` names
 /// the run in the error.
 pub fn node_key(label: &str, node: &Node) -> Result<String, PipelineError> {
-    let ih: Vec<InputHash> = node
-        .inputs
-        .iter()
-        .map(|i| InputHash {
-            role: i.role.clone(),
-            content_hash: i.content_hash.clone(),
-        })
-        .collect();
+    let ih: Vec<InputHash> = node.inputs.iter().map(InputHash::from).collect();
     key::key(node.stage, node.version, &node.params, &ih).map_err(|source| PipelineError::Key {
         label: label.to_string(),
         source,

@@ -1152,14 +1152,7 @@ impl Store {
                     prov.stage, prov.key, e.stage, e.key
                 ));
             }
-            let inputs: Vec<InputHash> = prov
-                .inputs
-                .iter()
-                .map(|i| InputHash {
-                    role: i.role.clone(),
-                    content_hash: i.content_hash.clone(),
-                })
-                .collect();
+            let inputs: Vec<InputHash> = prov.inputs.iter().map(InputHash::from).collect();
             match key::key(
                 &prov.stage,
                 &prov.stage_version,
