@@ -143,9 +143,19 @@ pub fn run(
             slurm::decide::live_units(&q),
             "the queue was read".to_string(),
         ),
+        // One line however many lines squeue printed (a client without a
+        // configured cluster prints four): the plan's layout stays intact.
         Err(e) => (
             BTreeMap::new(),
-            format!("the queue could not be read ({e}); assuming nothing is queued"),
+            format!(
+                "the queue could not be read ({}); assuming nothing is queued",
+                e.to_string()
+                    .lines()
+                    .map(str::trim)
+                    .filter(|l| !l.is_empty())
+                    .collect::<Vec<_>>()
+                    .join("; ")
+            ),
         ),
     };
     let bundle = settings.bundle.unwrap_or(1);
