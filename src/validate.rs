@@ -13,6 +13,7 @@
 use std::collections::BTreeMap;
 use std::fmt::Write as _;
 
+use crate::analysis::fit::small::weighted_line;
 use crate::analysis::stats;
 use crate::report::figure::{Axis, Figure, LegendAt, Line, Panel, Pt, Series};
 use crate::report::style;
@@ -580,30 +581,23 @@ impl DtLine {
     }
 }
 
-/// The weighted least-squares [`DtLine`] through (Δt, y, error) points;
-/// all NaN with fewer than two points or a degenerate design.
+/// The weighted least-squares [`DtLine`] through (Δt, y, error) points
+/// (the analysis' [`weighted_line`] with weights 1/error²); all NaN with
+/// fewer than two points or a degenerate design.
 #[must_use]
 pub fn limit(points: &[(f64, f64, f64)]) -> DtLine {
-    // Weighted least squares with w = 1/e².
-    let (mut s, mut sx, mut sy, mut sxx, mut sxy) = (0.0, 0.0, 0.0, 0.0, 0.0);
-    for &(x, y, e) in points {
-        let w = 1.0 / (e * e);
-        s += w;
-        sx += w * x;
-        sy += w * y;
-        sxx += w * x * x;
-        sxy += w * x * y;
-    }
-    let det = s * sxx - sx * sx;
-    if points.len() < 2 || !(det.is_finite() && det > 0.0) {
-        return DtLine::NAN;
-    }
-    DtLine {
-        a: (sxx * sy - sx * sxy) / det,
-        a_err: (sxx / det).sqrt(),
-        b: (s * sxy - sx * sy) / det,
-        b_err: (s / det).sqrt(),
-        cov_ab: -sx / det,
+    let x: Vec<f64> = points.iter().map(|p| p.0).collect();
+    let y: Vec<f64> = points.iter().map(|p| p.1).collect();
+    let w: Vec<f64> = points.iter().map(|p| 1.0 / (p.2 * p.2)).collect();
+    match weighted_line(&x, &y, &w) {
+        Some(l) if points.len() >= 2 => DtLine {
+            a: l.b0,
+            a_err: l.var_b0.sqrt(),
+            b: l.b1,
+            b_err: l.var_b1.sqrt(),
+            cov_ab: l.cov,
+        },
+        _ => DtLine::NAN,
     }
 }
 

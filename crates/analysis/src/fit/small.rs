@@ -14,8 +14,27 @@ pub(crate) struct Small {
     pub(crate) outcome: Outcome,
 }
 
-/// Weighted straight line y = b0 + b1 x: (b0, b1, χ²); `None` if degenerate.
-pub(crate) fn linreg(x: &[f64], y: &[f64], w: &[f64]) -> Option<(f64, f64, f64)> {
+/// A weighted least-squares straight line y = b0 + b1·x with its
+/// covariance: the hard-core and μ(γ̇) starts and the validation tier's
+/// Δt → 0 limits are the same fit.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct WeightedLine {
+    /// Intercept.
+    pub b0: f64,
+    /// Slope.
+    pub b1: f64,
+    /// var(b0), var(b1), cov(b0, b1) for weights 1/σ².
+    pub var_b0: f64,
+    pub var_b1: f64,
+    pub cov: f64,
+    /// Σ w (y − b0 − b1 x)².
+    pub chi2: f64,
+}
+
+/// The [`WeightedLine`] through (x, y) with weights `w`; `None` if the
+/// design is degenerate (fewer than two distinct x) or χ² is not finite.
+#[must_use]
+pub fn weighted_line(x: &[f64], y: &[f64], w: &[f64]) -> Option<WeightedLine> {
     let (mut sw, mut sx, mut sy, mut sxx, mut sxy) = (0.0, 0.0, 0.0, 0.0, 0.0);
     for ((&xi, &yi), &wi) in x.iter().zip(y).zip(w) {
         sw += wi;
@@ -36,7 +55,19 @@ pub(crate) fn linreg(x: &[f64], y: &[f64], w: &[f64]) -> Option<(f64, f64, f64)>
         .zip(w)
         .map(|((&xi, &yi), &wi)| wi * (yi - b0 - b1 * xi).powi(2))
         .sum();
-    chi2.is_finite().then_some((b0, b1, chi2))
+    chi2.is_finite().then_some(WeightedLine {
+        b0,
+        b1,
+        var_b0: sxx / det,
+        var_b1: sw / det,
+        cov: -sx / det,
+        chi2,
+    })
+}
+
+/// Weighted straight line y = b0 + b1 x: (b0, b1, χ²); `None` if degenerate.
+pub(crate) fn linreg(x: &[f64], y: &[f64], w: &[f64]) -> Option<(f64, f64, f64)> {
+    weighted_line(x, y, w).map(|l| (l.b0, l.b1, l.chi2))
 }
 
 /// Runs `fit::lm` with every parameter free; a fit that is not converged and
