@@ -9,13 +9,14 @@
 //! `stats::DRIFT_LIMIT` — the run had not reached steady state after the
 //! trim, and its mean is not the steady value the analysis assumes.
 
+use super::names;
 use std::collections::BTreeMap;
 
 use crate::analysis::stats;
 use crate::store::{Table, TableError};
 
 /// Stage name; also the name of the table every analysis stage reads.
-pub const NAME: &str = "averages";
+pub const NAME: &str = names::AVERAGES;
 /// Version.
 /// 1.1.0: `drift` and `steady` columns; with ≥ 3 seeds the error is the
 /// seeds' scatter where it exceeds blocking (`p_scatter_ratio`).

@@ -12,6 +12,7 @@
 //! Fewer than two N at the study φ: the tables keep what there is and the
 //! primary's `reason` metadata explains it.
 
+use super::names;
 use serde::{Deserialize, Serialize};
 
 use super::columns::{Cols, count};
@@ -57,10 +58,10 @@ pub struct FiniteSize;
 
 impl Stage for FiniteSize {
     type Settings = Settings;
-    const NAME: &'static str = "finite_size";
+    const NAME: &'static str = names::FINITE_SIZE;
     const VERSION: &'static str = "1.0.0";
     const SETTINGS: &'static str = "finite_size";
-    const INPUTS: &'static [&'static str] = &["averages"];
+    const INPUTS: &'static [&'static str] = &[names::AVERAGES];
 
     fn validate(&self, s: &Settings) -> Result<(), String> {
         s.to_analysis().validate().map_err(|e| e.to_string())

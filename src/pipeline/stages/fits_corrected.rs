@@ -16,6 +16,7 @@
 //! and the coefficients `a0..a4`, `b0..b3` with errors. Table
 //! `fits_corrected_covariance`: the full covariance, as for `fits_plain`.
 
+use super::names;
 use serde::{Deserialize, Serialize};
 
 use super::fits_plain::{
@@ -115,10 +116,10 @@ pub struct FitsCorrected;
 
 impl Stage for FitsCorrected {
     type Settings = Settings;
-    const NAME: &'static str = "fits_corrected";
+    const NAME: &'static str = names::FITS_CORRECTED;
     const VERSION: &'static str = "2.1.0";
     const SETTINGS: &'static str = "fits_corrected";
-    const INPUTS: &'static [&'static str] = &["averages", "fits_plain"];
+    const INPUTS: &'static [&'static str] = &[names::AVERAGES, names::FITS_PLAIN];
 
     fn validate(&self, s: &Settings) -> Result<(), String> {
         s.check()
@@ -128,7 +129,8 @@ impl Stage for FitsCorrected {
         let s = &settings.fits;
         let data = FitData::read(ctx, s)?;
         let avgs = &data.rows;
-        let plain = PlainStarts::read(ctx.table("fits_plain")?).map_err(|e| ctx.table_error(e))?;
+        let plain =
+            PlainStarts::read(ctx.table(names::FITS_PLAIN)?).map_err(|e| ctx.table_error(e))?;
         let scan = settings.scan();
         let mut rows = Vec::new();
         let mut narrow = Vec::new();

@@ -26,6 +26,7 @@
 //! window with numbers, long format `observable,gdot_max,x_max,row,col,cov`
 //! (parameter names in `row`/`col`), not rescaled by χ²_dof.
 
+use super::names;
 use serde::{Deserialize, Serialize};
 
 use super::columns::{Cols, count};
@@ -225,10 +226,10 @@ pub struct FitsPlain;
 
 impl Stage for FitsPlain {
     type Settings = Settings;
-    const NAME: &'static str = "fits_plain";
+    const NAME: &'static str = names::FITS_PLAIN;
     const VERSION: &'static str = "2.1.0";
     const SETTINGS: &'static str = "fits";
-    const INPUTS: &'static [&'static str] = &["averages"];
+    const INPUTS: &'static [&'static str] = &[names::AVERAGES];
 
     fn validate(&self, s: &Settings) -> Result<(), String> {
         s.check()
@@ -274,7 +275,7 @@ impl FitData {
     /// `s.include_unsteady`, the rows whose `steady` column (when the table
     /// has one: imports do not) is true.
     pub(crate) fn read(ctx: &Context<'_>, s: &Settings) -> Result<Self, StageError> {
-        let t = ctx.table("averages")?;
+        let t = ctx.table(names::AVERAGES)?;
         let all = ctx.averages()?;
         let steady: Option<Vec<bool>> = if t.has_column("steady") {
             Some(t.bool("steady").map_err(|e| ctx.table_error(e))?.to_vec())

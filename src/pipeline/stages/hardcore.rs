@@ -19,6 +19,7 @@
 //!   (`gdot`…`gdot_hi`, `n_plateau`, `plateau_chi2`) and its weighted means
 //!   B_p, I = B_p^{−1/2}, μ — the data of Figs. I-vs-phi and mu-vs-phi.
 
+use super::names;
 use serde::{Deserialize, Serialize};
 
 use crate::analysis::hardcore::{self, HardcoreFit, HardcorePoint, HardcoreSettings};
@@ -79,10 +80,10 @@ pub struct Hardcore;
 
 impl Stage for Hardcore {
     type Settings = Settings;
-    const NAME: &'static str = "hardcore";
+    const NAME: &'static str = names::HARDCORE;
     const VERSION: &'static str = "2.0.0";
     const SETTINGS: &'static str = "hardcore";
-    const INPUTS: &'static [&'static str] = &["averages"];
+    const INPUTS: &'static [&'static str] = &[names::AVERAGES];
 
     fn validate(&self, s: &Settings) -> Result<(), String> {
         s.to_analysis().validate().map_err(|e| e.to_string())
@@ -90,7 +91,7 @@ impl Stage for Hardcore {
 
     fn run(&self, ctx: &Context<'_>, s: &Settings) -> Result<Vec<Table>, StageError> {
         let avgs = ctx.averages()?;
-        let mu_source = mu_err_source(ctx.table("averages")?);
+        let mu_source = mu_err_source(ctx.table(names::AVERAGES)?);
         let res =
             hardcore::analyse(&avgs, &s.to_analysis()).map_err(|e| ctx.fail(e.to_string()))?;
         let mut fits = fits_table(&res.fits).map_err(|e| ctx.table_error(e))?;

@@ -6,11 +6,12 @@
 //! the metadata key `mu_err_source`), B = p/γ̇², `strain` NaN and `samples`
 //! 0 (unknown).
 
+use super::names;
 use crate::analysis::average::Average;
 use crate::store::{Table, TableError};
 
 /// Stage name.
-pub const NAME: &str = "import";
+pub const NAME: &str = names::IMPORT;
 /// Version.
 pub const VERSION: &str = "1.1.0";
 

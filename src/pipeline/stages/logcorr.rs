@@ -17,6 +17,7 @@
 //! `status`, the self-consistent `selection`, and the start bookkeeping.
 //! Rows: observable-major, then variant, then the grid (γ̇_max, x_max).
 
+use super::names;
 use serde::{Deserialize, Serialize};
 
 use super::columns::Cols;
@@ -46,10 +47,10 @@ pub struct Logcorr;
 
 impl Stage for Logcorr {
     type Settings = Settings;
-    const NAME: &'static str = "logcorr";
+    const NAME: &'static str = names::LOGCORR;
     const VERSION: &'static str = "3.1.0";
     const SETTINGS: &'static str = "logcorr";
-    const INPUTS: &'static [&'static str] = &["averages", "fits_plain"];
+    const INPUTS: &'static [&'static str] = &[names::AVERAGES, names::FITS_PLAIN];
 
     fn validate(&self, s: &Settings) -> Result<(), String> {
         s.fits.check().map_err(|e| format!("fits.{e}"))
@@ -59,7 +60,8 @@ impl Stage for Logcorr {
         let s = &settings.fits;
         let data = FitData::read(ctx, s)?;
         let avgs = &data.rows;
-        let plain = PlainStarts::read(ctx.table("fits_plain")?).map_err(|e| ctx.table_error(e))?;
+        let plain =
+            PlainStarts::read(ctx.table(names::FITS_PLAIN)?).map_err(|e| ctx.table_error(e))?;
         let scan = s.scan();
         let mut rows: Vec<(Variant, FitRow)> = Vec::new();
         for obs in Observable::ALL {

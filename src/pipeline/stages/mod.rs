@@ -6,7 +6,7 @@
 //!
 //! ```text
 //! use serde::{Deserialize, Serialize};
-//! use crate::pipeline::stages::{Context, Stage, StageError};
+//! use crate::pipeline::stages::{Context, Stage, StageError, names};
 //! use crate::store::Table;
 //!
 //! /// Why these defaults: the paper's values (cite the section).
@@ -18,10 +18,10 @@
 //! pub struct FitsPlain;
 //! impl Stage for FitsPlain {
 //!     type Settings = Settings;
-//!     const NAME: &'static str = "fits_plain";
+//!     const NAME: &'static str = names::FITS_PLAIN;
 //!     const VERSION: &'static str = "1.0.0";      // bump on any change of output
 //!     const SETTINGS: &'static str = "fits";      // its table in pipeline.toml: [fits]
-//!     const INPUTS: &'static [&'static str] = &["averages"];
+//!     const INPUTS: &'static [&'static str] = &[names::AVERAGES];
 //!     fn run(&self, ctx: &Context<'_>, s: &Settings) -> Result<Vec<Table>, StageError> {
 //!         let rows = ctx.averages()?;              // Vec<analysis::average::Average>
 //!         let mut t = Table::new("fits_plain");    // first table = primary, exported
@@ -31,7 +31,7 @@
 //! }
 //! ```
 //!
-//! 2. Add `pub mod <name>;` below and one line `&<name>::Type,` to
+//! 2. Add its name to `names.rs`, `pub mod <name>;` below and one line `&<name>::Type,` to
 //!    [`registry`], in DAG order (a stage after the stages it reads).
 //!
 //! # What the runner does for you
@@ -70,6 +70,7 @@ pub mod fits_plain;
 pub mod hardcore;
 pub mod logcorr;
 pub mod mu_at_phij;
+pub mod names;
 pub mod stability;
 pub mod table1;
 
@@ -169,7 +170,7 @@ impl<'a> Context<'a> {
     /// The averages as rows (columns `phi,gdot,N,p,p_err,sigma,sigma_err`),
     /// in table order.
     pub fn averages(&self) -> Result<Vec<Average>, StageError> {
-        averages_rows(self.table("averages")?).map_err(|source| StageError::Table {
+        averages_rows(self.table(names::AVERAGES)?).map_err(|source| StageError::Table {
             stage: self.stage,
             source,
         })

@@ -10,6 +10,7 @@
 //! Tables: `mu_at_phiJ` (primary, one row: φ, h₁, h₂, ω/z with errors,
 //! χ²_dof, status, reason) and `mu_at_phiJ_points` (γ̇, μ, μ_err at that φ).
 
+use super::names;
 use serde::{Deserialize, Serialize};
 
 use super::columns::{Cols, status_cols};
@@ -58,10 +59,10 @@ pub struct MuAtPhiJStage;
 
 impl Stage for MuAtPhiJStage {
     type Settings = Settings;
-    const NAME: &'static str = "mu_at_phiJ";
+    const NAME: &'static str = names::MU_AT_PHIJ;
     const VERSION: &'static str = "2.0.0";
     const SETTINGS: &'static str = "mu_at_phiJ";
-    const INPUTS: &'static [&'static str] = &["averages", "hardcore"];
+    const INPUTS: &'static [&'static str] = &[names::AVERAGES, names::HARDCORE];
 
     fn validate(&self, s: &Settings) -> Result<(), String> {
         s.to_analysis().validate().map_err(|e| e.to_string())
@@ -69,10 +70,10 @@ impl Stage for MuAtPhiJStage {
 
     fn run(&self, ctx: &Context<'_>, s: &Settings) -> Result<Vec<Table>, StageError> {
         let avgs = ctx.averages()?;
-        let phi_j = fitted_phi_j(ctx.table("hardcore")?).map_err(|e| ctx.table_error(e))?;
+        let phi_j = fitted_phi_j(ctx.table(names::HARDCORE)?).map_err(|e| ctx.table_error(e))?;
         let r = mu_at_phij::analyse(&avgs, &s.to_analysis(), phi_j)
             .map_err(|e| ctx.fail(e.to_string()))?;
-        let mu_source = super::mu_err_source(ctx.table("averages")?);
+        let mu_source = super::mu_err_source(ctx.table(names::AVERAGES)?);
         let mut main = row_table(&r).map_err(|e| ctx.table_error(e))?;
         main.set_meta("mu_err_source", mu_source.clone());
         if !r.outcome.is_ok() {

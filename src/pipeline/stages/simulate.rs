@@ -10,6 +10,7 @@
 //! the stage's outputs depend on, so it shares the stage's source area
 //! ([`crate::pipeline::source`]).
 
+use super::names;
 use std::collections::BTreeMap;
 use std::sync::Mutex;
 use std::sync::atomic::{AtomicUsize, Ordering};
@@ -21,7 +22,7 @@ use crate::sim::{Configuration, Init, Length, RunSpec, Simulation, StatePoint, T
 use crate::store::{ColumnData, InputRef, Table, TableError};
 
 /// Stage name (store directory).
-pub const NAME: &str = "simulate";
+pub const NAME: &str = names::SIMULATE;
 /// Bump whenever the engine's output for given parameters could change.
 /// 1.1.0: a chained run starts on its own rate's affine profile
 /// (`Configuration::hand_off`), not the previous run's.

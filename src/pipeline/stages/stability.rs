@@ -33,6 +33,7 @@
 //!   0.2): stable at 5.0 ± 0.4 over the 4 smallest windows; agrees with sigma
 //!   within 0.8σ".
 
+use super::names;
 use serde::{Deserialize, Serialize};
 
 use super::columns::{Cols, count};
@@ -71,10 +72,10 @@ pub struct Stability;
 
 impl Stage for Stability {
     type Settings = Settings;
-    const NAME: &'static str = "stability";
+    const NAME: &'static str = names::STABILITY;
     const VERSION: &'static str = "2.0.0";
     const SETTINGS: &'static str = "stability";
-    const INPUTS: &'static [&'static str] = &["fits_plain", "fits_corrected"];
+    const INPUTS: &'static [&'static str] = &[names::FITS_PLAIN, names::FITS_CORRECTED];
 
     fn validate(&self, s: &Settings) -> Result<(), String> {
         if s.min_windows < 2 {

@@ -24,6 +24,7 @@
 //! empty hard-core rows with its reason. The metadata key
 //! `markdown` holds the table with "value ± error" cells for the report.
 
+use super::names;
 use serde::{Deserialize, Serialize};
 
 use super::columns::{Cols, status_cols};
@@ -55,11 +56,15 @@ pub struct Table1;
 
 impl Stage for Table1 {
     type Settings = Settings;
-    const NAME: &'static str = "table1";
+    const NAME: &'static str = names::TABLE1;
     const VERSION: &'static str = "2.0.0";
     const SETTINGS: &'static str = "table1";
-    const INPUTS: &'static [&'static str] =
-        &["fits_corrected", "stability", "hardcore", "mu_at_phiJ"];
+    const INPUTS: &'static [&'static str] = &[
+        names::FITS_CORRECTED,
+        names::STABILITY,
+        names::HARDCORE,
+        names::MU_AT_PHIJ,
+    ];
 
     fn validate(&self, s: &Settings) -> Result<(), String> {
         if s.chi2_dof_max.is_finite() && s.chi2_dof_max > 0.0 {
@@ -74,7 +79,7 @@ impl Stage for Table1 {
 
     fn run(&self, ctx: &Context<'_>, s: &Settings) -> Result<Vec<Table>, StageError> {
         let te = |e| ctx.table_error(e);
-        let stab = stable_keys(ctx.table("stability")?);
+        let stab = stable_keys(ctx.table(names::STABILITY)?);
         let (keys, stab_note) = match stab {
             Ok(k) => (k, None),
             Err(e) => (
@@ -84,7 +89,7 @@ impl Stage for Table1 {
                 )),
             ),
         };
-        let windows = windows(ctx.table("fits_corrected")?, &keys).map_err(te)?;
+        let windows = windows(ctx.table(names::FITS_CORRECTED)?, &keys).map_err(te)?;
         let mut corrected = table1::from_windows(
             &windows,
             &Table1Settings {
@@ -94,8 +99,8 @@ impl Stage for Table1 {
         if let Some(note) = stab_note {
             corrected.rule = format!("{}; {note}", corrected.rule);
         }
-        let hardcore = hardcore_rows(ctx.table("hardcore")?).map_err(te)?;
-        let mu = mu_row(ctx.table("mu_at_phiJ")?).map_err(te)?;
+        let hardcore = hardcore_rows(ctx.table(names::HARDCORE)?).map_err(te)?;
+        let mu = mu_row(ctx.table(names::MU_AT_PHIJ)?).map_err(te)?;
         let rows = table1::assemble(corrected, hardcore, mu);
         let t = table(&rows)
             .map_err(te)?

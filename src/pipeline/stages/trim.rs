@@ -2,6 +2,7 @@
 //! a change of γ̇) and keeps what averaging needs: p = (p_xx+p_yy)/2,
 //! σ = −p_xy, energy and z, by sample.
 
+use super::names;
 use std::time::Instant;
 
 use crate::analysis::stats;
@@ -11,7 +12,7 @@ use crate::store::{InputRef, Table, TableError};
 use super::simulate;
 
 /// Stage name.
-pub const NAME: &str = "trim";
+pub const NAME: &str = names::TRIM;
 /// Version.
 pub const VERSION: &str = "1.0.0";
 
