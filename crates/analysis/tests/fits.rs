@@ -1265,8 +1265,8 @@ fn convergence_rate(seeds: &[u64]) -> (usize, usize, Vec<(String, Selection)>, u
 /// itself is not self-consistent (its estimates select 1 to 25 more points
 /// than it was fitted to), while ours is a cycle or max_iter over sets
 /// differing by a few edge points (a search of every set between a cycle's
-/// members, tried this round and not kept, found no fixed point in any of
-/// them): those windows have no
+/// members where they differ on ≤ 6 points, tried this round and not kept,
+/// found no fixed point): those windows have no
 /// self-consistent answer near the truth for either code, and ours says so
 /// in its verdict. Two agreeing windows have a reference that flips an edge
 /// point too. So of the 33 windows where the reference is a valid result,
