@@ -36,7 +36,9 @@ pub fn figure(input: &ReportInput) -> Option<Figure> {
                    matrix at the paper's Table I exponents with point errors from the noise model calibrated on \
                    the laptop campaign, against the core-hours of the whole campaign: the preset (single marker), its \
                    strains scaled by ¼…4, N divided by 4 and 16 or multiplied by 4, and the lowest one or two γ̇ \
-                   dropped. Dashed: the paper's quoted errors (β ± 0.4, ω/z ± 0.07).";
+                   dropped. Dashed: the paper's quoted errors (β ± 0.4, ω/z ± 0.07). Statistical errors only: \
+                   the forecast assumes the corrected model at those parameters describes the data, so a systematic \
+                   misfit (a fit the tables call implausible or not self-consistent) is not in it.";
     // The errors are for every planned point at the fits' N; the fits drop
     // the runs that turn out unsteady.
     let lost = t.meta.get("steady_check").map_or_else(String::new, |lost| {
