@@ -66,31 +66,24 @@ pub fn submit(
             .iter()
             .map(|t| t.iter().map(|u| u.target.clone()).collect())
             .collect();
-        let text = script::render(&script::JobScript {
-            name: &name,
-            comment: &decide::comment("sim", &ids),
-            log_dir: &log_dir_s,
-            exec_argv: &ctx.exec_argv,
-            tasks: &tasks,
-            array: true,
-            after_ok: &[],
-            options: &options,
-        })?;
-        let id = api.sbatch(&text)?;
-        write_record(
+        let id = submit_job(
             ctx,
-            &Record {
-                job_id: id,
-                name: name.clone(),
-                kind: "sim".into(),
+            api,
+            &script::JobScript {
+                name: &name,
+                comment: &decide::comment("sim", &ids),
+                log_dir: &log_dir_s,
+                exec_argv: &ctx.exec_argv,
+                tasks: &tasks,
                 array: true,
-                log_dir: log_dir_s.clone(),
-                tasks: group
-                    .iter()
-                    .map(|t| t.iter().map(|u| (u.target.clone(), u.id.clone())).collect())
-                    .collect(),
-                after_ok: Vec::new(),
+                after_ok: &[],
+                options: &options,
             },
+            "sim",
+            group
+                .iter()
+                .map(|t| t.iter().map(|u| (u.target.clone(), u.id.clone())).collect())
+                .collect(),
         )?;
         report
             .submitted
@@ -114,30 +107,50 @@ pub fn submit(
         let mut after = decision.wait_for.clone();
         after.extend(new_chain_jobs.iter().cloned());
         let tasks = vec![vec![a.target.clone()]];
-        let text = script::render(&script::JobScript {
-            name: &name,
-            comment: &decide::comment("analysis", &[vec![a.id.as_str()]]),
-            log_dir: &log_dir_s,
-            exec_argv: &ctx.exec_argv,
-            tasks: &tasks,
-            array: false,
-            after_ok: &after,
-            options: &options,
-        })?;
-        let id = api.sbatch(&text)?;
-        write_record(
+        let id = submit_job(
             ctx,
-            &Record {
-                job_id: id,
-                name: name.clone(),
-                kind: "analysis".into(),
+            api,
+            &script::JobScript {
+                name: &name,
+                comment: &decide::comment("analysis", &[vec![a.id.as_str()]]),
+                log_dir: &log_dir_s,
+                exec_argv: &ctx.exec_argv,
+                tasks: &tasks,
                 array: false,
-                log_dir: log_dir_s,
-                tasks: vec![vec![(a.target.clone(), a.id.clone())]],
-                after_ok: after,
+                after_ok: &after,
+                options: &options,
             },
+            "analysis",
+            vec![vec![(a.target.clone(), a.id.clone())]],
         )?;
         report.submitted.push((id, name, 1, vec![a.target.clone()]));
     }
     Ok(report)
+}
+
+/// Renders `job`, submits it and records the submission (`kind`, and per
+/// task its (target, unit id) pairs) so that a later status or resubmission
+/// finds it; returns the job id. One path for the chain arrays and the
+/// analysis job, so their records cannot differ in what they keep.
+fn submit_job(
+    ctx: &SubmitContext,
+    api: &mut dyn SlurmApi,
+    job: &script::JobScript<'_>,
+    kind: &str,
+    tasks: Vec<Vec<(String, String)>>,
+) -> Result<u64, SlurmError> {
+    let id = api.sbatch(&script::render(job)?)?;
+    write_record(
+        ctx,
+        &Record {
+            job_id: id,
+            name: job.name.to_string(),
+            kind: kind.into(),
+            array: job.array,
+            log_dir: job.log_dir.to_string(),
+            tasks,
+            after_ok: job.after_ok.to_vec(),
+        },
+    )?;
+    Ok(id)
 }
