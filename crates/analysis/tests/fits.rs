@@ -613,6 +613,7 @@ fn audit_group(obs: Observable, centre: f64, wiggle: f64, err: f64) -> Vec<Audit
             converged: true,
             omega_resolved: Some(true),
             narrow: Vec::new(),
+            narrow_failed: false,
             values: vec![(
                 "q".to_owned(),
                 Estimate {
@@ -699,6 +700,23 @@ fn audit_reports_the_narrower_phi_window_check() {
     // Without refits the column is NaN.
     let none = &audit_points(&audit_group(Observable::P, 0.38, 1e-4, 0.01), &settings)[0];
     assert!(none.narrow_sigma.is_nan());
+    assert!(!none.sentence.contains("narrower"), "{}", none.sentence);
+    // Refits that are not results: no number, and the sentence says so.
+    let failed: Vec<AuditPoint> = audit_group(Observable::P, 0.38, 1e-4, 0.01)
+        .into_iter()
+        .map(|a| AuditPoint {
+            narrow_failed: true,
+            ..a
+        })
+        .collect();
+    let f = &audit_points(&failed, &settings)[0];
+    assert!(f.narrow_sigma.is_nan());
+    assert!(
+        f.sentence
+            .contains("the narrower-φ refit is not a result in 4 of the 4 windows used"),
+        "{}",
+        f.sentence
+    );
 }
 
 #[test]

@@ -117,7 +117,9 @@ pub struct FitsCorrected;
 impl Stage for FitsCorrected {
     type Settings = Settings;
     const NAME: &'static str = names::FITS_CORRECTED;
-    const VERSION: &'static str = "2.1.0";
+    /// 2.2.0: `*_narrow` only from a narrower-φ refit that is itself a
+    /// result, and its `narrow_verdict`.
+    const VERSION: &'static str = "2.2.0";
     const SETTINGS: &'static str = "fits_corrected";
     const INPUTS: &'static [&'static str] = &[names::AVERAGES, names::FITS_PLAIN];
 

@@ -17,7 +17,8 @@
 //! well-conditioned fit with a self-consistent selection.
 //!
 //! After the main columns, `<param>_narrow`: each `ok` window refitted on the
-//! middle of the φ range (the paper's narrower-φ-window check). Only the
+//! middle of the φ range (the paper's narrower-φ-window check), NaN unless
+//! that refit is itself a result; `narrow_verdict` its verdict. Only the
 //! campaign's main N (`[fits] n`) is fitted, and `steady == false` averages
 //! are left out unless `include_unsteady`; metadata `N`, `rows_other_N`,
 //! `rows_unsteady` say what was fitted.
@@ -227,7 +228,9 @@ pub struct FitsPlain;
 impl Stage for FitsPlain {
     type Settings = Settings;
     const NAME: &'static str = names::FITS_PLAIN;
-    const VERSION: &'static str = "2.1.0";
+    /// 2.2.0: `*_narrow` only from a narrower-φ refit that is itself a
+    /// result, and its `narrow_verdict`.
+    const VERSION: &'static str = "2.2.0";
     const SETTINGS: &'static str = "fits";
     const INPUTS: &'static [&'static str] = &[names::AVERAGES];
 
@@ -482,9 +485,18 @@ pub(crate) fn fit_table(
             );
     }
     if let Some(nr) = narrow {
+        // A refit is judged like any window: only a result gives numbers,
+        // so an implausible refit (φ_J outside its narrower window, a
+        // negative exponent) never stands in the table as a plain value nor
+        // enters the audit's narrow check; `narrow_verdict` says which.
         let ne = |f: &dyn Fn(&FitRow) -> Option<Estimate>| -> Vec<f64> {
             nr.iter()
-                .map(|r| r.as_ref().and_then(f).map_or(f64::NAN, |e| e.value))
+                .map(|r| {
+                    r.as_ref()
+                        .filter(|r| r.is_ok())
+                        .and_then(f)
+                        .map_or(f64::NAN, |e| e.value)
+                })
                 .collect()
         };
         let mut cols: Vec<(&str, Vec<f64>)> = vec![
@@ -506,6 +518,13 @@ pub(crate) fn fit_table(
                 v,
             );
         }
+        c = c.s(
+            "narrow_verdict",
+            "the narrower-φ refit's verdict (as `verdict`); `none` where the window is not a result or the refit has no numbers",
+            nr.iter()
+                .map(|r| r.as_ref().map_or("none", |r| r.verdict().0.label()).to_owned())
+                .collect(),
+        );
     }
     c = c
         .s("status", "LM outcome: converged(reason), not_converged(reason), ill_conditioned(cond), failed: why", rows.iter().map(FitRow::status).collect())
@@ -696,6 +715,39 @@ mod tests {
             v.extend(t.f64(c).expect("col").iter().map(|x| x.to_bits()));
         }
         v
+    }
+
+    /// A narrower-φ refit is written only where it is itself a result: the
+    /// same refit with its φ_J moved outside its points (implausible) gives
+    /// NaN in every `*_narrow` column and says `implausible`.
+    #[test]
+    fn an_implausible_narrow_refit_gives_no_numbers_and_says_so() {
+        let avgs = crate::pipeline::stages::averages_rows(&averages(false)).expect("rows");
+        let pts = DataPoint::from_averages(&avgs, Observable::P);
+        let s: Settings = toml::from_str(GRID).expect("settings");
+        let scan = s.scan();
+        let rows = scan_plain(&pts, Observable::P, &scan);
+        let narrow = narrow_refits(false, &pts, &rows, s.narrow_phi_fraction, &scan);
+        let k = narrow
+            .iter()
+            .position(|n| n.as_ref().is_some_and(FitRow::is_ok))
+            .expect("a narrow refit that is a result");
+        let ok = fit_table("fits_plain", &rows, false, Some(&narrow)).expect("table");
+        assert_eq!(ok.str("narrow_verdict").expect("col")[k], "ok");
+        assert!(ok.f64("phiJ_narrow").expect("col")[k].is_finite());
+        let mut bad = narrow.clone();
+        if let Some(r) = bad[k].as_mut()
+            && let Ok(sol) = r.fit.outcome.as_mut()
+        {
+            sol.params[0] = 0.9; // φ_J far above the points' φ ≤ 0.846
+        }
+        assert!(bad[k].as_ref().is_some_and(|r| !r.is_ok()));
+        let t = fit_table("fits_plain", &rows, false, Some(&bad)).expect("table");
+        assert_eq!(t.str("narrow_verdict").expect("col")[k], "implausible");
+        for c in ["phiJ", "q", "inv_znu", "beta", "y"] {
+            let v = t.f64(&format!("{c}_narrow")).expect("col")[k];
+            assert!(v.is_nan(), "{c}_narrow = {v} from an implausible refit");
+        }
     }
 
     #[test]

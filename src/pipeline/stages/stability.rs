@@ -73,7 +73,8 @@ pub struct Stability;
 impl Stage for Stability {
     type Settings = Settings;
     const NAME: &'static str = names::STABILITY;
-    const VERSION: &'static str = "2.0.0";
+    /// 2.1.0: the sentence says where the narrower-φ refit is not a result.
+    const VERSION: &'static str = "2.1.0";
     const SETTINGS: &'static str = "stability";
     const INPUTS: &'static [&'static str] = &[names::FITS_PLAIN, names::FITS_CORRECTED];
 
@@ -159,6 +160,12 @@ fn read_points(
             narrow.push((p.as_str(), t.f64(&n)?));
         }
     }
+    // Tables before fits 2.2.0 have no `narrow_verdict`: no refit failed.
+    let narrow_verdict = if t.has_column("narrow_verdict") {
+        Some(t.str("narrow_verdict")?)
+    } else {
+        None
+    };
     let mut out = Vec::new();
     for i in 0..t.n_rows() {
         let observable = match obs[i].as_str() {
@@ -172,6 +179,7 @@ fn read_points(
             gdot_max: g[i],
             x_max: x[i],
             converged: conv[i] && verdict.is_none_or(|v| v[i] == "ok"),
+            narrow_failed: narrow_verdict.is_some_and(|v| v[i] != "ok" && v[i] != "none"),
             omega_resolved: resolved.map(|r| r[i]),
             values: cols
                 .iter()

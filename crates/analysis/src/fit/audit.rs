@@ -134,8 +134,13 @@ pub struct AuditPoint {
     pub omega_resolved: Option<bool>,
     /// Parameter name → estimate, for every audited name the model has.
     pub values: Vec<(String, Estimate)>,
-    /// The same from the fit on a narrower φ window (empty when not done).
+    /// The same from the fit on a narrower φ window (empty when not done,
+    /// or when that refit is not a result).
     pub narrow: Vec<(String, Estimate)>,
+    /// The narrower-φ refit was done but is not a result (implausible, not
+    /// converged, not self-consistent): the check failed rather than was
+    /// skipped, and the sentence says so.
+    pub narrow_failed: bool,
 }
 
 impl AuditPoint {
@@ -171,6 +176,7 @@ impl AuditPoint {
             omega_resolved: row.omega_resolved,
             values,
             narrow: Vec::new(),
+            narrow_failed: false,
         }
     }
 
@@ -178,8 +184,10 @@ impl AuditPoint {
     /// [`super::scan::narrow_refits`]).
     #[must_use]
     pub fn with_narrow(mut self, narrow: Option<&FitRow>) -> Self {
-        if let Some(n) = narrow {
-            self.narrow = Self::from_row(n).values;
+        match narrow {
+            Some(n) if n.is_ok() => self.narrow = Self::from_row(n).values,
+            Some(_) => self.narrow_failed = true,
+            None => {}
         }
         self
     }
@@ -296,15 +304,23 @@ fn audit_one(
     group: &[&AuditPoint],
     settings: &AuditSettings,
 ) -> StabilityRow {
-    let mut used: Vec<(f64, Estimate, Option<f64>)> = group
+    let mut used: Vec<(f64, Estimate, Option<f64>, bool)> = group
         .iter()
         .filter_map(|r| {
             let e = r.get(parameter)?;
-            usable(r, parameter, &e).then(|| (r.gdot_max, e, r.narrow_shift(parameter, &e)))
+            usable(r, parameter, &e).then(|| {
+                (
+                    r.gdot_max,
+                    e,
+                    r.narrow_shift(parameter, &e),
+                    r.narrow_failed,
+                )
+            })
         })
         .collect();
     used.sort_by(|a, b| a.0.total_cmp(&b.0));
     used.truncate(settings.k_smallest);
+    let narrow_failed = used.iter().filter(|u| u.3).count();
     let narrow_sigma = used
         .iter()
         .filter_map(|u| u.2)
@@ -397,6 +413,11 @@ fn audit_one(
         row.sentence.push_str(&format!(
             "; a narrower φ window leaves it {word} (at most {:.1}σ)",
             row.narrow_sigma
+        ));
+    }
+    if narrow_failed > 0 {
+        row.sentence.push_str(&format!(
+            "; the narrower-φ refit is not a result in {narrow_failed} of the {n} windows used"
         ));
     }
     row
