@@ -655,13 +655,40 @@ fn snap(v: f64, span: f64) -> f64 {
 /// Short tick label for a linear value: decimals in [10⁻³, 10⁴), else
 /// `m×10ᵏ` (never `5e-5`), and a real minus sign.
 fn short(v: f64) -> String {
+    short_to(v, 4, 1)
+}
+
+/// A linear axis' tick label on an axis spanning `span`: [`short`], with as
+/// many digits as the tick spacing needs. The mesh asks plotters for 6
+/// labels, at steps of 1, 2 or 5 ×10ʲ no finer than a twentieth of the
+/// span, so digits down to that place tell neighbours apart (a 2.5·10⁻⁷
+/// axis at 10⁻⁶ has ticks 1.05 and 1.1 ×10⁻⁶, which two significant digits
+/// both print as 1.1); trailing zeros are trimmed, so a label gains digits
+/// only where its value has them.
+fn lin_label(v: f64, span: f64) -> String {
+    let v = snap(v, span);
+    #[allow(clippy::cast_possible_truncation)]
+    let place = (span.abs() / 20.0).log10().floor() as i32;
+    if !(place > -300 && place < 300) || v == 0.0 {
+        return short(v);
+    }
+    #[allow(clippy::cast_possible_truncation)]
+    let k = v.abs().log10().floor() as i32;
+    let decimals = usize::try_from(-place).unwrap_or(0).clamp(4, 12);
+    let mantissa = usize::try_from(k - place).unwrap_or(0).clamp(1, 6);
+    short_to(v, decimals, mantissa)
+}
+
+/// [`short`] with `decimals` in the decimal form and `mantissa` decimals
+/// of m in the `m×10ᵏ` form (trailing zeros trimmed).
+fn short_to(v: f64, decimals: usize, mantissa: usize) -> String {
     let a = v.abs();
     if a == 0.0 {
         "0".into()
     } else if !(1e-3..1e4).contains(&a) {
-        sci(v)
+        sci_to(v, mantissa)
     } else {
-        let s = format!("{v:.4}");
+        let s = format!("{v:.decimals$}");
         s.trim_end_matches('0')
             .trim_end_matches('.')
             .replace('-', "\u{2212}")
@@ -672,12 +699,19 @@ fn short(v: f64) -> String {
 /// paper's tick style.
 #[must_use]
 pub fn sci(v: f64) -> String {
+    sci_to(v, 1)
+}
+
+/// [`sci`] with up to `mantissa` decimals in m.
+fn sci_to(v: f64, mantissa: usize) -> String {
     if v == 0.0 || !v.is_finite() {
         return short_plain(v);
     }
     #[allow(clippy::cast_possible_truncation)]
     let mut k = v.abs().log10().floor() as i32;
-    let mut m = (v.abs() / 10f64.powi(k) * 10.0).round() / 10.0;
+    #[allow(clippy::cast_possible_wrap, clippy::cast_possible_truncation)]
+    let scale = 10f64.powi(mantissa as i32);
+    let mut m = (v.abs() / 10f64.powi(k) * scale).round() / scale;
     if m >= 10.0 {
         m /= 10.0;
         k += 1;
@@ -687,7 +721,7 @@ pub fn sci(v: f64) -> String {
     if (m - 1.0).abs() < 1e-9 {
         format!("{sign}{p}")
     } else {
-        let ms = format!("{m:.1}");
+        let ms = format!("{m:.mantissa$}");
         let ms = ms.trim_end_matches('0').trim_end_matches('.');
         format!("{sign}{ms}×{p}")
     }
@@ -925,14 +959,14 @@ where
         if xa.log {
             log_label(*v, xspan)
         } else {
-            short(snap(*v, xspan))
+            lin_label(*v, xspan)
         }
     };
     let yfmt = |v: &f64| {
         if ya.log {
             log_label(*v, yspan)
         } else {
-            short(snap(*v, yspan))
+            lin_label(*v, yspan)
         }
     };
     chart
@@ -1389,5 +1423,25 @@ mod tests {
         assert_eq!(sci(1e-4), "10⁻⁴");
         assert_eq!(sci(2.5e-5), "2.5×10⁻⁵");
         assert_eq!(sci(9.96e-5), "10⁻⁴", "rounding carries into the exponent");
+        // Linear ticks carry the digits their spacing needs: the validation
+        // figure's φ = 0.80 axis (ticks 5·10⁻⁸ apart at 10⁻⁶) and φ = 0.8434
+        // axis (5·10⁻⁵ apart at 1.25·10⁻³) printed neighbours alike.
+        let ticks = |lo: f64, step: f64, n: usize, span: f64| -> Vec<String> {
+            (0..n)
+                .map(|i| lin_label(lo + step * i as f64, span))
+                .collect()
+        };
+        assert_eq!(
+            ticks(9.5e-7, 5e-8, 4, 2.5e-7),
+            ["9.5×10⁻⁷", "10⁻⁶", "1.05×10⁻⁶", "1.1×10⁻⁶"]
+        );
+        assert_eq!(
+            ticks(1.15e-3, 5e-5, 4, 2.8e-4),
+            ["0.00115", "0.0012", "0.00125", "0.0013"]
+        );
+        // Where two digits suffice nothing changes.
+        assert_eq!(lin_label(0.84, 0.06), "0.84");
+        assert_eq!(lin_label(1.2e-6, 6e-7), "1.2×10⁻⁶");
+        assert_eq!(lin_label(-0.5, 2.0), "−0.5");
     }
 }
