@@ -136,18 +136,13 @@ pub fn run(_global: &Global, args: Args) -> anyhow::Result<()> {
             .parent()
             .and_then(|d| std::fs::read_to_string(d.join("README.md")).ok())
             .and_then(|t| {
-                t.lines()
-                    .find(|l| l.starts_with("Produced by") || l.starts_with("Rows produced by"))
-                    .map(|l| {
-                        l.trim_start_matches("Rows p")
-                            .trim_start_matches('P')
-                            .to_owned()
-                    })
+                t.lines().find_map(|l| {
+                    l.strip_prefix("Rows produced by ")
+                        .or_else(|| l.strip_prefix("Produced by "))
+                        .map(|rest| format!("produced by {rest}"))
+                })
             })
-            .map_or_else(
-                || "an earlier run, not named beside them".to_owned(),
-                |l| format!("p{l}"),
-            );
+            .unwrap_or_else(|| "from an earlier run, not named beside them".to_owned());
         let provenance = format!(
             "Rows {earlier}\n\nLimits, reading and figure derived from them by `{}`.",
             command_line()
