@@ -684,6 +684,14 @@ struct Lines {
     bias: [(f64, f64); 2],
 }
 
+impl Lines {
+    /// (ours − LAMMPS limit) / combined error; NaN where a code has none.
+    fn limit_diff_sigmas(&self) -> f64 {
+        let [a, b] = self.lim;
+        (a.a - b.a) / a.a_err.hypot(b.a_err)
+    }
+}
+
 fn lines(spec: &Spec, rows: &BTreeMap<Key, Row>) -> Vec<Lines> {
     let mut out = Vec::new();
     for &phi in &spec.phis {
@@ -724,8 +732,9 @@ pub fn reading(spec: &Spec, rows: &BTreeMap<Key, Row>) -> String {
     };
     let mut text = String::new();
     let (mut disagree, mut compared) = (Vec::new(), 0);
-    for Lines { phi, q, lim, bias } in lines(spec, rows) {
-        let z = (lim[0].a - lim[1].a) / lim[0].a_err.hypot(lim[1].a_err);
+    for l in lines(spec, rows) {
+        let z = l.limit_diff_sigmas();
+        let Lines { phi, q, bias, .. } = l;
         compared += usize::from(z.is_finite());
         // NaN (a code without a limit) is not agreement: it is no comparison.
         if z.abs() > 2.0 {
@@ -768,9 +777,10 @@ pub fn reading(spec: &Spec, rows: &BTreeMap<Key, Row>) -> String {
 pub fn limits_table(spec: &Spec, rows: &BTreeMap<Key, Row>) -> Result<Table, TableError> {
     let mut names = Vec::new();
     let mut cols: BTreeMap<&str, Vec<f64>> = BTreeMap::new();
-    for Lines { phi, q, lim, bias } in lines(spec, rows) {
+    for l in lines(spec, rows) {
+        let z = l.limit_diff_sigmas();
+        let Lines { phi, q, lim, bias } = l;
         names.push(QUANT[q].to_string());
-        let z = (lim[0].a - lim[1].a) / lim[0].a_err.hypot(lim[1].a_err);
         for (k, v) in [
             ("phi", phi),
             ("ours_limit", lim[0].a),
