@@ -222,7 +222,8 @@ pub fn run(_global: &Global, args: Args) -> anyhow::Result<()> {
     let wall = started.elapsed().as_secs_f64();
     let ts = sim.samples();
     if let Some(path) = &args.out {
-        let table = timeseries::to_table(ts).context("time series table")?;
+        let table =
+            timeseries::to_table(ts, timeseries::TABLE_NAME).context("time series table")?;
         let program = ProgramId::current();
         let hash = table.content_hash();
         let prov = parquet::Provenance {

@@ -432,10 +432,6 @@ fn f(x: f64) -> toml::Value {
     toml::Value::Float(x)
 }
 
-fn int(x: u64) -> toml::Value {
-    toml::Value::Integer(i64::try_from(x).unwrap_or(i64::MAX))
-}
-
 fn label_of(ch: &Chain, gdot: f64) -> String {
     format!("N={} phi={} gdot={:e} seed={}", ch.n, ch.phi, gdot, ch.seed)
 }
@@ -480,20 +476,20 @@ impl<'a> Runner<'a> {
 
     fn sim_params(&self, ch: &Chain, i: usize) -> Params {
         let run = &ch.runs[i];
-        let mut t = toml::map::Map::new();
-        t.insert("model".into(), self.config.model_params.clone());
-        t.insert("n".into(), int(ch.n));
-        t.insert("phi".into(), f(ch.phi));
-        t.insert("gdot".into(), f(run.gdot));
-        t.insert("strain".into(), f(run.strain));
-        t.insert("sample_every".into(), f(self.config.campaign.sample_every));
-        if i == 0 {
-            t.insert("init".into(), toml::Value::String("random".into()));
-            t.insert("seed".into(), int(ch.seed));
-        } else {
-            t.insert("init".into(), toml::Value::String("previous".into()));
+        simulate::SimParams {
+            model: &self.config.model_params,
+            n: ch.n,
+            phi: ch.phi,
+            gdot: run.gdot,
+            strain: run.strain,
+            sample_every: self.config.campaign.sample_every,
+            start: if i == 0 {
+                simulate::Start::Random { seed: ch.seed }
+            } else {
+                simulate::Start::Previous
+            },
         }
-        toml::Value::Table(t)
+        .params()
     }
 
     fn trim_params(&self) -> Params {

@@ -10,7 +10,7 @@ use super::table::{ColumnData, Table, TableError};
 
 /// Version of the column layout below.
 pub const TIMESERIES_VERSION: &str = "1";
-/// Table name in the store.
+/// Table name of `jamming sim --out` (the store names it by its stage).
 pub const TABLE_NAME: &str = "timeseries";
 
 const STRESS: &str = "k_e/d_s^2";
@@ -43,9 +43,11 @@ const COLUMNS: [(&str, &str, &str); 12] = [
     ("z", "1", "mean number of contacts per particle"),
 ];
 
-/// The time series as a table (metadata: units convention, layout version).
-pub fn to_table(ts: &TimeSeries) -> Result<Table, TableError> {
-    let mut t = Table::new(TABLE_NAME);
+/// The time series as a table named `name` (metadata: units convention,
+/// layout version): the one conversion, for the `simulate` artefact and for
+/// `jamming sim --out`.
+pub fn to_table(ts: &TimeSeries, name: &str) -> Result<Table, TableError> {
+    let mut t = Table::new(name);
     t.push(
         "step",
         "1",
@@ -96,7 +98,7 @@ mod tests {
                 z: 3.9,
             });
         }
-        let t = to_table(&ts).expect("table");
+        let t = to_table(&ts, TABLE_NAME).expect("table");
         assert_eq!(t.n_rows(), 5);
         let back = from_table(&t).expect("back");
         let bits = |ts: &TimeSeries| -> Vec<u64> {

@@ -19,40 +19,76 @@ use std::time::Instant;
 use crate::pipeline::config::Chain;
 use crate::pipeline::{PipelineError, Runner, interrupt, label_of, node_key};
 use crate::sim::{Configuration, Init, Length, RunSpec, Simulation, StatePoint, TimeSeries};
-use crate::store::{ColumnData, InputRef, Table, TableError};
+use crate::store::{InputRef, Params, Table, TableError, timeseries};
 
 /// Stage name (store directory).
 pub const NAME: &str = names::SIMULATE;
 /// Bump whenever the engine's output for given parameters could change.
 /// 1.1.0: a chained run starts on its own rate's affine profile
 /// (`Configuration::hand_off`), not the previous run's.
-pub const VERSION: &str = "1.1.0";
+/// 1.2.0: the time series is written by the store's one conversion
+/// (`store::timeseries`: column descriptions, units and layout version in
+/// the metadata); every number as in 1.1.0.
+pub const VERSION: &str = "1.2.0";
 /// Name of the configuration table.
 pub const CONFIGURATION: &str = "configuration";
 
-const STRESS: &str = "k_e/d_s^2";
-
-/// The time series as the stage's primary table.
+/// The time series as the stage's primary table: the store's one record
+/// type for it (`store::timeseries`, also `jamming sim --out`'s file, as
+/// DESIGN.md has it), under the stage's name.
 pub fn series_table(ts: &TimeSeries) -> Result<Table, TableError> {
-    let mut t = Table::new(NAME);
-    t.push(
-        "step",
-        "",
-        "integration step at the sample",
-        ColumnData::U64(ts.step.clone()),
-    )?;
-    for (name, v) in ts.float_columns() {
-        let (unit, desc) = match name {
-            "strain" => ("1", "accumulated shear strain γ"),
-            "energy" => ("k_e", "elastic potential energy per particle"),
-            "z" => ("1", "mean number of contacts per particle"),
-            n if n.starts_with("pel") => (STRESS, "elastic pressure tensor component"),
-            n if n.starts_with("pkin") => (STRESS, "kinetic pressure tensor component"),
-            _ => (STRESS, "dissipative pressure tensor component"),
-        };
-        t.push(name, unit, desc, ColumnData::F64(v.to_vec()))?;
+    timeseries::to_table(ts, NAME)
+}
+
+/// How a simulate run starts, as its key records it.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum Start {
+    /// The first run of a chain: random positions from `seed`.
+    Random { seed: u64 },
+    /// A later run: the previous run's final configuration (its content
+    /// hash is the run's input, not a parameter).
+    Previous,
+}
+
+/// What of one simulate run enters its key, as a type: the canonical bytes
+/// of [`SimParams::params`] are every store's simulate keys, so the test
+/// `simulate_key_bytes_are_unchanged` pins them.
+#[derive(Debug, Clone, PartialEq)]
+pub struct SimParams<'a> {
+    /// The `[model]` table as configured (k_e, k_d, Δt, …).
+    pub model: &'a Params,
+    pub n: u64,
+    pub phi: f64,
+    pub gdot: f64,
+    pub strain: f64,
+    pub sample_every: f64,
+    pub start: Start,
+}
+
+impl SimParams<'_> {
+    /// The key's parameter tree.
+    #[must_use]
+    pub fn params(&self) -> Params {
+        let f = toml::Value::Float;
+        let int = |x: u64| toml::Value::Integer(i64::try_from(x).unwrap_or(i64::MAX));
+        let mut t = toml::map::Map::new();
+        t.insert("model".into(), self.model.clone());
+        t.insert("n".into(), int(self.n));
+        t.insert("phi".into(), f(self.phi));
+        t.insert("gdot".into(), f(self.gdot));
+        t.insert("strain".into(), f(self.strain));
+        t.insert("sample_every".into(), f(self.sample_every));
+        match self.start {
+            Start::Random { seed } => {
+                t.insert("init".into(), toml::Value::String("random".into()));
+                t.insert("seed".into(), int(seed));
+            }
+            Start::Previous => {
+                t.insert("init".into(), toml::Value::String("previous".into()));
+            }
+        }
+        toml::Value::Table(t)
     }
-    Ok(t)
 }
 
 /// The final configuration as a table (box side and strain in metadata,
@@ -327,6 +363,50 @@ impl Runner<'_> {
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    /// The canonical bytes of a simulate run's parameters, pinned on
+    /// purpose: they are part of every stored simulate key, so a change
+    /// here (a renamed field, an integer written as a float) silently
+    /// reruns every user's campaign unless the stage version says so.
+    #[test]
+    fn simulate_key_bytes_are_unchanged() {
+        let model: Params =
+            toml::from_str("dt = 0.1\nk_d = 1.0\nk_e = 1.0\nalpha = 2.0").expect("model");
+        let first = SimParams {
+            model: &model,
+            n: 512,
+            phi: 0.8434,
+            gdot: 1e-4,
+            strain: 2.0,
+            sample_every: 0.001,
+            start: Start::Random { seed: 7 },
+        };
+        let later = SimParams {
+            start: Start::Previous,
+            gdot: 5e-5,
+            ..first.clone()
+        };
+        let hex = |p: &SimParams| {
+            blake3::hash(&crate::store::key::canonical_params(&p.params()).expect("bytes"))
+                .to_hex()
+                .to_string()
+        };
+        assert_eq!(
+            hex(&first),
+            "8798fe94ac978ae900f86e97ca3e6b299d9b22da3e1f3a6adc7d41d6adf31904"
+        );
+        assert_eq!(
+            hex(&later),
+            "924838e84553b48d74616e398e0db2a4ad184af03b5c6371a29ccd8741bd010d"
+        );
+        assert_ne!(
+            hex(&first),
+            hex(&SimParams {
+                n: 514,
+                ..first.clone()
+            })
+        );
+    }
 
     #[test]
     fn configuration_round_trips_bit_exactly() {
