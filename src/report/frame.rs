@@ -4,45 +4,19 @@
 
 use std::collections::BTreeMap;
 
-/// One column of a [`Frame`].
-#[derive(Debug, Clone, PartialEq)]
-pub enum Column {
-    F64(Vec<f64>),
-    I64(Vec<i64>),
-    U64(Vec<u64>),
-    Bool(Vec<bool>),
-    Str(Vec<String>),
-}
+/// One column of a [`Frame`]: the store's own typed column, so a stage
+/// output enters the report without a second copy of the type.
+pub use crate::store::ColumnData as Column;
 
-impl Column {
-    /// Number of rows.
-    #[must_use]
-    pub fn len(&self) -> usize {
-        match self {
-            Column::F64(v) => v.len(),
-            Column::I64(v) => v.len(),
-            Column::U64(v) => v.len(),
-            Column::Bool(v) => v.len(),
-            Column::Str(v) => v.len(),
-        }
-    }
-
-    /// True when the column has no rows.
-    #[must_use]
-    pub fn is_empty(&self) -> bool {
-        self.len() == 0
-    }
-
-    /// The value in row `i` as text, the way tables in the report print it.
-    #[must_use]
-    pub fn cell(&self, i: usize) -> String {
-        match self {
-            Column::F64(v) => fmt_num(v[i]),
-            Column::I64(v) => v[i].to_string(),
-            Column::U64(v) => v[i].to_string(),
-            Column::Bool(v) => v[i].to_string(),
-            Column::Str(v) => v[i].clone(),
-        }
+/// The value in row `i` of `c` as text, the way tables in the report print it.
+#[must_use]
+pub fn cell(c: &Column, i: usize) -> String {
+    match c {
+        Column::F64(v) => fmt_num(v[i]),
+        Column::I64(v) => v[i].to_string(),
+        Column::U64(v) => v[i].to_string(),
+        Column::Bool(v) => v[i].to_string(),
+        Column::Str(v) => v[i].clone(),
     }
 }
 
@@ -156,7 +130,7 @@ impl Frame {
     #[must_use]
     pub fn strs(&self, name: &str) -> Option<Vec<String>> {
         let c = self.column(name)?;
-        Some((0..c.len()).map(|i| c.cell(i)).collect())
+        Some((0..c.len()).map(|i| cell(c, i)).collect())
     }
 
     /// A boolean column; numeric columns count as true when non-zero, strings

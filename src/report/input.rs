@@ -3,8 +3,8 @@
 
 use std::collections::BTreeMap;
 
-use super::frame::{Column, Frame};
-use crate::store::{ColumnData, Provenance, Table};
+use super::frame::Frame;
+use crate::store::{Provenance, Table};
 
 /// Where one table came from (the store's provenance of its file).
 #[derive(Debug, Clone, PartialEq, Default)]
@@ -52,14 +52,7 @@ impl ReportInput {
     pub fn add_table(&mut self, table: &Table, prov: Option<&Provenance>) {
         let mut f = Frame::new();
         for c in table.columns() {
-            let col = match &c.data {
-                ColumnData::F64(v) => Column::F64(v.clone()),
-                ColumnData::I64(v) => Column::I64(v.clone()),
-                ColumnData::U64(v) => Column::U64(v.clone()),
-                ColumnData::Str(v) => Column::Str(v.clone()),
-                ColumnData::Bool(v) => Column::Bool(v.clone()),
-            };
-            f.push(&c.name, col);
+            f.push(&c.name, c.data.clone());
         }
         f.meta = table.metadata().clone();
         let name = table.name().to_string();
