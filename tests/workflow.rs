@@ -178,6 +178,62 @@ fn explain_says_new_changed_setting_upstream_removed_and_identical() {
 }
 
 #[test]
+fn a_pending_run_names_the_input_that_changed_when_it_runs() {
+    let e = env();
+    let c0 = e.write("c0.toml", &tiny());
+    e.ok(&["run", "--config", s(&c0)]);
+    // One strain of the φ = 0.84 chain changed: at plan time its
+    // dependents can only wait; when they run, their inputs are known and
+    // the output and the run log name the one that changed.
+    let c1 = e.write(
+        "c1.toml",
+        &format!(
+            "{}\n[[campaign.override]]\nphi = 0.84\ngdot = 3e-4\nstrain = 0.35\n",
+            tiny()
+        ),
+    );
+    let log0 = Store::open(&e.store).read_log().expect("log").len();
+    let out = squash(&e.ok(&["run", "--config", s(&c1), "--explain"]));
+    let want = [
+        // The plan, before the run.
+        "pending trim N=16 phi=0.84 gdot=3e-4 seed=1 upstream changed: waits for an upstream run",
+        "pending averages - upstream changed: waits for an upstream run",
+        // What ran, after it.
+        "ran simulate N=16 phi=0.84 gdot=3e-4 seed=1 changed setting: strain 0.3 -> 0.35",
+        "ran trim N=16 phi=0.84 gdot=3e-4 seed=1 upstream changed: series",
+        "ran simulate N=16 phi=0.84 gdot=1e-4 seed=1 upstream changed: previous",
+        "ran trim N=16 phi=0.84 gdot=1e-4 seed=1 upstream changed: series",
+        "ran averages - upstream changed: trim N=16 phi=0.84 gdot=3e-4 seed=1, trim N=16 phi=0.84 gdot=1e-4 seed=1",
+        "ran fits_plain - upstream changed: averages",
+    ];
+    for w in want {
+        assert!(out.contains(&w.to_string()), "`{w}` not in {out:#?}");
+    }
+    assert!(
+        !out.iter()
+            .any(|l| l.starts_with("ran ") && l.ends_with("waits for an upstream run")),
+        "{out:#?}"
+    );
+    let log = Store::open(&e.store).read_log().expect("log");
+    let reason = |stage: &str, label: &str| {
+        log[log0..]
+            .iter()
+            .find(|x| x.event == "ran" && x.stage == stage && x.label == label)
+            .map(|x| x.reason.clone())
+            .unwrap_or_else(|| panic!("no `ran {stage} {label}` in the log"))
+    };
+    assert_eq!(
+        reason("trim", "N=16 phi=0.84 gdot=1e-4 seed=1"),
+        "upstream changed: series"
+    );
+    assert_eq!(
+        reason("simulate", "N=16 phi=0.84 gdot=1e-4 seed=1"),
+        "upstream changed: previous"
+    );
+    assert_eq!(reason("fits_plain", ""), "upstream changed: averages");
+}
+
+#[test]
 fn an_analysis_setting_names_its_key_and_quiet_prints_nothing() {
     let e = env();
     let c0 = e.write("c0.toml", &tiny());

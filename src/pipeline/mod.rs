@@ -33,8 +33,8 @@ use stages::{Context, DynStage, StageError, averages, import, simulate, trim};
 pub use unit::Unit;
 
 use crate::store::{
-    Health, InputHash, InputRef, KeyError, Params, ProgramId, RunRecord, Store, StoreError, Table,
-    TableError, key,
+    Health, InputHash, InputRef, KeyError, Params, ProgramId, Provenance, RunRecord, Store,
+    StoreError, Table, TableError, key,
 };
 
 /// Errors of planning or running; each names the stage run.
@@ -135,6 +135,10 @@ pub struct PlanItem {
     pub inputs: Vec<InputRef>,
     /// Why it runs or not (see [`Reason`]); set by [`Runner::plan`].
     pub reason: Reason,
+    /// The key of the earlier output of the same stage run that `reason`
+    /// compares with (`None` when cached, stale, new or removed). A pending
+    /// run is compared with it again when it runs, its inputs known.
+    pub earlier: Option<String>,
 }
 
 /// One setting that differs from the earlier output of the same stage run.
@@ -199,6 +203,9 @@ impl Reason {
     }
 }
 
+/// The changed inputs an `upstream changed` reason names before it counts.
+const MAX_ROLES_SHOWN: usize = 4;
+
 impl std::fmt::Display for Reason {
     fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
         match self {
@@ -219,6 +226,14 @@ impl std::fmt::Display for Reason {
             Reason::UpstreamChanged { roles } if roles.is_empty() => {
                 write!(f, "upstream changed: waits for an upstream run")
             }
+            // A campaign-wide edit changes hundreds of trims: the first few
+            // and a count (the JSON's `detail` keeps them all).
+            Reason::UpstreamChanged { roles } if roles.len() > MAX_ROLES_SHOWN => write!(
+                f,
+                "upstream changed: {} and {} more",
+                roles[..MAX_ROLES_SHOWN].join(", "),
+                roles.len() - MAX_ROLES_SHOWN
+            ),
             Reason::UpstreamChanged { roles } => {
                 write!(f, "upstream changed: {}", roles.join(", "))
             }
@@ -275,6 +290,30 @@ fn changes(old: &serde_json::Value, new: &serde_json::Value) -> Vec<Change> {
             new: b.get(k).cloned().unwrap_or_else(|| "-".into()),
         })
         .collect()
+}
+
+/// Why a stage run with `params` and `inputs` runs, given the provenance of
+/// the earlier output of the same stage run: the settings that differ, or
+/// else the input roles whose content differs (none while the inputs are
+/// unknown: a pending run, which waits for an upstream run).
+fn reason_against(earlier: &Provenance, params: &Params, inputs: &[InputRef]) -> Reason {
+    let now = serde_json::to_value(params).unwrap_or_default();
+    let changed = changes(&earlier.params, &now);
+    if !changed.is_empty() {
+        return Reason::ChangedSetting { changes: changed };
+    }
+    let mut roles: Vec<String> = inputs
+        .iter()
+        .filter(|i| {
+            !earlier
+                .inputs
+                .iter()
+                .any(|o| o.role == i.role && o.content_hash == i.content_hash)
+        })
+        .map(|i| i.role.clone())
+        .collect();
+    roles.dedup();
+    Reason::UpstreamChanged { roles }
 }
 
 /// `program` as recorded in `stage`'s outputs: its source hash covers only
@@ -424,8 +463,17 @@ pub struct Runner<'a> {
     program: ProgramId,
     ran: AtomicUsize,
     reused: AtomicUsize,
-    /// (stage, log label) → planned status and reason, for the run log.
-    why: BTreeMap<(String, String), (Status, String)>,
+    /// (stage, log label) → planned status, reason and the earlier output
+    /// it was judged against, for the run log.
+    why: BTreeMap<(String, String), Planned>,
+}
+
+/// What the plan said of a stage run (see [`Runner::explaining`]).
+#[derive(Debug, Clone)]
+struct Planned {
+    status: Status,
+    reason: String,
+    earlier: Option<String>,
 }
 
 fn f(x: f64) -> toml::Value {
@@ -471,7 +519,11 @@ impl<'a> Runner<'a> {
             .map(|i| {
                 (
                     (i.stage.clone(), log_label(&i.stage, &i.label).to_string()),
-                    (i.status, i.reason.to_string()),
+                    Planned {
+                        status: i.status,
+                        reason: i.reason.to_string(),
+                        earlier: i.earlier.clone(),
+                    },
                 )
             })
             .collect();
@@ -638,6 +690,7 @@ impl<'a> Runner<'a> {
                     params: node.params.clone(),
                     inputs: Vec::new(),
                     reason: Reason::Cached,
+                    earlier: None,
                 };
                 let mut trim_item = PlanItem {
                     particle_steps: 0,
@@ -686,6 +739,7 @@ impl<'a> Runner<'a> {
                 params: toml::Value::Table(Default::default()),
                 inputs: Vec::new(),
                 reason: Reason::Cached,
+                earlier: None,
             });
             (status != Status::ToRun)
                 .then(|| {
@@ -711,6 +765,7 @@ impl<'a> Runner<'a> {
                         params: node.params,
                         inputs: node.inputs,
                         reason: Reason::Cached,
+                        earlier: None,
                     });
                     (status != Status::ToRun)
                         .then(|| {
@@ -731,6 +786,7 @@ impl<'a> Runner<'a> {
                         params: toml::Value::Table(Default::default()),
                         inputs: Vec::new(),
                         reason: Reason::Cached,
+                        earlier: None,
                     });
                     None
                 }
@@ -753,6 +809,7 @@ impl<'a> Runner<'a> {
                 params: params.clone(),
                 inputs: Vec::new(),
                 reason: Reason::Cached,
+                earlier: None,
             };
             if let Ok(node) = Self::stage_node(st, params, &done) {
                 let k = node_key(st.name(), &node)?;
@@ -783,9 +840,9 @@ impl<'a> Runner<'a> {
             }
         }
         for item in &mut plan.items {
-            item.reason = match item.status {
-                Status::Cached => Reason::Cached,
-                Status::Stale => Reason::StaleByCode,
+            (item.reason, item.earlier) = match item.status {
+                Status::Cached => (Reason::Cached, None),
+                Status::Stale => (Reason::StaleByCode, None),
                 Status::ToRun | Status::Pending => {
                     let id = (
                         item.stage.clone(),
@@ -799,33 +856,19 @@ impl<'a> Runner<'a> {
                         .filter(|k| Some(k.as_str()) != current)
                         .find(|k| self.store.exists(&item.stage, k));
                     if current.is_some_and(|c| keys.iter().any(|k| k == c)) {
-                        Reason::Removed
-                    } else if let Some(prov) = earlier
+                        (Reason::Removed, None)
+                    } else if let Some((k, prov)) = earlier
                         // An explanation never fails a plan: an earlier output
                         // that cannot be read (damaged; the run quarantines
                         // it when it gets there) explains nothing.
-                        .and_then(|k| self.store.provenance(&item.stage, k).ok())
+                        .and_then(|k| self.store.provenance(&item.stage, k).ok().map(|p| (k, p)))
                     {
-                        let now = serde_json::to_value(&item.params).unwrap_or_default();
-                        let changed = changes(&prov.params, &now);
-                        if changed.is_empty() {
-                            let mut roles: Vec<String> = item
-                                .inputs
-                                .iter()
-                                .filter(|i| {
-                                    !prov.inputs.iter().any(|o| {
-                                        o.role == i.role && o.content_hash == i.content_hash
-                                    })
-                                })
-                                .map(|i| i.role.clone())
-                                .collect();
-                            roles.dedup();
-                            Reason::UpstreamChanged { roles }
-                        } else {
-                            Reason::ChangedSetting { changes: changed }
-                        }
+                        (
+                            reason_against(&prov, &item.params, &item.inputs),
+                            Some(k.clone()),
+                        )
                     } else {
-                        Reason::New
+                        (Reason::New, None)
                     }
                 }
             };
@@ -883,12 +926,35 @@ impl<'a> Runner<'a> {
         let why = self
             .why
             .get(&(rec.stage.clone(), log_label(&rec.stage, label).to_string()))
-            .map_or("", |(_, w)| w.as_str());
+            .map_or_else(String::new, |p| self.ran_because(p, rec));
         self.store
-            .log_because("ran", &rec.stage, &rec.key, label, rec.wall_s, why)?;
+            .log_because("ran", &rec.stage, &rec.key, label, rec.wall_s, &why)?;
         self.ran.fetch_add(1, Ordering::Relaxed);
         self.observer.stage_done(&rec.stage, label, true);
         Ok(h)
+    }
+
+    /// Why `rec` ran, as the run log records it: the plan's reason, except
+    /// for a run that was pending (its inputs unknown at plan time), which
+    /// is compared with the earlier output again now that they are known,
+    /// so the log names the input that changed rather than "waits for an
+    /// upstream run".
+    fn ran_because(&self, planned: &Planned, rec: &RunRecord) -> String {
+        if planned.status != Status::Pending {
+            return planned.reason.clone();
+        }
+        match planned
+            .earlier
+            .as_deref()
+            .and_then(|k| self.store.provenance(&rec.stage, k).ok())
+            .map(|prov| reason_against(&prov, &rec.params, &rec.inputs))
+        {
+            // Same settings and inputs as the earlier output, another key
+            // (a version bump): the plan's words stand.
+            Some(Reason::UpstreamChanged { roles }) if roles.is_empty() => planned.reason.clone(),
+            Some(r) => r.to_string(),
+            None => planned.reason.clone(),
+        }
     }
 
     /// True when `stage/key` is in the store and every file of it is what
@@ -932,9 +998,11 @@ impl<'a> Runner<'a> {
             .why
             .get(&(stage.to_string(), log_label(stage, label).to_string()))
         {
-            Some((Status::Pending, _)) => Reason::ReusedIdentical.to_string(),
-            Some((Status::ToRun, _)) => "reused: written meanwhile by another run".to_string(),
-            Some((_, w)) => w.clone(),
+            Some(p) if p.status == Status::Pending => Reason::ReusedIdentical.to_string(),
+            Some(p) if p.status == Status::ToRun => {
+                "reused: written meanwhile by another run".to_string()
+            }
+            Some(p) => p.reason.clone(),
             None => String::new(),
         };
         self.store
@@ -1218,4 +1286,29 @@ pub fn import_csv(store: &Store, csv: &std::path::Path) -> Result<Imported, Pipe
         new,
         table: t,
     })
+}
+
+#[cfg(test)]
+mod tests {
+    use super::Reason;
+
+    #[test]
+    fn upstream_changed_names_its_roles_and_counts_beyond_four() {
+        let r = |n: usize| Reason::UpstreamChanged {
+            roles: (1..=n).map(|i| format!("trim {i}")).collect(),
+        };
+        assert_eq!(
+            r(0).to_string(),
+            "upstream changed: waits for an upstream run"
+        );
+        assert_eq!(r(1).to_string(), "upstream changed: trim 1");
+        assert_eq!(
+            r(4).to_string(),
+            "upstream changed: trim 1, trim 2, trim 3, trim 4"
+        );
+        assert_eq!(
+            r(6).to_string(),
+            "upstream changed: trim 1, trim 2, trim 3, trim 4 and 2 more"
+        );
+    }
 }

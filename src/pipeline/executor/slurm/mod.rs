@@ -339,6 +339,7 @@ mod tests {
             params: toml::Value::Table(Default::default()),
             inputs: Vec::new(),
             reason: crate::pipeline::Reason::Cached,
+            earlier: None,
         };
         let plan = Plan {
             items: vec![
