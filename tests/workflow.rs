@@ -234,6 +234,42 @@ fn a_pending_run_names_the_input_that_changed_when_it_runs() {
 }
 
 #[test]
+fn a_stale_by_code_output_is_explained_in_the_dry_run() {
+    let e = env();
+    let c0 = good("tiny.toml");
+    e.ok(&["run", "--config", s(&c0)]);
+    let store = Store::open(&e.store);
+    let entry = store
+        .list()
+        .expect("ls")
+        .into_iter()
+        .find(|x| x.stage == "averages")
+        .expect("averages");
+    // Another build's output: same content, other source hash, no manifest
+    // (the store checks such a file by decoding it).
+    let (table, mut prov) = jamming::store::parquet::read(&entry.path).expect("read");
+    prov.source_hash = "0000000000000000".into();
+    let bytes = jamming::store::parquet::encode(&table, &prov).expect("encode");
+    jamming::store::atomic::write_atomic(&entry.path, &bytes).expect("write");
+    std::fs::remove_file(store.manifest_path(&entry.stage, &entry.key)).expect("rm manifest");
+    let dry = squash(&e.ok(&["run", "--config", s(&c0), "--dry-run", "--explain"]));
+    let explained: Vec<&String> = dry
+        .iter()
+        .skip_while(|l| !l.starts_with("explain: "))
+        .collect();
+    // 6 simulate + 6 trim + 8 registry stages cached; only averages is not.
+    assert_eq!(
+        explained[..2],
+        [
+            "explain: 20 cached stage runs reused; the others:",
+            "stale averages 6 runs stale by code: made by other source; kept, not rerun",
+        ],
+        "{dry:#?}"
+    );
+    assert!(explained[2].starts_with("throughput: "), "{dry:#?}");
+}
+
+#[test]
 fn an_analysis_setting_names_its_key_and_quiet_prints_nothing() {
     let e = env();
     let c0 = e.write("c0.toml", &tiny());
