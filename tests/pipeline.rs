@@ -468,14 +468,22 @@ fn two_concurrent_runs_both_finish_and_the_store_verifies() {
     assert_eq!(keys.len(), n, "a simulation ran twice");
 }
 
-/// The expected message of a bad config: its first line, `#! <message>`.
-fn expected(path: &Path) -> String {
+/// The expected message of a bad config: its first line, `#! <message>`;
+/// and the preset to load it with: a second line `#!preset <name>`, else
+/// none (`jamming run`'s default).
+fn expected(path: &Path) -> (String, Option<String>) {
     let text = std::fs::read_to_string(path).expect("read");
-    text.lines()
+    let mut lines = text.lines();
+    let want = lines
         .next()
         .and_then(|l| l.strip_prefix("#! "))
         .unwrap_or_else(|| panic!("{} lacks a `#! expected message` line", path.display()))
-        .to_string()
+        .to_string();
+    let preset = lines
+        .next()
+        .and_then(|l| l.strip_prefix("#!preset "))
+        .map(|p| p.trim().to_string());
+    (want, preset)
 }
 
 #[test]
@@ -491,10 +499,10 @@ fn bad_configs_exit_2_with_their_message_and_leave_the_store_alone() {
             continue;
         }
         n += 1;
-        let want = expected(&p);
+        let (want, preset) = expected(&p);
         let mut args = vec!["run", "--config", p.to_str().expect("utf8")];
-        if p.file_name().is_some_and(|f| f == "unknown_preset.toml") {
-            args.extend(["--preset", "fast"]);
+        if let Some(preset) = &preset {
+            args.extend(["--preset", preset.as_str()]);
         }
         let o = e.jam(&args);
         let err = String::from_utf8_lossy(&o.stderr);

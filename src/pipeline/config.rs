@@ -690,6 +690,13 @@ fn locate(e: ConfigError, text: &str, preset: Option<&str>) -> ConfigError {
             .unwrap_or(h)
             + 1
     });
+    // A table without its own header, set by dotted keys (`trim.fraction
+    // = …` under `[preset.smoke]`) or as an inline table (`trim = {…}`).
+    let line = line.or_else(|| {
+        (!array)
+            .then(|| dotted_line(&lines, &full, leaf.as_deref()))
+            .flatten()
+    });
     let index_part = index.map_or_else(String::new, |i| format!("[{i}]"));
     ConfigError::Field {
         path,
@@ -697,6 +704,45 @@ fn locate(e: ConfigError, text: &str, preset: Option<&str>) -> ConfigError {
         reason,
         line,
     }
+}
+
+/// 1-based line where table `table` (dotted, e.g. `preset.smoke.trim`) or
+/// its key `leaf` is set through a dotted key or an inline table under a
+/// header of one of its ancestors (or before any header); the most specific
+/// match first.
+fn dotted_line(lines: &[&str], table: &str, leaf: Option<&str>) -> Option<usize> {
+    let strip = |l: &str| l.split('#').next().unwrap_or("").trim().replace(' ', "");
+    let is_header = |l: &str| l.trim_start().starts_with('[');
+    let parts: Vec<&str> = table.split('.').collect();
+    for k in (0..parts.len()).rev() {
+        let body_start = if k == 0 {
+            0
+        } else {
+            let want = format!("[{}]", parts[..k].join("."));
+            match lines.iter().position(|l| strip(l) == want) {
+                Some(h) => h + 1,
+                None => continue,
+            }
+        };
+        let body: Vec<(usize, String)> = lines[body_start..]
+            .iter()
+            .take_while(|l| !is_header(l))
+            .enumerate()
+            .map(|(j, l)| (body_start + j, strip(l)))
+            .collect();
+        let rel = parts[k..].join(".");
+        let mut candidates = Vec::new();
+        if let Some(l) = leaf {
+            candidates.push(format!("{rel}.{l}="));
+        }
+        candidates.push(format!("{rel}="));
+        for c in &candidates {
+            if let Some((i, _)) = body.iter().find(|(_, l)| l.starts_with(c.as_str())) {
+                return Some(i + 1);
+            }
+        }
+    }
+    None
 }
 
 fn check_rule(
@@ -1122,6 +1168,25 @@ mod tests {
         )
         .expect_err("unknown field");
         assert!(e.to_string().contains("phi_minimum"), "{e}");
+    }
+
+    #[test]
+    fn a_preset_table_without_its_own_header_is_located_at_its_key() {
+        // Dotted key under the preset's header, inline table, and the key
+        // of an ancestor's inline table: each names the preset's table and
+        // the line that sets it.
+        for (tail, line) in [
+            ("[preset.smoke]\ntrim.fraction = 1.5\n", 8),
+            ("[preset.smoke]\ntrim = { fraction = 1.5 }\n", 8),
+            ("[preset]\nsmoke.trim = { fraction = 1.5 }\n", 8),
+        ] {
+            let e = parse(&format!("{BASE}\n{tail}"), Some("smoke")).expect_err(tail);
+            assert_eq!(
+                e.to_string(),
+                format!("test.toml:{line}: [preset.smoke.trim].fraction: 1.5 must lie in [0, 1)"),
+                "{tail}"
+            );
+        }
     }
 
     #[test]
