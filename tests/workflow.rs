@@ -606,6 +606,58 @@ fn slurm_dry_run_prices_jobs_requeues_and_the_critical_path() {
 }
 
 #[test]
+fn bench_measures_exactly_the_campaign_n() {
+    let e = env();
+    let c0 = e.write("c0.toml", &tiny().replace("n = [16]", "n = [16, 20]"));
+    let out = e.ok(&[
+        "--threads",
+        "1",
+        "bench",
+        "--config",
+        s(&c0),
+        "--steps",
+        "100000",
+        "--warmup",
+        "10",
+        "--repeats",
+        "1",
+    ]);
+    assert!(
+        out.starts_with(&format!("the N of {}: 16, 20\n", c0.display())),
+        "{out}"
+    );
+    let rec = Store::open(&e.store)
+        .read_bench()
+        .expect("bench.json parses")
+        .expect("bench.json written");
+    assert_eq!(
+        rec.measured().iter().map(|r| r.n).collect::<Vec<_>>(),
+        [16, 20],
+        "{out}"
+    );
+    assert_eq!(rec.n, 20);
+    assert_eq!(
+        rec.particle_steps_per_core_second.to_bits(),
+        rec.rates[1].particle_steps_per_core_second.to_bits()
+    );
+    // A campaign without simulations has no N to measure.
+    let o = e.jam(&[
+        "bench",
+        "--config",
+        s(&good("source_only.toml")),
+        "--no-record",
+    ]);
+    assert_eq!(o.status.code(), Some(2));
+    assert_eq!(
+        String::from_utf8_lossy(&o.stderr),
+        format!(
+            "error: {}: the campaign has no simulations (its averages come from `[source]`): no N to measure; use --sizes\n",
+            good("source_only.toml").display()
+        )
+    );
+}
+
+#[test]
 fn a_bad_executor_is_refused_with_the_choices() {
     let e = env();
     let o = e.jam(&["run", "--executor", "pbs", "--dry-run"]);

@@ -6,11 +6,15 @@
 //! repeats. Per N it also prints the share of the list's pairs that cross a
 //! block boundary (`cross %`) and the share of the 1-thread wall time spent
 //! in serial sections (`serial %`, the Amdahl ceiling of strong scaling).
+//! Each N's 1-thread rate and serial share go to `<store>/bench.json`, which
+//! the Slurm dry run prices each chain with (the nearest N); `--config`
+//! (and `--preset`) measures exactly the N of a campaign.
 //!
 //! `--under-load` measures what a busy machine does to the thread team: it
 //! starts busy processes of its own (bounded in time, ended by their PIDs)
 //! and compares 1 thread with all threads, interleaved, median of repeats.
 
+use std::path::PathBuf;
 use std::process::{Child, Command, Stdio};
 use std::time::{Duration, Instant};
 
@@ -27,6 +31,14 @@ pub struct Args {
         default_value = "1024,4096,16384,65536,262144"
     )]
     pub sizes: Vec<usize>,
+    /// Measure the N values of this campaign file instead of `--sizes`
+    /// (each distinct N once), so `run --executor slurm --dry-run` prices
+    /// every chain at its own N.
+    #[arg(long, conflicts_with = "sizes")]
+    pub config: Option<PathBuf>,
+    /// With `--config`: the preset (default as for `jamming run`).
+    #[arg(long, requires = "config")]
+    pub preset: Option<String>,
     /// Timed steps per repeat.
     #[arg(long, default_value_t = 1000)]
     pub steps: u64,
@@ -62,6 +74,33 @@ pub struct Args {
     pub burn: Option<f64>,
 }
 
+/// `--config` named a campaign without simulations.
+#[derive(Debug, thiserror::Error)]
+#[error(
+    "{path}: the campaign has no simulations (its averages come from `[source]`): no N to measure; use --sizes"
+)]
+struct NoSizes {
+    path: String,
+}
+
+/// The distinct N of the campaign of `path` (and `preset`), smallest first.
+fn campaign_sizes(path: &std::path::Path, preset: Option<&str>) -> anyhow::Result<Vec<usize>> {
+    let config = super::common::load(path, preset)?;
+    let mut sizes: Vec<usize> = config
+        .chains
+        .iter()
+        .map(|c| usize::try_from(c.n).unwrap_or(usize::MAX))
+        .collect();
+    sizes.sort_unstable();
+    sizes.dedup();
+    if sizes.is_empty() {
+        return Err(super::common::bad(NoSizes {
+            path: config.path.display().to_string(),
+        }));
+    }
+    Ok(sizes)
+}
+
 /// Shortest timed CPU span whose rate is recorded in `bench.json`: ten
 /// scheduler ticks at HZ = 250, so tick granularity errs by ≤ 10 %.
 const MIN_RECORDED_CPU_S: f64 = 0.04;
@@ -91,10 +130,22 @@ fn reset_peak() {
     let _ = std::fs::write("/proc/self/clear_refs", "5");
 }
 
-pub fn run(global: &Global, args: Args) -> anyhow::Result<()> {
+pub fn run(global: &Global, mut args: Args) -> anyhow::Result<()> {
     if let Some(secs) = args.burn {
         burn(secs);
         return Ok(());
+    }
+    if let Some(path) = &args.config {
+        args.sizes = campaign_sizes(path, args.preset.as_deref())?;
+        outln!(
+            "the N of {}: {}",
+            path.display(),
+            args.sizes
+                .iter()
+                .map(ToString::to_string)
+                .collect::<Vec<_>>()
+                .join(", ")
+        );
     }
     if args.under_load {
         return under_load(&args);
@@ -127,9 +178,8 @@ pub fn run(global: &Global, args: Args) -> anyhow::Result<()> {
         "cross %",
         "serial %"
     );
-    // (N, particle-steps, CPU seconds, serial share) of the 1-thread run at
-    // the largest N.
-    let mut record: Option<(usize, f64, f64, f64)> = None;
+    // (N, particle-steps, CPU seconds, serial share) of each 1-thread run.
+    let mut record: Vec<(usize, f64, f64, f64)> = Vec::new();
     for &n in &args.sizes {
         let mut base = 0.0;
         for &threads in &thread_counts {
@@ -178,9 +228,8 @@ pub fn run(global: &Global, args: Args) -> anyhow::Result<()> {
             let rate = ps / wall / 1e6;
             if threads == 1 {
                 base = rate;
-                if record.is_none_or(|(m, ..)| n >= m) {
-                    record = Some((n, ps, cpu, serial));
-                }
+                record.retain(|(m, ..)| *m != n);
+                record.push((n, ps, cpu, serial));
             }
             let extra = (peak.saturating_sub(rss0)) as f64 * 1024.0 / n as f64;
             let speedup = if threads > 1 && base > 0.0 {
@@ -212,9 +261,23 @@ pub fn run(global: &Global, args: Args) -> anyhow::Result<()> {
     outln!(
         "cross %: list pairs across a block boundary (computed once into the cross buffer, not twice). serial %: share of the 1-thread wall time in serial sections; strong scaling on p threads is at most 1/(s + (1-s)/p)."
     );
-    if let Some((n, ps, cpu, serial)) = record
-        && !args.no_record
-    {
+    if !args.no_record {
+        record_rates(global, &args, &mut record)?;
+    }
+    Ok(())
+}
+
+/// Writes the 1-thread rate of every N whose timed span the CPU clock can
+/// resolve to `<store>/bench.json` (the largest such N also as the
+/// top-level rate, which older readers and the local plan use).
+fn record_rates(
+    global: &Global,
+    args: &Args,
+    record: &mut [(usize, f64, f64, f64)],
+) -> anyhow::Result<()> {
+    record.sort_by_key(|r| r.0);
+    let mut rates = Vec::new();
+    for &(n, ps, cpu, serial) in record.iter() {
         // CPU time may be accounted at scheduler ticks (a few ms): a shorter
         // span can read as ~0 CPU seconds and an absurd rate, which would
         // price a campaign at nothing.
@@ -222,24 +285,46 @@ pub fn run(global: &Global, args: Args) -> anyhow::Result<()> {
             outln!(
                 "not recorded: the timed span at N = {n} used {cpu:.4} CPU-s (< {MIN_RECORDED_CPU_S} s); use more --steps"
             );
-            return Ok(());
+            continue;
         }
-        let rate = ps / cpu;
-        let store = jamming::store::Store::open(&global.store);
-        store.write_bench(&jamming::store::BenchRecord {
-            particle_steps_per_core_second: rate,
+        rates.push(jamming::store::BenchRate {
             n: n as u64,
-            phi: args.phi,
-            gdot: args.gdot,
-            program_version: String::new(),
-            created_at: 0,
+            particle_steps_per_core_second: ps / cpu,
             serial_share: Some(serial),
-        })?;
-        outln!(
-            "recorded {rate:.3e} particle-steps/CPU-s (1 thread, N = {n}) in {}: `run --dry-run` prices with it",
-            store.bench_path().display()
-        );
+        });
     }
+    let Some(top) = rates.last().cloned() else {
+        return Ok(());
+    };
+    let store = jamming::store::Store::open(&global.store);
+    store.write_bench(&jamming::store::BenchRecord {
+        particle_steps_per_core_second: top.particle_steps_per_core_second,
+        n: top.n,
+        phi: args.phi,
+        gdot: args.gdot,
+        program_version: String::new(),
+        created_at: 0,
+        serial_share: top.serial_share,
+        rates: rates.clone(),
+    })?;
+    outln!(
+        "recorded {:.3e} particle-steps/CPU-s (1 thread, N = {}) in {}: `run --dry-run` prices with it{}",
+        top.particle_steps_per_core_second,
+        top.n,
+        store.bench_path().display(),
+        if rates.len() > 1 {
+            format!(
+                ", the Slurm dry run each chain at the nearest of N = {}",
+                rates
+                    .iter()
+                    .map(|r| r.n.to_string())
+                    .collect::<Vec<_>>()
+                    .join(", ")
+            )
+        } else {
+            String::new()
+        }
+    );
     Ok(())
 }
 

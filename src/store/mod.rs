@@ -347,6 +347,64 @@ pub struct BenchRecord {
     /// faster. Absent in records of engines that did not measure it.
     #[serde(default)]
     pub serial_share: Option<f64>,
+    /// Every N measured, smallest first (the top-level fields repeat the
+    /// largest). Empty in records written before `jamming bench` kept one
+    /// rate per N: then the top-level fields are the only measurement.
+    #[serde(default, skip_serializing_if = "Vec::is_empty")]
+    pub rates: Vec<BenchRate>,
+}
+
+/// One N of a [`BenchRecord`].
+#[derive(Debug, Clone, PartialEq, serde::Serialize, serde::Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct BenchRate {
+    /// The system size.
+    pub n: u64,
+    /// One-thread particle-steps per CPU-second at `n`.
+    pub particle_steps_per_core_second: f64,
+    /// Serial share of the 1-thread wall time at `n` (see
+    /// [`BenchRecord::serial_share`]).
+    #[serde(default)]
+    pub serial_share: Option<f64>,
+}
+
+impl BenchRecord {
+    /// The measurements, one per N, smallest N first (a record of the old
+    /// format: its one measurement).
+    #[must_use]
+    pub fn measured(&self) -> Vec<BenchRate> {
+        if self.rates.is_empty() {
+            vec![BenchRate {
+                n: self.n,
+                particle_steps_per_core_second: self.particle_steps_per_core_second,
+                serial_share: self.serial_share,
+            }]
+        } else {
+            let mut r = self.rates.clone();
+            r.sort_by_key(|x| x.n);
+            r
+        }
+    }
+
+    /// The measurement at the measured N nearest to `n`, nearest by ratio
+    /// (|ln(N/n)|: the cost per particle-step changes with the decade of N,
+    /// not with its difference); a tie goes to the larger N.
+    #[must_use]
+    pub fn nearest(&self, n: u64) -> BenchRate {
+        // max/min of the two: exact for powers of two, so ties are ties.
+        let d = |m: u64| {
+            let (a, b) = (m.max(1) as f64, n.max(1) as f64);
+            a.max(b) / a.min(b)
+        };
+        let all = self.measured();
+        let mut best = all[0].clone();
+        for r in &all[1..] {
+            if d(r.n) <= d(best.n) {
+                best = r.clone();
+            }
+        }
+        best
+    }
 }
 
 /// The store at a root directory. Opening creates nothing: a command that
@@ -431,6 +489,15 @@ impl Store {
             return Err(bad(format!(
                 "particle_steps_per_core_second = {r}: must be finite and > 0"
             )));
+        }
+        for (i, x) in rec.rates.iter().enumerate() {
+            let r = x.particle_steps_per_core_second;
+            if !(r.is_finite() && r > 0.0) {
+                return Err(bad(format!(
+                    "rates[{i}] (N = {}): particle_steps_per_core_second = {r}: must be finite and > 0",
+                    x.n
+                )));
+            }
         }
         Ok(Some(rec))
     }
@@ -1468,6 +1535,7 @@ mod tests {
             program_version: String::new(),
             created_at: 0,
             serial_share: Some(0.03),
+            rates: Vec::new(),
         };
         store.write_bench(&rec).expect("write");
         let back = store.read_bench().expect("read").expect("present");
@@ -1488,15 +1556,56 @@ mod tests {
         .expect("write old");
         let old = store.read_bench().expect("old parses").expect("present");
         assert_eq!(old.serial_share, None);
+        // The old format is its one measurement, whatever N is asked.
+        assert_eq!(old.nearest(4096).n, 1);
+        assert_eq!(old.measured().len(), 1);
         for bad in [
             "{",
             r#"{"particle_steps_per_core_second": -1.0, "n": 1, "phi": 0.8, "gdot": 1e-4, "program_version": "x", "created_at": 1}"#,
             r#"{"particle_steps_per_core_second": 1.0, "n": 1, "phi": 0.8, "gdot": 1e-4, "program_version": "x", "created_at": 1, "extra": 2}"#,
+            r#"{"particle_steps_per_core_second": 1.0, "n": 1, "phi": 0.8, "gdot": 1e-4, "program_version": "x", "created_at": 1, "rates": [{"n": 1, "particle_steps_per_core_second": 0.0}]}"#,
         ] {
             fs::write(store.bench_path(), bad).expect("write bad");
             let e = store.read_bench().expect_err(bad);
             assert!(e.to_string().contains("bench.json"), "{e}");
         }
+        let _ = fs::remove_dir_all(&dir);
+    }
+
+    #[test]
+    fn bench_rates_per_n_round_trip_and_the_nearest_n_is_by_ratio() {
+        let dir = std::env::temp_dir().join(format!("jamming-bench-n-{}", std::process::id()));
+        let _ = fs::remove_dir_all(&dir);
+        let store = Store::open(&dir);
+        let rate = |n: u64, r: f64| BenchRate {
+            n,
+            particle_steps_per_core_second: r,
+            serial_share: Some(0.01),
+        };
+        let rec = BenchRecord {
+            particle_steps_per_core_second: 1e6,
+            n: 16384,
+            phi: 0.8434,
+            gdot: 1e-4,
+            program_version: String::new(),
+            created_at: 0,
+            serial_share: Some(0.01),
+            rates: vec![rate(16384, 1e6), rate(1024, 4e6)],
+        };
+        store.write_bench(&rec).expect("write");
+        let back = store.read_bench().expect("read").expect("present");
+        assert_eq!(back.rates, rec.rates);
+        assert_eq!(
+            back.measured().iter().map(|r| r.n).collect::<Vec<_>>(),
+            [1024, 16384]
+        );
+        // 6000 is nearer 16384 by ratio (2.7x vs 5.9x) but nearer 1024 by
+        // difference.
+        assert_eq!(back.nearest(3000).n, 1024);
+        assert_eq!(back.nearest(6000).n, 16384);
+        // √(1024 · 16384) = 4096: a tie, which goes to the larger N.
+        assert_eq!(back.nearest(4096).n, 16384);
+        assert_eq!(back.nearest(1).n, 1024);
         let _ = fs::remove_dir_all(&dir);
     }
 
