@@ -577,12 +577,18 @@ fn slurm_dry_run_prices_jobs_requeues_and_the_critical_path() {
     );
     assert!(lines[at + 4].starts_with("job jm-ana-"), "{out}");
     assert!(lines[at + 4].contains("after afterok:jm-sim-"), "{out}");
-    assert_eq!(
-        lines[at + 5],
-        "done in the store: 0 units; already queued: 0"
+    assert!(
+        lines[at + 5].starts_with(
+            "expected wall: no estimate (none of its 9 stages to run has run in this store;"
+        ),
+        "{out}"
     );
     assert_eq!(
         lines[at + 6],
+        "done in the store: 0 units; already queued: 0"
+    );
+    assert_eq!(
+        lines[at + 7],
         "critical path: chain N=16 φ=0.82 seed=1: 6.880e5 particle-steps ≈ 0:00:34 wall at 2 CPUs (perfect scaling assumed (2x on 2 CPUs): the store's bench.json has no serial_share), then the analysis job"
     );
     // The scripts, and the same as JSON.
@@ -599,10 +605,164 @@ fn slurm_dry_run_prices_jobs_requeues_and_the_critical_path() {
     assert_eq!(v["jobs"][0]["requeue_tasks"], 2);
     assert_eq!(v["jobs"][1]["kind"], "analysis");
     assert_eq!(v["critical_path"]["particle_steps"], 688_000);
+    // Measured at the campaign's N: no note.
+    assert!(!out.contains("note: the rate was not measured"), "{out}");
+    // Measured at another N only: priced with it, and said so.
+    std::fs::write(
+        e.store.join("bench.json"),
+        r#"{"particle_steps_per_core_second": 1e4, "n": 64, "phi": 0.84, "gdot": 1e-4, "program_version": "", "created_at": 0}"#,
+    )
+    .expect("bench");
+    let lines = squash(&e.ok(&args));
+    assert_eq!(
+        lines.last().map(String::as_str),
+        Some(
+            format!(
+                "note: the rate was not measured at the campaign's largest N = 16 (bench.json: N = 64; each chain is priced at the nearest measured N); run `jamming bench --config {}` on a compute node for a price that holds",
+                c0.display()
+            )
+            .as_str()
+        ),
+        "{lines:#?}"
+    );
     assert_eq!(v["serial_share"], serde_json::Value::Null);
     assert_eq!(v["warnings"].as_array().map(Vec::len), Some(1));
     // Nothing was submitted or written.
     assert!(!e.store.join("slurm").exists());
+}
+
+/// Sets every recorded `ran` of an analysis stage (not simulate or trim) in
+/// the store's log to `wall_s` seconds: a known history to price with.
+fn set_analysis_walls(store: &Path, wall_s: f64) {
+    let path = store.join("log.jsonl");
+    let text = std::fs::read_to_string(&path).expect("log");
+    let mut out = String::new();
+    for l in text.lines() {
+        let mut v: serde_json::Value = serde_json::from_str(l).expect("log line");
+        if v["event"] == "ran" && v["stage"] != "simulate" && v["stage"] != "trim" {
+            v["wall_s"] = serde_json::json!(wall_s);
+        }
+        out.push_str(&v.to_string());
+        out.push('\n');
+    }
+    std::fs::write(&path, out).expect("write log");
+}
+
+#[test]
+fn slurm_dry_run_prices_each_n_at_its_nearest_rate_bundles_and_the_analysis() {
+    let e = env();
+    std::fs::create_dir_all(&e.store).expect("store");
+    // Rates at N = 16 and 64; the campaign has N = 16 and 48 (nearer 64
+    // by ratio: 1.33x against 3x).
+    std::fs::write(
+        e.store.join("bench.json"),
+        r#"{"particle_steps_per_core_second": 5e3, "n": 64, "phi": 0.84, "gdot": 1e-4, "program_version": "", "created_at": 0,
+            "rates": [{"n": 16, "particle_steps_per_core_second": 1e4}, {"n": 64, "particle_steps_per_core_second": 5e3}]}"#,
+    )
+    .expect("bench");
+    let c0 = e.write("c0.toml", &tiny().replace("n = [16]", "n = [16, 48]"));
+    let args = [
+        "run",
+        "--config",
+        s(&c0),
+        "--executor",
+        "slurm",
+        "--dry-run",
+        "--cpus-per-task",
+        "2",
+        "--bundle",
+        "2",
+    ];
+    let out = e.ok(&args);
+    let lines = squash(&out);
+    let at = lines
+        .iter()
+        .position(|l| l.starts_with("slurm dry run: nothing submitted ("))
+        .unwrap_or_else(|| panic!("{out}"));
+    assert!(
+        lines[at + 1].ends_with("): 2 tasks of 2 chain(s) each"),
+        "{out}"
+    );
+    // N = 16: 688 000 particle-steps at 2 × 1e4/s = 34.4 s a chain, two
+    // in a task: 68.8 s. N = 48: 2 064 000 at 2 × 5e3/s = 206.4 s a
+    // chain, 412.8 s a task.
+    assert!(
+        lines[at + 2]
+            .starts_with("expected wall per task: 0:01:09 .. 0:06:53 (limit partition default);"),
+        "{out}"
+    );
+    // The analysis job: no analysis has run in this store yet. Its memory:
+    // 40 MiB + 2 × (4 chains × 3 runs × 150 samples × 0.8 kept) × 128 B.
+    assert!(lines[at + 3].starts_with("job jm-ana-"), "{out}");
+    assert_eq!(
+        lines[at + 4],
+        "expected wall: no estimate (none of its 9 stages to run has run in this store; a local `jamming run` records their wall times); memory ≈ 41 MiB (estimate: the program plus every run's trimmed series, twice for decoding)",
+        "{out}"
+    );
+    // The longest task, not the longest chain (206.4 s).
+    assert_eq!(
+        lines[at + 6],
+        "critical path: an array task of 2 chains run one after another (bundle 2), N=48 φ=0.82 seed=1 + N=48 φ=0.84 seed=1: 4.128e6 particle-steps ≈ 0:06:53 wall at 2 CPUs (perfect scaling assumed (2x on 2 CPUs): the store's bench.json has no serial_share), then the analysis job",
+        "{out}"
+    );
+    assert!(
+        lines[at + 7].ends_with("; each chain at the rate of the nearest measured N (N = 16, 64)"),
+        "{out}"
+    );
+    assert_eq!(
+        lines[at + 8],
+        format!(
+            "note: the rate was not measured at the campaign's largest N = 48 (bench.json: N = 16, 64; each chain is priced at the nearest measured N); run `jamming bench --config {}` on a compute node for a price that holds",
+            c0.display()
+        ),
+        "{out}"
+    );
+    let mut js = args.to_vec();
+    js.push("--json");
+    let v: serde_json::Value = serde_json::from_str(&e.ok(&js)).expect("json");
+    let crit = &v["critical_path"];
+    assert_eq!(crit["particle_steps"], 4_128_000);
+    assert_eq!(crit["chains"][0]["n"], 48);
+    assert_eq!(crit["chains"][0]["rate_measured_at_n"], 64);
+    assert_eq!(crit["chains"][1]["phi"], 0.84);
+    assert_eq!(v["bundle"], 2);
+    assert_eq!(v["jobs"][1]["wall_s_estimate"], serde_json::Value::Null);
+
+    // After a local run of the campaign, with 10 s recorded for each
+    // analysis stage, one changed strain: the analysis reruns and is priced
+    // from the log.
+    e.ok(&["run", "--config", s(&c0)]);
+    set_analysis_walls(&e.store, 10.0);
+    let c1 = e.write(
+        "c1.toml",
+        &format!(
+            "{}\n[[campaign.override]]\nphi = 0.82\ngdot = 3e-4\nstrain = 0.35\n",
+            tiny().replace("n = [16]", "n = [16, 48]")
+        ),
+    );
+    let mut a1 = args.to_vec();
+    a1[2] = s(&c1);
+    a1.extend(["--time", "0:01:00"]);
+    let out = e.ok(&a1);
+    let lines = squash(&out);
+    let ana = lines
+        .iter()
+        .position(|l| l.starts_with("job jm-ana-"))
+        .unwrap_or_else(|| panic!("{out}"));
+    assert!(
+        lines[ana + 1].starts_with("expected wall ≈ 0:01:30 (estimate: the last recorded run of each of its 9 stages to run in this store's log); memory ≈ "),
+        "{out}"
+    );
+    assert!(
+        lines[ana + 2].starts_with("warning: jm-ana-")
+            && lines[ana + 2].ends_with(": the analysis may need ≈ 0:01:30 but --time is 0:01:00 (it does not checkpoint; a resubmission skips its finished stages)"),
+        "{out}"
+    );
+    assert!(
+        lines.iter().any(|l| l.starts_with("critical path: ")
+            && l.ends_with(", then the analysis job (≈ 0:01:30, estimate)")),
+        "{out}"
+    );
 }
 
 #[test]

@@ -2,14 +2,17 @@
 //! priced so a cluster user can act on it — the job arrays and their sizes,
 //! each task's expected wall time against `--time` (with a warning when a
 //! task will rely on checkpoint-and-requeue), memory and disk per task, the
-//! critical path, and with `--show-scripts` the sbatch scripts themselves.
-//! Nothing is submitted and nothing is written.
+//! analysis job's wall time (from this store's log) and memory, labelled
+//! estimates, the critical path (the longest array task: a task runs its
+//! bundle's chains one after another), and with `--show-scripts` the sbatch
+//! scripts themselves. Each chain is priced at the `bench.json` rate of the
+//! nearest measured N. Nothing is submitted and nothing is written.
 
 use std::collections::BTreeMap;
 
 use jamming::pipeline::config::Config;
 use jamming::pipeline::executor::slurm::{self, MAX_ARRAY_TASKS, SlurmApi as _, SlurmCli, script};
-use jamming::pipeline::{Plan, Runner, Status};
+use jamming::pipeline::{Plan, Runner, Status, Unit};
 
 use super::Global;
 use super::slurm::SlurmArgs;
@@ -88,11 +91,30 @@ fn mib(b: f64) -> String {
     }
 }
 
+/// Sizes as `16, 64`.
+fn join(ns: &[u64]) -> String {
+    ns.iter()
+        .map(ToString::to_string)
+        .collect::<Vec<_>>()
+        .join(", ")
+}
+
 /// Amdahl's speed-up on `p` cores with serial share `s` (`s = 0`: perfect
 /// scaling).
 #[must_use]
 pub fn speedup(p: f64, s: f64) -> f64 {
     1.0 / (s + (1.0 - s) / p.max(1.0))
+}
+
+/// The rate a chain is priced at.
+#[derive(Debug, Clone, Copy, Default, PartialEq)]
+struct Price {
+    /// One-thread particle-steps per core-second.
+    rate: f64,
+    /// Amdahl's serial share at that N, when measured.
+    share: Option<f64>,
+    /// The N the rate was measured at (`None`: the plan's rate, `[cost]`).
+    measured_n: Option<u64>,
 }
 
 /// What one chain still has to do.
@@ -104,17 +126,63 @@ struct ChainCost {
     particle_steps: u64,
     samples: f64,
     label: String,
+    price: Price,
+    /// Expected wall seconds at `--cpus-per-task`.
+    wall_s: f64,
 }
 
-/// `serial_share` of the store's bench record, read from the raw JSON so
-/// that this works before and after the field exists (engine contract:
-/// fraction of 1-thread wall time in serial sections at the largest N).
-fn serial_share(store: &jamming::store::Store) -> Option<(f64, u64)> {
-    let text = std::fs::read_to_string(store.bench_path()).ok()?;
-    let v: serde_json::Value = serde_json::from_str(&text).ok()?;
-    let s = v.get("serial_share")?.as_f64()?;
-    let n = v.get("n").and_then(serde_json::Value::as_u64).unwrap_or(0);
-    (s.is_finite() && (0.0..=1.0).contains(&s)).then_some((s, n))
+impl ChainCost {
+    fn name(&self) -> String {
+        format!("N={} φ={} seed={}", self.n, self.phi, self.seed)
+    }
+}
+
+/// How the wall times of `chains` scale with `cpus`, in words: each
+/// distinct measurement once, naming its N when there are several.
+fn scaling(chains: &[&ChainCost], cpus: f64) -> String {
+    let mut seen: Vec<(Option<u64>, Option<u64>)> = Vec::new();
+    for c in chains {
+        let k = (c.price.share.map(f64::to_bits), c.price.measured_n);
+        if !seen.contains(&k) {
+            seen.push(k);
+        }
+    }
+    let several = seen.len() > 1;
+    seen.iter()
+        .map(|&(s, n)| match (s.map(f64::from_bits), n) {
+            (Some(s), Some(n)) => format!(
+                "Amdahl with serial share {s:.3} (bench.json, N = {n}): {:.2}x on {cpus} CPUs",
+                speedup(cpus, s)
+            ),
+            (_, Some(n)) if several => format!(
+                "perfect scaling assumed at N = {n} ({cpus}x on {cpus} CPUs): bench.json has no serial_share there"
+            ),
+            _ => format!(
+                "perfect scaling assumed ({cpus}x on {cpus} CPUs): the store's bench.json has no serial_share"
+            ),
+        })
+        .collect::<Vec<_>>()
+        .join("; ")
+}
+
+/// The analysis job's expected wall seconds: the last recorded `ran` of
+/// each of `stages` in the store's log, summed; with how many of them had
+/// one.
+fn analysis_wall(store: &jamming::store::Store, stages: &[String]) -> (f64, usize) {
+    let log = store.read_log().unwrap_or_default();
+    let mut wall = 0.0;
+    let mut known = 0;
+    for st in stages {
+        if let Some(e) = log
+            .iter()
+            .rev()
+            .find(|e| e.event == "ran" && &e.stage == st)
+        {
+            wall += e.wall_s;
+            known += 1;
+        }
+    }
+    (wall, known)
 }
 
 /// `jamming run --executor slurm --dry-run`: the jobs, their sizes, wall
@@ -161,6 +229,29 @@ pub fn run(
     let bundle = settings.bundle.unwrap_or(1);
     let decision = slurm::decide::decide(&work, &live, bundle);
 
+    let cpus = f64::from(settings.cpus_per_task.unwrap_or(1));
+    let (rate, basis) = planner.throughput_basis();
+    let bench = planner.store.read_bench().ok().flatten();
+    // Each chain at the rate measured at the nearest N (bench.json), else
+    // at the plan's rate.
+    let price_of = |n: u64| match &bench {
+        Some(b) => {
+            let m = b.nearest(n);
+            Price {
+                rate: m.particle_steps_per_core_second,
+                share: m
+                    .serial_share
+                    .filter(|s| s.is_finite() && (0.0..=1.0).contains(s)),
+                measured_n: Some(m.n),
+            }
+        }
+        None => Price {
+            rate,
+            share: None,
+            measured_n: None,
+        },
+    };
+
     // Cost per chain unit from the plan.
     let mut cost: BTreeMap<&str, ChainCost> = BTreeMap::new();
     for ch in &config.chains {
@@ -170,6 +261,7 @@ pub fn run(
             phi: ch.phi,
             seed: ch.seed,
             label: id.clone(),
+            price: price_of(ch.n),
             ..ChainCost::default()
         };
         let todo: Vec<_> = plan
@@ -191,24 +283,12 @@ pub fn run(
                 c.samples += r.strain / config.campaign.sample_every;
             }
         }
+        c.wall_s =
+            c.particle_steps as f64 / (c.price.rate * speedup(cpus, c.price.share.unwrap_or(0.0)));
         if let Some(u) = plan.units.iter().find(|u| u.name() == id) {
             cost.insert(u.name(), c);
         }
     }
-    let cpus = f64::from(settings.cpus_per_task.unwrap_or(1));
-    let (rate, basis) = planner.throughput_basis();
-    let share = serial_share(planner.store);
-    let s = share.map_or(0.0, |(s, _)| s);
-    let scaling = match share {
-        Some((s, n)) => format!(
-            "Amdahl with serial share {s:.3} (bench.json, N = {n}): {:.2}x on {cpus} CPUs",
-            speedup(cpus, s)
-        ),
-        None => format!(
-            "perfect scaling assumed ({cpus}x on {cpus} CPUs): the store's bench.json has no serial_share"
-        ),
-    };
-    let wall_of = |ps: u64| ps as f64 / (rate * speedup(cpus, s));
     let limit = options.time.as_deref().and_then(slurm_seconds);
     let lead = f64::from(options.signal_lead_s);
     let mem_limit = options.mem.as_deref().and_then(slurm_bytes);
@@ -225,6 +305,8 @@ pub fn run(
     let mut scripts = Vec::new();
     let log_dir = ctx.log_dir().display().to_string();
     let mut array_names = Vec::new();
+    // Every array task to submit: its chains, run one after another.
+    let mut all_tasks: Vec<Vec<&ChainCost>> = Vec::new();
     for (ai, group) in decision.chain_tasks.chunks(MAX_ARRAY_TASKS).enumerate() {
         let ids: Vec<Vec<&str>> = group
             .iter()
@@ -243,8 +325,8 @@ pub fn run(
                 .iter()
                 .filter_map(|u| cost.get(u.target.as_str()))
                 .collect();
-            let ps: u64 = cs.iter().map(|c| c.particle_steps).sum();
-            let w = wall_of(ps);
+            // `jamming exec` runs a task's targets in order.
+            let w: f64 = cs.iter().map(|c| c.wall_s).sum();
             walls.push(w);
             let n_max = cs.iter().map(|c| c.n).max().unwrap_or(0) as f64;
             mem_max = mem_max.max(BASE_MEM_BYTES + n_max * MEM_BYTES_PER_PARTICLE);
@@ -264,6 +346,7 @@ pub fn run(
                     requeues_max = requeues_max.max((w / usable).ceil() as u64 - 1);
                 }
             }
+            all_tasks.push(cs);
         }
         let (wmin, wmax) = walls
             .iter()
@@ -331,6 +414,25 @@ pub fn run(
         }));
         array_names.push(name);
     }
+    // The analysis job: its stages still to run, priced from the store's
+    // log; its memory from the series the averages stage reads at once.
+    let mut ana_stages: Vec<String> = Vec::new();
+    for i in &plan.items {
+        if matches!(i.unit, Unit::Analysis | Unit::Import)
+            && matches!(i.status, Status::ToRun | Status::Pending)
+            && !ana_stages.contains(&i.stage)
+        {
+            ana_stages.push(i.stage.clone());
+        }
+    }
+    let (ana_wall, ana_known) = analysis_wall(planner.store, &ana_stages);
+    let kept_samples: f64 = config
+        .chains
+        .iter()
+        .flat_map(|c| &c.runs)
+        .map(|r| r.strain / config.campaign.sample_every * (1.0 - config.trim.fraction))
+        .sum();
+    let ana_mem = BASE_MEM_BYTES + 2.0 * kept_samples * SERIES_BYTES_PER_SAMPLE;
     if decision.submit_analysis {
         let a = &work.analysis;
         let name = format!("jm-ana-{}", &a.id[..12.min(a.id.len())]);
@@ -344,6 +446,35 @@ pub fn run(
                 format!("afterok:{}", after.join(":"))
             }
         ));
+        let wall_text = match (ana_known, ana_stages.len()) {
+            (0, m) => format!(
+                "expected wall: no estimate (none of its {m} stages to run has run in this store; a local `jamming run` records their wall times)"
+            ),
+            (k, m) if k == m => format!(
+                "expected wall ≈ {} (estimate: the last recorded run of each of its {m} stages to run in this store's log)",
+                hms(ana_wall)
+            ),
+            (k, m) => format!(
+                "expected wall ≥ {} (estimate: the last recorded run of {k} of its {m} stages to run in this store's log; the others never ran here)",
+                hms(ana_wall)
+            ),
+        };
+        text.push(format!(
+            "    {wall_text}; memory ≈ {} (estimate: the program plus every run's trimmed series, twice for decoding)",
+            mib(ana_mem)
+        ));
+        if let Some(t) = limit
+            && ana_known > 0
+            && ana_wall > (t - lead).max(1.0)
+        {
+            let w = format!(
+                "warning: {name}: the analysis may need ≈ {} but --time is {} (it does not checkpoint; a resubmission skips its finished stages)",
+                hms(ana_wall),
+                options.time.as_deref().unwrap_or("")
+            );
+            text.push(format!("    {w}"));
+            warnings.push(w);
+        }
         if show_scripts {
             let tasks = vec![vec![a.target.clone()]];
             // The array job ids are known only after sbatch: the script
@@ -359,9 +490,12 @@ pub fn run(
                 options: &options,
             })?);
         }
-        json_jobs.push(
-            serde_json::json!({"name": name, "kind": "analysis", "tasks": 1, "after_ok": after}),
-        );
+        json_jobs.push(serde_json::json!({
+            "name": name, "kind": "analysis", "tasks": 1, "after_ok": after,
+            "wall_s_estimate": (ana_known > 0).then_some(ana_wall),
+            "wall_s_estimate_stages": [ana_known, ana_stages.len()],
+            "mem_bytes": ana_mem,
+        }));
     }
     if decision.is_empty() {
         text.push("  nothing to submit".to_string());
@@ -371,40 +505,109 @@ pub fn run(
         decision.done.len(),
         decision.already_queued.len()
     ));
-    // The critical path: the longest chain still to run, its runs one after
-    // the other (each starts from the previous one's configuration).
-    let crit = cost
-        .values()
-        .filter(|c| c.particle_steps > 0)
+    // The critical path: the longest array task still to run (a task runs
+    // its chains one after another, each chain's runs in sequence, each
+    // starting from the previous one's configuration); a chain already
+    // queued counts as a task of its own.
+    for (target, _) in &decision.already_queued {
+        if let Some(c) = cost.get(target.as_str())
+            && !all_tasks.iter().flatten().any(|x| x.label == c.label)
+        {
+            all_tasks.push(vec![c]);
+        }
+    }
+    let crit = all_tasks
+        .iter()
+        .map(|t| {
+            let ps: u64 = t.iter().map(|c| c.particle_steps).sum();
+            let w: f64 = t.iter().map(|c| c.wall_s).sum();
+            (t, ps, w)
+        })
+        .filter(|(_, ps, _)| *ps > 0)
         .max_by(|a, b| {
-            a.particle_steps
-                .cmp(&b.particle_steps)
-                .then(b.label.cmp(&a.label))
+            a.2.total_cmp(&b.2)
+                .then(a.1.cmp(&b.1))
+                .then(b.0[0].label.cmp(&a.0[0].label))
         });
     let total_ps: u64 = cost.values().map(|c| c.particle_steps).sum();
-    match crit {
-        Some(c) => text.push(format!(
-            "critical path: chain N={} φ={} seed={}: {:.3e} particle-steps ≈ {} wall at {} CPUs ({scaling}), then the analysis job",
-            c.n,
-            c.phi,
-            c.seed,
-            c.particle_steps as f64,
-            hms(wall_of(c.particle_steps)),
-            cpus
+    let core_h: f64 = cost
+        .values()
+        .map(|c| c.particle_steps as f64 / c.price.rate / 3600.0)
+        .sum();
+    let then = if ana_known == ana_stages.len() && ana_known > 0 {
+        format!("then the analysis job (≈ {}, estimate)", hms(ana_wall))
+    } else {
+        "then the analysis job".to_string()
+    };
+    match &crit {
+        Some((t, ps, w)) if t.len() == 1 => text.push(format!(
+            "critical path: chain {}: {:.3e} particle-steps ≈ {} wall at {} CPUs ({}), {then}",
+            t[0].name(),
+            *ps as f64,
+            hms(*w),
+            cpus,
+            scaling(t, cpus)
+        )),
+        Some((t, ps, w)) => text.push(format!(
+            "critical path: an array task of {} chains run one after another (bundle {bundle}), {}: {:.3e} particle-steps ≈ {} wall at {} CPUs ({}), {then}",
+            t.len(),
+            t.iter().map(|c| c.name()).collect::<Vec<_>>().join(" + "),
+            *ps as f64,
+            hms(*w),
+            cpus,
+            scaling(t, cpus)
         )),
         None => text.push("critical path: no simulation left to run".to_string()),
     }
+    let measured: Vec<u64> = bench
+        .as_ref()
+        .map(|b| b.measured().iter().map(|r| r.n).collect())
+        .unwrap_or_default();
     text.push(format!(
-        "campaign: {:.3e} particle-steps ≈ {:.1} core-hours; throughput {rate:.2e} particle-steps/core-s, {basis}",
+        "campaign: {:.3e} particle-steps ≈ {:.1} core-hours; throughput {rate:.2e} particle-steps/core-s, {basis}{}",
         total_ps as f64,
-        total_ps as f64 / rate / 3600.0
+        core_h,
+        if measured.len() > 1 {
+            format!(
+                "; each chain at the rate of the nearest measured N (N = {})",
+                join(&measured)
+            )
+        } else {
+            String::new()
+        }
     ));
-    let n_max = config.chains.iter().map(|c| c.n).max().unwrap_or(0);
-    let bench_n = planner.store.read_bench().ok().flatten().map(|b| b.n);
-    if bench_n != Some(n_max) && n_max > 0 {
+    let mut campaign_n: Vec<u64> = config.chains.iter().map(|c| c.n).collect();
+    campaign_n.sort_unstable();
+    campaign_n.dedup();
+    let missing: Vec<u64> = campaign_n
+        .iter()
+        .copied()
+        .filter(|n| !measured.contains(n))
+        .collect();
+    if let Some(&n_max) = campaign_n.last()
+        && !missing.is_empty()
+    {
         let w = format!(
-            "note: the rate was not measured at the campaign's largest N = {n_max}{}; run `jamming bench --sizes {n_max}` on a compute node for a price that holds",
-            bench_n.map_or(String::new(), |n| format!(" (bench.json: N = {n})"))
+            "note: the rate was not measured at the campaign's {}{}; run `jamming bench --config {}{}` on a compute node for a price that holds",
+            if missing.contains(&n_max) {
+                format!("largest N = {n_max}")
+            } else {
+                format!("N = {}", join(&missing))
+            },
+            if measured.is_empty() {
+                String::new()
+            } else {
+                format!(
+                    " (bench.json: N = {}; each chain is priced at the nearest measured N)",
+                    join(&measured)
+                )
+            },
+            config.path.display(),
+            if config.preset.is_empty() {
+                String::new()
+            } else {
+                format!(" --preset {}", config.preset)
+            }
         );
         text.push(w.clone());
         warnings.push(w);
@@ -417,13 +620,19 @@ pub fn run(
             "{}",
             serde_json::to_string_pretty(&serde_json::json!({
                 "jobs": json_jobs,
-                "critical_path": crit.map(|c| serde_json::json!({
-                    "n": c.n, "phi": c.phi, "seed": c.seed,
-                    "particle_steps": c.particle_steps,
-                    "wall_s": wall_of(c.particle_steps),
+                "critical_path": crit.map(|(t, ps, w)| serde_json::json!({
+                    "chains": t.iter().map(|c| serde_json::json!({
+                        "n": c.n, "phi": c.phi, "seed": c.seed,
+                        "particle_steps": c.particle_steps,
+                        "wall_s": c.wall_s,
+                        "rate_measured_at_n": c.price.measured_n,
+                    })).collect::<Vec<_>>(),
+                    "particle_steps": ps,
+                    "wall_s": w,
                 })),
+                "bundle": bundle,
                 "cpus_per_task": cpus,
-                "serial_share": share.map(|(s, _)| s),
+                "serial_share": bench.as_ref().and_then(|b| b.serial_share),
                 "warnings": warnings,
                 "scripts": scripts,
             }))?
@@ -454,6 +663,31 @@ mod tests {
         assert_eq!(slurm_bytes("500"), Some(500.0 * 1024.0 * 1024.0));
         assert_eq!(slurm_bytes("4Q"), None);
         assert_eq!(hms(3725.4), "1:02:05");
+    }
+
+    #[test]
+    fn scaling_names_each_measurement_once_and_its_n_when_several() {
+        let chain = |share: Option<f64>, n: u64| ChainCost {
+            price: Price {
+                rate: 1.0,
+                share,
+                measured_n: Some(n),
+            },
+            ..ChainCost::default()
+        };
+        let (a, b, c) = (chain(Some(0.5), 16), chain(Some(0.5), 16), chain(None, 64));
+        assert_eq!(
+            scaling(&[&a, &b], 4.0),
+            "Amdahl with serial share 0.500 (bench.json, N = 16): 1.60x on 4 CPUs"
+        );
+        assert_eq!(
+            scaling(&[&a, &c, &b], 4.0),
+            "Amdahl with serial share 0.500 (bench.json, N = 16): 1.60x on 4 CPUs; perfect scaling assumed at N = 64 (4x on 4 CPUs): bench.json has no serial_share there"
+        );
+        assert_eq!(
+            scaling(&[&c], 4.0),
+            "perfect scaling assumed (4x on 4 CPUs): the store's bench.json has no serial_share"
+        );
     }
 
     #[test]
