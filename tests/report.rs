@@ -338,10 +338,47 @@ fn smoke_campaign_report_end_to_end() {
             String::from_utf8_lossy(&out.stdout),
             String::from_utf8_lossy(&out.stderr)
         );
+        String::from_utf8(out.stdout).expect("utf8 stdout")
     };
-    jam(&["run", "--preset", "smoke"]);
-    jam(&["report", "--preset", "smoke"]);
+    let ran = jam(&["run", "--preset", "smoke"]);
+    let reported = jam(&["report", "--preset", "smoke"]);
     check_report_dir(&reports);
+    // The end of `jamming run` (and of `jamming report`): the banner's
+    // verdicts, one line per analysis, and the page to open.
+    let md = std::fs::read_to_string(reports.join("report.md")).expect("md");
+    let banner_verdicts: Vec<&str> = md
+        .lines()
+        .skip_while(|l| !l.starts_with("**Verdicts:**"))
+        .skip(1)
+        .filter(|l| l.starts_with("- **"))
+        .collect();
+    assert!(banner_verdicts.len() >= 5, "{banner_verdicts:?}");
+    for out in [&ran, &reported] {
+        let tail: Vec<&str> = out.lines().skip_while(|l| *l != "verdicts:").collect();
+        assert_eq!(
+            tail.len(),
+            banner_verdicts.len() + 2,
+            "verdicts: + one line per verdict + open:\n{out}"
+        );
+        for (line, v) in tail[1..].iter().zip(&banner_verdicts) {
+            let analysis = v
+                .trim_start_matches("- **")
+                .split(":**")
+                .next()
+                .expect("analysis");
+            let analysis = jamming::report::figure::unicode_scripts(
+                &analysis.replace("<sub>", "_{").replace("</sub>", "}"),
+            );
+            assert!(
+                line.starts_with(&format!("  {analysis}: ")),
+                "{line:?} vs {v:?}"
+            );
+        }
+        assert_eq!(
+            tail.last().copied(),
+            Some(format!("open {}", reports.join("index.html").display()).as_str())
+        );
+    }
     let snapshot = |dir: &Path| -> Vec<(PathBuf, Vec<u8>)> {
         let mut files = Vec::new();
         for sub in ["", "figures", "tables"] {
@@ -704,6 +741,17 @@ fn banner_and_table1_say_what_this_run_is() {
         // Table I's own status and reason columns.
         assert!(page.contains(">reason<") || page.contains("| reason |"));
     }
+    for dep in [
+        "Hard-core points up to I<sub>max</sub> = 0.1 (paper: I ≤ 10⁻²)",
+        "x<sub>max</sub> grid",
+    ] {
+        assert!(html.contains(dep), "{dep} in the HTML banner");
+    }
+    let banner = &html[html.find("id=\"banner\"").expect("banner")..];
+    let banner = &banner[..banner.find("</section>").expect("end of banner")];
+    assert!(banner.contains("<code>synthetic</code>"), "{banner}");
+    assert!(!banner.contains('`'), "no literal backticks: {banner}");
+    assert!(!banner.contains("_{"), "no raw markup: {banner}");
     assert!(html.find("What this run is") < html.find("Table I: critical parameters"));
     assert!(
         v.iter()

@@ -40,11 +40,12 @@ pub fn run(global: &Global, args: Args) -> anyhow::Result<()> {
 pub fn print_verdicts(verdicts: &[Verdict]) {
     outln!("verdicts:");
     for v in verdicts {
-        outln!("  {}: {}", v.analysis, plain_math(&v.text));
+        outln!("  {}: {}", plain_math(&v.analysis), plain_math(&v.text));
     }
 }
 
-/// The report's `_{…}`/`^{…}` markup removed for a terminal.
+/// The report's `_{…}`/`^{…}` markup as Unicode scripts for a terminal
+/// (`γ̇_{max}` → `γ̇ₘₐₓ`, or `γ̇_max` where a letter has none).
 fn plain_math(s: &str) -> String {
-    jamming::report::figure::plain(s)
+    jamming::report::figure::unicode_scripts(s)
 }

@@ -229,8 +229,9 @@ impl Figure {
         rasterise(&self.to_svg()?)
     }
 
-    /// The figure as PNG bytes, drawn by plotters' bitmap backend (the
-    /// default build; `--features png-from-svg` rasterises the SVG instead).
+    /// The figure as PNG bytes, drawn by plotters' bitmap backend: only in
+    /// a build without the default `png-from-svg` feature
+    /// (`--no-default-features`), which rasterises the SVG instead.
     ///
     /// # Errors
     /// When plotters fails to draw or the PNG encoder fails.
@@ -1025,24 +1026,6 @@ where
             dash_series(&mut chart, vec![(x0, y), (x1, y)], grey, dash, None)?;
         }
     }
-    for l in &panel.lines {
-        // Split at points that cannot be drawn, so a curve never jumps.
-        let mut seg: Vec<(f64, f64)> = Vec::new();
-        let mut segs = Vec::new();
-        for &(x, y) in &l.points {
-            match (xa.tr(x), ya.tr(y)) {
-                (Some(x), Some(y)) if y >= y0 - yspan && y <= y1 + yspan => seg.push((x, y)),
-                _ => segs.push(std::mem::take(&mut seg)),
-            }
-        }
-        segs.push(seg);
-        let mut labelled = false;
-        for s in segs.into_iter().filter(|s| s.len() >= 2) {
-            let label = if labelled { None } else { l.label.as_deref() };
-            labelled = true;
-            dash_series(&mut chart, s, l.color, l.dash, label)?;
-        }
-    }
     for s in &panel.series {
         let pts: Vec<(f64, f64, Option<f64>)> = s
             .points
@@ -1082,6 +1065,26 @@ where
         if panel.legend != LegendAt::None && !s.label.is_empty() && !pts.is_empty() {
             ann.label(s.label.clone())
                 .legend(move |c| marker_at(c, mark));
+        }
+    }
+    // Curves over the markers: a fit drawn under a dense cloud of points
+    // (the collapse of Fig. p-s-scaled) is not seen at all.
+    for l in &panel.lines {
+        // Split at points that cannot be drawn, so a curve never jumps.
+        let mut seg: Vec<(f64, f64)> = Vec::new();
+        let mut segs = Vec::new();
+        for &(x, y) in &l.points {
+            match (xa.tr(x), ya.tr(y)) {
+                (Some(x), Some(y)) if y >= y0 - yspan && y <= y1 + yspan => seg.push((x, y)),
+                _ => segs.push(std::mem::take(&mut seg)),
+            }
+        }
+        segs.push(seg);
+        let mut labelled = false;
+        for s in segs.into_iter().filter(|s| s.len() >= 2) {
+            let label = if labelled { None } else { l.label.as_deref() };
+            labelled = true;
+            dash_series(&mut chart, s, l.color, l.dash, label)?;
         }
     }
     if let Some(corner) = place.legend {
@@ -1224,15 +1227,27 @@ impl Placement {
     }
 }
 
-/// Every drawn point and curve vertex, in transformed data space.
+/// Every drawn point, error bar, curve vertex and reference line, in
+/// transformed data space: what a legend or note box must not cover (a
+/// box over an error bar or over the χ² = 1 line hides what the reader
+/// compares with).
 fn obstacles(panel: &Panel) -> Vec<(f64, f64)> {
     let (xa, ya) = (&panel.x, &panel.y);
-    let mut v: Vec<(f64, f64)> = panel
-        .series
-        .iter()
-        .flat_map(|s| &s.points)
-        .filter_map(|p| Some((xa.tr(p.x)?, ya.tr(p.y)?)))
-        .collect();
+    let mut v: Vec<(f64, f64)> = Vec::new();
+    for p in panel.series.iter().flat_map(|s| &s.points) {
+        let Some(x) = xa.tr(p.x) else { continue };
+        // The bar as drawn: samples along it, so a box over its middle
+        // counts too.
+        let e = p.yerr.filter(|e| e.is_finite() && *e > 0.0).unwrap_or(0.0);
+        for k in -4..=4 {
+            if let Some(y) = ya.tr(p.y + e * f64::from(k) / 4.0) {
+                v.push((x, y));
+            }
+            if e == 0.0 {
+                break;
+            }
+        }
+    }
     v.extend(
         panel
             .lines
@@ -1240,6 +1255,27 @@ fn obstacles(panel: &Panel) -> Vec<(f64, f64)> {
             .flat_map(|l| &l.points)
             .filter_map(|&(x, y)| Some((xa.tr(x)?, ya.tr(y)?))),
     );
+    let span = |pts: &[(f64, f64)], pick: fn(&(f64, f64)) -> f64| {
+        pts.iter()
+            .map(pick)
+            .fold((f64::INFINITY, f64::NEG_INFINITY), |(l, h), c| {
+                (l.min(c), h.max(c))
+            })
+    };
+    let ((x0, x1), (y0, y1)) = (span(&v, |p| p.0), span(&v, |p| p.1));
+    if x0 <= x1 {
+        let across = |a: f64, b: f64| (0..=32).map(move |k| a + (b - a) * f64::from(k) / 32.0);
+        for &(h, _) in &panel.hlines {
+            if let Some(y) = ya.tr(h) {
+                v.extend(across(x0, x1).map(|x| (x, y)));
+            }
+        }
+        for &(w, _) in &panel.vlines {
+            if let Some(x) = xa.tr(w) {
+                v.extend(across(y0, y1).map(|y| (x, y)));
+            }
+        }
+    }
     v
 }
 

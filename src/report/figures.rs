@@ -12,8 +12,8 @@
 
 use std::collections::BTreeMap;
 
+use super::figure::sci;
 use super::figure::{Axis, Dash, Figure, LegendAt, Line, Panel, Pt, Series};
-use super::figure::{plain, sci};
 use super::frame::{Frame, fmt_num};
 use super::input::ReportInput;
 use super::style::{Ladder, hollow, phi_color, ramp_mark, same};
@@ -346,6 +346,23 @@ impl<'a> Ctx<'a> {
     /// panel's note and the caption.
     fn n_unsteady(&self) -> usize {
         self.avgs.iter().filter(|a| !a.steady).count()
+    }
+
+    /// The φ window the plain fits took their points from: the campaign's
+    /// `[fits]` setting when the report has it (the laptop campaign fits
+    /// 0.82–0.86, and a collapse cut to the paper's 0.838–0.846 would hide
+    /// fitted points), else the paper's; `true` when it is the campaign's.
+    fn fit_phi(&self) -> ((f64, f64), bool) {
+        let get = |k: &str| {
+            [format!("fits_plain.{k}"), format!("fits.{k}")]
+                .iter()
+                .find_map(|k| self.input.settings.get(k))
+                .and_then(|v| v.trim().parse::<f64>().ok())
+        };
+        match (get("phi_min"), get("phi_max")) {
+            (Some(lo), Some(hi)) if lo < hi => ((lo, hi), true),
+            _ => (FIT_PHI, false),
+        }
     }
 
     fn no_avgs(&self) -> Option<String> {
@@ -821,6 +838,7 @@ fn chosen_window(t: &Frame, o: Obs) -> Option<(usize, String)> {
 }
 
 fn scaled(c: &Ctx) -> Figure {
+    let (window, campaigns) = c.fit_phi();
     let fits = c.input.find(
         &["fits_plain"],
         &["observable", "gdot_max", "x_max", "phiJ", "q", "inv_znu"],
@@ -869,8 +887,8 @@ fn scaled(c: &Ctx) -> Figure {
                 .iter()
                 .copied()
                 .filter(|a| {
-                    a.phi >= FIT_PHI.0 - 1e-12
-                        && a.phi <= FIT_PHI.1 + 1e-12
+                    a.phi >= window.0 - 1e-12
+                        && a.phi <= window.1 + 1e-12
                         && a.gdot <= gmax * (1.0 + 1e-9)
                 })
                 .collect();
@@ -946,13 +964,25 @@ fn scaled(c: &Ctx) -> Figure {
         .collect();
     let mut caption = format!(
         "Scaling collapse (a) p/{GD}^{{q}} and (b) σ/{GD}^{{q}} vs x = δφ/{GD}^{{1/zν}} (δφ = φ − φ_{{J}}){}, from the plain fit \
-         (Eq. (11) with w = 0, no corrections to scaling) of each observable. Data restricted to {} ≤ φ ≤ {} and \
+         (Eq. (11) with w = 0, no corrections to scaling) of each observable. Data restricted to {} ≤ φ ≤ {} ({}) and \
          {GD} ≤ {GD}_{{max}} of the window shown; only |x| ≤ x_{{max}} (between the dashed lines) entered the fit, all x \
          are shown. Red: the fitted scaling function f_{{1}}(x) = exp(Σ a_{{n}} x^{{n}}) (Eq. (35)), drawn only over the \
          fitted |x| ≤ x_{{max}}; a grey dashed curve is a fit whose verdict is not ok.",
         c.n_label(),
-        FIT_PHI.0,
-        FIT_PHI.1
+        window.0,
+        window.1,
+        if campaigns {
+            if window == FIT_PHI {
+                "the campaign's fit window, the paper's".to_string()
+            } else {
+                format!(
+                    "the campaign's fit window; the paper's is {}–{}",
+                    FIT_PHI.0, FIT_PHI.1
+                )
+            }
+        } else {
+            "the paper's fit window; the campaign's is not recorded".to_string()
+        }
     );
     if fits.is_none() {
         caption.push_str(" (No plain fits in this run.)");
@@ -1227,11 +1257,11 @@ fn single_or_none(
     if let [i] = drawn[..] {
         let (v, e) = values[i].unwrap_or((f64::NAN, f64::NAN));
         return format!(
-            "only one of the {} windows of {} gave a value: {} = {} at γ̇_max = {}, x_max = {} (verdict: {}); \
+            "only one of the {} windows of {} gave a value: {} = {} at {GD}_{{max}} = {}, x_{{max}} = {} (verdict: {}); \
              a single window cannot show a trend",
             sel.len(),
             o.sym(),
-            plain(&param_label(param)),
+            param_label(param),
             if param == "chi2_dof" {
                 fmt_num(v)
             } else {
@@ -1263,7 +1293,7 @@ fn single_or_none(
     let what = if n_bad == sel.len() {
         "converged".to_string()
     } else {
-        format!("gave a finite {}", plain(&param_label(param)))
+        format!("gave a finite {}", param_label(param))
     };
     format!(
         "none of the {} windows of {} {what}{example}",
@@ -1460,17 +1490,22 @@ fn hardcore_fig(c: &Ctx, name: &str) -> Figure {
     let mut caption = if is_i {
         format!(
             "Inertial number I = {GD}/√p vs packing fraction φ in the hard-core limit (φ < φ_{{J}}, B_{{p}} independent \
-             of {GD}){}. Filled: state points on a B_{{p}} plateau (used in the fit); hollow: points that are not. Red: \
-             fit of I = C(φ_{{J}} − φ)^{{1/a}} (Eq. (25) inverted) over the fitted φ range; dashed: its φ_{{J}}.",
+             of {GD}){}. Filled: state points on a B_{{p}} plateau (used in the fit); hollow: points that are not.",
             c.n_label()
         )
     } else {
         format!(
             "Macroscopic friction μ ≡ σ/p vs packing fraction φ for the same hard-core points as Fig. I-vs-phi{}. Filled: \
-             on a B_{{p}} plateau (used in the fit); hollow: not. Red: fit of μ = μ_{{J}} + C_{{μ}}(φ_{{J}} − φ)^{{ων}} \
-             (Eq. (32)) over the fitted φ range; dashed: its φ_{{J}}.",
+             on a B_{{p}} plateau (used in the fit); hollow: not.",
             c.n_label()
         )
+    };
+    // Said only when a curve is drawn: a caption naming a red fit over a
+    // figure without one is what a referee reads as a broken figure.
+    let law = if is_i {
+        "fit of I = C(φ_{J} − φ)^{1/a} (Eq. (25) inverted)"
+    } else {
+        "fit of μ = μ_{J} + C_{μ}(φ_{J} − φ)^{ων} (Eq. (32))"
     };
     let verdict = hardcore_verdict(c.input);
     let Some(t) = pts_tab else {
@@ -1566,6 +1601,14 @@ fn hardcore_fig(c: &Ctx, name: &str) -> Figure {
             let lo = get("phi_min").map_or(lo, |v| v.0);
             let hi = get("phi_max").map_or(hi, |v| v.0).min(pj.0);
             if lo < hi {
+                caption.push_str(&if ok {
+                    format!(" Red: {law} over the fitted φ range; dashed: its φ_{{J}}.")
+                } else {
+                    format!(
+                        " Grey dashed: {law} over the fitted φ range, status {status}, not a result; \
+                         dashed vertical: its φ_{{J}}."
+                    )
+                });
                 p.lines.push(Line {
                     label: Some(if ok {
                         "fit".to_string()
@@ -1586,6 +1629,10 @@ fn hardcore_fig(c: &Ctx, name: &str) -> Figure {
                         }
                     }),
                 });
+            } else {
+                caption.push_str(&format!(
+                    " No {law} curve is drawn: its φ range is empty; dashed: its φ_{{J}}."
+                ));
             }
             p.vlines.push((pj.0, Dash::Dashed));
             let (sym, paper) = if is_i {
@@ -1754,6 +1801,42 @@ mod tests {
         assert_eq!(pm(4.513162, 0.180526), "4.51 ± 0.18");
         assert_eq!(pm(0.84335, 0.0001), "0.84335 ± 0.00010");
         assert_eq!(pm(5.0, f64::NAN), "5");
+    }
+
+    /// A window-scan column with one window or none says so in a sentence
+    /// (issue 12): which window, its value and verdict, or the commonest
+    /// reason the fits failed.
+    #[test]
+    fn a_scan_with_one_window_or_none_gets_a_sentence() {
+        let input = super::super::synthetic::campaign();
+        let t = &input.tables["fits_plain"];
+        let obs = t.strs("observable").expect("obs");
+        let sel: Vec<usize> = (0..t.n_rows()).filter(|&i| obs[i] == "p").collect();
+        assert!(sel.len() >= 3, "the synthetic scan has windows");
+        let mut verdict = verdicts(t);
+        for &i in &sel[1..] {
+            verdict[i] = "not_converged".into();
+        }
+        let one = single_or_none(t, &sel, &verdict, "phiJ", Obs::P, sel.len() - 1);
+        let g = col(t, "gdot_max").expect("g")[sel[0]];
+        assert!(
+            one.starts_with(&format!(
+                "only one of the {} windows of p gave a value: φ_{{J}} = ",
+                sel.len()
+            )) && one.contains(&format!("{GD}_{{max}} = {}", short_g(g)))
+                && one.ends_with("a single window cannot show a trend"),
+            "{one}"
+        );
+        verdict[sel[0]] = "not_converged".into();
+        let none = single_or_none(t, &sel, &verdict, "phiJ", Obs::P, sel.len());
+        assert!(
+            none.starts_with(&format!("none of the {} windows of p converged", sel.len())),
+            "{none}"
+        );
+        // Converged fits without the parameter: "gave a finite …".
+        let all_ok = vec!["ok".to_string(); t.n_rows()];
+        let missing = single_or_none(t, &sel, &all_ok, "no_such_param", Obs::P, 0);
+        assert!(missing.contains("gave a finite"), "{missing}");
     }
 
     #[test]

@@ -48,6 +48,21 @@ fn esc_math(s: &str) -> String {
     out
 }
 
+/// [`esc_math`] with Markdown's `` `code` `` spans as `<code>`: the banner's
+/// lines are written once for the Markdown report, the HTML page and the
+/// terminal, and a literal backtick in a web page reads as a typo.
+fn esc_prose(s: &str) -> String {
+    let mut out = String::new();
+    for (k, part) in esc_math(s).split('`').enumerate() {
+        if k % 2 == 1 {
+            let _ = write!(out, "<code>{part}</code>");
+        } else {
+            out.push_str(part);
+        }
+    }
+    out
+}
+
 fn md_cell(s: &str) -> String {
     s.replace('|', "\\|")
 }
@@ -213,7 +228,7 @@ fn stability(input: &ReportInput) -> Stability {
             .map(|i| {
                 names
                     .iter()
-                    .filter_map(|n| Some(format!("{n} = {}", t.column(n)?.cell(i))))
+                    .filter_map(|n| Some(format!("{n} = {}", super::frame::cell(t.column(n)?, i))))
                     .collect::<Vec<_>>()
                     .join(", ")
             })
@@ -411,13 +426,13 @@ fn table_links(input: &ReportInput) -> Vec<String> {
 fn banner_html(input: &ReportInput) -> String {
     let mut s = String::from("<section id=\"banner\">\n<h2>What this run is</h2>\n");
     for l in verdict::campaign(input) {
-        let _ = writeln!(s, "<p>{}</p>", esc_math(&l));
+        let _ = writeln!(s, "<p>{}</p>", esc_prose(&l));
     }
     let dep = verdict::departures(input);
     if !dep.is_empty() {
         s.push_str("<p><b>Departures from the paper:</b></p>\n<ul>\n");
         for d in dep {
-            let _ = writeln!(s, "<li>{}</li>", esc_math(&d));
+            let _ = writeln!(s, "<li>{}</li>", esc_prose(&d));
         }
         s.push_str("</ul>\n");
     }
@@ -426,8 +441,8 @@ fn banner_html(input: &ReportInput) -> String {
         let _ = writeln!(
             s,
             "<li><b>{}:</b> {}</li>",
-            esc_math(&v.analysis),
-            esc_math(&v.text)
+            esc_prose(&v.analysis),
+            esc_prose(&v.text)
         );
     }
     s.push_str("</ul>\n</section>\n");

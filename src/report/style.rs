@@ -15,6 +15,11 @@ pub enum Shape {
     Cross,
     Pentagon,
     Star,
+    // Second-key shapes (x_max, N): never in a γ̇ ladder.
+    TriangleRight,
+    TriangleLeft,
+    Hexagon,
+    Hourglass,
 }
 
 impl Shape {
@@ -27,6 +32,15 @@ impl Shape {
         Shape::Cross,
         Shape::Pentagon,
         Shape::Star,
+    ];
+
+    /// The shapes of a second key (x_max, N): disjoint from `ALL`, the γ̇
+    /// ladder's, so a reader never takes an x_max or an N for a γ̇.
+    pub const SECOND: [Shape; 4] = [
+        Shape::TriangleRight,
+        Shape::Hexagon,
+        Shape::TriangleLeft,
+        Shape::Hourglass,
     ];
 
     /// The outline of the marker, in pixels around its centre, radius `r`.
@@ -48,6 +62,13 @@ impl Shape {
             Shape::Diamond => poly(4, 0.0, r * 1.3),
             Shape::TriangleDown => poly(3, -up, r * 1.3),
             Shape::Pentagon => poly(5, up, r * 1.15),
+            Shape::TriangleRight => poly(3, 0.0, r * 1.3),
+            Shape::TriangleLeft => poly(3, std::f64::consts::PI, r * 1.3),
+            Shape::Hexagon => poly(6, 0.0, r * 1.15),
+            Shape::Hourglass => {
+                let (a, b) = (r * 1.1, r * 1.2);
+                vec![(-a, -b), (a, -b), (0.0, 0.0), (a, b), (-a, b), (0.0, 0.0)]
+            }
             Shape::Cross => {
                 let (a, b) = (r * 0.35, r * 1.2);
                 vec![
@@ -117,9 +138,9 @@ pub fn mark(i: usize) -> Mark {
 }
 
 /// Marks of a second key (x_max in the window scans, N in finitesize):
-/// a sequential dark-to-light ramp (order reads as size) with shapes
-/// taken from the end of the list, so they never look like a γ̇ of Fig.
-/// params (Tableau colours).
+/// a sequential dark-to-light ramp (order reads as size) with shapes of
+/// their own (`Shape::SECOND`), so they never look like a γ̇ of Fig.
+/// params (Tableau colours, `Shape::ALL`).
 #[must_use]
 pub fn ramp_mark(i: usize, n: usize) -> Mark {
     // Five stops of matplotlib's "plasma", darkest first.
@@ -138,17 +159,9 @@ pub fn ramp_mark(i: usize, n: usize) -> Mark {
         0.8 * i as f64 / (n - 1) as f64
     };
     let color = lerp(&STOPS, t);
-    let shapes = [
-        Shape::Square,
-        Shape::Diamond,
-        Shape::TriangleDown,
-        Shape::Pentagon,
-        Shape::Star,
-        Shape::Cross,
-    ];
     Mark {
         color,
-        shape: shapes[i % shapes.len()],
+        shape: Shape::SECOND[i % Shape::SECOND.len()],
         filled: true,
     }
 }
@@ -253,7 +266,7 @@ mod tests {
     /// a line-only cross cannot be "unfilled", so it changes colour.
     #[test]
     fn hollow_marks_differ_from_filled_ones() {
-        for shape in Shape::ALL {
+        for shape in Shape::ALL.into_iter().chain(Shape::SECOND) {
             let m = Mark {
                 color: RGBColor(140, 86, 75),
                 shape,
@@ -299,8 +312,18 @@ mod tests {
     }
 
     #[test]
+    fn second_key_shapes_are_never_gamma_dot_shapes() {
+        for i in 0..12 {
+            let s = ramp_mark(i, 12).shape;
+            assert!(!Shape::ALL.contains(&s), "{i}: {s:?} is a γ̇ shape");
+            assert!(!(0..80).any(|k| mark(k).shape == s), "{s:?}");
+        }
+        assert_ne!(ramp_mark(0, 4).shape, ramp_mark(1, 4).shape);
+    }
+
+    #[test]
     fn every_shape_has_an_outline_around_its_centre() {
-        for s in Shape::ALL {
+        for s in Shape::ALL.into_iter().chain(Shape::SECOND) {
             let o = s.outline(4.0);
             assert!(o.len() >= 3, "{s:?}");
             assert!(

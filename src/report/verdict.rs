@@ -10,6 +10,7 @@ use super::figure::sci;
 use super::frame::{Frame, fmt_num};
 use super::input::ReportInput;
 use super::style::same;
+use crate::analysis::paper;
 
 /// The paper's campaign (Sec. "Model and simulation method", "Results").
 pub const PAPER_N: u64 = 262_144;
@@ -183,7 +184,7 @@ pub fn departures(input: &ReportInput) -> Vec<String> {
             && x.iter().any(|v| same(*v, PAPER_WINDOW.1));
         if !g.is_empty() && !has_paper {
             out.push(format!(
-                "γ̇_max grid {}, x_max grid {}: the paper's window (γ̇_max = {}, x_max = {}) is not among them.",
+                "γ̇_{{max}} grid {}, x_{{max}} grid {}: the paper's window (γ̇_{{max}} = {}, x_{{max}} = {}) is not among them.",
                 list(&g, sci),
                 list(&x, fmt_num),
                 sci(PAPER_WINDOW.0),
@@ -195,7 +196,7 @@ pub fn departures(input: &ReportInput) -> Vec<String> {
         && i.parse::<f64>().is_ok_and(|v| !same(v, PAPER_I_MAX))
     {
         out.push(format!(
-            "Hard-core points up to I_max = {i} (paper: I ≤ {}).",
+            "Hard-core points up to I_{{max}} = {i} (paper: I ≤ {}).",
             sci(PAPER_I_MAX)
         ));
     }
@@ -348,7 +349,7 @@ pub fn verdicts(input: &ReportInput) -> Vec<Verdict> {
             ),
             _ => t.reason().unwrap_or_else(|| "no fit".into()),
         };
-        push("μ(γ̇) at φ_J", txt);
+        push("μ(γ̇) at φ_{J}", txt);
     }
     if let Some(t) = input.table("finite_size")
         && let (Some(ns), Some(pl)) = (t.f64s("N"), t.bools("has_plateau"))
@@ -414,9 +415,11 @@ fn hardcore_line(input: &ReportInput) -> String {
             let n =
                 get("n_points").map_or(String::new(), |n| format!(" from {} points", fmt_num(n)));
             return format!(
-                "{st}: φ_J = {}, a = {}{n} (paper: φ_J = 0.84314, a = 0.526 ± 0.006)",
+                "{st}: φ_{{J}} = {}, a = {}{n} (paper: φ_{{J}} = {}, a = {})",
                 pm("phiJ"),
-                pm("exponent")
+                pm("exponent"),
+                paper::HARDCORE_I_PHIJ,
+                paper::HARDCORE_I_A.printed
             );
         }
         if let Some(r) = t.reason() {
