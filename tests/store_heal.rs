@@ -850,6 +850,116 @@ fn gc_keeps_what_a_running_campaign_holds() {
     );
 }
 
+/// A chain of two runs of N = 64 whose second run takes a few seconds:
+/// long enough for `gc` to run while it does.
+const LONG_CHAIN: &str = "[campaign]\nsample_every = 2e-3\ncheckpoint_every_s = 0.05\n\
+[campaign.strain]\nreference_gdot = 1e-4\nfar = 8.0\nnear = 8.0\nexponent = 0.0\nmin = 0.1\nmax = 10.0\n\
+[[campaign.group]]\nn = [64]\nphi = [0.84]\ngdot = [1e-3, 1e-4]\n";
+
+#[test]
+fn gc_during_a_real_run_keeps_what_the_run_holds() {
+    let e = env();
+    let cfg = e.write_config("long.toml", LONG_CHAIN);
+    let c = cfg.to_str().expect("utf8");
+    let reference = env();
+    reference.ok(&["run", "--config", c]);
+    let want = reference.tables();
+    e.ok(&["run", "--config", c]);
+    // The long run (the chain's second) is to compute again; the rest of
+    // the campaign's store is there and is what gc must not take: the keys
+    // its plan knows (held by the campaign lock) and those downstream of
+    // the long run (trim, averages, …), which it cannot know before the
+    // run is done and then reuses (early cutoff).
+    let store = e.store();
+    let long = chained_sims(&store);
+    assert_eq!(long.len(), 1, "{long:?}");
+    let long = &long[0];
+    remove_run(&store, "simulate", long);
+    let before = artefacts(&e.store);
+    let keys: BTreeSet<String> = store
+        .list()
+        .expect("ls")
+        .into_iter()
+        .map(|x| x.key)
+        .collect();
+    assert!(keys.len() >= 5, "{keys:?}");
+    // Older than the run's hold (gc also keeps what was written since a
+    // held campaign began, with 2 s of slack): what keeps them is the hold.
+    std::thread::sleep(std::time::Duration::from_millis(2100));
+    let n_log = e.log_len();
+    let mut child = e
+        .cmd(&["run", "--config", c])
+        .stdout(Stdio::piped())
+        .stderr(Stdio::piped())
+        .spawn()
+        .expect("spawn");
+    let locks = e.store.join("locks");
+    let held =
+        |name: &str| std::fs::File::open(locks.join(name)).is_ok_and(|f| f.try_lock().is_err());
+    let campaign_held = || {
+        std::fs::read_dir(&locks).is_ok_and(|d| {
+            d.flatten().any(|f| {
+                let n = f.file_name().to_string_lossy().to_string();
+                n.starts_with("campaign.") && n.ends_with(".lock") && held(&n)
+            })
+        })
+    };
+    let key_lock = format!("{long}.lock");
+    let t0 = std::time::Instant::now();
+    while !(campaign_held() && held(&key_lock)) && t0.elapsed().as_secs() < 60 {
+        std::thread::sleep(std::time::Duration::from_millis(5));
+    }
+    assert!(campaign_held() && held(&key_lock), "the run took no locks");
+    // A plan that keeps none of this campaign's keys, confirmed.
+    let other = e.write_config("o.toml", PRESETS);
+    let (out, _) = e.ok(&[
+        "store",
+        "gc",
+        "--config",
+        other.to_str().expect("utf8"),
+        "--yes",
+    ]);
+    assert!(
+        child.try_wait().expect("try_wait").is_none(),
+        "the run ended before gc did: make it longer\n{out}"
+    );
+    let line = out
+        .lines()
+        .find_map(|l| l.strip_prefix("kept because a running process holds them: "))
+        .unwrap_or_else(|| panic!("nothing held:\n{out}"));
+    let n: usize = line.trim_end_matches(" keys").parse().expect("count");
+    assert!(n >= keys.len(), "{n} of {} keys held: {out}", keys.len());
+    let after = artefacts(&e.store);
+    for (p, b) in &before {
+        assert!(
+            after.get(p) == Some(b),
+            "gc removed {}:\n{out}",
+            p.display()
+        );
+    }
+    let o = child.wait_with_output().expect("wait");
+    let (rout, rerr) = text(&o);
+    assert!(
+        o.status.success(),
+        "the run failed after gc:\n{rout}\n{rerr}"
+    );
+    assert!(store.exists("simulate", long));
+    // Nothing the run found in the store had to be computed again.
+    let ran: BTreeSet<(String, String)> = e
+        .log_since(n_log)
+        .iter()
+        .filter(|x| x.0 == "ran")
+        .map(|x| (x.1.clone(), x.2.clone()))
+        .collect();
+    assert!(
+        ran.iter()
+            .all(|(stage, key)| stage == "simulate" && key == long),
+        "work lost to gc was redone: {ran:?}"
+    );
+    assert_eq!(e.tables(), want, "tables differ from a clean run");
+    e.verify_clean();
+}
+
 #[test]
 fn a_parquet_file_keeps_its_provenance_readable_after_adoption() {
     // Adoption writes only a manifest; the artefact's bytes are untouched.

@@ -1313,14 +1313,49 @@ impl Store {
         (held, since, stale)
     }
 
+    /// `held` and every stored run downstream of it (an input, or an input's
+    /// input, …, in `held`), from the provenance of the stored runs. A
+    /// running campaign cannot know these keys when it takes its hold (they
+    /// follow a run it has still to compute), yet it reuses them when that
+    /// run's output comes out unchanged (early cutoff), and may have checked
+    /// one already that it reads later. Reads nothing when nothing is held.
+    fn downstream_of(&self, mut held: BTreeSet<String>) -> Result<BTreeSet<String>, StoreError> {
+        if held.is_empty() {
+            return Ok(held);
+        }
+        let mut inputs: Vec<(String, Vec<String>)> = Vec::new();
+        for e in self.list()? {
+            if held.contains(&e.key) || e.path != self.primary_path(&e.stage, &e.key) {
+                continue;
+            }
+            // An unreadable run holds nothing; gc treats it as any other.
+            if let Ok(p) = parquet::read_provenance(&e.path) {
+                inputs.push((e.key, p.inputs.into_iter().map(|i| i.key).collect()));
+            }
+        }
+        loop {
+            let before = held.len();
+            for (key, ins) in &inputs {
+                if !held.contains(key) && ins.iter().any(|i| held.contains(i)) {
+                    held.insert(key.clone());
+                }
+            }
+            if held.len() == before {
+                return Ok(held);
+            }
+        }
+    }
+
     /// What `gc` would remove to keep only the runs whose keys are in
     /// `live`: artefacts (tables and manifests) of other keys, temp files of
     /// killed writers, checkpoints of other keys, and lock files nobody
     /// holds. Kept whatever `live` says: keys a running process holds a lock
-    /// on, every file written since a running campaign started, and the
+    /// on and the stored runs downstream of them ([`Store::downstream_of`]),
+    /// every file written since a running campaign started, and the
     /// quarantine. Removes nothing.
     pub fn gc_plan(&self, live: &BTreeSet<String>) -> Result<GcPlan, StoreError> {
         let (held, since, stale) = self.held();
+        let held = self.downstream_of(held)?;
         let since = since.map(|t| t - std::time::Duration::from_secs(2));
         let mut plan = GcPlan::default();
         let Ok(rd) = fs::read_dir(&self.root) else {
