@@ -132,22 +132,46 @@ fn harm(path: &Path, how: Harm) {
     std::fs::write(path, b).expect("write victim");
 }
 
-/// A checkpoint file as the engine writes one (tagged with `key`), for a
-/// small run: real layout and hash, so the damage is what makes it unusable.
-fn checkpoint_bytes(key: &str) -> Vec<u8> {
-    use jamming::sim::{Init, Length, Model, RunSpec, Simulation, StatePoint};
-    let spec = RunSpec::new(
-        Model::default(),
+/// The checkpoint simulate run `key` of `config`'s `preset` writes halfway
+/// through: its own spec (model, state point, strain, sampling, and the
+/// previous run's configuration handed to its rate, as `run_chain` starts
+/// it) advanced half its steps, tagged with its key. Read from the store
+/// while the run's provenance and its previous run are still there.
+fn own_checkpoint(store: &Store, config: &Path, preset: &str, key: &str) -> Vec<u8> {
+    use jamming::pipeline::config::Config;
+    use jamming::pipeline::stages::simulate;
+    use jamming::sim::{Init, Length, RunSpec, Simulation, StatePoint};
+    let cfg = Config::load(config, Some(preset)).expect("config");
+    let prov = store.provenance("simulate", key).expect("provenance");
+    let num = |k: &str| {
+        prov.params
+            .get(k)
+            .and_then(serde_json::Value::as_f64)
+            .unwrap_or_else(|| panic!("run {key} records no `{k}`"))
+    };
+    let prev = &prov.inputs[0].key;
+    let (tables, _) = store.read_output("simulate", prev).expect("previous run");
+    let table = tables
+        .iter()
+        .find(|t| t.name() == simulate::CONFIGURATION)
+        .expect("previous configuration");
+    let mut c = simulate::configuration_of(table).expect("configuration");
+    c.hand_off(num("gdot"));
+    let mut spec = RunSpec::new(
+        cfg.model,
         StatePoint {
-            n: 32,
-            phi: 0.84,
-            gdot: 1e-3,
+            n: num("n") as usize,
+            phi: num("phi"),
+            gdot: num("gdot"),
         },
-        Init::Random { seed: 5 },
-        Length::Steps(200),
+        Init::From(c),
+        Length::Strain(num("strain")),
     );
+    spec.sample_every = num("sample_every");
     let mut sim = Simulation::new(spec).expect("valid run");
-    sim.advance(100);
+    let half = sim.progress().total_steps / 2;
+    assert!(half > 0, "run {key} is too short to checkpoint");
+    sim.advance(half);
     jamming::store::checkpoint::encode(&sim.checkpoint(), key)
 }
 
@@ -200,7 +224,30 @@ fn every_kind_of_damaged_artefact_is_quarantined_and_recomputed() {
     let want = e.tables();
     let store = e.store();
     let chained = chained_sims(&store);
-    assert!(chained.len() >= 6, "smoke has chains: {}", chained.len());
+    assert!(chained.len() >= 7, "smoke has chains: {}", chained.len());
+    // The control: a run's own checkpoint, undamaged, is resumed. So what
+    // makes the checkpoints below unusable is their damage, not whose
+    // they are.
+    {
+        let key = &chained[6];
+        let bytes = own_checkpoint(&store, &cfg, "smoke", key);
+        remove_run(&store, "simulate", key);
+        let ck = store.checkpoint_path(key);
+        std::fs::create_dir_all(ck.parent().expect("dir")).expect("mkdir");
+        std::fs::write(&ck, bytes).expect("write checkpoint");
+        let n = e.log_len();
+        let (_, err) = e.ok(&args);
+        let ev = e.log_since(n);
+        assert!(!err.contains("unusable checkpoint"), "{err}");
+        assert!(
+            ev.iter()
+                .any(|x| x.0 == "resumed" && x.1 == "simulate" && &x.2 == key),
+            "its own checkpoint was not resumed: {ev:?}"
+        );
+        assert_eq!(keys_ran(&ev, "simulate"), BTreeSet::from([key.clone()]));
+        assert!(!ck.exists(), "checkpoint left after the run completed");
+        assert_eq!(e.tables(), want, "resumed run differs from a clean run");
+    }
     for (round, how) in [Harm::Flip, Harm::Truncate].into_iter().enumerate() {
         // One artefact of each kind; distinct simulate runs per round.
         let series_key = chained[3 * round].clone();
@@ -236,11 +283,13 @@ fn every_kind_of_damaged_artefact_is_quarantined_and_recomputed() {
             harm(p, how);
         }
         // The checkpoint: its run is not in the store (as after a kill),
-        // and the checkpoint it left is damaged.
+        // and the checkpoint it left, its own, is damaged.
+        let ckpt_prov = store.provenance("simulate", &ckpt_key).expect("prov");
+        let bytes = own_checkpoint(&store, &cfg, "smoke", &ckpt_key);
         remove_run(&store, "simulate", &ckpt_key);
         let ck = store.checkpoint_path(&ckpt_key);
         std::fs::create_dir_all(ck.parent().expect("dir")).expect("mkdir");
-        std::fs::write(&ck, checkpoint_bytes(&ckpt_key)).expect("write checkpoint");
+        std::fs::write(&ck, bytes).expect("write checkpoint");
         harm(&ck, how);
 
         let n = e.log_len();
@@ -273,12 +322,30 @@ fn every_kind_of_damaged_artefact_is_quarantined_and_recomputed() {
             .collect();
         assert_eq!(q.len(), 6, "{how:?}: one quarantine line per victim: {q:?}");
         assert!(q.iter().all(|x| !x.detail.is_empty()), "{q:?}");
+        // The checkpoint is refused for its damage (its hash), and its run
+        // starts again from the last good state: the previous run's
+        // configuration, giving the clean run's output.
+        let warning = err
+            .lines()
+            .find(|l| l.contains(&format!("unusable checkpoint {}", ck.display())))
+            .unwrap_or_else(|| panic!("{how:?}: no warning naming {}:\n{err}", ck.display()));
         assert!(
-            err.contains(&format!("unusable checkpoint {}", ck.display())),
-            "{how:?}: {err}"
+            warning.contains("content hash mismatch (damaged or truncated file)")
+                && warning.contains("restarts from its initial state"),
+            "{how:?}: {warning}"
         );
         assert!(!ck.exists(), "the damaged checkpoint was left in place");
         assert!(!e.quarantined("checkpoints").is_empty());
+        assert!(
+            !ev.iter().any(|x| x.0 == "resumed" && x.2 == ckpt_key),
+            "{how:?}: resumed from a damaged checkpoint: {ev:?}"
+        );
+        let again = store.provenance("simulate", &ckpt_key).expect("prov");
+        assert_eq!(again.inputs, ckpt_prov.inputs, "{how:?}: another start");
+        assert_eq!(
+            again.output_hash, ckpt_prov.output_hash,
+            "{how:?}: the restarted run differs from the clean one"
+        );
         // Recomputed: exactly the damaged runs; early cutoff spares the rest
         // (the chains resume from the last good configuration).
         assert_eq!(
