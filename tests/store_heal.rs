@@ -777,9 +777,8 @@ fn gc_dry_run_summarises_per_stage_and_removes_nothing() {
     ]);
     assert!(out.contains("dry run: nothing removed"), "{out}");
     assert_eq!(artefacts(&e.store), before, "dry run removed something");
-    // The summary: one line per stage, with files and bytes that go and stay.
-    let store = e.store();
-    let mut go: BTreeMap<String, usize> = BTreeMap::new();
+    // The summary: one line per stage, with files and bytes that go and
+    // stay, counted here from the stage directories (tables and manifests).
     // Keys of b that a does not share (runs with equal inputs, e.g. two
     // empty stability tables, share a key).
     let b_keys: BTreeSet<String> = preset_keys(c, "b")
@@ -787,29 +786,43 @@ fn gc_dry_run_summarises_per_stage_and_removes_nothing() {
         .cloned()
         .collect();
     assert!(b_keys.len() >= 10, "{b_keys:?}");
-    for x in store.list().expect("ls") {
-        if b_keys.contains(&x.key) {
-            *go.entry(x.stage.clone()).or_default() += 1;
-        }
+    // stage → [(files, bytes) that go, (files, bytes) that stay]
+    let mut want: BTreeMap<String, [(usize, u64); 2]> = BTreeMap::new();
+    for (path, bytes) in &before {
+        let stage = path
+            .parent()
+            .and_then(Path::file_name)
+            .and_then(|n| n.to_str())
+            .expect("stage dir")
+            .to_string();
+        let name = path.file_name().and_then(|n| n.to_str()).expect("name");
+        let key = name.split('.').next().expect("key");
+        let side = usize::from(!b_keys.contains(key));
+        let e = &mut want.entry(stage).or_default()[side];
+        e.0 += 1;
+        e.1 += bytes.len() as u64;
     }
-    for (stage, n) in &go {
+    assert!(
+        want.values().any(|[go, stay]| go.0 > 0 && stay.0 > 0),
+        "{want:?}"
+    );
+    for (stage, [go, stay]) in &want {
         let line = out
             .lines()
             .find(|l| l.split_whitespace().next() == Some(stage.as_str()))
             .unwrap_or_else(|| panic!("no line for {stage}:\n{out}"));
-        let f: Vec<&str> = line.split_whitespace().collect();
-        // Tables plus one manifest per run go.
-        let manifests = go_runs(&store, stage, &b_keys);
-        assert_eq!(f[1].parse::<usize>().ok(), Some(n + manifests), "{line}");
-        assert!(f[2].parse::<u64>().is_ok_and(|b| b > 0), "{line}");
+        let f: Vec<u64> = line
+            .split_whitespace()
+            .skip(1)
+            .map(|w| w.parse().expect("number"))
+            .collect();
+        assert_eq!(
+            f,
+            vec![go.0 as u64, go.1, stay.0 as u64, stay.1],
+            "{stage}: remove files, bytes, keep files, bytes: {line}"
+        );
     }
     assert!(out.contains("to remove:"), "{out}");
-}
-
-fn go_runs(store: &Store, stage: &str, keys: &BTreeSet<String>) -> usize {
-    keys.iter()
-        .filter(|k| store.manifest_path(stage, k).is_file())
-        .count()
 }
 
 #[test]
@@ -845,6 +858,43 @@ fn gc_refuses_to_remove_more_than_half_without_yes() {
         .collect();
     assert!(!left.is_empty() && left.is_subset(&live), "{out}");
     assert!(artefacts(&e.store).len() < before.len() / 2, "{out}");
+}
+
+#[test]
+fn gc_with_a_named_preset_removes_more_than_half_without_yes() {
+    // Naming the preset to keep is the confirmation: `--only-preset` and its
+    // alias `--preset` remove what the refusal would otherwise stop.
+    for flag in ["--only-preset", "--preset"] {
+        let e = env();
+        let tiny = good("tiny.toml");
+        e.ok(&["run", "--config", tiny.to_str().expect("utf8")]);
+        let before = artefacts(&e.store);
+        let other = e.write_config("o.toml", PRESETS);
+        let o = other.to_str().expect("utf8");
+        let (out, _) = e.ok(&["store", "gc", "--config", o, flag, "a", "--dry-run"]);
+        let share = out
+            .lines()
+            .find_map(|l| l.strip_prefix("to remove: "))
+            .unwrap_or_else(|| panic!("no share line:\n{out}"));
+        let f: Vec<usize> = share
+            .split(|c: char| !c.is_ascii_digit())
+            .filter_map(|w| w.parse().ok())
+            .collect();
+        assert!(
+            f.len() == 4 && 2 * f[0] > f[1],
+            "{flag}: not more than half: {share}"
+        );
+        let (out, err) = e.ok(&["store", "gc", "--config", o, flag, "a"]);
+        assert!(!err.contains("more than half"), "{flag}: {err}");
+        assert!(
+            out.contains(&format!("removed {} artefact files", f[0])),
+            "{flag}: {out}"
+        );
+        assert!(
+            artefacts(&e.store).len() < before.len() / 2,
+            "{flag}: {out}"
+        );
+    }
 }
 
 #[test]
