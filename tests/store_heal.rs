@@ -1,9 +1,9 @@
 //! A store that heals and never loses work by accident (issue 13), through
 //! the built binary: damaged artefacts of every kind are quarantined and
 //! recomputed, `verify` tells the whole truth and `--repair` quarantines, a
-//! full disk fails cleanly and the next run completes, and `gc` asks first,
-//! keeps every preset and respects a running campaign. Each test has its
-//! own temporary store.
+//! full disk or a read-only directory fails cleanly and the next run
+//! completes, and `gc` asks first, keeps every preset and respects a
+//! running campaign. Each test has its own temporary store.
 
 use std::collections::{BTreeMap, BTreeSet};
 use std::path::{Path, PathBuf};
@@ -687,6 +687,148 @@ fn full_disk_test_can_run_here() {
         );
         println!("SKIP: no POSIX shell with ulimit; the full-disk test cannot run here");
     }
+}
+
+// ---------------------------------------------------------------- read-only
+
+/// A directory made read-only, writable again on drop: by its mode where
+/// that stops writes (not as root, whom `chmod` does not stop), else by a
+/// read-only bind mount of it onto itself (needs CAP_SYS_ADMIN). Each way
+/// is checked by trying to create a file.
+enum ReadOnly {
+    Mode(PathBuf, std::fs::Permissions),
+    Mount(PathBuf),
+}
+
+fn can_create_in(dir: &Path) -> bool {
+    let probe = dir.join(".probe");
+    let ok = std::fs::write(&probe, b"").is_ok();
+    let _ = std::fs::remove_file(&probe);
+    ok
+}
+
+impl ReadOnly {
+    fn make(dir: &Path) -> Result<(ReadOnly, &'static str), String> {
+        use std::os::unix::fs::PermissionsExt;
+        let old = std::fs::metadata(dir).expect("stat").permissions();
+        std::fs::set_permissions(dir, std::fs::Permissions::from_mode(0o555)).expect("chmod");
+        if !can_create_in(dir) {
+            return Ok((ReadOnly::Mode(dir.to_path_buf(), old), "chmod"));
+        }
+        std::fs::set_permissions(dir, old).expect("chmod back");
+        let mount = |args: &[&str]| -> Result<(), String> {
+            let o = Command::new("mount")
+                .args(args)
+                .arg(dir)
+                .arg(dir)
+                .output()
+                .map_err(|e| format!("cannot run mount: {e}"))?;
+            if o.status.success() {
+                Ok(())
+            } else {
+                Err(String::from_utf8_lossy(&o.stderr).trim().to_string())
+            }
+        };
+        mount(&["--bind"])
+            .map_err(|e| format!("chmod does not stop this user; bind mount: {e}"))?;
+        let guard = ReadOnly::Mount(dir.to_path_buf());
+        // `mount -o remount,ro,bind DIR` takes one path.
+        let o = Command::new("mount")
+            .args(["-o", "remount,ro,bind"])
+            .arg(dir)
+            .output()
+            .map_err(|e| format!("cannot run mount: {e}"))?;
+        if !o.status.success() {
+            return Err(format!(
+                "read-only remount: {}",
+                String::from_utf8_lossy(&o.stderr).trim()
+            ));
+        }
+        if can_create_in(dir) {
+            return Err("a read-only bind mount did not stop writes".into());
+        }
+        Ok((guard, "read-only bind mount"))
+    }
+}
+
+impl Drop for ReadOnly {
+    fn drop(&mut self) {
+        match self {
+            ReadOnly::Mode(dir, old) => {
+                let _ = std::fs::set_permissions(dir, old.clone());
+            }
+            ReadOnly::Mount(dir) => {
+                let _ = Command::new("umount").arg(&*dir).status();
+            }
+        }
+    }
+}
+
+/// Tiny with one chain more: what it adds to a tiny store must be written.
+fn tiny_plus() -> String {
+    std::fs::read_to_string(good("tiny.toml"))
+        .expect("tiny.toml")
+        .replace("phi = [0.82, 0.84]", "phi = [0.82, 0.84, 0.86]")
+}
+
+#[test]
+fn a_read_only_stage_directory_fails_the_run_cleanly_and_the_next_run_completes() {
+    let reference = env();
+    let plus = reference.write_config("plus.toml", &tiny_plus());
+    reference.ok(&["run", "--config", plus.to_str().expect("utf8")]);
+    let want = reference.tables();
+    let e = env();
+    e.ok(&["run", "--config", good("tiny.toml").to_str().expect("utf8")]);
+    let plus = e.write_config("plus.toml", &tiny_plus());
+    let args = ["run", "--config", plus.to_str().expect("utf8")];
+    let before = artefacts(&e.store);
+    let sims = e.store.join("simulate");
+    let (guard, how) = match ReadOnly::make(&sims) {
+        Ok(g) => g,
+        Err(why) => {
+            assert!(
+                std::env::var("CI").as_deref() != Ok("true"),
+                "CI=true: cannot make a directory read-only here: {why}"
+            );
+            println!("SKIP: cannot make a directory read-only here: {why}");
+            return;
+        }
+    };
+    // The new chain's first run cannot be stored: the run ends with the
+    // path and the reason, leaves no partial file and loses nothing.
+    let o = e.jam(&args);
+    let (out, err) = text(&o);
+    assert_eq!(o.status.code(), Some(1), "{how}: {out}\n{err}");
+    let reason = if how == "chmod" {
+        "Permission denied"
+    } else {
+        "Read-only file system"
+    };
+    assert_eq!(
+        err.matches(reason).count(),
+        1,
+        "{how}: the reason, once: {err}"
+    );
+    assert!(
+        err.contains(&format!("{}/", sims.display())),
+        "{how}: the message names the path: {err}"
+    );
+    drop(guard);
+    no_temp_files(&e.store);
+    assert_eq!(artefacts(&e.store), before, "{how}: the store changed");
+    e.verify_clean();
+    // Writable again: the next run completes with a clean run's tables.
+    e.ok(&args);
+    assert_eq!(e.tables(), want, "{how}");
+    let after = artefacts(&e.store);
+    for (p, b) in &before {
+        assert!(
+            after.get(p) == Some(b),
+            "{how}: {} lost or rewritten",
+            p.display()
+        );
+    }
+    println!("read-only test ran with {how}");
 }
 
 // ---------------------------------------------------------------- gc
