@@ -1,9 +1,9 @@
 //! A store that heals and never loses work by accident (issue 13), through
 //! the built binary: damaged artefacts of every kind are quarantined and
 //! recomputed, `verify` tells the whole truth and `--repair` quarantines, a
-//! full disk fails cleanly and the next run completes, and `gc` asks first,
-//! keeps every preset and respects a running campaign. Each test has its
-//! own temporary store.
+//! full disk or a read-only directory fails cleanly and the next run
+//! completes, and `gc` asks first, keeps every preset and respects a
+//! running campaign. Each test has its own temporary store.
 
 use std::collections::{BTreeMap, BTreeSet};
 use std::path::{Path, PathBuf};
@@ -132,22 +132,46 @@ fn harm(path: &Path, how: Harm) {
     std::fs::write(path, b).expect("write victim");
 }
 
-/// A checkpoint file as the engine writes one (tagged with `key`), for a
-/// small run: real layout and hash, so the damage is what makes it unusable.
-fn checkpoint_bytes(key: &str) -> Vec<u8> {
-    use jamming::sim::{Init, Length, Model, RunSpec, Simulation, StatePoint};
-    let spec = RunSpec::new(
-        Model::default(),
+/// The checkpoint simulate run `key` of `config`'s `preset` writes halfway
+/// through: its own spec (model, state point, strain, sampling, and the
+/// previous run's configuration handed to its rate, as `run_chain` starts
+/// it) advanced half its steps, tagged with its key. Read from the store
+/// while the run's provenance and its previous run are still there.
+fn own_checkpoint(store: &Store, config: &Path, preset: &str, key: &str) -> Vec<u8> {
+    use jamming::pipeline::config::Config;
+    use jamming::pipeline::stages::simulate;
+    use jamming::sim::{Init, Length, RunSpec, Simulation, StatePoint};
+    let cfg = Config::load(config, Some(preset)).expect("config");
+    let prov = store.provenance("simulate", key).expect("provenance");
+    let num = |k: &str| {
+        prov.params
+            .get(k)
+            .and_then(serde_json::Value::as_f64)
+            .unwrap_or_else(|| panic!("run {key} records no `{k}`"))
+    };
+    let prev = &prov.inputs[0].key;
+    let (tables, _) = store.read_output("simulate", prev).expect("previous run");
+    let table = tables
+        .iter()
+        .find(|t| t.name() == simulate::CONFIGURATION)
+        .expect("previous configuration");
+    let mut c = simulate::configuration_of(table).expect("configuration");
+    c.hand_off(num("gdot"));
+    let mut spec = RunSpec::new(
+        cfg.model,
         StatePoint {
-            n: 32,
-            phi: 0.84,
-            gdot: 1e-3,
+            n: num("n") as usize,
+            phi: num("phi"),
+            gdot: num("gdot"),
         },
-        Init::Random { seed: 5 },
-        Length::Steps(200),
+        Init::From(c),
+        Length::Strain(num("strain")),
     );
+    spec.sample_every = num("sample_every");
     let mut sim = Simulation::new(spec).expect("valid run");
-    sim.advance(100);
+    let half = sim.progress().total_steps / 2;
+    assert!(half > 0, "run {key} is too short to checkpoint");
+    sim.advance(half);
     jamming::store::checkpoint::encode(&sim.checkpoint(), key)
 }
 
@@ -200,7 +224,30 @@ fn every_kind_of_damaged_artefact_is_quarantined_and_recomputed() {
     let want = e.tables();
     let store = e.store();
     let chained = chained_sims(&store);
-    assert!(chained.len() >= 6, "smoke has chains: {}", chained.len());
+    assert!(chained.len() >= 7, "smoke has chains: {}", chained.len());
+    // The control: a run's own checkpoint, undamaged, is resumed. So what
+    // makes the checkpoints below unusable is their damage, not whose
+    // they are.
+    {
+        let key = &chained[6];
+        let bytes = own_checkpoint(&store, &cfg, "smoke", key);
+        remove_run(&store, "simulate", key);
+        let ck = store.checkpoint_path(key);
+        std::fs::create_dir_all(ck.parent().expect("dir")).expect("mkdir");
+        std::fs::write(&ck, bytes).expect("write checkpoint");
+        let n = e.log_len();
+        let (_, err) = e.ok(&args);
+        let ev = e.log_since(n);
+        assert!(!err.contains("unusable checkpoint"), "{err}");
+        assert!(
+            ev.iter()
+                .any(|x| x.0 == "resumed" && x.1 == "simulate" && &x.2 == key),
+            "its own checkpoint was not resumed: {ev:?}"
+        );
+        assert_eq!(keys_ran(&ev, "simulate"), BTreeSet::from([key.clone()]));
+        assert!(!ck.exists(), "checkpoint left after the run completed");
+        assert_eq!(e.tables(), want, "resumed run differs from a clean run");
+    }
     for (round, how) in [Harm::Flip, Harm::Truncate].into_iter().enumerate() {
         // One artefact of each kind; distinct simulate runs per round.
         let series_key = chained[3 * round].clone();
@@ -236,11 +283,13 @@ fn every_kind_of_damaged_artefact_is_quarantined_and_recomputed() {
             harm(p, how);
         }
         // The checkpoint: its run is not in the store (as after a kill),
-        // and the checkpoint it left is damaged.
+        // and the checkpoint it left, its own, is damaged.
+        let ckpt_prov = store.provenance("simulate", &ckpt_key).expect("prov");
+        let bytes = own_checkpoint(&store, &cfg, "smoke", &ckpt_key);
         remove_run(&store, "simulate", &ckpt_key);
         let ck = store.checkpoint_path(&ckpt_key);
         std::fs::create_dir_all(ck.parent().expect("dir")).expect("mkdir");
-        std::fs::write(&ck, checkpoint_bytes(&ckpt_key)).expect("write checkpoint");
+        std::fs::write(&ck, bytes).expect("write checkpoint");
         harm(&ck, how);
 
         let n = e.log_len();
@@ -273,12 +322,30 @@ fn every_kind_of_damaged_artefact_is_quarantined_and_recomputed() {
             .collect();
         assert_eq!(q.len(), 6, "{how:?}: one quarantine line per victim: {q:?}");
         assert!(q.iter().all(|x| !x.detail.is_empty()), "{q:?}");
+        // The checkpoint is refused for its damage (its hash), and its run
+        // starts again from the last good state: the previous run's
+        // configuration, giving the clean run's output.
+        let warning = err
+            .lines()
+            .find(|l| l.contains(&format!("unusable checkpoint {}", ck.display())))
+            .unwrap_or_else(|| panic!("{how:?}: no warning naming {}:\n{err}", ck.display()));
         assert!(
-            err.contains(&format!("unusable checkpoint {}", ck.display())),
-            "{how:?}: {err}"
+            warning.contains("content hash mismatch (damaged or truncated file)")
+                && warning.contains("restarts from its initial state"),
+            "{how:?}: {warning}"
         );
         assert!(!ck.exists(), "the damaged checkpoint was left in place");
         assert!(!e.quarantined("checkpoints").is_empty());
+        assert!(
+            !ev.iter().any(|x| x.0 == "resumed" && x.2 == ckpt_key),
+            "{how:?}: resumed from a damaged checkpoint: {ev:?}"
+        );
+        let again = store.provenance("simulate", &ckpt_key).expect("prov");
+        assert_eq!(again.inputs, ckpt_prov.inputs, "{how:?}: another start");
+        assert_eq!(
+            again.output_hash, ckpt_prov.output_hash,
+            "{how:?}: the restarted run differs from the clean one"
+        );
         // Recomputed: exactly the damaged runs; early cutoff spares the rest
         // (the chains resume from the last good configuration).
         assert_eq!(
@@ -622,6 +689,148 @@ fn full_disk_test_can_run_here() {
     }
 }
 
+// ---------------------------------------------------------------- read-only
+
+/// A directory made read-only, writable again on drop: by its mode where
+/// that stops writes (not as root, whom `chmod` does not stop), else by a
+/// read-only bind mount of it onto itself (needs CAP_SYS_ADMIN). Each way
+/// is checked by trying to create a file.
+enum ReadOnly {
+    Mode(PathBuf, std::fs::Permissions),
+    Mount(PathBuf),
+}
+
+fn can_create_in(dir: &Path) -> bool {
+    let probe = dir.join(".probe");
+    let ok = std::fs::write(&probe, b"").is_ok();
+    let _ = std::fs::remove_file(&probe);
+    ok
+}
+
+impl ReadOnly {
+    fn make(dir: &Path) -> Result<(ReadOnly, &'static str), String> {
+        use std::os::unix::fs::PermissionsExt;
+        let old = std::fs::metadata(dir).expect("stat").permissions();
+        std::fs::set_permissions(dir, std::fs::Permissions::from_mode(0o555)).expect("chmod");
+        if !can_create_in(dir) {
+            return Ok((ReadOnly::Mode(dir.to_path_buf(), old), "chmod"));
+        }
+        std::fs::set_permissions(dir, old).expect("chmod back");
+        let mount = |args: &[&str]| -> Result<(), String> {
+            let o = Command::new("mount")
+                .args(args)
+                .arg(dir)
+                .arg(dir)
+                .output()
+                .map_err(|e| format!("cannot run mount: {e}"))?;
+            if o.status.success() {
+                Ok(())
+            } else {
+                Err(String::from_utf8_lossy(&o.stderr).trim().to_string())
+            }
+        };
+        mount(&["--bind"])
+            .map_err(|e| format!("chmod does not stop this user; bind mount: {e}"))?;
+        let guard = ReadOnly::Mount(dir.to_path_buf());
+        // `mount -o remount,ro,bind DIR` takes one path.
+        let o = Command::new("mount")
+            .args(["-o", "remount,ro,bind"])
+            .arg(dir)
+            .output()
+            .map_err(|e| format!("cannot run mount: {e}"))?;
+        if !o.status.success() {
+            return Err(format!(
+                "read-only remount: {}",
+                String::from_utf8_lossy(&o.stderr).trim()
+            ));
+        }
+        if can_create_in(dir) {
+            return Err("a read-only bind mount did not stop writes".into());
+        }
+        Ok((guard, "read-only bind mount"))
+    }
+}
+
+impl Drop for ReadOnly {
+    fn drop(&mut self) {
+        match self {
+            ReadOnly::Mode(dir, old) => {
+                let _ = std::fs::set_permissions(dir, old.clone());
+            }
+            ReadOnly::Mount(dir) => {
+                let _ = Command::new("umount").arg(&*dir).status();
+            }
+        }
+    }
+}
+
+/// Tiny with one chain more: what it adds to a tiny store must be written.
+fn tiny_plus() -> String {
+    std::fs::read_to_string(good("tiny.toml"))
+        .expect("tiny.toml")
+        .replace("phi = [0.82, 0.84]", "phi = [0.82, 0.84, 0.86]")
+}
+
+#[test]
+fn a_read_only_stage_directory_fails_the_run_cleanly_and_the_next_run_completes() {
+    let reference = env();
+    let plus = reference.write_config("plus.toml", &tiny_plus());
+    reference.ok(&["run", "--config", plus.to_str().expect("utf8")]);
+    let want = reference.tables();
+    let e = env();
+    e.ok(&["run", "--config", good("tiny.toml").to_str().expect("utf8")]);
+    let plus = e.write_config("plus.toml", &tiny_plus());
+    let args = ["run", "--config", plus.to_str().expect("utf8")];
+    let before = artefacts(&e.store);
+    let sims = e.store.join("simulate");
+    let (guard, how) = match ReadOnly::make(&sims) {
+        Ok(g) => g,
+        Err(why) => {
+            assert!(
+                std::env::var("CI").as_deref() != Ok("true"),
+                "CI=true: cannot make a directory read-only here: {why}"
+            );
+            println!("SKIP: cannot make a directory read-only here: {why}");
+            return;
+        }
+    };
+    // The new chain's first run cannot be stored: the run ends with the
+    // path and the reason, leaves no partial file and loses nothing.
+    let o = e.jam(&args);
+    let (out, err) = text(&o);
+    assert_eq!(o.status.code(), Some(1), "{how}: {out}\n{err}");
+    let reason = if how == "chmod" {
+        "Permission denied"
+    } else {
+        "Read-only file system"
+    };
+    assert_eq!(
+        err.matches(reason).count(),
+        1,
+        "{how}: the reason, once: {err}"
+    );
+    assert!(
+        err.contains(&format!("{}/", sims.display())),
+        "{how}: the message names the path: {err}"
+    );
+    drop(guard);
+    no_temp_files(&e.store);
+    assert_eq!(artefacts(&e.store), before, "{how}: the store changed");
+    e.verify_clean();
+    // Writable again: the next run completes with a clean run's tables.
+    e.ok(&args);
+    assert_eq!(e.tables(), want, "{how}");
+    let after = artefacts(&e.store);
+    for (p, b) in &before {
+        assert!(
+            after.get(p) == Some(b),
+            "{how}: {} lost or rewritten",
+            p.display()
+        );
+    }
+    println!("read-only test ran with {how}");
+}
+
 // ---------------------------------------------------------------- gc
 
 /// Two presets over the tiny campaign: `a` and `b` share nothing.
@@ -710,9 +919,8 @@ fn gc_dry_run_summarises_per_stage_and_removes_nothing() {
     ]);
     assert!(out.contains("dry run: nothing removed"), "{out}");
     assert_eq!(artefacts(&e.store), before, "dry run removed something");
-    // The summary: one line per stage, with files and bytes that go and stay.
-    let store = e.store();
-    let mut go: BTreeMap<String, usize> = BTreeMap::new();
+    // The summary: one line per stage, with files and bytes that go and
+    // stay, counted here from the stage directories (tables and manifests).
     // Keys of b that a does not share (runs with equal inputs, e.g. two
     // empty stability tables, share a key).
     let b_keys: BTreeSet<String> = preset_keys(c, "b")
@@ -720,29 +928,43 @@ fn gc_dry_run_summarises_per_stage_and_removes_nothing() {
         .cloned()
         .collect();
     assert!(b_keys.len() >= 10, "{b_keys:?}");
-    for x in store.list().expect("ls") {
-        if b_keys.contains(&x.key) {
-            *go.entry(x.stage.clone()).or_default() += 1;
-        }
+    // stage → [(files, bytes) that go, (files, bytes) that stay]
+    let mut want: BTreeMap<String, [(usize, u64); 2]> = BTreeMap::new();
+    for (path, bytes) in &before {
+        let stage = path
+            .parent()
+            .and_then(Path::file_name)
+            .and_then(|n| n.to_str())
+            .expect("stage dir")
+            .to_string();
+        let name = path.file_name().and_then(|n| n.to_str()).expect("name");
+        let key = name.split('.').next().expect("key");
+        let side = usize::from(!b_keys.contains(key));
+        let e = &mut want.entry(stage).or_default()[side];
+        e.0 += 1;
+        e.1 += bytes.len() as u64;
     }
-    for (stage, n) in &go {
+    assert!(
+        want.values().any(|[go, stay]| go.0 > 0 && stay.0 > 0),
+        "{want:?}"
+    );
+    for (stage, [go, stay]) in &want {
         let line = out
             .lines()
             .find(|l| l.split_whitespace().next() == Some(stage.as_str()))
             .unwrap_or_else(|| panic!("no line for {stage}:\n{out}"));
-        let f: Vec<&str> = line.split_whitespace().collect();
-        // Tables plus one manifest per run go.
-        let manifests = go_runs(&store, stage, &b_keys);
-        assert_eq!(f[1].parse::<usize>().ok(), Some(n + manifests), "{line}");
-        assert!(f[2].parse::<u64>().is_ok_and(|b| b > 0), "{line}");
+        let f: Vec<u64> = line
+            .split_whitespace()
+            .skip(1)
+            .map(|w| w.parse().expect("number"))
+            .collect();
+        assert_eq!(
+            f,
+            vec![go.0 as u64, go.1, stay.0 as u64, stay.1],
+            "{stage}: remove files, bytes, keep files, bytes: {line}"
+        );
     }
     assert!(out.contains("to remove:"), "{out}");
-}
-
-fn go_runs(store: &Store, stage: &str, keys: &BTreeSet<String>) -> usize {
-    keys.iter()
-        .filter(|k| store.manifest_path(stage, k).is_file())
-        .count()
 }
 
 #[test]
@@ -778,6 +1000,43 @@ fn gc_refuses_to_remove_more_than_half_without_yes() {
         .collect();
     assert!(!left.is_empty() && left.is_subset(&live), "{out}");
     assert!(artefacts(&e.store).len() < before.len() / 2, "{out}");
+}
+
+#[test]
+fn gc_with_a_named_preset_removes_more_than_half_without_yes() {
+    // Naming the preset to keep is the confirmation: `--only-preset` and its
+    // alias `--preset` remove what the refusal would otherwise stop.
+    for flag in ["--only-preset", "--preset"] {
+        let e = env();
+        let tiny = good("tiny.toml");
+        e.ok(&["run", "--config", tiny.to_str().expect("utf8")]);
+        let before = artefacts(&e.store);
+        let other = e.write_config("o.toml", PRESETS);
+        let o = other.to_str().expect("utf8");
+        let (out, _) = e.ok(&["store", "gc", "--config", o, flag, "a", "--dry-run"]);
+        let share = out
+            .lines()
+            .find_map(|l| l.strip_prefix("to remove: "))
+            .unwrap_or_else(|| panic!("no share line:\n{out}"));
+        let f: Vec<usize> = share
+            .split(|c: char| !c.is_ascii_digit())
+            .filter_map(|w| w.parse().ok())
+            .collect();
+        assert!(
+            f.len() == 4 && 2 * f[0] > f[1],
+            "{flag}: not more than half: {share}"
+        );
+        let (out, err) = e.ok(&["store", "gc", "--config", o, flag, "a"]);
+        assert!(!err.contains("more than half"), "{flag}: {err}");
+        assert!(
+            out.contains(&format!("removed {} artefact files", f[0])),
+            "{flag}: {out}"
+        );
+        assert!(
+            artefacts(&e.store).len() < before.len() / 2,
+            "{flag}: {out}"
+        );
+    }
 }
 
 #[test]
@@ -848,6 +1107,116 @@ fn gc_keeps_what_a_running_campaign_holds() {
             .any(|f| f.file_name().to_string_lossy().starts_with("campaign.")),
         "a finished run left its campaign lock"
     );
+}
+
+/// A chain of two runs of N = 64 whose second run takes a few seconds:
+/// long enough for `gc` to run while it does.
+const LONG_CHAIN: &str = "[campaign]\nsample_every = 2e-3\ncheckpoint_every_s = 0.05\n\
+[campaign.strain]\nreference_gdot = 1e-4\nfar = 8.0\nnear = 8.0\nexponent = 0.0\nmin = 0.1\nmax = 10.0\n\
+[[campaign.group]]\nn = [64]\nphi = [0.84]\ngdot = [1e-3, 1e-4]\n";
+
+#[test]
+fn gc_during_a_real_run_keeps_what_the_run_holds() {
+    let e = env();
+    let cfg = e.write_config("long.toml", LONG_CHAIN);
+    let c = cfg.to_str().expect("utf8");
+    let reference = env();
+    reference.ok(&["run", "--config", c]);
+    let want = reference.tables();
+    e.ok(&["run", "--config", c]);
+    // The long run (the chain's second) is to compute again; the rest of
+    // the campaign's store is there and is what gc must not take: the keys
+    // its plan knows (held by the campaign lock) and those downstream of
+    // the long run (trim, averages, …), which it cannot know before the
+    // run is done and then reuses (early cutoff).
+    let store = e.store();
+    let long = chained_sims(&store);
+    assert_eq!(long.len(), 1, "{long:?}");
+    let long = &long[0];
+    remove_run(&store, "simulate", long);
+    let before = artefacts(&e.store);
+    let keys: BTreeSet<String> = store
+        .list()
+        .expect("ls")
+        .into_iter()
+        .map(|x| x.key)
+        .collect();
+    assert!(keys.len() >= 5, "{keys:?}");
+    // Older than the run's hold (gc also keeps what was written since a
+    // held campaign began, with 2 s of slack): what keeps them is the hold.
+    std::thread::sleep(std::time::Duration::from_millis(2100));
+    let n_log = e.log_len();
+    let mut child = e
+        .cmd(&["run", "--config", c])
+        .stdout(Stdio::piped())
+        .stderr(Stdio::piped())
+        .spawn()
+        .expect("spawn");
+    let locks = e.store.join("locks");
+    let held =
+        |name: &str| std::fs::File::open(locks.join(name)).is_ok_and(|f| f.try_lock().is_err());
+    let campaign_held = || {
+        std::fs::read_dir(&locks).is_ok_and(|d| {
+            d.flatten().any(|f| {
+                let n = f.file_name().to_string_lossy().to_string();
+                n.starts_with("campaign.") && n.ends_with(".lock") && held(&n)
+            })
+        })
+    };
+    let key_lock = format!("{long}.lock");
+    let t0 = std::time::Instant::now();
+    while !(campaign_held() && held(&key_lock)) && t0.elapsed().as_secs() < 60 {
+        std::thread::sleep(std::time::Duration::from_millis(5));
+    }
+    assert!(campaign_held() && held(&key_lock), "the run took no locks");
+    // A plan that keeps none of this campaign's keys, confirmed.
+    let other = e.write_config("o.toml", PRESETS);
+    let (out, _) = e.ok(&[
+        "store",
+        "gc",
+        "--config",
+        other.to_str().expect("utf8"),
+        "--yes",
+    ]);
+    assert!(
+        child.try_wait().expect("try_wait").is_none(),
+        "the run ended before gc did: make it longer\n{out}"
+    );
+    let line = out
+        .lines()
+        .find_map(|l| l.strip_prefix("kept because a running process holds them: "))
+        .unwrap_or_else(|| panic!("nothing held:\n{out}"));
+    let n: usize = line.trim_end_matches(" keys").parse().expect("count");
+    assert!(n >= keys.len(), "{n} of {} keys held: {out}", keys.len());
+    let after = artefacts(&e.store);
+    for (p, b) in &before {
+        assert!(
+            after.get(p) == Some(b),
+            "gc removed {}:\n{out}",
+            p.display()
+        );
+    }
+    let o = child.wait_with_output().expect("wait");
+    let (rout, rerr) = text(&o);
+    assert!(
+        o.status.success(),
+        "the run failed after gc:\n{rout}\n{rerr}"
+    );
+    assert!(store.exists("simulate", long));
+    // Nothing the run found in the store had to be computed again.
+    let ran: BTreeSet<(String, String)> = e
+        .log_since(n_log)
+        .iter()
+        .filter(|x| x.0 == "ran")
+        .map(|x| (x.1.clone(), x.2.clone()))
+        .collect();
+    assert!(
+        ran.iter()
+            .all(|(stage, key)| stage == "simulate" && key == long),
+        "work lost to gc was redone: {ran:?}"
+    );
+    assert_eq!(e.tables(), want, "tables differ from a clean run");
+    e.verify_clean();
 }
 
 #[test]
