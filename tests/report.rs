@@ -743,7 +743,7 @@ fn banner_and_table1_say_what_this_run_is() {
     }
     for dep in [
         "Hard-core points up to I<sub>max</sub> = 0.1 (paper: I ≤ 10⁻²)",
-        "x<sub>max</sub> grid",
+        "μ(γ̇) at φ<sub>J</sub>:",
     ] {
         assert!(html.contains(dep), "{dep} in the HTML banner");
     }
