@@ -125,6 +125,8 @@ impl Obs {
 #[derive(Debug, Clone)]
 struct Crit {
     phi_j: f64,
+    /// φ_J as a caption prints it: to its error's precision when it has one.
+    phi_j_txt: String,
     inv_znu: f64,
     q: f64,
     source: String,
@@ -244,16 +246,27 @@ fn crit_point(input: &ReportInput) -> Crit {
             )
         {
             let label = src.get(i).cloned().unwrap_or_default();
+            // The row's own status: a provisional φ_J must not read as a
+            // result in every caption that draws it.
+            let status = t
+                .strs("status")
+                .and_then(|v| v.get(i).cloned())
+                .filter(|v| !v.is_empty() && v != "ok")
+                .map_or(String::new(), |v| format!("; {v}"));
+            let label = label.trim_start_matches("this run").trim();
+            let label = label.trim_start_matches('(').trim_end_matches(')');
             return Crit {
                 phi_j: p.0,
+                phi_j_txt: pm(p.0, p.1),
                 inv_znu: z.0,
                 q: q.0,
-                source: format!("this run's Table I ({label})"),
+                source: format!("this run's Table I, {label}{status}"),
             };
         }
     }
     Crit {
         phi_j: PAPER_PHIJ,
+        phi_j_txt: fmt_num(PAPER_PHIJ),
         inv_znu: PAPER_INV_ZNU,
         q: PAPER_Q,
         source: "the paper's Table I (this run has no Table I values)".into(),
@@ -487,7 +500,7 @@ fn params(c: &Ctx) -> Figure {
          shape and colour are at a common {GD} (this key holds in every figure). Dotted curves: contours of constant \
          |x| = |δφ|/{GD}^{{1/zν}} = 0.2, 0.4 (Eq. (11)). Dashed line: φ_{{J}} (x = 0). φ_{{J}} = {} and 1/zν = {} from {}.",
         c.n_label(),
-        fmt_num(cr.phi_j),
+        cr.phi_j_txt,
         fmt_num(cr.inv_znu),
         cr.source
     );
@@ -562,7 +575,7 @@ fn raw(c: &Ctx, name: &str) -> Figure {
                 }
                 None => "this campaign has no hard-core analysis.".to_string(),
             },
-            fmt_num(c.crit.phi_j),
+            c.crit.phi_j_txt,
             c.crit.source
         )
     } else {
@@ -570,7 +583,7 @@ fn raw(c: &Ctx, name: &str) -> Figure {
             "(a) Pressure p and (b) shear stress σ vs packing fraction φ at different strain rates {GD}{}; {GD} decreases \
              from top to bottom. Dashed line: φ_{{J}} = {} ({}).",
             c.n_label(),
-            fmt_num(c.crit.phi_j),
+            c.crit.phi_j_txt,
             c.crit.source
         )
     };
@@ -625,7 +638,7 @@ fn sop(c: &Ctx) -> Figure {
         "Macroscopic friction μ ≡ σ/p vs packing fraction φ for different {GD}{}. Dashed line: φ_{{J}} = {} ({}). \
          {GD} decreases from top to bottom.",
         c.n_label(),
-        fmt_num(c.crit.phi_j),
+        c.crit.phi_j_txt,
         c.crit.source
     );
     let mut p = Panel::new("", Axis::lin("φ"), Axis::lin("μ = σ/p"));
@@ -1388,7 +1401,7 @@ fn sop_vs_gdot(c: &Ctx) -> Figure {
     let near = phi_used.map_or(String::new(), |f| {
         format!(
             " (φ_{{J}} = {} from {}; φ − φ_{{J}} = {})",
-            fmt_num(pj),
+            c.crit.phi_j_txt,
             c.crit.source,
             sci(f - pj)
         )
@@ -1717,7 +1730,10 @@ fn finitesize(c: &Ctx) -> Figure {
     let rel = phi.map_or(String::new(), |f| {
         let pj = c.crit.phi_j;
         let side = if f < pj { "below" } else { "above" };
-        format!(", {side} φ_{{J}} = {} ({})", fmt_num(pj), c.crit.source)
+        format!(
+            ", {side} φ_{{J}} = {} ({})",
+            c.crit.phi_j_txt, c.crit.source
+        )
     });
     let mut caption = format!(
         "(a) Pressure p and (b) shear stress σ vs shear strain rate {GD} for different numbers of particles N at φ = {}{rel}. \

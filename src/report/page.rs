@@ -17,7 +17,15 @@ pub const PAPER_TABLE1: [(&str, [Published; 7]); 2] = [
     ("paper: Newtonian comparison (Table I)", paper::NEWTONIAN),
 ];
 const T1_COLS: [&str; 7] = ["phiJ", "q", "inv_znu", "beta", "y", "omega_z", "omega_nu"];
-const T1_HEAD: [&str; 7] = ["φ_J", "q", "1/zν", "β = (2 − q)zν", "y = q zν", "ω/z", "ων"];
+const T1_HEAD: [&str; 7] = [
+    "φ_{J}",
+    "q",
+    "1/zν",
+    "β = (2 − q)zν",
+    "y = q zν",
+    "ω/z",
+    "ων",
+];
 
 /// A plain table: header and rows of text.
 struct Grid {
