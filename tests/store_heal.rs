@@ -21,6 +21,22 @@ fn text(o: &Output) -> (String, String) {
     )
 }
 
+/// A run whose write failed: exit 1, the OS's reason printed once, and the
+/// message naming a path under `under`.
+fn failed_write(o: &Output, how: &str, reason: &str, under: &Path) {
+    let (out, err) = text(o);
+    assert_eq!(o.status.code(), Some(1), "{how}: {out}\n{err}");
+    assert_eq!(
+        err.matches(reason).count(),
+        1,
+        "{how}: the reason, once: {err}"
+    );
+    assert!(
+        err.contains(&format!("{}/", under.display())),
+        "{how}: the message names the path: {err}"
+    );
+}
+
 impl Env {
     fn cmd(&self, args: &[&str]) -> Command {
         let mut c = Command::new(BIN);
@@ -622,22 +638,12 @@ fn a_write_that_fails_ends_the_run_cleanly_and_the_next_run_completes() {
         std::fs::create_dir_all(&small).expect("mkdir");
     }
     let o = run(mount.is_none().then_some(biggest / 4 / 512));
-    let (out, err) = text(&o);
-    assert_eq!(o.status.code(), Some(1), "{how}: {out}\n{err}");
     let reason = if mount.is_some() {
         "No space left on device"
     } else {
         "File too large"
     };
-    assert_eq!(
-        err.matches(reason).count(),
-        1,
-        "{how}: the reason, once: {err}"
-    );
-    assert!(
-        err.contains(&format!("{}/", store.display())),
-        "{how}: the message names the path: {err}"
-    );
+    failed_write(&o, how, reason, &store);
     no_temp_files(&store);
     let kept = artefacts(&store);
     assert!(
@@ -797,22 +803,12 @@ fn a_read_only_stage_directory_fails_the_run_cleanly_and_the_next_run_completes(
     // The new chain's first run cannot be stored: the run ends with the
     // path and the reason, leaves no partial file and loses nothing.
     let o = e.jam(&args);
-    let (out, err) = text(&o);
-    assert_eq!(o.status.code(), Some(1), "{how}: {out}\n{err}");
     let reason = if how == "chmod" {
         "Permission denied"
     } else {
         "Read-only file system"
     };
-    assert_eq!(
-        err.matches(reason).count(),
-        1,
-        "{how}: the reason, once: {err}"
-    );
-    assert!(
-        err.contains(&format!("{}/", sims.display())),
-        "{how}: the message names the path: {err}"
-    );
+    failed_write(&o, how, reason, &sims);
     drop(guard);
     no_temp_files(&e.store);
     assert_eq!(artefacts(&e.store), before, "{how}: the store changed");
