@@ -49,7 +49,7 @@ pub fn print_plan(plan: &Plan) {
                 "  e.g. {} {} {}",
                 i.stage,
                 i.label,
-                i.key.as_deref().unwrap_or("")
+                i.key.as_ref().map_or("", jamming::store::Key::as_str)
             );
         }
     }

@@ -228,7 +228,8 @@ pub fn run(_global: &Global, args: Args) -> anyhow::Result<()> {
         let hash = table.content_hash();
         let prov = parquet::Provenance {
             stage: "sim".into(),
-            key: tag.clone(),
+            // The standalone run's tag (blake3 hex of its spec) is its key.
+            key: jamming::store::Key::parse(&tag, "the run's tag")?,
             stage_version: timeseries::TIMESERIES_VERSION.into(),
             params: serde_json::json!({
                 "n": n, "phi": sim.checkpoint().phi, "gdot": args.gdot, "dt": args.dt, "q": args.q,

@@ -101,7 +101,7 @@ pub fn run(global: &Global, cmd: Command) -> anyhow::Result<()> {
                 Some(p) => vec![Some(p.clone())],
                 None => all_presets(&config),
             };
-            let mut live: BTreeSet<String> = BTreeSet::new();
+            let mut live: BTreeSet<jamming::store::Key> = BTreeSet::new();
             for p in &presets {
                 let config = super::common::load(&config, p.as_deref())?;
                 let opts = Options {
@@ -161,7 +161,8 @@ pub fn run(global: &Global, cmd: Command) -> anyhow::Result<()> {
             let matches: Vec<_> = store
                 .list()?
                 .into_iter()
-                .filter(|e| e.key.starts_with(&key))
+                // `key` is a prefix (text), not a whole key.
+                .filter(|e| e.key.as_str().starts_with(&key))
                 .collect();
             if matches.is_empty() {
                 anyhow::bail!("no artefact with key {key} in {}", store.root().display());

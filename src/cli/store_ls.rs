@@ -6,7 +6,7 @@
 
 use std::collections::BTreeMap;
 
-use jamming::store::{Entry, Store, StoreError, parquet};
+use jamming::store::{Entry, Key, Store, StoreError, parquet};
 
 /// `jamming store ls` options.
 #[derive(Debug, Clone, clap::Args)]
@@ -29,7 +29,7 @@ pub struct Args {
 #[derive(Debug, Clone, serde::Serialize)]
 struct Row {
     stage: String,
-    key: String,
+    key: Key,
     phi: Option<f64>,
     gdot: Option<f64>,
     #[serde(rename = "N")]
@@ -62,20 +62,25 @@ fn rows(store: &Store, stage: Option<&str>) -> Result<Vec<Row>, StoreError> {
         .collect();
     // A trim run's state point is its simulate input's: looked up once per
     // simulate key.
-    let mut sims: BTreeMap<String, Point> = BTreeMap::new();
+    let mut sims: BTreeMap<Key, Point> = BTreeMap::new();
     let mut out = Vec::with_capacity(entries.len());
     for e in entries {
         let prov = parquet::read_provenance(&e.path)?;
         let point = match e.stage.as_str() {
             "simulate" => point_of(&prov.params),
-            "trim" => match prov.inputs.iter().find(|i| i.stage == "simulate") {
-                Some(i) => match sims.get(&i.key) {
+            "trim" => match prov
+                .inputs
+                .iter()
+                .find(|i| i.stage == "simulate")
+                .and_then(|i| i.key.as_ref())
+            {
+                Some(k) => match sims.get(k) {
                     Some(p) => *p,
                     None => {
                         let p = store
-                            .provenance("simulate", &i.key)
+                            .provenance("simulate", k)
                             .map_or((None, None, None, None), |s| point_of(&s.params));
-                        sims.insert(i.key.clone(), p);
+                        sims.insert(k.clone(), p);
                         p
                     }
                 },

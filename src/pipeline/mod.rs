@@ -33,7 +33,7 @@ use stages::{Context, DynStage, StageError, averages, import, simulate, trim};
 pub use unit::Unit;
 
 use crate::store::{
-    Health, InputHash, InputRef, KeyError, Params, ProgramId, Provenance, RunRecord, Store,
+    Health, InputHash, InputRef, Key, KeyError, Params, ProgramId, Provenance, RunRecord, Store,
     StoreError, Table, TableError, key,
 };
 
@@ -124,7 +124,7 @@ pub struct PlanItem {
     /// Human label.
     pub label: String,
     /// Key, when known.
-    pub key: Option<String>,
+    pub key: Option<Key>,
     /// Status.
     pub status: Status,
     /// N × steps (simulate runs only).
@@ -138,7 +138,7 @@ pub struct PlanItem {
     /// The key of the earlier output of the same stage run that `reason`
     /// compares with (`None` when cached, stale, new or removed). A pending
     /// run is compared with it again when it runs, its inputs known.
-    pub earlier: Option<String>,
+    pub earlier: Option<Key>,
 }
 
 /// One setting that differs from the earlier output of the same stage run.
@@ -423,10 +423,10 @@ pub struct Node {
 
 impl Node {
     /// The run record of this node's output stored under `key`.
-    fn record(&self, key: &str, wall_s: f64, threads: usize) -> RunRecord {
+    fn record(&self, key: &Key, wall_s: f64, threads: usize) -> RunRecord {
         RunRecord {
             stage: self.stage.into(),
-            key: key.to_string(),
+            key: key.clone(),
             stage_version: self.version.into(),
             params: self.params.clone(),
             inputs: self.inputs.clone(),
@@ -438,11 +438,20 @@ impl Node {
 
 /// The key of a stage run: the one place a key is computed. `label` names
 /// the run in the error.
-pub fn node_key(label: &str, node: &Node) -> Result<String, PipelineError> {
+pub fn node_key(label: &str, node: &Node) -> Result<Key, PipelineError> {
     let ih: Vec<InputHash> = node.inputs.iter().map(InputHash::from).collect();
     key::key(node.stage, node.version, &node.params, &ih).map_err(|source| PipelineError::Key {
         label: label.to_string(),
         source,
+    })
+}
+
+/// The stored run an input names (`label` names the run in the error): an
+/// input recorded without one (the CSV of an import) cannot be read back.
+pub(crate) fn upstream_key<'r>(label: &str, input: &'r InputRef) -> Result<&'r Key, PipelineError> {
+    input.key.as_ref().ok_or_else(|| PipelineError::Sim {
+        label: label.to_string(),
+        reason: format!("input `{}` names no stored run", input.role),
     })
 }
 
@@ -473,7 +482,7 @@ pub struct Runner<'a> {
 struct Planned {
     status: Status,
     reason: String,
-    earlier: Option<String>,
+    earlier: Option<Key>,
 }
 
 fn f(x: f64) -> toml::Value {
@@ -563,17 +572,17 @@ impl<'a> Runner<'a> {
 
     /// The next run's `previous` input: stored simulate run `sim_key`'s
     /// configuration.
-    fn previous_ref(&self, sim_key: &str) -> Result<InputRef, PipelineError> {
+    fn previous_ref(&self, sim_key: &Key) -> Result<InputRef, PipelineError> {
         Ok(InputRef {
             role: "previous".into(),
             stage: simulate::NAME.into(),
-            key: sim_key.to_string(),
+            key: Some(sim_key.clone()),
             content_hash: self.configuration_hash(sim_key)?,
         })
     }
 
     /// The trim of stored simulate run `sim_key`.
-    fn trim_node(&self, sim_key: &str) -> Result<Node, PipelineError> {
+    fn trim_node(&self, sim_key: &Key) -> Result<Node, PipelineError> {
         let series = self.store.provenance(simulate::NAME, sim_key)?;
         Ok(Node {
             stage: trim::NAME,
@@ -582,18 +591,18 @@ impl<'a> Runner<'a> {
             inputs: vec![InputRef {
                 role: "series".into(),
                 stage: simulate::NAME.into(),
-                key: sim_key.to_string(),
+                key: Some(sim_key.clone()),
                 content_hash: series.content_hash,
             }],
         })
     }
 
     /// The averages' input for stored trim `trim_key` of run `label`.
-    fn trim_ref(&self, label: &str, trim_key: &str) -> Result<InputRef, PipelineError> {
+    fn trim_ref(&self, label: &str, trim_key: &Key) -> Result<InputRef, PipelineError> {
         Ok(InputRef {
             role: format!("trim {label}"),
             stage: trim::NAME.into(),
-            key: trim_key.to_string(),
+            key: Some(trim_key.clone()),
             content_hash: self.store.provenance(trim::NAME, trim_key)?.output_hash,
         })
     }
@@ -613,7 +622,7 @@ impl<'a> Runner<'a> {
     fn stage_node(
         st: &'static dyn DynStage,
         params: &Params,
-        upstream: &BTreeMap<String, (String, String)>,
+        upstream: &BTreeMap<String, (Key, String)>,
     ) -> Result<Node, &'static str> {
         let inputs = st
             .inputs()
@@ -623,7 +632,7 @@ impl<'a> Runner<'a> {
                 Ok(InputRef {
                     role: (*i).to_string(),
                     stage: (*i).to_string(),
-                    key: k.clone(),
+                    key: Some(k.clone()),
                     content_hash: h.clone(),
                 })
             })
@@ -636,7 +645,7 @@ impl<'a> Runner<'a> {
         })
     }
 
-    fn status_of(&self, stage: &str, key: &str) -> Result<Status, PipelineError> {
+    fn status_of(&self, stage: &str, key: &Key) -> Result<Status, PipelineError> {
         // Planning only reads: a damaged run is simply "to run" here; the
         // runner quarantines it when it gets there (`present`).
         if self.store.check_run(stage, key)? != Health::Good {
@@ -651,7 +660,7 @@ impl<'a> Runner<'a> {
     }
 
     /// The configuration hash of a stored simulate run.
-    fn configuration_hash(&self, key: &str) -> Result<String, PipelineError> {
+    fn configuration_hash(&self, key: &Key) -> Result<String, PipelineError> {
         let p = self
             .store
             .extra_path(simulate::NAME, key, simulate::CONFIGURATION);
@@ -790,7 +799,7 @@ impl<'a> Runner<'a> {
         };
         plan.units.push(Unit::Analysis);
         // Finished upstream stages: name → (key, output hash).
-        let mut done: BTreeMap<String, (String, String)> = BTreeMap::new();
+        let mut done: BTreeMap<String, (Key, String)> = BTreeMap::new();
         if let Some(kh) = source {
             done.insert(averages::NAME.into(), kh);
         }
@@ -827,12 +836,17 @@ impl<'a> Runner<'a> {
     /// output's recorded parameters and inputs.
     fn explain(&self, plan: &mut Plan) -> Result<(), PipelineError> {
         // (stage, label) → keys logged, oldest first, each once.
-        let mut history: BTreeMap<(String, String), Vec<String>> = BTreeMap::new();
+        let mut history: BTreeMap<(String, String), Vec<Key>> = BTreeMap::new();
         for ev in self.store.read_log()? {
             if ev.event == "ran" || ev.event == "reused" {
+                // A line whose key does not parse names no stored run, so
+                // it explains nothing.
+                let Ok(key) = Key::parse(&ev.key, "run log") else {
+                    continue;
+                };
                 let keys = history.entry((ev.stage, ev.label)).or_default();
-                keys.retain(|k| *k != ev.key);
-                keys.push(ev.key);
+                keys.retain(|k| *k != key);
+                keys.push(key);
             }
         }
         for item in &mut plan.items {
@@ -845,11 +859,11 @@ impl<'a> Runner<'a> {
                         log_label(&item.stage, &item.label).to_string(),
                     );
                     let keys = history.get(&id).map_or(&[][..], Vec::as_slice);
-                    let current = item.key.as_deref();
+                    let current = item.key.as_ref();
                     let earlier = keys
                         .iter()
                         .rev()
-                        .filter(|k| Some(k.as_str()) != current)
+                        .filter(|k| Some(*k) != current)
                         .find(|k| self.store.exists(&item.stage, k));
                     if current.is_some_and(|c| keys.iter().any(|k| k == c)) {
                         (Reason::Removed, None)
@@ -941,7 +955,7 @@ impl<'a> Runner<'a> {
         }
         match planned
             .earlier
-            .as_deref()
+            .as_ref()
             .and_then(|k| self.store.provenance(&rec.stage, k).ok())
             .map(|prov| reason_against(&prov, &rec.params, &rec.inputs))
         {
@@ -959,7 +973,7 @@ impl<'a> Runner<'a> {
     /// the caller recomputes it; by early cutoff nothing downstream reruns
     /// when the recomputed content is the same. A good run written before
     /// manifests gets one here.
-    fn present(&self, stage: &str, key: &str, label: &str) -> Result<bool, PipelineError> {
+    fn present(&self, stage: &str, key: &Key, label: &str) -> Result<bool, PipelineError> {
         match self.store.check_run(stage, key)? {
             Health::Missing => Ok(false),
             Health::Good => {
@@ -974,7 +988,7 @@ impl<'a> Runner<'a> {
                     what.join("; "),
                     moved.len(),
                     self.store.root().join("quarantine").join(stage).display(),
-                    if label.is_empty() { key } else { label },
+                    if label.is_empty() { key.as_str() } else { label },
                 ));
                 Ok(false)
             }
@@ -984,12 +998,12 @@ impl<'a> Runner<'a> {
     /// Holds the plan's keys against `gc` for as long as the value lives.
     fn hold_campaign(&self) -> Result<crate::store::CampaignLock, PipelineError> {
         let plan = self.plan()?;
-        let keys: std::collections::BTreeSet<String> =
+        let keys: std::collections::BTreeSet<Key> =
             plan.items.iter().filter_map(|i| i.key.clone()).collect();
         Ok(self.store.campaign_lock(&keys)?)
     }
 
-    fn reuse(&self, stage: &str, key: &str, label: &str) -> Result<(), PipelineError> {
+    fn reuse(&self, stage: &str, key: &Key, label: &str) -> Result<(), PipelineError> {
         let why = match self
             .why
             .get(&(stage.to_string(), log_label(stage, label).to_string()))
@@ -1012,9 +1026,9 @@ impl<'a> Runner<'a> {
         &self,
         st: &'static dyn DynStage,
         params: &Params,
-        outputs: &BTreeMap<String, (String, String, Vec<Table>)>,
-    ) -> Result<(String, String, Vec<Table>), PipelineError> {
-        let upstream: BTreeMap<String, (String, String)> = outputs
+        outputs: &BTreeMap<String, (Key, String, Vec<Table>)>,
+    ) -> Result<(Key, String, Vec<Table>), PipelineError> {
+        let upstream: BTreeMap<String, (Key, String)> = outputs
             .iter()
             .map(|(name, (k, h, _))| (name.clone(), (k.clone(), h.clone())))
             .collect();
@@ -1059,7 +1073,7 @@ impl<'a> Runner<'a> {
     fn run_source(
         &self,
         chain_out: Option<Vec<ChainOut>>,
-    ) -> Result<(String, String, Vec<Table>), PipelineError> {
+    ) -> Result<(Key, String, Vec<Table>), PipelineError> {
         if let Some(csv) = &self.config.source {
             let imp = {
                 let (k, _) = import_key(&crate::store::csv::read_averages(csv)?)?;
@@ -1106,7 +1120,7 @@ impl<'a> Runner<'a> {
                         ch,
                         *gdot,
                         *strain,
-                        self.store.read_primary(trim::NAME, &r.key)?,
+                        self.store.read_primary(trim::NAME, upstream_key(averages::NAME, r)?)?,
                     ));
                 }
             }
@@ -1213,7 +1227,7 @@ pub fn execute_key(
 /// The `import` artefact of validated rows: its key and table.
 pub fn import_key(
     rows: &[crate::analysis::average::Average],
-) -> Result<(String, Table), PipelineError> {
+) -> Result<(Key, Table), PipelineError> {
     let t = import::table(rows).map_err(|source| PipelineError::Table {
         label: "import".into(),
         source,
@@ -1231,7 +1245,7 @@ fn import_node(t: &Table) -> Node {
         inputs: vec![InputRef {
             role: "csv".into(),
             stage: "csv".into(),
-            key: String::new(),
+            key: None,
             content_hash: t.content_hash(),
         }],
     }
@@ -1241,7 +1255,7 @@ fn import_node(t: &Table) -> Node {
 #[derive(Debug, Clone)]
 pub struct Imported {
     /// The artefact's key.
-    pub key: String,
+    pub key: Key,
     /// Rows.
     pub rows: usize,
     /// False when the same content was already in the store.

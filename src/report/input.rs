@@ -60,7 +60,7 @@ impl ReportInput {
             self.provenance.push(StageRecord {
                 stage: p.stage.clone(),
                 table: name.clone(),
-                key: p.key.clone(),
+                key: p.key.to_string(),
                 stage_version: p.stage_version.clone(),
                 program_version: p.program_version.clone(),
                 wall_s: p.wall_s,

@@ -159,7 +159,7 @@ pub fn from_store(store: &Store, plan: &Plan, config: &Config) -> Result<ReportI
         };
         let read_err = |e: crate::store::StoreError| ReportError::Read {
             stage: item.stage.clone(),
-            key: key.clone(),
+            key: key.to_string(),
             reason: e.to_string(),
         };
         if PER_RUN.contains(&item.stage.as_str()) {
@@ -167,7 +167,7 @@ pub fn from_store(store: &Store, plan: &Plan, config: &Config) -> Result<ReportI
             input.provenance.push(StageRecord {
                 stage: p.stage.clone(),
                 table: item.label.clone(),
-                key: p.key.clone(),
+                key: p.key.to_string(),
                 stage_version: p.stage_version.clone(),
                 program_version: p.program_version.clone(),
                 wall_s: p.wall_s,

@@ -31,6 +31,112 @@ pub enum KeyError {
     Serialize(String),
 }
 
+/// Why a text is not a key; the source names where it came from (a file
+/// name, a CLI argument, a JSON field).
+#[derive(Debug, Clone, thiserror::Error, PartialEq, Eq)]
+#[error("{source_name}: `{text}` is not a key ({reason}); keys are 64 lowercase hex characters")]
+pub struct KeyParseError {
+    /// Where the text was read from.
+    pub source_name: String,
+    /// The text (shortened when long).
+    pub text: String,
+    /// What is wrong with it.
+    pub reason: String,
+}
+
+/// The key of a stage run: 64 lowercase hex characters of blake3. Made only
+/// by [`key`] or by [`Key::parse`], so it cannot be confused with a label,
+/// a stage name or a content hash. Serializes as the plain hex string.
+#[derive(Debug, Clone, PartialEq, Eq, PartialOrd, Ord, Hash, serde::Serialize)]
+#[serde(transparent)]
+pub struct Key(String);
+
+impl Key {
+    /// Parses a key read from `source` (a file name, a CLI argument, a JSON
+    /// field); the error names `source`.
+    pub fn parse(text: &str, source: &str) -> Result<Key, KeyParseError> {
+        let fail = |reason: String| KeyParseError {
+            source_name: source.to_string(),
+            text: if text.chars().count() > 80 {
+                format!("{}…", text.chars().take(80).collect::<String>())
+            } else {
+                text.to_string()
+            },
+            reason,
+        };
+        if let Some((i, c)) = text
+            .char_indices()
+            .find(|(_, c)| !matches!(c, '0'..='9' | 'a'..='f'))
+        {
+            let why = if c.is_ascii_hexdigit() {
+                format!("uppercase hex digit `{c}` at byte {i}")
+            } else {
+                format!("non-hex character `{c}` at byte {i}")
+            };
+            return Err(fail(why));
+        }
+        if text.len() != 64 {
+            return Err(fail(format!("{} characters, not 64", text.len())));
+        }
+        Ok(Key(text.to_string()))
+    }
+
+    /// The hex text.
+    #[must_use]
+    pub fn as_str(&self) -> &str {
+        &self.0
+    }
+}
+
+impl std::fmt::Display for Key {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        f.pad(&self.0)
+    }
+}
+
+impl AsRef<str> for Key {
+    fn as_ref(&self) -> &str {
+        &self.0
+    }
+}
+
+/// Sets of keys can be searched with a name stem read from disk (the order
+/// and equality are the hex text's).
+impl std::borrow::Borrow<str> for Key {
+    fn borrow(&self) -> &str {
+        &self.0
+    }
+}
+
+impl<'de> serde::Deserialize<'de> for Key {
+    fn deserialize<D: serde::Deserializer<'de>>(d: D) -> Result<Self, D::Error> {
+        let s = String::deserialize(d)?;
+        Key::parse(&s, "JSON key field").map_err(serde::de::Error::custom)
+    }
+}
+
+/// Serde for an optional key stored as text, `""` standing for none (an
+/// input that is not a stored run, such as the CSV of an import).
+pub mod or_empty {
+    use super::Key;
+
+    /// Writes the key's hex, or `""`.
+    pub fn serialize<S: serde::Serializer>(k: &Option<Key>, s: S) -> Result<S::Ok, S::Error> {
+        s.serialize_str(k.as_ref().map_or("", Key::as_str))
+    }
+
+    /// Reads `""` as none, anything else as a key (which must parse).
+    pub fn deserialize<'de, D: serde::Deserializer<'de>>(d: D) -> Result<Option<Key>, D::Error> {
+        let s = <String as serde::Deserialize>::deserialize(d)?;
+        if s.is_empty() {
+            return Ok(None);
+        }
+        Key::parse(&s, "JSON input key")
+            .map(Some)
+            .map_err(serde::de::Error::custom)
+    }
+}
+
 /// A stage's parameters, as they enter its key.
 pub type Params = toml::Value;
 
@@ -193,7 +299,7 @@ pub fn key(
     version: &str,
     params: &Params,
     inputs: &[InputHash],
-) -> Result<String, KeyError> {
+) -> Result<Key, KeyError> {
     let mut out = Vec::new();
     out.extend_from_slice(b"jamming.key.v1\0");
     put_str(&mut out, stage);
@@ -206,7 +312,7 @@ pub fn key(
         put_str(&mut out, &i.role);
         put_str(&mut out, &i.content_hash);
     }
-    Ok(blake3::hash(&out).to_hex().to_string())
+    Ok(Key(blake3::hash(&out).to_hex().to_string()))
 }
 
 #[cfg(test)]
@@ -297,6 +403,48 @@ mod tests {
                 "{x:?}"
             );
         }
+    }
+
+    #[test]
+    fn key_parse_rejects_short_uppercase_and_non_hex() {
+        let real = key("s", "1", &p("a = 1"), &[]).expect("key");
+        let hex = real.as_str();
+        let e = Key::parse(&hex[..63], "file name x").expect_err("63 chars");
+        assert_eq!(
+            e.to_string(),
+            format!(
+                "file name x: `{}` is not a key (63 characters, not 64); keys are 64 lowercase hex characters",
+                &hex[..63]
+            )
+        );
+        let upper = "A".repeat(64);
+        let e = Key::parse(&upper, "--key").expect_err("uppercase");
+        assert_eq!(
+            e.to_string(),
+            format!(
+                "--key: `{upper}` is not a key (uppercase hex digit `A` at byte 0); keys are 64 lowercase hex characters"
+            )
+        );
+        let bad = format!("{}g", &hex[..63]);
+        let e = Key::parse(&bad, "run log").expect_err("non-hex");
+        assert_eq!(
+            e.to_string(),
+            format!(
+                "run log: `{bad}` is not a key (non-hex character `g` at byte 63); keys are 64 lowercase hex characters"
+            )
+        );
+        assert_eq!(Key::parse(hex, "test").expect("real key"), real);
+    }
+
+    #[test]
+    fn key_serde_is_a_plain_json_string() {
+        let real = key("s", "1", &p("a = 1"), &[]).expect("key");
+        let json = serde_json::to_string(&real).expect("ser");
+        assert_eq!(json, format!("\"{real}\""));
+        let back: Key = serde_json::from_str(&json).expect("de");
+        assert_eq!(back, real);
+        let e = serde_json::from_str::<Key>("\"abc\"").expect_err("short");
+        assert!(e.to_string().contains("not a key"), "{e}");
     }
 
     #[test]

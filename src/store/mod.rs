@@ -42,7 +42,7 @@ use std::sync::{Arc, Mutex};
 
 pub use integrity::{Damage, Health};
 
-pub use key::{InputHash, KeyError, Params};
+pub use key::{InputHash, Key, KeyError, KeyParseError, Params};
 pub use parquet::{InputRef, Provenance};
 pub use table::{Column, ColumnData, Table, TableError};
 
@@ -73,7 +73,7 @@ pub enum StoreError {
         /// Stage.
         stage: String,
         /// Key.
-        key: String,
+        key: Key,
     },
     /// `bench.json` exists but does not hold a usable measurement.
     #[error("{path}: {reason}")]
@@ -165,7 +165,7 @@ pub struct RunRecord {
     /// Stage name.
     pub stage: String,
     /// Key.
-    pub key: String,
+    pub key: Key,
     /// Stage version.
     pub stage_version: String,
     /// Canonical parameters.
@@ -185,7 +185,8 @@ pub struct LogEvent {
     pub event: String,
     /// Stage.
     pub stage: String,
-    /// Key.
+    /// Key (text: the log is a record kept across versions, and a
+    /// quarantined file whose name is not a key is logged with an empty one).
     pub key: String,
     /// Human label (e.g. `phi=0.84 gdot=1e-5 N=64 seed=1`).
     #[serde(default)]
@@ -213,8 +214,9 @@ pub struct LogEvent {
 pub struct Entry {
     /// Stage directory.
     pub stage: String,
-    /// Key.
-    pub key: String,
+    /// Key (the file name's stem; files whose stem is not a key are not
+    /// entries).
+    pub key: Key,
     /// File name (primary or extra table).
     pub path: PathBuf,
     /// File size in bytes.
@@ -232,7 +234,7 @@ pub struct VerifyReport {
     pub leftovers: Vec<PathBuf>,
     /// Runs with at least one damaged or missing file (what `--repair`
     /// quarantines): stage, key, damages.
-    pub damaged: Vec<(String, String, Vec<Damage>)>,
+    pub damaged: Vec<(String, Key, Vec<Damage>)>,
     /// Companion tables whose primary is missing (interrupted writes).
     pub orphans: Vec<PathBuf>,
     /// Runs written before manifests, checked logically only.
@@ -269,7 +271,9 @@ impl Drop for CampaignLock {
 pub struct GcItem {
     /// Stage directory (or `checkpoints`, `locks`).
     pub stage: String,
-    /// Key the file belongs to (empty for campaign locks).
+    /// Key the file belongs to, as text: the name stem of any file `gc`
+    /// may remove (temp files of killed writers included; empty for
+    /// campaign locks).
     pub key: String,
     /// The file.
     pub path: PathBuf,
@@ -504,25 +508,25 @@ impl Store {
 
     /// Path of a stage run's primary table.
     #[must_use]
-    pub fn primary_path(&self, stage: &str, key: &str) -> PathBuf {
+    pub fn primary_path(&self, stage: &str, key: &Key) -> PathBuf {
         self.root.join(stage).join(format!("{key}.parquet"))
     }
 
     /// Path of an extra table of a stage run.
     #[must_use]
-    pub fn extra_path(&self, stage: &str, key: &str, table: &str) -> PathBuf {
+    pub fn extra_path(&self, stage: &str, key: &Key, table: &str) -> PathBuf {
         self.root.join(stage).join(format!("{key}.{table}.parquet"))
     }
 
     /// True when the run `stage/key` is complete in the store.
     #[must_use]
-    pub fn exists(&self, stage: &str, key: &str) -> bool {
+    pub fn exists(&self, stage: &str, key: &Key) -> bool {
         self.primary_path(stage, key).is_file()
     }
 
     /// Path of a run's manifest ([`integrity`]).
     #[must_use]
-    pub fn manifest_path(&self, stage: &str, key: &str) -> PathBuf {
+    pub fn manifest_path(&self, stage: &str, key: &Key) -> PathBuf {
         self.root.join(stage).join(format!("{key}.manifest.json"))
     }
 
@@ -624,19 +628,19 @@ impl Store {
         Ok(out_hash)
     }
 
-    fn remember(&self, stage: &str, key: &str, manifest: bool) {
+    fn remember(&self, stage: &str, key: &Key, manifest: bool) {
         if let Ok(mut m) = self.verified.lock() {
             m.insert((stage.to_string(), key.to_string()), manifest);
         }
     }
 
-    fn forget(&self, stage: &str, key: &str) {
+    fn forget(&self, stage: &str, key: &Key) {
         if let Ok(mut m) = self.verified.lock() {
             m.remove(&(stage.to_string(), key.to_string()));
         }
     }
 
-    fn remembered(&self, stage: &str, key: &str) -> Option<bool> {
+    fn remembered(&self, stage: &str, key: &Key) -> Option<bool> {
         self.verified
             .lock()
             .ok()
@@ -644,7 +648,7 @@ impl Store {
     }
 
     /// The companion tables of a run on disk (sorted; temp files excluded).
-    fn extra_files(&self, stage: &str, key: &str) -> Result<Vec<PathBuf>, StoreError> {
+    fn extra_files(&self, stage: &str, key: &Key) -> Result<Vec<PathBuf>, StoreError> {
         let dir = self.root.join(stage);
         let prefix = format!("{key}.");
         let primary = format!("{key}.parquet");
@@ -667,7 +671,7 @@ impl Store {
     /// (older stores): every table decodes to its recorded content hash and
     /// together they give the recorded output hash. Reads only; a good run
     /// is remembered, so a second check in this process costs nothing.
-    pub fn check_run(&self, stage: &str, key: &str) -> Result<Health, StoreError> {
+    pub fn check_run(&self, stage: &str, key: &Key) -> Result<Health, StoreError> {
         let primary = self.primary_path(stage, key);
         if !primary.is_file() {
             self.forget(stage, key);
@@ -694,7 +698,7 @@ impl Store {
     }
 
     /// The check of runs without a usable manifest (see [`Store::check_run`]).
-    fn logical_check(&self, stage: &str, key: &str) -> Result<Vec<Damage>, StoreError> {
+    fn logical_check(&self, stage: &str, key: &Key) -> Result<Vec<Damage>, StoreError> {
         let primary = self.primary_path(stage, key);
         let mut out = Vec::new();
         let mut tables = Vec::new();
@@ -715,7 +719,7 @@ impl Store {
                         )));
                     }
                     if path == primary {
-                        if prov.key != key || prov.stage != stage {
+                        if prov.key != *key || prov.stage != stage {
                             out.push(bad(format!(
                                 "records {}/{} but is filed as {stage}/{key}",
                                 prov.stage, prov.key
@@ -746,7 +750,7 @@ impl Store {
     /// Gives a run found good by the logical check (no manifest) a manifest
     /// from its current bytes, so later checks are a hash pass. Best effort:
     /// a read-only store simply stays without one. Returns true if written.
-    pub fn adopt(&self, stage: &str, key: &str) -> bool {
+    pub fn adopt(&self, stage: &str, key: &Key) -> bool {
         if self.remembered(stage, key) != Some(false) {
             return false;
         }
@@ -813,7 +817,7 @@ impl Store {
     pub fn quarantine(
         &self,
         stage: &str,
-        key: &str,
+        key: &Key,
         label: &str,
         damages: &[Damage],
     ) -> Result<Vec<PathBuf>, StoreError> {
@@ -840,12 +844,13 @@ impl Store {
     }
 
     /// Moves one file (an unusable checkpoint, an orphaned companion) to
-    /// `<store>/quarantine/<sub>/` and logs why. Returns where it went.
+    /// `<store>/quarantine/<sub>/` and logs why (under `key`, or an empty
+    /// key for a file whose name is not a key). Returns where it went.
     pub fn quarantine_file(
         &self,
         path: &Path,
         sub: &str,
-        key: &str,
+        key: Option<&Key>,
         label: &str,
         why: &str,
     ) -> Result<Option<PathBuf>, StoreError> {
@@ -853,12 +858,13 @@ impl Store {
         let stamp = format!("{}-{}-{}", unix_now(), std::process::id(), seq());
         let to = self.move_aside(path, &qdir, &stamp)?;
         if let Some(t) = &to {
-            self.log_detail(
+            self.log_full(
                 "quarantined",
                 sub,
-                key,
+                key.map_or("", Key::as_str),
                 label,
                 0.0,
+                "",
                 &format!("{}: {why} -> {}", path.display(), t.display()),
             )?;
         }
@@ -866,7 +872,7 @@ impl Store {
     }
 
     /// [`Store::check_run`] as a precondition of reading.
-    fn ensure_good(&self, stage: &str, key: &str) -> Result<(), StoreError> {
+    fn ensure_good(&self, stage: &str, key: &Key) -> Result<(), StoreError> {
         match self.check_run(stage, key)? {
             Health::Good => Ok(()),
             Health::Missing => Err(self.missing(stage, key)),
@@ -890,7 +896,7 @@ impl Store {
 
     /// Provenance of a run's primary table (footer only; not verified: a
     /// caller that trusts the run checks it first with [`Store::check_run`]).
-    pub fn provenance(&self, stage: &str, key: &str) -> Result<Provenance, StoreError> {
+    pub fn provenance(&self, stage: &str, key: &Key) -> Result<Provenance, StoreError> {
         let p = self.primary_path(stage, key);
         if !p.is_file() {
             return Err(self.missing(stage, key));
@@ -898,16 +904,16 @@ impl Store {
         Ok(parquet::read_provenance(&p)?)
     }
 
-    fn missing(&self, stage: &str, key: &str) -> StoreError {
+    fn missing(&self, stage: &str, key: &Key) -> StoreError {
         StoreError::Missing {
             root: self.root.clone(),
             stage: stage.to_string(),
-            key: key.to_string(),
+            key: key.clone(),
         }
     }
 
     /// The primary table of a run, after [`Store::check_run`].
-    pub fn read_primary(&self, stage: &str, key: &str) -> Result<Table, StoreError> {
+    pub fn read_primary(&self, stage: &str, key: &Key) -> Result<Table, StoreError> {
         self.ensure_good(stage, key)?;
         Ok(parquet::read(&self.primary_path(stage, key))?.0)
     }
@@ -917,7 +923,7 @@ impl Store {
     pub fn read_output(
         &self,
         stage: &str,
-        key: &str,
+        key: &Key,
     ) -> Result<(Vec<Table>, Provenance), StoreError> {
         self.ensure_good(stage, key)?;
         let (primary, prov) = parquet::read(&self.primary_path(stage, key))?;
@@ -930,18 +936,18 @@ impl Store {
 
     /// Path of a run's checkpoint.
     #[must_use]
-    pub fn checkpoint_path(&self, key: &str) -> PathBuf {
+    pub fn checkpoint_path(&self, key: &Key) -> PathBuf {
         self.root.join("checkpoints").join(format!("{key}.ckpt"))
     }
 
     /// Writes a checkpoint atomically.
-    pub fn write_checkpoint(&self, key: &str, bytes: &[u8]) -> Result<(), StoreError> {
+    pub fn write_checkpoint(&self, key: &Key, bytes: &[u8]) -> Result<(), StoreError> {
         let p = self.checkpoint_path(key);
         atomic::write_atomic(&p, bytes).map_err(io("cannot write", &p))
     }
 
     /// The checkpoint of a run, if any.
-    pub fn read_checkpoint(&self, key: &str) -> Result<Option<Vec<u8>>, StoreError> {
+    pub fn read_checkpoint(&self, key: &Key) -> Result<Option<Vec<u8>>, StoreError> {
         let p = self.checkpoint_path(key);
         match fs::read(&p) {
             Ok(b) => Ok(Some(b)),
@@ -951,7 +957,7 @@ impl Store {
     }
 
     /// Removes a run's checkpoint once its output is in the store.
-    pub fn remove_checkpoint(&self, key: &str) -> Result<(), StoreError> {
+    pub fn remove_checkpoint(&self, key: &Key) -> Result<(), StoreError> {
         let p = self.checkpoint_path(key);
         match fs::remove_file(&p) {
             Ok(()) => Ok(()),
@@ -962,7 +968,7 @@ impl Store {
 
     /// Takes the advisory lock of `key`, waiting while another process (or
     /// thread) holds it. Callers re-check [`Store::exists`] after locking.
-    pub fn lock(&self, key: &str) -> Result<KeyLock, StoreError> {
+    pub fn lock(&self, key: &Key) -> Result<KeyLock, StoreError> {
         let dir = self.root.join("locks");
         fs::create_dir_all(&dir).map_err(io("cannot create", &dir))?;
         let p = dir.join(format!("{key}.lock"));
@@ -982,7 +988,7 @@ impl Store {
     /// a live process.
     pub fn campaign_lock<'k>(
         &self,
-        keys: impl IntoIterator<Item = &'k String>,
+        keys: impl IntoIterator<Item = &'k Key>,
     ) -> Result<CampaignLock, StoreError> {
         let dir = self.root.join("locks");
         fs::create_dir_all(&dir).map_err(io("cannot create", &dir))?;
@@ -993,7 +999,7 @@ impl Store {
         f.lock().map_err(io("cannot lock", &tmp))?;
         let mut text = String::new();
         for k in keys {
-            text.push_str(k);
+            text.push_str(k.as_str());
             text.push('\n');
         }
         let result = f
@@ -1016,11 +1022,11 @@ impl Store {
         &self,
         event: &str,
         stage: &str,
-        key: &str,
+        key: &Key,
         label: &str,
         wall_s: f64,
     ) -> Result<(), StoreError> {
-        self.log_full(event, stage, key, label, wall_s, "", "")
+        self.log_full(event, stage, key.as_str(), label, wall_s, "", "")
     }
 
     /// [`Store::log`] with the reason the planner gave (empty: none).
@@ -1028,12 +1034,12 @@ impl Store {
         &self,
         event: &str,
         stage: &str,
-        key: &str,
+        key: &Key,
         label: &str,
         wall_s: f64,
         reason: &str,
     ) -> Result<(), StoreError> {
-        self.log_full(event, stage, key, label, wall_s, reason, "")
+        self.log_full(event, stage, key.as_str(), label, wall_s, reason, "")
     }
 
     /// [`Store::log`] with a detail (what a quarantine found).
@@ -1041,12 +1047,12 @@ impl Store {
         &self,
         event: &str,
         stage: &str,
-        key: &str,
+        key: &Key,
         label: &str,
         wall_s: f64,
         detail: &str,
     ) -> Result<(), StoreError> {
-        self.log_full(event, stage, key, label, wall_s, "", detail)
+        self.log_full(event, stage, key.as_str(), label, wall_s, "", detail)
     }
 
     #[allow(clippy::too_many_arguments)]
@@ -1107,8 +1113,27 @@ impl Store {
         }
     }
 
-    /// Every artefact file, by stage and key.
+    /// Every artefact file, by stage and key. Files whose name does not
+    /// start with a key are left out (`store verify` reports them).
     pub fn list(&self) -> Result<Vec<Entry>, StoreError> {
+        Ok(self
+            .scan()?
+            .into_iter()
+            .filter_map(|(stage, stem, path, bytes)| {
+                let key = Key::parse(&stem, "file name").ok()?;
+                Some(Entry {
+                    stage,
+                    key,
+                    path,
+                    bytes,
+                })
+            })
+            .collect())
+    }
+
+    /// Every `.parquet` file of the stage directories: (stage, name stem,
+    /// path, size).
+    fn scan(&self) -> Result<Vec<(String, String, PathBuf, u64)>, StoreError> {
         let mut out = Vec::new();
         let Ok(stages) = fs::read_dir(&self.root) else {
             return Ok(out);
@@ -1141,14 +1166,9 @@ impl Store {
                 if name.starts_with('.') || !name.ends_with(".parquet") {
                     continue;
                 }
-                let key = name.split('.').next().unwrap_or_default().to_string();
+                let stem = name.split('.').next().unwrap_or_default().to_string();
                 let bytes = fs::metadata(&path).map(|m| m.len()).unwrap_or(0);
-                out.push(Entry {
-                    stage: stage.clone(),
-                    key,
-                    path,
-                    bytes,
-                });
+                out.push((stage.clone(), stem, path, bytes));
             }
         }
         Ok(out)
@@ -1190,7 +1210,13 @@ impl Store {
     pub fn verify(&self) -> Result<VerifyReport, StoreError> {
         self.require_existing()?;
         let mut rep = VerifyReport::default();
-        let mut per_run: BTreeMap<(String, String), Vec<Damage>> = BTreeMap::new();
+        let mut per_run: BTreeMap<(String, Key), Vec<Damage>> = BTreeMap::new();
+        for (_, stem, path, _) in self.scan()? {
+            if let Err(e) = Key::parse(&stem, &path.display().to_string()) {
+                rep.problems.push(format!("{e} (not a jamming artefact; `--repair` quarantines it)"));
+                rep.orphans.push(path);
+            }
+        }
         for e in self.list()? {
             let (table, prov) = match parquet::read(&e.path) {
                 Ok(x) => x,
@@ -1317,15 +1343,18 @@ impl Store {
             let key = o
                 .file_name()
                 .and_then(|n| n.to_str())
-                .map(key_of_name)
-                .unwrap_or_default()
-                .to_string();
+                .and_then(|n| Key::parse(key_of_name(n), "file name").ok());
+            let why = if key.is_some() {
+                "companion table of a run whose primary table is missing"
+            } else {
+                "a .parquet file whose name is not a key"
+            };
             moved.extend(self.quarantine_file(
                 o,
                 &stage,
-                &key,
+                key.as_ref(),
                 "store verify --repair",
-                "companion table of a run whose primary table is missing",
+                why,
             )?);
         }
         Ok(moved)
@@ -1392,12 +1421,18 @@ impl Store {
         }
         let mut inputs: Vec<(String, Vec<String>)> = Vec::new();
         for e in self.list()? {
-            if held.contains(&e.key) || e.path != self.primary_path(&e.stage, &e.key) {
+            if held.contains(e.key.as_str()) || e.path != self.primary_path(&e.stage, &e.key) {
                 continue;
             }
             // An unreadable run holds nothing; gc treats it as any other.
             if let Ok(p) = parquet::read_provenance(&e.path) {
-                inputs.push((e.key, p.inputs.into_iter().map(|i| i.key).collect()));
+                inputs.push((
+                    e.key.to_string(),
+                    p.inputs
+                        .into_iter()
+                        .filter_map(|i| i.key.map(|k| k.to_string()))
+                        .collect(),
+                ));
             }
         }
         loop {
@@ -1420,7 +1455,7 @@ impl Store {
     /// on and the stored runs downstream of them ([`Store::downstream_of`]),
     /// every file written since a running campaign started, and the
     /// quarantine. Removes nothing.
-    pub fn gc_plan(&self, live: &BTreeSet<String>) -> Result<GcPlan, StoreError> {
+    pub fn gc_plan(&self, live: &BTreeSet<Key>) -> Result<GcPlan, StoreError> {
         let (held, since, stale) = self.held();
         let held = self.downstream_of(held)?;
         let since = since.map(|t| t - std::time::Duration::from_secs(2));
@@ -1476,10 +1511,10 @@ impl Store {
                         .is_some_and(|t| t >= s)
                 });
                 let holds = held.contains(&key);
-                if holds && !live.contains(&key) {
+                if holds && !live.contains(key.as_str()) {
                     plan.held.insert(key.clone());
                 }
-                if holds || recent || (!temp && live.contains(&key)) {
+                if holds || recent || (!temp && live.contains(key.as_str())) {
                     plan.keep.push(item);
                 } else {
                     plan.remove.push(item);
@@ -1513,7 +1548,8 @@ impl Store {
     pub fn gc_apply(&self, plan: &GcPlan) -> Result<Vec<PathBuf>, StoreError> {
         let mut order: Vec<&GcItem> = plan.remove.iter().collect();
         order.sort_by_key(|i| {
-            let primary = i.artefact && i.path == self.primary_path(&i.stage, &i.key);
+            let primary = i.artefact
+                && i.path == self.root.join(&i.stage).join(format!("{}.parquet", i.key));
             (!primary, i.path.clone())
         });
         let mut removed = Vec::new();
@@ -1528,7 +1564,7 @@ impl Store {
     }
 
     /// [`Store::gc_plan`] then [`Store::gc_apply`].
-    pub fn gc(&self, live: &BTreeSet<String>) -> Result<Vec<PathBuf>, StoreError> {
+    pub fn gc(&self, live: &BTreeSet<Key>) -> Result<Vec<PathBuf>, StoreError> {
         let plan = self.gc_plan(live)?;
         self.gc_apply(&plan)
     }
@@ -1725,8 +1761,10 @@ mod tests {
     fn log_round_trip_and_lock_is_exclusive_within_process() {
         let dir = tempfile::tempdir().expect("tmp");
         let s = Store::open(dir.path());
-        s.log("ran", "trim", "k1", "x", 0.5).expect("log");
-        s.log("reused", "trim", "k1", "x", 0.0).expect("log");
+        let k1 = rec("trim", "a = 1").key;
+        let k2 = rec("averages", "a = 2").key;
+        s.log("ran", "trim", &k1, "x", 0.5).expect("log");
+        s.log("reused", "trim", &k1, "x", 0.0).expect("log");
         let ev = s.read_log().expect("read");
         assert_eq!(ev.len(), 2);
         assert_eq!(
@@ -1743,18 +1781,18 @@ mod tests {
         f.write_all(br#"{"event":"ran","stage":"tr"#)
             .expect("cut line");
         drop(f);
-        s.log("ran", "averages", "k2", "", 0.1).expect("log");
+        s.log("ran", "averages", &k2, "", 0.1).expect("log");
         let ev = s.read_log().expect("read");
         assert_eq!(ev.len(), 3, "{ev:?}");
         assert_eq!(
             (ev[2].stage.as_str(), ev[2].key.as_str()),
-            ("averages", "k2")
+            ("averages", k2.as_str())
         );
 
-        let g = s.lock("k").expect("lock");
+        let g = s.lock(&k1).expect("lock");
         let f = OpenOptions::new()
             .write(true)
-            .open(dir.path().join("locks/k.lock"))
+            .open(dir.path().join(format!("locks/{k1}.lock")))
             .expect("open");
         assert!(
             f.try_lock().is_err(),

@@ -30,7 +30,7 @@ pub struct Provenance {
     /// Stage that wrote it.
     pub stage: String,
     /// The stage run's key (also the file name).
-    pub key: String,
+    pub key: super::key::Key,
     /// Stage semantic version.
     pub stage_version: String,
     /// Canonical parameters (JSON, sorted keys).
@@ -61,8 +61,10 @@ pub struct InputRef {
     pub role: String,
     /// Upstream stage.
     pub stage: String,
-    /// Upstream key.
-    pub key: String,
+    /// Upstream key; `None` (stored as `""`) for an input that is not a
+    /// stored run (the CSV of an import).
+    #[serde(with = "super::key::or_empty")]
+    pub key: Option<super::key::Key>,
     /// Upstream output hash the key was computed from.
     pub content_hash: String,
 }
@@ -142,7 +144,7 @@ pub fn encode(table: &Table, provenance: &Provenance) -> Result<Vec<u8>, Parquet
         ),
         // Flat copies for humans browsing with other tools.
         KeyValue::new("jamming.stage".into(), provenance.stage.clone()),
-        KeyValue::new("jamming.key".into(), provenance.key.clone()),
+        KeyValue::new("jamming.key".into(), provenance.key.to_string()),
         KeyValue::new(
             "jamming.stage_version".into(),
             provenance.stage_version.clone(),
@@ -308,7 +310,7 @@ mod tests {
     pub(crate) fn provenance(t: &Table) -> Provenance {
         Provenance {
             stage: "s".into(),
-            key: "k".into(),
+            key: crate::store::key::key("s", "1.0.0", &toml::Value::Integer(1), &[]).expect("key"),
             stage_version: "1.0.0".into(),
             params: serde_json::json!({"a": 1}),
             inputs: vec![],

@@ -19,7 +19,7 @@ use std::time::Instant;
 use crate::pipeline::config::Chain;
 use crate::pipeline::{PipelineError, Runner, interrupt, label_of, node_key};
 use crate::sim::{Configuration, Init, Length, RunSpec, Simulation, StatePoint, TimeSeries};
-use crate::store::{InputRef, Params, Table, TableError, timeseries};
+use crate::store::{InputRef, Key, Params, Table, TableError, timeseries};
 
 /// Stage name (store directory).
 pub const NAME: &str = names::SIMULATE;
@@ -144,7 +144,7 @@ impl Runner<'_> {
     /// the last good state.
     fn resume_from_checkpoint(
         &self,
-        k: &str,
+        k: &Key,
         label: &str,
         spec: &RunSpec,
     ) -> Result<Option<Simulation>, PipelineError> {
@@ -154,7 +154,7 @@ impl Runner<'_> {
         let path = self.store.checkpoint_path(k);
         let why = match crate::store::checkpoint::decode(&bytes, &path.display().to_string()) {
             Err(e) => e.to_string(),
-            Ok((_, tag)) if tag != k => format!("it belongs to run {tag}, not {k}"),
+            Ok((_, tag)) if tag != k.as_str() => format!("it belongs to run {tag}, not {k}"),
             Ok((ck, _)) => match Simulation::resume(spec.clone(), ck) {
                 Ok(sim) => return Ok(Some(sim)),
                 Err(e) => format!("it does not fit this run: {e}"),
@@ -162,7 +162,7 @@ impl Runner<'_> {
         };
         let to = self
             .store
-            .quarantine_file(&path, "checkpoints", k, label, &why)?;
+            .quarantine_file(&path, "checkpoints", Some(k), label, &why)?;
         self.observer.warning(&format!(
             "unusable checkpoint {}: {why}; moved to {}; {label} restarts from its initial state",
             path.display(),
@@ -195,15 +195,15 @@ impl Runner<'_> {
                     let init = match &prev {
                         None => Init::Random { seed: ch.seed },
                         Some(p) => {
-                            let t = self.store.read_output(NAME, &p.key)?.0;
+                            let pk = crate::pipeline::upstream_key(&label, p)?;
+                            let t = self.store.read_output(NAME, pk)?.0;
                             let ct =
                                 t.iter()
                                     .find(|t| t.name() == CONFIGURATION)
                                     .ok_or_else(|| PipelineError::Sim {
                                         label: label.clone(),
                                         reason: format!(
-                                            "previous run {} has no configuration",
-                                            p.key
+                                            "previous run {pk} has no configuration"
                                         ),
                                     })?;
                             let mut c =
@@ -248,7 +248,7 @@ impl Runner<'_> {
                         None => Simulation::new(spec).map_err(sim_err)?,
                     };
                     let total = sim.progress().total_steps;
-                    let id = k[..12].to_string();
+                    let id = k.as_str()[..12].to_string();
                     self.observer.sim_started(&id, &label, total);
                     self.observer.sim_progress(&id, sim.progress().step);
                     // Chunks of ~2e6 particle-steps keep the bars lively
@@ -268,7 +268,7 @@ impl Runner<'_> {
                         if stop || last.elapsed() >= every {
                             self.store.write_checkpoint(
                                 &k,
-                                &crate::store::checkpoint::encode(&sim.checkpoint(), &k),
+                                &crate::store::checkpoint::encode(&sim.checkpoint(), k.as_str()),
                             )?;
                             last = Instant::now();
                             if stop {

@@ -7,7 +7,7 @@ use std::time::Instant;
 
 use crate::analysis::stats;
 use crate::pipeline::{PipelineError, Runner, node_key};
-use crate::store::{InputRef, Table, TableError};
+use crate::store::{InputRef, Key, Table, TableError};
 
 use super::simulate;
 
@@ -74,7 +74,7 @@ impl Runner<'_> {
     pub(in crate::pipeline) fn run_trim(
         &self,
         label: &str,
-        sim_key: &str,
+        sim_key: &Key,
         prev: Option<&InputRef>,
         start_strain: Option<f64>,
     ) -> Result<InputRef, PipelineError> {
@@ -89,7 +89,8 @@ impl Runner<'_> {
                 (Some(s), _) => s,
                 (None, None) => 0.0,
                 (None, Some(p)) => {
-                    let c = self.store.read_output(simulate::NAME, &p.key)?.0;
+                    let pk = crate::pipeline::upstream_key(label, p)?;
+                    let c = self.store.read_output(simulate::NAME, pk)?.0;
                     // The previous run's final strain is where this
                     // one's starts: trimming from 0 instead would keep
                     // the transient, so a missing value is an error.
@@ -99,8 +100,7 @@ impl Runner<'_> {
                         .ok_or_else(|| PipelineError::Sim {
                             label: label.to_string(),
                             reason: format!(
-                                "previous run {} has no start strain (`strain` in its configuration's metadata)",
-                                p.key
+                                "previous run {pk} has no start strain (`strain` in its configuration's metadata)"
                             ),
                         })?
                 }
