@@ -252,8 +252,8 @@ fn deleting_an_artefact_recomputes_it_and_nothing_downstream() {
         .key
         .clone();
     let before = e.tables();
-    std::fs::remove_file(store.primary_path("simulate", &victim)).expect("rm");
-    std::fs::remove_file(store.extra_path("simulate", &victim, "configuration")).expect("rm");
+    std::fs::remove_file(store.primary_path("simulate", &k(&victim))).expect("rm");
+    std::fs::remove_file(store.extra_path("simulate", &k(&victim), "configuration")).expect("rm");
     let n = e.log_len();
     e.run(&cfg);
     let ev = e.log_since(n);
@@ -869,4 +869,9 @@ fn store_show_ls_and_gc_from_the_command_line() {
         "gc removed a live artefact"
     );
     verify_clean(&e);
+}
+
+/// A key the test holds as text, for the store's typed API.
+fn k(s: &str) -> jamming::store::Key {
+    jamming::store::Key::parse(s, "test").expect("a key")
 }

@@ -142,14 +142,14 @@ fn own_checkpoint(store: &Store, config: &Path, preset: &str, key: &str) -> Vec<
     use jamming::pipeline::stages::simulate;
     use jamming::sim::{Init, Length, RunSpec, Simulation, StatePoint};
     let cfg = Config::load(config, Some(preset)).expect("config");
-    let prov = store.provenance("simulate", key).expect("provenance");
+    let prov = store.provenance("simulate", &k(&key)).expect("provenance");
     let num = |k: &str| {
         prov.params
             .get(k)
             .and_then(serde_json::Value::as_f64)
             .unwrap_or_else(|| panic!("run {key} records no `{k}`"))
     };
-    let prev = &prov.inputs[0].key;
+    let prev = prov.inputs[0].key.as_ref().expect("a stored previous run");
     let (tables, _) = store.read_output("simulate", prev).expect("previous run");
     let table = tables
         .iter()
@@ -191,7 +191,7 @@ fn chained_sims(store: &Store) -> Vec<String> {
                 .and_then(|v| v.as_str())
                 == Some("previous")
         })
-        .map(|e| e.key)
+        .map(|e| e.key.to_string())
         .collect()
 }
 
@@ -203,6 +203,7 @@ fn primary_key(store: &Store, stage: &str) -> String {
         .find(|e| e.stage == stage && e.path == store.primary_path(stage, &e.key))
         .unwrap_or_else(|| panic!("no {stage} artefact"))
         .key
+        .to_string()
 }
 
 fn remove_run(store: &Store, stage: &str, key: &str) {
@@ -211,7 +212,7 @@ fn remove_run(store: &Store, stage: &str, key: &str) {
             std::fs::remove_file(&e.path).expect("rm");
         }
     }
-    let _ = std::fs::remove_file(store.manifest_path(stage, key));
+    let _ = std::fs::remove_file(store.manifest_path(stage, &k(&key)));
 }
 
 #[test]
@@ -232,7 +233,7 @@ fn every_kind_of_damaged_artefact_is_quarantined_and_recomputed() {
         let key = &chained[6];
         let bytes = own_checkpoint(&store, &cfg, "smoke", key);
         remove_run(&store, "simulate", key);
-        let ck = store.checkpoint_path(key);
+        let ck = store.checkpoint_path(&k(&key));
         std::fs::create_dir_all(ck.parent().expect("dir")).expect("mkdir");
         std::fs::write(&ck, bytes).expect("write checkpoint");
         let n = e.log_len();
@@ -260,23 +261,27 @@ fn every_kind_of_damaged_artefact_is_quarantined_and_recomputed() {
             (
                 "time series",
                 "simulate",
-                store.primary_path("simulate", &series_key),
+                store.primary_path("simulate", &k(&series_key)),
             ),
             (
                 "configuration",
                 "simulate",
-                store.extra_path("simulate", &config_key, "configuration"),
+                store.extra_path("simulate", &k(&config_key), "configuration"),
             ),
-            ("averages", "averages", store.primary_path("averages", &avg)),
+            (
+                "averages",
+                "averages",
+                store.primary_path("averages", &k(&avg)),
+            ),
             (
                 "fit table",
                 "fits_plain",
-                store.primary_path("fits_plain", &fit),
+                store.primary_path("fits_plain", &k(&fit)),
             ),
             (
                 "figure input",
                 "finite_size",
-                store.extra_path("finite_size", &fig, "finite_size_points"),
+                store.extra_path("finite_size", &k(&fig), "finite_size_points"),
             ),
         ];
         for (_, _, p) in &victims {
@@ -284,10 +289,10 @@ fn every_kind_of_damaged_artefact_is_quarantined_and_recomputed() {
         }
         // The checkpoint: its run is not in the store (as after a kill),
         // and the checkpoint it left, its own, is damaged.
-        let ckpt_prov = store.provenance("simulate", &ckpt_key).expect("prov");
+        let ckpt_prov = store.provenance("simulate", &k(&ckpt_key)).expect("prov");
         let bytes = own_checkpoint(&store, &cfg, "smoke", &ckpt_key);
         remove_run(&store, "simulate", &ckpt_key);
-        let ck = store.checkpoint_path(&ckpt_key);
+        let ck = store.checkpoint_path(&k(&ckpt_key));
         std::fs::create_dir_all(ck.parent().expect("dir")).expect("mkdir");
         std::fs::write(&ck, bytes).expect("write checkpoint");
         harm(&ck, how);
@@ -340,7 +345,7 @@ fn every_kind_of_damaged_artefact_is_quarantined_and_recomputed() {
             !ev.iter().any(|x| x.0 == "resumed" && x.2 == ckpt_key),
             "{how:?}: resumed from a damaged checkpoint: {ev:?}"
         );
-        let again = store.provenance("simulate", &ckpt_key).expect("prov");
+        let again = store.provenance("simulate", &k(&ckpt_key)).expect("prov");
         assert_eq!(again.inputs, ckpt_prov.inputs, "{how:?}: another start");
         assert_eq!(
             again.output_hash, ckpt_prov.output_hash,
@@ -384,8 +389,8 @@ fn verify_reports_damage_and_missing_companions_and_repair_quarantines() {
     let store = e.store();
     let avg = primary_key(&store, "averages");
     let sim = chained_sims(&store)[0].clone();
-    let avg_path = store.primary_path("averages", &avg);
-    let conf = store.extra_path("simulate", &sim, "configuration");
+    let avg_path = store.primary_path("averages", &k(&avg));
+    let conf = store.extra_path("simulate", &k(&sim), "configuration");
     harm(&avg_path, Harm::Flip);
     std::fs::remove_file(&conf).expect("rm configuration");
 
@@ -406,7 +411,7 @@ fn verify_reports_damage_and_missing_companions_and_repair_quarantines() {
 
     let (out, _) = e.ok(&["store", "verify", "--repair"]);
     assert!(out.contains("repaired: 2 damaged runs"), "{out}");
-    assert!(!avg_path.exists() && !store.exists("simulate", &sim));
+    assert!(!avg_path.exists() && !store.exists("simulate", &k(&sim)));
     assert!(
         e.quarantined("averages")
             .iter()
@@ -460,9 +465,9 @@ fn a_store_written_before_manifests_keeps_working_and_damage_is_still_found() {
         std::fs::remove_file(m).expect("rm manifest");
     }
     let sim = chained_sims(&store)[1].clone();
-    std::fs::remove_file(store.extra_path("simulate", &sim, "configuration")).expect("rm");
+    std::fs::remove_file(store.extra_path("simulate", &k(&sim), "configuration")).expect("rm");
     let avg = primary_key(&store, "averages");
-    harm(&store.primary_path("averages", &avg), Harm::Flip);
+    harm(&store.primary_path("averages", &k(&avg)), Harm::Flip);
     let n = e.log_len();
     let (_, err) = e.ok(&["run", "--config", c]);
     assert!(err.contains("a companion table is missing"), "{err}");
@@ -848,7 +853,7 @@ fn preset_keys(config: &str, preset: &str) -> BTreeSet<String> {
         .list()
         .expect("ls")
         .into_iter()
-        .map(|x| x.key)
+        .map(|x| x.key.to_string())
         .collect()
 }
 
@@ -996,7 +1001,7 @@ fn gc_refuses_to_remove_more_than_half_without_yes() {
         .list()
         .expect("ls")
         .into_iter()
-        .map(|x| x.key)
+        .map(|x| x.key.to_string())
         .collect();
     assert!(!left.is_empty() && left.is_subset(&live), "{out}");
     assert!(artefacts(&e.store).len() < before.len() / 2, "{out}");
@@ -1051,7 +1056,7 @@ fn gc_keeps_what_a_running_campaign_holds() {
         .list()
         .expect("ls")
         .into_iter()
-        .map(|x| x.key)
+        .map(|x| x.key.to_string())
         .collect();
     // This process plays a running campaign of preset b: it holds b's keys
     // (as `jamming run` does for its whole run) and one key lock (a stage
@@ -1070,8 +1075,10 @@ fn gc_keeps_what_a_running_campaign_holds() {
     // plan could not know yet), with 2 s of slack: wait past that, so what
     // keeps b's files here is the list of held keys, not their age.
     std::thread::sleep(std::time::Duration::from_millis(2100));
-    let key_lock = store.lock(&first[0]).expect("key lock");
-    let held = store.campaign_lock(rest.iter()).expect("campaign lock");
+    let key_lock = store.lock(&k(&first[0])).expect("key lock");
+    let held = store
+        .campaign_lock(rest.iter().map(|s| k(s)).collect::<Vec<_>>().iter())
+        .expect("campaign lock");
     let (out, _) = e.ok(&["store", "gc", "--config", c, "--only-preset", "a"]);
     assert!(
         out.contains(&format!(
@@ -1084,7 +1091,7 @@ fn gc_keeps_what_a_running_campaign_holds() {
         .list()
         .expect("ls")
         .into_iter()
-        .map(|x| x.key)
+        .map(|x| x.key.to_string())
         .collect();
     assert_eq!(now, all, "gc removed a held artefact");
     drop(key_lock);
@@ -1094,7 +1101,7 @@ fn gc_keeps_what_a_running_campaign_holds() {
         .list()
         .expect("ls")
         .into_iter()
-        .map(|x| x.key)
+        .map(|x| x.key.to_string())
         .collect();
     assert!(now.is_disjoint(&b_keys), "released, b's artefacts go");
     // And the run's own hold: while `jamming run` runs, its keys are held.
@@ -1139,7 +1146,7 @@ fn gc_during_a_real_run_keeps_what_the_run_holds() {
         .list()
         .expect("ls")
         .into_iter()
-        .map(|x| x.key)
+        .map(|x| x.key.to_string())
         .collect();
     assert!(keys.len() >= 5, "{keys:?}");
     // Older than the run's hold (gc also keeps what was written since a
@@ -1202,7 +1209,7 @@ fn gc_during_a_real_run_keeps_what_the_run_holds() {
         o.status.success(),
         "the run failed after gc:\n{rout}\n{rerr}"
     );
-    assert!(store.exists("simulate", long));
+    assert!(store.exists("simulate", &k(&long)));
     // Nothing the run found in the store had to be computed again.
     let ran: BTreeSet<(String, String)> = e
         .log_since(n_log)
@@ -1228,11 +1235,16 @@ fn a_parquet_file_keeps_its_provenance_readable_after_adoption() {
     e.ok(&["run", "--config", c]);
     let store = e.store();
     let avg = primary_key(&store, "averages");
-    let p = store.primary_path("averages", &avg);
+    let p = store.primary_path("averages", &k(&avg));
     let bytes = std::fs::read(&p).expect("read");
-    std::fs::remove_file(store.manifest_path("averages", &avg)).expect("rm");
+    std::fs::remove_file(store.manifest_path("averages", &k(&avg))).expect("rm");
     e.ok(&["run", "--config", c]);
     assert_eq!(std::fs::read(&p).expect("read"), bytes);
-    assert!(store.manifest_path("averages", &avg).is_file());
+    assert!(store.manifest_path("averages", &k(&avg)).is_file());
     assert_eq!(parquet::read_provenance(&p).expect("prov").key, avg);
+}
+
+/// A key the test holds as text, for the store's typed API.
+fn k(s: &str) -> jamming::store::Key {
+    jamming::store::Key::parse(s, "test").expect("a key")
 }

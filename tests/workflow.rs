@@ -136,10 +136,13 @@ fn explain_says_new_changed_setting_upstream_removed_and_identical() {
             x.stage == "trim"
                 && store.provenance("trim", &x.key).is_ok_and(|p| {
                     p.inputs.iter().any(|i| {
-                        store.provenance("simulate", &i.key).is_ok_and(|sp| {
-                            sp.params.get("phi").and_then(serde_json::Value::as_f64) == Some(0.84)
-                                && sp.params.get("gdot").and_then(serde_json::Value::as_f64)
-                                    == Some(1e-4)
+                        i.key.as_ref().is_some_and(|ik| {
+                            store.provenance("simulate", ik).is_ok_and(|sp| {
+                                sp.params.get("phi").and_then(serde_json::Value::as_f64)
+                                    == Some(0.84)
+                                    && sp.params.get("gdot").and_then(serde_json::Value::as_f64)
+                                        == Some(1e-4)
+                            })
                         })
                     })
                 })

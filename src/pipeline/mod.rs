@@ -988,7 +988,11 @@ impl<'a> Runner<'a> {
                     what.join("; "),
                     moved.len(),
                     self.store.root().join("quarantine").join(stage).display(),
-                    if label.is_empty() { key.as_str() } else { label },
+                    if label.is_empty() {
+                        key.as_str()
+                    } else {
+                        label
+                    },
                 ));
                 Ok(false)
             }
@@ -1120,7 +1124,8 @@ impl<'a> Runner<'a> {
                         ch,
                         *gdot,
                         *strain,
-                        self.store.read_primary(trim::NAME, upstream_key(averages::NAME, r)?)?,
+                        self.store
+                            .read_primary(trim::NAME, upstream_key(averages::NAME, r)?)?,
                     ));
                 }
             }

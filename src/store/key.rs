@@ -100,6 +100,31 @@ impl AsRef<str> for Key {
     }
 }
 
+/// A key equals the text of its hex (log lines, file-name stems).
+impl PartialEq<str> for Key {
+    fn eq(&self, other: &str) -> bool {
+        self.0 == other
+    }
+}
+
+impl PartialEq<&str> for Key {
+    fn eq(&self, other: &&str) -> bool {
+        self.0 == *other
+    }
+}
+
+impl PartialEq<String> for Key {
+    fn eq(&self, other: &String) -> bool {
+        &self.0 == other
+    }
+}
+
+impl PartialEq<Key> for String {
+    fn eq(&self, other: &Key) -> bool {
+        *self == other.0
+    }
+}
+
 /// Sets of keys can be searched with a name stem read from disk (the order
 /// and equality are the hex text's).
 impl std::borrow::Borrow<str> for Key {

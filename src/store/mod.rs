@@ -1213,7 +1213,9 @@ impl Store {
         let mut per_run: BTreeMap<(String, Key), Vec<Damage>> = BTreeMap::new();
         for (_, stem, path, _) in self.scan()? {
             if let Err(e) = Key::parse(&stem, &path.display().to_string()) {
-                rep.problems.push(format!("{e} (not a jamming artefact; `--repair` quarantines it)"));
+                rep.problems.push(format!(
+                    "{e} (not a jamming artefact; `--repair` quarantines it)"
+                ));
                 rep.orphans.push(path);
             }
         }
@@ -1548,8 +1550,8 @@ impl Store {
     pub fn gc_apply(&self, plan: &GcPlan) -> Result<Vec<PathBuf>, StoreError> {
         let mut order: Vec<&GcItem> = plan.remove.iter().collect();
         order.sort_by_key(|i| {
-            let primary = i.artefact
-                && i.path == self.root.join(&i.stage).join(format!("{}.parquet", i.key));
+            let primary =
+                i.artefact && i.path == self.root.join(&i.stage).join(format!("{}.parquet", i.key));
             (!primary, i.path.clone())
         });
         let mut removed = Vec::new();

@@ -202,9 +202,7 @@ impl Runner<'_> {
                                     .find(|t| t.name() == CONFIGURATION)
                                     .ok_or_else(|| PipelineError::Sim {
                                         label: label.clone(),
-                                        reason: format!(
-                                            "previous run {pk} has no configuration"
-                                        ),
+                                        reason: format!("previous run {pk} has no configuration"),
                                     })?;
                             let mut c =
                                 configuration_of(ct).map_err(|reason| PipelineError::Sim {
