@@ -142,7 +142,7 @@ fn own_checkpoint(store: &Store, config: &Path, preset: &str, key: &str) -> Vec<
     use jamming::pipeline::stages::simulate;
     use jamming::sim::{Init, Length, RunSpec, Simulation, StatePoint};
     let cfg = Config::load(config, Some(preset)).expect("config");
-    let prov = store.provenance("simulate", &k(&key)).expect("provenance");
+    let prov = store.provenance("simulate", &k(key)).expect("provenance");
     let num = |k: &str| {
         prov.params
             .get(k)
@@ -212,7 +212,7 @@ fn remove_run(store: &Store, stage: &str, key: &str) {
             std::fs::remove_file(&e.path).expect("rm");
         }
     }
-    let _ = std::fs::remove_file(store.manifest_path(stage, &k(&key)));
+    let _ = std::fs::remove_file(store.manifest_path(stage, &k(key)));
 }
 
 #[test]
@@ -233,7 +233,7 @@ fn every_kind_of_damaged_artefact_is_quarantined_and_recomputed() {
         let key = &chained[6];
         let bytes = own_checkpoint(&store, &cfg, "smoke", key);
         remove_run(&store, "simulate", key);
-        let ck = store.checkpoint_path(&k(&key));
+        let ck = store.checkpoint_path(&k(key));
         std::fs::create_dir_all(ck.parent().expect("dir")).expect("mkdir");
         std::fs::write(&ck, bytes).expect("write checkpoint");
         let n = e.log_len();
@@ -1209,7 +1209,7 @@ fn gc_during_a_real_run_keeps_what_the_run_holds() {
         o.status.success(),
         "the run failed after gc:\n{rout}\n{rerr}"
     );
-    assert!(store.exists("simulate", &k(&long)));
+    assert!(store.exists("simulate", &k(long)));
     // Nothing the run found in the store had to be computed again.
     let ran: BTreeSet<(String, String)> = e
         .log_since(n_log)
