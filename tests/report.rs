@@ -394,6 +394,14 @@ fn smoke_campaign_report_end_to_end() {
         files
     };
     let first = snapshot(&reports);
+    // A file edited by hand is drawn again, though nothing else changed
+    // (the report's stamp lets an unchanged report skip rendering).
+    assert!(
+        reports.join(".report-stamp").is_file(),
+        "the stamp is written"
+    );
+    std::fs::write(reports.join("figures").join("params.svg"), "edited").expect("edit");
+    std::fs::remove_file(reports.join("report.md")).expect("rm");
     jam(&["report", "--preset", "smoke"]);
     let second = snapshot(&reports);
     assert_eq!(

@@ -141,5 +141,100 @@ pub fn write(
 ) -> Result<(usize, Vec<verdict::Verdict>), ReportError> {
     let input = load::from_store(store, plan, config)?;
     let verdicts = verdict::verdicts(&input);
-    Ok((write_all(&input, reports)?.len(), verdicts))
+    let stamp = stamp_of(&input);
+    if let Some(n) = unchanged(reports, &stamp) {
+        return Ok((n, verdicts));
+    }
+    let written = write_all(&input, reports)?;
+    write_stamp(reports, &stamp, &written)?;
+    Ok((written.len(), verdicts))
+}
+
+/// File in the report directory recording what its files were made from.
+pub const STAMP: &str = ".report-stamp";
+
+/// What a report is a function of: everything it reads (tables, campaign,
+/// settings, provenance: the input's whole `Debug` text) and the program
+/// that renders it. Rendering is deterministic, so an equal stamp means
+/// equal files; it lets a no-op `jamming run` skip drawing 22 figures
+/// (0.7 of its ~1 s on the laptop campaign, issue 13's budget).
+fn stamp_of(input: &ReportInput) -> String {
+    let mut h = blake3::Hasher::new();
+    h.update(crate::store::ProgramId::current().source_hash.as_bytes());
+    h.update(format!("{input:?}").as_bytes());
+    h.finalize().to_hex().to_string()
+}
+
+/// The number of report files when `dir` holds a report of `stamp` whose
+/// every file is still as written (a file edited or deleted by hand, or a
+/// stamp from another input, gets `None`: render again).
+fn unchanged(dir: &Path, stamp: &str) -> Option<usize> {
+    let text = std::fs::read_to_string(dir.join(STAMP)).ok()?;
+    let mut lines = text.lines();
+    if lines.next()? != "jamming report stamp 1" || lines.next()? != stamp {
+        return None;
+    }
+    let mut n = 0;
+    for l in lines {
+        let (hash, rel) = l.split_once(' ')?;
+        let bytes = std::fs::read(dir.join(rel)).ok()?;
+        if blake3::hash(&bytes).to_hex().as_str() != hash {
+            return None;
+        }
+        n += 1;
+    }
+    (n > 0).then_some(n)
+}
+
+fn write_stamp(dir: &Path, stamp: &str, written: &[PathBuf]) -> Result<(), ReportError> {
+    let mut text = format!("jamming report stamp 1\n{stamp}\n");
+    for p in written {
+        let bytes = std::fs::read(p).map_err(|source| ReportError::Write {
+            path: p.clone(),
+            source,
+        })?;
+        let rel = p.strip_prefix(dir).unwrap_or(p);
+        text.push_str(&format!(
+            "{} {}\n",
+            blake3::hash(&bytes).to_hex(),
+            rel.display()
+        ));
+    }
+    let path = dir.join(STAMP);
+    crate::store::atomic::write_atomic(&path, text.as_bytes())
+        .map_err(|source| ReportError::Write { path, source })
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    /// A stamp matches only its own input and files as written: an edited
+    /// or deleted file, or another input, means the report is drawn again.
+    #[test]
+    fn a_stamp_holds_only_for_its_input_and_untouched_files() {
+        let dir = tempfile::tempdir().expect("tempdir");
+        let input = synthetic::campaign();
+        let stamp = stamp_of(&input);
+        assert_eq!(stamp, stamp_of(&input.clone()), "deterministic");
+        let mut other = input.clone();
+        other
+            .settings
+            .insert("hardcore.i_max".into(), "0.01".into());
+        assert_ne!(stamp, stamp_of(&other), "a setting enters the stamp");
+        let a = dir.path().join("index.html");
+        std::fs::create_dir_all(dir.path().join("figures")).expect("mkdir");
+        let b = dir.path().join("figures").join("x.svg");
+        std::fs::write(&a, "<html>").expect("write");
+        std::fs::write(&b, "<svg/>").expect("write");
+        assert_eq!(unchanged(dir.path(), &stamp), None, "no stamp yet");
+        write_stamp(dir.path(), &stamp, &[a.clone(), b.clone()]).expect("stamp");
+        assert_eq!(unchanged(dir.path(), &stamp), Some(2));
+        assert_eq!(unchanged(dir.path(), &stamp_of(&other)), None);
+        std::fs::write(&b, "<svg></svg>").expect("edit");
+        assert_eq!(unchanged(dir.path(), &stamp), None, "an edited file");
+        std::fs::write(&b, "<svg/>").expect("restore");
+        std::fs::remove_file(&a).expect("rm");
+        assert_eq!(unchanged(dir.path(), &stamp), None, "a deleted file");
+    }
 }
