@@ -544,9 +544,16 @@ fn text(size: u32) -> TextStyle<'static> {
 
 /// Range of the transformed values, padded by 6 % (a tenth of a decade at
 /// least on log axes, so single points sit inside the frame).
+/// The smallest and largest of `vals` ((∞, −∞) when there are none).
+pub(crate) fn extent(vals: impl IntoIterator<Item = f64>) -> (f64, f64) {
+    vals.into_iter()
+        .fold((f64::INFINITY, f64::NEG_INFINITY), |(l, h), v| {
+            (l.min(v), h.max(v))
+        })
+}
+
 fn padded(vals: &[f64], log: bool) -> Option<(f64, f64)> {
-    let lo = vals.iter().copied().fold(f64::INFINITY, f64::min);
-    let hi = vals.iter().copied().fold(f64::NEG_INFINITY, f64::max);
+    let (lo, hi) = extent(vals.iter().copied());
     if !lo.is_finite() || !hi.is_finite() {
         return None;
     }
@@ -1239,14 +1246,8 @@ fn obstacles(panel: &Panel) -> Vec<(f64, f64)> {
         // The bar as drawn: samples along it, so a box over its middle
         // counts too.
         let e = p.yerr.filter(|e| e.is_finite() && *e > 0.0).unwrap_or(0.0);
-        for k in -4..=4 {
-            if let Some(y) = ya.tr(p.y + e * f64::from(k) / 4.0) {
-                v.push((x, y));
-            }
-            if e == 0.0 {
-                break;
-            }
-        }
+        let steps = if e > 0.0 { -4..=4 } else { 0..=0 };
+        v.extend(steps.filter_map(|k| Some((x, ya.tr(p.y + e * f64::from(k) / 4.0)?))));
     }
     v.extend(
         panel
@@ -1255,14 +1256,7 @@ fn obstacles(panel: &Panel) -> Vec<(f64, f64)> {
             .flat_map(|l| &l.points)
             .filter_map(|&(x, y)| Some((xa.tr(x)?, ya.tr(y)?))),
     );
-    let span = |pts: &[(f64, f64)], pick: fn(&(f64, f64)) -> f64| {
-        pts.iter()
-            .map(pick)
-            .fold((f64::INFINITY, f64::NEG_INFINITY), |(l, h), c| {
-                (l.min(c), h.max(c))
-            })
-    };
-    let ((x0, x1), (y0, y1)) = (span(&v, |p| p.0), span(&v, |p| p.1));
+    let ((x0, x1), (y0, y1)) = (extent(v.iter().map(|p| p.0)), extent(v.iter().map(|p| p.1)));
     if x0 <= x1 {
         let across = |a: f64, b: f64| (0..=32).map(move |k| a + (b - a) * f64::from(k) / 32.0);
         for &(h, _) in &panel.hlines {

@@ -12,8 +12,8 @@
 
 use std::collections::BTreeMap;
 
-use super::figure::sci;
 use super::figure::{Axis, Dash, Figure, LegendAt, Line, Panel, Pt, Series};
+use super::figure::{extent, sci};
 use super::frame::{Frame, fmt_num};
 use super::input::ReportInput;
 use super::style::{Ladder, hollow, phi_color, ramp_mark, same};
@@ -524,12 +524,7 @@ fn params(c: &Ctx) -> Figure {
         .values()
         .iter()
         .fold((f64::INFINITY, 0f64), |(l, h), &g| (l.min(g), h.max(g)));
-    let (plo, phi_hi) = c
-        .avgs
-        .iter()
-        .fold((f64::INFINITY, f64::NEG_INFINITY), |(l, h), a| {
-            (l.min(a.phi), h.max(a.phi))
-        });
+    let (plo, phi_hi) = extent(c.avgs.iter().map(|a| a.phi));
     for x in [0.2, 0.4] {
         for sign in [-1.0, 1.0] {
             let pts: Vec<(f64, f64)> = (0..=60)
@@ -935,11 +930,7 @@ fn scaled(c: &Ctx) -> Figure {
                     .flat_map(|s| s.points.iter().map(|q| q.x))
                     .filter(|x| x.abs() <= xmax)
                     .collect();
-                let (lo, hi) = xs
-                    .iter()
-                    .fold((f64::INFINITY, f64::NEG_INFINITY), |(l, h), &x| {
-                        (l.min(x), h.max(x))
-                    });
+                let (lo, hi) = extent(xs.iter().copied());
                 if lo < hi {
                     p.lines.push(Line {
                         label: Some(if ok {
@@ -1606,11 +1597,7 @@ fn hardcore_fig(c: &Ctx, name: &str) -> Figure {
             let mu_j = get("mu_j").map(|v| v.0);
             // The law holds where it was fitted: over the selected points'
             // φ (the stage's phi_min..phi_max when it records them).
-            let (lo, hi) = rows
-                .iter()
-                .fold((f64::INFINITY, f64::NEG_INFINITY), |(l, h), &i| {
-                    (l.min(phi[i]), h.max(phi[i]))
-                });
+            let (lo, hi) = extent(rows.iter().map(|&i| phi[i]));
             let lo = get("phi_min").map_or(lo, |v| v.0);
             let hi = get("phi_max").map_or(hi, |v| v.0).min(pj.0);
             if lo < hi {
