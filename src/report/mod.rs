@@ -110,6 +110,18 @@ pub fn render(input: &ReportInput) -> Result<Vec<Output>, ReportError> {
 /// # Errors
 /// When a figure cannot be drawn or a file cannot be written.
 pub fn write_all(input: &ReportInput, dir: &Path) -> Result<Vec<PathBuf>, ReportError> {
+    Ok(write_hashed(input, dir)?
+        .into_iter()
+        .map(|(p, _)| p)
+        .collect())
+}
+
+/// [`write_all`], with each file's blake3 hash of the bytes written (for
+/// the stamp, without reading the files back).
+fn write_hashed(
+    input: &ReportInput,
+    dir: &Path,
+) -> Result<Vec<(PathBuf, blake3::Hash)>, ReportError> {
     let files = render(input)?;
     let mut written = Vec::with_capacity(files.len());
     for f in files {
@@ -120,7 +132,7 @@ pub fn write_all(input: &ReportInput, dir: &Path) -> Result<Vec<PathBuf>, Report
                 source,
             }
         })?;
-        written.push(path);
+        written.push((path, blake3::hash(&f.bytes)));
     }
     Ok(written)
 }
@@ -145,7 +157,7 @@ pub fn write(
     if let Some(n) = unchanged(reports, &stamp) {
         return Ok((n, verdicts));
     }
-    let written = write_all(&input, reports)?;
+    let written = write_hashed(&input, reports)?;
     write_stamp(reports, &stamp, &written)?;
     Ok((written.len(), verdicts))
 }
@@ -186,19 +198,15 @@ fn unchanged(dir: &Path, stamp: &str) -> Option<usize> {
     (n > 0).then_some(n)
 }
 
-fn write_stamp(dir: &Path, stamp: &str, written: &[PathBuf]) -> Result<(), ReportError> {
+fn write_stamp(
+    dir: &Path,
+    stamp: &str,
+    written: &[(PathBuf, blake3::Hash)],
+) -> Result<(), ReportError> {
     let mut text = format!("jamming report stamp 1\n{stamp}\n");
-    for p in written {
-        let bytes = std::fs::read(p).map_err(|source| ReportError::Write {
-            path: p.clone(),
-            source,
-        })?;
+    for (p, hash) in written {
         let rel = p.strip_prefix(dir).unwrap_or(p);
-        text.push_str(&format!(
-            "{} {}\n",
-            blake3::hash(&bytes).to_hex(),
-            rel.display()
-        ));
+        text.push_str(&format!("{} {}\n", hash.to_hex(), rel.display()));
     }
     let path = dir.join(STAMP);
     crate::store::atomic::write_atomic(&path, text.as_bytes())
@@ -228,7 +236,11 @@ mod tests {
         std::fs::write(&a, "<html>").expect("write");
         std::fs::write(&b, "<svg/>").expect("write");
         assert_eq!(unchanged(dir.path(), &stamp), None, "no stamp yet");
-        write_stamp(dir.path(), &stamp, &[a.clone(), b.clone()]).expect("stamp");
+        let hashed = [
+            (a.clone(), blake3::hash(b"<html>")),
+            (b.clone(), blake3::hash(b"<svg/>")),
+        ];
+        write_stamp(dir.path(), &stamp, &hashed).expect("stamp");
         assert_eq!(unchanged(dir.path(), &stamp), Some(2));
         assert_eq!(unchanged(dir.path(), &stamp_of(&other)), None);
         std::fs::write(&b, "<svg></svg>").expect("edit");
