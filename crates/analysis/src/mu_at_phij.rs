@@ -1,4 +1,4 @@
-//! μ(γ̇) at φ ≈ φ_J: μ = h₁ + h₂ γ̇^{ω/z} (paper Eq. esop-vs-gdot, Fig.
+//! μ(γ̇) at φ ≈ φ_J: μ = h₁ + h₂ γ̇^{ω/z} (paper Eq. (38), Fig.
 //! sop-vs-gdot).
 //!
 //! # Which φ

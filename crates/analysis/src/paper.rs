@@ -56,7 +56,7 @@ pub const HARDCORE_I_A: Published = p(0.526, 0.006, "0.526 ± 0.006");
 pub const HARDCORE_MU_PHIJ: f64 = 0.84308;
 /// The same fit's ων.
 pub const HARDCORE_MU_OMEGA_NU: Published = p(0.96, 0.19, "0.96 ± 0.19");
-/// Eq. esop-vs-gdot: the φ of the μ(γ̇) fit …
+/// Eq. (38): the φ of the μ(γ̇) fit …
 pub const MU_GDOT_PHI: f64 = 0.8434;
 /// … and its ω/z.
 pub const MU_GDOT_OMEGA_Z: Published = p(0.41, 0.01, "0.41 ± 0.01");

@@ -250,7 +250,7 @@ pub fn paper_rows() -> Vec<Table1Row> {
             "paper_mu_gdot",
             &format!("paper (μ(γ̇) at φ = {})", paper::MU_GDOT_PHI),
             mu,
-            "paper, Eq. esop-vs-gdot",
+            "paper, Eq. (38)",
         ),
     ]
 }

@@ -1,5 +1,5 @@
 //! Stage `mu_at_phiJ`: μ(γ̇) at φ ≈ φ_J and the fit μ = h₁ + h₂ γ̇^{ω/z}
-//! (paper Eq. esop-vs-gdot, Fig. sop-vs-gdot).
+//! (paper Eq. (38), Fig. sop-vs-gdot).
 //!
 //! Which φ: `[mu_at_phiJ] phi` when set (the paper used 0.8434), otherwise
 //! the φ_J of the `hardcore` stage's I fit. That φ_J comes from the hard-core

@@ -57,7 +57,8 @@ pub struct Table1;
 impl Stage for Table1 {
     type Settings = Settings;
     const NAME: &'static str = names::TABLE1;
-    const VERSION: &'static str = "2.0.0";
+    /// 2.1.0: the μ(γ̇) paper row cites Eq. (38), not a LaTeX label.
+    const VERSION: &'static str = "2.1.0";
     const SETTINGS: &'static str = "table1";
     const INPUTS: &'static [&'static str] = &[
         names::FITS_CORRECTED,
