@@ -4,8 +4,10 @@
 //! Compare programs by CPU seconds of runs of two lengths so start-up
 //! cancels; this machine may be shared, so each timing is the best of a few
 //! repeats. Per N it also prints the share of the list's pairs that cross a
-//! block boundary (`cross %`) and the share of the 1-thread wall time spent
-//! in serial sections (`serial %`, the Amdahl ceiling of strong scaling).
+//! block boundary (`cross %`), the share of the 1-thread wall time spent
+//! in serial sections (`serial %`, the Amdahl ceiling of strong scaling)
+//! and, with several threads, the share of the team's thread time spent
+//! waiting at a phase's end (`idle %`).
 //! Each N's 1-thread rate and serial share go to `<store>/bench.json`, which
 //! the Slurm dry run prices each chain with (the nearest N); `--config`
 //! (and `--preset`) measures exactly the N of a campaign.
@@ -167,7 +169,7 @@ pub fn run(global: &Global, mut args: Args) -> anyhow::Result<()> {
         args.steps
     );
     outln!(
-        "{:>8} {:>7} {:>14} {:>14} {:>9} {:>12} {:>10} {:>8} {:>8}",
+        "{:>8} {:>7} {:>14} {:>14} {:>9} {:>12} {:>10} {:>8} {:>8} {:>7}",
         "N",
         "threads",
         "Mps/s (wall)",
@@ -176,7 +178,8 @@ pub fn run(global: &Global, mut args: Args) -> anyhow::Result<()> {
         "peak RSS MB",
         "B/particle",
         "cross %",
-        "serial %"
+        "serial %",
+        "idle %"
     );
     // (N, particle-steps, CPU seconds, serial share) of each 1-thread run.
     let mut record: Vec<(usize, f64, f64, f64)> = Vec::new();
@@ -188,8 +191,8 @@ pub fn run(global: &Global, mut args: Args) -> anyhow::Result<()> {
                 .build()?;
             let rss0 = status_kb("VmRSS:").unwrap_or(0);
             reset_peak();
-            let (wall, cpu, builds, peak, cross, serial) =
-                pool.install(|| -> anyhow::Result<(f64, f64, u64, u64, f64, f64)> {
+            let (wall, cpu, builds, peak, cross, serial, idle) =
+                pool.install(|| -> anyhow::Result<(f64, f64, u64, u64, f64, f64, f64)> {
                     let spec = RunSpec::new(
                         Model::default(),
                         StatePoint {
@@ -204,25 +207,29 @@ pub fn run(global: &Global, mut args: Args) -> anyhow::Result<()> {
                     sim.advance(args.warmup);
                     let b0 = sim.list_builds();
                     let (mut wall, mut cpu) = (f64::INFINITY, f64::INFINITY);
-                    // Serial share of the repeat with the best wall time.
-                    let mut serial = 0.0;
+                    // Serial and idle shares of the repeat with the best
+                    // wall time.
+                    let (mut serial, mut idle) = (0.0, 0.0);
                     for _ in 0..args.repeats {
-                        let (t, c, s) = (
+                        let (t, c, s, i) = (
                             Instant::now(),
                             cpu_seconds(),
                             jamming::sim::serial_seconds(),
+                            jamming::sim::idle_seconds(),
                         );
                         sim.advance(args.steps);
                         let w = t.elapsed().as_secs_f64();
                         if w < wall {
                             wall = w;
                             serial = (jamming::sim::serial_seconds() - s) / w.max(1e-12);
+                            idle = (jamming::sim::idle_seconds() - i)
+                                / (w * threads as f64).max(1e-12);
                         }
                         cpu = cpu.min(cpu_seconds() - c);
                     }
                     let peak = status_kb("VmHWM:").unwrap_or(0);
                     let cross = sim.cross_fraction();
-                    Ok((wall, cpu, sim.list_builds() - b0, peak, cross, serial))
+                    Ok((wall, cpu, sim.list_builds() - b0, peak, cross, serial, idle))
                 })?;
             let ps = n as f64 * args.steps as f64;
             let rate = ps / wall / 1e6;
@@ -237,13 +244,13 @@ pub fn run(global: &Global, mut args: Args) -> anyhow::Result<()> {
             } else {
                 String::new()
             };
-            let serial = if threads == 1 {
-                format!("{:>8.2}", 100.0 * serial)
+            let (serial, idle) = if threads == 1 {
+                (format!("{:>8.2}", 100.0 * serial), format!("{:>7}", "-"))
             } else {
-                format!("{:>8}", "-")
+                (format!("{:>8}", "-"), format!("{:>7.1}", 100.0 * idle))
             };
             outln!(
-                "{:>8} {:>7} {:>14.2} {:>14.2} {:>9} {:>12.1} {:>10.0} {:>8.1} {serial}{speedup}",
+                "{:>8} {:>7} {:>14.2} {:>14.2} {:>9} {:>12.1} {:>10.0} {:>8.1} {serial} {idle}{speedup}",
                 n,
                 threads,
                 rate,
@@ -259,7 +266,7 @@ pub fn run(global: &Global, mut args: Args) -> anyhow::Result<()> {
         "B/particle: peak RSS above the RSS before the run, per particle. CPU rate: per CPU-second of all threads."
     );
     outln!(
-        "cross %: list pairs across a block boundary (computed once into the cross buffer, not twice). serial %: share of the 1-thread wall time in serial sections; strong scaling on p threads is at most 1/(s + (1-s)/p)."
+        "cross %: list pairs across a block boundary (with several threads both blocks compute them). serial %: share of the 1-thread wall time in serial sections; strong scaling on p threads is at most 1/(s + (1-s)/p). idle %: share of the team's thread time spent waiting for a phase to open."
     );
     if !args.no_record {
         record_rates(global, &args, &mut record)?;

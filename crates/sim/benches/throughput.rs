@@ -42,13 +42,18 @@ fn main() {
     );
     // Best of five segments: the machine is shared, and contention only
     // ever slows a segment down.
-    let (mut s, mut cpu) = (f64::INFINITY, f64::INFINITY);
+    let (mut s, mut cpu, mut idle) = (f64::INFINITY, f64::INFINITY, 0.0);
     for _ in 0..5 {
-        let (t, c) = (Instant::now(), cpu_seconds());
+        let (t, c, i) = (Instant::now(), cpu_seconds(), jamming_sim::idle_seconds());
         sim.advance(steps);
-        s = s.min(t.elapsed().as_secs_f64());
+        let w = t.elapsed().as_secs_f64();
+        if w < s {
+            idle = (jamming_sim::idle_seconds() - i) / (w * rayon::current_num_threads() as f64);
+        }
+        s = s.min(w);
         cpu = cpu.min(cpu_seconds() - c);
     }
+    println!("team idle {:.1} % of thread time", 100.0 * idle);
     let ps = n as f64 * steps as f64;
     println!(
         "N={n} steps={steps} threads={}: {:.2} M particle-steps/s wall, {:.2} M per CPU-second, {} list builds",
@@ -57,6 +62,14 @@ fn main() {
         ps / cpu / 1e6,
         sim.list_builds() - b0
     );
+    // The state's bits, so that two builds of the engine can be checked
+    // to compute the same run (FNV-1a over every coordinate's bits).
+    let c = sim.configuration();
+    let mut h = 0xcbf2_9ce4_8422_2325u64;
+    for v in c.x.iter().chain(&c.y).chain(&c.vx).chain(&c.vy) {
+        h = (h ^ v.to_bits()).wrapping_mul(0x100_0000_01b3);
+    }
+    println!("state {h:016x}");
 }
 
 /// CPU seconds used so far by all threads of this process, exited ones

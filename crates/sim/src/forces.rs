@@ -1,16 +1,24 @@
-//! Contact forces from the half neighbour list, each pair computed once.
+//! Contact forces from the half neighbour list.
 //!
 //! Determinism without atomics: the force on particle i is the fixed sequence
 //! 0 − f_{p₁} − f_{p₂} − … + f_{q₁} + f_{q₂} + …, where p₁ < p₂ < … are the
 //! pairs (k, i) with k < i (in list order) and q₁, q₂, … the pairs of i's own
 //! row. One thread gets exactly that sequence by walking the rows in order
-//! and scattering −f to the partner j > i (whose sum is not finished yet);
-//! several threads compute every pair force into a per-pair buffer, in fixed
-//! chunks, and then gather each particle's sum in the same order through the
-//! reverse index of the list. Both paths run the same pair function, so the
-//! forces are bit-identical for any thread count. Global sums (stress,
-//! energy, contacts) are formed per fixed chunk of rows ([`CHUNK`]) and the
-//! chunks are added in index order, on both paths.
+//! and scattering −f to the partner j > i (whose sum is not finished yet).
+//! Several threads split the rows into blocks (`neighbours::block_len`):
+//! each block computes the forces of its rows' pairs and of its *incoming*
+//! pairs (rows in an earlier block, partner in this one) and sums them in
+//! that same order for its own particles ([`block_lanes`]), so a block needs
+//! nothing from the others but their positions, and a pair across blocks is
+//! computed by both (the share `VerletList::cross_fraction`, printed by
+//! `jamming bench`). Sampled steps, which also need the pair sums, compute
+//! every pair force into a per-pair buffer and gather each particle's sum in
+//! the same order through the list's reverse index. Every path computes a
+//! pair with the same operations (`pair`, or four at a time in
+//! `pair_forces_of`, tested bit for bit against it), so the forces are
+//! bit-identical for any thread count. Global sums (stress, energy,
+//! contacts) are formed per fixed chunk of rows ([`CHUNK`]) and the chunks
+//! are added in index order, on both paths.
 //!
 //! For the pair (i, j) with minimum-image separation r_ij (Lees–Edwards offset
 //! of the *same* step as the positions), on overlap r < d_ij:
@@ -22,7 +30,7 @@ use rayon::prelude::*;
 
 use crate::integrator::Integrator;
 use crate::lees_edwards::LeesEdwards;
-use crate::neighbours::{CHUNK, VerletList, block_len, blocks};
+use crate::neighbours::{CHUNK, VerletList, block_len};
 use crate::potential::PairForce;
 
 /// Pair sums of one evaluation, each pair counted from both sides (the
@@ -128,6 +136,226 @@ fn pair<P: PairForce, const STRESS: bool>(
     [f * dx, f * dy]
 }
 
+/// Pairs per step of the vectorised pair pass: four f64, one AVX register.
+pub(crate) const LANES: usize = 4;
+
+/// The forces of the pairs (is[k], js[k]) into `out[k]`, each with the bits
+/// of `pair::<P, false>`: vectorised where the CPU has AVX (the
+/// `x86_64::avx` kernel, four pairs at a time), else pair by pair. For
+/// any potential (an expensive one is evaluated off contact too, and
+/// discarded).
+#[inline]
+pub(crate) fn pair_forces_of<P: PairForce>(
+    pot: P,
+    inp: &Inputs<'_>,
+    is: &[u32],
+    js: &[u32],
+    out: &mut [[f64; 2]],
+) {
+    assert!(is.len() == out.len() && js.len() == out.len());
+    #[cfg(target_arch = "x86_64")]
+    if std::is_x86_feature_detected!("avx") {
+        // SAFETY: AVX is present (checked just above); the indices are
+        // list entries and rows, all < N (see `pair`).
+        unsafe { avx::pair_forces(pot, inp, is, js, out) };
+        return;
+    }
+    pair_forces_scalar(pot, inp, is, js, out);
+}
+
+/// [`pair_forces_of`] pair by pair: the reference the vector kernel is
+/// tested against, and the kernel on CPUs without AVX.
+fn pair_forces_scalar<P: PairForce>(
+    pot: P,
+    inp: &Inputs<'_>,
+    is: &[u32],
+    js: &[u32],
+    out: &mut [[f64; 2]],
+) {
+    let mut none = PairSums::default();
+    for ((o, &i), &j) in out.iter_mut().zip(is).zip(js) {
+        let i = i as usize;
+        *o = pair::<P, false>(pot, inp, inp.xv[i], inp.d[i], j as usize, &mut none);
+    }
+}
+
+/// The AVX pair kernel. Lane by lane it performs the very operations of
+/// `pair` and `LeesEdwards::image` in the same order, with the branches as
+/// blends (the boundary tests as ordered comparisons, false for NaN as in
+/// the scalar code), so every lane has `pair`'s bits: IEEE operations are
+/// correctly rounded at any width, and Rust never fuses a multiply and an
+/// add. sqrt and the division dominated the scalar loop (perf: ~20 % of a
+/// step each on their lines); four lanes share them. The x fold of
+/// `image` is two nested conditional shifts; here the same shift applied
+/// twice, which agrees because after one shift by L a value cannot pass
+/// the opposite bound (rounding is monotone and ±L/2 is exact).
+#[cfg(target_arch = "x86_64")]
+mod avx {
+    use std::arch::x86_64::*;
+
+    use super::{Inputs, LANES, PairForce, pair_forces_scalar};
+
+    /// v − by where `up`, v + by where `down` (never both), else v.
+    #[inline(always)]
+    unsafe fn across(v: __m256d, by: __m256d, up: __m256d, down: __m256d) -> __m256d {
+        unsafe {
+            let t = _mm256_blendv_pd(v, _mm256_add_pd(v, by), down);
+            _mm256_blendv_pd(t, _mm256_sub_pd(v, by), up)
+        }
+    }
+
+    /// One conditional shift by ±L into [−L/2, L/2].
+    #[inline(always)]
+    unsafe fn fold(v: __m256d, l: __m256d, h: __m256d, neg_h: __m256d) -> __m256d {
+        unsafe {
+            let t = _mm256_blendv_pd(
+                v,
+                _mm256_add_pd(v, l),
+                _mm256_cmp_pd::<_CMP_LT_OQ>(v, neg_h),
+            );
+            _mm256_blendv_pd(t, _mm256_sub_pd(v, l), _mm256_cmp_pd::<_CMP_GT_OQ>(v, h))
+        }
+    }
+
+    /// x, y, ṽ_x, ṽ_y of four particles, one register each (a 4 × 4
+    /// transpose of their records).
+    #[inline(always)]
+    unsafe fn records(xv: &[[f64; 4]], k: [usize; LANES]) -> [__m256d; 4] {
+        unsafe {
+            let p = |i: usize| _mm256_loadu_pd(xv.as_ptr().add(i).cast::<f64>());
+            let (a0, a1, a2, a3) = (p(k[0]), p(k[1]), p(k[2]), p(k[3]));
+            let t0 = _mm256_unpacklo_pd(a0, a1);
+            let t1 = _mm256_unpackhi_pd(a0, a1);
+            let t2 = _mm256_unpacklo_pd(a2, a3);
+            let t3 = _mm256_unpackhi_pd(a2, a3);
+            [
+                _mm256_permute2f128_pd::<0x20>(t0, t2),
+                _mm256_permute2f128_pd::<0x20>(t1, t3),
+                _mm256_permute2f128_pd::<0x31>(t0, t2),
+                _mm256_permute2f128_pd::<0x31>(t1, t3),
+            ]
+        }
+    }
+
+    /// # Safety
+    /// The CPU has AVX; every index is < `inp.xv.len()` = `inp.d.len()`.
+    #[target_feature(enable = "avx")]
+    pub(super) unsafe fn pair_forces<P: PairForce>(
+        pot: P,
+        inp: &Inputs<'_>,
+        is: &[u32],
+        js: &[u32],
+        out: &mut [[f64; 2]],
+    ) {
+        let (xv, d) = (inp.xv, inp.d);
+        let l = _mm256_set1_pd(inp.bx.l);
+        let h = _mm256_set1_pd(0.5 * inp.bx.l);
+        let neg_h = _mm256_set1_pd(-(0.5 * inp.bx.l));
+        let offset = _mm256_set1_pd(inp.bx.offset);
+        let shear = _mm256_set1_pd(inp.bx.shear_velocity);
+        let half = _mm256_set1_pd(0.5);
+        let one = _mm256_set1_pd(1.0);
+        let neg_kd = _mm256_set1_pd(-inp.kd);
+        let full = out.len() / LANES * LANES;
+        for q in (0..full).step_by(LANES) {
+            let i: [usize; LANES] = std::array::from_fn(|k| is[q + k] as usize);
+            let j: [usize; LANES] = std::array::from_fn(|k| js[q + k] as usize);
+            debug_assert!((0..LANES).all(|k| i[k] < xv.len() && j[k] < xv.len()));
+            // SAFETY: indices < N = xv.len() = d.len() (the caller's
+            // promise); `out` has `full` ≥ q + LANES entries.
+            unsafe {
+                let [xi, yi, vxi, vyi] = records(xv, i);
+                let [xj, yj, vxj, vyj] = records(xv, j);
+                let dv = |k: [usize; LANES]| {
+                    _mm256_set_pd(
+                        *d.get_unchecked(k[3]),
+                        *d.get_unchecked(k[2]),
+                        *d.get_unchecked(k[1]),
+                        *d.get_unchecked(k[0]),
+                    )
+                };
+                let (di, dj) = (dv(i), dv(j));
+                let dy = _mm256_sub_pd(yi, yj);
+                let up = _mm256_cmp_pd::<_CMP_GT_OQ>(dy, h);
+                let down = _mm256_cmp_pd::<_CMP_LT_OQ>(dy, neg_h);
+                let dx = across(_mm256_sub_pd(xi, xj), offset, up, down);
+                let dvx = across(_mm256_sub_pd(vxi, vxj), shear, up, down);
+                let dy = across(dy, l, up, down);
+                let dvy = _mm256_sub_pd(vyi, vyj);
+                let dx = fold(fold(dx, l, h, neg_h), l, h, neg_h);
+                let dij = _mm256_mul_pd(half, _mm256_add_pd(di, dj));
+                let r2 = _mm256_add_pd(_mm256_mul_pd(dx, dx), _mm256_mul_pd(dy, dy));
+                let touch = _mm256_cmp_pd::<_CMP_LT_OQ>(r2, _mm256_mul_pd(dij, dij));
+                let r = _mm256_sqrt_pd(r2);
+                let inv_dr = _mm256_div_pd(one, _mm256_mul_pd(dij, r));
+                let inv_r = _mm256_mul_pd(dij, inv_dr);
+                let inv_d = _mm256_mul_pd(r, inv_dr);
+                let (mut ra, mut ia) = ([0.0; LANES], [0.0; LANES]);
+                _mm256_storeu_pd(ra.as_mut_ptr(), r);
+                _mm256_storeu_pd(ia.as_mut_ptr(), inv_d);
+                let fe: [f64; LANES] = std::array::from_fn(|k| pot.force_energy(ra[k], ia[k]).0);
+                let fel = _mm256_loadu_pd(fe.as_ptr());
+                let vr = _mm256_add_pd(_mm256_mul_pd(dvx, dx), _mm256_mul_pd(dvy, dy));
+                let fdis = _mm256_mul_pd(_mm256_mul_pd(neg_kd, vr), inv_r);
+                // and with the all-ones lanes of `touch`: +0.0 elsewhere,
+                // as the scalar select.
+                let f = _mm256_and_pd(touch, _mm256_mul_pd(_mm256_add_pd(fel, fdis), inv_r));
+                let (mut fx, mut fy) = (_mm256_mul_pd(f, dx), _mm256_mul_pd(f, dy));
+                if !P::CHEAP {
+                    // `pair` returns +0.0 outright off contact for such a
+                    // potential, not 0 · dx (−0.0 for dx < 0).
+                    fx = _mm256_and_pd(touch, fx);
+                    fy = _mm256_and_pd(touch, fy);
+                }
+                let lo = _mm256_unpacklo_pd(fx, fy);
+                let hi = _mm256_unpackhi_pd(fx, fy);
+                let o = out.as_mut_ptr().add(q).cast::<f64>();
+                _mm256_storeu_pd(o, _mm256_permute2f128_pd::<0x20>(lo, hi));
+                _mm256_storeu_pd(o.add(4), _mm256_permute2f128_pd::<0x31>(lo, hi));
+            }
+        }
+        pair_forces_scalar(pot, inp, &is[full..], &js[full..], &mut out[full..]);
+    }
+}
+
+/// [`serial`] without pair sums, for a cheap potential: per chunk of rows,
+/// the pair forces first (vectorised, [`entry_forces`]) into `pf`, then the
+/// rows in order summing them and scattering −f, exactly as `serial` adds
+/// them: the same bits.
+fn serial_lanes<P: PairForce>(
+    pot: P,
+    inp: &Inputs<'_>,
+    list: &VerletList,
+    force: &mut Vec<[f64; 2]>,
+    pf: &mut Vec<[f64; 2]>,
+    mut done: impl FnMut(usize, [f64; 2]),
+) {
+    let n = inp.xv.len();
+    force.clear();
+    force.resize(n, [0.0; 2]);
+    for lo in (0..n).step_by(CHUNK) {
+        let hi = (lo + CHUNK).min(n);
+        let base = list.start[lo] as usize;
+        let end = list.start[hi] as usize;
+        pf.resize(end - base, [0.0; 2]);
+        pair_forces_of(pot, inp, list.rows_of(base..end), &list.j[base..end], pf);
+        for i in lo..hi {
+            let mut acc = force[i];
+            let s = list.start[i] as usize - base;
+            for (f, &j) in pf[s..].iter().zip(list.of(i)) {
+                acc[0] += f[0];
+                acc[1] += f[1];
+                debug_assert!(j as usize > i && (j as usize) < n);
+                // SAFETY: list entries are < N (see `pair`) and `force` has N.
+                let fj = unsafe { force.get_unchecked_mut(j as usize) };
+                fj[0] -= f[0];
+                fj[1] -= f[1];
+            }
+            done(i, acc);
+        }
+    }
+}
+
 /// One thread: rows in order, −f scattered to the partner, and `done(i, F_i)`
 /// called as soon as particle i's sum is complete (all its pairs with k < i
 /// came in earlier rows). `force` is scratch of N entries.
@@ -215,17 +443,16 @@ fn pair_forces<P: PairForce, const STRESS: bool>(
 pub(crate) struct Scratch {
     /// Per-particle sums (one thread, and the blocks of several).
     pub(crate) local: Vec<[f64; 2]>,
-    /// Per-pair forces (several threads, sampled steps).
-    pf: Vec<[f64; 2]>,
-    /// Forces of the pairs across blocks (several threads, the other
-    /// steps), one slot per `VerletList::out_of` entry.
+    /// Per-pair forces (several threads, sampled steps; the thread team's
+    /// blocks, each its own entries; one chunk's on one thread).
+    pub(crate) pf: Vec<[f64; 2]>,
+    /// Forces of the blocks' incoming cross pairs (several threads), in
+    /// `VerletList::inc_range` order: each block's part is its own.
     pub(crate) xf: Vec<[f64; 2]>,
 }
 
-/// Several threads, no pair sums: the forces of the pairs across blocks
-/// into the cross buffer, then each block of rows runs the one-thread walk
-/// on its own particles (see [`block`]); two parallel loops, no pair
-/// computed twice.
+/// Several threads, no pair sums: each block of rows computes its own
+/// forces and kicks its particles ([`block_lanes`]), one parallel loop.
 fn blocked<P: PairForce>(
     pot: P,
     inp: &Inputs<'_>,
@@ -236,104 +463,89 @@ fn blocked<P: PairForce>(
     finish: impl Fn(usize, [f64; 2], &mut [f64; 2], &mut [f64; 2]) + Sync,
 ) {
     let n = inp.xv.len();
-    let (b, nb) = (block_len(n), blocks(n));
+    let b = block_len(n);
+    scratch.local.resize(n, [0.0; 2]);
+    scratch.pf.resize(list.j.len(), [0.0; 2]);
     scratch.xf.resize(list.cross_len(), [0.0; 2]);
-    let mut parts = Vec::with_capacity(nb);
-    let mut rest = scratch.xf.as_mut_slice();
-    for a in 0..nb {
-        let (x, r) = rest.split_at_mut(list.out_range(a).len());
-        parts.push((a, x));
-        rest = r;
-    }
-    parts
-        .into_par_iter()
-        .for_each(|(a, x)| cross_forces(pot, inp, list, a, x));
-    let xf = &scratch.xf[..];
-    let local = &mut scratch.local;
-    local.resize(n, [0.0; 2]);
-    local
+    let (pf, xin) = (
+        crate::team::Shared::new(&mut scratch.pf),
+        crate::team::Shared::new(&mut scratch.xf),
+    );
+    scratch
+        .local
         .par_chunks_mut(b)
         .zip(vel.par_chunks_mut(b).zip(acc.par_chunks_mut(b)))
         .enumerate()
         .for_each(|(c, (loc, (vc, ac)))| {
-            block(pot, inp, list, xf, c * b, c, loc, vc, ac, &finish);
+            let lo = c * b;
+            let e = list.start[lo] as usize..list.start[lo + loc.len()] as usize;
+            // SAFETY: block c's entries and incoming pairs are its own
+            // (disjoint ranges); the buffers outlive the loop.
+            let (pfc, xc) = unsafe { (pf.part(e), xin.part(list.inc_range(c))) };
+            block_lanes(pot, inp, list, lo, c, pfc, xc, loc, vc, ac, &finish);
         });
 }
 
-/// The forces of block `a`'s outgoing cross pairs into `x` (its part of the
-/// cross buffer), each from the same inputs as in the one-thread walk.
-#[inline(always)]
-pub(crate) fn cross_forces<P: PairForce>(
-    pot: P,
-    inp: &Inputs<'_>,
-    list: &VerletList,
-    a: usize,
-    x: &mut [[f64; 2]],
-) {
-    let mut none = PairSums::default();
-    for (f, &[i, j]) in x.iter_mut().zip(list.out_of(a)) {
-        let i = i as usize;
-        *f = pair::<P, false>(pot, inp, inp.xv[i], inp.d[i], j as usize, &mut none);
-    }
-}
-
-/// Block `c` of [`blocked`], particles `lo..lo + loc.len()`: `loc` is its
-/// scratch, `vc`, `ac` its velocities and accelerations, `xf` the whole
-/// cross buffer (complete). Reads the positions of every block, writes only
-/// its own particles. Every particle still sees the one-thread sequence
-/// 0 − (pairs from earlier blocks, ascending) − (its own block's,
-/// ascending) + (its row): the incoming cross pairs are subtracted first,
-/// in list order, and a row takes its outgoing pairs' forces from the
-/// buffer where it would have computed them, with the same bits.
+/// Block `c` of the thread team's force phase for a cheap potential,
+/// particles `lo..lo + loc.len()`, needing nothing from the other blocks
+/// but their positions (so a step is one phase, not a cross-pair phase and
+/// a force phase). First the forces of every entry of its rows into `pf`
+/// and of its incoming cross pairs (rows in earlier blocks) into `xin`,
+/// vectorised ([`pair_forces_of`]); an incoming pair is thus computed by
+/// both blocks, with the same bits (≈ [`VerletList::cross_fraction`] of
+/// the pairs, twice). Then the sums in the one-thread order, as in
+/// [`block`]: for each particle 0 − (incoming pairs, list order) − (its
+/// own block's, list order) + (its row), so the bits are the one-thread
+/// walk's whatever the team. Writes only its own rows and buffers.
 #[allow(clippy::too_many_arguments)]
 #[inline(always)]
-pub(crate) fn block<P: PairForce>(
+pub(crate) fn block_lanes<P: PairForce>(
     pot: P,
     inp: &Inputs<'_>,
     list: &VerletList,
-    xf: &[[f64; 2]],
     lo: usize,
     c: usize,
+    pf: &mut [[f64; 2]],
+    xin: &mut [[f64; 2]],
     loc: &mut [[f64; 2]],
     vc: &mut [[f64; 2]],
     ac: &mut [[f64; 2]],
     finish: &impl Fn(usize, [f64; 2], &mut [f64; 2], &mut [f64; 2]),
 ) {
     let hi = lo + loc.len();
-    let mut none = PairSums::default();
+    let (e0, e1) = (list.start[lo] as usize, list.start[hi] as usize);
+    pair_forces_of(pot, inp, list.rows_of(e0..e1), &list.j[e0..e1], pf);
+    let (ii, ij) = list.incoming_pairs(c);
+    pair_forces_of(pot, inp, ii, ij, xin);
     loc.fill([0.0; 2]);
-    for &[j, k] in list.inc_of(c) {
-        let f = xf[k as usize];
+    for (f, &j) in xin.iter().zip(ij) {
         let l = &mut loc[j as usize - lo];
         l[0] -= f[0];
         l[1] -= f[1];
     }
-    let mine = &xf[list.out_range(c)];
-    let mut next = 0;
+    // A partner in a later block gets −f in its own block (as an incoming
+    // pair); here it goes to `sink`, chosen by a select rather than a
+    // branch (≈ 1 entry in 6, in no pattern a predictor could learn).
+    let mut sink = [0.0; 2];
     for i in lo..hi {
-        let (pi, di) = (inp.xv[i], inp.d[i]);
         let mut a = loc[i - lo];
-        for &j in list.of(i) {
+        let s = list.start[i] as usize - e0;
+        for (f, &j) in pf[s..].iter().zip(list.of(i)) {
+            a[0] += f[0];
+            a[1] += f[1];
             let j = j as usize;
-            if j < hi {
-                let f = pair::<P, false>(pot, inp, pi, di, j, &mut none);
-                a[0] += f[0];
-                a[1] += f[1];
-                debug_assert!(j > i && i >= lo);
+            debug_assert!(j > i && i >= lo);
+            let fj = if j < hi {
                 // SAFETY: lo <= i < j < hi = lo + loc.len().
-                let fj = unsafe { loc.get_unchecked_mut(j - lo) };
-                fj[0] -= f[0];
-                fj[1] -= f[1];
+                unsafe { loc.get_unchecked_mut(j - lo) }
             } else {
-                let f = mine[next];
-                next += 1;
-                a[0] += f[0];
-                a[1] += f[1];
-            }
+                &mut sink
+            };
+            fj[0] -= f[0];
+            fj[1] -= f[1];
         }
         finish(i, a, &mut vc[i - lo], &mut ac[i - lo]);
     }
-    debug_assert_eq!(next, mine.len());
 }
 
 /// a = F/m for particle i and, with `KICK`, the step's velocity update.
@@ -386,6 +598,19 @@ pub(crate) fn evaluate<P: PairForce, I: Integrator, const KICK: bool, const STRE
 ) -> PairSums {
     let finish = finisher::<I, KICK>(integ, inp.inv_m, dt);
     if rayon::current_num_threads() == 1 {
+        if P::CHEAP && !STRESS {
+            serial_lanes(
+                pot,
+                &inp,
+                list,
+                &mut scratch.local,
+                &mut scratch.pf,
+                |i, f| {
+                    finish(i, f, &mut vel[i], &mut acc[i]);
+                },
+            );
+            return PairSums::default();
+        }
         return serial::<P, STRESS>(pot, &inp, list, &mut scratch.local, |i, f| {
             finish(i, f, &mut vel[i], &mut acc[i]);
         });
@@ -439,11 +664,80 @@ mod tests {
     use super::*;
     use crate::integrator::HeunVerlet;
     use crate::neighbours::{CellGrid, build};
-    use crate::potential::Harmonic;
+    use crate::potential::{Harmonic, PowerLaw};
+
+    /// The vector kernel gives `pair`'s bits for every pair of a dense
+    /// random box (every i < j, most not touching), at offsets that make
+    /// pairs cross the sheared boundary up and down and fold x twice, for
+    /// both potentials, with the remainder lanes (N(N−1)/2 is not a
+    /// multiple of four) done one by one.
+    #[test]
+    fn vector_kernel_has_the_scalar_bits() {
+        #[cfg(target_arch = "x86_64")]
+        if !std::is_x86_feature_detected!("avx") {
+            assert!(
+                std::env::var_os("CI").is_none(),
+                "no AVX on the CI machine: the vector kernel goes untested"
+            );
+            eprintln!("SKIP: no AVX here; only the scalar path runs");
+        }
+        let (n, l) = (61, 6.0);
+        let mut next = crate::neighbours::tests::uniforms(5);
+        let xv: Vec<[f64; 4]> = (0..n)
+            .map(|_| [l * next(), l * next(), next() - 0.5, next() - 0.5])
+            .collect();
+        let d: Vec<f64> = (0..n).map(|i| if i % 2 == 0 { 1.0 } else { 1.4 }).collect();
+        let (mut is, mut js) = (Vec::new(), Vec::new());
+        for i in 0..n as u32 {
+            for j in i + 1..n as u32 {
+                is.push(i);
+                js.push(j);
+            }
+        }
+        assert_ne!(is.len() % LANES, 0);
+        let mut touching = 0;
+        for strain in [0.0, 0.37, 0.999_999] {
+            let bx = LeesEdwards::new(l, strain, 0.3);
+            let inp = Inputs {
+                xv: &xv,
+                d: &d,
+                inv_m: &d,
+                bx,
+                kd: 0.7,
+            };
+            let check = |got: &[[f64; 2]], want: &[[f64; 2]], what: &str| {
+                for (k, (g, w)) in got.iter().zip(want).enumerate() {
+                    assert!(
+                        g[0].to_bits() == w[0].to_bits() && g[1].to_bits() == w[1].to_bits(),
+                        "{what}, strain {strain}, pair {k}: {g:?} against {w:?}"
+                    );
+                }
+            };
+            let mut want = vec![[0.0; 2]; is.len()];
+            let mut got = vec![[1.0; 2]; is.len()];
+            pair_forces_scalar(Harmonic, &inp, &is, &js, &mut want);
+            pair_forces_of(Harmonic, &inp, &is, &js, &mut got);
+            check(&got, &want, "harmonic");
+            touching += want.iter().filter(|f| f[0] != 0.0).count();
+            let p = PowerLaw { alpha: 2.5 };
+            pair_forces_scalar(p, &inp, &is, &js, &mut want);
+            pair_forces_of(p, &inp, &is, &js, &mut got);
+            check(&got, &want, "alpha 2.5");
+        }
+        // Enough of the pairs touch, and some across the boundary (a box
+        // of side 6 at this density has partners across every edge).
+        assert!(touching > 100, "{touching}");
+        let across = (0..is.len())
+            .filter(|&k| (xv[is[k] as usize][1] - xv[js[k] as usize][1]).abs() > 0.5 * l)
+            .count();
+        assert!(across > 100, "{across}");
+    }
 
     /// One step's kick from a dense random packing, evaluated on pools of 1,
-    /// 2, 3, 8 and 64 threads (16 blocks at N = 4096), with and without pair sums: the one-thread walk, the
-    /// blocked path and the pair-buffer path give the same bits.
+    /// 2, 3, 8 and 64 threads (16 blocks at N = 4096), with and without pair
+    /// sums: the one-thread walk (vectorised without pair sums, pair by pair
+    /// with them), the blocked path and the pair-buffer path give the same
+    /// bits.
     #[test]
     fn all_paths_give_identical_bits() {
         let n = 4096;

@@ -23,5 +23,5 @@ pub use checkpoint::Checkpoint;
 pub use configuration::{Configuration, Init};
 pub use model::{Model, ModelError, StatePoint};
 pub use observables::{Sample, TimeSeries};
-pub use profile::serial_seconds;
+pub use profile::{idle_seconds, serial_seconds};
 pub use simulation::{ForceCheck, Length, Progress, RunSpec, SimError, Simulation};

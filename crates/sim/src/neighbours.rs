@@ -46,11 +46,15 @@ pub struct VerletList {
     /// positions p (ascending) with `self.j[p] == j`. Derived from the rows.
     rev_start: Vec<u32>,
     rev: Vec<u32>,
-    /// Pairs across blocks (see [`block_len`]), each computed once per
-    /// step into a buffer before the blocks run. Outgoing: for block a,
+    /// The row of each entry (`row[p] = i` for p in `start[i]..start[i + 1]`),
+    /// so that the vectorised pair pass (`forces`) can walk the entries of
+    /// many short rows (≈ 2.6 entries each) as one flat sequence. Derived.
+    row: Vec<u32>,
+    /// Pairs across blocks (see [`block_len`]), which both blocks compute.
+    /// Outgoing: for block a,
     /// `out[out_start[a]..out_start[a + 1]]` are the (i, j) of the rows i in
     /// a whose partner j lies in a later block, in list order; a pair's
-    /// index in `out` is its slot in the buffer. Incoming: for block c,
+    /// index in `out` is its slot. Incoming: for block c,
     /// `inc[inc_start[c]..inc_start[c + 1]]` are (j, slot) with j in c, for
     /// the pairs whose row lies in an earlier block, by j and then by list
     /// position. Derived from the rows.
@@ -58,6 +62,10 @@ pub struct VerletList {
     out: Vec<[u32; 2]>,
     inc_start: Vec<u32>,
     inc: Vec<[u32; 2]>,
+    /// The incoming cross pairs as (i, j) in `inc` order, i and j apart:
+    /// what the team's blocks compute for themselves (`forces::block_lanes`).
+    inc_i: Vec<u32>,
+    inc_j: Vec<u32>,
 }
 
 /// One block's incoming cross pairs (j, slot), reverse rows, and the
@@ -72,14 +80,16 @@ const BLOCK_ROWS_PER_SQRT_N: f64 = 4.0;
 /// depend on the thread count. 4·√N rows, a multiple of 64 (at least 64).
 /// In spatial order a block is then about 4·√N / (N/L) ≈ 4.7 d_s high at
 /// φ ≈ 0.84 whatever N, so the share of list pairs that cross a block
-/// boundary (computed once into the cross buffer instead of being
-/// scattered in place) is about the same at every N, ≈ 13 % by estimate
-/// (mean |Δy| of a listed pair ≈ 0.6 d_s over 4.7 d_s; measured by
-/// [`VerletList::cross_fraction`], printed by `jamming bench`). The number
-/// of blocks grows as √N/4: 16 at N = 4096, 64 at 65536, 128 at 262144:
-/// enough for 64+ threads at the largest N, and a member descheduled while
-/// holding one block delays its phase by a small part of a step. No pair is
-/// computed twice.
+/// boundary (computed by both blocks, `forces::block_lanes`) is about the
+/// same at every N: ≈ 17 % measured by [`VerletList::cross_fraction`]
+/// (printed by `jamming bench`). The number of blocks grows as √N/4: 16 at
+/// N = 4096, 64 at 65536, 128 at 262144: enough for 64+ threads at the
+/// largest N, and a member descheduled while holding one block delays its
+/// phase by a small part of a step. Blocks twice as tall halve the
+/// duplicated pairs but leave a 2-thread team idle at a phase's end for
+/// longer (measured at N = 4096: 6 % idle with 8 blocks against 2–3 % with
+/// 16; 15 % with 4), and would leave 64 threads at N = 262144 one block
+/// each.
 #[must_use]
 pub fn block_len(n: usize) -> usize {
     let target = (BLOCK_ROWS_PER_SQRT_N * (n as f64).sqrt()).ceil() as usize;
@@ -119,6 +129,13 @@ impl VerletList {
         &self.rev[self.rev_start[i] as usize..self.rev_start[i + 1] as usize]
     }
 
+    /// The rows of the entries `p` (see the field).
+    #[inline(always)]
+    #[must_use]
+    pub fn rows_of(&self, p: std::ops::Range<usize>) -> &[u32] {
+        &self.row[p]
+    }
+
     /// The outgoing cross pairs (i, j) of block `a`, in list order.
     #[inline(always)]
     #[must_use]
@@ -145,6 +162,22 @@ impl VerletList {
     #[must_use]
     pub fn inc_of(&self, c: usize) -> &[[u32; 2]] {
         &self.inc[self.inc_start[c] as usize..self.inc_start[c + 1] as usize]
+    }
+
+    /// Positions in `inc` of block `c`'s incoming cross pairs.
+    #[inline(always)]
+    #[must_use]
+    pub fn inc_range(&self, c: usize) -> std::ops::Range<usize> {
+        self.inc_start[c] as usize..self.inc_start[c + 1] as usize
+    }
+
+    /// The incoming cross pairs of block `c` as (i, j), in [`Self::inc_of`]
+    /// order: the rows i (in earlier blocks) and the partners j (in c).
+    #[inline(always)]
+    #[must_use]
+    pub fn incoming_pairs(&self, c: usize) -> (&[u32], &[u32]) {
+        let r = self.inc_start[c] as usize..self.inc_start[c + 1] as usize;
+        (&self.inc_i[r.clone()], &self.inc_j[r])
     }
 
     /// Share of the list's pairs that cross a block boundary (0 for an
@@ -287,6 +320,24 @@ impl VerletList {
                 }
             });
         self.rev_start[n] = self.j.len() as u32;
+        let (inc, out) = (&self.inc, &self.out);
+        self.inc_i.clear();
+        self.inc_j.clear();
+        self.inc_i
+            .par_extend(inc.par_iter().map(|&[_, slot]| out[slot as usize][0]));
+        self.inc_j.par_extend(inc.par_iter().map(|&[j, _]| j));
+        self.row.clear();
+        self.row.resize(self.j.len(), 0);
+        let start = &self.start;
+        let row = crate::team::Shared::new(&mut self.row);
+        (0..n.div_ceil(CHUNK)).into_par_iter().for_each(|c| {
+            for i in c * CHUNK..((c + 1) * CHUNK).min(n) {
+                let r = start[i] as usize..start[i + 1] as usize;
+                // SAFETY: the rows' entry ranges are disjoint and within
+                // `row` (start is ascending and ends at j.len()).
+                unsafe { row.part(r) }.fill(i as u32);
+            }
+        });
     }
 }
 

@@ -10,6 +10,7 @@ use std::sync::atomic::{AtomicU64, Ordering};
 use std::time::Instant;
 
 static SERIAL_NS: AtomicU64 = AtomicU64::new(0);
+static IDLE_NS: AtomicU64 = AtomicU64::new(0);
 
 /// Runs `f`, counting its wall time as serial.
 #[inline]
@@ -31,6 +32,22 @@ pub(crate) fn add_serial(t: Instant) {
 #[must_use]
 pub fn serial_seconds() -> f64 {
     SERIAL_NS.load(Ordering::Relaxed) as f64 * 1e-9
+}
+
+/// Counts the wall time since `t` as a team member's wait for the next
+/// phase (summed over members).
+#[inline]
+pub(crate) fn add_idle(t: Instant) {
+    IDLE_NS.fetch_add(t.elapsed().as_nanos() as u64, Ordering::Relaxed);
+}
+
+/// Seconds team members have waited for a phase, summed over members, by
+/// every simulation of this process so far: against the threads' total
+/// time, the share a team loses to phase ends (idle members while the
+/// last blocks finish, wake-ups).
+#[must_use]
+pub fn idle_seconds() -> f64 {
+    IDLE_NS.load(Ordering::Relaxed) as f64 * 1e-9
 }
 
 #[cfg(test)]

@@ -174,20 +174,53 @@ impl DriftStep {
     ) -> f64 {
         let mut m = 0.0f64;
         for k in 0..xc.len() {
-            let p = &mut xc[k];
-            let (disp, vp) = integ.drift(vc[k], ac[k], self.dt);
-            let u = &mut uc[k];
-            let y_ref = p[1] - u[1];
-            u[0] += disp[0] - self.affine_dx * (y_ref - self.half);
-            u[1] += disp[1];
-            m = m.max(u[0] * u[0] + u[1] * u[1]);
-            let (mut x, mut y) = (p[0] + disp[0], p[1] + disp[1]);
-            let mut vx = [vc[k][0], vp[0]];
-            self.bx.wrap(&mut x, &mut y, &mut vx);
-            vc[k][0] = vx[0];
-            *p = [x, y, vx[1], vp[1]];
+            xc[k] = self.one(integ, xc[k], &mut vc[k], ac[k], &mut uc[k], &mut m);
         }
         m
+    }
+
+    /// [`DriftStep::apply`] reading the particles from `src` and writing
+    /// them to `dst` (the thread team's two position buffers): the same
+    /// arithmetic, without a copy first.
+    #[inline(always)]
+    fn apply_from<I: Integrator>(
+        &self,
+        integ: I,
+        src: &[[f64; 4]],
+        dst: &mut [[f64; 4]],
+        vc: &mut [[f64; 2]],
+        ac: &[[f64; 2]],
+        uc: &mut [[f64; 2]],
+    ) -> f64 {
+        let mut m = 0.0f64;
+        for k in 0..dst.len() {
+            dst[k] = self.one(integ, src[k], &mut vc[k], ac[k], &mut uc[k], &mut m);
+        }
+        m
+    }
+
+    /// One particle's drift: its new record, v_x and u updated, `m` the
+    /// running max |u|².
+    #[inline(always)]
+    fn one<I: Integrator>(
+        &self,
+        integ: I,
+        p: [f64; 4],
+        v: &mut [f64; 2],
+        a: [f64; 2],
+        u: &mut [f64; 2],
+        m: &mut f64,
+    ) -> [f64; 4] {
+        let (disp, vp) = integ.drift(*v, a, self.dt);
+        let y_ref = p[1] - u[1];
+        u[0] += disp[0] - self.affine_dx * (y_ref - self.half);
+        u[1] += disp[1];
+        *m = m.max(u[0] * u[0] + u[1] * u[1]);
+        let (mut x, mut y) = (p[0] + disp[0], p[1] + disp[1]);
+        let mut vx = [v[0], vp[0]];
+        self.bx.wrap(&mut x, &mut y, &mut vx);
+        v[0] = vx[0];
+        [x, y, vx[1], vp[1]]
     }
 }
 
@@ -209,6 +242,9 @@ pub struct Simulation {
     builds: u64,
     /// x, y, ṽ_x, ṽ_y (ṽ: the predicted velocity of the last force call).
     xv: Vec<[f64; 4]>,
+    /// The thread team's second position buffer (see `team_steps`): not
+    /// part of the state.
+    xv_next: Vec<[f64; 4]>,
     vel: Vec<[f64; 2]>,
     acc: Vec<[f64; 2]>,
     /// Displacement relative to the affine flow since the last build.
@@ -393,6 +429,7 @@ impl Simulation {
             build_step: 0,
             builds: 0,
             xv: Vec::with_capacity(n),
+            xv_next: Vec::new(),
             vel: Vec::with_capacity(n),
             acc: vec![[0.0; 2]; n],
             u: vec![[0.0; 2]; n],
@@ -805,15 +842,22 @@ impl Simulation {
     }
 
     /// Up to `max` unsampled steps on a team of up to `team` threads of
-    /// the current pool (see `crate::team`). Each step is three phases over
-    /// the blocks of `neighbours::block_len`: drift, the forces of the pairs
-    /// across blocks, then each block's forces and kick. The member that
-    /// closes a drift phase decides from the blocks' max |Δu|² whether the
-    /// list must be rebuilt, and the team leaves before a sampled step (not
-    /// drifted) or after the drift of a step that needs a rebuild. Returns
-    /// the steps completed and, in the second case, that step's max |Δu|².
-    /// Same arithmetic per particle as [`Simulation::one_step`], so the
-    /// same bits, whoever runs which block.
+    /// the current pool (see `crate::team`), one phase per step over the
+    /// blocks of `neighbours::block_len`. Phase 0 drifts the first step;
+    /// phase p ≥ 1 completes step `first + p − 1` (each block its forces
+    /// and kick, [`forces::block_lanes`], reading every block's positions)
+    /// and drifts the next step of its own particles into the other of two
+    /// position buffers, so no block writes what another may still read.
+    /// The member that closes a phase decides from the blocks' max |Δu|²
+    /// whether the list must be rebuilt; the team leaves before a sampled
+    /// step (not drifted) or after the drift of a step that needs a
+    /// rebuild. Returns the steps completed and, in the second case, that
+    /// step's max |Δu|². Same arithmetic per particle as
+    /// [`Simulation::one_step`], so the same bits, whoever runs which block.
+    /// (The previous team ran three phases a step, drift, cross pairs and
+    /// forces; a phase's end waits for its slowest block, so each phase
+    /// cost a tail of idle members, and at 2 threads it reached 1.64× of
+    /// one thread where the engine before it reached 1.77×, issue 18.)
     fn team_steps<P: PairForce, I: Integrator>(
         &mut self,
         pot: P,
@@ -825,102 +869,96 @@ impl Simulation {
         let (b, nb) = (neighbours::block_len(n), neighbours::blocks(n));
         let first = self.step + 1;
         // Steps before the next sampled one (which the team leaves to
-        // `one_step`), at most `max`, and few enough that three phases per
-        // step stay countable.
+        // `one_step`), at most `max`, and few enough to count phases in u32.
         let to_sample = self.sample_interval - first % self.sample_interval;
         let steps = max.min(to_sample % self.sample_interval).min(1 << 30);
         if steps == 0 {
             return (0, None);
         }
         self.fscratch.local.resize(n, [0.0; 2]);
+        self.fscratch.pf.resize(self.list.j.len(), [0.0; 2]);
         self.fscratch.xf.resize(self.list.cross_len(), [0.0; 2]);
-        let xv = team::Shared::new(&mut self.xv);
+        self.xv_next.resize(n, [0.0; 4]);
+        // Positions of even phases' reads (and odd phases' writes), and the
+        // other buffer.
+        let bufs = [
+            team::Shared::new(&mut self.xv),
+            team::Shared::new(&mut self.xv_next),
+        ];
         let vel = team::Shared::new(&mut self.vel);
         let acc = team::Shared::new(&mut self.acc);
         let u = team::Shared::new(&mut self.u);
         let local = team::Shared::new(&mut self.fscratch.local);
-        let xf = team::Shared::new(&mut self.fscratch.xf);
+        let pf = team::Shared::new(&mut self.fscratch.pf);
+        let xin = team::Shared::new(&mut self.fscratch.xf);
         let mut slots = vec![0.0f64; nb];
         let slot = team::Shared::new(&mut slots);
-        let result = std::sync::Mutex::new((steps, None));
-        let phases = team::Phases::new(nb);
+        // (steps completed, max |Δu|² of a drifted step left to finish,
+        // whether the newest positions are in `xv_next`).
+        let result = std::sync::Mutex::new((steps, None, false));
+        let phases = team::Phases::new(nb, team);
         let this = &*self;
+        let list = &this.list;
         let rows = |c: usize| c * b..((c + 1) * b).min(n);
         // SAFETY (all the `Shared` accesses below): the slices outlive the
-        // team (it ends inside this function); in a drift phase block c's
-        // rows of xv, vel, acc, u and slot c are its claimer's alone and
-        // nothing else is touched; in a cross phase xv is only read and
-        // block c's part of xf written; in a force phase xv and xf are only
-        // read and block c's rows of vel, acc, local written. The phases
-        // order everything else (`team::Phases::run`).
+        // team (it ends inside this function). In phase p the buffer
+        // bufs[p % 2] is only read, by every block; block c writes only its
+        // own rows of bufs[(p + 1) % 2], vel, acc, u, local, its own
+        // entries of pf, its incoming pairs' part of xin and slot c. The
+        // phases order everything else (`team::Phases::run`).
         let work = |p: u32, c: usize| {
-            let next = first + u64::from(p / 3);
-            let bx = this.box_at(next);
-            match p % 3 {
-                0 => {
-                    let ds = this.drift_step(next);
-                    let r = rows(c);
-                    let (xc, vc, ac, uc) = unsafe {
-                        (
-                            xv.part(r.clone()),
-                            vel.part(r.clone()),
-                            acc.part(r.clone()),
-                            u.part(r),
-                        )
-                    };
-                    unsafe { slot.part(c..c + 1)[0] = ds.apply(integ, xc, vc, ac, uc) };
-                }
-                1 => {
-                    let inp = Inputs {
-                        xv: unsafe { xv.all() },
-                        d: &this.d,
-                        inv_m: &this.inv_m,
-                        bx,
-                        kd: this.kd,
-                    };
-                    let x = unsafe { xf.part(this.list.out_range(c)) };
-                    forces::cross_forces(pot, &inp, &this.list, c, x);
-                }
-                _ => {
-                    let inp = Inputs {
-                        xv: unsafe { xv.all() },
-                        d: &this.d,
-                        inv_m: &this.inv_m,
-                        bx,
-                        kd: this.kd,
-                    };
-                    let finish = forces::finisher::<I, true>(integ, &this.inv_m, this.model.dt);
-                    let r = rows(c);
-                    let (loc, vc, ac) = unsafe {
-                        (
-                            local.part(r.clone()),
-                            vel.part(r.clone()),
-                            acc.part(r.clone()),
-                        )
-                    };
-                    let xf = unsafe { xf.all() };
-                    forces::block(pot, &inp, &this.list, xf, r.start, c, loc, vc, ac, &finish);
-                }
+            let r = rows(c);
+            let (read, write) = (bufs[p as usize % 2], bufs[(p as usize + 1) % 2]);
+            let (vc, ac) = unsafe { (vel.part(r.clone()), acc.part(r.clone())) };
+            if p >= 1 {
+                let inp = Inputs {
+                    xv: unsafe { read.all() },
+                    d: &this.d,
+                    inv_m: &this.inv_m,
+                    bx: this.box_at(first + u64::from(p) - 1),
+                    kd: this.kd,
+                };
+                let finish = forces::finisher::<I, true>(integ, &this.inv_m, this.model.dt);
+                let e = list.start[r.start] as usize..list.start[r.end] as usize;
+                let (pfc, xc, loc) = unsafe {
+                    (
+                        pf.part(e),
+                        xin.part(list.inc_range(c)),
+                        local.part(r.clone()),
+                    )
+                };
+                forces::block_lanes(pot, &inp, list, r.start, c, pfc, xc, loc, vc, ac, &finish);
+            }
+            if u64::from(p) < steps {
+                let ds = this.drift_step(first + u64::from(p));
+                let (src, dst, uc) =
+                    unsafe { (read.all(), write.part(r.clone()), u.part(r.clone())) };
+                let m = ds.apply_from(integ, &src[r], dst, vc, ac, uc);
+                unsafe { slot.part(c..c + 1)[0] = m };
             }
         };
         let close = |p: u32| -> bool {
-            let s = u64::from(p / 3);
             let t = std::time::Instant::now();
-            let more = match p % 3 {
-                0 => {
-                    // SAFETY: every block of the phase is done; nobody
-                    // writes the slots until the next drift phase.
-                    let max_u2 = unsafe { slot.all() }.iter().copied().fold(0.0, f64::max);
-                    let rebuild = this.needs_rebuild(first + s, max_u2);
-                    if rebuild {
-                        *result
-                            .lock()
-                            .unwrap_or_else(std::sync::PoisonError::into_inner) = (s, Some(max_u2));
-                    }
-                    !rebuild
+            let p64 = u64::from(p);
+            let more = if p64 < steps {
+                // SAFETY: every block of the phase is done; nobody
+                // writes the slots until the next phase.
+                let max_u2 = unsafe { slot.all() }.iter().copied().fold(0.0, f64::max);
+                let rebuild = this.needs_rebuild(first + p64, max_u2);
+                if rebuild {
+                    *result
+                        .lock()
+                        .unwrap_or_else(std::sync::PoisonError::into_inner) =
+                        (p64, Some(max_u2), p.is_multiple_of(2));
                 }
-                1 => true,
-                _ => s + 1 < steps,
+                !rebuild
+            } else {
+                // The last step is complete, its positions in the buffer
+                // this phase read.
+                *result
+                    .lock()
+                    .unwrap_or_else(std::sync::PoisonError::into_inner) = (steps, None, p % 2 == 1);
+                false
             };
             crate::profile::add_serial(t);
             more
@@ -931,16 +969,20 @@ impl Simulation {
         // worker the scheduler has not run holds nothing up (a broadcast
         // would wait for every worker to run its part).
         rayon::scope(|sc| {
-            for _ in 1..team {
-                sc.spawn(|_| phases.run(work, close));
+            for m in 1..team {
+                let (phases, work, close) = (&phases, &work, &close);
+                sc.spawn(move |_| phases.run(m, work, close));
             }
-            phases.run(work, close);
+            phases.run(0, work, close);
         });
-        let out = result
+        let (done, drifted, in_next) = result
             .into_inner()
             .unwrap_or_else(std::sync::PoisonError::into_inner);
-        self.step += out.0;
-        out
+        if in_next {
+            std::mem::swap(&mut self.xv, &mut self.xv_next);
+        }
+        self.step += done;
+        (done, drifted)
     }
 
     fn record(&mut self, bx: &LeesEdwards, sums: &PairSums) {

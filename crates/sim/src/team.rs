@@ -1,9 +1,11 @@
 //! The thread team of a stretch of steps: a phase sequencer over fixed
 //! blocks of work, run on the threads of the current rayon pool.
 //!
-//! A step has two parallel phases (drift, then forces) over the blocks of
-//! `neighbours::block_len`. Members do not own blocks: each *claims* the
-//! next unclaimed block of the current phase, and the member that completes
+//! A step is one parallel phase over the blocks of `neighbours::block_len`
+//! (each block: its forces and kick, then the next step's drift into a
+//! second position buffer; `Simulation::team_steps`). Members do not own
+//! blocks: each *claims* the next unclaimed block of the current phase
+//! (from its home segment first, see [`Phases`]), and the member that completes
 //! a phase's last block closes the phase (reduces, decides whether the team
 //! goes on) and opens the next. So a phase waits only for the blocks, never
 //! for a member that is not running: on a loaded machine a descheduled
@@ -26,7 +28,7 @@
 //! `Simulation::team_steps`): persistent, so a stretch starts no thread.
 
 use std::panic::{AssertUnwindSafe, catch_unwind, resume_unwind};
-use std::sync::atomic::{AtomicU64, AtomicUsize, Ordering};
+use std::sync::atomic::{AtomicU32, AtomicU64, AtomicUsize, Ordering};
 use std::sync::{Condvar, Mutex, PoisonError};
 
 /// Phase number of the "stretch is over" state.
@@ -39,12 +41,29 @@ const FINISHED: u32 = u32::MAX;
 const SPINS: u32 = 1 << 9;
 
 /// The sequencer of one stretch: phases 0, 1, 2, … of `blocks` blocks each.
+///
+/// The blocks are split into one contiguous *home segment* per member, and
+/// a member claims the blocks of its own segment first, then (once that is
+/// exhausted) those left in the others, in order. On a steady machine each
+/// member so runs the same blocks step after step, and finds their
+/// particles in its own core's cache: with blocks claimed first-come, a
+/// block's data was as often as not last written by the other core, and
+/// every step moved it between the caches (at N = 4096, where the whole
+/// state fits one core's L2, two threads each ran ~25 % slower than one
+/// alone on the same code, with under 3 % of the time idle). A member
+/// that falls behind has its blocks taken by the others, as before.
 #[derive(Debug)]
 pub(crate) struct Phases {
     blocks: u32,
-    /// `(phase << 32) | next unclaimed block`; one word, so that a claim
-    /// can never take a block of a phase other than the one it read.
-    state: AtomicU64,
+    /// The current phase (`FINISHED`: the stretch is over), published
+    /// after the segments have been reset for it.
+    phase: AtomicU32,
+    /// Per home segment: `(phase << 32) | next unclaimed block`, one word
+    /// so that a claim can never take a block of a phase other than the
+    /// one it read; each on its own cache line.
+    segs: Vec<Padded>,
+    /// First block of each segment, and the end.
+    bounds: Vec<u32>,
     /// Blocks of the current phase completed.
     done: AtomicUsize,
     /// Members asleep (or about to sleep) on `wake`.
@@ -53,13 +72,26 @@ pub(crate) struct Phases {
     wake: Condvar,
 }
 
+/// An atomic word alone on a (128-byte, adjacent-line prefetch) line.
+#[derive(Debug, Default)]
+#[repr(align(128))]
+struct Padded(AtomicU64);
+
 impl Phases {
-    /// A sequencer at phase 0 with `blocks` (≥ 1) blocks per phase.
-    pub(crate) fn new(blocks: usize) -> Self {
-        assert!(blocks >= 1 && blocks < u32::MAX as usize);
+    /// A sequencer at phase 0 with `blocks` (≥ 1) blocks per phase, in
+    /// home segments for `members` (≥ 1) members (at most one a block).
+    pub(crate) fn new(blocks: usize, members: usize) -> Self {
+        assert!(blocks >= 1 && blocks < u32::MAX as usize && members >= 1);
+        let m = members.min(blocks);
+        let bounds: Vec<u32> = (0..=m).map(|k| (k * blocks / m) as u32).collect();
+        let segs = (0..m)
+            .map(|k| Padded(AtomicU64::new(u64::from(bounds[k]))))
+            .collect();
         Phases {
             blocks: blocks as u32,
-            state: AtomicU64::new(0),
+            phase: AtomicU32::new(0),
+            segs,
+            bounds,
             done: AtomicUsize::new(0),
             sleepers: AtomicUsize::new(0),
             lock: Mutex::new(()),
@@ -67,37 +99,52 @@ impl Phases {
         }
     }
 
-    /// One member's loop: `work(phase, block)` for every block it claims
-    /// until the stretch is over. The member completing a phase calls
-    /// `close(phase)`, which sees every write of the phase's blocks and
-    /// returns whether phase + 1 follows. Any number of threads may run
-    /// this concurrently (one alone does every block); each returns when
-    /// `close` has returned false, or when a member panicked (the panic is
-    /// passed on in that member, and the others stop instead of waiting for
-    /// a phase that would never close).
-    pub(crate) fn run(&self, work: impl Fn(u32, usize), close: impl Fn(u32) -> bool) {
+    /// The next unclaimed block of segment `s` in `phase`, if any.
+    fn claim(&self, s: usize, phase: u32) -> Option<usize> {
+        let w = &self.segs[s].0;
         loop {
-            let s = self.state.load(Ordering::Acquire);
-            let (phase, next) = ((s >> 32) as u32, s as u32);
+            let v = w.load(Ordering::Acquire);
+            if (v >> 32) as u32 != phase || v as u32 >= self.bounds[s + 1] {
+                return None;
+            }
+            // Acquire: the claim synchronises with the opening of the
+            // phase, so the block sees everything the earlier phases wrote.
+            if w.compare_exchange_weak(v, v + 1, Ordering::Acquire, Ordering::Relaxed)
+                .is_ok()
+            {
+                return Some(v as u32 as usize);
+            }
+        }
+    }
+
+    /// One member's loop: `work(phase, block)` for every block it claims
+    /// until the stretch is over, its home segment `member % members`
+    /// first. The member completing a phase calls `close(phase)`, which
+    /// sees every write of the phase's blocks and returns whether phase + 1
+    /// follows. Any number of threads may run this concurrently (one alone
+    /// does every block); each returns when `close` has returned false, or
+    /// when a member panicked (the panic is passed on in that member, and
+    /// the others stop instead of waiting for a phase that would never
+    /// close).
+    pub(crate) fn run(
+        &self,
+        member: usize,
+        work: impl Fn(u32, usize),
+        close: impl Fn(u32) -> bool,
+    ) {
+        let m = self.segs.len();
+        let home = member % m;
+        loop {
+            let phase = self.phase.load(Ordering::Acquire);
             if phase == FINISHED {
                 return;
             }
-            if next >= self.blocks {
+            let Some(block) = (0..m).find_map(|k| self.claim((home + k) % m, phase)) else {
                 self.wait_for_phase_after(phase);
                 continue;
-            }
-            // Acquire: the claim synchronises with the Release that opened
-            // the phase, so the block sees everything the earlier phases
-            // wrote.
-            if self
-                .state
-                .compare_exchange_weak(s, s + 1, Ordering::Acquire, Ordering::Relaxed)
-                .is_err()
-            {
-                continue;
-            }
+            };
             let r = catch_unwind(AssertUnwindSafe(|| {
-                work(phase, next as usize);
+                work(phase, block);
                 // AcqRel: the completions form one release sequence, so the
                 // last one sees every block's writes.
                 if self.done.fetch_add(1, Ordering::AcqRel) + 1 == self.blocks as usize {
@@ -113,12 +160,19 @@ impl Phases {
         }
     }
 
-    /// Publishes `phase` with no block claimed and wakes the sleepers.
+    /// Resets the segments for `phase`, publishes it and wakes the sleepers.
     fn open(&self, phase: u32) {
-        // SeqCst store and SeqCst load of `sleepers`, against the sleeper's
-        // SeqCst increment and load of `state`: one of the two sees the
-        // other, so no sleeper can miss this phase.
-        self.state.store(u64::from(phase) << 32, Ordering::SeqCst);
+        for (k, w) in self.segs.iter().enumerate() {
+            w.0.store(
+                (u64::from(phase) << 32) | u64::from(self.bounds[k]),
+                Ordering::Relaxed,
+            );
+        }
+        // SeqCst store (a release of the segment words too) and SeqCst load
+        // of `sleepers`, against the sleeper's SeqCst increment and load of
+        // `phase`: one of the two sees the other, so no sleeper can miss
+        // this phase.
+        self.phase.store(phase, Ordering::SeqCst);
         if self.sleepers.load(Ordering::SeqCst) > 0 {
             let _g = self.lock.lock().unwrap_or_else(PoisonError::into_inner);
             self.wake.notify_all();
@@ -126,7 +180,13 @@ impl Phases {
     }
 
     fn wait_for_phase_after(&self, phase: u32) {
-        let current = |o| (self.state.load(o) >> 32) as u32 == phase;
+        let t = std::time::Instant::now();
+        self.wait(phase);
+        crate::profile::add_idle(t);
+    }
+
+    fn wait(&self, phase: u32) {
+        let current = |o| self.phase.load(o) == phase;
         for _ in 0..SPINS {
             if !current(Ordering::Acquire) {
                 return;
@@ -285,7 +345,7 @@ mod tests {
     /// previous phase closed, or a lost write, shows another); `close` sees
     /// every slot of its phase. Returns the closes and the blocks run.
     fn run_phases(members: usize, blocks: usize, rounds: u32) -> (Vec<u32>, usize) {
-        let ph = Phases::new(blocks);
+        let ph = Phases::new(blocks, members);
         let slots: Vec<AtomicU64> = (0..blocks).map(|_| AtomicU64::new(0)).collect();
         let closed = Mutex::new(Vec::new());
         let ran = AtomicUsize::new(0);
@@ -316,8 +376,9 @@ mod tests {
             p + 1 < rounds
         };
         std::thread::scope(|s| {
-            for _ in 0..members {
-                s.spawn(|| ph.run(work, close));
+            for m in 0..members {
+                let (ph, work, close) = (&ph, &work, &close);
+                s.spawn(move || ph.run(m, work, close));
             }
         });
         (closed.into_inner().expect("not poisoned"), ran.into_inner())
@@ -343,19 +404,20 @@ mod tests {
     /// once (what makes a descheduled member harmless, issue 18).
     #[test]
     fn absent_members_do_not_hold_the_phases() {
-        let ph = Phases::new(4);
+        let ph = Phases::new(4, 4);
         let count = AtomicUsize::new(0);
         let work = |_: u32, _: usize| {
             count.fetch_add(1, Ordering::Relaxed);
         };
         let close = |p: u32| p + 1 < 50;
         std::thread::scope(|s| {
-            s.spawn(|| ph.run(work, close))
+            s.spawn(|| ph.run(2, work, close))
                 .join()
                 .expect("the lone member finishes");
             assert_eq!(count.load(Ordering::Relaxed), 200);
-            for _ in 0..3 {
-                s.spawn(|| ph.run(work, close));
+            for m in [0, 1, 3] {
+                let (ph, work) = (&ph, &work);
+                s.spawn(move || ph.run(m, work, close));
             }
         });
         assert_eq!(count.into_inner(), 200);
@@ -365,17 +427,47 @@ mod tests {
     /// a phase that cannot close) and the panic reaches its thread.
     #[test]
     fn a_panic_ends_the_stretch() {
-        let ph = Phases::new(3);
+        let ph = Phases::new(3, 3);
         let work = |p: u32, k: usize| assert!(!(p == 5 && k == 1), "deliberate");
         let close = |_: u32| true;
         let panics = std::thread::scope(|s| {
-            let hs: Vec<_> = (0..3).map(|_| s.spawn(|| ph.run(work, close))).collect();
+            let hs: Vec<_> = (0..3)
+                .map(|m| {
+                    let ph = &ph;
+                    s.spawn(move || ph.run(m, work, close))
+                })
+                .collect();
             hs.into_iter()
                 .map(|h| h.join().is_err())
                 .filter(|&e| e)
                 .count()
         });
         assert_eq!(panics, 1);
+    }
+
+    /// A member claims its home segment's blocks first, in order, and then
+    /// the other segments' (here alone, so it does them all): member 1 of 3
+    /// over 8 blocks (segments 0–1, 2–4, 5–7) runs 2, 3, 4, then 5, 6, 7,
+    /// then 0, 1, in every phase.
+    #[test]
+    fn a_member_claims_its_home_segment_first() {
+        let ph = Phases::new(8, 3);
+        let order = Mutex::new(Vec::new());
+        let work = |p: u32, k: usize| order.lock().expect("not poisoned").push((p, k));
+        ph.run(1, work, |p| p < 2);
+        let want: Vec<(u32, usize)> = (0..3)
+            .flat_map(|p| [2, 3, 4, 5, 6, 7, 0, 1].map(|k| (p, k)))
+            .collect();
+        assert_eq!(order.into_inner().expect("not poisoned"), want);
+        // More members than blocks: one segment a block, no empty one.
+        let ph = Phases::new(2, 5);
+        let seen = Mutex::new(Vec::new());
+        ph.run(
+            4,
+            |_, k| seen.lock().expect("not poisoned").push(k),
+            |_| false,
+        );
+        assert_eq!(seen.into_inner().expect("not poisoned"), vec![0, 1]);
     }
 
     /// With the team twice as fast, almost every stretch runs as a team
