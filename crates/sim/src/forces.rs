@@ -8,7 +8,7 @@
 //! Several threads split the rows into blocks (`neighbours::block_len`):
 //! each block computes the forces of its rows' pairs and of its *incoming*
 //! pairs (rows in an earlier block, partner in this one) and sums them in
-//! that same order for its own particles ([`block_lanes`]), so a block needs
+//! that same order for its own particles ([`block_forces`]), so a block needs
 //! nothing from the others but their positions, and a pair across blocks is
 //! computed by both (the share `VerletList::cross_fraction`, printed by
 //! `jamming bench`). Sampled steps, which also need the pair sums, compute
@@ -452,7 +452,8 @@ pub(crate) struct Scratch {
 }
 
 /// Several threads, no pair sums: each block of rows computes its own
-/// forces and kicks its particles ([`block_lanes`]), one parallel loop.
+/// forces and kicks its particles ([`block_forces`]), one
+/// parallel loop.
 fn blocked<P: PairForce>(
     pot: P,
     inp: &Inputs<'_>,
@@ -482,69 +483,113 @@ fn blocked<P: PairForce>(
             // SAFETY: block c's entries and incoming pairs are its own
             // (disjoint ranges); the buffers outlive the loop.
             let (pfc, xc) = unsafe { (pf.part(e), xin.part(list.inc_range(c))) };
-            block_lanes(pot, inp, list, lo, c, pfc, xc, loc, vc, ac, &finish);
+            let incoming = Incoming::Compute(xc);
+            block_forces(pot, inp, list, lo, c, pfc, incoming, loc, vc, ac, &finish);
         });
 }
 
-/// Block `c` of the thread team's force phase for a cheap potential,
-/// particles `lo..lo + loc.len()`, needing nothing from the other blocks
-/// but their positions (so a step is one phase, not a cross-pair phase and
-/// a force phase). First the forces of every entry of its rows into `pf`
-/// and of its incoming cross pairs (rows in earlier blocks) into `xin`,
-/// vectorised ([`pair_forces_of`]); an incoming pair is thus computed by
-/// both blocks, with the same bits (≈ [`VerletList::cross_fraction`] of
-/// the pairs, twice). Then the sums in the one-thread order, as in
-/// [`block`]: for each particle 0 − (incoming pairs, list order) − (its
-/// own block's, list order) + (its row), so the bits are the one-thread
-/// walk's whatever the team. Writes only its own rows and buffers.
+/// Where a block of [`block_forces`] gets the forces of its incoming cross
+/// pairs (rows in earlier blocks, partners in this one).
+pub(crate) enum Incoming<'a> {
+    /// Computes them into this buffer (the block's part of the cross
+    /// buffer): ≈ [`VerletList::cross_fraction`] of the pairs computed a
+    /// second time, with the same bits.
+    Compute(&'a mut [[f64; 2]]),
+    /// Reads them from the per-entry forces of the blocks they come from
+    /// (`VerletList::sources_of`), which have all been computed: the
+    /// thread team's case when the block before was done first, usually by
+    /// the same member (its home segment is contiguous).
+    ///
+    /// The buffer holds every list entry's force; the caller guarantees
+    /// that the source blocks' entries are complete and that nothing writes
+    /// them while this block reads.
+    Ready(crate::team::Shared<[f64; 2]>),
+}
+
+/// Block `c`'s forces and kick, particles `lo..lo + loc.len()`, its
+/// entries' forces into `pf` (the entries `start[lo]..start[hi]`). A block
+/// needs nothing from the others but their positions (and, with
+/// [`Incoming::Ready`], forces already computed), so a thread team's step
+/// is one phase. The sums are in the one-thread order, for each particle
+/// 0 − (incoming pairs, list order) − (its own block's, list order) + (its
+/// row), so the bits are the one-thread walk's whatever the team. The
+/// entries' forces are computed ([`pair_forces_of`]) and summed [`CHUNK`]
+/// rows at a time, so that they are summed while still in the core's
+/// first-level cache (a block's ~2.6 entries a row × 16 bytes exceed it at
+/// the larger N). Writes only its own rows and buffers.
 #[allow(clippy::too_many_arguments)]
 #[inline(always)]
-pub(crate) fn block_lanes<P: PairForce>(
+pub(crate) fn block_forces<P: PairForce>(
     pot: P,
     inp: &Inputs<'_>,
     list: &VerletList,
     lo: usize,
     c: usize,
     pf: &mut [[f64; 2]],
-    xin: &mut [[f64; 2]],
+    incoming: Incoming<'_>,
     loc: &mut [[f64; 2]],
     vc: &mut [[f64; 2]],
     ac: &mut [[f64; 2]],
     finish: &impl Fn(usize, [f64; 2], &mut [f64; 2], &mut [f64; 2]),
 ) {
     let hi = lo + loc.len();
-    let (e0, e1) = (list.start[lo] as usize, list.start[hi] as usize);
-    pair_forces_of(pot, inp, list.rows_of(e0..e1), &list.j[e0..e1], pf);
+    let e0 = list.start[lo] as usize;
     let (ii, ij) = list.incoming_pairs(c);
-    pair_forces_of(pot, inp, ii, ij, xin);
     loc.fill([0.0; 2]);
-    for (f, &j) in xin.iter().zip(ij) {
+    let mut sub = |f: [f64; 2], j: u32| {
         let l = &mut loc[j as usize - lo];
         l[0] -= f[0];
         l[1] -= f[1];
+    };
+    match incoming {
+        Incoming::Compute(xin) => {
+            pair_forces_of(pot, inp, ii, ij, xin);
+            for (&f, &j) in xin.iter().zip(ij) {
+                sub(f, j);
+            }
+        }
+        Incoming::Ready(all) => {
+            for (&p, &j) in list.incoming_positions(c).iter().zip(ij) {
+                // SAFETY: p is the list position of a pair whose row lies
+                // in a source block, complete and not written meanwhile
+                // (the caller's promise for `Ready`); p < list.j.len().
+                sub(unsafe { all.get(p as usize) }, j);
+            }
+        }
     }
     // A partner in a later block gets −f in its own block (as an incoming
     // pair); here it goes to `sink`, chosen by a select rather than a
     // branch (≈ 1 entry in 6, in no pattern a predictor could learn).
     let mut sink = [0.0; 2];
-    for i in lo..hi {
-        let mut a = loc[i - lo];
-        let s = list.start[i] as usize - e0;
-        for (f, &j) in pf[s..].iter().zip(list.of(i)) {
-            a[0] += f[0];
-            a[1] += f[1];
-            let j = j as usize;
-            debug_assert!(j > i && i >= lo);
-            let fj = if j < hi {
-                // SAFETY: lo <= i < j < hi = lo + loc.len().
-                unsafe { loc.get_unchecked_mut(j - lo) }
-            } else {
-                &mut sink
-            };
-            fj[0] -= f[0];
-            fj[1] -= f[1];
+    for sub in (lo..hi).step_by(CHUNK) {
+        let sub = sub..(sub + CHUNK).min(hi);
+        let e = list.start[sub.start] as usize..list.start[sub.end] as usize;
+        pair_forces_of(
+            pot,
+            inp,
+            list.rows_of(e.clone()),
+            &list.j[e.clone()],
+            &mut pf[e.start - e0..e.end - e0],
+        );
+        for i in sub {
+            let mut a = loc[i - lo];
+            let s = list.start[i] as usize - e0;
+            for (f, &j) in pf[s..].iter().zip(list.of(i)) {
+                a[0] += f[0];
+                a[1] += f[1];
+                let j = j as usize;
+                debug_assert!(j > i && i >= lo);
+                let fj = if j < hi {
+                    // SAFETY: lo <= i < j < hi = lo + loc.len().
+                    unsafe { loc.get_unchecked_mut(j - lo) }
+                } else {
+                    &mut sink
+                };
+                fj[0] -= f[0];
+                fj[1] -= f[1];
+            }
+            finish(i, a, &mut vc[i - lo], &mut ac[i - lo]);
         }
-        finish(i, a, &mut vc[i - lo], &mut ac[i - lo]);
     }
 }
 

@@ -63,9 +63,17 @@ pub struct VerletList {
     inc_start: Vec<u32>,
     inc: Vec<[u32; 2]>,
     /// The incoming cross pairs as (i, j) in `inc` order, i and j apart:
-    /// what the team's blocks compute for themselves (`forces::block_lanes`).
+    /// what the team's blocks compute for themselves (`forces::block_forces`).
     inc_i: Vec<u32>,
     inc_j: Vec<u32>,
+    /// The list position of each incoming pair (in `inc` order), where its
+    /// row's block leaves its force, and the blocks whose rows each block's
+    /// incoming pairs come from (`src[src_start[c]..src_start[c + 1]]`,
+    /// ascending): a block may read the forces there instead of computing
+    /// them, once those blocks are done (`forces::Incoming::Ready`).
+    inc_pos: Vec<u32>,
+    src_start: Vec<u32>,
+    src: Vec<u32>,
 }
 
 /// One block's incoming cross pairs (j, slot), reverse rows, and the
@@ -80,7 +88,7 @@ const BLOCK_ROWS_PER_SQRT_N: f64 = 4.0;
 /// depend on the thread count. 4·√N rows, a multiple of 64 (at least 64).
 /// In spatial order a block is then about 4·√N / (N/L) ≈ 4.7 d_s high at
 /// φ ≈ 0.84 whatever N, so the share of list pairs that cross a block
-/// boundary (computed by both blocks, `forces::block_lanes`) is about the
+/// boundary (computed by both blocks, `forces::block_forces`) is about the
 /// same at every N: ≈ 17 % measured by [`VerletList::cross_fraction`]
 /// (printed by `jamming bench`). The number of blocks grows as √N/4: 16 at
 /// N = 4096, 64 at 65536, 128 at 262144: enough for 64+ threads at the
@@ -178,6 +186,21 @@ impl VerletList {
     pub fn incoming_pairs(&self, c: usize) -> (&[u32], &[u32]) {
         let r = self.inc_start[c] as usize..self.inc_start[c + 1] as usize;
         (&self.inc_i[r.clone()], &self.inc_j[r])
+    }
+
+    /// The list positions of block `c`'s incoming pairs, in
+    /// [`Self::inc_of`] order.
+    #[inline(always)]
+    #[must_use]
+    pub fn incoming_positions(&self, c: usize) -> &[u32] {
+        &self.inc_pos[self.inc_range(c)]
+    }
+
+    /// The blocks (ascending) whose rows hold block `c`'s incoming pairs.
+    #[inline(always)]
+    #[must_use]
+    pub fn sources_of(&self, c: usize) -> &[u32] {
+        &self.src[self.src_start[c] as usize..self.src_start[c + 1] as usize]
     }
 
     /// Share of the list's pairs that cross a block boundary (0 for an
@@ -301,6 +324,17 @@ impl VerletList {
             &mut self.out,
             &mut self.out_start,
         );
+        let mut out_pos = Vec::new();
+        concat(outs.iter().map(|o| &o.1[..]), &mut out_pos, &mut Vec::new());
+        let sources: Vec<Vec<u32>> = sources
+            .into_iter()
+            .map(|v| v.into_iter().map(|a| a as u32).collect())
+            .collect();
+        concat(
+            sources.iter().map(|v| &v[..]),
+            &mut self.src,
+            &mut self.src_start,
+        );
         concat(
             parts.iter().map(|p| &p.0[..]),
             &mut self.inc,
@@ -326,6 +360,9 @@ impl VerletList {
         self.inc_i
             .par_extend(inc.par_iter().map(|&[_, slot]| out[slot as usize][0]));
         self.inc_j.par_extend(inc.par_iter().map(|&[j, _]| j));
+        self.inc_pos.clear();
+        self.inc_pos
+            .par_extend(inc.par_iter().map(|&[_, slot]| out_pos[slot as usize]));
         self.row.clear();
         self.row.resize(self.j.len(), 0);
         let start = &self.start;

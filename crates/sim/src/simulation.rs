@@ -15,6 +15,7 @@ use crate::observables::{Sample, TimeSeries};
 use crate::potential::{Harmonic, PairForce, PowerLaw};
 use crate::team;
 use crate::units;
+use std::sync::atomic::{AtomicU32, Ordering};
 
 /// Verlet skin (in d_s). Larger means fewer rebuilds but more pairs checked
 /// per step. At N = 4096, φ = 0.8434, γ̇ = 1e-4 (CPU-time rates): 0.15 and 0.2
@@ -845,7 +846,7 @@ impl Simulation {
     /// the current pool (see `crate::team`), one phase per step over the
     /// blocks of `neighbours::block_len`. Phase 0 drifts the first step;
     /// phase p ≥ 1 completes step `first + p − 1` (each block its forces
-    /// and kick, [`forces::block_lanes`], reading every block's positions)
+    /// and kick, [`forces::block_forces`], reading every block's positions)
     /// and drifts the next step of its own particles into the other of two
     /// position buffers, so no block writes what another may still read.
     /// The member that closes a phase decides from the blocks' max |Δu|²
@@ -893,6 +894,8 @@ impl Simulation {
         let xin = team::Shared::new(&mut self.fscratch.xf);
         let mut slots = vec![0.0f64; nb];
         let slot = team::Shared::new(&mut slots);
+        // The phase in which each block last completed its entries' forces.
+        let done_in: Vec<AtomicU32> = (0..nb).map(|_| AtomicU32::new(u32::MAX)).collect();
         // (steps completed, max |Δu|² of a drifted step left to finish,
         // whether the newest positions are in `xv_next`).
         let result = std::sync::Mutex::new((steps, None, false));
@@ -904,8 +907,11 @@ impl Simulation {
         // team (it ends inside this function). In phase p the buffer
         // bufs[p % 2] is only read, by every block; block c writes only its
         // own rows of bufs[(p + 1) % 2], vel, acc, u, local, its own
-        // entries of pf, its incoming pairs' part of xin and slot c. The
-        // phases order everything else (`team::Phases::run`).
+        // entries of pf, its incoming pairs' part of xin and slot c, and
+        // reads another block's entries of pf only after that block has
+        // published them (`done_in`, Release/Acquire) in this phase, which
+        // no one writes again before the next. The phases order everything
+        // else (`team::Phases::run`).
         let work = |p: u32, c: usize| {
             let r = rows(c);
             let (read, write) = (bufs[p as usize % 2], bufs[(p as usize + 1) % 2]);
@@ -920,14 +926,22 @@ impl Simulation {
                 };
                 let finish = forces::finisher::<I, true>(integ, &this.inv_m, this.model.dt);
                 let e = list.start[r.start] as usize..list.start[r.end] as usize;
-                let (pfc, xc, loc) = unsafe {
-                    (
-                        pf.part(e),
-                        xin.part(list.inc_range(c)),
-                        local.part(r.clone()),
-                    )
+                let (pfc, loc) = unsafe { (pf.part(e), local.part(r.clone())) };
+                let ready = list
+                    .sources_of(c)
+                    .iter()
+                    .all(|&a| done_in[a as usize].load(Ordering::Acquire) == p);
+                let incoming = if ready {
+                    forces::Incoming::Ready(pf)
+                } else {
+                    forces::Incoming::Compute(unsafe { xin.part(list.inc_range(c)) })
                 };
-                forces::block_lanes(pot, &inp, list, r.start, c, pfc, xc, loc, vc, ac, &finish);
+                forces::block_forces(
+                    pot, &inp, list, r.start, c, pfc, incoming, loc, vc, ac, &finish,
+                );
+                // Block c's entries are complete for this phase: a later
+                // block may read its cross pairs' forces from them.
+                done_in[c].store(p, Ordering::Release);
             }
             if u64::from(p) < steps {
                 let ds = this.drift_step(first + u64::from(p));

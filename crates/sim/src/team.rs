@@ -322,6 +322,21 @@ impl<T> Shared<T> {
         unsafe { std::slice::from_raw_parts_mut(self.ptr.add(range.start), range.len()) }
     }
 
+    /// Element `k`, read.
+    ///
+    /// # Safety
+    /// The slice this was made from outlives the use, and no thread writes
+    /// element `k` until the next barrier.
+    pub(crate) unsafe fn get(&self, k: usize) -> T
+    where
+        T: Copy,
+    {
+        assert!(k < self.len);
+        // SAFETY: in bounds (checked above); no writer is the caller's
+        // guarantee.
+        unsafe { self.ptr.add(k).read() }
+    }
+
     /// The whole slice for reading.
     ///
     /// # Safety
