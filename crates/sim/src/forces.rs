@@ -443,12 +443,15 @@ fn pair_forces<P: PairForce, const STRESS: bool>(
 pub(crate) struct Scratch {
     /// Per-particle sums (one thread, and the blocks of several).
     pub(crate) local: Vec<[f64; 2]>,
-    /// Per-pair forces (several threads, sampled steps; the thread team's
-    /// blocks, each its own entries; one chunk's on one thread).
+    /// Per-pair forces (several threads, sampled steps; one chunk's on one
+    /// thread).
     pub(crate) pf: Vec<[f64; 2]>,
-    /// Forces of the blocks' incoming cross pairs (several threads), in
-    /// `VerletList::inc_range` order: each block's part is its own.
+    /// Forces of the cross pairs (several threads), one slot per
+    /// `VerletList::out_of` entry, each written by its row's block.
     pub(crate) xf: Vec<[f64; 2]>,
+    /// Forces of the blocks' incoming cross pairs where a block computes
+    /// them itself, in `VerletList::inc_range` order.
+    pub(crate) xin: Vec<[f64; 2]>,
 }
 
 /// Several threads, no pair sums: each block of rows computes its own
@@ -466,11 +469,11 @@ fn blocked<P: PairForce>(
     let n = inp.xv.len();
     let b = block_len(n);
     scratch.local.resize(n, [0.0; 2]);
-    scratch.pf.resize(list.j.len(), [0.0; 2]);
     scratch.xf.resize(list.cross_len(), [0.0; 2]);
-    let (pf, xin) = (
-        crate::team::Shared::new(&mut scratch.pf),
+    scratch.xin.resize(list.cross_len(), [0.0; 2]);
+    let (xf, xin) = (
         crate::team::Shared::new(&mut scratch.xf),
+        crate::team::Shared::new(&mut scratch.xin),
     );
     scratch
         .local
@@ -478,45 +481,62 @@ fn blocked<P: PairForce>(
         .zip(vel.par_chunks_mut(b).zip(acc.par_chunks_mut(b)))
         .enumerate()
         .for_each(|(c, (loc, (vc, ac)))| {
-            let lo = c * b;
-            let e = list.start[lo] as usize..list.start[lo + loc.len()] as usize;
-            // SAFETY: block c's entries and incoming pairs are its own
+            // SAFETY: block c's cross slots and incoming pairs are its own
             // (disjoint ranges); the buffers outlive the loop.
-            let (pfc, xc) = unsafe { (pf.part(e), xin.part(list.inc_range(c))) };
+            let (out, xc) = unsafe { (xf.part(list.out_range(c)), xin.part(list.inc_range(c))) };
             let incoming = Incoming::Compute(xc);
-            block_forces(pot, inp, list, lo, c, pfc, incoming, loc, vc, ac, &finish);
+            block_forces(
+                pot,
+                inp,
+                list,
+                c * b,
+                c,
+                out,
+                incoming,
+                loc,
+                vc,
+                ac,
+                &finish,
+            );
         });
 }
 
 /// Where a block of [`block_forces`] gets the forces of its incoming cross
 /// pairs (rows in earlier blocks, partners in this one).
 pub(crate) enum Incoming<'a> {
-    /// Computes them into this buffer (the block's part of the cross
-    /// buffer): ≈ [`VerletList::cross_fraction`] of the pairs computed a
-    /// second time, with the same bits.
+    /// Computes them into this buffer (the block's part of the incoming
+    /// buffer, `VerletList::inc_range`): ≈ [`VerletList::cross_fraction`]
+    /// of the pairs computed a second time, with the same bits.
     Compute(&'a mut [[f64; 2]]),
-    /// Reads them from the per-entry forces of the blocks they come from
-    /// (`VerletList::sources_of`), which have all been computed: the
-    /// thread team's case when the block before was done first, usually by
-    /// the same member (its home segment is contiguous).
+    /// Reads them from the cross buffer (one slot per cross pair), where
+    /// the blocks they come from (`VerletList::sources_of`) have all left
+    /// them: the thread team's case when the block before was done first,
+    /// usually by the same member (its home segment is contiguous).
     ///
-    /// The buffer holds every list entry's force; the caller guarantees
-    /// that the source blocks' entries are complete and that nothing writes
-    /// them while this block reads.
+    /// The caller guarantees that the source blocks' slots are complete
+    /// and that nothing writes them while this block reads.
     Ready(crate::team::Shared<[f64; 2]>),
 }
 
-/// Block `c`'s forces and kick, particles `lo..lo + loc.len()`, its
-/// entries' forces into `pf` (the entries `start[lo]..start[hi]`). A block
-/// needs nothing from the others but their positions (and, with
+thread_local! {
+    /// One chunk of rows' entry forces in [`block_forces`], per thread: a
+    /// block reuses the same ~20 kB, which stay in the first-level cache,
+    /// instead of writing a list-sized buffer (42 bytes a particle a step
+    /// more memory traffic, which at N = 262144 two threads share).
+    static CHUNK_PF: std::cell::RefCell<Vec<[f64; 2]>> = const { std::cell::RefCell::new(Vec::new()) };
+}
+
+/// Block `c`'s forces and kick, particles `lo..lo + loc.len()`; the forces
+/// of its outgoing cross pairs (partners in later blocks) into `out`, its
+/// slots of the cross buffer (`VerletList::out_range`). A block needs
+/// nothing from the others but their positions (and, with
 /// [`Incoming::Ready`], forces already computed), so a thread team's step
 /// is one phase. The sums are in the one-thread order, for each particle
 /// 0 − (incoming pairs, list order) − (its own block's, list order) + (its
 /// row), so the bits are the one-thread walk's whatever the team. The
 /// entries' forces are computed ([`pair_forces_of`]) and summed [`CHUNK`]
-/// rows at a time, so that they are summed while still in the core's
-/// first-level cache (a block's ~2.6 entries a row × 16 bytes exceed it at
-/// the larger N). Writes only its own rows and buffers.
+/// rows at a time, while they are in the first-level cache. Writes only
+/// its own rows and buffers.
 #[allow(clippy::too_many_arguments)]
 #[inline(always)]
 pub(crate) fn block_forces<P: PairForce>(
@@ -525,7 +545,7 @@ pub(crate) fn block_forces<P: PairForce>(
     list: &VerletList,
     lo: usize,
     c: usize,
-    pf: &mut [[f64; 2]],
+    out: &mut [[f64; 2]],
     incoming: Incoming<'_>,
     loc: &mut [[f64; 2]],
     vc: &mut [[f64; 2]],
@@ -533,7 +553,6 @@ pub(crate) fn block_forces<P: PairForce>(
     finish: &impl Fn(usize, [f64; 2], &mut [f64; 2], &mut [f64; 2]),
 ) {
     let hi = lo + loc.len();
-    let e0 = list.start[lo] as usize;
     let (ii, ij) = list.incoming_pairs(c);
     loc.fill([0.0; 2]);
     let mut sub = |f: [f64; 2], j: u32| {
@@ -548,49 +567,47 @@ pub(crate) fn block_forces<P: PairForce>(
                 sub(f, j);
             }
         }
-        Incoming::Ready(all) => {
-            for (&p, &j) in list.incoming_positions(c).iter().zip(ij) {
-                // SAFETY: p is the list position of a pair whose row lies
-                // in a source block, complete and not written meanwhile
-                // (the caller's promise for `Ready`); p < list.j.len().
-                sub(unsafe { all.get(p as usize) }, j);
+        Incoming::Ready(xf) => {
+            for &[j, slot] in list.inc_of(c) {
+                // SAFETY: `slot` belongs to a source block, complete and not
+                // written meanwhile (the caller's promise for `Ready`).
+                sub(unsafe { xf.get(slot as usize) }, j);
             }
         }
     }
-    // A partner in a later block gets −f in its own block (as an incoming
-    // pair); here it goes to `sink`, chosen by a select rather than a
-    // branch (≈ 1 entry in 6, in no pattern a predictor could learn).
-    let mut sink = [0.0; 2];
-    for sub in (lo..hi).step_by(CHUNK) {
-        let sub = sub..(sub + CHUNK).min(hi);
-        let e = list.start[sub.start] as usize..list.start[sub.end] as usize;
-        pair_forces_of(
-            pot,
-            inp,
-            list.rows_of(e.clone()),
-            &list.j[e.clone()],
-            &mut pf[e.start - e0..e.end - e0],
-        );
-        for i in sub {
-            let mut a = loc[i - lo];
-            let s = list.start[i] as usize - e0;
-            for (f, &j) in pf[s..].iter().zip(list.of(i)) {
-                a[0] += f[0];
-                a[1] += f[1];
-                let j = j as usize;
-                debug_assert!(j > i && i >= lo);
-                let fj = if j < hi {
-                    // SAFETY: lo <= i < j < hi = lo + loc.len().
-                    unsafe { loc.get_unchecked_mut(j - lo) }
-                } else {
-                    &mut sink
-                };
-                fj[0] -= f[0];
-                fj[1] -= f[1];
+    let mut next = 0;
+    CHUNK_PF.with_borrow_mut(|pf| {
+        for rows in (lo..hi).step_by(CHUNK) {
+            let rows = rows..(rows + CHUNK).min(hi);
+            let e = list.start[rows.start] as usize..list.start[rows.end] as usize;
+            pf.resize(e.len(), [0.0; 2]);
+            pair_forces_of(pot, inp, list.rows_of(e.clone()), &list.j[e.clone()], pf);
+            for i in rows {
+                let mut a = loc[i - lo];
+                let s = list.start[i] as usize - e.start;
+                for (&f, &j) in pf[s..].iter().zip(list.of(i)) {
+                    a[0] += f[0];
+                    a[1] += f[1];
+                    let j = j as usize;
+                    debug_assert!(j > i && i >= lo);
+                    if j < hi {
+                        // SAFETY: lo <= i < j < hi = lo + loc.len().
+                        let fj = unsafe { loc.get_unchecked_mut(j - lo) };
+                        fj[0] -= f[0];
+                        fj[1] -= f[1];
+                    } else {
+                        // A partner in a later block: that block subtracts
+                        // it (as an incoming pair), from this slot or by
+                        // computing it again.
+                        out[next] = f;
+                        next += 1;
+                    }
+                }
+                finish(i, a, &mut vc[i - lo], &mut ac[i - lo]);
             }
-            finish(i, a, &mut vc[i - lo], &mut ac[i - lo]);
         }
-    }
+    });
+    debug_assert_eq!(next, out.len());
 }
 
 /// a = F/m for particle i and, with `KICK`, the step's velocity update.

@@ -66,12 +66,10 @@ pub struct VerletList {
     /// what the team's blocks compute for themselves (`forces::block_forces`).
     inc_i: Vec<u32>,
     inc_j: Vec<u32>,
-    /// The list position of each incoming pair (in `inc` order), where its
-    /// row's block leaves its force, and the blocks whose rows each block's
-    /// incoming pairs come from (`src[src_start[c]..src_start[c + 1]]`,
-    /// ascending): a block may read the forces there instead of computing
-    /// them, once those blocks are done (`forces::Incoming::Ready`).
-    inc_pos: Vec<u32>,
+    /// The blocks whose rows each block's incoming pairs come from
+    /// (`src[src_start[c]..src_start[c + 1]]`, ascending): a block may read
+    /// those pairs' forces from the cross buffer instead of computing them
+    /// once these blocks are done (`forces::Incoming::Ready`).
     src_start: Vec<u32>,
     src: Vec<u32>,
 }
@@ -158,7 +156,7 @@ impl VerletList {
         self.out_start[a] as usize..self.out_start[a + 1] as usize
     }
 
-    /// Cross pairs in all (the size of the cross buffer).
+    /// Cross pairs in all (the size of the incoming-pair buffer).
     #[must_use]
     pub fn cross_len(&self) -> usize {
         self.out.len()
@@ -186,14 +184,6 @@ impl VerletList {
     pub fn incoming_pairs(&self, c: usize) -> (&[u32], &[u32]) {
         let r = self.inc_start[c] as usize..self.inc_start[c + 1] as usize;
         (&self.inc_i[r.clone()], &self.inc_j[r])
-    }
-
-    /// The list positions of block `c`'s incoming pairs, in
-    /// [`Self::inc_of`] order.
-    #[inline(always)]
-    #[must_use]
-    pub fn incoming_positions(&self, c: usize) -> &[u32] {
-        &self.inc_pos[self.inc_range(c)]
     }
 
     /// The blocks (ascending) whose rows hold block `c`'s incoming pairs.
@@ -324,8 +314,6 @@ impl VerletList {
             &mut self.out,
             &mut self.out_start,
         );
-        let mut out_pos = Vec::new();
-        concat(outs.iter().map(|o| &o.1[..]), &mut out_pos, &mut Vec::new());
         let sources: Vec<Vec<u32>> = sources
             .into_iter()
             .map(|v| v.into_iter().map(|a| a as u32).collect())
@@ -360,9 +348,6 @@ impl VerletList {
         self.inc_i
             .par_extend(inc.par_iter().map(|&[_, slot]| out[slot as usize][0]));
         self.inc_j.par_extend(inc.par_iter().map(|&[j, _]| j));
-        self.inc_pos.clear();
-        self.inc_pos
-            .par_extend(inc.par_iter().map(|&[_, slot]| out_pos[slot as usize]));
         self.row.clear();
         self.row.resize(self.j.len(), 0);
         let start = &self.start;

@@ -877,8 +877,8 @@ impl Simulation {
             return (0, None);
         }
         self.fscratch.local.resize(n, [0.0; 2]);
-        self.fscratch.pf.resize(self.list.j.len(), [0.0; 2]);
         self.fscratch.xf.resize(self.list.cross_len(), [0.0; 2]);
+        self.fscratch.xin.resize(self.list.cross_len(), [0.0; 2]);
         self.xv_next.resize(n, [0.0; 4]);
         // Positions of even phases' reads (and odd phases' writes), and the
         // other buffer.
@@ -890,8 +890,8 @@ impl Simulation {
         let acc = team::Shared::new(&mut self.acc);
         let u = team::Shared::new(&mut self.u);
         let local = team::Shared::new(&mut self.fscratch.local);
-        let pf = team::Shared::new(&mut self.fscratch.pf);
-        let xin = team::Shared::new(&mut self.fscratch.xf);
+        let xf = team::Shared::new(&mut self.fscratch.xf);
+        let xin = team::Shared::new(&mut self.fscratch.xin);
         let mut slots = vec![0.0f64; nb];
         let slot = team::Shared::new(&mut slots);
         // The phase in which each block last completed its entries' forces.
@@ -907,8 +907,8 @@ impl Simulation {
         // team (it ends inside this function). In phase p the buffer
         // bufs[p % 2] is only read, by every block; block c writes only its
         // own rows of bufs[(p + 1) % 2], vel, acc, u, local, its own
-        // entries of pf, its incoming pairs' part of xin and slot c, and
-        // reads another block's entries of pf only after that block has
+        // slots of xf, its incoming pairs' part of xin and slot c, and
+        // reads another block's slots of xf only after that block has
         // published them (`done_in`, Release/Acquire) in this phase, which
         // no one writes again before the next. The phases order everything
         // else (`team::Phases::run`).
@@ -925,22 +925,21 @@ impl Simulation {
                     kd: this.kd,
                 };
                 let finish = forces::finisher::<I, true>(integ, &this.inv_m, this.model.dt);
-                let e = list.start[r.start] as usize..list.start[r.end] as usize;
-                let (pfc, loc) = unsafe { (pf.part(e), local.part(r.clone())) };
+                let (out, loc) = unsafe { (xf.part(list.out_range(c)), local.part(r.clone())) };
                 let ready = list
                     .sources_of(c)
                     .iter()
                     .all(|&a| done_in[a as usize].load(Ordering::Acquire) == p);
                 let incoming = if ready {
-                    forces::Incoming::Ready(pf)
+                    forces::Incoming::Ready(xf)
                 } else {
                     forces::Incoming::Compute(unsafe { xin.part(list.inc_range(c)) })
                 };
                 forces::block_forces(
-                    pot, &inp, list, r.start, c, pfc, incoming, loc, vc, ac, &finish,
+                    pot, &inp, list, r.start, c, out, incoming, loc, vc, ac, &finish,
                 );
-                // Block c's entries are complete for this phase: a later
-                // block may read its cross pairs' forces from them.
+                // Block c's cross slots are complete for this phase: a later
+                // block may read them.
                 done_in[c].store(p, Ordering::Release);
             }
             if u64::from(p) < steps {
