@@ -8,7 +8,7 @@
 //! Several threads split the rows into blocks (`neighbours::block_len`):
 //! each block computes the forces of its rows' pairs and of its *incoming*
 //! pairs (rows in an earlier block, partner in this one) and sums them in
-//! that same order for its own particles ([`block_forces`]), so a block needs
+//! that same order for its own particles (`block_forces`), so a block needs
 //! nothing from the others but their positions, and a pair across blocks is
 //! computed by both (the share `VerletList::cross_fraction`, printed by
 //! `jamming bench`). Sampled steps, which also need the pair sums, compute
@@ -139,7 +139,7 @@ fn pair<P: PairForce, const STRESS: bool>(
 /// Pairs per step of the vectorised pair pass: four f64, one AVX register.
 pub(crate) const LANES: usize = 4;
 
-/// The forces of the pairs (is[k], js[k]) into `out[k]`, each with the bits
+/// The forces of the pairs (`is[k]`, `js[k]`) into `out[k]`, each with the bits
 /// of `pair::<P, false>`: vectorised where the CPU has AVX (the
 /// `x86_64::avx` kernel, four pairs at a time), else pair by pair. For
 /// any potential (an expensive one is evaluated off contact too, and
@@ -184,8 +184,8 @@ fn pair_forces_scalar<P: PairForce>(
 /// blends (the boundary tests as ordered comparisons, false for NaN as in
 /// the scalar code), so every lane has `pair`'s bits: IEEE operations are
 /// correctly rounded at any width, and Rust never fuses a multiply and an
-/// add. sqrt and the division dominated the scalar loop (perf: ~20 % of a
-/// step each on their lines); four lanes share them. The x fold of
+/// add. The sqrt and division lines took ~17 % of a 1-thread step in the
+/// scalar loop (perf); four lanes share them. The x fold of
 /// `image` is two nested conditional shifts; here the same shift applied
 /// twice, which agrees because after one shift by L a value cannot pass
 /// the opposite bound (rounding is monotone and ±L/2 is exact).
@@ -319,9 +319,11 @@ mod avx {
 }
 
 /// [`serial`] without pair sums, for a cheap potential: per chunk of rows,
-/// the pair forces first (vectorised, [`entry_forces`]) into `pf`, then the
-/// rows in order summing them and scattering −f, exactly as `serial` adds
-/// them: the same bits.
+/// the pair forces first (vectorised, [`pair_forces_of`]) into `pf`, then
+/// the rows in order summing them and scattering −f, exactly as `serial`
+/// adds them: the same bits. (`block_forces` over all rows as block 0
+/// gives the same bits too, but executed 7 % more instructions in a
+/// 1-thread run, callgrind at N = 1024.)
 fn serial_lanes<P: PairForce>(
     pot: P,
     inp: &Inputs<'_>,
@@ -443,8 +445,8 @@ fn pair_forces<P: PairForce, const STRESS: bool>(
 pub(crate) struct Scratch {
     /// Per-particle sums (one thread, and the blocks of several).
     pub(crate) local: Vec<[f64; 2]>,
-    /// Per-pair forces (several threads, sampled steps; one chunk's on one
-    /// thread).
+    /// Per-pair forces (several threads, sampled steps; one chunk's in the
+    /// vectorised one-thread walk).
     pub(crate) pf: Vec<[f64; 2]>,
     /// Forces of the cross pairs (several threads), one slot per
     /// `VerletList::out_of` entry, each written by its row's block.
