@@ -156,7 +156,7 @@ impl VerletList {
         self.out_start[a] as usize..self.out_start[a + 1] as usize
     }
 
-    /// Cross pairs in all (the size of the incoming-pair buffer).
+    /// Cross pairs in all (the size of the cross and incoming buffers).
     #[must_use]
     pub fn cross_len(&self) -> usize {
         self.out.len()
@@ -182,7 +182,7 @@ impl VerletList {
     #[inline(always)]
     #[must_use]
     pub fn incoming_pairs(&self, c: usize) -> (&[u32], &[u32]) {
-        let r = self.inc_start[c] as usize..self.inc_start[c + 1] as usize;
+        let r = self.inc_range(c);
         (&self.inc_i[r.clone()], &self.inc_j[r])
     }
 
@@ -243,10 +243,10 @@ impl VerletList {
             })
             .collect();
         let (sources, slot0) = crate::profile::serial(|| {
-            let mut sources = vec![Vec::new(); nb];
+            let mut sources: Vec<Vec<u32>> = vec![Vec::new(); nb];
             for (a, t) in reach.iter().enumerate() {
                 for &c in t {
-                    sources[c].push(a);
+                    sources[c].push(a as u32);
                 }
             }
             let mut slot0 = Vec::with_capacity(nb + 1);
@@ -269,6 +269,7 @@ impl VerletList {
                 // ascending within each j.
                 let mut inc: Vec<(u32, u32, u32)> = Vec::new();
                 for &a in &sources[c] {
+                    let a = a as usize;
                     let (o, pos) = &outs[a];
                     for (k, e) in o.iter().enumerate() {
                         if e[1] as usize / b == c {
@@ -314,10 +315,6 @@ impl VerletList {
             &mut self.out,
             &mut self.out_start,
         );
-        let sources: Vec<Vec<u32>> = sources
-            .into_iter()
-            .map(|v| v.into_iter().map(|a| a as u32).collect())
-            .collect();
         concat(
             sources.iter().map(|v| &v[..]),
             &mut self.src,
