@@ -1,18 +1,34 @@
-//! Engine throughput without the CLI: `cargo bench -p jamming-sim -- N STEPS`
-//! (defaults 4096, 2000) at φ = 0.8434, γ̇ = 1e-4, after a warm-up of the
-//! same length, on the current rayon pool (`RAYON_NUM_THREADS`).
+//! Engine throughput without the CLI: `cargo bench -p jamming-sim -- N STEPS
+//! [WARMUP]` (defaults 4096, 2000, WARMUP = STEPS) at φ = 0.8434, γ̇ = 1e-4,
+//! on the current rayon pool (`RAYON_NUM_THREADS`).
+//!
+//! `-- N STEPS WARMUP ab=1,1t,2 [rounds=9]` instead compares set-ups in one
+//! process, each its own run of the same start, timed in interleaved rounds
+//! of STEPS (the order rotating), and prints each one's median rate and its
+//! median per-round ratio to the first: on a shared machine, neighbouring
+//! rounds see the same load, so the ratio is steadier than rates taken
+//! minutes apart. A set-up is a thread count, with `t` on the team's path
+//! even on one thread (`1t`: what the team's path costs a thread against
+//! the one-thread walk `1`).
 
 use std::time::Instant;
 
 use jamming_sim::{Init, Length, Model, RunSpec, Simulation, StatePoint};
 
 fn main() {
-    let args: Vec<u64> = std::env::args()
-        .skip(1)
-        .filter_map(|a| a.parse().ok())
-        .collect();
+    let raw: Vec<String> = std::env::args().skip(1).collect();
+    let args: Vec<u64> = raw.iter().filter_map(|a| a.parse().ok()).collect();
+    let opt = |key: &str| {
+        raw.iter()
+            .find_map(|a| a.strip_prefix(key).map(str::to_owned))
+    };
     let n = args.first().copied().unwrap_or(4096) as usize;
     let steps = args.get(1).copied().unwrap_or(2000);
+    let warmup = args.get(2).copied().unwrap_or(steps);
+    if let Some(setups) = opt("ab=") {
+        let rounds = opt("rounds=").and_then(|r| r.parse().ok()).unwrap_or(9);
+        return interleaved(n, steps, warmup, &setups, rounds);
+    }
     let spec = RunSpec::new(
         Model::default(),
         StatePoint {
@@ -21,7 +37,7 @@ fn main() {
             gdot: 1e-4,
         },
         Init::Random { seed: 1 },
-        Length::Steps(6 * steps),
+        Length::Steps(warmup + 5 * steps),
     );
     let mut sim = match Simulation::new(spec) {
         Ok(s) => s,
@@ -31,7 +47,7 @@ fn main() {
         }
     };
     eprintln!("after new: {}", rss());
-    sim.advance(steps);
+    sim.advance(warmup);
     eprintln!("after warm-up: {}", rss());
     let b0 = sim.list_builds();
     let ck = sim.checkpoint();
@@ -62,14 +78,7 @@ fn main() {
         ps / cpu / 1e6,
         sim.list_builds() - b0
     );
-    // The state's bits, so that two builds of the engine can be checked
-    // to compute the same run (FNV-1a over every coordinate's bits).
-    let c = sim.configuration();
-    let mut h = 0xcbf2_9ce4_8422_2325u64;
-    for v in c.x.iter().chain(&c.y).chain(&c.vx).chain(&c.vy) {
-        h = (h ^ v.to_bits()).wrapping_mul(0x100_0000_01b3);
-    }
-    println!("state {h:016x}");
+    println!("state {:016x}", state_hash(&sim));
 }
 
 /// CPU seconds used so far by all threads of this process, exited ones
@@ -91,4 +100,81 @@ fn rss() -> String {
         .filter(|l| l.starts_with("VmRSS") || l.starts_with("VmHWM"))
         .collect::<Vec<_>>()
         .join(" ")
+}
+
+/// The `ab=` mode (see the crate doc): set-ups like `1`, `1t`, `2`.
+fn interleaved(n: usize, steps: u64, warmup: u64, setups: &str, rounds: usize) {
+    let mut runs = Vec::new();
+    for name in setups.split(',') {
+        let Ok(threads) = name.trim_end_matches('t').parse::<usize>() else {
+            eprintln!("ab=: {name:?} is not a thread count with an optional t");
+            return;
+        };
+        let pool = match rayon::ThreadPoolBuilder::new().num_threads(threads).build() {
+            Ok(p) => p,
+            Err(e) => {
+                eprintln!("ab=: no pool of {threads}: {e}");
+                return;
+            }
+        };
+        let spec = RunSpec::new(
+            Model::default(),
+            StatePoint {
+                n,
+                phi: 0.8434,
+                gdot: 1e-4,
+            },
+            Init::Random { seed: 1 },
+            Length::Steps(warmup + rounds as u64 * steps),
+        );
+        let mut sim = match Simulation::new(spec) {
+            Ok(s) => s,
+            Err(e) => {
+                eprintln!("{e}");
+                return;
+            }
+        };
+        sim.team_path_always(name.ends_with('t'));
+        pool.install(|| sim.advance(warmup));
+        runs.push((name, pool, sim, Vec::new()));
+    }
+    let ps = n as f64 * steps as f64;
+    let k = runs.len();
+    for r in 0..rounds {
+        for q in 0..k {
+            let (_, pool, sim, rates) = &mut runs[(q + r) % k];
+            let t = Instant::now();
+            pool.install(|| sim.advance(steps));
+            rates.push(ps / t.elapsed().as_secs_f64() / 1e6);
+        }
+    }
+    let median = |mut v: Vec<f64>| {
+        v.sort_by(f64::total_cmp);
+        v[v.len() / 2]
+    };
+    println!("N={n}, {rounds} interleaved rounds of {steps} steps after {warmup}:");
+    for (name, _, sim, rates) in &runs {
+        let ratios = rates.iter().zip(&runs[0].3).map(|(a, b)| a / b).collect();
+        let (lo, hi) = rates
+            .iter()
+            .fold((f64::INFINITY, 0.0f64), |(l, h), &r| (l.min(r), h.max(r)));
+        println!(
+            "{name:>5}: median {:.2} M particle-steps/s ({lo:.2}-{hi:.2}), median ratio to {} {:.3}, state {:016x}",
+            median(rates.clone()),
+            runs[0].0,
+            median(ratios),
+            state_hash(sim)
+        );
+    }
+}
+
+/// FNV-1a over every coordinate's bits, so that set-ups and builds of the
+/// engine can be checked to compute the same run.
+fn state_hash(sim: &Simulation) -> u64 {
+    let c = sim.configuration();
+    let mut h = 0xcbf2_9ce4_8422_2325u64;
+    for v in c.x.iter().chain(&c.y).chain(&c.vx).chain(&c.vy) {
+        h = (h ^ v.to_bits()).wrapping_mul(0x100_0000_01b3);
+    }
+    h
 }

@@ -262,6 +262,9 @@ pub struct Simulation {
     tuner: team::Tuner,
     /// The 1-thread pool of the chunks the tuner runs alone.
     solo: Option<std::sync::Arc<rayon::ThreadPool>>,
+    /// Runs one-thread stretches on the team path too (a team of one);
+    /// see [`Simulation::team_path_always`].
+    team_always: bool,
     samples: TimeSeries,
 }
 
@@ -443,6 +446,7 @@ impl Simulation {
             fscratch: forces::Scratch::default(),
             tuner: team::Tuner::default(),
             solo: None,
+            team_always: false,
             samples: TimeSeries::default(),
         })
     }
@@ -676,6 +680,16 @@ impl Simulation {
         )
     }
 
+    /// With `on`, a stretch the engine would run on one thread runs on
+    /// the thread team's path with a team of one (blocks, cross buffer,
+    /// second position buffer) instead of the one-thread walk: the same
+    /// bits, a different cost. For measuring what the team's path costs a
+    /// thread (the throughput bench's `1t`), not for production.
+    #[doc(hidden)]
+    pub fn team_path_always(&mut self, on: bool) {
+        self.team_always = on;
+    }
+
     /// [`Simulation::advance`] with at most `team` threads in the step team
     /// (1: none); the results do not depend on it.
     fn advance_with_team(&mut self, max_steps: u64, team: usize) -> bool {
@@ -742,8 +756,8 @@ impl Simulation {
     fn plain_steps<P: PairForce, I: Integrator>(&mut self, pot: P, integ: I, k: u64, team: usize) {
         let mut left = k;
         while left > 0 {
-            if team > 1 {
-                let (done, drifted) = self.team_steps(pot, integ, left, team);
+            if team > 1 || self.team_always {
+                let (done, drifted) = self.team_steps(pot, integ, left, team.max(1));
                 left -= done;
                 if let Some(max_u2) = drifted {
                     // The team stopped after drifting a step that needs a
@@ -1170,12 +1184,13 @@ mod tests {
 
     /// Pools and teams of 2, 3, 8, 16 and 64 threads (more than this
     /// machine's cores, which `advance` would not form, and more than the
-    /// 11 blocks at N = 2048) give the bits of the 1-thread run. Samples
+    /// 11 blocks at N = 2048) give the bits of the 1-thread run, and so
+    /// does one thread on the team's path (a team of one). Samples
     /// every 10 steps, so the run alternates between the team, sampled
     /// steps (pair-buffer path), list rebuilds and the rayon blocked path.
     #[test]
     fn team_size_does_not_change_the_bits() {
-        let run = |team: usize| {
+        let run = |team: usize, team_path: bool| {
             let mut spec = spec(2048, 1500);
             spec.sample_every = 1e-3;
             let pool = rayon::ThreadPoolBuilder::new()
@@ -1184,6 +1199,7 @@ mod tests {
                 .expect("pool");
             pool.install(|| {
                 let mut sim = Simulation::new(spec).expect("valid");
+                sim.team_path_always(team_path);
                 while !sim.advance_with_team(333, team) {}
                 let c = sim.configuration();
                 let bits: Vec<u64> = [&c.x, &c.y, &c.vx, &c.vy]
@@ -1199,11 +1215,15 @@ mod tests {
                 (bits, sim.list_builds())
             })
         };
-        let alone = run(1);
+        let alone = run(1, false);
         assert!(alone.1 > 3, "the run must rebuild its list: {}", alone.1);
+        assert!(
+            run(1, true) == alone,
+            "the team path with one member differs"
+        );
         assert!(neighbours::blocks(2048) > 3);
         for team in [2, 3, 8, 16, 64] {
-            assert!(run(team) == alone, "team of {team} differs");
+            assert!(run(team, false) == alone, "team of {team} differs");
         }
     }
 
