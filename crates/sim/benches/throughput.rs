@@ -29,17 +29,7 @@ fn main() {
         let rounds = opt("rounds=").and_then(|r| r.parse().ok()).unwrap_or(9);
         return interleaved(n, steps, warmup, &setups, rounds);
     }
-    let spec = RunSpec::new(
-        Model::default(),
-        StatePoint {
-            n,
-            phi: 0.8434,
-            gdot: 1e-4,
-        },
-        Init::Random { seed: 1 },
-        Length::Steps(warmup + 5 * steps),
-    );
-    let mut sim = match Simulation::new(spec) {
+    let mut sim = match Simulation::new(spec(n, warmup + 5 * steps)) {
         Ok(s) => s,
         Err(e) => {
             eprintln!("{e}");
@@ -102,6 +92,21 @@ fn rss() -> String {
         .join(" ")
 }
 
+/// The bench's run: N particles at φ = 0.8434, γ̇ = 1e-4 from a random
+/// start, `steps` long.
+fn spec(n: usize, steps: u64) -> RunSpec {
+    RunSpec::new(
+        Model::default(),
+        StatePoint {
+            n,
+            phi: 0.8434,
+            gdot: 1e-4,
+        },
+        Init::Random { seed: 1 },
+        Length::Steps(steps),
+    )
+}
+
 /// The `ab=` mode (see the crate doc): set-ups like `1`, `1t`, `2`.
 fn interleaved(n: usize, steps: u64, warmup: u64, setups: &str, rounds: usize) {
     let mut runs = Vec::new();
@@ -117,17 +122,7 @@ fn interleaved(n: usize, steps: u64, warmup: u64, setups: &str, rounds: usize) {
                 return;
             }
         };
-        let spec = RunSpec::new(
-            Model::default(),
-            StatePoint {
-                n,
-                phi: 0.8434,
-                gdot: 1e-4,
-            },
-            Init::Random { seed: 1 },
-            Length::Steps(warmup + rounds as u64 * steps),
-        );
-        let mut sim = match Simulation::new(spec) {
+        let mut sim = match Simulation::new(spec(n, warmup + rounds as u64 * steps)) {
             Ok(s) => s,
             Err(e) => {
                 eprintln!("{e}");
