@@ -570,7 +570,7 @@ pub(crate) fn block_forces<P: PairForce>(
             }
         }
         Incoming::Ready(xf) => {
-            for &[j, slot] in list.inc_of(c) {
+            for (&j, &slot) in ij.iter().zip(list.inc_slots(c)) {
                 // SAFETY: `slot` belongs to a source block, complete and not
                 // written meanwhile (the caller's promise for `Ready`).
                 sub(unsafe { xf.get(slot as usize) }, j);

@@ -50,22 +50,21 @@ pub struct VerletList {
     /// so that the vectorised pair pass (`forces`) can walk the entries of
     /// many short rows (≈ 2.6 entries each) as one flat sequence. Derived.
     row: Vec<u32>,
-    /// Pairs across blocks (see [`block_len`]), which both blocks compute.
-    /// Outgoing: for block a,
+    /// Pairs across blocks (see [`block_len`]): the row's block writes
+    /// their forces to the cross buffer, the partner's block reads them
+    /// there or computes them itself. Outgoing: for block a,
     /// `out[out_start[a]..out_start[a + 1]]` are the (i, j) of the rows i in
     /// a whose partner j lies in a later block, in list order; a pair's
-    /// index in `out` is its slot. Incoming: for block c,
-    /// `inc[inc_start[c]..inc_start[c + 1]]` are (j, slot) with j in c, for
-    /// the pairs whose row lies in an earlier block, by j and then by list
-    /// position. Derived from the rows.
+    /// index in `out` is its slot. Incoming: for block c, the positions
+    /// `inc_start[c]..inc_start[c + 1]` of `inc_i`, `inc_j` and `inc_slot`
+    /// are the (i, j, slot) of the pairs with j in c whose row i lies in an
+    /// earlier block, by j and then by list position. Derived from the rows.
     out_start: Vec<u32>,
     out: Vec<[u32; 2]>,
     inc_start: Vec<u32>,
-    inc: Vec<[u32; 2]>,
-    /// The incoming cross pairs as (i, j) in `inc` order, i and j apart:
-    /// what the team's blocks compute for themselves (`forces::block_forces`).
     inc_i: Vec<u32>,
     inc_j: Vec<u32>,
+    inc_slot: Vec<u32>,
     /// The blocks whose rows each block's incoming pairs come from
     /// (`src[src_start[c]..src_start[c + 1]]`, ascending): a block may read
     /// those pairs' forces from the cross buffer instead of computing them
@@ -74,9 +73,9 @@ pub struct VerletList {
     src: Vec<u32>,
 }
 
-/// One block's incoming cross pairs (j, slot), reverse rows, and the
-/// offsets of its particles' reverse rows.
-type BlockIndex = (Vec<[u32; 2]>, Vec<u32>, Vec<u32>);
+/// One block's incoming cross pairs (their j, and their slots), reverse
+/// rows, and the offsets of its particles' reverse rows.
+type BlockIndex = (Vec<u32>, Vec<u32>, Vec<u32>, Vec<u32>);
 
 /// Rows per block, per √N (see [`block_len`]).
 const BLOCK_ROWS_PER_SQRT_N: f64 = 4.0;
@@ -162,23 +161,24 @@ impl VerletList {
         self.out.len()
     }
 
-    /// The incoming cross pairs (j, slot) of block `c`, by j and then list
-    /// position.
+    /// The cross-buffer slots of block `c`'s incoming cross pairs, in
+    /// [`Self::incoming_pairs`] order.
     #[inline(always)]
     #[must_use]
-    pub fn inc_of(&self, c: usize) -> &[[u32; 2]] {
-        &self.inc[self.inc_start[c] as usize..self.inc_start[c + 1] as usize]
+    pub fn inc_slots(&self, c: usize) -> &[u32] {
+        &self.inc_slot[self.inc_range(c)]
     }
 
-    /// Positions in `inc` of block `c`'s incoming cross pairs.
+    /// Positions of block `c`'s incoming cross pairs among all blocks'
+    /// (by block, then j, then list position).
     #[inline(always)]
     #[must_use]
     pub fn inc_range(&self, c: usize) -> std::ops::Range<usize> {
         self.inc_start[c] as usize..self.inc_start[c + 1] as usize
     }
 
-    /// The incoming cross pairs of block `c` as (i, j), in [`Self::inc_of`]
-    /// order: the rows i (in earlier blocks) and the partners j (in c).
+    /// The incoming cross pairs of block `c` as (i, j), by j and then list
+    /// position: the rows i (in earlier blocks) and the partners j (in c).
     #[inline(always)]
     #[must_use]
     pub fn incoming_pairs(&self, c: usize) -> (&[u32], &[u32]) {
@@ -306,8 +306,8 @@ impl VerletList {
                         *f += 1;
                     }
                 }
-                let inc = inc.into_iter().map(|e| [e.0, e.1]).collect();
-                (inc, rev, count)
+                let (js, slots) = inc.into_iter().map(|e| (e.0, e.1)).unzip();
+                (js, slots, rev, count)
             })
             .collect();
         concat(
@@ -322,11 +322,19 @@ impl VerletList {
         );
         concat(
             parts.iter().map(|p| &p.0[..]),
-            &mut self.inc,
+            &mut self.inc_j,
             &mut self.inc_start,
         );
+        // The same offsets again (the slots are one per incoming pair).
+        let mut slot_start = Vec::new();
+        concat(
+            parts.iter().map(|p| &p.1[..]),
+            &mut self.inc_slot,
+            &mut slot_start,
+        );
+        debug_assert_eq!(slot_start, self.inc_start);
         let mut rev_base = Vec::new();
-        concat(parts.iter().map(|p| &p.1[..]), &mut self.rev, &mut rev_base);
+        concat(parts.iter().map(|p| &p.2[..]), &mut self.rev, &mut rev_base);
         self.rev_start.clear();
         self.rev_start.resize(n + 1, 0);
         self.rev_start[..n]
@@ -334,17 +342,15 @@ impl VerletList {
             .zip(&parts)
             .zip(&rev_base)
             .for_each(|((rs, p), &base)| {
-                for (r, &c) in rs.iter_mut().zip(&p.2) {
+                for (r, &c) in rs.iter_mut().zip(&p.3) {
                     *r = base + c;
                 }
             });
         self.rev_start[n] = self.j.len() as u32;
-        let (inc, out) = (&self.inc, &self.out);
+        let (slots, out) = (&self.inc_slot, &self.out);
         self.inc_i.clear();
-        self.inc_j.clear();
         self.inc_i
-            .par_extend(inc.par_iter().map(|&[_, slot]| out[slot as usize][0]));
-        self.inc_j.par_extend(inc.par_iter().map(|&[j, _]| j));
+            .par_extend(slots.par_iter().map(|&slot| out[slot as usize][0]));
         self.row.clear();
         self.row.resize(self.j.len(), 0);
         let start = &self.start;
@@ -816,10 +822,13 @@ pub(crate) mod tests {
             want_out.iter().map(|w| (w.0, w.1)).collect::<Vec<_>>()
         );
         for c in 0..blocks(n) {
-            let got: Vec<(u32, usize)> = list
-                .inc_of(c)
+            let (inc_i, inc_j) = list.incoming_pairs(c);
+            let got: Vec<(u32, usize)> = inc_j
                 .iter()
-                .map(|&[j, k]| {
+                .zip(list.inc_slots(c))
+                .zip(inc_i)
+                .map(|((&j, &k), &i)| {
+                    assert_eq!(want_out[k as usize].1[0], i, "slot {k} is not i's");
                     assert_eq!(want_out[k as usize].1[1], j, "slot {k} is not j's");
                     (j, want_out[k as usize].2)
                 })
