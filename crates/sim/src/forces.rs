@@ -9,9 +9,10 @@
 //! each block computes the forces of its rows' pairs and of its *incoming*
 //! pairs (rows in an earlier block, partner in this one) and sums them in
 //! that same order for its own particles (`block_forces`), so a block needs
-//! nothing from the others but their positions, and a pair across blocks is
-//! computed by both (the share `VerletList::cross_fraction`, printed by
-//! `jamming bench`). Sampled steps, which also need the pair sums, compute
+//! nothing from the others but their positions; a pair across blocks (the
+//! share `VerletList::cross_fraction`, printed by `jamming bench`) is
+//! computed by both, unless the thread team finds the earlier block done
+//! and its block reads the force that block left in the cross buffer. Sampled steps, which also need the pair sums, compute
 //! every pair force into a per-pair buffer and gather each particle's sum in
 //! the same order through the list's reverse index. Every path computes a
 //! pair with the same operations (`pair`, or four at a time in

@@ -85,7 +85,8 @@ const BLOCK_ROWS_PER_SQRT_N: f64 = 4.0;
 /// depend on the thread count. 4·√N rows, a multiple of 64 (at least 64).
 /// In spatial order a block is then about 4·√N / (N/L) ≈ 4.7 d_s high at
 /// φ ≈ 0.84 whatever N, so the share of list pairs that cross a block
-/// boundary (computed by both blocks, `forces::block_forces`) is about the
+/// boundary (computed by both blocks where the later one does not find the
+/// earlier one done, `forces::block_forces`) is about the
 /// same at every N: ≈ 17 % measured by [`VerletList::cross_fraction`]
 /// (printed by `jamming bench`). The number of blocks grows as √N/4: 16 at
 /// N = 4096, 64 at 65536, 128 at 262144: enough for 64+ threads at the
