@@ -9,7 +9,9 @@
 //! rounds see the same load, so the ratio is steadier than rates taken
 //! minutes apart. A set-up is a thread count, with `t` on the team's path
 //! even on one thread (`1t`: what the team's path costs a thread against
-//! the one-thread walk `1`).
+//! the one-thread walk `1`), or `KxT`: K independent runs of N/K particles
+//! at once, T threads each (`2x1`: the ceiling of any split over two
+//! threads, see `interleaved`).
 
 use std::time::Instant;
 
@@ -107,40 +109,60 @@ fn spec(n: usize, steps: u64) -> RunSpec {
     )
 }
 
-/// The `ab=` mode (see the crate doc): set-ups like `1`, `1t`, `2`.
+/// The `ab=` mode (see the crate doc): set-ups like `1`, `1t`, `2`, and
+/// `2x1`: two independent one-thread runs of N/2 particles each, at once on
+/// two threads, timed until both are done (the same particles in all as
+/// one run of N). That is the most any split of the run over two threads
+/// could reach on this machine (its memory and shared caches, the other
+/// tenants), with no synchronisation and no pair computed twice: the
+/// ceiling the team's `2` is to be judged against.
 fn interleaved(n: usize, steps: u64, warmup: u64, setups: &str, rounds: usize) {
     let mut runs = Vec::new();
     for name in setups.split(',') {
-        let Ok(threads) = name.trim_end_matches('t').parse::<usize>() else {
-            eprintln!("ab=: {name:?} is not a thread count with an optional t");
+        let (copies, threads) = match name.split_once('x') {
+            Some((k, t)) => (
+                k.parse::<usize>().ok(),
+                t.trim_end_matches('t').parse::<usize>().ok(),
+            ),
+            None => (Some(1), name.trim_end_matches('t').parse::<usize>().ok()),
+        };
+        let (Some(copies @ 1..), Some(threads @ 1..)) = (copies, threads) else {
+            eprintln!("ab=: {name:?} is not a thread count (with an optional t) nor KxT");
             return;
         };
-        let pool = match rayon::ThreadPoolBuilder::new().num_threads(threads).build() {
-            Ok(p) => p,
-            Err(e) => {
-                eprintln!("ab=: no pool of {threads}: {e}");
-                return;
-            }
-        };
-        let mut sim = match Simulation::new(spec(n, warmup + rounds as u64 * steps)) {
-            Ok(s) => s,
-            Err(e) => {
-                eprintln!("{e}");
-                return;
-            }
-        };
-        sim.team_path_always(name.ends_with('t'));
-        pool.install(|| sim.advance(warmup));
-        runs.push((name, pool, sim, Vec::new()));
+        let mut parts = Vec::new();
+        for _ in 0..copies {
+            let pool = match rayon::ThreadPoolBuilder::new().num_threads(threads).build() {
+                Ok(p) => p,
+                Err(e) => {
+                    eprintln!("ab=: no pool of {threads}: {e}");
+                    return;
+                }
+            };
+            let mut sim = match Simulation::new(spec(n / copies, warmup + rounds as u64 * steps)) {
+                Ok(s) => s,
+                Err(e) => {
+                    eprintln!("{e}");
+                    return;
+                }
+            };
+            sim.team_path_always(name.ends_with('t'));
+            pool.install(|| sim.advance(warmup));
+            parts.push((pool, sim));
+        }
+        runs.push((name, n / copies * copies, parts, Vec::new()));
     }
-    let ps = n as f64 * steps as f64;
     let k = runs.len();
     for r in 0..rounds {
         for q in 0..k {
-            let (_, pool, sim, rates) = &mut runs[(q + r) % k];
+            let (_, particles, parts, rates) = &mut runs[(q + r) % k];
             let t = Instant::now();
-            pool.install(|| sim.advance(steps));
-            rates.push(ps / t.elapsed().as_secs_f64() / 1e6);
+            std::thread::scope(|sc| {
+                for (pool, sim) in parts.iter_mut() {
+                    sc.spawn(move || pool.install(|| sim.advance(steps)));
+                }
+            });
+            rates.push(*particles as f64 * steps as f64 / t.elapsed().as_secs_f64() / 1e6);
         }
     }
     let median = |mut v: Vec<f64>| {
@@ -148,7 +170,7 @@ fn interleaved(n: usize, steps: u64, warmup: u64, setups: &str, rounds: usize) {
         v[v.len() / 2]
     };
     println!("N={n}, {rounds} interleaved rounds of {steps} steps after {warmup}:");
-    for (name, _, sim, rates) in &runs {
+    for (name, _, parts, rates) in &runs {
         let ratios = rates.iter().zip(&runs[0].3).map(|(a, b)| a / b).collect();
         let (lo, hi) = rates
             .iter()
@@ -158,7 +180,7 @@ fn interleaved(n: usize, steps: u64, warmup: u64, setups: &str, rounds: usize) {
             median(rates.clone()),
             runs[0].0,
             median(ratios),
-            state_hash(sim)
+            state_hash(&parts[0].1)
         );
     }
 }
