@@ -444,7 +444,7 @@ fn pair_forces<P: PairForce, const STRESS: bool>(
 /// Work buffers of [`evaluate`], kept between calls.
 #[derive(Debug, Clone, Default)]
 pub(crate) struct Scratch {
-    /// Per-particle sums (one thread, and the blocks of several).
+    /// Per-particle sums of the one-thread walk.
     pub(crate) local: Vec<[f64; 2]>,
     /// Per-pair forces (several threads, sampled steps; one chunk's in the
     /// vectorised one-thread walk).
@@ -471,36 +471,21 @@ fn blocked<P: PairForce>(
 ) {
     let n = inp.xv.len();
     let b = block_len(n);
-    scratch.local.resize(n, [0.0; 2]);
     scratch.xf.resize(list.cross_len(), [0.0; 2]);
     scratch.xin.resize(list.cross_len(), [0.0; 2]);
     let (xf, xin) = (
         crate::team::Shared::new(&mut scratch.xf),
         crate::team::Shared::new(&mut scratch.xin),
     );
-    scratch
-        .local
-        .par_chunks_mut(b)
-        .zip(vel.par_chunks_mut(b).zip(acc.par_chunks_mut(b)))
+    vel.par_chunks_mut(b)
+        .zip(acc.par_chunks_mut(b))
         .enumerate()
-        .for_each(|(c, (loc, (vc, ac)))| {
+        .for_each(|(c, (vc, ac))| {
             // SAFETY: block c's cross slots and incoming pairs are its own
             // (disjoint ranges); the buffers outlive the loop.
             let (out, xc) = unsafe { (xf.part(list.out_range(c)), xin.part(list.inc_range(c))) };
             let incoming = Incoming::Compute(xc);
-            block_forces(
-                pot,
-                inp,
-                list,
-                c * b,
-                c,
-                out,
-                incoming,
-                loc,
-                vc,
-                ac,
-                &finish,
-            );
+            block_forces(pot, inp, list, c * b, c, out, incoming, vc, ac, &finish);
         });
 }
 
@@ -521,15 +506,28 @@ pub(crate) enum Incoming<'a> {
     Ready(crate::team::Shared<[f64; 2]>),
 }
 
-thread_local! {
-    /// One chunk of rows' entry forces in [`block_forces`], per thread: a
-    /// block reuses the same ~20 kB, which stay in the first-level cache,
-    /// instead of writing a list-sized buffer (42 bytes a particle a step
-    /// more memory traffic, which at N = 262144 two threads share).
-    static CHUNK_PF: std::cell::RefCell<Vec<[f64; 2]>> = const { std::cell::RefCell::new(Vec::new()) };
+/// A thread's work buffers for [`block_forces`], reused block after block.
+struct BlockBufs {
+    /// One chunk of rows' entry forces: a block reuses the same ~20 kB,
+    /// which stay in the first-level cache, instead of writing a
+    /// list-sized buffer (42 bytes a particle a step more memory traffic,
+    /// which at N = 262144 two threads share).
+    pf: Vec<[f64; 2]>,
+    /// The block's partial sums, its rows only (every sum a block makes is
+    /// for one of its own particles): 16 bytes a row (16 kB at N = 65536)
+    /// that stay in cache from block to block. The block's part of an
+    /// N-sized buffer would be memory last touched a step ago, 16 bytes a
+    /// particle a step cleared and written back.
+    sums: Vec<[f64; 2]>,
 }
 
-/// Block `c`'s forces and kick, particles `lo..lo + loc.len()`; the forces
+thread_local! {
+    static BLOCK_BUFS: std::cell::RefCell<BlockBufs> = const {
+        std::cell::RefCell::new(BlockBufs { pf: Vec::new(), sums: Vec::new() })
+    };
+}
+
+/// Block `c`'s forces and kick, particles `lo..lo + vc.len()`; the forces
 /// of its outgoing cross pairs (partners in later blocks) into `out`, its
 /// slots of the cross buffer (`VerletList::out_range`). A block needs
 /// nothing from the others but their positions (and, with
@@ -539,7 +537,7 @@ thread_local! {
 /// row), so the bits are the one-thread walk's whatever the team. The
 /// entries' forces are computed ([`pair_forces_of`]) and summed [`CHUNK`]
 /// rows at a time, while they are in the first-level cache. Writes only
-/// its own rows and buffers.
+/// its own rows (`vc`, `ac`: rows `lo..lo + vc.len()`) and buffers.
 #[allow(clippy::too_many_arguments)]
 #[inline(always)]
 pub(crate) fn block_forces<P: PairForce>(
@@ -550,36 +548,37 @@ pub(crate) fn block_forces<P: PairForce>(
     c: usize,
     out: &mut [[f64; 2]],
     incoming: Incoming<'_>,
-    loc: &mut [[f64; 2]],
     vc: &mut [[f64; 2]],
     ac: &mut [[f64; 2]],
     finish: &impl Fn(usize, [f64; 2], &mut [f64; 2], &mut [f64; 2]),
 ) {
-    let hi = lo + loc.len();
-    let (ii, ij) = list.incoming_pairs(c);
-    loc.fill([0.0; 2]);
-    let mut sub = |f: [f64; 2], j: u32| {
-        let l = &mut loc[j as usize - lo];
-        l[0] -= f[0];
-        l[1] -= f[1];
-    };
-    match incoming {
-        Incoming::Compute(xin) => {
-            pair_forces_of(pot, inp, ii, ij, xin);
-            for (&f, &j) in xin.iter().zip(ij) {
-                sub(f, j);
+    BLOCK_BUFS.with_borrow_mut(|bufs| {
+        let BlockBufs { pf, sums: loc } = bufs;
+        loc.clear();
+        loc.resize(vc.len(), [0.0; 2]);
+        let hi = lo + loc.len();
+        let (ii, ij) = list.incoming_pairs(c);
+        let mut sub = |f: [f64; 2], j: u32| {
+            let l = &mut loc[j as usize - lo];
+            l[0] -= f[0];
+            l[1] -= f[1];
+        };
+        match incoming {
+            Incoming::Compute(xin) => {
+                pair_forces_of(pot, inp, ii, ij, xin);
+                for (&f, &j) in xin.iter().zip(ij) {
+                    sub(f, j);
+                }
+            }
+            Incoming::Ready(xf) => {
+                for (&j, &slot) in ij.iter().zip(list.inc_slots(c)) {
+                    // SAFETY: `slot` belongs to a source block, complete and not
+                    // written meanwhile (the caller's promise for `Ready`).
+                    sub(unsafe { xf.get(slot as usize) }, j);
+                }
             }
         }
-        Incoming::Ready(xf) => {
-            for (&j, &slot) in ij.iter().zip(list.inc_slots(c)) {
-                // SAFETY: `slot` belongs to a source block, complete and not
-                // written meanwhile (the caller's promise for `Ready`).
-                sub(unsafe { xf.get(slot as usize) }, j);
-            }
-        }
-    }
-    let mut next = 0;
-    CHUNK_PF.with_borrow_mut(|pf| {
+        let mut next = 0;
         for rows in (lo..hi).step_by(CHUNK) {
             let rows = rows..(rows + CHUNK).min(hi);
             let e = list.start[rows.start] as usize..list.start[rows.end] as usize;
@@ -609,8 +608,8 @@ pub(crate) fn block_forces<P: PairForce>(
                 finish(i, a, &mut vc[i - lo], &mut ac[i - lo]);
             }
         }
+        debug_assert_eq!(next, out.len());
     });
-    debug_assert_eq!(next, out.len());
 }
 
 /// a = F/m for particle i and, with `KICK`, the step's velocity update.

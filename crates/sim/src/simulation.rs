@@ -890,7 +890,6 @@ impl Simulation {
         if steps == 0 {
             return (0, None);
         }
-        self.fscratch.local.resize(n, [0.0; 2]);
         self.fscratch.xf.resize(self.list.cross_len(), [0.0; 2]);
         self.fscratch.xin.resize(self.list.cross_len(), [0.0; 2]);
         self.xv_next.resize(n, [0.0; 4]);
@@ -903,7 +902,6 @@ impl Simulation {
         let vel = team::Shared::new(&mut self.vel);
         let acc = team::Shared::new(&mut self.acc);
         let u = team::Shared::new(&mut self.u);
-        let local = team::Shared::new(&mut self.fscratch.local);
         let xf = team::Shared::new(&mut self.fscratch.xf);
         let xin = team::Shared::new(&mut self.fscratch.xin);
         let mut slots = vec![0.0f64; nb];
@@ -920,7 +918,7 @@ impl Simulation {
         // SAFETY (all the `Shared` accesses below): the slices outlive the
         // team (it ends inside this function). In phase p the buffer
         // bufs[p % 2] is only read, by every block; block c writes only its
-        // own rows of bufs[(p + 1) % 2], vel, acc, u, local, its own
+        // own rows of bufs[(p + 1) % 2], vel, acc, u, its own
         // slots of xf, its incoming pairs' part of xin and slot c, and
         // reads another block's slots of xf only after that block has
         // published them (`done_in`, Release/Acquire) in this phase, which
@@ -939,7 +937,7 @@ impl Simulation {
                     kd: this.kd,
                 };
                 let finish = forces::finisher::<I, true>(integ, &this.inv_m, this.model.dt);
-                let (out, loc) = unsafe { (xf.part(list.out_range(c)), local.part(r.clone())) };
+                let out = unsafe { xf.part(list.out_range(c)) };
                 let ready = list
                     .sources_of(c)
                     .iter()
@@ -949,9 +947,7 @@ impl Simulation {
                 } else {
                     forces::Incoming::Compute(unsafe { xin.part(list.inc_range(c)) })
                 };
-                forces::block_forces(
-                    pot, &inp, list, r.start, c, out, incoming, loc, vc, ac, &finish,
-                );
+                forces::block_forces(pot, &inp, list, r.start, c, out, incoming, vc, ac, &finish);
                 // Block c's cross slots are complete for this phase: a later
                 // block may read them.
                 done_in[c].store(p, Ordering::Release);
