@@ -820,6 +820,63 @@ fn bench_measures_exactly_the_campaign_n() {
     );
 }
 
+/// `jamming bench --under-load` (issue 18 item 2) starts its own busy
+/// processes, times 1 and 2 threads with and without them, and ends every
+/// one by its PID before it exits: none of the PIDs it prints is still a
+/// busy process afterwards (each would otherwise spin for a minute).
+#[test]
+fn bench_under_load_ends_its_busy_processes() {
+    let e = env();
+    let out = e.ok(&[
+        "--threads",
+        "2",
+        "bench",
+        "--under-load",
+        "--sizes",
+        "64",
+        "--steps",
+        "200",
+        "--warmup",
+        "20",
+        "--repeats",
+        "1",
+        "--load",
+        "2",
+    ]);
+    let lines = squash(&out);
+    assert!(
+        lines[0].contains("without and then with 2 busy processes;"),
+        "{out}"
+    );
+    // One row per thread count; only the 2-thread row has a speed-up.
+    let row = |t: &str| {
+        lines
+            .iter()
+            .find(|l| l.starts_with(&format!("64 {t} ")))
+            .unwrap_or_else(|| panic!("no {t}-thread row:\n{out}"))
+            .clone()
+    };
+    assert!(!row("1").contains('x'), "{out}");
+    assert!(row("2").contains("x ("), "{out}");
+    let pids = lines
+        .iter()
+        .find_map(|l| l.strip_prefix("load: PIDs [")?.strip_suffix("], ended"))
+        .unwrap_or_else(|| panic!("no PID line:\n{out}"));
+    let pids: Vec<u32> = pids
+        .split(", ")
+        .map(|p| p.parse().expect("a PID"))
+        .collect();
+    assert_eq!(pids.len(), 2, "{out}");
+    for pid in pids {
+        // Reaped: the PID is gone, or already reused by another program.
+        let cmdline = std::fs::read(format!("/proc/{pid}/cmdline")).unwrap_or_default();
+        assert!(
+            !String::from_utf8_lossy(&cmdline).contains("--burn"),
+            "busy process {pid} still runs after bench --under-load:\n{out}"
+        );
+    }
+}
+
 #[test]
 fn a_bad_executor_is_refused_with_the_choices() {
     let e = env();
