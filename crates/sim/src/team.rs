@@ -34,10 +34,10 @@ use std::sync::{Condvar, Mutex, PoisonError};
 /// Phase number of the "stretch is over" state.
 const FINISHED: u32 = u32::MAX;
 
-/// Spins of `spin_loop` (a `pause`, ~50 ns on this machine's Xeon, so
-/// ~25 µs in all) before a member without work sleeps: longer than the
-/// usual gap between a phase's last block and the next phase on an idle
-/// machine, far shorter than a scheduler time slice under load.
+/// Spins of `spin_loop` (a `pause`, 20–50 ns on the x86 machines this ran
+/// on, so 10–25 µs in all) before a member without work sleeps: longer
+/// than the usual gap between a phase's last block and the next phase on
+/// an idle machine, far shorter than a scheduler time slice under load.
 const SPINS: u32 = 1 << 9;
 
 /// The sequencer of one stretch: phases 0, 1, 2, … of `blocks` blocks each.
