@@ -694,13 +694,10 @@ impl Simulation {
     /// (1: none); the results do not depend on it.
     fn advance_with_team(&mut self, max_steps: u64, team: usize) -> bool {
         let k = max_steps.min(self.total_steps - self.step);
-        // Run the loop on a pool worker: parallel loops started from there
-        // skip the inject-and-block round trip of an outside thread.
-        let pot = self.pot;
-        rayon::scope(|_| match pot {
+        match self.pot {
             Potential::Harmonic(p) => self.run_steps(p, HeunVerlet, k, team),
             Potential::Power(p) => self.run_steps(p, HeunVerlet, k, team),
-        });
+        }
         self.step == self.total_steps
     }
 
@@ -711,29 +708,68 @@ impl Simulation {
     /// the sampled steps and list rebuilds) can wait for a preempted thread;
     /// timing whole chunks, the tuner sees all of that. The bits are the
     /// same on either pool.
+    ///
+    /// A run of chunks with the same choice enters its pool once. Entering
+    /// the 1-thread pool per chunk cost a lone thread up to a third of its
+    /// share beside two busy processes: a 2-thread `jamming sim` forced to
+    /// run every chunk alone took 3.4–4.8 s where a 1-thread one took
+    /// 3.4–3.7 s (4.5–5.1 s against 3.1–3.8 s entering from a fresh thread
+    /// per chunk), and 3.5–4.3 s against 3.3–4.3 s entering once per call.
     fn run_steps<P: PairForce, I: Integrator>(&mut self, pot: P, integ: I, k: u64, team: usize) {
+        // Each run of chunks runs on a pool worker: parallel loops started
+        // from there skip the inject-and-block round trip of an outside
+        // thread.
         if team <= 1 {
-            self.plain_steps(pot, integ, k, team);
+            rayon::scope(|_| self.plain_steps(pot, integ, k, team));
             return;
         }
-        let n = self.xv.len();
+        if k == 0 {
+            // No chunk: ask the tuner nothing (a choice is a chunk timed).
+            return;
+        }
         let mut left = k;
+        let mut whole = self.tuner.team_next();
         while left > 0 {
-            let whole = self.tuner.team_next();
-            let chunk = left.min(self.tuner.stretch_steps(n));
+            let solo = if whole { None } else { self.solo_pool() };
+            let (done, next) = match solo {
+                Some(pool) => pool.install(|| self.tuned_chunks(pot, integ, left, false, 1)),
+                None => rayon::scope(|_| {
+                    self.tuned_chunks(pot, integ, left, whole, if whole { team } else { 1 })
+                }),
+            };
+            left -= done;
+            whole = next;
+        }
+    }
+
+    /// Timed chunks of up to `k` steps, on a team of up to `team` while
+    /// the tuner chooses `whole` (its choice for the first is made): the
+    /// steps done, and the choice for the chunk after them (made only if
+    /// steps are left).
+    fn tuned_chunks<P: PairForce, I: Integrator>(
+        &mut self,
+        pot: P,
+        integ: I,
+        k: u64,
+        whole: bool,
+        team: usize,
+    ) -> (u64, bool) {
+        let n = self.xv.len();
+        let mut done = 0;
+        loop {
+            let chunk = (k - done).min(self.tuner.stretch_steps(n));
             let t = std::time::Instant::now();
-            if whole {
-                self.plain_steps(pot, integ, chunk, team);
-            } else {
-                let solo = self.solo_pool();
-                match solo {
-                    Some(pool) => pool.install(|| self.plain_steps(pot, integ, chunk, 1)),
-                    None => self.plain_steps(pot, integ, chunk, 1),
-                }
-            }
+            self.plain_steps(pot, integ, chunk, team);
             self.tuner
                 .record(whole, n, chunk, t.elapsed().as_secs_f64());
-            left -= chunk;
+            done += chunk;
+            if done == k {
+                return (done, whole);
+            }
+            let next = self.tuner.team_next();
+            if next != whole {
+                return (done, next);
+            }
         }
     }
 
