@@ -210,7 +210,8 @@ impl Phases {
 /// 8 chunks, then after twice as many each time it
 /// loses (at most 256), so a wrong choice costs little on a steady machine;
 /// and at once when the chosen size runs at under half its usual rate (the
-/// load changed).
+/// load changed). The team must be clearly faster to be chosen
+/// (`TEAM_MARGIN`).
 #[derive(Debug, Clone, Default)]
 pub(crate) struct Tuner {
     /// Particle-steps per second, alone and as a team (0: not measured):
@@ -224,6 +225,9 @@ pub(crate) struct Tuner {
     trying: bool,
 }
 
+/// How much faster than one thread the team must run to be chosen.
+const TEAM_MARGIN: f64 = 1.15;
+
 /// Wall time a chunk aims at: long enough that its start (waking a pool,
 /// ~50 µs) is negligible, short enough to follow the load.
 const STRETCH_S: f64 = 0.02;
@@ -231,7 +235,7 @@ const STRETCH_S: f64 = 0.02;
 impl Tuner {
     /// Whether the next chunk runs on the whole pool (else on one thread).
     pub(crate) fn team_next(&mut self) -> bool {
-        let best_is_team = self.rate[1] >= self.rate[0];
+        let best_is_team = self.team_best();
         if self.rate[1] == 0.0 {
             return true;
         }
@@ -246,6 +250,16 @@ impl Tuner {
         }
         self.until_try -= 1;
         best_is_team
+    }
+
+    /// Whether the team is the better choice: only when it is clearly
+    /// faster. Under load the two rates come close and each chunk's is
+    /// noisy (14–23 and 15–20 M particle-steps/s at N = 4096); with ties
+    /// going to the team, a 2-thread run of issue 18's command switched
+    /// about 50 times in 4 s and ran at a median 0.82 of a 1-thread one
+    /// (9 rounds), 0.95 with the margin. Idle, the team is 1.5–1.7× faster.
+    fn team_best(&self) -> bool {
+        self.rate[1] > TEAM_MARGIN * self.rate[0]
     }
 
     /// Steps for the next stretch at `n` particles (the team may stop
@@ -267,7 +281,7 @@ impl Tuner {
         }
         let r = n as f64 * steps as f64 / secs;
         let k = usize::from(team);
-        let before = self.rate[0] != 0.0 && self.rate[1] != 0.0 && (self.rate[1] >= self.rate[0]);
+        let before = self.rate[0] != 0.0 && self.rate[1] != 0.0 && self.team_best();
         let old = self.rate[k];
         self.rate[k] = if old == 0.0 { r } else { 0.5 * (old + r) };
         if !trial && r < 0.5 * old {
@@ -276,7 +290,7 @@ impl Tuner {
             self.until_try = 0;
         }
         if trial {
-            let after = self.rate[1] >= self.rate[0];
+            let after = self.team_best();
             // Lost again: wait twice as long; won: the choice flips, and
             // the old one is retried soon.
             self.wait = if after == before {
@@ -510,5 +524,82 @@ mod tests {
         assert!(first < 20, "{first} of the first 300 as a team under load");
         assert!(later < 30, "{later} of 1000 as a team under load");
         assert!(t.stretch_steps(n) >= 4);
+    }
+
+    /// Runs `chunks` chunks through `t`, with the team and one thread at
+    /// these rates (M particle-steps/s), each chunk's off by up to ±25 %
+    /// (what 20 ms chunks showed under load): the choices made.
+    fn drive(
+        t: &mut Tuner,
+        seed: &mut u64,
+        team_rate: f64,
+        solo_rate: f64,
+        chunks: usize,
+    ) -> Vec<bool> {
+        let n = 4096;
+        (0..chunks)
+            .map(|_| {
+                let team = t.team_next();
+                *seed = seed
+                    .wrapping_mul(6364136223846793005)
+                    .wrapping_add(1442695040888963407);
+                let noise = 0.75 + 0.5 * (*seed >> 11) as f64 / (1u64 << 53) as f64;
+                let rate = if team { team_rate } else { solo_rate } * noise * 1e6;
+                t.record(team, n, 100, n as f64 * 100.0 / rate);
+                team
+            })
+            .collect()
+    }
+
+    fn teams(v: &[bool]) -> usize {
+        v.iter().filter(|&&b| b).count()
+    }
+
+    /// A load change as measured at N = 4096 (idle 54 as a team, 34
+    /// alone; under two busy processes 15 as a team, 19 alone), and the
+    /// load's end: the tuner follows it through the noise, both ways.
+    #[test]
+    fn tuner_follows_a_mild_load_change_through_noise() {
+        let mut t = Tuner::default();
+        let mut seed = 12345u64;
+        let idle = drive(&mut t, &mut seed, 54.0, 34.0, 1000);
+        let first = drive(&mut t, &mut seed, 15.0, 19.0, 20);
+        let loaded = drive(&mut t, &mut seed, 15.0, 19.0, 1000);
+        let back = drive(&mut t, &mut seed, 54.0, 34.0, 1000);
+        let (idle, first, loaded) = (teams(&idle), teams(&first), teams(&loaded));
+        // The next scheduled try of the team comes at most 256 chunks on.
+        let returned = back.iter().position(|&b| b).unwrap_or(back.len());
+        // Margins: a wrong flip costs about 8 chunks before the next try,
+        // and the noise flips a try now and then.
+        assert!(idle > 950, "{idle} of 1000 idle chunks as a team");
+        assert!(
+            first < 10,
+            "{first} of the first 20 loaded chunks as a team"
+        );
+        assert!(loaded < 50, "{loaded} of 1000 loaded chunks as a team");
+        assert!(
+            returned <= 256,
+            "the team came back {returned} chunks after the load"
+        );
+        assert!(
+            teams(&back) > 950,
+            "{} of 1000 chunks as a team after the load",
+            teams(&back)
+        );
+    }
+
+    /// Team and one thread within a few per cent of each other (under load
+    /// at N = 4096 the two ran at 14–23 and 15–20): the tuner keeps to one
+    /// thread and tries the team now and then, instead of following the
+    /// noise (each switch costs; with ties going to the team, 2-thread runs
+    /// of the issue's command fell to 0.82 of 1-thread ones).
+    #[test]
+    fn tuner_does_not_follow_noise_between_close_rates() {
+        let mut t = Tuner::default();
+        let mut seed = 777u64;
+        let v = drive(&mut t, &mut seed, 18.0, 17.0, 1000);
+        let switches = v.windows(2).filter(|w| w[0] != w[1]).count();
+        assert!(switches < 60, "{switches} switches in 1000 chunks");
+        assert!(teams(&v) < 100, "{} of 1000 chunks as a team", teams(&v));
     }
 }
