@@ -732,20 +732,18 @@ impl Simulation {
         while left > 0 {
             let solo = if whole { None } else { self.solo_pool() };
             let (done, next) = match solo {
-                Some(pool) => pool.install(|| self.tuned_chunks(pot, integ, left, false, 1)),
-                None => rayon::scope(|_| {
-                    self.tuned_chunks(pot, integ, left, whole, if whole { team } else { 1 })
-                }),
+                Some(pool) => pool.install(|| self.tuned_chunks(pot, integ, left, whole, team)),
+                None => rayon::scope(|_| self.tuned_chunks(pot, integ, left, whole, team)),
             };
             left -= done;
             whole = next;
         }
     }
 
-    /// Timed chunks of up to `k` steps, on a team of up to `team` while
-    /// the tuner chooses `whole` (its choice for the first is made): the
-    /// steps done, and the choice for the chunk after them (made only if
-    /// steps are left).
+    /// Timed chunks of up to `k` steps while the tuner chooses `whole` (its
+    /// choice for the first is made): on a team of up to `team`, or alone.
+    /// Returns the steps done, and the choice for the chunk after them
+    /// (made only if steps are left).
     fn tuned_chunks<P: PairForce, I: Integrator>(
         &mut self,
         pot: P,
@@ -755,11 +753,12 @@ impl Simulation {
         team: usize,
     ) -> (u64, bool) {
         let n = self.xv.len();
+        let size = if whole { team } else { 1 };
         let mut done = 0;
         loop {
             let chunk = (k - done).min(self.tuner.stretch_steps(n));
             let t = std::time::Instant::now();
-            self.plain_steps(pot, integ, chunk, team);
+            self.plain_steps(pot, integ, chunk, size);
             self.tuner
                 .record(whole, n, chunk, t.elapsed().as_secs_f64());
             done += chunk;
