@@ -43,6 +43,12 @@
 //! * `mu_free`: the same law with φ_J free as well, the paper's own fit (its
 //!   φ_J ≈ 0.84308, ων ≈ 0.96 ± 0.19), started from the `mu` fit; reported
 //!   as a cross-check whose (large, correlated) errors show the degeneracy.
+//!
+//! A converged fit whose exponent (a or ων) is not positive has status
+//! `implausible`, its numbers kept for the table but never a result (no μ
+//! fit from such a φ_J, nothing in Table I). φ_J above every fitted φ is
+//! the law's domain, not an extrapolation to flag here; the report names a
+//! gap wider than the paper's as a departure.
 
 use crate::average::{Average, main_n, mu_with_err};
 use crate::fit::small::{Small, linreg, run_lm};
@@ -541,6 +547,27 @@ fn fit_mu(pts: &[&HardcorePoint], phi_j: f64) -> Small {
     run_lm(&model, &y, &e, &best.1)
 }
 
+/// Marks a converged fit whose exponent cannot be the law's as
+/// [`Outcome::Implausible`] (DESIGN: an exponent of the wrong sign is never
+/// a result): a ≤ 0 would make I grow towards φ_J instead of vanishing
+/// there, ων ≤ 0 would keep μ from tending to μ_J there. φ_J above every fitted φ is
+/// the law's own domain (φ < φ_J), not a defect: the I fit recovers φ_J
+/// from points ending 0.017 below it (test
+/// `hardcore_start_reaches_a_phij_far_above_the_data`), and a φ_J at the
+/// highest fitted φ is a wall ([`at_wall`]) or dropped points.
+fn judge(fit: &mut HardcoreFit) {
+    if fit.outcome.is_ok() && (fit.exponent.is_nan() || fit.exponent <= 0.0) {
+        let (name, why) = match fit.quantity {
+            Quantity::I => ("a", "I = C(φ_J − φ)^{1/a} would not vanish at φ_J"),
+            Quantity::Mu | Quantity::MuFree => ("ων", "μ(φ) would not tend to μ_J at φ_J"),
+        };
+        fit.outcome = Outcome::Implausible(format!(
+            "{name} = {:.3} has the wrong sign: {why}",
+            fit.exponent
+        ));
+    }
+}
+
 /// A φ_J that ran onto the highest fitted φ sits on the clamp's wall (u ≈ 0
 /// there), not at a minimum: its "converged" numbers and tiny errors are
 /// meaningless, so the fit is reported as failed.
@@ -615,6 +642,7 @@ pub fn analyse(avgs: &[Average], s: &HardcoreSettings) -> Result<HardcoreResult,
             break;
         }
     }
+    judge(&mut fit_row_i);
     let used: Vec<&HardcorePoint> = points.iter().filter(|p| p.selected).collect();
     let mut fit_row_mu = if !fit_row_i.outcome.is_ok() {
         HardcoreFit::empty(
@@ -632,6 +660,7 @@ pub fn analyse(avgs: &[Average], s: &HardcoreSettings) -> Result<HardcoreResult,
     } else {
         mu_row(&used, phi_j, phi_j_err)
     };
+    judge(&mut fit_row_mu);
     fill_range(&mut fit_row_mu, &used);
     let mut fit_row_free = if fit_row_mu.outcome.is_ok() && used.len() >= 5 {
         mu_free_row(&used, &fit_row_mu)
@@ -648,6 +677,7 @@ pub fn analyse(avgs: &[Average], s: &HardcoreSettings) -> Result<HardcoreResult,
             }),
         )
     };
+    judge(&mut fit_row_free);
     fill_range(&mut fit_row_free, &used);
     Ok(HardcoreResult {
         points,
@@ -740,4 +770,48 @@ fn empty_reason(points: &[HardcorePoint], n_used: usize) -> String {
          {hc} of {} φ pass the B_p γ̇-independence rule, {n_used} inside the I window and below φ_J",
         points.len()
     )
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn converged(quantity: Quantity, exponent: f64) -> HardcoreFit {
+        let mut f = HardcoreFit::empty(quantity, Outcome::Ok);
+        f.phi_j = 0.843;
+        f.exponent = exponent;
+        f
+    }
+
+    /// Wrong-sign data make the fits fail before they converge (tests
+    /// `hardcore_*_with_a_wrong_sign_law_is_not_a_result`), so the guard is
+    /// tested on fits as the optimiser could return them.
+    #[test]
+    fn a_converged_fit_with_a_wrong_sign_exponent_is_implausible() {
+        for (q, name) in [
+            (Quantity::I, "a"),
+            (Quantity::Mu, "ων"),
+            (Quantity::MuFree, "ων"),
+        ] {
+            for bad in [-0.3, 0.0, f64::NAN] {
+                let mut f = converged(q, bad);
+                judge(&mut f);
+                assert_eq!(f.outcome.status(), "implausible", "{q:?} {bad}");
+                assert!(
+                    f.outcome.reason().starts_with(&format!("{name} = ")),
+                    "{:?}",
+                    f.outcome
+                );
+                // The numbers stay, for the table to show with the status.
+                assert_eq!(f.phi_j.to_bits(), 0.843f64.to_bits());
+            }
+            let mut ok = converged(q, 0.5);
+            judge(&mut ok);
+            assert!(ok.outcome.is_ok(), "{q:?}: {:?}", ok.outcome);
+            // A failed fit keeps its own reason.
+            let mut failed = HardcoreFit::empty(q, Outcome::Failed("wall".into()));
+            judge(&mut failed);
+            assert_eq!(failed.outcome, Outcome::Failed("wall".into()));
+        }
+    }
 }

@@ -17,10 +17,15 @@ pub enum Outcome {
     /// Numbers are given, but the selection rule's preconditions did not
     /// hold (e.g. Table I with no window judged stable); the string says why.
     Provisional(String),
+    /// The fit converged to numbers its law cannot have (an exponent of the
+    /// wrong sign): shown with this status, never a result; the string says
+    /// which number and why.
+    Implausible(String),
 }
 
 impl Outcome {
-    /// `ok`, `empty`, `failed` or `provisional`, as written in the `status` column.
+    /// `ok`, `empty`, `failed`, `provisional` or `implausible`, as written in
+    /// the `status` column.
     #[must_use]
     pub fn status(&self) -> &'static str {
         match self {
@@ -28,6 +33,7 @@ impl Outcome {
             Outcome::Empty(_) => "empty",
             Outcome::Failed(_) => "failed",
             Outcome::Provisional(_) => "provisional",
+            Outcome::Implausible(_) => "implausible",
         }
     }
 
@@ -36,7 +42,10 @@ impl Outcome {
     pub fn reason(&self) -> &str {
         match self {
             Outcome::Ok => "",
-            Outcome::Empty(r) | Outcome::Failed(r) | Outcome::Provisional(r) => r,
+            Outcome::Empty(r)
+            | Outcome::Failed(r)
+            | Outcome::Provisional(r)
+            | Outcome::Implausible(r) => r,
         }
     }
 
@@ -48,6 +57,7 @@ impl Outcome {
             "ok" => Outcome::Ok,
             "empty" => Outcome::Empty(reason.to_owned()),
             "provisional" => Outcome::Provisional(reason.to_owned()),
+            "implausible" => Outcome::Implausible(reason.to_owned()),
             "failed" => Outcome::Failed(reason.to_owned()),
             other => Outcome::Failed(format!("unknown status `{other}`: {reason}")),
         }

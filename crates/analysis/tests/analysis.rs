@@ -1055,6 +1055,11 @@ fn outcome_columns() {
     assert_eq!(Outcome::Ok.reason(), "");
     assert_eq!(Outcome::Empty("x".into()).status(), "empty");
     assert_eq!(Outcome::Provisional("y".into()).reason(), "y");
+    let bad = Outcome::Implausible("z".into());
+    assert_eq!(Outcome::from_columns(bad.status(), bad.reason()), bad);
+    assert_eq!(bad.status(), "implausible");
+    // An unknown status is read as failed, not as implausible or ok.
+    assert_eq!(Outcome::from_columns("dubious", "w").status(), "failed");
 }
 
 #[test]
@@ -1146,6 +1151,77 @@ fn hardcore_and_finite_size_do_not_depend_on_row_order() {
     let a = finite_size::analyse(&fs, &s).expect("synthetic input");
     let b = finite_size::analyse(&fs_rev, &s).expect("synthetic input");
     assert_eq!(format!("{a:?}"), format!("{b:?}"));
+}
+
+/// [`hardcore_data`] with, at the hard-core φ, μ or B_p replaced by `f(φ_J − φ)`.
+fn hardcore_data_with(
+    seed: u64,
+    mu: Option<fn(f64) -> f64>,
+    bp: Option<fn(f64) -> f64>,
+) -> Vec<Average> {
+    let hard = hardcore_phis();
+    hardcore_data(seed)
+        .into_iter()
+        .map(|mut a| {
+            if a.n == 4096 && hard.iter().any(|&h| (h - a.phi).abs() < 1e-12) {
+                let d = PHI_J - a.phi;
+                if let Some(bp) = bp {
+                    let m = a.sigma / a.p;
+                    a.p = bp(d) * a.gdot * a.gdot;
+                    a.p_err = 0.01 * a.p;
+                    a.sigma = m * a.p;
+                    a.sigma_err = 0.01 * a.sigma;
+                }
+                if let Some(mu) = mu {
+                    a.sigma = mu(d) * a.p;
+                    a.sigma_err = 0.01 * a.sigma;
+                }
+            }
+            a
+        })
+        .collect()
+}
+
+#[test]
+fn hardcore_mu_with_a_wrong_sign_law_is_not_a_result() {
+    // Friction growing towards φ_J as (φ_J − φ)^{−0.2}: only ων < 0 fits,
+    // which cannot be friction at jamming. The row is not ok (the fit fails
+    // or is implausible) and Table I takes no ων from it.
+    let data = hardcore_data_with(3, Some(|d| MU_J + 0.05 * d.powf(-0.2)), None);
+    let res = hardcore::analyse(&data, &HardcoreSettings::default()).expect("synthetic input");
+    let (i, mu) = (&res.fits[0], &res.fits[1]);
+    assert!(i.outcome.is_ok(), "{:?}", i.outcome);
+    assert!(
+        ["failed", "implausible"].contains(&mu.outcome.status()),
+        "{:?}",
+        mu.outcome
+    );
+    let [row, _] = table1::from_hardcore(&res.fits);
+    assert!(row.values[Param::OmegaNu as usize].value.is_nan());
+    assert!(row.values[Param::PhiJ as usize].value.is_finite());
+    assert_eq!(row.outcome.status(), "provisional", "{:?}", row.outcome);
+    // The same data with the true friction law: ok (the label is the data's).
+    let good = hardcore::analyse(&hardcore_data(3), &HardcoreSettings::default()).expect("input");
+    assert!(good.fits[1].outcome.is_ok(), "{:?}", good.fits[1].outcome);
+}
+
+#[test]
+fn hardcore_i_with_a_wrong_sign_law_is_not_a_result() {
+    // B_p = 10⁶ (φ_J − φ)^{0.6}, so I = 10⁻³ (φ_J − φ)^{−0.3} grows towards
+    // φ_J: only a < 0 fits. No μ fit can use such a φ_J, and Table I shows
+    // neither φ_J nor β.
+    let data = hardcore_data_with(4, None, Some(|d| 1e6 * d.powf(0.6)));
+    let res = hardcore::analyse(&data, &HardcoreSettings::default()).expect("synthetic input");
+    let (i, mu) = (&res.fits[0], &res.fits[1]);
+    assert!(
+        ["failed", "implausible"].contains(&i.outcome.status()),
+        "{:?}",
+        i.outcome
+    );
+    assert!(!mu.outcome.is_ok(), "{:?}", mu.outcome);
+    let [row, _] = table1::from_hardcore(&res.fits);
+    assert!(row.values[Param::PhiJ as usize].value.is_nan());
+    assert!(row.values[Param::Beta as usize].value.is_nan());
 }
 
 #[test]

@@ -81,7 +81,9 @@ pub struct Hardcore;
 impl Stage for Hardcore {
     type Settings = Settings;
     const NAME: &'static str = names::HARDCORE;
-    const VERSION: &'static str = "2.0.0";
+    /// 2.1.0: a converged fit with an exponent of the wrong sign has status
+    /// `implausible`.
+    const VERSION: &'static str = "2.1.0";
     const SETTINGS: &'static str = "hardcore";
     const INPUTS: &'static [&'static str] = &[names::AVERAGES];
 

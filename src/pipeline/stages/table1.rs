@@ -58,7 +58,9 @@ impl Stage for Table1 {
     type Settings = Settings;
     const NAME: &'static str = names::TABLE1;
     /// 2.1.0: the μ(γ̇) paper row cites Eq. (38), not a LaTeX label.
-    const VERSION: &'static str = "2.1.0";
+    /// 2.2.0: reads a hard-core status `implausible` as such (it was an
+    /// unknown status, read as failed).
+    const VERSION: &'static str = "2.2.0";
     const SETTINGS: &'static str = "table1";
     const INPUTS: &'static [&'static str] = &[
         names::FITS_CORRECTED,
