@@ -200,10 +200,47 @@ pub fn departures(input: &ReportInput) -> Vec<String> {
             sci(PAPER_I_MAX)
         ));
     }
+    if let Some(line) = hardcore_gap(input) {
+        out.push(line);
+    }
     if input.campaign.iter().any(|(k, _)| k == "averages source") {
         out.push("The averages are imported, not simulated by this program.".into());
     }
     out
+}
+
+/// How far the hard-core I(φ) fit extrapolates to its φ_J, when further
+/// than the paper's. The law holds below φ_J, so φ_J always lies above the
+/// fitted points; what the campaign decides is the gap, over which φ_J and
+/// a rest on the law alone (the paper's: 0.0006).
+fn hardcore_gap(input: &ReportInput) -> Option<String> {
+    let t = input.table("hardcore")?;
+    let i = t
+        .strs("quantity")?
+        .iter()
+        .position(|q| q.eq_ignore_ascii_case("I"))?;
+    let ok = t.strs("status").and_then(|s| s.get(i).cloned());
+    if ok.as_deref().is_some_and(|s| s != "ok") {
+        return None;
+    }
+    let get = |c: &str| {
+        t.f64s(c)
+            .and_then(|v| v.get(i).copied())
+            .filter(|v| v.is_finite())
+    };
+    let (pj, top) = (get("phiJ")?, get("phi_max")?);
+    let paper_gap = paper::HARDCORE_I_PHIJ - paper::HARDCORE_PHI_MAX;
+    (pj - top > paper_gap).then(|| {
+        format!(
+            "Hard-core points reach φ = {}, {:.4} below this run's hard-core φ_{{J}} = {:.5} (paper: up to φ = {}, {:.4} below its φ_{{J}} = {}): φ_{{J}} and a extrapolate the law over that gap.",
+            fmt_num(top),
+            pj - top,
+            pj,
+            paper::HARDCORE_PHI_MAX,
+            paper_gap,
+            paper::HARDCORE_I_PHIJ
+        )
+    })
 }
 
 /// Counts of a fits table's `verdict` column (or `converged` when absent).
@@ -448,6 +485,42 @@ mod tests {
         );
         let old = Frame::new().with("converged", Column::Bool(vec![true, false]));
         assert!(fits_line(&old).contains("only convergence is known"));
+    }
+
+    fn hardcore_i(phi_j: f64, phi_max: f64, status: &str) -> ReportInput {
+        let mut input = ReportInput::default();
+        input.tables.insert(
+            "hardcore".into(),
+            Frame::new()
+                .with("quantity", Column::Str(vec!["I".into(), "mu".into()]))
+                .with("phiJ", Column::F64(vec![phi_j, phi_j]))
+                .with("phi_max", Column::F64(vec![phi_max, 0.5]))
+                .with("status", Column::Str(vec![status.into(), "ok".into()])),
+        );
+        input
+    }
+
+    #[test]
+    fn a_hard_core_gap_wider_than_the_paper_is_a_departure() {
+        // This laptop campaign: points to 0.832, φ_J = 0.83955.
+        let dep = departures(&hardcore_i(0.83955, 0.832, "ok"));
+        let line = dep.iter().find(|l| l.starts_with("Hard-core points reach"));
+        let line = line.unwrap_or_else(|| panic!("no gap line in {dep:?}"));
+        assert!(line.contains("φ = 0.832, 0.0076 below"), "{line}");
+        assert!(line.contains("0.0006 below its"), "{line}");
+        // The paper's own gap, or a smaller one, is not a departure; nor is
+        // the gap of a fit that is not a result.
+        for input in [
+            hardcore_i(0.84314, 0.8425, "ok"),
+            hardcore_i(0.8433, 0.8430, "ok"),
+            hardcore_i(0.83955, 0.832, "failed"),
+        ] {
+            let dep = departures(&input);
+            assert!(
+                !dep.iter().any(|l| l.starts_with("Hard-core points reach")),
+                "{dep:?}"
+            );
+        }
     }
 
     #[test]

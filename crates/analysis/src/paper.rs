@@ -51,6 +51,10 @@ pub const NEWTONIAN: [Published; 7] = [
 pub const HARDCORE_I_PHIJ: f64 = 0.84314;
 /// The same fit's exponent a (β = 2/a).
 pub const HARDCORE_I_A: Published = p(0.526, 0.006, "0.526 ± 0.006");
+/// Section "Hard-core limit": the highest φ of the paper's hard-core points
+/// ("for packing fractions up to the value φ = 0.8425"), so its I(φ) law
+/// reaches φ_J over a gap of 0.0006.
+pub const HARDCORE_PHI_MAX: f64 = 0.8425;
 /// Section "Hard-core limit", μ = μ_J + C_μ(φ_J − φ)^{ων} with φ_J free: φ_J
 /// (no error quoted).
 pub const HARDCORE_MU_PHIJ: f64 = 0.84308;
