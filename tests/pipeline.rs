@@ -397,16 +397,17 @@ fn a_run_killed_after_a_checkpoint_resumes_to_the_same_result() {
         .spawn()
         .expect("spawn");
     let ckdir = e.store.join("checkpoints");
-    let t0 = Instant::now();
-    let has_ck = || {
-        std::fs::read_dir(&ckdir).is_ok_and(|mut d| {
-            d.any(|f| f.is_ok_and(|f| f.path().extension().is_some_and(|x| x == "ckpt")))
+    let find_ck = || {
+        std::fs::read_dir(&ckdir).ok().and_then(|d| {
+            d.flatten()
+                .map(|f| f.path())
+                .find(|p| p.extension().is_some_and(|x| x == "ckpt"))
         })
     };
-    while !has_ck() && t0.elapsed() < Duration::from_secs(30) {
-        std::thread::sleep(Duration::from_millis(5));
-    }
-    std::thread::sleep(Duration::from_millis(60));
+    let has_ck = || find_ck().is_some();
+    // Killed once the run has checkpointed three times (progress, not a
+    // clock): past its first checkpoint, on any host.
+    common::wait_for_checkpoint_rewrites(&mut child, find_ck, 2);
     let _ = child.kill();
     let status = child.wait().expect("wait");
     assert!(
@@ -750,7 +751,7 @@ fn bench_records_its_rate_and_dry_run_prices_with_it() {
         (out, rate)
     };
     let (before, cost_rate) = dry(&e);
-    let args = |sizes: &'static str, steps: &'static str| {
+    let args = |sizes: &'static str, steps: &'static str, min: &'static str| {
         [
             "--threads",
             "1",
@@ -763,13 +764,39 @@ fn bench_records_its_rate_and_dry_run_prices_with_it() {
             "10",
             "--repeats",
             "1",
+            "--min-cpu-seconds",
+            min,
         ]
     };
-    let bench = e.ok(&args("512,64", "5000"));
-    assert!(bench.contains("recorded"), "{bench}");
-    // A span too short for the CPU clock is refused, not recorded as ~∞.
-    let short = e.ok(&args("32", "5"));
-    assert!(short.contains("not recorded"), "{short}");
+    let wrote = |out: &str| out.lines().any(|l| l.starts_with("bench.json: wrote "));
+    // A host fast enough to run 5 steps at N = 32 in no measurable time:
+    // the span is extended until the CPU clock resolves it, and recorded.
+    let short = e.ok(&args("32", "5", "0.05"));
+    assert!(wrote(&short), "{short}");
+    assert!(
+        short.contains("5 steps took under --min-cpu-seconds 0.05; timed "),
+        "{short}"
+    );
+    let rec = Store::open(&e.store)
+        .read_bench()
+        .expect("bench.json parses")
+        .expect("bench.json written");
+    assert_eq!(rec.n, 32);
+    let r = rec.particle_steps_per_core_second;
+    assert!((1e5..1e10).contains(&r), "{r}\n{short}");
+    // Without extension the same span is refused, not recorded as ~∞
+    // (5 steps of 32 particles take microseconds on any host, 1000× below
+    // the 0.04 s the record needs), and the earlier record stays.
+    let refused = e.ok(&args("32", "5", "0"));
+    assert!(!wrote(&refused), "{refused}");
+    assert!(
+        refused
+            .lines()
+            .any(|l| l.starts_with("bench.json: N = 32 skipped, its timed span used ")),
+        "{refused}"
+    );
+    let bench = e.ok(&args("512,64", "50", "0.05"));
+    assert!(wrote(&bench), "{bench}");
     let rec = Store::open(&e.store)
         .read_bench()
         .expect("bench.json parses")

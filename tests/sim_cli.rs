@@ -3,7 +3,7 @@
 
 use std::path::Path;
 use std::process::{Command, Stdio};
-use std::time::{Duration, Instant};
+mod common;
 
 fn jamming() -> Command {
     Command::new(env!("CARGO_BIN_EXE_jamming"))
@@ -12,13 +12,15 @@ fn jamming() -> Command {
 const RUN: [&str; 14] = [
     "sim",
     "--n",
-    "512",
+    "256",
     "--phi",
     "0.84",
     "--gdot",
     "1e-3",
+    // ~1 s on a fast host, ~7 s on a slow one: killed after three
+    // checkpoints (every 20 ms), at least ~15x before its end.
     "--steps",
-    "80000",
+    "300000",
     "--sample-every",
     "1e-3",
     "--quiet",
@@ -65,24 +67,13 @@ fn killed_run_resumes_bit_identically() {
             "--final",
             d.join("b.csv").to_str().expect("utf8"),
         ])
-        .args(["--checkpoint", ck_s, "--checkpoint-every", "0.1"])
+        .args(["--checkpoint", ck_s, "--checkpoint-every", "0.02"])
         .stdout(Stdio::null())
         .stderr(Stdio::null())
         .spawn()
         .expect("spawn");
-    let t0 = Instant::now();
-    while !ck.exists() {
-        assert!(
-            t0.elapsed() < Duration::from_secs(60),
-            "no checkpoint written"
-        );
-        assert!(
-            child.try_wait().expect("wait").is_none(),
-            "finished before a checkpoint was written"
-        );
-        std::thread::sleep(Duration::from_millis(20));
-    }
-    std::thread::sleep(Duration::from_millis(150));
+    let find = || ck.exists().then(|| ck.clone());
+    common::wait_for_checkpoint_rewrites(&mut child, find, 2);
     child.kill().expect("SIGKILL");
     child.wait().expect("reap");
     assert!(
@@ -91,7 +82,11 @@ fn killed_run_resumes_bit_identically() {
     );
     assert!(ck.exists());
 
-    let resumed = run_to_end(d, "b", &["--checkpoint", ck_s, "--checkpoint-every", "0.1"]);
+    let resumed = run_to_end(
+        d,
+        "b",
+        &["--checkpoint", ck_s, "--checkpoint-every", "0.02"],
+    );
     let msg = String::from_utf8_lossy(&resumed.stderr);
     assert!(msg.contains("resumed at step"), "did not resume: {msg}");
     assert!(!ck.exists(), "checkpoint removed at the end");
@@ -101,7 +96,8 @@ fn killed_run_resumes_bit_identically() {
     assert!(a == b, "final configurations differ");
     let (ta, _) = jamming::store::parquet::read(&d.join("ref.parquet")).expect("ref ts");
     let (tb, _) = jamming::store::parquet::read(&d.join("b.parquet")).expect("resumed ts");
-    assert_eq!(ta.n_rows(), 8000);
+    // One sample per 1e-3 of strain over strain 30.
+    assert_eq!(ta.n_rows(), 30000);
     assert_eq!(ta.content_hash(), tb.content_hash(), "time series differ");
     // Same printed averages too.
     let ref_out = run_to_end(d, "c", &[]);
@@ -141,9 +137,9 @@ fn chained_run_from_final_configuration() {
         String::from_utf8_lossy(&out.stderr)
     );
     let c = jamming::store::configuration::read(&d.join("next.csv")).expect("read");
-    assert_eq!(c.len(), 512);
-    // Strain 80000 steps · 1e-3 · 0.1 = 8, then 100 · 1e-4 · 0.1 = 1e-3 more.
-    assert!((c.strain - 8.001).abs() < 1e-9, "{}", c.strain);
+    assert_eq!(c.len(), 256);
+    // Strain 300000 steps · 1e-3 · 0.1 = 30, then 100 · 1e-4 · 0.1 = 1e-3 more.
+    assert!((c.strain - 30.001).abs() < 1e-9, "{}", c.strain);
 }
 
 fn expect_bad(args: &[&str], needle: &str) {

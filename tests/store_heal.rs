@@ -1114,8 +1114,11 @@ fn gc_keeps_what_a_running_campaign_holds() {
 
 /// A chain of two runs of N = 64 whose second run takes a few seconds:
 /// long enough for `gc` to run while it does.
+/// The chain's second run (strain 30: ~2.5 s on a fast host, ~17 s on a slow
+/// one) outlasts a `store gc` process (~0.2 s) by more than 10x on any host.
 const LONG_CHAIN: &str = "[campaign]\nsample_every = 2e-3\ncheckpoint_every_s = 0.05\n\
-[campaign.strain]\nreference_gdot = 1e-4\nfar = 8.0\nnear = 8.0\nexponent = 0.0\nmin = 0.1\nmax = 10.0\n\
+[campaign.strain]\nreference_gdot = 1e-4\nfar = 8.0\nnear = 8.0\nexponent = 0.0\nmin = 0.1\nmax = 40.0\n\
+[[campaign.override]]\nphi = 0.84\ngdot = 1e-4\nstrain = 30.0\n\
 [[campaign.group]]\nn = [64]\nphi = [0.84]\ngdot = [1e-3, 1e-4]\n";
 
 #[test]

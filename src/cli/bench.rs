@@ -41,9 +41,15 @@ pub struct Args {
     /// With `--config`: the preset (default as for `jamming run`).
     #[arg(long, requires = "config")]
     pub preset: Option<String>,
-    /// Timed steps per repeat.
+    /// Timed steps per repeat (at least: see `--min-cpu-seconds`).
     #[arg(long, default_value_t = 1000)]
     pub steps: u64,
+    /// Shortest CPU time a timed repeat may take: a span shorter than this
+    /// is repeated with more steps until it is long enough, so that the
+    /// CPU clock's tick (a few ms) cannot misread it, however fast the
+    /// host. 0 times exactly `--steps`.
+    #[arg(long, default_value_t = 0.25)]
+    pub min_cpu_seconds: f64,
     /// Warm-up steps before timing. From the random start the particles
     /// relax and the list is rebuilt every few steps; by strain 0.1 (10 000
     /// steps at the default rate) rebuilds are ~10× rarer, as in production.
@@ -103,6 +109,36 @@ fn campaign_sizes(path: &std::path::Path, preset: Option<&str>) -> anyhow::Resul
     Ok(sizes)
 }
 
+/// `--min-cpu-seconds` was negative or not a number.
+#[derive(Debug, thiserror::Error)]
+#[error("--min-cpu-seconds: {0} is not a number of seconds >= 0")]
+struct BadMinSpan(f64);
+
+/// Most steps a timed repeat is extended to (a guard against a clock that
+/// never advances; ~1 day of steps at N = 1 on any current core).
+const MAX_TIMED_STEPS: u64 = 1 << 40;
+
+/// Steps for a timed span of at least `min_cpu` CPU seconds, from a span of
+/// `steps` steps that used `cpu`: scaled up with 50 % to spare (the next span
+/// need not be exactly proportional), at least doubled, at most
+/// `MAX_TIMED_STEPS`. `None` when `cpu` already suffices.
+fn extended_steps(steps: u64, cpu: f64, min_cpu: f64) -> Option<u64> {
+    if cpu >= min_cpu || steps >= MAX_TIMED_STEPS {
+        return None;
+    }
+    let factor = if cpu > 0.0 {
+        (1.5 * min_cpu / cpu).max(2.0)
+    } else {
+        64.0
+    };
+    let next = (steps.max(1) as f64 * factor).ceil();
+    Some(if next >= MAX_TIMED_STEPS as f64 {
+        MAX_TIMED_STEPS
+    } else {
+        next as u64
+    })
+}
+
 /// Shortest timed CPU span whose rate is recorded in `bench.json`: ten
 /// scheduler ticks at HZ = 250, so tick granularity errs by ≤ 10 %.
 const MIN_RECORDED_CPU_S: f64 = 0.04;
@@ -149,6 +185,9 @@ pub fn run(global: &Global, mut args: Args) -> anyhow::Result<()> {
                 .join(", ")
         );
     }
+    if !(args.min_cpu_seconds.is_finite() && args.min_cpu_seconds >= 0.0) {
+        return Err(super::common::bad(BadMinSpan(args.min_cpu_seconds)));
+    }
     if args.under_load {
         return under_load(&args);
     }
@@ -191,8 +230,8 @@ pub fn run(global: &Global, mut args: Args) -> anyhow::Result<()> {
                 .build()?;
             let rss0 = status_kb("VmRSS:").unwrap_or(0);
             reset_peak();
-            let (wall, cpu, builds, peak, cross, serial, idle) =
-                pool.install(|| -> anyhow::Result<(f64, f64, u64, u64, f64, f64, f64)> {
+            let (wall, cpu, builds, peak, cross, serial, idle, steps) = pool.install(
+                || -> anyhow::Result<(f64, f64, u64, u64, f64, f64, f64, u64)> {
                     let spec = RunSpec::new(
                         Model::default(),
                         StatePoint {
@@ -201,7 +240,8 @@ pub fn run(global: &Global, mut args: Args) -> anyhow::Result<()> {
                             gdot: args.gdot,
                         },
                         Init::Random { seed: 1 },
-                        Length::Steps(args.warmup + args.repeats * args.steps),
+                        // Unbounded: a repeat may be extended (`--min-cpu-seconds`).
+                        Length::Steps(u64::MAX / 2),
                     );
                     let mut sim = Simulation::new(spec).map_err(jamming::error::BadInput::wrap)?;
                     sim.advance(args.warmup);
@@ -210,28 +250,48 @@ pub fn run(global: &Global, mut args: Args) -> anyhow::Result<()> {
                     // Serial and idle shares of the repeat with the best
                     // wall time.
                     let (mut serial, mut idle) = (0.0, 0.0);
-                    for _ in 0..args.repeats {
+                    let mut steps = args.steps;
+                    let mut done = 0;
+                    while done < args.repeats {
                         let (t, c, s, i) = (
                             Instant::now(),
                             cpu_seconds(),
                             jamming::sim::serial_seconds(),
                             jamming::sim::idle_seconds(),
                         );
-                        sim.advance(args.steps);
+                        sim.advance(steps);
                         let w = t.elapsed().as_secs_f64();
+                        let used = cpu_seconds() - c;
+                        // Too short for the CPU clock: start the repeats
+                        // again with more steps (this span was warm-up).
+                        if let Some(more) = extended_steps(steps, used, args.min_cpu_seconds) {
+                            steps = more;
+                            (wall, cpu, done) = (f64::INFINITY, f64::INFINITY, 0);
+                            continue;
+                        }
+                        done += 1;
                         if w < wall {
                             wall = w;
                             serial = (jamming::sim::serial_seconds() - s) / w.max(1e-12);
                             idle = (jamming::sim::idle_seconds() - i)
                                 / (w * threads as f64).max(1e-12);
                         }
-                        cpu = cpu.min(cpu_seconds() - c);
+                        cpu = cpu.min(used);
                     }
                     let peak = status_kb("VmHWM:").unwrap_or(0);
                     let cross = sim.cross_fraction();
-                    Ok((wall, cpu, sim.list_builds() - b0, peak, cross, serial, idle))
-                })?;
-            let ps = n as f64 * args.steps as f64;
+                    let builds = sim.list_builds() - b0;
+                    Ok((wall, cpu, builds, peak, cross, serial, idle, steps))
+                },
+            )?;
+            if steps != args.steps {
+                outln!(
+                    "  (N = {n}, {threads} thread(s): {} steps took under --min-cpu-seconds {}; timed {steps} steps a repeat)",
+                    args.steps,
+                    args.min_cpu_seconds
+                );
+            }
+            let ps = n as f64 * steps as f64;
             let rate = ps / wall / 1e6;
             if threads == 1 {
                 base = rate;
@@ -290,7 +350,7 @@ fn record_rates(
         // price a campaign at nothing.
         if cpu < MIN_RECORDED_CPU_S {
             outln!(
-                "not recorded: the timed span at N = {n} used {cpu:.4} CPU-s (< {MIN_RECORDED_CPU_S} s); use more --steps"
+                "bench.json: N = {n} skipped, its timed span used {cpu:.4} CPU-s (< {MIN_RECORDED_CPU_S} s): too short for the CPU clock; raise --steps or --min-cpu-seconds"
             );
             continue;
         }
@@ -315,7 +375,7 @@ fn record_rates(
         rates: rates.clone(),
     })?;
     outln!(
-        "recorded {:.3e} particle-steps/CPU-s (1 thread, N = {}) in {}: `run --dry-run` prices with it{}",
+        "bench.json: wrote {:.3e} particle-steps/CPU-s (1 thread, N = {}) to {}: `run --dry-run` prices with it{}",
         top.particle_steps_per_core_second,
         top.n,
         store.bench_path().display(),
@@ -494,4 +554,36 @@ fn under_load(args: &Args) -> anyhow::Result<()> {
         "wall-time rates; no load: the machine as it is (other users' processes included), load: with the busy processes added (one per core unless --load says otherwise, like a `cargo build` on every core). load speed-up: per round, all threads' rate over 1 thread's."
     );
     Ok(())
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn a_long_enough_span_is_not_extended() {
+        assert_eq!(extended_steps(1000, 0.3, 0.25), None);
+        assert_eq!(extended_steps(1000, 0.25, 0.25), None);
+    }
+
+    #[test]
+    fn a_short_span_is_extended_past_the_minimum() {
+        // 0.01 s for 1000 steps: 0.25 s needs 25 000, asked with 50 % to spare.
+        let k = extended_steps(1000, 0.01, 0.25).expect("extended");
+        assert!(k as f64 * 0.01 / 1000.0 >= 0.25, "{k}");
+        assert!(k <= 40_000, "not wildly more than needed: {k}");
+        // A span the clock read as 0 s grows by a fixed factor, not to ∞.
+        assert_eq!(extended_steps(10, 0.0, 0.25), Some(640));
+        // A nearly long enough span still at least doubles (progress).
+        assert_eq!(extended_steps(100, 0.249, 0.25), Some(200));
+    }
+
+    #[test]
+    fn extension_stops_at_the_cap() {
+        assert_eq!(
+            extended_steps(MAX_TIMED_STEPS / 2, 1e-9, 0.25),
+            Some(MAX_TIMED_STEPS)
+        );
+        assert_eq!(extended_steps(MAX_TIMED_STEPS, 0.0, 0.25), None);
+    }
 }
