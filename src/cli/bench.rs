@@ -109,6 +109,20 @@ fn campaign_sizes(path: &std::path::Path, preset: Option<&str>) -> anyhow::Resul
     Ok(sizes)
 }
 
+/// What one (N, threads) measurement gives: the best repeat's wall and CPU
+/// seconds, list builds, peak RSS (kB), the cross-pair share, the serial and
+/// idle shares, and the steps each repeat timed.
+struct Timed {
+    wall: f64,
+    cpu: f64,
+    builds: u64,
+    peak: u64,
+    cross: f64,
+    serial: f64,
+    idle: f64,
+    steps: u64,
+}
+
 /// `--min-cpu-seconds` was negative or not a number.
 #[derive(Debug, thiserror::Error)]
 #[error("--min-cpu-seconds: {0} is not a number of seconds >= 0")]
@@ -230,60 +244,75 @@ pub fn run(global: &Global, mut args: Args) -> anyhow::Result<()> {
                 .build()?;
             let rss0 = status_kb("VmRSS:").unwrap_or(0);
             reset_peak();
-            let (wall, cpu, builds, peak, cross, serial, idle, steps) = pool.install(
-                || -> anyhow::Result<(f64, f64, u64, u64, f64, f64, f64, u64)> {
-                    let spec = RunSpec::new(
-                        Model::default(),
-                        StatePoint {
-                            n,
-                            phi: args.phi,
-                            gdot: args.gdot,
-                        },
-                        Init::Random { seed: 1 },
-                        // Unbounded: a repeat may be extended (`--min-cpu-seconds`).
-                        Length::Steps(u64::MAX / 2),
+            let Timed {
+                wall,
+                cpu,
+                builds,
+                peak,
+                cross,
+                serial,
+                idle,
+                steps,
+            } = pool.install(|| -> anyhow::Result<Timed> {
+                let spec = RunSpec::new(
+                    Model::default(),
+                    StatePoint {
+                        n,
+                        phi: args.phi,
+                        gdot: args.gdot,
+                    },
+                    Init::Random { seed: 1 },
+                    // Unbounded: a repeat may be extended (`--min-cpu-seconds`).
+                    Length::Steps(u64::MAX / 2),
+                );
+                let mut sim = Simulation::new(spec).map_err(jamming::error::BadInput::wrap)?;
+                sim.advance(args.warmup);
+                let b0 = sim.list_builds();
+                let (mut wall, mut cpu) = (f64::INFINITY, f64::INFINITY);
+                // Serial and idle shares of the repeat with the best
+                // wall time.
+                let (mut serial, mut idle) = (0.0, 0.0);
+                let mut steps = args.steps;
+                let mut done = 0;
+                while done < args.repeats {
+                    let (t, c, s, i) = (
+                        Instant::now(),
+                        cpu_seconds(),
+                        jamming::sim::serial_seconds(),
+                        jamming::sim::idle_seconds(),
                     );
-                    let mut sim = Simulation::new(spec).map_err(jamming::error::BadInput::wrap)?;
-                    sim.advance(args.warmup);
-                    let b0 = sim.list_builds();
-                    let (mut wall, mut cpu) = (f64::INFINITY, f64::INFINITY);
-                    // Serial and idle shares of the repeat with the best
-                    // wall time.
-                    let (mut serial, mut idle) = (0.0, 0.0);
-                    let mut steps = args.steps;
-                    let mut done = 0;
-                    while done < args.repeats {
-                        let (t, c, s, i) = (
-                            Instant::now(),
-                            cpu_seconds(),
-                            jamming::sim::serial_seconds(),
-                            jamming::sim::idle_seconds(),
-                        );
-                        sim.advance(steps);
-                        let w = t.elapsed().as_secs_f64();
-                        let used = cpu_seconds() - c;
-                        // Too short for the CPU clock: start the repeats
-                        // again with more steps (this span was warm-up).
-                        if let Some(more) = extended_steps(steps, used, args.min_cpu_seconds) {
-                            steps = more;
-                            (wall, cpu, done) = (f64::INFINITY, f64::INFINITY, 0);
-                            continue;
-                        }
-                        done += 1;
-                        if w < wall {
-                            wall = w;
-                            serial = (jamming::sim::serial_seconds() - s) / w.max(1e-12);
-                            idle = (jamming::sim::idle_seconds() - i)
-                                / (w * threads as f64).max(1e-12);
-                        }
-                        cpu = cpu.min(used);
+                    sim.advance(steps);
+                    let w = t.elapsed().as_secs_f64();
+                    let used = cpu_seconds() - c;
+                    // Too short for the CPU clock: start the repeats
+                    // again with more steps (this span was warm-up).
+                    if let Some(more) = extended_steps(steps, used, args.min_cpu_seconds) {
+                        steps = more;
+                        (wall, cpu, done) = (f64::INFINITY, f64::INFINITY, 0);
+                        continue;
                     }
-                    let peak = status_kb("VmHWM:").unwrap_or(0);
-                    let cross = sim.cross_fraction();
-                    let builds = sim.list_builds() - b0;
-                    Ok((wall, cpu, builds, peak, cross, serial, idle, steps))
-                },
-            )?;
+                    done += 1;
+                    if w < wall {
+                        wall = w;
+                        serial = (jamming::sim::serial_seconds() - s) / w.max(1e-12);
+                        idle = (jamming::sim::idle_seconds() - i) / (w * threads as f64).max(1e-12);
+                    }
+                    cpu = cpu.min(used);
+                }
+                let peak = status_kb("VmHWM:").unwrap_or(0);
+                let cross = sim.cross_fraction();
+                let builds = sim.list_builds() - b0;
+                Ok(Timed {
+                    wall,
+                    cpu,
+                    builds,
+                    peak,
+                    cross,
+                    serial,
+                    idle,
+                    steps,
+                })
+            })?;
             if steps != args.steps {
                 outln!(
                     "  (N = {n}, {threads} thread(s): {} steps took under --min-cpu-seconds {}; timed {steps} steps a repeat)",
