@@ -160,8 +160,18 @@ fn read_avgs(f: &Frame) -> Result<Vec<Avg>, String> {
     let n = col(f, "N").unwrap_or_else(|| vec![f64::NAN; phi.len()]);
     let mu = col(f, "mu");
     let mue = col(f, "mu_err");
-    let steady = f.bools("steady").unwrap_or_else(|| vec![true; phi.len()]);
-    let plateau = f.bools("plateau").unwrap_or_else(|| vec![true; phi.len()]);
+    // Hollow = left out by the analyses' one exclusion rule.
+    let steady = f.bools("steady");
+    let plateau = f.bools("plateau");
+    let usable: Vec<bool> = (0..phi.len())
+        .map(|i| {
+            crate::analysis::average::exclusion(
+                steady.as_ref().map(|v| v[i]),
+                plateau.as_ref().map(|v| v[i]),
+            )
+            .is_none()
+        })
+        .collect();
     Ok((0..phi.len())
         .map(|i| {
             // μ = σ/p comes from the averages stage (jackknife); only if a
@@ -186,7 +196,7 @@ fn read_avgs(f: &Frame) -> Result<Vec<Avg>, String> {
                 sigma_err: se[i],
                 mu: m,
                 mu_err: me,
-                steady: steady[i] && plateau[i],
+                steady: usable[i],
             }
         })
         .collect())
@@ -755,14 +765,24 @@ fn sogdotq(c: &Ctx) -> Figure {
 
 /// The fit's verdict (issue 11's `verdict`); tables without it: `ok` when
 /// converged, else `not_converged`.
+/// A window that repeats an earlier window's point set (`same_points_as`)
+/// reads `repeat`: the same fit, drawn once, at the earlier window.
 fn verdicts(t: &Frame) -> Vec<String> {
-    t.strs("verdict").unwrap_or_else(|| {
+    let mut v = t.strs("verdict").unwrap_or_else(|| {
         t.bools("converged")
             .unwrap_or_else(|| vec![true; t.n_rows()])
             .into_iter()
             .map(|c| if c { "ok" } else { "not_converged" }.to_string())
             .collect()
-    })
+    });
+    if let Some(rep) = t.strs("same_points_as") {
+        for (v, r) in v.iter_mut().zip(rep) {
+            if !r.is_empty() {
+                *v = "repeat".into();
+            }
+        }
+    }
+    v
 }
 
 fn is_ok(t: &Frame, i: usize) -> bool {
@@ -776,6 +796,8 @@ fn verdict_words(v: &str) -> String {
         "not_self_consistent" => "not self-consistent".into(),
         "implausible" => "implausible".into(),
         "not_converged" => "not converged".into(),
+        "poor_fit" => "poor fit (χ² improbable at its dof)".into(),
+        "repeat" => "the same points as an earlier window".into(),
         other => other.replace('_', " "),
     }
 }
@@ -1082,8 +1104,9 @@ fn window_fig(
         "{} from fits of pressure p (left column) and shear stress σ (right column) to {model}, vs the strain-rate cutoff \
          {GD}_{{max}} (only {GD} ≤ {GD}_{{max}} used), one colour and marker per cutoff x_{{max}} on |x| = \
          |δφ|/{GD}^{{1/zν}} (dark: small x_{{max}}; this key is not the {GD} key of Fig. params). Error bars: one standard \
-         error from the covariance (JᵀWJ)⁻¹, not rescaled by χ²_{{dof}}. Filled markers joined by lines: fits with verdict \
-         ok; hollow, unjoined: converged fits that are not self-consistent or implausible (shown, not results); fits \
+         error from the covariance (JᵀWJ)⁻¹, scaled by √χ²_{{dof}} where it exceeds 1. Filled markers joined by lines: fits with verdict \
+         ok; hollow, unjoined: converged fits that are not self-consistent, implausible or poor fits (χ² improbable at its dof; shown, not results); \
+         a window that selected the same points as an earlier one is that fit and is drawn once; fits \
          that did not converge are not drawn and break the line. Markers are shifted slightly along {GD}_{{max}} so \
          error bars do not overlap.",
         what.join(", ")
@@ -1160,6 +1183,9 @@ fn window_fig(
                 let mut runs: Vec<Vec<Pt>> = vec![Vec::new()];
                 let mut bad: Vec<Pt> = Vec::new();
                 for &i in &rows {
+                    if verdict[i] == "repeat" {
+                        continue;
+                    }
                     let pt = values.get(i).copied().flatten().map(|(v, e)| Pt {
                         x: g[i] * shift,
                         y: v,

@@ -17,15 +17,7 @@ pub const PAPER_TABLE1: [(&str, [Published; 7]); 2] = [
     ("paper: Newtonian comparison (Table I)", paper::NEWTONIAN),
 ];
 const T1_COLS: [&str; 7] = ["phiJ", "q", "inv_znu", "beta", "y", "omega_z", "omega_nu"];
-const T1_HEAD: [&str; 7] = [
-    "φ_{J}",
-    "q",
-    "1/zν",
-    "β = (2 − q)zν",
-    "y = q zν",
-    "ω/z",
-    "ων",
-];
+const T1_HEAD: [&str; 7] = ["φ_{J}", "q", "1/zν", "β", "y = q zν", "ω/z", "ων"];
 
 /// A plain table: header and rows of text.
 struct Grid {
@@ -198,14 +190,78 @@ fn cell_pm(t: &Frame, i: usize, c: &str) -> String {
     else {
         return "—".into();
     };
+    let sys = t
+        .f64s(&format!("{c}_sys"))
+        .and_then(|e| e.get(i).copied())
+        .filter(|e| e.is_finite() && *e > 0.0);
     match t
         .f64s(&format!("{c}_err"))
         .and_then(|e| e.get(i).copied())
         .filter(|e| e.is_finite() && *e > 0.0)
     {
-        Some(e) => super::figures::pm(v, e),
+        Some(e) => match sys {
+            Some(sys) => crate::analysis::table1::format_stat_sys(
+                crate::analysis::fit::row::Estimate { value: v, err: e },
+                sys,
+            ),
+            None => super::figures::pm(v, e),
+        },
         None => fmt_num(v),
     }
+}
+
+/// What Table I's errors mean, under the table.
+const T1_NOTE: &str = "β = (2 − q)zν in the Bagnoldian rows and (1 − q)zν in the Newtonian one (the paper's Table I). \
+Errors: the first is statistical — each fit's covariance error, scaled by √(χ²/dof) where that exceeds 1 (the PDG rule), \
+and for the corrected-fit row the median over the windows combined; `(sys)` is systematic — the spread of the values over \
+those windows, how much the answer moves with the window, which is what the paper's own errors judge. Comparisons use \
+both in quadrature. A fit whose χ² has p < min_p_value (default 10⁻³) at its degrees of freedom is `poor_fit`: shown, never a result.";
+
+/// The consistency table: every quantity this run estimates twice, the
+/// difference in combined σ.
+fn consistency(input: &ReportInput) -> Option<Grid> {
+    let t = input.table("consistency")?;
+    let q = t.strs("quantity")?;
+    let a_src = t.strs("a_source")?;
+    let b_src = t.strs("b_source")?;
+    let status = t.strs("status")?;
+    let num = |c: &str, i: usize| {
+        t.f64s(c)
+            .and_then(|v| v.get(i).copied())
+            .unwrap_or(f64::NAN)
+    };
+    let pm = |v: f64, e: f64| {
+        if !v.is_finite() {
+            "—".to_owned()
+        } else if e.is_finite() && e > 0.0 {
+            super::figures::pm(v, e)
+        } else {
+            fmt_num(v)
+        }
+    };
+    let rows = (0..t.n_rows())
+        .map(|i| {
+            let ns = num("n_sigma", i);
+            vec![
+                q[i].clone(),
+                format!("{}: {}", a_src[i], pm(num("a", i), num("a_err", i))),
+                format!("{}: {}", b_src[i], pm(num("b", i), num("b_err", i))),
+                if ns.is_finite() {
+                    format!("{ns:.1}σ")
+                } else {
+                    "—".into()
+                },
+                status[i].clone(),
+            ]
+        })
+        .collect();
+    Some(Grid {
+        head: ["quantity", "a", "b", "|a − b| in combined σ", "status"]
+            .iter()
+            .map(|s| (*s).to_owned())
+            .collect(),
+        rows,
+    })
 }
 
 /// The stability audit in words: a count per verdict, every `stable` and
@@ -515,6 +571,11 @@ pub fn html(input: &ReportInput, figs: &[Figure]) -> String {
         let _ = writeln!(s, "<p><em>This run: {}</em></p>", esc(&n));
     }
     s.push_str(&t1.html());
+    let _ = writeln!(s, "<p>{}</p>", esc(T1_NOTE));
+    if let Some(c) = consistency(input) {
+        s.push_str("<h2 id=\"consistency\">Consistency: one quantity, two estimates</h2>\n");
+        s.push_str(&c.html());
+    }
 
     s.push_str("<h2 id=\"stability\">Stability of the fitted parameters as the window shrinks</h2>\n<ul>\n");
     let st = stability(input);
@@ -603,6 +664,11 @@ pub fn markdown(input: &ReportInput, figs: &[Figure]) -> String {
         let _ = writeln!(s, "*This run: {n}*\n");
     }
     s.push_str(&t1.md());
+    let _ = writeln!(s, "\n{T1_NOTE}");
+    if let Some(c) = consistency(input) {
+        s.push_str("\n## Consistency: one quantity, two estimates\n\n");
+        s.push_str(&c.md());
+    }
     s.push_str("\n## Stability of the fitted parameters as the window shrinks\n\n");
     let st = stability(input);
     for l in &st.summary {

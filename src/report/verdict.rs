@@ -256,11 +256,21 @@ fn fit_counts(t: &Frame) -> (usize, BTreeMap<String, usize>, bool) {
             false,
         ),
     };
+    // A window that repeats an earlier window's point set is one fit,
+    // counted once (its own entry says so).
+    let repeats = t.strs("same_points_as");
     let mut m: BTreeMap<String, usize> = BTreeMap::new();
-    for x in &v {
+    let mut n = 0;
+    for (i, x) in v.iter().enumerate() {
+        if repeats.as_ref().is_some_and(|r| !r[i].is_empty()) {
+            *m.entry("repeat an earlier window's points".into())
+                .or_default() += 1;
+            continue;
+        }
+        n += 1;
         *m.entry(x.replace('_', " ")).or_default() += 1;
     }
-    (v.len(), m, has)
+    (n, m, has)
 }
 
 fn fits_line(t: &Frame) -> String {
@@ -277,7 +287,7 @@ fn fits_line(t: &Frame) -> String {
     let head = if ok == 0 {
         "no window gives a result".to_string()
     } else {
-        format!("{ok} of {n} windows ok")
+        format!("{ok} of {n} distinct windows ok")
     };
     let mut s = if rest.is_empty() {
         head
@@ -477,7 +487,21 @@ mod tests {
             "verdict",
             Column::Str(vec!["ok".into(), "implausible".into(), "ok".into()]),
         );
-        assert_eq!(fits_line(&t), "2 of 3 windows ok (1 implausible)");
+        assert_eq!(fits_line(&t), "2 of 3 distinct windows ok (1 implausible)");
+        // A repeated point set is counted once, and named.
+        let rep = Frame::new()
+            .with(
+                "verdict",
+                Column::Str(vec!["ok".into(), "poor_fit".into(), "ok".into()]),
+            )
+            .with(
+                "same_points_as",
+                Column::Str(vec![String::new(), String::new(), "1e-4/0.6".into()]),
+            );
+        assert_eq!(
+            fits_line(&rep),
+            "1 of 2 distinct windows ok (1 poor fit, 1 repeat an earlier window's points)"
+        );
         let none = Frame::new().with("verdict", Column::Str(vec!["not_self_consistent".into()]));
         assert_eq!(
             fits_line(&none),

@@ -94,3 +94,67 @@ pub fn mu_with_err(a: &Average) -> (f64, f64) {
         mu_of(a)
     }
 }
+
+/// Why a state point is left out of every analysis: the one exclusion rule,
+/// applied by every stage that reads averages and drawn the same way (hollow)
+/// in every figure. A point that is usable but outside one fit's range (an I
+/// above a hard-core fit's I window, say) is not excluded: that is the
+/// fit's own selection.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum Exclusion {
+    /// The kept series still drifts (`steady = false`): its mean is not
+    /// the steady-state value every analysis assumes.
+    Unsteady,
+    /// Blocking found no error plateau for p or σ (`plateau = false`): the
+    /// stated error is a lower bound, correlations outlast the run.
+    NoPlateau,
+}
+
+impl Exclusion {
+    /// The label used in metadata and legends.
+    #[must_use]
+    pub fn label(self) -> &'static str {
+        match self {
+            Exclusion::Unsteady => "not steady",
+            Exclusion::NoPlateau => "no blocking plateau",
+        }
+    }
+}
+
+/// The one exclusion rule: from a point's `steady` and `plateau` flags
+/// (`None` where the source has no such column, as an import of another
+/// code's averages: then nothing is known against it).
+#[must_use]
+pub fn exclusion(steady: Option<bool>, plateau: Option<bool>) -> Option<Exclusion> {
+    if steady == Some(false) {
+        Some(Exclusion::Unsteady)
+    } else if plateau == Some(false) {
+        Some(Exclusion::NoPlateau)
+    } else {
+        None
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn the_exclusion_rule_names_the_first_reason() {
+        assert_eq!(exclusion(Some(true), Some(true)), None);
+        assert_eq!(exclusion(None, None), None, "an import is usable");
+        assert_eq!(
+            exclusion(Some(false), Some(true)),
+            Some(Exclusion::Unsteady)
+        );
+        assert_eq!(
+            exclusion(Some(true), Some(false)),
+            Some(Exclusion::NoPlateau)
+        );
+        assert_eq!(
+            exclusion(Some(false), Some(false)),
+            Some(Exclusion::Unsteady)
+        );
+        assert_eq!(exclusion(None, Some(false)), Some(Exclusion::NoPlateau));
+    }
+}

@@ -89,6 +89,8 @@ pub struct HardcoreSettings {
     pub min_plateau: usize,
     /// System size to use; `None` = the N with the most state points.
     pub n: Option<u64>,
+    /// Smallest χ² p-value of a result ([`crate::gof`]).
+    pub min_p_value: f64,
 }
 
 impl Default for HardcoreSettings {
@@ -100,6 +102,7 @@ impl Default for HardcoreSettings {
             max_rel_err: 0.25,
             min_plateau: 3,
             n: None,
+            min_p_value: crate::gof::DEFAULT_MIN_P_VALUE,
         }
     }
 }
@@ -122,6 +125,13 @@ impl HardcoreSettings {
         }
         if !(self.i_max.is_finite() && self.i_max > self.i_min) {
             return bad("i_max", self.i_max, "must be finite and > i_min");
+        }
+        if !crate::gof::valid_min_p(self.min_p_value) {
+            return bad(
+                "min_p_value",
+                self.min_p_value,
+                "must be a probability in (0, 1)",
+            );
         }
         if !(self.agree_sigma.is_finite() && self.agree_sigma > 0.0) {
             return bad("agree_sigma", self.agree_sigma, "must be finite and > 0");
@@ -484,7 +494,7 @@ pub fn select(avgs: &[Average], s: &HardcoreSettings) -> Result<Vec<HardcorePoin
 }
 
 /// Fits ln I = ln C + (1/a) ln(φ_J − φ). Parameters (φ_J, a, ln C).
-fn fit_i(pts: &[&HardcorePoint]) -> Small {
+fn fit_i(pts: &[&HardcorePoint], min_p: f64) -> Small {
     let phi: Vec<f64> = pts.iter().map(|p| p.phi).collect();
     let y: Vec<f64> = pts.iter().map(|p| p.i.ln()).collect();
     let e: Vec<f64> = pts.iter().map(|p| p.i_err / p.i).collect();
@@ -516,11 +526,11 @@ fn fit_i(pts: &[&HardcorePoint]) -> Small {
         j[2] = 1.0;
         lnc + u.ln() / a
     };
-    at_wall(run_lm(&model, &y, &e, &best.1), 0, phi_max)
+    at_wall(run_lm(&model, &y, &e, &best.1, min_p), 0, phi_max)
 }
 
 /// Fits μ = μ_J + C_μ (φ_J − φ)^{ων} at fixed φ_J. Parameters (μ_J, C_μ, ων).
-fn fit_mu(pts: &[&HardcorePoint], phi_j: f64) -> Small {
+fn fit_mu(pts: &[&HardcorePoint], phi_j: f64, min_p: f64) -> Small {
     let u: Vec<f64> = pts.iter().map(|p| (phi_j - p.phi).max(1e-300)).collect();
     let y: Vec<f64> = pts.iter().map(|p| p.mu).collect();
     let e: Vec<f64> = pts.iter().map(|p| p.mu_err).collect();
@@ -544,7 +554,7 @@ fn fit_mu(pts: &[&HardcorePoint], phi_j: f64) -> Small {
         j[2] = cmu * t * u[k].ln();
         muj + cmu * t
     };
-    run_lm(&model, &y, &e, &best.1)
+    run_lm(&model, &y, &e, &best.1, min_p)
 }
 
 /// Marks a converged fit whose exponent cannot be the law's as
@@ -613,7 +623,7 @@ pub fn analyse(avgs: &[Average], s: &HardcoreSettings) -> Result<HardcoreResult,
             fit_row_i = HardcoreFit::empty(Quantity::I, Outcome::Empty(why));
             break;
         }
-        let fit = fit_i(&used);
+        let fit = fit_i(&used, s.min_p_value);
         fit_row_i = HardcoreFit::empty(Quantity::I, fit.outcome.clone());
         fill_range(&mut fit_row_i, &used);
         if !fit.outcome.is_ok() {
@@ -658,12 +668,12 @@ pub fn analyse(avgs: &[Average], s: &HardcoreSettings) -> Result<HardcoreResult,
             Outcome::Empty(empty_reason(&points, used.len())),
         )
     } else {
-        mu_row(&used, phi_j, phi_j_err)
+        mu_row(&used, phi_j, phi_j_err, s.min_p_value)
     };
     judge(&mut fit_row_mu);
     fill_range(&mut fit_row_mu, &used);
     let mut fit_row_free = if fit_row_mu.outcome.is_ok() && used.len() >= 5 {
-        mu_free_row(&used, &fit_row_mu)
+        mu_free_row(&used, &fit_row_mu, s.min_p_value)
     } else {
         HardcoreFit::empty(
             Quantity::MuFree,
@@ -688,7 +698,7 @@ pub fn analyse(avgs: &[Average], s: &HardcoreSettings) -> Result<HardcoreResult,
 
 /// μ = μ_J + C_μ (φ_J − φ)^{ων} with (μ_J, C_μ, ων, φ_J) all free, started
 /// from the fixed-φ_J fit.
-fn mu_free_row(used: &[&HardcorePoint], fixed: &HardcoreFit) -> HardcoreFit {
+fn mu_free_row(used: &[&HardcorePoint], fixed: &HardcoreFit, min_p: f64) -> HardcoreFit {
     let phi: Vec<f64> = used.iter().map(|p| p.phi).collect();
     let y: Vec<f64> = used.iter().map(|p| p.mu).collect();
     let e: Vec<f64> = used.iter().map(|p| p.mu_err).collect();
@@ -705,7 +715,7 @@ fn mu_free_row(used: &[&HardcorePoint], fixed: &HardcoreFit) -> HardcoreFit {
     };
     let start = [fixed.mu_j, fixed.amplitude, fixed.exponent, fixed.phi_j];
     let phi_max = phi.iter().copied().fold(f64::MIN, f64::max);
-    let fit = at_wall(run_lm(&model, &y, &e, &start), 3, phi_max);
+    let fit = at_wall(run_lm(&model, &y, &e, &start, min_p), 3, phi_max);
     let mut row = HardcoreFit::empty(Quantity::MuFree, fit.outcome.clone());
     if fit.outcome.is_ok() {
         row.mu_j = fit.params[0];
@@ -729,8 +739,8 @@ fn fill_range(row: &mut HardcoreFit, used: &[&HardcorePoint]) {
     }
 }
 
-fn mu_row(used: &[&HardcorePoint], phi_j: f64, phi_j_err: f64) -> HardcoreFit {
-    let fit = fit_mu(used, phi_j);
+fn mu_row(used: &[&HardcorePoint], phi_j: f64, phi_j_err: f64, min_p: f64) -> HardcoreFit {
+    let fit = fit_mu(used, phi_j, min_p);
     let mut row = HardcoreFit::empty(Quantity::Mu, fit.outcome.clone());
     if !fit.outcome.is_ok() {
         return row;
@@ -738,10 +748,11 @@ fn mu_row(used: &[&HardcorePoint], phi_j: f64, phi_j_err: f64) -> HardcoreFit {
     // φ_J uncertainty: refit at φ_J ± σ and take the central difference.
     let (mut d_on, mut d_muj) = (0.0, 0.0);
     if phi_j_err.is_finite() && phi_j_err > 0.0 {
-        let up = fit_mu(used, phi_j + phi_j_err);
+        let up = fit_mu(used, phi_j + phi_j_err, min_p);
         let dn = fit_mu(
             used,
             (phi_j - phi_j_err).max(used.iter().map(|p| p.phi).fold(f64::MIN, f64::max) + 1e-12),
+            min_p,
         );
         if up.outcome.is_ok() && dn.outcome.is_ok() {
             d_on = 0.5 * (up.params[2] - dn.params[2]);

@@ -4,9 +4,11 @@
 //! clap; it works on plain slices and structs.
 
 pub mod average;
+pub mod consistency;
 pub mod finite_size;
 pub mod fit;
 pub mod forecast;
+pub mod gof;
 pub mod hardcore;
 pub mod logcorr;
 pub mod mu_at_phij;

@@ -343,6 +343,9 @@ pub fn fit_logcorr_window_with(
         omega_resolved: None,
         cycle_spread: sc.cycle_spread,
         phi_used: crate::fit::scan::phi_range(points, &sc.selected),
+        selected: sc.selected,
+        min_p_value: settings.min_p_value,
+        same_points_as: None,
     }
 }
 

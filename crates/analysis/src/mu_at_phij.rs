@@ -52,6 +52,8 @@ pub struct MuAtPhiJSettings {
     pub gdot_max: Option<f64>,
     /// System size; `None` = the N with the most state points.
     pub n: Option<u64>,
+    /// Smallest χ² p-value of a result ([`crate::gof`]).
+    pub min_p_value: f64,
 }
 
 impl Default for MuAtPhiJSettings {
@@ -61,6 +63,7 @@ impl Default for MuAtPhiJSettings {
             max_dphi: 1e-3,
             gdot_max: None,
             n: None,
+            min_p_value: crate::gof::DEFAULT_MIN_P_VALUE,
         }
     }
 }
@@ -83,6 +86,13 @@ impl MuAtPhiJSettings {
         }
         if !(self.max_dphi.is_finite() && self.max_dphi >= 0.0) {
             return bad("max_dphi", self.max_dphi, "must be finite and >= 0");
+        }
+        if !crate::gof::valid_min_p(self.min_p_value) {
+            return bad(
+                "min_p_value",
+                self.min_p_value,
+                "must be a probability in (0, 1)",
+            );
         }
         if let Some(g) = self.gdot_max
             && !(g.is_finite() && g > 0.0)
@@ -237,7 +247,7 @@ pub fn analyse(
         })
         .collect();
     out.n_points = out.points.len();
-    let fit = fit_mu_gdot(&out.points);
+    let fit = fit_mu_gdot(&out.points, s.min_p_value);
     out.outcome = fit.outcome.clone();
     if fit.outcome.is_ok() {
         out.h1 = fit.params[0];
@@ -252,7 +262,7 @@ pub fn analyse(
 }
 
 /// μ = h₁ + h₂ γ̇^{ω/z}; parameters (h₁, h₂, ω/z).
-fn fit_mu_gdot(pts: &[MuPoint]) -> Small {
+fn fit_mu_gdot(pts: &[MuPoint], min_p: f64) -> Small {
     let lg: Vec<f64> = pts.iter().map(|p| p.gdot.ln()).collect();
     let y: Vec<f64> = pts.iter().map(|p| p.mu).collect();
     let e: Vec<f64> = pts.iter().map(|p| p.mu_err).collect();
@@ -274,5 +284,5 @@ fn fit_mu_gdot(pts: &[MuPoint]) -> Small {
         j[2] = p[1] * t * lg[k];
         p[0] + p[1] * t
     };
-    run_lm(&model, &y, &e, &best.1)
+    run_lm(&model, &y, &e, &best.1, min_p)
 }

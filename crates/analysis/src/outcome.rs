@@ -21,10 +21,14 @@ pub enum Outcome {
     /// wrong sign): shown with this status, never a result; the string says
     /// which number and why.
     Implausible(String),
+    /// The fit converged, but its χ² is improbable at its degrees of
+    /// freedom ([`crate::gof`]): shown, never a result; the string gives χ²,
+    /// dof and p.
+    PoorFit(String),
 }
 
 impl Outcome {
-    /// `ok`, `empty`, `failed`, `provisional` or `implausible`, as written in
+    /// `ok`, `empty`, `failed`, `provisional`, `implausible` or `poor_fit`, as written in
     /// the `status` column.
     #[must_use]
     pub fn status(&self) -> &'static str {
@@ -34,6 +38,7 @@ impl Outcome {
             Outcome::Failed(_) => "failed",
             Outcome::Provisional(_) => "provisional",
             Outcome::Implausible(_) => "implausible",
+            Outcome::PoorFit(_) => "poor_fit",
         }
     }
 
@@ -45,7 +50,8 @@ impl Outcome {
             Outcome::Empty(r)
             | Outcome::Failed(r)
             | Outcome::Provisional(r)
-            | Outcome::Implausible(r) => r,
+            | Outcome::Implausible(r)
+            | Outcome::PoorFit(r) => r,
         }
     }
 
@@ -58,6 +64,7 @@ impl Outcome {
             "empty" => Outcome::Empty(reason.to_owned()),
             "provisional" => Outcome::Provisional(reason.to_owned()),
             "implausible" => Outcome::Implausible(reason.to_owned()),
+            "poor_fit" => Outcome::PoorFit(reason.to_owned()),
             "failed" => Outcome::Failed(reason.to_owned()),
             other => Outcome::Failed(format!("unknown status `{other}`: {reason}")),
         }

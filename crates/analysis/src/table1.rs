@@ -11,19 +11,25 @@
 //!    when the audit's verdict for its (observable, x_max) is `stable` for φ_J,
 //!    q and 1/zν and the window is one of the audited (smallest γ̇_max) ones.
 //!
-//! Only windows whose `verdict` is `ok` count as converged, and windows that
-//! are the same fit (same observable, number of points and χ²: e.g. the
-//! x_max = 0.3 and 1.0 windows of one γ̇_max when both select the same 37
-//! points) count once.
+//! Only windows whose `verdict` is `ok` count as converged (a fit whose χ²
+//! is improbable at its degrees of freedom is `poor_fit`, not `ok`), and a
+//! window that selected the same points as an earlier one (`same_points_as`)
+//! is that fit again and counts once.
 //!
 //! Windows of p and σ are pooled (the exponents are common to both; y too,
 //! as the paper confirms). For each quantity the value is the
-//! inverse-variance weighted mean over the candidates, and the error is the
-//! larger of (a) the median single-window error and (b) the standard
-//! deviation of the candidates' values. Windows share most of their data, so
-//! their errors are not independent: averaging them must not shrink the error
-//! below one window's, and the spread measures what window dependence
-//! remains — the paper's Table I errors likewise cover the spread over windows.
+//! inverse-variance weighted mean over the candidates. Two errors are
+//! stated beside it:
+//! - **statistical** (`<p>_err`): the median single-window error, each
+//!   window's error already scaled by √χ²_dof where that exceeds 1. Windows
+//!   share most of their data, so their errors are not independent and
+//!   averaging them must not shrink the error below one window's;
+//! - **systematic** (`<p>_sys`): the standard deviation of the candidates'
+//!   values — how much the answer moves with the window, which is what the
+//!   paper's own Table I errors judge (NaN with a single window).
+//!
+//! Their combination in quadrature (`<p>_tot`, [`Table1Row::total`]) is what
+//! the consistency table and the comparison with the paper use.
 //!
 //! When no window passes rule 4, the same combination over the windows that
 //! pass 1–3 at the smallest γ̇_max available per observable is given with
@@ -172,8 +178,13 @@ pub struct Table1Row {
     pub key: &'static str,
     /// Where the numbers come from, e.g. `this run (corrected fits)`.
     pub source: String,
-    /// Values in [`Param::ALL`] order; NaN where this source has none.
+    /// Values in [`Param::ALL`] order with their statistical errors; NaN
+    /// where this source has none.
     pub values: [Estimate; 7],
+    /// Systematic errors in [`Param::ALL`] order: the spread over the
+    /// windows combined; NaN where not estimated (one fit, or a paper row,
+    /// whose stated error is its authors' judgement of both).
+    pub sys: [f64; 7],
     /// Windows combined (0 for single-fit and paper rows).
     pub n_windows: usize,
     /// Which rule produced the numbers, in words.
@@ -183,12 +194,30 @@ pub struct Table1Row {
 }
 
 impl Table1Row {
-    /// A quantity of the row.
+    /// A quantity of the row with its statistical error.
     #[must_use]
     pub fn get(&self, p: Param) -> Estimate {
         self.values[p as usize]
     }
+
+    /// A quantity with its total error: statistical and systematic in
+    /// quadrature where a systematic one was estimated.
+    #[must_use]
+    pub fn total(&self, p: Param) -> Estimate {
+        let e = self.get(p);
+        let sys = self.sys[p as usize];
+        Estimate {
+            value: e.value,
+            err: if sys.is_finite() {
+                e.err.hypot(sys)
+            } else {
+                e.err
+            },
+        }
+    }
 }
+
+const NO_SYS: [f64; 7] = [f64::NAN; 7];
 
 fn est(value: f64, err: f64) -> Estimate {
     Estimate { value, err }
@@ -217,6 +246,7 @@ pub fn paper_rows() -> Vec<Table1Row> {
         key,
         source: source.into(),
         values,
+        sys: NO_SYS,
         n_windows: 0,
         rule: rule.into(),
         outcome: Outcome::Ok,
@@ -255,17 +285,29 @@ pub fn paper_rows() -> Vec<Table1Row> {
     ]
 }
 
-/// Combines windows per the module rule: weighted mean, error
-/// max(median error, spread).
+/// Windows combined per the module rule: the weighted mean, its statistical
+/// error (the median window error) and its systematic one (the spread).
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct Combined {
+    /// Weighted mean and the median single-window error.
+    pub stat: Estimate,
+    /// Standard deviation of the windows' values (NaN for one window).
+    pub sys: f64,
+}
+
+/// Combines windows per the module rule.
 #[must_use]
-pub fn combine(values: &[Estimate]) -> Estimate {
+pub fn combine(values: &[Estimate]) -> Combined {
     let good: Vec<Estimate> = values
         .iter()
         .copied()
         .filter(|e| e.value.is_finite() && e.err.is_finite() && e.err > 0.0)
         .collect();
     if good.is_empty() {
-        return NONE;
+        return Combined {
+            stat: NONE,
+            sys: f64::NAN,
+        };
     }
     let sw: f64 = good.iter().map(|e| e.err.powi(-2)).sum();
     let mean = good.iter().map(|e| e.value * e.err.powi(-2)).sum::<f64>() / sw;
@@ -277,14 +319,17 @@ pub fn combine(values: &[Estimate]) -> Estimate {
     } else {
         0.5 * (errs[m / 2 - 1] + errs[m / 2])
     };
-    let spread = if m > 1 {
+    let sys = if m > 1 {
         let mf = m as f64;
         let avg = good.iter().map(|e| e.value).sum::<f64>() / mf;
         (good.iter().map(|e| (e.value - avg).powi(2)).sum::<f64>() / (mf - 1.0)).sqrt()
     } else {
-        0.0
+        f64::NAN
     };
-    est(mean, median.max(spread))
+    Combined {
+        stat: est(mean, median),
+        sys,
+    }
 }
 
 /// The first of each set of windows that are the same fit (same observable
@@ -352,6 +397,7 @@ pub fn from_windows(windows: &[WindowFit], s: &Table1Settings) -> Table1Row {
             key: "corrected",
             source: "this run (corrected fits)".into(),
             values: [NONE; 7],
+            sys: NO_SYS,
             n_windows: 0,
             rule: String::new(),
             outcome: Outcome::Empty(format!(
@@ -362,14 +408,18 @@ pub fn from_windows(windows: &[WindowFit], s: &Table1Settings) -> Table1Row {
         };
     };
     let mut values = [NONE; 7];
+    let mut sys = NO_SYS;
     for p in Param::ALL {
         let v: Vec<Estimate> = chosen.iter().map(|w| w.get(p)).collect();
-        values[p as usize] = combine(&v);
+        let c = combine(&v);
+        values[p as usize] = c.stat;
+        sys[p as usize] = c.sys;
     }
     Table1Row {
         key: "corrected",
         source: "this run (corrected fits)".into(),
         values,
+        sys,
         n_windows: chosen.len(),
         rule,
         outcome,
@@ -433,6 +483,7 @@ pub fn hardcore_row(
         key: "hardcore_phiJ_fixed",
         source: "this run (hard-core I(φ); μ(φ) with φ_J fixed from I(φ))".into(),
         values,
+        sys: NO_SYS,
         n_windows: 0,
         rule: "φ_J and β = 2/a from I = C(φ_J − φ)^{1/a}; ων from μ = μ_J + C_μ(φ_J − φ)^{ων} at that φ_J".into(),
         outcome: match (any, reasons.is_empty()) {
@@ -455,6 +506,7 @@ pub fn hardcore_free_row(phi_j: Estimate, omega_nu: Estimate, outcome: &Outcome)
         key: "hardcore_phiJ_free",
         source: "this run (hard-core μ(φ), φ_J free)".into(),
         values,
+        sys: NO_SYS,
         n_windows: 0,
         rule: "φ_J and ων from μ = μ_J + C_μ(φ_J − φ)^{ων} with φ_J free (degenerate with μ_J near ων ≈ 1)".into(),
         outcome: outcome.clone(),
@@ -482,6 +534,7 @@ pub fn mu_row(phi: f64, omega_z: Estimate, outcome: &Outcome) -> Table1Row {
             "this run (μ(γ̇) at φ ≈ φ_J)".into()
         },
         values,
+        sys: NO_SYS,
         n_windows: 0,
         rule: "ω/z from μ = h₁ + h₂ γ̇^{ω/z}".into(),
         outcome: outcome.clone(),
@@ -528,6 +581,7 @@ fn missing_paper_row() -> Table1Row {
         key: "missing",
         source: String::new(),
         values: [NONE; 7],
+        sys: NO_SYS,
         n_windows: 0,
         rule: String::new(),
         outcome: Outcome::Empty("internal: paper rows missing".into()),
@@ -553,7 +607,22 @@ pub fn format_estimate(e: Estimate) -> String {
     format!("{:.d$} ± {:.d$}", e.value, e.err)
 }
 
-/// The Markdown version of `table1.csv`.
+/// `value ± stat ± sys (sys)` with the digits of the smaller of the two
+/// errors, or [`format_estimate`] where no systematic error was estimated.
+#[must_use]
+pub fn format_stat_sys(e: Estimate, sys: f64) -> String {
+    if !(e.value.is_finite() && e.err.is_finite() && e.err > 0.0 && sys.is_finite() && sys > 0.0) {
+        return format_estimate(e);
+    }
+    let small = e.err.min(sys);
+    let mag = small.log10().floor();
+    let lead = small / 10f64.powf(mag);
+    let d = (-(mag as i32) + i32::from(lead < 2.0)).clamp(0, 12) as usize;
+    format!("{:.d$} ± {:.d$} ± {:.d$} (sys)", e.value, e.err, sys)
+}
+
+/// The Markdown version of `table1.csv`: `value ± statistical ±
+/// systematic (sys)` where a systematic error was estimated.
 #[must_use]
 pub fn to_markdown(rows: &[Table1Row]) -> String {
     let mut s = String::from("| source |");
@@ -568,7 +637,10 @@ pub fn to_markdown(rows: &[Table1Row]) -> String {
     for r in rows {
         s.push_str(&format!("| {} |", r.source));
         for p in Param::ALL {
-            s.push_str(&format!(" {} |", format_estimate(r.get(p))));
+            s.push_str(&format!(
+                " {} |",
+                format_stat_sys(r.get(p), r.sys[p as usize])
+            ));
         }
         let status = if r.outcome.is_ok() {
             "ok".to_owned()
@@ -582,4 +654,21 @@ pub fn to_markdown(rows: &[Table1Row]) -> String {
         ));
     }
     s
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn stat_and_sys_are_both_printed_at_the_smaller_errors_digits() {
+        let e = Estimate {
+            value: 0.843_21,
+            err: 0.000_4,
+        };
+        assert_eq!(format_stat_sys(e, 0.002), "0.8432 ± 0.0004 ± 0.0020 (sys)");
+        // No systematic estimate: the plain form.
+        assert_eq!(format_stat_sys(e, f64::NAN), format_estimate(e));
+        assert_ne!(format_stat_sys(e, 0.002), format_estimate(e));
+    }
 }

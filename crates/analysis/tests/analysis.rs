@@ -971,8 +971,10 @@ fn table1_counts_a_fit_shared_by_two_windows_once() {
 }
 
 #[test]
-fn table1_spread_dominates_when_windows_disagree() {
-    // Two windows 10 errors apart: the spread (7.07 errors) must set the error.
+fn table1_states_the_window_spread_as_systematic_beside_the_statistical_error() {
+    // Two windows 10 errors apart: the statistical error stays one window's
+    // (1e-4), the spread (7.07 errors) is the systematic one, and the total
+    // is both in quadrature.
     let w = vec![
         window(Observable::P, 1e-5, true, 0.8430, 5.0),
         window(Observable::P, 5e-6, true, 0.8440, 5.0),
@@ -980,7 +982,15 @@ fn table1_spread_dominates_when_windows_disagree() {
     let row = table1::from_windows(&w, &Table1Settings::default());
     let pj = row.get(Param::PhiJ);
     let spread = (0.001_f64 * 0.001 / 2.0).sqrt();
-    assert!((pj.err - spread).abs() < 1e-12, "{} vs {spread}", pj.err);
+    // Exact up to rounding of a few operations on numbers ~1e-3.
+    assert!((pj.err - 1e-4).abs() < 1e-15, "{}", pj.err);
+    assert!((row.sys[Param::PhiJ as usize] - spread).abs() < 1e-15);
+    let tot = row.total(Param::PhiJ).err;
+    assert!((tot - 1e-4_f64.hypot(spread)).abs() < 1e-15, "{tot}");
+    // One window: no systematic estimate, the total is the statistical error.
+    let one = table1::from_windows(&w[..1], &Table1Settings::default());
+    assert!(one.sys[Param::PhiJ as usize].is_nan());
+    assert!((one.total(Param::PhiJ).err - 1e-4).abs() < 1e-15);
 }
 
 #[test]

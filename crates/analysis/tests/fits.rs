@@ -391,8 +391,12 @@ fn verdict_labels_implausible_and_non_self_consistent_fits() {
         let v = with(&set(k, val, err));
         assert_eq!(v.0, FitVerdict::Implausible, "param {k}: {}", v.1);
     }
-    // A value just inside the rule stays ok.
-    assert_eq!(with(&set(2, 0.3, 0.29)).0, FitVerdict::Ok);
+    // A value just inside the rule stays ok: the rule compares the error
+    // as printed, i.e. scaled by √χ²_dof where that exceeds 1.
+    let scale = row.err_scale();
+    assert!(scale >= 1.0);
+    assert_eq!(with(&set(2, 0.3, 0.29 / scale)).0, FitVerdict::Ok);
+    assert_eq!(with(&set(2, 0.3, 0.301 / scale)).0, FitVerdict::Implausible);
     // Impossible numbers are named even when the selection also failed
     // (the table shows them); a failed selection with possible numbers,
     // however large their errors, stays not_converged.
@@ -563,8 +567,27 @@ fn plain_fit_to_corrected_data_drifts_and_the_audit_flags_it() {
     let mut truth = CORR_TRUTH;
     truth[9] = 40.0;
     let pts = synthetic(&Corrected, &truth, 51);
+    // The χ² rule catches the misfit first: the widest windows (largest
+    // γ̇_max, where the corrections are largest) are poor fits.
+    let default_rows = scan_plain(
+        &pts,
+        Observable::P,
+        &ScanSettings {
+            x_max: vec![0.3],
+            ..ScanSettings::default()
+        },
+    );
+    assert_eq!(
+        default_rows[0].verdict().0,
+        FitVerdict::PoorFit,
+        "{:?}",
+        default_rows[0].verdict()
+    );
+    // The audit is a second, independent check: with the χ² rule off it
+    // alone must flag the drift.
     let settings = ScanSettings {
         x_max: vec![0.3],
+        min_p_value: f64::MIN_POSITIVE,
         ..ScanSettings::default()
     };
     let rows = scan_plain(&pts, Observable::P, &settings);
@@ -744,6 +767,16 @@ fn corrected_fit_to_corrected_data_does_not_drift() {
     };
     let plain = scan_plain(&pts, Observable::P, &settings);
     let rows = scan_corrected(&pts, Observable::P, &plain, &settings);
+    // The plain audit below is the contrast: with the χ² rule off, so that
+    // the audit alone judges the plain fits (the rule rejects them).
+    let plain_unjudged = scan_plain(
+        &pts,
+        Observable::P,
+        &ScanSettings {
+            min_p_value: f64::MIN_POSITIVE,
+            ..settings.clone()
+        },
+    );
     let audit_s = AuditSettings {
         k_smallest: 8,
         parameters: ["phiJ", "q", "inv_znu", "beta", "y"]
@@ -753,7 +786,7 @@ fn corrected_fit_to_corrected_data_does_not_drift() {
         ..AuditSettings::default()
     };
     let st = audit(&rows, &audit_s);
-    let st_plain = audit(&plain, &audit_s);
+    let st_plain = audit(&plain_unjudged, &audit_s);
     let sentences = |v: &[jamming_analysis::fit::audit::StabilityRow]| {
         v.iter().map(|r| r.sentence.clone()).collect::<Vec<_>>()
     };
@@ -1333,4 +1366,41 @@ fn bench_data(seed: u64) -> Vec<DataPoint> {
         }
     }
     out
+}
+
+/// Two windows that select the same points are one fit with one verdict,
+/// counted once; windows with different points keep their own fits.
+#[test]
+fn windows_with_the_same_points_share_one_fit() {
+    let pts = synthetic(&Plain, &PLAIN_TRUTH, 11);
+    // γ̇_max 1e-5 (1 + 1e-9) and 1e-5: no point's γ̇ lies between them.
+    let g = 1e-5 * (1.0 + 1e-9);
+    let s = ScanSettings {
+        gdot_max: vec![g, 1e-5],
+        x_max: vec![0.3, 0.15],
+        ..ScanSettings::default()
+    };
+    let rows = scan_plain(&pts, Observable::P, &s);
+    assert_eq!(rows[0].selected, rows[2].selected);
+    assert_ne!(rows[0].selected, rows[1].selected);
+    assert_eq!(rows[0].same_points_as, None);
+    assert_eq!(rows[1].same_points_as, None, "other points, own fit");
+    assert_eq!(rows[2].same_points_as, Some((g, 0.3)));
+    assert_eq!(rows[0].fit, rows[2].fit);
+    assert_eq!(rows[0].verdict(), rows[2].verdict());
+    // Each row still says which window it is.
+    assert_eq!(rows[2].gdot_max.to_bits(), 1e-5f64.to_bits());
+    assert!(rows[0].is_counted_result(), "{:?}", rows[0].verdict());
+    assert!(!rows[2].is_counted_result());
+    // The audit sees each shared set once.
+    let st = audit(
+        &rows,
+        &AuditSettings {
+            k_smallest: 8,
+            ..AuditSettings::default()
+        },
+    );
+    for r in st.iter().filter(|r| r.parameter == "q") {
+        assert_eq!(r.n_windows, 1, "{}", r.sentence);
+    }
 }

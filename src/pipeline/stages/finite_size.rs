@@ -59,7 +59,8 @@ pub struct FiniteSize;
 impl Stage for FiniteSize {
     type Settings = Settings;
     const NAME: &'static str = names::FINITE_SIZE;
-    const VERSION: &'static str = "1.0.0";
+    /// 1.1.0: only usable averages (the one exclusion rule).
+    const VERSION: &'static str = "1.1.0";
     const SETTINGS: &'static str = "finite_size";
     const INPUTS: &'static [&'static str] = &[names::AVERAGES];
 
@@ -68,7 +69,8 @@ impl Stage for FiniteSize {
     }
 
     fn run(&self, ctx: &Context<'_>, s: &Settings) -> Result<Vec<Table>, StageError> {
-        let avgs = ctx.averages()?;
+        let usable = ctx.usable_averages()?;
+        let avgs = usable.rows.clone();
         let r =
             finite_size::analyse(&avgs, &s.to_analysis()).map_err(|e| ctx.fail(e.to_string()))?;
         let pl = &r.plateaus;
@@ -120,6 +122,7 @@ impl Stage for FiniteSize {
             .done()
             .map_err(|e| ctx.table_error(e))?
             .with_meta("phi", format!("{}", r.phi));
+        usable.annotate(&mut main);
         if !r.outcome.is_ok() {
             main.set_reason(r.outcome.reason());
         }

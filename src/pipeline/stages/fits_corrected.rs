@@ -117,9 +117,9 @@ pub struct FitsCorrected;
 impl Stage for FitsCorrected {
     type Settings = Settings;
     const NAME: &'static str = names::FITS_CORRECTED;
-    /// 2.2.0: `*_narrow` only from a narrower-φ refit that is itself a
-    /// result, and its `narrow_verdict`.
-    const VERSION: &'static str = "2.2.0";
+    /// 3.0.0: as `fits_plain` 3.0.0 (`poor_fit`, scaled errors, shared
+    /// point sets).
+    const VERSION: &'static str = "3.0.0";
     const SETTINGS: &'static str = "fits_corrected";
     const INPUTS: &'static [&'static str] = &[names::AVERAGES, names::FITS_PLAIN];
 

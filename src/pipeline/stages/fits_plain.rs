@@ -89,13 +89,18 @@ pub struct Settings {
     /// belong to the finite-size stage, and at φ ≈ φ_J a small N is off by
     /// far more than the errors.
     pub n: u64,
-    /// Fit averages whose drift test failed (`steady == false`) as well.
-    /// Off by default: a run still relaxing is not a steady-state point.
+    /// Fit the averages the exclusion rule leaves out (not steady, or no
+    /// blocking plateau) as well. Off by default: a run still relaxing is
+    /// not a steady-state point, and an error without a plateau is a lower
+    /// bound.
     pub include_unsteady: bool,
     /// The narrower-φ-window check (paper l. 409): each result window is
     /// refitted with this fraction of the φ span cut from either end (0.25:
     /// the middle half); the `*_narrow` columns, audited by `stability`.
     pub narrow_phi_fraction: f64,
+    /// A window whose χ² p-value at its degrees of freedom is below this
+    /// is `poor_fit`: shown, never a result.
+    pub min_p_value: f64,
 }
 
 impl Default for Settings {
@@ -123,6 +128,7 @@ impl Default for Settings {
             n: 0,
             include_unsteady: false,
             narrow_phi_fraction: 0.25,
+            min_p_value: d.min_p_value,
         }
     }
 }
@@ -155,6 +161,7 @@ impl Settings {
             omega_profile: (self.omega_profile[0], self.omega_profile[1]),
             omega_plausible: (self.omega_plausible[0], self.omega_plausible[1]),
             agree_chi2: self.agree_chi2,
+            min_p_value: self.min_p_value,
         }
     }
 
@@ -212,6 +219,12 @@ impl Settings {
                 self.narrow_phi_fraction
             ));
         }
+        if !crate::analysis::gof::valid_min_p(self.min_p_value) {
+            return Err(format!(
+                "min_p_value = {} must be a probability in (0, 1)",
+                self.min_p_value
+            ));
+        }
         if !(self.agree_chi2.is_finite() && self.agree_chi2 >= 0.0) {
             return Err(format!(
                 "agree_chi2 = {} must be finite and >= 0",
@@ -228,9 +241,11 @@ pub struct FitsPlain;
 impl Stage for FitsPlain {
     type Settings = Settings;
     const NAME: &'static str = names::FITS_PLAIN;
-    /// 2.2.0: `*_narrow` only from a narrower-φ refit that is itself a
-    /// result, and its `narrow_verdict`.
-    const VERSION: &'static str = "2.2.0";
+    /// 3.0.0: verdict `poor_fit` (χ² p-value below `min_p_value`), every
+    /// error scaled by √χ²_dof where it exceeds 1 (`err_scale`), `dof`,
+    /// `p_value`, and windows with one point set sharing one fit
+    /// (`same_points_as`).
+    const VERSION: &'static str = "3.0.0";
     const SETTINGS: &'static str = "fits";
     const INPUTS: &'static [&'static str] = &[names::AVERAGES];
 
@@ -260,8 +275,9 @@ impl Stage for FitsPlain {
     }
 }
 
-/// The averages a scaling fit sees: one system size, steady rows only
-/// (unless `include_unsteady`), with what was left out for the metadata.
+/// The averages a scaling fit sees: one system size, the rows the one
+/// exclusion rule keeps (unless `include_unsteady`), with what was left out
+/// for the metadata.
 pub(crate) struct FitData {
     /// The rows fitted.
     pub(crate) rows: Vec<Average>,
@@ -269,72 +285,77 @@ pub(crate) struct FitData {
     pub(crate) n: u64,
     /// Rows of other N left out.
     pub(crate) other_n: usize,
-    /// Rows left out because `steady == false`.
+    /// Rows of this N left out as not steady.
     pub(crate) unsteady: usize,
+    /// Rows of this N left out for want of a blocking plateau.
+    pub(crate) no_plateau: usize,
 }
 
 impl FitData {
     /// Reads `averages` and keeps N = `s.n` (0: the main N) and, unless
-    /// `s.include_unsteady`, the rows whose `steady` column (when the table
-    /// has one: imports do not) is true.
+    /// `s.include_unsteady`, the rows the exclusion rule keeps.
     pub(crate) fn read(ctx: &Context<'_>, s: &Settings) -> Result<Self, StageError> {
         let t = ctx.table(names::AVERAGES)?;
         let all = ctx.averages()?;
-        let steady: Option<Vec<bool>> = if t.has_column("steady") {
-            Some(t.bool("steady").map_err(|e| ctx.table_error(e))?.to_vec())
-        } else {
-            None
-        };
-        Ok(Self::select(
-            &all,
-            steady.as_deref(),
-            s.n,
-            s.include_unsteady,
-        ))
+        let flags = super::usable_flags(t).map_err(|e| ctx.table_error(e))?;
+        Ok(Self::select(&all, &flags, s.n, s.include_unsteady))
     }
 
     /// The selection of [`FitData::read`] on rows already parsed.
     pub(crate) fn select(
         all: &[Average],
-        steady: Option<&[bool]>,
+        flags: &[Option<crate::analysis::average::Exclusion>],
         n: u64,
         include_unsteady: bool,
     ) -> Self {
+        use crate::analysis::average::Exclusion;
         let n = if n > 0 { n } else { main_n(all).unwrap_or(0) };
         let mut out = FitData {
             rows: Vec::new(),
             n,
             other_n: 0,
             unsteady: 0,
+            no_plateau: 0,
         };
-        for (i, a) in all.iter().enumerate() {
+        for (a, f) in all.iter().zip(flags) {
             if a.n != n {
                 out.other_n += 1;
-            } else if !include_unsteady && steady.is_some_and(|st| !st[i]) {
-                out.unsteady += 1;
-            } else {
-                out.rows.push(*a);
+                continue;
+            }
+            match f {
+                Some(Exclusion::Unsteady) if !include_unsteady => out.unsteady += 1,
+                Some(Exclusion::NoPlateau) if !include_unsteady => out.no_plateau += 1,
+                _ => out.rows.push(*a),
             }
         }
         out
     }
 
     /// Records N and the rows left out in the table's metadata (`N`,
-    /// `rows_other_N`, `rows_unsteady`).
+    /// `rows_other_N`, `rows_unsteady`, `rows_no_plateau`).
     pub(crate) fn annotate(&self, t: &mut Table) {
         t.set_meta("N", self.n.to_string());
         t.set_meta("rows_other_N", self.other_n.to_string());
         t.set_meta("rows_unsteady", self.unsteady.to_string());
+        t.set_meta("rows_no_plateau", self.no_plateau.to_string());
     }
 }
 
 /// A reason on the table when no window gave a result.
 pub(crate) fn explain_if_empty(t: &mut Table, rows: &[FitRow], n_averages: usize) {
     if !rows.iter().any(FitRow::is_ok) {
+        let mut by: std::collections::BTreeMap<&str, usize> = std::collections::BTreeMap::new();
+        for r in rows {
+            *by.entry(r.verdict().0.label()).or_default() += 1;
+        }
+        let counts = by
+            .iter()
+            .map(|(v, n)| format!("{n} {v}"))
+            .collect::<Vec<_>>()
+            .join(", ");
         t.set_reason(format!(
-            "none of the {} windows gave a converged, self-consistent, plausible fit ({} averages; first window: {})",
+            "none of the {} windows is a result ({counts}; {n_averages} averages; first window: {})",
             rows.len(),
-            n_averages,
             rows.first().map_or_else(|| "no windows".to_owned(), FitRow::status)
         ));
     }
@@ -475,14 +496,12 @@ pub(crate) fn fit_table(
         main.push(("omega_nu", "ων = (ω/z)/(1/zν)", est(&FitRow::omega_nu)));
     }
     for (col, desc, e) in &main {
-        c = c
-            .f(col, "1", desc, e.iter().map(|e| e.value).collect())
-            .f(
-                &format!("{col}_err"),
-                "1",
-                "standard error from (JᵀWJ)⁻¹ (full covariance for derived exponents), not rescaled by χ²_dof",
-                e.iter().map(|e| e.err).collect(),
-            );
+        c = c.f(col, "1", desc, e.iter().map(|e| e.value).collect()).f(
+            &format!("{col}_err"),
+            "1",
+            "standard error from (JᵀWJ)⁻¹ (full covariance for derived exponents), times err_scale",
+            e.iter().map(|e| e.err).collect(),
+        );
     }
     if let Some(nr) = narrow {
         // A refit is judged like any window: only a result gives numbers,
@@ -536,7 +555,8 @@ pub(crate) fn fit_table(
         .s(
             "verdict",
             "ok (a result), not_self_consistent (the selection cycles between sets whose fits differ beyond their errors), \
-             implausible (φ_J outside its points' φ, an exponent of the wrong sign or with error above its value), not_converged",
+             implausible (φ_J outside its points' φ, an exponent of the wrong sign or with error above its value), \
+             poor_fit (χ² improbable at its dof: p_value < min_p_value), not_converged",
             verdicts.iter().map(|v| v.0.label().to_owned()).collect(),
         )
         .s(
@@ -559,7 +579,17 @@ pub(crate) fn fit_table(
             "condition number of JᵀWJ with parameters scaled to unit column norm",
             rows.iter().map(|r| r.fit.outcome.as_ref().map_or(f64::NAN, |s| s.condition)).collect(),
         )
-        .f("chi2", "1", "χ² at the minimum", rows.iter().map(|r| r.fit.chi2().unwrap_or(f64::NAN)).collect());
+        .f("chi2", "1", "χ² at the minimum", rows.iter().map(|r| r.fit.chi2().unwrap_or(f64::NAN)).collect())
+        .u("dof", "degrees of freedom: n_points − free parameters", rows.iter().map(|r| count(r.dof())).collect())
+        .f("p_value", "1", "P(χ² ≥ chi2) at dof: below min_p_value the verdict is poor_fit", rows.iter().map(FitRow::p_value).collect())
+        .f("err_scale", "1", "factor every *_err of the row carries: √chi2_dof where > 1 (PDG), else 1", rows.iter().map(FitRow::err_scale).collect())
+        .s(
+            "same_points_as",
+            "`gdot_max/x_max` of the earlier window that selected the same points (this row repeats its fit and is not counted again); empty when none",
+            rows.iter()
+                .map(|r| r.same_points_as.map_or(String::new(), |(g, x)| format!("{g}/{x}")))
+                .collect(),
+        );
     if corrected {
         c = c.b(
             "omega_resolved",

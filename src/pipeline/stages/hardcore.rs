@@ -46,6 +46,8 @@ pub struct Settings {
     pub min_plateau: usize,
     /// System size; 0 = the N with the most state points.
     pub n: u64,
+    /// A fit whose χ² p-value is below this is `poor_fit`.
+    pub min_p_value: f64,
 }
 
 impl Default for Settings {
@@ -58,6 +60,7 @@ impl Default for Settings {
             max_rel_err: d.max_rel_err,
             min_plateau: d.min_plateau,
             n: 0,
+            min_p_value: d.min_p_value,
         }
     }
 }
@@ -71,6 +74,7 @@ impl Settings {
             max_rel_err: self.max_rel_err,
             min_plateau: self.min_plateau,
             n: (self.n > 0).then_some(self.n),
+            min_p_value: self.min_p_value,
         }
     }
 }
@@ -81,9 +85,10 @@ pub struct Hardcore;
 impl Stage for Hardcore {
     type Settings = Settings;
     const NAME: &'static str = names::HARDCORE;
-    /// 2.1.0: a converged fit with an exponent of the wrong sign has status
-    /// `implausible`.
-    const VERSION: &'static str = "2.1.0";
+    /// 3.0.0: `poor_fit` (χ² p-value below `min_p_value`), errors scaled
+    /// by √χ²_dof where it exceeds 1, and only usable averages (the one
+    /// exclusion rule).
+    const VERSION: &'static str = "3.0.0";
     const SETTINGS: &'static str = "hardcore";
     const INPUTS: &'static [&'static str] = &[names::AVERAGES];
 
@@ -92,12 +97,14 @@ impl Stage for Hardcore {
     }
 
     fn run(&self, ctx: &Context<'_>, s: &Settings) -> Result<Vec<Table>, StageError> {
-        let avgs = ctx.averages()?;
+        let usable = ctx.usable_averages()?;
+        let avgs = usable.rows.clone();
         let mu_source = mu_err_source(ctx.table(names::AVERAGES)?);
         let res =
             hardcore::analyse(&avgs, &s.to_analysis()).map_err(|e| ctx.fail(e.to_string()))?;
         let mut fits = fits_table(&res.fits).map_err(|e| ctx.table_error(e))?;
         fits.set_meta("mu_err_source", mu_source.clone());
+        usable.annotate(&mut fits);
         if let Some(why) = &res.not_reached {
             fits.set_meta("verdict", hardcore::NOT_REACHED);
             fits.set_reason(format!("{}: {why}", hardcore::NOT_REACHED));

@@ -48,7 +48,8 @@ pub struct Logcorr;
 impl Stage for Logcorr {
     type Settings = Settings;
     const NAME: &'static str = names::LOGCORR;
-    const VERSION: &'static str = "3.1.0";
+    /// 3.2.0: `poor_fit` verdicts and errors scaled by √χ²_dof.
+    const VERSION: &'static str = "3.2.0";
     const SETTINGS: &'static str = "logcorr";
     const INPUTS: &'static [&'static str] = &[names::AVERAGES, names::FITS_PLAIN];
 

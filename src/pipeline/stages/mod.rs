@@ -167,6 +167,16 @@ impl<'a> Context<'a> {
             })
     }
 
+    /// The averages an analysis uses: the rows the one exclusion rule
+    /// ([`crate::analysis::average::exclusion`]) keeps, in table order, and
+    /// the count it left out by reason.
+    pub fn usable_averages(&self) -> Result<Usable, StageError> {
+        let t = self.table(names::AVERAGES)?;
+        let all = self.averages()?;
+        let flags = usable_flags(t).map_err(|e| self.table_error(e))?;
+        Ok(Usable::split(&all, &flags))
+    }
+
     /// The averages as rows (columns `phi,gdot,N,p,p_err,sigma,sigma_err`),
     /// in table order.
     pub fn averages(&self) -> Result<Vec<Average>, StageError> {
@@ -218,6 +228,64 @@ pub(crate) fn mu_err_source(averages: &Table) -> String {
 }
 
 /// Parses an averages table into rows.
+/// Each row's exclusion under the one rule, from the `steady` and
+/// `plateau` columns where the table has them (imports may not).
+pub fn usable_flags(
+    t: &Table,
+) -> Result<Vec<Option<crate::analysis::average::Exclusion>>, TableError> {
+    let col = |name: &str| -> Result<Option<Vec<bool>>, TableError> {
+        if t.has_column(name) {
+            Ok(Some(t.bool(name)?.to_vec()))
+        } else {
+            Ok(None)
+        }
+    };
+    let (steady, plateau) = (col("steady")?, col("plateau")?);
+    Ok((0..t.n_rows())
+        .map(|i| {
+            crate::analysis::average::exclusion(
+                steady.as_ref().map(|v| v[i]),
+                plateau.as_ref().map(|v| v[i]),
+            )
+        })
+        .collect())
+}
+
+/// Averages split by the one exclusion rule.
+#[derive(Debug, Clone, Default)]
+pub struct Usable {
+    /// The rows kept, in table order.
+    pub rows: Vec<Average>,
+    /// Rows left out as not steady.
+    pub unsteady: usize,
+    /// Rows left out for want of a blocking plateau.
+    pub no_plateau: usize,
+}
+
+impl Usable {
+    /// Splits `all` by `flags` (one per row).
+    #[must_use]
+    pub fn split(all: &[Average], flags: &[Option<crate::analysis::average::Exclusion>]) -> Self {
+        use crate::analysis::average::Exclusion;
+        let mut u = Usable::default();
+        for (a, f) in all.iter().zip(flags) {
+            match f {
+                None => u.rows.push(*a),
+                Some(Exclusion::Unsteady) => u.unsteady += 1,
+                Some(Exclusion::NoPlateau) => u.no_plateau += 1,
+            }
+        }
+        u
+    }
+
+    /// Records what the rule left out in a table's metadata
+    /// (`rows_unsteady`, `rows_no_plateau`).
+    pub fn annotate(&self, t: &mut Table) {
+        t.set_meta("rows_unsteady", self.unsteady.to_string());
+        t.set_meta("rows_no_plateau", self.no_plateau.to_string());
+    }
+}
+
 pub fn averages_rows(t: &Table) -> Result<Vec<Average>, TableError> {
     let phi = t.f64("phi")?;
     let gdot = t.f64("gdot")?;

@@ -30,15 +30,19 @@ pub struct Settings {
     pub gdot_max: f64,
     /// System size; 0 = the N with the most state points.
     pub n: u64,
+    /// A fit whose χ² p-value is below this is `poor_fit`.
+    pub min_p_value: f64,
 }
 
 impl Default for Settings {
     fn default() -> Self {
+        let d = MuAtPhiJSettings::default();
         Settings {
             phi: 0.0,
-            max_dphi: MuAtPhiJSettings::default().max_dphi,
+            max_dphi: d.max_dphi,
             gdot_max: 0.0,
             n: 0,
+            min_p_value: d.min_p_value,
         }
     }
 }
@@ -50,6 +54,7 @@ impl Settings {
             max_dphi: self.max_dphi,
             gdot_max: (self.gdot_max != 0.0).then_some(self.gdot_max),
             n: (self.n > 0).then_some(self.n),
+            min_p_value: self.min_p_value,
         }
     }
 }
@@ -60,7 +65,9 @@ pub struct MuAtPhiJStage;
 impl Stage for MuAtPhiJStage {
     type Settings = Settings;
     const NAME: &'static str = names::MU_AT_PHIJ;
-    const VERSION: &'static str = "2.0.0";
+    /// 3.0.0: `poor_fit`, errors scaled by √χ²_dof where it exceeds 1,
+    /// only usable averages (the one exclusion rule).
+    const VERSION: &'static str = "3.0.0";
     const SETTINGS: &'static str = "mu_at_phiJ";
     const INPUTS: &'static [&'static str] = &[names::AVERAGES, names::HARDCORE];
 
@@ -69,13 +76,15 @@ impl Stage for MuAtPhiJStage {
     }
 
     fn run(&self, ctx: &Context<'_>, s: &Settings) -> Result<Vec<Table>, StageError> {
-        let avgs = ctx.averages()?;
+        let usable = ctx.usable_averages()?;
+        let avgs = usable.rows.clone();
         let phi_j = fitted_phi_j(ctx.table(names::HARDCORE)?).map_err(|e| ctx.table_error(e))?;
         let r = mu_at_phij::analyse(&avgs, &s.to_analysis(), phi_j)
             .map_err(|e| ctx.fail(e.to_string()))?;
         let mu_source = super::mu_err_source(ctx.table(names::AVERAGES)?);
         let mut main = row_table(&r).map_err(|e| ctx.table_error(e))?;
         main.set_meta("mu_err_source", mu_source.clone());
+        usable.annotate(&mut main);
         if !r.outcome.is_ok() {
             main.set_reason(r.outcome.reason());
         }

@@ -74,7 +74,8 @@ impl Stage for Stability {
     type Settings = Settings;
     const NAME: &'static str = names::STABILITY;
     /// 2.1.0: the sentence says where the narrower-φ refit is not a result.
-    const VERSION: &'static str = "2.1.0";
+    /// 2.2.0: a window repeating an earlier one's point set is skipped.
+    const VERSION: &'static str = "2.2.0";
     const SETTINGS: &'static str = "stability";
     const INPUTS: &'static [&'static str] = &[names::FITS_PLAIN, names::FITS_CORRECTED];
 
@@ -166,8 +167,18 @@ fn read_points(
     } else {
         None
     };
+    // A window that repeats an earlier window's point set is that fit
+    // again: the audit counts each point set once.
+    let repeat = if t.has_column("same_points_as") {
+        Some(t.str("same_points_as")?)
+    } else {
+        None
+    };
     let mut out = Vec::new();
     for i in 0..t.n_rows() {
+        if repeat.is_some_and(|r| !r[i].is_empty()) {
+            continue;
+        }
         let observable = match obs[i].as_str() {
             "p" => Observable::P,
             "sigma" => Observable::Sigma,

@@ -29,6 +29,7 @@ use serde::{Deserialize, Serialize};
 
 use super::columns::{Cols, status_cols};
 use crate::analysis::average::Observable;
+use crate::analysis::consistency::{self, Pair, Side};
 use crate::analysis::fit::row::Estimate;
 use crate::analysis::outcome::Outcome;
 use crate::analysis::table1::{self, Param, Table1Row, Table1Settings, WindowFit};
@@ -60,13 +61,16 @@ impl Stage for Table1 {
     /// 2.1.0: the μ(γ̇) paper row cites Eq. (38), not a LaTeX label.
     /// 2.2.0: reads a hard-core status `implausible` as such (it was an
     /// unknown status, read as failed).
-    const VERSION: &'static str = "2.2.0";
+    /// 3.0.0: statistical and systematic errors (`_err`, `_sys`, `_tot`);
+    /// windows repeating an earlier window's point set are skipped.
+    const VERSION: &'static str = "3.0.0";
     const SETTINGS: &'static str = "table1";
     const INPUTS: &'static [&'static str] = &[
         names::FITS_CORRECTED,
         names::STABILITY,
         names::HARDCORE,
         names::MU_AT_PHIJ,
+        names::FITS_PLAIN,
     ];
 
     fn validate(&self, s: &Settings) -> Result<(), String> {
@@ -108,7 +112,15 @@ impl Stage for Table1 {
         let t = table(&rows)
             .map_err(te)?
             .with_meta("markdown", table1::to_markdown(&rows));
-        Ok(vec![t])
+        let plain = plain_phi_j(ctx.table(names::FITS_PLAIN)?).map_err(te)?;
+        let mu_t = ctx.table(names::MU_AT_PHIJ)?;
+        let mu_phi = if mu_t.n_rows() > 0 {
+            mu_t.f64("phi").map_err(te)?[0]
+        } else {
+            f64::NAN
+        };
+        let pairs = consistency::pairs(&rows, plain, mu_phi);
+        Ok(vec![t, consistency_table(&pairs).map_err(te)?])
     }
 }
 
@@ -179,9 +191,11 @@ fn windows(t: &Table, keys: &[StableKey]) -> Result<Vec<WindowFit>, TableError> 
     for p in Param::ALL {
         cols.push((t.f64(p.name())?, t.f64(&format!("{}_err", p.name()))?));
     }
+    // A window repeating an earlier window's point set is that fit again.
+    let repeat = t.str("same_points_as").ok();
     let mut out = Vec::new();
     for i in 0..t.n_rows() {
-        if model.is_some_and(|m| m[i] != "corrected") {
+        if model.is_some_and(|m| m[i] != "corrected") || repeat.is_some_and(|r| !r[i].is_empty()) {
             continue;
         }
         let Some(o) = observable(&obs[i]) else {
@@ -322,8 +336,20 @@ fn table(rows: &[Table1Row]) -> Result<Table, TableError> {
             .f(
                 &format!("{}_err", p.name()),
                 "1",
-                "standard error",
+                "statistical error (each window's scaled by √χ²_dof where > 1; median over windows)",
                 rows.iter().map(|r| r.get(p).err).collect(),
+            )
+            .f(
+                &format!("{}_sys", p.name()),
+                "1",
+                "systematic error: spread of the windows combined (NaN: not estimated)",
+                rows.iter().map(|r| r.sys[p as usize]).collect(),
+            )
+            .f(
+                &format!("{}_tot", p.name()),
+                "1",
+                "statistical and systematic errors in quadrature: what comparisons use",
+                rows.iter().map(|r| r.total(p).err).collect(),
             );
     }
     c = c.u(
@@ -338,6 +364,70 @@ fn table(rows: &[Table1Row]) -> Result<Table, TableError> {
             "the selection rule that produced the numbers",
             rows.iter().map(|r| r.rule.clone()).collect(),
         )
+        .done()
+}
+
+/// φ_J of the plain fits at the smallest γ̇_max that has a result (p and σ
+/// pooled, each point set once), combined as Table I combines windows; `None`
+/// when no plain window is a result.
+fn plain_phi_j(t: &Table) -> Result<Option<Side>, TableError> {
+    let g = t.f64("gdot_max")?;
+    let v = t.f64("phiJ")?;
+    let e = t.f64("phiJ_err")?;
+    let verdict = t.str("verdict")?;
+    let repeat = t.str("same_points_as").ok();
+    let ok: Vec<usize> = (0..t.n_rows())
+        .filter(|&i| verdict[i] == "ok" && repeat.is_none_or(|r| r[i].is_empty()))
+        .collect();
+    let Some(gmin) = ok.iter().map(|&i| g[i]).min_by(f64::total_cmp) else {
+        return Ok(None);
+    };
+    let at: Vec<Estimate> = ok
+        .iter()
+        .filter(|&&i| g[i].to_bits() == gmin.to_bits())
+        .map(|&i| Estimate {
+            value: v[i],
+            err: e[i],
+        })
+        .collect();
+    let c = table1::combine(&at);
+    Ok(Some(Side {
+        source: format!(
+            "plain fits at γ̇_max = {gmin} ({} window{})",
+            at.len(),
+            if at.len() == 1 { "" } else { "s" }
+        ),
+        estimate: Estimate {
+            value: c.stat.value,
+            err: if c.sys.is_finite() {
+                c.stat.err.hypot(c.sys)
+            } else {
+                c.stat.err
+            },
+        },
+        not_a_result: None,
+    }))
+}
+
+/// Table `consistency` (`reports/tables/consistency.csv`).
+fn consistency_table(pairs: &[Pair]) -> Result<Table, TableError> {
+    let f = |g: &dyn Fn(&Pair) -> f64| pairs.iter().map(g).collect::<Vec<f64>>();
+    Cols::new("consistency")
+        .s(
+            "quantity",
+            "what is compared: phiJ, omega_z, omega_nu, beta; phi_mu_gdot - phiJ is where μ(γ̇) was read against each φ_J",
+            pairs.iter().map(|p| p.quantity.to_owned()).collect(),
+        )
+        .s("a_source", "first estimate", pairs.iter().map(|p| p.a_source.clone()).collect())
+        .f("a", "1", "first value", f(&|p| p.a.value))
+        .f("a_err", "1", "its total error (statistical ⊕ systematic where stated)", f(&|p| p.a.err))
+        .s("b_source", "second estimate", pairs.iter().map(|p| p.b_source.clone()).collect())
+        .f("b", "1", "second value", f(&|p| p.b.value))
+        .f("b_err", "1", "its total error", f(&|p| p.b.err))
+        .f("diff", "1", "a − b", f(&|p| p.diff.value))
+        .f("diff_err", "1", "a_err and b_err in quadrature", f(&|p| p.diff.err))
+        .f("n_sigma", "1", "|a − b| / diff_err (NaN: a side is not a result)", f(&|p| p.n_sigma))
+        .s("status", "ok, or which side is not a result and why", pairs.iter().map(|p| p.status.clone()).collect())
         .done()
 }
 

@@ -172,7 +172,7 @@ impl AuditPoint {
             observable: row.observable,
             gdot_max: row.gdot_max,
             x_max: row.x_max,
-            converged: row.is_ok(),
+            converged: row.is_counted_result(),
             omega_resolved: row.omega_resolved,
             values,
             narrow: Vec::new(),

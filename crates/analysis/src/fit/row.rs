@@ -50,6 +50,15 @@ pub struct FitRow {
     /// Smallest and largest φ of the points fitted (NaN when none): a φ_J
     /// outside this range is an extrapolation, not a critical point.
     pub phi_used: (f64, f64),
+    /// The points fitted, as indices into the canonically sorted points of
+    /// the scan: two windows with the same set are one fit.
+    pub selected: Vec<usize>,
+    /// Smallest χ² p-value of a result ([`crate::gof`]).
+    pub min_p_value: f64,
+    /// `(γ̇_max, x_max)` of the earlier window in table order whose point
+    /// set this window selected too: this row repeats that fit and is not
+    /// counted again by the audit, Table I or the figures.
+    pub same_points_as: Option<(f64, f64)>,
 }
 
 /// Whether a window is a result: the `verdict` column of the fits tables.
@@ -64,19 +73,25 @@ pub enum FitVerdict {
     /// Numbers that cannot be the critical point: φ_J outside the φ of its
     /// points, an exponent of the wrong sign or with an error above its value.
     Implausible,
+    /// Converged and self-consistent, but χ² is improbable at its degrees
+    /// of freedom (p below `min_p_value`): the model does not describe the
+    /// points within their errors, so its numbers are shown, never used.
+    PoorFit,
     /// The optimiser or the selection loop did not converge, or the fit is
     /// ill conditioned.
     NotConverged,
 }
 
 impl FitVerdict {
-    /// `ok`, `not_self_consistent`, `implausible`, `not_converged`.
+    /// `ok`, `not_self_consistent`, `implausible`, `poor_fit`,
+    /// `not_converged`.
     #[must_use]
     pub fn label(self) -> &'static str {
         match self {
             FitVerdict::Ok => "ok",
             FitVerdict::NotSelfConsistent => "not_self_consistent",
             FitVerdict::Implausible => "implausible",
+            FitVerdict::PoorFit => "poor_fit",
             FitVerdict::NotConverged => "not_converged",
         }
     }
@@ -97,6 +112,31 @@ impl FitRow {
     #[must_use]
     pub fn chi2_dof(&self) -> Option<f64> {
         self.fit.outcome.as_ref().ok().map(|s| s.chi2_dof)
+    }
+
+    /// Degrees of freedom: points less free parameters (0 when none left).
+    #[must_use]
+    pub fn dof(&self) -> usize {
+        let free = self.free.iter().filter(|&&f| f).count();
+        self.n_points().saturating_sub(free)
+    }
+
+    /// P(χ² ≥ observed) at [`FitRow::dof`]; NaN without numbers or dof.
+    #[must_use]
+    pub fn p_value(&self) -> f64 {
+        self.fit
+            .outcome
+            .as_ref()
+            .map_or(f64::NAN, |s| crate::gof::p_value(s.chi2, self.dof()))
+    }
+
+    /// The factor every error of this row is multiplied by:
+    /// √(χ²/dof) where it exceeds 1 ([`crate::gof::error_scale`]), so
+    /// the errors printed, audited and put in Table I cover the scatter the
+    /// points show. The stored covariance is the unscaled (JᵀWJ)⁻¹.
+    #[must_use]
+    pub fn err_scale(&self) -> f64 {
+        self.chi2_dof().map_or(1.0, crate::gof::error_scale)
     }
 
     /// The `converged` column: the fit converged, is well conditioned, and
@@ -153,8 +193,11 @@ impl FitRow {
                 ),
             );
         }
+        if let Some(why) = crate::gof::poor_fit(sol.chi2, self.dof(), self.min_p_value) {
+            return (FitVerdict::PoorFit, why);
+        }
         for (k, name) in self.exponents() {
-            let (v, e) = (sol.params[k], sol.errors[k]);
+            let (v, e) = (sol.params[k], sol.errors[k] * self.err_scale());
             let free = self.free.get(k).copied().unwrap_or(true);
             // A NaN error is not a bound either.
             if free && !e.partial_cmp(&v.abs()).is_some_and(|o| o.is_le()) {
@@ -204,20 +247,28 @@ impl FitRow {
         self.verdict().0 == FitVerdict::Ok
     }
 
+    /// True when the window is a result counted once: `ok` and not a
+    /// repeat of an earlier window's point set. What the audit, Table I
+    /// and the figures' filled markers take.
+    #[must_use]
+    pub fn is_counted_result(&self) -> bool {
+        self.same_points_as.is_none() && self.is_ok()
+    }
+
     /// The `status` column: `converged(ftol)`, `ill_conditioned(..)`, `failed: ...`.
     #[must_use]
     pub fn status(&self) -> String {
         self.fit.label()
     }
 
-    /// A parameter by name.
+    /// A parameter by name, its error scaled by [`FitRow::err_scale`].
     #[must_use]
     pub fn param(&self, name: &str) -> Option<Estimate> {
         let k = self.param_names.iter().position(|n| *n == name)?;
         let s = self.fit.outcome.as_ref().ok()?;
         Some(Estimate {
             value: s.params[k],
-            err: s.errors[k],
+            err: s.errors[k] * self.err_scale(),
         })
     }
 
@@ -231,14 +282,14 @@ impl FitRow {
         self.param_names.iter().position(|n| *n == name)
     }
 
-    /// A parameter by role.
+    /// A parameter by role, its error scaled by [`FitRow::err_scale`].
     #[must_use]
     pub fn role(&self, role: Role) -> Option<Estimate> {
         let k = self.role_index(role)?;
         let s = self.fit.outcome.as_ref().ok()?;
         Some(Estimate {
             value: s.params[k],
-            err: s.errors[k],
+            err: s.errors[k] * self.err_scale(),
         })
     }
 
@@ -253,7 +304,10 @@ impl FitRow {
         grad[ka] = da / inv;
         grad[ks] = -a / (inv * inv);
         let (value, err) = s.propagate(a / inv, &grad);
-        Some(Estimate { value, err })
+        Some(Estimate {
+            value,
+            err: err * self.err_scale(),
+        })
     }
 
     /// β = (2 − q)/(1/zν).

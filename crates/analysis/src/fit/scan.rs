@@ -39,6 +39,9 @@ pub struct ScanSettings {
     /// Two starts agree when their χ² differ by at most this: 0.01 is a
     /// hundredth of the Δχ² = 1 one-σ contour, i.e. the same minimum.
     pub agree_chi2: f64,
+    /// A window whose χ² p-value is below this is `poor_fit`
+    /// ([`crate::gof`]).
+    pub min_p_value: f64,
 }
 
 impl Default for ScanSettings {
@@ -56,6 +59,7 @@ impl Default for ScanSettings {
             omega_profile: (0.05, 2.0),
             omega_plausible: (0.02, 5.0),
             agree_chi2: 0.01,
+            min_p_value: crate::gof::DEFAULT_MIN_P_VALUE,
         }
     }
 }
@@ -241,7 +245,84 @@ fn make_row<M: ScalingModel + ?Sized>(
         omega_resolved,
         cycle_spread: sc.cycle_spread,
         phi_used,
+        selected: sc.selected,
+        min_p_value: settings.min_p_value,
+        same_points_as: None,
     }
+}
+
+/// Windows that selected the same points are one fit: the optimiser's path
+/// from each window's start must not give one data set several verdicts.
+/// Among the windows (with numbers) that share a point set, the fit with
+/// the lowest χ² (converged fits first, the earliest on ties) is taken by
+/// every window whose own selection rule, applied with that fit's φ_J and
+/// 1/zν, picks the same set again (so the fit is self-consistent there
+/// too); the first such window in table order is the one counted, the
+/// others name it in `same_points_as`. A window whose selection would
+/// change keeps its own fit.
+#[must_use]
+pub fn share_point_sets<M: ScalingModel + ?Sized>(
+    model: &M,
+    pts: &[DataPoint],
+    mut rows: Vec<FitRow>,
+    settings: &ScanSettings,
+) -> Vec<FitRow> {
+    let n = rows.len();
+    let mut seen = vec![false; n];
+    for i in 0..n {
+        if seen[i] || !has_numbers(&rows[i]) || rows[i].selected.is_empty() {
+            continue;
+        }
+        let group: Vec<usize> = (i..n)
+            .filter(|&j| !seen[j] && has_numbers(&rows[j]) && rows[j].selected == rows[i].selected)
+            .collect();
+        for &j in &group {
+            seen[j] = true;
+        }
+        if group.len() < 2 {
+            continue;
+        }
+        let rank = |k: usize| {
+            let r = &rows[k];
+            let chi2 = r.fit.chi2().unwrap_or(f64::INFINITY);
+            (!r.converged(), chi2)
+        };
+        let mut best = group[0];
+        for &k in &group[1..] {
+            let ((nb, xb), (nk, xk)) = (rank(best), rank(k));
+            // Converged before not converged, then the lower χ²; the
+            // earlier window keeps ties.
+            if (nk, xk) < (nb, xb) {
+                best = k;
+            }
+        }
+        let Ok(sol) = rows[best].fit.outcome.as_ref() else {
+            continue;
+        };
+        let params = sol.params.clone();
+        let shared = rows[best].clone();
+        let mut first: Option<(f64, f64)> = None;
+        for &j in &group {
+            let w = Window {
+                gdot_max: rows[j].gdot_max,
+                x_max: rows[j].x_max,
+                phi_min: settings.phi_min,
+                phi_max: settings.phi_max,
+            };
+            if super::select::select(model, &params, pts, &w) != rows[j].selected {
+                continue;
+            }
+            let mut r = shared.clone();
+            r.gdot_max = w.gdot_max;
+            r.x_max = w.x_max;
+            r.same_points_as = first;
+            if first.is_none() {
+                first = Some((w.gdot_max, w.x_max));
+            }
+            rows[j] = r;
+        }
+    }
+    rows
 }
 
 /// The plain model over the whole grid. `averages`-order independent: points
@@ -255,7 +336,7 @@ pub fn scan_plain(
     let mut pts = points.to_vec();
     super::model::sort_canonical(&mut pts);
     let free = vec![true; Plain.n_params()];
-    settings
+    let rows = settings
         .windows()
         .par_iter()
         .map(|w| {
@@ -268,7 +349,8 @@ pub fn scan_plain(
             let start = plain_start(&settings.guess, &subset);
             fit_window(&Plain, observable, &pts, w, &start, &free, settings)
         })
-        .collect()
+        .collect();
+    share_point_sets(&Plain, &pts, rows, settings)
 }
 
 /// b₀ that best explains what the leading term misses, y/γ̇^q − E₁(x) ≈
@@ -514,7 +596,8 @@ pub fn scan_corrected_from(
             make_row(&Corrected, observable, w, &free, sc, &pts, settings)
         })
         .collect();
-    continuation(&pts, observable, first_pass, settings)
+    let rows = continuation(&pts, observable, first_pass, settings);
+    share_point_sets(&Corrected, &pts, rows, settings)
 }
 
 /// Second pass over the corrected grid: a window whose selection did not

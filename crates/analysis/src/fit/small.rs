@@ -71,30 +71,92 @@ pub(crate) fn linreg(x: &[f64], y: &[f64], w: &[f64]) -> Option<(f64, f64, f64)>
 }
 
 /// Runs `fit::lm` with every parameter free; a fit that is not converged and
-/// well conditioned becomes [`Outcome::Failed`] with `fit::lm`'s label.
-pub(crate) fn run_lm<F>(model: &F, y: &[f64], err: &[f64], start: &[f64]) -> Small
+/// well conditioned becomes [`Outcome::Failed`] with `fit::lm`'s label, a
+/// converged one whose χ² p-value is below `min_p` [`Outcome::PoorFit`]
+/// ([`crate::gof`]). The errors are scaled by √χ²_dof where it exceeds 1.
+pub(crate) fn run_lm<F>(model: &F, y: &[f64], err: &[f64], start: &[f64], min_p: f64) -> Small
 where
     F: Fn(usize, &[f64], &mut [f64]) -> f64 + Sync,
 {
     let free = vec![true; start.len()];
     let fit = weighted_lm(model, y, err, start, &free, &LmSettings::default());
     let label = fit.label();
+    let dof = y.len().saturating_sub(start.len());
     match fit.outcome {
-        Ok(sol) => Small {
-            outcome: if sol.status.is_converged() {
-                Outcome::Ok
-            } else {
-                Outcome::Failed(label)
-            },
-            params: sol.params,
-            errs: sol.errors,
-            chi2_dof: sol.chi2_dof,
-        },
+        Ok(sol) => {
+            let scale = crate::gof::error_scale(sol.chi2_dof);
+            Small {
+                outcome: if !sol.status.is_converged() {
+                    Outcome::Failed(label)
+                } else if let Some(why) = crate::gof::poor_fit(sol.chi2, dof, min_p) {
+                    Outcome::PoorFit(why)
+                } else {
+                    Outcome::Ok
+                },
+                params: sol.params,
+                errs: sol.errors.iter().map(|e| e * scale).collect(),
+                chi2_dof: sol.chi2_dof,
+            }
+        }
         Err(_) => Small {
             params: start.to_vec(),
             errs: vec![f64::NAN; start.len()],
             chi2_dof: f64::NAN,
             outcome: Outcome::Failed(label),
         },
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    /// y = b0 + b1 x and its two derivatives, for [`run_lm`].
+    fn line(i: usize, th: &[f64], g: &mut [f64]) -> f64 {
+        let x = i as f64;
+        g[0] = 1.0;
+        g[1] = x;
+        th[0] + th[1] * x
+    }
+
+    #[test]
+    fn a_line_through_a_parabola_is_a_poor_fit() {
+        // y = x² at x = 0..9 with errors 0.1: a line misses by ~5.
+        let y: Vec<f64> = (0..10).map(|i| (i * i) as f64).collect();
+        let e = vec![0.1; 10];
+        let f = run_lm(&line, &y, &e, &[0.0, 1.0], 1e-3);
+        assert_eq!(f.outcome.status(), "poor_fit", "{:?}", f.outcome);
+        assert!(
+            f.outcome.reason().contains("8 dof"),
+            "{}",
+            f.outcome.reason()
+        );
+    }
+
+    #[test]
+    fn a_line_through_a_line_with_honest_noise_is_ok_and_errors_are_scaled() {
+        // Fixed ±0.1 alternating residuals with errors 0.1: χ²/dof = 10/8.
+        let y: Vec<f64> = (0..10)
+            .map(|i| 1.0 + 2.0 * i as f64 + if i % 2 == 0 { 0.1 } else { -0.1 })
+            .collect();
+        let e = vec![0.1; 10];
+        let f = run_lm(&line, &y, &e, &[0.0, 1.0], 1e-3);
+        assert!(f.outcome.is_ok(), "{:?}", f.outcome);
+        assert!(f.chi2_dof > 1.0, "{}", f.chi2_dof);
+        // The unscaled slope error of a weighted line: σ/√Σ(x − x̄)².
+        let sxx: f64 = (0..10).map(|i| (i as f64 - 4.5).powi(2)).sum();
+        let raw = 0.1 / sxx.sqrt();
+        // LM's covariance matches the closed form to ~1e-9; the scaled
+        // error is raw·√χ²_dof.
+        let want = raw * f.chi2_dof.sqrt();
+        assert!(
+            (f.errs[1] / want - 1.0).abs() < 1e-6,
+            "{} vs {want}",
+            f.errs[1]
+        );
+        // The same data judged at a threshold above their p-value (≈ 0.26)
+        // are a poor fit: the rule is the threshold's, not a constant.
+        let strict = run_lm(&line, &y, &e, &[0.0, 1.0], 0.5);
+        assert_eq!(strict.outcome.status(), "poor_fit");
     }
 }
