@@ -65,6 +65,8 @@ const BLACK: RGBColor = RGBColor(0, 0, 0);
 const FIT_RED: RGBColor = RGBColor(200, 30, 30);
 /// Fits and points that are shown but are not results.
 const GREY: RGBColor = RGBColor(130, 130, 130);
+/// The paper's own law, where a figure draws it beside this run's data.
+const PAPER_BLUE: RGBColor = RGBColor(30, 80, 190);
 
 /// One state point of `averages`.
 #[derive(Debug, Clone, Copy)]
@@ -1489,6 +1491,56 @@ fn hardcore_verdict(input: &ReportInput) -> Option<String> {
 }
 
 #[allow(clippy::too_many_lines)]
+/// The paper's hard-core law over this run's plateau points (dotted blue),
+/// and in the caption each point's pull against it (`hardcore_paper`).
+fn paper_law_overlay(
+    c: &Ctx,
+    p: &mut Panel,
+    caption: &mut String,
+    phis: impl Iterator<Item = f64>,
+) {
+    let (lo, _) = extent(phis);
+    let hi = paper::HARDCORE_I_ANCHOR.0;
+    if !(lo < hi) {
+        return;
+    }
+    p.lines.push(Line {
+        label: Some("paper's law".into()),
+        color: PAPER_BLUE,
+        dash: Dash::Dotted,
+        points: curve(lo, hi, 80, |f| crate::analysis::hardcore::paper_law_i(f).0),
+    });
+    caption.push_str(&format!(
+        " Dotted blue: the paper's law I = C(φ_{{J}} − φ)^{{1/a}} (φ_{{J}} = {}, a = {}), its C pinned at the paper's \
+         I_{{min}} ≈ 5×10^{{−5}} at φ = {} (the paper quotes no C).",
+        paper::HARDCORE_I_PHIJ,
+        paper::HARDCORE_I_A.printed,
+        paper::HARDCORE_I_ANCHOR.0
+    ));
+    let Some(t) = c.input.table("hardcore_paper") else {
+        return;
+    };
+    let (Some(phi), Some(pull), Some(inw)) =
+        (col(t, "phi"), col(t, "pull"), t.bools("in_paper_window"))
+    else {
+        return;
+    };
+    if phi.is_empty() {
+        return;
+    }
+    let list: Vec<String> = phi
+        .iter()
+        .zip(&pull)
+        .map(|(f, q)| format!("{} {:+.1}", fmt_num(*f), q))
+        .collect();
+    let inside = inw.iter().filter(|&&b| b).count();
+    caption.push_str(&format!(
+        " Pulls of the plateau points against it, (I − I_{{paper}})/σ: {} ({inside} of {} inside the paper's I ≤ 10^{{−2}}).",
+        list.join(", "),
+        phi.len()
+    ));
+}
+
 fn hardcore_fig(c: &Ctx, name: &str) -> Figure {
     let is_i = name == "I-vs-phi";
     let pts_tab = c
@@ -1611,6 +1663,9 @@ fn hardcore_fig(c: &Ctx, name: &str) -> Figure {
         }
     }
     p.legend = LegendAt::LowerLeft;
+    if is_i {
+        paper_law_overlay(c, &mut p, &mut caption, rows.iter().map(|&i| phi[i]));
+    }
     if let (Some(f), Some(i)) = (fits, fit_row) {
         let get = |n: &str| val_err(f, i, n);
         let status = f

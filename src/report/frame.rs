@@ -1,5 +1,5 @@
 //! The report's view of a stage output: named columns plus key-value
-//! metadata, read **by column name** (DESIGN's table contracts), so the report
+//! metadata, read **by column name** (the tables' column contracts), so the report
 //! never depends on the Rust row types of the stages that wrote them.
 
 use std::collections::BTreeMap;

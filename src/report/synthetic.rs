@@ -1,4 +1,4 @@
-//! Synthetic stage tables with DESIGN's column names, for the report's tests
+//! Synthetic stage tables with the contract column names, for the report's tests
 //! (and for looking at the figures before a campaign has run). The averages
 //! follow a known scaling form, so the collapse figure must collapse.
 

@@ -206,6 +206,110 @@ pub fn departures(input: &ReportInput) -> Vec<String> {
     if input.campaign.iter().any(|(k, _)| k == "averages source") {
         out.push("The averages are imported, not simulated by this program.".into());
     }
+    if let Some(a) = input.table("averages") {
+        out.extend(averages_departures(a));
+    }
+    out
+}
+
+/// The paper's strains per run at γ̇ ≥ 10⁻⁵ (its protocol: ~10–30).
+const PAPER_STRAIN: (f64, f64) = (10.0, 30.0);
+
+/// Departures read off the averages themselves: seeds and how single-seed
+/// errors were obtained, strains against the paper's, and the points the
+/// exclusion rule leaves out.
+fn averages_departures(a: &Frame) -> Vec<String> {
+    let mut out = Vec::new();
+    let n = a.n_rows();
+    if n == 0 {
+        return out;
+    }
+    if let Some(seeds) = a.f64s("n_seeds") {
+        let one = seeds.iter().filter(|&&s| s < 2.0).count();
+        let src = a.strs("err_source").unwrap_or_default();
+        let how = src
+            .iter()
+            .find(|s| s.starts_with("blocking x r"))
+            .map_or_else(
+                || "their errors are blocking errors alone".to_owned(),
+                |s| format!("their errors are {s}, the ratio measured at the multi-seed points"),
+            );
+        if one > 0 {
+            out.push(format!(
+                "{one} of {n} state points have one seed (the paper averages many runs): {how}."
+            ));
+        }
+    } else {
+        out.push(
+            "One seed per state point: errors are blocking errors alone (no seed scatter measured)."
+                .into(),
+        );
+    }
+    if let (Some(g), Some(st)) = (a.f64s("gdot"), a.f64s("strain")) {
+        let s: Vec<f64> = g
+            .iter()
+            .zip(&st)
+            .filter(|(g, _)| **g >= 1e-5)
+            .map(|(_, s)| *s)
+            .collect();
+        if let (Some(lo), Some(hi)) = (
+            s.iter().copied().reduce(f64::min),
+            s.iter().copied().reduce(f64::max),
+        ) && lo < PAPER_STRAIN.0
+        {
+            out.push(format!(
+                "Strain per run {}–{} at γ̇ ≥ 10⁻⁵ (paper: ~{}–{}).",
+                fmt_num(lo),
+                fmt_num(hi),
+                PAPER_STRAIN.0,
+                PAPER_STRAIN.1
+            ));
+        }
+    }
+    let flags = |c: &str| a.bools(c);
+    let (steady, plateau) = (flags("steady"), flags("plateau"));
+    let (mut unsteady, mut no_plateau) = (0, 0);
+    for i in 0..n {
+        match crate::analysis::average::exclusion(
+            steady.as_ref().map(|v| v[i]),
+            plateau.as_ref().map(|v| v[i]),
+        ) {
+            Some(crate::analysis::average::Exclusion::Unsteady) => unsteady += 1,
+            Some(crate::analysis::average::Exclusion::NoPlateau) => no_plateau += 1,
+            None => {}
+        }
+    }
+    if unsteady + no_plateau > 0 {
+        out.push(format!(
+            "{} of {n} state points are excluded from every analysis and drawn hollow: {unsteady} not steady (drift test), \
+             {no_plateau} without a blocking plateau (errors are lower bounds).",
+            unsteady + no_plateau
+        ));
+    }
+    if let Some(g) = a.f64s("gdot")
+        && let Some(lo) = g.iter().copied().reduce(f64::min)
+    {
+        let usable = (0..n)
+            .filter(|&i| {
+                same(g[i], lo)
+                    && crate::analysis::average::exclusion(
+                        steady.as_ref().map(|v| v[i]),
+                        plateau.as_ref().map(|v| v[i]),
+                    )
+                    .is_none()
+            })
+            .count();
+        out.push(format!(
+            "At the lowest rate, γ̇ = {}, {usable} usable state point{}.",
+            sci(lo),
+            if usable == 1 { "" } else { "s" }
+        ));
+    }
+    out.push(
+        "Δt = 0.1 τ_e (the paper's); its bias at the campaign's own state points is measured in \
+         reports/validation/controls, where that exists."
+            .into(),
+    );
     out
 }
 

@@ -53,6 +53,7 @@
 use crate::average::{Average, main_n, mu_with_err};
 use crate::fit::small::{Small, linreg, run_lm};
 use crate::outcome::Outcome;
+use crate::paper;
 use std::collections::BTreeMap;
 
 /// Refits after dropping selected points that lie at or above the fitted φ_J.
@@ -197,6 +198,9 @@ pub enum Quantity {
     /// 0.84308, ων ≈ 0.96 ± 0.19): degenerate near ων ≈ 1, so it is a
     /// cross-check beside `mu`, not the estimate; its errors show how much.
     MuFree,
+    /// The `I` law on the plateau points inside the paper's own window
+    /// I ≤ 10⁻² only: the fit that can be set beside the paper's a.
+    IPaperWindow,
 }
 
 impl Quantity {
@@ -207,6 +211,7 @@ impl Quantity {
             Quantity::I => "I",
             Quantity::Mu => "mu",
             Quantity::MuFree => "mu_free",
+            Quantity::IPaperWindow => "I_paper_window",
         }
     }
 }
@@ -244,6 +249,8 @@ pub struct HardcoreFit {
     pub phi_min: f64,
     /// Highest φ fitted.
     pub phi_max: f64,
+    /// Smallest and largest I of the points fitted (NaN when none).
+    pub i_used: (f64, f64),
     /// `free` (fitted) or `fixed_from_I` (for `mu`).
     pub phi_j_source: &'static str,
     /// Status and reason.
@@ -268,8 +275,9 @@ impl HardcoreFit {
             n_points: 0,
             phi_min: f64::NAN,
             phi_max: f64::NAN,
+            i_used: (f64::NAN, f64::NAN),
             phi_j_source: match quantity {
-                Quantity::I => "free",
+                Quantity::I | Quantity::IPaperWindow => "free",
                 Quantity::Mu => "fixed_from_I",
                 Quantity::MuFree => "free",
             },
@@ -292,6 +300,14 @@ pub struct HardcoreResult {
     /// [`NOT_REACHED`] with the reason when no φ has a plateau; `None` when
     /// the fits were attempted.
     pub not_reached: Option<String>,
+}
+
+impl HardcoreResult {
+    /// The plateau points against the paper's law ([`paper_pulls`]).
+    #[must_use]
+    pub fn paper_pulls(&self) -> Vec<PaperPull> {
+        paper_pulls(&self.points)
+    }
 }
 
 /// Groups the chosen N's averages by φ (exact bit pattern; φ comes from a
@@ -558,7 +574,7 @@ fn fit_mu(pts: &[&HardcorePoint], phi_j: f64, min_p: f64) -> Small {
 }
 
 /// Marks a converged fit whose exponent cannot be the law's as
-/// [`Outcome::Implausible`] (DESIGN: an exponent of the wrong sign is never
+/// [`Outcome::Implausible`] (the project's rule: an exponent of the wrong sign is never
 /// a result): a ≤ 0 would make I grow towards φ_J instead of vanishing
 /// there, ων ≤ 0 would keep μ from tending to μ_J there. φ_J above every fitted φ is
 /// the law's own domain (φ < φ_J), not a defect: the I fit recovers φ_J
@@ -568,7 +584,9 @@ fn fit_mu(pts: &[&HardcorePoint], phi_j: f64, min_p: f64) -> Small {
 fn judge(fit: &mut HardcoreFit) {
     if fit.outcome.is_ok() && (fit.exponent.is_nan() || fit.exponent <= 0.0) {
         let (name, why) = match fit.quantity {
-            Quantity::I => ("a", "I = C(φ_J − φ)^{1/a} would not vanish at φ_J"),
+            Quantity::I | Quantity::IPaperWindow => {
+                ("a", "I = C(φ_J − φ)^{1/a} would not vanish at φ_J")
+            }
             Quantity::Mu | Quantity::MuFree => ("ων", "μ(φ) would not tend to μ_J at φ_J"),
         };
         fit.outcome = Outcome::Implausible(format!(
@@ -689,9 +707,10 @@ pub fn analyse(avgs: &[Average], s: &HardcoreSettings) -> Result<HardcoreResult,
     };
     judge(&mut fit_row_free);
     fill_range(&mut fit_row_free, &used);
+    let paper_window = paper_window_row(&points, s.min_p_value);
     Ok(HardcoreResult {
         points,
-        fits: vec![fit_row_i, fit_row_mu, fit_row_free],
+        fits: vec![fit_row_i, fit_row_mu, fit_row_free, paper_window],
         not_reached: None,
     })
 }
@@ -736,7 +755,119 @@ fn fill_range(row: &mut HardcoreFit, used: &[&HardcorePoint]) {
     if !used.is_empty() {
         row.phi_min = used.iter().map(|p| p.phi).fold(f64::MAX, f64::min);
         row.phi_max = used.iter().map(|p| p.phi).fold(f64::MIN, f64::max);
+        row.i_used = (
+            used.iter().map(|p| p.i).fold(f64::MAX, f64::min),
+            used.iter().map(|p| p.i).fold(f64::MIN, f64::max),
+        );
     }
+}
+
+/// The `I` law fitted on the selected points with I ≤ the paper's 10⁻²
+/// only (one pass: φ_J from this fit is not fed back into the selection);
+/// empty, with the count and the smallest I, when fewer than four points
+/// lie there.
+fn paper_window_row(points: &[HardcorePoint], min_p: f64) -> HardcoreFit {
+    let used: Vec<&HardcorePoint> = points
+        .iter()
+        .filter(|p| p.selected && p.i <= paper::HARDCORE_I_MAX)
+        .collect();
+    if used.len() < 4 {
+        let smallest = points
+            .iter()
+            .filter(|p| p.hardcore)
+            .map(|p| p.i)
+            .fold(f64::NAN, f64::min);
+        let mut row = HardcoreFit::empty(
+            Quantity::IPaperWindow,
+            Outcome::Empty(format!(
+                "{} hard-core point{} with I ≤ {} (need >= 4); the smallest I on a plateau is {smallest:.3}",
+                used.len(),
+                if used.len() == 1 { "" } else { "s" },
+                paper::HARDCORE_I_MAX
+            )),
+        );
+        fill_range(&mut row, &used);
+        return row;
+    }
+    let fit = fit_i(&used, min_p);
+    let mut row = HardcoreFit::empty(Quantity::IPaperWindow, fit.outcome.clone());
+    fill_range(&mut row, &used);
+    if fit.outcome.is_ok() {
+        let (pj, a, lnc) = (fit.params[0], fit.params[1], fit.params[2]);
+        row.phi_j = pj;
+        row.phi_j_err = fit.errs[0];
+        row.exponent = a;
+        row.exponent_err = fit.errs[1];
+        row.amplitude = lnc.exp();
+        row.amplitude_err = lnc.exp() * fit.errs[2];
+        row.beta = 2.0 / a;
+        row.beta_err = 2.0 * fit.errs[1] / (a * a);
+        row.chi2_dof = fit.chi2_dof;
+    }
+    judge(&mut row);
+    row
+}
+
+/// One hard-core point against the paper's law.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct PaperPull {
+    /// Packing fraction.
+    pub phi: f64,
+    /// This run's I on its plateau, with its error.
+    pub i: f64,
+    /// Its standard error.
+    pub i_err: f64,
+    /// The paper's law there ([`paper_law_i`]).
+    pub i_paper: f64,
+    /// Its error from the paper's error on a alone.
+    pub i_paper_err: f64,
+    /// (I − I_paper)/√(err² + err_paper²).
+    pub pull: f64,
+    /// Inside the paper's I window (I ≤ 10⁻²).
+    pub in_paper_window: bool,
+}
+
+/// The paper's hard-core law I(φ) = I₀ ((φ_J − φ)/(φ_J − φ₀))^{1/a}, pinned
+/// at its anchor (φ₀, I₀) = [`paper::HARDCORE_I_ANCHOR`], with its error
+/// from a's alone (the anchor's "≈" is not propagated; the caption says
+/// so). NaN at or above the paper's φ_J.
+#[must_use]
+pub fn paper_law_i(phi: f64) -> (f64, f64) {
+    let (phi0, i0) = paper::HARDCORE_I_ANCHOR;
+    let (pj, a, da) = (
+        paper::HARDCORE_I_PHIJ,
+        paper::HARDCORE_I_A.value,
+        paper::HARDCORE_I_A.err,
+    );
+    if phi >= pj {
+        return (f64::NAN, f64::NAN);
+    }
+    let ln_ratio = ((pj - phi) / (pj - phi0)).ln();
+    let i = i0 * (ln_ratio / a).exp();
+    // d ln I / d a = −ln_ratio / a².
+    (i, i * (ln_ratio / (a * a)).abs() * da)
+}
+
+/// Every hard-core (plateau) point below the paper's φ_J against the
+/// paper's law.
+#[must_use]
+pub fn paper_pulls(points: &[HardcorePoint]) -> Vec<PaperPull> {
+    points
+        .iter()
+        .filter(|p| p.hardcore && p.phi < paper::HARDCORE_I_PHIJ)
+        .map(|p| {
+            let (ip, ipe) = paper_law_i(p.phi);
+            PaperPull {
+                phi: p.phi,
+                i: p.i,
+                i_err: p.i_err,
+                i_paper: ip,
+                i_paper_err: ipe,
+                pull: (p.i - ip) / p.i_err.hypot(ipe),
+                in_paper_window: p.i <= paper::HARDCORE_I_MAX,
+            }
+        })
+        .collect()
 }
 
 fn mu_row(used: &[&HardcorePoint], phi_j: f64, phi_j_err: f64, min_p: f64) -> HardcoreFit {
@@ -824,5 +955,53 @@ mod tests {
             judge(&mut failed);
             assert_eq!(failed.outcome, Outcome::Failed("wall".into()));
         }
+    }
+}
+
+#[cfg(test)]
+mod paper_law_tests {
+    use super::*;
+
+    #[test]
+    fn the_paper_law_passes_its_anchor_and_predicts_the_referees_numbers() {
+        let (i0, _) = paper_law_i(paper::HARDCORE_I_ANCHOR.0);
+        // At the anchor the ratio is 1: I₀ to rounding.
+        assert!((i0 / 5e-5 - 1.0).abs() < 1e-12, "{i0}");
+        // I(0.832) ≈ 0.011 and I(0.828) ≈ 0.020 (2 digits).
+        let (a, ea) = paper_law_i(0.832);
+        assert!((a - 0.0114).abs() < 0.0005, "{a}");
+        assert!(ea > 0.0 && ea < 0.2 * a, "{ea}");
+        let (b, _) = paper_law_i(0.828);
+        assert!((b - 0.0205).abs() < 0.001, "{b}");
+        // No law at or above its φ_J.
+        assert!(paper_law_i(0.8432).0.is_nan());
+    }
+
+    #[test]
+    fn a_point_on_the_law_pulls_zero_and_one_off_it_does_not() {
+        let (ip, _) = paper_law_i(0.832);
+        let pt = |i: f64| HardcorePoint {
+            phi: 0.832,
+            gdot: 1e-5,
+            gdot_hi: 1e-4,
+            n: 512,
+            n_gdot: 5,
+            n_plateau: 3,
+            bp: i.powi(-2),
+            bp_err: 0.0,
+            plateau_chi2: 1.0,
+            i,
+            i_err: 0.01 * i,
+            mu: 0.1,
+            mu_err: 0.001,
+            hardcore: true,
+            selected: true,
+            reason: String::new(),
+        };
+        let on = paper_pulls(&[pt(ip)]);
+        assert!(on[0].pull.abs() < 1e-12, "{:?}", on[0]);
+        let off = paper_pulls(&[pt(2.0 * ip)]);
+        assert!(off[0].pull > 3.0, "{:?}", off[0]);
+        assert!(!off[0].in_paper_window, "2 × 0.0114 > 10⁻²");
     }
 }

@@ -51,6 +51,13 @@ pub const NEWTONIAN: [Published; 7] = [
 pub const HARDCORE_I_PHIJ: f64 = 0.84314;
 /// The same fit's exponent a (β = 2/a).
 pub const HARDCORE_I_A: Published = p(0.526, 0.006, "0.526 ± 0.006");
+/// The paper's hard-core I window: I ≤ 10⁻² (after Peyneau & Roux).
+pub const HARDCORE_I_MAX: f64 = 1e-2;
+/// Where the paper's law is anchored: its smallest inertial number,
+/// I_min ≈ 5·10⁻⁵, at its densest hard-core point φ = 0.8425 (text of
+/// "Hard-core limit"). The paper quotes no amplitude C, so its law
+/// I = C(φ_J − φ)^{1/a} is pinned there; the "≈" is one significant digit.
+pub const HARDCORE_I_ANCHOR: (f64, f64) = (0.8425, 5e-5);
 /// Section "Hard-core limit": the highest φ of the paper's hard-core points
 /// ("for packing fractions up to the value φ = 0.8425"), so its I(φ) law
 /// reaches φ_J over a gap of 0.0006.

@@ -182,7 +182,7 @@ fn hardcore_recovers_phij_a_and_omega_nu_within_3_sigma() {
 
 #[test]
 fn hardcore_free_phij_friction_fit_is_a_wider_cross_check() {
-    // DESIGN's warning made visible: with φ_J free the fit is degenerate
+    // The known degeneracy made visible: with φ_J free the fit is degenerate
     // near ων = 1; on these data φ_J mostly runs onto the highest φ (a
     // boundary the fit must report as failed, not as a tiny error bar) or
     // does not converge. When it does converge it must be right within its

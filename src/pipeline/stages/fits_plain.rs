@@ -4,7 +4,7 @@
 //! with the self-consistent selection of `analysis::fit::select`.
 //!
 //! Table `fits_plain` (`fits_plain.csv`), one row per (observable, γ̇_max,
-//! x_max), observable-major: DESIGN's columns
+//! x_max), observable-major: the contract columns
 //! `observable,gdot_max,x_max,n_points,chi2_dof,converged,phiJ,phiJ_err,q,q_err,
 //! inv_znu,inv_znu_err,beta,beta_err,y,y_err`, then `status` (the LM outcome),
 //! `selection` (`converged`, `cycle(k)`, `max_iter`, `diverged`, `unstable` (corrected fit: no damped step kept enough points), `failed`),
@@ -362,7 +362,7 @@ pub(crate) fn explain_if_empty(t: &mut Table, rows: &[FitRow], n_averages: usize
 }
 
 /// The plain fits' parameter vectors (`phiJ, q, inv_znu, a0..a5`) by
-/// observable and window, read back from the `fits_plain` table by DESIGN
+/// observable and window, read back from the `fits_plain` table by contract
 /// column names: the starts of the `fits_corrected` and `logcorr` scans.
 pub(crate) struct PlainStarts {
     /// (observable, γ̇_max bits, x_max bits, parameters).

@@ -88,7 +88,10 @@ impl Stage for Hardcore {
     /// 3.0.0: `poor_fit` (χ² p-value below `min_p_value`), errors scaled
     /// by √χ²_dof where it exceeds 1, and only usable averages (the one
     /// exclusion rule).
-    const VERSION: &'static str = "3.0.0";
+    /// 3.1.0: the `I_paper_window` row (the I law on I ≤ 10⁻² only), each
+    /// fit's I range (`I_min`, `I_max`), table `hardcore_paper` (pulls of
+    /// the plateau points against the paper's law).
+    const VERSION: &'static str = "3.1.0";
     const SETTINGS: &'static str = "hardcore";
     const INPUTS: &'static [&'static str] = &[names::AVERAGES];
 
@@ -118,8 +121,49 @@ impl Stage for Hardcore {
         }
         let mut points = points_table(&res.points).map_err(|e| ctx.table_error(e))?;
         points.set_meta("mu_err_source", mu_source);
-        Ok(vec![fits, points])
+        let paper = paper_table(&res.paper_pulls()).map_err(|e| ctx.table_error(e))?;
+        Ok(vec![fits, points, paper])
     }
+}
+
+/// Table `hardcore_paper`: every plateau point below the paper's φ_J against
+/// the paper's law I = C(φ_J − φ)^{1/a} (a = 0.526 ± 0.006, φ_J = 0.84314,
+/// pinned at its I_min ≈ 5·10⁻⁵ at φ = 0.8425).
+fn paper_table(pulls: &[hardcore::PaperPull]) -> Result<Table, TableError> {
+    let col = |g: fn(&hardcore::PaperPull) -> f64| pulls.iter().map(g).collect::<Vec<f64>>();
+    Cols::new("hardcore_paper")
+        .f("phi", "1", "packing fraction", col(|p| p.phi))
+        .f(
+            "I",
+            "1",
+            "this run's inertial number on the plateau",
+            col(|p| p.i),
+        )
+        .f("I_err", "1", "its standard error", col(|p| p.i_err))
+        .f(
+            "I_paper",
+            "1",
+            "the paper's law at this φ (pinned at its I_min ≈ 5e-5 at φ = 0.8425)",
+            col(|p| p.i_paper),
+        )
+        .f(
+            "I_paper_err",
+            "1",
+            "its error from the paper's ± 0.006 on a alone",
+            col(|p| p.i_paper_err),
+        )
+        .f(
+            "pull",
+            "1",
+            "(I − I_paper)/√(I_err² + I_paper_err²)",
+            col(|p| p.pull),
+        )
+        .b(
+            "in_paper_window",
+            "I ≤ 10⁻², the paper's fit window",
+            pulls.iter().map(|p| p.in_paper_window).collect(),
+        )
+        .done()
 }
 
 fn fits_table(fits: &[HardcoreFit]) -> Result<Table, TableError> {
@@ -128,7 +172,7 @@ fn fits_table(fits: &[HardcoreFit]) -> Result<Table, TableError> {
         .s(
             "quantity",
             "I: dilatancy law I = C(φ_J − φ)^{1/a}; mu: friction law μ = μ_J + C_μ(φ_J − φ)^{ων} at the I fit's φ_J; \
-             mu_free: the same with φ_J free (cross-check)",
+             mu_free: the same with φ_J free (cross-check); I_paper_window: the I law on the points with I ≤ 10⁻² only (the paper's window)",
             fits.iter().map(|f| f.quantity.name().to_owned()).collect(),
         )
         .f(
@@ -144,6 +188,8 @@ fn fits_table(fits: &[HardcoreFit]) -> Result<Table, TableError> {
             col(|f| f.phi_j_err),
         )
         .f("exponent", "1", "a for I, ων for mu", col(|f| f.exponent))
+        .f("I_min", "1", "smallest I of the points fitted", col(|f| f.i_used.0))
+        .f("I_max", "1", "largest I of the points fitted", col(|f| f.i_used.1))
         .f(
             "exponent_err",
             "1",
@@ -284,7 +330,8 @@ mod tests {
             &Hardcore,
             BTreeMap::from([("averages".to_string(), &avg[..])]),
         );
-        assert_eq!(out.len(), 2);
+        assert_eq!(out.len(), 3);
+        assert_eq!(out[2].name(), "hardcore_paper");
         let t = &out[0];
         assert_eq!(t.name(), "hardcore");
         for c in [
@@ -300,7 +347,7 @@ mod tests {
             assert!(t.has_column(c), "missing {c}");
         }
         let q = t.str("quantity").expect("quantity");
-        assert_eq!(q, ["I", "mu", "mu_free"]);
+        assert_eq!(q, ["I", "mu", "mu_free", "I_paper_window"]);
         let st = t.str("status").expect("status");
         assert_eq!(st[..2], ["ok", "ok"], "{:?}", t.str("reason"));
         // Exact data: φ_J and a are recovered to far better than 1e-3.

@@ -10,7 +10,7 @@
 //! with c₂ = 0, then fitted (`selection = once`), as the appendix does;
 //! `[logcorr] iterate = true` reselects with the fitted parameters instead.
 //!
-//! Table `logcorr` (`logcorr.csv`): DESIGN's columns
+//! Table `logcorr` (`logcorr.csv`): the contract columns
 //! `variant,observable,gdot_max,x_max,n_points,chi2_dof,converged,phiJ,phiJ_err,
 //! q,q_err,inv_znu,inv_znu_err,c1,c1_err,c2,c2_err`, then β and y (with errors
 //! from the full covariance; the pinned exponents have error 0), the fit

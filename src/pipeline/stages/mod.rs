@@ -464,7 +464,7 @@ pub(crate) mod test_support {
         st.run_dyn(&ctx, &params).expect("stage runs")
     }
 
-    /// An averages table (the DESIGN columns `phi,gdot,N,p,p_err,sigma,
+    /// An averages table (the contract columns `phi,gdot,N,p,p_err,sigma,
     /// sigma_err`) from its six float columns, all at one N.
     pub(crate) fn averages_table(cols: [Vec<f64>; 6], n: u64) -> Table {
         let rows = cols[0].len();

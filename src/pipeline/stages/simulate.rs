@@ -1,5 +1,5 @@
 //! `simulate`: one run of a chain. Its artefact is the time series (primary
-//! table, columns per DESIGN "Simulation time series") plus the final
+//! table, the columns of `store::timeseries`) plus the final
 //! configuration (`configuration`, the next run's start). The key holds the
 //! model, N, φ, γ̇, strain, sampling and either the seed (first run of a
 //! chain) or the content hash of the previous run's configuration, whose
@@ -34,8 +34,8 @@ pub const VERSION: &str = "1.2.0";
 pub const CONFIGURATION: &str = "configuration";
 
 /// The time series as the stage's primary table: the store's one record
-/// type for it (`store::timeseries`, also `jamming sim --out`'s file, as
-/// DESIGN.md has it), under the stage's name.
+/// type for it (`store::timeseries`, also `jamming sim --out`'s file),
+/// under the stage's name.
 pub fn series_table(ts: &TimeSeries) -> Result<Table, TableError> {
     timeseries::to_table(ts, NAME)
 }

@@ -2,7 +2,7 @@
 //! values (`reports/tables/table1.csv` and `.md`). The selection rule is
 //! documented in `jamming::analysis::table1`.
 //!
-//! Inputs, read by DESIGN column names:
+//! Inputs, read by their contract column names:
 //! - `fits_corrected`: `observable, gdot_max, x_max, chi2_dof, converged`,
 //!   and `phiJ, q, inv_znu, beta, y, omega_z, omega_nu` with `_err`;
 //!   rows of another `model` than `corrected` (if that column exists) are
@@ -489,6 +489,11 @@ mod tests {
     }
 
     fn run(verdict: &str) -> Table {
+        run_all(verdict).remove(0)
+    }
+
+    /// Both tables of the stage: `table1` and `consistency`.
+    fn run_all(verdict: &str) -> Vec<Table> {
         let avg = [averages(false)];
         let hc = run_stage(
             &Hardcore,
@@ -503,14 +508,58 @@ mod tests {
         );
         let fc = [corrected(0.8434)];
         let sb = [stability(verdict)];
+        let fp = [plain()];
         let inputs = BTreeMap::from([
             ("fits_corrected".to_string(), &fc[..]),
             ("stability".to_string(), &sb[..]),
             ("hardcore".to_string(), &hc[..]),
             ("mu_at_phiJ".to_string(), &mu[..]),
+            ("fits_plain".to_string(), &fp[..]),
         ]);
         let st: &dyn DynStage = &Table1;
-        run_stage(st, inputs).remove(0)
+        run_stage(st, inputs)
+    }
+
+    /// Two plain windows at the smallest γ̇_max, ok, and a repeat of the
+    /// first's point set that must not count.
+    fn plain() -> Table {
+        Cols::new("fits_plain")
+            .f("gdot_max", "1/tau_e", "", vec![1e-5, 1e-5, 1e-5])
+            .f("phiJ", "1", "", vec![0.8440, 0.8442, 0.9])
+            .f("phiJ_err", "1", "", vec![0.0002, 0.0002, 0.0002])
+            .s("verdict", "", vec!["ok".into(), "ok".into(), "ok".into()])
+            .s(
+                "same_points_as",
+                "",
+                vec![String::new(), String::new(), "1e-5/0.2".into()],
+            )
+            .done()
+            .expect("fits_plain")
+    }
+
+    #[test]
+    fn the_consistency_table_compares_corrected_and_plain_phi_j() {
+        let out = run_all("stable");
+        let c = out
+            .iter()
+            .find(|t| t.name() == "consistency")
+            .expect("consistency");
+        let q = c.str("quantity").expect("quantity");
+        let b_src = c.str("b_source").expect("b_source");
+        let i = (0..c.n_rows())
+            .find(|&i| {
+                q[i] == "phiJ"
+                    && b_src[i].starts_with("plain fits")
+                    && !c.str("a_source").expect("a")[i].contains("hard-core")
+            })
+            .expect("corrected vs plain");
+        // Plain: mean of 0.8440 and 0.8442 (the repeat at 0.9 is not
+        // counted), so the difference from the corrected 0.8434 is
+        // −0.0007 to rounding.
+        let diff = c.f64("diff").expect("diff")[i];
+        assert!((diff + 0.0007).abs() < 1e-9, "{diff}");
+        assert_eq!(c.str("status").expect("status")[i], "ok");
+        assert!(c.f64("n_sigma").expect("n_sigma")[i].is_finite());
     }
 
     #[test]
