@@ -8,7 +8,7 @@
 //!
 //! | stage | areas |
 //! |---|---|
-//! | `simulate` | `crates/sim/src/`, the runner (`src/pipeline/mod.rs`), the store records it writes and resumes from (`timeseries`, `configuration`, `checkpoint`), `stages/simulate.rs` (the stage and its chain driver) |
+//! | `simulate` | `crates/sim/src/`, the runner (`src/pipeline/{mod,chain,node,runner}.rs`), the store records it writes and resumes from (`timeseries`, `configuration`, `checkpoint`), `stages/simulate.rs` (the stage and its chain driver) |
 //! | `trim`, `averages` | `crates/analysis/src/`, `src/store/timeseries.rs`, its stage files |
 //! | `import` | `crates/analysis/src/`, `src/store/csv.rs`, its stage files |
 //! | every registry (analysis) stage | `crates/analysis/src/`, the stage framework `stages/mod.rs`, its stage files |
@@ -88,6 +88,9 @@ pub fn areas(stage: &str) -> Option<Vec<String>> {
         "simulate" => vec![
             SIM.into(),
             "src/pipeline/mod.rs".into(),
+            "src/pipeline/chain.rs".into(),
+            "src/pipeline/node.rs".into(),
+            "src/pipeline/runner.rs".into(),
             "src/store/timeseries.rs".into(),
             "src/store/configuration.rs".into(),
             "src/store/checkpoint.rs".into(),
