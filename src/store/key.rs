@@ -306,17 +306,6 @@ pub struct InputHash {
     pub content_hash: String,
 }
 
-/// What of a recorded input enters a key: its role and content hash, not
-/// the upstream key (so an identical recomputation keeps downstream keys).
-impl From<&super::parquet::InputRef> for InputHash {
-    fn from(i: &super::parquet::InputRef) -> Self {
-        InputHash {
-            role: i.role.clone(),
-            content_hash: i.content_hash.clone(),
-        }
-    }
-}
-
 /// The key of a stage run, hex blake3. Inputs are sorted by role, so the
 /// order a stage lists them in does not matter.
 pub fn key(

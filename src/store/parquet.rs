@@ -21,53 +21,8 @@ use parquet::basic::Compression;
 use parquet::file::metadata::KeyValue;
 use parquet::file::properties::WriterProperties;
 
+pub use super::provenance::{InputRef, Provenance};
 use super::table::{ColumnData, Table};
-
-/// Where an artefact came from: everything needed to recompute its key and
-/// to judge whether the code that made it is the running code.
-#[derive(Debug, Clone, PartialEq, serde::Serialize, serde::Deserialize)]
-pub struct Provenance {
-    /// Stage that wrote it.
-    pub stage: String,
-    /// The stage run's key (also the file name).
-    pub key: super::key::Key,
-    /// Stage semantic version.
-    pub stage_version: String,
-    /// Canonical parameters (JSON, sorted keys).
-    pub params: serde_json::Value,
-    /// Inputs: role, upstream key and upstream content hash.
-    pub inputs: Vec<InputRef>,
-    /// `CARGO_PKG_VERSION` of the writer.
-    pub program_version: String,
-    /// Hash of the writer's source tree (see `build.rs`).
-    pub source_hash: String,
-    /// Seconds the stage run took.
-    pub wall_s: f64,
-    /// Threads it ran on.
-    pub threads: usize,
-    /// Unix seconds at write time.
-    pub created_at: u64,
-    /// Logical content hash of the table in this file.
-    pub content_hash: String,
-    /// Content hash of the whole stage output (all its tables), which is what
-    /// downstream keys use; equal to `content_hash` for one-table outputs.
-    pub output_hash: String,
-}
-
-/// One input of a stage run as recorded in its output.
-#[derive(Debug, Clone, PartialEq, Eq, serde::Serialize, serde::Deserialize)]
-pub struct InputRef {
-    /// Role of the input in the stage (e.g. `averages`, `previous`).
-    pub role: String,
-    /// Upstream stage.
-    pub stage: String,
-    /// Upstream key; `None` (stored as `""`) for an input that is not a
-    /// stored run (the CSV of an import).
-    #[serde(with = "super::key::or_empty")]
-    pub key: Option<super::key::Key>,
-    /// Upstream output hash the key was computed from.
-    pub content_hash: String,
-}
 
 /// Errors of encoding/decoding Parquet; each names the file.
 #[derive(Debug, thiserror::Error)]
