@@ -20,14 +20,13 @@ pub mod parse;
 pub mod script;
 
 mod api;
-mod config;
 mod executor;
 mod records;
 mod status;
 mod submit;
 
+pub use crate::pipeline::config::slurm::{DEFAULT_SIGNAL_LEAD_S, SlurmConfig};
 pub use api::{SlurmApi, SlurmCli};
-pub use config::{DEFAULT_SIGNAL_LEAD_S, SlurmConfig};
 pub use executor::{SlurmExecutor, Submission};
 pub use records::SubmitContext;
 pub use status::{status, wait_for_units};

@@ -14,27 +14,12 @@
 
 use std::fmt::Write as _;
 
+use crate::pipeline::config::slurm::directive_value;
+pub use crate::pipeline::config::slurm::{SbatchOptions, ScriptError, validate};
+
 /// `jamming exec`'s exit status for "checkpointed before the time limit,
 /// requeue me" (EX_TEMPFAIL in sysexits.h).
 pub const EXIT_REQUEUE: i32 = 75;
-
-/// The `sbatch` options a user sets (CLI, or `[slurm]` in pipeline.toml).
-#[derive(Debug, Clone, Default, PartialEq, Eq)]
-pub struct SbatchOptions {
-    pub partition: Option<String>,
-    pub account: Option<String>,
-    /// Slurm's time format (`30`, `2:00:00`, `1-00:00:00`).
-    pub time: Option<String>,
-    pub cpus_per_task: Option<u32>,
-    /// Slurm's memory format (`4G`, `500M`).
-    pub mem: Option<String>,
-    /// At most this many array tasks run at once (`--array=…%N`).
-    pub array_throttle: Option<u32>,
-    /// Verbatim extra flags, one `#SBATCH` line each (`--qos=long`).
-    pub extra: Vec<String>,
-    /// Seconds before the time limit at which the job checkpoints.
-    pub signal_lead_s: u32,
-}
 
 /// One job to render: a plain job (`tasks.len() == 1` and `!array`) or an
 /// array with one task per entry of `tasks`.
@@ -57,26 +42,6 @@ pub struct JobScript<'a> {
     pub options: &'a SbatchOptions,
 }
 
-/// A value that cannot go into a script line.
-#[derive(Debug, Clone, PartialEq, Eq)]
-pub struct ScriptError {
-    pub field: String,
-    pub value: String,
-    pub reason: &'static str,
-}
-
-impl std::fmt::Display for ScriptError {
-    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
-        write!(
-            f,
-            "slurm option `{}` = {:?}: {}",
-            self.field, self.value, self.reason
-        )
-    }
-}
-
-impl std::error::Error for ScriptError {}
-
 /// Quotes `s` for bash: single quotes, with `'` written as `'\''`.
 #[must_use]
 pub fn shell_quote(s: &str) -> String {
@@ -87,69 +52,6 @@ pub fn shell_quote(s: &str) -> String {
         return s.to_string();
     }
     format!("'{}'", s.replace('\'', r"'\''"))
-}
-
-/// An `#SBATCH` value must be one line without control characters: a newline
-/// would start a new script line (or end the `#SBATCH` block).
-fn directive_value(field: &str, v: &str) -> Result<(), ScriptError> {
-    let bad = |reason| ScriptError {
-        field: field.to_string(),
-        value: v.to_string(),
-        reason,
-    };
-    if v.is_empty() {
-        return Err(bad("is empty"));
-    }
-    if v.chars().any(char::is_control) {
-        return Err(bad("contains a control character (newline?)"));
-    }
-    if v.chars().any(char::is_whitespace) && field != "extra" {
-        return Err(bad("contains whitespace"));
-    }
-    Ok(())
-}
-
-/// Checks the options before anything is submitted, so bad input is reported
-/// once, with its field, instead of as an sbatch error per job.
-///
-/// # Errors
-/// The first field whose value would break the script.
-pub fn validate(o: &SbatchOptions) -> Result<(), ScriptError> {
-    for (f, v) in [
-        ("partition", &o.partition),
-        ("account", &o.account),
-        ("time", &o.time),
-        ("mem", &o.mem),
-    ] {
-        if let Some(v) = v {
-            directive_value(f, v)?;
-        }
-    }
-    if o.cpus_per_task == Some(0) {
-        return Err(ScriptError {
-            field: "cpus_per_task".into(),
-            value: "0".into(),
-            reason: "must be at least 1",
-        });
-    }
-    if o.array_throttle == Some(0) {
-        return Err(ScriptError {
-            field: "array_throttle".into(),
-            value: "0".into(),
-            reason: "must be at least 1",
-        });
-    }
-    for e in &o.extra {
-        directive_value("extra", e)?;
-        if !e.starts_with('-') {
-            return Err(ScriptError {
-                field: "extra".into(),
-                value: e.clone(),
-                reason: "an sbatch flag starts with '-'",
-            });
-        }
-    }
-    Ok(())
 }
 
 /// Renders the batch script.
