@@ -1,0 +1,597 @@
+//! The calibration file: the noise model τ(φ, γ̇) and the reference shapes
+//! of the scaling functions, fitted to measured runs (an averages CSV or a
+//! store) and checked on held-out runs; shipped from the laptop campaign.
+
+use std::path::Path;
+
+use serde::{Deserialize, Serialize};
+
+use crate::analysis::average::Observable;
+use crate::analysis::fit::model::{Corrected, DataPoint, Plain, ScalingModel};
+use crate::analysis::forecast::noise::{self, NoiseModel, Run, TauModel};
+use crate::analysis::forecast::refit::{self};
+use crate::analysis::forecast::{Exponents, ForecastError};
+
+use super::*;
+
+/// One τ model as stored.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct TauFile {
+    /// c₀, c₁ (ln γ̇), then x¹…x^d.
+    pub coeffs: Vec<f64>,
+    /// Their covariance, row-major.
+    pub cov: Vec<f64>,
+    /// Residual sd of ln τ at kept strain `strain_ref` (∝ 1/√γ_kept).
+    pub scatter: f64,
+    /// Kept strain of `scatter`.
+    pub strain_ref: f64,
+    /// Runs fitted.
+    pub n_runs: usize,
+    /// Calibrated x range.
+    pub x_range: [f64; 2],
+    /// Calibrated γ̇ range.
+    pub gdot_range: [f64; 2],
+    /// Calibrated N range.
+    pub n_range: [u64; 2],
+}
+
+impl TauFile {
+    fn of(t: &TauModel) -> Self {
+        TauFile {
+            coeffs: t.coeffs.clone(),
+            cov: t.cov.clone(),
+            scatter: t.scatter,
+            strain_ref: t.strain_ref,
+            n_runs: t.n_runs,
+            x_range: [t.x_range.0, t.x_range.1],
+            gdot_range: [t.gdot_range.0, t.gdot_range.1],
+            n_range: [t.n_range.0, t.n_range.1],
+        }
+    }
+    fn model(&self) -> TauModel {
+        TauModel {
+            coeffs: self.coeffs.clone(),
+            cov: self.cov.clone(),
+            scatter: self.scatter,
+            strain_ref: self.strain_ref,
+            n_runs: self.n_runs,
+            x_range: (self.x_range[0], self.x_range[1]),
+            gdot_range: (self.gdot_range[0], self.gdot_range[1]),
+            n_range: (self.n_range[0], self.n_range[1]),
+        }
+    }
+}
+
+/// Reference scaling functions of one observable.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct ShapeFile {
+    /// Plain θ: φ_J, q, 1/zν, a₀…a₅.
+    pub plain: Vec<f64>,
+    /// Corrected θ: φ_J, q, 1/zν, ω/z, a₀…a₄, b₀…b₃.
+    pub corrected: Vec<f64>,
+    /// χ²/dof of the plain shape fit.
+    pub plain_chi2_dof: f64,
+    /// χ²/dof of the corrected shape fit.
+    pub corrected_chi2_dof: f64,
+    /// Runs the shapes were fitted to.
+    pub n_points: usize,
+}
+
+/// Held-out validation of the noise model, recorded with the calibration:
+/// calibrate on half of the reliable (steady, plateau) runs, predict the
+/// other half.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct ValidationFile {
+    /// The factor (1.5).
+    pub factor: f64,
+    /// Alternating halves of the reliable runs: predictions compared.
+    pub compared: usize,
+    /// Of those within the factor.
+    pub within: usize,
+    /// Fraction within.
+    pub fraction: f64,
+    /// The fraction the model's own per-run uncertainty expects within the
+    /// factor (equal to `fraction` up to counting noise when that
+    /// uncertainty is honest).
+    pub expected: f64,
+    /// The same calibration predicting the held-out half's runs that were
+    /// *not* fitted (unsteady or without a plateau): fraction within, for
+    /// the record (their errors are not measurements of the noise).
+    pub fraction_excluded_runs: f64,
+    /// Median |ln(predicted/measured)|.
+    pub median_abs_ln: f64,
+    /// Random halvings of the reliable runs: mean fraction within.
+    pub random_mean: f64,
+    /// Random halvings: smallest.
+    pub random_min: f64,
+    /// Random halvings: 10th percentile.
+    pub random_p10: f64,
+    /// Random halvings: median.
+    pub random_median: f64,
+    /// Random halvings: 90th percentile.
+    pub random_p90: f64,
+    /// Random halvings: largest.
+    pub random_max: f64,
+    /// Random halvings: mean expected fraction.
+    pub random_expected: f64,
+    /// Random halvings made.
+    pub random_splits: usize,
+    /// Fraction within the factor that the blocking error's own scatter
+    /// at the fewest blocks a plateau has (16: 1/√30 = 0.183 in ln err)
+    /// would allow a perfect model.
+    pub blocking_floor_fraction: f64,
+}
+
+/// Runs the calibration left out, and why.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct ExcludedFile {
+    /// Failed the drift test after the trim (still relaxing): their error
+    /// contains the drift. The fits leave these out too.
+    pub not_steady: usize,
+    /// Blocking without a plateau: their error is a lower bound.
+    pub no_plateau: usize,
+    /// Counted in both.
+    pub both: usize,
+}
+
+/// The calibration file.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct Calibration {
+    /// Format version.
+    pub version: u32,
+    /// Where the runs came from.
+    pub source: String,
+    /// Rows read.
+    pub runs: usize,
+    /// Rows with a blocking plateau and steady, the ones fitted.
+    pub reliable_runs: usize,
+    /// The rows left out, by reason.
+    pub excluded: ExcludedFile,
+    /// Trim fraction: kept strain = (1 − trim)·strain.
+    pub trim_fraction: f64,
+    /// Degree of the polynomial in x.
+    pub degree: usize,
+    /// Reference exponents [φ_J, q, 1/zν, ω/z] (x is written with these).
+    pub exponents: [f64; 4],
+    /// τ of p.
+    pub p: TauFile,
+    /// τ of σ.
+    pub sigma: TauFile,
+    /// Reference shapes of p.
+    pub shape_p: ShapeFile,
+    /// Reference shapes of σ.
+    pub shape_sigma: ShapeFile,
+    /// Held-out validation.
+    pub validation: ValidationFile,
+}
+
+impl Calibration {
+    /// The shipped calibration.
+    ///
+    /// # Errors
+    /// Only if the shipped file is corrupt (a build problem).
+    pub fn shipped() -> Result<Calibration, ForecastFileError> {
+        Calibration::parse(SHIPPED, "shipped laptop_calibration.toml")
+    }
+
+    /// Parses calibration TOML; `path` names it in errors.
+    ///
+    /// # Errors
+    /// Syntax, unknown or missing fields, wrong version.
+    pub fn parse(text: &str, path: &str) -> Result<Calibration, ForecastFileError> {
+        let c: Calibration = toml::from_str(text).map_err(|e| ForecastFileError::File {
+            path: path.to_string(),
+            reason: e.to_string().trim_end().to_string(),
+        })?;
+        if c.version != FILE_VERSION {
+            return Err(ForecastFileError::File {
+                path: path.to_string(),
+                reason: format!(
+                    "calibration format version {} (this program reads {FILE_VERSION})",
+                    c.version
+                ),
+            });
+        }
+        let k = c.degree + 2;
+        for (name, t) in [("p", &c.p), ("sigma", &c.sigma)] {
+            if t.coeffs.len() != k || t.cov.len() != k * k {
+                return Err(ForecastFileError::File {
+                    path: path.to_string(),
+                    reason: format!(
+                        "[{name}]: {} coefficients and {} covariance entries for degree {} (need {k} and {})",
+                        t.coeffs.len(),
+                        t.cov.len(),
+                        c.degree,
+                        k * k
+                    ),
+                });
+            }
+        }
+        for (name, s) in [("shape_p", &c.shape_p), ("shape_sigma", &c.shape_sigma)] {
+            if s.plain.len() != Plain.n_params() || s.corrected.len() != Corrected.n_params() {
+                return Err(ForecastFileError::File {
+                    path: path.to_string(),
+                    reason: format!(
+                        "[{name}]: plain needs {} and corrected {} parameters",
+                        Plain.n_params(),
+                        Corrected.n_params()
+                    ),
+                });
+            }
+        }
+        Ok(c)
+    }
+
+    /// TOML text (what `--write` stores).
+    ///
+    /// # Errors
+    /// Never for a calibration this program made.
+    pub fn to_toml(&self) -> Result<String, ForecastFileError> {
+        let body = toml::to_string(self).map_err(|e| ForecastFileError::File {
+            path: "calibration".into(),
+            reason: e.to_string(),
+        })?;
+        Ok(format!(
+            "# Noise model and reference shapes of `jamming forecast` (issue 17).\n\
+             # Regenerate: jamming forecast --calibrate <averages.csv | store dir> --write <this file>\n\
+             # rel. error of a run = sqrt(tau/(N * strain_kept)),\n\
+             # ln tau = coeffs . [1, ln gdot, x, x^2, ..., x^degree],  x = (phi - phiJ)/gdot^(1/znu);\n\
+             # sd of ln tau for one run = scatter * sqrt(strain_ref/strain_kept) (plus the coefficients' cov).\n\
+             # Fitted on the steady runs with a blocking plateau only ([excluded] counts the others).\n\n{body}"
+        ))
+    }
+
+    /// The reference exponents.
+    #[must_use]
+    pub fn exponents(&self) -> Exponents {
+        Exponents {
+            phi_j: self.exponents[0],
+            q: self.exponents[1],
+            inv_znu: self.exponents[2],
+            omega_z: self.exponents[3],
+        }
+    }
+
+    /// The noise model.
+    #[must_use]
+    pub fn noise(&self) -> NoiseModel {
+        NoiseModel {
+            phi_j: self.exponents[0],
+            inv_znu: self.exponents[2],
+            degree: self.degree,
+            p: self.p.model(),
+            sigma: self.sigma.model(),
+        }
+    }
+
+    pub(super) fn shape(&self, obs: Observable) -> &ShapeFile {
+        match obs {
+            Observable::P => &self.shape_p,
+            Observable::Sigma => &self.shape_sigma,
+        }
+    }
+}
+
+pub(super) fn parse_bool(s: &str) -> Option<bool> {
+    match s.trim() {
+        "true" | "True" | "TRUE" | "1" => Some(true),
+        "false" | "False" | "FALSE" | "0" => Some(false),
+        _ => None,
+    }
+}
+
+/// Runs from an averages CSV (`reports/tables/averages.csv` or an import):
+/// columns `phi,gdot,N,p,p_err,sigma,sigma_err,strain`; `plateau` and
+/// `steady` mark reliable errors when present, else every row
+/// counts as reliable. Kept strain = (1 − `trim`)·strain.
+///
+/// # Errors
+/// A missing column or a bad value, naming the file, line and column.
+pub fn runs_from_csv(path: &Path, trim: f64) -> Result<Vec<Run>, ForecastFileError> {
+    use polars::prelude::*;
+    let p = path.display().to_string();
+    let file = |reason: String| ForecastFileError::File {
+        path: p.clone(),
+        reason,
+    };
+    let bytes = crate::store::read_bytes(path).map_err(|e| file(e.to_string()))?;
+    let df = CsvReadOptions::default()
+        .with_has_header(true)
+        .with_infer_schema_length(Some(0))
+        .into_reader_with_file_handle(std::io::Cursor::new(bytes))
+        .finish()
+        .map_err(|e| file(format!("not a readable CSV: {e}")))?;
+    let text =
+        |c: &str, required: bool| -> Result<Option<Vec<Option<String>>>, ForecastFileError> {
+            match df.column(c) {
+                Ok(col) => {
+                    let s = col.str().map_err(|e| file(format!("column `{c}`: {e}")))?;
+                    Ok(Some(s.iter().map(|v| v.map(str::to_string)).collect()))
+                }
+                Err(_) if required => Err(ForecastFileError::MissingColumn {
+                    path: p.clone(),
+                    column: c.to_string(),
+                }),
+                Err(_) => Ok(None),
+            }
+        };
+    let names = [
+        "phi",
+        "gdot",
+        "N",
+        "p",
+        "p_err",
+        "sigma",
+        "sigma_err",
+        "strain",
+    ];
+    let mut cols = Vec::new();
+    for c in names {
+        cols.push(text(c, true)?.unwrap_or_default());
+    }
+    let plateau = text("plateau", false)?;
+    let steady = text("steady", false)?;
+    if df.height() == 0 {
+        return Err(file("no data rows".into()));
+    }
+    let mut runs = Vec::with_capacity(df.height());
+    for r in 0..df.height() {
+        let line = r + 2;
+        let bad = |column: &str, reason: String| ForecastFileError::Value {
+            path: p.clone(),
+            line,
+            column: column.to_string(),
+            reason,
+        };
+        let mut v = [0.0; 8];
+        for (j, c) in names.iter().enumerate() {
+            let s = cols[j][r].as_deref().map(str::trim).unwrap_or_default();
+            let x: f64 = s
+                .parse()
+                .map_err(|_| bad(c, format!("`{s}` is not a number")))?;
+            if !x.is_finite() {
+                return Err(bad(c, format!("`{s}` is not finite")));
+            }
+            v[j] = x;
+        }
+        // Every value is finite here (checked above), so `<=` is the negation.
+        if v[1] <= 0.0 {
+            return Err(bad("gdot", format!("{} must be > 0", v[1])));
+        }
+        if !(v[2] >= 1.0 && v[2].fract() == 0.0) {
+            return Err(bad("N", format!("{} is not a positive integer", v[2])));
+        }
+        if v[7] <= 0.0 {
+            return Err(bad("strain", format!("{} must be > 0", v[7])));
+        }
+        let flag =
+            |col: &Option<Vec<Option<String>>>, name: &str| -> Result<bool, ForecastFileError> {
+                match col {
+                    None => Ok(true),
+                    Some(c) => {
+                        let s = c[r].as_deref().unwrap_or_default();
+                        parse_bool(s).ok_or_else(|| bad(name, format!("`{s}` is not true/false")))
+                    }
+                }
+            };
+        let (plateau, steady) = (flag(&plateau, "plateau")?, flag(&steady, "steady")?);
+        #[allow(clippy::cast_possible_truncation, clippy::cast_sign_loss)] // checked integer ≥ 1
+        runs.push(Run {
+            phi: v[0],
+            gdot: v[1],
+            n: v[2] as u64,
+            p: v[3],
+            p_err: v[4],
+            sigma: v[5],
+            sigma_err: v[6],
+            strain_kept: (1.0 - trim) * v[7],
+            plateau,
+            steady,
+        });
+    }
+    Ok(runs)
+}
+
+/// Runs from every `averages` table in a store (all campaigns it holds),
+/// identical rows once.
+///
+/// # Errors
+/// An unreadable store file, or a table without the needed columns.
+pub fn runs_from_store(
+    store: &crate::store::Store,
+    trim: f64,
+) -> Result<Vec<Run>, ForecastFileError> {
+    let root = store.root().display().to_string();
+    let file = |reason: String| ForecastFileError::File {
+        path: root.clone(),
+        reason,
+    };
+    let mut seen = std::collections::BTreeSet::new();
+    let mut runs = Vec::new();
+    for e in store.list().map_err(|e| file(e.to_string()))? {
+        if e.stage != "averages"
+            || e.path.file_name().and_then(|n| n.to_str()) != Some(&format!("{}.parquet", e.key))
+        {
+            continue;
+        }
+        let t = store
+            .read_primary("averages", &e.key)
+            .map_err(|err| file(err.to_string()))?;
+        let col = |c: &str| -> Result<Vec<f64>, ForecastFileError> {
+            t.f64(c)
+                .map(<[f64]>::to_vec)
+                .map_err(|err| file(format!("{}: {err}", e.path.display())))
+        };
+        let (phi, gdot, p, pe, s, se, strain) = (
+            col("phi")?,
+            col("gdot")?,
+            col("p")?,
+            col("p_err")?,
+            col("sigma")?,
+            col("sigma_err")?,
+            col("strain")?,
+        );
+        let n = t
+            .u64("N")
+            .map(<[u64]>::to_vec)
+            .map_err(|err| file(format!("{}: {err}", e.path.display())))?;
+        let flag = |c: &str| t.bool(c).ok().map(<[bool]>::to_vec);
+        let plateau = flag("plateau");
+        let steady = flag("steady");
+        for i in 0..phi.len() {
+            let key = [phi[i], gdot[i], p[i], pe[i], s[i], se[i], strain[i]].map(f64::to_bits);
+            if !seen.insert((key, n[i])) {
+                continue;
+            }
+            let ok = |f: &Option<Vec<bool>>| f.as_ref().is_none_or(|v| v[i]);
+            runs.push(Run {
+                phi: phi[i],
+                gdot: gdot[i],
+                n: n[i],
+                p: p[i],
+                p_err: pe[i],
+                sigma: s[i],
+                sigma_err: se[i],
+                strain_kept: (1.0 - trim) * strain[i],
+                plateau: ok(&plateau),
+                steady: ok(&steady),
+            });
+        }
+    }
+    if runs.is_empty() {
+        return Err(file(
+            "no averages table in the store (run a campaign first)".into(),
+        ));
+    }
+    Ok(runs)
+}
+
+/// Points for the reference shape fit: reliable runs of `obs` with |x| ≤
+/// [`REFERENCE_X_MAX`] at the reference exponents.
+pub(super) fn shape_points(runs: &[Run], e: &Exponents, obs: Observable) -> Vec<DataPoint> {
+    let mut pts: Vec<DataPoint> = runs
+        .iter()
+        .filter(|r| r.reliable() && e.x(r.phi, r.gdot).abs() <= REFERENCE_X_MAX)
+        .filter_map(|r| {
+            let (y, err) = match obs {
+                Observable::P => (r.p, r.p_err),
+                Observable::Sigma => (r.sigma, r.sigma_err),
+            };
+            (y > 0.0 && err > 0.0 && y.is_finite() && err.is_finite()).then_some(DataPoint {
+                phi: r.phi,
+                gdot: r.gdot,
+                y,
+                err,
+            })
+        })
+        .collect();
+    crate::analysis::fit::model::sort_canonical(&mut pts);
+    pts
+}
+
+/// Seed of the random halvings recorded with a calibration.
+pub(super) const VALIDATION_SEED: u64 = 17;
+/// Random halvings recorded with a calibration.
+pub(super) const VALIDATION_SPLITS: usize = 200;
+
+/// Calibrates the noise model and the reference shapes on `runs` (exponents:
+/// the paper's Table I), and validates the noise model on held-out halves.
+///
+/// # Errors
+/// Too few reliable runs or degenerate data, naming `source`.
+pub fn calibrate(runs: &[Run], trim: f64, source: &str) -> Result<Calibration, ForecastFileError> {
+    let e = Exponents::paper();
+    let wrap = |err: ForecastError| ForecastFileError::Calibration {
+        path: source.to_string(),
+        source: err,
+    };
+    let degree = noise::DEFAULT_DEGREE;
+    let model = NoiseModel::calibrate(runs, &e, degree).map_err(wrap)?;
+    let mut shapes = Vec::new();
+    for obs in Observable::ALL {
+        let pts = shape_points(runs, &e, obs);
+        let r = refit::reference(&e, &pts).ok_or_else(|| {
+            wrap(ForecastError::Degenerate {
+                observable: obs.name(),
+                reason: format!(
+                    "the reference scaling functions cannot be fitted to the {} runs with |x| <= {REFERENCE_X_MAX}",
+                    pts.len()
+                ),
+            })
+        })?;
+        shapes.push(ShapeFile {
+            plain: r.plain,
+            corrected: r.corrected,
+            plain_chi2_dof: r.plain_chi2_dof,
+            corrected_chi2_dof: r.corrected_chi2_dof,
+            n_points: r.n_points,
+        });
+    }
+    let (a, b) = noise::reliable_halves(runs);
+    let half = NoiseModel::calibrate(&a, &e, degree).map_err(wrap)?;
+    let v = noise::validate(&half, &b, 1.5, true);
+    // The other half's runs that were not fitted, predicted by the same half.
+    let (_, b_all) = noise::halves(runs);
+    let b_excluded: Vec<Run> = b_all.into_iter().filter(|r| !r.reliable()).collect();
+    let v_excluded = noise::validate(&half, &b_excluded, 1.5, false);
+    let spread = noise::random_halves(runs, &e, degree, 1.5, VALIDATION_SPLITS, VALIDATION_SEED)
+        .map_err(wrap)?;
+    let ex = noise::exclusions(runs);
+    let shape_sigma = shapes.pop().unwrap_or_else(unreachable_shape);
+    let shape_p = shapes.pop().unwrap_or_else(unreachable_shape);
+    Ok(Calibration {
+        version: FILE_VERSION,
+        source: source.to_string(),
+        runs: runs.len(),
+        reliable_runs: ex.fitted,
+        excluded: ExcludedFile {
+            not_steady: ex.not_steady,
+            no_plateau: ex.no_plateau,
+            both: ex.both,
+        },
+        trim_fraction: trim,
+        degree,
+        exponents: [e.phi_j, e.q, e.inv_znu, e.omega_z],
+        p: TauFile::of(&model.p),
+        sigma: TauFile::of(&model.sigma),
+        shape_p,
+        shape_sigma,
+        validation: ValidationFile {
+            factor: 1.5,
+            compared: v.compared,
+            within: v.within,
+            fraction: v.fraction,
+            expected: v.expected,
+            fraction_excluded_runs: v_excluded.fraction,
+            median_abs_ln: v.median_abs_ln,
+            random_mean: spread.mean,
+            random_min: spread.min,
+            random_p10: spread.p10,
+            random_median: spread.median,
+            random_p90: spread.p90,
+            random_max: spread.max,
+            random_expected: spread.expected_mean,
+            random_splits: VALIDATION_SPLITS,
+            blocking_floor_fraction: noise::within_probability(
+                1.5f64.ln(),
+                noise::blocking_error_scatter(crate::analysis::stats::MIN_PLATEAU_BLOCKS),
+            ),
+        },
+    })
+}
+
+/// Both shapes are pushed above; this is never reached.
+pub(super) fn unreachable_shape() -> ShapeFile {
+    ShapeFile {
+        plain: Vec::new(),
+        corrected: Vec::new(),
+        plain_chi2_dof: f64::NAN,
+        corrected_chi2_dof: f64::NAN,
+        n_points: 0,
+    }
+}
