@@ -5,13 +5,15 @@
 //! analysis job's wall time (from this store's log) and memory, labelled
 //! estimates, the critical path (the longest array task: a task runs its
 //! bundle's chains one after another), and with `--show-scripts` the sbatch
-//! scripts themselves. Each chain is priced at the `bench.json` rate of the
-//! nearest measured N. Nothing is submitted and nothing is written.
+//! scripts themselves. Each chain is priced by `pipeline::pricing` (the
+//! `bench.json` rate of the nearest measured N, else `[cost]`). Nothing is
+//! submitted and nothing is written; this file only prints.
 
 use std::collections::BTreeMap;
 
 use jamming::pipeline::config::Config;
 use jamming::pipeline::executor::slurm::{self, MAX_ARRAY_TASKS, SlurmApi as _, SlurmCli, script};
+use jamming::pipeline::pricing::{ChainCost, Pricing, analysis_wall, chain_costs, speedup};
 use jamming::pipeline::{Plan, Runner, Status, Unit};
 
 use super::Global;
@@ -99,44 +101,6 @@ fn join(ns: &[u64]) -> String {
         .join(", ")
 }
 
-/// Amdahl's speed-up on `p` cores with serial share `s` (`s = 0`: perfect
-/// scaling).
-#[must_use]
-pub fn speedup(p: f64, s: f64) -> f64 {
-    1.0 / (s + (1.0 - s) / p.max(1.0))
-}
-
-/// The rate a chain is priced at.
-#[derive(Debug, Clone, Copy, Default, PartialEq)]
-struct Price {
-    /// One-thread particle-steps per core-second.
-    rate: f64,
-    /// Amdahl's serial share at that N, when measured.
-    share: Option<f64>,
-    /// The N the rate was measured at (`None`: the plan's rate, `[cost]`).
-    measured_n: Option<u64>,
-}
-
-/// What one chain still has to do.
-#[derive(Debug, Clone, Default)]
-struct ChainCost {
-    n: u64,
-    phi: f64,
-    seed: u64,
-    particle_steps: u64,
-    samples: f64,
-    label: String,
-    price: Price,
-    /// Expected wall seconds at `--cpus-per-task`.
-    wall_s: f64,
-}
-
-impl ChainCost {
-    fn name(&self) -> String {
-        format!("N={} φ={} seed={}", self.n, self.phi, self.seed)
-    }
-}
-
 /// How the wall times of `chains` scale with `cpus`, in words: each
 /// distinct measurement once, naming its N when there are several.
 fn scaling(chains: &[&ChainCost], cpus: f64) -> String {
@@ -163,26 +127,6 @@ fn scaling(chains: &[&ChainCost], cpus: f64) -> String {
         })
         .collect::<Vec<_>>()
         .join("; ")
-}
-
-/// The analysis job's expected wall seconds: the last recorded `ran` of
-/// each of `stages` in the store's log, summed; with how many of them had
-/// one.
-fn analysis_wall(store: &jamming::store::Store, stages: &[String]) -> (f64, usize) {
-    let log = store.read_log().unwrap_or_default();
-    let mut wall = 0.0;
-    let mut known = 0;
-    for st in stages {
-        if let Some(e) = log
-            .iter()
-            .rev()
-            .find(|e| e.event == "ran" && &e.stage == st)
-        {
-            wall += e.wall_s;
-            known += 1;
-        }
-    }
-    (wall, known)
 }
 
 /// `jamming run --executor slurm --dry-run`: the jobs, their sizes, wall
@@ -230,65 +174,10 @@ pub fn run(
     let decision = slurm::decide::decide(&work, &live, bundle);
 
     let cpus = f64::from(settings.cpus_per_task.unwrap_or(1));
-    let (rate, basis) = planner.throughput_basis();
-    let bench = planner.store.read_bench().ok().flatten();
-    // Each chain at the rate measured at the nearest N (bench.json), else
-    // at the plan's rate.
-    let price_of = |n: u64| match &bench {
-        Some(b) => {
-            let m = b.nearest(n);
-            Price {
-                rate: m.particle_steps_per_core_second,
-                share: m
-                    .serial_share
-                    .filter(|s| s.is_finite() && (0.0..=1.0).contains(s)),
-                measured_n: Some(m.n),
-            }
-        }
-        None => Price {
-            rate,
-            share: None,
-            measured_n: None,
-        },
-    };
-
-    // Cost per chain unit from the plan.
-    let mut cost: BTreeMap<&str, ChainCost> = BTreeMap::new();
-    for ch in &config.chains {
-        let id = ch.id();
-        let mut c = ChainCost {
-            n: ch.n,
-            phi: ch.phi,
-            seed: ch.seed,
-            label: id.clone(),
-            price: price_of(ch.n),
-            ..ChainCost::default()
-        };
-        let todo: Vec<_> = plan
-            .items
-            .iter()
-            .filter(|i| {
-                i.unit.name() == id
-                    && i.stage == "simulate"
-                    && matches!(i.status, Status::ToRun | Status::Pending)
-            })
-            .collect();
-        c.particle_steps = todo.iter().map(|i| i.particle_steps).sum();
-        for r in &ch.runs {
-            let label = format!(
-                "N={} phi={} gdot={:e} seed={}",
-                ch.n, ch.phi, r.gdot, ch.seed
-            );
-            if todo.iter().any(|i| i.label == label) {
-                c.samples += r.strain / config.campaign.sample_every;
-            }
-        }
-        c.wall_s =
-            c.particle_steps as f64 / (c.price.rate * speedup(cpus, c.price.share.unwrap_or(0.0)));
-        if let Some(u) = plan.units.iter().find(|u| u.name() == id) {
-            cost.insert(u.name(), c);
-        }
-    }
+    let pricing = Pricing::of(planner.store, config);
+    let (rate, basis) = (pricing.rate, pricing.basis.clone());
+    let cost = chain_costs(config, plan, &pricing, cpus);
+    let bench = pricing.bench;
     let limit = options.time.as_deref().and_then(slurm_seconds);
     let lead = f64::from(options.signal_lead_s);
     let mem_limit = options.mem.as_deref().and_then(slurm_bytes);
@@ -648,6 +537,7 @@ pub fn run(
 #[cfg(test)]
 mod tests {
     use super::*;
+    use jamming::pipeline::pricing::Price;
 
     #[test]
     fn slurm_time_and_memory_formats() {
@@ -688,13 +578,5 @@ mod tests {
             scaling(&[&c], 4.0),
             "perfect scaling assumed (4x on 4 CPUs): the store's bench.json has no serial_share"
         );
-    }
-
-    #[test]
-    fn amdahl_speedup() {
-        // Exact in binary: 1/(0 + 1/4) and 1/(0.5 + 0.5/4) = 1/0.625.
-        assert_eq!(speedup(4.0, 0.0).to_bits(), 4.0f64.to_bits());
-        assert_eq!(speedup(4.0, 0.5).to_bits(), 1.6f64.to_bits());
-        assert_eq!(speedup(16.0, 1.0).to_bits(), 1.0f64.to_bits());
     }
 }

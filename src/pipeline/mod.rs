@@ -23,6 +23,7 @@ pub mod import;
 pub mod interrupt;
 pub mod node;
 pub mod plan;
+pub mod pricing;
 pub mod reason;
 pub mod runner;
 pub mod source;

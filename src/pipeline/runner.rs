@@ -10,6 +10,7 @@ use std::time::Instant;
 use super::config::{Chain, Config};
 use super::node::{averages_node, node_key, program_for, stage_node, upstream_key};
 use super::plan::{Plan, Status};
+use super::pricing::Pricing;
 use super::reason::{Reason, log_label, reason_against};
 use super::stages::simulate::ChainOut;
 use super::stages::{Context, DynStage, StageError, averages, import, trim};
@@ -135,29 +136,8 @@ impl<'a> Runner<'a> {
     /// a dry run's cost says what it was priced with.
     #[must_use]
     pub fn throughput_basis(&self) -> (f64, String) {
-        let cost = self.config.cost.particle_steps_per_core_second;
-        match self.store.read_bench() {
-            Ok(Some(b)) => (
-                b.particle_steps_per_core_second,
-                format!(
-                    "measured by `jamming bench` (1 thread, N = {}) in {}",
-                    b.n,
-                    self.store.bench_path().display()
-                ),
-            ),
-            Ok(None) => (
-                cost,
-                format!(
-                    "[cost] of {} (no {}; run `jamming bench` to measure)",
-                    self.config.path.display(),
-                    self.store.bench_path().display()
-                ),
-            ),
-            Err(e) => (
-                cost,
-                format!("[cost] of {} ({e})", self.config.path.display()),
-            ),
-        }
+        let p = Pricing::of(self.store, self.config);
+        (p.rate, p.basis)
     }
 
     /// Writes `tables` under `rec` unless another process did meanwhile,
