@@ -1,7 +1,8 @@
 //! `jamming`: reproduces Vågberg, Olsson & Teitel, Phys. Rev. E 93, 052902
 //! (2016) from one command. See `ARCHITECTURE.md` for the map.
 //!
-//! **Invariant:** only `store` touches the filesystem; `sim` and `analysis`
+//! **Invariant:** only the modules `tests/architecture.rs` lists touch the
+//! filesystem (`store` above all); `sim` and `analysis`
 //! (the two sub-crates re-exported here) do no I/O at all.
 
 pub use jamming_analysis as analysis;

@@ -514,7 +514,7 @@ mod tests {
     /// so the example cannot drift from the accepted keys.
     #[test]
     fn the_shipped_slurm_example_parses_and_paper_sets_mu_phi() {
-        use crate::pipeline::executor::slurm::SlurmConfig;
+        use super::slurm::SlurmConfig;
         let path = Path::new(env!("CARGO_MANIFEST_DIR")).join("pipeline.toml");
         let text = std::fs::read_to_string(&path).expect("pipeline.toml");
         let block: String = text
