@@ -13,10 +13,11 @@ use std::time::Instant;
 use anyhow::Context;
 use jamming::error::BadInput;
 use jamming::store::{Store, atomic, read_text};
-use jamming::validate::{self, Key, RunMeans, Spec};
+use jamming::validate::{self, Key, RunMeans, Spec, controls};
 use rayon::prelude::*;
 
 use super::Global;
+use super::common::{classify, load};
 
 #[derive(Debug, Clone, clap::Args)]
 pub struct Args {
@@ -47,9 +48,23 @@ pub struct Args {
     /// The LAMMPS input (the model; see the file's header).
     #[arg(long, default_value = "tests/validation/in.shear")]
     pub input: PathBuf,
-    /// Where the tables and the figure go.
-    #[arg(long, default_value = "reports/validation")]
-    pub out: PathBuf,
+    /// Where the tables and the figure go (default `reports/validation`,
+    /// with `--controls` `reports/validation/controls`).
+    #[arg(long)]
+    pub out: Option<PathBuf>,
+    /// Physics controls instead of the LAMMPS comparison: read the runs of
+    /// `--controls-config` from this store (filled by that folder's
+    /// `run.sh STORE`) and write the Δt-bias, finite-size and
+    /// scatter/blocking tables, the figure and the reading. Runs nothing.
+    #[arg(long, value_name = "STORE")]
+    pub controls: Option<PathBuf>,
+    /// The controls campaign (every preset in it is read).
+    #[arg(
+        long,
+        value_name = "FILE",
+        default_value = "reports/validation/controls/controls.toml"
+    )]
+    pub controls_config: PathBuf,
     /// Scratch directory for LAMMPS' data and dump files (removed per run).
     #[arg(long, default_value = "/tmp/jamming-validate")]
     pub work: PathBuf,
@@ -104,6 +119,13 @@ fn run_lammps(
 }
 
 pub fn run(_global: &Global, args: Args) -> anyhow::Result<()> {
+    if let Some(store) = &args.controls {
+        return run_controls(&args, store);
+    }
+    let out = args
+        .out
+        .clone()
+        .unwrap_or_else(|| PathBuf::from("reports/validation"));
     let mut spec = if args.reduced {
         Spec::reduced()
     } else {
@@ -159,16 +181,15 @@ pub fn run(_global: &Global, args: Args) -> anyhow::Result<()> {
     };
     let table = validate::rows_table(&spec, &rows)?;
     let limits = validate::limits_table(&spec, &rows)?;
-    std::fs::create_dir_all(&args.out)
-        .with_context(|| format!("cannot create {}", args.out.display()))?;
-    Store::export_table(&args.out, &table)?;
-    Store::export_table(&args.out, &limits)?;
+    std::fs::create_dir_all(&out).with_context(|| format!("cannot create {}", out.display()))?;
+    Store::export_table(&out, &table)?;
+    Store::export_table(&out, &limits)?;
     let fig = validate::figure(&spec, &rows);
     let svg = fig.to_svg().map_err(|e| anyhow::anyhow!("figure: {e}"))?;
-    let path: &Path = &args.out.join("validation.svg");
+    let path: &Path = &out.join("validation.svg");
     atomic::write_atomic(path, svg.as_bytes())
         .with_context(|| format!("cannot write {}", path.display()))?;
-    let readme = args.out.join("README.md");
+    let readme = out.join("README.md");
     let text = format!(
         "# Validation: jamming vs LAMMPS, Δt → 0\n\n{}\n\n{}\n\n\
          Rows: mean over seeds; `*_err` = max(seed scatter, blocking); `p_scatter_over_blocking` > 1 means\n\
@@ -187,7 +208,7 @@ pub fn run(_global: &Global, args: Args) -> anyhow::Result<()> {
         "validate: {} rows in {:.0} s; tables and figure in {}",
         rows.len(),
         t0.elapsed().as_secs_f64(),
-        args.out.display()
+        out.display()
     );
     Ok(())
 }
@@ -261,4 +282,95 @@ fn run_codes(args: &Args, spec: &Spec) -> anyhow::Result<(BTreeMap<Key, validate
         .map(|(k, v)| (k.clone(), validate::combine(v)))
         .collect();
     Ok((rows, jobs.len()))
+}
+
+/// The line of an existing README below which its text is hand-written:
+/// regenerating the tables keeps it.
+const KEPT_BELOW: &str =
+    "<!-- Written by hand below this line; `jamming validate --controls` keeps it. -->";
+
+/// `jamming validate --controls STORE`: the physics-controls tables, figure
+/// and reading from what `store` holds of the campaign `--controls-config`.
+fn run_controls(args: &Args, store_dir: &Path) -> anyhow::Result<()> {
+    let out = args
+        .out
+        .clone()
+        .unwrap_or_else(|| PathBuf::from("reports/validation/controls"));
+    let path = &args.controls_config;
+    let text = read_text(path).map_err(BadInput::wrap)?;
+    let root: toml::Value = toml::from_str(&text)
+        .map_err(|e| bad(format!("{}: {}", path.display(), e.to_string().trim_end())))?;
+    let names = jamming::pipeline::config::presets(&root);
+    if names.is_empty() {
+        return Err(bad(format!(
+            "{}: [preset.*]: no presets (the controls campaign has one per time step)",
+            path.display()
+        )));
+    }
+    let store = Store::open(store_dir);
+    store
+        .require_existing()
+        .map_err(|e| bad(format!("--controls {}: {e}", store_dir.display())))?;
+    let configs = names
+        .iter()
+        .map(|n| load(path, Some(n)))
+        .collect::<anyhow::Result<Vec<_>>>()?;
+    let got = controls::collect(&store, &configs).map_err(classify)?;
+    let points = controls::points(&got.runs);
+    let bias = controls::biases(&points);
+    let size = controls::sizes(&points);
+    std::fs::create_dir_all(&out).with_context(|| format!("cannot create {}", out.display()))?;
+    Store::export_table(&out, &controls::points_table(&points)?)?;
+    Store::export_table(&out, &controls::bias_table(&bias)?)?;
+    Store::export_table(&out, &controls::size_table(&size)?)?;
+    let fig = controls::figure(&points);
+    let svg = fig.to_svg().map_err(|e| anyhow::anyhow!("figure: {e}"))?;
+    let svg_path = out.join("controls.svg");
+    atomic::write_atomic(&svg_path, svg.as_bytes())
+        .with_context(|| format!("cannot write {}", svg_path.display()))?;
+    let png = fig.to_png().map_err(|e| anyhow::anyhow!("figure: {e}"))?;
+    let png_path = out.join("controls.png");
+    atomic::write_atomic(&png_path, &png)
+        .with_context(|| format!("cannot write {}", png_path.display()))?;
+    let readme = out.join("README.md");
+    // The hand-written reading of an earlier README survives regeneration.
+    let kept = read_text(&readme)
+        .ok()
+        .and_then(|t| t.split_once(KEPT_BELOW).map(|(_, rest)| rest.to_owned()))
+        .unwrap_or_else(|| "\n".to_owned());
+    let config_shown = path.display().to_string();
+    let body = format!(
+        "# Physics controls: Δt and N at the laptop campaign's state points\n\n\
+         Runs: `reports/validation/controls/run.sh STORE` (the campaign `controls.toml`, chained steady \
+         starts as the laptop preset: its strain rule, sampling and 20 % trim; one preset per Δt and ladder).\n\
+         Tables, figure and the generated reading: `jamming validate --controls STORE --controls-config {config_shown}`.\n\n\
+         Stored: {} runs, {:.3e} particle-steps; planned and not yet stored: {} runs, {:.3e} particle-steps.\n\n\
+         Errors of seed means come from the scatter over seeds (independent chains, {} or more); \
+         `*_blocking` is the seeds' blocking errors combined as if blocking were right, `*_ratio` their ratio; \
+         `*_one_run_rel` is the relative error of one run, the error a one-seed laptop point carries. \
+         Δt → 0: weighted straight line in Δt, a curvature term where the line's χ² exceeds its 95 % quantile \
+         and four Δt allow it; errors scaled by √(χ²/dof) where > 1.\n\n\
+         ## Per state point and Δt\n\n{}\n\n## Δt = 0.1 bias\n\n{}\n\n## Finite size\n\n{}\n\n\
+         ## Reading (generated)\n\n{}\n![p, σ and μ against Δt](controls.svg)\n\n{KEPT_BELOW}",
+        got.runs.len(),
+        got.particle_steps_done as f64,
+        got.runs_missing,
+        got.particle_steps_missing as f64,
+        controls::MIN_SEEDS,
+        controls::points_table(&points)?.to_markdown(),
+        controls::bias_table(&bias)?.to_markdown(),
+        controls::size_table(&size)?.to_markdown(),
+        controls::reading(&points, &bias, &size),
+    );
+    atomic::write_atomic(&readme, format!("{body}{kept}").as_bytes())
+        .with_context(|| format!("cannot write {}", readme.display()))?;
+    outln!(
+        "validate --controls: {} stored runs ({:.3e} particle-steps), {} state points x dt, {} still to run; tables in {}",
+        got.runs.len(),
+        got.particle_steps_done as f64,
+        points.len(),
+        got.runs_missing,
+        out.display()
+    );
+    Ok(())
 }

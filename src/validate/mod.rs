@@ -10,6 +10,8 @@
 //! computes the elastic stress of a dumped frame, and builds the tables and
 //! the figure. Running LAMMPS and writing files is the CLI's job.
 
+pub mod controls;
+
 use std::collections::BTreeMap;
 use std::fmt::Write as _;
 

@@ -1,0 +1,60 @@
+#!/usr/bin/env bash
+# Runs the chains of controls.toml in priority order on WORKERS parallel
+# workers (one thread each), each chain through `jamming exec`, which
+# reuses every stored run and resumes from a checkpoint: rerunning this
+# script continues where it stopped. No analysis stage runs here; the
+# tables come from `jamming validate --controls STORE`.
+#
+#   usage: run.sh STORE [WORKERS]        (JAMMING: the binary, default `jamming`)
+#
+# Stop cleanly with SIGUSR1 to the `jamming exec` processes: the running
+# simulation checkpoints before it exits.
+#
+# Priority (the order chains are taken in):
+#   1. γ̇ ≥ 1e-4, all φ, all Δt, seeds 1–8   (presets a-*)
+#   2. γ̇ = 4e-5 near φ_J, all Δt, seeds 1–6 (b-*)
+#   3. γ̇ ≥ 1e-4, seeds 9–12                 (a-*)
+#   4. γ̇ = 1e-5 near φ_J, seeds 1–4         (c-*)
+#   5. N = 2048 at Δt = 0.1, γ̇ ≥ 1e-4, seeds 1–4
+set -u
+store=${1:?usage: run.sh STORE [WORKERS]}
+workers=${2:-2}
+here=$(cd "$(dirname "$0")" && pwd)
+config="$here/controls.toml"
+jam=${JAMMING:-jamming}
+
+all_phi="0.8433 0.846 0.838 0.86 0.82"
+near_phi="0.8433 0.846 0.838"
+dts="0p1 0p05 0p025"
+
+queue() {
+    local tier seed phi dt
+    for seed in 1 2 3 4 5 6 7 8; do for phi in $all_phi; do for dt in $dts; do
+        echo "a-dt$dt chain/N=512/phi=$phi/seed=$seed"; done; done; done
+    for seed in 1 2 3 4 5 6; do for phi in $near_phi; do for dt in $dts; do
+        echo "b-dt$dt chain/N=512/phi=$phi/seed=$seed"; done; done; done
+    for seed in 9 10 11 12; do for phi in $all_phi; do for dt in $dts; do
+        echo "a-dt$dt chain/N=512/phi=$phi/seed=$seed"; done; done; done
+    for seed in 1 2 3 4; do for phi in $near_phi; do for dt in $dts; do
+        echo "c-dt$dt chain/N=512/phi=$phi/seed=$seed"; done; done; done
+    for seed in 1 2 3 4; do for phi in $all_phi; do
+        echo "n2048-dt0p1 chain/N=2048/phi=$phi/seed=$seed"; done; done
+}
+
+claims=$(mktemp -d "${TMPDIR:-/tmp}/controls-claims.XXXXXX")
+worker() {
+    local w=$1 i=0 preset target
+    while read -r preset target; do
+        i=$((i + 1))
+        # mkdir is atomic: the first worker to create the claim runs the item.
+        mkdir "$claims/$i" 2>/dev/null || continue
+        echo "$(date -u +%FT%TZ) worker $w start $preset $target"
+        "$jam" --threads 1 --store "$store" exec --config "$config" \
+            --preset "$preset" --target "$target"
+        echo "$(date -u +%FT%TZ) worker $w end $preset $target rc=$?"
+    done < <(queue)
+}
+for w in $(seq 1 "$workers"); do worker "$w" & done
+wait
+rm -rf "$claims"
+echo "$(date -u +%FT%TZ) all chains done"
