@@ -1071,7 +1071,8 @@ mod tests {
         assert!((f.limit - 2.0).abs() < 1e-10, "{}", f.limit);
         assert!((f.bias - 0.05).abs() < 1e-10, "{}", f.bias);
         assert!(f.line_chi2 < 1e-16);
-        assert_eq!(f.scale, 1.0);
+        // χ² = 0: no scaling, exactly.
+        assert_eq!(f.scale.to_bits(), 1.0f64.to_bits());
         // The bias error follows from errors 0.01 on y ≈ 2: of order 1 %.
         assert!(f.bias_err > 0.002 && f.bias_err < 0.05, "{}", f.bias_err);
         // Deliberately wrong: data with slope 1.0 are not a 5 % bias.
@@ -1195,7 +1196,7 @@ mod tests {
         assert_eq!(pts.len(), 4);
         let p01 = pts
             .iter()
-            .find(|p| p.n == 512 && p.dt == 0.1)
+            .find(|p| p.n == 512 && p.dt.to_bits() == 0.1f64.to_bits())
             .expect("point");
         assert_eq!(p01.seeds.len(), 5);
         // Mean of a symmetric offset set: exact up to round-off.
