@@ -10,12 +10,18 @@
 # Stop cleanly with SIGUSR1 to the `jamming exec` processes: the running
 # simulation checkpoints before it exits.
 #
-# Priority (the order chains are taken in):
-#   1. γ̇ ≥ 1e-4, all φ, all Δt, seeds 1–8   (presets a-*)
-#   2. γ̇ = 4e-5 near φ_J, all Δt, seeds 1–6 (b-*)
-#   3. γ̇ ≥ 1e-4, seeds 9–12                 (a-*)
-#   4. γ̇ = 1e-5 near φ_J, seeds 1–4         (c-*)
-#   5. N = 2048 at Δt = 0.1, γ̇ ≥ 1e-4, seeds 1–4
+# Priority (the order chains are taken in). On the shared 2-core machine
+# a niced worker gets ~1.5e6 particle-steps/s, about 1/20 of a free core,
+# so the order puts three seeds at each φ (the fewest whose scatter is an
+# error) before a fourth seed anywhere:
+#   1. γ̇ ≥ 1e-4 (presets a-*), all Δt, seeds 1–3, φ by importance:
+#      0.8433 (φ_J, the fits and μ(γ̇)), 0.82 (hard-core plateau), 0.838,
+#      0.846, 0.86
+#   2. γ̇ ≥ 1e-4, seeds 4–8, the same φ order
+#   3. γ̇ = 4e-5 near φ_J, all Δt, seeds 1–6 (b-*)
+#   4. γ̇ ≥ 1e-4, seeds 9–12
+#   5. γ̇ = 1e-5 near φ_J, seeds 1–4 (c-*)
+#   6. N = 2048 at Δt = 0.1, γ̇ ≥ 1e-4, seeds 1–4
 set -u
 store=${1:?usage: run.sh STORE [WORKERS]}
 workers=${2:-2}
@@ -23,13 +29,15 @@ here=$(cd "$(dirname "$0")" && pwd)
 config="$here/controls.toml"
 jam=${JAMMING:-jamming}
 
-all_phi="0.8433 0.846 0.838 0.86 0.82"
-near_phi="0.8433 0.846 0.838"
+all_phi="0.8433 0.82 0.838 0.846 0.86"
+near_phi="0.8433 0.838 0.846"
 dts="0p1 0p05 0p025"
 
 queue() {
-    local tier seed phi dt
-    for seed in 1 2 3 4 5 6 7 8; do for phi in $all_phi; do for dt in $dts; do
+    local seed phi dt
+    for phi in $all_phi; do for seed in 1 2 3; do for dt in $dts; do
+        echo "a-dt$dt chain/N=512/phi=$phi/seed=$seed"; done; done; done
+    for seed in 4 5 6 7 8; do for phi in $all_phi; do for dt in $dts; do
         echo "a-dt$dt chain/N=512/phi=$phi/seed=$seed"; done; done; done
     for seed in 1 2 3 4 5 6; do for phi in $near_phi; do for dt in $dts; do
         echo "b-dt$dt chain/N=512/phi=$phi/seed=$seed"; done; done; done
