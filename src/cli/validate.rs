@@ -323,6 +323,8 @@ fn run_controls(args: &Args, store_dir: &Path) -> anyhow::Result<()> {
     Store::export_table(&out, &controls::points_table(&points)?)?;
     Store::export_table(&out, &controls::bias_table(&bias)?)?;
     Store::export_table(&out, &controls::size_table(&size)?)?;
+    let ratios = controls::ratio_summary(&points);
+    Store::export_table(&out, &controls::ratio_table(&ratios)?)?;
     let fig = controls::figure(&points);
     let svg = fig.to_svg().map_err(|e| anyhow::anyhow!("figure: {e}"))?;
     let svg_path = out.join("controls.svg");
@@ -351,6 +353,7 @@ fn run_controls(args: &Args, store_dir: &Path) -> anyhow::Result<()> {
          Δt → 0: weighted straight line in Δt, a curvature term where the line's χ² exceeds its 95 % quantile \
          and four Δt allow it; errors scaled by √(χ²/dof) where > 1.\n\n\
          ## Per state point and Δt\n\n{}\n\n## Δt = 0.1 bias\n\n{}\n\n## Finite size\n\n{}\n\n\
+         ## Seed scatter / blocking error, pooled\n\n{}\n\n\
          ## Reading (generated)\n\n{}\n![p, σ and μ against Δt](controls.svg)\n\n{KEPT_BELOW}",
         got.runs.len(),
         got.particle_steps_done as f64,
@@ -360,6 +363,7 @@ fn run_controls(args: &Args, store_dir: &Path) -> anyhow::Result<()> {
         controls::points_table(&points)?.to_markdown(),
         controls::bias_table(&bias)?.to_markdown(),
         controls::size_table(&size)?.to_markdown(),
+        controls::ratio_table(&ratios)?.to_markdown(),
         controls::reading(&points, &bias, &size),
     );
     atomic::write_atomic(&readme, format!("{body}{kept}").as_bytes())

@@ -926,45 +926,176 @@ pub fn reading(points: &[Point], bias: &[BiasRow], size: &[SizeRow]) -> String {
         }
     }
     let _ = writeln!(t, "### Seed scatter against blocking error\n");
-    let ratios: Vec<[f64; 3]> = points
-        .iter()
-        .filter(|p| p.seeds.len() >= MIN_SEEDS)
-        .map(|p| [p.ratio(0), p.ratio(1), p.ratio(2)])
-        .collect();
-    if ratios.is_empty() {
+    let rows = ratio_summary(points);
+    if rows.is_empty() {
         let _ = writeln!(t, "No point with {MIN_SEEDS} seeds or more yet.");
     } else {
-        for (q, name) in QUANT.iter().enumerate() {
-            let v: Vec<f64> = ratios
-                .iter()
-                .map(|r| r[q])
-                .filter(|x| x.is_finite())
+        for r in &rows {
+            let which = if r.gdot.is_nan() {
+                "all rates".to_owned()
+            } else {
+                format!("γ̇ = {:e}", r.gdot)
+            };
+            let parts: Vec<String> = (0..3)
+                .map(|q| {
+                    format!(
+                        "{} mean {:.2}, rms {:.2}, largest {:.2}",
+                        QUANT[q], r.mean[q], r.rms[q], r.max[q]
+                    )
+                })
                 .collect();
-            let mean = stats::mean(&v);
-            let max = v.iter().copied().fold(f64::NEG_INFINITY, f64::max);
-            let above = v.iter().filter(|&&x| x > 1.0).count();
             let _ = writeln!(
                 t,
-                "- {name}: scatter/blocking mean {mean:.2}, largest {max:.2}, above 1 at {above} of {} points",
-                v.len()
+                "- {which} ({} points (φ, Δt), {} seeds or more each): {}",
+                r.points,
+                r.min_seeds,
+                parts.join("; ")
             );
         }
         let _ = writeln!(
             t,
-            "\nWith k seeds the scatter itself is uncertain by about 1/√(2(k − 1)) (27 % at 8 seeds): \
-             a single point's ratio between 0.7 and 1.3 is no evidence either way; the mean over points is."
+            "\nThe rms ratio estimates √(true variance / blocking variance) of one run's mean. \
+             With k seeds one point's scatter is itself uncertain by about 1/√(2(k − 1)) (50 % at 3 seeds, \
+             27 % at 8): single ratios between 0.5 and 1.5 are no evidence either way; the mean over points is."
         );
     }
     t
 }
 
+/// Scatter/blocking ratios pooled over the points of one γ̇ (and over all
+/// rates: `gdot` NaN), each point with [`MIN_SEEDS`] seeds or more.
+#[derive(Debug, Clone, PartialEq)]
+pub struct RatioRow {
+    pub gdot: f64,
+    pub points: usize,
+    pub min_seeds: usize,
+    pub mean: [f64; 3],
+    /// √(mean of ratio²).
+    pub rms: [f64; 3],
+    pub max: [f64; 3],
+}
+
+/// The [`RatioRow`]s of `points`, γ̇ descending, then all rates.
+#[must_use]
+pub fn ratio_summary(points: &[Point]) -> Vec<RatioRow> {
+    let usable: Vec<&Point> = points
+        .iter()
+        .filter(|p| p.seeds.len() >= MIN_SEEDS)
+        .collect();
+    let mut rates: Vec<f64> = usable.iter().map(|p| p.gdot).collect();
+    rates.sort_by(|a, b| b.total_cmp(a));
+    rates.dedup_by(|a, b| a.to_bits() == b.to_bits());
+    let row = |gdot: f64, sel: Vec<&Point>| -> Option<RatioRow> {
+        if sel.is_empty() {
+            return None;
+        }
+        let mut r = RatioRow {
+            gdot,
+            points: sel.len(),
+            min_seeds: sel.iter().map(|p| p.seeds.len()).min().unwrap_or(0),
+            mean: [f64::NAN; 3],
+            rms: [f64::NAN; 3],
+            max: [f64::NAN; 3],
+        };
+        for q in 0..3 {
+            let v: Vec<f64> = sel
+                .iter()
+                .map(|p| p.ratio(q))
+                .filter(|x| x.is_finite())
+                .collect();
+            let sq: Vec<f64> = v.iter().map(|x| x * x).collect();
+            r.mean[q] = stats::mean(&v);
+            r.rms[q] = stats::mean(&sq).sqrt();
+            r.max[q] = v.iter().copied().fold(f64::NAN, f64::max);
+        }
+        Some(r)
+    };
+    let mut out: Vec<RatioRow> = rates
+        .iter()
+        .filter_map(|&g| {
+            row(
+                g,
+                usable
+                    .iter()
+                    .copied()
+                    .filter(|p| p.gdot.to_bits() == g.to_bits())
+                    .collect(),
+            )
+        })
+        .collect();
+    if rates.len() > 1
+        && let Some(all) = row(f64::NAN, usable.clone())
+    {
+        out.push(all);
+    }
+    out
+}
+
+/// The scatter/blocking summary table.
+///
+/// # Errors
+/// Column lengths (a bug).
+pub fn ratio_table(rows: &[RatioRow]) -> Result<Table, TableError> {
+    let col = |f: &dyn Fn(&RatioRow) -> f64| rows.iter().map(f).collect::<Vec<f64>>();
+    let mut t = Table::new("controls_scatter_ratio")
+        .with_f64(
+            "gdot",
+            "1/tau_e",
+            "shear strain rate (NaN: all rates)",
+            col(&|r| r.gdot),
+        )?
+        .with_u64(
+            "points",
+            "",
+            "(N, phi, dt) points pooled",
+            rows.iter().map(|r| r.points as u64).collect(),
+        )?
+        .with_u64(
+            "min_seeds",
+            "",
+            "fewest seeds at a pooled point",
+            rows.iter().map(|r| r.min_seeds as u64).collect(),
+        )?;
+    for (q, name) in QUANT.iter().enumerate() {
+        t = t
+            .with_f64(
+                &format!("{name}_mean"),
+                "1",
+                "mean of scatter/blocking",
+                col(&|r| r.mean[q]),
+            )?
+            .with_f64(
+                &format!("{name}_rms"),
+                "1",
+                "sqrt(mean of (scatter/blocking)^2)",
+                col(&|r| r.rms[q]),
+            )?
+            .with_f64(
+                &format!("{name}_max"),
+                "1",
+                "largest scatter/blocking",
+                col(&|r| r.max[q]),
+            )?;
+    }
+    Ok(t)
+}
+
+/// Largest γ̇ drawn in the figure: the fits' low-rate end (the tables
+/// have every rate).
+pub const FIGURE_GDOT_MAX: f64 = 1e-4;
+
 /// p, σ and μ against Δt: one row of three panels per state point (N, φ,
-/// γ̇) with two Δt or more, error bars from the seeds' scatter, and the
-/// fitted Δt model (dashed) down to Δt = 0.
+/// γ̇ ≤ [`FIGURE_GDOT_MAX`]) with two Δt or more, error bars from the
+/// seeds' scatter, and the fitted Δt model (dashed) down to Δt = 0.
 #[must_use]
 pub fn figure(points: &[Point]) -> Figure {
     let mut panels = Vec::new();
-    for pts in by_state(points).into_values() {
+    let low: Vec<Point> = points
+        .iter()
+        .filter(|p| p.gdot <= FIGURE_GDOT_MAX * (1.0 + 1e-9))
+        .cloned()
+        .collect();
+    for pts in by_state(&low).into_values() {
         let usable: Vec<&Point> = pts
             .iter()
             .copied()
@@ -1033,8 +1164,9 @@ pub fn figure(points: &[Point]) -> Figure {
     }
     Figure {
         name: "controls".into(),
-        caption: "p, σ and μ = σ/p against the time step at the laptop campaign's state points (chained steady runs), \
-                  seed means with errors from the scatter over seeds; dashed: the fitted Δt model from Δt → 0 to Δt = 0.1."
+        caption: "p, σ and μ = σ/p against the time step at the laptop campaign's state points with γ̇ ≤ 1e-4 (chained steady runs), \
+                  seed means with errors from the scatter over seeds; dashed: the fitted Δt model from Δt → 0 to Δt = 0.1. \
+                  The tables have every rate."
             .into(),
         columns: 3,
         panels,
@@ -1226,6 +1358,38 @@ mod tests {
         let pts2 = points(&two);
         assert!(pts2.iter().all(|p| p.err[0].is_nan()));
         assert!(biases(&pts2).is_empty());
+    }
+
+    /// Ratios pool per γ̇ and over all rates; √(mean r²) is not the mean
+    /// (deliberately wrong: the plain mean of 1 and 3 is 2, the rms √5).
+    #[test]
+    fn ratio_summary_pools_per_rate() {
+        let pt = |gdot: f64, ratio: f64| Point {
+            n: 512,
+            phi: 0.84,
+            gdot,
+            dt: 0.1,
+            seeds: vec![1, 2, 3],
+            mean: [1.0; 3],
+            err: [ratio * 0.01; 3],
+            blocking: [0.01; 3],
+            one_run_rel: [0.02; 3],
+            corr: [f64::NAN; 3],
+            steady: 3,
+        };
+        let pts = [pt(1e-3, 1.0), pt(1e-3, 3.0), pt(1e-4, 2.0)];
+        let r = ratio_summary(&pts);
+        assert_eq!(r.len(), 3, "two rates and all");
+        assert_eq!(r[0].points, 2);
+        // Ratios from err/blocking: round-off of one division each.
+        assert!((r[0].mean[0] - 2.0).abs() < 1e-12);
+        assert!((r[0].rms[0] - 5f64.sqrt()).abs() < 1e-12);
+        assert!((r[0].rms[0] - r[0].mean[0]).abs() > 0.2);
+        assert!((r[0].max[0] - 3.0).abs() < 1e-12);
+        assert!(r[2].gdot.is_nan() && r[2].points == 3);
+        assert!((r[2].mean[0] - 2.0).abs() < 1e-12);
+        assert_eq!(ratio_table(&r).expect("table").n_rows(), 3);
+        assert!(ratio_summary(&[]).is_empty());
     }
 
     /// The tables and the reading are built from the same rows (no panic
