@@ -347,8 +347,9 @@ fn run_controls(args: &Args, store_dir: &Path) -> anyhow::Result<()> {
          starts as the laptop preset: its strain rule, sampling and 20 % trim; one preset per Δt and ladder).\n\
          Tables, figure and the generated reading: `jamming validate --controls STORE --controls-config {config_shown}`.\n\n\
          Stored: {} runs, {:.3e} particle-steps; planned and not yet stored: {} runs, {:.3e} particle-steps.\n\n\
-         Errors of seed means come from the scatter over seeds (independent chains, {} or more); \
-         `*_blocking` is the seeds' blocking errors combined as if blocking were right, `*_ratio` their ratio; \
+         Errors of seed means come from the scatter over seeds (independent chains, {} or more; `*_err`); \
+         `*_blocking` is the seeds' blocking errors combined as if blocking were right, `*_ratio` the ratio of the two; \
+         the fits use the larger of the two (`*_fit_err`: a few seeds can scatter less than they should by chance); \
          `*_one_run_rel` is the relative error of one run, the error a one-seed laptop point carries. \
          Δt → 0: weighted straight line in Δt, a curvature term where the line's χ² exceeds its 95 % quantile \
          and four Δt allow it; errors scaled by √(χ²/dof) where > 1.\n\n\

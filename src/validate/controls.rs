@@ -9,9 +9,10 @@
 //! presets (the same key) counts once.
 //!
 //! Per state point (N, φ, γ̇) and Δt the seeds are independent chains:
-//! their scatter is the error of the mean, and its ratio to the mean
-//! blocking error says whether one run's blocking error (all the laptop
-//! campaign has) covers the run-to-run scatter. The Δt → 0 limit is a
+//! their scatter is the error of the mean (the fits take the blocking
+//! error where it is larger, see [`Point::fit_err`]), and its ratio to the
+//! mean blocking error says whether one run's blocking error (all the
+//! laptop campaign has) covers the run-to-run scatter. The Δt → 0 limit is a
 //! weighted straight line in Δt (the leading error of the integrator is
 //! first order), with a curvature term where the line's χ² is improbable
 //! and a fourth Δt allows it. μ's error comes from the per-seed μ, so the
@@ -210,6 +211,21 @@ impl Point {
     #[must_use]
     pub fn ratio(&self, q: usize) -> f64 {
         self.err[q] / self.blocking[q]
+    }
+
+    /// The error the fits use: the seeds' scatter, or the blocking error
+    /// where that is larger. Three to eight seeds can scatter less than
+    /// they should by chance (the scatter of 3 seeds is uncertain by 50 %),
+    /// and an error that small would make a chance agreement look like a
+    /// precise one; the averages stage combines seeds by the same rule.
+    /// NaN below [`MIN_SEEDS`].
+    #[must_use]
+    pub fn fit_err(&self, q: usize) -> f64 {
+        if self.err[q].is_nan() {
+            f64::NAN
+        } else {
+            self.err[q].max(self.blocking[q])
+        }
     }
 }
 
@@ -494,8 +510,10 @@ pub fn biases(points: &[Point]) -> Vec<BiasRow> {
         }
         let smallest = usable[usable.len() - 1];
         for q in 0..3 {
-            let xy: Vec<(f64, f64, f64)> =
-                usable.iter().map(|p| (p.dt, p.mean[q], p.err[q])).collect();
+            let xy: Vec<(f64, f64, f64)> = usable
+                .iter()
+                .map(|p| (p.dt, p.mean[q], p.fit_err(q)))
+                .collect();
             out.push(BiasRow {
                 n: prod.n,
                 phi: prod.phi,
@@ -505,8 +523,8 @@ pub fn biases(points: &[Point]) -> Vec<BiasRow> {
                 fit: dt_limit(&xy, DT_PRODUCTION),
                 one_run_rel: prod.one_run_rel[q],
                 vs_smallest: rel_diff(
-                    (prod.mean[q], prod.err[q]),
-                    (smallest.mean[q], smallest.err[q]),
+                    (prod.mean[q], prod.fit_err(q)),
+                    (smallest.mean[q], smallest.fit_err(q)),
                 ),
             });
         }
@@ -554,7 +572,7 @@ pub fn sizes(points: &[Point]) -> Vec<SizeRow> {
                 n: p.n,
                 q,
                 seeds: (m.seeds.len(), p.seeds.len()),
-                diff: rel_diff((p.mean[q], p.err[q]), (m.mean[q], m.err[q])),
+                diff: rel_diff((p.mean[q], p.fit_err(q)), (m.mean[q], m.fit_err(q))),
                 one_run_rel: m.one_run_rel[q],
             });
         }
@@ -611,6 +629,12 @@ pub fn points_table(points: &[Point]) -> Result<Table, TableError> {
                 unit_of(q),
                 "the seeds' blocking errors combined, sqrt(sum e^2)/k",
                 col(&|p| p.blocking[q]),
+            )?
+            .with_f64(
+                &format!("{name}_fit_err"),
+                unit_of(q),
+                "error used in the fits: max(scatter, blocking)",
+                col(&|p| p.fit_err(q)),
             )?
             .with_f64(
                 &format!("{name}_ratio"),
@@ -1116,7 +1140,7 @@ pub fn figure(points: &[Point]) -> Figure {
                 .map(|p| Pt {
                     x: p.dt,
                     y: p.mean[q],
-                    yerr: Some(p.err[q]),
+                    yerr: Some(p.fit_err(q)),
                 })
                 .collect();
             let xy: Vec<(f64, f64, f64)> = pts
@@ -1390,6 +1414,31 @@ mod tests {
         assert!((r[2].mean[0] - 2.0).abs() < 1e-12);
         assert_eq!(ratio_table(&r).expect("table").n_rows(), 3);
         assert!(ratio_summary(&[]).is_empty());
+    }
+
+    /// fit_err is the larger of scatter and blocking, NaN below three
+    /// seeds (deliberately wrong: a scatter below blocking is not used).
+    #[test]
+    fn fit_error_is_the_larger_of_scatter_and_blocking() {
+        let mut p = Point {
+            n: 512,
+            phi: 0.84,
+            gdot: 1e-4,
+            dt: 0.1,
+            seeds: vec![1, 2, 3],
+            mean: [1.0; 3],
+            err: [0.005, 0.02, f64::NAN],
+            blocking: [0.01; 3],
+            one_run_rel: [0.02; 3],
+            corr: [f64::NAN; 3],
+            steady: 3,
+        };
+        assert_eq!(p.fit_err(0).to_bits(), 0.01f64.to_bits());
+        assert_eq!(p.fit_err(1).to_bits(), 0.02f64.to_bits());
+        assert!(p.fit_err(2).is_nan());
+        assert!((p.fit_err(0) - p.err[0]).abs() > 1e-3, "not the scatter");
+        p.err = [f64::NAN; 3];
+        assert!(p.fit_err(0).is_nan());
     }
 
     /// The tables and the reading are built from the same rows (no panic

@@ -17,11 +17,12 @@
 #   1. γ̇ ≥ 1e-4 (presets a-*), all Δt, seeds 1–3, φ by importance:
 #      0.8433 (φ_J, the fits and μ(γ̇)), 0.82 (hard-core plateau), 0.838,
 #      0.846, 0.86
-#   2. γ̇ ≥ 1e-4, seeds 4–8, the same φ order
-#   3. γ̇ = 4e-5 near φ_J, all Δt, seeds 1–6 (b-*)
-#   4. γ̇ ≥ 1e-4, seeds 9–12
-#   5. γ̇ = 1e-5 near φ_J, seeds 1–4 (c-*)
-#   6. N = 2048 at Δt = 0.1, γ̇ ≥ 1e-4, seeds 1–4
+#   2. γ̇ = 4e-5 near φ_J (b-*: the chains of 1. extended), seeds 1–3
+#   3. γ̇ ≥ 1e-4, seeds 4–6, the same φ order
+#   4. γ̇ = 4e-5 near φ_J, seeds 4–6
+#   5. γ̇ ≥ 1e-4, seeds 7–12
+#   6. γ̇ = 1e-5 near φ_J, seeds 1–4 (c-*)
+#   7. N = 2048 at Δt = 0.1, γ̇ ≥ 1e-4, seeds 1–4
 set -u
 store=${1:?usage: run.sh STORE [WORKERS]}
 workers=${2:-2}
@@ -35,16 +36,18 @@ dts="0p1 0p05 0p025"
 
 queue() {
     local seed phi dt
-    for phi in $all_phi; do for seed in 1 2 3; do for dt in $dts; do
-        echo "a-dt$dt chain/N=512/phi=$phi/seed=$seed"; done; done; done
-    for seed in 4 5 6 7 8; do for phi in $all_phi; do for dt in $dts; do
-        echo "a-dt$dt chain/N=512/phi=$phi/seed=$seed"; done; done; done
-    for seed in 1 2 3 4 5 6; do for phi in $near_phi; do for dt in $dts; do
-        echo "b-dt$dt chain/N=512/phi=$phi/seed=$seed"; done; done; done
-    for seed in 9 10 11 12; do for phi in $all_phi; do for dt in $dts; do
-        echo "a-dt$dt chain/N=512/phi=$phi/seed=$seed"; done; done; done
-    for seed in 1 2 3 4; do for phi in $near_phi; do for dt in $dts; do
-        echo "c-dt$dt chain/N=512/phi=$phi/seed=$seed"; done; done; done
+    # ladder PRESET SEEDS PHIS: the chains of those seeds and φ, every Δt.
+    ladder() {
+        local preset=$1 seeds=$2 phis=$3
+        for seed in $seeds; do for phi in $phis; do for dt in $dts; do
+            echo "$preset-dt$dt chain/N=512/phi=$phi/seed=$seed"; done; done; done
+    }
+    for phi in $all_phi; do ladder a "1 2 3" "$phi"; done
+    for phi in $near_phi; do ladder b "1 2 3" "$phi"; done
+    ladder a "4 5 6" "$all_phi"
+    for phi in $near_phi; do ladder b "4 5 6" "$phi"; done
+    ladder a "7 8 9 10 11 12" "$all_phi"
+    ladder c "1 2 3 4" "$near_phi"
     for seed in 1 2 3 4; do for phi in $all_phi; do
         echo "n2048-dt0p1 chain/N=2048/phi=$phi/seed=$seed"; done; done
 }
