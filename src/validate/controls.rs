@@ -1104,6 +1104,9 @@ pub fn ratio_table(rows: &[RatioRow]) -> Result<Table, TableError> {
     Ok(t)
 }
 
+/// The figure's axis labels of p, σ, μ.
+const AXIS: [&str; 3] = ["p", "σ", "μ = σ/p"];
+
 /// Largest γ̇ drawn in the figure: the fits' low-rate end (the tables
 /// have every rate).
 pub const FIGURE_GDOT_MAX: f64 = 1e-4;
@@ -1130,9 +1133,12 @@ pub fn figure(points: &[Point]) -> Figure {
         }
         let p0 = usable[0];
         let xmax = usable.iter().map(|p| p.dt).fold(0.0, f64::max);
-        for (q, name) in QUANT.iter().enumerate() {
-            let title = format!("{name}: N = {}, φ = {}, γ̇ = {:e}", p0.n, p0.phi, p0.gdot);
-            let mut panel = Panel::new(&title, Axis::lin("Δt"), Axis::lin(name));
+        for q in 0..QUANT.len() {
+            let title = format!(
+                "{}: N = {}, φ = {}, γ̇ = {:e}",
+                AXIS[q], p0.n, p0.phi, p0.gdot
+            );
+            let mut panel = Panel::new(&title, Axis::lin("Δt"), Axis::lin(AXIS[q]));
             panel.x.range = Some((0.0, xmax * 1.1));
             let mark = style::mark(q);
             let pts: Vec<Pt> = usable
