@@ -902,6 +902,22 @@ pub fn reading(points: &[Point], bias: &[BiasRow], size: &[SizeRow]) -> String {
             );
         }
     }
+    let pooled = pooled_bias(bias);
+    if !pooled.is_empty() {
+        let _ = writeln!(
+            t,
+            "Pooled over φ (weighted mean of the biases above, χ² about it at its dof):\n"
+        );
+        for (gdot, q, m, e, chi2, dof) in pooled {
+            let _ = writeln!(
+                t,
+                "- γ̇ = {gdot:e}, {}: {} (χ² = {chi2:.1} on {dof})",
+                QUANT[q],
+                pct((m, e))
+            );
+        }
+        let _ = writeln!(t);
+    }
     let _ = writeln!(t, "### N = 512 against larger N\n");
     if size.is_empty() {
         let _ = writeln!(
@@ -984,6 +1000,35 @@ pub fn reading(points: &[Point], bias: &[BiasRow], size: &[SizeRow]) -> String {
         );
     }
     t
+}
+
+/// The Δt = 0.1 biases of one γ̇ and quantity pooled over φ: (γ̇, q,
+/// weighted mean, its error, χ² about it, dof), γ̇ descending; only rates
+/// with two or more fitted points.
+#[must_use]
+pub fn pooled_bias(rows: &[BiasRow]) -> Vec<(f64, usize, f64, f64, f64, usize)> {
+    let mut rates: Vec<f64> = rows.iter().map(|r| r.gdot).collect();
+    rates.sort_by(|a, b| b.total_cmp(a));
+    rates.dedup_by(|a, b| a.to_bits() == b.to_bits());
+    let mut out = Vec::new();
+    for g in rates {
+        for q in 0..3 {
+            let v: Vec<(f64, f64)> = rows
+                .iter()
+                .filter(|r| r.gdot.to_bits() == g.to_bits() && r.q == q)
+                .filter_map(|r| r.fit.map(|f| (f.bias, f.bias_err)))
+                .filter(|(b, e)| b.is_finite() && e.is_finite() && *e > 0.0)
+                .collect();
+            if v.len() < 2 {
+                continue;
+            }
+            let sw: f64 = v.iter().map(|(_, e)| e.powi(-2)).sum();
+            let m = v.iter().map(|(b, e)| b * e.powi(-2)).sum::<f64>() / sw;
+            let chi2 = v.iter().map(|(b, e)| ((b - m) / e).powi(2)).sum();
+            out.push((g, q, m, sw.sqrt().recip(), chi2, v.len() - 1));
+        }
+    }
+    out
 }
 
 /// Scatter/blocking ratios pooled over the points of one γ̇ (and over all
@@ -1420,6 +1465,44 @@ mod tests {
         assert!((r[2].mean[0] - 2.0).abs() < 1e-12);
         assert_eq!(ratio_table(&r).expect("table").n_rows(), 3);
         assert!(ratio_summary(&[]).is_empty());
+    }
+
+    /// Pooling: the weighted mean of +10 ± 2 % and 0 ± 2 % is +5 ± 1.41 %
+    /// with χ² = 12.5 on 1 dof (deliberately wrong: not the plain mean's
+    /// error 5 %).
+    #[test]
+    fn pooled_bias_is_the_weighted_mean() {
+        let row = |phi: f64, bias: f64| BiasRow {
+            n: 512,
+            phi,
+            gdot: 1e-4,
+            q: 0,
+            seeds: vec![(0.1, 3), (0.05, 3)],
+            fit: Some(DtLimit {
+                model: DtModel::Line,
+                n_dt: 2,
+                line_chi2: 0.0,
+                line_dof: 0,
+                scale: 1.0,
+                limit: 1.0,
+                limit_err: 0.01,
+                bias,
+                bias_err: 0.02,
+                coef: [1.0, 0.0, 0.0],
+            }),
+            one_run_rel: 0.03,
+            vs_smallest: (0.0, 0.0),
+        };
+        let p = pooled_bias(&[row(0.82, 0.10), row(0.84, 0.0)]);
+        assert_eq!(p.len(), 1, "one rate, one quantity");
+        let (g, q, m, e, chi2, dof) = p[0];
+        assert!((g - 1e-4).abs() < 1e-18 && q == 0 && dof == 1);
+        // Round-off of a few operations on numbers of order 1e3.
+        assert!((m - 0.05).abs() < 1e-12, "{m}");
+        assert!((e - 0.02 / 2f64.sqrt()).abs() < 1e-12, "{e}");
+        assert!((e - 0.05).abs() > 0.03, "not the plain mean's error");
+        assert!((chi2 - 12.5).abs() < 1e-9, "{chi2}");
+        assert!(pooled_bias(&[row(0.82, 0.1)]).is_empty(), "one point");
     }
 
     /// fit_err is the larger of scatter and blocking, NaN below three
