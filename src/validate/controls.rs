@@ -1178,12 +1178,9 @@ pub fn figure(points: &[Point]) -> Figure {
         }
         let p0 = usable[0];
         let xmax = usable.iter().map(|p| p.dt).fold(0.0, f64::max);
-        for q in 0..QUANT.len() {
-            let title = format!(
-                "{}: N = {}, φ = {}, γ̇ = {:e}",
-                AXIS[q], p0.n, p0.phi, p0.gdot
-            );
-            let mut panel = Panel::new(&title, Axis::lin("Δt"), Axis::lin(AXIS[q]));
+        for (q, axis) in AXIS.iter().enumerate() {
+            let title = format!("{}: N = {}, φ = {}, γ̇ = {:e}", axis, p0.n, p0.phi, p0.gdot);
+            let mut panel = Panel::new(&title, Axis::lin("Δt"), Axis::lin(axis));
             panel.x.range = Some((0.0, xmax * 1.1));
             let mark = style::mark(q);
             let pts: Vec<Pt> = usable
