@@ -11,9 +11,9 @@
 # simulation checkpoints before it exits.
 #
 # Priority (the order chains are taken in). On the shared 2-core machine
-# a niced worker gets ~1.5e6 particle-steps/s, about 1/20 of a free core,
-# so the order puts three seeds at each φ (the fewest whose scatter is an
-# error) before a fourth seed anywhere:
+# a niced worker averaged 3.7e6 particle-steps/s (1.1e6 under builds, 8.7e6
+# on a quiet machine), so the order puts three seeds at each φ (the fewest
+# whose scatter is an error) before a fourth seed anywhere:
 #   1. γ̇ ≥ 1e-4 (presets a-*), all Δt, seeds 1–3, φ by importance:
 #      0.8433 (φ_J, the fits and μ(γ̇)), 0.82 (hard-core plateau), 0.838,
 #      0.846, 0.86
