@@ -1,0 +1,71 @@
+#!/usr/bin/env bash
+# Runs the chains of controls.toml in priority order on WORKERS parallel
+# workers (one thread each), each chain through `jamming exec`, which
+# reuses every stored run and resumes from a checkpoint: rerunning this
+# script continues where it stopped. No analysis stage runs here; the
+# tables come from `jamming validate --controls STORE`.
+#
+#   usage: run.sh STORE [WORKERS]        (JAMMING: the binary, default `jamming`)
+#
+# Stop cleanly with SIGUSR1 to the `jamming exec` processes: the running
+# simulation checkpoints before it exits.
+#
+# Priority (the order chains are taken in). On the shared 2-core machine
+# a niced worker averaged 3.7e6 particle-steps/s (1.1e6 under builds, 8.7e6
+# on a quiet machine), so the order puts three seeds at each φ (the fewest
+# whose scatter is an error) before a fourth seed anywhere:
+#   1. γ̇ ≥ 1e-4 (presets a-*), all Δt, seeds 1–3, φ by importance:
+#      0.8433 (φ_J, the fits and μ(γ̇)), 0.82 (hard-core plateau), 0.838,
+#      0.846, 0.86
+#   2. γ̇ = 4e-5 near φ_J (b-*: the chains of 1. extended), seeds 1–3
+#   3. γ̇ ≥ 1e-4, seeds 4–6, the same φ order
+#   4. γ̇ = 4e-5 near φ_J, seeds 4–6
+#   5. γ̇ ≥ 1e-4, seeds 7–12
+#   6. γ̇ = 1e-5 near φ_J, seeds 1–4 (c-*)
+#   7. N = 2048 at Δt = 0.1, γ̇ ≥ 1e-4, seeds 1–4
+set -u
+store=${1:?usage: run.sh STORE [WORKERS]}
+workers=${2:-2}
+here=$(cd "$(dirname "$0")" && pwd)
+config="$here/controls.toml"
+jam=${JAMMING:-jamming}
+
+all_phi="0.8433 0.82 0.838 0.846 0.86"
+near_phi="0.8433 0.838 0.846"
+dts="0p1 0p05 0p025"
+
+queue() {
+    local seed phi dt
+    # ladder PRESET SEEDS PHIS: the chains of those seeds and φ, every Δt.
+    ladder() {
+        local preset=$1 seeds=$2 phis=$3
+        for seed in $seeds; do for phi in $phis; do for dt in $dts; do
+            echo "$preset-dt$dt chain/N=512/phi=$phi/seed=$seed"; done; done; done
+    }
+    for phi in $all_phi; do ladder a "1 2 3" "$phi"; done
+    for phi in $near_phi; do ladder b "1 2 3" "$phi"; done
+    ladder a "4 5 6" "$all_phi"
+    for phi in $near_phi; do ladder b "4 5 6" "$phi"; done
+    ladder a "7 8 9 10 11 12" "$all_phi"
+    ladder c "1 2 3 4" "$near_phi"
+    for seed in 1 2 3 4; do for phi in $all_phi; do
+        echo "n2048-dt0p1 chain/N=2048/phi=$phi/seed=$seed"; done; done
+}
+
+claims=$(mktemp -d "${TMPDIR:-/tmp}/controls-claims.XXXXXX")
+worker() {
+    local w=$1 i=0 preset target
+    while read -r preset target; do
+        i=$((i + 1))
+        # mkdir is atomic: the first worker to create the claim runs the item.
+        mkdir "$claims/$i" 2>/dev/null || continue
+        echo "$(date -u +%FT%TZ) worker $w start $preset $target"
+        "$jam" --threads 1 --store "$store" exec --config "$config" \
+            --preset "$preset" --target "$target"
+        echo "$(date -u +%FT%TZ) worker $w end $preset $target rc=$?"
+    done < <(queue)
+}
+for w in $(seq 1 "$workers"); do worker "$w" & done
+wait
+rm -rf "$claims"
+echo "$(date -u +%FT%TZ) all chains done"
