@@ -7,6 +7,7 @@
 pub use jamming_analysis as analysis;
 pub use jamming_sim as sim;
 
+pub mod closure;
 pub mod error;
 pub mod forecast;
 pub mod pipeline;

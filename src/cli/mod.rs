@@ -34,6 +34,7 @@ pub fn out_line(args: std::fmt::Arguments<'_>) {
 }
 
 pub mod bench;
+pub mod closure;
 pub mod common;
 pub mod exec;
 pub mod forecast;
@@ -101,6 +102,8 @@ pub enum Command {
     Validate(validate::Args),
     /// Predicted point and Table I errors of a campaign, before running it.
     Forecast(forecast::Args),
+    /// Closure test: synthetic campaigns with a known truth through the real stages.
+    Closure(closure::Args),
     /// Execute one store key (used by cluster jobs).
     #[command(hide = true)]
     Exec(exec::Args),
@@ -127,6 +130,7 @@ pub fn dispatch(options: Options) -> anyhow::Result<()> {
         Command::Init(args) => init::run(&global, args),
         Command::Validate(args) => validate::run(&global, args),
         Command::Forecast(args) => forecast::run(&global, args),
+        Command::Closure(args) => closure::run(&global, args),
         Command::Exec(args) => exec::run(&global, args),
     }
 }

@@ -1,0 +1,529 @@
+//! The closure's files: `closure.csv`/`.md` (bias and coverage per Table I
+//! quantity and per fit window), `closure_campaigns.csv`/`.md` (every
+//! campaign's Table I row), the figure `closure.svg`/`.png`, and
+//! `README.md` with the command that made them. Everything is written by
+//! the store's atomic writer and is a function of the inputs alone (no
+//! timings), so a rerun with the same command gives the same bytes.
+
+use std::path::{Path, PathBuf};
+
+use crate::analysis::table1::Param;
+use crate::report::figure::{Axis, Dash, Figure, LegendAt, Panel, Pt, Series};
+use crate::report::style;
+use crate::store::{Store, Table, TableError, atomic};
+
+use super::summary::GAUSS_COVER;
+use super::{ClosureError, Design, Estimates, Row, Settings};
+
+/// Name of the figure (`closure.svg`, `closure.png`).
+pub const FIGURE: &str = "closure";
+
+/// Everything the files say besides the numbers.
+#[derive(Debug, Clone)]
+pub struct Context<'a> {
+    /// The exact command that made the files.
+    pub command: String,
+    /// Where the p–σ correlation came from, in words.
+    pub corr_source: String,
+    /// The design.
+    pub design: &'a Design,
+    /// The settings.
+    pub settings: &'a Settings,
+}
+
+fn te(what: &str) -> impl Fn(TableError) -> ClosureError + '_ {
+    move |source| ClosureError::Table {
+        what: what.to_string(),
+        source,
+    }
+}
+
+/// `value ± error` with the error to two significant digits.
+fn pm(v: f64, e: f64) -> String {
+    if !v.is_finite() {
+        return "—".into();
+    }
+    if !e.is_finite() || e <= 0.0 {
+        return format!("{v:.3}");
+    }
+    let digits = (1 - e.log10().floor() as i32).clamp(0, 8) as usize;
+    format!("{v:.digits$} ± {e:.digits$}")
+}
+
+fn g3(v: f64) -> String {
+    if v.is_finite() {
+        format!("{v:.3e}")
+    } else {
+        "—".into()
+    }
+}
+
+/// Table `closure`: one row per (scope, window, quantity).
+///
+/// # Errors
+/// Never for rows from [`super::summarise`].
+pub fn table(rows: &[Row], ctx: &Context<'_>) -> Result<Table, ClosureError> {
+    let s = |f: &dyn Fn(&Row) -> String| rows.iter().map(f).collect::<Vec<String>>();
+    let f = |g: &dyn Fn(&Row) -> f64| rows.iter().map(g).collect::<Vec<f64>>();
+    let t = Table::new("closure")
+        .with_str(
+            "scope",
+            "",
+            "table1: Table I's corrected row; window: one fit window",
+            s(&|r| r.scope.into()),
+        )
+        .and_then(|t| t.with_str("model", "", "scaling form fitted", s(&|r| r.model.into())))
+        .and_then(|t| {
+            t.with_str(
+                "observable",
+                "",
+                "observable fitted (Table I pools p and sigma)",
+                s(&|r| r.observable.clone()),
+            )
+        })
+        .and_then(|t| t.with_f64("gdot_max", "1/tau_e", "window's largest strain rate", f(&|r| r.gdot_max)))
+        .and_then(|t| t.with_f64("x_max", "1", "window's largest |x|", f(&|r| r.x_max)))
+        .and_then(|t| t.with_str("parameter", "", "Table I quantity", s(&|r| r.param.name().into())))
+        .and_then(|t| t.with_f64("truth", "1", "value the campaigns were drawn at", f(&|r| r.truth)))
+        .and_then(|t| {
+            t.with_u64(
+                "n",
+                "",
+                "campaigns with a result (Table I ok or provisional; window verdict ok)",
+                rows.iter().map(|r| r.stats.n as u64).collect(),
+            )
+        })
+        .and_then(|t| t.with_f64("mean_pull", "1", "mean of (estimate - truth)/error", f(&|r| r.stats.mean_pull)))
+        .and_then(|t| t.with_f64("mean_pull_err", "1", "its standard error", f(&|r| r.stats.mean_pull_err)))
+        .and_then(|t| t.with_f64("pull_sd", "1", "standard deviation of the pulls", f(&|r| r.stats.pull_sd)))
+        .and_then(|t| t.with_f64("cover1", "1", "fraction with |pull| <= 1 (0.683 for honest errors)", f(&|r| r.stats.cover1)))
+        .and_then(|t| t.with_f64("cover1_err", "1", "its binomial error", f(&|r| r.stats.cover1_err)))
+        .and_then(|t| t.with_f64("cover2", "1", "fraction with |pull| <= 2 (0.954 for honest errors)", f(&|r| r.stats.cover2)))
+        .and_then(|t| t.with_f64("cover2_err", "1", "its binomial error", f(&|r| r.stats.cover2_err)))
+        .and_then(|t| t.with_f64("mean_value", "1", "mean estimate", f(&|r| r.stats.mean_value)))
+        .and_then(|t| t.with_f64("value_sd", "1", "realised scatter of the estimates", f(&|r| r.stats.value_sd)))
+        .and_then(|t| t.with_f64("median_err", "1", "median stated error", f(&|r| r.stats.median_err)))
+        .and_then(|t| {
+            t.with_f64(
+                "forecast_err",
+                "1",
+                "forecast's Fisher error at the truth (Table I: median over the corrected windows)",
+                f(&|r| r.forecast_err),
+            )
+        })
+        .and_then(|t| t.with_f64("mean_points", "", "mean points the fits with a result selected", f(&|r| r.mean_points)))
+        .and_then(|t| t.with_f64("forecast_points", "", "points the truth's x selects in the window", f(&|r| r.forecast_points)))
+        .and_then(|t| {
+            t.with_f64(
+                "local_min",
+                "1",
+                "fraction of fits on the truth's point count whose chi2 exceeds the truth's on those points",
+                f(&|r| r.local_min),
+            )
+        })
+        .map_err(te("closure"))?;
+    Ok(t.with_meta("markdown", markdown(rows, ctx)))
+}
+
+fn stat_cells(r: &Row) -> String {
+    let s = &r.stats;
+    format!(
+        "{} | {} | {} | {} | {} | {} | {} | {}",
+        s.n,
+        pm(s.mean_pull, s.mean_pull_err),
+        if s.pull_sd.is_finite() {
+            format!("{:.2}", s.pull_sd)
+        } else {
+            "—".into()
+        },
+        pm(s.cover1, s.cover1_err),
+        pm(s.cover2, s.cover2_err),
+        g3(s.value_sd),
+        g3(s.median_err),
+        g3(r.forecast_err)
+    )
+}
+
+/// The markdown body: Table I's row, then the corrected windows' φ_J, q
+/// and 1/zν (where under-coverage enters); every row is in the CSV.
+fn markdown(rows: &[Row], ctx: &Context<'_>) -> String {
+    let n = ctx.settings.campaigns;
+    let mut out = format!(
+        "Closure of the `{}` design: {n} synthetic campaigns. Pull = (estimate − truth)/stated error; \
+         coverage = fraction with |pull| ≤ 1 (honest: 0.683) and ≤ 2 (0.954), ± binomial error; \
+         scatter = standard deviation of the estimates over the campaigns; error = median stated error; \
+         forecast = Fisher error at the truth. Windows: points = mean points the fits selected / points the truth's x \
+         selects; local min = fraction of fits on the truth's point count whose χ² exceeds the truth's on those \
+         points (a fit stopped short of the global minimum).\n\n",
+        ctx.design.preset
+    );
+    let head = "| n | mean pull | pull sd | cover 1σ | cover 2σ | scatter | error | forecast |";
+    out.push_str("## Table I, corrected row\n\n");
+    out.push_str(&format!("| quantity | truth {head}\n"));
+    out.push_str(&format!("|{}\n", "---|".repeat(10)));
+    for r in rows.iter().filter(|r| r.scope == "table1") {
+        out.push_str(&format!(
+            "| {} | {:.5} | {} |\n",
+            r.param.label(),
+            r.truth,
+            stat_cells(r)
+        ));
+    }
+    out.push_str("\n## Corrected fit windows (verdict ok), φ_J, q and 1/zν\n\n");
+    out.push_str(&format!(
+        "| observable | γ̇_max | x_max | quantity {head} points (fit/truth) | local min |\n"
+    ));
+    out.push_str(&format!("|{}\n", "---|".repeat(14)));
+    for r in rows.iter().filter(|r| {
+        r.scope == "window"
+            && r.model == "corrected"
+            && matches!(r.param, Param::PhiJ | Param::Q | Param::InvZnu)
+    }) {
+        let pts = if r.mean_points.is_finite() {
+            format!("{:.1}/{}", r.mean_points, r.forecast_points)
+        } else {
+            format!("—/{}", r.forecast_points)
+        };
+        let lm = if r.local_min.is_finite() {
+            format!("{:.2}", r.local_min)
+        } else {
+            "—".into()
+        };
+        out.push_str(&format!(
+            "| {} | {:e} | {} | {} | {} | {pts} | {lm} |\n",
+            r.observable,
+            r.gdot_max,
+            r.x_max,
+            r.param.label(),
+            stat_cells(r)
+        ));
+    }
+    out.push_str(
+        "\nEvery quantity, the plain fits (a form without the correction, so biased by design) and \
+         the mean estimates: `closure.csv`.\n",
+    );
+    out
+}
+
+/// Table `closure_campaigns`: each campaign's Table I corrected row.
+///
+/// # Errors
+/// Never for consistent campaigns.
+pub fn campaigns_table(campaigns: &[Estimates]) -> Result<Table, ClosureError> {
+    let mut t = Table::new("closure_campaigns")
+        .with_u64(
+            "campaign",
+            "",
+            "campaign index (its noise stream is seeded by --seed and this index)",
+            (0..campaigns.len() as u64).collect(),
+        )
+        .and_then(|t| {
+            t.with_str(
+                "status",
+                "",
+                "Table I corrected row's status",
+                campaigns.iter().map(|c| c.table1.status.clone()).collect(),
+            )
+        })
+        .and_then(|t| {
+            t.with_u64(
+                "n_windows",
+                "",
+                "windows Table I combined",
+                campaigns.iter().map(|c| c.table1.n_windows).collect(),
+            )
+        })
+        .map_err(te("closure_campaigns"))?;
+    for p in Param::ALL {
+        let k = p as usize;
+        t = t
+            .with_f64(
+                p.name(),
+                "1",
+                p.label(),
+                campaigns.iter().map(|c| c.table1.values[k].value).collect(),
+            )
+            .and_then(|t| {
+                t.with_f64(
+                    &format!("{}_err", p.name()),
+                    "1",
+                    "stated error",
+                    campaigns.iter().map(|c| c.table1.values[k].err).collect(),
+                )
+            })
+            .map_err(te("closure_campaigns"))?;
+    }
+    Ok(t)
+}
+
+const LABELS: &str = "1 φ_J, 2 q, 3 1/zν, 4 β, 5 y, 6 ω/z, 7 ων";
+
+/// The figure: Table I's coverage and mean pull per quantity, and the
+/// corrected windows' mean pull and 1σ coverage of q and φ_J against γ̇_max.
+#[must_use]
+pub fn figure(rows: &[Row], ctx: &Context<'_>) -> Figure {
+    let t1: Vec<&Row> = rows.iter().filter(|r| r.scope == "table1").collect();
+    let idx = |r: &Row| (r.param as usize + 1) as f64;
+    let qaxis = || Axis {
+        label: "quantity (1 φ_J … 7 ων)".into(),
+        log: false,
+        range: Some((0.5, 7.5)),
+    };
+    let mut cover = Panel::new(
+        "Table I row: coverage",
+        qaxis(),
+        Axis {
+            label: "fraction of campaigns".into(),
+            log: false,
+            range: Some((0.0, 1.05)),
+        },
+    );
+    for (k, label) in [(1usize, "|pull| ≤ 1"), (2, "|pull| ≤ 2")] {
+        cover.series.push(Series {
+            label: label.into(),
+            mark: style::mark(k - 1),
+            points: t1
+                .iter()
+                .map(|r| {
+                    let (c, e) = if k == 1 {
+                        (r.stats.cover1, r.stats.cover1_err)
+                    } else {
+                        (r.stats.cover2, r.stats.cover2_err)
+                    };
+                    Pt {
+                        x: idx(r),
+                        y: c,
+                        yerr: Some(e),
+                    }
+                })
+                .collect(),
+            connect: false,
+        });
+        cover.hlines.push((GAUSS_COVER[k - 1], Dash::Dashed));
+    }
+    cover.notes.push(LABELS.into());
+    cover.legend = LegendAt::LowerLeft;
+    let mut pull = Panel::new(
+        "Table I row: mean pull ± s.e.",
+        qaxis(),
+        Axis::lin("mean pull"),
+    );
+    pull.series.push(Series {
+        label: "mean pull".into(),
+        mark: style::mark(2),
+        points: t1
+            .iter()
+            .map(|r| Pt {
+                x: idx(r),
+                y: r.stats.mean_pull,
+                yerr: Some(r.stats.mean_pull_err),
+            })
+            .collect(),
+        connect: false,
+    });
+    pull.hlines.push((0.0, Dash::Dashed));
+    pull.notes.push(LABELS.into());
+    let mut panels = vec![cover, pull];
+    for param in [Param::Q, Param::PhiJ] {
+        for what in ["mean pull", "coverage 1σ"] {
+            let mut p = Panel::new(
+                &format!("corrected windows: {} of {}", what, param.label()),
+                Axis::log("γ̇_max"),
+                Axis::lin(what),
+            );
+            let mut keys: Vec<(String, f64)> = Vec::new();
+            for r in rows
+                .iter()
+                .filter(|r| r.scope == "window" && r.model == "corrected" && r.param == param)
+            {
+                if !keys
+                    .iter()
+                    .any(|(o, x)| *o == r.observable && x.to_bits() == r.x_max.to_bits())
+                {
+                    keys.push((r.observable.clone(), r.x_max));
+                }
+            }
+            for (i, (obs, x)) in keys.iter().enumerate() {
+                let mut pts: Vec<Pt> = rows
+                    .iter()
+                    .filter(|r| {
+                        r.scope == "window"
+                            && r.model == "corrected"
+                            && r.param == param
+                            && r.observable == *obs
+                            && r.x_max.to_bits() == x.to_bits()
+                            && r.stats.n > 0
+                    })
+                    .map(|r| {
+                        if what == "mean pull" {
+                            Pt {
+                                x: r.gdot_max,
+                                y: r.stats.mean_pull,
+                                yerr: Some(r.stats.mean_pull_err),
+                            }
+                        } else {
+                            Pt {
+                                x: r.gdot_max,
+                                y: r.stats.cover1,
+                                yerr: Some(r.stats.cover1_err),
+                            }
+                        }
+                    })
+                    .collect();
+                pts.sort_by(|a, b| a.x.total_cmp(&b.x));
+                p.series.push(Series {
+                    label: format!("{obs}, x_max = {x}"),
+                    mark: style::mark(i),
+                    points: pts,
+                    connect: true,
+                });
+            }
+            p.hlines.push((
+                if what == "mean pull" {
+                    0.0
+                } else {
+                    GAUSS_COVER[0]
+                },
+                Dash::Dashed,
+            ));
+            p.legend = LegendAt::UpperRight;
+            if p.drawable_points() == 0 {
+                p.empty = Some("no window with verdict ok in any campaign".into());
+            }
+            panels.push(p);
+        }
+    }
+    let s = ctx.settings;
+    Figure {
+        name: FIGURE.into(),
+        caption: format!(
+            "Closure of the `{}` design, {} synthetic campaigns drawn from the corrected scaling form at the paper's \
+             Table I values (scatter {} × the stated errors, p–σ correlation {:.2}) and analysed by the pipeline's \
+             stages. Top: Table I's corrected row, coverage at 1σ and 2σ with binomial errors (dashed: 0.683, 0.954) \
+             and mean pull with its standard error. Below: the corrected fit windows with verdict ok, mean pull and \
+             1σ coverage of q and φ_J against γ̇_max, per observable and x_max.",
+            ctx.design.preset, s.campaigns, s.noise.scatter_ratio, s.noise.p_sigma_corr
+        ),
+        columns: 2,
+        panels,
+    }
+}
+
+/// README.md: what was run, on what, and the Table I result.
+fn readme(rows: &[Row], campaigns: &[Estimates], ctx: &Context<'_>) -> String {
+    let d = ctx.design;
+    let s = ctx.settings;
+    let tv = &d.truth.values;
+    let counts = super::status_counts(campaigns);
+    let counts: Vec<String> = counts.iter().map(|(k, v)| format!("{v} {k}")).collect();
+    let mut ws: Vec<String> = d
+        .windows
+        .iter()
+        .map(|w| format!("({:e}, {})", w.gdot_max, w.x_max))
+        .collect();
+    ws.dedup();
+    let n_fit = d.points.iter().filter(|p| p.n == d.fit_n).count();
+    let mut out = format!(
+        "# Closure test: the `{}` design\n\n\
+         Made by\n\n```\n{}\n```\n\n\
+         ({}; bit-identical for any `--threads`.)\n\n",
+        d.preset, ctx.command, "the seed fixes every campaign's noise"
+    );
+    out.push_str(&format!(
+        "**Design.** The preset's own campaign as its config expands it: {} runs pooled into {} state points \
+         ({} at the fits' N = {}), strains and seeds as planned; fit windows (γ̇_max, x_max) of `[fits]`: {}.\n\n",
+        d.runs,
+        d.points.len(),
+        n_fit,
+        d.fit_n,
+        ws.join(", ")
+    ));
+    out.push_str(&format!(
+        "**Truth.** The corrected scaling form at the paper's Table I values φ_J = {}, q = {}, 1/zν = {}, \
+         ω/z = {} (so β = {:.4}, y = {:.4}, ων = {:.4}), with the amplitudes a₀…a₄, b₀…b₃ of the forecast's \
+         shipped calibration (`src/forecast/laptop_calibration.toml`, `[shape_p]` and `[shape_sigma]`): \
+         fitted to the committed laptop averages `reports/tables/averages.csv` with the exponents held at \
+         those values.\n\n",
+        tv[0], tv[1], tv[2], tv[5], tv[3], tv[4], tv[6]
+    ));
+    out.push_str(&format!(
+        "**Errors and noise.** Every point states the error the pipeline would compute for it: the \
+         forecast's noise model (predicted blocking error from φ, γ̇, N and the kept strain) times the \
+         true value{}. The noise drawn is not that error: it is {} × the stated error (the measured \
+         between-seed scatter over the blocking error), with a p–σ correlation of {:.3} ({}). Each \
+         campaign is imported (`import` stage table) and analysed by the pipeline's own stages \
+         (fits_plain, fits_corrected, stability, hard-core, μ(γ̇), table1) with the preset's settings.\n\n",
+        if (s.noise.stated_scale - 1.0).abs() > 0.0 {
+            format!(", here multiplied by {} (deliberately wrong errors)", s.noise.stated_scale)
+        } else {
+            String::new()
+        },
+        s.noise.scatter_ratio,
+        s.noise.p_sigma_corr,
+        ctx.corr_source
+    ));
+    out.push_str(&format!(
+        "**Table I status** over the {} campaigns: {}. Only `ok` and `provisional` rows are results \
+         and enter the statistics below.\n\n",
+        campaigns.len(),
+        counts.join(", ")
+    ));
+    out.push_str(&format!(
+        "Binomial error of a coverage from n campaigns: √(c(1 − c)/n) (at n = {} and c = 0.683: {:.3}).\n\n",
+        s.campaigns,
+        super::summary::binomial_err(GAUSS_COVER[0], s.campaigns)
+    ));
+    out.push_str(&markdown(rows, ctx));
+    out.push_str(&format!(
+        "\nFigure: `{FIGURE}.svg` / `{FIGURE}.png`. Every campaign's Table I row: `closure_campaigns.csv`.\n"
+    ));
+    out
+}
+
+/// Writes every file into `dir`; returns the paths written.
+///
+/// # Errors
+/// A table, the figure or a file that cannot be made.
+pub fn write(
+    dir: &Path,
+    rows: &[Row],
+    campaigns: &[Estimates],
+    ctx: &Context<'_>,
+) -> Result<Vec<PathBuf>, ClosureError> {
+    let main = table(rows, ctx)?;
+    let per = campaigns_table(campaigns)?;
+    Store::export_table(dir, &main)?;
+    Store::export_table(dir, &per)?;
+    let fig = figure(rows, ctx);
+    let ferr = |reason: String| ClosureError::Figure {
+        name: FIGURE.into(),
+        reason,
+    };
+    let svg = fig.to_svg().map_err(ferr)?;
+    let png = fig.to_png().map_err(ferr)?;
+    let mut written = vec![
+        dir.join("closure.csv"),
+        dir.join("closure.md"),
+        dir.join("closure_campaigns.csv"),
+        dir.join("closure_campaigns.md"),
+    ];
+    for (name, bytes) in [
+        (format!("{FIGURE}.svg"), svg.into_bytes()),
+        (format!("{FIGURE}.png"), png),
+        (
+            "README.md".to_string(),
+            readme(rows, campaigns, ctx).into_bytes(),
+        ),
+    ] {
+        let path = dir.join(name);
+        atomic::write_atomic(&path, &bytes).map_err(|e| {
+            ClosureError::Store(crate::store::StoreError::Io {
+                action: "cannot write",
+                path: path.clone(),
+                cause: e,
+            })
+        })?;
+        written.push(path);
+    }
+    Ok(written)
+}
