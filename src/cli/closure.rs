@@ -32,7 +32,7 @@ pub struct Args {
     #[arg(long, allow_negative_numbers = true)]
     pub p_sigma_corr: Option<f64>,
     /// Averages CSV whose μ errors (jackknife) give the p–σ correlation when
-    /// --p-sigma-corr is not given.
+    /// --p-sigma-corr is not given (its main N, the design's fit φ range).
     #[arg(long, default_value = "reports/tables/averages.csv")]
     pub corr_from: PathBuf,
     /// Factor on the stated errors only (0.5: deliberately halved, a negative control).
@@ -62,22 +62,23 @@ pub fn run(global: &Global, args: Args) -> anyhow::Result<()> {
             let rows = jamming::store::csv::read_averages(&args.corr_from).map_err(bad)?;
             let w = design.windows.first();
             let (lo, hi) = w.map_or((0.0, 1.0), |w| (w.phi_min, w.phi_max));
-            let (r, used) = closure::synth::measured_correlation(&rows, design.fit_n, lo, hi)
+            // The file's own main N: the real campaign's fit size, which
+            // need not be the design's (the paper design has none there).
+            let n = jamming::analysis::average::main_n(&rows).unwrap_or(0);
+            let (r, used) = closure::synth::measured_correlation(&rows, n, lo, hi)
                 .ok_or_else(|| {
                     bad(closure::ClosureError::Setting {
                         field: args.corr_from.display().to_string(),
                         reason: format!(
-                            "no row at N = {} with φ in [{lo}, {hi}] and finite p, σ and μ errors: pass --p-sigma-corr",
-                            design.fit_n
+                            "no row at N = {n} with φ in [{lo}, {hi}] and finite p, σ and μ errors: pass --p-sigma-corr"
                         ),
                     })
                 })?;
             (
                 r,
                 format!(
-                    "the median over {used} state points at N = {} with φ in [{lo}, {hi}] of {}, from their \
-                     jackknife μ errors",
-                    design.fit_n,
+                    "the median over the {used} state points at N = {n} with φ in [{lo}, {hi}] (the design's fit \
+                     range) of {}, from their jackknife μ errors",
                     args.corr_from.display()
                 ),
             )

@@ -256,6 +256,9 @@ pub fn campaigns_table(campaigns: &[Estimates]) -> Result<Table, ClosureError> {
     Ok(t)
 }
 
+/// Half-range of the windows' mean-pull panels.
+const PULL_RANGE: f64 = 6.0;
+
 const LABELS: &str = "1 φ_J, 2 q, 3 1/zν, 4 β, 5 y, 6 ω/z, 7 ων";
 
 /// The figure: Table I's coverage and mean pull per quantity, and the
@@ -265,7 +268,7 @@ pub fn figure(rows: &[Row], ctx: &Context<'_>) -> Figure {
     let t1: Vec<&Row> = rows.iter().filter(|r| r.scope == "table1").collect();
     let idx = |r: &Row| (r.param as usize + 1) as f64;
     let qaxis = || Axis {
-        label: "quantity (1 φ_J … 7 ων)".into(),
+        label: format!("quantity: {LABELS}"),
         log: false,
         range: Some((0.5, 7.5)),
     };
@@ -301,8 +304,7 @@ pub fn figure(rows: &[Row], ctx: &Context<'_>) -> Figure {
         });
         cover.hlines.push((GAUSS_COVER[k - 1], Dash::Dashed));
     }
-    cover.notes.push(LABELS.into());
-    cover.legend = LegendAt::LowerLeft;
+    cover.legend = LegendAt::LowerRight;
     let mut pull = Panel::new(
         "Table I row: mean pull ± s.e.",
         qaxis(),
@@ -322,14 +324,28 @@ pub fn figure(rows: &[Row], ctx: &Context<'_>) -> Figure {
         connect: false,
     });
     pull.hlines.push((0.0, Dash::Dashed));
-    pull.notes.push(LABELS.into());
     let mut panels = vec![cover, pull];
     for param in [Param::Q, Param::PhiJ] {
         for what in ["mean pull", "coverage 1σ"] {
+            // A few windows fail by tens of σ; a fixed range keeps the
+            // rest readable (the CSV has every value).
+            let y = if what == "mean pull" {
+                Axis {
+                    label: what.into(),
+                    log: false,
+                    range: Some((-PULL_RANGE, PULL_RANGE)),
+                }
+            } else {
+                Axis {
+                    label: what.into(),
+                    log: false,
+                    range: Some((0.0, 1.05)),
+                }
+            };
             let mut p = Panel::new(
                 &format!("corrected windows: {} of {}", what, param.label()),
                 Axis::log("γ̇_max"),
-                Axis::lin(what),
+                y,
             );
             let mut keys: Vec<(String, f64)> = Vec::new();
             for r in rows
@@ -401,7 +417,8 @@ pub fn figure(rows: &[Row], ctx: &Context<'_>) -> Figure {
              Table I values (scatter {} × the stated errors, p–σ correlation {:.2}) and analysed by the pipeline's \
              stages. Top: Table I's corrected row, coverage at 1σ and 2σ with binomial errors (dashed: 0.683, 0.954) \
              and mean pull with its standard error. Below: the corrected fit windows with verdict ok, mean pull and \
-             1σ coverage of q and φ_J against γ̇_max, per observable and x_max.",
+             1σ coverage of q and φ_J against γ̇_max, per observable and x_max (mean pulls beyond ±{PULL_RANGE} \
+             lie off the panel: closure.csv has them).",
             ctx.design.preset, s.campaigns, s.noise.scatter_ratio, s.noise.p_sigma_corr
         ),
         columns: 2,
