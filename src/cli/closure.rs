@@ -152,7 +152,7 @@ pub fn run(global: &Global, args: Args) -> anyhow::Result<()> {
             .join(", ")
     );
     outln!(
-        "{:<9} {:>10} {:>4} {:>15} {:>15} {:>15} {:>10} {:>10} {:>10}",
+        "{:<12} {:>10} {:>4} {:>15} {:>15} {:>15} {:>10} {:>10} {:>10}",
         "quantity",
         "truth",
         "n",
@@ -163,11 +163,18 @@ pub fn run(global: &Global, args: Args) -> anyhow::Result<()> {
         "error",
         "forecast"
     );
-    for r in rows.iter().filter(|r| r.scope == "table1") {
+    for r in rows
+        .iter()
+        .filter(|r| r.scope.starts_with("table1") && r.stats.n > 0)
+    {
         let s = &r.stats;
         outln!(
-            "{:<9} {:>10.5} {:>4} {:>7.2} ± {:<5.2} {:>7.3} ± {:<5.3} {:>7.3} ± {:<5.3} {:>10.3e} {:>10.3e} {:>10.3e}",
-            r.param.name(),
+            "{:<12} {:>10.5} {:>4} {:>7.2} ± {:<5.2} {:>7.3} ± {:<5.3} {:>7.3} ± {:<5.3} {:>10.3e} {:>10.3e} {:>10.3e}",
+            if r.scope == "table1" {
+                r.param.name().to_string()
+            } else {
+                format!("{} tot", r.param.name())
+            },
             r.truth,
             s.n,
             s.mean_pull,

@@ -35,8 +35,12 @@ pub struct RowEstimate {
     pub status: String,
     /// Windows combined.
     pub n_windows: u64,
-    /// Values and errors in [`Param::ALL`] order (NaN where none).
+    /// Values and errors in [`Param::ALL`] order (NaN where none): the
+    /// statistical error (`<p>_err`).
     pub values: [Estimate; 7],
+    /// The same values with the total error, statistical and systematic
+    /// (`<p>_tot`; NaN errors where the table has no such column).
+    pub total: [Estimate; 7],
 }
 
 /// One window of `fits_plain` or `fits_corrected`.
@@ -165,19 +169,28 @@ fn table1_row(t: &Table) -> Result<RowEstimate, TableError> {
             status: "missing".into(),
             n_windows: 0,
             values: [NAN; 7],
+            total: [NAN; 7],
         });
     };
     let mut values = [NAN; 7];
-    for (v, p) in values.iter_mut().zip(Param::ALL) {
+    let mut total = [NAN; 7];
+    for ((v, tot), p) in values.iter_mut().zip(total.iter_mut()).zip(Param::ALL) {
         *v = Estimate {
             value: t.f64(p.name())?[i],
             err: t.f64(&format!("{}_err", p.name()))?[i],
+        };
+        *tot = Estimate {
+            value: v.value,
+            err: t
+                .f64(&format!("{}_tot", p.name()))
+                .map_or(f64::NAN, |c| c[i]),
         };
     }
     Ok(RowEstimate {
         status: status[i].clone(),
         n_windows: nw[i],
         values,
+        total,
     })
 }
 

@@ -307,7 +307,8 @@ fn truth_chi2(design: &Design, rows: &[crate::analysis::average::Average], e: &m
 /// window, its truth, forecast error and statistics.
 #[derive(Debug, Clone, PartialEq)]
 pub struct Row {
-    /// `table1` or `window`.
+    /// `table1` (Table I's statistical errors), `table1_tot` (its total
+    /// errors, statistical and systematic) or `window`.
     pub scope: &'static str,
     /// `corrected` or `plain`.
     pub model: &'static str,
@@ -347,33 +348,41 @@ fn params_of(model: &str) -> &'static [Param] {
 }
 
 /// The closure table: Table I's corrected row (campaigns whose row is `ok`
-/// or `provisional`), then every window of the corrected and the plain fits
+/// or `provisional`) with its statistical and with its total errors, then every window of the corrected and the plain fits
 /// (campaigns whose window verdict is `ok`), observable-major, γ̇_max
 /// falling, x_max rising.
 #[must_use]
 pub fn summarise(design: &Design, campaigns: &[Estimates]) -> Vec<Row> {
     let truth = &design.truth.values;
     let mut rows = Vec::new();
-    for &param in &Param::ALL {
-        let est: Vec<Estimate> = campaigns
-            .iter()
-            .filter(|c| table1_has_result(&c.table1.status))
-            .map(|c| c.table1.values[param as usize])
-            .collect();
-        rows.push(Row {
-            scope: "table1",
-            model: "corrected",
-            observable: "p+sigma".into(),
-            gdot_max: f64::NAN,
-            x_max: f64::NAN,
-            param,
-            truth: truth[param as usize],
-            forecast_err: design.forecast_table1_err(param),
-            stats: summary::pull_stats(&est, truth[param as usize]),
-            mean_points: f64::NAN,
-            forecast_points: f64::NAN,
-            local_min: f64::NAN,
-        });
+    for (scope, total) in [("table1", false), ("table1_tot", true)] {
+        for &param in &Param::ALL {
+            let est: Vec<Estimate> = campaigns
+                .iter()
+                .filter(|c| table1_has_result(&c.table1.status))
+                .map(|c| {
+                    if total {
+                        c.table1.total[param as usize]
+                    } else {
+                        c.table1.values[param as usize]
+                    }
+                })
+                .collect();
+            rows.push(Row {
+                scope,
+                model: "corrected",
+                observable: "p+sigma".into(),
+                gdot_max: f64::NAN,
+                x_max: f64::NAN,
+                param,
+                truth: truth[param as usize],
+                forecast_err: design.forecast_table1_err(param),
+                stats: summary::pull_stats(&est, truth[param as usize]),
+                mean_points: f64::NAN,
+                forecast_points: f64::NAN,
+                local_min: f64::NAN,
+            });
+        }
     }
     for model in ["corrected", "plain"] {
         for obs in Observable::ALL {

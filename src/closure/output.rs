@@ -69,7 +69,7 @@ pub fn table(rows: &[Row], ctx: &Context<'_>) -> Result<Table, ClosureError> {
         .with_str(
             "scope",
             "",
-            "table1: Table I's corrected row; window: one fit window",
+            "table1: Table I's corrected row with its statistical errors; table1_tot: with its total errors; window: one fit window",
             s(&|r| r.scope.into()),
         )
         .and_then(|t| t.with_str("model", "", "scaling form fitted", s(&|r| r.model.into())))
@@ -158,18 +158,33 @@ fn markdown(rows: &[Row], ctx: &Context<'_>) -> String {
         ctx.design.preset
     );
     let head = "| n | mean pull | pull sd | cover 1σ | cover 2σ | scatter | error | forecast |";
-    out.push_str("## Table I, corrected row\n\n");
-    out.push_str(&format!("| quantity | truth {head}\n"));
-    out.push_str(&format!("|{}\n", "---|".repeat(10)));
-    for r in rows.iter().filter(|r| r.scope == "table1") {
-        out.push_str(&format!(
-            "| {} | {:.5} | {} |\n",
-            r.param.label(),
-            r.truth,
-            stat_cells(r)
-        ));
+    for (scope, title) in [
+        (
+            "table1",
+            "Table I, corrected row, statistical errors (`_err`)",
+        ),
+        (
+            "table1_tot",
+            "Table I, corrected row, total errors (`_tot`: statistical and the window spread in quadrature)",
+        ),
+    ] {
+        if !rows.iter().any(|r| r.scope == scope && r.stats.n > 0) {
+            continue;
+        }
+        out.push_str(&format!("## {title}\n\n"));
+        out.push_str(&format!("| quantity | truth {head}\n"));
+        out.push_str(&format!("|{}\n", "---|".repeat(10)));
+        for r in rows.iter().filter(|r| r.scope == scope) {
+            out.push_str(&format!(
+                "| {} | {:.5} | {} |\n",
+                r.param.label(),
+                r.truth,
+                stat_cells(r)
+            ));
+        }
+        out.push('\n');
     }
-    out.push_str("\n## Corrected fit windows (verdict ok), φ_J, q and 1/zν\n\n");
+    out.push_str("## Corrected fit windows (verdict ok), φ_J, q and 1/zν\n\n");
     out.push_str(&format!(
         "| observable | γ̇_max | x_max | quantity {head} points (fit/truth) | local min |\n"
     ));
@@ -266,6 +281,10 @@ const LABELS: &str = "1 φ_J, 2 q, 3 1/zν, 4 β, 5 y, 6 ω/z, 7 ων";
 #[must_use]
 pub fn figure(rows: &[Row], ctx: &Context<'_>) -> Figure {
     let t1: Vec<&Row> = rows.iter().filter(|r| r.scope == "table1").collect();
+    let tot: Vec<&Row> = rows
+        .iter()
+        .filter(|r| r.scope == "table1_tot" && r.stats.n > 0)
+        .collect();
     let idx = |r: &Row| (r.param as usize + 1) as f64;
     let qaxis = || Axis {
         label: format!("quantity: {LABELS}"),
@@ -281,11 +300,17 @@ pub fn figure(rows: &[Row], ctx: &Context<'_>) -> Figure {
             range: Some((0.0, 1.05)),
         },
     );
-    for (k, label) in [(1usize, "|pull| ≤ 1"), (2, "|pull| ≤ 2")] {
+    let mut sets: Vec<(usize, &str, &Vec<&Row>)> =
+        vec![(1, "|pull| ≤ 1, stat.", &t1), (2, "|pull| ≤ 2, stat.", &t1)];
+    if !tot.is_empty() {
+        sets.push((1, "|pull| ≤ 1, total", &tot));
+        sets.push((2, "|pull| ≤ 2, total", &tot));
+    }
+    for (i, &(k, label, set)) in sets.iter().enumerate() {
         cover.series.push(Series {
             label: label.into(),
-            mark: style::mark(k - 1),
-            points: t1
+            mark: style::mark(i),
+            points: set
                 .iter()
                 .map(|r| {
                     let (c, e) = if k == 1 {
@@ -302,7 +327,9 @@ pub fn figure(rows: &[Row], ctx: &Context<'_>) -> Figure {
                 .collect(),
             connect: false,
         });
-        cover.hlines.push((GAUSS_COVER[k - 1], Dash::Dashed));
+    }
+    for c in GAUSS_COVER {
+        cover.hlines.push((c, Dash::Dashed));
     }
     cover.legend = LegendAt::LowerRight;
     let mut pull = Panel::new(
@@ -310,19 +337,25 @@ pub fn figure(rows: &[Row], ctx: &Context<'_>) -> Figure {
         qaxis(),
         Axis::lin("mean pull"),
     );
-    pull.series.push(Series {
-        label: "mean pull".into(),
-        mark: style::mark(2),
-        points: t1
-            .iter()
-            .map(|r| Pt {
-                x: idx(r),
-                y: r.stats.mean_pull,
-                yerr: Some(r.stats.mean_pull_err),
-            })
-            .collect(),
-        connect: false,
-    });
+    for (i, (label, set)) in [("stat.", &t1), ("total", &tot)].into_iter().enumerate() {
+        if set.is_empty() {
+            continue;
+        }
+        pull.series.push(Series {
+            label: format!("{label} errors"),
+            mark: style::mark(i),
+            points: set
+                .iter()
+                .map(|r| Pt {
+                    x: idx(r),
+                    y: r.stats.mean_pull,
+                    yerr: Some(r.stats.mean_pull_err),
+                })
+                .collect(),
+            connect: false,
+        });
+    }
+    pull.legend = LegendAt::UpperRight;
     pull.hlines.push((0.0, Dash::Dashed));
     let mut panels = vec![cover, pull];
     for param in [Param::Q, Param::PhiJ] {
