@@ -308,7 +308,9 @@ fn truth_chi2(design: &Design, rows: &[crate::analysis::average::Average], e: &m
 #[derive(Debug, Clone, PartialEq)]
 pub struct Row {
     /// `table1` (Table I's statistical errors), `table1_tot` (its total
-    /// errors, statistical and systematic) or `window`.
+    /// errors, statistical and systematic), `window` (fits with verdict
+    /// `ok`) or `window_any` (corrected fits with numbers, whatever their
+    /// verdict: what the verdicts' selection does to the bias).
     pub scope: &'static str,
     /// `corrected` or `plain`.
     pub model: &'static str,
@@ -348,9 +350,11 @@ fn params_of(model: &str) -> &'static [Param] {
 }
 
 /// The closure table: Table I's corrected row (campaigns whose row is `ok`
-/// or `provisional`) with its statistical and with its total errors, then every window of the corrected and the plain fits
-/// (campaigns whose window verdict is `ok`), observable-major, γ̇_max
-/// falling, x_max rising.
+/// or `provisional`) with its statistical and with its total errors; then
+/// every window of the corrected and the plain fits (campaigns whose window
+/// verdict is `ok`), observable-major, γ̇_max falling, x_max rising; then
+/// the corrected windows again over every fit with numbers, whatever its
+/// verdict.
 #[must_use]
 pub fn summarise(design: &Design, campaigns: &[Estimates]) -> Vec<Row> {
     let truth = &design.truth.values;
@@ -384,7 +388,12 @@ pub fn summarise(design: &Design, campaigns: &[Estimates]) -> Vec<Row> {
             });
         }
     }
-    for model in ["corrected", "plain"] {
+    for (scope, model) in [
+        ("window", "corrected"),
+        ("window", "plain"),
+        ("window_any", "corrected"),
+    ] {
+        let any = scope == "window_any";
         for obs in Observable::ALL {
             let mut gs: Vec<f64> = design.windows.iter().map(|w| w.gdot_max).collect();
             gs.sort_by(|a, b| b.total_cmp(a));
@@ -402,7 +411,7 @@ pub fn summarise(design: &Design, campaigns: &[Estimates]) -> Vec<Row> {
                                     && w.observable == obs.name()
                                     && w.gdot_max.to_bits() == g.to_bits()
                                     && w.x_max.to_bits() == x.to_bits()
-                                    && w.verdict == "ok"
+                                    && (any || w.verdict == "ok")
                             })
                         })
                         .collect();
@@ -437,7 +446,7 @@ pub fn summarise(design: &Design, campaigns: &[Estimates]) -> Vec<Row> {
                         let est: Vec<Estimate> =
                             ok.iter().map(|w| w.values[param as usize]).collect();
                         rows.push(Row {
-                            scope: "window",
+                            scope,
                             model,
                             observable: obs.name().into(),
                             gdot_max: g,

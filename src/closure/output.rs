@@ -69,7 +69,7 @@ pub fn table(rows: &[Row], ctx: &Context<'_>) -> Result<Table, ClosureError> {
         .with_str(
             "scope",
             "",
-            "table1: Table I's corrected row with its statistical errors; table1_tot: with its total errors; window: one fit window",
+            "table1: Table I's corrected row with its statistical errors; table1_tot: with its total errors; window: one fit window (verdict ok); window_any: one corrected window, any verdict",
             s(&|r| r.scope.into()),
         )
         .and_then(|t| t.with_str("model", "", "scaling form fitted", s(&|r| r.model.into())))
@@ -206,6 +206,26 @@ fn markdown(rows: &[Row], ctx: &Context<'_>) -> String {
         };
         out.push_str(&format!(
             "| {} | {:e} | {} | {} | {} | {pts} | {lm} |\n",
+            r.observable,
+            r.gdot_max,
+            r.x_max,
+            r.param.label(),
+            stat_cells(r)
+        ));
+    }
+    out.push_str(
+        "\n## Corrected fit windows, every fit with numbers whatever its verdict, q and ω/z\n\n\
+         The same windows without the verdicts' selection (`not_self_consistent`, `implausible`, \
+         `poor_fit`, ω/z unresolved… included): where these differ from the rows above, the selection \
+         by verdict shapes the bias.\n\n",
+    );
+    out.push_str(&format!("| observable | γ̇_max | x_max | quantity {head}\n"));
+    out.push_str(&format!("|{}\n", "---|".repeat(12)));
+    for r in rows.iter().filter(|r| {
+        r.scope == "window_any" && matches!(r.param, Param::Q | Param::OmegaZ) && r.stats.n > 0
+    }) {
+        out.push_str(&format!(
+            "| {} | {:e} | {} | {} | {} |\n",
             r.observable,
             r.gdot_max,
             r.x_max,
