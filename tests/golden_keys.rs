@@ -24,8 +24,6 @@ use jamming::pipeline::config::Config;
 use jamming::pipeline::{Options, Runner, Silent};
 use jamming::store::{Store, key};
 
-// The shared harness; this file uses only part of it.
-#[allow(dead_code)]
 mod common;
 use common::{BIN, env, root};
 

@@ -3,7 +3,6 @@
 //! back into the tables, figure and README; and its bad inputs.
 
 // The shared harness has helpers this file does not need.
-#[allow(dead_code)]
 mod common;
 
 use std::process::Output;

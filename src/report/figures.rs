@@ -1501,7 +1501,7 @@ fn paper_law_overlay(
 ) {
     let (lo, _) = extent(phis);
     let hi = paper::HARDCORE_I_ANCHOR.0;
-    if !(lo < hi) {
+    if lo.partial_cmp(&hi) != Some(std::cmp::Ordering::Less) {
         return;
     }
     p.lines.push(Line {
