@@ -437,7 +437,13 @@ fn reference_from_the_campaigns_own_fits_predicts_its_widest_window_errors() {
             .iter()
             .position(|h| *h == format!("{q}_err"))
             .expect("column");
-        let measured: f64 = row[i].parse().expect("number");
+        // The table's errors carry √χ²_dof where it exceeds 1
+        // (`err_scale`); the forecast predicts the covariance error itself.
+        let scale: f64 = head
+            .iter()
+            .position(|h| *h == "err_scale")
+            .map_or(1.0, |j| row[j].parse().expect("number"));
+        let measured: f64 = row[i].parse::<f64>().expect("number") / scale;
         let predicted = w.errors[k].expect("forecast") * thin;
         let r = predicted / measured;
         assert!(

@@ -215,10 +215,47 @@ pub fn run(_global: &Global, args: Args) -> anyhow::Result<()> {
 
 /// The command line as typed, global options included (for provenance).
 fn command_line() -> String {
+    let cwd = std::env::current_dir().unwrap_or_default();
     std::iter::once("jamming".to_owned())
-        .chain(std::env::args().skip(1))
+        .chain(std::env::args().skip(1).map(|a| portable_arg(&a, &cwd)))
         .collect::<Vec<_>>()
         .join(" ")
+}
+
+/// An argument as a committed README may show it: a path inside `cwd`
+/// relative to it, any other absolute path as `SCRATCH/<its last part>`
+/// (a machine's scratch folder means nothing to a reader elsewhere).
+fn portable_arg(arg: &str, cwd: &std::path::Path) -> String {
+    let p = std::path::Path::new(arg);
+    if !p.is_absolute() {
+        return arg.to_owned();
+    }
+    if let Ok(rel) = p.strip_prefix(cwd) {
+        return rel.display().to_string();
+    }
+    p.file_name().map_or_else(
+        || "SCRATCH".to_owned(),
+        |n| format!("SCRATCH/{}", n.to_string_lossy()),
+    )
+}
+
+#[cfg(test)]
+mod tests {
+    use super::portable_arg;
+    use std::path::Path;
+
+    #[test]
+    fn machine_paths_do_not_reach_a_readme() {
+        let cwd = Path::new("/home/u/jamming");
+        assert_eq!(portable_arg("/tmp/val8/out", cwd), "SCRATCH/out");
+        assert_eq!(
+            portable_arg("/home/u/jamming/reports/validation", cwd),
+            "reports/validation"
+        );
+        assert_eq!(portable_arg("--seeds", cwd), "--seeds");
+        assert_eq!(portable_arg("reports/x", cwd), "reports/x");
+        assert_ne!(portable_arg("/tmp/val8/out", cwd), "/tmp/val8/out");
+    }
 }
 
 /// Runs both codes (or ours alone) at every (φ, Δt, seed) of `spec`;
