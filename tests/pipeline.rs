@@ -876,7 +876,7 @@ fn store_show_ls_and_gc_from_the_command_line() {
     }
     let show = e.ok(&["store", "show", &avg_key[..10]]);
     assert!(
-        show.contains("shape: (6, 19)") && show.contains("\"stage\": \"averages\""),
+        show.contains("shape: (6, 24)") && show.contains("\"stage\": \"averages\""),
         "{show}"
     );
     // A run of another campaign, then gc for the tiny one: only that goes.

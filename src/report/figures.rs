@@ -1499,13 +1499,15 @@ fn paper_law_overlay(
     caption: &mut String,
     phis: impl Iterator<Item = f64>,
 ) {
-    let (lo, _) = extent(phis);
-    let hi = paper::HARDCORE_I_ANCHOR.0;
+    // Over this run's plateau points only (below the paper's anchor): the
+    // comparison is where the data are.
+    let (lo, top) = extent(phis);
+    let hi = top.min(paper::HARDCORE_I_ANCHOR.0);
     if lo.partial_cmp(&hi) != Some(std::cmp::Ordering::Less) {
         return;
     }
     p.lines.push(Line {
-        label: Some("paper's law".into()),
+        label: Some("paper law".into()),
         color: PAPER_BLUE,
         dash: Dash::Dotted,
         points: curve(lo, hi, 80, |f| crate::analysis::hardcore::paper_law_i(f).0),
