@@ -239,25 +239,6 @@ fn portable_arg(arg: &str, cwd: &std::path::Path) -> String {
     )
 }
 
-#[cfg(test)]
-mod tests {
-    use super::portable_arg;
-    use std::path::Path;
-
-    #[test]
-    fn machine_paths_do_not_reach_a_readme() {
-        let cwd = Path::new("/home/u/jamming");
-        assert_eq!(portable_arg("/tmp/val8/out", cwd), "SCRATCH/out");
-        assert_eq!(
-            portable_arg("/home/u/jamming/reports/validation", cwd),
-            "reports/validation"
-        );
-        assert_eq!(portable_arg("--seeds", cwd), "--seeds");
-        assert_eq!(portable_arg("reports/x", cwd), "reports/x");
-        assert_ne!(portable_arg("/tmp/val8/out", cwd), "/tmp/val8/out");
-    }
-}
-
 /// Runs both codes (or ours alone) at every (φ, Δt, seed) of `spec`;
 /// returns the rows over seeds and the number of runs.
 fn run_codes(args: &Args, spec: &Spec) -> anyhow::Result<(BTreeMap<Key, validate::Row>, usize)> {
@@ -415,4 +396,23 @@ fn run_controls(args: &Args, store_dir: &Path) -> anyhow::Result<()> {
         out.display()
     );
     Ok(())
+}
+
+#[cfg(test)]
+mod tests {
+    use super::portable_arg;
+    use std::path::Path;
+
+    #[test]
+    fn machine_paths_do_not_reach_a_readme() {
+        let cwd = Path::new("/home/u/jamming");
+        assert_eq!(portable_arg("/tmp/val8/out", cwd), "SCRATCH/out");
+        assert_eq!(
+            portable_arg("/home/u/jamming/reports/validation", cwd),
+            "reports/validation"
+        );
+        assert_eq!(portable_arg("--seeds", cwd), "--seeds");
+        assert_eq!(portable_arg("reports/x", cwd), "reports/x");
+        assert_ne!(portable_arg("/tmp/val8/out", cwd), "/tmp/val8/out");
+    }
 }

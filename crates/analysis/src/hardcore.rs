@@ -647,18 +647,10 @@ pub fn analyse(avgs: &[Average], s: &HardcoreSettings) -> Result<HardcoreResult,
         if !fit.outcome.is_ok() {
             break;
         }
-        let (pj, a, lnc) = (fit.params[0], fit.params[1], fit.params[2]);
+        let pj = fit.params[0];
         phi_j = pj;
         phi_j_err = fit.errs[0];
-        fit_row_i.phi_j = pj;
-        fit_row_i.phi_j_err = fit.errs[0];
-        fit_row_i.exponent = a;
-        fit_row_i.exponent_err = fit.errs[1];
-        fit_row_i.amplitude = lnc.exp();
-        fit_row_i.amplitude_err = lnc.exp() * fit.errs[2];
-        fit_row_i.beta = 2.0 / a;
-        fit_row_i.beta_err = 2.0 * fit.errs[1] / (a * a);
-        fit_row_i.chi2_dof = fit.chi2_dof;
+        set_i_numbers(&mut fit_row_i, &fit);
         // Drop hard-core points at or above the fitted φ_J and refit.
         let mut dropped = false;
         for p in points.iter_mut().filter(|p| p.selected && p.phi >= pj) {
@@ -793,19 +785,25 @@ fn paper_window_row(points: &[HardcorePoint], min_p: f64) -> HardcoreFit {
     let mut row = HardcoreFit::empty(Quantity::IPaperWindow, fit.outcome.clone());
     fill_range(&mut row, &used);
     if fit.outcome.is_ok() {
-        let (pj, a, lnc) = (fit.params[0], fit.params[1], fit.params[2]);
-        row.phi_j = pj;
-        row.phi_j_err = fit.errs[0];
-        row.exponent = a;
-        row.exponent_err = fit.errs[1];
-        row.amplitude = lnc.exp();
-        row.amplitude_err = lnc.exp() * fit.errs[2];
-        row.beta = 2.0 / a;
-        row.beta_err = 2.0 * fit.errs[1] / (a * a);
-        row.chi2_dof = fit.chi2_dof;
+        set_i_numbers(&mut row, &fit);
     }
     judge(&mut row);
     row
+}
+
+/// An I-law row's numbers from its fit (φ_J, a, ln C): β = 2/a and C = e^{ln C}
+/// with their errors.
+fn set_i_numbers(row: &mut HardcoreFit, fit: &Small) {
+    let (pj, a, lnc) = (fit.params[0], fit.params[1], fit.params[2]);
+    row.phi_j = pj;
+    row.phi_j_err = fit.errs[0];
+    row.exponent = a;
+    row.exponent_err = fit.errs[1];
+    row.amplitude = lnc.exp();
+    row.amplitude_err = lnc.exp() * fit.errs[2];
+    row.beta = 2.0 / a;
+    row.beta_err = 2.0 * fit.errs[1] / (a * a);
+    row.chi2_dof = fit.chi2_dof;
 }
 
 /// One hard-core point against the paper's law.
