@@ -266,19 +266,19 @@ fn averages_departures(a: &Frame) -> Vec<String> {
             ));
         }
     }
-    let flags = |c: &str| a.bools(c);
-    let (steady, plateau) = (flags("steady"), flags("plateau"));
-    let (mut unsteady, mut no_plateau) = (0, 0);
-    for i in 0..n {
-        match crate::analysis::average::exclusion(
-            steady.as_ref().map(|v| v[i]),
-            plateau.as_ref().map(|v| v[i]),
-        ) {
-            Some(crate::analysis::average::Exclusion::Unsteady) => unsteady += 1,
-            Some(crate::analysis::average::Exclusion::NoPlateau) => no_plateau += 1,
-            None => {}
-        }
-    }
+    use crate::analysis::average::{Exclusion, exclusion};
+    let (steady, plateau) = (a.bools("steady"), a.bools("plateau"));
+    // Each point's exclusion under the one rule, once.
+    let excluded: Vec<Option<Exclusion>> = (0..n)
+        .map(|i| {
+            exclusion(
+                steady.as_ref().map(|v| v[i]),
+                plateau.as_ref().map(|v| v[i]),
+            )
+        })
+        .collect();
+    let count = |e: Exclusion| excluded.iter().filter(|x| **x == Some(e)).count();
+    let (unsteady, no_plateau) = (count(Exclusion::Unsteady), count(Exclusion::NoPlateau));
     if unsteady + no_plateau > 0 {
         out.push(format!(
             "{} of {n} state points are excluded from every analysis and drawn hollow: {unsteady} not steady (drift test), \
@@ -290,14 +290,7 @@ fn averages_departures(a: &Frame) -> Vec<String> {
         && let Some(lo) = g.iter().copied().reduce(f64::min)
     {
         let usable = (0..n)
-            .filter(|&i| {
-                same(g[i], lo)
-                    && crate::analysis::average::exclusion(
-                        steady.as_ref().map(|v| v[i]),
-                        plateau.as_ref().map(|v| v[i]),
-                    )
-                    .is_none()
-            })
+            .filter(|&i| same(g[i], lo) && excluded[i].is_none())
             .count();
         out.push(format!(
             "At the lowest rate, γ̇ = {}, {usable} usable state point{}.",
