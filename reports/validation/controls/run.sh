@@ -17,12 +17,17 @@
 #   1. γ̇ ≥ 1e-4 (presets a-*), all Δt, seeds 1–3, φ by importance:
 #      0.8433 (φ_J, the fits and μ(γ̇)), 0.82 (hard-core plateau), 0.838,
 #      0.846, 0.86
-#   2. γ̇ = 4e-5 near φ_J (b-*: the chains of 1. extended), seeds 1–3
-#   3. γ̇ ≥ 1e-4, seeds 4–6, the same φ order
-#   4. γ̇ = 4e-5 near φ_J, seeds 4–6
-#   5. γ̇ ≥ 1e-4, seeds 7–12
-#   6. γ̇ = 1e-5 near φ_J, seeds 1–4 (c-*)
-#   7. N = 2048 at Δt = 0.1, γ̇ ≥ 1e-4, seeds 1–4
+#   2. N = 2048 at Δt = 0.1, γ̇ ≥ 1e-4, seeds 1–3: the finite-size
+#      reading has no data without it, and one such tier (~1.5e10
+#      particle-steps) fits in a few hours of a niced worker, while the
+#      γ̇ ≤ 4e-5 tiers below cost ~3e10 each and the 5 % target at 1e-5
+#      (~20 seeds per Δt) is out of reach of this machine either way
+#   3. γ̇ = 4e-5 near φ_J (b-*: the chains of 1. extended), seeds 1–3
+#   4. γ̇ ≥ 1e-4, seeds 4–6, the same φ order
+#   5. γ̇ = 4e-5 near φ_J, seeds 4–6
+#   6. γ̇ ≥ 1e-4, seeds 7–12
+#   7. γ̇ = 1e-5 near φ_J, seeds 1–4 (c-*)
+#   8. N = 2048 at Δt = 0.1, seed 4
 set -u
 store=${1:?usage: run.sh STORE [WORKERS]}
 workers=${2:-2}
@@ -43,13 +48,15 @@ queue() {
             echo "$preset-dt$dt chain/N=512/phi=$phi/seed=$seed"; done; done; done
     }
     for phi in $all_phi; do ladder a "1 2 3" "$phi"; done
+    for seed in 1 2 3; do for phi in $all_phi; do
+        echo "n2048-dt0p1 chain/N=2048/phi=$phi/seed=$seed"; done; done
     for phi in $near_phi; do ladder b "1 2 3" "$phi"; done
     ladder a "4 5 6" "$all_phi"
     for phi in $near_phi; do ladder b "4 5 6" "$phi"; done
     ladder a "7 8 9 10 11 12" "$all_phi"
     ladder c "1 2 3 4" "$near_phi"
-    for seed in 1 2 3 4; do for phi in $all_phi; do
-        echo "n2048-dt0p1 chain/N=2048/phi=$phi/seed=$seed"; done; done
+    for phi in $all_phi; do
+        echo "n2048-dt0p1 chain/N=2048/phi=$phi/seed=4"; done
 }
 
 claims=$(mktemp -d "${TMPDIR:-/tmp}/controls-claims.XXXXXX")
