@@ -194,14 +194,27 @@ fn laptop_fisher_errors_match_synthetic_refits_for_both_models() {
                     QUANTITIES[k],
                     sd / fe
                 );
+                // ω/z is the one parameter whose refits fall into secondary
+                // minima even in windows that are linear by the criterion
+                // (corrected (1e-3, 0.3) on the three-seed calibration: sd
+                // 6.5× Fisher, robust 1.17×): there the Fisher matrix is
+                // compared with the core of the refit distribution, the
+                // robust scatter. Its sampling error at 80 draws is ~13 %
+                // (MAD efficiency 0.37), so its band is 45 % (3.5σ); the
+                // tails themselves are what the closure measures.
+                let (reference, band, what) = if QUANTITIES[k] == "omega_z" {
+                    (rob, 0.45, "robust refit scatter")
+                } else {
+                    (sd, 0.3, "refit scatter")
+                };
                 if !asserted {
-                    outside += usize::from((fe / sd - 1.0).abs() >= 0.3);
+                    outside += usize::from((fe / reference - 1.0).abs() >= band);
                     continue;
                 }
                 compared += 1;
-                if (fe / sd - 1.0).abs() >= 0.3 {
+                if (fe / reference - 1.0).abs() >= band {
                     bad.push(format!(
-                        "{} window {:?} {} (nonlinearity {:.2}): Fisher {fe:.3e} vs refit scatter {sd:.3e}",
+                        "{} window {:?} {} (nonlinearity {:.2}): Fisher {fe:.3e} vs {what} {reference:.3e}",
                         w.model,
                         w.window,
                         QUANTITIES[k],
@@ -264,6 +277,45 @@ fn forecast_is_deterministic_and_what_ifs_move_errors_the_right_way() {
         fc::planned(&config, &drop).len() + 3,
         fc::planned(&config, &base).len()
     );
+}
+
+#[test]
+fn a_pooled_points_blocking_error_and_summed_strain_calibrate_the_noise_model() {
+    // The model predicts a blocking error: a three-seed point contributes
+    // its seeds' blocking error of the mean (not its stated scatter error,
+    // here 5× larger) at three times the per-seed strain; a one-run table
+    // without the seed columns is read as before.
+    let dir = tempfile::tempdir().expect("tmp");
+    let head = "phi,gdot,N,p,p_err,sigma,sigma_err,strain";
+    let pooled = dir.path().join("pooled.csv");
+    std::fs::write(
+        &pooled,
+        format!(
+            "{head},n_seeds,p_blocking_err,sigma_blocking_err\n\
+             0.84,1e-4,512,1,0.5,2,0.25,5,3,0.1,0.05\n\
+             0.84,4e-4,512,1,0.3,2,0.2,5,1,0.3,0.2\n"
+        ),
+    )
+    .expect("write");
+    let runs = fc::runs_from_csv(&pooled, 0.2).expect("reads");
+    assert_eq!((runs[0].p_err, runs[0].sigma_err), (0.1, 0.05));
+    // 0.8 · 5 · 3 and 0.8 · 5, up to rounding of 0.8 = 1 − 0.2.
+    assert!((runs[0].strain_kept - 12.0).abs() < 1e-12, "{}", runs[0].strain_kept);
+    assert!((runs[1].strain_kept - 4.0).abs() < 1e-12, "{}", runs[1].strain_kept);
+    let single = dir.path().join("single.csv");
+    std::fs::write(&single, format!("{head}\n0.84,1e-4,512,1,0.5,2,0.25,5\n")).expect("write");
+    let runs = fc::runs_from_csv(&single, 0.2).expect("reads");
+    assert_eq!((runs[0].p_err, runs[0].sigma_err), (0.5, 0.25));
+    assert!((runs[0].strain_kept - 4.0).abs() < 1e-12);
+    // A fractional seed count is refused, naming the column and line.
+    let broken = dir.path().join("broken.csv");
+    std::fs::write(
+        &broken,
+        format!("{head},n_seeds,p_blocking_err,sigma_blocking_err\n0.84,1e-4,512,1,0.5,2,0.25,5,2.5,0.1,0.05\n"),
+    )
+    .expect("write");
+    let err = fc::runs_from_csv(&broken, 0.2).expect_err("refused").to_string();
+    assert!(err.contains("broken.csv: line 2, column `n_seeds`"), "{err}");
 }
 
 #[test]

@@ -155,6 +155,15 @@ fn print_calibration(c: &Calibration) {
             s.corrected_chi2_dof
         );
     }
+    let st = &c.stated;
+    outln!(
+        "  stated/blocking error (median): single runs p {:.2}, σ {:.2}; points of ≥ {} seeds p {:.2}, σ {:.2} (forecast errors are the blocking prediction times these)",
+        st.single_p,
+        st.single_sigma,
+        st.pooled_min_seeds,
+        st.pooled_p,
+        st.pooled_sigma
+    );
 }
 
 fn e(v: Option<f64>) -> String {

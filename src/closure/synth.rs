@@ -153,9 +153,9 @@ pub fn points(truth: &Truth, planned: &[PointForecast]) -> Vec<SynthPoint> {
                 gdot,
                 n: f.planned.n,
                 p,
-                p_err: f.p_rel * p,
+                p_err: f.p_blocking_rel * p,
                 sigma,
-                sigma_err: f.sigma_rel * sigma,
+                sigma_err: f.sigma_blocking_rel * sigma,
             }
         })
         .collect()

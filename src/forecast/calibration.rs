@@ -138,6 +138,84 @@ pub struct ExcludedFile {
     pub both: usize,
 }
 
+/// Stated error over blocking error, the median over the calibration's
+/// reliable rows, by how the averages stage states a row's error: a single
+/// run's (its blocking error times the campaign's scatter/blocking ratio,
+/// at least 1) and a pooled point's of three seeds or more (the larger of
+/// the seeds' scatter and the blocking error of the mean). The noise model
+/// predicts blocking errors; a forecast of the errors the fits will use
+/// multiplies by these. 1 where the calibration had no such rows.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct StatedFile {
+    /// Single runs, p.
+    pub single_p: f64,
+    /// Single runs, σ.
+    pub single_sigma: f64,
+    /// Rows pooled from this many seeds up are "pooled".
+    pub pooled_min_seeds: u32,
+    /// Pooled points, p.
+    pub pooled_p: f64,
+    /// Pooled points, σ.
+    pub pooled_sigma: f64,
+}
+
+impl Default for StatedFile {
+    fn default() -> Self {
+        StatedFile {
+            single_p: 1.0,
+            single_sigma: 1.0,
+            pooled_min_seeds: 3,
+            pooled_p: 1.0,
+            pooled_sigma: 1.0,
+        }
+    }
+}
+
+impl StatedFile {
+    /// From the reliable rows of a calibration.
+    fn of(runs: &[Run]) -> Self {
+        let d = StatedFile::default();
+        let median = |pooled: bool, k: usize| -> f64 {
+            let mut v: Vec<f64> = runs
+                .iter()
+                .filter(|r| r.reliable() && (r.seeds >= d.pooled_min_seeds) == pooled)
+                .map(|r| r.stated[k] / if k == 0 { r.p_err } else { r.sigma_err })
+                .filter(|x| x.is_finite() && *x > 0.0)
+                .collect();
+            if v.is_empty() {
+                return 1.0;
+            }
+            v.sort_by(f64::total_cmp);
+            let m = v.len();
+            if m % 2 == 1 {
+                v[m / 2]
+            } else {
+                0.5 * (v[m / 2 - 1] + v[m / 2])
+            }
+        };
+        StatedFile {
+            single_p: median(false, 0),
+            single_sigma: median(false, 1),
+            pooled_min_seeds: d.pooled_min_seeds,
+            pooled_p: median(true, 0),
+            pooled_sigma: median(true, 1),
+        }
+    }
+
+    /// The factor for a planned point of `seeds` runs, p (`sigma` false)
+    /// or σ.
+    #[must_use]
+    pub fn factor(&self, seeds: u32, sigma: bool) -> f64 {
+        match (seeds >= self.pooled_min_seeds, sigma) {
+            (false, false) => self.single_p,
+            (false, true) => self.single_sigma,
+            (true, false) => self.pooled_p,
+            (true, true) => self.pooled_sigma,
+        }
+    }
+}
+
 /// The calibration file.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 #[serde(deny_unknown_fields)]
@@ -168,6 +246,10 @@ pub struct Calibration {
     pub shape_sigma: ShapeFile,
     /// Held-out validation.
     pub validation: ValidationFile,
+    /// Stated over blocking errors (absent in a calibration made from
+    /// single runs only: then 1).
+    #[serde(default)]
+    pub stated: StatedFile,
 }
 
 impl Calibration {
@@ -290,6 +372,14 @@ pub(super) fn parse_bool(s: &str) -> Option<bool> {
 /// `steady` mark reliable errors when present, else every row
 /// counts as reliable. Kept strain = (1 − `trim`)·strain.
 ///
+/// The noise model predicts a blocking error, so where the table has the
+/// seed columns (`n_seeds`, `p_blocking_err`, `sigma_blocking_err`) those
+/// are what it is calibrated on: a pooled point's stated `p_err` may be its
+/// seeds' scatter (or a blocking error scaled by the campaign's
+/// scatter/blocking ratio), which the model must not absorb, and the
+/// blocking error of a mean of n seeds is that of one run n times as long,
+/// so its kept strain is `strain` (the per-seed mean) times `n_seeds`.
+///
 /// # Errors
 /// A missing column or a bad value, naming the file, line and column.
 pub fn runs_from_csv(path: &Path, trim: f64) -> Result<Vec<Run>, ForecastFileError> {
@@ -336,6 +426,11 @@ pub fn runs_from_csv(path: &Path, trim: f64) -> Result<Vec<Run>, ForecastFileErr
     }
     let plateau = text("plateau", false)?;
     let steady = text("steady", false)?;
+    let seeds = SeedColumns {
+        n_seeds: text("n_seeds", false)?,
+        p: text("p_blocking_err", false)?,
+        sigma: text("sigma_blocking_err", false)?,
+    };
     if df.height() == 0 {
         return Err(file("no data rows".into()));
     }
@@ -380,21 +475,63 @@ pub fn runs_from_csv(path: &Path, trim: f64) -> Result<Vec<Run>, ForecastFileErr
                 }
             };
         let (plateau, steady) = (flag(&plateau, "plateau")?, flag(&steady, "steady")?);
-        #[allow(clippy::cast_possible_truncation, clippy::cast_sign_loss)] // checked integer ≥ 1
+        let (p_err, sigma_err, n_seeds) = seeds.blocking(r, [v[4], v[6]], &bad)?;
+        #[allow(clippy::cast_possible_truncation, clippy::cast_sign_loss)] // checked integers ≥ 1
         runs.push(Run {
             phi: v[0],
             gdot: v[1],
             n: v[2] as u64,
             p: v[3],
-            p_err: v[4],
+            p_err,
             sigma: v[5],
-            sigma_err: v[6],
-            strain_kept: (1.0 - trim) * v[7],
+            sigma_err,
+            strain_kept: (1.0 - trim) * v[7] * n_seeds,
             plateau,
             steady,
+            seeds: n_seeds as u32,
+            stated: [v[4], v[6]],
         });
     }
     Ok(runs)
+}
+
+/// The optional seed columns of an averages CSV (see [`runs_from_csv`]).
+struct SeedColumns {
+    n_seeds: Option<Vec<Option<String>>>,
+    p: Option<Vec<Option<String>>>,
+    sigma: Option<Vec<Option<String>>>,
+}
+
+impl SeedColumns {
+    /// Row `r`'s blocking errors of p and σ and its seed count: the seed
+    /// columns where all three are present, else the stated errors of one
+    /// run.
+    fn blocking(
+        &self,
+        r: usize,
+        stated: [f64; 2],
+        bad: &dyn Fn(&str, String) -> ForecastFileError,
+    ) -> Result<(f64, f64, f64), ForecastFileError> {
+        let (Some(n), Some(p), Some(s)) = (&self.n_seeds, &self.p, &self.sigma) else {
+            return Ok((stated[0], stated[1], 1.0));
+        };
+        let num = |col: &[Option<String>], name: &str| -> Result<f64, ForecastFileError> {
+            let t = col[r].as_deref().map(str::trim).unwrap_or_default();
+            let x: f64 = t
+                .parse()
+                .map_err(|_| bad(name, format!("`{t}` is not a number")))?;
+            if x.is_finite() && x > 0.0 {
+                Ok(x)
+            } else {
+                Err(bad(name, format!("`{t}` must be finite and > 0")))
+            }
+        };
+        let seeds = num(n, "n_seeds")?;
+        if seeds.fract() != 0.0 {
+            return Err(bad("n_seeds", format!("{seeds} is not a positive integer")));
+        }
+        Ok((num(p, "p_blocking_err")?, num(s, "sigma_blocking_err")?, seeds))
+    }
 }
 
 /// Runs from every `averages` table in a store (all campaigns it holds),
@@ -443,23 +580,41 @@ pub fn runs_from_store(
         let flag = |c: &str| t.bool(c).ok().map(<[bool]>::to_vec);
         let plateau = flag("plateau");
         let steady = flag("steady");
+        // As in `runs_from_csv`: blocking errors, and the seeds' summed
+        // strain, where the table has them.
+        let seeds = match (
+            t.f64("p_blocking_err"),
+            t.f64("sigma_blocking_err"),
+            t.u64("n_seeds"),
+        ) {
+            (Ok(bp), Ok(bs), Ok(ns)) => Some((bp.to_vec(), bs.to_vec(), ns.to_vec())),
+            _ => None,
+        };
         for i in 0..phi.len() {
             let key = [phi[i], gdot[i], p[i], pe[i], s[i], se[i], strain[i]].map(f64::to_bits);
             if !seen.insert((key, n[i])) {
                 continue;
             }
             let ok = |f: &Option<Vec<bool>>| f.as_ref().is_none_or(|v| v[i]);
+            #[allow(clippy::cast_precision_loss)] // a seed count
+            let (p_err, sigma_err, n_seeds) = match &seeds {
+                Some((bp, bs, ns)) if ns[i] >= 1 => (bp[i], bs[i], ns[i] as f64),
+                _ => (pe[i], se[i], 1.0),
+            };
             runs.push(Run {
                 phi: phi[i],
                 gdot: gdot[i],
                 n: n[i],
                 p: p[i],
-                p_err: pe[i],
+                p_err,
                 sigma: s[i],
-                sigma_err: se[i],
-                strain_kept: (1.0 - trim) * strain[i],
+                sigma_err,
+                strain_kept: (1.0 - trim) * strain[i] * n_seeds,
                 plateau: ok(&plateau),
                 steady: ok(&steady),
+                #[allow(clippy::cast_possible_truncation, clippy::cast_sign_loss)]
+                seeds: n_seeds as u32,
+                stated: [pe[i], se[i]],
             });
         }
     }
@@ -582,6 +737,7 @@ pub fn calibrate(runs: &[Run], trim: f64, source: &str) -> Result<Calibration, F
                 noise::blocking_error_scatter(crate::analysis::stats::MIN_PLATEAU_BLOCKS),
             ),
         },
+        stated: StatedFile::of(runs),
     })
 }
 
@@ -593,5 +749,59 @@ pub(super) fn unreachable_shape() -> ShapeFile {
         plain_chi2_dof: f64::NAN,
         corrected_chi2_dof: f64::NAN,
         n_points: 0,
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn row(seeds: u32, blocking: f64, stated: f64, steady: bool) -> Run {
+        Run {
+            phi: 0.84,
+            gdot: 1e-4,
+            n: 512,
+            p: 1.0,
+            p_err: blocking,
+            sigma: 1.0,
+            sigma_err: blocking,
+            strain_kept: 4.0,
+            plateau: true,
+            steady,
+            seeds,
+            stated: [stated, 0.5 * stated],
+        }
+    }
+
+    #[test]
+    fn stated_factors_are_the_medians_of_each_kind_of_row() {
+        let runs = [
+            row(1, 0.1, 0.11, true),
+            row(1, 0.1, 0.13, true),
+            row(1, 0.1, 0.12, true),
+            row(3, 0.1, 0.2, true),
+            row(3, 0.1, 0.3, true),
+            // Unreliable: its ratio (50) must not move the median.
+            row(3, 0.1, 5.0, false),
+        ];
+        let s = StatedFile::of(&runs);
+        // Medians of 1.1, 1.3, 1.2 and of 2, 3; σ's stated error is half.
+        // Ratios of decimals: 1e-12 absorbs their rounding.
+        assert!((s.single_p - 1.2).abs() < 1e-12, "{s:?}");
+        assert!((s.single_sigma - 0.6).abs() < 1e-12, "{s:?}");
+        assert!((s.pooled_p - 2.5).abs() < 1e-12, "{s:?}");
+        assert!((s.factor(3, false) - 2.5).abs() < 1e-12);
+        assert!((s.factor(2, true) - 0.6).abs() < 1e-12);
+    }
+
+    #[test]
+    fn without_pooled_rows_the_pooled_factor_is_one() {
+        // The deliberately wrong input: a table of single runs only cannot
+        // say anything about pooled points, so their factor stays 1 (not the
+        // single runs' 1.2).
+        let runs = [row(1, 0.1, 0.12, true)];
+        let s = StatedFile::of(&runs);
+        assert!((s.single_p - 1.2).abs() < 1e-12);
+        assert_eq!(s.pooled_p.to_bits(), 1f64.to_bits());
     }
 }

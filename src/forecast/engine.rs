@@ -19,14 +19,20 @@ pub struct PointForecast {
     pub x: f64,
     /// Reference value of p (corrected model).
     pub p: f64,
-    /// Predicted relative error of p.
+    /// Predicted relative error of p as the averages stage will state it
+    /// (blocking times the calibration's stated/blocking factor for the
+    /// point's seed count).
     pub p_rel: f64,
+    /// Predicted relative blocking error of p alone.
+    pub p_blocking_rel: f64,
     /// Uncertainty of ln(p_rel).
     pub p_ln_sd: f64,
     /// Reference value of σ.
     pub sigma: f64,
-    /// Predicted relative error of σ.
+    /// Predicted relative error of σ as stated (see `p_rel`).
     pub sigma_rel: f64,
+    /// Predicted relative blocking error of σ alone.
+    pub sigma_blocking_rel: f64,
     /// Uncertainty of ln(sigma_rel).
     pub sigma_ln_sd: f64,
     /// Outside the calibrated (x, γ̇, N) range.
@@ -149,10 +155,12 @@ pub(super) fn point_forecasts(cal: &Calibration, planned: &[Planned]) -> Vec<Poi
                 planned: *pl,
                 x: e.x(pl.phi, pl.gdot),
                 p: Corrected.eval(&cal.shape_p.corrected, pl.phi, pl.gdot, &mut g),
-                p_rel: pp.rel,
+                p_rel: pp.rel * cal.stated.factor(pl.runs, false),
+                p_blocking_rel: pp.rel,
                 p_ln_sd: pp.ln_sd,
                 sigma: Corrected.eval(&cal.shape_sigma.corrected, pl.phi, pl.gdot, &mut g),
-                sigma_rel: ps.rel,
+                sigma_rel: ps.rel * cal.stated.factor(pl.runs, true),
+                sigma_blocking_rel: ps.rel,
                 sigma_ln_sd: ps.ln_sd,
                 extrapolated: pp.extrapolated || ps.extrapolated,
             }

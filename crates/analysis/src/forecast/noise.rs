@@ -68,6 +68,13 @@ pub struct Run {
     pub plateau: bool,
     /// The drift test after the trim passed: the run is in steady state.
     pub steady: bool,
+    /// Seeds pooled into this row (1 for a single run).
+    pub seeds: u32,
+    /// The errors of p and σ the averages table states for the row, which
+    /// may exceed the blocking errors above (the seeds' scatter, or a
+    /// single run's blocking error times the campaign's scatter/blocking
+    /// ratio): what a forecast of the stated errors scales by.
+    pub stated: [f64; 2],
 }
 
 impl Run {
@@ -662,6 +669,8 @@ mod tests {
                     strain_kept,
                     plateau: true,
                     steady: true,
+                    seeds: 1,
+                    stated: [rel, 2.0 * rel],
                 });
             }
         }
@@ -762,6 +771,8 @@ mod tests {
                     strain_kept,
                     plateau: true,
                     steady: true,
+                    seeds: 1,
+                    stated: [rel, rel],
                 });
             }
         }
