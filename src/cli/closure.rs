@@ -25,7 +25,7 @@ pub struct Args {
     /// Seed: campaign k's noise comes from (seed, k) alone.
     #[arg(long, default_value_t = 1)]
     pub seed: u64,
-    /// Drawn noise over the stated (blocking) error: the measured between-seed scatter ratio.
+    /// Drawn noise over the blocking error: the between-seed scatter/blocking ratio measured in the campaign's conditions.
     #[arg(long, default_value_t = closure::DEFAULT_SCATTER_RATIO)]
     pub scatter_ratio: f64,
     /// Correlation of the p and σ noise; default: measured from --corr-from.
@@ -114,7 +114,7 @@ pub fn run(global: &Global, args: Args) -> anyhow::Result<()> {
     }
     outln!(
         "closure of `{}`: {} campaigns of {} state points ({} runs), fits at N = {}, {} windows; \
-         scatter {} × stated errors, p–σ correlation {:.3} ({corr_source})",
+         scatter {} × blocking errors, p–σ correlation {:.3} ({corr_source})",
         design.preset,
         settings.campaigns,
         design.points.len(),

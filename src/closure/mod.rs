@@ -42,9 +42,12 @@ pub use synth::{Noise, SynthPoint, Truth};
 
 /// Default campaigns (the binomial error of a 1σ coverage is then 0.047).
 pub const DEFAULT_CAMPAIGNS: usize = 100;
-/// Default scatter/blocking ratio: the 8-seed validation runs' between-seed
-/// scatter of p and σ over their blocking errors, on average.
-pub const DEFAULT_SCATTER_RATIO: f64 = 1.33;
+/// Default scatter/blocking ratio, measured in the campaign's own
+/// conditions (chained steady starts, laptop strains): the physics
+/// controls' three-seed points give 1.12 for p and 1.06 for σ (median),
+/// the laptop's three-seed points 1.13 and 1.01. (The earlier 1.33 was
+/// the 8-seed validation runs from random starts at strain 2.)
+pub const DEFAULT_SCATTER_RATIO: f64 = 1.1;
 
 /// Why a closure could not be made.
 #[derive(Debug, thiserror::Error)]
@@ -124,6 +127,27 @@ pub struct Design {
     pub windows: Vec<ForecastWindow>,
     /// The forecast (Fisher errors at the truth) of every window and model.
     pub forecast: Forecast,
+}
+
+impl Design {
+    /// Median stated/blocking error ratio of p and σ over the points: the
+    /// factor the averages stage's error rule puts on a blocking error.
+    #[must_use]
+    pub fn stated_over_blocking(&self) -> (f64, f64) {
+        let median = |f: &dyn Fn(&SynthPoint) -> f64| {
+            let mut v: Vec<f64> = self.points.iter().map(f).filter(|x| x.is_finite()).collect();
+            v.sort_by(f64::total_cmp);
+            match v.len() {
+                0 => f64::NAN,
+                m if m % 2 == 1 => v[m / 2],
+                m => 0.5 * (v[m / 2 - 1] + v[m / 2]),
+            }
+        };
+        (
+            median(&|p| p.p_err / p.p_blocking),
+            median(&|p| p.sigma_err / p.sigma_blocking),
+        )
+    }
 }
 
 impl Design {

@@ -105,6 +105,14 @@ pub fn table(rows: &[Row], ctx: &Context<'_>) -> Result<Table, ClosureError> {
         .and_then(|t| t.with_f64("median_err", "1", "median stated error", f(&|r| r.stats.median_err)))
         .and_then(|t| {
             t.with_f64(
+                "widen",
+                "1",
+                "factor on the stated errors that gives a 1-sigma coverage of 0.683 (the 68.3 % quantile of |pull|, at least 1)",
+                f(&|r| r.stats.widen),
+            )
+        })
+        .and_then(|t| {
+            t.with_f64(
                 "forecast_err",
                 "1",
                 "forecast's Fisher error at the truth (Table I: median over the corrected windows)",
@@ -123,6 +131,36 @@ pub fn table(rows: &[Row], ctx: &Context<'_>) -> Result<Table, ClosureError> {
         })
         .map_err(te("closure"))?;
     Ok(t.with_meta("markdown", markdown(rows, ctx)))
+}
+
+/// The factors that bring Table I's total errors to a 1σ coverage of
+/// 0.683, as the `[table1]` setting that applies them.
+fn widen_section(rows: &[Row], ctx: &Context<'_>) -> String {
+    let tot: Vec<&Row> = rows
+        .iter()
+        .filter(|r| r.scope == "table1_tot" && r.stats.n > 0 && r.stats.widen.is_finite())
+        .collect();
+    if tot.is_empty() {
+        return String::new();
+    }
+    let cells: Vec<String> = tot
+        .iter()
+        .map(|r| format!("{} = {:.2}", r.param.name(), r.stats.widen))
+        .collect();
+    format!(
+        "## Widening of Table I's total errors\n\n\
+         The factor each total error (`_tot`) must grow by for a 1σ coverage of 0.683 (the 68.3 % \
+         quantile of |pull| over the {} campaigns with a result; at least 1: over-covering errors are \
+         not narrowed). A campaign of this design applies them by\n\n\
+         ```toml\n[preset.{}.table1]\nclosure_widen = {{ {} }}\n\
+         closure_widen_from = \"closure of the {} design, {} campaigns\"\n```\n\n\
+         They do not remove a bias: the mean pulls above stay what they are, divided by the factor.\n\n",
+        tot[0].stats.n,
+        ctx.design.preset,
+        cells.join(", "),
+        ctx.design.preset,
+        ctx.settings.campaigns,
+    )
 }
 
 fn stat_cells(r: &Row) -> String {
@@ -184,6 +222,7 @@ fn markdown(rows: &[Row], ctx: &Context<'_>) -> String {
         }
         out.push('\n');
     }
+    out.push_str(&widen_section(rows, ctx));
     out.push_str("## Corrected fit windows (verdict ok), φ_J, q and 1/zν\n\n");
     out.push_str(&format!(
         "| observable | γ̇_max | x_max | quantity {head} points (fit/truth) | local min |\n"
@@ -467,7 +506,7 @@ pub fn figure(rows: &[Row], ctx: &Context<'_>) -> Figure {
         name: FIGURE.into(),
         caption: format!(
             "Closure of the `{}` design, {} synthetic campaigns drawn from the corrected scaling form at the paper's \
-             Table I values (scatter {} × the stated errors, p–σ correlation {:.2}) and analysed by the pipeline's \
+             Table I values (scatter {} × the blocking errors, p–σ correlation {:.2}) and analysed by the pipeline's \
              stages. Top: Table I's corrected row, coverage at 1σ and 2σ with binomial errors (dashed: 0.683, 0.954) \
              and mean pull with its standard error. Below: the corrected fit windows with verdict ok, mean pull and \
              1σ coverage of q and φ_J against γ̇_max, per observable and x_max (mean pulls beyond ±{PULL_RANGE} \
@@ -516,13 +555,17 @@ fn readme(rows: &[Row], campaigns: &[Estimates], ctx: &Context<'_>) -> String {
          those values.\n\n",
         tv[0], tv[1], tv[2], tv[5], tv[3], tv[4], tv[6]
     ));
+    let (fp, fs) = ctx.design.stated_over_blocking();
     out.push_str(&format!(
         "**Errors and noise.** Every point states the error the pipeline would compute for it: the \
-         forecast's noise model (predicted blocking error from φ, γ̇, N and the kept strain) times the \
-         true value{}. The noise drawn is not that error: it is {} × the stated error (the measured \
-         between-seed scatter over the blocking error), with a p–σ correlation of {:.3} ({}). Each \
-         campaign is imported (`import` stage table) and analysed by the pipeline's own stages \
-         (fits_plain, fits_corrected, stability, hard-core, μ(γ̇), table1) with the preset's settings.\n\n",
+         forecast's noise model (predicted blocking error from φ, γ̇, N and the kept strain, seeds \
+         summed) times the averages stage's stated/blocking factor (the calibration's `[stated]`; \
+         median over this design's points: p ×{fp:.2}, σ ×{fs:.2}) times the true value{}. The noise \
+         drawn is not that error: it is {} × the predicted blocking error (the between-seed \
+         scatter over the blocking error measured in the campaign's conditions), with a p–σ \
+         correlation of {:.3} ({}). Each campaign is imported (`import` stage table) and analysed by \
+         the pipeline's own stages (fits_plain, fits_corrected, stability, hard-core, μ(γ̇), table1) \
+         with the preset's settings.\n\n",
         if (s.noise.stated_scale - 1.0).abs() > 0.0 {
             format!(", here multiplied by {} (deliberately wrong errors)", s.noise.stated_scale)
         } else {

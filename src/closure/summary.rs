@@ -39,6 +39,11 @@ pub struct PullStats {
     pub value_sd: f64,
     /// Median stated error.
     pub median_err: f64,
+    /// The factor the stated errors must grow by for a 1σ coverage of
+    /// 0.683: the 68.3 % quantile of |pull| (the smallest s with at least
+    /// that fraction of |pull| ≤ s), at least 1 — errors that over-cover
+    /// are not narrowed. NaN without campaigns.
+    pub widen: f64,
 }
 
 /// Binomial standard error of a fraction `c` of `n` trials.
@@ -93,8 +98,22 @@ pub fn pull_stats(estimates: &[Estimate], truth: f64) -> PullStats {
         m if m % 2 == 1 => errs[m / 2],
         m => 0.5 * (errs[m / 2 - 1] + errs[m / 2]),
     };
+    let mut abs: Vec<f64> = pulls.iter().map(|p| p.abs()).collect();
+    abs.sort_by(f64::total_cmp);
+    let widen = if n == 0 {
+        f64::NAN
+    } else {
+        #[allow(
+            clippy::cast_possible_truncation,
+            clippy::cast_sign_loss,
+            clippy::cast_precision_loss
+        )]
+        let k = ((GAUSS_COVER[0] * n as f64).ceil() as usize).clamp(1, n);
+        abs[k - 1].max(1.0)
+    };
     PullStats {
         n,
+        widen,
         mean_pull,
         mean_pull_err: pull_sd / (n as f64).sqrt(),
         pull_sd,
@@ -142,6 +161,19 @@ mod tests {
         assert!((s.cover2 - 0.8).abs() < 1e-12);
         assert!((s.cover1_err - (0.24f64 / 5.0).sqrt()).abs() < 1e-12);
         assert!((s.median_err - 1.0).abs() < 1e-12);
+        // |pulls| sorted 0.5, 0.5, 1, 2, 3: the 4th (⌈0.683·5⌉) is 2, and
+        // errors twice as large cover 4 of 5 ≥ 0.683.
+        assert!((s.widen - 2.0).abs() < 1e-12, "{}", s.widen);
+    }
+
+    /// Over-covering errors are not narrowed (the deliberately wrong
+    /// answer would be the 0.1 quantile itself).
+    #[test]
+    fn widen_is_at_least_one() {
+        let e: Vec<Estimate> = (0..10).map(|i| est(1.0 + 0.01 * f64::from(i), 1.0)).collect();
+        let s = pull_stats(&e, 1.0);
+        assert_eq!(s.widen.to_bits(), 1f64.to_bits());
+        assert!(pull_stats(&[], 1.0).widen.is_nan());
     }
 
     /// The band accepts 0.68 of 100 and rejects 0.40 of 100 (2σ of the

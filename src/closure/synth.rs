@@ -14,12 +14,15 @@
 //!
 //! **Stated errors.** Each point carries the error the pipeline would state
 //! for it: the forecast's noise model, the blocking error predicted from
-//! (φ, γ̇, N, kept strain) of the planned run, times the true value.
+//! (φ, γ̇, N, kept strain) of the planned point, times the stated/blocking
+//! factor the averages stage applies (the calibration's `[stated]`: a
+//! single run's blocking error times the campaign's scatter/blocking ratio,
+//! a pooled point's larger of scatter and blocking), times the true value.
 //!
 //! **Drawn noise.** Not those errors (that would close by construction):
-//! the stated error times the between-seed scatter/blocking ratio measured
-//! on the real campaign (`scatter_ratio`), with p and σ correlated as in the
-//! real data (`p_sigma_corr`). μ = σ/p gets the error a jackknife would
+//! the predicted blocking error times the between-seed scatter/blocking
+//! ratio measured in the campaign's conditions (`scatter_ratio`), with p and
+//! σ correlated as in the real data (`p_sigma_corr`). μ = σ/p gets the error a jackknife would
 //! give, the stated errors with that correlation.
 
 use crate::analysis::average::Average;
@@ -81,8 +84,8 @@ impl Truth {
 /// How the noise of a synthetic campaign is drawn.
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub struct Noise {
-    /// Drawn standard deviation over the stated error (the measured
-    /// between-seed scatter over the blocking error; 1 = honest errors).
+    /// Drawn standard deviation over the blocking error (the measured
+    /// between-seed scatter over the blocking error).
     pub scatter_ratio: f64,
     /// Correlation of the p and σ noise at one state point.
     pub p_sigma_corr: f64,
@@ -129,12 +132,16 @@ pub struct SynthPoint {
     pub n: u64,
     /// True p.
     pub p: f64,
-    /// The blocking error the pipeline would state for p.
+    /// The error the pipeline would state for p.
     pub p_err: f64,
+    /// The blocking error of p, the drawn noise's unit.
+    pub p_blocking: f64,
     /// True σ.
     pub sigma: f64,
-    /// The blocking error the pipeline would state for σ.
+    /// The error the pipeline would state for σ.
     pub sigma_err: f64,
+    /// The blocking error of σ.
+    pub sigma_blocking: f64,
 }
 
 /// The design's points at the truth: values from `truth`, errors from the
@@ -153,9 +160,11 @@ pub fn points(truth: &Truth, planned: &[PointForecast]) -> Vec<SynthPoint> {
                 gdot,
                 n: f.planned.n,
                 p,
-                p_err: f.p_blocking_rel * p,
+                p_err: f.p_rel * p,
+                p_blocking: f.p_blocking_rel * p,
                 sigma,
-                sigma_err: f.sigma_blocking_rel * sigma,
+                sigma_err: f.sigma_rel * sigma,
+                sigma_blocking: f.sigma_blocking_rel * sigma,
             }
         })
         .collect()
@@ -173,8 +182,8 @@ pub fn draw(points: &[SynthPoint], noise: &Noise, seed: u64, index: u64) -> Vec<
         .iter()
         .map(|t| {
             let (z1, z2) = rng.normal_pair();
-            let p = t.p + noise.scatter_ratio * t.p_err * z1;
-            let sigma = t.sigma + noise.scatter_ratio * t.sigma_err * (rho * z1 + rho_c * z2);
+            let p = t.p + noise.scatter_ratio * t.p_blocking * z1;
+            let sigma = t.sigma + noise.scatter_ratio * t.sigma_blocking * (rho * z1 + rho_c * z2);
             let (p_err, sigma_err) = (k * t.p_err, k * t.sigma_err);
             let mu = sigma / p;
             let (rp, rs) = (p_err / p, sigma_err / sigma);
@@ -242,19 +251,22 @@ mod tests {
             gdot: 1e-4,
             n: 512,
             p: 1e-3,
-            p_err: 1e-5,
+            p_err: 1.2e-5,
+            p_blocking: 1e-5,
             sigma: 1e-4,
-            sigma_err: 2e-6,
+            sigma_err: 2.2e-6,
+            sigma_blocking: 2e-6,
         }
     }
 
-    /// 20 000 draws of one point: the drawn p scatter is ratio × stated
-    /// error and the p–σ correlation is the one asked for. Standard errors
+    /// 20 000 draws of one point: the drawn p scatter is ratio × blocking
+    /// error (not × the stated one, 20 % larger here) and the p–σ
+    /// correlation is the one asked for. Standard errors
     /// of an sd and a correlation at n = 20 000 are ≈ 0.5 % and ≈ 0.002;
     /// 3 % and 0.02 are far outside them but catch a missing ratio (33 %)
     /// or an uncorrelated draw (0.8).
     #[test]
-    fn drawn_scatter_is_the_ratio_times_the_stated_error_with_its_correlation() {
+    fn drawn_scatter_is_the_ratio_times_the_blocking_error_with_its_correlation() {
         let pts = vec![point(); 20_000];
         let noise = Noise {
             scatter_ratio: 1.33,
@@ -273,7 +285,7 @@ mod tests {
         let c = zp.iter().zip(&zs).map(|(x, y)| x * y).sum::<f64>() / n / (sdp * sds);
         assert!((c - 0.8).abs() < 0.02, "correlation {c}");
         // The stated errors are the pipeline's, untouched by the ratio.
-        assert!(a.iter().all(|r| r.p_err.to_bits() == 1e-5_f64.to_bits()));
+        assert!(a.iter().all(|r| r.p_err.to_bits() == 1.2e-5_f64.to_bits()));
     }
 
     /// The correlation recovered from μ errors built with a known ρ is

@@ -185,6 +185,9 @@ pub struct Table1Row {
     /// windows combined; NaN where not estimated (one fit, or a paper row,
     /// whose stated error is its authors' judgement of both).
     pub sys: [f64; 7],
+    /// Factors on the total error, in [`Param::ALL`] order: what a closure
+    /// test measured the stated total error to under-cover by (1: none).
+    pub widen: [f64; 7],
     /// Windows combined (0 for single-fit and paper rows).
     pub n_windows: usize,
     /// Which rule produced the numbers, in words.
@@ -201,23 +204,35 @@ impl Table1Row {
     }
 
     /// A quantity with its total error: statistical and systematic in
-    /// quadrature where a systematic one was estimated.
+    /// quadrature where a systematic one was estimated, times the row's
+    /// closure widening.
     #[must_use]
     pub fn total(&self, p: Param) -> Estimate {
         let e = self.get(p);
         let sys = self.sys[p as usize];
+        let quad = if sys.is_finite() {
+            e.err.hypot(sys)
+        } else {
+            e.err
+        };
         Estimate {
             value: e.value,
-            err: if sys.is_finite() {
-                e.err.hypot(sys)
-            } else {
-                e.err
-            },
+            err: quad * self.widen[p as usize],
         }
+    }
+
+    /// The row with its total errors widened by `factors` ([`Param::ALL`]
+    /// order), as a closure test measured them.
+    #[must_use]
+    pub fn widened(mut self, factors: [f64; 7]) -> Self {
+        self.widen = factors;
+        self
     }
 }
 
 const NO_SYS: [f64; 7] = [f64::NAN; 7];
+/// No widening.
+pub const NO_WIDEN: [f64; 7] = [1.0; 7];
 
 fn est(value: f64, err: f64) -> Estimate {
     Estimate { value, err }
@@ -247,6 +262,7 @@ pub fn paper_rows() -> Vec<Table1Row> {
         source: source.into(),
         values,
         sys: NO_SYS,
+        widen: NO_WIDEN,
         n_windows: 0,
         rule: rule.into(),
         outcome: Outcome::Ok,
@@ -398,6 +414,7 @@ pub fn from_windows(windows: &[WindowFit], s: &Table1Settings) -> Table1Row {
             source: "this run (corrected fits)".into(),
             values: [NONE; 7],
             sys: NO_SYS,
+        widen: NO_WIDEN,
             n_windows: 0,
             rule: String::new(),
             outcome: Outcome::Empty(format!(
@@ -420,6 +437,7 @@ pub fn from_windows(windows: &[WindowFit], s: &Table1Settings) -> Table1Row {
         source: "this run (corrected fits)".into(),
         values,
         sys,
+        widen: NO_WIDEN,
         n_windows: chosen.len(),
         rule,
         outcome,
@@ -484,6 +502,7 @@ pub fn hardcore_row(
         source: "this run (hard-core I(φ); μ(φ) with φ_J fixed from I(φ))".into(),
         values,
         sys: NO_SYS,
+        widen: NO_WIDEN,
         n_windows: 0,
         rule: "φ_J and β = 2/a from I = C(φ_J − φ)^{1/a}; ων from μ = μ_J + C_μ(φ_J − φ)^{ων} at that φ_J".into(),
         outcome: match (any, reasons.is_empty()) {
@@ -507,6 +526,7 @@ pub fn hardcore_free_row(phi_j: Estimate, omega_nu: Estimate, outcome: &Outcome)
         source: "this run (hard-core μ(φ), φ_J free)".into(),
         values,
         sys: NO_SYS,
+        widen: NO_WIDEN,
         n_windows: 0,
         rule: "φ_J and ων from μ = μ_J + C_μ(φ_J − φ)^{ων} with φ_J free (degenerate with μ_J near ων ≈ 1)".into(),
         outcome: outcome.clone(),
@@ -535,6 +555,7 @@ pub fn mu_row(phi: f64, omega_z: Estimate, outcome: &Outcome) -> Table1Row {
         },
         values,
         sys: NO_SYS,
+        widen: NO_WIDEN,
         n_windows: 0,
         rule: "ω/z from μ = h₁ + h₂ γ̇^{ω/z}".into(),
         outcome: outcome.clone(),
@@ -582,6 +603,7 @@ fn missing_paper_row() -> Table1Row {
         source: String::new(),
         values: [NONE; 7],
         sys: NO_SYS,
+        widen: NO_WIDEN,
         n_windows: 0,
         rule: String::new(),
         outcome: Outcome::Empty("internal: paper rows missing".into()),
@@ -653,12 +675,47 @@ pub fn to_markdown(rows: &[Table1Row]) -> String {
             status.replace('|', "/")
         ));
     }
+    for r in rows {
+        let w: Vec<String> = Param::ALL
+            .iter()
+            .filter(|&&p| r.widen[p as usize] != 1.0)
+            .map(|&p| format!("{} ×{:.2}", p.label(), r.widen[p as usize]))
+            .collect();
+        if !w.is_empty() {
+            s.push_str(&format!(
+                "\n{}: the total errors (statistical and systematic in quadrature, `_tot`) are widened by the factors a closure test measured: {}.\n",
+                r.source,
+                w.join(", ")
+            ));
+        }
+    }
     s
 }
 
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    #[test]
+    fn widening_multiplies_the_total_error_only() {
+        let mut r = missing_paper_row();
+        r.values[Param::Q as usize] = Estimate {
+            value: 0.4,
+            err: 0.03,
+        };
+        r.sys[Param::Q as usize] = 0.04;
+        // hypot(0.03, 0.04) = 0.05 exactly in decimal; 1e-15 is rounding.
+        assert!((r.total(Param::Q).err - 0.05).abs() < 1e-15);
+        let mut f = NO_WIDEN;
+        f[Param::Q as usize] = 1.5;
+        let w = r.widened(f);
+        assert!((w.total(Param::Q).err - 0.075).abs() < 1e-15);
+        // The statistical and systematic parts stay what they were, and the
+        // report says the total was widened.
+        assert_eq!(w.get(Param::Q).err.to_bits(), 0.03f64.to_bits());
+        assert!(to_markdown(&[w]).contains("q ×1.50"));
+        assert!(!to_markdown(&[missing_paper_row()]).contains("widened"));
+    }
 
     #[test]
     fn stat_and_sys_are_both_printed_at_the_smaller_errors_digits() {

@@ -42,13 +42,59 @@ use crate::store::{Table, TableError};
 pub struct Settings {
     /// Largest acceptable χ²_dof of a window (the paper: ≲ 1.5 reasonable).
     pub chi2_dof_max: f64,
+    /// Factors on the corrected row's total errors, by quantity (`phiJ`,
+    /// `q`, `inv_znu`, `beta`, `y`, `omega_z`, `omega_nu`): what a closure
+    /// test on this campaign's design measured its total errors to
+    /// under-cover by (`jamming closure` prints them as `widen`). Each
+    /// ≥ 1: a closure widens, it never narrows. Empty: none.
+    #[serde(skip_serializing_if = "std::collections::BTreeMap::is_empty")]
+    pub closure_widen: std::collections::BTreeMap<String, f64>,
+    /// Where the factors were measured, in words (printed beside them).
+    #[serde(skip_serializing_if = "String::is_empty")]
+    pub closure_widen_from: String,
 }
 
 impl Default for Settings {
     fn default() -> Self {
         Settings {
             chi2_dof_max: Table1Settings::default().chi2_dof_max,
+            closure_widen: std::collections::BTreeMap::new(),
+            closure_widen_from: String::new(),
         }
+    }
+}
+
+impl Settings {
+    /// The widening factors in [`Param::ALL`] order (1 where not given).
+    fn widen(&self) -> [f64; 7] {
+        let mut w = table1::NO_WIDEN;
+        for p in Param::ALL {
+            if let Some(&f) = self.closure_widen.get(p.name()) {
+                w[p as usize] = f;
+            }
+        }
+        w
+    }
+
+    /// "φ_J ×1.40, q ×1.25 (closure: …)", or empty without widening.
+    fn widen_note(&self) -> String {
+        let parts: Vec<String> = Param::ALL
+            .iter()
+            .filter_map(|p| {
+                self.closure_widen
+                    .get(p.name())
+                    .map(|f| format!("{} ×{f:.2}", p.label()))
+            })
+            .collect();
+        if parts.is_empty() {
+            return String::new();
+        }
+        let from = if self.closure_widen_from.is_empty() {
+            String::new()
+        } else {
+            format!(" ({})", self.closure_widen_from)
+        };
+        format!("total errors widened by the closure test: {}{from}", parts.join(", "))
     }
 }
 
@@ -63,7 +109,8 @@ impl Stage for Table1 {
     /// unknown status, read as failed).
     /// 3.0.0: statistical and systematic errors (`_err`, `_sys`, `_tot`);
     /// windows repeating an earlier window's point set are skipped.
-    const VERSION: &'static str = "3.0.0";
+    /// 3.1.0: `_widen` columns; `_tot` carries the closure widening.
+    const VERSION: &'static str = "3.1.0";
     const SETTINGS: &'static str = "table1";
     const INPUTS: &'static [&'static str] = &[
         names::FITS_CORRECTED,
@@ -74,14 +121,28 @@ impl Stage for Table1 {
     ];
 
     fn validate(&self, s: &Settings) -> Result<(), String> {
-        if s.chi2_dof_max.is_finite() && s.chi2_dof_max > 0.0 {
-            Ok(())
-        } else {
-            Err(format!(
+        if !(s.chi2_dof_max.is_finite() && s.chi2_dof_max > 0.0) {
+            return Err(format!(
                 "chi2_dof_max = {} must be finite and > 0",
                 s.chi2_dof_max
-            ))
+            ));
         }
+        for (k, &f) in &s.closure_widen {
+            if !Param::ALL.iter().any(|p| p.name() == k) {
+                let names: Vec<&str> = Param::ALL.iter().map(|p| p.name()).collect();
+                return Err(format!(
+                    "closure_widen: unknown quantity `{k}` (one of {})",
+                    names.join(", ")
+                ));
+            }
+            // Written so that NaN fails too.
+            if !(f.is_finite() && f >= 1.0) {
+                return Err(format!(
+                    "closure_widen.{k} = {f} must be finite and >= 1 (a closure widens errors, never narrows them)"
+                ));
+            }
+        }
+        Ok(())
     }
 
     fn run(&self, ctx: &Context<'_>, s: &Settings) -> Result<Vec<Table>, StageError> {
@@ -105,6 +166,11 @@ impl Stage for Table1 {
         );
         if let Some(note) = stab_note {
             corrected.rule = format!("{}; {note}", corrected.rule);
+        }
+        let widen_note = s.widen_note();
+        if !widen_note.is_empty() && corrected.n_windows > 0 {
+            corrected = corrected.widened(s.widen());
+            corrected.rule = format!("{}; {widen_note}", corrected.rule);
         }
         let hardcore = hardcore_rows(ctx.table(names::HARDCORE)?).map_err(te)?;
         let mu = mu_row(ctx.table(names::MU_AT_PHIJ)?).map_err(te)?;
@@ -348,8 +414,14 @@ fn table(rows: &[Table1Row]) -> Result<Table, TableError> {
             .f(
                 &format!("{}_tot", p.name()),
                 "1",
-                "statistical and systematic errors in quadrature: what comparisons use",
+                "statistical and systematic errors in quadrature, times the closure widening (`widen`): what comparisons use",
                 rows.iter().map(|r| r.total(p).err).collect(),
+            )
+            .f(
+                &format!("{}_widen", p.name()),
+                "1",
+                "factor on the total error from a closure test of this design (1: none)",
+                rows.iter().map(|r| r.widen[p as usize]).collect(),
             );
     }
     c = c.u(
