@@ -875,9 +875,9 @@ fn gc_keeps_every_preset_by_default_and_only_preset_narrows() {
         "{out}"
     );
     assert_eq!(artefact_count(&e), both);
-    // Narrowed to `a`: b's go (more than half of nothing is asked: the
-    // preset is named), a's stay and are reused.
-    let (out, _) = e.ok(&["store", "gc", "--config", c, "--only-preset", "a"]);
+    // Narrowed to `a` (confirmed: b's may be more than half): b's go, a's
+    // stay and are reused.
+    let (out, _) = e.ok(&["store", "gc", "--config", c, "--only-preset", "a", "--yes"]);
     assert!(out.contains("preset `a`"), "{out}");
     assert_eq!(artefact_count(&e), a_files, "{out}");
     let n = e.log_len();
@@ -1004,17 +1004,47 @@ fn gc_refuses_to_remove_more_than_half_without_yes() {
 }
 
 #[test]
-fn gc_with_a_named_preset_removes_more_than_half_without_yes() {
-    // Naming the preset to keep is the confirmation: `--only-preset` and its
-    // alias `--preset` remove what the refusal would otherwise stop.
-    for flag in ["--only-preset", "--preset"] {
+fn gc_with_preset_names_the_campaign_and_keeps_the_others() {
+    // Two presets' runs in one store: `--preset` means "which campaign", as
+    // everywhere else, and removes none of the other campaign's files.
+    let e = env();
+    let cfg = e.write_config("p.toml", PRESETS);
+    let c = cfg.to_str().expect("utf8");
+    e.ok(&["run", "--config", c, "--preset", "a"]);
+    e.ok(&["run", "--config", c, "--preset", "b"]);
+    let before = artefacts(&e.store);
+    let (out, _) = e.ok(&["store", "gc", "--config", c, "--preset", "a"]);
+    assert!(out.contains("removed 0 artefact files"), "{out}");
+    assert!(out.contains("--only-preset a"), "the way to remove them: {out}");
+    assert_eq!(artefacts(&e.store), before, "--preset removed files");
+    // A preset the file does not define: exit 2, nothing lost.
+    let r = e.jam(&["store", "gc", "--config", c, "--preset", "zzz"]);
+    let (out, err) = text(&r);
+    assert_eq!(r.status.code(), Some(2), "{out}{err}");
+    assert!(err.contains("unknown preset `zzz`"), "{err}");
+    assert_eq!(artefacts(&e.store), before, "a refused gc removed files");
+}
+
+#[test]
+fn gc_only_preset_asks_before_removing_more_than_half() {
+    // Naming the preset to keep is not the confirmation: the "more than
+    // half" guard applies to `--only-preset` too; `--yes`/`--force` confirm.
+    for confirm in ["--yes", "--force"] {
         let e = env();
         let tiny = good("tiny.toml");
         e.ok(&["run", "--config", tiny.to_str().expect("utf8")]);
         let before = artefacts(&e.store);
         let other = e.write_config("o.toml", PRESETS);
         let o = other.to_str().expect("utf8");
-        let (out, _) = e.ok(&["store", "gc", "--config", o, flag, "a", "--dry-run"]);
+        let (out, _) = e.ok(&[
+            "store",
+            "gc",
+            "--config",
+            o,
+            "--only-preset",
+            "a",
+            "--dry-run",
+        ]);
         let share = out
             .lines()
             .find_map(|l| l.strip_prefix("to remove: "))
@@ -1025,17 +1055,21 @@ fn gc_with_a_named_preset_removes_more_than_half_without_yes() {
             .collect();
         assert!(
             f.len() == 4 && 2 * f[0] > f[1],
-            "{flag}: not more than half: {share}"
+            "not more than half: {share}"
         );
-        let (out, err) = e.ok(&["store", "gc", "--config", o, flag, "a"]);
-        assert!(!err.contains("more than half"), "{flag}: {err}");
+        let r = e.jam(&["store", "gc", "--config", o, "--only-preset", "a"]);
+        let (out, err) = text(&r);
+        assert_eq!(r.status.code(), Some(2), "{out}{err}");
+        assert!(err.contains("more than half") && err.contains("--yes"), "{err}");
+        assert_eq!(artefacts(&e.store), before, "refused, yet removed");
+        let (out, _) = e.ok(&["store", "gc", "--config", o, "--only-preset", "a", confirm]);
         assert!(
             out.contains(&format!("removed {} artefact files", f[0])),
-            "{flag}: {out}"
+            "{confirm}: {out}"
         );
         assert!(
             artefacts(&e.store).len() < before.len() / 2,
-            "{flag}: {out}"
+            "{confirm}: {out}"
         );
     }
 }
@@ -1075,7 +1109,7 @@ fn gc_keeps_what_a_running_campaign_holds() {
     let held = store
         .campaign_lock(rest.iter().map(|s| k(s)).collect::<Vec<_>>().iter())
         .expect("campaign lock");
-    let (out, _) = e.ok(&["store", "gc", "--config", c, "--only-preset", "a"]);
+    let (out, _) = e.ok(&["store", "gc", "--config", c, "--only-preset", "a", "--yes"]);
     assert!(
         out.contains(&format!(
             "kept because a running process holds them: {} keys",
@@ -1092,7 +1126,7 @@ fn gc_keeps_what_a_running_campaign_holds() {
     assert_eq!(now, all, "gc removed a held artefact");
     drop(key_lock);
     drop(held);
-    e.ok(&["store", "gc", "--config", c, "--only-preset", "a"]);
+    e.ok(&["store", "gc", "--config", c, "--only-preset", "a", "--yes"]);
     let now: BTreeSet<String> = store
         .list()
         .expect("ls")

@@ -23,21 +23,26 @@ pub enum Command {
     },
     /// Remove artefacts that no preset of a config refers to.
     ///
-    /// By default every preset of the file is kept; `--only-preset P` keeps
-    /// P's alone. Refuses to remove more than half of the store unless
-    /// `--yes` or a preset is named. Keys a running campaign holds are kept.
+    /// Every preset of the file is kept, whichever campaign `--preset`
+    /// names: removing another campaign's artefacts takes `--only-preset P`
+    /// (keep P's alone). Refuses to remove more than half of the store's
+    /// artefacts unless `--yes`. Keys a running campaign holds are kept.
     Gc {
-        /// The campaign whose artefacts are kept.
+        /// The campaign file whose presets' artefacts are kept.
         #[arg(long, default_value = "pipeline.toml")]
         config: PathBuf,
-        /// Keep only this preset's artefacts (naming it is the confirmation).
-        #[arg(long, visible_alias = "preset", value_name = "P")]
+        /// The campaign in question (as everywhere else): checked to exist;
+        /// the other presets' artefacts are kept all the same.
+        #[arg(long, value_name = "P", conflicts_with = "only_preset")]
+        preset: Option<String>,
+        /// Keep only this preset's artefacts: every other campaign's go.
+        #[arg(long, value_name = "P")]
         only_preset: Option<String>,
         /// Print what would go and what stays, per stage; remove nothing.
         #[arg(long)]
         dry_run: bool,
         /// Remove even when that is more than half of the store.
-        #[arg(long)]
+        #[arg(long, visible_alias = "force")]
         yes: bool,
     },
     /// Print one artefact's table (polars) and provenance.
@@ -92,11 +97,16 @@ pub fn run(global: &Global, cmd: Command) -> anyhow::Result<()> {
         }
         Command::Gc {
             config,
+            preset,
             only_preset,
             dry_run,
             yes,
         } => {
             store.require_existing().map_err(bad_store)?;
+            if let Some(p) = &preset {
+                // An unknown name is refused with the file's list, exit 2.
+                super::common::load(&config, Some(p))?;
+            }
             let presets = match &only_preset {
                 Some(p) => vec![Some(p.clone())],
                 None => all_presets(&config),
@@ -114,7 +124,10 @@ pub fn run(global: &Global, cmd: Command) -> anyhow::Result<()> {
                 live.extend(plan.items.iter().filter_map(|i| i.key.clone()));
             }
             let kept_for = match &only_preset {
-                Some(p) => format!("preset `{p}` of {}", config.display()),
+                Some(p) => format!(
+                    "preset `{p}` of {} alone (`--only-preset`: the other campaigns' artefacts go)",
+                    config.display()
+                ),
                 None => format!(
                     "every preset of {} ({})",
                     config.display(),
@@ -127,16 +140,21 @@ pub fn run(global: &Global, cmd: Command) -> anyhow::Result<()> {
             };
             let plan = store.gc_plan(&live)?;
             print_gc_plan(&plan, &kept_for);
+            if let Some(p) = &preset {
+                outln!(
+                    "`--preset {p}` names the campaign; the other presets' artefacts are kept \
+                     too (`--only-preset {p}` removes them)"
+                );
+            }
             let (go, all) = artefact_share(&plan);
             if dry_run {
                 outln!("dry run: nothing removed");
                 return Ok(());
             }
-            if !yes && only_preset.is_none() && (2 * go.0 > all.0 || 2 * go.1 > all.1) {
+            if !yes && (2 * go.0 > all.0 || 2 * go.1 > all.1) {
                 return Err(anyhow::Error::new(BadInput::wrap(Refused(format!(
                     "gc would remove {} of the {} artefact files ({} of {} bytes) in {}: more than half, \
-                     so nothing was removed. Check with `--dry-run`, then pass `--yes`, or name the \
-                     campaign to keep with `--only-preset P`",
+                     so nothing was removed. Check with `--dry-run`, then pass `--yes` (or `--force`)",
                     go.0,
                     all.0,
                     go.1,
