@@ -15,7 +15,7 @@ const MAY_OPEN_FILES: [(&str, &str); 8] = [
     ),
     (
         "src/report/mod.rs",
-        "reads its own stamp of what it wrote; writes through store::atomic",
+        "reads its own stamp of what it wrote and removes the stale files it lists; writes through store::atomic",
     ),
     (
         "src/pipeline/executor/slurm/records.rs",

@@ -1015,7 +1015,10 @@ fn gc_with_preset_names_the_campaign_and_keeps_the_others() {
     let before = artefacts(&e.store);
     let (out, _) = e.ok(&["store", "gc", "--config", c, "--preset", "a"]);
     assert!(out.contains("removed 0 artefact files"), "{out}");
-    assert!(out.contains("--only-preset a"), "the way to remove them: {out}");
+    assert!(
+        out.contains("--only-preset a"),
+        "the way to remove them: {out}"
+    );
     assert_eq!(artefacts(&e.store), before, "--preset removed files");
     // A preset the file does not define: exit 2, nothing lost.
     let r = e.jam(&["store", "gc", "--config", c, "--preset", "zzz"]);
@@ -1060,7 +1063,10 @@ fn gc_only_preset_asks_before_removing_more_than_half() {
         let r = e.jam(&["store", "gc", "--config", o, "--only-preset", "a"]);
         let (out, err) = text(&r);
         assert_eq!(r.status.code(), Some(2), "{out}{err}");
-        assert!(err.contains("more than half") && err.contains("--yes"), "{err}");
+        assert!(
+            err.contains("more than half") && err.contains("--yes"),
+            "{err}"
+        );
         assert_eq!(artefacts(&e.store), before, "refused, yet removed");
         let (out, _) = e.ok(&["store", "gc", "--config", o, "--only-preset", "a", confirm]);
         assert!(

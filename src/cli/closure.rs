@@ -128,10 +128,11 @@ pub fn run(global: &Global, args: Args) -> anyhow::Result<()> {
     let campaigns = closure::run(&config, &design, &settings)?;
     let wall = t0.elapsed().as_secs_f64();
     let rows = closure::summarise(&design, &campaigns);
-    let dir = args
-        .out
-        .clone()
-        .unwrap_or_else(|| global.reports.join("closure").join(&design.preset));
+    let dir = args.out.clone().unwrap_or_else(|| {
+        super::common::reports_root(global)
+            .join("closure")
+            .join(&design.preset)
+    });
     let ctx = output::Context {
         command,
         corr_source,

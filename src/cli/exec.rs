@@ -86,7 +86,7 @@ pub fn run(global: &Global, args: Args) -> anyhow::Result<()> {
     let store = Store::open(&global.store);
     let opts = Options {
         threads: threads(global),
-        reports: global.reports.clone(),
+        reports: super::common::reports_dir(global, &config),
     };
     for t in &args.targets {
         match jamming::pipeline::execute_key(&store, &config, t, opts.clone()) {

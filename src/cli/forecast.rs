@@ -430,7 +430,7 @@ pub fn dry_run(global: &Global, config: &Config, throughput: f64) -> anyhow::Res
     )?;
     outln!();
     print_forecast(&f);
-    let dir = global.reports.join("forecast");
+    let dir = super::common::reports_dir(global, config).join("forecast");
     write_tables(&f, &dir)?;
     outln!("forecast tables in {}", dir.display());
     Ok(())
@@ -467,7 +467,7 @@ pub fn run(global: &Global, args: Args) -> anyhow::Result<()> {
     let store = Store::open(&global.store);
     let opts = Options {
         threads: threads(global),
-        reports: global.reports.clone(),
+        reports: super::common::reports_dir(global, &config),
     };
     let (throughput, basis) = Runner::new(&store, &config, opts, &Silent).throughput_basis();
     outln!("throughput: {throughput:.2e} particle-steps/core-s ({basis})");
@@ -486,7 +486,9 @@ pub fn run(global: &Global, args: Args) -> anyhow::Result<()> {
         throughput,
     )?;
     print_forecast(&f);
-    let dir = args.out.unwrap_or_else(|| global.reports.join("forecast"));
+    let dir = args
+        .out
+        .unwrap_or_else(|| super::common::reports_dir(global, &config).join("forecast"));
     write_tables(&f, &dir)?;
     if args.budget {
         let t = fc::budget_table(&cal, &config, throughput).map_err(bad)?;

@@ -28,7 +28,10 @@ pub fn run(global: &Global, args: Args) -> anyhow::Result<()> {
     } else {
         outln!("already imported: {} rows, key {}", imp.rows, imp.key);
     }
-    Store::export_table(&global.reports.join("tables"), &imp.table)?;
+    Store::export_table(
+        &super::common::reports_root(global).join("tables"),
+        &imp.table,
+    )?;
     outln!(
         "analyse with a config holding: [source] averages = \"{}\"",
         args.csv.display()

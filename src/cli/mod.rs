@@ -69,9 +69,11 @@ pub struct Global {
     /// The content-addressed store.
     #[arg(long, global = true, default_value = "data")]
     pub store: PathBuf,
-    /// Where tables, figures and index.html are written.
-    #[arg(long, global = true, default_value = "reports")]
-    pub reports: PathBuf,
+    /// Where tables, figures and index.html are written (default:
+    /// `reports/` for the default preset, `reports/<preset>/` for another,
+    /// so two campaigns never share a folder).
+    #[arg(long, global = true, value_name = "DIR")]
+    pub reports: Option<PathBuf>,
     /// Worker threads (default: all cores).
     #[arg(long, global = true)]
     pub threads: Option<usize>,

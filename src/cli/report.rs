@@ -2,12 +2,13 @@
 
 use std::path::PathBuf;
 
-use jamming::pipeline::{Options, Runner, Silent};
+use jamming::error::BadInput;
+use jamming::pipeline::{Options, Runner, Silent, Status};
 use jamming::report::verdict::Verdict;
 use jamming::store::Store;
 
 use super::Global;
-use super::common::{classify, load, threads};
+use super::common::{classify, load, reports_dir, threads};
 
 #[derive(Debug, clap::Args)]
 pub struct Args {
@@ -19,20 +20,65 @@ pub struct Args {
     pub preset: Option<String>,
 }
 
+/// Why there is nothing to report (exit 2: the arguments name no data).
+#[derive(Debug, thiserror::Error)]
+enum NoData {
+    #[error(
+        "store {store} does not exist: nothing to report (give --store, or run `jamming run{flag}` first)"
+    )]
+    NoStore { store: String, flag: String },
+    #[error(
+        "store {store} holds no output of {campaign}: nothing to report (run `jamming run{flag}` first)"
+    )]
+    Empty {
+        store: String,
+        campaign: String,
+        flag: String,
+    },
+}
+
 pub fn run(global: &Global, args: Args) -> anyhow::Result<()> {
     let config = load(&args.config, args.preset.as_deref())?;
     let store = Store::open(&global.store);
+    let flag = if args.preset.is_some() {
+        format!(" --preset {}", config.preset)
+    } else {
+        String::new()
+    };
+    if store.require_existing().is_err() {
+        return Err(anyhow::Error::new(BadInput::wrap(NoData::NoStore {
+            store: store.root().display().to_string(),
+            flag,
+        })));
+    }
+    let reports = reports_dir(global, &config);
     let opts = Options {
         threads: threads(global),
-        reports: global.reports.clone(),
+        reports: reports.clone(),
     };
     let plan = Runner::new(&store, &config, opts, &Silent)
         .plan()
         .map_err(classify)?;
-    let (written, verdicts) = jamming::report::write(&store, &plan, &config, &global.reports)?;
-    outln!("report: {} files in {}", written, global.reports.display());
+    if !plan
+        .items
+        .iter()
+        .any(|i| matches!(i.status, Status::Cached | Status::Stale))
+    {
+        let campaign = if config.preset.is_empty() {
+            format!("{}", config.path.display())
+        } else {
+            format!("preset `{}` of {}", config.preset, config.path.display())
+        };
+        return Err(anyhow::Error::new(BadInput::wrap(NoData::Empty {
+            store: store.root().display().to_string(),
+            campaign,
+            flag,
+        })));
+    }
+    let (written, verdicts) = jamming::report::write(&store, &plan, &config, &reports)?;
+    outln!("report: {} files in {}", written, reports.display());
     print_verdicts(&verdicts);
-    outln!("open {}", global.reports.join("index.html").display());
+    outln!("open {}", reports.join("index.html").display());
     Ok(())
 }
 

@@ -12,7 +12,7 @@ use jamming::pipeline::{Observer, Options, Runner};
 use jamming::store::Store;
 
 use super::Global;
-use super::common::{classify, load, threads};
+use super::common::{classify, load, reports_dir, threads};
 use super::plan::{plan_json, print_explain, print_plan};
 
 /// Where `jamming run` runs the campaign.
@@ -109,9 +109,10 @@ impl Observer for Bars {
 pub fn run(global: &Global, args: Args) -> anyhow::Result<()> {
     let config = load(&args.config, args.preset.as_deref())?;
     let store = Store::open(&global.store);
+    let reports = reports_dir(global, &config);
     let opts = Options {
         threads: threads(global),
-        reports: global.reports.clone(),
+        reports: reports.clone(),
     };
     let silent = jamming::pipeline::Silent;
     let planner = Runner::new(&store, &config, opts.clone(), &silent);
@@ -155,6 +156,9 @@ pub fn run(global: &Global, args: Args) -> anyhow::Result<()> {
         }
         return Ok(());
     }
+    // Before any simulation: a report that cannot be written would only
+    // show after hours of work.
+    jamming::report::check_writable(&reports).map_err(super::common::bad)?;
     if args.executor == ExecutorKind::Slurm {
         // Submits and returns (or waits with --wait); see cli/slurm.rs.
         let runner = Runner::new(&store, &config, opts, &silent).explaining(&plan);
@@ -190,23 +194,23 @@ pub fn run(global: &Global, args: Args) -> anyhow::Result<()> {
     let done = Runner::new(&store, &config, runner.opts.clone(), &silent)
         .plan()
         .map_err(classify)?;
-    let (files, verdicts) = jamming::report::write(&store, &done, &config, &global.reports)?;
+    let (files, verdicts) = jamming::report::write(&store, &done, &config, &reports)?;
     if args.quiet {
         return Ok(());
     }
     if args.explain {
         print_ran(&store, log_start)?;
     }
-    outln!("report: {files} files in {}", global.reports.display());
+    outln!("report: {files} files in {}", reports.display());
     outln!(
         "done: ran {}, reused {}, wall time {:.2} s; tables in {}",
         summary.ran,
         summary.reused,
         summary.wall_s,
-        global.reports.join("tables").display()
+        reports.join("tables").display()
     );
     super::report::print_verdicts(&verdicts);
-    outln!("open {}", global.reports.join("index.html").display());
+    outln!("open {}", reports.join("index.html").display());
     Ok(())
 }
 

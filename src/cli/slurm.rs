@@ -110,7 +110,7 @@ impl Campaign {
         let bytes = jamming::store::read_bytes(&config.path)?;
         Ok(Campaign {
             store: slurm::absolute(&global.store)?,
-            reports: slurm::absolute(&global.reports)?,
+            reports: slurm::absolute(&super::common::reports_dir(global, config))?,
             config: slurm::absolute(&config.path)?,
             config_hash: blake3::hash(&bytes).to_hex().to_string(),
             preset: config.preset.clone(),
@@ -261,7 +261,9 @@ pub fn run_slurm(
         outln!(
             "slurm: all {} units done; tables in {}",
             states.len(),
-            global.reports.join("tables").display()
+            super::common::reports_dir(global, config)
+                .join("tables")
+                .display()
         );
     } else if out.report.submitted.is_empty() {
         outln!("slurm: nothing to submit");

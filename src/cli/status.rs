@@ -52,7 +52,7 @@ pub fn run(global: &Global, args: Args) -> anyhow::Result<()> {
     };
     let opts = Options {
         threads: 1,
-        reports: global.reports.clone(),
+        reports: super::common::reports_root(global),
     };
     let plan = match &config {
         Some(c) => Some(
@@ -91,7 +91,7 @@ pub fn run(global: &Global, args: Args) -> anyhow::Result<()> {
                     c,
                     Options {
                         threads: 1,
-                        reports: global.reports.clone(),
+                        reports: super::common::reports_root(global),
                     },
                     &Silent,
                 )

@@ -116,7 +116,7 @@ pub fn run(global: &Global, cmd: Command) -> anyhow::Result<()> {
                 let config = super::common::load(&config, p.as_deref())?;
                 let opts = Options {
                     threads: 1,
-                    reports: global.reports.clone(),
+                    reports: super::common::reports_root(global),
                 };
                 let plan = Runner::new(&store, &config, opts, &Silent)
                     .plan()

@@ -45,6 +45,12 @@ pub enum ReportError {
         path: PathBuf,
         source: std::io::Error,
     },
+    /// A stale file of an earlier report could not be removed.
+    #[error("cannot remove the earlier report's {}: {source}", path.display())]
+    Remove {
+        path: PathBuf,
+        source: std::io::Error,
+    },
 }
 
 /// One file of the report, relative to the reports directory.
@@ -157,9 +163,80 @@ pub fn write(
     if let Some(n) = unchanged(reports, &stamp) {
         return Ok((n, verdicts));
     }
+    let earlier = stamped_files(reports);
     let written = write_hashed(&input, reports)?;
+    remove_stale(reports, &earlier, &written)?;
     write_stamp(reports, &stamp, &written)?;
     Ok((written.len(), verdicts))
+}
+
+/// Checks that `dir` can take a report (creating it if needed) by writing
+/// and removing a probe file, so that a read-only or mistyped reports
+/// folder is found before a campaign spends hours simulating.
+///
+/// # Errors
+/// [`ReportError::Write`] naming the probe's path and the OS's reason.
+pub fn check_writable(dir: &Path) -> Result<(), ReportError> {
+    let probe = dir.join(".write-check");
+    crate::store::atomic::write_atomic(&probe, b"").map_err(|source| ReportError::Write {
+        path: dir.to_path_buf(),
+        source,
+    })?;
+    std::fs::remove_file(&probe).map_err(|source| ReportError::Remove {
+        path: probe.clone(),
+        source,
+    })
+}
+
+/// The files an earlier report in `dir` wrote, with their hashes as
+/// written, from its stamp (none without a stamp).
+fn stamped_files(dir: &Path) -> Vec<(String, PathBuf)> {
+    let Ok(text) = std::fs::read_to_string(dir.join(STAMP)) else {
+        return Vec::new();
+    };
+    text.lines()
+        .skip(2)
+        .filter_map(|l| l.split_once(' '))
+        .map(|(h, rel)| (h.to_string(), PathBuf::from(rel)))
+        .collect()
+}
+
+/// Removes the files an earlier report (of another campaign, or with other
+/// figures) wrote into `dir` that this one did not rewrite, so a folder
+/// never mixes two campaigns' tables. Only files the earlier stamp lists
+/// and that are still byte for byte as written go: a file edited by hand,
+/// or one no report wrote, stays.
+fn remove_stale(
+    dir: &Path,
+    earlier: &[(String, PathBuf)],
+    written: &[(PathBuf, blake3::Hash)],
+) -> Result<(), ReportError> {
+    let now: std::collections::BTreeSet<&Path> = written.iter().map(|(p, _)| p.as_path()).collect();
+    for (hash, rel) in earlier {
+        if rel.is_absolute()
+            || rel
+                .components()
+                .any(|c| c == std::path::Component::ParentDir)
+        {
+            continue;
+        }
+        let path = dir.join(rel);
+        if now.contains(path.as_path()) {
+            continue;
+        }
+        let Ok(bytes) = std::fs::read(&path) else {
+            continue;
+        };
+        if blake3::hash(&bytes).to_hex().as_str() != hash {
+            continue;
+        }
+        match std::fs::remove_file(&path) {
+            Ok(()) => {}
+            Err(e) if e.kind() == std::io::ErrorKind::NotFound => {}
+            Err(source) => return Err(ReportError::Remove { path, source }),
+        }
+    }
+    Ok(())
 }
 
 /// File in the report directory recording what its files were made from.

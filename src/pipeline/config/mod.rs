@@ -94,7 +94,18 @@ pub struct Config {
     pub slurm: Option<SlurmConfig>,
 }
 
+/// The preset applied when none is named, if the file defines it.
+pub const DEFAULT_PRESET: &str = "laptop";
+
 impl Config {
+    /// Whether this is the campaign a plain `jamming run` runs: the default
+    /// preset, or the base of a file that defines none (its reports go to
+    /// `reports/` itself).
+    #[must_use]
+    pub fn is_default_preset(&self) -> bool {
+        self.preset.is_empty() || self.preset == DEFAULT_PRESET
+    }
+
     /// Reads and validates `path` with `preset` (None → `laptop` if defined).
     pub fn load(path: &Path, preset: Option<&str>) -> Result<Config, ConfigError> {
         let text = crate::store::read_text(path).map_err(|e| ConfigError::Read {
@@ -135,7 +146,7 @@ impl Config {
                 ));
             }
             Some(name) => name.to_string(),
-            None if available.iter().any(|a| a == "laptop") => "laptop".to_string(),
+            None if available.iter().any(|a| a == DEFAULT_PRESET) => DEFAULT_PRESET.to_string(),
             None => String::new(),
         };
         if !chosen.is_empty()

@@ -1,0 +1,220 @@
+//! Several campaigns in one checkout, through the built binary: each
+//! preset's report has its own folder (the default preset's is `reports/`),
+//! a report written over another campaign's folder leaves none of that
+//! campaign's generated files (and every file a person put there), and
+//! `jamming report` / `jamming run` refuse, before any work, what cannot
+//! give a report.
+
+use std::collections::BTreeMap;
+use std::path::{Path, PathBuf};
+use std::process::{Command, Output, Stdio};
+
+mod common;
+use common::{BIN, Env, env, good};
+
+/// Two presets over the tiny campaign: `laptop` (the default one) and `b`.
+const TWO: &str = "[fits]\nphi_min = 0.82\nphi_max = 0.85\ngdot_max = [1e-3]\n\
+[campaign]\nsample_every = 2e-3\n\
+[campaign.strain]\nreference_gdot = 1e-3\nfar = 0.3\nnear = 0.3\nexponent = 0.0\nmin = 0.1\nmax = 1.0\n\
+[[preset.laptop.campaign.group]]\nn = [16]\nphi = [0.82, 0.84]\ngdot = [1e-3, 3e-4]\n\
+[[preset.b.campaign.group]]\nn = [16]\nphi = [0.83, 0.85]\ngdot = [1e-3, 3e-4]\n";
+
+fn text(o: &Output) -> (String, String) {
+    (
+        String::from_utf8_lossy(&o.stdout).to_string(),
+        String::from_utf8_lossy(&o.stderr).to_string(),
+    )
+}
+
+impl Env {
+    /// `jamming --store <store> ARGS` in the scratch directory, without
+    /// `--reports` unless ARGS give it: the default folders are under test.
+    fn bare(&self, args: &[&str]) -> Output {
+        Command::new(BIN)
+            .arg("--store")
+            .arg(&self.store)
+            .args(args)
+            .current_dir(&self.dir)
+            .stdin(Stdio::null())
+            .output()
+            .expect("run jamming")
+    }
+
+    fn ok(&self, args: &[&str]) -> String {
+        let o = self.bare(args);
+        let (out, err) = text(&o);
+        assert!(
+            o.status.success(),
+            "jamming {args:?} failed ({:?}):\n{out}\n{err}",
+            o.status.code()
+        );
+        out
+    }
+
+    fn write(&self, name: &str, text: &str) -> PathBuf {
+        let p = self.dir.join(name);
+        std::fs::write(&p, text).expect("write config");
+        p
+    }
+}
+
+fn s(p: &Path) -> &str {
+    p.to_str().expect("utf8")
+}
+
+/// Every file under `dir` (relative path → bytes), skipping `skip`.
+fn files(dir: &Path, skip: Option<&Path>) -> BTreeMap<PathBuf, Vec<u8>> {
+    let mut out = BTreeMap::new();
+    let mut todo = vec![dir.to_path_buf()];
+    while let Some(d) = todo.pop() {
+        if skip.is_some_and(|s| d == s) {
+            continue;
+        }
+        let Ok(rd) = std::fs::read_dir(&d) else {
+            continue;
+        };
+        for e in rd.flatten() {
+            let p = e.path();
+            if p.is_dir() {
+                todo.push(p);
+            } else {
+                let rel = p.strip_prefix(dir).expect("under dir").to_path_buf();
+                out.insert(rel, std::fs::read(&p).expect("read"));
+            }
+        }
+    }
+    out
+}
+
+#[test]
+fn each_preset_reports_into_its_own_folder() {
+    let e = env();
+    let c = e.write("p.toml", TWO);
+    let out = e.ok(&["run", "--config", s(&c)]);
+    let root = e.dir.join("reports");
+    assert!(
+        out.contains(&format!("files in {}", Path::new("reports").display())),
+        "{out}"
+    );
+    assert!(root.join("index.html").is_file(), "{out}");
+    let laptop = files(&root, None);
+    let out = e.ok(&["run", "--config", s(&c), "--preset", "b"]);
+    let b = root.join("b");
+    assert!(out.contains("files in reports/b"), "{out}");
+    assert!(b.join("index.html").is_file() && b.join("tables/averages.csv").is_file());
+    assert_eq!(
+        files(&root, Some(&b)),
+        laptop,
+        "the default preset's report changed"
+    );
+    // Named explicitly, the default preset still writes `reports/`.
+    let out = e.ok(&["report", "--config", s(&c), "--preset", "laptop"]);
+    assert!(out.contains("files in reports\n"), "{out}");
+    // `--reports DIR` wins.
+    let out = e.ok(&[
+        "report",
+        "--config",
+        s(&c),
+        "--preset",
+        "b",
+        "--reports",
+        "elsewhere",
+    ]);
+    assert!(out.contains("files in elsewhere"), "{out}");
+    assert!(e.dir.join("elsewhere/index.html").is_file());
+}
+
+#[test]
+fn a_report_over_another_campaigns_folder_removes_only_its_generated_files() {
+    let e = env();
+    let r = e.dir.join("shared");
+    let tiny = good("tiny.toml");
+    let import = good("source_only.toml");
+    e.ok(&["run", "--config", s(&tiny), "--reports", s(&r)]);
+    // The simulated campaign has a forecast budget; an imported one has none.
+    for f in [
+        "tables/forecast_budget.csv",
+        "tables/forecast_budget.md",
+        "figures/forecast-budget.svg",
+    ] {
+        assert!(r.join(f).is_file(), "{f}");
+    }
+    // A person's files, and a generated one edited by hand.
+    std::fs::write(r.join("notes.txt"), "mine").expect("write");
+    std::fs::write(r.join("tables/mine.csv"), "a,b\n").expect("write");
+    std::fs::write(r.join("tables/forecast_budget.md"), "edited").expect("write");
+    e.ok(&["run", "--config", s(&import), "--reports", s(&r)]);
+    let after = files(&r, None);
+    for gone in [
+        "tables/forecast_budget.csv",
+        "figures/forecast-budget.svg",
+        "figures/forecast-budget.png",
+    ] {
+        assert!(
+            !after.contains_key(Path::new(gone)),
+            "{gone} of the other campaign is left"
+        );
+    }
+    for kept in ["notes.txt", "tables/mine.csv", "tables/forecast_budget.md"] {
+        assert!(after.contains_key(Path::new(kept)), "{kept} was removed");
+    }
+    assert_eq!(after[Path::new("tables/forecast_budget.md")], b"edited");
+    // The tables are the import's: 8 points and a header.
+    let avg = String::from_utf8_lossy(&after[Path::new("tables/averages.csv")]).to_string();
+    assert_eq!(avg.lines().count(), 9, "{avg}");
+}
+
+#[test]
+fn report_without_data_or_store_exits_2_and_writes_nothing() {
+    let e = env();
+    let tiny = good("tiny.toml");
+    let r = e.dir.join("rep");
+    // No store at all.
+    let o = e.bare(&["report", "--config", s(&tiny), "--reports", s(&r)]);
+    let (out, err) = text(&o);
+    assert_eq!(o.status.code(), Some(2), "{out}{err}");
+    assert!(
+        err.contains("does not exist") && err.contains("nothing to report"),
+        "{err}"
+    );
+    assert!(!r.exists(), "a report was written");
+    // A store that holds another campaign's runs, none of this one's.
+    let other = e.write(
+        "other.toml",
+        "[campaign]\n[campaign.strain]\nmin = 0.1\nmax = 0.2\n[[campaign.group]]\nn = [16]\nphi = [0.83]\ngdot = [1e-3]\n\
+         [fits]\nphi_min = 0.82\nphi_max = 0.84\ngdot_max = [1e-3]\n",
+    );
+    e.ok(&[
+        "run",
+        "--config",
+        s(&other),
+        "--reports",
+        s(&e.dir.join("o")),
+    ]);
+    let o = e.bare(&["report", "--config", s(&tiny), "--reports", s(&r)]);
+    let (out, err) = text(&o);
+    assert_eq!(o.status.code(), Some(2), "{out}{err}");
+    assert!(
+        err.contains("holds no output of") && err.contains("tiny.toml"),
+        "{err}"
+    );
+    assert!(!r.exists(), "a report was written");
+}
+
+#[test]
+fn an_unwritable_reports_folder_is_refused_before_any_simulation() {
+    let e = env();
+    let tiny = good("tiny.toml");
+    // A regular file where the folder should be: no user, root included,
+    // can create a directory under it.
+    let blocker = e.write("blocker", "x");
+    let r = blocker.join("reports");
+    let o = e.bare(&["run", "--config", s(&tiny), "--reports", s(&r)]);
+    let (out, err) = text(&o);
+    assert_eq!(o.status.code(), Some(2), "{out}{err}");
+    assert!(err.contains(s(&r)), "the message names the folder: {err}");
+    let simulated = std::fs::read_dir(e.store.join("simulate"))
+        .map(|d| d.count())
+        .unwrap_or(0);
+    assert_eq!(simulated, 0, "simulations ran before the check: {out}");
+}
