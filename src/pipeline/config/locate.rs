@@ -178,3 +178,121 @@ fn dotted_line(lines: &[&str], table: &str, leaf: Option<&str>) -> Option<usize>
     }
     None
 }
+
+/// One step into a TOML value: a key of a table, an index of an array.
+#[derive(Debug, Clone, PartialEq)]
+enum Step {
+    Key(String),
+    Index(usize),
+}
+
+fn child<'a>(v: &'a toml::Value, s: &Step) -> Option<&'a toml::Value> {
+    match (v, s) {
+        (toml::Value::Table(t), Step::Key(k)) => t.get(k),
+        (toml::Value::Array(a), Step::Index(i)) => a.get(*i),
+        _ => None,
+    }
+}
+
+/// `v` without the entry `last` of the value at `path`.
+fn without(v: &toml::Value, path: &[Step], last: &Step) -> toml::Value {
+    let mut out = v.clone();
+    let mut cur = &mut out;
+    for s in path {
+        let next = match (cur, s) {
+            (toml::Value::Table(t), Step::Key(k)) => t.get_mut(k),
+            (toml::Value::Array(a), Step::Index(i)) => a.get_mut(*i),
+            _ => None,
+        };
+        let Some(n) = next else {
+            return out;
+        };
+        cur = n;
+    }
+    match (cur, last) {
+        (toml::Value::Table(t), Step::Key(k)) => {
+            t.remove(k);
+        }
+        (toml::Value::Array(a), Step::Index(i)) if *i < a.len() => {
+            a.remove(*i);
+        }
+        _ => {}
+    }
+    out
+}
+
+/// The field, as [`locate`] reads it (`[model].dt`, `[campaign.strain].min`,
+/// `[[campaign.group]][1].gdot[0]`), of the entry of table `name` (whose
+/// value is `value`) that makes `fails` fail; `fails` returns the error's
+/// message, `None` on success. The entry is found by leaving out one entry
+/// at a time: serde stops at the first entry it cannot take while it walks
+/// the table, before it checks for missing fields, so leaving out any other
+/// entry gives the same message and leaving out the culprit another one (or
+/// none). The search then goes on inside the culprit; a missing field ends
+/// it at the table that lacks the field.
+pub(super) fn failing_field(
+    name: &str,
+    value: &toml::Value,
+    fails: &dyn Fn(&toml::Value) -> Option<String>,
+) -> String {
+    let mut path: Vec<Step> = Vec::new();
+    if let Some(first) = fails(value) {
+        loop {
+            let mut cur = value;
+            for s in &path {
+                cur = child(cur, s).unwrap_or(cur);
+            }
+            let steps: Vec<Step> = match cur {
+                toml::Value::Table(t) => t.keys().cloned().map(Step::Key).collect(),
+                toml::Value::Array(a) => (0..a.len()).map(Step::Index).collect(),
+                _ => break,
+            };
+            let found = steps
+                .into_iter()
+                .find(|s| fails(&without(value, &path, s)).as_deref() != Some(first.as_str()));
+            match found {
+                Some(s) => path.push(s),
+                None => break,
+            }
+        }
+    }
+    field_name(name, value, &path)
+}
+
+/// `[a.b].c[0]` or `[[a.b]][i].c` for the entry at `path` of table `name`:
+/// tables as far as they go in the header, an array of tables as
+/// `[[…]][i]`, the rest as keys and indices.
+fn field_name(name: &str, value: &toml::Value, path: &[Step]) -> String {
+    let mut table = name.to_string();
+    let mut cur = value;
+    let mut i = 0;
+    while let Some(Step::Key(k)) = path.get(i) {
+        match cur.get(k) {
+            Some(t @ toml::Value::Table(_)) => {
+                table = format!("{table}.{k}");
+                cur = t;
+                i += 1;
+            }
+            Some(toml::Value::Array(a))
+                if a.iter().all(toml::Value::is_table)
+                    && matches!(path.get(i + 1), Some(Step::Index(_))) =>
+            {
+                let Some(Step::Index(j)) = path.get(i + 1) else {
+                    break;
+                };
+                return format!("[[{table}.{k}]][{j}]{}", rest(&path[i + 2..]));
+            }
+            _ => break,
+        }
+    }
+    format!("[{table}]{}", rest(&path[i..]))
+}
+
+fn rest(path: &[Step]) -> String {
+    path.iter()
+        .map(|s| match s {
+            Step::Key(k) => format!(".{k}"),
+            Step::Index(i) => format!("[{i}]"),
+        })
+        .collect()
+}

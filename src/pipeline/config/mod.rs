@@ -22,7 +22,7 @@ use super::stages::{self, DynStage};
 use crate::sim::Model;
 use crate::store::Params;
 use chains::chains_of;
-use locate::locate;
+use locate::{failing_field, locate};
 pub use presets::presets;
 use presets::{KNOWN, merge, with_base};
 pub use schema::{
@@ -183,9 +183,7 @@ impl Config {
         ) -> Result<T, ConfigError> {
             match t.get(name) {
                 None => Ok(T::default()),
-                Some(v) => v.clone().try_into().map_err(|e: toml::de::Error| {
-                    field(&format!("[{name}]"), e.message().trim_end().to_string())
-                }),
+                Some(v) => typed(name, v, field),
             }
         }
         let model_s: ModelSettings = section(&table, "model", &field)?;
@@ -225,9 +223,7 @@ impl Config {
         let source = match table.get("source") {
             None => None,
             Some(v) => {
-                let s: SourceSettings = v.clone().try_into().map_err(|e: toml::de::Error| {
-                    field("[source]", e.message().trim_end().to_string())
-                })?;
+                let s: SourceSettings = typed("source", v, &field)?;
                 let base = path.parent().unwrap_or(Path::new(""));
                 Some(base.join(s.averages))
             }
@@ -247,9 +243,18 @@ impl Config {
         let mut stage_settings = BTreeMap::new();
         for s in &registry {
             let own = with_base(&table, s.settings_table());
-            let params = s
-                .settings(own.as_ref())
-                .map_err(|e| field(&format!("[{}]", e.table), e.reason))?;
+            let params = s.settings(own.as_ref()).map_err(|e| {
+                let at = match own.as_ref() {
+                    Some(v) if is_serde_message(&e.reason) => {
+                        let named = failing_field(&e.table, v, &|v| {
+                            s.settings(Some(v)).err().map(|e| e.reason)
+                        });
+                        extended_at(&e.table, &named)
+                    }
+                    _ => format!("[{}]", e.table),
+                };
+                field(&at, e.reason)
+            })?;
             stage_settings.insert(s.name().to_string(), params);
         }
         check_fit_window(&chains, &stage_settings, &field)?;
@@ -280,6 +285,59 @@ impl Config {
             .filter_map(|s| self.stage_settings.get(s.name()).map(|p| (s, p)))
             .collect()
     }
+}
+
+/// Table `name` (value `v`) as a `T`; a value serde cannot take is named
+/// by its own field (`[model].dt`, `[[campaign.group]][0].n`), so that the
+/// error is reported at the line that writes it.
+fn typed<T: serde::de::DeserializeOwned>(
+    name: &str,
+    v: &toml::Value,
+    field: &dyn Fn(&str, String) -> ConfigError,
+) -> Result<T, ConfigError> {
+    v.clone().try_into().map_err(|e: toml::de::Error| {
+        let at = failing_field(name, v, &|v| {
+            v.clone()
+                .try_into::<T>()
+                .err()
+                .map(|e| e.message().to_string())
+        });
+        field(&at, e.message().trim_end().to_string())
+    })
+}
+
+/// Whether a settings error is serde's (a type, an unknown or a missing
+/// field) rather than a stage's own check, whose reason names its fields.
+fn is_serde_message(reason: &str) -> bool {
+    [
+        "invalid type",
+        "unknown field",
+        "missing field",
+        "invalid value",
+        "invalid length",
+        "unknown variant",
+    ]
+    .iter()
+    .any(|p| reason.starts_with(p))
+}
+
+/// A field found inside the table a settings table extends (`[fits]` seen
+/// as `[fits_corrected].fits`) named in that table, where it is written.
+fn extended_at(table: &str, named: &str) -> String {
+    for (own, base) in presets::EXTENDS {
+        if own != table {
+            continue;
+        }
+        for (from, to) in [
+            (format!("[{own}.{base}]"), format!("[{base}]")),
+            (format!("[{own}].{base}"), format!("[{base}]")),
+        ] {
+            if let Some(r) = named.strip_prefix(&from) {
+                return format!("{to}{r}");
+            }
+        }
+    }
+    named.to_string()
 }
 
 /// A fit window that holds no state point of the campaign would only show
@@ -435,6 +493,44 @@ mod tests {
                 format!("test.toml:{line}: [preset.smoke.trim].fraction: 1.5 must lie in [0, 1)"),
                 "{tail}"
             );
+        }
+    }
+
+    #[test]
+    fn a_wrongly_typed_field_is_named_at_its_own_line() {
+        // (text, preset, expected message): the field and the line that
+        // writes it, in the base or in the preset that sets it, in a table
+        // of a stage's settings, in a nested table, in a group.
+        let cases = [
+            (
+                format!("{BASE}[model]\nalpha = 2.0\ndt = \"0.1\"\n"),
+                None,
+                "test.toml:8: [model].dt: invalid type: string \"0.1\", expected f64",
+            ),
+            (
+                format!("{BASE}[preset.x.model]\nalpha = 2.0\ndt = \"0.1\"\n"),
+                Some("x"),
+                "test.toml:8: [preset.x.model].dt: invalid type: string \"0.1\", expected f64",
+            ),
+            (
+                format!("{BASE}[fits]\nphi_min = 0.83\nphi_max = \"high\"\n"),
+                None,
+                "test.toml:8: [fits].phi_max: invalid type: string \"high\", expected f64",
+            ),
+            (
+                format!("{BASE}[campaign.strain]\nmin = 0.1\nmax = [1]\n"),
+                None,
+                "test.toml:8: [campaign.strain].max: invalid type: sequence, expected f64",
+            ),
+            (
+                BASE.replace("gdot = [1e-4, 1e-3]", "gdot = [1e-4, \"fast\"]"),
+                None,
+                "test.toml:5: [[campaign.group]][0].gdot[1]: invalid type: string \"fast\", expected f64",
+            ),
+        ];
+        for (text, preset, want) in cases {
+            let e = parse(&text, preset).expect_err(want);
+            assert_eq!(e.to_string(), want, "{text}");
         }
     }
 
