@@ -129,6 +129,9 @@ pub struct Panel {
     /// Text lines printed in the upper right corner (fitted values, ...).
     pub notes: Vec<String>,
     pub legend: LegendAt,
+    /// Legend-only entries: a marker the series use whose meaning is said
+    /// once (hollow = excluded), listed after the series.
+    pub keys: Vec<(String, Mark)>,
     /// When set, the panel says "no data: <reason>" instead of plotting.
     pub empty: Option<String>,
 }
@@ -146,6 +149,7 @@ impl Panel {
             hlines: Vec::new(),
             notes: Vec::new(),
             legend: LegendAt::None,
+            keys: Vec::new(),
             empty: None,
         }
     }
@@ -198,7 +202,18 @@ impl Figure {
         let (r, c) = self.grid();
         let r = u32::try_from(r).unwrap_or(u32::MAX / PANEL_H);
         let c = u32::try_from(c).unwrap_or(u32::MAX / PANEL_W);
-        (PANEL_W * c, PANEL_H * r)
+        (self.panel_w() * c, PANEL_H * r)
+    }
+
+    /// A panel's width: [`PANEL_W`], plus a gutter for every panel of the
+    /// figure when any panel's legend or notes would cover its data (the
+    /// plots keep their size and the axes their data's range).
+    fn panel_w(&self) -> u32 {
+        if self.panels.iter().any(|p| p.beside()) {
+            PANEL_W + GUTTER_W
+        } else {
+            PANEL_W
+        }
     }
 
     /// The figure as an SVG document. Labels may carry `_{…}` and `^{…}`
@@ -532,8 +547,14 @@ where
 {
     root.fill(&WHITE).map_err(err)?;
     let areas = root.split_evenly(fig.grid());
+    let gutter = fig.panel_w() > PANEL_W;
     for (panel, area) in fig.panels.iter().zip(areas.iter()) {
-        draw_panel(panel, area)?;
+        if gutter {
+            let (plot, side) = area.split_horizontally(PANEL_W);
+            draw_panel(panel, &plot, Some(&side))?;
+        } else {
+            draw_panel(panel, area, None)?;
+        }
     }
     Ok(())
 }
@@ -769,13 +790,12 @@ fn dash_series<DB: DrawingBackend>(
     pts: Vec<(f64, f64)>,
     color: RGBColor,
     dash: Dash,
-    label: Option<&str>,
 ) -> Result<(), String>
 where
     DB::ErrorType: 'static,
 {
     let style = color.stroke_width(2);
-    let ann = match dash {
+    match dash {
         Dash::Solid => chart
             .draw_series(LineSeries::new(pts, style))
             .map_err(err)?,
@@ -786,11 +806,6 @@ where
             .draw_series(DashedLineSeries::new(pts, 2, 4, style))
             .map_err(err)?,
     };
-    if let Some(l) = label {
-        ann.label(l.to_string()).legend(move |(x, y)| {
-            PathElement::new(vec![(x - 10, y), (x + 10, y)], color.stroke_width(2))
-        });
-    }
     Ok(())
 }
 
@@ -856,6 +871,7 @@ where
 fn draw_panel<DB: DrawingBackend>(
     panel: &Panel,
     area: &DrawingArea<DB, Shift>,
+    gutter: Option<&DrawingArea<DB, Shift>>,
 ) -> Result<(), String>
 where
     DB::ErrorType: 'static,
@@ -867,92 +883,12 @@ where
         return draw_empty(panel, area, "nothing finite to plot on these axes");
     }
     let (xa, ya) = (&panel.x, &panel.y);
-    // Data extents in transformed space.
-    let mut xs = Vec::new();
-    let mut ys = Vec::new();
-    for s in &panel.series {
-        for p in &s.points {
-            let (Some(x), Some(y)) = (xa.tr(p.x), ya.tr(p.y)) else {
-                continue;
-            };
-            xs.push(x);
-            ys.push(y);
-            if let Some(e) = p.yerr.filter(|e| e.is_finite() && *e > 0.0) {
-                if let Some(v) = ya.tr(p.y + e) {
-                    ys.push(v);
-                }
-                if let Some(v) = ya.tr(p.y - e) {
-                    // On log axes an error bar reaching far below the point
-                    // would squash the plot; allow at most one decade.
-                    ys.push(if ya.log { v.max(y - 1.0) } else { v });
-                }
-            }
-        }
-    }
-    // Curves (fits, contours) set the range only when there are no data:
-    // a fitted exp-polynomial extrapolates to absurd values and must not
-    // squash the points it was fitted to.
-    let has_points = !xs.is_empty();
-    for l in panel.lines.iter().filter(|_| !has_points) {
-        for &(x, y) in &l.points {
-            if let (Some(x), Some(y)) = (xa.tr(x), ya.tr(y)) {
-                xs.push(x);
-                ys.push(y);
-            }
-        }
-    }
-    for &(x, _) in &panel.vlines {
-        if let Some(x) = xa.tr(x) {
-            xs.push(x);
-        }
-    }
-    for &(y, _) in &panel.hlines {
-        if let Some(y) = ya.tr(y) {
-            ys.push(y);
-        }
-    }
-    let fixed = |a: &Axis| a.range.and_then(|(lo, hi)| Some((a.tr(lo)?, a.tr(hi)?)));
-    let (x0, x1) = fixed(xa)
-        .or_else(|| padded(&xs, xa.log))
-        .unwrap_or((0.0, 1.0));
-    let (y0, mut y1) = fixed(ya)
-        .or_else(|| padded(&ys, ya.log))
-        .unwrap_or((0.0, 1.0));
-    // Legend and notes go to the corners with the fewest data; when every
-    // corner they could take holds data, the y axis grows headroom for them.
-    let obstacles = obstacles(panel);
-    let (aw, ah) = area.dim_in_pixel();
-    let title_h = if panel.title.is_empty() { 10.0 } else { 34.0 };
-    let plot_px = (
-        (f64::from(aw) - 74.0 - 28.0).max(50.0),
-        (f64::from(ah) - 48.0 - 10.0 - title_h).max(50.0),
-    );
-    let legend_box = legend_entries(panel).map(|(n, chars)| {
-        #[allow(clippy::cast_precision_loss)]
-        let (n, chars) = (n as f64, chars as f64);
-        (36.0 + 7.0 * chars, 10.0 + 17.0 * n)
-    });
-    let notes_box = (!panel.notes.is_empty()).then(|| {
-        let widest = panel
-            .notes
-            .iter()
-            .map(|n| plain(n).chars().count())
-            .max()
-            .unwrap_or(0);
-        #[allow(clippy::cast_precision_loss)]
-        let (w, n) = (widest as f64, panel.notes.len() as f64);
-        (7.6 * w + 12.0, 8.0 + 17.0 * n)
-    });
-    let place = Placement::choose(
-        &obstacles,
-        (x0, x1),
-        (y0, y1),
-        plot_px,
-        legend_box,
+    let Layout {
+        x: (x0, x1),
+        y: (y0, y1),
+        place,
         notes_box,
-        ya.range.is_none(),
-    );
-    y1 = y0 + (y1 - y0) * place.y_stretch;
+    } = panel.layout();
     let (xspan, yspan) = (x1 - x0, y1 - y0);
 
     let mut chart = ChartBuilder::on(area)
@@ -1025,14 +961,18 @@ where
     let grey = RGBColor(90, 90, 90);
     for &(x, dash) in &panel.vlines {
         if let Some(x) = xa.tr(x) {
-            dash_series(&mut chart, vec![(x, y0), (x, y1)], grey, dash, None)?;
+            dash_series(&mut chart, vec![(x, y0), (x, y1)], grey, dash)?;
         }
     }
     for &(y, dash) in &panel.hlines {
         if let Some(y) = ya.tr(y) {
-            dash_series(&mut chart, vec![(x0, y), (x1, y)], grey, dash, None)?;
+            dash_series(&mut chart, vec![(x0, y), (x1, y)], grey, dash)?;
         }
     }
+    // A point beyond the frame (only a hollow one can be: results set the
+    // axes) is drawn at the frame's edge with an arrow pointing out; an
+    // error bar beyond it ends in an arrow at the edge.
+    let inside = |x: f64, y: f64| (x0..=x1).contains(&x) && (y0..=y1).contains(&y);
     for s in &panel.series {
         let pts: Vec<(f64, f64, Option<f64>)> = s
             .points
@@ -1050,28 +990,54 @@ where
             .iter()
             .filter(|p| xa.tr(p.x).is_some() && ya.tr(p.y).is_some())
             .collect();
-        let bars: Vec<PathElement<(f64, f64)>> = pts
-            .iter()
-            .zip(&orig)
-            .filter_map(|(&(x, y, e), p)| {
-                let e = e.filter(|e| e.is_finite() && *e > 0.0)?;
-                let top = ya.tr(p.y + e)?;
-                let bot = ya.tr(p.y - e).unwrap_or(y0).max(y0);
-                let _ = y;
-                Some(PathElement::new(
-                    vec![(x, bot), (x, top.min(y1))],
-                    s.mark.color.stroke_width(1),
-                ))
-            })
-            .collect();
+        let stroke = s.mark.color.stroke_width(1);
+        let mut bars: Vec<PathElement<(f64, f64)>> = Vec::new();
+        let mut arrows: Vec<(f64, f64, (i32, i32))> = Vec::new();
+        for (&(x, y, e), p) in pts.iter().zip(&orig) {
+            if !inside(x, y) {
+                let (cx, cy) = (x.clamp(x0, x1), y.clamp(y0, y1));
+                let dir = (
+                    i32::from(x > x1) - i32::from(x < x0),
+                    i32::from(y < y0) - i32::from(y > y1),
+                );
+                arrows.push((cx, cy, dir));
+                continue;
+            }
+            let Some(e) = e.filter(|e| e.is_finite() && *e > 0.0) else {
+                continue;
+            };
+            let Some(top) = ya.tr(p.y + e) else { continue };
+            let bot = ya.tr(p.y - e).unwrap_or(y0);
+            bars.push(PathElement::new(
+                vec![(x, bot.max(y0)), (x, top.min(y1))],
+                stroke,
+            ));
+            if top > y1 {
+                arrows.push((x, y1, (0, -1)));
+            }
+            if bot < y0 && ya.tr(p.y - e).is_some() {
+                arrows.push((x, y0, (0, 1)));
+            }
+        }
         chart.draw_series(bars).map_err(err)?;
         let mark = s.mark;
-        let ann = chart
-            .draw_series(pts.iter().map(|&(x, y, _)| marker_at((x, y), mark)))
+        chart
+            .draw_series(
+                pts.iter()
+                    .filter(|&&(x, y, _)| inside(x, y))
+                    .map(|&(x, y, _)| marker_at((x, y), mark)),
+            )
             .map_err(err)?;
-        if panel.legend != LegendAt::None && !s.label.is_empty() && !pts.is_empty() {
-            ann.label(s.label.clone())
-                .legend(move |c| marker_at(c, mark));
+        for &(x, y, (dx, dy)) in &arrows {
+            // An arrowhead 7 px long pointing along (dx, dy) (pixels, y down).
+            let tip = (dx * 7, dy * 7);
+            let (px, py) = (-dy * 4, dx * 4);
+            let head = vec![(px, py), tip, (-px, -py)];
+            chart
+                .draw_series(std::iter::once(
+                    EmptyElement::at((x, y)) + PathElement::new(head, mark.color.stroke_width(2)),
+                ))
+                .map_err(err)?;
         }
     }
     // Curves over the markers: a fit drawn under a dense cloud of points
@@ -1087,43 +1053,299 @@ where
             }
         }
         segs.push(seg);
-        let mut labelled = false;
         for s in segs.into_iter().filter(|s| s.len() >= 2) {
-            let label = if labelled { None } else { l.label.as_deref() };
-            labelled = true;
-            dash_series(&mut chart, s, l.color, l.dash, label)?;
+            dash_series(&mut chart, s, l.color, l.dash)?;
         }
     }
-    if let Some(corner) = place.legend {
-        chart
-            .configure_series_labels()
-            .position(corner.series_pos())
-            .background_style(WHITE.mix(0.9))
-            .border_style(BLACK)
-            .label_font(text(12))
-            .draw()
-            .map_err(err)?;
-    }
-    if let (Some(corner), Some((bw, bh))) = (place.notes, notes_box) {
-        let plot = chart.plotting_area().strip_coord_spec();
-        let (w, h) = plot.dim_in_pixel();
-        let (w, h) = (i32::try_from(w).unwrap_or(0), i32::try_from(h).unwrap_or(0));
+    let plot = chart.plotting_area().strip_coord_spec();
+    let (w, h) = plot.dim_in_pixel();
+    let (w, h) = (i32::try_from(w).unwrap_or(0), i32::try_from(h).unwrap_or(0));
+    let px = |v: f64| {
         #[allow(clippy::cast_possible_truncation)]
-        let (bw, bh) = (bw as i32, bh as i32);
-        let x = if corner.right() { (w - bw).max(4) } else { 6 };
-        let y = if corner.top() { 4 } else { (h - bh).max(4) };
-        plot.draw(&Rectangle::new(
+        let v = v.round() as i32;
+        v
+    };
+    let legend_box = legend_box(panel).map(|(bw, bh)| (px(bw), px(bh)));
+    if let (Some(corner), Some((bw, bh))) = (place.legend, legend_box) {
+        let x = if corner.right() {
+            (w - bw - 4).max(0)
+        } else {
+            4
+        };
+        let y = if corner.top() { 4 } else { (h - bh - 4).max(0) };
+        draw_legend(&plot, panel, (x, y), (bw, bh))?;
+    }
+    let draw_notes = |on: &DrawingArea<DB, Shift>, x: i32, y: i32, bw: i32, bh: i32| {
+        on.draw(&Rectangle::new(
             [(x - 4, y), (x + bw - 6, y + bh - 2)],
             WHITE.mix(0.9).filled(),
         ))
         .map_err(err)?;
         for (i, n) in panel.notes.iter().enumerate() {
             let yy = y + 4 + 17 * i32::try_from(i).unwrap_or(0);
-            plot.draw(&Text::new(n.clone(), (x, yy), text(13)))
+            on.draw(&Text::new(n.clone(), (x, yy), text(13)))
                 .map_err(err)?;
+        }
+        Ok::<(), String>(())
+    };
+    if let (Some(corner), Some((bw, bh))) = (place.notes, notes_box) {
+        let (bw, bh) = (px(bw), px(bh));
+        let x = if corner.right() { (w - bw).max(4) } else { 6 };
+        let y = if corner.top() { 4 } else { (h - bh).max(4) };
+        draw_notes(&plot, x, y, bw, bh)?;
+    }
+    if place.beside
+        && let Some(side) = gutter
+    {
+        // Beside the plot, level with its top: the legend, then the notes.
+        let mut y = if panel.title.is_empty() { 10 } else { 38 };
+        if let Some((bw, bh)) = legend_box {
+            draw_legend(side, panel, (2, y), (bw, bh))?;
+            y += bh + 10;
+        }
+        if let Some((bw, bh)) = notes_box {
+            draw_notes(side, 8, y, px(bw), px(bh))?;
         }
     }
     Ok(())
+}
+
+/// What a legend entry shows beside its label.
+#[derive(Debug, Clone, Copy, PartialEq)]
+enum Key {
+    Mark(Mark),
+    Line(RGBColor, Dash),
+}
+
+/// The legend's entries, in the order drawn: labelled series with a
+/// drawable point, the legend-only keys, labelled curves with a drawable
+/// segment (a legend lists nothing that is not on the plot).
+fn legend_keys(panel: &Panel) -> Vec<(String, Key)> {
+    if panel.legend == LegendAt::None {
+        return Vec::new();
+    }
+    let (xa, ya) = (&panel.x, &panel.y);
+    let mut out: Vec<(String, Key)> = panel
+        .series
+        .iter()
+        .filter(|s| !s.label.is_empty())
+        .filter(|s| {
+            s.points
+                .iter()
+                .any(|p| xa.tr(p.x).is_some() && ya.tr(p.y).is_some())
+        })
+        .map(|s| (s.label.clone(), Key::Mark(s.mark)))
+        .collect();
+    if !out.is_empty() || !panel.series.is_empty() {
+        out.extend(panel.keys.iter().map(|(l, m)| (l.clone(), Key::Mark(*m))));
+    }
+    out.extend(
+        panel
+            .lines
+            .iter()
+            .filter(|l| {
+                l.points
+                    .iter()
+                    .filter(|&&(x, y)| xa.tr(x).is_some() && ya.tr(y).is_some())
+                    .count()
+                    >= 2
+            })
+            .filter_map(|l| Some((l.label.clone()?, Key::Line(l.color, l.dash)))),
+    );
+    out
+}
+
+/// The legend's box in pixels (width, height).
+fn legend_box(panel: &Panel) -> Option<(f64, f64)> {
+    legend_entries(panel).map(|(n, chars)| {
+        #[allow(clippy::cast_precision_loss)]
+        let (n, chars) = (n as f64, chars as f64);
+        (36.0 + 7.0 * chars, 10.0 + 17.0 * n)
+    })
+}
+
+/// Draws the legend box with its top-left corner at `at` on `on`.
+fn draw_legend<DB: DrawingBackend>(
+    on: &DrawingArea<DB, Shift>,
+    panel: &Panel,
+    (x, y): (i32, i32),
+    (bw, bh): (i32, i32),
+) -> Result<(), String>
+where
+    DB::ErrorType: 'static,
+{
+    on.draw(&Rectangle::new(
+        [(x, y), (x + bw, y + bh)],
+        WHITE.mix(0.9).filled(),
+    ))
+    .map_err(err)?;
+    on.draw(&Rectangle::new(
+        [(x, y), (x + bw, y + bh)],
+        BLACK.stroke_width(1),
+    ))
+    .map_err(err)?;
+    for (i, (label, key)) in legend_keys(panel).into_iter().enumerate() {
+        let cy = y + 13 + 17 * i32::try_from(i).unwrap_or(0);
+        match key {
+            Key::Mark(m) => on.draw(&marker_at((x + 16, cy), m)).map_err(err)?,
+            Key::Line(color, dash) => {
+                let style = color.stroke_width(2);
+                let segs: &[(i32, i32)] = match dash {
+                    Dash::Solid => &[(6, 26)],
+                    Dash::Dashed => &[(6, 13), (18, 26)],
+                    Dash::Dotted => &[(6, 8), (12, 14), (18, 20), (24, 26)],
+                };
+                for &(a, b) in segs {
+                    on.draw(&PathElement::new(vec![(x + a, cy), (x + b, cy)], style))
+                        .map_err(err)?;
+                }
+            }
+        }
+        let style = text(12).pos(Pos::new(HPos::Left, VPos::Center));
+        on.draw(&Text::new(label, (x + 32, cy), style))
+            .map_err(err)?;
+    }
+    Ok(())
+}
+
+/// Width of the strip beside a panel that holds its legend and notes when
+/// they would cover data in every corner of the plot.
+pub const GUTTER_W: u32 = 190;
+
+/// Where a panel's axes end and its legend and notes go.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct Layout {
+    /// The x and y axes' ranges, in transformed (log10 where log) units.
+    pub x: (f64, f64),
+    pub y: (f64, f64),
+    pub place: Placement,
+    /// The notes' box in pixels, when there are notes.
+    pub notes_box: Option<(f64, f64)>,
+}
+
+impl Panel {
+    /// Whether the legend and notes go beside the plot (see [`Layout`]).
+    #[must_use]
+    pub fn beside(&self) -> bool {
+        self.empty.is_none() && self.drawable_points() > 0 && self.layout().place.beside
+    }
+
+    /// The axes' ranges and the legend's place. Results set the y range:
+    /// a hollow marker ([`super::style::hollow`]: a state point the
+    /// exclusion rule leaves out, a fit that is not ok) widens it only when
+    /// it lies within the results' own span of them, is clipped to the
+    /// frame, marked, where it lies beyond, and its error bar never widens
+    /// an axis (one non-converged fit's ± 10⁵ made every other point a line
+    /// at 0). Where a panel has no result, the hollow points set the range
+    /// by their values alone. Every point sets the x range (x is a control
+    /// parameter or the scaling variable). A fixed [`Axis::range`] wins.
+    #[must_use]
+    pub fn layout(&self) -> Layout {
+        let (xa, ya) = (&self.x, &self.y);
+        let drawable = |p: &&Pt| xa.tr(p.x).is_some() && ya.tr(p.y).is_some();
+        let any_result = self
+            .series
+            .iter()
+            .filter(|s| s.mark.filled)
+            .flat_map(|s| &s.points)
+            .any(|p| drawable(&p));
+        let mut xs = Vec::new();
+        let mut ys = Vec::new();
+        let mut hollow_ys = Vec::new();
+        for s in &self.series {
+            let result = s.mark.filled || !any_result;
+            for p in &s.points {
+                let (Some(x), Some(y)) = (xa.tr(p.x), ya.tr(p.y)) else {
+                    continue;
+                };
+                xs.push(x);
+                if !result {
+                    hollow_ys.push(y);
+                    continue;
+                }
+                ys.push(y);
+                let Some(e) = p
+                    .yerr
+                    .filter(|e| s.mark.filled && e.is_finite() && *e > 0.0)
+                else {
+                    continue;
+                };
+                if let Some(v) = ya.tr(p.y + e) {
+                    ys.push(v);
+                }
+                if let Some(v) = ya.tr(p.y - e) {
+                    // On log axes an error bar reaching far below the point
+                    // would squash the plot; allow at most one decade.
+                    ys.push(if ya.log { v.max(y - 1.0) } else { v });
+                }
+            }
+        }
+        // Hollow points near the results widen the y axis to show them; one
+        // further than the results' own span beyond them is an outlier.
+        let (lo, hi) = extent(ys.iter().copied());
+        let reach = (hi - lo).max(if ya.log {
+            1.0
+        } else {
+            0.1 * hi.abs().max(lo.abs())
+        });
+        ys.extend(
+            hollow_ys
+                .into_iter()
+                .filter(|&y| y >= lo - reach && y <= hi + reach),
+        );
+        // Curves (fits, contours) set the range only when there are no data:
+        // a fitted exp-polynomial extrapolates to absurd values and must not
+        // squash the points it was fitted to.
+        if xs.is_empty() {
+            for &(x, y) in self.lines.iter().flat_map(|l| &l.points) {
+                if let (Some(x), Some(y)) = (xa.tr(x), ya.tr(y)) {
+                    xs.push(x);
+                    ys.push(y);
+                }
+            }
+        }
+        xs.extend(self.vlines.iter().filter_map(|&(x, _)| xa.tr(x)));
+        ys.extend(self.hlines.iter().filter_map(|&(y, _)| ya.tr(y)));
+        let fixed = |a: &Axis| a.range.and_then(|(lo, hi)| Some((a.tr(lo)?, a.tr(hi)?)));
+        let x = fixed(xa)
+            .or_else(|| padded(&xs, xa.log))
+            .unwrap_or((0.0, 1.0));
+        let y = fixed(ya)
+            .or_else(|| padded(&ys, ya.log))
+            .unwrap_or((0.0, 1.0));
+        let title_h = if self.title.is_empty() { 10.0 } else { 34.0 };
+        let plot_px = (
+            (f64::from(PANEL_W) - 74.0 - 28.0).max(50.0),
+            (f64::from(PANEL_H) - 48.0 - 10.0 - title_h).max(50.0),
+        );
+        let legend_box = legend_box(self);
+        let notes_box = (!self.notes.is_empty()).then(|| {
+            let widest = self
+                .notes
+                .iter()
+                .map(|n| plain(n).chars().count())
+                .max()
+                .unwrap_or(0);
+            #[allow(clippy::cast_precision_loss)]
+            let (w, n) = (widest as f64, self.notes.len() as f64);
+            (7.6 * w + 12.0, 8.0 + 17.0 * n)
+        });
+        let place = Placement::choose(
+            &obstacles(self),
+            x,
+            y,
+            plot_px,
+            legend_box,
+            notes_box,
+            ya.range.is_none(),
+        );
+        Layout {
+            x,
+            y,
+            place,
+            notes_box,
+        }
+    }
 }
 
 /// A corner of the plotting area.
@@ -1148,30 +1370,24 @@ impl Corner {
     fn top(self) -> bool {
         matches!(self, Corner::UpperLeft | Corner::UpperRight)
     }
-    fn series_pos(self) -> SeriesLabelPosition {
-        match self {
-            Corner::UpperLeft => SeriesLabelPosition::UpperLeft,
-            Corner::UpperRight => SeriesLabelPosition::UpperRight,
-            Corner::LowerLeft => SeriesLabelPosition::LowerLeft,
-            Corner::LowerRight => SeriesLabelPosition::LowerRight,
-        }
-    }
 }
 
-/// Where a panel's legend and notes go, and how much the y range grows
-/// (a factor on its span, 1 = not at all) to keep them off the data.
+/// Where a panel's legend and notes go: a corner of the plot each, or,
+/// when a box would cover data in every corner it could take, both beside
+/// the plot (the axes keep the data's range: growing the y axis for
+/// headroom made six decades of data read as eleven).
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub struct Placement {
     pub legend: Option<Corner>,
     pub notes: Option<Corner>,
-    pub y_stretch: f64,
+    pub beside: bool,
 }
 
 impl Placement {
     /// `pts` in transformed data space; boxes in pixels of a plot of
     /// `plot_px`. Each box takes the free corner holding fewest points;
-    /// when a box would cover any point, both go to the top and the y span
-    /// grows until the data stay below the taller box (if `may_stretch`).
+    /// when a box would cover any point, both go beside the plot (if
+    /// `may_move`: a fixed y range is a figure that placed them itself).
     #[must_use]
     pub fn choose(
         pts: &[(f64, f64)],
@@ -1180,56 +1396,44 @@ impl Placement {
         plot_px: (f64, f64),
         legend: Option<(f64, f64)>,
         notes: Option<(f64, f64)>,
-        may_stretch: bool,
+        may_move: bool,
     ) -> Placement {
         let frac: Vec<(f64, f64)> = pts
             .iter()
             .map(|&(x, y)| ((x - x0) / (x1 - x0), (y - y0) / (y1 - y0)))
             .filter(|(fx, fy)| (0.0..=1.0).contains(fx) && (0.0..=1.0).contains(fy))
             .collect();
-        let inside = |c: Corner, (bw, bh): (f64, f64), stretch: f64| {
+        let inside = |c: Corner, (bw, bh): (f64, f64)| {
             let (fw, fh) = (bw / plot_px.0, bh / plot_px.1);
             frac.iter()
                 .filter(|&&(fx, fy)| {
-                    let fy = fy / stretch;
                     let inx = if c.right() { fx >= 1.0 - fw } else { fx <= fw };
                     let iny = if c.top() { fy >= 1.0 - fh } else { fy <= fh };
                     inx && iny
                 })
                 .count()
         };
-        let best = |b: (f64, f64), taken: Option<Corner>, top_only: bool, stretch: f64| {
+        let best = |b: (f64, f64), taken: Option<Corner>| {
             Corner::ALL
                 .into_iter()
-                .filter(|&c| Some(c) != taken && (!top_only || c.top()))
-                .min_by_key(|&c| inside(c, b, stretch))
-                .map(|c| (c, inside(c, b, stretch)))
+                .filter(|&c| Some(c) != taken)
+                .min_by_key(|&c| inside(c, b))
+                .map(|c| (c, inside(c, b)))
         };
-        let l = legend.and_then(|b| best(b, None, false, 1.0));
-        let n = notes.and_then(|b| best(b, l.map(|x| x.0), false, 1.0));
+        let l = legend.and_then(|b| best(b, None));
+        let n = notes.and_then(|b| best(b, l.map(|x| x.0)));
         let clash = l.is_some_and(|x| x.1 > 0) || n.is_some_and(|x| x.1 > 0);
-        if !clash || !may_stretch {
+        if clash && may_move {
             return Placement {
-                legend: l.map(|x| x.0),
-                notes: n.map(|x| x.0),
-                y_stretch: 1.0,
+                legend: None,
+                notes: None,
+                beside: true,
             };
         }
-        // Headroom: the data keep the bottom (1 − h) of the new span, h the
-        // taller box's share of the plot (capped so data keep 40 %).
-        let h = [legend, notes]
-            .iter()
-            .flatten()
-            .map(|b| (b.1 + 6.0) / plot_px.1)
-            .fold(0.0, f64::max)
-            .min(0.6);
-        let stretch = 1.0 / (1.0 - h);
-        let l = legend.and_then(|b| best(b, None, true, stretch));
-        let n = notes.and_then(|b| best(b, l.map(|x| x.0), true, stretch));
         Placement {
             legend: l.map(|x| x.0),
             notes: n.map(|x| x.0),
-            y_stretch: stretch,
+            beside: false,
         }
     }
 }
@@ -1273,14 +1477,10 @@ fn obstacles(panel: &Panel) -> Vec<(f64, f64)> {
     v
 }
 
-/// The legend's entries (count, widest label in characters): labelled
-/// series with a drawable point and labelled curves with a drawable
-/// segment; `None` when the panel has no legend or nothing to list.
+/// The legend's entries (count, widest label in characters); `None` when
+/// the panel has no legend or nothing to list.
 #[must_use]
 pub fn legend_entries(panel: &Panel) -> Option<(usize, usize)> {
-    if panel.legend == LegendAt::None {
-        return None;
-    }
     let labels = legend_labels(panel);
     let widest = labels.iter().map(|l| plain(l).chars().count()).max()?;
     Some((labels.len(), widest))
@@ -1290,35 +1490,7 @@ pub fn legend_entries(panel: &Panel) -> Option<(usize, usize)> {
 /// drawn (a legend lists nothing that is not on the plot).
 #[must_use]
 pub fn legend_labels(panel: &Panel) -> Vec<String> {
-    if panel.legend == LegendAt::None {
-        return Vec::new();
-    }
-    let (xa, ya) = (&panel.x, &panel.y);
-    let mut out: Vec<String> = panel
-        .lines
-        .iter()
-        .filter(|l| {
-            l.points
-                .iter()
-                .filter(|&&(x, y)| xa.tr(x).is_some() && ya.tr(y).is_some())
-                .count()
-                >= 2
-        })
-        .filter_map(|l| l.label.clone())
-        .collect();
-    out.extend(
-        panel
-            .series
-            .iter()
-            .filter(|s| !s.label.is_empty())
-            .filter(|s| {
-                s.points
-                    .iter()
-                    .any(|p| xa.tr(p.x).is_some() && ya.tr(p.y).is_some())
-            })
-            .map(|s| s.label.clone()),
-    );
-    out
+    legend_keys(panel).into_iter().map(|(l, _)| l).collect()
 }
 
 #[cfg(test)]
@@ -1399,6 +1571,93 @@ mod tests {
             connect: false,
         });
         assert_eq!(p.drawable_points(), 0);
+    }
+
+    fn pts(v: &[(f64, f64, f64)]) -> Vec<Pt> {
+        v.iter()
+            .map(|&(x, y, e)| Pt {
+                x,
+                y,
+                yerr: Some(e),
+            })
+            .collect()
+    }
+
+    /// The y axis is the results': a hollow point's huge error bar and a
+    /// hollow point far beyond them do not set it (they are clipped and
+    /// marked), a hollow point near them does.
+    #[test]
+    fn an_excluded_point_does_not_set_an_axis() {
+        let mut p = Panel::new("(a)", Axis::log("γ̇"), Axis::lin("β"));
+        p.series.push(Series {
+            label: "ok".into(),
+            mark: mark(0),
+            points: pts(&[(1e-4, 1.0, 0.1), (1e-3, 2.0, 0.1)]),
+            connect: false,
+        });
+        p.series.push(Series {
+            label: String::new(),
+            mark: crate::report::style::hollow(mark(0)),
+            points: pts(&[(4e-4, 2.5, 7e5), (5e-4, 1e4, 1.0)]),
+            connect: false,
+        });
+        let l = p.layout();
+        // The results with errors span 0.9–2.1, the near hollow point 2.5;
+        // padding adds 6 % of that span on each side.
+        let (lo, hi) = l.y;
+        assert!(lo > 0.7 && lo < 0.9, "y from {lo}");
+        assert!(hi > 2.5 && hi < 2.7, "y to {hi}");
+        // x: every point's, the clipped one's too.
+        assert!(l.x.0 < -4.0 && l.x.1 > -3.0, "x {:?}", l.x);
+        // Without any result the hollow points' values (not their bars) set it.
+        p.series.remove(0);
+        let (lo, hi) = p.layout().y;
+        assert!(lo < 2.5 && hi > 1e4 && hi < 1.1e4, "{lo}..{hi}");
+    }
+
+    /// A legend that covers data in every corner goes beside the plot; the
+    /// y axis keeps the data's span (it used to grow by up to 2.5×).
+    #[test]
+    fn a_crowded_legend_goes_beside_the_plot_not_into_headroom() {
+        let mut p = Panel::new("(a)", Axis::lin("φ"), Axis::log("p"));
+        for k in 0..6 {
+            // Six rows of points across the plot: data in every corner.
+            let g = 10f64.powi(-k);
+            p.series.push(Series {
+                label: format!("γ̇ = {g}"),
+                mark: mark(k as usize),
+                points: (0..=20)
+                    .map(|i| {
+                        let f = f64::from(i) / 20.0;
+                        Pt {
+                            x: 0.80 + 0.06 * f,
+                            y: g * (1.0 + f),
+                            yerr: None,
+                        }
+                    })
+                    .collect(),
+                connect: true,
+            });
+        }
+        p.legend = LegendAt::UpperLeft;
+        let l = p.layout();
+        assert!(l.place.beside, "{:?}", l.place);
+        let (lo, hi) = extent(p.series.iter().flat_map(|s| &s.points).map(|q| q.y.log10()));
+        let span = hi - lo;
+        // 6 % padding on each side (at least a tenth of a decade).
+        assert!(
+            (l.y.1 - l.y.0) <= span * 1.12 + 0.2 + 1e-9,
+            "{:?} for data {lo}..{hi}",
+            l.y
+        );
+        let f = Figure {
+            name: "t".into(),
+            caption: "c".into(),
+            columns: 1,
+            panels: vec![p],
+        };
+        assert_eq!(f.size().0, PANEL_W + GUTTER_W);
+        assert!(f.to_svg().expect("svg").contains("γ̇ = 0.01"));
     }
 
     #[test]
