@@ -659,15 +659,58 @@ fn sop(c: &Ctx) -> Figure {
     fig("sop", caption + &unsteady_sentence(c), 1, vec![p])
 }
 
+/// The φ a Fig. p-sogdotq panel draws around a φ_J: the paper's range
+/// placed as the paper places it about its own φ_J (0.838–0.846 about
+/// 0.84335), and the simulated φ nearest φ_J above and below it where that
+/// range holds none (the curves that bend up and down are the figure).
+fn phis_around(all: &[f64], phi_j: f64) -> Vec<f64> {
+    let lo = phi_j - (PAPER_PHIJ - FIT_PHI.0);
+    let hi = phi_j + (FIT_PHI.1 - PAPER_PHIJ);
+    let mut v: Vec<f64> = all
+        .iter()
+        .copied()
+        .filter(|&f| f >= lo - 1e-9 && f <= hi + 1e-9)
+        .collect();
+    let above = all
+        .iter()
+        .copied()
+        .filter(|&f| f > phi_j)
+        .min_by(f64::total_cmp);
+    let below = all
+        .iter()
+        .copied()
+        .filter(|&f| f < phi_j)
+        .max_by(f64::total_cmp);
+    for f in [above, below].into_iter().flatten() {
+        if !v.iter().any(|&g| same(g, f)) {
+            v.push(f);
+        }
+    }
+    v.sort_by(|a, b| b.total_cmp(a));
+    v
+}
+
+/// The corrected fit a p-sogdotq panel is drawn from: its q scales the
+/// data and its exp(a₀) is the dashed line, so the line is the limit of
+/// the very curves it overlays; (row, window rule, φ_J, q, a₀).
+fn sogdotq_fit(t: &Frame, o: Obs) -> Option<(usize, String, f64, f64, f64)> {
+    let (i, why) = chosen_window(t, o)?;
+    if !is_ok(t, i) {
+        return None;
+    }
+    let (pj, _) = val_err(t, i, "phiJ")?;
+    let (q, _) = val_err(t, i, "q")?;
+    let (a0, _) = val_err(t, i, "a0")?;
+    Some((i, why, pj, q, a0))
+}
+
+#[allow(clippy::too_many_lines)]
 fn sogdotq(c: &Ctx) -> Figure {
-    let q = c.crit.q;
-    let in_range = |f: f64| f >= FIT_PHI.0 - 1e-9 && f <= FIT_PHI.1 + 1e-9;
-    let phis = Ladder::new(c.avgs.iter().map(|a| a.phi).filter(|&f| in_range(f)));
-    let n_out = Ladder::new(c.avgs.iter().map(|a| a.phi).filter(|&f| !in_range(f)))
-        .values()
-        .len();
-    let fits = c.input.find(&["fits_corrected"], &["observable", "a0"]);
-    let mut drawn_a0 = false;
+    let all_phis: Vec<f64> = Ladder::new(c.avgs.iter().map(|a| a.phi)).values().to_vec();
+    let fits = c
+        .input
+        .find(&["fits_corrected"], &["observable", "a0", "q", "phiJ"]);
+    let mut said: Vec<String> = Vec::new();
     let panels = Obs::BOTH
         .iter()
         .map(|&o| {
@@ -680,16 +723,38 @@ fn sogdotq(c: &Ctx) -> Figure {
                 p.empty = Some(r);
                 return p;
             }
-            if phis.values().is_empty() {
-                p.empty = Some(format!(
-                    "no state point has {} ≤ φ ≤ {}, the paper's range for this figure",
-                    FIT_PHI.0, FIT_PHI.1
-                ));
-                return p;
+            let fit = fits.and_then(|t| Some((t, sogdotq_fit(t, o)?)));
+            let (phi_j, q) = fit
+                .as_ref()
+                .map_or((c.crit.phi_j, c.crit.q), |(_, f)| (f.2, f.3));
+            let phis = phis_around(&all_phis, phi_j);
+            let range = extent(phis.iter().copied());
+            match &fit {
+                Some((t, (i, why, _, _, _))) => {
+                    let get = |n: &str| val_err(t, *i, n).unwrap_or((f64::NAN, f64::NAN));
+                    let (q, pj) = (get("q"), get("phiJ"));
+                    said.push(format!(
+                        "{} {}: q = {} and φ_{{J}} = {} of the corrected fit at {GD}_{{max}} = {}, x_{{max}} = {} ({why})",
+                        o.letter(0),
+                        o.sym(),
+                        pm(q.0, q.1),
+                        pm(pj.0, pj.1),
+                        short_g(get("gdot_max").0),
+                        fmt_num(get("x_max").0),
+                    ));
+                }
+                None => said.push(format!(
+                    "{} {}: q = {} from {}; no corrected fit of {} with verdict ok, so no dashed line",
+                    o.letter(0),
+                    o.sym(),
+                    fmt_num(q),
+                    c.crit.source,
+                    o.sym()
+                )),
             }
             // Largest φ first (top of the plot), each φ its colour on the
-            // viridis scale over the paper's range.
-            for &f in phis.values() {
+            // viridis scale over the φ drawn.
+            for &f in &phis {
                 for steady in [true, false] {
                     let mut pts: Vec<Pt> = c
                         .avgs
@@ -710,7 +775,7 @@ fn sogdotq(c: &Ctx) -> Figure {
                     }
                     pts.sort_by(|a, b| a.x.total_cmp(&b.x));
                     let m = super::style::Mark {
-                        color: phi_color(f, FIT_PHI),
+                        color: phi_color(f, range),
                         shape: super::style::Shape::Circle,
                         filled: true,
                     };
@@ -726,41 +791,25 @@ fn sogdotq(c: &Ctx) -> Figure {
                     });
                 }
             }
-            if let Some(t) = fits
-                && let Some((i, _)) = chosen_window(t, o)
-                && is_ok(t, i)
-                && let Some((a0, _)) = val_err(t, i, "a0")
-            {
+            if let Some((_, (_, _, _, _, a0))) = fit {
                 p.hlines.push((a0.exp(), Dash::Dashed));
-                drawn_a0 = true;
+                p.notes.push(format!("φ_{{J}} = {}", fmt_num(phi_j)));
+                p.notes.push(format!("q = {}", fmt_num(q)));
+                p.notes.push(format!("dashed: exp(a_{{0}}) = {}", fmt_num(a0.exp())));
             }
             p.legend = LegendAt::UpperLeft;
             p
         })
         .collect();
     let mut caption = format!(
-        "(a) p/{GD}^{{q}} and (b) σ/{GD}^{{q}} vs {GD} for {} ≤ φ ≤ {} (the paper's range; colour runs from dark, low φ, \
-         to yellow, high φ){}, with q = {} from {}. φ decreases from top to bottom.",
-        FIT_PHI.0,
-        FIT_PHI.1,
+        "(a) p/{GD}^{{q}} and (b) σ/{GD}^{{q}} vs {GD}{} for the φ about each panel's φ_{{J}} as the paper's 0.838–0.846 lie \
+         about its φ_{{J}} = 0.84335, with the nearest simulated φ above and below φ_{{J}} (colour runs from dark, low φ, to \
+         yellow, high φ; φ decreases from top to bottom). Each panel's q and φ_{{J}} are those of one corrected fit (Eq. (18)), \
+         whose exp(a_{{0}}) = f_{{1}}(0) is the dashed line: the small-{GD} limit exactly at φ_{{J}}, which the curves just \
+         above and below φ_{{J}} approach from either side. {}.",
         c.n_label(),
-        fmt_num(q),
-        c.crit.source
+        said.join("; ")
     );
-    if n_out > 0 {
-        caption.push_str(&format!(
-            " {n_out} simulated φ outside that range are not shown."
-        ));
-    }
-    if drawn_a0 {
-        caption.push_str(&format!(
-            " Dashed lines: the small-{GD} limit exactly at φ_{{J}}, exp(a_{{0}}) = f_{{1}}(0) of the corrected fit (Eq. 19)."
-        ));
-    } else {
-        caption.push_str(
-            " No dashed small-γ̇ limit is drawn: no corrected fit with verdict ok carries a_{0}.",
-        );
-    }
     caption.push_str(&unsteady_sentence(c));
     fig("p-sogdotq", caption, 2, panels)
 }
@@ -1923,6 +1972,50 @@ mod tests {
         let all_ok = vec!["ok".to_string(); t.n_rows()];
         let missing = single_or_none(t, &sel, &all_ok, "no_such_param", Obs::P, 0);
         assert!(missing.contains("gave a finite"), "{missing}");
+    }
+
+    /// The dashed small-γ̇ limit belongs to the curves it overlays: drawn
+    /// from the fit whose q scales them, it lies within 3× of the curve at
+    /// the φ nearest that fit's φ_J at its smallest γ̇, whatever Table I
+    /// says; scaled by another q (Table I's 0.133 against the fit's 0.38)
+    /// the line sat 30× off at γ̇ = 10⁻⁶. A φ above φ_J is drawn.
+    #[test]
+    fn the_dashed_limit_is_drawn_from_the_fit_that_scales_the_data() {
+        let mut input = super::super::synthetic::campaign();
+        let t1 = input.tables.get_mut("table1").expect("table1");
+        t1.push("q", super::super::frame::Column::F64(vec![0.133]));
+        let c = Ctx::new(&input);
+        let f = sogdotq(&c);
+        let fits = &input.tables["fits_corrected"];
+        for (o, p) in Obs::BOTH.iter().zip(&f.panels) {
+            let (_, _, pj, _, _) = sogdotq_fit(fits, *o).expect("an ok fit");
+            let (line, _) = p.hlines.first().copied().expect("a dashed line");
+            let phi = |s: &Series| {
+                s.label
+                    .trim_start_matches("φ = ")
+                    .parse::<f64>()
+                    .unwrap_or(f64::NAN)
+            };
+            let near = p
+                .series
+                .iter()
+                .filter(|s| !s.label.is_empty())
+                .min_by(|a, b| (phi(a) - pj).abs().total_cmp(&(phi(b) - pj).abs()))
+                .expect("curves");
+            let low = near
+                .points
+                .iter()
+                .min_by(|a, b| a.x.total_cmp(&b.x))
+                .expect("points");
+            let r = low.y / line;
+            assert!(r > 1.0 / 3.0 && r < 3.0, "{}: curve/line = {r}", o.sym());
+            assert!(p.series.iter().any(|s| phi(s) > pj), "a φ above φ_J");
+        }
+        assert!(f.caption.contains("q = 0.380"), "{}", f.caption);
+        // The campaign's φ above its φ_J are drawn though the paper's range
+        // ends below it.
+        let v = phis_around(&[0.80, 0.838, 0.842, 0.846, 0.848, 0.86], 0.8463);
+        assert_eq!(v, [0.848, 0.846, 0.842]);
     }
 
     #[test]
