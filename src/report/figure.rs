@@ -209,11 +209,20 @@ impl Figure {
     /// figure when any panel's legend or notes would cover its data (the
     /// plots keep their size and the axes their data's range).
     fn panel_w(&self) -> u32 {
-        if self.panels.iter().any(|p| p.beside()) {
-            PANEL_W + GUTTER_W
-        } else {
-            PANEL_W
+        let widest = self
+            .panels
+            .iter()
+            .filter(|p| p.beside())
+            .flat_map(|p| [legend_box(p), p.layout().notes_box])
+            .flatten()
+            .map(|b| b.0)
+            .fold(0.0, f64::max);
+        if widest <= 0.0 {
+            return PANEL_W;
         }
+        #[allow(clippy::cast_possible_truncation, clippy::cast_sign_loss)]
+        let gutter = (widest + 12.0).clamp(f64::from(GUTTER_W), f64::from(3 * GUTTER_W)) as u32;
+        PANEL_W + gutter
     }
 
     /// The figure as an SVG document. Labels may carry `_{…}` and `^{…}`
@@ -1043,14 +1052,30 @@ where
     // Curves over the markers: a fit drawn under a dense cloud of points
     // (the collapse of Fig. p-s-scaled) is not seen at all.
     for l in &panel.lines {
-        // Split at points that cannot be drawn, so a curve never jumps.
+        // Split at points that cannot be drawn, so a curve never jumps, and
+        // clip each piece to the frame (plotters draws beyond it).
         let mut seg: Vec<(f64, f64)> = Vec::new();
         let mut segs = Vec::new();
+        let mut prev: Option<(f64, f64)> = None;
         for &(x, y) in &l.points {
-            match (xa.tr(x), ya.tr(y)) {
-                (Some(x), Some(y)) if y >= y0 - yspan && y <= y1 + yspan => seg.push((x, y)),
-                _ => segs.push(std::mem::take(&mut seg)),
+            let Some(cur) = xa.tr(x).zip(ya.tr(y)) else {
+                segs.push(std::mem::take(&mut seg));
+                prev = None;
+                continue;
+            };
+            if let Some(a) = prev {
+                match clip_segment(a, cur, (x0, x1), (y0, y1)) {
+                    Some((p, q)) => {
+                        if seg.last() != Some(&p) {
+                            segs.push(std::mem::take(&mut seg));
+                            seg.push(p);
+                        }
+                        seg.push(q);
+                    }
+                    None => segs.push(std::mem::take(&mut seg)),
+                }
             }
+            prev = Some(cur);
         }
         segs.push(seg);
         for s in segs.into_iter().filter(|s| s.len() >= 2) {
@@ -1208,9 +1233,10 @@ where
     Ok(())
 }
 
-/// Width of the strip beside a panel that holds its legend and notes when
-/// they would cover data in every corner of the plot.
-pub const GUTTER_W: u32 = 190;
+/// Narrowest strip beside a panel that holds its legend and notes when
+/// they would cover data in every corner of the plot (it widens to the
+/// widest box, up to three times this).
+pub const GUTTER_W: u32 = 120;
 
 /// Where a panel's axes end and its legend and notes go.
 #[derive(Debug, Clone, Copy, PartialEq)]
@@ -1346,6 +1372,43 @@ impl Panel {
             notes_box,
         }
     }
+}
+
+/// The part of the segment a–b inside the rectangle (Liang–Barsky), or
+/// `None` when it misses it.
+fn clip_segment(
+    a: (f64, f64),
+    b: (f64, f64),
+    (x0, x1): (f64, f64),
+    (y0, y1): (f64, f64),
+) -> Option<((f64, f64), (f64, f64))> {
+    let (dx, dy) = (b.0 - a.0, b.1 - a.1);
+    let (mut t0, mut t1) = (0.0f64, 1.0f64);
+    for (p, q) in [
+        (-dx, a.0 - x0),
+        (dx, x1 - a.0),
+        (-dy, a.1 - y0),
+        (dy, y1 - a.1),
+    ] {
+        if p == 0.0 {
+            if q < 0.0 {
+                return None;
+            }
+        } else {
+            let r = q / p;
+            if p < 0.0 {
+                t0 = t0.max(r);
+            } else {
+                t1 = t1.min(r);
+            }
+        }
+    }
+    (t0 <= t1).then(|| {
+        (
+            (a.0 + t0 * dx, a.1 + t0 * dy),
+            (a.0 + t1 * dx, a.1 + t1 * dy),
+        )
+    })
 }
 
 /// A corner of the plotting area.
@@ -1656,7 +1719,7 @@ mod tests {
             columns: 1,
             panels: vec![p],
         };
-        assert_eq!(f.size().0, PANEL_W + GUTTER_W);
+        assert!(f.size().0 >= PANEL_W + GUTTER_W, "{:?}", f.size());
         assert!(f.to_svg().expect("svg").contains("γ̇ = 0.01"));
     }
 

@@ -68,6 +68,20 @@ const GREY: RGBColor = RGBColor(130, 130, 130);
 /// The paper's own law, where a figure draws it beside this run's data.
 const PAPER_BLUE: RGBColor = RGBColor(30, 80, 190);
 
+/// The legend's label of a hollow marker: a state point the exclusion rule
+/// (`analysis::average::exclusion`) leaves out of every analysis.
+const EXCLUDED_KEY: &str = "hollow: excluded (drift / no plateau)";
+
+/// The legend's mark for [`EXCLUDED_KEY`]: a grey hollow circle (the
+/// points themselves keep their γ̇'s colour and shape).
+fn excluded_mark() -> super::style::Mark {
+    hollow(super::style::Mark {
+        color: GREY,
+        shape: super::style::Shape::Circle,
+        filled: true,
+    })
+}
+
 /// One state point of `averages`.
 #[derive(Debug, Clone, Copy)]
 struct Avg {
@@ -367,6 +381,18 @@ impl<'a> Ctx<'a> {
         out
     }
 
+    /// The legend's one entry for hollow markers, when the panel draws any
+    /// (each γ̇ keeps its colour and shape; hollow means the one exclusion
+    /// rule left the point out).
+    fn hollow_key(&self, p: &mut Panel) {
+        if p.series
+            .iter()
+            .any(|s| !s.mark.filled && !s.points.is_empty())
+        {
+            p.keys.push((EXCLUDED_KEY.to_string(), excluded_mark()));
+        }
+    }
+
     /// State points drawn hollow (not steady or no error plateau), for the
     /// panel's note and the caption.
     fn n_unsteady(&self) -> usize {
@@ -504,14 +530,55 @@ fn fig(name: &str, caption: String, columns: usize, panels: Vec<Panel>) -> Figur
     }
 }
 
+/// The x_max the campaign's scaling fits use, and where they were read:
+/// the fitted windows' own `x_max` (plain and corrected), else the `[fits]`
+/// setting, else the paper's 0.2, 0.4.
+fn campaign_xmax(c: &Ctx) -> (Vec<f64>, &'static str) {
+    let mut v: Vec<f64> = ["fits_plain", "fits_corrected"]
+        .iter()
+        .filter_map(|t| c.input.table(t).and_then(|f| col(f, "x_max")))
+        .flatten()
+        .filter(|x| x.is_finite() && *x > 0.0)
+        .collect();
+    let from = if v.is_empty() {
+        v = ["fits_plain.x_max", "fits.x_max"]
+            .iter()
+            .find_map(|k| c.input.settings.get(*k))
+            .map(|s| {
+                s.split(',')
+                    .filter_map(|x| x.trim().parse::<f64>().ok())
+                    .collect()
+            })
+            .unwrap_or_default();
+        if v.is_empty() {
+            v = vec![0.2, 0.4];
+            "of the paper's Fig. 1 (this campaign records none)"
+        } else {
+            "of the campaign's [fits] setting"
+        }
+    } else {
+        "of this campaign's scaling-fit windows"
+    };
+    v.sort_by(f64::total_cmp);
+    v.dedup_by(|a, b| same(*a, *b));
+    (v, from)
+}
+
 fn params(c: &Ctx) -> Figure {
     let mut p = Panel::new("", Axis::lin("φ"), Axis::log(GD_AXIS));
     let cr = &c.crit;
+    let (xmax, xmax_from) = campaign_xmax(c);
     let caption = format!(
         "Control parameter phase space (φ, {GD}){}. Data points indicate the state points simulated; points with the same \
          shape and colour are at a common {GD} (this key holds in every figure). Dotted curves: contours of constant \
-         |x| = |δφ|/{GD}^{{1/zν}} = 0.2, 0.4 (Eq. (11)). Dashed line: φ_{{J}} (x = 0). φ_{{J}} = {} and 1/zν = {} from {}.",
+         |x| = |δφ|/{GD}^{{1/zν}} = {} (Eq. (11)), the x_{{max}} {}. Dashed line: φ_{{J}} (x = 0). φ_{{J}} = {} and \
+         1/zν = {} from {}.",
         c.n_label(),
+        xmax.iter()
+            .map(|&x| fmt_num(x))
+            .collect::<Vec<_>>()
+            .join(", "),
+        xmax_from,
         cr.phi_j_txt,
         fmt_num(cr.inv_znu),
         cr.source
@@ -537,7 +604,7 @@ fn params(c: &Ctx) -> Figure {
         .iter()
         .fold((f64::INFINITY, 0f64), |(l, h), &g| (l.min(g), h.max(g)));
     let (plo, phi_hi) = extent(c.avgs.iter().map(|a| a.phi));
-    for x in [0.2, 0.4] {
+    for &x in &xmax {
         for sign in [-1.0, 1.0] {
             let pts: Vec<(f64, f64)> = (0..=60)
                 .map(|k| {
@@ -558,11 +625,10 @@ fn params(c: &Ctx) -> Figure {
     }
     p.vlines.push((cr.phi_j, Dash::Dashed));
     p.legend = LegendAt::UpperRight;
-    // Points fill the (φ, γ̇) plane: widen the φ axis so the key (the
-    // legend every later figure refers to) sits beside the data.
-    let span = (phi_hi - plo).max(1e-3);
-    p.x.range = Some((plo - 0.04 * span, phi_hi + 0.45 * span));
-    fig("params", caption, 1, vec![p])
+    // The points fill the (φ, γ̇) plane: the key (the legend every later
+    // figure refers to) goes beside the plot.
+    c.hollow_key(&mut p);
+    fig("params", caption + &unsteady_sentence(c), 1, vec![p])
 }
 
 /// p-s-raw (p, σ vs φ) or Bp-Bs (p/γ̇², σ/γ̇² vs φ).
@@ -621,6 +687,7 @@ fn raw(c: &Ctx, name: &str) -> Figure {
             p.vlines.push((c.crit.phi_j, Dash::Dashed));
             if o == Obs::P {
                 p.legend = LegendAt::UpperLeft;
+                c.hollow_key(&mut p);
             }
             p
         })
@@ -655,6 +722,7 @@ fn sop(c: &Ctx) -> Figure {
         p.series = c.by_gdot(&c.avgs, |a| (a.mu, a.mu_err));
         p.vlines.push((c.crit.phi_j, Dash::Dashed));
         p.legend = LegendAt::UpperRight;
+        c.hollow_key(&mut p);
     }
     fig("sop", caption + &unsteady_sentence(c), 1, vec![p])
 }
@@ -798,6 +866,7 @@ fn sogdotq(c: &Ctx) -> Figure {
                 p.notes.push(format!("dashed: exp(a_{{0}}) = {}", fmt_num(a0.exp())));
             }
             p.legend = LegendAt::UpperLeft;
+            c.hollow_key(&mut p);
             p
         })
         .collect();
@@ -1036,6 +1105,7 @@ fn scaled(c: &Ctx) -> Figure {
                     .insert(0, format!("fit {}: not a result", verdict_words(&verdict)));
             }
             p.legend = LegendAt::UpperLeft;
+            c.hollow_key(&mut p);
             p
         })
         .collect();
@@ -2016,6 +2086,38 @@ mod tests {
         // ends below it.
         let v = phis_around(&[0.80, 0.838, 0.842, 0.846, 0.848, 0.86], 0.8463);
         assert_eq!(v, [0.848, 0.846, 0.842]);
+    }
+
+    /// Fig. params draws a contour at each x_max the campaign's fits use
+    /// (the synthetic scans': 0.15, 0.2, 0.3, 0.4; it drew 0.2, 0.4 for
+    /// every campaign) and its legend explains the hollow markers.
+    #[test]
+    fn params_contours_are_the_campaigns_x_max() {
+        let input = super::super::synthetic::campaign();
+        let c = Ctx::new(&input);
+        let f = params(&c);
+        let p = &f.panels[0];
+        let mut drawn: Vec<f64> = p
+            .lines
+            .iter()
+            .filter_map(|l| l.points.first())
+            .map(|&(phi, g)| ((phi - c.crit.phi_j) / g.powf(c.crit.inv_znu)).abs())
+            .collect();
+        drawn.sort_by(f64::total_cmp);
+        drawn.dedup_by(|a, b| (*a - *b).abs() < 1e-9);
+        let want = [0.15, 0.2, 0.3, 0.4];
+        assert_eq!(drawn.len(), want.len(), "{drawn:?}");
+        for (d, w) in drawn.iter().zip(want) {
+            // Rounding only: x is recomputed from the drawn (φ, γ̇).
+            assert!((d - w).abs() < 1e-9, "{drawn:?}");
+        }
+        assert!(
+            c.n_unsteady() > 0,
+            "the synthetic campaign has a hollow point"
+        );
+        let legend = crate::report::figure::legend_labels(p);
+        assert!(legend.iter().any(|l| l == EXCLUDED_KEY), "{legend:?}");
+        assert!(f.caption.contains("0.15, 0.2, 0.3, 0.4"), "{}", f.caption);
     }
 
     #[test]
