@@ -68,6 +68,20 @@ const GREY: RGBColor = RGBColor(130, 130, 130);
 /// The paper's own law, where a figure draws it beside this run's data.
 const PAPER_BLUE: RGBColor = RGBColor(30, 80, 190);
 
+/// The legend's label of a hollow marker: a state point the exclusion rule
+/// (`analysis::average::exclusion`) leaves out of every analysis.
+const EXCLUDED_KEY: &str = "hollow: excluded (drift / no plateau)";
+
+/// The legend's mark for [`EXCLUDED_KEY`]: a grey hollow circle (the
+/// points themselves keep their γ̇'s colour and shape).
+fn excluded_mark() -> super::style::Mark {
+    hollow(super::style::Mark {
+        color: GREY,
+        shape: super::style::Shape::Circle,
+        filled: true,
+    })
+}
+
 /// One state point of `averages`.
 #[derive(Debug, Clone, Copy)]
 struct Avg {
@@ -367,6 +381,18 @@ impl<'a> Ctx<'a> {
         out
     }
 
+    /// The legend's one entry for hollow markers, when the panel draws any
+    /// (each γ̇ keeps its colour and shape; hollow means the one exclusion
+    /// rule left the point out).
+    fn hollow_key(&self, p: &mut Panel) {
+        if p.series
+            .iter()
+            .any(|s| !s.mark.filled && !s.points.is_empty())
+        {
+            p.keys.push((EXCLUDED_KEY.to_string(), excluded_mark()));
+        }
+    }
+
     /// State points drawn hollow (not steady or no error plateau), for the
     /// panel's note and the caption.
     fn n_unsteady(&self) -> usize {
@@ -504,14 +530,55 @@ fn fig(name: &str, caption: String, columns: usize, panels: Vec<Panel>) -> Figur
     }
 }
 
+/// The x_max the campaign's scaling fits use, and where they were read:
+/// the fitted windows' own `x_max` (plain and corrected), else the `[fits]`
+/// setting, else the paper's 0.2, 0.4.
+fn campaign_xmax(c: &Ctx) -> (Vec<f64>, &'static str) {
+    let mut v: Vec<f64> = ["fits_plain", "fits_corrected"]
+        .iter()
+        .filter_map(|t| c.input.table(t).and_then(|f| col(f, "x_max")))
+        .flatten()
+        .filter(|x| x.is_finite() && *x > 0.0)
+        .collect();
+    let from = if v.is_empty() {
+        v = ["fits_plain.x_max", "fits.x_max"]
+            .iter()
+            .find_map(|k| c.input.settings.get(*k))
+            .map(|s| {
+                s.split(',')
+                    .filter_map(|x| x.trim().parse::<f64>().ok())
+                    .collect()
+            })
+            .unwrap_or_default();
+        if v.is_empty() {
+            v = vec![0.2, 0.4];
+            "of the paper's Fig. 1 (this campaign records none)"
+        } else {
+            "of the campaign's [fits] setting"
+        }
+    } else {
+        "of this campaign's scaling-fit windows"
+    };
+    v.sort_by(f64::total_cmp);
+    v.dedup_by(|a, b| same(*a, *b));
+    (v, from)
+}
+
 fn params(c: &Ctx) -> Figure {
     let mut p = Panel::new("", Axis::lin("φ"), Axis::log(GD_AXIS));
     let cr = &c.crit;
+    let (xmax, xmax_from) = campaign_xmax(c);
     let caption = format!(
         "Control parameter phase space (φ, {GD}){}. Data points indicate the state points simulated; points with the same \
          shape and colour are at a common {GD} (this key holds in every figure). Dotted curves: contours of constant \
-         |x| = |δφ|/{GD}^{{1/zν}} = 0.2, 0.4 (Eq. (11)). Dashed line: φ_{{J}} (x = 0). φ_{{J}} = {} and 1/zν = {} from {}.",
+         |x| = |δφ|/{GD}^{{1/zν}} = {} (Eq. (11)), the x_{{max}} {}. Dashed line: φ_{{J}} (x = 0). φ_{{J}} = {} and \
+         1/zν = {} from {}.",
         c.n_label(),
+        xmax.iter()
+            .map(|&x| fmt_num(x))
+            .collect::<Vec<_>>()
+            .join(", "),
+        xmax_from,
         cr.phi_j_txt,
         fmt_num(cr.inv_znu),
         cr.source
@@ -537,7 +604,7 @@ fn params(c: &Ctx) -> Figure {
         .iter()
         .fold((f64::INFINITY, 0f64), |(l, h), &g| (l.min(g), h.max(g)));
     let (plo, phi_hi) = extent(c.avgs.iter().map(|a| a.phi));
-    for x in [0.2, 0.4] {
+    for &x in &xmax {
         for sign in [-1.0, 1.0] {
             let pts: Vec<(f64, f64)> = (0..=60)
                 .map(|k| {
@@ -558,11 +625,10 @@ fn params(c: &Ctx) -> Figure {
     }
     p.vlines.push((cr.phi_j, Dash::Dashed));
     p.legend = LegendAt::UpperRight;
-    // Points fill the (φ, γ̇) plane: widen the φ axis so the key (the
-    // legend every later figure refers to) sits beside the data.
-    let span = (phi_hi - plo).max(1e-3);
-    p.x.range = Some((plo - 0.04 * span, phi_hi + 0.45 * span));
-    fig("params", caption, 1, vec![p])
+    // The points fill the (φ, γ̇) plane: the key (the legend every later
+    // figure refers to) goes beside the plot.
+    c.hollow_key(&mut p);
+    fig("params", caption + &unsteady_sentence(c), 1, vec![p])
 }
 
 /// p-s-raw (p, σ vs φ) or Bp-Bs (p/γ̇², σ/γ̇² vs φ).
@@ -621,6 +687,7 @@ fn raw(c: &Ctx, name: &str) -> Figure {
             p.vlines.push((c.crit.phi_j, Dash::Dashed));
             if o == Obs::P {
                 p.legend = LegendAt::UpperLeft;
+                c.hollow_key(&mut p);
             }
             p
         })
@@ -655,19 +722,63 @@ fn sop(c: &Ctx) -> Figure {
         p.series = c.by_gdot(&c.avgs, |a| (a.mu, a.mu_err));
         p.vlines.push((c.crit.phi_j, Dash::Dashed));
         p.legend = LegendAt::UpperRight;
+        c.hollow_key(&mut p);
     }
     fig("sop", caption + &unsteady_sentence(c), 1, vec![p])
 }
 
+/// The φ a Fig. p-sogdotq panel draws around a φ_J: the paper's range
+/// placed as the paper places it about its own φ_J (0.838–0.846 about
+/// 0.84335), and the simulated φ nearest φ_J above and below it where that
+/// range holds none (the curves that bend up and down are the figure).
+fn phis_around(all: &[f64], phi_j: f64) -> Vec<f64> {
+    let lo = phi_j - (PAPER_PHIJ - FIT_PHI.0);
+    let hi = phi_j + (FIT_PHI.1 - PAPER_PHIJ);
+    let mut v: Vec<f64> = all
+        .iter()
+        .copied()
+        .filter(|&f| f >= lo - 1e-9 && f <= hi + 1e-9)
+        .collect();
+    let above = all
+        .iter()
+        .copied()
+        .filter(|&f| f > phi_j)
+        .min_by(f64::total_cmp);
+    let below = all
+        .iter()
+        .copied()
+        .filter(|&f| f < phi_j)
+        .max_by(f64::total_cmp);
+    for f in [above, below].into_iter().flatten() {
+        if !v.iter().any(|&g| same(g, f)) {
+            v.push(f);
+        }
+    }
+    v.sort_by(|a, b| b.total_cmp(a));
+    v
+}
+
+/// The corrected fit a p-sogdotq panel is drawn from: its q scales the
+/// data and its exp(a₀) is the dashed line, so the line is the limit of
+/// the very curves it overlays; (row, window rule, φ_J, q, a₀).
+fn sogdotq_fit(t: &Frame, o: Obs) -> Option<(usize, String, f64, f64, f64)> {
+    let (i, why) = chosen_window(t, o)?;
+    if !is_ok(t, i) {
+        return None;
+    }
+    let (pj, _) = val_err(t, i, "phiJ")?;
+    let (q, _) = val_err(t, i, "q")?;
+    let (a0, _) = val_err(t, i, "a0")?;
+    Some((i, why, pj, q, a0))
+}
+
+#[allow(clippy::too_many_lines)]
 fn sogdotq(c: &Ctx) -> Figure {
-    let q = c.crit.q;
-    let in_range = |f: f64| f >= FIT_PHI.0 - 1e-9 && f <= FIT_PHI.1 + 1e-9;
-    let phis = Ladder::new(c.avgs.iter().map(|a| a.phi).filter(|&f| in_range(f)));
-    let n_out = Ladder::new(c.avgs.iter().map(|a| a.phi).filter(|&f| !in_range(f)))
-        .values()
-        .len();
-    let fits = c.input.find(&["fits_corrected"], &["observable", "a0"]);
-    let mut drawn_a0 = false;
+    let all_phis: Vec<f64> = Ladder::new(c.avgs.iter().map(|a| a.phi)).values().to_vec();
+    let fits = c
+        .input
+        .find(&["fits_corrected"], &["observable", "a0", "q", "phiJ"]);
+    let mut said: Vec<String> = Vec::new();
     let panels = Obs::BOTH
         .iter()
         .map(|&o| {
@@ -680,16 +791,38 @@ fn sogdotq(c: &Ctx) -> Figure {
                 p.empty = Some(r);
                 return p;
             }
-            if phis.values().is_empty() {
-                p.empty = Some(format!(
-                    "no state point has {} ≤ φ ≤ {}, the paper's range for this figure",
-                    FIT_PHI.0, FIT_PHI.1
-                ));
-                return p;
+            let fit = fits.and_then(|t| Some((t, sogdotq_fit(t, o)?)));
+            let (phi_j, q) = fit
+                .as_ref()
+                .map_or((c.crit.phi_j, c.crit.q), |(_, f)| (f.2, f.3));
+            let phis = phis_around(&all_phis, phi_j);
+            let range = extent(phis.iter().copied());
+            match &fit {
+                Some((t, (i, why, _, _, _))) => {
+                    let get = |n: &str| val_err(t, *i, n).unwrap_or((f64::NAN, f64::NAN));
+                    let (q, pj) = (get("q"), get("phiJ"));
+                    said.push(format!(
+                        "{} {}: q = {} and φ_{{J}} = {} of the corrected fit at {GD}_{{max}} = {}, x_{{max}} = {} ({why})",
+                        o.letter(0),
+                        o.sym(),
+                        pm(q.0, q.1),
+                        pm(pj.0, pj.1),
+                        short_g(get("gdot_max").0),
+                        fmt_num(get("x_max").0),
+                    ));
+                }
+                None => said.push(format!(
+                    "{} {}: q = {} from {}; no corrected fit of {} with verdict ok, so no dashed line",
+                    o.letter(0),
+                    o.sym(),
+                    fmt_num(q),
+                    c.crit.source,
+                    o.sym()
+                )),
             }
             // Largest φ first (top of the plot), each φ its colour on the
-            // viridis scale over the paper's range.
-            for &f in phis.values() {
+            // viridis scale over the φ drawn.
+            for &f in &phis {
                 for steady in [true, false] {
                     let mut pts: Vec<Pt> = c
                         .avgs
@@ -710,7 +843,7 @@ fn sogdotq(c: &Ctx) -> Figure {
                     }
                     pts.sort_by(|a, b| a.x.total_cmp(&b.x));
                     let m = super::style::Mark {
-                        color: phi_color(f, FIT_PHI),
+                        color: phi_color(f, range),
                         shape: super::style::Shape::Circle,
                         filled: true,
                     };
@@ -726,41 +859,26 @@ fn sogdotq(c: &Ctx) -> Figure {
                     });
                 }
             }
-            if let Some(t) = fits
-                && let Some((i, _)) = chosen_window(t, o)
-                && is_ok(t, i)
-                && let Some((a0, _)) = val_err(t, i, "a0")
-            {
+            if let Some((_, (_, _, _, _, a0))) = fit {
                 p.hlines.push((a0.exp(), Dash::Dashed));
-                drawn_a0 = true;
+                p.notes.push(format!("φ_{{J}} = {}", fmt_num(phi_j)));
+                p.notes.push(format!("q = {}", fmt_num(q)));
+                p.notes.push(format!("dashed: exp(a_{{0}}) = {}", fmt_num(a0.exp())));
             }
             p.legend = LegendAt::UpperLeft;
+            c.hollow_key(&mut p);
             p
         })
         .collect();
     let mut caption = format!(
-        "(a) p/{GD}^{{q}} and (b) σ/{GD}^{{q}} vs {GD} for {} ≤ φ ≤ {} (the paper's range; colour runs from dark, low φ, \
-         to yellow, high φ){}, with q = {} from {}. φ decreases from top to bottom.",
-        FIT_PHI.0,
-        FIT_PHI.1,
+        "(a) p/{GD}^{{q}} and (b) σ/{GD}^{{q}} vs {GD}{} for the φ about each panel's φ_{{J}} as the paper's 0.838–0.846 lie \
+         about its φ_{{J}} = 0.84335, with the nearest simulated φ above and below φ_{{J}} (colour runs from dark, low φ, to \
+         yellow, high φ; φ decreases from top to bottom). Each panel's q and φ_{{J}} are those of one corrected fit (Eq. (18)), \
+         whose exp(a_{{0}}) = f_{{1}}(0) is the dashed line: the small-{GD} limit exactly at φ_{{J}}, which the curves just \
+         above and below φ_{{J}} approach from either side. {}.",
         c.n_label(),
-        fmt_num(q),
-        c.crit.source
+        said.join("; ")
     );
-    if n_out > 0 {
-        caption.push_str(&format!(
-            " {n_out} simulated φ outside that range are not shown."
-        ));
-    }
-    if drawn_a0 {
-        caption.push_str(&format!(
-            " Dashed lines: the small-{GD} limit exactly at φ_{{J}}, exp(a_{{0}}) = f_{{1}}(0) of the corrected fit (Eq. 19)."
-        ));
-    } else {
-        caption.push_str(
-            " No dashed small-γ̇ limit is drawn: no corrected fit with verdict ok carries a_{0}.",
-        );
-    }
     caption.push_str(&unsteady_sentence(c));
     fig("p-sogdotq", caption, 2, panels)
 }
@@ -987,6 +1105,7 @@ fn scaled(c: &Ctx) -> Figure {
                     .insert(0, format!("fit {}: not a result", verdict_words(&verdict)));
             }
             p.legend = LegendAt::UpperLeft;
+            c.hollow_key(&mut p);
             p
         })
         .collect();
@@ -1923,6 +2042,82 @@ mod tests {
         let all_ok = vec!["ok".to_string(); t.n_rows()];
         let missing = single_or_none(t, &sel, &all_ok, "no_such_param", Obs::P, 0);
         assert!(missing.contains("gave a finite"), "{missing}");
+    }
+
+    /// The dashed small-γ̇ limit belongs to the curves it overlays: drawn
+    /// from the fit whose q scales them, it lies within 3× of the curve at
+    /// the φ nearest that fit's φ_J at its smallest γ̇, whatever Table I
+    /// says; scaled by another q (Table I's 0.133 against the fit's 0.38)
+    /// the line sat 30× off at γ̇ = 10⁻⁶. A φ above φ_J is drawn.
+    #[test]
+    fn the_dashed_limit_is_drawn_from_the_fit_that_scales_the_data() {
+        let mut input = super::super::synthetic::campaign();
+        let t1 = input.tables.get_mut("table1").expect("table1");
+        t1.push("q", super::super::frame::Column::F64(vec![0.133]));
+        let c = Ctx::new(&input);
+        let f = sogdotq(&c);
+        let fits = &input.tables["fits_corrected"];
+        for (o, p) in Obs::BOTH.iter().zip(&f.panels) {
+            let (_, _, pj, _, _) = sogdotq_fit(fits, *o).expect("an ok fit");
+            let (line, _) = p.hlines.first().copied().expect("a dashed line");
+            let phi = |s: &Series| {
+                s.label
+                    .trim_start_matches("φ = ")
+                    .parse::<f64>()
+                    .unwrap_or(f64::NAN)
+            };
+            let near = p
+                .series
+                .iter()
+                .filter(|s| !s.label.is_empty())
+                .min_by(|a, b| (phi(a) - pj).abs().total_cmp(&(phi(b) - pj).abs()))
+                .expect("curves");
+            let low = near
+                .points
+                .iter()
+                .min_by(|a, b| a.x.total_cmp(&b.x))
+                .expect("points");
+            let r = low.y / line;
+            assert!(r > 1.0 / 3.0 && r < 3.0, "{}: curve/line = {r}", o.sym());
+            assert!(p.series.iter().any(|s| phi(s) > pj), "a φ above φ_J");
+        }
+        assert!(f.caption.contains("q = 0.380"), "{}", f.caption);
+        // The campaign's φ above its φ_J are drawn though the paper's range
+        // ends below it.
+        let v = phis_around(&[0.80, 0.838, 0.842, 0.846, 0.848, 0.86], 0.8463);
+        assert_eq!(v, [0.848, 0.846, 0.842]);
+    }
+
+    /// Fig. params draws a contour at each x_max the campaign's fits use
+    /// (the synthetic scans': 0.15, 0.2, 0.3, 0.4; it drew 0.2, 0.4 for
+    /// every campaign) and its legend explains the hollow markers.
+    #[test]
+    fn params_contours_are_the_campaigns_x_max() {
+        let input = super::super::synthetic::campaign();
+        let c = Ctx::new(&input);
+        let f = params(&c);
+        let p = &f.panels[0];
+        let mut drawn: Vec<f64> = p
+            .lines
+            .iter()
+            .filter_map(|l| l.points.first())
+            .map(|&(phi, g)| ((phi - c.crit.phi_j) / g.powf(c.crit.inv_znu)).abs())
+            .collect();
+        drawn.sort_by(f64::total_cmp);
+        drawn.dedup_by(|a, b| (*a - *b).abs() < 1e-9);
+        let want = [0.15, 0.2, 0.3, 0.4];
+        assert_eq!(drawn.len(), want.len(), "{drawn:?}");
+        for (d, w) in drawn.iter().zip(want) {
+            // Rounding only: x is recomputed from the drawn (φ, γ̇).
+            assert!((d - w).abs() < 1e-9, "{drawn:?}");
+        }
+        assert!(
+            c.n_unsteady() > 0,
+            "the synthetic campaign has a hollow point"
+        );
+        let legend = crate::report::figure::legend_labels(p);
+        assert!(legend.iter().any(|l| l == EXCLUDED_KEY), "{legend:?}");
+        assert!(f.caption.contains("0.15, 0.2, 0.3, 0.4"), "{}", f.caption);
     }
 
     #[test]
