@@ -217,6 +217,36 @@ and for the corrected-fit row the median over the windows combined; `(sys)` is s
 those windows, how much the answer moves with the window, which is what the paper's own errors judge. Comparisons use \
 both in quadrature. A fit whose χ² has p < min_p_value (default 10⁻³) at its degrees of freedom is `poor_fit`: shown, never a result.";
 
+/// The closure widening of Table I's total errors where the stage applied
+/// one (`<p>_widen` ≠ 1), with what the closure test is.
+fn widen_note(input: &ReportInput) -> Option<String> {
+    let t = input.table("table1")?;
+    let src = t.strs("source")?;
+    let mut parts = Vec::new();
+    for (i, s) in src.iter().enumerate() {
+        let w: Vec<String> = crate::analysis::table1::Param::ALL
+            .iter()
+            .filter_map(|p| {
+                let f = t.f64s(&format!("{}_widen", p.name()))?.get(i).copied()?;
+                (f.is_finite() && f != 1.0).then(|| format!("{} ×{f:.2}", p.label()))
+            })
+            .collect();
+        if !w.is_empty() {
+            parts.push(format!("{s}: {}", w.join(", ")));
+        }
+    }
+    (!parts.is_empty()).then(|| {
+        format!(
+            "Total errors widened by a closure test ({}): synthetic campaigns of this design, drawn from a \
+             known truth with the noise measured in the campaign's conditions and analysed by these stages \
+             (`jamming closure`, `reports/closure/`), found the total errors to cover the truth at 1σ less \
+             often than 68.3 %; each factor is the 68.3 % quantile of |pull| there. It widens, it does not \
+             remove a bias.",
+            parts.join("; ")
+        )
+    })
+}
+
 /// The consistency table: every quantity this run estimates twice, the
 /// difference in combined σ.
 fn consistency(input: &ReportInput) -> Option<Grid> {
@@ -572,6 +602,9 @@ pub fn html(input: &ReportInput, figs: &[Figure]) -> String {
     }
     s.push_str(&t1.html());
     let _ = writeln!(s, "<p>{}</p>", esc(T1_NOTE));
+    if let Some(w) = widen_note(input) {
+        let _ = writeln!(s, "<p>{}</p>", esc(&w));
+    }
     if let Some(c) = consistency(input) {
         s.push_str("<h2 id=\"consistency\">Consistency: one quantity, two estimates</h2>\n");
         s.push_str(&c.html());
@@ -665,6 +698,9 @@ pub fn markdown(input: &ReportInput, figs: &[Figure]) -> String {
     }
     s.push_str(&t1.md());
     let _ = writeln!(s, "\n{T1_NOTE}");
+    if let Some(w) = widen_note(input) {
+        let _ = writeln!(s, "\n{w}");
+    }
     if let Some(c) = consistency(input) {
         s.push_str("\n## Consistency: one quantity, two estimates\n\n");
         s.push_str(&c.md());
@@ -722,6 +758,25 @@ mod tests {
         assert_eq!(utc(0), "1970-01-01 00:00:00 UTC");
         assert_eq!(utc(951_782_400), "2000-02-29 00:00:00 UTC");
         assert_eq!(utc(1_796_083_200 + 3661), "2026-12-01 01:01:01 UTC");
+    }
+
+    fn input_with_widen(beta: f64) -> ReportInput {
+        use super::super::frame::{Column, Frame};
+        let mut f = Frame::new();
+        f.push("source", Column::Str(vec!["this run (corrected fits)".into()]));
+        f.push("beta_widen", Column::F64(vec![beta]));
+        f.push("q_widen", Column::F64(vec![1.0]));
+        let mut input = ReportInput::default();
+        input.tables.insert("table1".into(), f);
+        input
+    }
+
+    #[test]
+    fn a_widened_total_error_is_said_with_its_factor() {
+        let w = widen_note(&input_with_widen(1.06)).expect("note");
+        assert!(w.contains("β ×1.06") && !w.contains("q ×"), "{w}");
+        // The deliberately wrong input: no widening, no note.
+        assert!(widen_note(&input_with_widen(1.0)).is_none());
     }
 
     #[test]
