@@ -544,10 +544,41 @@ pub struct SizeRow {
     /// mean(N) / mean(512) − 1 and its error.
     pub diff: (f64, f64),
     pub one_run_rel: f64,
+    /// How the larger N's error was obtained: `seed scatter` (the fit
+    /// error of [`MIN_SEEDS`] seeds or more) or `blocking x r` (fewer
+    /// seeds: their blocking error times the median scatter/blocking ratio
+    /// of the N = 512 points, at least 1 — the averages stage's rule for a
+    /// single-seed point).
+    pub err_source: &'static str,
+}
+
+/// The median scatter/blocking ratio of quantity `q` over the N = 512
+/// points with [`MIN_SEEDS`] seeds or more, at least 1 (1 without any).
+fn main_ratio(points: &[Point], q: usize) -> f64 {
+    let mut r: Vec<f64> = points
+        .iter()
+        .filter(|p| p.n == N_MAIN && p.seeds.len() >= MIN_SEEDS)
+        .map(|p| p.ratio(q))
+        .filter(|x| x.is_finite())
+        .collect();
+    if r.is_empty() {
+        return 1.0;
+    }
+    r.sort_by(f64::total_cmp);
+    let m = r.len();
+    let med = if m % 2 == 1 {
+        r[m / 2]
+    } else {
+        0.5 * (r[m / 2 - 1] + r[m / 2])
+    };
+    med.max(1.0)
 }
 
 /// The finite-size effect: every N ≠ 512 point against N = 512 at the same
-/// (φ, γ̇, Δt), each with [`MIN_SEEDS`] seeds or more.
+/// (φ, γ̇, Δt), the N = 512 side with [`MIN_SEEDS`] seeds or more. The
+/// larger N costs four times as much per run, so it may have fewer seeds:
+/// then its error is its blocking error scaled as the campaign scales a
+/// single run's ([`SizeRow::err_source`]).
 #[must_use]
 pub fn sizes(points: &[Point]) -> Vec<SizeRow> {
     let key = |p: &Point| (p.phi.to_bits(), p.gdot.to_bits(), p.dt.to_bits());
@@ -556,15 +587,19 @@ pub fn sizes(points: &[Point]) -> Vec<SizeRow> {
         .filter(|p| p.n == N_MAIN && p.seeds.len() >= MIN_SEEDS)
         .map(|p| (key(p), p))
         .collect();
+    let ratio = [0, 1, 2].map(|q| main_ratio(points, q));
     let mut out = Vec::new();
-    for p in points
-        .iter()
-        .filter(|p| p.n != N_MAIN && p.seeds.len() >= MIN_SEEDS)
-    {
+    for p in points.iter().filter(|p| p.n != N_MAIN && !p.seeds.is_empty()) {
         let Some(m) = main.get(&key(p)) else {
             continue;
         };
+        let pooled = p.seeds.len() >= MIN_SEEDS;
         for q in 0..3 {
+            let err = if pooled {
+                p.fit_err(q)
+            } else {
+                p.blocking[q] * ratio[q]
+            };
             out.push(SizeRow {
                 phi: p.phi,
                 gdot: p.gdot,
@@ -572,8 +607,9 @@ pub fn sizes(points: &[Point]) -> Vec<SizeRow> {
                 n: p.n,
                 q,
                 seeds: (m.seeds.len(), p.seeds.len()),
-                diff: rel_diff((p.mean[q], p.fit_err(q)), (m.mean[q], m.fit_err(q))),
+                diff: rel_diff((p.mean[q], err), (m.mean[q], m.fit_err(q))),
                 one_run_rel: m.one_run_rel[q],
+                err_source: if pooled { "seed scatter" } else { "blocking x r" },
             });
         }
     }
@@ -793,6 +829,12 @@ pub fn size_table(rows: &[SizeRow]) -> Result<Table, TableError> {
             rows.iter()
                 .map(|r| format!("{}/{}", r.seeds.0, r.seeds.1))
                 .collect(),
+        )?
+        .with_str(
+            "err_source",
+            "",
+            "the larger N's error: seed scatter (3 seeds or more) or blocking x r (the N = 512 points' median scatter/blocking ratio, at least 1)",
+            rows.iter().map(|r| r.err_source.to_string()).collect(),
         )?
         .with_f64(
             "diff",
@@ -1424,12 +1466,32 @@ mod tests {
         let s = sizes(&pts);
         assert_eq!(s.len(), 3);
         assert!((s[0].diff.0 - 0.1).abs() < 1e-9, "{:?}", s[0].diff);
+        assert_eq!(s[0].err_source, "seed scatter");
         // Two seeds are too few: the point is listed without an error and
         // takes no part in a fit.
         let two: Vec<Run> = runs.iter().copied().filter(|r| r.seed <= 2).collect();
         let pts2 = points(&two);
         assert!(pts2.iter().all(|p| p.err[0].is_nan()));
         assert!(biases(&pts2).is_empty());
+        // One seed at N = 2048 against five at 512: compared with its
+        // blocking error times the 512 points' scatter/blocking ratio (the
+        // same 3.2 at every Δt here: the offsets scale with the mean).
+        let one: Vec<Run> = runs
+            .iter()
+            .copied()
+            .filter(|r| r.n == 512 || r.seed == 1)
+            .collect();
+        let s1 = sizes(&points(&one));
+        assert_eq!(s1.len(), 3);
+        assert_eq!(s1[0].err_source, "blocking x r");
+        let p2048 = points(&one).into_iter().find(|p| p.n == 2048).expect("2048");
+        let m = p01;
+        let r = m.ratio(0);
+        assert!(r > 3.0, "{r}");
+        let want = (p2048.mean[0] / m.mean[0])
+            * ((r * p2048.blocking[0] / p2048.mean[0]).powi(2) + (m.fit_err(0) / m.mean[0]).powi(2))
+                .sqrt();
+        assert!((s1[0].diff.1 - want).abs() < 1e-12 * want.max(1.0), "{:?} vs {want}", s1[0].diff);
     }
 
     /// Ratios pool per γ̇ and over all rates; √(mean r²) is not the mean
