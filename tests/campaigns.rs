@@ -218,3 +218,52 @@ fn an_unwritable_reports_folder_is_refused_before_any_simulation() {
         .unwrap_or(0);
     assert_eq!(simulated, 0, "simulations ran before the check: {out}");
 }
+
+#[test]
+fn absurd_thread_counts_are_capped_or_refused() {
+    let e = env();
+    let out = e.dir.join("s.parquet");
+    let sim = |threads: &str, extra: &[&str]| {
+        let mut args = vec![
+            "--threads",
+            threads,
+            "sim",
+            "--n",
+            "16",
+            "--phi",
+            "0.84",
+            "--gdot",
+            "1e-3",
+            "--steps",
+            "50",
+            "--quiet",
+            "--out",
+        ];
+        args.push(s(&out));
+        args.extend(extra);
+        e.bare(&args)
+    };
+    let cores = std::thread::available_parallelism().map_or(1, std::num::NonZero::get);
+    // Far more than any host here has: capped at the cores, with a warning.
+    let many = (1000 * cores).to_string();
+    let o = sim(&many, &[]);
+    let (o_out, err) = text(&o);
+    assert!(o.status.success(), "{o_out}{err}");
+    assert!(
+        err.contains(&format!(
+            "--threads {many} is more than the {cores} cores here: using {cores}"
+        )),
+        "{err}"
+    );
+    let prov = jamming::store::parquet::read_provenance(&out).expect("provenance");
+    assert_eq!(prov.threads, cores, "{prov:?}");
+    // Asked for explicitly: as given, no warning.
+    let o = sim("3", &["--oversubscribe"]);
+    let (_, err) = text(&o);
+    assert!(o.status.success() && !err.contains("warning"), "{err}");
+    // None: refused, exit 2.
+    let o = sim("0", &[]);
+    let (o_out, err) = text(&o);
+    assert_eq!(o.status.code(), Some(2), "{o_out}{err}");
+    assert!(err.contains("--threads 0: must be at least 1"), "{err}");
+}

@@ -828,7 +828,8 @@ fn thread_count_does_not_change_any_output() {
     let one = env();
     one.ok(&["--threads", "1", "run", "--config", c]);
     let two = env();
-    two.ok(&["--threads", "3", "run", "--config", c]);
+    // More threads than this 2-core host has: asked for explicitly.
+    two.ok(&["--threads", "3", "--oversubscribe", "run", "--config", c]);
     assert_eq!(one.tables(), two.tables());
     let keys = |e: &Env| -> Vec<String> {
         Store::open(&e.store)

@@ -213,6 +213,7 @@ fn outputs_are_identical_for_any_thread_count() {
                 "--quiet",
                 "--threads",
                 threads,
+                "--oversubscribe",
             ])
             .args(["--out", out.to_str().expect("utf8")])
             .args(["--final", fin.to_str().expect("utf8")])

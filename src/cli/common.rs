@@ -11,6 +11,31 @@ use jamming::pipeline::config::Config;
 
 use super::Global;
 
+/// `--threads` refused (exit 2).
+#[derive(Debug, thiserror::Error)]
+#[error("--threads {0}: must be at least 1")]
+struct NoThreads(usize);
+
+/// The thread count to use for `--threads n`: n, refused when 0, and
+/// capped at the cores here (with a warning) unless `oversubscribe`:
+/// threads beyond the cores only wait on each other (`--threads 1000`
+/// turned a 0 s job into 4.5 s), and results are bit-identical for any
+/// count, so the cap changes nothing but the time.
+pub fn thread_count(n: usize, oversubscribe: bool) -> anyhow::Result<usize> {
+    if n == 0 {
+        return Err(bad(NoThreads(n)));
+    }
+    let cores = std::thread::available_parallelism().map_or(1, std::num::NonZero::get);
+    if n > cores && !oversubscribe {
+        eprintln!(
+            "warning: --threads {n} is more than the {cores} cores here: using {cores} \
+             (results do not depend on the count; `--oversubscribe` runs {n})"
+        );
+        return Ok(cores);
+    }
+    Ok(n)
+}
+
 /// Threads: `--threads`, else all cores.
 pub fn threads(global: &Global) -> usize {
     global

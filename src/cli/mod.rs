@@ -74,9 +74,14 @@ pub struct Global {
     /// so two campaigns never share a folder).
     #[arg(long, global = true, value_name = "DIR")]
     pub reports: Option<PathBuf>,
-    /// Worker threads (default: all cores).
+    /// Worker threads (default: all cores; more than the cores here are
+    /// capped to them, with a warning, unless `--oversubscribe`).
     #[arg(long, global = true)]
     pub threads: Option<usize>,
+    /// Run `--threads` above the core count as given: only for checking
+    /// that results do not depend on the thread count (they are slower).
+    #[arg(long, global = true)]
+    pub oversubscribe: bool,
 }
 
 #[derive(Debug, Subcommand)]
@@ -113,8 +118,13 @@ pub enum Command {
 
 /// Runs the chosen subcommand.
 pub fn dispatch(options: Options) -> anyhow::Result<()> {
-    let Options { global, command } = options;
+    let Options {
+        mut global,
+        command,
+    } = options;
     if let Some(n) = global.threads {
+        let n = common::thread_count(n, global.oversubscribe)?;
+        global.threads = Some(n);
         rayon::ThreadPoolBuilder::new()
             .num_threads(n)
             .build_global()

@@ -19,6 +19,24 @@ pub enum ModelError {
         value: String,
         reason: &'static str,
     },
+    /// Δt at or beyond [`Model::dt_bound`].
+    #[error(
+        "dt = {dt}: must be < {bound:.4} τ_e, the step beyond which one contact of two small disks \
+         is integrated unstably (its oscillation, 2/ω = √2 τ_e, or its damping, Q τ_e); \
+         the paper uses 0.1"
+    )]
+    TimeStep { dt: f64, bound: f64 },
+}
+
+impl ModelError {
+    /// The field the error is about (`dt`, `phi`, …).
+    #[must_use]
+    pub fn field(&self) -> &'static str {
+        match self {
+            ModelError::Field { field, .. } => field,
+            ModelError::TimeStep { .. } => "dt",
+        }
+    }
 }
 
 fn bad(field: &'static str, value: impl std::fmt::Display, reason: &'static str) -> ModelError {
@@ -75,7 +93,37 @@ impl Model {
         if !(self.dt.is_finite() && self.dt > 0.0) {
             return Err(bad("dt", self.dt, "must be finite and > 0"));
         }
+        let bound = self.dt_bound();
+        if self.dt >= bound {
+            return Err(ModelError::TimeStep { dt: self.dt, bound });
+        }
         Ok(())
+    }
+
+    /// The time step beyond which the integrator certainly diverges, in
+    /// τ_e: the fastest elementary motion of every packing is one contact
+    /// of two small disks (reduced mass μ = m_s/2). With the harmonic
+    /// contact's stiffness k = k_e/d_s² (α = 2; for other α it sets the
+    /// scale of the overlap-dependent stiffness) it oscillates at
+    /// ω = √(k/μ) = √2/τ_e, and its normal damping k_d = 1/Q relaxes the
+    /// relative velocity at the rate γ = k_d/μ = 2/Q. Velocity Verlet is
+    /// stable for ω·Δt < 2 only, and the explicit (Heun) update of a
+    /// velocity relaxing at rate γ for γ·Δt < 2 only: Δt < min(√2, Q) τ_e.
+    /// This is a necessary bound, not a sufficient one: a disk with z
+    /// contacts has modes up to ≈ √z times faster, so accurate runs take
+    /// Δt well below it (the paper's 0.1 at Q = 1 is a tenth of it).
+    #[must_use]
+    pub fn dt_bound(&self) -> f64 {
+        let mu = units::M_SMALL / 2.0;
+        let k = units::K_E / (units::D_SMALL * units::D_SMALL);
+        let omega = (k / mu).sqrt();
+        let gamma = self.kd() / mu;
+        let by_oscillation = 2.0 / omega;
+        if gamma > 0.0 {
+            by_oscillation.min(2.0 / gamma)
+        } else {
+            by_oscillation
+        }
     }
 
     /// Damping constant k_d = 1/Q in simulation units.
@@ -128,6 +176,45 @@ impl StatePoint {
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    #[test]
+    fn a_time_step_beyond_the_contact_bound_is_refused() {
+        // Q = 1: the damping bound Q τ_e = 1 is below the oscillation's √2.
+        let m = Model::default();
+        assert_eq!(m.dt_bound().to_bits(), 1.0f64.to_bits());
+        // Q = ∞ (no damping): the oscillation alone, 2/√2 = √2.
+        let free = Model {
+            q: f64::INFINITY,
+            ..m
+        };
+        // 2/√2 is √2 up to the rounding of one division (1 ulp = 2.2e-16
+        // at 1.41); a wrong bound (1, or 2) is off by far more.
+        assert!(
+            (free.dt_bound() - 2f64.sqrt()).abs() < 1e-15,
+            "{}",
+            free.dt_bound()
+        );
+        for (dt, ok) in [(0.1, true), (0.99, true), (1.0, false), (5.0, false)] {
+            let r = Model { dt, ..m }.validate();
+            assert_eq!(r.is_ok(), ok, "dt = {dt}: {r:?}");
+            if let Err(e) = r {
+                assert_eq!(e.field(), "dt");
+                assert!(
+                    e.to_string()
+                        .starts_with(&format!("dt = {dt}: must be < 1.0000")),
+                    "{e}"
+                );
+            }
+        }
+        // Q = 10: the oscillation's bound √2 rules.
+        let stiff = Model {
+            q: 10.0,
+            dt: 1.2,
+            ..m
+        };
+        assert!(stiff.validate().is_ok());
+        assert!(Model { dt: 1.5, ..stiff }.validate().is_err());
+    }
 
     #[test]
     fn paper_defaults_validate() {
@@ -194,8 +281,7 @@ mod tests {
         ];
         for (p, field) in cases {
             let err = p.validate().expect_err("must be rejected");
-            let ModelError::Field { field: f, .. } = &err;
-            assert_eq!(*f, field, "{err}");
+            assert_eq!(err.field(), field, "{err}");
         }
         let m = Model {
             dt: 0.0,

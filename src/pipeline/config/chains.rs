@@ -82,14 +82,11 @@ pub(super) fn chains_of(
     };
     pos("[campaign].sample_every", c.sample_every)?;
     pos("[campaign].checkpoint_every_s", c.checkpoint_every_s)?;
+    // The base rule gets the groups' checks: a negative or zero bound
+    // would give runs of no strain (or of negative strain, which the
+    // engine runs as zero steps) without a word.
     let r = &c.strain;
-    if r.min > r.max {
-        return Err(field(
-            "[campaign.strain].min",
-            format!("{} exceeds max = {}", r.min, r.max),
-        ));
-    }
-    check_first_min(r, "[campaign.strain]", field)?;
+    check_rule(r, "[campaign.strain]", field)?;
     if c.group.is_empty() {
         return Err(field(
             "[[campaign.group]]",

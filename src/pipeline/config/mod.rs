@@ -195,7 +195,7 @@ impl Config {
         };
         model
             .validate()
-            .map_err(|e| field("[model]", e.to_string()))?;
+            .map_err(|e| field(&format!("[model].{}", e.field()), e.to_string()))?;
         let model_params =
             crate::store::key::params_of(&model_s).map_err(|e| field("[model]", e.to_string()))?;
         let trim: TrimSettings = section(&table, "trim", &field)?;
