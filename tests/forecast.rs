@@ -452,3 +452,121 @@ fn reference_from_the_campaigns_own_fits_predicts_its_widest_window_errors() {
         );
     }
 }
+
+/// The reference values of the laptop forecast against the committed runs
+/// at the same (φ, γ̇, N): within a factor 10 wherever the forecast gives
+/// one (the shapes' χ²_dof of ~12 means a few tens of % off, not 10×), and
+/// none beyond the shapes' fitted |x| range, where the exponent
+/// polynomials diverge (φ = 0.80, γ̇ = 1e-5: 2.9 against a measured 7.6e-9).
+#[test]
+fn laptop_reference_values_match_the_committed_runs_or_are_not_given() {
+    let cal = Calibration::shipped().expect("shipped");
+    let config = laptop();
+    let planned = fc::planned(&config, &Variant::default());
+    let windows = fc::windows(&config).expect("windows");
+    let opts = fc::Options {
+        draws: 0,
+        seed: 1,
+        throughput: 2e7,
+        check_all: false,
+        fit_n: fc::fit_n(&config, &planned),
+    };
+    let f = fc::forecast(&cal, &Variant::default(), &planned, &windows, &opts);
+    let runs = laptop_runs();
+    let measured = |phi: f64, gdot: f64, n: u64| {
+        runs.iter()
+            .find(|r| r.n == n && (r.phi - phi).abs() < 1e-9 && (r.gdot / gdot - 1.0).abs() < 1e-9)
+            .map(|r| (r.p, r.sigma))
+    };
+    let (mut compared, mut unreferenced, mut off) = (0, 0, Vec::new());
+    for p in &f.points {
+        let pl = p.planned;
+        if p.no_reference {
+            unreferenced += 1;
+            assert!(p.x.abs() > fc::REFERENCE_X_MAX, "{p:?}");
+            assert!(p.p.is_none() && p.sigma.is_none(), "{p:?}");
+            continue;
+        }
+        let Some((mp, ms)) = measured(pl.phi, pl.gdot, pl.n) else {
+            continue;
+        };
+        compared += 1;
+        for (name, reference, m) in [("p", p.p, mp), ("σ", p.sigma, ms)] {
+            let reference = reference.expect("a reference inside the shapes' range");
+            let ratio = reference / m;
+            if !(ratio > 0.1 && ratio < 10.0) {
+                off.push(format!(
+                    "{name} at φ={} γ̇={} N={}: {reference:e} vs {m:e}",
+                    pl.phi, pl.gdot, pl.n
+                ));
+            }
+        }
+    }
+    assert!(
+        off.is_empty(),
+        "{} of {compared} off by more than 10×: {off:#?}",
+        off.len()
+    );
+    assert!(compared >= 80, "{compared}");
+    let issue = f
+        .points
+        .iter()
+        .find(|p| {
+            p.planned.n == 512
+                && (p.planned.phi - 0.80).abs() < 1e-12
+                && (p.planned.gdot / 1e-5 - 1.0).abs() < 1e-9
+        })
+        .expect("φ = 0.80, γ̇ = 1e-5 planned");
+    assert!(issue.no_reference, "{issue:?}");
+    assert!(unreferenced > 0);
+}
+
+#[test]
+fn dry_run_forecast_names_the_preset_and_writes_nothing() {
+    let dir = tempfile::tempdir().expect("tmp");
+    let reports = dir.path().join("r");
+    let o = Command::new(BIN)
+        .arg("--store")
+        .arg(dir.path().join("data"))
+        .arg("--reports")
+        .arg(&reports)
+        .args([
+            "run",
+            "--preset",
+            "laptop",
+            "--dry-run",
+            "--forecast",
+            "--config",
+        ])
+        .arg(root().join("pipeline.toml"))
+        .output()
+        .expect("runs");
+    let out = String::from_utf8_lossy(&o.stdout);
+    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+    assert!(
+        out.contains("forecast: preset `laptop` — 118 state points"),
+        "{out}"
+    );
+    assert!(out.contains("dry run: no tables written"), "{out}");
+    assert!(!reports.exists(), "the dry run wrote {}", reports.display());
+    assert!(
+        !dir.path().join("data").exists(),
+        "the dry run made a store"
+    );
+    // `jamming forecast` says which calibration it uses.
+    let o = Command::new(BIN)
+        .arg("--reports")
+        .arg(&reports)
+        .args(["forecast", "--draws", "0", "--config"])
+        .arg(root().join("pipeline.toml"))
+        .output()
+        .expect("runs");
+    let out = String::from_utf8_lossy(&o.stdout);
+    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+    assert!(
+        out.starts_with(
+            "noise calibration (the calibration shipped with the program): made from 118 runs of"
+        ),
+        "{out}"
+    );
+}

@@ -70,14 +70,21 @@ fn bad(e: fc::ForecastFileError) -> anyhow::Error {
     anyhow::Error::new(BadInput::wrap(e))
 }
 
-/// The calibration: `--calibration FILE` or the shipped one.
-fn calibration(path: Option<&Path>) -> anyhow::Result<Calibration> {
+/// The calibration: `--calibration FILE` or the shipped one, with where it
+/// was read from (its `source` is where it was made from, which for the
+/// shipped one is a table of the campaign it was made on, not a file read
+/// now).
+fn calibration(path: Option<&Path>) -> anyhow::Result<(Calibration, String)> {
     match path {
-        None => Ok(fc::Calibration::shipped()?),
+        None => Ok((
+            fc::Calibration::shipped()?,
+            "the calibration shipped with the program".to_string(),
+        )),
         Some(p) => {
             let text =
                 jamming::store::read_text(p).map_err(|e| anyhow::Error::new(BadInput::wrap(e)))?;
-            Calibration::parse(&text, &p.display().to_string()).map_err(bad)
+            let c = Calibration::parse(&text, &p.display().to_string()).map_err(bad)?;
+            Ok((c, format!("the calibration in {}", p.display())))
         }
     }
 }
@@ -92,14 +99,14 @@ fn run_calibrate(src: &Path, dest: &Path, trim: f64) -> anyhow::Result<()> {
     let text = cal.to_toml()?;
     jamming::store::atomic::write_atomic(dest, text.as_bytes())
         .map_err(|e| anyhow::anyhow!("cannot write {}: {e}", dest.display()))?;
-    print_calibration(&cal);
+    print_calibration(&cal, "just computed");
     outln!("calibration written to {}", dest.display());
     Ok(())
 }
 
-fn print_calibration(c: &Calibration) {
+fn print_calibration(c: &Calibration, origin: &str) {
     outln!(
-        "noise calibration: {} runs from {}, {} fitted (steady, with a blocking plateau); left out: {} unsteady (drift test failed: the error holds the drift), {} without a blocking plateau (the error is a lower bound), {} both; x with φ_J = {}, 1/zν = {}, degree {}",
+        "noise calibration ({origin}): made from {} runs of {}, {} fitted (steady, with a blocking plateau); left out: {} unsteady (drift test failed: the error holds the drift), {} without a blocking plateau (the error is a lower bound), {} both; x with φ_J = {}, 1/zν = {}, degree {}",
         c.runs,
         c.source,
         c.reliable_runs,
@@ -165,10 +172,20 @@ fn e(v: Option<f64>) -> String {
 }
 
 /// Prints a forecast: points, Table I per window, refit check, drift.
-pub fn print_forecast(f: &Forecast) {
+pub fn print_forecast(f: &Forecast, config: &Config) {
+    let campaign = if config.preset.is_empty() {
+        format!("{}", config.path.display())
+    } else {
+        format!("preset `{}`", config.preset)
+    };
+    let variant = f.variant.label();
+    let variant = if variant == "preset" {
+        String::new()
+    } else {
+        format!(" ({variant})")
+    };
     outln!(
-        "forecast: {} — {} state points, {:.4} core-hours",
-        f.variant.label(),
+        "forecast: {campaign}{variant} — {} state points, {:.4} core-hours",
         f.points.len(),
         f.core_hours
     );
@@ -184,19 +201,35 @@ pub fn print_forecast(f: &Forecast) {
         "sigma_err",
         "s_rel"
     );
+    let absolute = |v: Option<f64>| v.map_or_else(|| "—".to_string(), |v| format!("{v:.3e}"));
     for p in &f.points {
+        let mut note = Vec::new();
+        if p.extrapolated {
+            note.push("extrapolated".to_string());
+        }
+        if p.no_reference {
+            note.push(format!("no reference (|x| > {})", fc::REFERENCE_X_MAX));
+        }
         outln!(
-            "{:>8.5} {:>9.2e} {:>7} {:>8.3} {:>7.3} {:>10.3e} {:>8.4} {:>10.3e} {:>8.4}  {}",
+            "{:>8.5} {:>9.2e} {:>7} {:>8.3} {:>7.3} {:>10} {:>8.4} {:>10} {:>8.4}  {}",
             p.planned.phi,
             p.planned.gdot,
             p.planned.n,
             p.planned.strain_kept,
             p.x,
-            p.p * p.p_rel,
+            absolute(p.p.map(|v| v * p.p_rel)),
             p.p_rel,
-            p.sigma * p.sigma_rel,
+            absolute(p.sigma.map(|v| v * p.sigma_rel)),
             p.sigma_rel,
-            if p.extrapolated { "extrapolated" } else { "" }
+            note.join(", ")
+        );
+    }
+    let unref = f.points.iter().filter(|p| p.no_reference).count();
+    if unref > 0 {
+        outln!(
+            "  {unref} of {} points have |x| > {}, beyond the reference shapes' fitted range: their relative errors stand, their absolute ones are not given",
+            f.points.len(),
+            fc::REFERENCE_X_MAX
         );
     }
     let extr = f.points.iter().filter(|p| p.extrapolated).count();
@@ -429,10 +462,18 @@ pub fn dry_run(global: &Global, config: &Config, throughput: f64) -> anyhow::Res
         throughput,
     )?;
     outln!();
-    print_forecast(&f);
-    let dir = super::common::reports_dir(global, config).join("forecast");
-    write_tables(&f, &dir)?;
-    outln!("forecast tables in {}", dir.display());
+    print_forecast(&f, config);
+    outln!(
+        "dry run: no tables written (`jamming forecast{}` writes them to {})",
+        if config.preset.is_empty() {
+            String::new()
+        } else {
+            format!(" --preset {}", config.preset)
+        },
+        super::common::reports_dir(global, config)
+            .join("forecast")
+            .display()
+    );
     Ok(())
 }
 
@@ -441,8 +482,8 @@ pub fn run(global: &Global, args: Args) -> anyhow::Result<()> {
     if let (Some(src), Some(dest)) = (&args.calibrate, &args.write) {
         return run_calibrate(src, dest, config.trim.fraction);
     }
-    let mut cal = calibration(args.calibration.as_deref())?;
-    print_calibration(&cal);
+    let (mut cal, origin) = calibration(args.calibration.as_deref())?;
+    print_calibration(&cal, &origin);
     if let Some(dir) = &args.reference {
         let (c, choices) = fc::reference_from_fits(&cal, dir).map_err(bad)?;
         cal = c;
@@ -485,7 +526,7 @@ pub fn run(global: &Global, args: Args) -> anyhow::Result<()> {
         args.seed,
         throughput,
     )?;
-    print_forecast(&f);
+    print_forecast(&f, &config);
     let dir = args
         .out
         .unwrap_or_else(|| super::common::reports_dir(global, &config).join("forecast"));

@@ -17,20 +17,27 @@ pub struct PointForecast {
     pub planned: Planned,
     /// x at the reference exponents.
     pub x: f64,
-    /// Reference value of p (corrected model).
-    pub p: f64,
+    /// Reference value of p (corrected model); none where the reference
+    /// shapes do not reach (`no_reference`).
+    pub p: Option<f64>,
     /// Predicted relative error of p.
     pub p_rel: f64,
     /// Uncertainty of ln(p_rel).
     pub p_ln_sd: f64,
-    /// Reference value of σ.
-    pub sigma: f64,
+    /// Reference value of σ (none where `no_reference`).
+    pub sigma: Option<f64>,
     /// Predicted relative error of σ.
     pub sigma_rel: f64,
     /// Uncertainty of ln(sigma_rel).
     pub sigma_ln_sd: f64,
     /// Outside the calibrated (x, γ̇, N) range.
     pub extrapolated: bool,
+    /// |x| beyond the reference shapes' fitted range ([`REFERENCE_X_MAX`]):
+    /// no reference value of p and σ (NaN in the table). The shapes' exponent polynomials are
+    /// fitted at |x| ≤ 1 only and diverge beyond it (at φ = 0.80, γ̇ = 1e-5,
+    /// x = −1.73, the correction term alone gave p = 2.9 where the run
+    /// measured 7.6e-9), so an absolute error there would be invented.
+    pub no_reference: bool,
 }
 
 /// The forecast of one window for one model and observable.
@@ -145,16 +152,22 @@ pub(super) fn point_forecasts(cal: &Calibration, planned: &[Planned]) -> Vec<Poi
         .map(|pl| {
             let pp = model.predict(Observable::P, pl.phi, pl.gdot, pl.n, pl.strain_kept);
             let ps = model.predict(Observable::Sigma, pl.phi, pl.gdot, pl.n, pl.strain_kept);
+            let x = e.x(pl.phi, pl.gdot);
+            let no_reference = x.is_nan() || x.abs() > REFERENCE_X_MAX;
+            let mut reference = |theta: &[f64]| {
+                (!no_reference).then(|| Corrected.eval(theta, pl.phi, pl.gdot, &mut g))
+            };
             PointForecast {
                 planned: *pl,
-                x: e.x(pl.phi, pl.gdot),
-                p: Corrected.eval(&cal.shape_p.corrected, pl.phi, pl.gdot, &mut g),
+                x,
+                p: reference(&cal.shape_p.corrected),
                 p_rel: pp.rel,
                 p_ln_sd: pp.ln_sd,
-                sigma: Corrected.eval(&cal.shape_sigma.corrected, pl.phi, pl.gdot, &mut g),
+                sigma: reference(&cal.shape_sigma.corrected),
                 sigma_rel: ps.rel,
                 sigma_ln_sd: ps.ln_sd,
                 extrapolated: pp.extrapolated || ps.extrapolated,
+                no_reference,
             }
         })
         .collect()

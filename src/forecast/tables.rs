@@ -48,13 +48,13 @@ pub fn points_table(f: &Forecast) -> Result<Table, TableError> {
             "p",
             "k_e/d_s",
             "reference p (corrected model)",
-            col(&|r| r.p),
+            col(&|r| r.p.unwrap_or(f64::NAN)),
         )?
         .with_f64(
             "p_err",
             "k_e/d_s",
             "predicted blocking error of p",
-            col(&|r| r.p * r.p_rel),
+            col(&|r| r.p.map_or(f64::NAN, |p| p * r.p_rel)),
         )?
         .with_f64(
             "p_rel_err",
@@ -72,13 +72,13 @@ pub fn points_table(f: &Forecast) -> Result<Table, TableError> {
             "sigma",
             "k_e/d_s",
             "reference σ (corrected model)",
-            col(&|r| r.sigma),
+            col(&|r| r.sigma.unwrap_or(f64::NAN)),
         )?
         .with_f64(
             "sigma_err",
             "k_e/d_s",
             "predicted blocking error of σ",
-            col(&|r| r.sigma * r.sigma_rel),
+            col(&|r| r.sigma.map_or(f64::NAN, |s| s * r.sigma_rel)),
         )?
         .with_f64(
             "sigma_rel_err",
@@ -97,6 +97,12 @@ pub fn points_table(f: &Forecast) -> Result<Table, TableError> {
             "",
             "outside the calibrated x, γ̇ or N range (τ frozen at the x edge, power law in γ̇)",
             p.iter().map(|r| r.extrapolated).collect(),
+        )?
+        .with_bool(
+            "no_reference",
+            "",
+            "|x| beyond the reference shapes' fitted range: p, σ and their absolute errors are NaN",
+            p.iter().map(|r| r.no_reference).collect(),
         )?;
     Ok(t.with_meta("variant", f.variant.label()))
 }
