@@ -82,6 +82,16 @@ fn excluded_mark() -> super::style::Mark {
     })
 }
 
+/// A usable point outside one fit's range (a plateau mean above the
+/// hard-core fit's I range): a result, filled, but not fitted.
+fn outside_mark() -> super::style::Mark {
+    super::style::Mark {
+        color: GREY,
+        shape: super::style::Shape::Diamond,
+        filled: true,
+    }
+}
+
 /// One state point of `averages`.
 #[derive(Debug, Clone, Copy)]
 struct Avg {
@@ -1693,13 +1703,15 @@ fn hardcore_fig(c: &Ctx, name: &str) -> Figure {
     let mut caption = if is_i {
         format!(
             "Inertial number I = {GD}/√p vs packing fraction φ in the hard-core limit (φ < φ_{{J}}, B_{{p}} independent \
-             of {GD}){}. Filled: state points on a B_{{p}} plateau (used in the fit); hollow: points that are not.",
+             of {GD}){}: only the φ whose B_{{p}} has a plateau in {GD}, each point the plateau's mean (its rates are \
+             table hardcore_points' gdot to gdot_hi; the state points the exclusion rule leaves out never enter it). \
+             Filled black: fitted; grey diamonds: on a plateau but outside the fit's range (the reason is in the table).",
             c.n_label()
         )
     } else {
         format!(
-            "Macroscopic friction μ ≡ σ/p vs packing fraction φ for the same hard-core points as Fig. I-vs-phi{}. Filled: \
-             on a B_{{p}} plateau (used in the fit); hollow: not.",
+            "Macroscopic friction μ ≡ σ/p vs packing fraction φ for the same hard-core points as Fig. I-vs-phi{} (the \
+             B_{{p}} plateau means; filled black: fitted; grey diamonds: on a plateau but outside the fit's range).",
             c.n_label()
         )
     };
@@ -1725,10 +1737,7 @@ fn hardcore_fig(c: &Ctx, name: &str) -> Figure {
         .bools("selected")
         .or_else(|| t.bools("hardcore"))
         .unwrap_or_else(|| vec![true; n]);
-    let (phi, g) = (
-        col(t, "phi").unwrap_or_default(),
-        col(t, "gdot").unwrap_or_default(),
-    );
+    let phi = col(t, "phi").unwrap_or_default();
     let (yv, ye) = if is_i {
         (
             col(t, "i").unwrap_or_default(),
@@ -1740,6 +1749,9 @@ fn hardcore_fig(c: &Ctx, name: &str) -> Figure {
             col(t, "mu_err").unwrap_or_else(|| vec![f64::NAN; n]),
         )
     };
+    // On a B_p plateau (the hard-core limit) or not; the latter are not
+    // drawn in a figure of the hard-core limit.
+    let hard = t.bools("hardcore").unwrap_or_else(|| sel.clone());
     let rows: Vec<usize> = (0..n).filter(|&i| sel[i]).collect();
     if rows.is_empty() {
         let why = fits
@@ -1755,33 +1767,42 @@ fn hardcore_fig(c: &Ctx, name: &str) -> Figure {
         );
         return fig(name, caption, 1, vec![p]);
     }
-    let gl = Ladder::new((0..n).map(|i| g[i]));
-    for &gv in gl.values() {
-        for on in [true, false] {
-            let mut pts: Vec<Pt> = (0..n)
-                .filter(|&i| sel[i] == on && same(g[i], gv))
-                .map(|i| Pt {
-                    x: phi[i],
-                    y: yv[i],
-                    yerr: Some(ye[i]),
-                })
-                .collect();
-            if pts.is_empty() {
-                continue;
-            }
-            pts.sort_by(|a, b| a.x.total_cmp(&b.x));
-            let m = c.gdots.mark(gv);
-            p.series.push(Series {
-                label: if on {
-                    format!("{GD} = {}", short_g(gv))
-                } else {
-                    String::new()
-                },
-                mark: if on { m } else { hollow(m) },
-                points: pts,
-                connect: false,
-            });
-        }
+    let group = |keep: &dyn Fn(usize) -> bool| -> Vec<Pt> {
+        let mut pts: Vec<Pt> = (0..n)
+            .filter(|&i| keep(i))
+            .map(|i| Pt {
+                x: phi[i],
+                y: yv[i],
+                yerr: Some(ye[i]),
+            })
+            .collect();
+        pts.sort_by(|a, b| a.x.total_cmp(&b.x));
+        pts
+    };
+    p.series.push(Series {
+        label: "plateau mean, fitted".into(),
+        mark: super::style::Mark {
+            color: BLACK,
+            shape: super::style::Shape::Circle,
+            filled: true,
+        },
+        points: group(&|i| sel[i]),
+        connect: false,
+    });
+    let outside = group(&|i| hard[i] && !sel[i]);
+    if !outside.is_empty() {
+        p.series.push(Series {
+            label: "plateau mean, outside the fit's range".into(),
+            mark: outside_mark(),
+            points: outside,
+            connect: false,
+        });
+    }
+    let not_hard = (0..n).filter(|&i| !hard[i]).count();
+    if not_hard > 0 {
+        caption.push_str(&format!(
+            " {not_hard} simulated φ without a B_{{p}} plateau (not in the hard-core limit) are not drawn; Fig. Bp-Bs shows them."
+        ));
     }
     p.legend = LegendAt::LowerLeft;
     if is_i {
@@ -2118,6 +2139,50 @@ mod tests {
         let legend = crate::report::figure::legend_labels(p);
         assert!(legend.iter().any(|l| l == EXCLUDED_KEY), "{legend:?}");
         assert!(f.caption.contains("0.15, 0.2, 0.3, 0.4"), "{}", f.caption);
+    }
+
+    /// The hard-core figures draw only points in the hard-core limit (on a
+    /// B_p plateau); a plateau point outside the fit's range has its own
+    /// filled marker, not the hollow of an excluded point; the legend names
+    /// plateau means, not one γ̇.
+    #[test]
+    fn hardcore_figures_draw_hard_core_points_with_one_meaning_per_marker() {
+        let mut input = super::super::synthetic::campaign();
+        let t = input.tables.get_mut("hardcore_points").expect("points");
+        t.push(
+            "selected",
+            super::super::frame::Column::Bool(vec![false, true, true, true, false]),
+        );
+        let c = Ctx::new(&input);
+        for name in ["I-vs-phi", "mu-vs-phi"] {
+            let f = hardcore_fig(&c, name);
+            let p = &f.panels[0];
+            let xs: Vec<f64> = p
+                .series
+                .iter()
+                .flat_map(|s| &s.points)
+                .map(|q| q.x)
+                .collect();
+            assert_eq!(
+                xs.len(),
+                4,
+                "{name}: the off-plateau φ = 0.842 is not drawn"
+            );
+            assert!(xs.iter().all(|&x| x < 0.841), "{name}: {xs:?}");
+            assert!(
+                p.series.iter().all(|s| s.mark.filled),
+                "{name}: nothing hollow"
+            );
+            let out = p
+                .series
+                .iter()
+                .find(|s| s.mark == outside_mark())
+                .expect("the outside-range marker");
+            assert_eq!(out.points.len(), 1);
+            assert!((out.points[0].x - 0.834).abs() < 1e-12);
+            let legend = crate::report::figure::legend_labels(p);
+            assert!(legend.iter().all(|l| !l.contains(GD)), "{name}: {legend:?}");
+        }
     }
 
     #[test]
