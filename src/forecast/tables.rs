@@ -283,11 +283,52 @@ pub fn best_error(f: &Forecast, model: &str, obs: Observable, k: usize) -> Optio
         .min_by(f64::total_cmp)
 }
 
-/// The variants of the budget figure: the preset, strains ×¼…×4, N ÷4…×4,
-/// the lowest one or two γ̇ dropped.
+/// The forecast error of quantity `k` by Table I's rule: the corrected
+/// fits of p and σ pooled, at the smallest γ̇_max of the grid (the windows
+/// the stability audit judges), the median single-window error. The grid's
+/// best window is an optimist's pick that no Table I row reports.
+#[must_use]
+pub fn table1_rule_error(f: &Forecast, k: usize) -> Option<f64> {
+    let errs: Vec<(f64, f64)> = f
+        .windows
+        .iter()
+        .filter(|w| w.model == "corrected")
+        .filter_map(|w| Some((w.window.gdot_max, w.errors[k]?)))
+        .filter(|(_, e)| e.is_finite())
+        .collect();
+    let gmin = errs.iter().map(|e| e.0).min_by(f64::total_cmp)?;
+    let mut at: Vec<f64> = errs
+        .iter()
+        .filter(|e| (e.0 - gmin).abs() <= 1e-9 * gmin)
+        .map(|e| e.1)
+        .collect();
+    at.sort_by(f64::total_cmp);
+    let m = at.len();
+    Some(if m % 2 == 1 {
+        at[m / 2]
+    } else {
+        0.5 * (at[m / 2 - 1] + at[m / 2])
+    })
+}
+
+/// The campaign's main N, the base of the budget's N variants: the fits' N
+/// (`[fits] n`, else the N with most planned points), not the largest N of
+/// any chain (the laptop's finite-size chains reach 1024 at one φ).
+#[must_use]
+pub fn budget_base_n(config: &Config) -> u64 {
+    fit_n(config, &planned(config, &Variant::default()))
+}
+
+/// The factors of the budget's N variants on [`budget_base_n`]: ÷16 and ÷4
+/// (where N stays ≥ 16) and ×4.
+pub const BUDGET_N_FACTORS: [(u64, u64); 3] = [(1, 16), (1, 4), (4, 1)];
+
+/// The variants of the budget figure: the preset, strains ×¼…×4, N ÷16,
+/// ÷4, ×4 of the main N (every chain at that N), the lowest one or two γ̇
+/// dropped.
 #[must_use]
 pub fn budget_variants(config: &Config) -> Vec<(String, Variant)> {
-    let main_n = config.chains.iter().map(|c| c.n).max().unwrap_or(1);
+    let main_n = budget_base_n(config).max(1);
     let mut v = vec![("preset".to_string(), Variant::default())];
     for s in [0.25, 0.5, 2.0, 4.0] {
         v.push((
@@ -307,24 +348,18 @@ pub fn budget_variants(config: &Config) -> Vec<(String, Variant)> {
             },
         ));
     }
-    for m in [4u64, 16] {
-        if main_n / m >= 16 {
+    for (num, den) in BUDGET_N_FACTORS {
+        let n = main_n * num / den;
+        if n >= 16 {
             v.push((
                 "N".into(),
                 Variant {
-                    n: Some(main_n / m),
+                    n: Some(n),
                     ..Variant::default()
                 },
             ));
         }
     }
-    v.push((
-        "N".into(),
-        Variant {
-            n: Some(main_n * 4),
-            ..Variant::default()
-        },
-    ));
     v
 }
 
@@ -387,6 +422,18 @@ pub fn budget_table(
             )
         })
         .map_err(table_err)?;
+    for (k, name) in [(3, "beta_err_table1"), (5, "omega_z_err_table1")] {
+        t = t
+            .with_f64(
+                name,
+                "1",
+                "forecast error by Table I's rule: corrected fits of p and σ pooled, median window error at the smallest γ̇_max",
+                rows.iter()
+                    .map(|(_, _, f)| opt(table1_rule_error(f, k)))
+                    .collect(),
+            )
+            .map_err(table_err)?;
+    }
     for (model, obs, k, name) in [
         ("corrected", Observable::P, 3, "beta_err_corrected_p"),
         (
@@ -420,6 +467,7 @@ pub fn budget_table(
         "throughput",
         format!("{throughput:e} particle-steps per core-second"),
     )
+    .with_meta("base_n", budget_base_n(config).to_string())
     .with_meta(
         "steady_check",
         format!(

@@ -182,7 +182,11 @@ pub fn from_store(store: &Store, plan: &Plan, config: &Config) -> Result<ReportI
             input.add_table(t, Some(&prov));
         }
     }
-    super::forecast::add_budget(&mut input, config, plan.throughput);
+    super::forecast::add_budget(
+        &mut input,
+        config,
+        &crate::pipeline::pricing::Pricing::of(store, config),
+    );
     if !missing.is_empty() {
         add(
             &mut input.campaign,
