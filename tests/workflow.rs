@@ -449,14 +449,15 @@ fn presets_lists_the_shipped_presets_with_their_size() {
             )
         })
         .collect();
-    // laptop: 16 φ × 5 γ̇ + 3 φ × 6 + 4 N × 5 = 118 runs (README); smoke:
+    // laptop: 16 φ × 5 γ̇ + 3 φ × 6 γ̇ × 3 seeds + 4 N × 5 = 154 runs in
+    // 16 + 9 + 4 chains (README); smoke:
     // 11 × 5 + 3 × 5 + 5 × 3; paper: the main grid inside the window
     // |φ − φ_J| ≤ x_cover·γ̇^{1/zν} (143 runs in 17 chains) + 6 × 12 at φ_J +
     // 4 × 10 finite size + 6 hard-core chains (33 runs).
     assert_eq!(
         got,
         vec![
-            ("laptop".to_string(), 23, 118, true),
+            ("laptop".to_string(), 29, 154, true),
             ("paper".to_string(), 33, 288, false),
             ("smoke".to_string(), 19, 85, false),
         ]
