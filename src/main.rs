@@ -8,6 +8,7 @@ use std::process::ExitCode;
 use clap::Parser;
 
 fn main() -> ExitCode {
+    fixed_mmap_threshold();
     let options = cli::Options::parse();
     match cli::dispatch(options) {
         Ok(()) => ExitCode::SUCCESS,
@@ -22,3 +23,21 @@ fn main() -> ExitCode {
         }
     }
 }
+
+/// Buffers of 256 KiB and more straight from the OS and back to it when
+/// freed. glibc's default raises this threshold to the size of each large
+/// block freed (up to 32 MiB), after which the engine's list buffers, which
+/// a rebuild reallocates, come from the heap, and the heap keeps their
+/// pages: at N = 262144 the peak resident memory was 103 MB for a live heap
+/// of 59 MB; with the threshold fixed it is 71 MB. The same bits either way.
+#[cfg(all(target_os = "linux", target_env = "gnu"))]
+fn fixed_mmap_threshold() {
+    // SAFETY: mallopt only sets an allocator parameter; it runs before any
+    // other thread exists.
+    unsafe {
+        libc::mallopt(libc::M_MMAP_THRESHOLD, 256 * 1024);
+    }
+}
+
+#[cfg(not(all(target_os = "linux", target_env = "gnu")))]
+fn fixed_mmap_threshold() {}

@@ -18,6 +18,13 @@ use std::time::Instant;
 use jamming_sim::{Init, Length, Model, RunSpec, Simulation, StatePoint};
 
 fn main() {
+    // As the `jamming` binary does (see its `fixed_mmap_threshold`): large
+    // buffers from the OS and back, so the resident memory is the live heap's.
+    #[cfg(all(target_os = "linux", target_env = "gnu"))]
+    // SAFETY: sets an allocator parameter before any other thread exists.
+    unsafe {
+        libc::mallopt(libc::M_MMAP_THRESHOLD, 256 * 1024);
+    }
     let raw: Vec<String> = std::env::args().skip(1).collect();
     let args: Vec<u64> = raw.iter().filter_map(|a| a.parse().ok()).collect();
     let opt = |key: &str| {

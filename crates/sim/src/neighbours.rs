@@ -46,10 +46,6 @@ pub struct VerletList {
     /// positions p (ascending) with `self.j[p] == j`. Derived from the rows.
     rev_start: Vec<u32>,
     rev: Vec<u32>,
-    /// The row of each entry (`row[p] = i` for p in `start[i]..start[i + 1]`),
-    /// so that the vectorised pair pass (`forces`) can walk the entries of
-    /// many short rows (≈ 2.6 entries each) as one flat sequence. Derived.
-    row: Vec<u32>,
     /// Pairs across blocks (see [`block_len`]): the row's block writes
     /// their forces to the cross buffer, the partner's block reads them
     /// there or computes them itself. Outgoing: for block a,
@@ -135,11 +131,19 @@ impl VerletList {
         &self.rev[self.rev_start[i] as usize..self.rev_start[i + 1] as usize]
     }
 
-    /// The rows of the entries `p` (see the field).
-    #[inline(always)]
-    #[must_use]
-    pub fn rows_of(&self, p: std::ops::Range<usize>) -> &[u32] {
-        &self.row[p]
+    /// Into `out`, the row of each entry of the rows `rows` (i once per
+    /// entry of row i), so that the vectorised pair pass (`forces`) can walk
+    /// the entries of many short rows (≈ 2.5 entries each) as one flat
+    /// sequence. Made per chunk of rows into a buffer that stays in the
+    /// first-level cache: a list-sized array of them was 4 bytes an entry
+    /// more memory and more memory traffic every step.
+    #[inline]
+    pub fn rows_into(&self, rows: std::ops::Range<usize>, out: &mut Vec<u32>) {
+        out.clear();
+        for i in rows {
+            let k = (self.start[i + 1] - self.start[i]) as usize;
+            out.extend(std::iter::repeat_n(i as u32, k));
+        }
     }
 
     /// The outgoing cross pairs (i, j) of block `a`, in list order.
@@ -349,21 +353,23 @@ impl VerletList {
             });
         self.rev_start[n] = self.j.len() as u32;
         let (slots, out) = (&self.inc_slot, &self.out);
-        self.inc_i.clear();
+        fit(&mut self.inc_i, slots.len());
         self.inc_i
             .par_extend(slots.par_iter().map(|&slot| out[slot as usize][0]));
-        self.row.clear();
-        self.row.resize(self.j.len(), 0);
-        let start = &self.start;
-        let row = crate::team::Shared::new(&mut self.row);
-        (0..n.div_ceil(CHUNK)).into_par_iter().for_each(|c| {
-            for i in c * CHUNK..((c + 1) * CHUNK).min(n) {
-                let r = start[i] as usize..start[i + 1] as usize;
-                // SAFETY: the rows' entry ranges are disjoint and within
-                // `row` (start is ascending and ends at j.len()).
-                unsafe { row.part(r) }.fill(i as u32);
-            }
-        });
+    }
+}
+
+/// Empties `v` and gives it room for `len` elements and at most an eighth
+/// more: a rebuild's list is a little longer or shorter than the last one,
+/// and `Vec`'s amortised growth would double the buffer on the first entry
+/// beyond its capacity (the list's buffers are most of the engine's memory
+/// after the particles' state: up to 30 bytes a particle more at N =
+/// 262144). A new buffer is allocated only after the old one is freed.
+fn fit<T>(v: &mut Vec<T>, len: usize) {
+    v.clear();
+    if v.capacity() < len || v.capacity() - len > len / 8 {
+        *v = Vec::new();
+        v.reserve_exact(len);
     }
 }
 
@@ -383,8 +389,7 @@ fn concat<'a, T: Copy + Send + Sync + 'a>(
         start.push(start[start.len() - 1] + p.len() as u32);
     }
     let total = start[start.len() - 1] as usize;
-    all.clear();
-    all.reserve(total);
+    fit(all, total);
     let mut dst = Vec::with_capacity(parts.len());
     let mut rest = &mut all.spare_capacity_mut()[..total];
     for p in &parts {
@@ -412,7 +417,8 @@ pub struct CellGrid {
     cell_size: f64,
     cell_start: Vec<u32>,
     members: Vec<u32>,
-    /// Scratch of `bin`: each particle's cell, and the particles by row.
+    /// Scratch of `bin` (empty between calls): each particle's cell, and
+    /// the particles by row.
     cell: Vec<u32>,
     by_row: Vec<u32>,
 }
@@ -543,6 +549,11 @@ impl CellGrid {
                 }
             });
         self.cell_start[nc * nc] = n as u32;
+        // The sort's scratch is not needed until the next binning: freed
+        // now, it is not resident beside the list build's and the
+        // permutation's buffers (8 bytes a particle).
+        self.cell = Vec::new();
+        self.by_row = Vec::new();
     }
 
     /// Particle indices in cell order (row-major): the spatial sort order.

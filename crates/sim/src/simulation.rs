@@ -1185,11 +1185,15 @@ impl Simulation {
 /// Reorders `v` so that new slot k holds old slot `order[k]`: a parallel
 /// gather into a new array (one array's worth of memory for the moment of
 /// the copy, which the serial in-place cycle walk it replaced did not need;
-/// that walk was a serial section of every tenth rebuild).
+/// that walk was a serial section of every tenth rebuild). An indexed
+/// collect writes straight into the new array; collecting chunks of a
+/// `flat_map_iter` gathered them in pieces first and copied those, two
+/// arrays' worth: at N = 262144 that was the engine's peak memory.
 fn permute<T: Copy + Send + Sync>(v: &mut Vec<T>, order: &[u32]) {
     let new: Vec<T> = order
-        .par_chunks(CHUNK)
-        .flat_map_iter(|o| o.iter().map(|&k| v[k as usize]))
+        .par_iter()
+        .with_min_len(CHUNK)
+        .map(|&k| v[k as usize])
         .collect();
     *v = new;
 }
