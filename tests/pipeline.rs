@@ -795,6 +795,26 @@ fn bench_records_its_rate_and_dry_run_prices_with_it() {
             .any(|l| l.starts_with("bench.json: N = 32 skipped, its timed span used ")),
         "{refused}"
     );
+    // --thread-counts: the counts asked for, each N measured with each;
+    // 0 is refused as bad input (exit 2) and the record stays.
+    let mut counts = args("64", "20", "0").to_vec();
+    counts.extend(["--thread-counts", "1,2", "--no-record"]);
+    let both = e.ok(&counts);
+    let rows: Vec<&str> = both
+        .lines()
+        .filter(|l| l.split_whitespace().next() == Some("64"))
+        .collect();
+    assert_eq!(rows.len(), 2, "{both}");
+    assert_eq!(rows[1].split_whitespace().nth(1), Some("2"), "{both}");
+    let mut zero = args("64", "20", "0").to_vec();
+    zero.extend(["--thread-counts", "1,0"]);
+    let o = e.jam(&zero);
+    let err = String::from_utf8_lossy(&o.stderr);
+    assert_eq!(o.status.code(), Some(2), "{err}");
+    assert!(
+        err.contains("--thread-counts: 0 is not a thread count"),
+        "{err}"
+    );
     let bench = e.ok(&args("512,64", "50", "0.05"));
     assert!(wrote(&bench), "{bench}");
     let rec = Store::open(&e.store)

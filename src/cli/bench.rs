@@ -41,6 +41,11 @@ pub struct Args {
     /// With `--config`: the preset (default as for `jamming run`).
     #[arg(long, requires = "config")]
     pub preset: Option<String>,
+    /// Thread counts to measure each N with, comma separated (default: 1
+    /// and the pool's, `--threads`, at most the cores). `bench.json`
+    /// records each N's 1-thread rate, so 1 should be among them.
+    #[arg(long, value_delimiter = ',')]
+    pub thread_counts: Vec<usize>,
     /// Timed steps per repeat (at least: see `--min-cpu-seconds`).
     #[arg(long, default_value_t = 1000)]
     pub steps: u64,
@@ -122,6 +127,11 @@ struct Timed {
     idle: f64,
     steps: u64,
 }
+
+/// `--threads` named 0.
+#[derive(Debug, thiserror::Error)]
+#[error("--thread-counts: 0 is not a thread count (give 1 or more)")]
+struct ZeroThreads;
 
 /// `--min-cpu-seconds` was negative or not a number.
 #[derive(Debug, thiserror::Error)]
@@ -212,6 +222,12 @@ pub fn run(global: &Global, mut args: Args) -> anyhow::Result<()> {
     let mut thread_counts = vec![1];
     if all > 1 {
         thread_counts.push(all);
+    }
+    if !args.thread_counts.is_empty() {
+        if args.thread_counts.contains(&0) {
+            return Err(super::common::bad(ZeroThreads));
+        }
+        thread_counts.clone_from(&args.thread_counts);
     }
     outln!(
         "phi = {}, gdot = {}, warm-up {} steps, best of {} x {} steps",
