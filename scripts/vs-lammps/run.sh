@@ -34,7 +34,8 @@ command -v "$LMP" >/dev/null || { echo "no LAMMPS executable '$LMP' (apt-get ins
 echo "host: $(lscpu | sed -n 's/^Model name: *//p' | head -1), $(nproc) CPUs"
 lscpu | grep -E '^(L1d|L2|L3) cache' | sed 's/  */ /g; s/^/  /'
 echo "  load average before: $(cut -d' ' -f1-3 /proc/loadavg)"
-echo "lammps: $("$LMP" -h 2>/dev/null | grep -m1 -E '^Large-scale|LAMMPS \(' || echo "$LMP")"
+# (`|| true`: lmp may end on SIGPIPE once sed has its line.)
+echo "lammps: $( ("$LMP" -h 2>/dev/null || true) | sed -n '/^Large-scale/{p;q}')"
 echo "jamming: $("$JAMMING" --version 2>/dev/null || echo "$JAMMING")"
 
 L=$(awk -v n=$N -v phi=$PHI 'BEGIN { printf "%.17g", sqrt(atan2(0, -1) * n * 0.74 / (2 * phi)) }')
