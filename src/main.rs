@@ -12,7 +12,7 @@ fn main() -> ExitCode {
     match cli::dispatch(options) {
         Ok(()) => ExitCode::SUCCESS,
         Err(err) => {
-            eprintln!("error: {err:#}");
+            eprintln!("error: {}", message(&err));
             let code = err
                 .chain()
                 .map(jamming::error::exit_code)
@@ -21,4 +21,23 @@ fn main() -> ExitCode {
             ExitCode::from(code)
         }
     }
+}
+
+/// The error and its causes, `: `-joined as `{:#}` does, without a cause
+/// that the text before it already says (a message that prints its
+/// source, as `cannot write X: Permission denied`, is not followed by
+/// the source again).
+fn message(err: &anyhow::Error) -> String {
+    let mut out = String::new();
+    for cause in err.chain() {
+        let text = cause.to_string();
+        if out.contains(&text) {
+            continue;
+        }
+        if !out.is_empty() {
+            out.push_str(": ");
+        }
+        out.push_str(&text);
+    }
+    out
 }

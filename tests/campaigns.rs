@@ -267,3 +267,156 @@ fn absurd_thread_counts_are_capped_or_refused() {
     assert_eq!(o.status.code(), Some(2), "{o_out}{err}");
     assert!(err.contains("--threads 0: must be at least 1"), "{err}");
 }
+
+#[test]
+fn user_errors_exit_2_with_one_clear_message() {
+    let e = env();
+    let blocker = e.write("blocker", "x");
+    // (arguments, expected text); every case exits 2 and says it once.
+    let cases: Vec<(Vec<String>, String)> = vec![
+        (
+            vec!["store".into(), "ls".into()],
+            format!("no store at {}", e.store.display()),
+        ),
+        (
+            vec!["init".into(), s(&blocker).into()],
+            "is a file, not a directory".into(),
+        ),
+        (
+            vec!["run".into()],
+            "pipeline.toml: no such file; give --config FILE, or start a campaign with `jamming init DIR`".into(),
+        ),
+        (
+            vec!["run".into(), "--config".into(), s(&good("tiny.toml")).into(), "--reports".into(), format!("{}/r", blocker.display())],
+            "Not a directory (os error 20)".into(),
+        ),
+    ];
+    for (args, want) in cases {
+        let args: Vec<&str> = args.iter().map(String::as_str).collect();
+        let o = e.bare(&args);
+        let (out, err) = text(&o);
+        assert_eq!(o.status.code(), Some(2), "{args:?}: {out}{err}");
+        assert_eq!(
+            err.matches(&want).count(),
+            1,
+            "{args:?}: `{want}` once in: {err}"
+        );
+    }
+    // An existing store without the key asked for.
+    e.ok(&[
+        "run",
+        "--config",
+        s(&good("tiny.toml")),
+        "--reports",
+        s(&e.dir.join("r")),
+        "--quiet",
+    ]);
+    let o = e.bare(&["store", "show", "zzz"]);
+    let (out, err) = text(&o);
+    assert_eq!(o.status.code(), Some(2), "{out}{err}");
+    assert!(err.contains("no artefact with key zzz"), "{err}");
+}
+
+#[test]
+fn the_plan_names_the_campaign_and_prices_small_runs() {
+    let e = env();
+    let tiny = good("tiny.toml");
+    let out = e.ok(&["run", "--config", s(&tiny), "--dry-run", "--explain"]);
+    assert!(out.contains("(no presets: the base campaign)"), "{out}");
+    assert!(!out.contains("preset ``"), "{out}");
+    // A tiny campaign costs far less than 0.001 core-hours, and says how
+    // much (not 0.000).
+    let line = out
+        .lines()
+        .find(|l| l.starts_with("to simulate:"))
+        .expect("cost line");
+    assert!(
+        !line.contains("≈ 0.000 core-hours") && line.contains("e-"),
+        "{line}"
+    );
+    e.ok(&[
+        "run",
+        "--config",
+        s(&tiny),
+        "--reports",
+        s(&e.dir.join("r")),
+        "--quiet",
+    ]);
+    let out = e.ok(&["run", "--config", s(&tiny), "--dry-run", "--explain"]);
+    assert!(out.contains("reused; nothing else to run"), "{out}");
+    assert!(!out.contains("the others:"), "{out}");
+}
+
+#[test]
+fn a_piped_run_prints_progress_lines_and_ctrl_c_says_what_it_did() {
+    let e = env();
+    let tiny = good("tiny.toml");
+    let r = e.dir.join("r");
+    // stderr is a pipe here: one line per update with `--progress-every 0`.
+    let o = e.bare(&[
+        "run",
+        "--config",
+        s(&tiny),
+        "--reports",
+        s(&r),
+        "--progress-every",
+        "0",
+    ]);
+    let (out, err) = text(&o);
+    assert!(o.status.success(), "{out}{err}");
+    let lines: Vec<&str> = err
+        .lines()
+        .filter(|l| l.starts_with("progress: "))
+        .collect();
+    assert!(lines.len() >= 6, "{err}");
+    assert!(
+        lines
+            .iter()
+            .all(|l| l.contains("particle-steps") && l.contains("ETA")),
+        "{err}"
+    );
+    let last = lines.last().expect("a line");
+    assert!(
+        last.contains("(100.0 %), 6 of 6 simulations done"),
+        "{last}"
+    );
+    // Ctrl-C during a long simulation: it checkpoints, the run says so and
+    // exits 130; the next run says it resumes.
+    let long = good("one_long_run.toml");
+    let mut child = Command::new(BIN)
+        .arg("--store")
+        .arg(&e.store)
+        .args(["run", "--config", s(&long), "--reports", s(&r)])
+        .stdin(Stdio::null())
+        .stdout(Stdio::piped())
+        .stderr(Stdio::piped())
+        .spawn()
+        .expect("spawn");
+    let ckdir = e.store.join("checkpoints");
+    let find_ck = || {
+        std::fs::read_dir(&ckdir).ok().and_then(|d| {
+            d.flatten()
+                .map(|f| f.path())
+                .find(|p| p.extension().is_some_and(|x| x == "ckpt"))
+        })
+    };
+    common::wait_for_checkpoint_rewrites(&mut child, find_ck, 2);
+    let pid = libc::pid_t::try_from(child.id()).expect("pid");
+    // SAFETY: kill(2) on the child this test spawned and has not reaped.
+    assert_eq!(unsafe { libc::kill(pid, libc::SIGINT) }, 0);
+    let o = child.wait_with_output().expect("wait");
+    let (out, err) = text(&o);
+    assert_eq!(o.status.code(), Some(130), "{out}{err}");
+    assert!(
+        err.contains("interrupted: this run computed and stored 0 stage runs (0 simulations)"),
+        "{err}"
+    );
+    assert!(find_ck().is_some(), "no checkpoint left to resume from");
+    let o = e.bare(&["run", "--config", s(&long), "--reports", s(&r)]);
+    let (out, err) = text(&o);
+    assert!(o.status.success(), "{out}{err}");
+    assert!(
+        err.contains("resumed N=64 phi=0.84 gdot=1e-4 seed=1 from its checkpoint at step"),
+        "{err}"
+    );
+}

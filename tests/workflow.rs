@@ -426,7 +426,7 @@ fn status_and_store_work_from_the_store_alone() {
     // An explicit file that is missing is an error, not the store view.
     let o = e.jam(&["status", "--config", "nowhere.toml"]);
     assert_eq!(o.status.code(), Some(2));
-    assert!(String::from_utf8_lossy(&o.stderr).contains("nowhere.toml: cannot read"));
+    assert!(String::from_utf8_lossy(&o.stderr).contains("nowhere.toml: no such file"));
     assert!(e.ok(&["store", "verify"]).ends_with("problems\n"));
 }
 

@@ -64,9 +64,33 @@ pub fn reports_dir(global: &Global, config: &Config) -> PathBuf {
     }
 }
 
+/// No campaign file where one was expected.
+#[derive(Debug, thiserror::Error)]
+#[error(
+    "{0}: no such file; give --config FILE, or start a campaign with `jamming init DIR` (a commented pipeline.toml)"
+)]
+struct NoConfig(String);
+
 /// Loads a config, marking every failure as bad input (exit 2).
 pub fn load(path: &std::path::Path, preset: Option<&str>) -> anyhow::Result<Config> {
+    if !path.exists() {
+        return Err(bad(NoConfig(path.display().to_string())));
+    }
     Config::load(path, preset).map_err(|e| anyhow::Error::new(BadInput::wrap(e)))
+}
+
+/// `--store` naming something that is not a directory.
+#[derive(Debug, thiserror::Error)]
+#[error("--store {0}: not a directory (a store is a directory; give another path)")]
+struct StoreNotDir(String);
+
+/// Refuses a `--store` that exists and is not a directory (exit 2), before
+/// a command fails on it with the OS's "Not a directory".
+pub fn check_store_path(global: &Global) -> anyhow::Result<()> {
+    if global.store.exists() && !global.store.is_dir() {
+        return Err(bad(StoreNotDir(global.store.display().to_string())));
+    }
+    Ok(())
 }
 
 /// Marks CSV errors as bad input; everything else stays exit 1.

@@ -25,11 +25,22 @@ struct Exists {
     path: String,
 }
 
+#[derive(Debug, thiserror::Error)]
+#[error("{path}: is a file, not a directory; `jamming init DIR` writes DIR/pipeline.toml")]
+struct NotDir {
+    path: String,
+}
+
 pub fn run(_global: &Global, args: Args) -> anyhow::Result<()> {
     let path = args.dir.join("pipeline.toml");
     if path.exists() {
         return Err(anyhow::Error::new(BadInput::wrap(Exists {
             path: path.display().to_string(),
+        })));
+    }
+    if args.dir.exists() && !args.dir.is_dir() {
+        return Err(anyhow::Error::new(BadInput::wrap(NotDir {
+            path: args.dir.display().to_string(),
         })));
     }
     std::fs::create_dir_all(&args.dir)

@@ -130,6 +130,7 @@ pub fn dispatch(options: Options) -> anyhow::Result<()> {
             .build_global()
             .map_err(|e| anyhow::anyhow!("cannot start {n} threads: {e}"))?;
     }
+    common::check_store_path(&global)?;
     match command {
         Command::Run(args) => run::run(&global, args),
         Command::Status(args) => status::run(&global, args),

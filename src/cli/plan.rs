@@ -55,9 +55,9 @@ pub fn print_plan(plan: &Plan) {
     }
     let ps = plan.particle_steps_to_run();
     outln!(
-        "to simulate: {:.3e} particle-steps ≈ {:.3} core-hours at {:.2e} particle-steps/core-s",
+        "to simulate: {:.3e} particle-steps ≈ {} core-hours at {:.2e} particle-steps/core-s",
         ps as f64,
-        plan.core_hours_to_run(),
+        core_hours(plan.core_hours_to_run()),
         plan.throughput
     );
 }
@@ -70,6 +70,10 @@ pub fn print_explain(plan: &Plan) {
         .iter()
         .filter(|i| i.status == Status::Cached)
         .count();
+    if cached == plan.items.len() {
+        outln!("explain: {cached} cached stage runs reused; nothing else to run");
+        return;
+    }
     outln!("explain: {cached} cached stage runs reused; the others:");
     for i in plan.items.iter().filter(|i| i.status != Status::Cached) {
         let label = if i.label.is_empty() { "-" } else { &i.label };
@@ -119,4 +123,16 @@ pub fn plan_json(plan: &Plan, config: &Config, store: &Store, basis: &str) -> se
         "throughput_basis": basis,
         "items": plan.items.iter().map(item_json).collect::<Vec<_>>(),
     })
+}
+
+/// Core-hours with three significant digits, so a small cost does not
+/// print as 0.000 (nothing to run prints as 0).
+pub fn core_hours(h: f64) -> String {
+    if h <= 0.0 {
+        "0".into()
+    } else if h >= 0.1 {
+        format!("{h:.3}")
+    } else {
+        format!("{h:.2e}")
+    }
 }

@@ -8,7 +8,7 @@ use anyhow::Context as _;
 use indicatif::{MultiProgress, ProgressBar, ProgressStyle};
 
 use jamming::pipeline::executor::{Executor, Local};
-use jamming::pipeline::{Observer, Options, Runner};
+use jamming::pipeline::{Observer, Options, PipelineError, Runner, Status};
 use jamming::store::Store;
 
 use super::Global;
@@ -58,6 +58,10 @@ pub struct Args {
     /// With --dry-run: also the predicted point and Table I errors (`jamming forecast`).
     #[arg(long, requires = "dry_run")]
     pub forecast: bool,
+    /// Seconds between progress lines when stderr is not a terminal
+    /// (piped, under nohup or a batch system); 0: a line at every update.
+    #[arg(long, default_value_t = 30.0, value_name = "SECONDS")]
+    pub progress_every: f64,
     #[command(flatten)]
     pub slurm: super::slurm::SlurmArgs,
 }
@@ -106,6 +110,161 @@ impl Observer for Bars {
     }
 }
 
+/// One simulation as the progress lines follow it.
+struct SimLine {
+    label: String,
+    particle_steps: f64,
+    total: u64,
+    first: Option<u64>,
+    step: u64,
+}
+
+/// Progress for a reader that is not a terminal (a pipe, a log file under
+/// nohup or a batch system): a line to stderr every `every`, counting
+/// particle-steps (what the time goes into; most stage runs are instant)
+/// with an ETA from this process's own rate, and a line for each
+/// simulation resumed from a checkpoint.
+struct Lines {
+    every: std::time::Duration,
+    total: f64,
+    sims_planned: usize,
+    by_label: BTreeMap<String, u64>,
+    start: std::time::Instant,
+    state: Mutex<LinesState>,
+}
+
+struct LinesState {
+    running: BTreeMap<String, SimLine>,
+    done: f64,
+    done_here: f64,
+    finished: usize,
+    last: Option<std::time::Instant>,
+}
+
+impl Lines {
+    fn new(plan: &jamming::pipeline::Plan, every: f64) -> Lines {
+        let todo = |i: &&jamming::pipeline::PlanItem| {
+            matches!(i.status, Status::ToRun | Status::Pending) && i.stage == "simulate"
+        };
+        Lines {
+            every: std::time::Duration::from_secs_f64(every.max(0.0)),
+            total: plan.particle_steps_to_run() as f64,
+            sims_planned: plan.items.iter().filter(todo).count(),
+            by_label: plan
+                .items
+                .iter()
+                .filter(todo)
+                .map(|i| (i.label.clone(), i.particle_steps))
+                .collect(),
+            start: std::time::Instant::now(),
+            state: Mutex::new(LinesState {
+                running: BTreeMap::new(),
+                done: 0.0,
+                done_here: 0.0,
+                finished: 0,
+                last: None,
+            }),
+        }
+    }
+
+    /// The line, if one is due (`force`: whatever the clock says).
+    fn line(&self, s: &mut LinesState, force: bool) -> Option<String> {
+        let now = std::time::Instant::now();
+        if !force && s.last.is_some_and(|t| now.duration_since(t) < self.every) {
+            return None;
+        }
+        s.last = Some(now);
+        let (mut done, mut here) = (s.done, s.done_here);
+        for r in s.running.values() {
+            let f = |k: u64| r.particle_steps * k as f64 / r.total.max(1) as f64;
+            done += f(r.step);
+            here += f(r.step) - f(r.first.unwrap_or(r.step));
+        }
+        let elapsed = self.start.elapsed().as_secs_f64();
+        let eta = if here > 0.0 && self.total > done {
+            hms((self.total - done) * elapsed / here)
+        } else {
+            "unknown".to_string()
+        };
+        Some(format!(
+            "progress: {:.3e} of {:.3e} particle-steps ({:.1} %), {} of {} simulations done, {} running; elapsed {}, ETA {eta}",
+            done,
+            self.total,
+            if self.total > 0.0 {
+                100.0 * done / self.total
+            } else {
+                100.0
+            },
+            s.finished,
+            self.sims_planned,
+            s.running.len(),
+            hms(elapsed)
+        ))
+    }
+}
+
+/// Seconds as h:mm:ss.
+fn hms(s: f64) -> String {
+    let s = s.max(0.0).round() as u64;
+    format!("{}:{:02}:{:02}", s / 3600, (s / 60) % 60, s % 60)
+}
+
+impl Observer for Lines {
+    fn sim_started(&self, id: &str, label: &str, total: u64) {
+        if let Ok(mut s) = self.state.lock() {
+            let particle_steps = self.by_label.get(label).copied().unwrap_or(0) as f64;
+            s.running.insert(
+                id.to_string(),
+                SimLine {
+                    label: label.to_string(),
+                    particle_steps,
+                    total,
+                    first: None,
+                    step: 0,
+                },
+            );
+        }
+    }
+    fn sim_progress(&self, id: &str, step: u64) {
+        let Ok(mut s) = self.state.lock() else {
+            return;
+        };
+        if let Some(r) = s.running.get_mut(id) {
+            r.step = step;
+            if r.first.is_none() {
+                r.first = Some(step);
+                if step > 0 {
+                    eprintln!(
+                        "resumed {} from its checkpoint at step {step} of {}",
+                        r.label, r.total
+                    );
+                }
+            }
+        }
+        if let Some(l) = self.line(&mut s, false) {
+            eprintln!("{l}");
+        }
+    }
+    fn sim_finished(&self, id: &str) {
+        let Ok(mut s) = self.state.lock() else {
+            return;
+        };
+        if let Some(r) = s.running.remove(id) {
+            let first = r.first.unwrap_or(0) as f64 / r.total.max(1) as f64;
+            s.done += r.particle_steps;
+            s.done_here += r.particle_steps * (1.0 - first);
+            s.finished += 1;
+        }
+        let last = s.finished == self.sims_planned;
+        if let Some(l) = self.line(&mut s, last) {
+            eprintln!("{l}");
+        }
+    }
+    fn warning(&self, message: &str) {
+        eprintln!("warning: {message}");
+    }
+}
+
 pub fn run(global: &Global, args: Args) -> anyhow::Result<()> {
     let config = load(&args.config, args.preset.as_deref())?;
     let store = Store::open(&global.store);
@@ -126,11 +285,14 @@ pub fn run(global: &Global, args: Args) -> anyhow::Result<()> {
         return Ok(());
     }
     if !args.quiet && !args.json {
+        let preset = if config.preset.is_empty() {
+            "no presets: the base campaign".to_string()
+        } else {
+            format!("preset `{}`", config.preset)
+        };
         outln!(
-            "plan: {} ({}preset `{}`), store {}",
+            "plan: {} ({preset}), store {}",
             config.path.display(),
-            if config.preset.is_empty() { "no " } else { "" },
-            config.preset,
             store.root().display()
         );
         print_plan(&plan);
@@ -166,7 +328,9 @@ pub fn run(global: &Global, args: Args) -> anyhow::Result<()> {
     }
     let executor = Local;
     let log_start = store.read_log().map(|l| l.len()).unwrap_or(0);
-    let multi = if args.quiet {
+    let tty = std::io::IsTerminal::is_terminal(&std::io::stderr());
+    let lines = (!args.quiet && !tty).then(|| Lines::new(&plan, args.progress_every));
+    let multi = if args.quiet || !tty {
         MultiProgress::with_draw_target(indicatif::ProgressDrawTarget::hidden())
     } else {
         MultiProgress::new()
@@ -183,12 +347,46 @@ pub fn run(global: &Global, args: Args) -> anyhow::Result<()> {
         overall,
         sims: Mutex::new(BTreeMap::new()),
     };
-    let runner = Runner::new(&store, &config, opts, &bars).explaining(&plan);
-    let summary = executor
-        .execute(&runner, &plan)
+    let observer: &dyn Observer = match &lines {
+        Some(l) => l,
+        None => &bars,
+    };
+    if let Some(l) = &lines
+        && let Ok(mut s) = l.state.lock()
+        && let Some(first) = l.line(&mut s, true)
+    {
+        eprintln!("{first}");
+    }
+    // Ctrl-C: the running simulations checkpoint and the run says what it
+    // did; a second Ctrl-C ends the process at once (exit 130).
+    let stop = jamming::pipeline::interrupt::stop_flag();
+    signal_hook::flag::register_conditional_shutdown(signal_hook::consts::SIGINT, 130, stop)?;
+    signal_hook::flag::register(signal_hook::consts::SIGINT, stop)?;
+    let runner = Runner::new(&store, &config, opts, observer).explaining(&plan);
+    let result = executor.execute(&runner, &plan);
+    bars.overall.finish_and_clear();
+    if matches!(result, Err(PipelineError::Interrupted { .. }))
+        || jamming::pipeline::interrupt::stop_requested()
+    {
+        let me = std::process::id();
+        let ran: Vec<_> = store
+            .read_log()
+            .unwrap_or_default()
+            .into_iter()
+            .skip(log_start)
+            .filter(|e| e.pid == me && e.event == "ran")
+            .collect();
+        let sims = ran.iter().filter(|e| e.stage == "simulate").count();
+        eprintln!(
+            "interrupted: this run computed and stored {} stage runs ({sims} simulations) and \
+             checkpointed the simulations it was running; `jamming run` again resumes them",
+            ran.len()
+        );
+        std::process::exit(130);
+    }
+    let summary = result
         .map_err(classify)
         .with_context(|| format!("jamming run ({} executor)", executor.name()))?;
-    bars.overall.finish_and_clear();
     // The plan again, now that everything is in the store: the report
     // reads the finished outputs through it.
     let done = Runner::new(&store, &config, runner.opts.clone(), &silent)

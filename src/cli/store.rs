@@ -55,7 +55,10 @@ pub enum Command {
 pub fn run(global: &Global, cmd: Command) -> anyhow::Result<()> {
     let store = Store::open(&global.store);
     match cmd {
-        Command::Ls(args) => super::store_ls::run(&store, &args)?,
+        Command::Ls(args) => {
+            store.require_existing().map_err(bad_store)?;
+            super::store_ls::run(&store, &args)?;
+        }
         Command::Verify { repair } => {
             let rep = store.verify().map_err(bad_store)?;
             for p in &rep.problems {
@@ -183,11 +186,18 @@ pub fn run(global: &Global, cmd: Command) -> anyhow::Result<()> {
                 .filter(|e| e.key.as_str().starts_with(&key))
                 .collect();
             if matches.is_empty() {
-                anyhow::bail!("no artefact with key {key} in {}", store.root().display());
+                store.require_existing().map_err(bad_store)?;
+                return Err(anyhow::Error::new(BadInput::wrap(Refused(format!(
+                    "no artefact with key {key} in {} (`jamming store ls` lists the keys)",
+                    store.root().display()
+                )))));
             }
             let keys: BTreeSet<&str> = matches.iter().map(|e| e.key.as_str()).collect();
             if keys.len() > 1 {
-                anyhow::bail!("key prefix {key} is ambiguous ({} keys)", keys.len());
+                return Err(anyhow::Error::new(BadInput::wrap(Refused(format!(
+                    "key prefix {key} is ambiguous ({} keys): give more of it",
+                    keys.len()
+                )))));
             }
             for e in &matches {
                 outln!(
