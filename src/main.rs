@@ -13,7 +13,7 @@ fn main() -> ExitCode {
     match cli::dispatch(options) {
         Ok(()) => ExitCode::SUCCESS,
         Err(err) => {
-            eprintln!("error: {err:#}");
+            eprintln!("error: {}", message(&err));
             let code = err
                 .chain()
                 .map(jamming::error::exit_code)
@@ -41,3 +41,22 @@ fn fixed_mmap_threshold() {
 
 #[cfg(not(all(target_os = "linux", target_env = "gnu")))]
 fn fixed_mmap_threshold() {}
+
+/// The error and its causes, `: `-joined as `{:#}` does, without a cause
+/// that the text before it already says (a message that prints its
+/// source, as `cannot write X: Permission denied`, is not followed by
+/// the source again).
+fn message(err: &anyhow::Error) -> String {
+    let mut out = String::new();
+    for cause in err.chain() {
+        let text = cause.to_string();
+        if out.contains(&text) {
+            continue;
+        }
+        if !out.is_empty() {
+            out.push_str(": ");
+        }
+        out.push_str(&text);
+    }
+    out
+}
