@@ -20,6 +20,7 @@ use super::style::{Ladder, hollow, phi_color, ramp_mark, same};
 use plotters::style::RGBColor;
 
 use crate::analysis::paper;
+use crate::store::units;
 
 /// The paper's values (Table I, Bagnoldian), used where this run has none,
 /// and always named as such in the caption.
@@ -55,12 +56,20 @@ pub const NAMES: [&str; 21] = [
 ];
 
 const GD: &str = "γ̇";
-/// Axis labels with their units (crates/sim/src/units.rs: lengths d_s,
-/// times τ_e, stresses k_e/d_s² in 2D).
-const GD_AXIS: &str = "γ̇ [τ_{e}⁻¹]";
-const GDMAX_AXIS: &str = "γ̇_{max} [τ_{e}⁻¹]";
-const STRESS_UNIT: &str = " [k_{e}/d_{s}²]";
-const BAGNOLD_UNIT: &str = " [m_{s}/d_{s}²]";
+/// Axis labels with their units, from the one table of units
+/// (`store::units`).
+fn gd_axis() -> String {
+    format!("{GD}{}", units::RATE.axis())
+}
+fn gdmax_axis() -> String {
+    format!("{GD}_{{max}}{}", units::RATE.axis())
+}
+fn stress_unit() -> String {
+    units::STRESS.axis()
+}
+fn bagnold_unit() -> String {
+    units::BAGNOLD.axis()
+}
 const BLACK: RGBColor = RGBColor(0, 0, 0);
 const FIT_RED: RGBColor = RGBColor(200, 30, 30);
 /// Fits and points that are shown but are not results.
@@ -575,7 +584,7 @@ fn campaign_xmax(c: &Ctx) -> (Vec<f64>, &'static str) {
 }
 
 fn params(c: &Ctx) -> Figure {
-    let mut p = Panel::new("", Axis::lin("φ"), Axis::log(GD_AXIS));
+    let mut p = Panel::new("", Axis::lin("φ"), Axis::log(&gd_axis()));
     let cr = &c.crit;
     let (xmax, xmax_from) = campaign_xmax(c);
     let caption = format!(
@@ -677,9 +686,9 @@ fn raw(c: &Ctx, name: &str) -> Figure {
                 // γ̇ in the label's first run: resvg loses the glyphs around
                 // a combining mark (the dot of γ̇) that follows a sub- or
                 // superscript ("B_p = p/γ̇²" rasterised as "B_p = p/[…").
-                (true, Obs::P) => format!("p/{GD}^{{2}} ≡ B_{{p}}{BAGNOLD_UNIT}"),
-                (true, Obs::Sigma) => format!("σ/{GD}^{{2}} ≡ B_{{σ}}{BAGNOLD_UNIT}"),
-                (false, o) => format!("{}{STRESS_UNIT}", o.sym()),
+                (true, Obs::P) => format!("p/{GD}^{{2}} ≡ B_{{p}}{}", bagnold_unit()),
+                (true, Obs::Sigma) => format!("σ/{GD}^{{2}} ≡ B_{{σ}}{}", bagnold_unit()),
+                (false, o) => format!("{}{}", o.sym(), stress_unit()),
             };
             let mut p = Panel::new(&o.letter(0), Axis::lin("φ"), Axis::log(&ylab));
             if let Some(r) = c.no_avgs() {
@@ -794,7 +803,7 @@ fn sogdotq(c: &Ctx) -> Figure {
         .map(|&o| {
             let mut p = Panel::new(
                 &o.letter(0),
-                Axis::log(GD_AXIS),
+                Axis::log(&gd_axis()),
                 Axis::log(&format!("{}/{GD}^{{q}}", o.sym())),
             );
             if let Some(r) = c.no_avgs() {
@@ -1262,7 +1271,7 @@ fn window_fig(
             let ylab = param_label(param);
             let mut p = Panel::new(
                 &o.letter(r),
-                Axis::log(GDMAX_AXIS),
+                Axis::log(&gdmax_axis()),
                 if log_y {
                     Axis::log(&ylab)
                 } else {
@@ -1507,7 +1516,7 @@ fn sop_vs_gdot(c: &Ctx) -> Figure {
     let phi = fit
         .and_then(|t| col(t, "phi"))
         .and_then(|v| v.first().copied());
-    let mut p = Panel::new("", Axis::log(GD_AXIS), Axis::lin("μ = σ/p"));
+    let mut p = Panel::new("", Axis::log(&gd_axis()), Axis::lin("μ = σ/p"));
     let (pts, phi_used): (Vec<Pt>, Option<f64>) = if let Some(t) = pts_tab {
         let (g, m, e) = (
             col(t, "gdot").unwrap_or_default(),
@@ -1961,8 +1970,8 @@ fn finitesize(c: &Ctx) -> Figure {
         .map(|&o| {
             let mut p = Panel::new(
                 &o.letter(0),
-                Axis::log(GD_AXIS),
-                Axis::log(&format!("{}{STRESS_UNIT}", o.sym())),
+                Axis::log(&gd_axis()),
+                Axis::log(&format!("{}{}", o.sym(), stress_unit())),
             );
             if t.is_none() {
                 p.empty = Some(reason_of(c.input, "finite_size"));

@@ -40,6 +40,7 @@ pub mod parquet;
 pub mod provenance;
 pub mod table;
 pub mod timeseries;
+pub mod units;
 pub mod verify;
 
 use std::collections::BTreeMap;

@@ -288,9 +288,9 @@ pub fn averages(runs: &[TrimmedRun<'_>]) -> Result<Table, TableError> {
         s_scatter_ratio.push(pt.s_sc / pt.s_blk);
     }
     let mut take = |k: &str| c.remove(k).unwrap_or_default();
-    const ST: &str = "k_e/d_s^2";
     // B = p/γ̇²: stress (k_e/d_s²) times τ_e², which is m_s in 2D.
-    const B: &str = "m_s";
+    const ST: &str = crate::store::units::STRESS.store;
+    const B: &str = crate::store::units::BAGNOLD.store;
     Table::new(NAME)
         .with_f64("phi", "1", "packing fraction", take("phi"))?
         .with_f64("gdot", "1/tau_e", "shear strain rate", take("gdot"))?
@@ -445,6 +445,7 @@ mod tests {
             },
         ];
         let t = averages(&runs).expect("averages");
+        assert_eq!(crate::store::units::mismatches(&t), Vec::<String>::new());
         let st = t.bool("steady").expect("steady");
         let d = t.f64("drift").expect("drift");
         assert_eq!(st, &[true, false], "drift {d:?}");

@@ -91,7 +91,9 @@ impl Stage for Hardcore {
     /// 3.1.0: the `I_paper_window` row (the I law on I ≤ 10⁻² only), each
     /// fit's I range (`I_min`, `I_max`), table `hardcore_paper` (pulls of
     /// the plateau points against the paper's law).
-    const VERSION: &'static str = "3.1.0";
+    /// 3.1.1: `Bp`, `Bp_err` in m_s, the units table's entry (they read
+    /// k_e τ_e²/d_s², the same unit spelled otherwise).
+    const VERSION: &'static str = "3.1.1";
     const SETTINGS: &'static str = "hardcore";
     const INPUTS: &'static [&'static str] = &[names::AVERAGES];
 
@@ -268,7 +270,7 @@ fn points_table(pts: &[HardcorePoint]) -> Result<Table, TableError> {
         )
         .f(
             "Bp",
-            "k_e tau_e^2/d_s^2",
+            crate::store::units::BAGNOLD.store,
             "B_p = p/γ̇²: weighted mean over the plateau (without one: at gdot)",
             col(|p| p.bp),
         )
@@ -280,7 +282,7 @@ fn points_table(pts: &[HardcorePoint]) -> Result<Table, TableError> {
         )
         .f(
             "Bp_err",
-            "k_e tau_e^2/d_s^2",
+            crate::store::units::BAGNOLD.store,
             "standard error of B_p",
             col(|p| p.bp_err),
         )
@@ -358,6 +360,14 @@ mod tests {
         assert!(t.reason().is_none());
         assert_eq!(out[1].name(), "hardcore_points");
         assert_eq!(out[1].n_rows(), 12);
+        for t in &out {
+            assert_eq!(
+                crate::store::units::mismatches(t),
+                Vec::<String>::new(),
+                "{}",
+                t.name()
+            );
+        }
     }
 
     #[test]

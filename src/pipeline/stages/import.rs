@@ -12,8 +12,9 @@ use crate::store::{Table, TableError};
 
 /// Stage name.
 pub const NAME: &str = names::IMPORT;
-/// Version.
-pub const VERSION: &str = "1.1.0";
+/// Version. 1.2.0: B_p, B_σ in m_s (they read m_s/d_s², wrong in 2D),
+/// every unit from the units table.
+pub const VERSION: &str = "1.2.0";
 
 /// The averages table (named `averages`) of validated rows.
 pub fn table(rows: &[Average]) -> Result<Table, TableError> {
@@ -34,44 +35,44 @@ pub fn table(rows: &[Average]) -> Result<Table, TableError> {
     } else {
         "propagated from p_err and sigma_err as uncorrelated: an upper bound"
     };
-    const ST: &str = "k_e/d_s^2";
-    const B: &str = "m_s/d_s^2";
+    use crate::store::units::{BAGNOLD, RATE, STRESS};
+    let (st, b) = (STRESS.store, BAGNOLD.store);
     Table::new(super::averages::NAME)
         .with_f64("phi", "1", "packing fraction", col(&|a| a.phi))?
-        .with_f64("gdot", "1/tau_e", "shear strain rate", col(&|a| a.gdot))?
+        .with_f64("gdot", RATE.store, "shear strain rate", col(&|a| a.gdot))?
         .with_u64(
             "N",
             "",
             "number of particles",
             rows.iter().map(|a| a.n).collect(),
         )?
-        .with_f64("p", ST, "mean elastic pressure", col(&|a| a.p))?
-        .with_f64("p_err", ST, "standard error of p", col(&|a| a.p_err))?
-        .with_f64("sigma", ST, "mean elastic shear stress", col(&|a| a.sigma))?
+        .with_f64("p", st, "mean elastic pressure", col(&|a| a.p))?
+        .with_f64("p_err", st, "standard error of p", col(&|a| a.p_err))?
+        .with_f64("sigma", st, "mean elastic shear stress", col(&|a| a.sigma))?
         .with_f64(
             "sigma_err",
-            ST,
+            st,
             "standard error of sigma",
             col(&|a| a.sigma_err),
         )?
         .with_f64("mu", "1", "macroscopic friction sigma/p", mu)?
         .with_f64("mu_err", "1", "standard error of mu", mu_err)?
-        .with_f64("Bp", B, "p/gdot^2", col(&|a| a.p / (a.gdot * a.gdot)))?
+        .with_f64("Bp", b, "p/gdot^2", col(&|a| a.p / (a.gdot * a.gdot)))?
         .with_f64(
             "Bp_err",
-            B,
+            b,
             "standard error of Bp",
             col(&|a| a.p_err / (a.gdot * a.gdot)),
         )?
         .with_f64(
             "Bs",
-            B,
+            b,
             "sigma/gdot^2",
             col(&|a| a.sigma / (a.gdot * a.gdot)),
         )?
         .with_f64(
             "Bs_err",
-            B,
+            b,
             "standard error of Bs",
             col(&|a| a.sigma_err / (a.gdot * a.gdot)),
         )?
