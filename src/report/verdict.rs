@@ -397,6 +397,90 @@ fn fits_line(t: &Frame) -> String {
     s
 }
 
+/// How the fit quality moves as the window shrinks: the median χ²_dof over
+/// x_max of the converged, distinct windows at each γ̇_max (largest first),
+/// whether it rises as γ̇_max falls (every step up, the last above the
+/// first: the opposite of the paper, whose χ²_dof falls toward 1), and the
+/// χ² p-values of the smallest γ̇_max's windows, the significance of the
+/// misfit where the scaling form should hold best. `None` with fewer than
+/// two γ̇_max.
+fn chi2_trend(t: &Frame) -> Option<String> {
+    let (g, chi) = (t.f64s("gdot_max")?, t.f64s("chi2_dof")?);
+    let pv = t.f64s("p_value");
+    let v = t
+        .strs("verdict")
+        .unwrap_or_else(|| vec!["ok".into(); g.len()]);
+    let rep = t.strs("same_points_as");
+    let keep = |i: usize| {
+        chi[i].is_finite()
+            && v[i] != "not_converged"
+            && rep.as_ref().is_none_or(|r| r[i].is_empty())
+    };
+    let mut gs = distinct(&g, true);
+    gs.retain(|&x| (0..g.len()).any(|i| keep(i) && same(g[i], x)));
+    if gs.len() < 2 {
+        return None;
+    }
+    let med = |x: f64| {
+        let mut c: Vec<f64> = (0..g.len())
+            .filter(|&i| keep(i) && same(g[i], x))
+            .map(|i| chi[i])
+            .collect();
+        c.sort_by(f64::total_cmp);
+        let m = c.len();
+        if m % 2 == 1 {
+            c[m / 2]
+        } else {
+            0.5 * (c[m / 2 - 1] + c[m / 2])
+        }
+    };
+    let meds: Vec<f64> = gs.iter().map(|&x| med(x)).collect();
+    let rising = meds.windows(2).all(|w| w[1] >= w[0]) && meds[meds.len() - 1] > meds[0];
+    let falling = meds.windows(2).all(|w| w[1] <= w[0]) && meds[meds.len() - 1] < meds[0];
+    let last = gs[gs.len() - 1];
+    let ps: Vec<f64> = pv
+        .map(|pv| {
+            (0..g.len())
+                .filter(|&i| keep(i) && same(g[i], last) && pv[i].is_finite())
+                .map(|i| pv[i])
+                .collect()
+        })
+        .unwrap_or_default();
+    let (plo, phi) = ps
+        .iter()
+        .fold((f64::INFINITY, f64::NEG_INFINITY), |(l, h), &x| {
+            (l.min(x), h.max(x))
+        });
+    let sig = if ps.is_empty() {
+        String::new()
+    } else {
+        format!(
+            "; at γ̇_{{max}} = {} the χ² p-values are {}",
+            sci(last),
+            if same(plo, phi) {
+                format!("{plo:.1e}")
+            } else {
+                format!("{plo:.1e}–{phi:.1e}")
+            }
+        )
+    };
+    Some(format!(
+        "median χ²_{{dof}} over x_{{max}} at γ̇_{{max}} = {}: {}, {}{sig}",
+        list(&gs, sci),
+        meds.iter()
+            .map(|m| format!("{m:.2}"))
+            .collect::<Vec<_>>()
+            .join(", "),
+        if rising {
+            "rising as γ̇_{max} falls, the opposite of the paper (its χ²_{dof} falls toward 1): the scaling form fits the lowest rates worst"
+        } else if falling {
+            "falling as γ̇_{max} falls, as in the paper"
+        } else {
+            "not monotonic in γ̇_{max}"
+        }
+    ))
+}
+
 /// One line per analysis.
 #[must_use]
 pub fn verdicts(input: &ReportInput) -> Vec<Verdict> {
@@ -448,6 +532,11 @@ pub fn verdicts(input: &ReportInput) -> Vec<Verdict> {
     ] {
         if let Some(t) = input.table(table) {
             push(name, fits_line(t));
+            if table != "logcorr"
+                && let Some(trend) = chi2_trend(t)
+            {
+                push(&format!("{name}: χ² vs window"), trend);
+            }
         }
     }
     if let Some(t) = input.table("stability") {
@@ -498,24 +587,43 @@ pub fn verdicts(input: &ReportInput) -> Vec<Verdict> {
     if let Some(t) = input.table("finite_size")
         && let (Some(ns), Some(pl)) = (t.f64s("N"), t.bools("has_plateau"))
     {
-        let mut with: Vec<f64> = Vec::new();
-        let mut without: Vec<f64> = Vec::new();
-        for (n, p) in ns.iter().zip(&pl) {
-            if *p { with.push(*n) } else { without.push(*n) }
-        }
-        let (with, without) = (distinct(&with, false), distinct(&without, false));
-        let without: Vec<f64> = without
-            .into_iter()
-            .filter(|n| !with.iter().any(|w| same(*w, *n)))
+        // The test behind each word: the stage's reason for p (the
+        // observable the paper's Fig. finitesize reads), and how many
+        // rates a plateau rests on.
+        let obs = t.strs("observable");
+        let why = t.strs("reason").unwrap_or_default();
+        let npl = t.f64s("n_plateau");
+        let rows: Vec<usize> = (0..ns.len())
+            .filter(|&i| obs.as_ref().is_none_or(|o| o[i] == "p"))
             .collect();
+        let mut with: Vec<String> = Vec::new();
+        let mut without: Vec<f64> = Vec::new();
+        for &i in &rows {
+            if pl[i] {
+                let k = npl.as_ref().map_or(f64::NAN, |v| v[i]);
+                with.push(format!(
+                    "N = {} ({}{})",
+                    fmt_num(ns[i]),
+                    why.get(i).cloned().unwrap_or_default(),
+                    if k.is_finite() && k <= 2.0 {
+                        "; two rates only, the least the test accepts"
+                    } else {
+                        ""
+                    }
+                ));
+            } else {
+                without.push(ns[i]);
+            }
+        }
+        let without = distinct(&without, false);
         push(
             "finite size",
             format!(
-                "low-γ̇ plateau (L ~ ξ) for N = {}; none for N = {}",
+                "low-γ̇ plateau (L ~ ξ; test: the lowest γ̇ of p agree within 2σ) for {}; none for N = {}",
                 if with.is_empty() {
-                    "none".into()
+                    "no N".into()
                 } else {
-                    list(&with, fmt_num)
+                    with.join(", ")
                 },
                 if without.is_empty() {
                     "none".into()
@@ -657,5 +765,33 @@ mod tests {
             .find(|v| v.analysis == "hard-core")
             .expect("a line");
         assert_eq!(h.text, "hard-core limit not reached");
+    }
+
+    /// The χ² trend is read, not asserted: rising as γ̇_max falls is named
+    /// the opposite of the paper with the smallest window's p-values, a
+    /// falling trend is the paper's, a non-monotonic one neither.
+    #[test]
+    fn the_chi2_trend_states_its_direction_and_significance() {
+        use super::super::frame::Column;
+        let table = |chi: [f64; 6]| {
+            Frame::new()
+                .with(
+                    "gdot_max",
+                    Column::F64(vec![1e-3, 1e-3, 1e-4, 1e-4, 1e-5, 1e-5]),
+                )
+                .with("chi2_dof", Column::F64(chi.to_vec()))
+                .with("p_value", Column::F64(vec![0.5, 0.4, 0.1, 0.1, 1e-9, 2e-8]))
+                .with("verdict", Column::Str(vec!["ok".into(); 6]))
+        };
+        let up = chi2_trend(&table([1.0, 1.2, 3.0, 3.4, 9.0, 11.0])).expect("a trend");
+        assert!(up.contains("1.10, 3.20, 10.00"), "{up}");
+        assert!(
+            up.contains("rising") && up.contains("1.0e-9–2.0e-8"),
+            "{up}"
+        );
+        let down = chi2_trend(&table([9.0, 11.0, 3.0, 3.4, 1.0, 1.2])).expect("a trend");
+        assert!(down.contains("as in the paper"), "{down}");
+        let zig = chi2_trend(&table([1.0, 1.2, 9.0, 11.0, 3.0, 3.4])).expect("a trend");
+        assert!(zig.contains("not monotonic"), "{zig}");
     }
 }
