@@ -300,8 +300,16 @@ fn a_pooled_points_blocking_error_and_summed_strain_calibrate_the_noise_model() 
     let runs = fc::runs_from_csv(&pooled, 0.2).expect("reads");
     assert_eq!((runs[0].p_err, runs[0].sigma_err), (0.1, 0.05));
     // 0.8 · 5 · 3 and 0.8 · 5, up to rounding of 0.8 = 1 − 0.2.
-    assert!((runs[0].strain_kept - 12.0).abs() < 1e-12, "{}", runs[0].strain_kept);
-    assert!((runs[1].strain_kept - 4.0).abs() < 1e-12, "{}", runs[1].strain_kept);
+    assert!(
+        (runs[0].strain_kept - 12.0).abs() < 1e-12,
+        "{}",
+        runs[0].strain_kept
+    );
+    assert!(
+        (runs[1].strain_kept - 4.0).abs() < 1e-12,
+        "{}",
+        runs[1].strain_kept
+    );
     let single = dir.path().join("single.csv");
     std::fs::write(&single, format!("{head}\n0.84,1e-4,512,1,0.5,2,0.25,5\n")).expect("write");
     let runs = fc::runs_from_csv(&single, 0.2).expect("reads");
@@ -314,8 +322,13 @@ fn a_pooled_points_blocking_error_and_summed_strain_calibrate_the_noise_model() 
         format!("{head},n_seeds,p_blocking_err,sigma_blocking_err\n0.84,1e-4,512,1,0.5,2,0.25,5,2.5,0.1,0.05\n"),
     )
     .expect("write");
-    let err = fc::runs_from_csv(&broken, 0.2).expect_err("refused").to_string();
-    assert!(err.contains("broken.csv: line 2, column `n_seeds`"), "{err}");
+    let err = fc::runs_from_csv(&broken, 0.2)
+        .expect_err("refused")
+        .to_string();
+    assert!(
+        err.contains("broken.csv: line 2, column `n_seeds`"),
+        "{err}"
+    );
 }
 
 #[test]

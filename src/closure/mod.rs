@@ -135,7 +135,12 @@ impl Design {
     #[must_use]
     pub fn stated_over_blocking(&self) -> (f64, f64) {
         let median = |f: &dyn Fn(&SynthPoint) -> f64| {
-            let mut v: Vec<f64> = self.points.iter().map(f).filter(|x| x.is_finite()).collect();
+            let mut v: Vec<f64> = self
+                .points
+                .iter()
+                .map(f)
+                .filter(|x| x.is_finite())
+                .collect();
             v.sort_by(f64::total_cmp);
             match v.len() {
                 0 => f64::NAN,

@@ -170,7 +170,9 @@ mod tests {
     /// answer would be the 0.1 quantile itself).
     #[test]
     fn widen_is_at_least_one() {
-        let e: Vec<Estimate> = (0..10).map(|i| est(1.0 + 0.01 * f64::from(i), 1.0)).collect();
+        let e: Vec<Estimate> = (0..10)
+            .map(|i| est(1.0 + 0.01 * f64::from(i), 1.0))
+            .collect();
         let s = pull_stats(&e, 1.0);
         assert_eq!(s.widen.to_bits(), 1f64.to_bits());
         assert!(pull_stats(&[], 1.0).widen.is_nan());

@@ -530,7 +530,11 @@ impl SeedColumns {
         if seeds.fract() != 0.0 {
             return Err(bad("n_seeds", format!("{seeds} is not a positive integer")));
         }
-        Ok((num(p, "p_blocking_err")?, num(s, "sigma_blocking_err")?, seeds))
+        Ok((
+            num(p, "p_blocking_err")?,
+            num(s, "sigma_blocking_err")?,
+            seeds,
+        ))
     }
 }
 

@@ -228,7 +228,8 @@ fn widen_note(input: &ReportInput) -> Option<String> {
             .iter()
             .filter_map(|p| {
                 let f = t.f64s(&format!("{}_widen", p.name()))?.get(i).copied()?;
-                (f.is_finite() && f != 1.0).then(|| format!("{} ×{f:.2}", p.label()))
+                (f.is_finite() && f.to_bits() != 1f64.to_bits())
+                    .then(|| format!("{} ×{f:.2}", p.label()))
             })
             .collect();
         if !w.is_empty() {
@@ -763,7 +764,10 @@ mod tests {
     fn input_with_widen(beta: f64) -> ReportInput {
         use super::super::frame::{Column, Frame};
         let mut f = Frame::new();
-        f.push("source", Column::Str(vec!["this run (corrected fits)".into()]));
+        f.push(
+            "source",
+            Column::Str(vec!["this run (corrected fits)".into()]),
+        );
         f.push("beta_widen", Column::F64(vec![beta]));
         f.push("q_widen", Column::F64(vec![1.0]));
         let mut input = ReportInput::default();

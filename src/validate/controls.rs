@@ -589,16 +589,19 @@ pub fn sizes(points: &[Point]) -> Vec<SizeRow> {
         .collect();
     let ratio = [0, 1, 2].map(|q| main_ratio(points, q));
     let mut out = Vec::new();
-    for p in points.iter().filter(|p| p.n != N_MAIN && !p.seeds.is_empty()) {
+    for p in points
+        .iter()
+        .filter(|p| p.n != N_MAIN && !p.seeds.is_empty())
+    {
         let Some(m) = main.get(&key(p)) else {
             continue;
         };
         let pooled = p.seeds.len() >= MIN_SEEDS;
-        for q in 0..3 {
+        for (q, r) in ratio.iter().enumerate() {
             let err = if pooled {
                 p.fit_err(q)
             } else {
-                p.blocking[q] * ratio[q]
+                p.blocking[q] * r
             };
             out.push(SizeRow {
                 phi: p.phi,
@@ -609,7 +612,11 @@ pub fn sizes(points: &[Point]) -> Vec<SizeRow> {
                 seeds: (m.seeds.len(), p.seeds.len()),
                 diff: rel_diff((p.mean[q], err), (m.mean[q], m.fit_err(q))),
                 one_run_rel: m.one_run_rel[q],
-                err_source: if pooled { "seed scatter" } else { "blocking x r" },
+                err_source: if pooled {
+                    "seed scatter"
+                } else {
+                    "blocking x r"
+                },
             });
         }
     }
@@ -1484,14 +1491,22 @@ mod tests {
         let s1 = sizes(&points(&one));
         assert_eq!(s1.len(), 3);
         assert_eq!(s1[0].err_source, "blocking x r");
-        let p2048 = points(&one).into_iter().find(|p| p.n == 2048).expect("2048");
+        let p2048 = points(&one)
+            .into_iter()
+            .find(|p| p.n == 2048)
+            .expect("2048");
         let m = p01;
         let r = m.ratio(0);
         assert!(r > 3.0, "{r}");
         let want = (p2048.mean[0] / m.mean[0])
-            * ((r * p2048.blocking[0] / p2048.mean[0]).powi(2) + (m.fit_err(0) / m.mean[0]).powi(2))
-                .sqrt();
-        assert!((s1[0].diff.1 - want).abs() < 1e-12 * want.max(1.0), "{:?} vs {want}", s1[0].diff);
+            * ((r * p2048.blocking[0] / p2048.mean[0]).powi(2)
+                + (m.fit_err(0) / m.mean[0]).powi(2))
+            .sqrt();
+        assert!(
+            (s1[0].diff.1 - want).abs() < 1e-12 * want.max(1.0),
+            "{:?} vs {want}",
+            s1[0].diff
+        );
     }
 
     /// Ratios pool per γ̇ and over all rates; √(mean r²) is not the mean

@@ -414,7 +414,7 @@ pub fn from_windows(windows: &[WindowFit], s: &Table1Settings) -> Table1Row {
             source: "this run (corrected fits)".into(),
             values: [NONE; 7],
             sys: NO_SYS,
-        widen: NO_WIDEN,
+            widen: NO_WIDEN,
             n_windows: 0,
             rule: String::new(),
             outcome: Outcome::Empty(format!(
@@ -678,7 +678,8 @@ pub fn to_markdown(rows: &[Table1Row]) -> String {
     for r in rows {
         let w: Vec<String> = Param::ALL
             .iter()
-            .filter(|&&p| r.widen[p as usize] != 1.0)
+            // Exactly the default (NO_WIDEN) is "not widened".
+            .filter(|&&p| r.widen[p as usize].to_bits() != 1f64.to_bits())
             .map(|&p| format!("{} ×{:.2}", p.label(), r.widen[p as usize]))
             .collect();
         if !w.is_empty() {

@@ -94,7 +94,10 @@ impl Settings {
         } else {
             format!(" ({})", self.closure_widen_from)
         };
-        format!("total errors widened by the closure test: {}{from}", parts.join(", "))
+        format!(
+            "total errors widened by the closure test: {}{from}",
+            parts.join(", ")
+        )
     }
 }
 
