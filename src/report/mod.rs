@@ -45,8 +45,9 @@ pub enum ReportError {
         path: PathBuf,
         source: std::io::Error,
     },
-    /// A stale file of an earlier report could not be removed.
-    #[error("cannot remove the earlier report's {}: {source}", path.display())]
+    /// A stale file of an earlier report (or the writability probe) could
+    /// not be removed.
+    #[error("cannot remove {}: {source}", path.display())]
     Remove {
         path: PathBuf,
         source: std::io::Error,
@@ -177,15 +178,21 @@ pub fn write(
 /// # Errors
 /// [`ReportError::Write`] naming the probe's path and the OS's reason.
 pub fn check_writable(dir: &Path) -> Result<(), ReportError> {
-    let probe = dir.join(".write-check");
+    // One probe per process: two runs checking one folder at once must
+    // not remove each other's.
+    let probe = dir.join(format!(".write-check.{}", std::process::id()));
     crate::store::atomic::write_atomic(&probe, b"").map_err(|source| ReportError::Write {
         path: dir.to_path_buf(),
         source,
     })?;
-    std::fs::remove_file(&probe).map_err(|source| ReportError::Remove {
-        path: probe.clone(),
-        source,
-    })
+    match std::fs::remove_file(&probe) {
+        Ok(()) => Ok(()),
+        Err(e) if e.kind() == std::io::ErrorKind::NotFound => Ok(()),
+        Err(source) => Err(ReportError::Remove {
+            path: probe.clone(),
+            source,
+        }),
+    }
 }
 
 /// The files an earlier report in `dir` wrote, with their hashes as
