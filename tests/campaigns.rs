@@ -420,3 +420,51 @@ fn a_piped_run_prints_progress_lines_and_ctrl_c_says_what_it_did() {
         "{err}"
     );
 }
+
+#[test]
+fn version_names_the_source_and_store_ls_filters_by_state_point() {
+    let e = env();
+    let o = e.bare(&["--version"]);
+    let (out, _) = text(&o);
+    let id = jamming::store::ProgramId::current();
+    assert_eq!(
+        out.trim(),
+        format!("jamming {} (source {})", id.version, id.source_hash)
+    );
+    e.ok(&[
+        "run",
+        "--config",
+        s(&good("tiny.toml")),
+        "--reports",
+        s(&e.dir.join("r")),
+        "--quiet",
+    ]);
+    // Distinct (stage, key) of a listing (a simulate run has two files).
+    let runs = |out: &str| -> std::collections::BTreeSet<(String, String)> {
+        out.lines()
+            .map(|l| {
+                let mut w = l.split_whitespace();
+                (
+                    w.next().unwrap_or("").to_string(),
+                    w.next().unwrap_or("").to_string(),
+                )
+            })
+            .collect()
+    };
+    let all = e.ok(&["store", "ls", "--stage", "simulate"]);
+    assert_eq!(runs(&all).len(), 6, "{all}");
+    // tiny: φ 0.82 and 0.84 × γ̇ 1e-3, 3e-4, 1e-4 at N = 16.
+    let one = e.ok(&["store", "ls", "--phi", "0.84", "--gdot", "3e-4"]);
+    let stages: Vec<String> = runs(&one).into_iter().map(|(st, _)| st).collect();
+    assert_eq!(stages, ["simulate", "trim"], "{one}");
+    assert!(
+        one.lines()
+            .all(|l| l.contains("0.84") && l.contains("3e-4")),
+        "{one}"
+    );
+    let phi = e.ok(&["store", "ls", "--phi", "0.82", "--stage", "simulate"]);
+    assert_eq!(runs(&phi).len(), 3, "{phi}");
+    // A neighbouring φ is not the same state point.
+    assert_eq!(e.ok(&["store", "ls", "--phi", "0.8201"]), "");
+    assert_eq!(e.ok(&["store", "ls", "--n", "32"]), "");
+}

@@ -55,7 +55,11 @@ pub mod validate;
 /// Shear-driven jamming of soft frictionless disks: simulate, average, fit,
 /// audit, report (Vågberg, Olsson & Teitel, PRE 93, 052902, 2016).
 #[derive(Debug, Parser)]
-#[command(name = "jamming", version, about)]
+#[command(
+    name = "jamming",
+    version = concat!(env!("CARGO_PKG_VERSION"), " (source ", env!("JAMMING_SOURCE_HASH"), ")"),
+    about
+)]
 pub struct Options {
     #[command(flatten)]
     pub global: Global,

@@ -23,6 +23,27 @@ pub struct Args {
     /// included).
     #[arg(long)]
     pub json: bool,
+    /// Only the simulate and trim runs at this φ.
+    #[arg(long)]
+    pub phi: Option<f64>,
+    /// Only the simulate and trim runs at this γ̇.
+    #[arg(long)]
+    pub gdot: Option<f64>,
+    /// Only the simulate and trim runs at this N.
+    #[arg(long)]
+    pub n: Option<u64>,
+}
+
+/// Whether a stored value is the one asked for: equal up to a relative
+/// 1e-9, so `--phi 0.815` finds the φ that a linspace computed as
+/// 0.8150000000000001 (15 digits agree) and no neighbouring state point
+/// (campaigns space φ and γ̇ by 1e-4 relative or more).
+fn same(stored: Option<f64>, asked: Option<f64>) -> bool {
+    match (stored, asked) {
+        (_, None) => true,
+        (Some(v), Some(a)) => (v - a).abs() <= 1e-9 * a.abs().max(f64::MIN_POSITIVE),
+        (None, Some(_)) => false,
+    }
 }
 
 /// One listed file.
@@ -111,7 +132,14 @@ fn or_dash<T: std::fmt::Display>(v: Option<T>) -> String {
 /// Lists the store; an unknown `--stage` lists nothing and says which
 /// stages the store has.
 pub fn run(store: &Store, args: &Args) -> anyhow::Result<()> {
-    let rows = rows(store, args.stage.as_deref())?;
+    let rows: Vec<Row> = rows(store, args.stage.as_deref())?
+        .into_iter()
+        .filter(|r| {
+            same(r.phi, args.phi)
+                && same(r.gdot, args.gdot)
+                && args.n.is_none_or(|n| r.n == Some(n))
+        })
+        .collect();
     if args.json {
         outln!("{}", serde_json::to_string_pretty(&rows)?);
         return Ok(());
