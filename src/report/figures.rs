@@ -1248,7 +1248,8 @@ fn window_fig(
          ok; hollow, unjoined: converged fits that are not self-consistent, implausible or poor fits (χ² improbable at its dof; shown, not results); \
          a window that selected the same points as an earlier one is that fit and is drawn once; fits \
          that did not converge are not drawn and break the line. Markers are shifted slightly along {GD}_{{max}} so \
-         error bars do not overlap.",
+         error bars do not overlap. The y axes span the ok fits (with their errors) and the hollow ones near them; an \
+         arrow at the frame marks a hollow point or an error bar beyond it.",
         what.join(", ")
     );
     if name == "fA4" {
