@@ -331,7 +331,6 @@ fn serial_lanes<P: PairForce>(
     list: &VerletList,
     force: &mut Vec<[f64; 2]>,
     pf: &mut Vec<[f64; 2]>,
-    is: &mut Vec<u32>,
     mut done: impl FnMut(usize, [f64; 2]),
 ) {
     let n = inp.xv.len();
@@ -342,8 +341,7 @@ fn serial_lanes<P: PairForce>(
         let base = list.start[lo] as usize;
         let end = list.start[hi] as usize;
         pf.resize(end - base, [0.0; 2]);
-        list.rows_into(lo..hi, is);
-        pair_forces_of(pot, inp, is, &list.j[base..end], pf);
+        pair_forces_of(pot, inp, list.rows_of(base..end), &list.j[base..end], pf);
         for i in lo..hi {
             let mut acc = force[i];
             let s = list.start[i] as usize - base;
@@ -451,9 +449,6 @@ pub(crate) struct Scratch {
     /// Per-pair forces (several threads, sampled steps; one chunk's in the
     /// vectorised one-thread walk).
     pub(crate) pf: Vec<[f64; 2]>,
-    /// The rows of one chunk's entries in the vectorised one-thread walk
-    /// (`VerletList::rows_into`).
-    pub(crate) rows: Vec<u32>,
     /// Forces of the cross pairs (several threads), one slot per
     /// `VerletList::out_of` entry, each written by its row's block.
     pub(crate) xf: Vec<[f64; 2]>,
@@ -524,17 +519,11 @@ struct BlockBufs {
     /// N-sized buffer would be memory last touched a step ago, 16 bytes a
     /// particle a step cleared and written back.
     sums: Vec<[f64; 2]>,
-    /// The rows of one chunk's entries (`VerletList::rows_into`).
-    rows: Vec<u32>,
 }
 
 thread_local! {
     static BLOCK_BUFS: std::cell::RefCell<BlockBufs> = const {
-        std::cell::RefCell::new(BlockBufs {
-            pf: Vec::new(),
-            sums: Vec::new(),
-            rows: Vec::new(),
-        })
+        std::cell::RefCell::new(BlockBufs { pf: Vec::new(), sums: Vec::new() })
     };
 }
 
@@ -564,11 +553,7 @@ pub(crate) fn block_forces<P: PairForce>(
     finish: &impl Fn(usize, [f64; 2], &mut [f64; 2], &mut [f64; 2]),
 ) {
     BLOCK_BUFS.with_borrow_mut(|bufs| {
-        let BlockBufs {
-            pf,
-            sums: loc,
-            rows: is,
-        } = bufs;
+        let BlockBufs { pf, sums: loc } = bufs;
         loc.clear();
         loc.resize(vc.len(), [0.0; 2]);
         let hi = lo + loc.len();
@@ -598,8 +583,7 @@ pub(crate) fn block_forces<P: PairForce>(
             let rows = rows..(rows + CHUNK).min(hi);
             let e = list.start[rows.start] as usize..list.start[rows.end] as usize;
             pf.resize(e.len(), [0.0; 2]);
-            list.rows_into(rows.clone(), is);
-            pair_forces_of(pot, inp, is, &list.j[e.clone()], pf);
+            pair_forces_of(pot, inp, list.rows_of(e.clone()), &list.j[e.clone()], pf);
             for i in rows {
                 let mut a = loc[i - lo];
                 let s = list.start[i] as usize - e.start;
@@ -685,7 +669,6 @@ pub(crate) fn evaluate<P: PairForce, I: Integrator, const KICK: bool, const STRE
                 list,
                 &mut scratch.local,
                 &mut scratch.pf,
-                &mut scratch.rows,
                 |i, f| {
                     finish(i, f, &mut vel[i], &mut acc[i]);
                 },

@@ -46,6 +46,13 @@ pub struct VerletList {
     /// positions p (ascending) with `self.j[p] == j`. Derived from the rows.
     rev_start: Vec<u32>,
     rev: Vec<u32>,
+    /// The row of each entry (`row[p] = i` for p in `start[i]..start[i + 1]`),
+    /// so that the vectorised pair pass (`forces`) can walk the entries of
+    /// many short rows (≈ 2.6 entries each) as one flat sequence. Derived.
+    /// (Made per chunk of rows instead, into a buffer in the first-level
+    /// cache, it saved 10 bytes a particle but cost 7 % more instructions
+    /// and 10–17 % of the one-thread rate.)
+    row: Vec<u32>,
     /// Pairs across blocks (see [`block_len`]): the row's block writes
     /// their forces to the cross buffer, the partner's block reads them
     /// there or computes them itself. Outgoing: for block a,
@@ -131,19 +138,11 @@ impl VerletList {
         &self.rev[self.rev_start[i] as usize..self.rev_start[i + 1] as usize]
     }
 
-    /// Into `out`, the row of each entry of the rows `rows` (i once per
-    /// entry of row i), so that the vectorised pair pass (`forces`) can walk
-    /// the entries of many short rows (≈ 2.5 entries each) as one flat
-    /// sequence. Made per chunk of rows into a buffer that stays in the
-    /// first-level cache: a list-sized array of them was 4 bytes an entry
-    /// more memory and more memory traffic every step.
-    #[inline]
-    pub fn rows_into(&self, rows: std::ops::Range<usize>, out: &mut Vec<u32>) {
-        out.clear();
-        for i in rows {
-            let k = (self.start[i + 1] - self.start[i]) as usize;
-            out.extend(std::iter::repeat_n(i as u32, k));
-        }
+    /// The rows of the entries `p` (see the field).
+    #[inline(always)]
+    #[must_use]
+    pub fn rows_of(&self, p: std::ops::Range<usize>) -> &[u32] {
+        &self.row[p]
     }
 
     /// The outgoing cross pairs (i, j) of block `a`, in list order.
@@ -356,6 +355,18 @@ impl VerletList {
         fit(&mut self.inc_i, slots.len());
         self.inc_i
             .par_extend(slots.par_iter().map(|&slot| out[slot as usize][0]));
+        fit(&mut self.row, self.j.len());
+        self.row.resize(self.j.len(), 0);
+        let start = &self.start;
+        let row = crate::team::Shared::new(&mut self.row);
+        (0..n.div_ceil(CHUNK)).into_par_iter().for_each(|c| {
+            for i in c * CHUNK..((c + 1) * CHUNK).min(n) {
+                let r = start[i] as usize..start[i + 1] as usize;
+                // SAFETY: the rows' entry ranges are disjoint and within
+                // `row` (start is ascending and ends at j.len()).
+                unsafe { row.part(r) }.fill(i as u32);
+            }
+        });
     }
 }
 
