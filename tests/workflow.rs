@@ -467,7 +467,7 @@ fn presets_lists_the_shipped_presets_with_their_size() {
         text[0],
         "preset chains runs N part-steps core-hours description"
     );
-    assert!(text[1].starts_with("laptop* 23 118 128–1024 "), "{text:#?}");
+    assert!(text[1].starts_with("laptop* 29 154 128–1024 "), "{text:#?}");
     assert!(
         text[3].ends_with("smoke: every stage non-empty in seconds. Tiny N (box ≥ two interaction"),
         "{text:#?}"

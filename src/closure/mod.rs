@@ -134,23 +134,10 @@ impl Design {
     /// factor the averages stage's error rule puts on a blocking error.
     #[must_use]
     pub fn stated_over_blocking(&self) -> (f64, f64) {
-        let median = |f: &dyn Fn(&SynthPoint) -> f64| {
-            let mut v: Vec<f64> = self
-                .points
-                .iter()
-                .map(f)
-                .filter(|x| x.is_finite())
-                .collect();
-            v.sort_by(f64::total_cmp);
-            match v.len() {
-                0 => f64::NAN,
-                m if m % 2 == 1 => v[m / 2],
-                m => 0.5 * (v[m / 2 - 1] + v[m / 2]),
-            }
-        };
+        use crate::analysis::stats::median;
         (
-            median(&|p| p.p_err / p.p_blocking),
-            median(&|p| p.sigma_err / p.sigma_blocking),
+            median(self.points.iter().map(|p| p.p_err / p.p_blocking)),
+            median(self.points.iter().map(|p| p.sigma_err / p.sigma_blocking)),
         )
     }
 }
@@ -249,20 +236,13 @@ impl Design {
     /// median single-window one).
     #[must_use]
     pub fn forecast_table1_err(&self, param: Param) -> f64 {
-        let mut v: Vec<f64> = self
-            .forecast
-            .windows
-            .iter()
-            .filter(|w| w.model == "corrected")
-            .filter_map(|w| w.errors[param as usize])
-            .filter(|e| e.is_finite())
-            .collect();
-        v.sort_by(f64::total_cmp);
-        match v.len() {
-            0 => f64::NAN,
-            m if m % 2 == 1 => v[m / 2],
-            m => 0.5 * (v[m / 2 - 1] + v[m / 2]),
-        }
+        crate::analysis::stats::median(
+            self.forecast
+                .windows
+                .iter()
+                .filter(|w| w.model == "corrected")
+                .filter_map(|w| w.errors[param as usize]),
+        )
     }
 }
 

@@ -177,22 +177,13 @@ impl StatedFile {
     fn of(runs: &[Run]) -> Self {
         let d = StatedFile::default();
         let median = |pooled: bool, k: usize| -> f64 {
-            let mut v: Vec<f64> = runs
-                .iter()
-                .filter(|r| r.reliable() && (r.seeds >= d.pooled_min_seeds) == pooled)
-                .map(|r| r.stated[k] / if k == 0 { r.p_err } else { r.sigma_err })
-                .filter(|x| x.is_finite() && *x > 0.0)
-                .collect();
-            if v.is_empty() {
-                return 1.0;
-            }
-            v.sort_by(f64::total_cmp);
-            let m = v.len();
-            if m % 2 == 1 {
-                v[m / 2]
-            } else {
-                0.5 * (v[m / 2 - 1] + v[m / 2])
-            }
+            let m = crate::analysis::stats::median(
+                runs.iter()
+                    .filter(|r| r.reliable() && (r.seeds >= d.pooled_min_seeds) == pooled)
+                    .map(|r| r.stated[k] / if k == 0 { r.p_err } else { r.sigma_err })
+                    .filter(|x| *x > 0.0),
+            );
+            if m.is_nan() { 1.0 } else { m }
         };
         StatedFile {
             single_p: median(false, 0),

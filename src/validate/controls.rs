@@ -555,23 +555,14 @@ pub struct SizeRow {
 /// The median scatter/blocking ratio of quantity `q` over the N = 512
 /// points with [`MIN_SEEDS`] seeds or more, at least 1 (1 without any).
 fn main_ratio(points: &[Point], q: usize) -> f64 {
-    let mut r: Vec<f64> = points
-        .iter()
-        .filter(|p| p.n == N_MAIN && p.seeds.len() >= MIN_SEEDS)
-        .map(|p| p.ratio(q))
-        .filter(|x| x.is_finite())
-        .collect();
-    if r.is_empty() {
-        return 1.0;
-    }
-    r.sort_by(f64::total_cmp);
-    let m = r.len();
-    let med = if m % 2 == 1 {
-        r[m / 2]
-    } else {
-        0.5 * (r[m / 2 - 1] + r[m / 2])
-    };
-    med.max(1.0)
+    let med = crate::analysis::stats::median(
+        points
+            .iter()
+            .filter(|p| p.n == N_MAIN && p.seeds.len() >= MIN_SEEDS)
+            .map(|p| p.ratio(q)),
+    );
+    // NaN (no such point) fails the comparison: 1.
+    if med > 1.0 { med } else { 1.0 }
 }
 
 /// The finite-size effect: every N ≠ 512 point against N = 512 at the same

@@ -164,6 +164,19 @@ pub fn mean(x: &[f64]) -> f64 {
     x.iter().sum::<f64>() / x.len() as f64
 }
 
+/// Median of the finite values (NaN without any): the middle one, or the
+/// mean of the two middle ones.
+#[must_use]
+pub fn median(values: impl IntoIterator<Item = f64>) -> f64 {
+    let mut v: Vec<f64> = values.into_iter().filter(|x| x.is_finite()).collect();
+    v.sort_by(f64::total_cmp);
+    match v.len() {
+        0 => f64::NAN,
+        m if m % 2 == 1 => v[m / 2],
+        m => 0.5 * (v[m / 2 - 1] + v[m / 2]),
+    }
+}
+
 /// Biased (1/n) variance.
 fn variance(x: &[f64]) -> f64 {
     let m = mean(x);
@@ -290,6 +303,19 @@ pub fn drift(x: &[f64], strain: &[f64]) -> Drift {
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    #[test]
+    fn median_of_odd_even_and_non_finite_values() {
+        assert_eq!(median([3.0, 1.0, 2.0]).to_bits(), 2f64.to_bits());
+        assert_eq!(median([4.0, 1.0, 3.0, 2.0]).to_bits(), 2.5f64.to_bits());
+        // NaN and infinities are not values: dropped, not sorted to an end
+        // (the deliberately wrong answer would be 3 here).
+        assert_eq!(
+            median([f64::NAN, 1.0, f64::INFINITY, 2.0, 3.0]).to_bits(),
+            2f64.to_bits()
+        );
+        assert!(median([f64::NAN]).is_nan());
+    }
     use rand::{RngExt, SeedableRng};
     use rand_xoshiro::Xoshiro256PlusPlus;
 
