@@ -1,5 +1,5 @@
 //! The simulation time series as a store [`Table`] (the `simulate` artefact
-//! and `jamming sim --out`): one row per sample, the columns of DESIGN.md,
+//! and `jamming sim --out`): one row per sample, the columns users read (strain, p, σ, …),
 //! each with its unit. Record type and conversion are explicit here so the
 //! engine's `TimeSeries` never becomes a serialization boundary; bump
 //! [`TIMESERIES_VERSION`] when the columns change.
