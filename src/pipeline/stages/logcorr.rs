@@ -49,7 +49,8 @@ impl Stage for Logcorr {
     type Settings = Settings;
     const NAME: &'static str = names::LOGCORR;
     /// 3.2.0: `poor_fit` verdicts and errors scaled by √χ²_dof.
-    const VERSION: &'static str = "3.2.0";
+    /// 3.3.0: `chi2`, `dof`, `p_value` columns (the verdict's test, shown).
+    const VERSION: &'static str = "3.3.0";
     const SETTINGS: &'static str = "logcorr";
     const INPUTS: &'static [&'static str] = &[names::AVERAGES, names::FITS_PLAIN];
 
@@ -138,6 +139,25 @@ fn table(rows: &[(Variant, FitRow)]) -> Result<Table, TableError> {
             rows.iter()
                 .map(|(_, r)| r.chi2_dof().unwrap_or(f64::NAN))
                 .collect(),
+        )
+        .f(
+            "chi2",
+            "1",
+            "χ² at the minimum",
+            rows.iter()
+                .map(|(_, r)| r.fit.chi2().unwrap_or(f64::NAN))
+                .collect(),
+        )
+        .u(
+            "dof",
+            "degrees of freedom: n_points − free parameters (q and 1/zν held in the fixed variants)",
+            rows.iter().map(|(_, r)| r.dof() as u64).collect(),
+        )
+        .f(
+            "p_value",
+            "1",
+            "P(χ² ≥ chi2) at dof: below min_p_value the verdict is poor_fit",
+            rows.iter().map(|(_, r)| r.p_value()).collect(),
         )
         .b(
             "converged",
