@@ -34,6 +34,11 @@ pub struct Args {
     /// Override the seeds (comma-separated).
     #[arg(long, value_delimiter = ',')]
     pub seeds: Option<Vec<u64>>,
+    /// Override the time steps (comma-separated, in τ_e): a fourth, smaller
+    /// Δt lets a curvature term be fitted where a line in Δt is rejected.
+    /// With `--rows`, the Δt of the rows to use.
+    #[arg(long, value_delimiter = ',')]
+    pub dts: Option<Vec<f64>>,
     /// Derive the limits, the reading and the figure again from the rows
     /// (`validation.csv`) of an earlier run instead of running either code;
     /// give the same spec flags as that run (they name the configuration).
@@ -131,11 +136,12 @@ pub fn run(_global: &Global, args: Args) -> anyhow::Result<()> {
     } else {
         Spec::full()
     };
-    if args.n.is_some() || args.strain.is_some() || args.seeds.is_some() {
+    if args.n.is_some() || args.strain.is_some() || args.seeds.is_some() || args.dts.is_some() {
         spec.name = format!("custom (from {})", spec.name);
         spec.n = args.n.unwrap_or(spec.n);
         spec.strain = args.strain.unwrap_or(spec.strain);
         spec.seeds = args.seeds.clone().unwrap_or(spec.seeds);
+        spec.dts = args.dts.clone().unwrap_or(spec.dts);
     }
     if spec.n < 2
         || spec.n % 2 != 0
@@ -145,6 +151,13 @@ pub fn run(_global: &Global, args: Args) -> anyhow::Result<()> {
         return Err(bad(format!(
             "--n {} must be even and >= 2, --strain {} > 0, --seeds non-empty",
             spec.n, spec.strain
+        )));
+    }
+    let bound = validate::model(0.1).dt_bound();
+    if spec.dts.is_empty() || spec.dts.iter().any(|&dt| !(dt > 0.0 && dt < bound)) {
+        return Err(bad(format!(
+            "--dts {:?}: each time step must lie in (0, {bound:.3}) τ_e (the integrator's stability bound)",
+            spec.dts
         )));
     }
     let t0 = Instant::now();

@@ -21,6 +21,7 @@ use crate::report::figure::{Axis, Figure, LegendAt, Line, Panel, Pt, Series};
 use crate::report::style;
 use crate::sim::{Configuration, Init, Length, Model, RunSpec, SimError, Simulation, StatePoint};
 use crate::store::{Table, TableError};
+use controls::{DtLimit, DtModel, dt_limit};
 
 /// What to run. [`Spec::full`] is the specification; [`Spec::reduced`]
 /// fits a shared 2-core machine.
@@ -675,46 +676,85 @@ pub fn rows_table(spec: &Spec, rows: &BTreeMap<Key, Row>) -> Result<Table, Table
         .with_meta("configuration", spec.describe()))
 }
 
-/// One state point and quantity: each code's [`DtLine`] and its Δt = 0.1
-/// bias with error (NaN where the code has no Δt = 0.1 row), in
-/// [`CODES`] order.
+/// One state point and quantity: each code's Δt → 0 limit (the controls'
+/// rule: a weighted line, a curvature term where the line's χ² rejects it
+/// and a fourth Δt allows one) and its Δt = 0.1 bias, in [`CODES`] order,
+/// and the two codes' Δt = 0.1 rows compared directly.
 struct Lines {
     phi: f64,
     /// Index into p, σ, μ.
     q: usize,
-    lim: [DtLine; 2],
-    bias: [(f64, f64); 2],
+    lim: [Option<DtLimit>; 2],
+    /// Each code's mean and error at the production Δt = 0.1 (NaN where
+    /// it has no such row).
+    at_prod: [(f64, f64); 2],
 }
+
+/// The time step the campaigns run at: where the codes are compared
+/// without extrapolation.
+const PROD_DT: f64 = 0.1;
 
 impl Lines {
     /// (ours − LAMMPS limit) / combined error; NaN where a code has none.
     fn limit_diff_sigmas(&self) -> f64 {
-        let [a, b] = self.lim;
-        (a.a - b.a) / a.a_err.hypot(b.a_err)
+        match self.lim {
+            [Some(a), Some(b)] => (a.limit - b.limit) / a.limit_err.hypot(b.limit_err),
+            _ => f64::NAN,
+        }
     }
+
+    /// (ours − LAMMPS) at Δt = 0.1 / combined error: the two integrators
+    /// differ at finite Δt, so this need not vanish even when the limits
+    /// agree.
+    fn prod_diff_sigmas(&self) -> f64 {
+        let [(a, ea), (b, eb)] = self.at_prod;
+        (a - b) / ea.hypot(eb)
+    }
+
+    fn bias(&self, code: usize) -> (f64, f64) {
+        match self.lim[code] {
+            Some(l) if self.at_prod[code].0.is_finite() => (l.bias, l.bias_err),
+            _ => (f64::NAN, f64::NAN),
+        }
+    }
+}
+
+/// Each code's (Δt, mean, error) points of quantity `q` at `phi`.
+fn points(
+    spec: &Spec,
+    rows: &BTreeMap<Key, Row>,
+    code: &str,
+    phi: f64,
+    q: usize,
+) -> Vec<(f64, f64, f64)> {
+    spec.dts
+        .iter()
+        .filter_map(|&dt| {
+            rows.get(&(code.to_string(), phi.to_bits(), dt.to_bits()))
+                .map(|r| (dt, r.mean[q], err_of(r, q)))
+        })
+        .collect()
 }
 
 fn lines(spec: &Spec, rows: &BTreeMap<Key, Row>) -> Vec<Lines> {
     let mut out = Vec::new();
     for &phi in &spec.phis {
         for q in 0..QUANT.len() {
-            let mut lim = [DtLine::NAN; 2];
-            let mut bias = [(f64::NAN, f64::NAN); 2];
+            let mut lim = [None; 2];
+            let mut at_prod = [(f64::NAN, f64::NAN); 2];
             for (ci, c) in CODES.iter().enumerate() {
-                let pts: Vec<(f64, f64, f64)> = spec
-                    .dts
-                    .iter()
-                    .filter_map(|&dt| {
-                        rows.get(&((*c).to_string(), phi.to_bits(), dt.to_bits()))
-                            .map(|r| (dt, r.mean[q], err_of(r, q)))
-                    })
-                    .collect();
-                lim[ci] = limit(&pts);
-                if pts.iter().any(|p| p.0.to_bits() == 0.1f64.to_bits()) {
-                    bias[ci] = lim[ci].bias(0.1);
+                let pts = points(spec, rows, c, phi, q);
+                lim[ci] = dt_limit(&pts, PROD_DT);
+                if let Some(p) = pts.iter().find(|p| p.0.to_bits() == PROD_DT.to_bits()) {
+                    at_prod[ci] = (p.1, p.2);
                 }
             }
-            out.push(Lines { phi, q, lim, bias });
+            out.push(Lines {
+                phi,
+                q,
+                lim,
+                at_prod,
+            });
         }
     }
     out
@@ -734,27 +774,41 @@ pub fn reading(spec: &Spec, rows: &BTreeMap<Key, Row>) -> String {
     };
     let mut text = String::new();
     let (mut disagree, mut compared) = (Vec::new(), 0);
+    let (mut prod_disagree, mut prod_compared) = (Vec::new(), 0);
     for l in lines(spec, rows) {
         let z = l.limit_diff_sigmas();
-        let Lines { phi, q, bias, .. } = l;
+        let zp = l.prod_diff_sigmas();
+        let (phi, q) = (l.phi, l.q);
         compared += usize::from(z.is_finite());
+        prod_compared += usize::from(zp.is_finite());
         // NaN (a code without a limit) is not agreement: it is no comparison.
         if z.abs() > 2.0 {
             disagree.push(format!("{} at φ = {phi} ({z:+.1}σ)", QUANT[q]));
         }
-        if q == 2 {
-            continue;
+        if zp.abs() > 2.0 {
+            prod_disagree.push(format!("{} at φ = {phi} ({zp:+.1}σ)", QUANT[q]));
         }
         let diff = if z.is_finite() {
             format!("limits differ by {z:+.1}σ")
         } else {
             "limits not compared".to_owned()
         };
+        let model = |c: usize| match l.lim[c] {
+            Some(f) if f.model != DtModel::Line => format!(" [{}]", f.model.name()),
+            _ => String::new(),
+        };
+        let prod = if zp.is_finite() {
+            format!("; at Δt = 0.1 the codes differ by {zp:+.1}σ")
+        } else {
+            String::new()
+        };
         text.push_str(&format!(
-            "- φ = {phi}, {}: Δt = 0.1 bias jamming {}, LAMMPS {}; {diff}\n",
+            "- φ = {phi}, {}: Δt = 0.1 bias jamming {}{}, LAMMPS {}{}; {diff}{prod}\n",
             QUANT[q],
-            pct(bias[0]),
-            pct(bias[1])
+            pct(l.bias(0)),
+            model(0),
+            pct(l.bias(1)),
+            model(1),
         ));
     }
     text.push('\n');
@@ -770,6 +824,42 @@ pub fn reading(spec: &Spec, rows: &BTreeMap<Key, Row>) -> String {
             disagree.join(", ")
         ));
     }
+    if prod_compared > 0 {
+        if prod_disagree.is_empty() {
+            text.push_str(&format!(
+                "At the production Δt = 0.1 all {prod_compared} quantities agree within 2 combined σ.\n"
+            ));
+        } else {
+            text.push_str(&format!(
+                "At the production Δt = 0.1 the codes differ by more than 2 combined σ in {} of {prod_compared}: {} — the two integrators carry different O(Δt) errors (each code's own bias is above); only the limits are one model.\n",
+                prod_disagree.len(),
+                prod_disagree.join(", ")
+            ));
+        }
+    }
+    let models: Vec<String> = lines(spec, rows)
+        .iter()
+        .flat_map(|l| {
+            l.lim.iter().zip(CODES).filter_map(move |(f, c)| {
+                f.filter(|f| f.model != DtModel::Line).map(|f| {
+                    format!(
+                        "{c} {} at φ = {} ({}; line χ² = {:.1} on {} dof)",
+                        QUANT[l.q],
+                        l.phi,
+                        f.model.name(),
+                        f.line_chi2,
+                        f.line_dof
+                    )
+                })
+            })
+        })
+        .collect();
+    if !models.is_empty() {
+        text.push_str(&format!(
+            "Not a straight line in Δt (curved: a Δt² term fitted; line_rejected: no fourth Δt for one, the line's numbers not to be trusted): {}.\n",
+            models.join(", ")
+        ));
+    }
     text
 }
 
@@ -779,25 +869,33 @@ pub fn reading(spec: &Spec, rows: &BTreeMap<Key, Row>) -> String {
 pub fn limits_table(spec: &Spec, rows: &BTreeMap<Key, Row>) -> Result<Table, TableError> {
     let mut names = Vec::new();
     let mut cols: BTreeMap<&str, Vec<f64>> = BTreeMap::new();
+    let mut models: [Vec<String>; 2] = [Vec::new(), Vec::new()];
     for l in lines(spec, rows) {
         let z = l.limit_diff_sigmas();
-        let Lines { phi, q, lim, bias } = l;
-        names.push(QUANT[q].to_string());
+        let zp = l.prod_diff_sigmas();
+        names.push(QUANT[l.q].to_string());
+        let lim = |c: usize| l.lim[c].map_or((f64::NAN, f64::NAN), |f| (f.limit, f.limit_err));
+        let (b0, b1) = (l.bias(0), l.bias(1));
+        for (c, m) in models.iter_mut().enumerate() {
+            m.push(l.lim[c].map_or("none", |f| f.model.name()).to_string());
+        }
         for (k, v) in [
-            ("phi", phi),
-            ("ours_limit", lim[0].a),
-            ("ours_limit_err", lim[0].a_err),
-            ("lammps_limit", lim[1].a),
-            ("lammps_limit_err", lim[1].a_err),
-            ("ours_bias_dt01", bias[0].0),
-            ("ours_bias_dt01_err", bias[0].1),
-            ("lammps_bias_dt01", bias[1].0),
-            ("lammps_bias_dt01_err", bias[1].1),
+            ("phi", l.phi),
+            ("ours_limit", lim(0).0),
+            ("ours_limit_err", lim(0).1),
+            ("lammps_limit", lim(1).0),
+            ("lammps_limit_err", lim(1).1),
+            ("ours_bias_dt01", b0.0),
+            ("ours_bias_dt01_err", b0.1),
+            ("lammps_bias_dt01", b1.0),
+            ("lammps_bias_dt01_err", b1.1),
             ("limit_diff_sigmas", z),
+            ("dt01_diff_sigmas", zp),
         ] {
             cols.entry(k).or_default().push(v);
         }
     }
+    let [ours_model, lammps_model] = models;
     let mut take = |k: &str| cols.remove(k).unwrap_or_default();
     Table::new("validation_limits")
         .with_f64("phi", "1", "packing fraction", take("phi"))?
@@ -805,7 +903,7 @@ pub fn limits_table(spec: &Spec, rows: &BTreeMap<Key, Row>) -> Result<Table, Tab
         .with_f64(
             "ours_limit",
             "",
-            "jamming: dt -> 0 (weighted line in dt)",
+            "jamming: dt -> 0 (weighted line in dt, a dt^2 term where the line is rejected)",
             take("ours_limit"),
         )?
         .with_f64("ours_limit_err", "", "its error", take("ours_limit_err"))?
@@ -819,19 +917,19 @@ pub fn limits_table(spec: &Spec, rows: &BTreeMap<Key, Row>) -> Result<Table, Tab
         .with_f64(
             "ours_bias_dt01",
             "1",
-            "jamming's line at dt = 0.1 / its limit - 1",
+            "jamming's dt model at dt = 0.1 / its limit - 1",
             take("ours_bias_dt01"),
         )?
         .with_f64(
             "ours_bias_dt01_err",
             "1",
-            "its error (delta method with the line's covariance)",
+            "its error (delta method with the fit's covariance)",
             take("ours_bias_dt01_err"),
         )?
         .with_f64(
             "lammps_bias_dt01",
             "1",
-            "LAMMPS' line at dt = 0.1 / its limit - 1",
+            "LAMMPS' dt model at dt = 0.1 / its limit - 1",
             take("lammps_bias_dt01"),
         )?
         .with_f64(
@@ -845,65 +943,78 @@ pub fn limits_table(spec: &Spec, rows: &BTreeMap<Key, Row>) -> Result<Table, Tab
             "1",
             "(ours - LAMMPS limit) / combined error",
             take("limit_diff_sigmas"),
-        )
+        )?
+        .with_f64(
+            "dt01_diff_sigmas",
+            "1",
+            "(ours - LAMMPS) at the production dt = 0.1 / combined error: the integrators' O(dt) errors differ",
+            take("dt01_diff_sigmas"),
+        )?
+        .with_str(
+            "ours_model",
+            "",
+            "jamming's dt model: line; curved (line's chi2 beyond its 95 % quantile); line_rejected (too few dt for curvature); none",
+            ours_model,
+        )?
+        .with_str("lammps_model", "", "LAMMPS' dt model (as ours_model)", lammps_model)
         .map(|t| t.with_meta("configuration", spec.describe()))
 }
 
-/// p against Δt, one panel per φ, both codes with their Δt → 0 lines.
+/// p, σ and μ against Δt, one row of panels per φ, both codes with their
+/// Δt → 0 models (a line, or the curved fit where the line is rejected).
 #[must_use]
 pub fn figure(spec: &Spec, rows: &BTreeMap<Key, Row>) -> Figure {
     let mut panels = Vec::new();
+    let ylabel = ["p", "σ", "μ"];
     for &phi in &spec.phis {
-        let mut panel = Panel::new(&format!("φ = {phi}"), Axis::lin("Δt"), Axis::lin("p"));
-        let mut xr = spec.dts.clone();
-        xr.push(0.0);
-        let xmax = xr.iter().copied().fold(0.0, f64::max) * 1.1;
-        panel.x.range = Some((0.0, xmax));
-        for (ci, c) in CODES.iter().enumerate() {
-            let pts: Vec<Pt> = spec
-                .dts
-                .iter()
-                .filter_map(|&dt| {
-                    rows.get(&((*c).to_string(), phi.to_bits(), dt.to_bits()))
-                        .map(|r| Pt {
-                            x: dt,
-                            y: r.mean[0],
-                            yerr: Some(err_of(r, 0)),
+        for (q, yl) in ylabel.iter().enumerate() {
+            let mut panel = Panel::new(&format!("φ = {phi}"), Axis::lin("Δt"), Axis::lin(yl));
+            let xmax = spec.dts.iter().copied().fold(0.0, f64::max) * 1.1;
+            panel.x.range = Some((0.0, xmax));
+            for (ci, c) in CODES.iter().enumerate() {
+                let pts = points(spec, rows, c, phi, q);
+                let mark = style::mark(ci);
+                if let Some(f) = dt_limit(&pts, PROD_DT) {
+                    // The fitted model, from Δt = 0 to the largest Δt, in
+                    // 20 pieces so a curved fit is drawn curved.
+                    let top = xmax / 1.1;
+                    panel.lines.push(Line {
+                        label: None,
+                        color: mark.color,
+                        dash: crate::report::figure::Dash::Dashed,
+                        points: (0..=20)
+                            .map(|i| {
+                                let x = top * f64::from(i) / 20.0;
+                                (x, f.at(x))
+                            })
+                            .collect(),
+                    });
+                }
+                panel.series.push(Series {
+                    label: (*c).to_string(),
+                    mark,
+                    points: pts
+                        .iter()
+                        .map(|&(x, y, e)| Pt {
+                            x,
+                            y,
+                            yerr: Some(e),
                         })
-                })
-                .collect();
-            let DtLine { a, b, .. } = limit(
-                &pts.iter()
-                    .map(|p| (p.x, p.y, p.yerr.unwrap_or(1.0)))
-                    .collect::<Vec<_>>(),
-            );
-            let mark = style::mark(ci);
-            if a.is_finite() {
-                // The fitted line, from Δt = 0 to the largest Δt.
-                panel.lines.push(Line {
-                    label: None,
-                    color: mark.color,
-                    dash: crate::report::figure::Dash::Dashed,
-                    points: vec![(0.0, a), (xmax / 1.1, a + b * xmax / 1.1)],
+                        .collect(),
+                    connect: false,
                 });
             }
-            panel.series.push(Series {
-                label: (*c).to_string(),
-                mark,
-                points: pts,
-                connect: false,
-            });
+            panel.legend = LegendAt::UpperRight;
+            panels.push(panel);
         }
-        panel.legend = LegendAt::UpperRight;
-        panels.push(panel);
     }
     Figure {
         name: "validation".into(),
         caption: format!(
-            "Elastic pressure p against the time step, jamming and LAMMPS, with weighted straight lines to Δt → 0 (dashed); error bars from the scatter over seeds. {}",
+            "Elastic pressure p, shear stress σ and μ = σ/p against the time step, jamming and LAMMPS, with each code's weighted fit to Δt → 0 (dashed: a line, curved where the line's χ² rejects it and a fourth Δt allows a Δt² term); error bars from the scatter over seeds. {}",
             spec.describe()
         ),
-        columns: 2,
+        columns: 3,
         panels,
     }
 }
@@ -1045,6 +1156,61 @@ mod tests {
         assert!(
             e.to_string().contains("column `p_scatter`: missing column"),
             "{e}"
+        );
+    }
+
+    #[test]
+    fn curved_data_get_a_curvature_term_and_the_production_dt_is_compared() {
+        // LAMMPS: y = 1 + 40Δt² at 1 % errors over four Δt: a line through
+        // it misses by ~4σ per point (χ² ≫ its 95 % quantile on 2 dof), the
+        // Δt² term recovers the limit 1 and the bias 40·0.01 = +40 %
+        // exactly. jamming: y = 1 + 4Δt, a line. At Δt = 0.1 both are 1.4
+        // (agree); the limits agree.
+        let spec = Spec {
+            phis: vec![0.8],
+            dts: vec![0.1, 0.05, 0.025, 0.0125],
+            ..Spec::reduced()
+        };
+        let mut rows = BTreeMap::new();
+        for &dt in &spec.dts {
+            for (code, y) in [
+                ("jamming", 1.0 + 4.0 * dt),
+                ("lammps", 1.0 + 40.0 * dt * dt),
+            ] {
+                rows.insert(
+                    (code.to_string(), 0.8f64.to_bits(), dt.to_bits()),
+                    Row {
+                        mean: [y, 0.3 * y, 0.3],
+                        scatter: [0.01, 0.003, 0.001],
+                        blocking: [0.01, 0.003, 0.001],
+                        seeds: 2,
+                    },
+                );
+            }
+        }
+        let l = &lines(&spec, &rows)[0];
+        let ours = l.lim[0].expect("ours");
+        let theirs = l.lim[1].expect("lammps");
+        assert_eq!(ours.model, DtModel::Line);
+        assert_eq!(theirs.model, DtModel::Curved);
+        // Exact data: the fits recover the coefficients to round-off.
+        assert!((theirs.limit - 1.0).abs() < 1e-9, "{theirs:?}");
+        assert!((l.bias(1).0 - 0.4).abs() < 1e-9);
+        assert!(l.prod_diff_sigmas().abs() < 1e-9);
+        let text = reading(&spec, &rows);
+        assert!(text.contains("lammps p at φ = 0.8 (curved"), "{text}");
+        assert!(text.contains("At the production Δt = 0.1 all 3"), "{text}");
+        // A deliberately wrong input: LAMMPS 5 % above at Δt = 0.1 only
+        // (five of its 1 % errors, 3.5 combined σ) is flagged there.
+        let mut moved = rows.clone();
+        if let Some(r) = moved.get_mut(&("lammps".to_string(), 0.8f64.to_bits(), 0.1f64.to_bits()))
+        {
+            r.mean[0] += 0.05;
+        }
+        let text = reading(&spec, &moved);
+        assert!(
+            text.contains("differ by more than 2 combined σ in 1 of 3: p at φ = 0.8"),
+            "{text}"
         );
     }
 
