@@ -439,9 +439,18 @@ fn version_names_the_source_and_store_ls_filters_by_state_point() {
         s(&e.dir.join("r")),
         "--quiet",
     ]);
-    // Distinct (stage, key) of a listing (a simulate run has two files).
+    // Distinct (stage, key) of a listing (a simulate run has two files),
+    // below its header line.
     let runs = |out: &str| -> std::collections::BTreeSet<(String, String)> {
-        out.lines()
+        let mut lines = out.lines();
+        let head = lines.next().unwrap_or("");
+        assert!(
+            head.split_whitespace().eq([
+                "stage", "key", "phi", "gdot", "N", "strain", "bytes", "file"
+            ]),
+            "header: {head}"
+        );
+        lines
             .map(|l| {
                 let mut w = l.split_whitespace();
                 (
@@ -459,6 +468,7 @@ fn version_names_the_source_and_store_ls_filters_by_state_point() {
     assert_eq!(stages, ["simulate", "trim"], "{one}");
     assert!(
         one.lines()
+            .skip(1)
             .all(|l| l.contains("0.84") && l.contains("3e-4")),
         "{one}"
     );

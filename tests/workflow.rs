@@ -339,10 +339,13 @@ fn json_for_the_dry_run_status_and_store_ls() {
     assert_eq!(format!("{points:?}"), format!("{want:?}"));
     // Text: the same columns; an unknown stage lists nothing and says so.
     let text = e.ok(&["store", "ls", "--stage", "simulate"]);
-    // Two files per run (series, configuration), in key order.
-    assert_eq!(text.lines().count(), 12, "{text}");
+    // A header, then two files per run (series, configuration), in key
+    // order.
+    assert_eq!(text.lines().count(), 1 + 12, "{text}");
+    assert!(text.starts_with("stage "), "{text}");
     let cols: Vec<Vec<&str>> = text
         .lines()
+        .skip(1)
         .map(|l| l.split_whitespace().collect())
         .collect();
     assert!(
@@ -468,8 +471,14 @@ fn presets_lists_the_shipped_presets_with_their_size() {
         "preset chains runs N part-steps core-hours description"
     );
     assert!(text[1].starts_with("laptop* 29 154 128–1024 "), "{text:#?}");
+    // The first sentence of each preset's comment, whole (the laptop's
+    // spans two comment lines), never cut at a line end.
     assert!(
-        text[3].ends_with("smoke: every stage non-empty in seconds. Tiny N (box ≥ two interaction"),
+        text[1].ends_with("plus sizes 128…1024 at φ = 0.8433."),
+        "{text:#?}"
+    );
+    assert!(
+        text[3].ends_with("smoke: every stage runs, in seconds."),
         "{text:#?}"
     );
 }

@@ -43,7 +43,7 @@ check() {
 # content_hash and output_hash cover every table of the run.)
 hashes() {
   local s=$1 st k h
-  "$JAMMING" --store "$s" store ls | awk '{print $1, $2}' | sort -u | while read -r st k; do
+  "$JAMMING" --store "$s" store ls | awk 'NR > 1 {print $1, $2}' | sort -u | while read -r st k; do
     h=$("$JAMMING" --store "$s" store show "$k" 2>/dev/null | grep -E '^  "(content_hash|output_hash)"' | tr -d ' ",' | tr '\n' ' ')
     [ -n "$h" ] || { echo "no hashes for $st/$k"; return 1; }
     echo "$st $k $h"

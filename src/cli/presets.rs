@@ -17,8 +17,10 @@ pub struct Args {
     pub json: bool,
 }
 
-/// The first line of the comment block right above the preset's first
-/// table header (`[preset.NAME…]` or `[[preset.NAME…]]`), if any.
+/// The first sentence of the comment block right above the preset's first
+/// table header (`[preset.NAME…]` or `[[preset.NAME…]]`), if any: the
+/// block's lines joined up to its first blank comment line, cut after the
+/// first full stop that ends a word (so "0.80" and "1e-3" do not end it).
 fn description(text: &str, name: &str) -> String {
     let lines: Vec<&str> = text.lines().collect();
     let heads = [
@@ -36,12 +38,24 @@ fn description(text: &str, name: &str) -> String {
     while first > 0 && lines[first - 1].trim_start().starts_with('#') {
         first -= 1;
     }
-    lines[first..at]
+    let paragraph: Vec<&str> = lines[first..at]
         .iter()
         .map(|l| l.trim_start().trim_start_matches('#').trim())
-        .find(|l| !l.is_empty())
-        .unwrap_or("")
-        .to_string()
+        .skip_while(|l| l.is_empty())
+        .take_while(|l| !l.is_empty())
+        .collect();
+    let joined = paragraph.join(" ");
+    let end = joined
+        .char_indices()
+        .find(|&(i, c)| {
+            c == '.'
+                && joined[i + 1..]
+                    .chars()
+                    .next()
+                    .is_none_or(char::is_whitespace)
+        })
+        .map_or(joined.len(), |(i, _)| i + 1);
+    joined[..end].to_string()
 }
 
 pub fn run(_global: &Global, args: Args) -> anyhow::Result<()> {

@@ -6,6 +6,7 @@
 
 use std::collections::BTreeMap;
 
+use jamming::pipeline::config::schema::decimal;
 use jamming::store::{Entry, Key, Store, StoreError, parquet};
 
 /// `jamming store ls` options.
@@ -159,6 +160,23 @@ pub fn run(store: &Store, args: &Args) -> anyhow::Result<()> {
             }
         );
     }
+    if !rows.is_empty() {
+        let h = if args.hashes {
+            format!(" {:<64} {:<64}", "content_hash", "output_hash")
+        } else {
+            String::new()
+        };
+        outln!(
+            "{:<10} {:<64}{h}  {:>7} {:>8} {:>6} {:>7}  {:>10}  file",
+            "stage",
+            "key",
+            "phi",
+            "gdot",
+            "N",
+            "strain",
+            "bytes"
+        );
+    }
     for r in &rows {
         let h = if args.hashes {
             format!(" {} {}", r.content_hash, r.output_hash)
@@ -169,7 +187,7 @@ pub fn run(store: &Store, args: &Args) -> anyhow::Result<()> {
             "{:<10} {}{h}  {:>7} {:>8} {:>6} {:>7}  {:>10}  {}",
             r.stage,
             r.key,
-            or_dash(r.phi),
+            or_dash(r.phi.map(decimal)),
             or_dash(r.gdot.map(|g| format!("{g:e}"))),
             or_dash(r.n),
             or_dash(r.strain.map(|s| format!("{s:.4}"))),

@@ -2,7 +2,7 @@
 //! `phi,gdot,N,p,p_err,sigma,sigma_err`, optionally `mu,mu_err` (μ = σ/p and
 //! its error from the time series, e.g. a jackknife: p and σ are strongly
 //! correlated, so propagating their errors overstates it); both or neither.
-//! Other columns are ignored.
+//! Other columns are ignored; lines starting with `#` are comments.
 //!
 //! polars reads the file with every column as text; each row is then
 //! validated here, so an error names the file, the line (1 = header), the
@@ -53,7 +53,32 @@ pub enum CsvError {
     },
 }
 
-/// Reads and validates an averages CSV.
+/// The file's text without its comment lines (first non-blank character
+/// `#`, as other codes write headers of provenance) and blank lines, and
+/// for each kept line its 1-based line in the file, so every error still
+/// names the line a user sees in an editor.
+fn without_comments(bytes: &[u8]) -> Result<(String, Vec<usize>), String> {
+    let text = std::str::from_utf8(bytes)
+        .map_err(|e| format!("not UTF-8 text (byte {}): not a CSV", e.valid_up_to()))?;
+    let mut kept = String::with_capacity(text.len());
+    let mut line_of = Vec::new();
+    for (i, l) in text.lines().enumerate() {
+        let t = l.trim();
+        if t.is_empty() || t.starts_with('#') {
+            continue;
+        }
+        kept.push_str(l);
+        kept.push('\n');
+        line_of.push(i + 1);
+    }
+    if line_of.is_empty() {
+        return Err("no header line (the file is empty or only comments)".into());
+    }
+    Ok((kept, line_of))
+}
+
+/// Reads and validates an averages CSV. Lines starting with `#` are
+/// comments.
 pub fn read_averages(path: &Path) -> Result<Vec<Average>, CsvError> {
     let p = path.display().to_string();
     let file = |reason: String| CsvError::File {
@@ -61,10 +86,11 @@ pub fn read_averages(path: &Path) -> Result<Vec<Average>, CsvError> {
         reason,
     };
     let bytes = super::read_bytes(path).map_err(|e| file(e.to_string()))?;
+    let (text, line_of) = without_comments(&bytes).map_err(file)?;
     let df = CsvReadOptions::default()
         .with_has_header(true)
         .with_infer_schema_length(Some(0))
-        .into_reader_with_file_handle(std::io::Cursor::new(bytes))
+        .into_reader_with_file_handle(std::io::Cursor::new(text.into_bytes()))
         .finish()
         .map_err(|e| file(format!("not a readable CSV: {e}")))?;
     let mut cols = Vec::new();
@@ -107,7 +133,7 @@ pub fn read_averages(path: &Path) -> Result<Vec<Average>, CsvError> {
     let mut rows = Vec::with_capacity(df.height());
     #[allow(clippy::needless_range_loop)] // r indexes every column and numbers the line
     for r in 0..df.height() {
-        let line = r + 2;
+        let line = line_of[r + 1];
         let val = |j: usize| -> Result<&str, CsvError> {
             cols[j][r]
                 .as_deref()
@@ -195,10 +221,10 @@ pub fn read_averages(path: &Path) -> Result<Vec<Average>, CsvError> {
     }
     let mut seen = std::collections::BTreeMap::new();
     for (i, a) in rows.iter().enumerate() {
-        if let Some(first) = seen.insert((a.n, a.phi.to_bits(), a.gdot.to_bits()), i + 2) {
+        if let Some(first) = seen.insert((a.n, a.phi.to_bits(), a.gdot.to_bits()), line_of[i + 1]) {
             return Err(CsvError::Value {
                 path: p.clone(),
-                line: i + 2,
+                line: line_of[i + 1],
                 column: "phi,gdot,N".into(),
                 reason: format!("duplicate state point (also on line {first})"),
             });
@@ -248,6 +274,34 @@ mod tests {
         assert_eq!(rows.len(), 2);
         assert_eq!(rows[0].gdot.to_bits(), 1e-5f64.to_bits());
         assert_eq!(rows[1].n, 1024);
+    }
+
+    #[test]
+    fn comment_lines_are_skipped_and_errors_keep_the_files_line_numbers() {
+        // A provenance header and a comment between rows, as other codes
+        // write them: read, and an error on the row after the comments is
+        // reported at its line in the file (7), not its data row (2).
+        let text = format!(
+            "# from code X, 2026\n#\n{H}0.84,1e-5,64,1,0.1,1,0.1\n  # a note\n\n0.85,fast,64,1,0,1,0\n"
+        );
+        let e = read(&text).expect_err("bad gdot");
+        assert!(
+            e.to_string()
+                .ends_with("line 7, column `gdot`: `fast` is not a number"),
+            "{e}"
+        );
+        let good = format!("# header\n{H}0.84,1e-5,64,1,0.1,1,0.1\n# end\n");
+        assert_eq!(read(&good).expect("comments only around rows").len(), 1);
+        let e = read("# nothing but a comment\n").expect_err("no header");
+        assert!(e.to_string().contains("no header line"), "{e}");
+        // Duplicates name both lines of the file.
+        let dup = format!("{H}# c\n0.84,1e-5,64,1,0.1,1,0.1\n0.84,1e-5,64,1,0.1,1,0.1\n");
+        let e = read(&dup).expect_err("dup");
+        assert!(
+            e.to_string()
+                .contains("line 4, column `phi,gdot,N`: duplicate state point (also on line 3)"),
+            "{e}"
+        );
     }
 
     #[test]

@@ -262,6 +262,44 @@ impl Chain {
     /// Stable identifier (also the unit id of `jamming exec`).
     #[must_use]
     pub fn id(&self) -> String {
-        format!("chain/N={}/phi={:?}/seed={}", self.n, self.phi, self.seed)
+        format!(
+            "chain/N={}/phi={}/seed={}",
+            self.n,
+            decimal(self.phi),
+            self.seed
+        )
+    }
+}
+
+/// A value as a person wrote it: rounded to 13 significant digits and
+/// printed in the shortest form that reads back as that rounded value, so
+/// a linspace's round-off (0.8160000000000001) shows as 0.816 in labels
+/// and ids, while values that differ in the first 13 digits (every
+/// campaign's φ and γ̇ do, by 10⁻⁴ relative or more) stay distinct.
+/// Only for display and ids: keys hash the exact value.
+#[must_use]
+pub fn decimal(x: f64) -> String {
+    if !x.is_finite() {
+        return format!("{x}");
+    }
+    let rounded: f64 = format!("{x:.12e}").parse().unwrap_or(x);
+    format!("{rounded}")
+}
+
+#[cfg(test)]
+mod tests {
+    use super::decimal;
+
+    #[test]
+    fn decimal_undoes_linspace_round_off_and_keeps_neighbours_apart() {
+        // 0.8 + 8·0.002 in binary is 0.8160000000000001.
+        let phi = 0.8 + 8.0 * 0.002;
+        assert_ne!(format!("{phi}"), "0.816");
+        assert_eq!(decimal(phi), "0.816");
+        assert_eq!(decimal(0.8433), "0.8433");
+        assert_eq!(decimal(2e-8), "0.00000002");
+        // Neighbours 10⁻⁹ apart (far closer than any campaign spaces φ)
+        // stay distinct.
+        assert_ne!(decimal(0.8433), decimal(0.8433 + 1e-9));
     }
 }
