@@ -477,4 +477,40 @@ fn version_names_the_source_and_store_ls_filters_by_state_point() {
     // A neighbouring φ is not the same state point.
     assert_eq!(e.ok(&["store", "ls", "--phi", "0.8201"]), "");
     assert_eq!(e.ok(&["store", "ls", "--n", "32"]), "");
+
+    // `store export KEY --csv`: one run's time series, as the Parquet
+    // file holds it (strain 0.3 at γ̇ = 3e-4, φ = 0.84, sampled every 2e-3
+    // of strain: ~150 rows), by a key prefix; its companion by name.
+    let (_, key) = runs(&one)
+        .into_iter()
+        .find(|(st, _)| st == "simulate")
+        .expect("a simulate run");
+    let series = e.ok(&["store", "export", &key[..12], "--csv"]);
+    let head: Vec<&str> = series.lines().next().expect("header").split(',').collect();
+    assert!(head.starts_with(&["step", "strain"]), "{head:?}");
+    let rows: Vec<Vec<f64>> = series
+        .lines()
+        .skip(1)
+        .map(|l| l.split(',').map(|v| v.parse().expect("number")).collect())
+        .collect();
+    assert!(rows.len() > 50 && rows.iter().all(|r| r.len() == head.len()));
+    // Strain increases along the series.
+    assert!(rows.windows(2).all(|w| w[1][1] > w[0][1]), "{series}");
+    let conf = e.ok(&["store", "export", &key, "--csv", "--table", "configuration"]);
+    assert!(conf.starts_with("x,y,vx,vy,d\n"), "{conf}");
+    // N = 16 particles, one line each.
+    assert_eq!(conf.lines().count(), 1 + 16);
+    let out = e.dir.join("series.csv");
+    e.ok(&["store", "export", &key, "--csv", "--out", s(&out)]);
+    assert_eq!(std::fs::read_to_string(&out).expect("written"), series);
+    // Bad input exits 2 and names what exists.
+    let o = e.bare(&["store", "export", &key, "--csv", "--table", "nope"]);
+    let (_, err) = text(&o);
+    assert_eq!(o.status.code(), Some(2), "{err}");
+    assert!(
+        err.contains("--table nope: run ") && err.contains("(it has: configuration, (primary))"),
+        "{err}"
+    );
+    let o = e.bare(&["store", "export", "zzzz", "--csv"]);
+    assert_eq!(o.status.code(), Some(2));
 }

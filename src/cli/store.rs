@@ -3,9 +3,10 @@
 use std::collections::{BTreeMap, BTreeSet};
 use std::path::PathBuf;
 
+use anyhow::Context as _;
 use jamming::error::BadInput;
 use jamming::pipeline::{Options, Runner, Silent};
-use jamming::store::{GcPlan, Store, StoreError};
+use jamming::store::{Entry, GcPlan, Store, StoreError};
 
 use super::Global;
 
@@ -49,6 +50,23 @@ pub enum Command {
     Show {
         /// Key (or a unique prefix).
         key: String,
+    },
+    /// Write one run's table as CSV (to stdout, or `--out FILE`): a
+    /// simulate run's time series, a fit's rows, for plotting elsewhere.
+    Export {
+        /// Key (or a unique prefix).
+        key: String,
+        /// The format (CSV, the only one; named so that scripts say what
+        /// they read).
+        #[arg(long, required = true)]
+        csv: bool,
+        /// Which of the run's tables: its primary one by default, else a
+        /// companion by name (e.g. `configuration` of a simulate run).
+        #[arg(long, value_name = "NAME")]
+        table: Option<String>,
+        /// Write here (atomically) instead of stdout.
+        #[arg(long, value_name = "FILE")]
+        out: Option<PathBuf>,
     },
 }
 
@@ -179,26 +197,7 @@ pub fn run(global: &Global, cmd: Command) -> anyhow::Result<()> {
             );
         }
         Command::Show { key } => {
-            let matches: Vec<_> = store
-                .list()?
-                .into_iter()
-                // `key` is a prefix (text), not a whole key.
-                .filter(|e| e.key.as_str().starts_with(&key))
-                .collect();
-            if matches.is_empty() {
-                store.require_existing().map_err(bad_store)?;
-                return Err(anyhow::Error::new(BadInput::wrap(Refused(format!(
-                    "no artefact with key {key} in {} (`jamming store ls` lists the keys)",
-                    store.root().display()
-                )))));
-            }
-            let keys: BTreeSet<&str> = matches.iter().map(|e| e.key.as_str()).collect();
-            if keys.len() > 1 {
-                return Err(anyhow::Error::new(BadInput::wrap(Refused(format!(
-                    "key prefix {key} is ambiguous ({} keys): give more of it",
-                    keys.len()
-                )))));
-            }
+            let matches = files_of(&store, &key)?;
             for e in &matches {
                 outln!(
                     "{}:\n{}",
@@ -210,6 +209,86 @@ pub fn run(global: &Global, cmd: Command) -> anyhow::Result<()> {
             let prov = store.provenance(&e.stage, &e.key)?;
             outln!("{}", serde_json::to_string_pretty(&prov)?);
         }
+        Command::Export {
+            key,
+            csv: _,
+            table,
+            out,
+        } => export(&store, &key, table.as_deref(), out.as_deref())?,
+    }
+    Ok(())
+}
+
+/// The files of the one run whose key starts with `key`; exit 2 where no
+/// run or several match.
+fn files_of(store: &Store, key: &str) -> anyhow::Result<Vec<Entry>> {
+    let matches: Vec<Entry> = store
+        .list()?
+        .into_iter()
+        // `key` is a prefix (text), not a whole key.
+        .filter(|e| e.key.as_str().starts_with(key))
+        .collect();
+    if matches.is_empty() {
+        store.require_existing().map_err(bad_store)?;
+        return Err(anyhow::Error::new(BadInput::wrap(Refused(format!(
+            "no artefact with key {key} in {} (`jamming store ls` lists the keys)",
+            store.root().display()
+        )))));
+    }
+    let keys: BTreeSet<&str> = matches.iter().map(|e| e.key.as_str()).collect();
+    if keys.len() > 1 {
+        return Err(anyhow::Error::new(BadInput::wrap(Refused(format!(
+            "key prefix {key} is ambiguous ({} keys): give more of it",
+            keys.len()
+        )))));
+    }
+    Ok(matches)
+}
+
+/// `store export`: the chosen table of the run as CSV.
+fn export(
+    store: &Store,
+    key: &str,
+    table: Option<&str>,
+    out: Option<&std::path::Path>,
+) -> anyhow::Result<()> {
+    let files = files_of(store, key)?;
+    // The primary table is `<key>.parquet`; a companion `<key>.<name>.parquet`.
+    let name_of = |e: &Entry| -> Option<String> {
+        let file = e.path.file_name()?.to_str()?;
+        let rest = file
+            .strip_prefix(e.key.as_str())?
+            .strip_suffix(".parquet")?;
+        Some(rest.trim_start_matches('.').to_string())
+    };
+    let want = table.unwrap_or("");
+    let Some(e) = files.iter().find(|e| name_of(e).as_deref() == Some(want)) else {
+        let have: Vec<String> = files
+            .iter()
+            .filter_map(name_of)
+            .map(|n| if n.is_empty() { "(primary)".into() } else { n })
+            .collect();
+        return Err(anyhow::Error::new(BadInput::wrap(Refused(format!(
+            "--table {want}: run {} has no such table (it has: {})",
+            files[0].key,
+            have.join(", ")
+        )))));
+    };
+    let (t, _) =
+        jamming::store::parquet::read(&e.path).with_context(|| e.path.display().to_string())?;
+    let csv = t.to_csv();
+    match out {
+        Some(path) => {
+            jamming::store::atomic::write_atomic(path, csv.as_bytes())
+                .map_err(|err| anyhow::Error::new(BadInput::wrap(err)))?;
+            eprintln!(
+                "{}: {} rows of {} written",
+                path.display(),
+                t.n_rows(),
+                e.path.display()
+            );
+        }
+        None => outln!("{}", csv.trim_end_matches('\n')),
     }
     Ok(())
 }
