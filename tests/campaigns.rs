@@ -514,3 +514,62 @@ fn version_names_the_source_and_store_ls_filters_by_state_point() {
     let o = e.bare(&["store", "export", "zzzz", "--csv"]);
     assert_eq!(o.status.code(), Some(2));
 }
+
+/// `jamming diff`: two config files over one store. Only the setting that
+/// differs is listed; a campaign not yet run says so instead of a Table I;
+/// once both ran (the second reusing every simulation), Table I's rows are
+/// compared parameter by parameter.
+#[test]
+fn diff_lists_what_differs_and_compares_table_one() {
+    let e = env();
+    let a = good("tiny.toml");
+    let text = std::fs::read_to_string(&a).expect("tiny");
+    let b = e.write(
+        "tiny-b.toml",
+        &format!("{text}\n[hardcore]\nmax_rel_err = 0.5\n"),
+    );
+    let r = e.dir.join("r");
+    e.ok(&["run", "--config", s(&a), "--reports", s(&r), "--quiet"]);
+    let out = e.ok(&[
+        "diff",
+        "default",
+        "default",
+        "--config",
+        s(&a),
+        "--config-b",
+        s(&b),
+    ]);
+    assert!(out.contains("## Table I: not computed for B"), "{out}");
+    let settings: Vec<&str> = out
+        .lines()
+        .skip_while(|l| !l.starts_with("## settings"))
+        .skip(3)
+        .take_while(|l| !l.is_empty())
+        .collect();
+    assert!(
+        settings.len() == 1 && settings[0].starts_with("hardcore.max_rel_err "),
+        "{out}"
+    );
+    e.ok(&[
+        "run",
+        "--config",
+        s(&b),
+        "--reports",
+        s(&e.dir.join("rb")),
+        "--quiet",
+    ]);
+    let out = e.ok(&[
+        "diff",
+        "default",
+        "default",
+        "--config",
+        s(&a),
+        "--config-b",
+        s(&b),
+    ]);
+    assert!(out.contains("## Table I (value ± total error"), "{out}");
+    assert!(out.contains("## audit"), "{out}");
+    // A preset the file lacks is bad input.
+    let o = e.bare(&["diff", "nope", "default", "--config", s(&a)]);
+    assert_eq!(o.status.code(), Some(2));
+}

@@ -36,6 +36,7 @@ pub fn out_line(args: std::fmt::Arguments<'_>) {
 pub mod bench;
 pub mod closure;
 pub mod common;
+pub mod diff;
 pub mod exec;
 pub mod forecast;
 pub mod import;
@@ -115,6 +116,8 @@ pub enum Command {
     Forecast(forecast::Args),
     /// Closure test: synthetic campaigns with a known truth through the real stages.
     Closure(closure::Args),
+    /// Two campaigns side by side: settings that differ, Table I, the audit.
+    Diff(diff::Args),
     /// Execute one store key (used by cluster jobs).
     #[command(hide = true)]
     Exec(exec::Args),
@@ -148,6 +151,7 @@ pub fn dispatch(options: Options) -> anyhow::Result<()> {
         Command::Validate(args) => validate::run(&global, args),
         Command::Forecast(args) => forecast::run(&global, args),
         Command::Closure(args) => closure::run(&global, args),
+        Command::Diff(args) => diff::run(&global, args),
         Command::Exec(args) => exec::run(&global, args),
     }
 }

@@ -6,6 +6,7 @@
 //! writer. Equal inputs give byte-identical files: no clocks, no hash-map
 //! order, dates only from the store's metadata.
 
+pub mod diff;
 pub mod figure;
 pub mod figures;
 pub mod forecast;
