@@ -5,12 +5,15 @@ mod cli;
 
 use std::process::ExitCode;
 
-use clap::Parser;
-
 fn main() -> ExitCode {
     fixed_mmap_threshold();
-    let options = cli::Options::parse();
-    match cli::dispatch(options) {
+    let matches = <cli::Options as clap::CommandFactory>::command().get_matches();
+    let options = match <cli::Options as clap::FromArgMatches>::from_arg_matches(&matches) {
+        Ok(o) => o,
+        Err(e) => e.exit(),
+    };
+    let given = cli::given_globals(&matches);
+    match cli::dispatch(options, &given) {
         Ok(()) => ExitCode::SUCCESS,
         Err(err) => {
             eprintln!("error: {}", message(&err));

@@ -257,10 +257,15 @@ fn absurd_thread_counts_are_capped_or_refused() {
     );
     let prov = jamming::store::parquet::read_provenance(&out).expect("provenance");
     assert_eq!(prov.threads, cores, "{prov:?}");
-    // Asked for explicitly: as given, no warning.
+    // Asked for explicitly: as given, no warning about the threads (the
+    // helper's --store is one `sim` says it ignores).
     let o = sim("3", &["--oversubscribe"]);
     let (_, err) = text(&o);
-    assert!(o.status.success() && !err.contains("warning"), "{err}");
+    assert!(o.status.success() && !err.contains("--threads"), "{err}");
+    assert!(
+        err.contains("warning: --store has no effect on `jamming sim` (ignored)"),
+        "{err}"
+    );
     // None: refused, exit 2.
     let o = sim("0", &[]);
     let (o_out, err) = text(&o);

@@ -881,7 +881,19 @@ fn store_show_ls_and_gc_from_the_command_line() {
     // --hashes: the same files, each with its recorded content and output hash.
     let hashed = e.ok(&["store", "ls", "--hashes"]);
     assert_eq!(hashed.lines().count(), ls.lines().count(), "{hashed}");
-    for line in hashed.lines() {
+    assert!(
+        hashed
+            .lines()
+            .next()
+            .is_some_and(|h| h.split_whitespace().take(4).eq([
+                "stage",
+                "key",
+                "content_hash",
+                "output_hash"
+            ])),
+        "{hashed}"
+    );
+    for line in hashed.lines().skip(1) {
         let f: Vec<&str> = line.split_whitespace().collect();
         let file = f.last().expect("a file column");
         let prov = parquet::read_provenance(Path::new(file)).expect("provenance");

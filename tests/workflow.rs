@@ -520,10 +520,14 @@ fn init_writes_a_campaign_that_loads_and_never_overwrites() {
     }
     let again = e.jam(&["init", s(&dir)]);
     assert_eq!(again.status.code(), Some(2));
+    // The helper passes --store and --reports to every command: `init`
+    // says it ignores them, then the one error.
     assert_eq!(
         String::from_utf8_lossy(&again.stderr),
         format!(
-            "error: {}: already exists; `jamming init` does not overwrite (remove it or choose another DIR)\n",
+            "warning: --store has no effect on `jamming init` (ignored)\n\
+             warning: --reports has no effect on `jamming init` (ignored)\n\
+             error: {}: already exists; `jamming init` does not overwrite (remove it or choose another DIR)\n",
             file.display()
         )
     );

@@ -123,12 +123,59 @@ pub enum Command {
     Exec(exec::Args),
 }
 
-/// Runs the chosen subcommand.
-pub fn dispatch(options: Options) -> anyhow::Result<()> {
+/// The global options given on the command line (not by default), by
+/// their flag names: a global option may follow the subcommand, where clap
+/// records it in the subcommand's matches.
+#[must_use]
+pub fn given_globals(matches: &clap::ArgMatches) -> Vec<&'static str> {
+    const NAMES: [(&str, &str); 4] = [
+        ("store", "--store"),
+        ("reports", "--reports"),
+        ("threads", "--threads"),
+        ("oversubscribe", "--oversubscribe"),
+    ];
+    let given = |m: &clap::ArgMatches, id: &str| {
+        m.value_source(id) == Some(clap::parser::ValueSource::CommandLine)
+    };
+    let mut levels = vec![matches];
+    while let Some((_, sub)) = levels.last().and_then(|m| m.subcommand()) {
+        levels.push(sub);
+    }
+    NAMES
+        .iter()
+        .filter(|(id, _)| levels.iter().any(|m| given(m, id)))
+        .map(|(_, flag)| *flag)
+        .collect()
+}
+
+/// The global options `command` has no use for: given, they are ignored,
+/// and the user is told so.
+fn unused_globals(command: &Command) -> (&'static str, &'static [&'static str]) {
+    const ALL: &[&str] = &["--store", "--reports", "--threads", "--oversubscribe"];
+    match command {
+        Command::Init(_) => ("init", ALL),
+        Command::Presets(_) => ("presets", ALL),
+        // `sim` runs on the thread pool; it writes only its `--out`.
+        Command::Sim(_) => ("sim", &["--store", "--reports"]),
+        Command::Import(_) => ("import", &["--reports", "--threads", "--oversubscribe"]),
+        _ => ("", &[]),
+    }
+}
+
+/// Runs the chosen subcommand; `given` are the global options named on
+/// the command line ([`given_globals`]).
+pub fn dispatch(options: Options, given: &[&str]) -> anyhow::Result<()> {
     let Options {
         mut global,
         command,
     } = options;
+    // A warning, not a refusal: wrappers that pass `--store` to every
+    // command (as scripts and aliases do) keep working, and the user
+    // learns the option did nothing.
+    let (name, unused) = unused_globals(&command);
+    for flag in unused.iter().filter(|f| given.contains(f)) {
+        eprintln!("warning: {flag} has no effect on `jamming {name}` (ignored)");
+    }
     if let Some(n) = global.threads {
         let n = common::thread_count(n, global.oversubscribe)?;
         global.threads = Some(n);
