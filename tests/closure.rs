@@ -196,4 +196,10 @@ fn in_memory_analysis_is_the_pipeline_run() {
             .expect("exported table");
         assert_eq!(file, mem[stage][0].to_csv(), "{stage} differs");
     }
+    // Every window Table I pooled was traced to the points it fitted, so
+    // its error is the pooled mean's, not the median-window fallback.
+    let t1 = &mem["table1"][0];
+    let rule = &t1.str("rule").expect("rule")[0];
+    assert!(rule.contains("shared points"), "{rule}");
+    assert!(!rule.contains("median window error"), "{rule}");
 }

@@ -216,29 +216,13 @@ pub fn measured_correlation(
     phi_min: f64,
     phi_max: f64,
 ) -> Option<(f64, usize)> {
-    let mut rho: Vec<f64> = rows
+    let rho: Vec<f64> = rows
         .iter()
         .filter(|a| a.n == n && a.phi >= phi_min && a.phi <= phi_max)
-        .filter_map(|a| {
-            let rp = a.p_err / a.p;
-            let rs = a.sigma_err / a.sigma;
-            let rm = a.mu_err / a.mu;
-            let ok = |v: f64| v.is_finite() && v > 0.0;
-            (ok(rp) && ok(rs) && ok(rm))
-                .then(|| ((rp * rp + rs * rs - rm * rm) / (2.0 * rp * rs)).clamp(-1.0, 1.0))
-        })
+        .filter_map(crate::analysis::average::p_sigma_corr)
         .collect();
-    if rho.is_empty() {
-        return None;
-    }
-    rho.sort_by(f64::total_cmp);
     let m = rho.len();
-    let med = if m % 2 == 1 {
-        rho[m / 2]
-    } else {
-        0.5 * (rho[m / 2 - 1] + rho[m / 2])
-    };
-    Some((med, m))
+    (m > 0).then(|| (crate::analysis::stats::median(rho), m))
 }
 
 #[cfg(test)]

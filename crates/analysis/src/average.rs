@@ -95,6 +95,21 @@ pub fn mu_with_err(a: &Average) -> (f64, f64) {
     }
 }
 
+/// The correlation of a state point's p and σ errors, read off its
+/// errors: the jackknife error of μ = σ/p keeps the correlation, so
+/// (δμ/μ)² = r_p² + r_σ² − 2ρ r_p r_σ (r the relative errors) gives ρ,
+/// clamped to [−1, 1] (a poorly estimated μ error can leave the range).
+/// `None` without a finite, positive μ error.
+#[must_use]
+pub fn p_sigma_corr(a: &Average) -> Option<f64> {
+    let rp = a.p_err / a.p;
+    let rs = a.sigma_err / a.sigma;
+    let rm = a.mu_err / a.mu;
+    let ok = |v: f64| v.is_finite() && v > 0.0;
+    (ok(rp) && ok(rs) && ok(rm))
+        .then(|| ((rp * rp + rs * rs - rm * rm) / (2.0 * rp * rs)).clamp(-1.0, 1.0))
+}
+
 /// Why a state point is left out of every analysis: the one exclusion rule,
 /// applied by every stage that reads averages and drawn the same way (hollow)
 /// in every figure. A point that is usable but outside one fit's range (an I

@@ -20,13 +20,25 @@
 //! as the paper confirms). For each quantity the value is the
 //! inverse-variance weighted mean over the candidates. Two errors are
 //! stated beside it:
-//! - **statistical** (`<p>_err`): the median single-window error, each
-//!   window's error already scaled by √χ²_dof where that exceeds 1. Windows
-//!   share most of their data, so their errors are not independent and
-//!   averaging them must not shrink the error below one window's;
-//! - **systematic** (`<p>_sys`): the standard deviation of the candidates'
-//!   values — how much the answer moves with the window, which is what the
-//!   paper's own Table I errors judge (NaN with a single window).
+//! - **statistical** (`<p>_err`): the standard error of that weighted mean.
+//!   The windows share most of their points, so their estimates are
+//!   correlated: with each window's response to every point it fitted
+//!   ([`crate::fit::influence`], times the window's √χ²_dof scale where that
+//!   exceeds 1), the mean's response to point i is Σ_w c_w ∂θ_w/∂yᵢ (c_w
+//!   its weights) and its variance Σ over state points of the p and σ
+//!   responses with the points' errors and their p–σ correlation ρ. One
+//!   window gives its own error. Without the responses (a table written
+//!   without the points) the error is the median single-window error, a
+//!   bound that does not shrink with the number of windows, and the rule
+//!   says so;
+//! - **systematic** (`<p>_sys`): how much more the candidates' values
+//!   scatter than statistics alone makes them: s² is the sample variance of
+//!   the windows' values and E₀[s²] = (tr C − 1ᵀC1/m)/(m − 1) its
+//!   expectation from the windows' covariance C alone (m windows), and
+//!   sys = √max(0, s² − E₀[s²]). Windows that agree to within their shared
+//!   noise have no systematic error; the raw spread would count that noise
+//!   twice, once in each term. NaN with a single window; the raw spread
+//!   where the responses are missing.
 //!
 //! Their combination in quadrature (`<p>_tot`, [`Table1Row::total`]) is what
 //! the consistency table and the comparison with the paper use.
@@ -41,7 +53,10 @@
 //! analysis; the paper's Newtonian comparison row follows its Bagnoldian one.
 
 use crate::average::Observable;
+use crate::fit::influence::quantity_responses;
+use crate::fit::model::{Corrected, DataPoint, ScalingModel};
 use crate::fit::row::Estimate;
+use crate::fit::select::{Window, select};
 use crate::hardcore::{HardcoreFit, Quantity};
 use crate::mu_at_phij::MuAtPhiJ;
 use crate::outcome::Outcome;
@@ -134,6 +149,23 @@ pub struct WindowFit {
     pub identity: (u64, u64),
     /// Values in [`Param::ALL`] order (NaN where missing).
     pub values: [Estimate; 7],
+    /// How the values respond to the points the window fitted, each point
+    /// once; `None` where the points were not available (the pooled error
+    /// then falls back to the median window error).
+    pub responses: Option<Vec<PointResponse>>,
+}
+
+/// One fitted point's pull on a window's quantities.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct PointResponse {
+    /// The state point, as an index shared by every window of the table
+    /// (a p and a σ window with the same index fitted the same run's p and
+    /// σ).
+    pub point: usize,
+    /// σᵢ ∂θ_k/∂yᵢ for each quantity in [`Param::ALL`] order, times the
+    /// window's error scale (√χ²_dof where > 1): Σᵢ of the squares is the
+    /// square of the window's stated error.
+    pub d: [f64; 7],
 }
 
 impl WindowFit {
@@ -155,16 +187,24 @@ impl WindowFit {
     }
 }
 
-/// Settings of the selection rule.
+/// Settings of the selection rule, and what the pooled error needs to
+/// know of the data.
 #[derive(Debug, Clone, PartialEq)]
 pub struct Table1Settings {
     /// Largest acceptable χ²_dof (rule 2).
     pub chi2_dof_max: f64,
+    /// Correlation of a state point's p and σ errors (they come from the
+    /// same runs): read off the averages by the stage, not a choice. The
+    /// default 1 (fully correlated) is what to assume without them.
+    pub p_sigma_corr: f64,
 }
 
 impl Default for Table1Settings {
     fn default() -> Self {
-        Self { chi2_dof_max: 2.0 }
+        Self {
+            chi2_dof_max: 2.0,
+            p_sigma_corr: 1.0,
+        }
     }
 }
 
@@ -301,17 +341,23 @@ pub fn paper_rows() -> Vec<Table1Row> {
     ]
 }
 
-/// Windows combined per the module rule: the weighted mean, its statistical
-/// error (the median window error) and its systematic one (the spread).
+/// Windows combined: the weighted mean, its statistical error and its
+/// systematic one (module rule).
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub struct Combined {
-    /// Weighted mean and the median single-window error.
+    /// Weighted mean and its statistical error.
     pub stat: Estimate,
-    /// Standard deviation of the windows' values (NaN for one window).
+    /// Systematic error (NaN for one window).
     pub sys: f64,
+    /// The standard deviation the windows' values would show from
+    /// statistics alone, √E₀[s²] (NaN for one window, or without the
+    /// windows' responses).
+    pub expected_spread: f64,
 }
 
-/// Combines windows per the module rule.
+/// Combines windows whose responses to their points are not known: the
+/// weighted mean, the median single-window error (windows sharing points
+/// must not shrink it) and the raw standard deviation of the values.
 #[must_use]
 pub fn combine(values: &[Estimate]) -> Combined {
     let good: Vec<Estimate> = values
@@ -323,6 +369,7 @@ pub fn combine(values: &[Estimate]) -> Combined {
         return Combined {
             stat: NONE,
             sys: f64::NAN,
+            expected_spread: f64::NAN,
         };
     }
     let sw: f64 = good.iter().map(|e| e.err.powi(-2)).sum();
@@ -345,7 +392,150 @@ pub fn combine(values: &[Estimate]) -> Combined {
     Combined {
         stat: est(mean, median),
         sys,
+        expected_spread: f64::NAN,
     }
+}
+
+/// Combines windows by the module rule from their responses to the points
+/// they share: the weighted mean, its standard error, and the spread beyond
+/// the one statistics alone gives. `rho` is the correlation of a state
+/// point's p and σ errors. `None` when a window with a value lacks its
+/// responses.
+#[must_use]
+pub fn combine_correlated(windows: &[&WindowFit], p: Param, rho: f64) -> Option<Combined> {
+    let k = p as usize;
+    let good: Vec<&WindowFit> = windows
+        .iter()
+        .copied()
+        .filter(|w| {
+            let e = w.get(p);
+            e.value.is_finite() && e.err.is_finite() && e.err > 0.0
+        })
+        .collect();
+    if good.is_empty() {
+        return Some(Combined {
+            stat: NONE,
+            sys: f64::NAN,
+            expected_spread: f64::NAN,
+        });
+    }
+    let sw: f64 = good.iter().map(|w| w.get(p).err.powi(-2)).sum();
+    let c: Vec<f64> = good.iter().map(|w| w.get(p).err.powi(-2) / sw).collect();
+    let mean: f64 = good.iter().zip(&c).map(|(w, c)| c * w.get(p).value).sum();
+    // Per state point: the weighted (mean's) and unweighted (sum's)
+    // responses, p and σ apart; tr C from each window's own responses.
+    let mut by_point: std::collections::BTreeMap<usize, [f64; 4]> =
+        std::collections::BTreeMap::new();
+    let mut trace = 0.0;
+    for (w, cw) in good.iter().zip(&c) {
+        let off = usize::from(w.observable != Observable::P);
+        for r in w.responses.as_ref()? {
+            let d = r.d[k];
+            let acc = by_point.entry(r.point).or_insert([0.0; 4]);
+            acc[off] += cw * d;
+            acc[2 + off] += d;
+            trace += d * d;
+        }
+    }
+    // Σ over points of uᵀ Σᵢ u with Σᵢ = [[1, ρ], [ρ, 1]] (standardised).
+    let quad = |a: f64, b: f64| a * a + b * b + 2.0 * rho * a * b;
+    let var: f64 = by_point.values().map(|v| quad(v[0], v[1])).sum();
+    let m = good.len();
+    let (sys, expected_spread) = if m > 1 {
+        let mf = m as f64;
+        let avg = good.iter().map(|w| w.get(p).value).sum::<f64>() / mf;
+        let s2 = good
+            .iter()
+            .map(|w| (w.get(p).value - avg).powi(2))
+            .sum::<f64>()
+            / (mf - 1.0);
+        let one_c_one: f64 = by_point.values().map(|v| quad(v[2], v[3])).sum();
+        let expected = ((trace - one_c_one / mf) / (mf - 1.0)).max(0.0);
+        ((s2 - expected).max(0.0).sqrt(), expected.sqrt())
+    } else {
+        (f64::NAN, f64::NAN)
+    };
+    Some(Combined {
+        stat: est(mean, var.max(0.0).sqrt()),
+        sys,
+        expected_spread,
+    })
+}
+
+/// Why a window's responses could not be computed.
+#[derive(Debug, Clone, PartialEq, thiserror::Error)]
+pub enum ResponseFailure {
+    /// The window's parameters do not select the set the fit used: a
+    /// cycle member (fitted on the set another member's parameters
+    /// select), or points or settings other than the fit's.
+    #[error(
+        "the fitted parameters select {found} points with χ² {chi2_found:.6e}, the fit used {expected} with χ² {chi2_expected:.6e}"
+    )]
+    NotTheFittedSet {
+        /// Points the parameters select.
+        found: usize,
+        /// Points the fit reported.
+        expected: usize,
+        /// χ² of the parameters on the selected points.
+        chi2_found: f64,
+        /// χ² the fit reported.
+        chi2_expected: f64,
+    },
+    /// JᵀWJ singular or too few points.
+    #[error("{0}")]
+    Fisher(#[from] crate::forecast::fisher::FisherFailure),
+}
+
+/// Relative agreement of a recomputed χ² with the fit's on the same
+/// points: the same sum in another order, ~n·ε ≈ 10⁻¹³ apart, while one
+/// point more or less moves it by about 1/n.
+const CHI2_SAME_SET: f64 = 1e-9;
+
+/// The responses ([`PointResponse`]) of a corrected window with fitted
+/// parameters `theta` (the [`Corrected`] vector): the points of `points`
+/// (one observable, in the fits' canonical order; `index[i]` the state
+/// point of `points[i]`) that `window` selects under `theta`, checked to
+/// be the set the fit used (`n_points` points with χ² `chi2`), and each
+/// point's response times `err_scale`.
+///
+/// # Errors
+/// The parameters select another set, or the Fisher matrix is singular.
+pub fn window_responses(
+    theta: &[f64],
+    points: &[DataPoint],
+    index: &[usize],
+    window: &Window,
+    fitted: (usize, f64),
+    err_scale: f64,
+) -> Result<Vec<PointResponse>, ResponseFailure> {
+    let (n_points, chi2) = fitted;
+    let model = Corrected;
+    let sel = select(&model, theta, points, window);
+    let pts: Vec<DataPoint> = sel.iter().map(|&i| points[i]).collect();
+    let mut grad = vec![0.0; model.n_params()];
+    let found: f64 = pts
+        .iter()
+        .map(|p| ((p.y - model.eval(theta, p.phi, p.gdot, &mut grad)) / p.err).powi(2))
+        .sum();
+    // Written so that NaN fails too.
+    let same = sel.len() == n_points && (found - chi2).abs() <= CHI2_SAME_SET * chi2.abs();
+    if !same {
+        return Err(ResponseFailure::NotTheFittedSet {
+            found: sel.len(),
+            expected: n_points,
+            chi2_found: found,
+            chi2_expected: chi2,
+        });
+    }
+    let r = quantity_responses(&model, theta, &pts)?;
+    Ok(sel
+        .iter()
+        .zip(r)
+        .map(|(&i, d)| PointResponse {
+            point: index[i],
+            d: d.map(|v| v * err_scale),
+        })
+        .collect())
 }
 
 /// The first of each set of windows that are the same fit (same observable
@@ -374,7 +564,7 @@ pub fn from_windows(windows: &[WindowFit], s: &Table1Settings) -> Table1Row {
             stable,
             format!(
                 "stable windows of the audit, converged, ω/z resolved, χ²_dof <= {}; p and σ pooled; \
-                 weighted mean, error max(median window error, spread)",
+                 weighted mean",
                 s.chi2_dof_max
             ),
             Outcome::Ok,
@@ -426,12 +616,27 @@ pub fn from_windows(windows: &[WindowFit], s: &Table1Settings) -> Table1Row {
     };
     let mut values = [NONE; 7];
     let mut sys = NO_SYS;
+    let correlated = chosen.iter().all(|w| w.responses.is_some());
     for p in Param::ALL {
-        let v: Vec<Estimate> = chosen.iter().map(|w| w.get(p)).collect();
-        let c = combine(&v);
+        let c = correlated
+            .then(|| combine_correlated(&chosen, p, s.p_sigma_corr))
+            .flatten()
+            .unwrap_or_else(|| combine(&chosen.iter().map(|w| w.get(p)).collect::<Vec<_>>()));
         values[p as usize] = c.stat;
         sys[p as usize] = c.sys;
     }
+    let errors = if correlated {
+        format!(
+            "statistical error of the mean from the windows' responses to their shared points \
+             (p–σ error correlation {:.3}); systematic: the windows' spread beyond the spread \
+             statistics alone gives",
+            s.p_sigma_corr
+        )
+    } else {
+        "statistical error: the median window error (the windows' responses to their points \
+         are not available); systematic: the windows' spread"
+            .to_owned()
+    };
     Table1Row {
         key: "corrected",
         source: "this run (corrected fits)".into(),
@@ -439,7 +644,7 @@ pub fn from_windows(windows: &[WindowFit], s: &Table1Settings) -> Table1Row {
         sys,
         widen: NO_WIDEN,
         n_windows: chosen.len(),
-        rule,
+        rule: format!("{rule}; {errors}"),
         outcome,
     }
 }
@@ -696,6 +901,64 @@ pub fn to_markdown(rows: &[Table1Row]) -> String {
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    #[test]
+    fn window_responses_are_traced_only_to_the_fitted_set() {
+        let m = Corrected;
+        let theta = [
+            0.84335, 0.38, 0.32, 0.35, -1.0, 2.0, -0.5, 0.1, 0.0, 0.3, 0.5, 0.0, 0.0,
+        ];
+        let mut g = vec![0.0; m.n_params()];
+        let mut pts = Vec::new();
+        for i in 0..9 {
+            let phi = 0.836 + 0.002 * f64::from(i);
+            for (j, gdot) in [1e-4, 4e-5, 1e-5, 4e-6, 1e-6].into_iter().enumerate() {
+                let y = m.eval(&theta, phi, gdot, &mut g);
+                // Deterministic 1 % scatter so that χ² is not zero.
+                let wiggle = 0.01 * (f64::from(i) * 1.3 + j as f64 * 0.7).sin();
+                pts.push(DataPoint {
+                    phi,
+                    gdot,
+                    y: y * (1.0 + wiggle),
+                    err: 0.01 * y,
+                });
+            }
+        }
+        let index: Vec<usize> = (100..100 + pts.len()).collect();
+        // γ̇ ≤ 4e-5 and every φ: 36 points.
+        let window = Window {
+            gdot_max: 4e-5,
+            x_max: 100.0,
+            phi_min: 0.83,
+            phi_max: 0.86,
+        };
+        let chosen: Vec<DataPoint> = pts.iter().copied().filter(|p| p.gdot <= 4e-5).collect();
+        let chi2: f64 = chosen
+            .iter()
+            .map(|p| ((p.y - m.eval(&theta, p.phi, p.gdot, &mut g)) / p.err).powi(2))
+            .sum();
+        let r = window_responses(&theta, &pts, &index, &window, (36, chi2), 2.0)
+            .expect("the fitted set");
+        assert_eq!(r.len(), 36);
+        // Traced to the shared state-point indices, not positions.
+        assert!(r.iter().all(|x| x.point >= 100));
+        let f = crate::forecast::fisher::fisher(&m, &theta, &chosen).expect("fisher");
+        let var: f64 = r.iter().map(|x| x.d[0] * x.d[0]).sum();
+        // Scale 2: the variance is 4·(JᵀWJ)⁻¹₀₀; 1e-9 relative is rounding.
+        assert!((var / (4.0 * f.cov(0, 0)) - 1.0).abs() < 1e-9, "{var}");
+        // Deliberately wrong: a χ² off by 10⁻⁶ relative, or one point more.
+        let off = window_responses(
+            &theta,
+            &pts,
+            &index,
+            &window,
+            (36, chi2 * (1.0 + 1e-6)),
+            1.0,
+        );
+        assert!(matches!(off, Err(ResponseFailure::NotTheFittedSet { .. })));
+        let more = window_responses(&theta, &pts, &index, &window, (37, chi2), 1.0);
+        assert!(matches!(more, Err(ResponseFailure::NotTheFittedSet { .. })));
+    }
 
     #[test]
     fn widening_multiplies_the_total_error_only() {

@@ -923,6 +923,7 @@ fn window(obs: Observable, gdot_max: f64, stable: bool, phij: f64, beta: f64) ->
         stable,
         // Distinct fits unless a test says otherwise.
         identity: (40, gdot_max.to_bits() ^ phij.to_bits()),
+        responses: None,
         values: [
             e(phij, 1e-4),
             e(0.38, 0.03),
@@ -1255,5 +1256,240 @@ fn hardcore_start_reaches_a_phij_far_above_the_data() {
         "a {} ± {}",
         i.exponent,
         i.exponent_err
+    );
+}
+
+// ------------------------------------------ Table I: windows sharing points
+
+/// A window of `obs` whose every quantity is `value` ± `err`, responding
+/// with `d[j]` to state point `pts[j]`.
+fn window_with_responses(
+    obs: Observable,
+    gdot_max: f64,
+    value: f64,
+    err: f64,
+    pts: &[usize],
+    d: &[f64],
+) -> WindowFit {
+    let mut w = window(obs, gdot_max, true, value, value);
+    w.values = [Estimate { value, err }; 7];
+    w.responses = Some(
+        pts.iter()
+            .zip(d)
+            .map(|(&point, &d)| table1::PointResponse { point, d: [d; 7] })
+            .collect(),
+    );
+    w
+}
+
+/// Toy windows with a known linear response: each is the inverse-variance
+/// mean of y over a range of state points (y = θ + noise), so its error is
+/// e = (Σ 1/σᵢ²)^(−1/2) and its response to point i is σᵢ·(1/σᵢ²)·e² = e²/σᵢ.
+struct Toy {
+    sigma: Vec<f64>,
+    /// (observable, first point, one past the last).
+    windows: Vec<(Observable, usize, usize)>,
+}
+
+impl Toy {
+    fn err(&self, lo: usize, hi: usize) -> f64 {
+        self.sigma[lo..hi]
+            .iter()
+            .map(|s| s.powi(-2))
+            .sum::<f64>()
+            .powf(-0.5)
+    }
+
+    /// The windows fitted to one draw of the p and σ values.
+    fn fits(&self, p: &[f64], s: &[f64], shared: bool) -> Vec<WindowFit> {
+        self.windows
+            .iter()
+            .enumerate()
+            .map(|(k, &(obs, lo, hi))| {
+                let y = if obs == Observable::P { p } else { s };
+                let e = self.err(lo, hi);
+                let mean = (lo..hi).map(|i| y[i] * self.sigma[i].powi(-2)).sum::<f64>() * e * e;
+                let ids: Vec<usize> = if shared {
+                    (lo..hi).collect()
+                } else {
+                    // Deliberately wrong: every window on points of its own.
+                    (lo..hi).map(|i| 1000 * (k + 1) + i).collect()
+                };
+                let d: Vec<f64> = (lo..hi).map(|i| e * e / self.sigma[i]).collect();
+                window_with_responses(obs, 1e-5 * (k + 1) as f64, mean, e, &ids, &d)
+            })
+            .collect()
+    }
+}
+
+#[test]
+fn pooled_error_and_expected_spread_match_the_realised_ones_for_shared_points() {
+    // Two overlapping p windows and two σ windows on the same points, p
+    // and σ noise correlated (ρ = 0.5) at each point. Over 4000 draws the
+    // sd of the pooled mean must match the stated statistical error, and
+    // the mean sample variance of the windows' values the expected spread
+    // that the systematic error subtracts: sampling precision of an sd from
+    // 4000 draws is 1.1 %, of a mean s² (3 dof per draw) ≈ 1.5 %; 5 % and
+    // 7 % leave room for neither being luck.
+    let rho = 0.5;
+    let n = 40;
+    let toy = Toy {
+        sigma: (0..n).map(|i| 1.0 + 0.05 * i as f64).collect(),
+        windows: vec![
+            (Observable::P, 0, 25),
+            (Observable::P, 15, 40),
+            (Observable::Sigma, 0, 25),
+            (Observable::Sigma, 15, 40),
+        ],
+    };
+    let s = Table1Settings {
+        p_sigma_corr: rho,
+        ..Table1Settings::default()
+    };
+    let mut g = Gauss::new(27);
+    let (mut sum, mut sum2, mut s2_sum) = (0.0, 0.0, 0.0);
+    let mut stated = f64::NAN;
+    let mut expected_s2 = f64::NAN;
+    let draws = 4000;
+    for _ in 0..draws {
+        let z: Vec<f64> = (0..n).map(|_| g.next()).collect();
+        let zs: Vec<f64> = z
+            .iter()
+            .map(|z1| rho * z1 + (1.0 - rho * rho).sqrt() * g.next())
+            .collect();
+        // θ = 10 (ω/z must exceed its error for a window to be usable).
+        let p: Vec<f64> = (0..n).map(|i| 10.0 + toy.sigma[i] * z[i]).collect();
+        let sg: Vec<f64> = (0..n).map(|i| 10.0 + toy.sigma[i] * zs[i]).collect();
+        let fits = toy.fits(&p, &sg, true);
+        let refs: Vec<&WindowFit> = fits.iter().collect();
+        let c = table1::combine_correlated(&refs, Param::Q, rho).expect("responses");
+        let row = table1::from_windows(&fits, &s);
+        assert_eq!(row.get(Param::Q).err.to_bits(), c.stat.err.to_bits());
+        sum += c.stat.value;
+        sum2 += c.stat.value * c.stat.value;
+        let v: Vec<f64> = fits.iter().map(|w| w.values[1].value).collect();
+        let avg = v.iter().sum::<f64>() / 4.0;
+        let s2 = v.iter().map(|x| (x - avg).powi(2)).sum::<f64>() / 3.0;
+        s2_sum += s2;
+        // sys² = max(0, s² − E₀[s²]).
+        let e0 = c.expected_spread.powi(2);
+        assert!((c.sys.powi(2) - (s2 - e0).max(0.0)).abs() <= 1e-12 * s2.max(e0));
+        expected_s2 = e0;
+        stated = c.stat.err;
+    }
+    let mean = sum / f64::from(draws);
+    let sd = (sum2 / f64::from(draws) - mean * mean).sqrt();
+    assert!(
+        (sd / stated - 1.0).abs() < 0.05,
+        "realised {sd} vs stated {stated}"
+    );
+    let s2_mean = s2_sum / f64::from(draws);
+    assert!(
+        (s2_mean / expected_s2 - 1.0).abs() < 0.07,
+        "mean s² {s2_mean} vs expected {expected_s2}"
+    );
+    // Deliberately wrong inputs: windows taken as independent (no shared
+    // points) state too small an error, and the median-window rule too
+    // large a one, both beyond the 5 % band.
+    let z: Vec<f64> = vec![10.0; n];
+    let indep = toy.fits(&z, &z, false);
+    let refs: Vec<&WindowFit> = indep.iter().collect();
+    let wrong = table1::combine_correlated(&refs, Param::Q, rho).expect("responses");
+    assert!(wrong.stat.err < 0.9 * sd, "{} vs {sd}", wrong.stat.err);
+    let shared = toy.fits(&z, &z, true);
+    let median = table1::combine(&shared.iter().map(|w| w.values[1]).collect::<Vec<_>>());
+    assert!(median.stat.err > 1.1 * sd, "{} vs {sd}", median.stat.err);
+}
+
+#[test]
+fn windows_on_the_same_points_give_one_windows_error_and_no_systematic() {
+    // Two p windows with the same responses are one measurement twice: the
+    // pooled error is that one's (not 1/√2 of it) and, agreeing exactly,
+    // they have no systematic error.
+    let d = [0.6, 0.8]; // Σ d² = 1: error 1
+    let a = window_with_responses(Observable::P, 1e-5, 0.4, 1.0, &[0, 1], &d);
+    let b = window_with_responses(Observable::P, 2e-5, 0.4, 1.0, &[0, 1], &d);
+    let c = table1::combine_correlated(&[&a, &b], Param::Q, 1.0).expect("responses");
+    // 0.6² + 0.8² = 1 up to rounding.
+    assert!((c.stat.err - 1.0).abs() < 1e-12, "{}", c.stat.err);
+    assert_eq!(c.sys.to_bits(), 0f64.to_bits());
+    // A p and a σ window on the same state points: ρ = 1 is one
+    // measurement, ρ = 0 two independent ones (error 1/√2).
+    let s = window_with_responses(Observable::Sigma, 1e-5, 0.4, 1.0, &[0, 1], &d);
+    let one = table1::combine_correlated(&[&a, &s], Param::Q, 1.0).expect("responses");
+    let zero = table1::combine_correlated(&[&a, &s], Param::Q, 0.0).expect("responses");
+    assert!((one.stat.err - 1.0).abs() < 1e-12, "{}", one.stat.err);
+    assert!(
+        (zero.stat.err - 0.5_f64.sqrt()).abs() < 1e-12,
+        "{}",
+        zero.stat.err
+    );
+}
+
+#[test]
+fn windows_apart_beyond_their_shared_noise_have_a_systematic_error() {
+    // Two independent windows (disjoint points), error 1 each, 10 apart:
+    // s² = (a − b)²/2 = 50 and E₀[s²] = (1 + 1)/2 = 1, so sys = 7, not
+    // the raw spread √50.
+    let a = window_with_responses(Observable::P, 1e-5, 20.0, 1.0, &[0], &[1.0]);
+    let b = window_with_responses(Observable::P, 2e-5, 30.0, 1.0, &[1], &[1.0]);
+    let c = table1::combine_correlated(&[&a, &b], Param::Q, 1.0).expect("responses");
+    // A few operations on numbers ~10: 1e-12 is rounding.
+    assert!((c.sys - 7.0).abs() < 1e-12, "{}", c.sys);
+    assert!(
+        (c.expected_spread - 1.0).abs() < 1e-12,
+        "{}",
+        c.expected_spread
+    );
+    assert!(
+        (c.stat.err - 0.5_f64.sqrt()).abs() < 1e-12,
+        "{}",
+        c.stat.err
+    );
+    // A window without responses: the row falls back to the median rule
+    // and says so.
+    let mut bare = b.clone();
+    bare.responses = None;
+    assert!(table1::combine_correlated(&[&a, &bare], Param::Q, 1.0).is_none());
+    let row = table1::from_windows(&[a, bare], &Table1Settings::default());
+    assert!(row.rule.contains("median window error"), "{}", row.rule);
+    assert!((row.get(Param::Q).err - 1.0).abs() < 1e-15);
+}
+
+#[test]
+fn p_sigma_correlation_is_read_off_the_mu_error() {
+    // p = 2 ± 0.02, σ = 1 ± 0.01 (1 % each), ρ = 0.6: (δμ/μ)² = 2·10⁻⁴(1 − 0.6).
+    let rp: f64 = 0.01;
+    let rm = (2.0 * rp * rp * (1.0 - 0.6)).sqrt();
+    let a = Average {
+        phi: 0.84,
+        gdot: 1e-5,
+        n: 512,
+        p: 2.0,
+        p_err: 0.02,
+        sigma: 1.0,
+        sigma_err: 0.01,
+        mu: 0.5,
+        mu_err: 0.5 * rm,
+    };
+    let rho = average::p_sigma_corr(&a).expect("μ error present");
+    // A handful of operations on numbers ~1e-4: 1e-9 is rounding.
+    assert!((rho - 0.6).abs() < 1e-9, "{rho}");
+    // No μ error: no correlation (not 0, which would be a claim).
+    assert!(
+        average::p_sigma_corr(&Average {
+            mu_err: f64::NAN,
+            ..a
+        })
+        .is_none()
+    );
+    // A μ error larger than uncorrelated propagation allows: clamped to −1.
+    let big = Average {
+        mu_err: 0.5 * 3.0 * rp,
+        ..a
+    };
+    assert_eq!(
+        average::p_sigma_corr(&big).map(f64::to_bits),
+        Some((-1f64).to_bits())
     );
 }

@@ -5,8 +5,13 @@
 /// Settings tables that extend another: `[fits_corrected]` and `[logcorr]`
 /// hold only what is theirs (the corrected grid, the selection option) and
 /// see `[fits]` (φ window, starts, optimiser) as their field `fits`, so the
-/// shared settings are written once and still enter their keys.
-pub(super) const EXTENDS: [(&str, &str); 2] = [("fits_corrected", "fits"), ("logcorr", "fits")];
+/// shared settings are written once and still enter their keys; `[table1]`
+/// sees it to find the points each corrected window fitted.
+pub(super) const EXTENDS: [(&str, &str); 3] = [
+    ("fits_corrected", "fits"),
+    ("logcorr", "fits"),
+    ("table1", "fits"),
+];
 
 /// A stage's settings table, with the table it extends (see [`EXTENDS`])
 /// inserted as its field of that name unless written there explicitly;

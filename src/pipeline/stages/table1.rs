@@ -13,6 +13,12 @@
 //!   γ̇_max lies in the audited range. A stability table without these
 //!   columns marks no window stable, and the reason says so.
 //! - `hardcore` and `mu_at_phiJ`: their primary tables.
+//! - `averages`: the points the corrected fits used (as `fits_corrected`
+//!   selects them under `[fits]`, which `[table1]` sees as its field
+//!   `fits`), so that each window's response to its points gives the
+//!   pooled error; a window whose fitted parameters do not select the set
+//!   it was fitted to (χ² and count differ) has none, and a row with such
+//!   a window falls back to the median window error, saying so.
 //!
 //! Table `table1`: one row per fit, in this order (`row` column): this run's
 //! corrected fits, the paper's Bagnoldian and Newtonian Table I rows; this
@@ -28,9 +34,13 @@ use super::names;
 use serde::{Deserialize, Serialize};
 
 use super::columns::{Cols, status_cols};
+use super::fits_plain::{FitData, Settings as FitsSettings};
+use crate::analysis::average::Average;
 use crate::analysis::average::Observable;
 use crate::analysis::consistency::{self, Pair, Side};
+use crate::analysis::fit::model::{Corrected, DataPoint, ScalingModel};
 use crate::analysis::fit::row::Estimate;
+use crate::analysis::fit::select::Window;
 use crate::analysis::outcome::Outcome;
 use crate::analysis::table1::{self, Param, Table1Row, Table1Settings, WindowFit};
 use crate::pipeline::stages::{Context, Stage, StageError};
@@ -52,6 +62,9 @@ pub struct Settings {
     /// Where the factors were measured, in words (printed beside them).
     #[serde(skip_serializing_if = "String::is_empty")]
     pub closure_widen_from: String,
+    /// The `[fits]` settings: which averages and φ window the corrected
+    /// fits used.
+    pub fits: FitsSettings,
 }
 
 impl Default for Settings {
@@ -60,6 +73,7 @@ impl Default for Settings {
             chi2_dof_max: Table1Settings::default().chi2_dof_max,
             closure_widen: std::collections::BTreeMap::new(),
             closure_widen_from: String::new(),
+            fits: FitsSettings::default(),
         }
     }
 }
@@ -113,7 +127,10 @@ impl Stage for Table1 {
     /// 3.0.0: statistical and systematic errors (`_err`, `_sys`, `_tot`);
     /// windows repeating an earlier window's point set are skipped.
     /// 3.1.0: `_widen` columns; `_tot` carries the closure widening.
-    const VERSION: &'static str = "3.1.0";
+    /// 4.0.0: the statistical error is the pooled mean's, from the windows'
+    /// responses to their shared points (reads `averages` and `[fits]`);
+    /// the systematic one is the spread beyond what statistics gives.
+    const VERSION: &'static str = "4.0.0";
     const SETTINGS: &'static str = "table1";
     const INPUTS: &'static [&'static str] = &[
         names::FITS_CORRECTED,
@@ -121,6 +138,7 @@ impl Stage for Table1 {
         names::HARDCORE,
         names::MU_AT_PHIJ,
         names::FITS_PLAIN,
+        names::AVERAGES,
     ];
 
     fn validate(&self, s: &Settings) -> Result<(), String> {
@@ -160,14 +178,21 @@ impl Stage for Table1 {
                 )),
             ),
         };
-        let windows = windows(ctx.table(names::FITS_CORRECTED)?, &keys).map_err(te)?;
+        let fc = ctx.table(names::FITS_CORRECTED)?;
+        let (mut windows, rows) = windows(fc, &keys).map_err(te)?;
+        let points = Points::new(&FitData::read(ctx, &s.fits)?.rows);
+        let unmatched = responses(fc, &points, &s.fits, &mut windows, &rows);
         let mut corrected = table1::from_windows(
             &windows,
             &Table1Settings {
                 chi2_dof_max: s.chi2_dof_max,
+                p_sigma_corr: points.p_sigma_corr,
             },
         );
         if let Some(note) = stab_note {
+            corrected.rule = format!("{}; {note}", corrected.rule);
+        }
+        if let Some(note) = unmatched {
             corrected.rule = format!("{}; {note}", corrected.rule);
         }
         let widen_note = s.widen_note();
@@ -245,7 +270,8 @@ fn stable_keys(t: &Table) -> Result<Vec<StableKey>, TableError> {
     Ok(keys)
 }
 
-fn windows(t: &Table, keys: &[StableKey]) -> Result<Vec<WindowFit>, TableError> {
+/// The corrected windows of `fits_corrected`, each with its table row.
+fn windows(t: &Table, keys: &[StableKey]) -> Result<(Vec<WindowFit>, Vec<usize>), TableError> {
     let obs = t.str("observable")?;
     let g = t.f64("gdot_max")?;
     let xm = t.f64("x_max")?;
@@ -263,6 +289,7 @@ fn windows(t: &Table, keys: &[StableKey]) -> Result<Vec<WindowFit>, TableError> 
     // A window repeating an earlier window's point set is that fit again.
     let repeat = t.str("same_points_as").ok();
     let mut out = Vec::new();
+    let mut rows = Vec::new();
     for i in 0..t.n_rows() {
         if model.is_some_and(|m| m[i] != "corrected") || repeat.is_some_and(|r| !r[i].is_empty()) {
             continue;
@@ -298,9 +325,127 @@ fn windows(t: &Table, keys: &[StableKey]) -> Result<Vec<WindowFit>, TableError> 
             ),
             stable,
             values,
+            responses: None,
         });
+        rows.push(i);
     }
-    Ok(out)
+    Ok((out, rows))
+}
+
+/// The points the corrected fits chose from, per observable in the fits'
+/// canonical order, each with the index of its state point, and the
+/// median p–σ error correlation over the state points (1 where none has
+/// a μ error to read it from).
+struct Points {
+    by_obs: Vec<(Observable, Vec<DataPoint>, Vec<usize>)>,
+    p_sigma_corr: f64,
+    /// Two rows with the same (φ, γ̇): a point cannot be traced to one
+    /// state point.
+    ambiguous: bool,
+}
+
+impl Points {
+    fn new(rows: &[Average]) -> Self {
+        let key = |phi: f64, gdot: f64| (phi.to_bits(), gdot.to_bits());
+        let mut index = std::collections::BTreeMap::new();
+        let mut ambiguous = false;
+        for (i, a) in rows.iter().enumerate() {
+            ambiguous |= index.insert(key(a.phi, a.gdot), i).is_some();
+        }
+        let by_obs = Observable::ALL
+            .into_iter()
+            .map(|o| {
+                let pts = DataPoint::from_averages(rows, o);
+                let idx = pts
+                    .iter()
+                    .map(|p| {
+                        index
+                            .get(&key(p.phi, p.gdot))
+                            .copied()
+                            .unwrap_or(usize::MAX)
+                    })
+                    .collect();
+                (o, pts, idx)
+            })
+            .collect();
+        let rho = crate::analysis::stats::median(
+            rows.iter()
+                .filter_map(crate::analysis::average::p_sigma_corr),
+        );
+        Points {
+            by_obs,
+            p_sigma_corr: if rho.is_finite() { rho } else { 1.0 },
+            ambiguous,
+        }
+    }
+}
+
+/// Each `ok` corrected window's responses to its points
+/// ([`table1::window_responses`]), in `fits_corrected` row order as
+/// `windows` holds them; a note naming the windows without (their
+/// parameters do not select the set they were fitted to), or `None`.
+fn responses(
+    t: &Table,
+    points: &Points,
+    fits: &FitsSettings,
+    windows: &mut [WindowFit],
+    rows: &[usize],
+) -> Option<String> {
+    let names = Corrected.param_names();
+    // A table without the coefficients or the χ² cannot be traced.
+    let (Ok(chi2), Ok(n_points)) = (t.f64("chi2"), t.u64("n_points")) else {
+        return Some("fits_corrected has no chi2/n_points: no window traced to its points".into());
+    };
+    let cols: Option<Vec<&[f64]>> = names.iter().map(|n| t.f64(n).ok()).collect();
+    let Some(cols) = cols else {
+        return Some(
+            "fits_corrected has no coefficient columns: no window traced to its points".into(),
+        );
+    };
+    if points.ambiguous {
+        return Some("two averages rows share (φ, γ̇): windows not traced to their points".into());
+    }
+    let scale = t.f64("err_scale").ok();
+    let mut missing = Vec::new();
+    for (w, &i) in windows.iter_mut().zip(rows) {
+        if !w.converged {
+            continue;
+        }
+        let Some((_, pts, idx)) = points.by_obs.iter().find(|(o, _, _)| *o == w.observable) else {
+            continue;
+        };
+        let theta: Vec<f64> = cols.iter().map(|c| c[i]).collect();
+        let window = Window {
+            gdot_max: w.gdot_max,
+            x_max: w.x_max,
+            phi_min: fits.phi_min,
+            phi_max: fits.phi_max,
+        };
+        let es = scale.map_or_else(|| crate::analysis::gof::error_scale(w.chi2_dof), |s| s[i]);
+        match table1::window_responses(
+            &theta,
+            pts,
+            idx,
+            &window,
+            (n_points[i] as usize, chi2[i]),
+            es,
+        ) {
+            Ok(r) => w.responses = Some(r),
+            Err(e) => missing.push(format!(
+                "{} ({}, {}): {e}",
+                w.observable.name(),
+                w.gdot_max,
+                w.x_max
+            )),
+        }
+    }
+    (!missing.is_empty()).then(|| {
+        format!(
+            "{} window(s) not traced to their points: {}",
+            missing.len(),
+            missing.join("; ")
+        )
+    })
 }
 
 /// The two hard-core rows from `hardcore.csv`. A table with no fit rows
@@ -590,6 +735,7 @@ mod tests {
             ("hardcore".to_string(), &hc[..]),
             ("mu_at_phiJ".to_string(), &mu[..]),
             ("fits_plain".to_string(), &fp[..]),
+            ("averages".to_string(), &avg[..]),
         ]);
         let st: &dyn DynStage = &Table1;
         run_stage(st, inputs)
@@ -712,5 +858,15 @@ mod tests {
     fn table1_stage_without_stable_windows_is_provisional() {
         let t = run("drifting");
         assert_eq!(t.str("status").expect("status")[0], "provisional");
+    }
+
+    #[test]
+    fn windows_without_their_coefficients_fall_back_to_the_median_rule_and_say_so() {
+        // The fixture's fits_corrected has neither χ² nor a₀…b₃ columns: no
+        // window can be traced to its points.
+        let t = run("stable");
+        let rule = &t.str("rule").expect("rule")[0];
+        assert!(rule.contains("median window error"), "{rule}");
+        assert!(rule.contains("no window traced"), "{rule}");
     }
 }

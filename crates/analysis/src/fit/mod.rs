@@ -9,9 +9,11 @@
 //!   corrected form.
 //! - [`row`]: the per-window result rows with derived β, y, ων.
 //! - [`audit`]: stability of each parameter as the window shrinks.
+//! - [`influence`]: how a window's quantities respond to each point it fitted.
 //! - [`small`]: the few-parameter fits of the hard-core and μ(γ̇) analyses.
 
 pub mod audit;
+pub mod influence;
 pub mod lm;
 pub mod model;
 pub mod row;
