@@ -57,6 +57,7 @@ use crate::fit::influence::quantity_responses;
 use crate::fit::model::{Corrected, DataPoint, ScalingModel};
 use crate::fit::row::Estimate;
 use crate::fit::select::{Window, select};
+use crate::forecast::fisher::FisherFailure;
 use crate::hardcore::{HardcoreFit, Quantity};
 use crate::mu_at_phij::MuAtPhiJ;
 use crate::outcome::Outcome;
@@ -462,28 +463,17 @@ pub fn combine_correlated(windows: &[&WindowFit], p: Param, rho: f64) -> Option<
     })
 }
 
-/// Why a window's responses could not be computed.
-#[derive(Debug, Clone, PartialEq, thiserror::Error)]
-pub enum ResponseFailure {
-    /// The window's parameters do not select the set the fit used: a
-    /// cycle member (fitted on the set another member's parameters
-    /// select), or points or settings other than the fit's.
-    #[error(
-        "the fitted parameters select {found} points with χ² {chi2_found:.6e}, the fit used {expected} with χ² {chi2_expected:.6e}"
-    )]
-    NotTheFittedSet {
-        /// Points the parameters select.
-        found: usize,
-        /// Points the fit reported.
-        expected: usize,
-        /// χ² of the parameters on the selected points.
-        chi2_found: f64,
-        /// χ² the fit reported.
-        chi2_expected: f64,
-    },
-    /// JᵀWJ singular or too few points.
-    #[error("{0}")]
-    Fisher(#[from] crate::forecast::fisher::FisherFailure),
+/// A window's responses, and whether they are those of the very set the
+/// fit used.
+#[derive(Debug, Clone, PartialEq)]
+pub struct Traced {
+    /// One per point of the set.
+    pub responses: Vec<PointResponse>,
+    /// The set's χ² under the fitted parameters is the fit's: the set is
+    /// the fitted one. `false`: the `n_points` points of smallest |x| are
+    /// not it either (a cycle member's set that no |x| cut under its own
+    /// parameters gives), and the responses are those of that nearest set.
+    pub exact: bool,
 }
 
 /// Relative agreement of a recomputed χ² with the fit's on the same
@@ -492,14 +482,21 @@ pub enum ResponseFailure {
 const CHI2_SAME_SET: f64 = 1e-9;
 
 /// The responses ([`PointResponse`]) of a corrected window with fitted
-/// parameters `theta` (the [`Corrected`] vector): the points of `points`
-/// (one observable, in the fits' canonical order; `index[i]` the state
-/// point of `points[i]`) that `window` selects under `theta`, checked to
-/// be the set the fit used (`n_points` points with χ² `chi2`), and each
-/// point's response times `err_scale`.
+/// parameters `theta` (the [`Corrected`] vector) to its points, each times
+/// `err_scale`. `points` are one observable's, in the fits' canonical
+/// order, `index[i]` the state point of `points[i]`; `fitted` the fit's
+/// point count and χ².
+///
+/// The set: of the points inside the window's φ and γ̇ range, the
+/// `n_points` of smallest |x| under `theta`. For a converged selection
+/// that is the |x| ≤ x_max set itself; a selection that ended in a cycle
+/// reports the member fitted on the set the *previous* member's
+/// parameters selected, which under its own parameters is that cut plus
+/// or minus the points nearest the edge. The χ² on the set says whether
+/// it is the fitted one ([`Traced::exact`]).
 ///
 /// # Errors
-/// The parameters select another set, or the Fisher matrix is singular.
+/// Too few points or JᵀWJ singular.
 pub fn window_responses(
     theta: &[f64],
     points: &[DataPoint],
@@ -507,35 +504,46 @@ pub fn window_responses(
     window: &Window,
     fitted: (usize, f64),
     err_scale: f64,
-) -> Result<Vec<PointResponse>, ResponseFailure> {
+) -> Result<Traced, FisherFailure> {
     let (n_points, chi2) = fitted;
     let model = Corrected;
-    let sel = select(&model, theta, points, window);
+    let wide = Window {
+        x_max: f64::INFINITY,
+        ..*window
+    };
+    let mut by_x: Vec<(f64, usize)> = select(&model, theta, points, &wide)
+        .into_iter()
+        .map(|i| {
+            (
+                model.scaling_x(theta, points[i].phi, points[i].gdot).abs(),
+                i,
+            )
+        })
+        .collect();
+    // Ties in |x| broken by the canonical order, so the set is unique.
+    by_x.sort_by(|a, b| a.0.total_cmp(&b.0).then(a.1.cmp(&b.1)));
+    let mut sel: Vec<usize> = by_x.iter().take(n_points).map(|&(_, i)| i).collect();
+    sel.sort_unstable();
     let pts: Vec<DataPoint> = sel.iter().map(|&i| points[i]).collect();
     let mut grad = vec![0.0; model.n_params()];
     let found: f64 = pts
         .iter()
         .map(|p| ((p.y - model.eval(theta, p.phi, p.gdot, &mut grad)) / p.err).powi(2))
         .sum();
-    // Written so that NaN fails too.
-    let same = sel.len() == n_points && (found - chi2).abs() <= CHI2_SAME_SET * chi2.abs();
-    if !same {
-        return Err(ResponseFailure::NotTheFittedSet {
-            found: sel.len(),
-            expected: n_points,
-            chi2_found: found,
-            chi2_expected: chi2,
-        });
-    }
+    // Written so that NaN is not exact.
+    let exact = sel.len() == n_points && (found - chi2).abs() <= CHI2_SAME_SET * chi2.abs();
     let r = quantity_responses(&model, theta, &pts)?;
-    Ok(sel
-        .iter()
-        .zip(r)
-        .map(|(&i, d)| PointResponse {
-            point: index[i],
-            d: d.map(|v| v * err_scale),
-        })
-        .collect())
+    Ok(Traced {
+        responses: sel
+            .iter()
+            .zip(r)
+            .map(|(&i, d)| PointResponse {
+                point: index[i],
+                d: d.map(|v| v * err_scale),
+            })
+            .collect(),
+        exact,
+    })
 }
 
 /// The first of each set of windows that are the same fit (same observable
@@ -925,39 +933,67 @@ mod tests {
             }
         }
         let index: Vec<usize> = (100..100 + pts.len()).collect();
-        // γ̇ ≤ 4e-5 and every φ: 36 points.
+        // γ̇ ≤ 4e-5 and |x| ≤ 0.3: a subset of the 36 points at those rates.
         let window = Window {
             gdot_max: 4e-5,
-            x_max: 100.0,
+            x_max: 0.3,
             phi_min: 0.83,
             phi_max: 0.86,
         };
-        let chosen: Vec<DataPoint> = pts.iter().copied().filter(|p| p.gdot <= 4e-5).collect();
-        let chi2: f64 = chosen
-            .iter()
-            .map(|p| ((p.y - m.eval(&theta, p.phi, p.gdot, &mut g)) / p.err).powi(2))
-            .sum();
-        let r = window_responses(&theta, &pts, &index, &window, (36, chi2), 2.0)
-            .expect("the fitted set");
-        assert_eq!(r.len(), 36);
+        let chi2_of = |set: &[usize]| -> f64 {
+            let mut g = vec![0.0; m.n_params()];
+            set.iter()
+                .map(|&i| {
+                    let p = pts[i];
+                    ((p.y - m.eval(&theta, p.phi, p.gdot, &mut g)) / p.err).powi(2)
+                })
+                .sum()
+        };
+        let inside = select(&m, &theta, &pts, &window);
+        let n = inside.len();
+        assert!(n > 14 && n < 36, "{n} points inside");
+        let t = window_responses(&theta, &pts, &index, &window, (n, chi2_of(&inside)), 2.0)
+            .expect("responses");
+        assert!(t.exact);
+        assert_eq!(t.responses.len(), n);
         // Traced to the shared state-point indices, not positions.
-        assert!(r.iter().all(|x| x.point >= 100));
+        assert!(t.responses.iter().all(|x| x.point >= 100));
+        let chosen: Vec<DataPoint> = inside.iter().map(|&i| pts[i]).collect();
         let f = crate::forecast::fisher::fisher(&m, &theta, &chosen).expect("fisher");
-        let var: f64 = r.iter().map(|x| x.d[0] * x.d[0]).sum();
+        let var: f64 = t.responses.iter().map(|x| x.d[0] * x.d[0]).sum();
         // Scale 2: the variance is 4·(JᵀWJ)⁻¹₀₀; 1e-9 relative is rounding.
         assert!((var / (4.0 * f.cov(0, 0)) - 1.0).abs() < 1e-9, "{var}");
-        // Deliberately wrong: a χ² off by 10⁻⁶ relative, or one point more.
+        // A cycle member fitted one edge point more: the nearest point
+        // outside the cut completes the set exactly.
+        let wide = Window {
+            x_max: f64::INFINITY,
+            ..window
+        };
+        let edge = select(&m, &theta, &pts, &wide)
+            .into_iter()
+            .filter(|i| !inside.contains(i))
+            .min_by(|&a, &b| {
+                let x = |i: usize| m.scaling_x(&theta, pts[i].phi, pts[i].gdot).abs();
+                x(a).total_cmp(&x(b))
+            })
+            .expect("a point outside");
+        let mut plus = inside.clone();
+        plus.push(edge);
+        let t = window_responses(&theta, &pts, &index, &window, (n + 1, chi2_of(&plus)), 1.0)
+            .expect("responses");
+        assert!(t.exact);
+        assert!(t.responses.iter().any(|r| r.point == index[edge]));
+        // Deliberately wrong: a χ² off by 10⁻⁶ relative is not the set.
         let off = window_responses(
             &theta,
             &pts,
             &index,
             &window,
-            (36, chi2 * (1.0 + 1e-6)),
+            (n, chi2_of(&inside) * (1.0 + 1e-6)),
             1.0,
-        );
-        assert!(matches!(off, Err(ResponseFailure::NotTheFittedSet { .. })));
-        let more = window_responses(&theta, &pts, &index, &window, (37, chi2), 1.0);
-        assert!(matches!(more, Err(ResponseFailure::NotTheFittedSet { .. })));
+        )
+        .expect("responses");
+        assert!(!off.exact);
     }
 
     #[test]

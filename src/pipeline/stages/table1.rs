@@ -16,9 +16,10 @@
 //! - `averages`: the points the corrected fits used (as `fits_corrected`
 //!   selects them under `[fits]`, which `[table1]` sees as its field
 //!   `fits`), so that each window's response to its points gives the
-//!   pooled error; a window whose fitted parameters do not select the set
-//!   it was fitted to (χ² and count differ) has none, and a row with such
-//!   a window falls back to the median window error, saying so.
+//!   pooled error (`analysis::table1::window_responses` finds the set; the
+//!   rule names any window whose set it could only approximate, and a row
+//!   with a window without responses falls back to the median window
+//!   error, saying so).
 //!
 //! Table `table1`: one row per fit, in this order (`row` column): this run's
 //! corrected fits, the paper's Bagnoldian and Newtonian Table I rows; this
@@ -407,6 +408,7 @@ fn responses(
     }
     let scale = t.f64("err_scale").ok();
     let mut missing = Vec::new();
+    let mut approximate = Vec::new();
     for (w, &i) in windows.iter_mut().zip(rows) {
         if !w.converged {
             continue;
@@ -430,7 +432,17 @@ fn responses(
             (n_points[i] as usize, chi2[i]),
             es,
         ) {
-            Ok(r) => w.responses = Some(r),
+            Ok(tr) => {
+                if !tr.exact {
+                    approximate.push(format!(
+                        "{} ({}, {})",
+                        w.observable.name(),
+                        w.gdot_max,
+                        w.x_max
+                    ));
+                }
+                w.responses = Some(tr.responses);
+            }
             Err(e) => missing.push(format!(
                 "{} ({}, {}): {e}",
                 w.observable.name(),
@@ -439,13 +451,22 @@ fn responses(
             )),
         }
     }
-    (!missing.is_empty()).then(|| {
-        format!(
-            "{} window(s) not traced to their points: {}",
+    let mut notes = Vec::new();
+    if !missing.is_empty() {
+        notes.push(format!(
+            "{} window(s) without responses: {}",
             missing.len(),
             missing.join("; ")
-        )
-    })
+        ));
+    }
+    if !approximate.is_empty() {
+        notes.push(format!(
+            "{} window(s) traced to the nearest point set, not the fitted one (χ² differs): {}",
+            approximate.len(),
+            approximate.join("; ")
+        ));
+    }
+    (!notes.is_empty()).then(|| notes.join("; "))
 }
 
 /// The two hard-core rows from `hardcore.csv`. A table with no fit rows
