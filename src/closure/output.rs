@@ -203,7 +203,7 @@ fn markdown(rows: &[Row], ctx: &Context<'_>) -> String {
         ),
         (
             "table1_tot",
-            "Table I, corrected row, total errors (`_tot`: statistical and the window spread in quadrature)",
+            "Table I, corrected row, total errors (`_tot`: statistical and systematic — the window spread beyond statistics — in quadrature)",
         ),
     ] {
         if !rows.iter().any(|r| r.scope == scope && r.stats.n > 0) {
