@@ -205,7 +205,8 @@ mod tests {
 
     /// A helper shared between stages marks every stage that uses it, also
     /// through another stage file: `fits_corrected` and `logcorr` build
-    /// their tables with `fits_plain.rs`'s code, and every analysis stage
+    /// their tables with `fits_plain.rs`'s code (and `table1` selects the
+    /// fitted points with its `FitData`), and every analysis stage
     /// with `columns.rs`'s; the chain driver in `simulate.rs` hands runs to `trim.rs`'s
     /// driver, which reads `simulate.rs`'s series.
     #[test]
@@ -223,7 +224,7 @@ mod tests {
         };
         assert_eq!(
             changed("src/pipeline/stages/fits_plain.rs"),
-            ["fits_plain", "logcorr", "fits_corrected"]
+            ["fits_plain", "logcorr", "fits_corrected", "table1"]
         );
         let registry: Vec<&str> = crate::pipeline::stages::registry()
             .iter()
