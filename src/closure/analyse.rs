@@ -14,7 +14,7 @@ use crate::analysis::average::Average;
 use crate::analysis::fit::row::Estimate;
 use crate::analysis::table1::Param;
 use crate::pipeline::config::Config;
-use crate::pipeline::stages::{self, Context, DynStage, names};
+use crate::pipeline::stages::{self, Context, DynStage, StageSettings, names};
 use crate::store::{Table, TableError};
 
 use super::ClosureError;
@@ -79,7 +79,7 @@ const NAN: Estimate = Estimate {
 
 /// The registry stages Table I reads, directly or through other stages, in
 /// registry order, with the preset's settings.
-fn needed(config: &Config) -> Vec<(&'static dyn DynStage, &crate::store::Params)> {
+fn needed(config: &Config) -> Vec<(&'static dyn DynStage, &StageSettings)> {
     let all = config.stages();
     let mut want: BTreeSet<&str> = BTreeSet::from([names::TABLE1]);
     // Inputs come before their readers, so one backward pass closes the set.

@@ -259,7 +259,8 @@ impl Runner<'_> {
         if let Some(kh) = source {
             done.insert(averages::NAME.into(), kh);
         }
-        for (st, params) in self.config.stages() {
+        for (st, settings) in self.config.stages() {
+            let params = settings.params();
             let mut item = PlanItem::pending(&Unit::Analysis, st.name(), "", params.clone());
             if let Ok(node) = stage_node(st, params, &done) {
                 let k = node_key(st.name(), &node)?;

@@ -13,9 +13,9 @@ use super::plan::{Plan, Status};
 use super::pricing::Pricing;
 use super::reason::{Reason, log_label, reason_against};
 use super::stages::simulate::ChainOut;
-use super::stages::{Context, DynStage, StageError, averages, import, trim};
+use super::stages::{Context, DynStage, StageError, StageSettings, averages, import, trim};
 use super::{PipelineError, Unit, import_csv, import_key};
-use crate::store::{Health, Key, Params, ProgramId, RunRecord, Store, Table};
+use crate::store::{Health, Key, ProgramId, RunRecord, Store, Table};
 
 /// Progress events (the CLI draws bars from them; tests may ignore them).
 pub trait Observer: Sync {
@@ -257,17 +257,18 @@ impl<'a> Runner<'a> {
     fn run_stage(
         &self,
         st: &'static dyn DynStage,
-        params: &Params,
+        settings: &StageSettings,
         outputs: &BTreeMap<String, (Key, String, Vec<Table>)>,
     ) -> Result<(Key, String, Vec<Table>), PipelineError> {
         let upstream: BTreeMap<String, (Key, String)> = outputs
             .iter()
             .map(|(name, (k, h, _))| (name.clone(), (k.clone(), h.clone())))
             .collect();
-        let node = stage_node(st, params, &upstream).map_err(|i| StageError::MissingInput {
-            stage: st.name(),
-            input: i.to_string(),
-        })?;
+        let node =
+            stage_node(st, settings.params(), &upstream).map_err(|i| StageError::MissingInput {
+                stage: st.name(),
+                input: i.to_string(),
+            })?;
         let map: BTreeMap<String, &[Table]> = st
             .inputs()
             .iter()
@@ -286,7 +287,7 @@ impl<'a> Runner<'a> {
         }
         let t0 = Instant::now();
         let ctx = Context::new(st.name(), map, self.opts.threads, &self.opts.reports);
-        let tables = st.run_dyn(&ctx, params)?;
+        let tables = st.run_dyn(&ctx, settings)?;
         let rec = node.record(&k, t0.elapsed().as_secs_f64(), self.opts.threads);
         let h = self.commit(&rec, &tables, "")?;
         Ok((k, h, tables))
@@ -389,8 +390,8 @@ impl<'a> Runner<'a> {
                 stage: "analysis",
                 reason: format!("cannot start threads: {e}"),
             })?;
-        for (st, params) in self.config.stages() {
-            let out = pool.install(|| self.run_stage(st, params, &outputs))?;
+        for (st, settings) in self.config.stages() {
+            let out = pool.install(|| self.run_stage(st, settings, &outputs))?;
             self.export(&out.2)?;
             outputs.insert(st.name().to_string(), out);
         }

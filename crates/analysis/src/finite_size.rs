@@ -41,6 +41,8 @@ pub enum FiniteSizeError {
 
 /// Settings; `Default` = the paper's φ = 0.8433.
 #[derive(Debug, Clone, PartialEq)]
+#[cfg_attr(feature = "serde", derive(serde::Serialize, serde::Deserialize))]
+#[cfg_attr(feature = "serde", serde(deny_unknown_fields, default))]
 pub struct FiniteSizeSettings {
     /// The φ of the study.
     pub phi: f64,

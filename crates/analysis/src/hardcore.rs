@@ -76,6 +76,8 @@ pub enum HardcoreError {
 
 /// Settings of the hard-core analysis; `Default` = the paper's choices.
 #[derive(Debug, Clone, PartialEq)]
+#[cfg_attr(feature = "serde", derive(serde::Serialize, serde::Deserialize))]
+#[cfg_attr(feature = "serde", serde(deny_unknown_fields, default))]
 pub struct HardcoreSettings {
     /// Lower end of the I window (the paper: the smallest I available, so 0).
     pub i_min: f64,
@@ -88,7 +90,9 @@ pub struct HardcoreSettings {
     pub max_rel_err: f64,
     /// Shortest plateau, in rates, where a φ has that many (else all it has).
     pub min_plateau: usize,
-    /// System size to use; `None` = the N with the most state points.
+    /// System size to use; `None` (0 in a config file) = the N with the most
+    /// state points.
+    #[cfg_attr(feature = "serde", serde(with = "crate::settings_serde::zero_is_none"))]
     pub n: Option<u64>,
     /// Smallest χ² p-value of a result ([`crate::gof`]).
     pub min_p_value: f64,

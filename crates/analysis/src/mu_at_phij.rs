@@ -43,14 +43,21 @@ pub enum MuAtPhiJError {
 
 /// Settings; `Default` follows the paper (φ nearest the fitted φ_J).
 #[derive(Debug, Clone, PartialEq)]
+#[cfg_attr(feature = "serde", derive(serde::Serialize, serde::Deserialize))]
+#[cfg_attr(feature = "serde", serde(deny_unknown_fields, default))]
 pub struct MuAtPhiJSettings {
-    /// Fixed target φ; `None` = the fitted φ_J given to [`analyse`].
+    /// Fixed target φ; `None` (0 in a config file) = the fitted φ_J given to
+    /// [`analyse`].
+    #[cfg_attr(feature = "serde", serde(with = "crate::settings_serde::zero_is_none"))]
     pub phi: Option<f64>,
     /// Largest |φ − target| accepted.
     pub max_dphi: f64,
-    /// Only γ̇ ≤ this; `None` = all.
+    /// Only γ̇ ≤ this; `None` (0 in a config file) = all.
+    #[cfg_attr(feature = "serde", serde(with = "crate::settings_serde::zero_is_none"))]
     pub gdot_max: Option<f64>,
-    /// System size; `None` = the N with the most state points.
+    /// System size; `None` (0 in a config file) = the N with the most state
+    /// points.
+    #[cfg_attr(feature = "serde", serde(with = "crate::settings_serde::zero_is_none"))]
     pub n: Option<u64>,
     /// Smallest χ² p-value of a result ([`crate::gof`]).
     pub min_p_value: f64,

@@ -18,7 +18,8 @@ pub mod slurm;
 use std::collections::BTreeMap;
 use std::path::{Path, PathBuf};
 
-use super::stages::{self, DynStage};
+use super::stages::fits_plain::FitsSettings;
+use super::stages::{self, DynStage, StageSettings};
 use crate::sim::Model;
 use crate::store::Params;
 use chains::chains_of;
@@ -87,8 +88,11 @@ pub struct Config {
     pub trim: TrimSettings,
     /// Cost model for `--dry-run`.
     pub cost: CostSettings,
-    /// Settings of each registry stage, by stage name.
+    /// Key parameters of each registry stage, by stage name (what the
+    /// report lists; the same values as [`Config::settings`]).
     pub stage_settings: BTreeMap<String, Params>,
+    /// Typed settings of each registry stage, by stage name.
+    pub settings: BTreeMap<String, StageSettings>,
     /// `[slurm]`, parsed and checked at load (the command line may still
     /// override each field at submission).
     pub slurm: Option<SlurmConfig>,
@@ -240,7 +244,7 @@ impl Config {
             }
             chains_of(&campaign, &model, &field)?
         };
-        let mut stage_settings = BTreeMap::new();
+        let mut settings = BTreeMap::new();
         for s in &registry {
             let own = with_base(&table, s.settings_table());
             let params = s.settings(own.as_ref()).map_err(|e| {
@@ -255,9 +259,15 @@ impl Config {
                 };
                 field(&at, e.reason)
             })?;
-            stage_settings.insert(s.name().to_string(), params);
+            settings.insert(s.name().to_string(), params);
         }
-        check_fit_window(&chains, &stage_settings, &field)?;
+        let stage_settings = settings
+            .iter()
+            .map(|(name, s)| (name.clone(), s.params().clone()))
+            .collect();
+        if let Some(fits) = fits_of(&settings) {
+            check_fit_window(&chains, fits, &field)?;
+        }
         let slurm = match table.get("slurm") {
             None => None,
             Some(v) => Some(slurm_of(v, &field)?),
@@ -273,18 +283,32 @@ impl Config {
             trim,
             cost,
             stage_settings,
+            settings,
             slurm,
         })
     }
 
     /// The registry stages with their settings.
     #[must_use]
-    pub fn stages(&self) -> Vec<(&'static dyn DynStage, &Params)> {
+    pub fn stages(&self) -> Vec<(&'static dyn DynStage, &StageSettings)> {
         stages::registry()
             .into_iter()
-            .filter_map(|s| self.stage_settings.get(s.name()).map(|p| (s, p)))
+            .filter_map(|s| self.settings.get(s.name()).map(|p| (s, p)))
             .collect()
     }
+
+    /// `[fits]`, as the plain scaling fits read it (`None` only for a
+    /// registry without that stage).
+    #[must_use]
+    pub fn fits(&self) -> Option<&FitsSettings> {
+        fits_of(&self.settings)
+    }
+}
+
+fn fits_of(settings: &BTreeMap<String, StageSettings>) -> Option<&FitsSettings> {
+    settings
+        .get(<stages::fits_plain::FitsPlain as stages::Stage>::NAME)
+        .and_then(StageSettings::get::<FitsSettings>)
 }
 
 /// Table `name` (value `v`) as a `T`; a value serde cannot take is named
@@ -347,28 +371,18 @@ fn extended_at(table: &str, named: &str) -> String {
 /// fits label them.
 fn check_fit_window(
     chains: &[Chain],
-    settings: &BTreeMap<String, Params>,
+    fits: &FitsSettings,
     field: &dyn Fn(&str, String) -> ConfigError,
 ) -> Result<(), ConfigError> {
-    let Some(fits) = settings.get(<stages::fits_plain::FitsPlain as stages::Stage>::NAME) else {
-        return Ok(());
-    };
     if chains.is_empty() {
         return Ok(());
     }
-    let num = |k: &str| fits.get(k).and_then(toml::Value::as_float);
-    let (Some(lo), Some(hi)) = (num("phi_min"), num("phi_max")) else {
-        return Ok(());
-    };
+    let (lo, hi) = (fits.phi_min, fits.phi_max);
     let gmax = fits
-        .get("gdot_max")
-        .and_then(toml::Value::as_array)
-        .map(|a| {
-            a.iter()
-                .filter_map(toml::Value::as_float)
-                .fold(f64::NEG_INFINITY, f64::max)
-        })
-        .unwrap_or(f64::INFINITY);
+        .gdot_max
+        .iter()
+        .copied()
+        .fold(f64::NEG_INFINITY, f64::max);
     let inside = chains
         .iter()
         .any(|c| (lo..=hi).contains(&c.phi) && c.runs.iter().any(|r| r.gdot <= gmax));

@@ -13,66 +13,32 @@
 //! primary's `reason` metadata explains it.
 
 use super::names;
-use serde::{Deserialize, Serialize};
 
 use super::columns::{Cols, count};
 use crate::analysis::finite_size::{self, FiniteSizeSettings};
 use crate::pipeline::stages::{Context, Stage, StageError};
 use crate::store::Table;
 
-/// `[finite_size]` in pipeline.toml; defaults: the paper's φ = 0.8433.
-#[derive(Debug, Clone, Serialize, Deserialize)]
-#[serde(deny_unknown_fields, default)]
-pub struct Settings {
-    /// The study φ.
-    pub phi: f64,
-    /// Per N, the nearest simulated φ within this of `phi` is used.
-    pub max_dphi: f64,
-    /// Agreement threshold of the plateau rule, in σ.
-    pub agree_sigma: f64,
-}
-
-impl Default for Settings {
-    fn default() -> Self {
-        let d = FiniteSizeSettings::default();
-        Settings {
-            phi: d.phi,
-            max_dphi: d.max_dphi,
-            agree_sigma: d.agree_sigma,
-        }
-    }
-}
-
-impl Settings {
-    fn to_analysis(&self) -> FiniteSizeSettings {
-        FiniteSizeSettings {
-            phi: self.phi,
-            max_dphi: self.max_dphi,
-            agree_sigma: self.agree_sigma,
-        }
-    }
-}
-
 /// The stage.
 pub struct FiniteSize;
 
 impl Stage for FiniteSize {
-    type Settings = Settings;
+    /// `[finite_size]`; defaults: the paper's φ = 0.8433.
+    type Settings = FiniteSizeSettings;
     const NAME: &'static str = names::FINITE_SIZE;
     /// 1.1.0: only usable averages (the one exclusion rule).
     const VERSION: &'static str = "1.1.0";
     const SETTINGS: &'static str = "finite_size";
     const INPUTS: &'static [&'static str] = &[names::AVERAGES];
 
-    fn validate(&self, s: &Settings) -> Result<(), String> {
-        s.to_analysis().validate().map_err(|e| e.to_string())
+    fn validate(&self, s: &FiniteSizeSettings) -> Result<(), String> {
+        s.validate().map_err(|e| e.to_string())
     }
 
-    fn run(&self, ctx: &Context<'_>, s: &Settings) -> Result<Vec<Table>, StageError> {
+    fn run(&self, ctx: &Context<'_>, s: &FiniteSizeSettings) -> Result<Vec<Table>, StageError> {
         let usable = ctx.usable_averages()?;
         let avgs = usable.rows.clone();
-        let r =
-            finite_size::analyse(&avgs, &s.to_analysis()).map_err(|e| ctx.fail(e.to_string()))?;
+        let r = finite_size::analyse(&avgs, s).map_err(|e| ctx.fail(e.to_string()))?;
         let pl = &r.plateaus;
         let mut main = Cols::new("finite_size")
             .u("N", "system size", pl.iter().map(|p| p.n).collect())

@@ -20,7 +20,7 @@ use super::names;
 use serde::{Deserialize, Serialize};
 
 use super::fits_plain::{
-    FitData, PlainStarts, Settings as FitsSettings, covariance_table, explain_if_empty, fit_table,
+    FitData, FitsSettings, PlainStarts, covariance_table, explain_if_empty, fit_table,
 };
 use crate::analysis::average::Observable;
 use crate::analysis::fit::model::DataPoint;

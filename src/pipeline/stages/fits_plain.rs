@@ -46,7 +46,7 @@ use crate::store::{Table, TableError};
 /// (Table I), a₀ from the data, MINPACK's tolerances.
 #[derive(Debug, Clone, Serialize, Deserialize)]
 #[serde(deny_unknown_fields, default)]
-pub struct Settings {
+pub struct FitsSettings {
     /// γ̇_max of the windows.
     pub gdot_max: Vec<f64>,
     /// x_max of the windows.
@@ -103,10 +103,10 @@ pub struct Settings {
     pub min_p_value: f64,
 }
 
-impl Default for Settings {
+impl Default for FitsSettings {
     fn default() -> Self {
         let d = ScanSettings::default();
-        Settings {
+        FitsSettings {
             gdot_max: d.gdot_max,
             x_max: d.x_max,
             phi_min: d.phi_min,
@@ -133,7 +133,7 @@ impl Default for Settings {
     }
 }
 
-impl Settings {
+impl FitsSettings {
     /// The analysis crate's settings.
     #[must_use]
     pub fn scan(&self) -> ScanSettings {
@@ -239,7 +239,7 @@ impl Settings {
 pub struct FitsPlain;
 
 impl Stage for FitsPlain {
-    type Settings = Settings;
+    type Settings = FitsSettings;
     const NAME: &'static str = names::FITS_PLAIN;
     /// 3.0.0: verdict `poor_fit` (χ² p-value below `min_p_value`), every
     /// error scaled by √χ²_dof where it exceeds 1 (`err_scale`), `dof`,
@@ -249,11 +249,11 @@ impl Stage for FitsPlain {
     const SETTINGS: &'static str = "fits";
     const INPUTS: &'static [&'static str] = &[names::AVERAGES];
 
-    fn validate(&self, s: &Settings) -> Result<(), String> {
+    fn validate(&self, s: &FitsSettings) -> Result<(), String> {
         s.check()
     }
 
-    fn run(&self, ctx: &Context<'_>, s: &Settings) -> Result<Vec<Table>, StageError> {
+    fn run(&self, ctx: &Context<'_>, s: &FitsSettings) -> Result<Vec<Table>, StageError> {
         let data = FitData::read(ctx, s)?;
         let avgs = &data.rows;
         let scan = s.scan();
@@ -294,7 +294,7 @@ pub(crate) struct FitData {
 impl FitData {
     /// Reads `averages` and keeps N = `s.n` (0: the main N) and, unless
     /// `s.include_unsteady`, the rows the exclusion rule keeps.
-    pub(crate) fn read(ctx: &Context<'_>, s: &Settings) -> Result<Self, StageError> {
+    pub(crate) fn read(ctx: &Context<'_>, s: &FitsSettings) -> Result<Self, StageError> {
         let t = ctx.table(names::AVERAGES)?;
         let all = ctx.averages()?;
         let flags = super::usable_flags(t).map_err(|e| ctx.table_error(e))?;
@@ -754,7 +754,7 @@ mod tests {
     fn an_implausible_narrow_refit_gives_no_numbers_and_says_so() {
         let avgs = crate::pipeline::stages::averages_rows(&averages(false)).expect("rows");
         let pts = DataPoint::from_averages(&avgs, Observable::P);
-        let s: Settings = toml::from_str(GRID).expect("settings");
+        let s: FitsSettings = toml::from_str(GRID).expect("settings");
         let scan = s.scan();
         let rows = scan_plain(&pts, Observable::P, &scan);
         let narrow = narrow_refits(false, &pts, &rows, s.narrow_phi_fraction, &scan);

@@ -20,7 +20,6 @@
 //!   B_p, I = B_p^{−1/2}, μ — the data of Figs. I-vs-phi and mu-vs-phi.
 
 use super::names;
-use serde::{Deserialize, Serialize};
 
 use crate::analysis::hardcore::{self, HardcoreFit, HardcorePoint, HardcoreSettings};
 use crate::analysis::outcome::Outcome;
@@ -28,62 +27,13 @@ use crate::pipeline::stages::columns::{Cols, count, status_cols};
 use crate::pipeline::stages::{Context, Stage, StageError, mu_err_source};
 use crate::store::{Table, TableError};
 
-/// `[hardcore]` in pipeline.toml; defaults are the paper's choices (I ≤ 10⁻²
-/// after Peyneau & Roux, a B_p plateau of >= 3 consecutive rates by a 2σ χ² test).
-#[derive(Debug, Clone, Serialize, Deserialize)]
-#[serde(deny_unknown_fields, default)]
-pub struct Settings {
-    /// Lower end of the I window (0: the smallest I available, as the paper).
-    pub i_min: f64,
-    /// Upper end of the I window.
-    pub i_max: f64,
-    /// z of the plateau's χ² test: B_p of a run agree when χ² ≤ dof +
-    /// z·√(2 dof) (2: about the 95 % quantile).
-    pub agree_sigma: f64,
-    /// Largest relative error of the plateau's B_p for the test to mean anything.
-    pub max_rel_err: f64,
-    /// Shortest plateau in rates, where a φ has that many (else all it has).
-    pub min_plateau: usize,
-    /// System size; 0 = the N with the most state points.
-    pub n: u64,
-    /// A fit whose χ² p-value is below this is `poor_fit`.
-    pub min_p_value: f64,
-}
-
-impl Default for Settings {
-    fn default() -> Self {
-        let d = HardcoreSettings::default();
-        Settings {
-            i_min: d.i_min,
-            i_max: d.i_max,
-            agree_sigma: d.agree_sigma,
-            max_rel_err: d.max_rel_err,
-            min_plateau: d.min_plateau,
-            n: 0,
-            min_p_value: d.min_p_value,
-        }
-    }
-}
-
-impl Settings {
-    fn to_analysis(&self) -> HardcoreSettings {
-        HardcoreSettings {
-            i_min: self.i_min,
-            i_max: self.i_max,
-            agree_sigma: self.agree_sigma,
-            max_rel_err: self.max_rel_err,
-            min_plateau: self.min_plateau,
-            n: (self.n > 0).then_some(self.n),
-            min_p_value: self.min_p_value,
-        }
-    }
-}
-
 /// The stage.
 pub struct Hardcore;
 
 impl Stage for Hardcore {
-    type Settings = Settings;
+    /// `[hardcore]`; defaults are the paper's choices (I ≤ 10⁻² after
+    /// Peyneau & Roux, a B_p plateau of >= 3 consecutive rates by a 2σ χ² test).
+    type Settings = HardcoreSettings;
     const NAME: &'static str = names::HARDCORE;
     /// 3.0.0: `poor_fit` (χ² p-value below `min_p_value`), errors scaled
     /// by √χ²_dof where it exceeds 1, and only usable averages (the one
@@ -97,16 +47,15 @@ impl Stage for Hardcore {
     const SETTINGS: &'static str = "hardcore";
     const INPUTS: &'static [&'static str] = &[names::AVERAGES];
 
-    fn validate(&self, s: &Settings) -> Result<(), String> {
-        s.to_analysis().validate().map_err(|e| e.to_string())
+    fn validate(&self, s: &HardcoreSettings) -> Result<(), String> {
+        s.validate().map_err(|e| e.to_string())
     }
 
-    fn run(&self, ctx: &Context<'_>, s: &Settings) -> Result<Vec<Table>, StageError> {
+    fn run(&self, ctx: &Context<'_>, s: &HardcoreSettings) -> Result<Vec<Table>, StageError> {
         let usable = ctx.usable_averages()?;
         let avgs = usable.rows.clone();
         let mu_source = mu_err_source(ctx.table(names::AVERAGES)?);
-        let res =
-            hardcore::analyse(&avgs, &s.to_analysis()).map_err(|e| ctx.fail(e.to_string()))?;
+        let res = hardcore::analyse(&avgs, s).map_err(|e| ctx.fail(e.to_string()))?;
         let mut fits = fits_table(&res.fits).map_err(|e| ctx.table_error(e))?;
         fits.set_meta("mu_err_source", mu_source.clone());
         usable.annotate(&mut fits);

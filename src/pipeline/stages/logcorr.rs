@@ -21,7 +21,7 @@ use super::names;
 use serde::{Deserialize, Serialize};
 
 use super::columns::Cols;
-use super::fits_plain::{FitData, PlainStarts, Settings as FitsSettings};
+use super::fits_plain::{FitData, FitsSettings, PlainStarts};
 use crate::analysis::average::Observable;
 use crate::analysis::fit::model::DataPoint;
 use crate::analysis::fit::row::{Estimate, FitRow};

@@ -5,31 +5,31 @@
 //! 1. Write `src/pipeline/stages/<name>.rs`:
 //!
 //! ```text
-//! use serde::{Deserialize, Serialize};
+//! use crate::analysis::finite_size::FiniteSizeSettings; // the analysis crate's own
 //! use crate::pipeline::stages::{Context, Stage, StageError, names};
 //! use crate::store::Table;
 //!
-//! /// Why these defaults: the paper's values (cite the section).
-//! #[derive(Debug, Clone, Serialize, Deserialize)]
-//! #[serde(deny_unknown_fields, default)]
-//! pub struct Settings { pub x_max: Vec<f64> }
-//! impl Default for Settings { fn default() -> Self { Settings { x_max: vec![0.4] } } }
-//!
-//! pub struct FitsPlain;
-//! impl Stage for FitsPlain {
-//!     type Settings = Settings;
-//!     const NAME: &'static str = names::FITS_PLAIN;
+//! pub struct FiniteSize;
+//! impl Stage for FiniteSize {
+//!     // The analysis type itself, serde under its `serde` feature with
+//!     // `#[serde(deny_unknown_fields, default)]`; `Default` = the paper's values.
+//!     type Settings = FiniteSizeSettings;
+//!     const NAME: &'static str = names::FINITE_SIZE;
 //!     const VERSION: &'static str = "1.0.0";      // bump on any change of output
-//!     const SETTINGS: &'static str = "fits";      // its table in pipeline.toml: [fits]
+//!     const SETTINGS: &'static str = "finite_size"; // its table in pipeline.toml
 //!     const INPUTS: &'static [&'static str] = &[names::AVERAGES];
-//!     fn run(&self, ctx: &Context<'_>, s: &Settings) -> Result<Vec<Table>, StageError> {
+//!     fn run(&self, ctx: &Context<'_>, s: &FiniteSizeSettings) -> Result<Vec<Table>, StageError> {
 //!         let rows = ctx.averages()?;              // Vec<analysis::average::Average>
-//!         let mut t = Table::new("fits_plain");    // first table = primary, exported
+//!         let mut t = Table::new("finite_size");   // first table = primary, exported
 //!         // ... push columns; if nothing usable: zero rows + t.set_reason("…")
 //!         Ok(vec![t])
 //!     }
 //! }
 //! ```
+//!
+//! A stage with choices of its own beyond the analysis call (which N, a
+//! second grid) declares a settings struct for its table instead, as
+//! `fits_plain::FitsSettings` does for `[fits]`.
 //!
 //! 2. Add its name to `names.rs`, `pub mod <name>;` below and one line `&<name>::Type,` to
 //!    [`registry`], in DAG order (a stage after the stages it reads).
@@ -40,7 +40,8 @@
 //!   (`[<SETTINGS>]`; absent → `Default`, which must be the paper's
 //!   values). `deny_unknown_fields` makes a typo exit 2 naming the table
 //!   and the field. [`Stage::validate`] adds range checks. Stages that share
-//!   one table must use one `Settings` type.
+//!   one table must use one `Settings` type. The stage receives them typed
+//!   ([`StageSettings`]); the key hashes the same value serialised.
 //! - **Key**: blake3 of (NAME, VERSION, the settings as parsed — so writing a
 //!   default explicitly does not change the key —, and the *content hashes*
 //!   of the outputs of every stage in INPUTS). Cached → not run, `reused` in
@@ -74,8 +75,10 @@ pub mod names;
 pub mod stability;
 pub mod table1;
 
+use std::any::Any;
 use std::collections::BTreeMap;
 use std::path::Path;
+use std::sync::Arc;
 
 use serde::Serialize;
 use serde::de::DeserializeOwned;
@@ -317,7 +320,7 @@ pub fn averages_rows(t: &Table) -> Result<Vec<Average>, TableError> {
 pub trait Stage: Send + Sync + 'static {
     /// Its settings: serde, `#[serde(deny_unknown_fields, default)]`,
     /// `Default` = the paper's values.
-    type Settings: Serialize + DeserializeOwned + Default + Clone + Send + Sync;
+    type Settings: Serialize + DeserializeOwned + Default + Clone + Send + Sync + 'static;
     /// Stage name: its store directory and its primary table's name.
     const NAME: &'static str;
     /// Semantic version; bump whenever the output could change.
@@ -347,6 +350,53 @@ pub struct SettingsError {
     pub reason: String,
 }
 
+/// A stage's settings as parsed and validated: the typed value the stage
+/// runs with and the key parameters (that value serialised, so writing a
+/// default explicitly does not change the key).
+#[derive(Clone)]
+pub struct StageSettings {
+    params: Params,
+    typed: Arc<dyn Any + Send + Sync>,
+}
+
+impl StageSettings {
+    /// Serialises `typed` into its key parameters.
+    ///
+    /// # Errors
+    /// A value the key cannot hold (serde's message).
+    pub fn new<T: Serialize + Send + Sync + 'static>(typed: T) -> Result<Self, String> {
+        let params = crate::store::key::params_of(&typed).map_err(|e| e.to_string())?;
+        Ok(StageSettings {
+            params,
+            typed: Arc::new(typed),
+        })
+    }
+
+    /// The parameters the stage key hashes (and the report lists).
+    #[must_use]
+    pub fn params(&self) -> &Params {
+        &self.params
+    }
+
+    /// The typed settings, when they are a `T`.
+    #[must_use]
+    pub fn get<T: 'static>(&self) -> Option<&T> {
+        self.typed.downcast_ref::<T>()
+    }
+}
+
+impl PartialEq for StageSettings {
+    fn eq(&self, other: &Self) -> bool {
+        self.params == other.params
+    }
+}
+
+impl std::fmt::Debug for StageSettings {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        self.params.fmt(f)
+    }
+}
+
 /// Object-safe form of [`Stage`], implemented for every `Stage`; the
 /// runner works with these.
 pub trait DynStage: Send + Sync {
@@ -358,11 +408,14 @@ pub trait DynStage: Send + Sync {
     fn settings_table(&self) -> &'static str;
     /// [`Stage::INPUTS`].
     fn inputs(&self) -> &'static [&'static str];
-    /// Parses and validates the settings (`None` = table absent → defaults)
-    /// and returns them as key parameters.
-    fn settings(&self, table: Option<&toml::Value>) -> Result<Params, SettingsError>;
-    /// Runs with parameters returned by [`DynStage::settings`].
-    fn run_dyn(&self, ctx: &Context<'_>, params: &Params) -> Result<Vec<Table>, StageError>;
+    /// Parses and validates the settings (`None` = table absent → defaults).
+    fn settings(&self, table: Option<&toml::Value>) -> Result<StageSettings, SettingsError>;
+    /// Runs with settings returned by this stage's [`DynStage::settings`].
+    fn run_dyn(
+        &self,
+        ctx: &Context<'_>,
+        settings: &StageSettings,
+    ) -> Result<Vec<Table>, StageError>;
 }
 
 impl<S: Stage> DynStage for S {
@@ -378,7 +431,7 @@ impl<S: Stage> DynStage for S {
     fn inputs(&self) -> &'static [&'static str] {
         S::INPUTS
     }
-    fn settings(&self, table: Option<&toml::Value>) -> Result<Params, SettingsError> {
+    fn settings(&self, table: Option<&toml::Value>) -> Result<StageSettings, SettingsError> {
         let err = |reason: String| SettingsError {
             table: S::SETTINGS.to_string(),
             reason,
@@ -391,18 +444,20 @@ impl<S: Stage> DynStage for S {
                 .map_err(|e: toml::de::Error| err(e.message().to_string()))?,
         };
         self.validate(&parsed).map_err(err)?;
-        crate::store::key::params_of(&parsed).map_err(|e| err(e.to_string()))
+        StageSettings::new(parsed).map_err(err)
     }
-    fn run_dyn(&self, ctx: &Context<'_>, params: &Params) -> Result<Vec<Table>, StageError> {
-        let s: S::Settings =
-            params
-                .clone()
-                .try_into()
-                .map_err(|e: toml::de::Error| StageError::Failed {
-                    stage: S::NAME,
-                    reason: format!("settings do not round-trip: {e}"),
-                })?;
-        self.run(ctx, &s)
+    fn run_dyn(
+        &self,
+        ctx: &Context<'_>,
+        settings: &StageSettings,
+    ) -> Result<Vec<Table>, StageError> {
+        let typed = settings
+            .get::<S::Settings>()
+            .ok_or_else(|| StageError::Failed {
+                stage: S::NAME,
+                reason: "given the settings of another stage".into(),
+            })?;
+        self.run(ctx, typed)
     }
 }
 
@@ -582,6 +637,28 @@ mod tests {
             .settings(Some(&toml::from_str("x_max = -1.0").expect("toml")))
             .expect_err("range");
         assert_eq!(e.to_string(), "[fits]: x_max = -1 must be > 0");
+    }
+
+    /// The analysis types write "not set" as 0, as the tables they replace
+    /// did, so the key parameters of `phi = 0` and of no `phi` are one.
+    #[test]
+    fn zero_is_not_set_in_the_typed_settings_and_in_the_key() {
+        use crate::analysis::mu_at_phij::MuAtPhiJSettings;
+        let st: &dyn DynStage = &mu_at_phij::MuAtPhiJStage;
+        let parse = |text: &str| st.settings(Some(&toml::from_str(text).expect("toml")));
+        let zero = parse("phi = 0.0\nn = 0").expect("zero");
+        assert_eq!(zero, st.settings(None).expect("defaults"));
+        let typed = zero.get::<MuAtPhiJSettings>().expect("typed");
+        assert_eq!((typed.phi, typed.n), (None, None));
+        let set = parse("phi = 0.8434\nn = 4096").expect("set");
+        let typed = set.get::<MuAtPhiJSettings>().expect("typed");
+        assert_eq!(typed.n, Some(4096));
+        assert_eq!(typed.phi.map(f64::to_bits), Some(0.8434f64.to_bits()));
+        assert_eq!(set.params()["n"].as_integer(), Some(4096));
+        // Another stage's settings are refused, not misread.
+        assert!(set.get::<Toy>().is_none());
+        let e = parse("n = -1").expect_err("negative n");
+        assert!(e.to_string().contains("[mu_at_phiJ]"), "{e}");
     }
 
     #[test]

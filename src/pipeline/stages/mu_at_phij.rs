@@ -11,59 +11,18 @@
 //! χ²_dof, status, reason) and `mu_at_phiJ_points` (γ̇, μ, μ_err at that φ).
 
 use super::names;
-use serde::{Deserialize, Serialize};
 
 use super::columns::{Cols, status_cols};
 use crate::analysis::mu_at_phij::{self, MuAtPhiJ, MuAtPhiJSettings};
 use crate::pipeline::stages::{Context, Stage, StageError};
 use crate::store::{Table, TableError};
 
-/// `[mu_at_phiJ]` in pipeline.toml.
-#[derive(Debug, Clone, Serialize, Deserialize)]
-#[serde(deny_unknown_fields, default)]
-pub struct Settings {
-    /// Target φ; 0 = the fitted φ_J of the hardcore stage.
-    pub phi: f64,
-    /// Largest |φ − target| accepted.
-    pub max_dphi: f64,
-    /// Only γ̇ ≤ this; 0 = all.
-    pub gdot_max: f64,
-    /// System size; 0 = the N with the most state points.
-    pub n: u64,
-    /// A fit whose χ² p-value is below this is `poor_fit`.
-    pub min_p_value: f64,
-}
-
-impl Default for Settings {
-    fn default() -> Self {
-        let d = MuAtPhiJSettings::default();
-        Settings {
-            phi: 0.0,
-            max_dphi: d.max_dphi,
-            gdot_max: 0.0,
-            n: 0,
-            min_p_value: d.min_p_value,
-        }
-    }
-}
-
-impl Settings {
-    fn to_analysis(&self) -> MuAtPhiJSettings {
-        MuAtPhiJSettings {
-            phi: (self.phi != 0.0).then_some(self.phi),
-            max_dphi: self.max_dphi,
-            gdot_max: (self.gdot_max != 0.0).then_some(self.gdot_max),
-            n: (self.n > 0).then_some(self.n),
-            min_p_value: self.min_p_value,
-        }
-    }
-}
-
 /// The stage.
 pub struct MuAtPhiJStage;
 
 impl Stage for MuAtPhiJStage {
-    type Settings = Settings;
+    /// `[mu_at_phiJ]` (`phi`, `gdot_max`, `n`: 0 = not set).
+    type Settings = MuAtPhiJSettings;
     const NAME: &'static str = names::MU_AT_PHIJ;
     /// 3.0.0: `poor_fit`, errors scaled by √χ²_dof where it exceeds 1,
     /// only usable averages (the one exclusion rule).
@@ -71,16 +30,15 @@ impl Stage for MuAtPhiJStage {
     const SETTINGS: &'static str = "mu_at_phiJ";
     const INPUTS: &'static [&'static str] = &[names::AVERAGES, names::HARDCORE];
 
-    fn validate(&self, s: &Settings) -> Result<(), String> {
-        s.to_analysis().validate().map_err(|e| e.to_string())
+    fn validate(&self, s: &MuAtPhiJSettings) -> Result<(), String> {
+        s.validate().map_err(|e| e.to_string())
     }
 
-    fn run(&self, ctx: &Context<'_>, s: &Settings) -> Result<Vec<Table>, StageError> {
+    fn run(&self, ctx: &Context<'_>, s: &MuAtPhiJSettings) -> Result<Vec<Table>, StageError> {
         let usable = ctx.usable_averages()?;
         let avgs = usable.rows.clone();
         let phi_j = fitted_phi_j(ctx.table(names::HARDCORE)?).map_err(|e| ctx.table_error(e))?;
-        let r = mu_at_phij::analyse(&avgs, &s.to_analysis(), phi_j)
-            .map_err(|e| ctx.fail(e.to_string()))?;
+        let r = mu_at_phij::analyse(&avgs, s, phi_j).map_err(|e| ctx.fail(e.to_string()))?;
         let mu_source = super::mu_err_source(ctx.table(names::AVERAGES)?);
         let mut main = row_table(&r).map_err(|e| ctx.table_error(e))?;
         main.set_meta("mu_err_source", mu_source.clone());

@@ -34,7 +34,6 @@
 //!   within 0.8σ".
 
 use super::names;
-use serde::{Deserialize, Serialize};
 
 use super::columns::{Cols, count};
 use crate::analysis::average::Observable;
@@ -43,35 +42,13 @@ use crate::analysis::fit::row::Estimate;
 use crate::pipeline::stages::{Context, Stage, StageError};
 use crate::store::{Table, TableError};
 
-/// `[stability]` in pipeline.toml.
-#[derive(Debug, Clone, Serialize, Deserialize)]
-#[serde(deny_unknown_fields, default)]
-pub struct Settings {
-    /// Smallest converged γ̇_max windows audited (the paper's figures show
-    /// about four windows below the point where χ²_dof ≈ 1).
-    pub k_smallest: usize,
-    /// Fewer usable windows → `unresolved`.
-    pub min_windows: usize,
-    /// Drift in units of its error above which a parameter is `drifting`.
-    pub drift_sigma: f64,
-}
-
-impl Default for Settings {
-    fn default() -> Self {
-        let d = AuditSettings::default();
-        Settings {
-            k_smallest: d.k_smallest,
-            min_windows: d.min_windows,
-            drift_sigma: d.drift_sigma,
-        }
-    }
-}
-
 /// The stage.
 pub struct Stability;
 
 impl Stage for Stability {
-    type Settings = Settings;
+    /// `[stability]` (`parameters` is not a setting: every parameter the
+    /// fits report is audited).
+    type Settings = AuditSettings;
     const NAME: &'static str = names::STABILITY;
     /// 2.1.0: the sentence says where the narrower-φ refit is not a result.
     /// 2.2.0: a window repeating an earlier one's point set is skipped.
@@ -79,7 +56,7 @@ impl Stage for Stability {
     const SETTINGS: &'static str = "stability";
     const INPUTS: &'static [&'static str] = &[names::FITS_PLAIN, names::FITS_CORRECTED];
 
-    fn validate(&self, s: &Settings) -> Result<(), String> {
+    fn validate(&self, s: &AuditSettings) -> Result<(), String> {
         if s.min_windows < 2 {
             return Err(format!(
                 "min_windows = {} must be >= 2 (a slope needs two windows)",
@@ -101,13 +78,7 @@ impl Stage for Stability {
         Ok(())
     }
 
-    fn run(&self, ctx: &Context<'_>, s: &Settings) -> Result<Vec<Table>, StageError> {
-        let settings = AuditSettings {
-            k_smallest: s.k_smallest,
-            min_windows: s.min_windows,
-            drift_sigma: s.drift_sigma,
-            ..AuditSettings::default()
-        };
+    fn run(&self, ctx: &Context<'_>, settings: &AuditSettings) -> Result<Vec<Table>, StageError> {
         let mut points = Vec::new();
         for (stage, model) in [("fits_plain", "plain"), ("fits_corrected", "corrected")] {
             let t = ctx.table(stage)?;
@@ -115,7 +86,7 @@ impl Stage for Stability {
                 read_points(t, model, &settings.parameters).map_err(|e| ctx.table_error(e))?,
             );
         }
-        let rows = audit_points(&points, &settings);
+        let rows = audit_points(&points, settings);
         let mut t = table(&rows).map_err(|e| ctx.table_error(e))?;
         if rows.iter().all(|r| r.n_windows == 0) {
             t.set_reason(format!(
@@ -361,7 +332,7 @@ pub(crate) mod tests {
         crate::pipeline::stages::test_support::averages_table(cols, 1024)
     }
 
-    fn settings(stage: &dyn DynStage, toml_text: &str) -> crate::store::Params {
+    fn settings(stage: &dyn DynStage, toml_text: &str) -> crate::pipeline::stages::StageSettings {
         stage
             .settings(Some(&toml::from_str(toml_text).expect("toml")))
             .expect("settings")

@@ -15,6 +15,8 @@ use crate::average::Observable;
 
 /// Audit controls.
 #[derive(Debug, Clone, PartialEq)]
+#[cfg_attr(feature = "serde", derive(serde::Serialize, serde::Deserialize))]
+#[cfg_attr(feature = "serde", serde(deny_unknown_fields, default))]
 pub struct AuditSettings {
     /// How many of the smallest converged γ̇_max windows to use.
     pub k_smallest: usize,
@@ -26,6 +28,7 @@ pub struct AuditSettings {
     pub drift_sigma: f64,
     /// Parameters audited (fit parameter names or the derived `beta`, `y`,
     /// `omega_nu`); missing ones are skipped for models that lack them.
+    #[cfg_attr(feature = "serde", serde(skip))]
     pub parameters: Vec<String>,
 }
 
