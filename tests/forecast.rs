@@ -298,7 +298,10 @@ fn a_pooled_points_blocking_error_and_summed_strain_calibrate_the_noise_model() 
     )
     .expect("write");
     let runs = fc::runs_from_csv(&pooled, 0.2).expect("reads");
-    assert_eq!((runs[0].p_err, runs[0].sigma_err), (0.1, 0.05));
+    assert_eq!(
+        (runs[0].average.p_err, runs[0].average.sigma_err),
+        (0.1, 0.05)
+    );
     // 0.8 · 5 · 3 and 0.8 · 5, up to rounding of 0.8 = 1 − 0.2.
     assert!(
         (runs[0].strain_kept - 12.0).abs() < 1e-12,
@@ -313,7 +316,10 @@ fn a_pooled_points_blocking_error_and_summed_strain_calibrate_the_noise_model() 
     let single = dir.path().join("single.csv");
     std::fs::write(&single, format!("{head}\n0.84,1e-4,512,1,0.5,2,0.25,5\n")).expect("write");
     let runs = fc::runs_from_csv(&single, 0.2).expect("reads");
-    assert_eq!((runs[0].p_err, runs[0].sigma_err), (0.5, 0.25));
+    assert_eq!(
+        (runs[0].average.p_err, runs[0].average.sigma_err),
+        (0.5, 0.25)
+    );
     assert!((runs[0].strain_kept - 4.0).abs() < 1e-12);
     // A fractional seed count is refused, naming the column and line.
     let broken = dir.path().join("broken.csv");
@@ -540,6 +546,7 @@ fn laptop_reference_values_match_the_committed_runs_or_are_not_given() {
     let runs = laptop_runs();
     let measured = |phi: f64, gdot: f64, n: u64| {
         runs.iter()
+            .map(|r| &r.average)
             .find(|r| r.n == n && (r.phi - phi).abs() < 1e-9 && (r.gdot / gdot - 1.0).abs() < 1e-9)
             .map(|r| (r.p, r.sigma))
     };

@@ -6,7 +6,7 @@ use std::path::Path;
 
 use serde::{Deserialize, Serialize};
 
-use crate::analysis::average::Observable;
+use crate::analysis::average::{Average, Observable};
 use crate::analysis::fit::model::{Corrected, DataPoint, Plain, ScalingModel};
 use crate::analysis::forecast::noise::{self, NoiseModel, Run, TauModel};
 use crate::analysis::forecast::refit::{self};
@@ -180,7 +180,14 @@ impl StatedFile {
             let m = crate::analysis::stats::median(
                 runs.iter()
                     .filter(|r| r.reliable() && (r.seeds >= d.pooled_min_seeds) == pooled)
-                    .map(|r| r.stated[k] / if k == 0 { r.p_err } else { r.sigma_err })
+                    .map(|r| {
+                        let blocking = if k == 0 {
+                            r.average.p_err
+                        } else {
+                            r.average.sigma_err
+                        };
+                        r.stated[k] / blocking
+                    })
                     .filter(|x| *x > 0.0),
             );
             if m.is_nan() { 1.0 } else { m }
@@ -350,14 +357,6 @@ impl Calibration {
     }
 }
 
-pub(super) fn parse_bool(s: &str) -> Option<bool> {
-    match s.trim() {
-        "true" | "True" | "TRUE" | "1" => Some(true),
-        "false" | "False" | "FALSE" | "0" => Some(false),
-        _ => None,
-    }
-}
-
 /// Runs from an averages CSV (`reports/tables/averages.csv` or an import):
 /// columns `phi,gdot,N,p,p_err,sigma,sigma_err,strain`; `plateau` and
 /// `steady` mark reliable errors when present, else every row
@@ -374,159 +373,69 @@ pub(super) fn parse_bool(s: &str) -> Option<bool> {
 /// # Errors
 /// A missing column or a bad value, naming the file, line and column.
 pub fn runs_from_csv(path: &Path, trim: f64) -> Result<Vec<Run>, ForecastFileError> {
-    use polars::prelude::*;
-    let p = path.display().to_string();
-    let file = |reason: String| ForecastFileError::File {
-        path: p.clone(),
-        reason,
+    use crate::store::csv::{CsvText, averages_of};
+    let csv = CsvText::read(path)?;
+    let rows = averages_of(&csv)?;
+    let strain = csv
+        .numbers("strain")?
+        .ok_or_else(|| ForecastFileError::MissingColumn {
+            path: csv.path().to_string(),
+            column: "strain".into(),
+        })?;
+    let plateau = csv.flags("plateau")?;
+    let steady = csv.flags("steady")?;
+    // The seed columns count where all three are present.
+    let seeds = match (
+        csv.numbers("n_seeds")?,
+        csv.numbers("p_blocking_err")?,
+        csv.numbers("sigma_blocking_err")?,
+    ) {
+        (Some(n), Some(p), Some(s)) => Some((n, p, s)),
+        _ => None,
     };
-    let bytes = crate::store::read_bytes(path).map_err(|e| file(e.to_string()))?;
-    let df = CsvReadOptions::default()
-        .with_has_header(true)
-        .with_infer_schema_length(Some(0))
-        .into_reader_with_file_handle(std::io::Cursor::new(bytes))
-        .finish()
-        .map_err(|e| file(format!("not a readable CSV: {e}")))?;
-    let text =
-        |c: &str, required: bool| -> Result<Option<Vec<Option<String>>>, ForecastFileError> {
-            match df.column(c) {
-                Ok(col) => {
-                    let s = col.str().map_err(|e| file(format!("column `{c}`: {e}")))?;
-                    Ok(Some(s.iter().map(|v| v.map(str::to_string)).collect()))
-                }
-                Err(_) if required => Err(ForecastFileError::MissingColumn {
-                    path: p.clone(),
-                    column: c.to_string(),
-                }),
-                Err(_) => Ok(None),
-            }
-        };
-    let names = [
-        "phi",
-        "gdot",
-        "N",
-        "p",
-        "p_err",
-        "sigma",
-        "sigma_err",
-        "strain",
-    ];
-    let mut cols = Vec::new();
-    for c in names {
-        cols.push(text(c, true)?.unwrap_or_default());
-    }
-    let plateau = text("plateau", false)?;
-    let steady = text("steady", false)?;
-    let seeds = SeedColumns {
-        n_seeds: text("n_seeds", false)?,
-        p: text("p_blocking_err", false)?,
-        sigma: text("sigma_blocking_err", false)?,
-    };
-    if df.height() == 0 {
-        return Err(file("no data rows".into()));
-    }
-    let mut runs = Vec::with_capacity(df.height());
-    for r in 0..df.height() {
-        let line = r + 2;
-        let bad = |column: &str, reason: String| ForecastFileError::Value {
-            path: p.clone(),
-            line,
-            column: column.to_string(),
-            reason,
-        };
-        let mut v = [0.0; 8];
-        for (j, c) in names.iter().enumerate() {
-            let s = cols[j][r].as_deref().map(str::trim).unwrap_or_default();
-            let x: f64 = s
-                .parse()
-                .map_err(|_| bad(c, format!("`{s}` is not a number")))?;
-            if !x.is_finite() {
-                return Err(bad(c, format!("`{s}` is not finite")));
-            }
-            v[j] = x;
+    let mut runs = Vec::with_capacity(rows.len());
+    for (r, average) in rows.into_iter().enumerate() {
+        if strain[r] <= 0.0 {
+            return Err(csv
+                .bad_value(r, "strain", format!("{} must be > 0", strain[r]))
+                .into());
         }
-        // Every value is finite here (checked above), so `<=` is the negation.
-        if v[1] <= 0.0 {
-            return Err(bad("gdot", format!("{} must be > 0", v[1])));
-        }
-        if !(v[2] >= 1.0 && v[2].fract() == 0.0) {
-            return Err(bad("N", format!("{} is not a positive integer", v[2])));
-        }
-        if v[7] <= 0.0 {
-            return Err(bad("strain", format!("{} must be > 0", v[7])));
-        }
-        let flag =
-            |col: &Option<Vec<Option<String>>>, name: &str| -> Result<bool, ForecastFileError> {
-                match col {
-                    None => Ok(true),
-                    Some(c) => {
-                        let s = c[r].as_deref().unwrap_or_default();
-                        parse_bool(s).ok_or_else(|| bad(name, format!("`{s}` is not true/false")))
+        let (p_err, sigma_err, n_seeds) = match &seeds {
+            None => (average.p_err, average.sigma_err, 1.0),
+            Some((n, p, s)) => {
+                for (column, x) in [
+                    ("n_seeds", n[r]),
+                    ("p_blocking_err", p[r]),
+                    ("sigma_blocking_err", s[r]),
+                ] {
+                    if x <= 0.0 {
+                        return Err(csv.bad_value(r, column, format!("{x} must be > 0")).into());
                     }
                 }
-            };
-        let (plateau, steady) = (flag(&plateau, "plateau")?, flag(&steady, "steady")?);
-        let (p_err, sigma_err, n_seeds) = seeds.blocking(r, [v[4], v[6]], &bad)?;
-        #[allow(clippy::cast_possible_truncation, clippy::cast_sign_loss)] // checked integers ≥ 1
+                if n[r].fract() != 0.0 {
+                    return Err(csv
+                        .bad_value(r, "n_seeds", format!("{} is not a positive integer", n[r]))
+                        .into());
+                }
+                (p[r], s[r], n[r])
+            }
+        };
+        let flag = |f: &Option<Vec<bool>>| f.as_ref().is_none_or(|v| v[r]);
+        #[allow(clippy::cast_possible_truncation, clippy::cast_sign_loss)] // checked integer ≥ 1
         runs.push(Run {
-            phi: v[0],
-            gdot: v[1],
-            n: v[2] as u64,
-            p: v[3],
-            p_err,
-            sigma: v[5],
-            sigma_err,
-            strain_kept: (1.0 - trim) * v[7] * n_seeds,
-            plateau,
-            steady,
+            stated: [average.p_err, average.sigma_err],
+            average: Average {
+                p_err,
+                sigma_err,
+                ..average
+            },
+            strain_kept: (1.0 - trim) * strain[r] * n_seeds,
+            plateau: flag(&plateau),
+            steady: flag(&steady),
             seeds: n_seeds as u32,
-            stated: [v[4], v[6]],
         });
     }
     Ok(runs)
-}
-
-/// The optional seed columns of an averages CSV (see [`runs_from_csv`]).
-struct SeedColumns {
-    n_seeds: Option<Vec<Option<String>>>,
-    p: Option<Vec<Option<String>>>,
-    sigma: Option<Vec<Option<String>>>,
-}
-
-impl SeedColumns {
-    /// Row `r`'s blocking errors of p and σ and its seed count: the seed
-    /// columns where all three are present, else the stated errors of one
-    /// run.
-    fn blocking(
-        &self,
-        r: usize,
-        stated: [f64; 2],
-        bad: &dyn Fn(&str, String) -> ForecastFileError,
-    ) -> Result<(f64, f64, f64), ForecastFileError> {
-        let (Some(n), Some(p), Some(s)) = (&self.n_seeds, &self.p, &self.sigma) else {
-            return Ok((stated[0], stated[1], 1.0));
-        };
-        let num = |col: &[Option<String>], name: &str| -> Result<f64, ForecastFileError> {
-            let t = col[r].as_deref().map(str::trim).unwrap_or_default();
-            let x: f64 = t
-                .parse()
-                .map_err(|_| bad(name, format!("`{t}` is not a number")))?;
-            if x.is_finite() && x > 0.0 {
-                Ok(x)
-            } else {
-                Err(bad(name, format!("`{t}` must be finite and > 0")))
-            }
-        };
-        let seeds = num(n, "n_seeds")?;
-        if seeds.fract() != 0.0 {
-            return Err(bad("n_seeds", format!("{seeds} is not a positive integer")));
-        }
-        Ok((
-            num(p, "p_blocking_err")?,
-            num(s, "sigma_blocking_err")?,
-            seeds,
-        ))
-    }
 }
 
 /// Runs from every `averages` table in a store (all campaigns it holds),
@@ -554,27 +463,12 @@ pub fn runs_from_store(
         let t = store
             .read_primary("averages", &e.key)
             .map_err(|err| file(err.to_string()))?;
-        let col = |c: &str| -> Result<Vec<f64>, ForecastFileError> {
-            t.f64(c)
-                .map(<[f64]>::to_vec)
-                .map_err(|err| file(format!("{}: {err}", e.path.display())))
-        };
-        let (phi, gdot, p, pe, s, se, strain) = (
-            col("phi")?,
-            col("gdot")?,
-            col("p")?,
-            col("p_err")?,
-            col("sigma")?,
-            col("sigma_err")?,
-            col("strain")?,
-        );
-        let n = t
-            .u64("N")
-            .map(<[u64]>::to_vec)
-            .map_err(|err| file(format!("{}: {err}", e.path.display())))?;
-        let flag = |c: &str| t.bool(c).ok().map(<[bool]>::to_vec);
-        let plateau = flag("plateau");
-        let steady = flag("steady");
+        let table_error =
+            |err: crate::store::TableError| file(format!("{}: {err}", e.path.display()));
+        let rows = crate::pipeline::stages::averages_rows(&t).map_err(table_error)?;
+        let strain = t.f64("strain").map_err(table_error)?;
+        let flag = |c: &str| t.bool(c).ok();
+        let (plateau, steady) = (flag("plateau"), flag("steady"));
         // As in `runs_from_csv`: blocking errors, and the seeds' summed
         // strain, where the table has them.
         let seeds = match (
@@ -582,34 +476,34 @@ pub fn runs_from_store(
             t.f64("sigma_blocking_err"),
             t.u64("n_seeds"),
         ) {
-            (Ok(bp), Ok(bs), Ok(ns)) => Some((bp.to_vec(), bs.to_vec(), ns.to_vec())),
+            (Ok(bp), Ok(bs), Ok(ns)) => Some((bp, bs, ns)),
             _ => None,
         };
-        for i in 0..phi.len() {
-            let key = [phi[i], gdot[i], p[i], pe[i], s[i], se[i], strain[i]].map(f64::to_bits);
-            if !seen.insert((key, n[i])) {
+        for (i, average) in rows.into_iter().enumerate() {
+            let a = &average;
+            let key =
+                [a.phi, a.gdot, a.p, a.p_err, a.sigma, a.sigma_err, strain[i]].map(f64::to_bits);
+            if !seen.insert((key, a.n)) {
                 continue;
             }
-            let ok = |f: &Option<Vec<bool>>| f.as_ref().is_none_or(|v| v[i]);
+            let ok = |f: Option<&[bool]>| f.is_none_or(|v| v[i]);
             #[allow(clippy::cast_precision_loss)] // a seed count
-            let (p_err, sigma_err, n_seeds) = match &seeds {
+            let (p_err, sigma_err, n_seeds) = match seeds {
                 Some((bp, bs, ns)) if ns[i] >= 1 => (bp[i], bs[i], ns[i] as f64),
-                _ => (pe[i], se[i], 1.0),
+                _ => (a.p_err, a.sigma_err, 1.0),
             };
             runs.push(Run {
-                phi: phi[i],
-                gdot: gdot[i],
-                n: n[i],
-                p: p[i],
-                p_err,
-                sigma: s[i],
-                sigma_err,
+                stated: [a.p_err, a.sigma_err],
+                average: Average {
+                    p_err,
+                    sigma_err,
+                    ..average
+                },
                 strain_kept: (1.0 - trim) * strain[i] * n_seeds,
-                plateau: ok(&plateau),
-                steady: ok(&steady),
+                plateau: ok(plateau),
+                steady: ok(steady),
                 #[allow(clippy::cast_possible_truncation, clippy::cast_sign_loss)]
                 seeds: n_seeds as u32,
-                stated: [pe[i], se[i]],
             });
         }
     }
@@ -626,7 +520,8 @@ pub fn runs_from_store(
 pub(super) fn shape_points(runs: &[Run], e: &Exponents, obs: Observable) -> Vec<DataPoint> {
     let mut pts: Vec<DataPoint> = runs
         .iter()
-        .filter(|r| r.reliable() && e.x(r.phi, r.gdot).abs() <= REFERENCE_X_MAX)
+        .filter(|r| r.reliable() && e.x(r.average.phi, r.average.gdot).abs() <= REFERENCE_X_MAX)
+        .map(|r| &r.average)
         .filter_map(|r| {
             let (y, err) = match obs {
                 Observable::P => (r.p, r.p_err),
@@ -753,13 +648,17 @@ mod tests {
 
     fn row(seeds: u32, blocking: f64, stated: f64, steady: bool) -> Run {
         Run {
-            phi: 0.84,
-            gdot: 1e-4,
-            n: 512,
-            p: 1.0,
-            p_err: blocking,
-            sigma: 1.0,
-            sigma_err: blocking,
+            average: Average {
+                phi: 0.84,
+                gdot: 1e-4,
+                n: 512,
+                p: 1.0,
+                p_err: blocking,
+                sigma: 1.0,
+                sigma_err: blocking,
+                mu: f64::NAN,
+                mu_err: f64::NAN,
+            },
             strain_kept: 4.0,
             plateau: true,
             steady,

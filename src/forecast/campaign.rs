@@ -133,32 +133,14 @@ pub fn planned(config: &Config, variant: &Variant) -> Vec<Planned> {
 /// The fit windows of the campaign's `[fits]` (shared by both models).
 ///
 /// # Errors
-/// When `[fits]` lacks a field (a build whose settings were renamed).
+/// When the configuration has no `[fits]` settings (a registry without the
+/// plain fits).
 pub fn windows(config: &Config) -> Result<Vec<ForecastWindow>, ForecastFileError> {
-    let bad = |field: &str| ForecastFileError::Setting {
-        field: format!("[fits].{field}"),
-        reason: "missing or not a number (list)".into(),
-    };
-    let s = config
-        .stage_settings
-        .get("fits_plain")
-        .ok_or_else(|| bad("(table)"))?;
-    let num = |v: &toml::Value| v.as_float().or_else(|| v.as_integer().map(|i| i as f64));
-    let list = |f: &str| -> Result<Vec<f64>, ForecastFileError> {
-        s.get(f)
-            .and_then(toml::Value::as_array)
-            .ok_or_else(|| bad(f))?
-            .iter()
-            .map(|v| num(v).ok_or_else(|| bad(f)))
-            .collect()
-    };
-    let one = |f: &str| s.get(f).and_then(num).ok_or_else(|| bad(f));
-    let (g, x, lo, hi) = (
-        list("gdot_max")?,
-        list("x_max")?,
-        one("phi_min")?,
-        one("phi_max")?,
-    );
+    let fits = config.fits().ok_or_else(|| ForecastFileError::Setting {
+        field: "[fits]".into(),
+        reason: "no plain-fits stage reads it".into(),
+    })?;
+    let (g, x, lo, hi) = (&fits.gdot_max, &fits.x_max, fits.phi_min, fits.phi_max);
     Ok(g.iter()
         .flat_map(|&gdot_max| {
             x.iter().map(move |&x_max| ForecastWindow {
@@ -178,29 +160,17 @@ pub fn windows(config: &Config) -> Result<Vec<ForecastWindow>, ForecastFileError
 /// fit window.
 #[must_use]
 pub fn fit_n(config: &Config, planned: &[Planned]) -> u64 {
-    let set = config
-        .stage_settings
-        .get("fits_plain")
-        .and_then(|s| s.get("n"))
-        .and_then(toml::Value::as_integer)
-        .and_then(|n| u64::try_from(n).ok())
-        .unwrap_or(0);
+    let set = config.fits().map_or(0, |fits| fits.n);
     // A what-if at another N plans no point at the configured one.
     if set > 0 && planned.iter().any(|p| p.n == set) {
         return set;
     }
-    main_n(planned)
+    planned_main_n(planned)
 }
 
-/// The N with the most planned state points (ties → the larger); 0 for none.
+/// The N with the most planned state points (ties → the larger): the one
+/// rule of [`crate::analysis::average::main_n_of`]; 0 for none.
 #[must_use]
-pub fn main_n(planned: &[Planned]) -> u64 {
-    let mut count: BTreeMap<u64, usize> = BTreeMap::new();
-    for p in planned {
-        *count.entry(p.n).or_default() += 1;
-    }
-    count
-        .into_iter()
-        .max_by(|a, b| a.1.cmp(&b.1).then(a.0.cmp(&b.0)))
-        .map_or(0, |(n, _)| n)
+pub fn planned_main_n(planned: &[Planned]) -> u64 {
+    crate::analysis::average::main_n_of(planned.iter().map(|p| p.n)).unwrap_or(0)
 }

@@ -280,7 +280,7 @@ pub fn forecast(
     let n_fit = if opts.fit_n > 0 {
         opts.fit_n
     } else {
-        main_n(planned)
+        planned_main_n(planned)
     };
     let fit_points: Vec<PointForecast> = points
         .iter()

@@ -59,18 +59,9 @@ pub enum ForecastFileError {
         /// Column.
         column: String,
     },
-    /// One bad value.
-    #[error("{path}: line {line}, column `{column}`: {reason}")]
-    Value {
-        /// File.
-        path: String,
-        /// 1-based line.
-        line: usize,
-        /// Column.
-        column: String,
-        /// Why.
-        reason: String,
-    },
+    /// A bad averages CSV (the store's one reader names file, line, column).
+    #[error(transparent)]
+    Csv(#[from] crate::store::csv::CsvError),
     /// The runs cannot be calibrated.
     #[error("{path}: {source}")]
     Calibration {

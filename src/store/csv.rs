@@ -53,34 +53,158 @@ pub enum CsvError {
     },
 }
 
+/// A CSV read with every column as text: each value is checked where it
+/// is used, so an error names the file, the line and the column. The
+/// averages are read from it by [`averages_of`]; a caller that needs more
+/// columns of the same file (the forecast's `strain`) reads them here too.
+pub struct CsvText {
+    path: String,
+    df: DataFrame,
+}
+
+impl CsvText {
+    /// Reads `path` (every column as text).
+    ///
+    /// # Errors
+    /// An unreadable file or one that is not CSV.
+    pub fn read(path: &Path) -> Result<Self, CsvError> {
+        let p = path.display().to_string();
+        let bytes = super::read_bytes(path).map_err(|e| CsvError::File {
+            path: p.clone(),
+            reason: e.to_string(),
+        })?;
+        let df = CsvReadOptions::default()
+            .with_has_header(true)
+            .with_infer_schema_length(Some(0))
+            .into_reader_with_file_handle(std::io::Cursor::new(bytes))
+            .finish()
+            .map_err(|e| CsvError::File {
+                path: p.clone(),
+                reason: format!("not a readable CSV: {e}"),
+            })?;
+        Ok(CsvText { path: p, df })
+    }
+
+    /// The file, as errors name it.
+    #[must_use]
+    pub fn path(&self) -> &str {
+        &self.path
+    }
+
+    /// Data rows (the header not counted).
+    #[must_use]
+    pub fn rows(&self) -> usize {
+        self.df.height()
+    }
+
+    fn file_error(&self, reason: String) -> CsvError {
+        CsvError::File {
+            path: self.path.clone(),
+            reason,
+        }
+    }
+
+    /// A bad value in data row `row` (0-based; line `row + 2`).
+    #[must_use]
+    pub fn bad_value(&self, row: usize, column: &str, reason: String) -> CsvError {
+        CsvError::Value {
+            path: self.path.clone(),
+            line: row + 2,
+            column: column.to_string(),
+            reason,
+        }
+    }
+
+    /// Column `name` as text; `None` when the file has no such column.
+    ///
+    /// # Errors
+    /// A column polars cannot give as text.
+    pub fn column(&self, name: &str) -> Result<Option<Vec<Option<String>>>, CsvError> {
+        let Ok(col) = self.df.column(name) else {
+            return Ok(None);
+        };
+        let s = col
+            .str()
+            .map_err(|e| self.file_error(format!("column `{name}`: {e}")))?;
+        Ok(Some(s.iter().map(|v| v.map(str::to_string)).collect()))
+    }
+
+    /// Column `name` as finite numbers; `None` when the file has no such
+    /// column.
+    ///
+    /// # Errors
+    /// An empty value, or one that is not a finite number, naming its line.
+    pub fn numbers(&self, name: &str) -> Result<Option<Vec<f64>>, CsvError> {
+        let Some(col) = self.column(name)? else {
+            return Ok(None);
+        };
+        col.iter()
+            .enumerate()
+            .map(|(r, v)| {
+                let s = v.as_deref().map(str::trim).unwrap_or_default();
+                if s.is_empty() {
+                    return Err(self.bad_value(r, name, "empty".into()));
+                }
+                let x: f64 = s
+                    .parse()
+                    .map_err(|_| self.bad_value(r, name, format!("`{s}` is not a number")))?;
+                if x.is_finite() {
+                    Ok(x)
+                } else {
+                    Err(self.bad_value(r, name, format!("`{s}` is not finite")))
+                }
+            })
+            .collect::<Result<Vec<f64>, CsvError>>()
+            .map(Some)
+    }
+
+    /// Column `name` as flags (`true`/`false`, any case, or `1`/`0`);
+    /// `None` when the file has no such column.
+    ///
+    /// # Errors
+    /// A value that is not a flag, naming its line.
+    pub fn flags(&self, name: &str) -> Result<Option<Vec<bool>>, CsvError> {
+        let Some(col) = self.column(name)? else {
+            return Ok(None);
+        };
+        col.iter()
+            .enumerate()
+            .map(|(r, v)| {
+                let s = v.as_deref().map(str::trim).unwrap_or_default();
+                match s.to_ascii_lowercase().as_str() {
+                    "true" | "1" => Ok(true),
+                    "false" | "0" => Ok(false),
+                    _ => Err(self.bad_value(r, name, format!("`{s}` is not true/false"))),
+                }
+            })
+            .collect::<Result<Vec<bool>, CsvError>>()
+            .map(Some)
+    }
+}
+
 /// Reads and validates an averages CSV.
+///
+/// # Errors
+/// As [`CsvText::read`] and [`averages_of`].
 pub fn read_averages(path: &Path) -> Result<Vec<Average>, CsvError> {
-    let p = path.display().to_string();
-    let file = |reason: String| CsvError::File {
-        path: p.clone(),
-        reason,
-    };
-    let bytes = super::read_bytes(path).map_err(|e| file(e.to_string()))?;
-    let df = CsvReadOptions::default()
-        .with_has_header(true)
-        .with_infer_schema_length(Some(0))
-        .into_reader_with_file_handle(std::io::Cursor::new(bytes))
-        .finish()
-        .map_err(|e| file(format!("not a readable CSV: {e}")))?;
+    averages_of(&CsvText::read(path)?)
+}
+
+/// The averages rows of a CSV: the contract columns, validated row by row.
+///
+/// # Errors
+/// A missing column, or a bad value naming its line and column.
+pub fn averages_of(csv: &CsvText) -> Result<Vec<Average>, CsvError> {
+    let p = csv.path().to_string();
+    let file = |reason: String| csv.file_error(reason);
     let mut cols = Vec::new();
     for c in COLUMNS {
-        let col = df.column(c).map_err(|_| CsvError::MissingColumn {
+        cols.push(csv.column(c)?.ok_or_else(|| CsvError::MissingColumn {
             path: p.clone(),
             column: c.to_string(),
-        })?;
-        let s = col.str().map_err(|e| file(format!("column `{c}`: {e}")))?;
-        cols.push(
-            s.iter()
-                .map(|v| v.map(str::to_string))
-                .collect::<Vec<Option<String>>>(),
-        );
+        })?);
     }
-    let has_mu = MU_COLUMNS.map(|c| df.column(c).is_ok());
+    let has_mu = MU_COLUMNS.map(|c| csv.df.column(c).is_ok());
     if has_mu[0] != has_mu[1] {
         let missing = MU_COLUMNS[usize::from(has_mu[0])];
         return Err(file(format!(
@@ -89,24 +213,19 @@ pub fn read_averages(path: &Path) -> Result<Vec<Average>, CsvError> {
     }
     if has_mu[0] {
         for c in MU_COLUMNS {
-            let col = df
-                .column(c)
-                .map_err(|e| file(format!("column `{c}`: {e}")))?;
-            let s = col.str().map_err(|e| file(format!("column `{c}`: {e}")))?;
             cols.push(
-                s.iter()
-                    .map(|v| v.map(str::to_string))
-                    .collect::<Vec<Option<String>>>(),
+                csv.column(c)?
+                    .ok_or_else(|| file(format!("column `{c}` missing")))?,
             );
         }
     }
     let names: Vec<&str> = COLUMNS.iter().chain(MU_COLUMNS.iter()).copied().collect();
-    if df.height() == 0 {
+    if csv.rows() == 0 {
         return Err(file("no data rows".into()));
     }
-    let mut rows = Vec::with_capacity(df.height());
+    let mut rows = Vec::with_capacity(csv.rows());
     #[allow(clippy::needless_range_loop)] // r indexes every column and numbers the line
-    for r in 0..df.height() {
+    for r in 0..csv.rows() {
         let line = r + 2;
         let val = |j: usize| -> Result<&str, CsvError> {
             cols[j][r]

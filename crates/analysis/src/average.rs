@@ -68,9 +68,17 @@ impl Observable {
 /// The N with the most state points (ties → larger N); `None` if no data.
 #[must_use]
 pub fn main_n(avgs: &[Average]) -> Option<u64> {
+    main_n_of(avgs.iter().map(|a| a.n))
+}
+
+/// [`main_n`] over the system sizes of any list of state points (one N
+/// per point: planned points, stored runs), so that every part of the
+/// program picks the same N.
+#[must_use]
+pub fn main_n_of(sizes: impl IntoIterator<Item = u64>) -> Option<u64> {
     let mut count: BTreeMap<u64, usize> = BTreeMap::new();
-    for a in avgs {
-        *count.entry(a.n).or_default() += 1;
+    for n in sizes {
+        *count.entry(n).or_default() += 1;
     }
     // BTreeMap iterates ascending N; `max_by_key` keeps the last maximum.
     count.into_iter().max_by_key(|&(_, c)| c).map(|(n, _)| n)
@@ -138,6 +146,14 @@ pub fn exclusion(steady: Option<bool>, plateau: Option<bool>) -> Option<Exclusio
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    #[test]
+    fn main_n_is_the_most_frequent_size_and_ties_go_to_the_larger() {
+        assert_eq!(main_n_of([64, 128, 128, 64, 256]), Some(128));
+        // A tie between 64 and 128 (two points each): the larger.
+        assert_eq!(main_n_of([128, 64, 64, 128]), Some(128));
+        assert_eq!(main_n_of([]), None);
+    }
 
     #[test]
     fn the_exclusion_rule_names_the_first_reason() {

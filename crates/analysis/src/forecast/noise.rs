@@ -38,29 +38,20 @@
 use nalgebra::{DMatrix, DVector};
 
 use super::{Exponents, ForecastError};
-use crate::average::Observable;
+use crate::average::{Average, Observable};
 
 /// Column-equilibrated condition number of XᵀX above which the calibration
 /// is refused: the coefficients would carry no digits worth quoting.
 const DEGENERATE: f64 = 1e12;
 
-/// One measured run, as the calibration sees it.
+/// One measured state point as the calibration sees it: its averages row,
+/// whose errors are the *blocking* errors (for a point pooled over seeds,
+/// their blocking error of the mean: what the noise model predicts), and
+/// what the calibration needs beyond the row.
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub struct Run {
-    /// φ.
-    pub phi: f64,
-    /// γ̇.
-    pub gdot: f64,
-    /// N.
-    pub n: u64,
-    /// Mean pressure.
-    pub p: f64,
-    /// Its blocking error.
-    pub p_err: f64,
-    /// Mean shear stress.
-    pub sigma: f64,
-    /// Its blocking error.
-    pub sigma_err: f64,
+    /// φ, γ̇, N, p, σ with their blocking errors (μ unused here).
+    pub average: Average,
     /// Strain averaged over (after the trim), summed over seeds.
     pub strain_kept: f64,
     /// Blocking reached a plateau for p and σ: the error is a measurement,
@@ -87,8 +78,8 @@ impl Run {
 
     fn of(&self, obs: Observable) -> (f64, f64) {
         match obs {
-            Observable::P => (self.p, self.p_err),
-            Observable::Sigma => (self.sigma, self.sigma_err),
+            Observable::P => (self.average.p, self.average.p_err),
+            Observable::Sigma => (self.average.sigma, self.average.sigma_err),
         }
     }
 
@@ -97,9 +88,14 @@ impl Run {
     pub fn ln_tau(&self, obs: Observable) -> Option<f64> {
         let (v, e) = self.of(obs);
         #[allow(clippy::cast_precision_loss)] // N ≪ 2^52
-        let n = self.n as f64;
+        let n = self.average.n as f64;
         let ok = |x: f64| x.is_finite() && x > 0.0;
-        (ok(v) && ok(e) && ok(self.strain_kept) && ok(self.gdot) && self.phi.is_finite() && n > 0.0)
+        (ok(v)
+            && ok(e)
+            && ok(self.strain_kept)
+            && ok(self.average.gdot)
+            && self.average.phi.is_finite()
+            && n > 0.0)
             .then(|| (2.0 * (e / v).ln()) + n.ln() + self.strain_kept.ln())
     }
 
@@ -315,21 +311,22 @@ impl NoiseModel {
                     x_exponents.phi_j,
                     x_exponents.inv_znu,
                     degree,
-                    r.phi,
-                    r.gdot,
+                    r.average.phi,
+                    r.average.gdot,
                     None,
                 );
                 for (c, v) in f.iter().enumerate() {
                     x[(i, c)] = *v;
                 }
                 y[i] = *t;
-                let xv = x_exponents.x(r.phi, r.gdot);
+                let a = &r.average;
+                let xv = x_exponents.x(a.phi, a.gdot);
                 xlo = xlo.min(xv);
                 xhi = xhi.max(xv);
-                glo = glo.min(r.gdot);
-                ghi = ghi.max(r.gdot);
-                nlo = nlo.min(r.n);
-                nhi = nhi.max(r.n);
+                glo = glo.min(a.gdot);
+                ghi = ghi.max(a.gdot);
+                nlo = nlo.min(a.n);
+                nhi = nhi.max(a.n);
             }
             let degenerate = |reason: String| ForecastError::Degenerate {
                 observable: obs.name(),
@@ -481,7 +478,13 @@ pub fn validate(model: &NoiseModel, runs: &[Run], factor: f64, reliable_only: bo
             if r.ln_tau(obs).is_none() {
                 continue;
             }
-            let p = model.predict(obs, r.phi, r.gdot, r.n, r.strain_kept);
+            let p = model.predict(
+                obs,
+                r.average.phi,
+                r.average.gdot,
+                r.average.n,
+                r.strain_kept,
+            );
             ln_ratios.push((p.rel / r.rel_err(obs)).ln().abs());
             expected += within_probability(factor.ln(), p.ln_sd);
         }
@@ -541,6 +544,7 @@ pub fn exclusions(runs: &[Run]) -> Exclusions {
 pub fn halves(runs: &[Run]) -> (Vec<Run>, Vec<Run>) {
     let mut sorted = runs.to_vec();
     sorted.sort_by(|a, b| {
+        let (a, b) = (&a.average, &b.average);
         a.phi
             .total_cmp(&b.phi)
             .then(a.gdot.total_cmp(&b.gdot))
@@ -644,6 +648,21 @@ mod tests {
     use super::*;
     use rand::SeedableRng;
 
+    /// An averages row of p, its error, σ, its error (μ unknown).
+    fn row(phi: f64, gdot: f64, n: u64, [p, p_err, sigma, sigma_err]: [f64; 4]) -> Average {
+        Average {
+            phi,
+            gdot,
+            n,
+            p,
+            p_err,
+            sigma,
+            sigma_err,
+            mu: f64::NAN,
+            mu_err: f64::NAN,
+        }
+    }
+
     /// Runs from a known τ law with lognormal scatter `s` on the error.
     fn synthetic(s: f64, seed: u64) -> Vec<Run> {
         let mut rng = rand_xoshiro::Xoshiro256PlusPlus::seed_from_u64(seed);
@@ -659,13 +678,7 @@ mod tests {
                 let rel = (0.5 * (ln_tau - 512f64.ln() - strain_kept.ln())).exp()
                     * (s * super::super::normal(&mut rng)).exp();
                 out.push(Run {
-                    phi,
-                    gdot,
-                    n,
-                    p: 1.0,
-                    p_err: rel,
-                    sigma: 2.0,
-                    sigma_err: 2.0 * rel,
+                    average: row(phi, gdot, n, [1.0, rel, 2.0, 2.0 * rel]),
                     strain_kept,
                     plateau: true,
                     steady: true,
@@ -700,8 +713,10 @@ mod tests {
         let wrong: Vec<Run> = runs
             .iter()
             .map(|r| Run {
-                n: r.n * 4,
-                p_err: r.p_err,
+                average: Average {
+                    n: r.average.n * 4,
+                    ..r.average
+                },
                 ..*r
             })
             .collect();
@@ -761,13 +776,7 @@ mod tests {
                 let rel = (0.5 * (ln_tau - 512f64.ln() - strain_kept.ln())).exp()
                     * (sd * super::super::normal(&mut rng)).exp();
                 runs.push(Run {
-                    phi,
-                    gdot,
-                    n: 512,
-                    p: 1.0,
-                    p_err: rel,
-                    sigma: 1.0,
-                    sigma_err: rel,
+                    average: row(phi, gdot, 512, [1.0, rel, 1.0, rel]),
                     strain_kept,
                     plateau: true,
                     steady: true,
@@ -797,7 +806,7 @@ mod tests {
             r.steady = i % 3 != 0;
             r.plateau = i % 3 == 0 || i % 4 == 1;
             if !r.reliable() {
-                r.p_err *= 10.0;
+                r.average.p_err *= 10.0;
             }
         }
         let ex = exclusions(&runs);
