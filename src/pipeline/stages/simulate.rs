@@ -295,10 +295,10 @@ impl Runner<'_> {
                     start_strain = Some(s0);
                 }
             }
-            let next_prev = self.previous_ref(&k)?;
-            let trimmed = self.run_trim(&label, &k, prev.as_ref(), start_strain)?;
+            let link = self.walk_stored(&label, &k)?;
+            let trimmed = self.run_trim(&label, &k, &link, prev.as_ref(), start_strain)?;
             out.push((trimmed, run.gdot, run.strain));
-            prev = Some(next_prev);
+            prev = Some(link.previous);
         }
         Ok(out)
     }

@@ -6,7 +6,8 @@ use super::names;
 use std::time::Instant;
 
 use crate::analysis::stats;
-use crate::pipeline::{PipelineError, Runner, node_key};
+use crate::pipeline::chain::Link;
+use crate::pipeline::{PipelineError, Runner};
 use crate::store::{InputRef, Key, Table, TableError};
 
 use super::simulate;
@@ -68,21 +69,22 @@ pub fn trim(series: &Table, start_strain: f64, fraction: f64) -> Result<Table, T
 
 impl Runner<'_> {
     /// Trims stored simulate run `sim_key` of run `label` (or reuses its
-    /// trim) and returns the trim as an averages input. `start_strain` is
-    /// the run's start strain when this process just simulated it; else it
-    /// is read from `prev`, the previous run's configuration (none: 0).
+    /// trim, `link.trim`, keyed by the one chain walk) and returns the trim
+    /// as an averages input. `start_strain` is the run's start strain when
+    /// this process just simulated it; else it is read from `prev`, the
+    /// previous run's configuration (none: 0).
     pub(in crate::pipeline) fn run_trim(
         &self,
         label: &str,
         sim_key: &Key,
+        link: &Link,
         prev: Option<&InputRef>,
         start_strain: Option<f64>,
     ) -> Result<InputRef, PipelineError> {
-        let tn = self.trim_node(sim_key)?;
-        let tk = node_key(label, &tn)?;
-        let _lock = self.store.lock(&tk)?;
-        if self.present(NAME, &tk, label)? {
-            self.reuse(NAME, &tk, label)?;
+        let (tn, tk) = (&link.trim, &link.trim_key);
+        let _lock = self.store.lock(tk)?;
+        if self.present(NAME, tk, label)? {
+            self.reuse(NAME, tk, label)?;
         } else {
             let t0 = Instant::now();
             let s0 = match (start_strain, prev) {
@@ -112,9 +114,9 @@ impl Runner<'_> {
                     source,
                 }
             })?;
-            self.commit(&tn.record(&tk, t0.elapsed().as_secs_f64(), 1), &[t], label)?;
+            self.commit(&tn.record(tk, t0.elapsed().as_secs_f64(), 1), &[t], label)?;
         }
-        self.trim_ref(label, &tk)
+        self.trim_ref(label, tk)
     }
 }
 
