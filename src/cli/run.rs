@@ -8,7 +8,7 @@ use anyhow::Context as _;
 use indicatif::{MultiProgress, ProgressBar, ProgressStyle};
 
 use jamming::pipeline::executor::{Executor, Local};
-use jamming::pipeline::{Observer, Options, PipelineError, Runner, Status};
+use jamming::pipeline::{Observer, Options, PipelineError, Plan, Runner, Status};
 use jamming::store::Store;
 
 use super::Global;
@@ -265,6 +265,8 @@ impl Observer for Lines {
     }
 }
 
+/// `jamming run` in one of its five modes: the plan as JSON, a Slurm or a
+/// local dry run, a Slurm submission, or the run on this machine.
 pub fn run(global: &Global, args: Args) -> anyhow::Result<()> {
     let config = load(&args.config, args.preset.as_deref())?;
     let store = Store::open(&global.store);
@@ -277,59 +279,102 @@ pub fn run(global: &Global, args: Args) -> anyhow::Result<()> {
     let planner = Runner::new(&store, &config, opts.clone(), &silent);
     let plan = planner.plan().map_err(classify)?;
     if args.json && args.executor == ExecutorKind::Local {
-        let basis = planner.throughput_basis().1;
-        outln!(
-            "{}",
-            serde_json::to_string_pretty(&plan_json(&plan, &config, &store, &basis))?
-        );
-        return Ok(());
+        return print_plan_json(&planner, &plan);
     }
     if !args.quiet && !args.json {
-        let preset = if config.preset.is_empty() {
-            "no presets: the base campaign".to_string()
-        } else {
-            format!("preset `{}`", config.preset)
-        };
-        outln!(
-            "plan: {} ({preset}), store {}",
-            config.path.display(),
-            store.root().display()
-        );
-        print_plan(&plan);
-        if args.explain {
-            print_explain(&plan);
+        print_plan_header(&args, &planner, &plan);
+    }
+    match (args.dry_run, args.executor) {
+        (true, ExecutorKind::Slurm) => super::slurm_dry::run(
+            global,
+            &args.slurm,
+            args.show_scripts,
+            args.json,
+            &config,
+            &planner,
+            &plan,
+        ),
+        (true, ExecutorKind::Local) => dry_run_local(global, &args, &planner, &plan),
+        (false, executor) => {
+            // Before any simulation: a report that cannot be written would
+            // only show after hours of work.
+            jamming::report::check_writable(&reports).map_err(super::common::bad)?;
+            match executor {
+                ExecutorKind::Slurm => submit_slurm(global, &args, opts, &plan, &planner),
+                ExecutorKind::Local => run_local(&args, opts, &plan, &planner),
+            }
         }
     }
-    if args.dry_run {
-        if args.executor == ExecutorKind::Slurm {
-            return super::slurm_dry::run(
-                global,
-                &args.slurm,
-                args.show_scripts,
-                args.json,
-                &config,
-                &planner,
-                &plan,
-            );
-        }
-        outln!("throughput: {}", planner.throughput_basis().1);
-        if args.forecast {
-            super::forecast::dry_run(global, &config, plan.throughput)?;
-        }
-        return Ok(());
+}
+
+/// `--dry-run --json`: the plan as one JSON object.
+fn print_plan_json(planner: &Runner<'_>, plan: &Plan) -> anyhow::Result<()> {
+    let basis = planner.throughput_basis().1;
+    outln!(
+        "{}",
+        serde_json::to_string_pretty(&plan_json(plan, planner.config, planner.store, &basis))?
+    );
+    Ok(())
+}
+
+/// The plan as text (and with `--explain` every reason).
+fn print_plan_header(args: &Args, planner: &Runner<'_>, plan: &Plan) {
+    let config = planner.config;
+    let preset = if config.preset.is_empty() {
+        "no presets: the base campaign".to_string()
+    } else {
+        format!("preset `{}`", config.preset)
+    };
+    outln!(
+        "plan: {} ({preset}), store {}",
+        config.path.display(),
+        planner.store.root().display()
+    );
+    print_plan(plan);
+    if args.explain {
+        print_explain(plan);
     }
-    // Before any simulation: a report that cannot be written would only
-    // show after hours of work.
-    jamming::report::check_writable(&reports).map_err(super::common::bad)?;
-    if args.executor == ExecutorKind::Slurm {
-        // Submits and returns (or waits with --wait); see cli/slurm.rs.
-        let runner = Runner::new(&store, &config, opts, &silent).explaining(&plan);
-        return super::slurm::run_slurm(global, &args.slurm, &config, &runner, &plan);
+}
+
+/// `--dry-run` on this machine: the throughput basis, and with
+/// `--forecast` the predicted errors.
+fn dry_run_local(
+    global: &Global,
+    args: &Args,
+    planner: &Runner<'_>,
+    plan: &Plan,
+) -> anyhow::Result<()> {
+    outln!("throughput: {}", planner.throughput_basis().1);
+    if args.forecast {
+        super::forecast::dry_run(global, planner.config, plan.throughput)?;
     }
+    Ok(())
+}
+
+/// `--executor slurm`: submits and returns (or waits with `--wait`); see
+/// cli/slurm.rs.
+fn submit_slurm(
+    global: &Global,
+    args: &Args,
+    opts: Options,
+    plan: &Plan,
+    planner: &Runner<'_>,
+) -> anyhow::Result<()> {
+    let silent = jamming::pipeline::Silent;
+    let runner = Runner::new(planner.store, planner.config, opts, &silent).explaining(plan);
+    super::slurm::run_slurm(global, &args.slurm, planner.config, &runner, plan)
+}
+
+/// The run on this machine: progress bars (or lines when stderr is not a
+/// terminal), Ctrl-C as "checkpoint and stop", the report, the summary.
+fn run_local(args: &Args, opts: Options, plan: &Plan, planner: &Runner<'_>) -> anyhow::Result<()> {
+    let (store, config) = (planner.store, planner.config);
+    let reports = opts.reports.clone();
+    let silent = jamming::pipeline::Silent;
     let executor = Local;
     let log_start = store.read_log().map(|l| l.len()).unwrap_or(0);
     let tty = std::io::IsTerminal::is_terminal(&std::io::stderr());
-    let lines = (!args.quiet && !tty).then(|| Lines::new(&plan, args.progress_every));
+    let lines = (!args.quiet && !tty).then(|| Lines::new(plan, args.progress_every));
     let multi = if args.quiet || !tty {
         MultiProgress::with_draw_target(indicatif::ProgressDrawTarget::hidden())
     } else {
@@ -362,8 +407,8 @@ pub fn run(global: &Global, args: Args) -> anyhow::Result<()> {
     let stop = jamming::pipeline::interrupt::stop_flag();
     signal_hook::flag::register_conditional_shutdown(signal_hook::consts::SIGINT, 130, stop)?;
     signal_hook::flag::register(signal_hook::consts::SIGINT, stop)?;
-    let runner = Runner::new(&store, &config, opts, observer).explaining(&plan);
-    let result = executor.execute(&runner, &plan);
+    let runner = Runner::new(store, config, opts, observer).explaining(plan);
+    let result = executor.execute(&runner, plan);
     bars.overall.finish_and_clear();
     if matches!(result, Err(PipelineError::Interrupted { .. }))
         || jamming::pipeline::interrupt::stop_requested()
@@ -389,15 +434,15 @@ pub fn run(global: &Global, args: Args) -> anyhow::Result<()> {
         .with_context(|| format!("jamming run ({} executor)", executor.name()))?;
     // The plan again, now that everything is in the store: the report
     // reads the finished outputs through it.
-    let done = Runner::new(&store, &config, runner.opts.clone(), &silent)
+    let done = Runner::new(store, config, runner.opts.clone(), &silent)
         .plan()
         .map_err(classify)?;
-    let (files, verdicts) = jamming::report::write(&store, &done, &config, &reports)?;
+    let (files, verdicts) = jamming::report::write(store, &done, config, &reports)?;
     if args.quiet {
         return Ok(());
     }
     if args.explain {
-        print_ran(&store, log_start)?;
+        print_ran(store, log_start)?;
     }
     outln!("report: {files} files in {}", reports.display());
     outln!(
