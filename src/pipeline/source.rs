@@ -15,7 +15,8 @@
 //!
 //! "Its stage files" are the stage's own file and every stage file that one
 //! uses, directly or through another (`fits_corrected` reads the settings
-//! and table builders of `fits_plain.rs`, and that one uses `columns.rs`): derived by `build.rs` from the `super::…`/`stages::…`
+//! of `fits_settings.rs` and the table builders of `fits_table.rs`, and
+//! that one uses `columns.rs`): derived by `build.rs` from the `super::…`/`stages::…`
 //! paths in the files' non-test code, so a helper moved into another file
 //! takes its users' staleness with it and no list has to follow.
 //!
@@ -204,8 +205,9 @@ mod tests {
     }
 
     /// A helper shared between stages marks every stage that uses it, also
-    /// through another stage file: `fits_corrected` and `logcorr` build
-    /// their tables with `fits_plain.rs`'s code, and every analysis stage
+    /// through another stage file: `fits_corrected` and `logcorr` read
+    /// `[fits]` through `fits_settings.rs` and build their tables with
+    /// `fits_table.rs`, as `fits_plain` does, and every analysis stage
     /// with `columns.rs`'s; the chain driver in `simulate.rs` hands runs to `trim.rs`'s
     /// driver, which reads `simulate.rs`'s series.
     #[test]
@@ -221,10 +223,13 @@ mod tests {
                 .filter(|s| stage_hash_over(s, &files) != stage_hash_over(s, &after))
                 .collect()
         };
-        assert_eq!(
-            changed("src/pipeline/stages/fits_plain.rs"),
-            ["fits_plain", "logcorr", "fits_corrected"]
-        );
+        for shared in ["fits_settings", "fits_table"] {
+            assert_eq!(
+                changed(&format!("src/pipeline/stages/{shared}.rs")),
+                ["fits_plain", "logcorr", "fits_corrected"]
+            );
+        }
+        assert_eq!(changed("src/pipeline/stages/fits_plain.rs"), ["fits_plain"]);
         let registry: Vec<&str> = crate::pipeline::stages::registry()
             .iter()
             .map(|s| s.name())

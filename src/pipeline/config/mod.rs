@@ -18,7 +18,7 @@ pub mod slurm;
 use std::collections::BTreeMap;
 use std::path::{Path, PathBuf};
 
-use super::stages::fits_plain::FitsSettings;
+use super::stages::fits_settings::FitsSettings;
 use super::stages::{self, DynStage, StageSettings};
 use crate::sim::Model;
 use crate::store::Params;

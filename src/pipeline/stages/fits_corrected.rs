@@ -19,9 +19,8 @@
 use super::names;
 use serde::{Deserialize, Serialize};
 
-use super::fits_plain::{
-    FitData, FitsSettings, PlainStarts, covariance_table, explain_if_empty, fit_table,
-};
+use super::fits_settings::{FitData, FitsSettings};
+use super::fits_table::{PlainStarts, covariance_table, explain_if_empty, fit_table};
 use crate::analysis::average::Observable;
 use crate::analysis::fit::model::DataPoint;
 use crate::analysis::fit::scan::{narrow_refits, scan_corrected_from};

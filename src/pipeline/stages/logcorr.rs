@@ -21,7 +21,8 @@ use super::names;
 use serde::{Deserialize, Serialize};
 
 use super::columns::Cols;
-use super::fits_plain::{FitData, FitsSettings, PlainStarts};
+use super::fits_settings::{FitData, FitsSettings};
+use super::fits_table::PlainStarts;
 use crate::analysis::average::Observable;
 use crate::analysis::fit::model::DataPoint;
 use crate::analysis::fit::row::{Estimate, FitRow};

@@ -68,6 +68,8 @@ pub mod columns;
 pub mod finite_size;
 pub mod fits_corrected;
 pub mod fits_plain;
+pub mod fits_settings;
+pub mod fits_table;
 pub mod hardcore;
 pub mod logcorr;
 pub mod mu_at_phij;
