@@ -5,78 +5,23 @@
 //! analysis job's wall time (from this store's log) and memory, labelled
 //! estimates, the critical path (the longest array task: a task runs its
 //! bundle's chains one after another), and with `--show-scripts` the sbatch
-//! scripts themselves. Each chain is priced by `pipeline::pricing` (the
-//! `bench.json` rate of the nearest measured N, else `[cost]`). Nothing is
-//! submitted and nothing is written; this file only prints.
+//! scripts themselves. The prices are the library's
+//! (`pipeline::executor::slurm::price`, each chain at the `bench.json` rate
+//! of the nearest measured N, else `[cost]`). Nothing is submitted and
+//! nothing is written; this file only prints.
 
 use std::collections::BTreeMap;
 
 use jamming::pipeline::config::Config;
+use jamming::pipeline::executor::slurm::price::{
+    AnalysisPrice, ArrayPrice, campaign_total, critical_path, slurm_bytes, slurm_seconds,
+};
 use jamming::pipeline::executor::slurm::{self, MAX_ARRAY_TASKS, SlurmApi as _, SlurmCli, script};
-use jamming::pipeline::pricing::{ChainCost, Pricing, analysis_wall, chain_costs, speedup};
-use jamming::pipeline::{Plan, Runner, Status, Unit};
+use jamming::pipeline::pricing::{ChainCost, Pricing, chain_costs, speedup};
+use jamming::pipeline::{Plan, Runner};
 
 use super::Global;
 use super::slurm::SlurmArgs;
-
-/// Resident memory of one `jamming exec` beyond its particles: the program,
-/// the thread pool, the store's buffers (measured RSS of a small run ≈ 20
-/// MiB; doubled for headroom).
-const BASE_MEM_BYTES: f64 = 40.0 * 1024.0 * 1024.0;
-/// Engine memory per particle: positions, velocities, forces, cells, the
-/// Verlet list and the checkpoint being encoded. `jamming bench` prints
-/// the measured B/particle (≈ 300–500 on the development machine); 1 KiB
-/// keeps the estimate on the safe side of a `--mem` request.
-const MEM_BYTES_PER_PARTICLE: f64 = 1024.0;
-/// Columns of a stored series (step, strain, energy, z, three pressure
-/// tensors): its size per sample, uncompressed — an upper bound on disk.
-const SERIES_BYTES_PER_SAMPLE: f64 = 16.0 * 8.0;
-/// A stored configuration per particle (x, y, vx, vy, d); a checkpoint is
-/// about the same again.
-const CONFIG_BYTES_PER_PARTICLE: f64 = 5.0 * 8.0;
-
-/// Seconds of a Slurm time limit (`MM`, `MM:SS`, `HH:MM:SS`, `D-HH`,
-/// `D-HH:MM`, `D-HH:MM:SS`); `None` for `infinite` or an unreadable value.
-#[must_use]
-pub fn slurm_seconds(t: &str) -> Option<f64> {
-    let (days, rest) = match t.split_once('-') {
-        Some((d, r)) => (d.parse::<f64>().ok()?, r),
-        None => (0.0, t),
-    };
-    let parts: Vec<f64> = rest
-        .split(':')
-        .map(|p| p.parse::<f64>().ok())
-        .collect::<Option<_>>()?;
-    let s = match (t.contains('-'), parts.as_slice()) {
-        (false, [m]) => m * 60.0,
-        (false, [m, s]) => m * 60.0 + s,
-        (_, [h, m, s]) => h * 3600.0 + m * 60.0 + s,
-        (true, [h]) => h * 3600.0,
-        (true, [h, m]) => h * 3600.0 + m * 60.0,
-        _ => return None,
-    };
-    Some(days * 86400.0 + s)
-}
-
-/// Bytes of a Slurm memory value (`4G`, `500M`, `2T`, plain = MiB).
-#[must_use]
-pub fn slurm_bytes(m: &str) -> Option<f64> {
-    let m = m.trim();
-    let (num, unit) = match m.char_indices().find(|(_, c)| c.is_ascii_alphabetic()) {
-        Some((i, _)) => (&m[..i], &m[i..]),
-        None => (m, "M"),
-    };
-    let x: f64 = num.parse().ok()?;
-    let k = 1024.0_f64;
-    let f = match unit.to_ascii_uppercase().as_str() {
-        "K" | "KB" => k,
-        "M" | "MB" => k * k,
-        "G" | "GB" => k * k * k,
-        "T" | "TB" => k * k * k * k,
-        _ => return None,
-    };
-    Some(x * f)
-}
 
 /// `h:mm:ss` (days as hours).
 #[must_use]
@@ -203,43 +148,17 @@ pub fn run(
             .collect();
         let flat: Vec<&str> = ids.iter().flatten().copied().collect();
         let name = format!("jm-sim-{}", &slurm::unit_id(&flat)[..12]);
-        let mut walls = Vec::new();
-        let mut mem_max: f64 = 0.0;
-        let mut disk_max: f64 = 0.0;
-        let mut disk_sum: f64 = 0.0;
-        let mut requeue_tasks = 0usize;
-        let mut requeues_max = 0u64;
-        for task in group {
-            let cs: Vec<&ChainCost> = task
-                .iter()
-                .filter_map(|u| cost.get(u.target.as_str()))
-                .collect();
-            // `jamming exec` runs a task's targets in order.
-            let w: f64 = cs.iter().map(|c| c.wall_s).sum();
-            walls.push(w);
-            let n_max = cs.iter().map(|c| c.n).max().unwrap_or(0) as f64;
-            mem_max = mem_max.max(BASE_MEM_BYTES + n_max * MEM_BYTES_PER_PARTICLE);
-            let disk: f64 = cs
-                .iter()
-                .map(|c| {
-                    2.0 * c.samples * SERIES_BYTES_PER_SAMPLE
-                        + 2.0 * c.n as f64 * CONFIG_BYTES_PER_PARTICLE * 2.0
-                })
-                .sum();
-            disk_max = disk_max.max(disk);
-            disk_sum += disk;
-            if let Some(t) = limit {
-                let usable = (t - lead).max(1.0);
-                if w > usable {
-                    requeue_tasks += 1;
-                    requeues_max = requeues_max.max((w / usable).ceil() as u64 - 1);
-                }
-            }
-            all_tasks.push(cs);
-        }
-        let (wmin, wmax) = walls
-            .iter()
-            .fold((f64::INFINITY, 0.0_f64), |(a, b), &w| (a.min(w), b.max(w)));
+        let ArrayPrice {
+            tasks: priced,
+            wall_min: wmin,
+            wall_max: wmax,
+            mem_max,
+            disk_max,
+            disk_sum,
+            requeue_tasks,
+            requeues_max,
+        } = ArrayPrice::of(group, &cost, limit, lead);
+        all_tasks.extend(priced);
         text.push(format!(
             "  job array {} ({}): {} tasks of {} chain(s) each{}",
             ai + 1,
@@ -305,23 +224,12 @@ pub fn run(
     }
     // The analysis job: its stages still to run, priced from the store's
     // log; its memory from the series the averages stage reads at once.
-    let mut ana_stages: Vec<String> = Vec::new();
-    for i in &plan.items {
-        if matches!(i.unit, Unit::Analysis | Unit::Import)
-            && matches!(i.status, Status::ToRun | Status::Pending)
-            && !ana_stages.contains(&i.stage)
-        {
-            ana_stages.push(i.stage.clone());
-        }
-    }
-    let (ana_wall, ana_known) = analysis_wall(planner.store, &ana_stages);
-    let kept_samples: f64 = config
-        .chains
-        .iter()
-        .flat_map(|c| &c.runs)
-        .map(|r| r.strain / config.campaign.sample_every * (1.0 - config.trim.fraction))
-        .sum();
-    let ana_mem = BASE_MEM_BYTES + 2.0 * kept_samples * SERIES_BYTES_PER_SAMPLE;
+    let AnalysisPrice {
+        stages: ana_stages,
+        wall_s: ana_wall,
+        known: ana_known,
+        mem_bytes: ana_mem,
+    } = AnalysisPrice::of(plan, planner.store, config);
     if decision.submit_analysis {
         let a = &work.analysis;
         let name = format!("jm-ana-{}", &a.id[..12.min(a.id.len())]);
@@ -405,24 +313,8 @@ pub fn run(
             all_tasks.push(vec![c]);
         }
     }
-    let crit = all_tasks
-        .iter()
-        .map(|t| {
-            let ps: u64 = t.iter().map(|c| c.particle_steps).sum();
-            let w: f64 = t.iter().map(|c| c.wall_s).sum();
-            (t, ps, w)
-        })
-        .filter(|(_, ps, _)| *ps > 0)
-        .max_by(|a, b| {
-            a.2.total_cmp(&b.2)
-                .then(a.1.cmp(&b.1))
-                .then(b.0[0].label.cmp(&a.0[0].label))
-        });
-    let total_ps: u64 = cost.values().map(|c| c.particle_steps).sum();
-    let core_h: f64 = cost
-        .values()
-        .map(|c| c.particle_steps as f64 / c.price.rate / 3600.0)
-        .sum();
+    let crit = critical_path(&all_tasks);
+    let (total_ps, core_h) = campaign_total(&cost);
     let then = if ana_known == ana_stages.len() && ana_known > 0 {
         format!("then the analysis job (≈ {}, estimate)", hms(ana_wall))
     } else {
@@ -540,19 +432,9 @@ mod tests {
     use jamming::pipeline::pricing::Price;
 
     #[test]
-    fn slurm_time_and_memory_formats() {
-        assert_eq!(slurm_seconds("30"), Some(1800.0));
-        assert_eq!(slurm_seconds("30:15"), Some(1815.0));
-        assert_eq!(slurm_seconds("2:00:00"), Some(7200.0));
-        assert_eq!(slurm_seconds("1-00:00:00"), Some(86400.0));
-        assert_eq!(slurm_seconds("1-2"), Some(93600.0));
-        assert_eq!(slurm_seconds("1-2:30"), Some(95400.0));
-        assert_eq!(slurm_seconds("infinite"), None);
-        assert_eq!(slurm_seconds("1:2:3:4"), None);
-        assert_eq!(slurm_bytes("4G"), Some(4.0 * 1024.0 * 1024.0 * 1024.0));
-        assert_eq!(slurm_bytes("500"), Some(500.0 * 1024.0 * 1024.0));
-        assert_eq!(slurm_bytes("4Q"), None);
+    fn hms_rounds_to_the_second_and_counts_days_as_hours() {
         assert_eq!(hms(3725.4), "1:02:05");
+        assert_eq!(hms(90000.0), "25:00:00");
     }
 
     #[test]

@@ -17,6 +17,7 @@
 
 pub mod decide;
 pub mod parse;
+pub mod price;
 pub mod script;
 
 mod api;
