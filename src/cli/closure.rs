@@ -9,16 +9,13 @@ use jamming::closure::{self, Design, Noise, Settings, output};
 use jamming::forecast::Calibration;
 
 use super::Global;
-use super::common::{bad, load};
+use super::common::bad;
 
 #[derive(Debug, clap::Args)]
+#[command(mut_arg("preset", |a| a.help("The preset whose design is synthesised (`smoke`, `laptop`, `paper`); default `laptop`")))]
 pub struct Args {
-    /// The campaign file.
-    #[arg(long, default_value = "pipeline.toml")]
-    pub config: PathBuf,
-    /// The preset whose design is synthesised (`smoke`, `laptop`, `paper`); default `laptop`.
-    #[arg(long)]
-    pub preset: Option<String>,
+    #[command(flatten)]
+    pub campaign: super::common::CampaignArgs,
     /// Synthetic campaigns M.
     #[arg(long, default_value_t = closure::DEFAULT_CAMPAIGNS)]
     pub campaigns: usize,
@@ -47,7 +44,7 @@ pub struct Args {
 }
 
 pub fn run(global: &Global, args: Args) -> anyhow::Result<()> {
-    let config = load(&args.config, args.preset.as_deref())?;
+    let config = args.campaign.load()?;
     let cal = match &args.calibration {
         None => Calibration::shipped()?,
         Some(p) => {
@@ -106,8 +103,8 @@ pub fn run(global: &Global, args: Args) -> anyhow::Result<()> {
     if args.stated_err_scale.to_bits() != 1.0f64.to_bits() {
         command.push_str(&format!(" --stated-err-scale {}", args.stated_err_scale));
     }
-    if args.config.as_path() != std::path::Path::new("pipeline.toml") {
-        command.push_str(&format!(" --config {}", args.config.display()));
+    if args.campaign.config.as_path() != std::path::Path::new("pipeline.toml") {
+        command.push_str(&format!(" --config {}", args.campaign.config.display()));
     }
     if let Some(c) = &args.calibration {
         command.push_str(&format!(" --calibration {}", c.display()));

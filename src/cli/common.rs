@@ -11,6 +11,25 @@ use jamming::pipeline::config::Config;
 
 use super::Global;
 
+/// `--config` and `--preset`, as every subcommand that reads one campaign
+/// takes them (a subcommand may reword their help with `mut_arg`).
+#[derive(Debug, Clone, clap::Args)]
+pub struct CampaignArgs {
+    /// The campaign file.
+    #[arg(long, default_value = "pipeline.toml")]
+    pub config: PathBuf,
+    /// A preset defined in the file (`smoke`, `laptop`, `paper`); default `laptop`.
+    #[arg(long)]
+    pub preset: Option<String>,
+}
+
+impl CampaignArgs {
+    /// The campaign, every failure bad input (exit 2): [`load`].
+    pub fn load(&self) -> anyhow::Result<Config> {
+        load(&self.config, self.preset.as_deref())
+    }
+}
+
 /// `--threads` refused (exit 2).
 #[derive(Debug, thiserror::Error)]
 #[error("--threads {0}: must be at least 1")]

@@ -2,27 +2,23 @@
 //! the Slurm executor's batch scripts call it. The submitting side of
 //! `jamming run --executor slurm` is in `slurm.rs`.
 
-use std::path::PathBuf;
-
 use jamming::pipeline::executor::slurm;
 use jamming::pipeline::{Options, PipelineError};
 use jamming::store::Store;
 
 use super::Global;
-use super::common::{bad, classify, load, threads};
+use super::common::{bad, classify, threads};
 
 /// Set to a target prefix (e.g. `chain`), it makes `jamming exec` fail on
 /// matching targets before doing any work: the CI's injected job failure.
 pub const FAIL_ENV: &str = "JAMMING_EXEC_FAIL";
 
 #[derive(Debug, clap::Args)]
+#[command(mut_arg("config", |a| a.help("The campaign file (as the submitter saw it, on the shared filesystem)")))]
+#[command(mut_arg("preset", |a| a.help("Preset")))]
 pub struct Args {
-    /// The campaign file (as the submitter saw it, on the shared filesystem).
-    #[arg(long, default_value = "pipeline.toml")]
-    pub config: PathBuf,
-    /// Preset.
-    #[arg(long)]
-    pub preset: Option<String>,
+    #[command(flatten)]
+    pub campaign: super::common::CampaignArgs,
     /// blake3 of the campaign file at submission: a job refuses to run a
     /// file that changed since, instead of computing something else.
     #[arg(long)]
@@ -70,7 +66,7 @@ pub fn run(global: &Global, args: Args) -> anyhow::Result<()> {
         }
         .into());
     }
-    let config = load(&args.config, args.preset.as_deref())?;
+    let config = args.campaign.load()?;
     if let Some(then) = &args.config_hash {
         let now = blake3::hash(&jamming::store::read_bytes(&config.path)?)
             .to_hex()

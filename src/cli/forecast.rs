@@ -12,16 +12,12 @@ use jamming::pipeline::{Options, Runner, Silent};
 use jamming::store::Store;
 
 use super::Global;
-use super::common::{load, threads};
+use super::common::threads;
 
 #[derive(Debug, clap::Args)]
 pub struct Args {
-    /// The campaign file.
-    #[arg(long, default_value = "pipeline.toml")]
-    pub config: PathBuf,
-    /// A preset defined in the file (`smoke`, `laptop`, `paper`); default `laptop`.
-    #[arg(long)]
-    pub preset: Option<String>,
+    #[command(flatten)]
+    pub campaign: super::common::CampaignArgs,
     /// Noise calibration (TOML); default: the one shipped, made from the
     /// committed laptop campaign.
     #[arg(long)]
@@ -487,7 +483,7 @@ pub fn dry_run(global: &Global, config: &Config, throughput: f64) -> anyhow::Res
 }
 
 pub fn run(global: &Global, args: Args) -> anyhow::Result<()> {
-    let config = load(&args.config, args.preset.as_deref())?;
+    let config = args.campaign.load()?;
     if let (Some(src), Some(dest)) = (&args.calibrate, &args.write) {
         return run_calibrate(src, dest, config.trim.fraction);
     }

@@ -1,23 +1,18 @@
 //! `jamming report`: regenerate `reports/` from the store, recomputing nothing.
 
-use std::path::PathBuf;
-
 use jamming::error::BadInput;
 use jamming::pipeline::{Options, Runner, Silent, Status};
 use jamming::report::verdict::Verdict;
 use jamming::store::Store;
 
 use super::Global;
-use super::common::{classify, load, reports_dir, threads};
+use super::common::{classify, reports_dir, threads};
 
 #[derive(Debug, clap::Args)]
+#[command(mut_arg("config", |a| a.help("The campaign file whose outputs are reported")))]
 pub struct Args {
-    /// The campaign file whose outputs are reported.
-    #[arg(long, default_value = "pipeline.toml")]
-    pub config: PathBuf,
-    /// A preset defined in the file (`smoke`, `laptop`, `paper`); default `laptop`.
-    #[arg(long)]
-    pub preset: Option<String>,
+    #[command(flatten)]
+    pub campaign: super::common::CampaignArgs,
 }
 
 /// Why there is nothing to report (exit 2: the arguments name no data).
@@ -38,9 +33,9 @@ enum NoData {
 }
 
 pub fn run(global: &Global, args: Args) -> anyhow::Result<()> {
-    let config = load(&args.config, args.preset.as_deref())?;
+    let config = args.campaign.load()?;
     let store = Store::open(&global.store);
-    let flag = if args.preset.is_some() {
+    let flag = if args.campaign.preset.is_some() {
         format!(" --preset {}", config.preset)
     } else {
         String::new()

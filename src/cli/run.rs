@@ -1,7 +1,6 @@
 //! `jamming run`: plan, print the plan, run with progress bars, summarize.
 
 use std::collections::BTreeMap;
-use std::path::PathBuf;
 use std::sync::Mutex;
 
 use anyhow::Context as _;
@@ -12,7 +11,7 @@ use jamming::pipeline::{Observer, Options, PipelineError, Plan, Runner, Status};
 use jamming::store::Store;
 
 use super::Global;
-use super::common::{classify, load, reports_dir, threads};
+use super::common::{classify, reports_dir, threads};
 use super::plan::{plan_json, print_explain, print_plan};
 
 /// Where `jamming run` runs the campaign.
@@ -25,14 +24,10 @@ pub enum ExecutorKind {
 }
 
 #[derive(Debug, clap::Args)]
+#[command(mut_arg("preset", |a| a.help("A preset defined in the file (`smoke`, `laptop`, `paper`); default `laptop`. `jamming presets` lists them")))]
 pub struct Args {
-    /// The campaign file.
-    #[arg(long, default_value = "pipeline.toml")]
-    pub config: PathBuf,
-    /// A preset defined in the file (`smoke`, `laptop`, `paper`); default
-    /// `laptop`. `jamming presets` lists them.
-    #[arg(long)]
-    pub preset: Option<String>,
+    #[command(flatten)]
+    pub campaign: super::common::CampaignArgs,
     /// Where to run: this machine, or a Slurm cluster.
     #[arg(long, value_enum, default_value_t = ExecutorKind::Local)]
     pub executor: ExecutorKind,
@@ -268,7 +263,7 @@ impl Observer for Lines {
 /// `jamming run` in one of its five modes: the plan as JSON, a Slurm or a
 /// local dry run, a Slurm submission, or the run on this machine.
 pub fn run(global: &Global, args: Args) -> anyhow::Result<()> {
-    let config = load(&args.config, args.preset.as_deref())?;
+    let config = args.campaign.load()?;
     let store = Store::open(&global.store);
     let reports = reports_dir(global, &config);
     let opts = Options {
