@@ -421,21 +421,40 @@ pub fn runs_from_csv(path: &Path, trim: f64) -> Result<Vec<Run>, ForecastFileErr
             }
         };
         let flag = |f: &Option<Vec<bool>>| f.as_ref().is_none_or(|v| v[r]);
-        #[allow(clippy::cast_possible_truncation, clippy::cast_sign_loss)] // checked integer ≥ 1
-        runs.push(Run {
-            stated: [average.p_err, average.sigma_err],
-            average: Average {
-                p_err,
-                sigma_err,
-                ..average
-            },
-            strain_kept: (1.0 - trim) * strain[r] * n_seeds,
-            plateau: flag(&plateau),
-            steady: flag(&steady),
-            seeds: n_seeds as u32,
-        });
+        runs.push(run_of(
+            average,
+            [p_err, sigma_err],
+            (1.0 - trim) * strain[r] * n_seeds,
+            n_seeds,
+            [flag(&plateau), flag(&steady)],
+        ));
     }
     Ok(runs)
+}
+
+/// A calibration run from an averages row as its table states it: its
+/// errors become the `blocking` ones (p, σ), the stated ones are kept
+/// beside them; `[plateau, steady]` its flags.
+fn run_of(
+    average: Average,
+    blocking: [f64; 2],
+    strain_kept: f64,
+    seeds: f64,
+    [plateau, steady]: [bool; 2],
+) -> Run {
+    #[allow(clippy::cast_possible_truncation, clippy::cast_sign_loss)] // a checked count ≥ 1
+    Run {
+        stated: [average.p_err, average.sigma_err],
+        average: Average {
+            p_err: blocking[0],
+            sigma_err: blocking[1],
+            ..average
+        },
+        strain_kept,
+        plateau,
+        steady,
+        seeds: seeds as u32,
+    }
 }
 
 /// Runs from every `averages` table in a store (all campaigns it holds),
@@ -492,19 +511,13 @@ pub fn runs_from_store(
                 Some((bp, bs, ns)) if ns[i] >= 1 => (bp[i], bs[i], ns[i] as f64),
                 _ => (a.p_err, a.sigma_err, 1.0),
             };
-            runs.push(Run {
-                stated: [a.p_err, a.sigma_err],
-                average: Average {
-                    p_err,
-                    sigma_err,
-                    ..average
-                },
-                strain_kept: (1.0 - trim) * strain[i] * n_seeds,
-                plateau: ok(plateau),
-                steady: ok(steady),
-                #[allow(clippy::cast_possible_truncation, clippy::cast_sign_loss)]
-                seeds: n_seeds as u32,
-            });
+            runs.push(run_of(
+                average,
+                [p_err, sigma_err],
+                (1.0 - trim) * strain[i] * n_seeds,
+                n_seeds,
+                [ok(plateau), ok(steady)],
+            ));
         }
     }
     if runs.is_empty() {

@@ -129,33 +129,42 @@ impl CsvText {
         Ok(Some(s.iter().map(|v| v.map(str::to_string)).collect()))
     }
 
+    /// Column `name` with each value (trimmed, with its 0-based row) parsed
+    /// by `parse`; `None` when the file has no such column.
+    fn parsed<T>(
+        &self,
+        name: &str,
+        parse: impl Fn(usize, &str) -> Result<T, CsvError>,
+    ) -> Result<Option<Vec<T>>, CsvError> {
+        let Some(col) = self.column(name)? else {
+            return Ok(None);
+        };
+        col.iter()
+            .enumerate()
+            .map(|(r, v)| parse(r, v.as_deref().map(str::trim).unwrap_or_default()))
+            .collect::<Result<Vec<T>, CsvError>>()
+            .map(Some)
+    }
+
     /// Column `name` as finite numbers; `None` when the file has no such
     /// column.
     ///
     /// # Errors
     /// An empty value, or one that is not a finite number, naming its line.
     pub fn numbers(&self, name: &str) -> Result<Option<Vec<f64>>, CsvError> {
-        let Some(col) = self.column(name)? else {
-            return Ok(None);
-        };
-        col.iter()
-            .enumerate()
-            .map(|(r, v)| {
-                let s = v.as_deref().map(str::trim).unwrap_or_default();
-                if s.is_empty() {
-                    return Err(self.bad_value(r, name, "empty".into()));
-                }
-                let x: f64 = s
-                    .parse()
-                    .map_err(|_| self.bad_value(r, name, format!("`{s}` is not a number")))?;
-                if x.is_finite() {
-                    Ok(x)
-                } else {
-                    Err(self.bad_value(r, name, format!("`{s}` is not finite")))
-                }
-            })
-            .collect::<Result<Vec<f64>, CsvError>>()
-            .map(Some)
+        self.parsed(name, |r, s| {
+            if s.is_empty() {
+                return Err(self.bad_value(r, name, "empty".into()));
+            }
+            let x: f64 = s
+                .parse()
+                .map_err(|_| self.bad_value(r, name, format!("`{s}` is not a number")))?;
+            if x.is_finite() {
+                Ok(x)
+            } else {
+                Err(self.bad_value(r, name, format!("`{s}` is not finite")))
+            }
+        })
     }
 
     /// Column `name` as flags (`true`/`false`, any case, or `1`/`0`);
@@ -164,21 +173,11 @@ impl CsvText {
     /// # Errors
     /// A value that is not a flag, naming its line.
     pub fn flags(&self, name: &str) -> Result<Option<Vec<bool>>, CsvError> {
-        let Some(col) = self.column(name)? else {
-            return Ok(None);
-        };
-        col.iter()
-            .enumerate()
-            .map(|(r, v)| {
-                let s = v.as_deref().map(str::trim).unwrap_or_default();
-                match s.to_ascii_lowercase().as_str() {
-                    "true" | "1" => Ok(true),
-                    "false" | "0" => Ok(false),
-                    _ => Err(self.bad_value(r, name, format!("`{s}` is not true/false"))),
-                }
-            })
-            .collect::<Result<Vec<bool>, CsvError>>()
-            .map(Some)
+        self.parsed(name, |r, s| match s.to_ascii_lowercase().as_str() {
+            "true" | "1" => Ok(true),
+            "false" | "0" => Ok(false),
+            _ => Err(self.bad_value(r, name, format!("`{s}` is not true/false"))),
+        })
     }
 }
 
