@@ -15,7 +15,8 @@
 //!
 //! "Its stage files" are the stage's own file and every stage file that one
 //! uses, directly or through another (`fits_corrected` reads the settings
-//! and table builders of `fits_plain.rs`, and that one uses `columns.rs`): derived by `build.rs` from the `super::…`/`stages::…`
+//! of `fits_settings.rs` and the table builders of `fits_table.rs`, and
+//! that one uses `columns.rs`): derived by `build.rs` from the `super::…`/`stages::…`
 //! paths in the files' non-test code, so a helper moved into another file
 //! takes its users' staleness with it and no list has to follow.
 //!
@@ -204,9 +205,10 @@ mod tests {
     }
 
     /// A helper shared between stages marks every stage that uses it, also
-    /// through another stage file: `fits_corrected` and `logcorr` build
-    /// their tables with `fits_plain.rs`'s code (and `table1` selects the
-    /// fitted points with its `FitData`), and every analysis stage
+    /// through another stage file: `fits_corrected` and `logcorr` read
+    /// `[fits]` through `fits_settings.rs` and build their tables with
+    /// `fits_table.rs`, as `fits_plain` does (and `table1` selects the
+    /// fitted points with `fits_settings.rs`' `FitData`), and every analysis stage
     /// with `columns.rs`'s; the chain driver in `simulate.rs` hands runs to `trim.rs`'s
     /// driver, which reads `simulate.rs`'s series.
     #[test]
@@ -223,9 +225,14 @@ mod tests {
                 .collect()
         };
         assert_eq!(
-            changed("src/pipeline/stages/fits_plain.rs"),
+            changed("src/pipeline/stages/fits_settings.rs"),
             ["fits_plain", "logcorr", "fits_corrected", "table1"]
         );
+        assert_eq!(
+            changed("src/pipeline/stages/fits_table.rs"),
+            ["fits_plain", "logcorr", "fits_corrected"]
+        );
+        assert_eq!(changed("src/pipeline/stages/fits_plain.rs"), ["fits_plain"]);
         let registry: Vec<&str> = crate::pipeline::stages::registry()
             .iter()
             .map(|s| s.name())

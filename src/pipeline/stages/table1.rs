@@ -35,7 +35,7 @@ use super::names;
 use serde::{Deserialize, Serialize};
 
 use super::columns::{Cols, status_cols};
-use super::fits_plain::{FitData, Settings as FitsSettings};
+use super::fits_settings::{FitData, FitsSettings};
 use crate::analysis::average::Average;
 use crate::analysis::average::Observable;
 use crate::analysis::consistency::{self, Pair, Side};
