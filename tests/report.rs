@@ -5,11 +5,11 @@
 use std::path::{Path, PathBuf};
 use std::process::Command;
 
-#[cfg(feature = "png-from-svg")]
-use jamming::report::figure::rasterise;
-use jamming::report::figure::{Axis, Figure, LegendAt, Panel, Pt, Series, legend_labels};
 use jamming::report::figures::{self, NAMES};
 use jamming::report::frame::Column;
+#[cfg(feature = "png-from-svg")]
+use jamming::report::plot::rasterise;
+use jamming::report::plot::{Axis, Figure, LegendAt, Panel, Pt, Series, legend_labels};
 use jamming::report::style::mark;
 use jamming::report::{ReportInput, render, synthetic, verdict, write_all};
 
@@ -366,7 +366,7 @@ fn smoke_campaign_report_end_to_end() {
                 .split(":**")
                 .next()
                 .expect("analysis");
-            let analysis = jamming::report::figure::unicode_scripts(
+            let analysis = jamming::report::plot::unicode_scripts(
                 &analysis.replace("<sub>", "_{").replace("</sub>", "}"),
             );
             assert!(
@@ -703,7 +703,7 @@ fn png_text_is_the_svg_text_rasterised() {
     // The embedded font is found with no system fonts: a word has ink.
     assert!(ink(&rasterise(&text_svg("0.81")).expect("raster")) > 0.01);
     // A superscript is raised: "x^{2}" puts the 2 higher than "x2".
-    let sup = jamming::report::figure::markup(&text_svg("x^{2}"));
+    let sup = jamming::report::plot::markup(&text_svg("x^{2}"));
     assert!(sup.contains("<tspan") && sup.contains("dy="), "{sup}");
     let raised = ink_centroid_y(&rasterise(&sup).expect("raster"));
     let flat = ink_centroid_y(&rasterise(&text_svg("x2")).expect("raster"));
@@ -769,7 +769,7 @@ fn banner_and_table1_say_what_this_run_is() {
 
 #[test]
 fn bitmap_labels_use_unicode_scripts_where_they_exist() {
-    use jamming::report::figure::unicode_scripts;
+    use jamming::report::plot::unicode_scripts;
     assert_eq!(unicode_scripts("τ_{e}⁻¹"), "τₑ⁻¹");
     assert_eq!(unicode_scripts("γ̇_{max}"), "γ̇ₘₐₓ");
     assert_eq!(

@@ -93,5 +93,5 @@ pub fn print_verdicts(verdicts: &[Verdict]) {
 /// The report's `_{…}`/`^{…}` markup as Unicode scripts for a terminal
 /// (`γ̇_{max}` → `γ̇ₘₐₓ`, or `γ̇_max` where a letter has none).
 fn plain_math(s: &str) -> String {
-    jamming::report::figure::unicode_scripts(s)
+    jamming::report::plot::unicode_scripts(s)
 }

@@ -8,7 +8,7 @@
 use std::path::{Path, PathBuf};
 
 use crate::analysis::table1::Param;
-use crate::report::figure::{Axis, Dash, Figure, LegendAt, Panel, Pt, Series};
+use crate::report::plot::{Axis, Dash, Figure, LegendAt, Panel, Pt, Series};
 use crate::report::style;
 use crate::store::{Store, Table, TableError, atomic};
 

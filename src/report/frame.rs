@@ -4,6 +4,8 @@
 
 use std::collections::BTreeMap;
 
+use crate::analysis::average::{Average, Exclusion, exclusion, main_n};
+
 /// One column of a [`Frame`]: the store's own typed column, so a stage
 /// output enters the report without a second copy of the type.
 pub use crate::store::ColumnData as Column;
@@ -157,6 +159,93 @@ impl Frame {
     }
 }
 
+/// A state point of `averages` as the report reads it: the analyses' own
+/// row and why the one exclusion rule leaves it out, if it does (drawn
+/// hollow in every figure).
+#[derive(Debug, Clone, Copy)]
+pub struct StatePoint {
+    pub avg: Average,
+    pub excluded: Option<Exclusion>,
+}
+
+impl StatePoint {
+    /// Kept by the exclusion rule: a result.
+    #[must_use]
+    pub fn usable(&self) -> bool {
+        self.excluded.is_none()
+    }
+}
+
+impl std::ops::Deref for StatePoint {
+    type Target = Average;
+    fn deref(&self) -> &Average {
+        &self.avg
+    }
+}
+
+impl Frame {
+    /// The rows of an `averages` table (or an import's): `phi, gdot, p,
+    /// p_err, sigma, sigma_err` required; `N` (0 where absent: unknown),
+    /// `mu, mu_err` (NaN where absent), `steady`, `plateau` optional.
+    ///
+    /// # Errors
+    /// A required column that is missing, named.
+    pub fn averages(&self) -> Result<Vec<StatePoint>, String> {
+        let need = |c: &str| {
+            self.f64s(c)
+                .ok_or_else(|| format!("averages has no column `{c}`"))
+        };
+        let (phi, gdot, p, pe, s, se) = (
+            need("phi")?,
+            need("gdot")?,
+            need("p")?,
+            need("p_err")?,
+            need("sigma")?,
+            need("sigma_err")?,
+        );
+        let rows = phi.len();
+        let n = self.f64s("N").unwrap_or_else(|| vec![0.0; rows]);
+        let nan = || vec![f64::NAN; rows];
+        let mu = self.f64s("mu").unwrap_or_else(nan);
+        let mue = self.f64s("mu_err").unwrap_or_else(nan);
+        let steady = self.bools("steady");
+        let plateau = self.bools("plateau");
+        Ok((0..rows)
+            .map(|i| StatePoint {
+                avg: Average {
+                    phi: phi[i],
+                    gdot: gdot[i],
+                    // N is a count: stored as an integer, read as f64.
+                    #[allow(clippy::cast_possible_truncation, clippy::cast_sign_loss)]
+                    n: if n[i].is_finite() && n[i] > 0.0 {
+                        n[i].round() as u64
+                    } else {
+                        0
+                    },
+                    p: p[i],
+                    p_err: pe[i],
+                    sigma: s[i],
+                    sigma_err: se[i],
+                    mu: mu[i],
+                    mu_err: mue[i],
+                },
+                excluded: exclusion(
+                    steady.as_ref().map(|v| v[i]),
+                    plateau.as_ref().map(|v| v[i]),
+                ),
+            })
+            .collect())
+    }
+
+    /// The campaign's main N ([`main_n`]: the N with the most state
+    /// points), `None` without averages rows or an `N` column.
+    #[must_use]
+    pub fn main_n(&self) -> Option<u64> {
+        let rows: Vec<Average> = self.averages().ok()?.iter().map(|r| r.avg).collect();
+        main_n(&rows).filter(|&n| n > 0)
+    }
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;
@@ -190,6 +279,31 @@ mod tests {
         );
         assert_eq!(g.reason().as_deref(), Some("too few N"));
         assert_eq!(Frame::new().reason(), None);
+    }
+
+    /// The averages rows carry the one exclusion rule and the one main-N
+    /// rule: a `steady = false` row is excluded, and with N = 512 on two
+    /// rows against one of 128 the main N is 512.
+    #[test]
+    fn averages_rows_carry_the_exclusion_and_main_n_rules() {
+        let f = Frame::new()
+            .with("phi", Column::F64(vec![0.84, 0.84, 0.85]))
+            .with("gdot", Column::F64(vec![1e-4, 1e-5, 1e-4]))
+            .with("N", Column::U64(vec![512, 512, 128]))
+            .with("p", Column::F64(vec![1.0, 2.0, 3.0]))
+            .with("p_err", Column::F64(vec![0.1; 3]))
+            .with("sigma", Column::F64(vec![0.5; 3]))
+            .with("sigma_err", Column::F64(vec![0.05; 3]))
+            .with("steady", Column::Bool(vec![true, false, true]));
+        let rows = f.averages().expect("rows");
+        assert_eq!(rows.len(), 3);
+        assert!(rows[0].usable() && !rows[1].usable() && rows[2].usable());
+        assert_eq!(rows[1].excluded, Some(Exclusion::Unsteady));
+        assert!(rows[0].mu.is_nan(), "no mu column: NaN, not 0");
+        assert_eq!(f.main_n(), Some(512));
+        let bad = Frame::new().with("phi", Column::F64(vec![0.84]));
+        assert!(bad.averages().expect_err("no gdot").contains("`gdot`"));
+        assert_eq!(bad.main_n(), None);
     }
 
     #[test]

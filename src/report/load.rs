@@ -182,7 +182,7 @@ pub fn from_store(store: &Store, plan: &Plan, config: &Config) -> Result<ReportI
             input.add_table(t, Some(&prov));
         }
     }
-    super::forecast::add_budget(
+    super::figures::forecast::add_budget(
         &mut input,
         config,
         &crate::pipeline::pricing::Pricing::of(store, config),

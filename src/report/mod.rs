@@ -6,9 +6,9 @@
 //! writer. Equal inputs give byte-identical files: no clocks, no hash-map
 //! order, dates only from the store's metadata.
 
-pub mod figure;
 pub mod figures;
-pub mod forecast;
+pub mod plot;
+
 pub mod frame;
 pub mod input;
 pub mod load;
@@ -67,7 +67,7 @@ pub struct Output {
 /// When a figure cannot be drawn.
 pub fn render(input: &ReportInput) -> Result<Vec<Output>, ReportError> {
     let mut figs = figures::all(input);
-    figs.extend(forecast::figure(input));
+    figs.extend(figures::forecast::figure(input));
     let mut out = Vec::new();
     for f in &figs {
         let svg = f.to_svg().map_err(|reason| ReportError::Draw {

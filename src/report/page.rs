@@ -6,9 +6,9 @@ use std::fmt::Write as _;
 
 use crate::analysis::paper::{self, Published};
 
-use super::figure::Figure;
 use super::frame::{Frame, fmt_num, sig3};
 use super::input::ReportInput;
+use super::plot::Figure;
 use super::verdict;
 
 /// The paper's Table I, Bagnoldian row (and the Newtonian row it compares with).
@@ -36,7 +36,7 @@ fn esc(s: &str) -> String {
 /// `<sub>` / `<sup>` (captions and table cells read like the figures).
 fn esc_math(s: &str) -> String {
     let mut out = String::new();
-    for (tag, text) in super::figure::script_runs(&esc(s)) {
+    for (tag, text) in super::plot::script_runs(&esc(s)) {
         match tag {
             Some(c) => {
                 let tag = if c == '_' { "sub" } else { "sup" };

@@ -6,9 +6,9 @@
 
 use std::collections::BTreeMap;
 
-use super::figure::sci;
 use super::frame::{Frame, fmt_num};
 use super::input::ReportInput;
+use super::plot::sci;
 use super::style::same;
 use crate::analysis::paper;
 
@@ -39,22 +39,6 @@ fn list(v: &[f64], f: impl Fn(f64) -> String) -> String {
     v.iter().map(|&x| f(x)).collect::<Vec<_>>().join(", ")
 }
 
-/// The campaign's main N: the one with most state points (as the figures).
-fn main_n(a: &Frame) -> Option<f64> {
-    let ns = a.f64s("N")?;
-    let mut counts: Vec<(f64, usize)> = Vec::new();
-    for n in ns {
-        match counts.iter_mut().find(|(m, _)| same(*m, n)) {
-            Some(c) => c.1 += 1,
-            None => counts.push((n, 1)),
-        }
-    }
-    counts
-        .into_iter()
-        .max_by(|a, b| a.1.cmp(&b.1).then(a.0.total_cmp(&b.0)))
-        .map(|(n, _)| n)
-}
-
 /// The campaign in one or two lines: N, γ̇ range, strain, core-hours.
 #[must_use]
 pub fn campaign(input: &ReportInput) -> Vec<String> {
@@ -69,7 +53,8 @@ pub fn campaign(input: &ReportInput) -> Vec<String> {
         return out;
     };
     let ns = distinct(&a.f64s("N").unwrap_or_default(), false);
-    let main = main_n(a);
+    #[allow(clippy::cast_precision_loss)]
+    let main = a.main_n().map(|n| n as f64);
     let g = distinct(&a.f64s("gdot").unwrap_or_default(), true);
     let phis = distinct(&a.f64s("phi").unwrap_or_default(), false);
     let mut line = format!("preset `{preset}`: {} state points", a.n_rows());
@@ -137,15 +122,12 @@ fn setting(input: &ReportInput, keys: &[&str]) -> Option<String> {
 pub fn departures(input: &ReportInput) -> Vec<String> {
     let mut out = Vec::new();
     if let Some(a) = input.table("averages") {
-        if let Some(m) = main_n(a) {
-            #[allow(clippy::cast_precision_loss)]
-            let paper = PAPER_N as f64;
-            if !same(m, paper) {
-                out.push(format!(
-                    "N = {} (paper: {PAPER_N}); finite-size effects are not excluded (Fig. finitesize).",
-                    fmt_num(m)
-                ));
-            }
+        if let Some(m) = a.main_n()
+            && m != PAPER_N
+        {
+            out.push(format!(
+                "N = {m} (paper: {PAPER_N}); finite-size effects are not excluded (Fig. finitesize)."
+            ));
         }
         let g = distinct(&a.f64s("gdot").unwrap_or_default(), true);
         if let (Some(lo), Some(hi)) = (g.last(), g.first())

@@ -30,7 +30,7 @@ use crate::analysis::stats;
 use crate::pipeline::config::Config;
 use crate::pipeline::stages::names;
 use crate::pipeline::{Options, PipelineError, Runner, Silent, Status};
-use crate::report::figure::{Axis, Dash, Figure, LegendAt, Line, Panel, Pt, Series};
+use crate::report::plot::{Axis, Dash, Figure, LegendAt, Line, Panel, Pt, Series};
 use crate::report::style;
 use crate::store::{Store, Table, TableError};
 

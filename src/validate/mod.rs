@@ -17,7 +17,7 @@ use std::fmt::Write as _;
 
 use crate::analysis::fit::small::weighted_line;
 use crate::analysis::stats;
-use crate::report::figure::{Axis, Figure, LegendAt, Line, Panel, Pt, Series};
+use crate::report::plot::{Axis, Figure, LegendAt, Line, Panel, Pt, Series};
 use crate::report::style;
 use crate::sim::{Configuration, Init, Length, Model, RunSpec, SimError, Simulation, StatePoint};
 use crate::store::{Table, TableError};
@@ -883,7 +883,7 @@ pub fn figure(spec: &Spec, rows: &BTreeMap<Key, Row>) -> Figure {
                 panel.lines.push(Line {
                     label: None,
                     color: mark.color,
-                    dash: crate::report::figure::Dash::Dashed,
+                    dash: crate::report::plot::Dash::Dashed,
                     points: vec![(0.0, a), (xmax / 1.1, a + b * xmax / 1.1)],
                 });
             }

@@ -7,12 +7,12 @@
 //! Fisher matrices only, well under a second for the laptop preset); the
 //! figure is drawn from that table like every other figure.
 
-use super::figure::{Axis, Figure, LegendAt, Panel, Pt, Series};
-use super::frame::{Frame, fmt_num};
-use super::input::ReportInput;
-use super::style;
 use crate::pipeline::config::Config;
 use crate::pipeline::pricing::Pricing;
+use crate::report::frame::{Frame, fmt_num};
+use crate::report::input::ReportInput;
+use crate::report::plot::{Axis, Figure, LegendAt, Panel, Pt, Series};
+use crate::report::style;
 
 /// Name of the figure (file `figures/forecast-budget.{svg,png}`).
 pub const NAME: &str = "forecast-budget";
@@ -210,9 +210,9 @@ pub fn figure(input: &ReportInput) -> Option<Figure> {
                 connect: f != "preset",
             });
         }
-        p.hlines.push((paper, super::figure::Dash::Dashed));
+        p.hlines.push((paper, crate::report::plot::Dash::Dashed));
         if let Some(h) = spent {
-            p.vlines.push((h, super::figure::Dash::Dotted));
+            p.vlines.push((h, crate::report::plot::Dash::Dotted));
         }
         p.legend = LegendAt::UpperRight;
         panels.push(p);
