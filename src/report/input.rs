@@ -45,6 +45,9 @@ pub struct ReportInput {
     /// (`fits_plain.phi_min`, `hardcore.i_max`, ...), for the banner's
     /// departures from the paper.
     pub settings: BTreeMap<String, String>,
+    /// The campaign's own departures from the paper (`[report].departures`),
+    /// listed after those the report reads off the tables.
+    pub declared_departures: Vec<String>,
 }
 
 impl ReportInput {

@@ -146,6 +146,7 @@ pub fn from_store(store: &Store, plan: &Plan, config: &Config) -> Result<ReportI
         program_version: env!("CARGO_PKG_VERSION").to_string(),
         campaign: campaign_of(config),
         settings: settings_of(config),
+        declared_departures: config.report.departures.clone(),
         ..ReportInput::default()
     };
     let mut missing: BTreeSet<String> = BTreeSet::new();

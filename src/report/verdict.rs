@@ -191,6 +191,7 @@ pub fn departures(input: &ReportInput) -> Vec<String> {
     if let Some(a) = input.table("averages") {
         out.extend(averages_departures(a));
     }
+    out.extend(input.declared_departures.iter().cloned());
     out
 }
 
@@ -732,6 +733,22 @@ mod tests {
                 "{dep:?}"
             );
         }
+    }
+
+    /// The campaign's declared departures (`[report].departures`) are
+    /// listed, after those read off the tables, each once.
+    #[test]
+    fn declared_departures_are_listed_after_the_read_ones() {
+        let mut input = hardcore_i(0.83955, 0.832, "ok");
+        let read = departures(&input);
+        input.declared_departures = vec!["N = 512 against N = 2048: p lower by 11.8 %".into()];
+        let dep = departures(&input);
+        assert_eq!(dep.len(), read.len() + 1, "{dep:?}");
+        assert_eq!(dep[..read.len()], read[..]);
+        assert_eq!(
+            dep.last().map(String::as_str),
+            Some("N = 512 against N = 2048: p lower by 11.8 %")
+        );
     }
 
     #[test]

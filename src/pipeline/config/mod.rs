@@ -26,8 +26,8 @@ use locate::{failing_field, locate};
 pub use presets::presets;
 use presets::{KNOWN, merge, with_base};
 pub use schema::{
-    CampaignSettings, Chain, CostSettings, Group, ModelSettings, PhiWindow, RunPlan,
-    SourceSettings, StrainOverride, StrainRule, TrimSettings,
+    CampaignSettings, Chain, CostSettings, Group, ModelSettings, PhiWindow, ReportSettings,
+    RunPlan, SourceSettings, StrainOverride, StrainRule, TrimSettings,
 };
 use slurm::{SlurmConfig, slurm_of};
 
@@ -87,6 +87,8 @@ pub struct Config {
     pub trim: TrimSettings,
     /// Cost model for `--dry-run`.
     pub cost: CostSettings,
+    /// `[report]`: read by the report only (no stage key holds it).
+    pub report: ReportSettings,
     /// Settings of each registry stage, by stage name.
     pub stage_settings: BTreeMap<String, Params>,
     /// `[slurm]`, parsed and checked at load (the command line may still
@@ -214,6 +216,13 @@ impl Config {
                 "must be > 0".into(),
             ));
         }
+        let report: ReportSettings = section(&table, "report", &field)?;
+        if let Some(i) = report.departures.iter().position(|d| d.trim().is_empty()) {
+            return Err(field(
+                "[report].departures",
+                format!("entry {} is empty: each entry is one sentence", i + 1),
+            ));
+        }
         if table.contains_key("averages") {
             return Err(field(
                 "[averages]",
@@ -272,6 +281,7 @@ impl Config {
             source,
             trim,
             cost,
+            report,
             stage_settings,
             slurm,
         })
@@ -554,6 +564,41 @@ mod tests {
             e.to_string()
                 .contains("unknown preset `huge` (this file defines: laptop, small)"),
             "{e}"
+        );
+    }
+
+    /// `[report].departures` reaches the report and no stage: the stage
+    /// settings (what the keys hash) are the same with and without it, an
+    /// empty entry or an unknown field is refused, and the laptop preset
+    /// declares the finite-size reading of the physics controls.
+    #[test]
+    fn report_departures_are_read_and_enter_no_stage() {
+        let plain = parse(BASE, None).expect("base");
+        assert!(plain.report.departures.is_empty());
+        let with = parse(
+            &format!("{BASE}[report]\ndepartures = [\"one seed\", \"Δt untested\"]\n"),
+            None,
+        )
+        .expect("with [report]");
+        assert_eq!(with.report.departures, ["one seed", "Δt untested"]);
+        assert_eq!(with.stage_settings, plain.stage_settings);
+        assert_eq!(with.model_params, plain.model_params);
+        let empty = parse(&format!("{BASE}[report]\ndepartures = [\" \"]\n"), None)
+            .expect_err("an empty entry");
+        assert!(empty.to_string().contains("[report].departures"), "{empty}");
+        let unknown = parse(&format!("{BASE}[report]\ndeparture = [\"x\"]\n"), None)
+            .expect_err("an unknown field");
+        assert!(unknown.to_string().contains("departure"), "{unknown}");
+        let path = Path::new(env!("CARGO_MANIFEST_DIR")).join("pipeline.toml");
+        let laptop = Config::load(&path, Some("laptop")).expect("laptop");
+        assert!(
+            laptop
+                .report
+                .departures
+                .iter()
+                .any(|d| d.contains("N = 2048") && d.contains("11.8 ± 3.4 %")),
+            "{:?}",
+            laptop.report.departures
         );
     }
 

@@ -32,8 +32,8 @@ pub(super) fn with_base(
     Some(toml::Value::Table(t))
 }
 
-pub(super) const KNOWN: [&str; 8] = [
-    "model", "campaign", "source", "trim", "cost", "preset", "averages", "slurm",
+pub(super) const KNOWN: [&str; 9] = [
+    "model", "campaign", "source", "trim", "cost", "preset", "averages", "slurm", "report",
 ];
 
 pub(super) fn merge(base: &mut toml::Value, over: &toml::Value) {

@@ -226,6 +226,18 @@ impl Default for CostSettings {
     }
 }
 
+/// `[report]`: what the report states that no stored table holds. Read by
+/// the report alone: it enters no stage's key, so changing it reuses every
+/// stored result.
+#[derive(Debug, Clone, Default, Serialize, Deserialize, PartialEq)]
+#[serde(deny_unknown_fields, default)]
+pub struct ReportSettings {
+    /// Departures from the paper found outside the stored tables (a
+    /// control run's reading, a protocol choice), each one sentence; the
+    /// report lists them with the departures it reads off the tables.
+    pub departures: Vec<String>,
+}
+
 /// `[source]`: analyse averages from another code instead of simulating.
 #[derive(Debug, Clone, Serialize, Deserialize, PartialEq)]
 #[serde(deny_unknown_fields)]

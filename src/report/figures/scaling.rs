@@ -137,11 +137,19 @@ pub(super) fn sogdotq(c: &Ctx) -> Figure {
                     });
                 }
             }
-            if let Some((_, (_, _, _, _, a0))) = fit {
-                p.hlines.push((a0.exp(), Dash::Dashed));
-                p.notes.push(format!("φ_{{J}} = {}", fmt_num(phi_j)));
-                p.notes.push(format!("q = {}", fmt_num(q)));
-                p.notes.push(format!("dashed: exp(a_{{0}}) = {}", fmt_num(a0.exp())));
+            if let Some((t, (i, _, _, _, a0))) = fit {
+                // Each to the precision of its own error, as in the caption.
+                let get = |n: &str| val_err(t, i, n).unwrap_or((f64::NAN, f64::NAN));
+                let (pj, qe, a0e) = (get("phiJ"), get("q"), get("a0").1);
+                let line = a0.exp();
+                p.hlines.push((line, Dash::Dashed));
+                p.notes.push(format!("φ_{{J}} = {}", pm(pj.0, pj.1)));
+                p.notes.push(format!("q = {}", pm(qe.0, qe.1)));
+                // exp(a₀ ± δ) ≈ exp(a₀)(1 ± δ) to first order.
+                p.notes.push(format!(
+                    "dashed: exp(a_{{0}}) = {}",
+                    pm(line, line * a0e)
+                ));
             }
             p.legend = LegendAt::UpperLeft;
             c.hollow_key(&mut p);
@@ -432,6 +440,73 @@ pub(super) fn sop_vs_gdot(c: &Ctx) -> Figure {
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    /// The fitted f₁(x) of the collapse is drawn over the markers with a
+    /// white casing: in the SVG the red curve comes after every marker
+    /// and right after a wider white curve through the same points (it
+    /// was drawn bare and vanished under the points at |x| ≤ x_max).
+    #[test]
+    fn the_fitted_scaling_function_is_drawn_on_top_of_the_points() {
+        let input = crate::report::synthetic::campaign();
+        let c = Ctx::new(&input);
+        let svg = scaled(&c).to_svg().expect("svg");
+        let red = format!(
+            "stroke=\"#{:02X}{:02X}{:02X}\"",
+            FIT_RED.0, FIT_RED.1, FIT_RED.2
+        );
+        let lines: Vec<&str> = svg.split('<').collect();
+        let fit = lines
+            .iter()
+            .position(|l| l.starts_with("polyline") && l.contains(&red))
+            .expect("a red fit curve");
+        fn points(l: &str) -> Option<&str> {
+            l.split("points=\"").nth(1)?.split('"').next()
+        }
+        let casing = lines[fit - 1];
+        assert!(
+            casing.starts_with("polyline")
+                && casing.contains("stroke=\"#FFFFFF\"")
+                && casing.contains(&format!(
+                    "stroke-width=\"{}\"",
+                    crate::report::plot::render::HALO_W
+                ))
+                && points(casing) == points(lines[fit]),
+            "{casing}"
+        );
+        // The panel's markers (polygons) come first; what follows the
+        // curve in its panel is the legend's, drawn beside the plot.
+        assert!(
+            lines[..fit].iter().any(|l| l.starts_with("polygon")),
+            "the fit is drawn before the markers"
+        );
+    }
+
+    /// p-sogdotq's notes give φ_J, q and the dashed line with their errors
+    /// at the precision of those errors (they were printed to six digits
+    /// with none).
+    #[test]
+    fn sogdotq_notes_carry_their_errors() {
+        let mut input = crate::report::synthetic::campaign();
+        let t = input.tables.get_mut("fits_corrected").expect("fits");
+        let n = t.n_rows();
+        // The stage writes a0_err; the synthetic table lacks it.
+        t.push("a0_err", crate::report::frame::Column::F64(vec![0.05; n]));
+        let f = sogdotq(&Ctx::new(&input));
+        for p in &f.panels {
+            for key in ["φ_{J} = ", "q = ", "dashed: exp(a_{0}) = "] {
+                let note = p
+                    .notes
+                    .iter()
+                    .find(|n| n.starts_with(key))
+                    .unwrap_or_else(|| panic!("no note {key}: {:?}", p.notes));
+                assert!(note.contains(" ± "), "{note}");
+                // Two significant digits of the error: never six decimals.
+                let err = note.rsplit(" ± ").next().unwrap_or_default();
+                let digits = err.chars().filter(char::is_ascii_digit).count();
+                assert!(digits <= 6 && !err.contains("00000"), "{note}");
+            }
+        }
+    }
 
     /// The dashed small-γ̇ limit belongs to the curves it overlays: drawn
     /// from the fit whose q scales them, it lies within 3× of the curve at

@@ -14,6 +14,33 @@ pub fn extent(vals: impl IntoIterator<Item = f64>) -> (f64, f64) {
         })
 }
 
+/// The values inside Tukey's outer fences, [Q₁ − 3·IQR, Q₃ + 3·IQR]
+/// (quartiles by linear interpolation), the IQR at least `floor` (the
+/// points' median half error bar: a spread below their own errors is no
+/// spread); all of them when there are fewer than four, too few for
+/// quartiles to mean anything.
+fn tukey_bulk(vals: &[f64], floor: f64) -> Vec<f64> {
+    if vals.len() < 4 {
+        return vals.to_vec();
+    }
+    let mut s = vals.to_vec();
+    s.sort_by(f64::total_cmp);
+    let q = |f: f64| {
+        #[allow(clippy::cast_precision_loss)]
+        let at = f * (s.len() - 1) as f64;
+        #[allow(clippy::cast_possible_truncation, clippy::cast_sign_loss)]
+        let i = at.floor() as usize;
+        let j = (i + 1).min(s.len() - 1);
+        s[i] + (s[j] - s[i]) * (at - at.floor())
+    };
+    let (q1, q3) = (q(0.25), q(0.75));
+    let iqr = (q3 - q1).max(floor);
+    vals.iter()
+        .copied()
+        .filter(|&v| v >= q1 - 3.0 * iqr && v <= q3 + 3.0 * iqr)
+        .collect()
+}
+
 /// Range of the transformed values, padded by 6 % (a tenth of a decade at
 /// least on log axes, so single points sit inside the frame).
 fn padded(vals: &[f64], log: bool) -> Option<(f64, f64)> {
@@ -77,6 +104,9 @@ impl Panel {
         let mut xs = Vec::new();
         let mut ys = Vec::new();
         let mut hollow_ys = Vec::new();
+        // The hollow points' own half error bars (transformed), the least
+        // spread their bulk is given where no result sets the axis.
+        let mut bars = Vec::new();
         for s in &self.series {
             let result = s.mark.filled || !any_result;
             for p in &s.points {
@@ -89,6 +119,12 @@ impl Panel {
                     continue;
                 }
                 ys.push(y);
+                if !any_result
+                    && let Some(e) = p.yerr.filter(|e| e.is_finite() && *e > 0.0)
+                    && let (Some(a), Some(b)) = (ya.tr(p.y + e), ya.tr(p.y - e))
+                {
+                    bars.push((a - b) / 2.0);
+                }
                 let Some(e) = p
                     .yerr
                     .filter(|e| s.mark.filled && e.is_finite() && *e > 0.0)
@@ -104,6 +140,16 @@ impl Panel {
                     ys.push(if ya.log { v.max(y - 1.0) } else { v });
                 }
             }
+        }
+        // Without any result the hollow points stand in for them, but only
+        // their bulk: one beyond Tukey's outer fences (3 interquartile
+        // ranges past the quartiles) is clipped and marked like an outlier
+        // beside results (φ_J = 0.90 of a failed fit beside six near 0.843
+        // made those six one line).
+        if !any_result {
+            bars.sort_by(f64::total_cmp);
+            let floor = bars.get(bars.len() / 2).copied().unwrap_or(0.0);
+            ys = tukey_bulk(&ys, floor);
         }
         // Hollow points near the results widen the y axis to show them; one
         // further than the results' own span beyond them is an outlier.
@@ -316,6 +362,47 @@ mod tests {
                 yerr: Some(e),
             })
             .collect()
+    }
+
+    /// A panel with no result (a fit-window scan with no ok window) takes
+    /// its y axis from the hollow points' bulk: φ_J = 0.90 of one failed
+    /// fit beside six within 0.843–0.853 is clipped, not the axis' end
+    /// (it was, and the six read as one line). With fewer than four
+    /// points every one counts.
+    #[test]
+    fn without_results_an_outlying_hollow_point_does_not_set_the_axis() {
+        let mut p = Panel::new("(a)", Axis::log("γ̇"), Axis::lin("φ_J"));
+        p.series.push(Series {
+            label: String::new(),
+            mark: crate::report::style::hollow(mark(0)),
+            points: pts(&[
+                (1e-3, 0.8430, 0.001),
+                (8e-4, 0.8431, 0.001),
+                (6e-4, 0.8429, 0.001),
+                (4e-4, 0.8432, 0.001),
+                (2e-4, 0.8430, 0.002),
+                (1e-4, 0.8530, 0.004),
+                (4e-5, 0.9000, 0.06),
+            ]),
+            connect: false,
+        });
+        let (lo, hi) = p.layout().y;
+        assert!(hi < 0.86 && hi > 0.853, "y to {hi}: the outlier set it");
+        assert!(lo < 0.8429, "y from {lo}");
+        // The deliberately small sample: three points, all kept.
+        p.series[0].points.truncate(0);
+        p.series[0].points = pts(&[
+            (1e-3, 0.843, 0.001),
+            (1e-4, 0.844, 0.001),
+            (4e-5, 0.9, 0.06),
+        ]);
+        assert!(p.layout().y.1 > 0.9, "three points: no quartiles");
+        assert_eq!(tukey_bulk(&[1.0, 1.0, 1.0, 1.0, 5.0], 0.0), [1.0; 4]);
+        assert_eq!(
+            tukey_bulk(&[1.0, 1.0, 1.0, 1.0, 5.0], 2.0).len(),
+            5,
+            "floor"
+        );
     }
 
     /// The y axis is the results': a hollow point's huge error bar and a

@@ -85,6 +85,10 @@ where
     Ok(())
 }
 
+/// Width in pixels of the white casing under a solid curve (the curve
+/// itself is 2 px wide).
+pub const HALO_W: u32 = 6;
+
 pub(super) fn text(size: u32) -> TextStyle<'static> {
     (FONT, size).into_font().color(&BLACK)
 }
@@ -397,6 +401,13 @@ where
         }
         segs.push(seg);
         for s in segs.into_iter().filter(|s| s.len() >= 2) {
+            if l.dash == Dash::Solid {
+                // A white casing first, so a fit through a dense cloud of
+                // markers (the collapse's |x| ≤ x_max) reads on top of it.
+                chart
+                    .draw_series(LineSeries::new(s.clone(), WHITE.stroke_width(HALO_W)))
+                    .map_err(err)?;
+            }
             dash_series(&mut chart, s, l.color, l.dash)?;
         }
     }
