@@ -7,6 +7,8 @@
 //! Fisher matrices only, well under a second for the laptop preset); the
 //! figure is drawn from that table like every other figure.
 
+use crate::analysis::forecast::Exponents;
+use crate::analysis::forecast::noise::{self, Run, Validation};
 use crate::pipeline::config::Config;
 use crate::pipeline::pricing::Pricing;
 use crate::report::frame::{Frame, fmt_num};
@@ -66,7 +68,112 @@ pub fn add_budget(input: &mut ReportInput, config: &Config, pricing: &Pricing) {
             "n_range",
             format!("{}–{}", cal.p.n_range[0], cal.p.n_range[1]),
         );
+    let t = match input
+        .table("averages")
+        .and_then(|a| out_of_sample(a, config.trim.fraction))
+    {
+        Some(s) => t.with_meta("out_of_sample", s),
+        None => t,
+    };
     input.add_table(&t, None);
+}
+
+/// The factor the point-error checks count within.
+const WITHIN: f64 = 1.5;
+
+/// A campaign's averages as the noise model's runs, as the calibration
+/// reads a stored averages table: the blocking errors and the seeds'
+/// summed kept strain where the table has them, else the stated errors of
+/// one run. `None` without the columns.
+fn runs_of(a: &Frame, trim: f64) -> Option<Vec<Run>> {
+    let rows = a.averages().ok()?;
+    let strain = a.f64s("strain")?;
+    let blocking = match (
+        a.f64s("p_blocking_err"),
+        a.f64s("sigma_blocking_err"),
+        a.f64s("n_seeds"),
+    ) {
+        (Some(p), Some(s), Some(n)) => Some((p, s, n)),
+        _ => None,
+    };
+    let flag = |c: &str| a.bools(c);
+    let (steady, plateau) = (flag("steady"), flag("plateau"));
+    let ok = |f: &Option<Vec<bool>>, i: usize| f.as_ref().is_none_or(|v| v[i]);
+    Some(
+        rows.iter()
+            .enumerate()
+            .map(|(i, r)| {
+                let (p_err, sigma_err, seeds) = match &blocking {
+                    Some((bp, bs, ns)) if ns[i] >= 1.0 => (bp[i], bs[i], ns[i]),
+                    _ => (r.p_err, r.sigma_err, 1.0),
+                };
+                Run {
+                    phi: r.phi,
+                    gdot: r.gdot,
+                    n: r.n,
+                    p: r.p,
+                    p_err,
+                    sigma: r.sigma,
+                    sigma_err,
+                    strain_kept: (1.0 - trim) * strain[i] * seeds,
+                    plateau: ok(&plateau, i),
+                    steady: ok(&steady, i),
+                    #[allow(clippy::cast_possible_truncation, clippy::cast_sign_loss)]
+                    seeds: seeds as u32,
+                    stated: [r.p_err, r.sigma_err],
+                }
+            })
+            .collect(),
+    )
+}
+
+/// "p 9 of 10, σ 8 of 10" within [`WITHIN`].
+fn fractions(v: &[Validation; 2]) -> String {
+    format!(
+        "p {} of {}, σ {} of {}",
+        v[0].within, v[0].compared, v[1].within, v[1].compared
+    )
+}
+
+/// The point errors' out-of-sample check on the campaign's own runs: the
+/// noise model calibrated without the runs at every N but the main one
+/// (a check of its 1/√N) and without the paper's fit band of φ, each
+/// predicting the runs it left out, beside a calibration on every run
+/// predicting the same runs (in sample). `None` when the table cannot
+/// give runs or a calibration fails (too few runs).
+fn out_of_sample(a: &Frame, trim: f64) -> Option<String> {
+    let runs = runs_of(a, trim)?;
+    let main = a.main_n()?;
+    let e = Exponents::paper();
+    let check = |held: &dyn Fn(&Run) -> bool, what: String| -> Option<String> {
+        let h = noise::held_out(&runs, &e, noise::DEFAULT_DEGREE, WITHIN, held).ok()?;
+        (h.held > 0).then(|| {
+            format!(
+                "calibrated without {what} ({} runs) and predicting them, {} (in sample, calibrated with them: {})",
+                h.held,
+                fractions(&h.out_of_sample),
+                fractions(&h.in_sample)
+            )
+        })
+    };
+    let mut others: Vec<u64> = runs.iter().map(|r| r.n).filter(|&n| n != main).collect();
+    others.sort_unstable();
+    others.dedup();
+    let (lo, hi) = super::FIT_PHI;
+    let band = |r: &Run| r.phi >= lo - 1e-9 && r.phi <= hi + 1e-9;
+    let parts: Vec<String> = [
+        (!others.is_empty())
+            .then(|| {
+                let ns = others.iter().map(u64::to_string).collect::<Vec<_>>();
+                check(&|r: &Run| r.n != main, format!("N = {}", ns.join(", ")))
+            })
+            .flatten(),
+        check(&band, format!("the band {lo} ≤ φ ≤ {hi}")),
+    ]
+    .into_iter()
+    .flatten()
+    .collect();
+    (!parts.is_empty()).then(|| parts.join("; "))
 }
 
 /// Core-hours the stored simulation runs took (wall time × threads, as
@@ -158,10 +265,15 @@ pub fn figure(input: &ReportInput) -> Option<Figure> {
         " Limits: statistical errors only, for a model that describes the data; the reference shapes misfit \
          the calibration runs ({}), so where the data depart from the corrected form the real errors are \
          larger (a fit the tables call implausible, not self-consistent or not converged is not in the \
-         forecast). Point errors: predicted/measured within ×1.5 for {} (in sample: the same campaign). \
-         Point errors scale as 1/√N: assumed, not checked; the calibration spans N = {n_range}{}.",
+         forecast). Point errors, predicted/measured within ×1.5: {} (the shipped calibration's own check, \
+         in sample: it was made from this campaign); {}. Point errors scale as 1/√N: assumed in the forecast \
+         (the N check above tests it); the calibration spans N = {n_range}{}.",
         meta("misfit"),
         meta("validation"),
+        t.meta.get("out_of_sample").map_or_else(
+            || "not checked out of sample here (no averages with strains)".to_string(),
+            |s| format!("out of sample on this campaign's runs, {s}")
+        ),
         if outside.is_empty() {
             String::new()
         } else {
@@ -229,6 +341,69 @@ pub fn figure(input: &ReportInput) -> Option<Figure> {
 mod tests {
     use super::*;
 
+    /// Averages whose errors follow one law exactly, rel² ∝ τ(φ, γ̇)/(N·strain):
+    /// 16 φ × 5 rates at N = 512 and N = 128, 1024 at φ = 0.8433.
+    fn lawful_averages(odd_n: f64) -> Frame {
+        use crate::report::frame::Column;
+        let e = Exponents::paper();
+        let mut cols: [Vec<f64>; 6] = Default::default();
+        let mut ns = Vec::new();
+        let mut push = |phi: f64, gdot: f64, n: u64| {
+            let x = e.x(phi, gdot);
+            let ln_tau = -3.0 - 0.45 * gdot.ln() - 4.0 * x - 2.0 * x * x;
+            #[allow(clippy::cast_precision_loss)]
+            let mut rel = (0.5 * (ln_tau - (n as f64).ln() - 4f64.ln())).exp();
+            if n != 512 {
+                rel *= odd_n;
+            }
+            for (c, v) in cols.iter_mut().zip([phi, gdot, 1.0, rel, 2.0, 2.0 * rel]) {
+                c.push(v);
+            }
+            ns.push(n);
+        };
+        for i in 0..16 {
+            for g in [1e-3, 4e-4, 1e-4, 4e-5, 1e-5] {
+                push(0.80 + 0.004 * f64::from(i), g, 512);
+            }
+        }
+        for n in [128, 1024] {
+            for g in [1e-3, 4e-4, 1e-4, 4e-5, 1e-5] {
+                push(0.8433, g, n);
+            }
+        }
+        let rows = ns.len();
+        let mut f = Frame::new();
+        for (name, c) in ["phi", "gdot", "p", "p_err", "sigma", "sigma_err"]
+            .iter()
+            .zip(cols)
+        {
+            f.push(name, Column::F64(c));
+        }
+        // strain 5 with the 20 % trim: 4 kept, as the law above assumes.
+        f.with("N", Column::U64(ns))
+            .with("strain", Column::F64(vec![5.0; rows]))
+    }
+
+    /// The point errors are checked out of sample on the campaign's own
+    /// runs and the caption says so: with errors that scale as 1/√N the
+    /// runs at N = 128, 1024 are predicted (10 of 10 each) by a calibration
+    /// on N = 512 alone; made 2× larger than the law (the deliberately
+    /// wrong input), none is.
+    #[test]
+    fn point_errors_are_checked_out_of_sample() {
+        let s = out_of_sample(&lawful_averages(1.0), 0.2).expect("a check");
+        assert!(
+            s.starts_with("calibrated without N = 128, 1024 (10 runs) and predicting them, p 10 of 10, σ 10 of 10"),
+            "{s}"
+        );
+        assert!(s.contains("without the band 0.838 ≤ φ ≤ 0.846"), "{s}");
+        let odd = out_of_sample(&lawful_averages(2.0), 0.2).expect("a check");
+        assert!(
+            odd.contains("predicting them, p 0 of 10, σ 0 of 10"),
+            "{odd}"
+        );
+    }
+
     /// The caption's N variants are the drawn ones, as factors of the
     /// campaign's main N (the fits' N = 512 on the laptop, not its largest
     /// chain's 1024, which made "÷4, ÷16, ×4" read ÷2, ÷8, ×8 of 512).
@@ -264,5 +439,11 @@ mod tests {
         assert!(fig.caption.contains("`[cost]`"), "the pricing is named");
         assert!(fig.caption.contains("χ²_{dof} = "), "the misfit is stated");
         assert!(fig.caption.contains("1/√N: assumed"), "{}", fig.caption);
+        // Without averages there is nothing to check out of sample: said.
+        assert!(
+            fig.caption.contains("not checked out of sample"),
+            "{}",
+            fig.caption
+        );
     }
 }

@@ -474,10 +474,22 @@ pub struct Validation {
 /// measurement).
 #[must_use]
 pub fn validate(model: &NoiseModel, runs: &[Run], factor: f64, reliable_only: bool) -> Validation {
+    validate_observables(model, runs, factor, reliable_only, &Observable::ALL)
+}
+
+/// [`validate`] for the observables `which` only.
+#[must_use]
+pub fn validate_observables(
+    model: &NoiseModel,
+    runs: &[Run],
+    factor: f64,
+    reliable_only: bool,
+    which: &[Observable],
+) -> Validation {
     let mut ln_ratios = Vec::new();
     let mut expected = 0.0;
     for r in runs.iter().filter(|r| r.reliable() || !reliable_only) {
-        for obs in Observable::ALL {
+        for &obs in which {
             if r.ln_tau(obs).is_none() {
                 continue;
             }
@@ -506,6 +518,46 @@ pub fn validate(model: &NoiseModel, runs: &[Run], factor: f64, reliable_only: bo
         median_abs_ln: ln_ratios.get(compared / 2).copied().unwrap_or(f64::NAN),
         expected: per(expected),
     }
+}
+
+/// The out-of-sample check of the point errors: runs held out of a
+/// calibration and predicted by it, beside the same runs predicted by a
+/// calibration that included them (in sample), per observable (p, σ).
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct HeldOut {
+    /// Reliable runs the held-out calibration was fitted to.
+    pub calibrated_on: usize,
+    /// Reliable runs held out (and predicted).
+    pub held: usize,
+    /// The held-out runs predicted by the calibration on every run, [p, σ].
+    pub in_sample: [Validation; 2],
+    /// The held-out runs predicted by the calibration without them, [p, σ].
+    pub out_of_sample: [Validation; 2],
+}
+
+/// Calibrates on every run and on the runs not `held`, and predicts the
+/// reliable `held` runs with both (errors within `factor`).
+///
+/// # Errors
+/// Either calibration failing (too few runs left, degenerate data).
+pub fn held_out(
+    runs: &[Run],
+    x_exponents: &Exponents,
+    degree: usize,
+    factor: f64,
+    held: impl Fn(&Run) -> bool,
+) -> Result<HeldOut, ForecastError> {
+    let (out, kept): (Vec<Run>, Vec<Run>) = runs.iter().partition(|r| held(r));
+    let every = NoiseModel::calibrate(runs, x_exponents, degree)?;
+    let without = NoiseModel::calibrate(&kept, x_exponents, degree)?;
+    let each =
+        |m: &NoiseModel| Observable::ALL.map(|o| validate_observables(m, &out, factor, true, &[o]));
+    Ok(HeldOut {
+        calibrated_on: kept.iter().filter(|r| r.reliable()).count(),
+        held: out.iter().filter(|r| r.reliable()).count(),
+        in_sample: each(&every),
+        out_of_sample: each(&without),
+    })
 }
 
 /// Runs left out of a calibration, by reason.
@@ -689,6 +741,44 @@ mod tests {
         let v = validate(&m, &runs, 1.5, true);
         // ln 1.5 = 0.405 is 4σ of a 0.1 scatter: essentially all within.
         assert!(v.fraction > 0.97, "{v:?}");
+    }
+
+    /// Held-out runs are predicted by a calibration without them: one law
+    /// everywhere, and a band of φ left out is predicted from outside it;
+    /// the band's errors 2.5× the law's, and none of its runs is within
+    /// ×1.5 out of sample, while the calibration that saw them sits closer.
+    #[test]
+    fn held_out_runs_are_predicted_by_a_calibration_without_them() {
+        let runs = synthetic(0.05, 11);
+        let band = |r: &Run| (0.835..0.849).contains(&r.phi);
+        let h = held_out(&runs, &Exponents::paper(), 2, 1.5, band).expect("calibrates");
+        assert_eq!(h.held, 20, "four φ of five rates");
+        assert_eq!(h.held + h.calibrated_on, runs.len());
+        for v in h.out_of_sample.iter().chain(&h.in_sample) {
+            // ln 1.5 is 8σ of the 0.05 scatter: all within, but for the
+            // extrapolation of a degree-2 law across the gap.
+            assert!(v.fraction > 0.9 && v.compared == 20, "{v:?}");
+        }
+        // The deliberately wrong input: the band off the law by 2.5×.
+        let odd: Vec<Run> = runs
+            .iter()
+            .map(|r| {
+                if band(r) {
+                    Run {
+                        p_err: 2.5 * r.p_err,
+                        sigma_err: 2.5 * r.sigma_err,
+                        ..*r
+                    }
+                } else {
+                    *r
+                }
+            })
+            .collect();
+        let h = held_out(&odd, &Exponents::paper(), 2, 1.5, band).expect("calibrates");
+        for (i, o) in h.in_sample.iter().zip(&h.out_of_sample) {
+            assert!(o.fraction < 0.1, "{o:?}");
+            assert!(i.median_abs_ln < o.median_abs_ln, "{i:?} {o:?}");
+        }
     }
 
     #[test]
