@@ -68,6 +68,7 @@ pub struct Output {
 pub fn render(input: &ReportInput) -> Result<Vec<Output>, ReportError> {
     let mut figs = figures::all(input);
     figs.extend(figures::forecast::figure(input));
+    figs.extend(figures::forecast::vs_fits(input));
     let mut out = Vec::new();
     for f in &figs {
         let svg = f.to_svg().map_err(|reason| ReportError::Draw {

@@ -13,7 +13,7 @@ use crate::pipeline::config::Config;
 use crate::pipeline::pricing::Pricing;
 use crate::report::frame::{Frame, fmt_num};
 use crate::report::input::ReportInput;
-use crate::report::plot::{Axis, Figure, LegendAt, Panel, Pt, Series};
+use crate::report::plot::{Axis, Figure, LegendAt, Line, Panel, Pt, Series};
 use crate::report::style;
 
 /// Name of the figure (file `figures/forecast-budget.{svg,png}`).
@@ -68,6 +68,23 @@ pub fn add_budget(input: &mut ReportInput, config: &Config, pricing: &Pricing) {
             "n_range",
             format!("{}–{}", cal.p.n_range[0], cal.p.n_range[1]),
         );
+    // The preset's own forecast per fit window, for the forecast-versus-fits
+    // figure (the windows the campaign's fits took).
+    let v = crate::forecast::Variant::default();
+    let planned = crate::forecast::planned(config, &v);
+    if let Ok(ws) = crate::forecast::windows(config) {
+        let opts = crate::forecast::Options {
+            draws: 0,
+            seed: 0,
+            throughput: pricing.rate,
+            check_all: false,
+            fit_n: crate::forecast::fit_n(config, &planned),
+        };
+        let f = crate::forecast::forecast(&cal, &v, &planned, &ws, &opts);
+        if let Ok(w) = crate::forecast::windows_table(&f) {
+            input.add_table(&w, None);
+        }
+    }
     let t = match input
         .table("averages")
         .and_then(|a| out_of_sample(a, config.trim.fraction))
@@ -76,6 +93,183 @@ pub fn add_budget(input: &mut ReportInput, config: &Config, pricing: &Pricing) {
         None => t,
     };
     input.add_table(&t, None);
+}
+
+/// Name of the forecast-versus-fits figure.
+pub const VS_FITS: &str = "forecast-vs-fits";
+
+/// The parameters compared in [`vs_fits`]: (column, label).
+const COMPARED: [(&str, &str); 2] = [("phiJ", "φ_{J}"), ("beta", "β")];
+
+/// Per fit window of the campaign: the forecast's error (table
+/// `forecast_table1`, the preset's own forecast) beside the error the fit
+/// of that window reports, with the fit's verdict; (model, observable,
+/// predicted, realised, ok) for `param`.
+fn window_pairs(input: &ReportInput, param: &str) -> Vec<(String, String, f64, f64, bool)> {
+    let Some(fc) = input.table("forecast_table1") else {
+        return Vec::new();
+    };
+    let (Some(model), Some(obs), Some(g), Some(x), Some(pred)) = (
+        fc.strs("model"),
+        fc.strs("observable"),
+        fc.f64s("gdot_max"),
+        fc.f64s("x_max"),
+        fc.f64s(&format!("{param}_err")),
+    ) else {
+        return Vec::new();
+    };
+    let mut out = Vec::new();
+    for i in 0..model.len() {
+        let Some(fits) = input.table(&format!("fits_{}", model[i])) else {
+            continue;
+        };
+        let (Some(fo), Some(fg), Some(fx), Some(err)) = (
+            fits.strs("observable"),
+            fits.f64s("gdot_max"),
+            fits.f64s("x_max"),
+            fits.f64s(&format!("{param}_err")),
+        ) else {
+            continue;
+        };
+        let verdict = super::windows::verdicts(fits);
+        let same = crate::report::style::same;
+        if let Some(j) = (0..fo.len()).find(|&j| {
+            fo[j] == obs[i] && same(fg[j], g[i]) && same(fx[j], x[i]) && verdict[j] != "repeat"
+        }) && pred[i].is_finite()
+            && pred[i] > 0.0
+            && err[j].is_finite()
+            && err[j] > 0.0
+        {
+            out.push((
+                model[i].clone(),
+                obs[i].clone(),
+                pred[i],
+                err[j],
+                verdict[j] == "ok",
+            ));
+        }
+    }
+    out
+}
+
+/// Forecast versus fits: each fit window's reported error of φ_J and β
+/// against the error the preset's forecast predicted for that window,
+/// when the report has both.
+#[must_use]
+pub fn vs_fits(input: &ReportInput) -> Option<Figure> {
+    input.table("forecast_table1")?;
+    let mut panels = Vec::new();
+    let mut said = Vec::new();
+    for (param, label) in COMPARED {
+        let pairs = window_pairs(input, param);
+        let mut p = Panel::new(
+            &format!("σ({label})"),
+            Axis::log(&format!("forecast σ({label})")),
+            Axis::log(&format!("fit's σ({label})")),
+        );
+        if pairs.is_empty() {
+            p.empty = Some("no fit window with both a forecast and a fitted error".into());
+            panels.push(p);
+            continue;
+        }
+        let mut k = 0;
+        for model in ["plain", "corrected"] {
+            for obs in ["p", "sigma"] {
+                let mut labelled = false;
+                for ok in [true, false] {
+                    let pts: Vec<Pt> = pairs
+                        .iter()
+                        .filter(|r| r.0 == model && r.1 == obs && r.4 == ok)
+                        .map(|r| Pt {
+                            x: r.2,
+                            y: r.3,
+                            yerr: None,
+                        })
+                        .collect();
+                    let m = style::mark(k);
+                    if !pts.is_empty() {
+                        let name = format!("{model}, {}", if obs == "p" { "p" } else { "σ" });
+                        p.series.push(Series {
+                            label: match (ok, labelled) {
+                                (true, _) => name,
+                                (false, false) => format!("{name} (none ok)"),
+                                (false, true) => String::new(),
+                            },
+                            mark: if ok { m } else { style::hollow(m) },
+                            points: pts,
+                            connect: false,
+                        });
+                        labelled = true;
+                    }
+                }
+                k += 1;
+            }
+        }
+        let (lo, hi) = crate::report::plot::extent(pairs.iter().flat_map(|r| [r.2, r.3]));
+        for (f, dash, name) in [
+            (
+                1.0,
+                crate::report::plot::Dash::Solid,
+                Some("fit = forecast"),
+            ),
+            (
+                WITHIN,
+                crate::report::plot::Dash::Dotted,
+                Some("×1.5, ÷1.5"),
+            ),
+            (1.0 / WITHIN, crate::report::plot::Dash::Dotted, None),
+        ] {
+            p.lines.push(Line {
+                label: name.map(str::to_string),
+                color: plotters::style::RGBColor(90, 90, 90),
+                dash,
+                points: vec![(lo, lo * f), (hi, hi * f)],
+            });
+        }
+        if p.series.iter().any(|s| !s.mark.filled) {
+            p.keys.push((
+                "hollow: fit not ok".into(),
+                style::hollow(style::Mark {
+                    color: plotters::style::RGBColor(130, 130, 130),
+                    shape: style::Shape::Circle,
+                    filled: true,
+                }),
+            ));
+        }
+        // One key for both panels (the markers mean the same in each).
+        if panels.is_empty() {
+            p.legend = LegendAt::UpperLeft;
+        }
+        let ok: Vec<f64> = pairs.iter().filter(|r| r.4).map(|r| r.3 / r.2).collect();
+        let within = ok.iter().filter(|r| r.ln().abs() <= WITHIN.ln()).count();
+        let median = crate::analysis::stats::median(ok.iter().copied());
+        said.push(if ok.is_empty() {
+            format!("{label}: no ok window")
+        } else {
+            format!(
+                "{label}: {within} of {} ok windows within ×1.5, median fit/forecast {}",
+                ok.len(),
+                fmt_num((median * 100.0).round() / 100.0)
+            )
+        });
+        panels.push(p);
+    }
+    let caption = format!(
+        "Forecast versus fits, per fit window of this campaign: the one-σ error of φ_{{J}} (left) and β (right) \
+         that each plain and corrected fit reports (scaled by √χ²_{{dof}} where it exceeds 1), against the error \
+         the preset's forecast predicted for that window before running (Fisher matrix at the paper's Table I \
+         exponents, point errors from the shipped noise calibration; table forecast_table1). Solid: fit = \
+         forecast; dotted: ×1.5 and ÷1.5. Filled: fits with verdict ok; hollow: not ok (converged, shown); \
+         windows that did not converge or repeat an earlier window are not drawn. {}. A fit whose error \
+         exceeds the forecast by more than its χ² scaling misses the model the forecast assumes.",
+        said.join("; ")
+    );
+    Some(Figure {
+        name: VS_FITS.into(),
+        caption,
+        columns: 2,
+        panels,
+    })
 }
 
 /// The factor the point-error checks count within.
@@ -401,6 +595,58 @@ mod tests {
         assert!(
             odd.contains("predicting them, p 0 of 10, σ 0 of 10"),
             "{odd}"
+        );
+    }
+
+    /// Each fit window is drawn at (its forecast error, its fit's error),
+    /// matched by model, observable, γ̇_max and x_max; a window the fits
+    /// do not have is not drawn, a fit that is not ok is hollow, and the
+    /// caption counts the ok windows within ×1.5.
+    #[test]
+    fn forecast_versus_fits_pairs_each_window_with_its_fit() {
+        use crate::report::frame::Column;
+        let s = |v: &[&str]| Column::Str(v.iter().map(|x| (*x).to_string()).collect());
+        let f = |v: &[f64]| Column::F64(v.to_vec());
+        let mut input = ReportInput::default();
+        input.tables.insert(
+            "forecast_table1".into(),
+            Frame::new()
+                .with("model", s(&["plain", "plain", "plain"]))
+                .with("observable", s(&["p", "p", "sigma"]))
+                .with("gdot_max", f(&[1e-3, 1e-4, 1e-3]))
+                .with("x_max", f(&[0.3, 0.3, 0.3]))
+                .with("phiJ_err", f(&[1e-4, 2e-4, 1e-4]))
+                .with("beta_err", f(&[0.1, 0.2, 0.1])),
+        );
+        input.tables.insert(
+            "fits_plain".into(),
+            Frame::new()
+                .with("observable", s(&["p", "p"]))
+                .with("gdot_max", f(&[1e-3, 1e-4]))
+                .with("x_max", f(&[0.3, 0.3]))
+                .with("phiJ_err", f(&[1.2e-4, 8e-4]))
+                .with("beta_err", f(&[0.12, 0.9]))
+                .with("verdict", s(&["ok", "poor_fit"])),
+        );
+        let pairs = window_pairs(&input, "phiJ");
+        assert_eq!(pairs.len(), 2, "σ's window has no fit: {pairs:?}");
+        assert!((pairs[0].2 - 1e-4).abs() < 1e-18 && (pairs[0].3 - 1.2e-4).abs() < 1e-18);
+        assert!(pairs[0].4 && !pairs[1].4);
+        let fig = vs_fits(&input).expect("a figure");
+        assert_eq!(fig.panels.len(), 2);
+        let p = &fig.panels[0];
+        assert_eq!(p.series.len(), 2);
+        assert!(p.series[0].mark.filled && !p.series[1].mark.filled);
+        // 1.2 is within ×1.5; the poor fit's 4× is not counted (not ok).
+        assert!(
+            fig.caption
+                .contains("φ_{J}: 1 of 1 ok windows within ×1.5, median fit/forecast 1.2"),
+            "{}",
+            fig.caption
+        );
+        assert!(
+            vs_fits(&ReportInput::default()).is_none(),
+            "no forecast: no figure"
         );
     }
 
