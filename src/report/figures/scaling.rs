@@ -242,6 +242,8 @@ pub(super) fn scaled(c: &Ctx) -> Figure {
                 .collect();
             p.vlines.push((-xmax, Dash::Dashed));
             p.vlines.push((xmax, Dash::Dashed));
+            // The fit runs through the densest part of the collapse.
+            p.cased_curves = true;
             let coeffs: Vec<f64> = (0..=5)
                 .map_while(|k| val_err(t, i, &format!("a{k}")).map(|v| v.0))
                 .collect();
@@ -445,6 +447,7 @@ mod tests {
     /// white casing: in the SVG the red curve comes after every marker
     /// and right after a wider white curve through the same points (it
     /// was drawn bare and vanished under the points at |x| ≤ x_max).
+    /// Fig. sop-vs-gdot's fit, whose points sit on it, has no casing.
     #[test]
     fn the_fitted_scaling_function_is_drawn_on_top_of_the_points() {
         let input = crate::report::synthetic::campaign();
@@ -479,6 +482,17 @@ mod tests {
             lines[..fit].iter().any(|l| l.starts_with("polygon")),
             "the fit is drawn before the markers"
         );
+        let mu = sop_vs_gdot(&c).to_svg().expect("svg");
+        assert!(mu.contains(&red), "sop-vs-gdot draws its fit");
+        let cased = |l: &&str| {
+            l.starts_with("polyline")
+                && l.contains("stroke=\"#FFFFFF\"")
+                && l.contains(&format!(
+                    "stroke-width=\"{}\"",
+                    crate::report::plot::render::HALO_W
+                ))
+        };
+        assert!(!mu.split('<').any(|l| cased(&l)), "no casing there");
     }
 
     /// p-sogdotq's notes give φ_J, q and the dashed line with their errors

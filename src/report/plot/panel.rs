@@ -103,6 +103,10 @@ pub struct Panel {
     pub keys: Vec<(String, Mark)>,
     /// When set, the panel says "no data: <reason>" instead of plotting.
     pub empty: Option<String>,
+    /// Solid curves get a white casing under them: for a fit drawn through
+    /// a dense cloud of markers, which it would vanish in. Off by default:
+    /// the casing hides a marker that sits on the curve.
+    pub cased_curves: bool,
 }
 
 impl Panel {
@@ -120,6 +124,7 @@ impl Panel {
             legend: LegendAt::None,
             keys: Vec::new(),
             empty: None,
+            cased_curves: false,
         }
     }
 

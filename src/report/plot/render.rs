@@ -401,7 +401,7 @@ where
         }
         segs.push(seg);
         for s in segs.into_iter().filter(|s| s.len() >= 2) {
-            if l.dash == Dash::Solid {
+            if panel.cased_curves && l.dash == Dash::Solid {
                 // A white casing first, so a fit through a dense cloud of
                 // markers (the collapse's |x| ≤ x_max) reads on top of it.
                 chart
