@@ -419,8 +419,9 @@ fn smoke_campaign_report_end_to_end() {
     );
     let shot = target_dir().join("report-screenshot.png");
     if let Some((loaded, total)) = chromium_check(&reports, &shot) {
-        // The paper's figures plus the forecast's budget figure.
-        assert_eq!(total, NAMES.len() + 1, "images on the page");
+        // The paper's figures plus the forecast's budget and
+        // forecast-versus-fits figures.
+        assert_eq!(total, NAMES.len() + 2, "images on the page");
         assert_eq!(
             loaded, total,
             "only {loaded} of {total} images loaded in Chromium"
