@@ -435,7 +435,7 @@ pub fn runs_from_csv(path: &Path, trim: f64) -> Result<Vec<Run>, ForecastFileErr
 /// A calibration run from an averages row as its table states it: its
 /// errors become the `blocking` ones (p, σ), the stated ones are kept
 /// beside them; `[plateau, steady]` its flags.
-fn run_of(
+pub fn run_of(
     average: Average,
     blocking: [f64; 2],
     strain_kept: f64,

@@ -7,9 +7,9 @@
 //! order, dates only from the store's metadata.
 
 pub mod diff;
-pub mod figure;
 pub mod figures;
-pub mod forecast;
+pub mod plot;
+
 pub mod frame;
 pub mod input;
 pub mod load;
@@ -68,7 +68,8 @@ pub struct Output {
 /// When a figure cannot be drawn.
 pub fn render(input: &ReportInput) -> Result<Vec<Output>, ReportError> {
     let mut figs = figures::all(input);
-    figs.extend(forecast::figure(input));
+    figs.extend(figures::forecast::figure(input));
+    figs.extend(figures::forecast::vs_fits(input));
     let mut out = Vec::new();
     for f in &figs {
         let svg = f.to_svg().map_err(|reason| ReportError::Draw {

@@ -26,7 +26,7 @@ pub fn figure(spec: &Spec, rows: &BTreeMap<Key, Row>) -> Figure {
                     panel.lines.push(Line {
                         label: None,
                         color: mark.color,
-                        dash: crate::report::figure::Dash::Dashed,
+                        dash: crate::report::plot::Dash::Dashed,
                         points: (0..=20)
                             .map(|i| {
                                 let x = top * f64::from(i) / 20.0;

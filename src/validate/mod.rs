@@ -24,7 +24,7 @@ use std::fmt::Write as _;
 
 use crate::analysis::fit::small::weighted_line;
 use crate::analysis::stats;
-use crate::report::figure::{Axis, Figure, LegendAt, Line, Panel, Pt, Series};
+use crate::report::plot::{Axis, Figure, LegendAt, Line, Panel, Pt, Series};
 use crate::report::style;
 use crate::sim::{Configuration, Init, Length, Model, RunSpec, SimError, Simulation, StatePoint};
 use crate::store::{Table, TableError};
