@@ -763,7 +763,7 @@ mod tests {
     #[test]
     fn held_out_runs_are_predicted_by_a_calibration_without_them() {
         let runs = synthetic(0.05, 11);
-        let band = |r: &Run| (0.835..0.849).contains(&r.phi);
+        let band = |r: &Run| (0.835..0.849).contains(&r.average.phi);
         let h = held_out(&runs, &Exponents::paper(), 2, 1.5, band).expect("calibrates");
         assert_eq!(h.held, 20, "four φ of five rates");
         assert_eq!(h.held + h.calibrated_on, runs.len());
@@ -778,8 +778,11 @@ mod tests {
             .map(|r| {
                 if band(r) {
                     Run {
-                        p_err: 2.5 * r.p_err,
-                        sigma_err: 2.5 * r.sigma_err,
+                        average: Average {
+                            p_err: 2.5 * r.average.p_err,
+                            sigma_err: 2.5 * r.average.sigma_err,
+                            ..r.average
+                        },
                         ..*r
                     }
                 } else {
