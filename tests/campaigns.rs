@@ -535,15 +535,18 @@ fn diff_lists_what_differs_and_compares_table_one() {
     );
     let r = e.dir.join("r");
     e.ok(&["run", "--config", s(&a), "--reports", s(&r), "--quiet"]);
-    let out = e.ok(&[
-        "diff",
-        "default",
-        "default",
-        "--config",
-        s(&a),
-        "--config-b",
-        s(&b),
-    ]);
+    let diff = || {
+        e.ok(&[
+            "diff",
+            "default",
+            "default",
+            "--config",
+            s(&a),
+            "--config-b",
+            s(&b),
+        ])
+    };
+    let out = diff();
     assert!(out.contains("## Table I: not computed for B"), "{out}");
     let settings: Vec<&str> = out
         .lines()
@@ -563,15 +566,7 @@ fn diff_lists_what_differs_and_compares_table_one() {
         s(&e.dir.join("rb")),
         "--quiet",
     ]);
-    let out = e.ok(&[
-        "diff",
-        "default",
-        "default",
-        "--config",
-        s(&a),
-        "--config-b",
-        s(&b),
-    ]);
+    let out = diff();
     assert!(out.contains("## Table I (value ± total error"), "{out}");
     assert!(out.contains("## audit"), "{out}");
     // A preset the file lacks is bad input.

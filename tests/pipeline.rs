@@ -415,6 +415,22 @@ fn a_run_killed_after_a_checkpoint_resumes_to_the_same_result() {
         "the run finished before it could be killed: make it longer"
     );
     assert!(has_ck(), "no checkpoint survived the kill");
+    // The plan says the interrupted run resumes; it is not "new".
+    let plan = e
+        .cmd(&[
+            "run",
+            "--config",
+            cfg.to_str().expect("utf8"),
+            "--dry-run",
+            "--explain",
+        ])
+        .output()
+        .expect("dry run");
+    let text = String::from_utf8_lossy(&plan.stdout);
+    assert!(
+        text.contains("resumes: interrupted earlier; continues from its checkpoint"),
+        "{text}"
+    );
     let n = e.log_len();
     e.run(&cfg);
     let ev = e.log_since(n);

@@ -322,6 +322,13 @@ impl Runner<'_> {
                             reason_against(&prov, &item.params, &item.inputs),
                             Some(k.clone()),
                         )
+                    } else if item.stage == simulate::NAME
+                        && item
+                            .key
+                            .as_ref()
+                            .is_some_and(|k| self.store.has_checkpoint(k))
+                    {
+                        (Reason::Resumes, None)
                     } else {
                         (Reason::New, None)
                     }

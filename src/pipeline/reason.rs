@@ -32,6 +32,9 @@ pub enum Reason {
     StaleByCode,
     /// No earlier output of this stage run in the store's log.
     New,
+    /// A simulation with no output yet whose checkpoint is in the store:
+    /// it continues from there, it does not start anew.
+    Resumes,
     /// Its output was in the store under this very key and was removed.
     Removed,
     /// Settings differ from the earlier output's.
@@ -53,14 +56,15 @@ pub enum Reason {
 }
 
 impl Reason {
-    /// One word for tables and JSON (`cached`, `stale`, `new`, `removed`,
-    /// `changed`, `upstream`, `identical`).
+    /// One word for tables and JSON (`cached`, `stale`, `new`, `resumes`,
+    /// `removed`, `changed`, `upstream`, `identical`).
     #[must_use]
     pub fn word(&self) -> &'static str {
         match self {
             Reason::Cached => "cached",
             Reason::StaleByCode => "stale",
             Reason::New => "new",
+            Reason::Resumes => "resumes",
             Reason::Removed => "removed",
             Reason::ChangedSetting { .. } => "changed",
             Reason::UpstreamChanged { .. } => "upstream",
@@ -80,6 +84,10 @@ impl std::fmt::Display for Reason {
                 write!(f, "stale by code: made by other source; kept, not rerun")
             }
             Reason::New => write!(f, "new: no earlier output of this run in the store"),
+            Reason::Resumes => write!(
+                f,
+                "resumes: interrupted earlier; continues from its checkpoint in the store"
+            ),
             Reason::Removed => write!(f, "removed: its output was in the store and is gone"),
             Reason::ChangedSetting { changes } => {
                 write!(f, "changed setting: ")?;

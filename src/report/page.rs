@@ -213,9 +213,10 @@ fn cell_pm(t: &Frame, i: usize, c: &str) -> String {
 /// What Table I's errors mean, under the table.
 const T1_NOTE: &str = "β = (2 − q)zν in the Bagnoldian rows and (1 − q)zν in the Newtonian one (the paper's Table I). \
 Errors: the first is statistical — each fit's covariance error, scaled by √(χ²/dof) where that exceeds 1 (the PDG rule), \
-and for the corrected-fit row the median over the windows combined; `(sys)` is systematic — the spread of the values over \
-those windows, how much the answer moves with the window, which is what the paper's own errors judge. Comparisons use \
-both in quadrature. A fit whose χ² has p < min_p_value (default 10⁻³) at its degrees of freedom is `poor_fit`: shown, never a result.";
+and for the corrected-fit row the error of the mean over the windows combined, propagated from the points the windows \
+share (so overlapping windows are not counted as independent); `(sys)` is systematic — the spread of the values over \
+those windows beyond what their statistics alone would give, how much the answer moves with the window, which is what \
+the paper's own errors judge. Comparisons use both in quadrature. A fit whose χ² has p < min_p_value (default 10⁻³) at its degrees of freedom is `poor_fit`: shown, never a result.";
 
 /// The closure widening of Table I's total errors where the stage applied
 /// one (`<p>_widen` ≠ 1), with what the closure test is.

@@ -178,6 +178,13 @@ impl Store {
         self.root.join("checkpoints").join(format!("{key}.ckpt"))
     }
 
+    /// Whether a checkpoint of run `key` is in the store (the run will
+    /// continue from it rather than start anew).
+    #[must_use]
+    pub fn has_checkpoint(&self, key: &Key) -> bool {
+        self.checkpoint_path(key).is_file()
+    }
+
     /// Writes a checkpoint atomically.
     pub fn write_checkpoint(&self, key: &Key, bytes: &[u8]) -> Result<(), StoreError> {
         let p = self.checkpoint_path(key);

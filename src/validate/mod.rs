@@ -286,11 +286,18 @@ mod tests {
             phis: vec![0.8],
             ..Spec::reduced()
         };
+        let rows = rows_of(&spec, |dt| [1.0 + dt, lammps_at_0 + 4.0 * dt]);
+        (spec, rows)
+    }
+
+    /// Rows at φ = 0.8 for every Δt of `spec`: p of (jamming, LAMMPS) from
+    /// `p_of(Δt)`, σ = 0.3p, μ = 0.3, errors 1 % of 1.
+    fn rows_of(spec: &Spec, p_of: impl Fn(f64) -> [f64; 2]) -> BTreeMap<Key, Row> {
         let mut rows = BTreeMap::new();
         for &dt in &spec.dts {
-            for (code, y) in [("jamming", 1.0 + dt), ("lammps", lammps_at_0 + 4.0 * dt)] {
+            for (code, y) in CODES.iter().zip(p_of(dt)) {
                 rows.insert(
-                    (code.to_string(), 0.8f64.to_bits(), dt.to_bits()),
+                    ((*code).to_string(), 0.8f64.to_bits(), dt.to_bits()),
                     Row {
                         mean: [y, 0.3 * y, 0.3],
                         scatter: [0.01, 0.003, 0.001],
@@ -300,7 +307,7 @@ mod tests {
                 );
             }
         }
-        (spec, rows)
+        rows
     }
 
     #[test]
@@ -353,23 +360,7 @@ mod tests {
             dts: vec![0.1, 0.05, 0.025, 0.0125],
             ..Spec::reduced()
         };
-        let mut rows = BTreeMap::new();
-        for &dt in &spec.dts {
-            for (code, y) in [
-                ("jamming", 1.0 + 4.0 * dt),
-                ("lammps", 1.0 + 40.0 * dt * dt),
-            ] {
-                rows.insert(
-                    (code.to_string(), 0.8f64.to_bits(), dt.to_bits()),
-                    Row {
-                        mean: [y, 0.3 * y, 0.3],
-                        scatter: [0.01, 0.003, 0.001],
-                        blocking: [0.01, 0.003, 0.001],
-                        seeds: 2,
-                    },
-                );
-            }
-        }
+        let rows = rows_of(&spec, |dt| [1.0 + 4.0 * dt, 1.0 + 40.0 * dt * dt]);
         let l = &lines(&spec, &rows)[0];
         let ours = l.lim[0].expect("ours");
         let theirs = l.lim[1].expect("lammps");

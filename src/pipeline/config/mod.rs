@@ -610,7 +610,7 @@ mod tests {
                 .report
                 .departures
                 .iter()
-                .any(|d| d.contains("N = 2048") && d.contains("11.8 ± 3.4 %")),
+                .any(|d| d.contains("N = 2048") && d.contains("9.0 ± 3.0 %")),
             "{:?}",
             laptop.report.departures
         );
