@@ -14,7 +14,7 @@ use jamming::store::Store;
 use jamming::store::key::params_json;
 
 use super::Global;
-use super::common::{classify, load, reports_dir, threads};
+use super::common::{bad, classify, load, reports_dir, threads};
 
 #[derive(Debug, clap::Args)]
 pub struct Args {
@@ -45,9 +45,7 @@ fn side(
     let preset = (preset != "default").then_some(preset);
     let config = load(config, preset)?;
     let store = Store::open(store);
-    store
-        .require_existing()
-        .map_err(|e| anyhow::Error::new(jamming::error::BadInput::wrap(e)))?;
+    store.require_existing().map_err(bad)?;
     let opts = Options {
         threads: threads(global),
         reports: reports_dir(global, &config),

@@ -9,6 +9,7 @@ use jamming::pipeline::{Options, Runner, Silent};
 use jamming::store::{Entry, GcPlan, Store, StoreError};
 
 use super::Global;
+use super::common::bad;
 
 #[derive(Debug, clap::Subcommand)]
 pub enum Command {
@@ -230,17 +231,17 @@ fn files_of(store: &Store, key: &str) -> anyhow::Result<Vec<Entry>> {
         .collect();
     if matches.is_empty() {
         store.require_existing().map_err(bad_store)?;
-        return Err(anyhow::Error::new(BadInput::wrap(Refused(format!(
+        return Err(bad(Refused(format!(
             "no artefact with key {key} in {} (`jamming store ls` lists the keys)",
             store.root().display()
-        )))));
+        ))));
     }
     let keys: BTreeSet<&str> = matches.iter().map(|e| e.key.as_str()).collect();
     if keys.len() > 1 {
-        return Err(anyhow::Error::new(BadInput::wrap(Refused(format!(
+        return Err(bad(Refused(format!(
             "key prefix {key} is ambiguous ({} keys): give more of it",
             keys.len()
-        )))));
+        ))));
     }
     Ok(matches)
 }
@@ -268,19 +269,18 @@ fn export(
             .filter_map(name_of)
             .map(|n| if n.is_empty() { "(primary)".into() } else { n })
             .collect();
-        return Err(anyhow::Error::new(BadInput::wrap(Refused(format!(
+        return Err(bad(Refused(format!(
             "--table {want}: run {} has no such table (it has: {})",
             files[0].key,
             have.join(", ")
-        )))));
+        ))));
     };
     let (t, _) =
         jamming::store::parquet::read(&e.path).with_context(|| e.path.display().to_string())?;
     let csv = t.to_csv();
     match out {
         Some(path) => {
-            jamming::store::atomic::write_atomic(path, csv.as_bytes())
-                .map_err(|err| anyhow::Error::new(BadInput::wrap(err)))?;
+            jamming::store::atomic::write_atomic(path, csv.as_bytes()).map_err(bad)?;
             eprintln!(
                 "{}: {} rows of {} written",
                 path.display(),

@@ -400,8 +400,8 @@ pub fn runs_from_csv(path: &Path, trim: f64) -> Result<Vec<Run>, ForecastFileErr
                 .bad_value(r, "strain", format!("{} must be > 0", strain[r]))
                 .into());
         }
-        let (p_err, sigma_err, n_seeds) = match &seeds {
-            None => (average.p_err, average.sigma_err, 1.0),
+        let blocking = match &seeds {
+            None => None,
             Some((n, p, s)) => {
                 for (column, x) in [
                     ("n_seeds", n[r]),
@@ -417,40 +417,49 @@ pub fn runs_from_csv(path: &Path, trim: f64) -> Result<Vec<Run>, ForecastFileErr
                         .bad_value(r, "n_seeds", format!("{} is not a positive integer", n[r]))
                         .into());
                 }
-                (p[r], s[r], n[r])
+                Some([p[r], s[r], n[r]])
             }
         };
         let flag = |f: &Option<Vec<bool>>| f.as_ref().is_none_or(|v| v[r]);
         runs.push(run_of(
             average,
-            [p_err, sigma_err],
-            (1.0 - trim) * strain[r] * n_seeds,
-            n_seeds,
+            strain[r],
+            blocking,
+            trim,
             [flag(&plateau), flag(&steady)],
         ));
     }
     Ok(runs)
 }
 
-/// A calibration run from an averages row as its table states it: its
-/// errors become the `blocking` ones (p, σ), the stated ones are kept
+/// A calibration run from an averages row as its table states it, the
+/// one rule every reader of averages (CSV, store, report) applies: where
+/// the row has `[p_blocking_err, sigma_blocking_err, n_seeds]` with at
+/// least one seed, those errors are the run's blocking ones and its kept
+/// strain is the per-seed `strain` after the trim times the seeds (the
+/// blocking error of a mean of n seeds is that of one run n times as
+/// long); else the stated errors of one run. The stated errors are kept
 /// beside them; `[plateau, steady]` its flags.
 pub fn run_of(
     average: Average,
-    blocking: [f64; 2],
-    strain_kept: f64,
-    seeds: f64,
+    strain: f64,
+    blocking: Option<[f64; 3]>,
+    trim: f64,
     [plateau, steady]: [bool; 2],
 ) -> Run {
-    #[allow(clippy::cast_possible_truncation, clippy::cast_sign_loss)] // a checked count ≥ 1
+    let [p_err, sigma_err, seeds] = match blocking {
+        Some(b @ [_, _, n]) if n >= 1.0 => b,
+        _ => [average.p_err, average.sigma_err, 1.0],
+    };
+    #[allow(clippy::cast_possible_truncation, clippy::cast_sign_loss)] // a count ≥ 1
     Run {
         stated: [average.p_err, average.sigma_err],
         average: Average {
-            p_err: blocking[0],
-            sigma_err: blocking[1],
+            p_err,
+            sigma_err,
             ..average
         },
-        strain_kept,
+        strain_kept: (1.0 - trim) * strain * seeds,
         plateau,
         steady,
         seeds: seeds as u32,
@@ -507,15 +516,12 @@ pub fn runs_from_store(
             }
             let ok = |f: Option<&[bool]>| f.is_none_or(|v| v[i]);
             #[allow(clippy::cast_precision_loss)] // a seed count
-            let (p_err, sigma_err, n_seeds) = match seeds {
-                Some((bp, bs, ns)) if ns[i] >= 1 => (bp[i], bs[i], ns[i] as f64),
-                _ => (a.p_err, a.sigma_err, 1.0),
-            };
+            let blocking = seeds.map(|(bp, bs, ns)| [bp[i], bs[i], ns[i] as f64]);
             runs.push(run_of(
                 average,
-                [p_err, sigma_err],
-                (1.0 - trim) * strain[i] * n_seeds,
-                n_seeds,
+                strain[i],
+                blocking,
+                trim,
                 [ok(plateau), ok(steady)],
             ));
         }

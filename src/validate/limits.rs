@@ -160,14 +160,6 @@ pub struct DtLine {
 }
 
 impl DtLine {
-    const NAN: DtLine = DtLine {
-        a: f64::NAN,
-        a_err: f64::NAN,
-        b: f64::NAN,
-        b_err: f64::NAN,
-        cov_ab: f64::NAN,
-    };
-
     /// The relative bias at `dt` against the limit, (a + b·Δt)/a − 1 =
     /// b·Δt/a, and its standard error by the delta method with cov(a, b):
     /// the bias is a ratio of two correlated estimates of the same line.
@@ -181,26 +173,6 @@ impl DtLine {
             + db * db * self.b_err * self.b_err
             + 2.0 * da * db * self.cov_ab;
         (bias, var.max(0.0).sqrt())
-    }
-}
-
-/// The weighted least-squares [`DtLine`] through (Δt, y, error) points
-/// (the analysis' [`weighted_line`] with weights 1/error²); all NaN with
-/// fewer than two points or a degenerate design.
-#[must_use]
-pub fn limit(points: &[(f64, f64, f64)]) -> DtLine {
-    let x: Vec<f64> = points.iter().map(|p| p.0).collect();
-    let y: Vec<f64> = points.iter().map(|p| p.1).collect();
-    let w: Vec<f64> = points.iter().map(|p| 1.0 / (p.2 * p.2)).collect();
-    match weighted_line(&x, &y, &w) {
-        Some(l) if points.len() >= 2 => DtLine {
-            a: l.b0,
-            a_err: l.var_b0.sqrt(),
-            b: l.b1,
-            b_err: l.var_b1.sqrt(),
-            cov_ab: l.cov,
-        },
-        _ => DtLine::NAN,
     }
 }
 
@@ -375,7 +347,8 @@ pub fn reading(spec: &Spec, rows: &BTreeMap<Key, Row>) -> String {
     let mut text = String::new();
     let (mut disagree, mut compared) = (Vec::new(), 0);
     let (mut prod_disagree, mut prod_compared) = (Vec::new(), 0);
-    for l in lines(spec, rows) {
+    let all = lines(spec, rows);
+    for l in &all {
         let z = l.limit_diff_sigmas();
         let zp = l.prod_diff_sigmas();
         let (phi, q) = (l.phi, l.q);
@@ -437,7 +410,7 @@ pub fn reading(spec: &Spec, rows: &BTreeMap<Key, Row>) -> String {
             ));
         }
     }
-    let models: Vec<String> = lines(spec, rows)
+    let models: Vec<String> = all
         .iter()
         .flat_map(|l| {
             l.lim.iter().zip(CODES).filter_map(move |(f, c)| {

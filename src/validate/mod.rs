@@ -22,7 +22,6 @@ pub use limits::*;
 use std::collections::BTreeMap;
 use std::fmt::Write as _;
 
-use crate::analysis::fit::small::weighted_line;
 use crate::analysis::stats;
 use crate::report::plot::{Axis, Figure, LegendAt, Line, Panel, Pt, Series};
 use crate::report::style;
@@ -204,6 +203,24 @@ mod tests {
     use super::controls::DtModel;
     use super::limits::lines;
     use super::*;
+    use crate::analysis::fit::small::weighted_line;
+
+    /// The weighted least-squares [`DtLine`] through (Δt, y, error)
+    /// points, weights 1/error²: the line [`controls::dt_limit`] fits
+    /// where the line's χ² is acceptable, with its covariance exposed.
+    fn limit(points: &[(f64, f64, f64)]) -> DtLine {
+        let x: Vec<f64> = points.iter().map(|p| p.0).collect();
+        let y: Vec<f64> = points.iter().map(|p| p.1).collect();
+        let w: Vec<f64> = points.iter().map(|p| 1.0 / (p.2 * p.2)).collect();
+        let l = weighted_line(&x, &y, &w).expect("a line through these points");
+        DtLine {
+            a: l.b0,
+            a_err: l.var_b0.sqrt(),
+            b: l.b1,
+            b_err: l.var_b1.sqrt(),
+            cov_ab: l.cov,
+        }
+    }
 
     /// The brute-force stress of a frame agrees with the engine's own pair
     /// sums on the same sheared configuration (strain 0.3: the tilted

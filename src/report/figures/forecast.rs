@@ -298,15 +298,11 @@ fn runs_of(a: &Frame, trim: f64) -> Option<Vec<Run>> {
         rows.iter()
             .enumerate()
             .map(|(i, r)| {
-                let (p_err, sigma_err, seeds) = match &blocking {
-                    Some((bp, bs, ns)) if ns[i] >= 1.0 => (bp[i], bs[i], ns[i]),
-                    _ => (r.p_err, r.sigma_err, 1.0),
-                };
                 run_of(
                     r.avg,
-                    [p_err, sigma_err],
-                    (1.0 - trim) * strain[i] * seeds,
-                    seeds,
+                    strain[i],
+                    blocking.as_ref().map(|(bp, bs, ns)| [bp[i], bs[i], ns[i]]),
+                    trim,
                     [ok(&plateau, i), ok(&steady, i)],
                 )
             })
