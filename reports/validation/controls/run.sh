@@ -24,9 +24,11 @@
 #      (~20 seeds per Δt) is out of reach of this machine either way
 #   3. γ̇ = 4e-5 near φ_J (b-*: the chains of 1. extended), seeds 1–3
 #   4. γ̇ ≥ 1e-4, seeds 4–6, the same φ order
-#   5. γ̇ = 4e-5 near φ_J, seeds 4–6
-#   6. γ̇ ≥ 1e-4, seeds 7–12
-#   7. γ̇ = 1e-5 near φ_J, seeds 1–4 (c-*)
+#   5. γ̇ = 1e-5 near φ_J (c-*), seeds 1–4, seed by seed so that every φ
+#      has two seeds before any has three (~1.4e10 particle-steps per φ
+#      and seed over the three Δt)
+#   6. γ̇ = 4e-5 near φ_J, seeds 4–6
+#   7. γ̇ ≥ 1e-4, seeds 7–12
 #   8. N = 2048 at Δt = 0.1, seed 4
 set -u
 store=${1:?usage: run.sh STORE [WORKERS]}
@@ -52,9 +54,9 @@ queue() {
         echo "n2048-dt0p1 chain/N=2048/phi=$phi/seed=$seed"; done; done
     for phi in $near_phi; do ladder b "1 2 3" "$phi"; done
     ladder a "4 5 6" "$all_phi"
+    for seed in 1 2 3 4; do ladder c "$seed" "$near_phi"; done
     for phi in $near_phi; do ladder b "4 5 6" "$phi"; done
     ladder a "7 8 9 10 11 12" "$all_phi"
-    ladder c "1 2 3 4" "$near_phi"
     for phi in $all_phi; do
         echo "n2048-dt0p1 chain/N=2048/phi=$phi/seed=4"; done
 }
