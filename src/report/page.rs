@@ -216,7 +216,8 @@ Errors: the first is statistical — each fit's covariance error, scaled by √(
 and for the corrected-fit row the error of the mean over the windows combined, propagated from the points the windows \
 share (so overlapping windows are not counted as independent); `(sys)` is systematic — the spread of the values over \
 those windows beyond what their statistics alone would give, how much the answer moves with the window, which is what \
-the paper's own errors judge. Comparisons use both in quadrature. A fit whose χ² has p < min_p_value (default 10⁻³) at its degrees of freedom is `poor_fit`: shown, never a result.";
+the paper's own errors judge; it is counted only where that excess is significant (more than two standard deviations of \
+the spread statistics alone gives: a consistency check that passes adds no error), else it is 0. Comparisons use both in quadrature. A fit whose χ² has p < min_p_value (default 10⁻³) at its degrees of freedom is `poor_fit`: shown, never a result.";
 
 /// The closure widening of Table I's total errors where the stage applied
 /// one (`<p>_widen` ≠ 1), with what the closure test is.

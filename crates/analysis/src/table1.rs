@@ -35,10 +35,13 @@
 //!   scatter than statistics alone makes them: s² is the sample variance of
 //!   the windows' values and E₀[s²] = (tr C − 1ᵀC1/m)/(m − 1) its
 //!   expectation from the windows' covariance C alone (m windows), and
-//!   sys = √max(0, s² − E₀[s²]). Windows that agree to within their shared
-//!   noise have no systematic error; the raw spread would count that noise
-//!   twice, once in each term. NaN with a single window; the raw spread
-//!   where the responses are missing.
+//!   sys = √(s² − E₀[s²]) where that excess is significant, more than
+//!   [`SYS_SIGNIFICANCE`] standard deviations of s² under statistics alone
+//!   (√Var₀[s²], Var₀[s²] = 2 tr(ACAC)/(m − 1)², A the centring matrix),
+//!   else 0. Windows that agree to within their shared noise have no
+//!   systematic error; the raw spread would count that noise twice, once
+//!   in each term. NaN with a single window; the raw spread where the
+//!   responses are missing.
 //!
 //! Their combination in quadrature (`<p>_tot`, [`Table1Row::total`]) is what
 //! the consistency table and the comparison with the paper use.
@@ -354,6 +357,10 @@ pub struct Combined {
     /// statistics alone, √E₀[s²] (NaN for one window, or without the
     /// windows' responses).
     pub expected_spread: f64,
+    /// The standard deviation of the windows' sample variance s² from
+    /// statistics alone, √Var₀[s²]: the yardstick of the significance rule
+    /// (NaN where `expected_spread` is).
+    pub spread_sd: f64,
 }
 
 /// Combines windows whose responses to their points are not known: the
@@ -371,6 +378,7 @@ pub fn combine(values: &[Estimate]) -> Combined {
             stat: NONE,
             sys: f64::NAN,
             expected_spread: f64::NAN,
+            spread_sd: f64::NAN,
         };
     }
     let sw: f64 = good.iter().map(|e| e.err.powi(-2)).sum();
@@ -394,6 +402,7 @@ pub fn combine(values: &[Estimate]) -> Combined {
         stat: est(mean, median),
         sys,
         expected_spread: f64::NAN,
+        spread_sd: f64::NAN,
     }
 }
 
@@ -418,31 +427,44 @@ pub fn combine_correlated(windows: &[&WindowFit], p: Param, rho: f64) -> Option<
             stat: NONE,
             sys: f64::NAN,
             expected_spread: f64::NAN,
+            spread_sd: f64::NAN,
         });
     }
     let sw: f64 = good.iter().map(|w| w.get(p).err.powi(-2)).sum();
     let c: Vec<f64> = good.iter().map(|w| w.get(p).err.powi(-2) / sw).collect();
     let mean: f64 = good.iter().zip(&c).map(|(w, c)| c * w.get(p).value).sum();
-    // Per state point: the weighted (mean's) and unweighted (sum's)
-    // responses, p and σ apart; tr C from each window's own responses.
-    let mut by_point: std::collections::BTreeMap<usize, [f64; 4]> =
+    // Per state point, each window's response to its p and to its σ (a
+    // window fits one observable: the other is 0).
+    let m = good.len();
+    let mut by_point: std::collections::BTreeMap<usize, Vec<[f64; 2]>> =
         std::collections::BTreeMap::new();
-    let mut trace = 0.0;
-    for (w, cw) in good.iter().zip(&c) {
+    for (j, w) in good.iter().enumerate() {
         let off = usize::from(w.observable != Observable::P);
         for r in w.responses.as_ref()? {
-            let d = r.d[k];
-            let acc = by_point.entry(r.point).or_insert([0.0; 4]);
-            acc[off] += cw * d;
-            acc[2 + off] += d;
-            trace += d * d;
+            by_point.entry(r.point).or_insert_with(|| vec![[0.0; 2]; m])[j][off] += r.d[k];
         }
     }
-    // Σ over points of uᵀ Σᵢ u with Σᵢ = [[1, ρ], [ρ, 1]] (standardised).
-    let quad = |a: f64, b: f64| a * a + b * b + 2.0 * rho * a * b;
-    let var: f64 = by_point.values().map(|v| quad(v[0], v[1])).sum();
-    let m = good.len();
-    let (sys, expected_spread) = if m > 1 {
+    // The windows' covariance from statistics alone, C = Σ over points of
+    // uᵀ Σᵢ v with Σᵢ = [[1, ρ], [ρ, 1]] (the responses are standardised).
+    let bilinear =
+        |a: [f64; 2], b: [f64; 2]| a[0] * b[0] + a[1] * b[1] + rho * (a[0] * b[1] + a[1] * b[0]);
+    let mut cov = vec![0.0; m * m];
+    for d in by_point.values() {
+        for i in 0..m {
+            for j in 0..=i {
+                let v = bilinear(d[i], d[j]);
+                cov[i * m + j] += v;
+                if i != j {
+                    cov[j * m + i] += v;
+                }
+            }
+        }
+    }
+    let var: f64 = (0..m)
+        .flat_map(|i| (0..m).map(move |j| (i, j)))
+        .map(|(i, j)| c[i] * c[j] * cov[i * m + j])
+        .sum();
+    let (sys, expected_spread, spread_sd) = if m > 1 {
         let mf = m as f64;
         let avg = good.iter().map(|w| w.get(p).value).sum::<f64>() / mf;
         let s2 = good
@@ -450,17 +472,74 @@ pub fn combine_correlated(windows: &[&WindowFit], p: Param, rho: f64) -> Option<
             .map(|w| (w.get(p).value - avg).powi(2))
             .sum::<f64>()
             / (mf - 1.0);
-        let one_c_one: f64 = by_point.values().map(|v| quad(v[2], v[3])).sum();
-        let expected = ((trace - one_c_one / mf) / (mf - 1.0)).max(0.0);
-        ((s2 - expected).max(0.0).sqrt(), expected.sqrt())
+        let null = spread_null(&cov, m);
+        (systematic(s2, null), null.mean.sqrt(), null.var.sqrt())
     } else {
-        (f64::NAN, f64::NAN)
+        (f64::NAN, f64::NAN, f64::NAN)
     };
     Some(Combined {
         stat: est(mean, var.max(0.0).sqrt()),
         sys,
         expected_spread,
+        spread_sd,
     })
+}
+
+/// How far above its statistical expectation the windows' sample variance
+/// must lie, in standard deviations of that variance under statistics
+/// alone, before the excess counts as a systematic error. A consistency
+/// check that passes adds nothing (Barlow, "Systematic errors: facts and
+/// fictions", hep-ex/0207026): without the threshold the excess
+/// max(0, s² − E₀) is positive in half of all campaigns whose windows agree
+/// exactly, and the closure test on the paper's design measured the
+/// resulting over-coverage of 1/zν (0.83). Two standard deviations of this
+/// skewed quadratic form pass about 95–97 % of agreeing campaigns.
+pub const SYS_SIGNIFICANCE: f64 = 2.0;
+
+/// Mean and variance of the windows' sample variance s² when their values
+/// scatter by statistics alone, from their covariance `cov` (m × m, row
+/// major): s² = yᵀAy/(m − 1) with A = I − 11ᵀ/m, so for Gaussian values
+/// E₀[s²] = tr(AC)/(m − 1) and Var₀[s²] = 2 tr(ACAC)/(m − 1)².
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct SpreadNull {
+    /// E₀[s²].
+    pub mean: f64,
+    /// Var₀[s²].
+    pub var: f64,
+}
+
+/// [`SpreadNull`] of a covariance matrix (needs m ≥ 2).
+#[must_use]
+pub fn spread_null(cov: &[f64], m: usize) -> SpreadNull {
+    let mf = m as f64;
+    let row_mean: Vec<f64> = (0..m)
+        .map(|i| cov[i * m..(i + 1) * m].iter().sum::<f64>() / mf)
+        .collect();
+    let grand = row_mean.iter().sum::<f64>() / mf;
+    // (AC A)ᵢⱼ = Cᵢⱼ − r̄ᵢ − r̄ⱼ + ḡ for a symmetric C; tr(ACAC) is the sum
+    // of the squares of A C A (A is idempotent and symmetric).
+    let centred = |i: usize, j: usize| cov[i * m + j] - row_mean[i] - row_mean[j] + grand;
+    let trace: f64 = (0..m).map(|i| centred(i, i)).sum();
+    let frob: f64 = (0..m)
+        .flat_map(|i| (0..m).map(move |j| (i, j)))
+        .map(|(i, j)| centred(i, j).powi(2))
+        .sum();
+    SpreadNull {
+        mean: (trace / (mf - 1.0)).max(0.0),
+        var: (2.0 * frob / (mf - 1.0).powi(2)).max(0.0),
+    }
+}
+
+/// The systematic error from the windows' sample variance `s2`: √(s² − E₀)
+/// where the excess is significant ([`SYS_SIGNIFICANCE`]), else 0.
+#[must_use]
+pub fn systematic(s2: f64, null: SpreadNull) -> f64 {
+    let excess = s2 - null.mean;
+    if excess > SYS_SIGNIFICANCE * null.var.sqrt() {
+        excess.sqrt()
+    } else {
+        0.0
+    }
 }
 
 /// A window's responses, and whether they are those of the very set the
@@ -637,8 +716,8 @@ pub fn from_windows(windows: &[WindowFit], s: &Table1Settings) -> Table1Row {
         format!(
             "statistical error of the mean from the windows' responses to their shared points \
              (p–σ error correlation {:.3}); systematic: the windows' spread beyond the spread \
-             statistics alone gives",
-            s.p_sigma_corr
+             statistics alone gives, where significant (> {}σ of that spread)",
+            s.p_sigma_corr, SYS_SIGNIFICANCE
         )
     } else {
         "statistical error: the median window error (the windows' responses to their points \

@@ -1349,7 +1349,8 @@ fn pooled_error_and_expected_spread_match_the_realised_ones_for_shared_points() 
     let mut g = Gauss::new(27);
     let (mut sum, mut sum2, mut s2_sum) = (0.0, 0.0, 0.0);
     let mut stated = f64::NAN;
-    let mut expected_s2 = f64::NAN;
+    let (mut expected_s2, mut expected_s2_sd) = (f64::NAN, f64::NAN);
+    let (mut s2_sq_sum, mut with_sys, mut positive_excess) = (0.0, 0u32, 0u32);
     let draws = 4000;
     for _ in 0..draws {
         let z: Vec<f64> = (0..n).map(|_| g.next()).collect();
@@ -1371,10 +1372,20 @@ fn pooled_error_and_expected_spread_match_the_realised_ones_for_shared_points() 
         let avg = v.iter().sum::<f64>() / 4.0;
         let s2 = v.iter().map(|x| (x - avg).powi(2)).sum::<f64>() / 3.0;
         s2_sum += s2;
-        // sys² = max(0, s² − E₀[s²]).
+        s2_sq_sum += s2 * s2;
+        // sys² = s² − E₀[s²] where the excess passes the significance
+        // rule, else 0.
         let e0 = c.expected_spread.powi(2);
-        assert!((c.sys.powi(2) - (s2 - e0).max(0.0)).abs() <= 1e-12 * s2.max(e0));
+        let excess = s2 - e0;
+        if excess > table1::SYS_SIGNIFICANCE * c.spread_sd {
+            assert!((c.sys.powi(2) - excess).abs() <= 1e-12 * s2.max(e0));
+            with_sys += 1;
+        } else {
+            assert_eq!(c.sys.to_bits(), 0f64.to_bits());
+        }
+        positive_excess += u32::from(excess > 0.0);
         expected_s2 = e0;
+        expected_s2_sd = c.spread_sd;
         stated = c.stat.err;
     }
     let mean = sum / f64::from(draws);
@@ -1388,6 +1399,22 @@ fn pooled_error_and_expected_spread_match_the_realised_ones_for_shared_points() 
         (s2_mean / expected_s2 - 1.0).abs() < 0.07,
         "mean s² {s2_mean} vs expected {expected_s2}"
     );
+    // The sd of s² against √Var₀[s²]: s² is a skewed quadratic form
+    // (kurtosis ≈ 15 for ~3 dof), so the sd from 4000 draws is good to
+    // ≈ √(14/4000)/2 ≈ 3 %; 10 % leaves room for that.
+    let s2_sd = (s2_sq_sum / f64::from(draws) - s2_mean * s2_mean).sqrt();
+    assert!(
+        (s2_sd / expected_s2_sd - 1.0).abs() < 0.10,
+        "sd of s² {s2_sd} vs expected {expected_s2_sd}"
+    );
+    // The windows agree exactly here: the significance rule gives a
+    // systematic error in a few per cent of draws (a 2σ one-sided cut of a
+    // skewed form: ≈ 4 %, binomial sd 0.3 %), the bare excess in about
+    // half of them (the deliberately wrong rule).
+    let frac = f64::from(with_sys) / f64::from(draws);
+    let bare = f64::from(positive_excess) / f64::from(draws);
+    assert!(frac < 0.08, "systematic in {frac} of agreeing draws");
+    assert!(bare > 0.25, "bare excess in {bare} of agreeing draws");
     // Deliberately wrong inputs: windows taken as independent (no shared
     // points) state too small an error, and the median-window rule too
     // large a one, both beyond the 5 % band.
@@ -1446,6 +1473,14 @@ fn windows_apart_beyond_their_shared_noise_have_a_systematic_error() {
         "{}",
         c.stat.err
     );
+    // Two such windows 2 apart: s² = 2 exceeds E₀ = 1 by 1, less than two
+    // standard deviations of s² from statistics alone (Var₀ = 2 tr(A) = 2,
+    // sd √2): a passed consistency check, no systematic error, where the
+    // bare excess would have given 1.
+    let near = window_with_responses(Observable::P, 2e-5, 22.0, 1.0, &[1], &[1.0]);
+    let c = table1::combine_correlated(&[&a, &near], Param::Q, 1.0).expect("responses");
+    assert!((c.spread_sd - 2f64.sqrt()).abs() < 1e-12, "{}", c.spread_sd);
+    assert_eq!(c.sys.to_bits(), 0f64.to_bits());
     // A window without responses: the row falls back to the median rule
     // and says so.
     let mut bare = b.clone();

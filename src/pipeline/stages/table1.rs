@@ -81,7 +81,8 @@ impl Default for Settings {
 
 impl Settings {
     /// The widening factors in [`Param::ALL`] order (1 where not given).
-    fn widen(&self) -> [f64; 7] {
+    #[must_use]
+    pub fn widen(&self) -> [f64; 7] {
         let mut w = table1::NO_WIDEN;
         for p in Param::ALL {
             if let Some(&f) = self.closure_widen.get(p.name()) {
@@ -131,7 +132,9 @@ impl Stage for Table1 {
     /// 4.0.0: the statistical error is the pooled mean's, from the windows'
     /// responses to their shared points (reads `averages` and `[fits]`);
     /// the systematic one is the spread beyond what statistics gives.
-    const VERSION: &'static str = "4.0.0";
+    /// 4.1.0: that excess counts only where it is significant (more than
+    /// two standard deviations of the spread statistics alone gives).
+    const VERSION: &'static str = "4.1.0";
     const SETTINGS: &'static str = "table1";
     const INPUTS: &'static [&'static str] = &[
         names::FITS_CORRECTED,
