@@ -203,3 +203,31 @@ fn in_memory_analysis_is_the_pipeline_run() {
     assert!(rule.contains("shared points"), "{rule}");
     assert!(!rule.contains("median window error"), "{rule}");
 }
+
+#[test]
+fn a_presets_widening_is_known_to_its_closure() {
+    // The closure test preset with a widening of its own: the design reads
+    // the factors back (what the closure's widening section multiplies its
+    // measured factors by), 1 where none is given.
+    let root = Path::new(env!("CARGO_MANIFEST_DIR")).join("pipeline.toml");
+    let text = std::fs::read_to_string(&root).expect("pipeline.toml")
+        + PRESET
+        + "\n[preset.closure_test.table1]\nclosure_widen = { q = 1.25 }\n";
+    let widened = Config::from_str(&text, &root, Some("closure_test")).expect("preset");
+    let d = design(&widened);
+    assert_eq!(
+        d.applied_widen[Param::Q as usize].to_bits(),
+        1.25f64.to_bits()
+    );
+    assert_eq!(
+        d.applied_widen[Param::PhiJ as usize].to_bits(),
+        1f64.to_bits()
+    );
+    // Deliberately without: every factor 1.
+    assert!(
+        design(&config())
+            .applied_widen
+            .iter()
+            .all(|w| w.to_bits() == 1f64.to_bits())
+    );
+}

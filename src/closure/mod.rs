@@ -125,6 +125,10 @@ pub struct Design {
     pub fit_n: u64,
     /// The fit windows of `[fits]`.
     pub windows: Vec<ForecastWindow>,
+    /// The closure widening the preset's Table I already applies
+    /// ([`Param::ALL`] order, 1 where none): the campaigns' total errors
+    /// carry it, so a widening measured here is on top of it.
+    pub applied_widen: [f64; 7],
     /// The forecast (Fisher errors at the truth) of every window and model.
     pub forecast: Forecast,
 }
@@ -140,6 +144,19 @@ impl Design {
             median(self.points.iter().map(|p| p.sigma_err / p.sigma_blocking)),
         )
     }
+}
+
+/// The `closure_widen` of the preset's `[table1]` settings.
+fn applied_widen(config: &Config) -> [f64; 7] {
+    config
+        .stages()
+        .into_iter()
+        .find(|(st, _)| st.name() == crate::pipeline::stages::names::TABLE1)
+        .and_then(|(_, s)| {
+            s.get::<crate::pipeline::stages::table1::Settings>()
+                .map(|t| t.widen())
+        })
+        .unwrap_or(crate::analysis::table1::NO_WIDEN)
 }
 
 impl Design {
@@ -203,6 +220,7 @@ impl Design {
             fit_n,
             windows,
             forecast,
+            applied_widen: applied_widen(config),
         })
     }
 
@@ -230,19 +248,13 @@ impl Design {
             .unwrap_or(f64::NAN)
     }
 
-    /// The forecast's error for Table I's corrected row: the median over
-    /// the grid's corrected windows of both observables of their Fisher
-    /// errors (Table I combines such windows, its error never below the
-    /// median single-window one).
+    /// The forecast's statistical error for Table I's corrected row, by
+    /// the stage's own pooling of the grid's smallest-γ̇_max corrected
+    /// windows ([`crate::forecast::tables::table1_rule_error`]).
     #[must_use]
     pub fn forecast_table1_err(&self, param: Param) -> f64 {
-        crate::analysis::stats::median(
-            self.forecast
-                .windows
-                .iter()
-                .filter(|w| w.model == "corrected")
-                .filter_map(|w| w.errors[param as usize]),
-        )
+        crate::forecast::tables::table1_rule_error(&self.forecast, param as usize)
+            .unwrap_or(f64::NAN)
     }
 }
 

@@ -143,15 +143,30 @@ fn widen_section(rows: &[Row], ctx: &Context<'_>) -> String {
     if tot.is_empty() {
         return String::new();
     }
+    let applied = |r: &Row| ctx.design.applied_widen[r.param as usize];
     let cells: Vec<String> = tot
         .iter()
-        .map(|r| format!("{} = {:.2}", r.param.name(), r.stats.widen))
+        .map(|r| format!("{} = {:.2}", r.param.name(), applied(r) * r.stats.widen))
         .collect();
+    let already: Vec<String> = tot
+        .iter()
+        .filter(|r| applied(r).to_bits() != 1f64.to_bits())
+        .map(|r| format!("{} ×{:.2}", r.param.label(), applied(r)))
+        .collect();
+    let on_top = if already.is_empty() {
+        String::new()
+    } else {
+        format!(
+            " These campaigns' total errors already carried the preset's widening ({}): the factor measured \
+             here is on top of it, and the setting below is the product.",
+            already.join(", ")
+        )
+    };
     format!(
         "## Widening of Table I's total errors\n\n\
          The factor each total error (`_tot`) must grow by for a 1σ coverage of 0.683 (the 68.3 % \
          quantile of |pull| over the {} campaigns with a result; at least 1: over-covering errors are \
-         not narrowed). A campaign of this design applies them by\n\n\
+         not narrowed).{on_top} A campaign of this design applies them by\n\n\
          ```toml\n[preset.{}.table1]\nclosure_widen = {{ {} }}\n\
          closure_widen_from = \"closure of the {} design, {} campaigns\"\n```\n\n\
          They do not remove a bias: the mean pulls above stay what they are, divided by the factor.\n\n",

@@ -3,10 +3,12 @@
 //! check, and the plain fit's drift on corrected data.
 
 use crate::analysis::average::Observable;
+use crate::analysis::fit::influence::quantity_responses;
 use crate::analysis::fit::model::{Corrected, DataPoint, Plain, Role, ScalingModel};
 use crate::analysis::forecast::fisher::{fisher, quantities, quantity_errors, window_points};
 use crate::analysis::forecast::refit::{self, RefitCheck};
 use crate::analysis::forecast::{ForecastWindow, QUANTITIES};
+use crate::analysis::table1::PointResponse;
 
 use super::*;
 
@@ -81,6 +83,11 @@ pub struct WindowForecast {
     pub failure: Option<String>,
     /// Synthetic-refit check, if made.
     pub check: Option<RefitCheck>,
+    /// How each quantity responds to each selected point at the reference
+    /// (σᵢ ∂θ/∂yᵢ, the state point by its index among the fits' planned
+    /// points): what Table I's pooled error is computed from. `None` where
+    /// there is no forecast.
+    pub responses: Option<Vec<PointResponse>>,
 }
 
 /// What the plain fit of one window converges to when the truth is the
@@ -220,6 +227,7 @@ pub(super) fn window_forecast<M: ScalingModel>(
     draws: usize,
     seed: u64,
     keep: f64,
+    ids: &PointIds,
 ) -> WindowForecast {
     let sel = window_points(m, theta, all, w);
     #[allow(clippy::cast_precision_loss)]
@@ -235,6 +243,7 @@ pub(super) fn window_forecast<M: ScalingModel>(
         nonlinearity: f64::NAN,
         failure: None,
         check: None,
+        responses: None,
     };
     let (g_lo, g_hi) = sel.iter().fold((f64::INFINITY, 0.0f64), |(lo, hi), p| {
         (lo.min(p.gdot), hi.max(p.gdot))
@@ -251,9 +260,19 @@ pub(super) fn window_forecast<M: ScalingModel>(
                 .fold(0.0f64, f64::max);
             let inv_znu = m.index(Role::InvZnu).map_or(f64::NAN, |i| theta[i]);
             let shift = errors[0].unwrap_or(f64::NAN) * (-inv_znu * g_lo.ln()).exp() / w.x_max;
+            let responses = quantity_responses(m, theta, &sel).ok().map(|r| {
+                sel.iter()
+                    .zip(r)
+                    .map(|(p, d)| PointResponse {
+                        point: ids.of(p),
+                        d,
+                    })
+                    .collect()
+            });
             WindowForecast {
                 nonlinearity: (worst * (g_hi / g_lo).ln()).max(shift),
                 errors,
+                responses,
                 condition: f.condition,
                 check: (draws > 0).then(|| refit::check(m, theta, &sel, &f, draws, seed)),
                 ..base
@@ -263,6 +282,32 @@ pub(super) fn window_forecast<M: ScalingModel>(
             failure: Some(e.to_string()),
             ..base
         },
+    }
+}
+
+/// The fits' planned state points by (φ, γ̇), numbered so that a p and a σ
+/// window selecting the same state point name it alike (Table I's pooled
+/// error correlates their responses there).
+pub(super) struct PointIds(std::collections::BTreeMap<(u64, u64), usize>);
+
+impl PointIds {
+    fn new(points: &[PointForecast]) -> Self {
+        let mut m = std::collections::BTreeMap::new();
+        for p in points {
+            let n = m.len();
+            m.entry((p.planned.phi.to_bits(), p.planned.gdot.to_bits()))
+                .or_insert(n);
+        }
+        PointIds(m)
+    }
+
+    fn of(&self, p: &DataPoint) -> usize {
+        // Every selected point comes from the planned points; one that did
+        // not would get an index of its own.
+        self.0
+            .get(&(p.phi.to_bits(), p.gdot.to_bits()))
+            .copied()
+            .unwrap_or(usize::MAX - self.0.len())
     }
 }
 
@@ -288,6 +333,7 @@ pub fn forecast(
         .copied()
         .collect();
     let keep = cal.steady_fraction();
+    let ids = PointIds::new(&fit_points);
     let mut jobs = Vec::new();
     for obs in Observable::ALL {
         for (wi, w) in windows.iter().enumerate() {
@@ -345,9 +391,19 @@ pub fn forecast(
                 .wrapping_add(10_000 * wi as u64)
                 .wrapping_add(u64::from(corrected) * 5_000);
             Some(if corrected {
-                window_forecast(&Corrected, &s.corrected, cp, obs, &w, draws, seed, keep)
+                window_forecast(
+                    &Corrected,
+                    &s.corrected,
+                    cp,
+                    obs,
+                    &w,
+                    draws,
+                    seed,
+                    keep,
+                    &ids,
+                )
             } else {
-                window_forecast(&Plain, &s.plain, pp, obs, &w, draws, seed, keep)
+                window_forecast(&Plain, &s.plain, pp, obs, &w, draws, seed, keep, &ids)
             })
         })
         .collect();

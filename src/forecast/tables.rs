@@ -289,32 +289,62 @@ pub fn best_error(f: &Forecast, model: &str, obs: Observable, k: usize) -> Optio
         .min_by(f64::total_cmp)
 }
 
+/// The correlation of a state point's p and σ errors that the forecast's
+/// pooled error assumes: the Table I stage's own value where the points
+/// carry no μ error (the largest, the pooled error's upper end; the laptop
+/// campaign's median is 0.94).
+pub const FORECAST_P_SIGMA_CORR: f64 = 1.0;
+
 /// The forecast error of quantity `k` by Table I's rule: the corrected
-/// fits of p and σ pooled, at the smallest γ̇_max of the grid (the windows
-/// the stability audit judges), the median single-window error. The grid's
-/// best window is an optimist's pick that no Table I row reports.
+/// fits of p and σ at the smallest γ̇_max of the grid (the windows the
+/// stability audit judges) pooled as the stage pools them, the standard
+/// error of their weighted mean from each window's response to the points
+/// it shares with the others ([`crate::analysis::table1::combine_correlated`]);
+/// the median single-window error where a window lacks its responses. The
+/// grid's best window is an optimist's pick that no Table I row reports.
+/// Statistical only: a systematic error is the data's departure from the
+/// scaling form, which a forecast at the reference form cannot know.
 #[must_use]
 pub fn table1_rule_error(f: &Forecast, k: usize) -> Option<f64> {
-    let errs: Vec<(f64, f64)> = f
+    use crate::analysis::fit::row::Estimate;
+    use crate::analysis::table1::{Param, WindowFit, combine, combine_correlated};
+    let at_k =
+        |w: &&WindowForecast| w.model == "corrected" && w.errors[k].is_some_and(f64::is_finite);
+    let gmin = f
         .windows
         .iter()
-        .filter(|w| w.model == "corrected")
-        .filter_map(|w| Some((w.window.gdot_max, w.errors[k]?)))
-        .filter(|(_, e)| e.is_finite())
-        .collect();
-    let gmin = errs.iter().map(|e| e.0).min_by(f64::total_cmp)?;
-    let mut at: Vec<f64> = errs
+        .filter(at_k)
+        .map(|w| w.window.gdot_max)
+        .min_by(f64::total_cmp)?;
+    let at: Vec<&WindowForecast> = f
+        .windows
         .iter()
-        .filter(|e| (e.0 - gmin).abs() <= 1e-9 * gmin)
-        .map(|e| e.1)
+        .filter(at_k)
+        .filter(|w| (w.window.gdot_max - gmin).abs() <= 1e-9 * gmin)
         .collect();
-    at.sort_by(f64::total_cmp);
-    let m = at.len();
-    Some(if m % 2 == 1 {
-        at[m / 2]
-    } else {
-        0.5 * (at[m / 2 - 1] + at[m / 2])
-    })
+    let param = *Param::ALL.get(k)?;
+    let fits: Vec<WindowFit> = at
+        .iter()
+        .enumerate()
+        .map(|(i, w)| WindowFit {
+            observable: w.observable,
+            gdot_max: w.window.gdot_max,
+            x_max: w.window.x_max,
+            converged: true,
+            chi2_dof: 1.0,
+            stable: true,
+            identity: (w.n_points as u64, i as u64),
+            values: std::array::from_fn(|j| Estimate {
+                value: 0.0,
+                err: w.errors.get(j).copied().flatten().unwrap_or(f64::NAN),
+            }),
+            responses: w.responses.clone(),
+        })
+        .collect();
+    let refs: Vec<&WindowFit> = fits.iter().collect();
+    let pooled = combine_correlated(&refs, param, FORECAST_P_SIGMA_CORR)
+        .unwrap_or_else(|| combine(&fits.iter().map(|w| w.values[k]).collect::<Vec<_>>()));
+    Some(pooled.stat.err).filter(|e| e.is_finite())
 }
 
 /// The campaign's main N, the base of the budget's N variants: the fits' N
@@ -433,7 +463,7 @@ pub fn budget_table(
             .with_f64(
                 name,
                 "1",
-                "forecast error by Table I's rule: corrected fits of p and σ pooled, median window error at the smallest γ̇_max",
+                "forecast statistical error by Table I's rule: the corrected fits of p and σ at the smallest γ̇_max pooled, the standard error of their weighted mean from the points they share",
                 rows.iter()
                     .map(|(_, _, f)| opt(table1_rule_error(f, k)))
                     .collect(),
@@ -594,4 +624,78 @@ pub fn reference_from_fits(
         }
     }
     Ok((out, choices))
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::analysis::forecast::ForecastWindow;
+    use crate::analysis::table1::PointResponse;
+
+    /// A corrected window of `obs` at γ̇_max 1e-4 whose φ_J responds to
+    /// points `ids` with `d` each (error √(Σ d²)), or without responses.
+    fn window(obs: Observable, ids: &[usize], d: f64, traced: bool) -> WindowForecast {
+        let err = d * (ids.len() as f64).sqrt();
+        WindowForecast {
+            model: "corrected",
+            observable: obs,
+            window: ForecastWindow {
+                gdot_max: 1e-4,
+                x_max: 1.0,
+                phi_min: 0.8,
+                phi_max: 0.86,
+            },
+            n_points: ids.len(),
+            expected_fit_points: ids.len() as f64,
+            errors: vec![Some(err); QUANTITIES.len()],
+            condition: 1.0,
+            nonlinearity: 0.0,
+            failure: None,
+            check: None,
+            responses: traced.then(|| {
+                ids.iter()
+                    .map(|&point| PointResponse { point, d: [d; 7] })
+                    .collect()
+            }),
+        }
+    }
+
+    fn forecast(windows: Vec<WindowForecast>) -> Forecast {
+        Forecast {
+            variant: Variant::default(),
+            core_hours: 0.0,
+            points: Vec::new(),
+            windows,
+            drift: Vec::new(),
+        }
+    }
+
+    #[test]
+    fn table1_rule_pools_windows_as_the_stage_does() {
+        // A p and a σ window on the same four state points with the same
+        // responses, errors 1 each: at the assumed p–σ correlation 1 they
+        // are one measurement, so the pooled error is 1 (a few products of
+        // 0.5: exact up to rounding).
+        let same = forecast(vec![
+            window(Observable::P, &[0, 1, 2, 3], 0.5, true),
+            window(Observable::Sigma, &[0, 1, 2, 3], 0.5, true),
+        ]);
+        let e = table1_rule_error(&same, 0).expect("pooled");
+        assert!((e - 1.0).abs() < 1e-12, "{e}");
+        // Deliberately wrong: windows on disjoint points are independent,
+        // 1/√2, and the pooling must tell the two apart.
+        let apart = forecast(vec![
+            window(Observable::P, &[0, 1, 2, 3], 0.5, true),
+            window(Observable::Sigma, &[4, 5, 6, 7], 0.5, true),
+        ]);
+        let e = table1_rule_error(&apart, 0).expect("pooled");
+        assert!((e - 0.5f64.sqrt()).abs() < 1e-12, "{e}");
+        // Without responses: the median single-window error, 1.
+        let bare = forecast(vec![
+            window(Observable::P, &[0, 1, 2, 3], 0.5, false),
+            window(Observable::Sigma, &[4, 5, 6, 7], 0.5, false),
+        ]);
+        let e = table1_rule_error(&bare, 0).expect("median");
+        assert!((e - 1.0).abs() < 1e-12, "{e}");
+    }
 }

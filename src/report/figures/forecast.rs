@@ -437,8 +437,9 @@ pub fn figure(input: &ReportInput) -> Option<Figure> {
     let spent = spent_core_hours(input);
     let mut caption = format!(
         "Forecast before you spend (`jamming forecast --budget`): predicted one-σ error of β (left) and ω/z \
-         (right) by Table I's rule (the corrected fits of p and σ pooled, the median single-window error at the \
-         grid's smallest γ̇_{{max}}; not the grid's best window), from the Fisher matrix at the paper's Table I \
+         (right) by Table I's rule (the corrected fits of p and σ at the grid's smallest γ̇_{{max}} pooled, the \
+         standard error of their weighted mean from the points they share; not the grid's best window; statistical \
+         only: a systematic error comes from the data's departure from the scaling form, which no forecast knows), from the Fisher matrix at the paper's Table I \
          exponents with point errors from the noise model calibrated on the laptop campaign, against the \
          core-hours of the whole campaign ({}): the preset (single marker), its strains scaled by ¼…4, {n_text}, \
          and the lowest one or two γ̇ dropped. Dashed: the paper's quoted errors (β ± 0.4, ω/z ± 0.07).",
