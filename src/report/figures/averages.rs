@@ -79,6 +79,7 @@ pub(super) fn params(c: &Ctx) -> Figure {
         .iter()
         .fold((f64::INFINITY, 0f64), |(l, h), &g| (l.min(g), h.max(g)));
     let (plo, phi_hi) = extent(c.avgs.iter().map(|a| a.phi));
+    let caption = caption + &contour_reach(&xmax, cr.phi_j, cr.inv_znu, (plo, phi_hi), ghi);
     for &x in &xmax {
         for sign in [-1.0, 1.0] {
             let pts: Vec<(f64, f64)> = (0..=60)
@@ -104,6 +105,42 @@ pub(super) fn params(c: &Ctx) -> Figure {
     // figure refers to) goes beside the plot.
     c.hollow_key(&mut p);
     fig("params", caption + &unsteady_sentence(c), 1, vec![p])
+}
+
+/// Where the |x| = x_max contours leave the simulated φ range, said in
+/// words: at φ_J ± x γ̇^{1/zν} a small 1/zν keeps γ̇^{1/zν} near 1, so a
+/// contour lies inside the range only below γ̇* = (w/x)^{zν}, w the range's
+/// larger distance from φ_J. Empty when every contour stays inside up to
+/// the largest γ̇ simulated (`g_top`).
+fn contour_reach(
+    xmax: &[f64],
+    phi_j: f64,
+    inv_znu: f64,
+    (lo, hi): (f64, f64),
+    g_top: f64,
+) -> String {
+    let w = (phi_j - lo).max(hi - phi_j);
+    if !(w > 0.0 && inv_znu > 0.0 && g_top > 0.0) {
+        return String::new();
+    }
+    let out: Vec<String> = xmax
+        .iter()
+        .filter_map(|&x| {
+            let g = (w / x).powf(1.0 / inv_znu);
+            (g < g_top).then(|| format!("|x| = {} only for {GD} ≤ {}", fmt_num(x), sci(g)))
+        })
+        .collect();
+    if out.is_empty() {
+        return String::new();
+    }
+    format!(
+        " With 1/zν = {} the contours lie inside the simulated φ range {}–{} ({}): a window |x| ≤ x_{{max}} at \
+         larger {GD} holds every φ simulated there.",
+        fmt_num(inv_znu),
+        fmt_num(lo),
+        fmt_num(hi),
+        out.join("; ")
+    )
 }
 
 /// p-s-raw (p, σ vs φ) or Bp-Bs (p/γ̇², σ/γ̇² vs φ).
@@ -197,6 +234,18 @@ mod tests {
     /// Fig. params draws a contour at each x_max the campaign's fits use
     /// (the synthetic scans': 0.15, 0.2, 0.3, 0.4; it drew 0.2, 0.4 for
     /// every campaign) and its legend explains the hollow markers.
+    #[test]
+    fn contours_that_leave_the_phi_range_are_said_to() {
+        // φ_J = 0.84, range 0.80–0.86 (w = 0.04), 1/zν = 0.15: |x| = 0.3
+        // stays inside only below (0.04/0.3)^(1/0.15) ≈ 1.4·10⁻⁶.
+        let t = contour_reach(&[0.3], 0.84, 0.15, (0.80, 0.86), 1e-3);
+        let g: f64 = (0.04f64 / 0.3).powf(1.0 / 0.15);
+        assert!(t.contains(&sci(g)), "{t}");
+        // Deliberately wrong input for the rule: the paper's 1/zν = 0.32
+        // at |x| = 0.04 keeps the contour inside up to γ̇ = 1: no sentence.
+        assert_eq!(contour_reach(&[0.04], 0.84, 0.32, (0.80, 0.86), 1e-3), "");
+    }
+
     #[test]
     fn params_contours_are_the_campaigns_x_max() {
         let input = crate::report::synthetic::campaign();

@@ -201,15 +201,7 @@ impl Panel {
             let (w, n) = (widest as f64, self.notes.len() as f64);
             (7.6 * w + 12.0, 8.0 + 17.0 * n)
         });
-        let place = Placement::choose(
-            &obstacles(self),
-            x,
-            y,
-            plot_px,
-            legend_box,
-            notes_box,
-            ya.range.is_none(),
-        );
+        let place = Placement::choose(&obstacles(self), x, y, plot_px, legend_box, notes_box);
         Layout {
             x,
             y,
@@ -257,8 +249,9 @@ pub struct Placement {
 impl Placement {
     /// `pts` in transformed data space; boxes in pixels of a plot of
     /// `plot_px`. Each box takes the free corner holding fewest points;
-    /// when a box would cover any point, both go beside the plot (if
-    /// `may_move`: a fixed y range is a figure that placed them itself).
+    /// when a box would cover any point, both go beside the plot, whether
+    /// the axes' ranges are the data's or fixed by the figure (a fixed
+    /// range, such as a coverage's 0–1, has no room to make either).
     #[must_use]
     pub fn choose(
         pts: &[(f64, f64)],
@@ -267,7 +260,6 @@ impl Placement {
         plot_px: (f64, f64),
         legend: Option<(f64, f64)>,
         notes: Option<(f64, f64)>,
-        may_move: bool,
     ) -> Placement {
         let frac: Vec<(f64, f64)> = pts
             .iter()
@@ -294,7 +286,7 @@ impl Placement {
         let l = legend.and_then(|b| best(b, None));
         let n = notes.and_then(|b| best(b, l.map(|x| x.0)));
         let clash = l.is_some_and(|x| x.1 > 0) || n.is_some_and(|x| x.1 > 0);
-        if clash && may_move {
+        if clash {
             return Placement {
                 legend: None,
                 notes: None,
@@ -480,5 +472,42 @@ mod tests {
         };
         assert!(f.size().0 >= PANEL_W + GUTTER_W, "{:?}", f.size());
         assert!(f.to_svg().expect("svg").contains("γ̇ = 0.01"));
+    }
+
+    /// A panel whose y range the figure fixes (a coverage's 0–1) moves its
+    /// legend beside the plot too when every corner holds data: the fixed
+    /// range leaves no headroom, so staying inside would cover points.
+    #[test]
+    fn a_fixed_range_panel_moves_a_covering_legend_aside() {
+        let mut p = Panel::new("(a)", Axis::log("γ̇_max"), Axis::lin("coverage"));
+        p.y.range = Some((0.0, 1.05));
+        for k in 0..4 {
+            // Points in all four corners of the fixed range.
+            p.series.push(Series {
+                label: format!("window {k}"),
+                mark: mark(k),
+                points: [
+                    (4e-5, 0.02),
+                    (4e-5, 1.0),
+                    (1e-3, 0.02),
+                    (1e-3, 1.0),
+                    (2e-4, 0.5),
+                ]
+                .into_iter()
+                .map(|(x, y)| Pt { x, y, yerr: None })
+                .collect(),
+                connect: false,
+            });
+        }
+        p.legend = LegendAt::LowerLeft;
+        let l = p.layout();
+        assert!(l.place.beside, "{:?}", l.place);
+        assert_eq!(l.y, (0.0, 1.05));
+        // Deliberately free corner: without the upper-right points the
+        // legend fits there and stays inside.
+        for s in &mut p.series {
+            s.points.retain(|q| !(q.x > 5e-4 && q.y > 0.5));
+        }
+        assert!(!p.layout().place.beside, "{:?}", p.layout().place);
     }
 }
