@@ -24,9 +24,10 @@
 #      (~20 seeds per Δt) is out of reach of this machine either way
 #   3. γ̇ = 4e-5 near φ_J (b-*: the chains of 1. extended), seeds 1–3
 #   4. γ̇ ≥ 1e-4, seeds 4–6, the same φ order
-#   5. γ̇ = 1e-5 near φ_J (c-*), seeds 1–4, seed by seed so that every φ
-#      has two seeds before any has three (~1.4e10 particle-steps per φ
-#      and seed over the three Δt)
+#   5. γ̇ = 1e-5 near φ_J (c-*): Δt = 0.1 and 0.05 for seeds 1–2 first
+#      (their difference is half the O(Δt) bias at 0.1; 6e9 particle-steps
+#      per φ and seed), then Δt = 0.025 for those seeds (8e9 each), then
+#      seeds 3–4 at every Δt
 #   6. γ̇ = 4e-5 near φ_J, seeds 4–6
 #   7. γ̇ ≥ 1e-4, seeds 7–12
 #   8. N = 2048 at Δt = 0.1, seed 4
@@ -54,7 +55,11 @@ queue() {
         echo "n2048-dt0p1 chain/N=2048/phi=$phi/seed=$seed"; done; done
     for phi in $near_phi; do ladder b "1 2 3" "$phi"; done
     ladder a "4 5 6" "$all_phi"
-    for seed in 1 2 3 4; do ladder c "$seed" "$near_phi"; done
+    for seed in 1 2; do for phi in $near_phi; do for dt in 0p1 0p05; do
+        echo "c-dt$dt chain/N=512/phi=$phi/seed=$seed"; done; done; done
+    for seed in 1 2; do for phi in $near_phi; do
+        echo "c-dt0p025 chain/N=512/phi=$phi/seed=$seed"; done; done
+    for seed in 3 4; do ladder c "$seed" "$near_phi"; done
     for phi in $near_phi; do ladder b "4 5 6" "$phi"; done
     ladder a "7 8 9 10 11 12" "$all_phi"
     for phi in $all_phi; do
