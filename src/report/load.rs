@@ -111,7 +111,9 @@ pub fn campaign_of(config: &Config) -> Vec<(String, String)> {
 }
 
 /// The stage settings, flattened to `stage.key` → value (numbers as the
-/// tables print them, arrays comma-separated).
+/// tables print them, arrays comma-separated): each stage's typed settings
+/// as their key parameters serialise them, so the report lists what the
+/// stage keys hash.
 #[must_use]
 pub fn settings_of(config: &Config) -> BTreeMap<String, String> {
     fn text(v: &toml::Value) -> String {
@@ -125,8 +127,8 @@ pub fn settings_of(config: &Config) -> BTreeMap<String, String> {
         }
     }
     let mut out = BTreeMap::new();
-    for (stage, params) in &config.stage_settings {
-        if let toml::Value::Table(t) = params {
+    for (stage, settings) in &config.settings {
+        if let toml::Value::Table(t) = settings.params() {
             for (k, v) in t {
                 out.insert(format!("{stage}.{k}"), text(v));
             }

@@ -90,10 +90,8 @@ pub struct Config {
     pub cost: CostSettings,
     /// `[report]`: read by the report only (no stage key holds it).
     pub report: ReportSettings,
-    /// Key parameters of each registry stage, by stage name (what the
-    /// report lists; the same values as [`Config::settings`]).
-    pub stage_settings: BTreeMap<String, Params>,
-    /// Typed settings of each registry stage, by stage name.
+    /// Typed settings of each registry stage, by stage name (their key
+    /// parameters, [`StageSettings::params`], are what the report lists).
     pub settings: BTreeMap<String, StageSettings>,
     /// `[slurm]`, parsed and checked at load (the command line may still
     /// override each field at submission).
@@ -270,10 +268,6 @@ impl Config {
             })?;
             settings.insert(s.name().to_string(), params);
         }
-        let stage_settings = settings
-            .iter()
-            .map(|(name, s)| (name.clone(), s.params().clone()))
-            .collect();
         if let Some(fits) = fits_of(&settings) {
             check_fit_window(&chains, fits, &field)?;
         }
@@ -292,7 +286,6 @@ impl Config {
             trim,
             cost,
             report,
-            stage_settings,
             settings,
             slurm,
         })
@@ -467,31 +460,36 @@ mod tests {
             None,
         )
         .expect("config");
-        let fc = &c.stage_settings["fits_corrected"];
-        assert_eq!(fc["fits"]["phi_min"].as_float(), Some(0.83));
+        let fc = c.settings["fits_corrected"]
+            .get::<crate::pipeline::stages::fits_corrected::Settings>()
+            .expect("fits_corrected's settings");
+        // 0.83 parsed from the same literal: exact bits.
+        assert_eq!(fc.fits.phi_min.to_bits(), 0.83f64.to_bits());
+        assert_eq!(fc.grid(), [1e-4, 1e-5, 5e-6]);
+        assert_eq!(fc.scan().gdot_max, [1e-4, 1e-5, 5e-6]);
+        // The key parameters read back as the same settings.
         let parsed: crate::pipeline::stages::fits_corrected::Settings =
-            fc.clone().try_into().expect("round trip");
-        assert_eq!(parsed.grid(), [1e-4, 1e-5, 5e-6]);
-        assert_eq!(parsed.scan().gdot_max, [1e-4, 1e-5, 5e-6]);
-        assert_eq!(
-            c.stage_settings["logcorr"]["fits"]["phi_min"].as_float(),
-            Some(0.83)
-        );
-        assert_eq!(
-            c.stage_settings["logcorr"]["iterate"].as_bool(),
-            Some(false)
-        );
+            c.settings["fits_corrected"]
+                .params()
+                .clone()
+                .try_into()
+                .expect("round trip");
+        assert_eq!(parsed.grid(), fc.grid());
+        assert_eq!(parsed.fits.phi_min.to_bits(), 0.83f64.to_bits());
+        let lc = c.settings["logcorr"]
+            .get::<crate::pipeline::stages::logcorr::Settings>()
+            .expect("logcorr's settings");
+        assert_eq!(lc.fits.phi_min.to_bits(), 0.83f64.to_bits());
+        assert!(!lc.iterate);
         // Its own grid wins; a wrong field in it is refused by name.
         let c = parse(
             &format!("{BASE}[fits]\nphi_min = 0.83\n[fits_corrected]\ngdot_max = [1e-3]\n"),
             None,
         )
         .expect("config");
-        let parsed: crate::pipeline::stages::fits_corrected::Settings =
-            c.stage_settings["fits_corrected"]
-                .clone()
-                .try_into()
-                .expect("round trip");
+        let parsed = c.settings["fits_corrected"]
+            .get::<crate::pipeline::stages::fits_corrected::Settings>()
+            .expect("fits_corrected's settings");
         assert_eq!(parsed.grid(), [1e-3]);
         let e = parse(
             &format!("{BASE}[fits_corrected]\nphi_minimum = 0.8\n"),
@@ -595,7 +593,7 @@ mod tests {
         )
         .expect("with [report]");
         assert_eq!(with.report.departures, ["one seed", "Δt untested"]);
-        assert_eq!(with.stage_settings, plain.stage_settings);
+        assert_eq!(with.settings, plain.settings);
         assert_eq!(with.model_params, plain.model_params);
         let empty = parse(&format!("{BASE}[report]\ndepartures = [\" \"]\n"), None)
             .expect_err("an empty entry");
@@ -699,9 +697,9 @@ mod tests {
         assert_eq!(cfg.partition.as_deref(), Some("compute"));
         assert_eq!(cfg.bundle, Some(1));
         let paper = Config::load(&path, Some("paper")).expect("paper");
-        let phi = paper.stage_settings["mu_at_phiJ"]
-            .get("phi")
-            .and_then(toml::Value::as_float);
+        let phi = paper.settings["mu_at_phiJ"]
+            .get::<crate::analysis::mu_at_phij::MuAtPhiJSettings>()
+            .and_then(|s| s.phi);
         // Written as the literal 0.8434: exact comparison of the parsed bits.
         assert_eq!(phi.map(f64::to_bits), Some(0.8434f64.to_bits()));
     }

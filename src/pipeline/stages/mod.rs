@@ -29,7 +29,7 @@
 //!
 //! A stage with choices of its own beyond the analysis call (which N, a
 //! second grid) declares a settings struct for its table instead, as
-//! `fits_plain::FitsSettings` does for `[fits]`.
+//! `fits_settings::FitsSettings` does for `[fits]`.
 //!
 //! 2. Add its name to `names.rs`, `pub mod <name>;` below and one line `&<name>::Type,` to
 //!    [`registry`], in DAG order (a stage after the stages it reads).
