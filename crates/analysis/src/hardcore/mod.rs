@@ -14,10 +14,10 @@
 //! quantile, [`chi2_bound`]); ties go to the run at the lower rates. The φ is
 //! hard-core when a plateau exists and its mean B_p has a relative error at
 //! most `max_rel_err`; its point is the plateau's weighted mean of B_p (so
-//! I = B_p^{−1/2}) and of μ. Comparing only the two lowest rates, as before,
-//! kept the shortest and noisiest run, the one most exposed to its chain's
-//! start-up; a contaminated lowest rate now fails the test and the plateau
-//! is the run above it. Points without a plateau are kept in the output with
+//! I = B_p^{−1/2}) and of μ. Comparing only the two lowest rates would keep
+//! the shortest and noisiest run, the one most exposed to its chain's
+//! start-up; with the plateau a contaminated lowest rate fails the test and
+//! the plateau is the run above it. Points without a plateau are kept in the output with
 //! the reason, so the figure can show them. Above φ_J, B_p grows as γ̇ falls
 //! (p → the yield stress), so the test rejects those φ by itself; after the
 //! I fit, any selected φ ≥ φ_J is dropped as well and the fit repeated (at
