@@ -48,6 +48,16 @@ fn main() {
     eprintln!("after new: {}", rss());
     sim.advance(warmup);
     eprintln!("after warm-up: {}", rss());
+    let heap = sim.heap_bytes();
+    let total: usize = heap.iter().map(|h| h.1).sum();
+    for (what, bytes) in &heap {
+        eprintln!("  {what:>20}: {:6.1} B/particle", *bytes as f64 / n as f64);
+    }
+    eprintln!(
+        "  {:>20}: {:6.1} B/particle",
+        "engine heap",
+        total as f64 / n as f64
+    );
     let b0 = sim.list_builds();
     let ck = sim.checkpoint();
     eprintln!(

@@ -12,9 +12,9 @@
 //! nothing from the others but their positions; a pair across blocks (the
 //! share `VerletList::cross_fraction`, printed by `jamming bench`) is
 //! computed by both, unless the thread team finds the earlier block done
-//! and its block reads the force that block left in the cross buffer. Sampled steps, which also need the pair sums, compute
-//! every pair force into a per-pair buffer and gather each particle's sum in
-//! the same order through the list's reverse index. Every path computes a
+//! and its block reads the force that block left in the cross buffer.
+//! Sampled steps, which also need the pair sums, take them in a pass of
+//! their own on several threads (`pair_sums`). Every path computes a
 //! pair with the same operations (`pair`, or four at a time in
 //! `pair_forces_of`, tested bit for bit against it), so the forces are
 //! bit-identical for any thread count. Global sums (stress, energy,
@@ -75,13 +75,19 @@ impl PairSums {
     }
 }
 
+/// 1/m of a disk of diameter `d` (m = d², unit density).
+#[inline(always)]
+#[must_use]
+pub(crate) fn inverse_mass(d: f64) -> f64 {
+    1.0 / (d * d)
+}
+
 /// Read-only inputs of a force evaluation.
 #[derive(Clone, Copy)]
 pub(crate) struct Inputs<'a> {
     /// x, y, ṽ_x, ṽ_y per particle.
     pub xv: &'a [[f64; 4]],
     pub d: &'a [f64],
-    pub inv_m: &'a [f64],
     pub bx: LeesEdwards,
     pub kd: f64,
 }
@@ -396,37 +402,22 @@ fn serial<P: PairForce, const STRESS: bool>(
     total.doubled()
 }
 
-/// Several threads, phase 1: every pair force into `pf` (one entry per list
-/// entry), per fixed chunk of rows; returns the per-chunk pair sums in order.
-fn pair_forces<P: PairForce, const STRESS: bool>(
-    pot: P,
-    inp: &Inputs<'_>,
-    list: &VerletList,
-    pf: &mut Vec<[f64; 2]>,
-) -> PairSums {
+/// Several threads, a sampled step: the pair sums alone (no force is
+/// stored), per fixed chunk of rows with `serial`'s operations, the chunks'
+/// sums added in order, so they have `serial`'s bits; the forces then come
+/// from [`blocked`]. (A per-pair force buffer gathered through a reverse
+/// index did both in one pass but held 16 bytes a list entry and the index
+/// 4 more, ≈ 53 bytes a particle at φ ≈ 0.84.)
+fn pair_sums<P: PairForce>(pot: P, inp: &Inputs<'_>, list: &VerletList) -> PairSums {
     let n = inp.xv.len();
-    // Every entry is overwritten below: resize without clearing, so a step
-    // does not pay a memset of the buffer.
-    pf.resize(list.j.len(), [0.0; 2]);
-    let mut slices = Vec::with_capacity(n.div_ceil(CHUNK));
-    let mut rest = pf.as_mut_slice();
-    for lo in (0..n).step_by(CHUNK) {
-        let hi = (lo + CHUNK).min(n);
-        let len = (list.start[hi] - list.start[lo]) as usize;
-        let (a, b) = rest.split_at_mut(len);
-        slices.push((lo, a));
-        rest = b;
-    }
-    let partial: Vec<PairSums> = slices
+    let partial: Vec<PairSums> = (0..n.div_ceil(CHUNK))
         .into_par_iter()
-        .map(|(lo, out)| {
+        .map(|c| {
             let mut sums = PairSums::default();
-            let base = list.start[lo] as usize;
-            for i in lo..(lo + CHUNK).min(n) {
+            for i in c * CHUNK..((c + 1) * CHUNK).min(n) {
                 let (pi, di) = (inp.xv[i], inp.d[i]);
-                let s = list.start[i] as usize - base;
-                for (k, &j) in list.of(i).iter().enumerate() {
-                    out[s + k] = pair::<P, STRESS>(pot, inp, pi, di, j as usize, &mut sums);
+                for &j in list.of(i) {
+                    pair::<P, true>(pot, inp, pi, di, j as usize, &mut sums);
                 }
             }
             sums
@@ -450,11 +441,18 @@ pub(crate) struct Scratch {
     /// vectorised one-thread walk).
     pub(crate) pf: Vec<[f64; 2]>,
     /// Forces of the cross pairs (several threads), one slot per
-    /// `VerletList::out_of` entry, each written by its row's block.
+    /// `VerletList::cross_len`, each written by its row's block.
     pub(crate) xf: Vec<[f64; 2]>,
-    /// Forces of the blocks' incoming cross pairs where a block computes
-    /// them itself, in `VerletList::inc_range` order.
-    pub(crate) xin: Vec<[f64; 2]>,
+}
+
+impl Scratch {
+    /// The cross buffer sized for `list` (exactly: `Vec::resize` would
+    /// double it on the first list a little longer than the last).
+    pub(crate) fn cross_for(&mut self, list: &VerletList) -> &mut Vec<[f64; 2]> {
+        let len = list.cross_len();
+        crate::neighbours::fit_len(&mut self.xf, len);
+        &mut self.xf
+    }
 }
 
 /// Several threads, no pair sums: each block of rows computes its own
@@ -471,31 +469,36 @@ fn blocked<P: PairForce>(
 ) {
     let n = inp.xv.len();
     let b = block_len(n);
-    scratch.xf.resize(list.cross_len(), [0.0; 2]);
-    scratch.xin.resize(list.cross_len(), [0.0; 2]);
-    let (xf, xin) = (
-        crate::team::Shared::new(&mut scratch.xf),
-        crate::team::Shared::new(&mut scratch.xin),
-    );
+    let xf = crate::team::Shared::new(scratch.cross_for(list));
     vel.par_chunks_mut(b)
         .zip(acc.par_chunks_mut(b))
         .enumerate()
         .for_each(|(c, (vc, ac))| {
-            // SAFETY: block c's cross slots and incoming pairs are its own
-            // (disjoint ranges); the buffers outlive the loop.
-            let (out, xc) = unsafe { (xf.part(list.out_range(c)), xin.part(list.inc_range(c))) };
-            let incoming = Incoming::Compute(xc);
-            block_forces(pot, inp, list, c * b, c, out, incoming, vc, ac, &finish);
+            // SAFETY: block c's cross slots are its own (disjoint ranges);
+            // the buffer outlives the loop.
+            let out = unsafe { xf.part(list.out_range(c)) };
+            block_forces(
+                pot,
+                inp,
+                list,
+                c * b,
+                c,
+                out,
+                Incoming::Compute,
+                vc,
+                ac,
+                &finish,
+            );
         });
 }
 
 /// Where a block of [`block_forces`] gets the forces of its incoming cross
 /// pairs (rows in earlier blocks, partners in this one).
-pub(crate) enum Incoming<'a> {
-    /// Computes them into this buffer (the block's part of the incoming
-    /// buffer, `VerletList::inc_range`): ≈ [`VerletList::cross_fraction`]
-    /// of the pairs computed a second time, with the same bits.
-    Compute(&'a mut [[f64; 2]]),
+pub(crate) enum Incoming {
+    /// Computes them (into the thread's own buffer): ≈
+    /// [`VerletList::cross_fraction`] of the pairs computed a second time,
+    /// with the same bits.
+    Compute,
     /// Reads them from the cross buffer (one slot per cross pair), where
     /// the blocks they come from (`VerletList::sources_of`) have all left
     /// them: the thread team's case when the block before was done first,
@@ -519,11 +522,14 @@ struct BlockBufs {
     /// N-sized buffer would be memory last touched a step ago, 16 bytes a
     /// particle a step cleared and written back.
     sums: Vec<[f64; 2]>,
+    /// The forces of the block's incoming cross pairs where it computes
+    /// them ([`Incoming::Compute`]): read back at once, by this thread only.
+    inc: Vec<[f64; 2]>,
 }
 
 thread_local! {
     static BLOCK_BUFS: std::cell::RefCell<BlockBufs> = const {
-        std::cell::RefCell::new(BlockBufs { pf: Vec::new(), sums: Vec::new() })
+        std::cell::RefCell::new(BlockBufs { pf: Vec::new(), sums: Vec::new(), inc: Vec::new() })
     };
 }
 
@@ -547,13 +553,13 @@ pub(crate) fn block_forces<P: PairForce>(
     lo: usize,
     c: usize,
     out: &mut [[f64; 2]],
-    incoming: Incoming<'_>,
+    incoming: Incoming,
     vc: &mut [[f64; 2]],
     ac: &mut [[f64; 2]],
     finish: &impl Fn(usize, [f64; 2], &mut [f64; 2], &mut [f64; 2]),
 ) {
     BLOCK_BUFS.with_borrow_mut(|bufs| {
-        let BlockBufs { pf, sums: loc } = bufs;
+        let BlockBufs { pf, sums: loc, inc } = bufs;
         loc.clear();
         loc.resize(vc.len(), [0.0; 2]);
         let hi = lo + loc.len();
@@ -564,9 +570,10 @@ pub(crate) fn block_forces<P: PairForce>(
             l[1] -= f[1];
         };
         match incoming {
-            Incoming::Compute(xin) => {
-                pair_forces_of(pot, inp, ii, ij, xin);
-                for (&f, &j) in xin.iter().zip(ij) {
+            Incoming::Compute => {
+                inc.resize(ii.len(), [0.0; 2]);
+                pair_forces_of(pot, inp, ii, ij, inc);
+                for (&f, &j) in inc.iter().zip(ij) {
                     sub(f, j);
                 }
             }
@@ -613,13 +620,16 @@ pub(crate) fn block_forces<P: PairForce>(
 }
 
 /// a = F/m for particle i and, with `KICK`, the step's velocity update.
+/// The mass is d² (unit density); 1/d² is formed here, from the diameter
+/// the pair pass has just read, rather than streamed from an array of its
+/// own (8 bytes a particle less to hold and to read each step).
 pub(crate) fn finisher<'a, I: Integrator + 'a, const KICK: bool>(
     integ: I,
-    inv_m: &'a [f64],
+    d: &'a [f64],
     dt: f64,
 ) -> impl Fn(usize, [f64; 2], &mut [f64; 2], &mut [f64; 2]) + Sync + 'a {
     move |i: usize, f: [f64; 2], v: &mut [f64; 2], a: &mut [f64; 2]| {
-        let im = inv_m[i];
+        let im = inverse_mass(d[i]);
         let a_new = [f[0] * im, f[1] * im];
         if KICK {
             *v = integ.kick(*v, *a, a_new, dt);
@@ -628,26 +638,9 @@ pub(crate) fn finisher<'a, I: Integrator + 'a, const KICK: bool>(
     }
 }
 
-/// Phase 2: particle i's sum from the pair buffer, in the serial order.
-#[inline(always)]
-fn gathered(list: &VerletList, pf: &[[f64; 2]], i: usize) -> [f64; 2] {
-    let mut s = [0.0; 2];
-    for &p in list.reverse_of(i) {
-        let f = pf[p as usize];
-        s[0] -= f[0];
-        s[1] -= f[1];
-    }
-    let row = list.start[i] as usize..list.start[i + 1] as usize;
-    for f in &pf[row] {
-        s[0] += f[0];
-        s[1] += f[1];
-    }
-    s
-}
-
 /// New accelerations from the neighbour list. With `KICK`, also completes the
 /// step: v ← kick(v, a_old, a_new); without, only sets a (the initial force).
-/// `scratch` holds the per-particle (one thread) or per-pair (several)
+/// `scratch` holds the per-particle (one thread) or cross-pair (several)
 /// partial forces between calls.
 #[allow(clippy::too_many_arguments)]
 pub(crate) fn evaluate<P: PairForce, I: Integrator, const KICK: bool, const STRESS: bool>(
@@ -660,7 +653,7 @@ pub(crate) fn evaluate<P: PairForce, I: Integrator, const KICK: bool, const STRE
     scratch: &mut Scratch,
     dt: f64,
 ) -> PairSums {
-    let finish = finisher::<I, KICK>(integ, inp.inv_m, dt);
+    let finish = finisher::<I, KICK>(integ, inp.d, dt);
     if rayon::current_num_threads() == 1 {
         if P::CHEAP && !STRESS {
             serial_lanes(
@@ -679,21 +672,12 @@ pub(crate) fn evaluate<P: PairForce, I: Integrator, const KICK: bool, const STRE
             finish(i, f, &mut vel[i], &mut acc[i]);
         });
     }
-    if !STRESS {
-        blocked(pot, &inp, list, scratch, vel, acc, finish);
-        return PairSums::default();
-    }
-    let sums = pair_forces::<P, STRESS>(pot, &inp, list, &mut scratch.pf);
-    let pf = &scratch.pf[..];
-    vel.par_chunks_mut(CHUNK)
-        .zip(acc.par_chunks_mut(CHUNK))
-        .enumerate()
-        .for_each(|(c, (vc, ac))| {
-            for (k, (v, a)) in vc.iter_mut().zip(ac.iter_mut()).enumerate() {
-                let i = c * CHUNK + k;
-                finish(i, gathered(list, pf, i), v, a);
-            }
-        });
+    let sums = if STRESS {
+        pair_sums(pot, &inp, list)
+    } else {
+        PairSums::default()
+    };
+    blocked(pot, &inp, list, scratch, vel, acc, finish);
     sums
 }
 
@@ -765,7 +749,6 @@ mod tests {
             let inp = Inputs {
                 xv: &xv,
                 d: &d,
-                inv_m: &d,
                 bx,
                 kd: 0.7,
             };
@@ -812,15 +795,13 @@ mod tests {
             .map(|_| [l * next(), l * next(), next() - 0.5, next() - 0.5])
             .collect();
         let d: Vec<f64> = (0..n).map(|i| if i < n / 2 { 1.0 } else { 1.4 }).collect();
-        let inv_m: Vec<f64> = d.iter().map(|d| 1.0 / (d * d)).collect();
         let mut list = VerletList::default();
         let mut grid = CellGrid::new(l, 1.6);
-        build(&mut list, &mut grid, &mut Vec::new(), &xv, &d, &bx, 0.2);
+        build(&mut list, &mut grid, &xv, &d, &bx, 0.2);
         assert!(list.j.len() > n, "too few pairs: {}", list.j.len());
         let inp = Inputs {
             xv: &xv,
             d: &d,
-            inv_m: &inv_m,
             bx,
             kd: 1.0,
         };

@@ -1,10 +1,11 @@
 //! Cell list and Verlet (neighbour) list under Lees–Edwards boundaries.
 //!
 //! The Verlet list is a *half* list: every pair (i, j) appears once, in the
-//! row of i < j, so each pair force is computed once. A reverse index (for
-//! each j, the list entries naming it, ascending) lets `forces` gather each
-//! particle's sum in a fixed order on several threads, which is what makes
-//! the forces bit-identical for any thread count.
+//! row of i < j, so each pair force is computed once. The pairs whose
+//! partner lies in a later block of rows (see [`block_len`]) are indexed
+//! under that block too, so that each block can form its particles' sums in
+//! the one-thread order on its own, which is what makes the forces
+//! bit-identical for any thread count.
 //!
 //! # When to rebuild (proof sketch)
 //!
@@ -42,10 +43,6 @@ pub const CHUNK: usize = 512;
 pub struct VerletList {
     pub start: Vec<u32>,
     pub j: Vec<u32>,
-    /// Reverse index: entries `rev[rev_start[j]..rev_start[j + 1]]` are the
-    /// positions p (ascending) with `self.j[p] == j`. Derived from the rows.
-    rev_start: Vec<u32>,
-    rev: Vec<u32>,
     /// The row of each entry (`row[p] = i` for p in `start[i]..start[i + 1]`),
     /// so that the vectorised pair pass (`forces`) can walk the entries of
     /// many short rows (≈ 2.6 entries each) as one flat sequence. Derived.
@@ -55,15 +52,14 @@ pub struct VerletList {
     row: Vec<u32>,
     /// Pairs across blocks (see [`block_len`]): the row's block writes
     /// their forces to the cross buffer, the partner's block reads them
-    /// there or computes them itself. Outgoing: for block a,
-    /// `out[out_start[a]..out_start[a + 1]]` are the (i, j) of the rows i in
-    /// a whose partner j lies in a later block, in list order; a pair's
-    /// index in `out` is its slot. Incoming: for block c, the positions
-    /// `inc_start[c]..inc_start[c + 1]` of `inc_i`, `inc_j` and `inc_slot`
-    /// are the (i, j, slot) of the pairs with j in c whose row i lies in an
-    /// earlier block, by j and then by list position. Derived from the rows.
+    /// there or computes them itself. Outgoing: block a's rows i whose
+    /// partner j lies in a later block, in list order, have the cross
+    /// buffer's slots `out_start[a]..out_start[a + 1]`. Incoming: for
+    /// block c, the positions `inc_start[c]..inc_start[c + 1]` of `inc_i`,
+    /// `inc_j` and `inc_slot` are the (i, j, slot) of the pairs with j in c
+    /// whose row i lies in an earlier block, by j and then by list
+    /// position. Derived from the rows.
     out_start: Vec<u32>,
-    out: Vec<[u32; 2]>,
     inc_start: Vec<u32>,
     inc_i: Vec<u32>,
     inc_j: Vec<u32>,
@@ -76,9 +72,8 @@ pub struct VerletList {
     src: Vec<u32>,
 }
 
-/// One block's incoming cross pairs (their j, and their slots), reverse
-/// rows, and the offsets of its particles' reverse rows.
-type BlockIndex = (Vec<u32>, Vec<u32>, Vec<u32>, Vec<u32>);
+/// One block's incoming cross pairs: their i, j and slots.
+type BlockIndex = (Vec<u32>, Vec<u32>, Vec<u32>);
 
 /// Rows per block, per √N (see [`block_len`]).
 const BLOCK_ROWS_PER_SQRT_N: f64 = 4.0;
@@ -112,7 +107,8 @@ pub fn blocks(n: usize) -> usize {
 }
 
 impl VerletList {
-    /// A list from its rows (as stored in a checkpoint), reverse index added.
+    /// A list from its rows (as stored in a checkpoint), the derived index
+    /// added.
     #[must_use]
     pub fn from_rows(start: Vec<u32>, j: Vec<u32>) -> Self {
         let mut l = VerletList {
@@ -131,25 +127,11 @@ impl VerletList {
         &self.j[self.start[i] as usize..self.start[i + 1] as usize]
     }
 
-    /// Positions in `j` of the pairs (k, i) with k < i, ascending.
-    #[inline(always)]
-    #[must_use]
-    pub fn reverse_of(&self, i: usize) -> &[u32] {
-        &self.rev[self.rev_start[i] as usize..self.rev_start[i + 1] as usize]
-    }
-
     /// The rows of the entries `p` (see the field).
     #[inline(always)]
     #[must_use]
     pub fn rows_of(&self, p: std::ops::Range<usize>) -> &[u32] {
         &self.row[p]
-    }
-
-    /// The outgoing cross pairs (i, j) of block `a`, in list order.
-    #[inline(always)]
-    #[must_use]
-    pub fn out_of(&self, a: usize) -> &[[u32; 2]] {
-        &self.out[self.out_range(a)]
     }
 
     /// Buffer slots of the outgoing cross pairs of block `a`.
@@ -162,7 +144,7 @@ impl VerletList {
     /// Cross pairs in all (the size of the cross and incoming buffers).
     #[must_use]
     pub fn cross_len(&self) -> usize {
-        self.out.len()
+        self.out_start.last().map_or(0, |&k| k as usize)
     }
 
     /// The cross-buffer slots of block `c`'s incoming cross pairs, in
@@ -197,6 +179,28 @@ impl VerletList {
         &self.src[self.src_start[c] as usize..self.src_start[c + 1] as usize]
     }
 
+    /// Heap bytes held, by part (capacities, not lengths).
+    #[must_use]
+    pub fn heap_bytes(&self) -> Vec<(&'static str, usize)> {
+        fn b<T>(v: &Vec<T>) -> usize {
+            v.capacity() * std::mem::size_of::<T>()
+        }
+        vec![
+            ("list rows", b(&self.start) + b(&self.j)),
+            ("list row of entry", b(&self.row)),
+            (
+                "list cross",
+                b(&self.out_start)
+                    + b(&self.inc_start)
+                    + b(&self.inc_i)
+                    + b(&self.inc_j)
+                    + b(&self.inc_slot)
+                    + b(&self.src_start)
+                    + b(&self.src),
+            ),
+        ]
+    }
+
     /// Share of the list's pairs that cross a block boundary (0 for an
     /// empty list).
     #[must_use]
@@ -204,42 +208,40 @@ impl VerletList {
         if self.j.is_empty() {
             0.0
         } else {
-            self.out.len() as f64 / self.j.len() as f64
+            self.cross_len() as f64 / self.j.len() as f64
         }
     }
 
-    /// Builds the reverse index and the cross pairs, one block per work
-    /// item: the result does not depend on the thread count (each block's
-    /// part is its own, and the parts are joined in block order).
+    /// Builds the cross pairs' index, one block per work item: the result
+    /// does not depend on the thread count (each block's part is its own,
+    /// and the parts are joined in block order).
     fn index(&mut self) {
         let n = self.start.len().saturating_sub(1);
         let (b, nb) = (block_len(n), blocks(n));
         let (start, j) = (&self.start, &self.j);
         let rows = |a: usize| (a * b).min(n)..((a + 1) * b).min(n);
-        // Per block: its rows' pairs into later blocks, (i, j) and list
-        // position, in list order.
-        let outs: Vec<(Vec<[u32; 2]>, Vec<u32>)> = (0..nb)
+        // Per block: its rows' pairs (i, j) into later blocks, in list
+        // order.
+        let outs: Vec<Vec<[u32; 2]>> = (0..nb)
             .into_par_iter()
             .map(|a| {
                 let hi = rows(a).end;
-                let (mut o, mut pos) = (Vec::new(), Vec::new());
+                let mut o = Vec::new();
                 for i in rows(a) {
-                    let s = start[i] as usize;
-                    for (q, &jj) in j[s..start[i + 1] as usize].iter().enumerate() {
+                    for &jj in &j[start[i] as usize..start[i + 1] as usize] {
                         if jj as usize >= hi {
                             o.push([i as u32, jj]);
-                            pos.push((s + q) as u32);
                         }
                     }
                 }
-                (o, pos)
+                o
             })
             .collect();
         // The blocks each block's pairs reach (a few: the spatial sort
         // keeps partners near), and from those the sources of each block.
         let reach: Vec<Vec<usize>> = outs
             .par_iter()
-            .map(|(o, _)| {
+            .map(|o| {
                 let mut t: Vec<usize> = o.iter().map(|e| e[1] as usize / b).collect();
                 t.sort_unstable();
                 t.dedup();
@@ -255,70 +257,43 @@ impl VerletList {
             }
             let mut slot0 = Vec::with_capacity(nb + 1);
             slot0.push(0usize);
-            for (o, _) in &outs {
+            for o in &outs {
                 slot0.push(slot0[slot0.len() - 1] + o.len());
             }
             (sources, slot0)
         });
-        // Per block c: the incoming pairs by j then position, and the
-        // reverse rows of its particles (the incoming positions, all before
-        // the block's first row, then the block's own, ascending).
+        // Per block c: its incoming pairs by j, then list position.
         let parts: Vec<BlockIndex> = (0..nb)
             .into_par_iter()
             .map(|c| {
-                let r = rows(c);
-                let (lo, hi) = (r.start, r.end);
-                // (j, slot, position), gathered by source block and
-                // position ascending: a stable sort by j leaves positions
+                // (j, slot, i), gathered by source block and list position
+                // ascending: a stable sort by j leaves the positions
                 // ascending within each j.
                 let mut inc: Vec<(u32, u32, u32)> = Vec::new();
                 for &a in &sources[c] {
                     let a = a as usize;
-                    let (o, pos) = &outs[a];
-                    for (k, e) in o.iter().enumerate() {
+                    for (k, e) in outs[a].iter().enumerate() {
                         if e[1] as usize / b == c {
-                            inc.push((e[1], (slot0[a] + k) as u32, pos[k]));
+                            inc.push((e[1], (slot0[a] + k) as u32, e[0]));
                         }
                     }
                 }
                 inc.sort_by_key(|e| e.0);
-                let mut count = vec![0u32; hi - lo + 1];
-                for e in &inc {
-                    count[e.0 as usize - lo + 1] += 1;
+                let mut part = (
+                    Vec::with_capacity(inc.len()),
+                    Vec::with_capacity(inc.len()),
+                    Vec::with_capacity(inc.len()),
+                );
+                for (jj, slot, i) in inc {
+                    part.0.push(i);
+                    part.1.push(jj);
+                    part.2.push(slot);
                 }
-                for &jj in &j[start[lo] as usize..start[hi] as usize] {
-                    if (jj as usize) < hi {
-                        count[jj as usize - lo + 1] += 1;
-                    }
-                }
-                for k in 0..hi - lo {
-                    count[k + 1] += count[k];
-                }
-                let mut rev = vec![0u32; count[hi - lo] as usize];
-                let mut fill = count.clone();
-                for e in &inc {
-                    let f = &mut fill[e.0 as usize - lo];
-                    rev[*f as usize] = e.2;
-                    *f += 1;
-                }
-                let s = start[lo] as usize;
-                for (q, &jj) in j[s..start[hi] as usize].iter().enumerate() {
-                    let jj = jj as usize;
-                    if jj < hi {
-                        let f = &mut fill[jj - lo];
-                        rev[*f as usize] = (s + q) as u32;
-                        *f += 1;
-                    }
-                }
-                let (js, slots) = inc.into_iter().map(|e| (e.0, e.1)).unzip();
-                (js, slots, rev, count)
+                part
             })
             .collect();
-        concat(
-            outs.iter().map(|o| &o.0[..]),
-            &mut self.out,
-            &mut self.out_start,
-        );
+        self.out_start.clear();
+        self.out_start.extend(slot0.iter().map(|&s| s as u32));
         concat(
             sources.iter().map(|v| &v[..]),
             &mut self.src,
@@ -326,35 +301,20 @@ impl VerletList {
         );
         concat(
             parts.iter().map(|p| &p.0[..]),
-            &mut self.inc_j,
+            &mut self.inc_i,
             &mut self.inc_start,
         );
-        // The same offsets again (the slots are one per incoming pair).
-        let mut slot_start = Vec::new();
+        // The same offsets again (one j and one slot per incoming pair).
+        let mut again = Vec::new();
+        concat(parts.iter().map(|p| &p.1[..]), &mut self.inc_j, &mut again);
+        debug_assert_eq!(again, self.inc_start);
         concat(
-            parts.iter().map(|p| &p.1[..]),
+            parts.iter().map(|p| &p.2[..]),
             &mut self.inc_slot,
-            &mut slot_start,
+            &mut again,
         );
-        debug_assert_eq!(slot_start, self.inc_start);
-        let mut rev_base = Vec::new();
-        concat(parts.iter().map(|p| &p.2[..]), &mut self.rev, &mut rev_base);
-        self.rev_start.clear();
-        self.rev_start.resize(n + 1, 0);
-        self.rev_start[..n]
-            .par_chunks_mut(b)
-            .zip(&parts)
-            .zip(&rev_base)
-            .for_each(|((rs, p), &base)| {
-                for (r, &c) in rs.iter_mut().zip(&p.3) {
-                    *r = base + c;
-                }
-            });
-        self.rev_start[n] = self.j.len() as u32;
-        let (slots, out) = (&self.inc_slot, &self.out);
-        fit(&mut self.inc_i, slots.len());
-        self.inc_i
-            .par_extend(slots.par_iter().map(|&slot| out[slot as usize][0]));
+        debug_assert_eq!(again, self.inc_start);
+        drop((outs, parts));
         fit(&mut self.row, self.j.len());
         self.row.resize(self.j.len(), 0);
         let start = &self.start;
@@ -382,6 +342,16 @@ fn fit<T>(v: &mut Vec<T>, len: usize) {
         *v = Vec::new();
         v.reserve_exact(len);
     }
+}
+
+/// `v` with `len` elements (their values unspecified: every caller
+/// overwrites them) and, as [`fit`], room for at most an eighth more.
+pub(crate) fn fit_len<T: Copy + Default>(v: &mut Vec<T>, len: usize) {
+    if v.capacity() < len || v.capacity() - len > len / 8 {
+        *v = Vec::new();
+        v.reserve_exact(len);
+    }
+    v.resize(len, T::default());
 }
 
 /// Joins `parts` in order into `all` (in parallel: each part is copied
@@ -567,6 +537,15 @@ impl CellGrid {
         self.by_row = Vec::new();
     }
 
+    /// Heap bytes held.
+    #[must_use]
+    pub fn heap_bytes(&self) -> usize {
+        4 * (self.cell_start.capacity()
+            + self.members.capacity()
+            + self.cell.capacity()
+            + self.by_row.capacity())
+    }
+
     /// Particle indices in cell order (row-major): the spatial sort order.
     #[must_use]
     pub fn order(&self) -> &[u32] {
@@ -615,19 +594,16 @@ fn floor_i64(v: f64) -> i64 {
     t - i64::from((t as f64) > v)
 }
 
-/// Per-chunk row buffers of [`build`], kept between builds so that a build
-/// allocates nothing once the buffers have grown (repeated large
-/// allocations fragment the heap and made the resident memory creep up).
-pub type BuildScratch = Vec<(Vec<u32>, Vec<u32>)>;
-
 /// Builds the half list of pairs closer than d_ij + `skin` (minimum image).
 /// One pass: each fixed chunk of particles collects its rows into its own
-/// buffer, and the buffers are concatenated in chunk order (the list's
-/// content is independent of the thread count).
+/// buffer (and its rows' ends, counted from the chunk's first entry, into
+/// `list.start`), and the buffers are concatenated in chunk order (the
+/// list's content is independent of the thread count). The chunks'
+/// buffers live only for the build: kept between builds they were ~20
+/// bytes a particle (grown by doubling) resident for nothing.
 pub fn build(
     list: &mut VerletList,
     grid: &mut Option<CellGrid>,
-    scratch: &mut BuildScratch,
     xv: &[[f64; 4]],
     d: &[f64],
     bx: &LeesEdwards,
@@ -640,17 +616,19 @@ pub fn build(
         g.bin(xv);
     }
     let grid = grid.as_ref();
-    scratch.resize_with(n.div_ceil(CHUNK), Default::default);
-    scratch
-        .par_iter_mut()
+    // Room for the last list's entries per row and a quarter more, so
+    // that a chunk's buffer rarely grows (by doubling) during the build.
+    let per_row = list.j.len() as f64 / n.max(1) as f64;
+    let room = |rows: usize| (1.25 * per_row * rows as f64) as usize + 16;
+    list.start.clear();
+    list.start.resize(n + 1, 0);
+    let parts: Vec<Vec<u32>> = list.start[1..]
+        .par_chunks_mut(CHUNK)
         .enumerate()
-        .for_each(|(c, (counts, js))| {
+        .map(|(c, ends)| {
             let lo = c * CHUNK;
-            let hi = (lo + CHUNK).min(n);
-            counts.clear();
-            js.clear();
-            for i in lo..hi {
-                let before = js.len();
+            let mut js = Vec::with_capacity(room(ends.len()));
+            for (i, end) in (lo..).zip(ends.iter_mut()) {
                 let (xi, yi, di) = (xv[i][0], xv[i][1], d[i]);
                 let mut test = |j: u32| {
                     let ju = j as usize;
@@ -667,22 +645,20 @@ pub fn build(
                     Some(g) => g.for_candidates(xi, yi, range, bx.offset, &mut test),
                     None => (0..n as u32).for_each(&mut test),
                 }
-                counts.push((js.len() - before) as u32);
+                *end = js.len() as u32;
             }
-        });
+            js
+        })
+        .collect();
     let mut offsets = Vec::new();
-    concat(scratch.iter().map(|c| &c.1[..]), &mut list.j, &mut offsets);
-    list.start.clear();
-    list.start.resize(n + 1, 0);
+    concat(parts.iter().map(|p| &p[..]), &mut list.j, &mut offsets);
+    drop(parts);
     list.start[1..]
         .par_chunks_mut(CHUNK)
-        .zip(scratch.par_iter())
         .zip(offsets.par_iter())
-        .for_each(|((st, (counts, _)), &base)| {
-            let mut total = base;
-            for (s, &k) in st.iter_mut().zip(counts) {
-                total += k;
-                *s = total;
+        .for_each(|(ends, &base)| {
+            for e in ends {
+                *e += base;
             }
         });
     list.index();
@@ -727,10 +703,9 @@ pub(crate) mod tests {
     }
 
     /// Every pair closer than d_ij + skin appears exactly once, in the row of
-    /// the smaller index, and the reverse index lists each entry under its
-    /// partner, ascending.
+    /// the smaller index, and the row index names each entry's row.
     #[test]
-    fn half_list_has_each_pair_once_and_reverse_index_matches() {
+    fn half_list_has_each_pair_once_and_row_index_matches() {
         let l = 12.0;
         let bx = LeesEdwards::new(l, 0.37, 1e-2);
         let mut next = crate::neighbours::tests::uniforms(12345);
@@ -741,7 +716,7 @@ pub(crate) mod tests {
         let mut list = VerletList::default();
         let mut grid = CellGrid::new(l, 1.4 + skin);
         assert!(grid.is_some());
-        build(&mut list, &mut grid, &mut Vec::new(), &xv, &d, &bx, skin);
+        build(&mut list, &mut grid, &xv, &d, &bx, skin);
         let mut want = Vec::new();
         for i in 0..n {
             for j in i + 1..n {
@@ -758,11 +733,9 @@ pub(crate) mod tests {
         got.sort_unstable();
         assert!(!want.is_empty());
         assert_eq!(got, want);
-        for j in 0..n {
-            let rev = list.reverse_of(j);
-            assert!(rev.windows(2).all(|w| w[0] < w[1]));
-            assert!(rev.iter().all(|&p| list.j[p as usize] as usize == j));
-            assert_eq!(rev.len(), want.iter().filter(|w| w.1 == j).count());
+        for i in 0..n {
+            let r = list.start[i] as usize..list.start[i + 1] as usize;
+            assert!(list.rows_of(r).iter().all(|&k| k as usize == i), "row {i}");
         }
     }
 
@@ -775,7 +748,7 @@ pub(crate) mod tests {
         (xv, d, LeesEdwards::new(l, 0.21, 1e-3))
     }
 
-    /// The work split is a function of N alone: the list (rows, reverse
+    /// The work split is a function of N alone: the list (rows, row
     /// index, cross pairs) built on pools of 1, 2 and 7 threads is the same,
     /// and the blocks are fine enough for 64 threads at N = 262144.
     #[test]
@@ -792,7 +765,7 @@ pub(crate) mod tests {
                 pool.install(|| {
                     let mut list = VerletList::default();
                     let mut grid = CellGrid::new(bx.l, 1.6);
-                    build(&mut list, &mut grid, &mut Vec::new(), &xv, &d, &bx, 0.2);
+                    build(&mut list, &mut grid, &xv, &d, &bx, 0.2);
                     list
                 })
             })
@@ -816,15 +789,7 @@ pub(crate) mod tests {
         let n = 3000;
         let (xv, d, bx) = packing(n, 11);
         let mut list = VerletList::default();
-        build(
-            &mut list,
-            &mut CellGrid::new(bx.l, 1.6),
-            &mut Vec::new(),
-            &xv,
-            &d,
-            &bx,
-            0.2,
-        );
+        build(&mut list, &mut CellGrid::new(bx.l, 1.6), &xv, &d, &bx, 0.2);
         let b = block_len(n);
         let mut want_out = Vec::new();
         for i in 0..n {
@@ -834,16 +799,16 @@ pub(crate) mod tests {
                 }
             }
         }
-        let mut got_out = Vec::new();
-        for a in 0..blocks(n) {
-            got_out.extend(list.out_of(a).iter().map(|&e| (a, e)));
-            assert_eq!(list.out_range(a).len(), list.out_of(a).len());
-        }
+        // Block a's slots are its outgoing pairs', in list order: the
+        // slots of all blocks tile 0..cross_len in block order.
         assert!(!want_out.is_empty());
-        assert_eq!(
-            got_out,
-            want_out.iter().map(|w| (w.0, w.1)).collect::<Vec<_>>()
-        );
+        assert_eq!(list.cross_len(), want_out.len());
+        for a in 0..blocks(n) {
+            let want: Vec<usize> = (0..want_out.len())
+                .filter(|&k| want_out[k].0 == a)
+                .collect();
+            assert_eq!(list.out_range(a).collect::<Vec<_>>(), want, "block {a}");
+        }
         for c in 0..blocks(n) {
             let (inc_i, inc_j) = list.incoming_pairs(c);
             let got: Vec<(u32, usize)> = inc_j

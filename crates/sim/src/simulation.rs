@@ -10,7 +10,7 @@ use crate::forces::{self, Inputs, PairSums};
 use crate::integrator::{HeunVerlet, Integrator};
 use crate::lees_edwards::LeesEdwards;
 use crate::model::{Model, ModelError, StatePoint};
-use crate::neighbours::{self, BuildScratch, CHUNK, CellGrid, VerletList};
+use crate::neighbours::{self, CHUNK, CellGrid, VerletList};
 use crate::observables::{Sample, TimeSeries};
 use crate::potential::{Harmonic, PairForce, PowerLaw};
 use crate::team;
@@ -251,11 +251,9 @@ pub struct Simulation {
     /// Displacement relative to the affine flow since the last build.
     u: Vec<[f64; 2]>,
     d: Vec<f64>,
-    inv_m: Vec<f64>,
     id: Vec<u32>,
     list: VerletList,
     grid: Option<CellGrid>,
-    scratch: BuildScratch,
     /// Partial forces of a force evaluation (see `forces::evaluate`).
     fscratch: forces::Scratch,
     /// Whole pool or one thread per chunk of steps; changes no result.
@@ -437,12 +435,10 @@ impl Simulation {
             vel: Vec::with_capacity(n),
             acc: vec![[0.0; 2]; n],
             u: vec![[0.0; 2]; n],
-            inv_m: cfg.d.iter().map(|d| 1.0 / (d * d)).collect(),
             d: cfg.d.clone(),
             id: (0..n as u32).collect(),
             list: VerletList::default(),
             grid: CellGrid::new(cfg.l, d_max + SKIN),
-            scratch: BuildScratch::new(),
             fscratch: forces::Scratch::default(),
             tuner: team::Tuner::default(),
             solo: None,
@@ -593,7 +589,6 @@ impl Simulation {
         Inputs {
             xv: &self.xv,
             d: &self.d,
-            inv_m: &self.inv_m,
             bx,
             kd: self.kd,
         }
@@ -609,18 +604,9 @@ impl Simulation {
             permute(&mut self.vel, order);
             permute(&mut self.acc, order);
             permute(&mut self.d, order);
-            permute(&mut self.inv_m, order);
             permute(&mut self.id, order);
         }
-        neighbours::build(
-            &mut self.list,
-            &mut self.grid,
-            &mut self.scratch,
-            &self.xv,
-            &self.d,
-            bx,
-            SKIN,
-        );
+        neighbours::build(&mut self.list, &mut self.grid, &self.xv, &self.d, bx, SKIN);
         self.u.par_iter_mut().for_each(|u| *u = [0.0; 2]);
         self.builds += 1;
         self.build_step = self.step;
@@ -630,7 +616,6 @@ impl Simulation {
         let inp = Inputs {
             xv: &self.xv,
             d: &self.d,
-            inv_m: &self.inv_m,
             bx: *bx,
             kd: self.kd,
         };
@@ -861,7 +846,6 @@ impl Simulation {
         let inp = Inputs {
             xv: &self.xv,
             d: &self.d,
-            inv_m: &self.inv_m,
             bx,
             kd: self.kd,
         };
@@ -925,8 +909,6 @@ impl Simulation {
         if steps == 0 {
             return (0, None);
         }
-        self.fscratch.xf.resize(self.list.cross_len(), [0.0; 2]);
-        self.fscratch.xin.resize(self.list.cross_len(), [0.0; 2]);
         self.xv_next.resize(n, [0.0; 4]);
         // Positions of even phases' reads (and odd phases' writes), and the
         // other buffer.
@@ -937,8 +919,7 @@ impl Simulation {
         let vel = team::Shared::new(&mut self.vel);
         let acc = team::Shared::new(&mut self.acc);
         let u = team::Shared::new(&mut self.u);
-        let xf = team::Shared::new(&mut self.fscratch.xf);
-        let xin = team::Shared::new(&mut self.fscratch.xin);
+        let xf = team::Shared::new(self.fscratch.cross_for(&self.list));
         let mut slots = vec![0.0f64; nb];
         let slot = team::Shared::new(&mut slots);
         // The phase in which each block last completed its entries' forces.
@@ -954,8 +935,7 @@ impl Simulation {
         // team (it ends inside this function). In phase p the buffer
         // bufs[p % 2] is only read, by every block; block c writes only its
         // own rows of bufs[(p + 1) % 2], vel, acc, u, its own
-        // slots of xf, its incoming pairs' part of xin and slot c, and
-        // reads another block's slots of xf only after that block has
+        // slots of xf and slot c, and reads another block's slots of xf only after that block has
         // published them (`done_in`, Release/Acquire) in this phase, which
         // no one writes again before the next. The phases order everything
         // else (`team::Phases::run`).
@@ -967,11 +947,10 @@ impl Simulation {
                 let inp = Inputs {
                     xv: unsafe { read.all() },
                     d: &this.d,
-                    inv_m: &this.inv_m,
                     bx: this.box_at(first + u64::from(p) - 1),
                     kd: this.kd,
                 };
-                let finish = forces::finisher::<I, true>(integ, &this.inv_m, this.model.dt);
+                let finish = forces::finisher::<I, true>(integ, &this.d, this.model.dt);
                 let out = unsafe { xf.part(list.out_range(c)) };
                 let ready = list
                     .sources_of(c)
@@ -980,7 +959,7 @@ impl Simulation {
                 let incoming = if ready {
                     forces::Incoming::Ready(xf)
                 } else {
-                    forces::Incoming::Compute(unsafe { xin.part(list.inc_range(c)) })
+                    forces::Incoming::Compute
                 };
                 forces::block_forces(pot, &inp, list, r.start, c, out, incoming, vc, ac, &finish);
                 // Block c's cross slots are complete for this phase: a later
@@ -1125,6 +1104,32 @@ impl Simulation {
         c
     }
 
+    /// Heap bytes the engine holds, by part (capacities): where its memory
+    /// goes.
+    #[doc(hidden)]
+    #[must_use]
+    pub fn heap_bytes(&self) -> Vec<(&'static str, usize)> {
+        fn b<T>(v: &Vec<T>) -> usize {
+            v.capacity() * std::mem::size_of::<T>()
+        }
+        let mut out = vec![
+            ("positions", b(&self.xv)),
+            ("positions next", b(&self.xv_next)),
+            ("velocities", b(&self.vel)),
+            ("accelerations", b(&self.acc)),
+            ("displacements", b(&self.u)),
+            ("diameters", b(&self.d)),
+            ("ids", b(&self.id)),
+        ];
+        out.extend(self.list.heap_bytes());
+        out.push(("cells", self.grid.as_ref().map_or(0, CellGrid::heap_bytes)));
+        let f = &self.fscratch;
+        out.push(("force sums", b(&f.local)));
+        out.push(("pair forces", b(&f.pf)));
+        out.push(("cross forces", b(&f.xf)));
+        out
+    }
+
     /// Share of the neighbour list's pairs that cross a block boundary
     /// (see `neighbours::block_len`).
     #[must_use]
@@ -1260,6 +1265,42 @@ mod tests {
         for team in [2, 3, 8, 16, 64] {
             assert!(run(team, false) == alone, "team of {team} differs");
         }
+    }
+
+    /// What the engine holds after a run on the team's path with sampled
+    /// steps and rebuilds (every buffer of either path allocated): at most
+    /// 190 bytes a particle. The state is 124 (positions twice, velocities,
+    /// accelerations, displacements, diameters, ids), the list ≈ 12 a
+    /// pair at ≈ 2.4 pairs a particle, the one-thread walk's sums 16, the
+    /// cross buffer and the cells ≈ 12; a list-sized buffer of any kind
+    /// (16 bytes a pair, ≈ 39 a particle) would break the bound.
+    #[test]
+    fn engine_heap_is_bounded_per_particle() {
+        let n = 16_384;
+        let mut spec = spec(n, 400);
+        spec.sample_every = 1e-2;
+        let pool = rayon::ThreadPoolBuilder::new()
+            .num_threads(2)
+            .build()
+            .expect("pool");
+        let sim = pool.install(|| {
+            let mut sim = Simulation::new(spec).expect("valid");
+            sim.advance_with_team(200, 2);
+            // One thread's walk too (its per-particle sums).
+            rayon::ThreadPoolBuilder::new()
+                .num_threads(1)
+                .build()
+                .expect("pool")
+                .install(|| sim.advance(200));
+            sim
+        });
+        assert!(sim.list_builds() > 2, "{}", sim.list_builds());
+        assert!(sim.samples().len() >= 2, "{}", sim.samples().len());
+        let heap = sim.heap_bytes();
+        let part = |what: &str| heap.iter().find(|h| h.0 == what).map_or(0, |h| h.1);
+        assert!(part("positions next") > 0 && part("force sums") > 0);
+        let per = heap.iter().map(|h| h.1).sum::<usize>() as f64 / n as f64;
+        assert!(per <= 190.0, "{per:.1} B a particle: {heap:?}");
     }
 
     #[test]
