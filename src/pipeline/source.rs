@@ -194,7 +194,7 @@ mod tests {
             changed("src/pipeline/stages/finite_size.rs"),
             ["finite_size"]
         );
-        assert_eq!(changed("crates/sim/src/forces.rs"), ["simulate"]);
+        assert_eq!(changed("crates/sim/src/forces/mod.rs"), ["simulate"]);
         assert!(changed("src/cli/run.rs").is_empty());
         assert!(changed("src/report/mod.rs").is_empty());
         let analysis = changed("crates/analysis/src/stats.rs");
