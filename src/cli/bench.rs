@@ -1,6 +1,8 @@
 //! `jamming bench`: engine throughput (particle-steps per second, wall and
 //! CPU) and peak resident memory at several N, with one thread and with all
 //! threads, at φ = 0.8434, γ̇ = 1e-4 after a warm-up from a random start.
+//! After the table, the cost per particle-step (CPU and wall ns) at each
+//! N and thread count, and each N's over the smallest N's.
 //! Compare programs by CPU seconds of runs of two lengths so start-up
 //! cancels; this machine may be shared, so each timing is the best of a few
 //! repeats. Per N it also prints the share of the list's pairs that cross a
@@ -252,6 +254,8 @@ pub fn run(global: &Global, mut args: Args) -> anyhow::Result<()> {
     );
     // (N, particle-steps, CPU seconds, serial share) of each 1-thread run.
     let mut record: Vec<(usize, f64, f64, f64)> = Vec::new();
+    // (threads, N, CPU and wall ns per particle-step) of every run.
+    let mut costs: Vec<(usize, usize, f64, f64)> = Vec::new();
     for &n in &args.sizes {
         let mut base = 0.0;
         for &threads in &thread_counts {
@@ -343,6 +347,7 @@ pub fn run(global: &Global, mut args: Args) -> anyhow::Result<()> {
                 record.retain(|(m, ..)| *m != n);
                 record.push((n, ps, cpu, serial));
             }
+            costs.push((threads, n, 1e9 * cpu / ps, 1e9 * wall / ps));
             let extra = (peak.saturating_sub(rss0)) as f64 * 1024.0 / n as f64;
             let speedup = if threads > 1 && base > 0.0 {
                 format!("  ({:.2}x)", rate / base)
@@ -367,6 +372,9 @@ pub fn run(global: &Global, mut args: Args) -> anyhow::Result<()> {
             );
         }
     }
+    for line in cost_lines(&costs) {
+        outln!("{line}");
+    }
     outln!(
         "B/particle: peak RSS above the RSS before the run, per particle. CPU rate: per CPU-second of all threads."
     );
@@ -377,6 +385,40 @@ pub fn run(global: &Global, mut args: Args) -> anyhow::Result<()> {
         record_rates(global, &args, &mut record)?;
     }
     Ok(())
+}
+
+/// The cost per particle-step, one line per thread count: CPU and wall
+/// nanoseconds at each N (in the order measured), and each N's CPU cost over
+/// the smallest N's (the engine's scaling with N: 1.0 where a particle-step
+/// costs the same at every N).
+fn cost_lines(costs: &[(usize, usize, f64, f64)]) -> Vec<String> {
+    let mut threads: Vec<usize> = costs.iter().map(|c| c.0).collect();
+    threads.sort_unstable();
+    threads.dedup();
+    threads
+        .into_iter()
+        .map(|t| {
+            let mine: Vec<_> = costs.iter().filter(|c| c.0 == t).collect();
+            let base = mine.iter().min_by_key(|c| c.1).map(|c| (c.1, c.2));
+            let cells: Vec<String> = mine
+                .iter()
+                .map(|&&(_, n, cpu, wall)| {
+                    let ratio = match base {
+                        Some((n0, c0)) if n0 != n && c0 > 0.0 => {
+                            format!(", {:.2}x N = {n0}", cpu / c0)
+                        }
+                        _ => String::new(),
+                    };
+                    format!("N = {n}: {cpu:.1} CPU-ns ({wall:.1} wall{ratio})")
+                })
+                .collect();
+            format!(
+                "cost per particle-step, {t} thread{}: {}",
+                if t == 1 { "" } else { "s" },
+                cells.join("; ")
+            )
+        })
+        .collect()
 }
 
 /// Writes the 1-thread rate of every N whose timed span the CPU clock can
@@ -604,6 +646,30 @@ fn under_load(args: &Args) -> anyhow::Result<()> {
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    /// One line per thread count, each N's cost over the smallest N's of
+    /// that thread count (not of another): 2 ns at 4096 and 3 at 262144 is
+    /// 1.50x, and the 2-thread line compares with its own 4096.
+    #[test]
+    fn costs_are_per_thread_count_against_the_smallest_n() {
+        let lines = cost_lines(&[
+            (1, 4096, 2.0, 2.5),
+            (2, 4096, 2.2, 1.2),
+            (1, 262_144, 3.0, 3.5),
+            (2, 262_144, 4.4, 2.4),
+        ]);
+        assert_eq!(lines.len(), 2);
+        assert_eq!(
+            lines[0],
+            "cost per particle-step, 1 thread: N = 4096: 2.0 CPU-ns (2.5 wall); N = 262144: 3.0 CPU-ns (3.5 wall, 1.50x N = 4096)"
+        );
+        assert!(lines[1].starts_with("cost per particle-step, 2 threads:"));
+        assert!(
+            lines[1].ends_with("(2.4 wall, 2.00x N = 4096)"),
+            "{}",
+            lines[1]
+        );
+    }
 
     #[test]
     fn a_long_enough_span_is_not_extended() {
