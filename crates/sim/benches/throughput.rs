@@ -70,7 +70,7 @@ fn main() {
     let (mut s, mut cpu, mut idle) = (f64::INFINITY, f64::INFINITY, 0.0);
     for _ in 0..5 {
         let (t, c, i) = (Instant::now(), cpu_seconds(), jamming_sim::idle_seconds());
-        sim.advance(steps);
+        timed_segment(&mut sim, steps);
         let w = t.elapsed().as_secs_f64();
         if w < s {
             idle = (jamming_sim::idle_seconds() - i) / (w * rayon::current_num_threads() as f64);
@@ -88,6 +88,15 @@ fn main() {
         sim.list_builds() - b0
     );
     println!("state {:016x}", state_hash(&sim));
+}
+
+/// One timed segment, never inlined, so that a profiler can collect the
+/// timed steps alone: `valgrind --tool=callgrind
+/// --toggle-collect='*timed_segment*'` leaves the start and the warm-up
+/// out.
+#[inline(never)]
+fn timed_segment(sim: &mut Simulation, steps: u64) {
+    sim.advance(steps);
 }
 
 /// CPU seconds used so far by all threads of this process, exited ones
