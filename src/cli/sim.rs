@@ -232,7 +232,7 @@ pub fn run(_global: &Global, args: Args) -> anyhow::Result<()> {
             key: jamming::store::Key::parse(&tag, "the run's tag")?,
             stage_version: timeseries::TIMESERIES_VERSION.into(),
             params: serde_json::json!({
-                "n": n, "phi": sim.checkpoint().phi, "gdot": args.gdot, "dt": args.dt, "q": args.q,
+                "n": n, "phi": sim.phi(), "gdot": args.gdot, "dt": args.dt, "q": args.q,
                 "alpha": args.alpha, "seed": args.seed, "strain": args.strain, "steps": args.steps,
                 "sample_every": args.sample_every,
                 "init": args.init.as_ref().map(|p| p.display().to_string()),
@@ -271,7 +271,7 @@ fn print_summary(sim: &Simulation, samples: usize, wall: f64) {
     let p = sim.progress();
     outln!(
         "N = {}, L = {:.6}, strain {:.6}, {} steps, {} samples, {:.1} s",
-        sim.configuration().len(),
+        sim.n(),
         sim.box_side(),
         p.strain,
         p.step,

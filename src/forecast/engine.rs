@@ -260,15 +260,21 @@ pub(super) fn window_forecast<M: ScalingModel>(
                 .fold(0.0f64, f64::max);
             let inv_znu = m.index(Role::InvZnu).map_or(f64::NAN, |i| theta[i]);
             let shift = errors[0].unwrap_or(f64::NAN) * (-inv_znu * g_lo.ln()).exp() / w.x_max;
-            let responses = quantity_responses(m, theta, &sel).ok().map(|r| {
-                sel.iter()
-                    .zip(r)
-                    .map(|(p, d)| PointResponse {
-                        point: ids.of(p),
-                        d,
-                    })
-                    .collect()
-            });
+            // Only a model with every quantity has them all (the plain form
+            // has no ω/z: NaN, which would also make two equal forecasts
+            // compare unequal).
+            let responses = quantity_responses(m, theta, &sel)
+                .ok()
+                .filter(|r| r.iter().all(|d| d.iter().all(|v| v.is_finite())))
+                .map(|r| {
+                    sel.iter()
+                        .zip(r)
+                        .map(|(p, d)| PointResponse {
+                            point: ids.of(p),
+                            d,
+                        })
+                        .collect()
+                });
             WindowForecast {
                 nonlinearity: (worst * (g_hi / g_lo).ln()).max(shift),
                 errors,

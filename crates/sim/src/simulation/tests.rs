@@ -98,6 +98,9 @@ fn engine_heap_is_bounded_per_particle() {
     assert!(part("positions next") > 0 && part("force sums") > 0);
     let per = heap.iter().map(|h| h.1).sum::<usize>() as f64 / n as f64;
     assert!(per <= 190.0, "{per:.1} B a particle: {heap:?}");
+    // The cheap views agree with the copies they replace.
+    assert_eq!(sim.n(), sim.configuration().len());
+    assert_eq!(sim.phi().to_bits(), sim.checkpoint().phi.to_bits());
 }
 
 /// A checkpoint whose list is full (every pair in both rows, as written

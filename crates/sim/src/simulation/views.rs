@@ -101,6 +101,19 @@ impl Simulation {
         self.l
     }
 
+    /// Number of particles, without copying the state (as
+    /// `configuration().len()` or a checkpoint would).
+    #[must_use]
+    pub fn n(&self) -> usize {
+        self.xv.len()
+    }
+
+    /// The packing fraction the run was set up at.
+    #[must_use]
+    pub fn phi(&self) -> f64 {
+        self.point.phi
+    }
+
     /// Forces of the current state (positions, last predicted velocities,
     /// the offset of the current strain) from the neighbour list or from all
     /// N² pairs by brute force.
