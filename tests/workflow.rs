@@ -944,3 +944,174 @@ fn validate_without_lammps_writes_the_dt_tables_and_their_reading() {
     );
     assert!(out.join("validation.svg").is_file());
 }
+
+/// (stage, key) of every primary table in `store`.
+fn stored_runs(store: &Path) -> std::collections::BTreeSet<(String, String)> {
+    let st = Store::open(store);
+    st.list()
+        .expect("ls")
+        .into_iter()
+        .filter(|e| e.path == st.primary_path(&e.stage, &e.key))
+        .map(|e| (e.stage, e.key.as_str().to_string()))
+        .collect()
+}
+
+fn stages_of(runs: &std::collections::BTreeSet<(String, String)>) -> Vec<String> {
+    let mut v: Vec<String> = runs.iter().map(|(s, _)| s.clone()).collect();
+    v.dedup();
+    v
+}
+
+fn count(runs: &std::collections::BTreeSet<(String, String)>, stage: &str) -> usize {
+    runs.iter().filter(|(s, _)| s == stage).count()
+}
+
+#[test]
+fn run_selection_runs_a_part_with_the_full_runs_keys() {
+    let full = env();
+    let c = full.write("c.toml", &tiny());
+    full.ok(&["run", "--config", s(&c)]);
+    let all = stored_runs(&full.store);
+
+    let e = env();
+    let c = e.write("c.toml", &tiny());
+    // Names that are not the campaign's: exit 2, with the valid ones.
+    for (flag, name, want) in [
+        (
+            "--only",
+            "fitz",
+            "the stages are: simulate, trim, averages,",
+        ),
+        (
+            "--until",
+            "trims",
+            "the stages are: simulate, trim, averages,",
+        ),
+        (
+            "--chain",
+            "N=16/phi=0.83",
+            "its chains: chain/N=16/phi=0.82/seed=1, chain/N=16/phi=0.84/seed=1",
+        ),
+        ("--chain", "N=16 gdot=1e-3", "leave gdot out"),
+    ] {
+        let o = e.jam(&["run", "--config", s(&c), flag, name]);
+        let err = String::from_utf8_lossy(&o.stderr);
+        assert_eq!(o.status.code(), Some(2), "{flag} {name}: {err}");
+        assert!(err.contains(want), "{flag} {name}: {err}");
+    }
+    assert!(stored_runs(&e.store).is_empty());
+
+    // A stage whose input is not stored: reported, not run, exit 0.
+    let out = squash(&e.ok(&["run", "--config", s(&c), "--only", "fits_plain"]));
+    assert!(
+        out.contains(&"fits_plain: input averages is not stored".to_string()),
+        "{out:#?}"
+    );
+    let out = squash(&e.ok(&["run", "--config", s(&c), "--only", "trim"]));
+    assert!(
+        out.contains(&"trim N=16 phi=0.82 gdot=1e-3 seed=1: its simulate run is not stored (nor those of the chain's 2 later runs)".to_string()),
+        "{out:#?}"
+    );
+    assert!(stored_runs(&e.store).is_empty());
+
+    // One chain, as the plan names its unit, or by its fields: its
+    // simulate and trim runs only, under the full run's keys.
+    let out = squash(&e.ok(&[
+        "run",
+        "--config",
+        s(&c),
+        "--chain",
+        "chain/N=16/phi=0.82/seed=1",
+    ]));
+    assert!(
+        out.iter()
+            .any(|l| l.starts_with("done (selected part): ran 6, reused 0,")),
+        "{out:#?}"
+    );
+    let part = stored_runs(&e.store);
+    assert_eq!(stages_of(&part), ["simulate", "trim"]);
+    assert_eq!((count(&part, "simulate"), count(&part, "trim")), (3, 3));
+    assert!(part.is_subset(&all), "{part:?}");
+    // Nothing of the reports is written by a part of the campaign.
+    assert!(!e.reports.exists());
+
+    // The other chain's simulations only, then its trims only.
+    e.ok(&[
+        "run",
+        "--config",
+        s(&c),
+        "--only",
+        "simulate",
+        "--chain",
+        "phi=0.84",
+    ]);
+    let part = stored_runs(&e.store);
+    assert_eq!((count(&part, "simulate"), count(&part, "trim")), (6, 3));
+    e.ok(&["run", "--config", s(&c), "--only", "trim"]);
+    let part = stored_runs(&e.store);
+    assert_eq!(stages_of(&part), ["simulate", "trim"]);
+    assert_eq!(count(&part, "trim"), 6);
+
+    // Up to the plain fits: their upstream, nothing downstream.
+    e.ok(&["run", "--config", s(&c), "--until", "fits_plain"]);
+    let part = stored_runs(&e.store);
+    assert_eq!(
+        stages_of(&part),
+        ["averages", "fits_plain", "simulate", "trim"]
+    );
+    assert!(part.is_subset(&all), "{part:?}");
+    // Then the rest: the whole run's store, key for key.
+    e.ok(&["run", "--config", s(&c)]);
+    assert_eq!(stored_runs(&e.store), all);
+}
+
+#[test]
+fn keep_going_runs_the_independent_chains_and_lists_the_failure() {
+    // The first run of the φ = 0.82 chain cannot take its lock (a folder
+    // stands where the lock file goes): that chain fails, the other does not
+    // depend on it.
+    let setup = || {
+        let e = env();
+        let c = e.write("c.toml", &tiny());
+        let plan: serde_json::Value =
+            serde_json::from_str(&e.ok(&["run", "--config", s(&c), "--dry-run", "--json"]))
+                .expect("json");
+        let key = plan["items"]
+            .as_array()
+            .expect("items")
+            .iter()
+            .find(|i| i["label"] == "N=16 phi=0.82 gdot=1e-3 seed=1" && i["stage"] == "simulate")
+            .and_then(|i| i["key"].as_str())
+            .expect("the key of the first run")
+            .to_string();
+        std::fs::create_dir_all(e.store.join("locks").join(format!("{key}.lock")))
+            .expect("block the lock");
+        (e, c)
+    };
+    // Without --keep-going (one thread: one chain at a time, the failing
+    // one first) the failure stops the run before the other chain.
+    let (e, c) = setup();
+    let o = e.jam(&["--threads", "1", "run", "--config", s(&c)]);
+    assert_eq!(o.status.code(), Some(1));
+    assert_eq!(count(&stored_runs(&e.store), "simulate"), 0);
+
+    let (e, c) = setup();
+    let o = e.jam(&["--threads", "1", "run", "--config", s(&c), "--keep-going"]);
+    let (out, err) = (
+        String::from_utf8_lossy(&o.stdout),
+        String::from_utf8_lossy(&o.stderr),
+    );
+    assert_eq!(o.status.code(), Some(1), "{out}\n{err}");
+    assert!(
+        err.contains("failed: chain/N=16/phi=0.82/seed=1: "),
+        "{err}"
+    );
+    assert!(err.contains("1 units failed"), "{err}");
+    assert!(
+        out.contains("averages: needs every run's trim; 3 of 6 are stored"),
+        "{out}"
+    );
+    let runs = stored_runs(&e.store);
+    assert_eq!((count(&runs, "simulate"), count(&runs, "trim")), (3, 3));
+    assert_eq!(stages_of(&runs), ["simulate", "trim"]);
+}

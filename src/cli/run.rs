@@ -7,7 +7,7 @@ use anyhow::Context as _;
 use indicatif::{MultiProgress, ProgressBar, ProgressStyle};
 
 use jamming::pipeline::executor::{Executor, Local};
-use jamming::pipeline::{Observer, Options, PipelineError, Plan, Runner, Status};
+use jamming::pipeline::{Observer, Options, PipelineError, Plan, Runner, Selection, Status};
 use jamming::store::Store;
 
 use super::Global;
@@ -57,9 +57,35 @@ pub struct Args {
     /// (piped, under nohup or a batch system); 0: a line at every update.
     #[arg(long, default_value_t = 30.0, value_name = "SECONDS")]
     pub progress_every: f64,
+    /// Run only this stage (a name `jamming status` lists): its runs whose
+    /// inputs are stored; the others are listed, not run. A chain's
+    /// simulations follow each other (each one's input is the run before).
+    #[arg(long, value_name = "STAGE", conflicts_with = "until")]
+    pub only: Option<String>,
+    /// Run this stage and everything upstream of it, nothing downstream.
+    #[arg(long, value_name = "STAGE")]
+    pub until: Option<String>,
+    /// Run only this chain's simulate and trim runs (`chain/N=64/phi=0.84/seed=1`
+    /// as the plan's units are named, or `N=64 phi=0.84 seed=1`; a field
+    /// left out matches every chain); repeatable. Downstream stages run
+    /// only when `--only`/`--until` names them.
+    #[arg(long, value_name = "LABEL")]
+    pub chain: Vec<String>,
+    /// A failing unit (a chain, an analysis stage) does not stop the
+    /// units that do not depend on it; the run exits 1 at the end and
+    /// lists the failures.
+    #[arg(long)]
+    pub keep_going: bool,
     #[command(flatten)]
     pub slurm: super::slurm::SlurmArgs,
 }
+
+/// `--only`, `--until` or `--chain` with `--executor slurm`.
+#[derive(Debug, thiserror::Error)]
+#[error(
+    "--only, --until and --chain select stage runs on this machine; with --executor slurm submit the whole campaign (each job runs what is missing)"
+)]
+struct SelectOnSlurm;
 
 struct Bars {
     multi: MultiProgress,
@@ -270,8 +296,19 @@ pub fn run(global: &Global, args: Args) -> anyhow::Result<()> {
         threads: threads(global),
         reports: reports.clone(),
     };
+    let select = Selection::new(
+        &config,
+        args.only.as_deref(),
+        args.until.as_deref(),
+        &args.chain,
+        args.keep_going,
+    )
+    .map_err(super::common::bad)?;
+    if !select.is_everything() && args.executor == ExecutorKind::Slurm {
+        return Err(super::common::bad(SelectOnSlurm));
+    }
     let silent = jamming::pipeline::Silent;
-    let planner = Runner::new(&store, &config, opts.clone(), &silent);
+    let planner = Runner::new(&store, &config, opts.clone(), &silent).selecting(select);
     let plan = planner.plan().map_err(classify)?;
     if args.json && args.executor == ExecutorKind::Local {
         return print_plan_json(&planner, &plan);
@@ -293,7 +330,9 @@ pub fn run(global: &Global, args: Args) -> anyhow::Result<()> {
         (false, executor) => {
             // Before any simulation: a report that cannot be written would
             // only show after hours of work.
-            jamming::report::check_writable(&reports).map_err(super::common::bad)?;
+            if planner.selection().is_everything() {
+                jamming::report::check_writable(&reports).map_err(super::common::bad)?;
+            }
             match executor {
                 ExecutorKind::Slurm => submit_slurm(global, &args, opts, &plan, &planner),
                 ExecutorKind::Local => run_local(&args, opts, &plan, &planner),
@@ -329,6 +368,17 @@ fn print_plan_header(args: &Args, planner: &Runner<'_>, plan: &Plan) {
     if args.explain {
         print_explain(plan);
     }
+    if let Some(what) = planner.selection().describe() {
+        let part = plan.selected(planner.selection());
+        let n = |st: Status| part.items.iter().filter(|i| i.status == st).count();
+        outln!(
+            "selected: {what}: {} stage runs, {} to run, {} pending (inputs not stored yet), {:.3e} particle-steps",
+            part.items.len(),
+            n(Status::ToRun),
+            n(Status::Pending),
+            part.particle_steps_to_run() as f64
+        );
+    }
 }
 
 /// `--dry-run` on this machine: the throughput basis, and with
@@ -356,7 +406,9 @@ fn submit_slurm(
     planner: &Runner<'_>,
 ) -> anyhow::Result<()> {
     let silent = jamming::pipeline::Silent;
-    let runner = Runner::new(planner.store, planner.config, opts, &silent).explaining(plan);
+    let runner = Runner::new(planner.store, planner.config, opts, &silent)
+        .selecting(planner.selection().clone())
+        .explaining(plan);
     super::slurm::run_slurm(global, &args.slurm, planner.config, &runner, plan)
 }
 
@@ -369,13 +421,15 @@ fn run_local(args: &Args, opts: Options, plan: &Plan, planner: &Runner<'_>) -> a
     let executor = Local;
     let log_start = store.read_log().map(|l| l.len()).unwrap_or(0);
     let tty = std::io::IsTerminal::is_terminal(&std::io::stderr());
-    let lines = (!args.quiet && !tty).then(|| Lines::new(plan, args.progress_every));
+    let select = planner.selection().clone();
+    let part = plan.selected(&select);
+    let lines = (!args.quiet && !tty).then(|| Lines::new(&part, args.progress_every));
     let multi = if args.quiet || !tty {
         MultiProgress::with_draw_target(indicatif::ProgressDrawTarget::hidden())
     } else {
         MultiProgress::new()
     };
-    let overall = multi.add(ProgressBar::new(plan.items.len() as u64));
+    let overall = multi.add(ProgressBar::new(part.items.len() as u64));
     overall.set_style(
         ProgressStyle::with_template("{prefix} [{bar:30}] {pos}/{len} stage runs  {msg}")
             .unwrap_or_else(|_| ProgressStyle::default_bar())
@@ -402,7 +456,9 @@ fn run_local(args: &Args, opts: Options, plan: &Plan, planner: &Runner<'_>) -> a
     let stop = jamming::pipeline::interrupt::stop_flag();
     signal_hook::flag::register_conditional_shutdown(signal_hook::consts::SIGINT, 130, stop)?;
     signal_hook::flag::register(signal_hook::consts::SIGINT, stop)?;
-    let runner = Runner::new(store, config, opts, observer).explaining(plan);
+    let runner = Runner::new(store, config, opts, observer)
+        .selecting(select.clone())
+        .explaining(plan);
     let result = executor.execute(&runner, plan);
     bars.overall.finish_and_clear();
     if matches!(result, Err(PipelineError::Interrupted { .. }))
@@ -427,6 +483,32 @@ fn run_local(args: &Args, opts: Options, plan: &Plan, planner: &Runner<'_>) -> a
     let summary = result
         .map_err(classify)
         .with_context(|| format!("jamming run ({} executor)", executor.name()))?;
+    if !args.quiet && !summary.not_run.is_empty() {
+        outln!(
+            "not run: {} selected stage runs wait for an input that is not stored:",
+            summary.not_run.len()
+        );
+        for n in &summary.not_run {
+            outln!("  {n}");
+        }
+    }
+    if !select.is_everything() {
+        // Part of the campaign: the reports stay as the last full run or
+        // `jamming report` left them.
+        if !args.quiet {
+            if args.explain {
+                print_ran(store, log_start)?;
+            }
+            outln!(
+                "done (selected part): ran {}, reused {}, wall time {:.2} s; reports not written \
+                 (`jamming report` writes them from the store)",
+                summary.ran,
+                summary.reused,
+                summary.wall_s
+            );
+        }
+        return failures(&summary);
+    }
     // The plan again, now that everything is in the store: the report
     // reads the finished outputs through it.
     let done = Runner::new(store, config, runner.opts.clone(), &silent)
@@ -434,7 +516,7 @@ fn run_local(args: &Args, opts: Options, plan: &Plan, planner: &Runner<'_>) -> a
         .map_err(classify)?;
     let (files, verdicts) = jamming::report::write(store, &done, config, &reports)?;
     if args.quiet {
-        return Ok(());
+        return failures(&summary);
     }
     if args.explain {
         print_ran(store, log_start)?;
@@ -449,7 +531,22 @@ fn run_local(args: &Args, opts: Options, plan: &Plan, planner: &Runner<'_>) -> a
     );
     super::report::print_verdicts(&verdicts);
     outln!("open {}", reports.join("index.html").display());
-    Ok(())
+    failures(&summary)
+}
+
+/// After `--keep-going`: each failed unit on stderr, and an error (exit 1)
+/// when there was one.
+fn failures(summary: &jamming::pipeline::Summary) -> anyhow::Result<()> {
+    if summary.failed.is_empty() {
+        return Ok(());
+    }
+    for f in &summary.failed {
+        eprintln!("failed: {f}");
+    }
+    anyhow::bail!(
+        "{} units failed (the units independent of them ran: --keep-going)",
+        summary.failed.len()
+    )
 }
 
 /// After a run with `--explain`: what this process ran, and what it reused

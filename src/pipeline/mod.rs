@@ -26,6 +26,7 @@ pub mod plan;
 pub mod pricing;
 pub mod reason;
 pub mod runner;
+pub mod select;
 pub mod source;
 pub mod stages;
 pub mod unit;
@@ -37,6 +38,7 @@ pub use node::{Node, node_key, program_for};
 pub use plan::{Plan, PlanItem, Status};
 pub use reason::{Change, Reason, log_label};
 pub use runner::{Observer, Options, Runner, Silent, Summary, execute_key};
+pub use select::{SelectError, Selection};
 pub use unit::Unit;
 
 use crate::store::{KeyError, StoreError, TableError};

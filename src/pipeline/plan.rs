@@ -122,6 +122,22 @@ impl Plan {
     pub fn core_hours_to_run(&self) -> f64 {
         self.particle_steps_to_run() as f64 / self.throughput / 3600.0
     }
+
+    /// The items `select` computes (every unit kept): what a run with
+    /// `--only`, `--until` or `--chain` does of this plan.
+    #[must_use]
+    pub fn selected(&self, select: &super::Selection) -> Plan {
+        Plan {
+            items: self
+                .items
+                .iter()
+                .filter(|i| select.wants(&i.stage, &i.unit))
+                .cloned()
+                .collect(),
+            units: self.units.clone(),
+            throughput: self.throughput,
+        }
+    }
 }
 
 impl Runner<'_> {

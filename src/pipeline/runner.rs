@@ -4,6 +4,7 @@
 
 use std::collections::BTreeMap;
 use std::path::PathBuf;
+use std::sync::Mutex;
 use std::sync::atomic::{AtomicUsize, Ordering};
 use std::time::Instant;
 
@@ -12,6 +13,7 @@ use super::node::{averages_node, node_key, program_for, stage_node, upstream_key
 use super::plan::{Plan, Status};
 use super::pricing::Pricing;
 use super::reason::{Reason, log_label, reason_against};
+use super::select::Selection;
 use super::stages::simulate::ChainOut;
 use super::stages::{Context, DynStage, StageError, StageSettings, averages, import, trim};
 use super::{PipelineError, Unit, import_csv, import_key};
@@ -55,6 +57,11 @@ pub struct Summary {
     pub reused: usize,
     /// Seconds.
     pub wall_s: f64,
+    /// The units that failed under `--keep-going`, each with its error.
+    pub failed: Vec<String>,
+    /// Selected stage runs that did not run because an input is not
+    /// stored (or failed), each with what it waits for.
+    pub not_run: Vec<String>,
 }
 
 /// Runs (parts of) a plan against a store.
@@ -73,6 +80,10 @@ pub struct Runner<'a> {
     /// (stage, log label) → planned status, reason and the earlier output
     /// it was judged against, for the run log.
     why: BTreeMap<(String, String), Planned>,
+    /// Which stage runs are computed ([`Runner::selecting`]).
+    select: Selection,
+    failed: Mutex<Vec<String>>,
+    not_run: Mutex<Vec<String>>,
 }
 
 /// What the plan said of a stage run (see [`Runner::explaining`]).
@@ -101,7 +112,62 @@ impl<'a> Runner<'a> {
             ran: AtomicUsize::new(0),
             reused: AtomicUsize::new(0),
             why: BTreeMap::new(),
+            select: Selection::default(),
+            failed: Mutex::new(Vec::new()),
+            not_run: Mutex::new(Vec::new()),
         }
+    }
+
+    /// This runner, computing only the stage runs `select` names; the
+    /// others are read from the store where an input needs them.
+    #[must_use]
+    pub fn selecting(mut self, select: Selection) -> Self {
+        self.select = select;
+        self
+    }
+
+    /// The selection this runner computes.
+    #[must_use]
+    pub fn selection(&self) -> &Selection {
+        &self.select
+    }
+
+    /// Notes that selected stage run `stage` (`label`) did not run, and why.
+    pub(in crate::pipeline) fn note_not_run(&self, stage: &str, label: &str, why: &str) {
+        let what = if label.is_empty() {
+            stage.to_string()
+        } else {
+            format!("{stage} {label}")
+        };
+        if let Ok(mut v) = self.not_run.lock() {
+            v.push(format!("{what}: {why}"));
+        }
+    }
+
+    /// Under `--keep-going`, records `unit`'s failure and returns `Ok`;
+    /// otherwise (or for an interruption, which stops everything) the error.
+    pub(in crate::pipeline) fn keep_going(
+        &self,
+        unit: &str,
+        e: PipelineError,
+    ) -> Result<(), PipelineError> {
+        if !self.select.keep_going || matches!(e, PipelineError::Interrupted { .. }) {
+            return Err(e);
+        }
+        if let Ok(mut v) = self.failed.lock() {
+            v.push(format!("{unit}: {e}"));
+        }
+        Ok(())
+    }
+
+    /// Whether `stage/key` is stored and good, without touching it: how a
+    /// stage run outside the selection is found.
+    pub(in crate::pipeline) fn stored(
+        &self,
+        stage: &str,
+        key: &Key,
+    ) -> Result<bool, PipelineError> {
+        Ok(self.store.check_run(stage, key)? == Health::Good)
     }
 
     /// This runner, recording in the run log why each stage run of `plan`
@@ -293,7 +359,12 @@ impl<'a> Runner<'a> {
         Ok((k, h, tables))
     }
 
+    /// Exports `tables` to the reports' `tables/`, only when the whole
+    /// campaign runs: a selection leaves the reports as they are.
     fn export(&self, tables: &[Table]) -> Result<(), PipelineError> {
+        if !self.select.is_everything() {
+            return Ok(());
+        }
         let dir = self.opts.reports.join("tables");
         for t in tables {
             Store::export_table(&dir, t)?;
@@ -301,14 +372,23 @@ impl<'a> Runner<'a> {
         Ok(())
     }
 
-    /// The averages (from chains or CSV): key, output hash, table.
+    /// The averages (from chains or CSV): key, output hash, table; `None`
+    /// when they are not selected and not stored, or their inputs are not
+    /// all stored (noted when selected).
     fn run_source(
         &self,
         chain_out: Option<Vec<ChainOut>>,
-    ) -> Result<(Key, String, Vec<Table>), PipelineError> {
+    ) -> Result<Option<(Key, String, Vec<Table>)>, PipelineError> {
         if let Some(csv) = &self.config.source {
+            let (k, _) = import_key(&crate::store::csv::read_averages(csv)?)?;
+            if !self.select.wants(import::NAME, &Unit::Import) {
+                if !self.stored(import::NAME, &k)? {
+                    return Ok(None);
+                }
+                let (tables, prov) = self.store.read_output(import::NAME, &k)?;
+                return Ok(Some((k, prov.output_hash, tables)));
+            }
             let imp = {
-                let (k, _) = import_key(&crate::store::csv::read_averages(csv)?)?;
                 let _lock = self.store.lock(&k)?;
                 // A damaged import is quarantined here (with a warning) and
                 // imported again from the CSV.
@@ -323,7 +403,7 @@ impl<'a> Runner<'a> {
             self.observer
                 .stage_done(import::NAME, &csv.display().to_string(), imp.new);
             let (tables, prov) = self.store.read_output(import::NAME, &imp.key)?;
-            return Ok((imp.key, prov.output_hash, tables));
+            return Ok(Some((imp.key, prov.output_hash, tables)));
         }
         let chain_out = match chain_out {
             Some(c) => c,
@@ -332,6 +412,25 @@ impl<'a> Runner<'a> {
                 self.run_chains(&chains)?
             }
         };
+        let wanted = self.select.wants(averages::NAME, &Unit::Analysis);
+        let (runs, trimmed): (usize, usize) = self
+            .config
+            .chains
+            .iter()
+            .zip(&chain_out)
+            .fold((0, 0), |(r, t), (ch, out)| {
+                (r + ch.runs.len(), t + out.len())
+            });
+        if trimmed < runs || chain_out.len() < self.config.chains.len() {
+            if wanted {
+                self.note_not_run(
+                    averages::NAME,
+                    "",
+                    &format!("needs every run's trim; {trimmed} of {runs} are stored"),
+                );
+            }
+            return Ok(None);
+        }
         let node = averages_node(
             chain_out
                 .iter()
@@ -340,6 +439,13 @@ impl<'a> Runner<'a> {
                 .collect(),
         );
         let k = node_key(averages::NAME, &node)?;
+        if !wanted {
+            if !self.stored(averages::NAME, &k)? {
+                return Ok(None);
+            }
+            let (tables, prov) = self.store.read_output(averages::NAME, &k)?;
+            return Ok(Some((k, prov.output_hash, tables)));
+        }
         let _lock = self.store.lock(&k)?;
         if self.present(averages::NAME, &k, "")? {
             self.reuse(averages::NAME, &k, "")?;
@@ -374,15 +480,56 @@ impl<'a> Runner<'a> {
             self.commit(&node.record(&k, t0.elapsed().as_secs_f64(), 1), &[t], "")?;
         }
         let (tables, prov) = self.store.read_output(averages::NAME, &k)?;
-        Ok((k, prov.output_hash, tables))
+        Ok(Some((k, prov.output_hash, tables)))
     }
 
-    /// Averages plus every registry stage; exports their tables.
+    /// The stored output of registry stage `st` (not selected), when its
+    /// inputs are in `outputs` and it is in the store.
+    fn stored_stage(
+        &self,
+        st: &'static dyn DynStage,
+        settings: &StageSettings,
+        outputs: &BTreeMap<String, (Key, String, Vec<Table>)>,
+    ) -> Result<Option<(Key, String, Vec<Table>)>, PipelineError> {
+        let upstream: BTreeMap<String, (Key, String)> = outputs
+            .iter()
+            .map(|(name, (k, h, _))| (name.clone(), (k.clone(), h.clone())))
+            .collect();
+        let Ok(node) = stage_node(st, settings.params(), &upstream) else {
+            return Ok(None);
+        };
+        let k = node_key(st.name(), &node)?;
+        if !self.stored(st.name(), &k)? {
+            return Ok(None);
+        }
+        let (tables, prov) = self.store.read_output(st.name(), &k)?;
+        Ok(Some((k, prov.output_hash, tables)))
+    }
+
+    /// Averages plus every registry stage (those selected; the others read
+    /// from the store where a selected one needs them); exports their
+    /// tables. A selected stage whose input is not stored is noted, not
+    /// run; under `--keep-going` a failing stage stops only its dependants.
     fn run_analysis(&self, chain_out: Option<Vec<ChainOut>>) -> Result<(), PipelineError> {
-        let avg = self.run_source(chain_out)?;
-        self.export(&avg.2)?;
         let mut outputs = BTreeMap::new();
-        outputs.insert(averages::NAME.to_string(), avg);
+        let mut failed: Vec<&str> = Vec::new();
+        let source = match self.run_source(chain_out) {
+            Ok(s) => s,
+            Err(e) => {
+                let name = if self.config.source.is_some() {
+                    import::NAME
+                } else {
+                    averages::NAME
+                };
+                self.keep_going(name, e)?;
+                failed.push(averages::NAME);
+                None
+            }
+        };
+        if let Some(avg) = source {
+            self.export(&avg.2)?;
+            outputs.insert(averages::NAME.to_string(), avg);
+        }
         let pool = rayon::ThreadPoolBuilder::new()
             .num_threads(self.opts.threads.max(1))
             .build()
@@ -391,24 +538,68 @@ impl<'a> Runner<'a> {
                 reason: format!("cannot start threads: {e}"),
             })?;
         for (st, settings) in self.config.stages() {
-            let out = pool.install(|| self.run_stage(st, settings, &outputs))?;
-            self.export(&out.2)?;
-            outputs.insert(st.name().to_string(), out);
+            if !self.select.wants(st.name(), &Unit::Analysis) {
+                if let Some(out) = self.stored_stage(st, settings, &outputs)? {
+                    outputs.insert(st.name().to_string(), out);
+                }
+                continue;
+            }
+            let missing: Vec<String> = st
+                .inputs()
+                .iter()
+                .filter(|i| !outputs.contains_key(**i))
+                .map(|i| {
+                    let shown = if *i == averages::NAME && self.config.source.is_some() {
+                        import::NAME
+                    } else {
+                        i
+                    };
+                    if failed.contains(i) {
+                        format!("{shown} failed")
+                    } else {
+                        format!("{shown} is not stored")
+                    }
+                })
+                .collect();
+            if !missing.is_empty() {
+                self.note_not_run(st.name(), "", &format!("input {}", missing.join(", ")));
+                continue;
+            }
+            match pool.install(|| self.run_stage(st, settings, &outputs)) {
+                Ok(out) => {
+                    self.export(&out.2)?;
+                    outputs.insert(st.name().to_string(), out);
+                }
+                Err(e) => {
+                    self.keep_going(st.name(), e)?;
+                    failed.push(st.name());
+                }
+            }
         }
         Ok(())
     }
 
-    /// Runs everything locally.
+    /// Runs the plan locally: every stage run, or those of the selection
+    /// ([`Runner::selecting`]).
     pub fn run_all(&self) -> Result<Summary, PipelineError> {
         let t0 = Instant::now();
         let _held = self.hold_campaign()?;
+        let analysis = self.select.wants_analysis();
         let chains = if self.config.source.is_none() {
-            let refs: Vec<&Chain> = self.config.chains.iter().collect();
+            // The analysis needs every chain's stored trims, selected or not.
+            let refs: Vec<&Chain> = self
+                .config
+                .chains
+                .iter()
+                .filter(|c| analysis || self.select.wants_chain(&c.id()))
+                .collect();
             Some(self.run_chains(&refs)?)
         } else {
             None
         };
-        self.run_analysis(chains)?;
+        if analysis {
+            self.run_analysis(chains)?;
+        }
         Ok(self.summary(t0))
     }
 
@@ -442,6 +633,8 @@ impl<'a> Runner<'a> {
             ran: self.ran.load(Ordering::Relaxed),
             reused: self.reused.load(Ordering::Relaxed),
             wall_s: t0.elapsed().as_secs_f64(),
+            failed: self.failed.lock().map(|v| v.clone()).unwrap_or_default(),
+            not_run: self.not_run.lock().map(|v| v.clone()).unwrap_or_default(),
         }
     }
 }

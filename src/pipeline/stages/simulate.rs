@@ -16,8 +16,9 @@ use std::sync::Mutex;
 use std::sync::atomic::{AtomicUsize, Ordering};
 use std::time::Instant;
 
+use super::trim;
 use crate::pipeline::config::Chain;
-use crate::pipeline::{PipelineError, Runner, interrupt, label_of, node_key};
+use crate::pipeline::{PipelineError, Runner, Unit, interrupt, label_of, node_key};
 use crate::sim::{Configuration, Init, Length, RunSpec, Simulation, StatePoint, TimeSeries};
 use crate::store::{InputRef, Key, Params, Table, TableError, timeseries};
 
@@ -180,12 +181,37 @@ impl Runner<'_> {
     ) -> Result<ChainOut, PipelineError> {
         let mut out = Vec::new();
         let mut prev: Option<InputRef> = None;
+        let unit = Unit::Chain(ch.id());
+        let (sim_on, trim_on) = (
+            self.selection().wants(NAME, &unit),
+            self.selection().wants(trim::NAME, &unit),
+        );
         for (i, run) in ch.runs.iter().enumerate() {
             let label = label_of(ch, run.gdot);
             let node = self.sim_node(ch, i, prev.as_ref());
             let k = node_key(&label, &node)?;
             let start_strain;
-            {
+            if !sim_on {
+                // Not selected: the chain is followed as far as it is stored.
+                if !self.stored(NAME, &k)? {
+                    if trim_on {
+                        let later = ch.runs.len() - i - 1;
+                        self.note_not_run(
+                            trim::NAME,
+                            &label,
+                            &if later == 0 {
+                                "its simulate run is not stored".to_string()
+                            } else {
+                                format!(
+                                    "its simulate run is not stored (nor those of the chain's {later} later runs)"
+                                )
+                            },
+                        );
+                    }
+                    break;
+                }
+                start_strain = None;
+            } else {
                 let _lock = self.store.lock(&k)?;
                 if self.present(NAME, &k, &label)? {
                     self.reuse(NAME, &k, &label)?;
@@ -296,8 +322,12 @@ impl Runner<'_> {
                 }
             }
             let link = self.walk_stored(&label, &k)?;
-            let trimmed = self.run_trim(&label, &k, &link, prev.as_ref(), start_strain)?;
-            out.push((trimmed, run.gdot, run.strain));
+            if trim_on {
+                let trimmed = self.run_trim(&label, &k, &link, prev.as_ref(), start_strain)?;
+                out.push((trimmed, run.gdot, run.strain));
+            } else if self.stored(trim::NAME, &link.trim_key)? {
+                out.push((self.trim_ref(&label, &link.trim_key)?, run.gdot, run.strain));
+            }
             prev = Some(link.previous);
         }
         Ok(out)
@@ -337,11 +367,17 @@ impl Runner<'_> {
                                 reason: format!("cannot start {per} threads: {e}"),
                             }),
                         };
-                        let failed = r.is_err();
+                        // Under `--keep-going` only an interruption stops
+                        // the other chains.
+                        let stop = match &r {
+                            Err(PipelineError::Interrupted { .. }) => true,
+                            Err(_) => !self.selection().keep_going,
+                            Ok(_) => false,
+                        };
                         if let Ok(mut m) = results.lock() {
                             m.insert(i, r);
                         }
-                        if failed {
+                        if stop {
                             // Stop taking new chains; running ones finish.
                             next.store(chains.len(), Ordering::Relaxed);
                         }
@@ -351,8 +387,15 @@ impl Runner<'_> {
         });
         let m = results.into_inner().unwrap_or_default();
         let mut out = Vec::new();
-        for (_, r) in m {
-            out.push(r?);
+        for (i, r) in m {
+            match r {
+                Ok(o) => out.push(o),
+                Err(e) => {
+                    // Kept going: the failed chain counts as stored nowhere.
+                    self.keep_going(&chains[i].id(), e)?;
+                    out.push(Vec::new());
+                }
+            }
         }
         Ok(out)
     }
