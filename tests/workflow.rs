@@ -594,9 +594,11 @@ fn slurm_dry_run_prices_jobs_requeues_and_the_critical_path() {
     );
     assert!(lines[at + 4].starts_with("job jm-ana-"), "{out}");
     assert!(lines[at + 4].contains("after afterok:jm-sim-"), "{out}");
+    // 6 state points × 0.5 core-s + 720 kept samples at 1e5/s, on the
+    // analysis job's 1 CPU (not the chains' 2).
     assert!(
         lines[at + 5].starts_with(
-            "expected wall: no estimate (none of its 9 stages to run has run in this store;"
+            "expected wall ≈ 0:00:03 at 1 CPUs (estimate: 9 stages to run, 7.200e2 kept samples, 6 state points;"
         ),
         "{out}"
     );
@@ -606,7 +608,7 @@ fn slurm_dry_run_prices_jobs_requeues_and_the_critical_path() {
     );
     assert_eq!(
         lines[at + 7],
-        "critical path: chain N=16 φ=0.82 seed=1: 6.880e5 particle-steps ≈ 0:00:34 wall at 2 CPUs (perfect scaling assumed (2x on 2 CPUs): the store's bench.json has no serial_share), then the analysis job"
+        "critical path: chain N=16 φ=0.82 seed=1: 6.880e5 particle-steps ≈ 0:00:34 wall at 2 CPUs (perfect scaling assumed (2x on 2 CPUs): the store's bench.json has no serial_share), then the analysis job (≈ 0:00:03, estimate)"
     );
     // The scripts, and the same as JSON.
     let mut with = args.to_vec();
@@ -708,18 +710,27 @@ fn slurm_dry_run_prices_each_n_at_its_nearest_rate_bundles_and_the_analysis() {
             .starts_with("expected wall per task: 0:01:09 .. 0:06:53 (limit partition default);"),
         "{out}"
     );
-    // The analysis job: no analysis has run in this store yet. Its memory:
-    // 40 MiB + 2 × (4 chains × 3 runs × 150 samples × 0.8 kept) × 128 B.
+    // The analysis job: not the chains' --cpus-per-task, priced at
+    // [cost]'s rates: 12 state points (2 φ × 3 γ̇ × 2 N) × 0.5 core-s on
+    // 1 CPU, plus 4 chains × 3 runs × 150 samples × 0.8 kept = 1440
+    // samples at 1e5/s: 6.01 s. Its memory: 40 MiB + 2 × 1440 × 128 B.
     assert!(lines[at + 3].starts_with("job jm-ana-"), "{out}");
+    assert!(
+        lines[at + 3].ends_with("; --cpus-per-task (partition default), --time (partition default) (its own: --analysis-cpus-per-task, --analysis-time)"),
+        "{out}"
+    );
     assert_eq!(
         lines[at + 4],
-        "expected wall: no estimate (none of its 9 stages to run has run in this store; a local `jamming run` records their wall times); memory ≈ 41 MiB (estimate: the program plus every run's trimmed series, twice for decoding)",
+        format!(
+            "expected wall ≈ 0:00:06 at 1 CPUs (estimate: 9 stages to run, 1.440e3 kept samples, 12 state points; [cost] of {}: 1.00e5 kept samples/core-s for the averages, 0.5 core-s per state point for the later stages (`jamming bench` measures the engine only)); memory ≈ 41 MiB (estimate: the program plus every run's trimmed series, twice for decoding)",
+            c0.display()
+        ),
         "{out}"
     );
     // The longest task, not the longest chain (206.4 s).
     assert_eq!(
         lines[at + 6],
-        "critical path: an array task of 2 chains run one after another (bundle 2), N=48 φ=0.82 seed=1 + N=48 φ=0.84 seed=1: 4.128e6 particle-steps ≈ 0:06:53 wall at 2 CPUs (perfect scaling assumed (2x on 2 CPUs): the store's bench.json has no serial_share), then the analysis job",
+        "critical path: an array task of 2 chains run one after another (bundle 2), N=48 φ=0.82 seed=1 + N=48 φ=0.84 seed=1: 4.128e6 particle-steps ≈ 0:06:53 wall at 2 CPUs (perfect scaling assumed (2x on 2 CPUs): the store's bench.json has no serial_share), then the analysis job (≈ 0:00:06, estimate)",
         "{out}"
     );
     assert!(
@@ -743,11 +754,18 @@ fn slurm_dry_run_prices_each_n_at_its_nearest_rate_bundles_and_the_analysis() {
     assert_eq!(crit["chains"][0]["rate_measured_at_n"], 64);
     assert_eq!(crit["chains"][1]["phi"], 0.84);
     assert_eq!(v["bundle"], 2);
-    assert_eq!(v["jobs"][1]["wall_s_estimate"], serde_json::Value::Null);
+    // 1440 × (0.3 / 2e-3) round-off: 1e-9 s is far below it and far above
+    // the float error of a sum of 12 terms.
+    let wall = v["jobs"][1]["wall_s_estimate"].as_f64().expect("wall");
+    assert!((wall - 6.0144).abs() < 1e-9, "{wall}");
+    assert_eq!(v["jobs"][1]["cpus_per_task"], serde_json::Value::Null);
+    assert_eq!(v["jobs"][1]["time"], serde_json::Value::Null);
 
     // After a local run of the campaign, with 10 s recorded for each
-    // analysis stage, one changed strain: the analysis reruns and is priced
-    // from the log.
+    // analysis stage, one changed strain: the analysis reruns, priced by
+    // the campaign's size whatever the log says, on its own 4 CPUs and
+    // against its own time limit: 0.0148 s for 1480 kept samples (two runs
+    // now 175 samples long) + 12 × 0.5 / 4 s.
     e.ok(&["run", "--config", s(&c0)]);
     set_analysis_walls(&e.store, 10.0);
     let c1 = e.write(
@@ -759,7 +777,16 @@ fn slurm_dry_run_prices_each_n_at_its_nearest_rate_bundles_and_the_analysis() {
     );
     let mut a1 = args.to_vec();
     a1[2] = s(&c1);
-    a1.extend(["--time", "0:01:00"]);
+    a1.extend([
+        "--time",
+        "0:01:00",
+        "--analysis-time",
+        "0:00:01",
+        "--analysis-cpus-per-task",
+        "4",
+        "--signal-lead",
+        "0",
+    ]);
     let out = e.ok(&a1);
     let lines = squash(&out);
     let ana = lines
@@ -767,19 +794,102 @@ fn slurm_dry_run_prices_each_n_at_its_nearest_rate_bundles_and_the_analysis() {
         .position(|l| l.starts_with("job jm-ana-"))
         .unwrap_or_else(|| panic!("{out}"));
     assert!(
-        lines[ana + 1].starts_with("expected wall ≈ 0:01:30 (estimate: the last recorded run of each of its 9 stages to run in this store's log); memory ≈ "),
+        lines[ana].ends_with("; --cpus-per-task 4, --time 0:00:01 (its own: --analysis-cpus-per-task, --analysis-time)"),
+        "{out}"
+    );
+    assert!(
+        lines[ana + 1].starts_with("expected wall ≈ 0:00:02 at 4 CPUs (estimate: 9 stages to run, 1.480e3 kept samples, 12 state points;"),
         "{out}"
     );
     assert!(
         lines[ana + 2].starts_with("warning: jm-ana-")
-            && lines[ana + 2].ends_with(": the analysis may need ≈ 0:01:30 but --time is 0:01:00 (it does not checkpoint; a resubmission skips its finished stages)"),
+            && lines[ana + 2].ends_with(": the analysis may need ≈ 0:00:02 but --analysis-time is 0:00:01 (it does not checkpoint; a resubmission skips its finished stages)"),
         "{out}"
     );
     assert!(
         lines.iter().any(|l| l.starts_with("critical path: ")
-            && l.ends_with(", then the analysis job (≈ 0:01:30, estimate)")),
+            && l.ends_with(", then the analysis job (≈ 0:00:02, estimate)")),
         "{out}"
     );
+    // The analysis job's script has its own limits, not the chains'.
+    a1.push("--show-scripts");
+    let out = e.ok(&a1);
+    let ana_script = out
+        .split("---- sbatch script ----")
+        .find(|sc| sc.contains("--job-name=jm-ana-"))
+        .unwrap_or_else(|| panic!("{out}"));
+    assert!(
+        ana_script.contains("#SBATCH --time=0:00:01\n"),
+        "{ana_script}"
+    );
+    assert!(
+        ana_script.contains("#SBATCH --cpus-per-task=4\n"),
+        "{ana_script}"
+    );
+    assert!(!ana_script.contains("--time=0:01:00"), "{ana_script}");
+}
+
+#[test]
+fn a_cluster_sized_campaign_warns_on_its_tasks_and_its_local_wall_time() {
+    let e = env();
+    let paper = root().join("pipeline.toml");
+    let slurm = squash(&e.ok(&[
+        "run",
+        "--config",
+        s(&paper),
+        "--preset",
+        "paper",
+        "--executor",
+        "slurm",
+        "--dry-run",
+    ]));
+    // 31 of the 33 chains need more than a week on 1 CPU; no --time given.
+    assert!(
+        slurm.iter().any(|l| l.starts_with("warning: 31 of 33 tasks of jm-sim-")
+            && l.contains(" need more than 168:00:00 at 1 CPUs (the longest ≈ ")
+            && l.ends_with(" and no --time is given: partitions end jobs after one to seven days; give --time (a task then checkpoints and requeues) and more --cpus-per-task")),
+        "{slurm:#?}"
+    );
+    let local = squash(&e.ok(&[
+        "--threads",
+        "2",
+        "run",
+        "--config",
+        s(&paper),
+        "--preset",
+        "paper",
+        "--dry-run",
+    ]));
+    assert!(
+        local.iter().any(|l| l.starts_with("wall time here: ≈ ")
+            && l.ends_with(" on this machine's 2 cores (estimate: chains side by side at the rates above, then the analysis)")),
+        "{local:#?}"
+    );
+    assert!(
+        local.iter().any(|l| l.starts_with("hint: ≈ ") && l.ends_with(&format!(
+            " days here; this is a campaign for a cluster: `jamming run --config {} --preset paper --executor slurm --dry-run` prices it as Slurm jobs",
+            paper.display()
+        ))),
+        "{local:#?}"
+    );
+    // The smoke preset: a wall time, no hint.
+    let smoke = squash(&e.ok(&[
+        "--threads",
+        "2",
+        "run",
+        "--config",
+        s(&paper),
+        "--preset",
+        "smoke",
+        "--dry-run",
+    ]));
+    assert!(
+        smoke
+            .iter()
+            .any(|l| l.starts_with("wall time here: ≈ 0:00:")),
+        "{smoke:#?}"
+    );
+    assert!(!smoke.iter().any(|l| l.starts_with("hint: ")), "{smoke:#?}");
 }
 
 #[test]

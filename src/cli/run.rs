@@ -390,10 +390,61 @@ fn dry_run_local(
     plan: &Plan,
 ) -> anyhow::Result<()> {
     outln!("throughput: {}", planner.throughput_basis().1);
+    let cores = threads(global);
+    let wall = local_wall(planner, plan, cores);
+    if wall > 0.0 {
+        outln!(
+            "wall time here: ≈ {} on this machine's {cores} cores (estimate: chains side by side at the rates above, then the analysis)",
+            super::slurm_dry::hms(wall)
+        );
+    }
+    if wall > CLUSTER_WALL_S {
+        outln!(
+            "hint: ≈ {:.0} days here; this is a campaign for a cluster: `jamming run{} --executor slurm --dry-run` prices it as Slurm jobs",
+            wall / 86400.0,
+            campaign_flags(planner.config)
+        );
+    }
     if args.forecast {
         super::forecast::dry_run(global, planner.config, plan.throughput)?;
     }
     Ok(())
+}
+
+/// A local run longer than this is better sent to a cluster.
+const CLUSTER_WALL_S: f64 = 86400.0;
+
+/// Expected wall seconds of what `plan` still runs (of the runner's
+/// selection) on `cores` cores: the chains side by side
+/// ([`jamming::pipeline::pricing::local_wall`]), then the analysis.
+fn local_wall(planner: &Runner<'_>, plan: &Plan, cores: usize) -> f64 {
+    use jamming::pipeline::pricing::{Pricing, analysis_cost, chain_costs, local_wall};
+    let part = plan.selected(planner.selection());
+    let pricing = Pricing::of(planner.store, planner.config);
+    let chains = local_wall(&chain_costs(planner.config, &part, &pricing, 1.0), cores);
+    let mut stages: Vec<String> = Vec::new();
+    for i in &part.items {
+        if !matches!(i.unit, jamming::pipeline::Unit::Chain(_))
+            && matches!(i.status, Status::ToRun | Status::Pending)
+            && !stages.contains(&i.stage)
+        {
+            stages.push(i.stage.clone());
+        }
+    }
+    chains + analysis_cost(planner.config, &stages, cores as f64).wall_s
+}
+
+/// ` --config FILE --preset NAME` as the user would repeat them (the
+/// defaults left out).
+fn campaign_flags(config: &jamming::pipeline::config::Config) -> String {
+    let mut s = String::new();
+    if config.path != std::path::Path::new("pipeline.toml") {
+        s.push_str(&format!(" --config {}", config.path.display()));
+    }
+    if !config.preset.is_empty() && !config.is_default_preset() {
+        s.push_str(&format!(" --preset {}", config.preset));
+    }
+    s
 }
 
 /// `--executor slurm`: submits and returns (or waits with `--wait`); see

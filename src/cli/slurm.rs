@@ -48,6 +48,14 @@ pub struct SlurmArgs {
     /// Chains per array task (bundle short chains).
     #[arg(long)]
     pub bundle: Option<usize>,
+    /// The analysis job's time limit, Slurm format (default: the
+    /// partition's; `--time` is the simulation jobs').
+    #[arg(long)]
+    pub analysis_time: Option<String>,
+    /// The analysis job's CPUs (default: the partition's; `--cpus-per-task`
+    /// is the simulation jobs').
+    #[arg(long)]
+    pub analysis_cpus_per_task: Option<u32>,
     /// After submitting, poll the queue until the campaign's jobs end, then
     /// report each unit (exit 1 if any failed).
     #[arg(long)]
@@ -69,6 +77,8 @@ impl SlurmArgs {
             extra: self.extra.clone(),
             signal_lead_s: self.signal_lead,
             bundle: self.bundle,
+            analysis_time: self.analysis_time.clone(),
+            analysis_cpus_per_task: self.analysis_cpus_per_task,
         }
     }
 }
@@ -85,7 +95,7 @@ struct SlurmTableError {
 pub(crate) fn settings(config: &Config, cli: &SlurmArgs) -> anyhow::Result<SlurmConfig> {
     let file = config.slurm.clone().unwrap_or_default();
     let merged = file.overridden_by(&cli.as_config());
-    slurm::script::validate(&merged.sbatch_options()).map_err(bad)?;
+    jamming::pipeline::config::slurm::validate_both(&merged).map_err(bad)?;
     if merged.bundle == Some(0) {
         return Err(bad(SlurmTableError {
             path: config.path.display().to_string(),

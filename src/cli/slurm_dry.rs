@@ -1,8 +1,9 @@
 //! `jamming run --executor slurm --dry-run`: what a submission would send,
 //! priced so a cluster user can act on it — the job arrays and their sizes,
 //! each task's expected wall time against `--time` (with a warning when a
-//! task will rely on checkpoint-and-requeue), memory and disk per task, the
-//! analysis job's wall time (from this store's log) and memory, labelled
+//! task will rely on checkpoint-and-requeue, or outruns any partition's
+//! limit), memory and disk per task, the analysis job's own CPUs and time
+//! limit, its wall time (at `[cost]`'s analysis rates) and memory, labelled
 //! estimates, the critical path (the longest array task: a task runs its
 //! bundle's chains one after another), and with `--show-scripts` the sbatch
 //! scripts themselves. The prices are the library's
@@ -14,7 +15,8 @@ use std::collections::BTreeMap;
 
 use jamming::pipeline::config::Config;
 use jamming::pipeline::executor::slurm::price::{
-    AnalysisPrice, ArrayPrice, campaign_total, critical_path, slurm_bytes, slurm_seconds,
+    AnalysisPrice, ArrayPrice, SANE_TASK_S, campaign_total, critical_path, slurm_bytes,
+    slurm_seconds,
 };
 use jamming::pipeline::executor::slurm::{self, MAX_ARRAY_TASKS, SlurmApi as _, SlurmCli, script};
 use jamming::pipeline::pricing::{ChainCost, Pricing, chain_costs, speedup};
@@ -36,6 +38,11 @@ fn mib(b: f64) -> String {
     } else {
         format!("{:.0} MiB", (b / (1024.0 * 1024.0)).ceil())
     }
+}
+
+/// Each task's wall seconds (its chains one after another).
+fn priced_walls<'a>(tasks: &'a [Vec<&ChainCost>]) -> impl Iterator<Item = f64> + 'a {
+    tasks.iter().map(|t| t.iter().map(|c| c.wall_s).sum())
 }
 
 /// Sizes as `16, 64`.
@@ -187,6 +194,21 @@ pub fn run(
             text.push(format!("    {w}"));
             warnings.push(w);
         }
+        // No limit given: the partition's applies, which no cluster sets
+        // beyond a few days.
+        if limit.is_none() && wmax > SANE_TASK_S {
+            let long = priced_walls(&all_tasks[all_tasks.len() - group.len()..])
+                .filter(|w| *w > SANE_TASK_S)
+                .count();
+            let w = format!(
+                "warning: {long} of {} tasks of {name} need more than {} at {cpus} CPUs (the longest ≈ {}) and no --time is given: partitions end jobs after one to seven days; give --time (a task then checkpoints and requeues) and more --cpus-per-task",
+                group.len(),
+                hms(SANE_TASK_S),
+                hms(wmax)
+            );
+            text.push(format!("    {w}"));
+            warnings.push(w);
+        }
         if let Some(m) = mem_limit
             && mem_max > m
         {
@@ -222,52 +244,58 @@ pub fn run(
         }));
         array_names.push(name);
     }
-    // The analysis job: its stages still to run, priced from the store's
-    // log; its memory from the series the averages stage reads at once.
+    // The analysis job: its stages still to run, priced at `[cost]`'s
+    // rates per sample and per state point on its own CPUs; its memory
+    // from the series the averages stage reads at once.
+    let ana_options = settings.analysis_options();
+    let ana_cpus = f64::from(ana_options.cpus_per_task.unwrap_or(1));
+    let ana_limit = ana_options.time.as_deref().and_then(slurm_seconds);
     let AnalysisPrice {
         stages: ana_stages,
-        wall_s: ana_wall,
-        known: ana_known,
+        cost: ana_cost,
         mem_bytes: ana_mem,
-    } = AnalysisPrice::of(plan, planner.store, config);
+    } = AnalysisPrice::of(plan, config, ana_cpus);
+    let ana_wall = ana_cost.wall_s;
     if decision.submit_analysis {
         let a = &work.analysis;
         let name = format!("jm-ana-{}", &a.id[..12.min(a.id.len())]);
         let mut after = decision.wait_for.clone();
         after.extend(array_names.iter().cloned());
         text.push(format!(
-            "  job {name}: the analysis (averages, fits, report tables), after {}",
+            "  job {name}: the analysis (averages, fits, report tables), after {}; --cpus-per-task {}, --time {} (its own: --analysis-cpus-per-task, --analysis-time)",
             if after.is_empty() {
                 "nothing (every chain is done)".to_string()
             } else {
                 format!("afterok:{}", after.join(":"))
-            }
+            },
+            ana_options
+                .cpus_per_task
+                .map_or_else(|| "(partition default)".to_string(), |c| c.to_string()),
+            ana_options.time.as_deref().unwrap_or("(partition default)")
         ));
-        let wall_text = match (ana_known, ana_stages.len()) {
-            (0, m) => format!(
-                "expected wall: no estimate (none of its {m} stages to run has run in this store; a local `jamming run` records their wall times)"
-            ),
-            (k, m) if k == m => format!(
-                "expected wall ≈ {} (estimate: the last recorded run of each of its {m} stages to run in this store's log)",
-                hms(ana_wall)
-            ),
-            (k, m) => format!(
-                "expected wall ≥ {} (estimate: the last recorded run of {k} of its {m} stages to run in this store's log; the others never ran here)",
-                hms(ana_wall)
-            ),
+        let wall_text = if ana_stages.is_empty() {
+            "expected wall: 0 (every stage is stored)".to_string()
+        } else {
+            format!(
+                "expected wall ≈ {} at {ana_cpus} CPUs (estimate: {} stages to run, {:.3e} kept samples, {} state points; {})",
+                hms(ana_wall),
+                ana_stages.len(),
+                ana_cost.samples,
+                ana_cost.points,
+                ana_cost.basis
+            )
         };
         text.push(format!(
             "    {wall_text}; memory ≈ {} (estimate: the program plus every run's trimmed series, twice for decoding)",
             mib(ana_mem)
         ));
-        if let Some(t) = limit
-            && ana_known > 0
+        if let Some(t) = ana_limit
             && ana_wall > (t - lead).max(1.0)
         {
             let w = format!(
-                "warning: {name}: the analysis may need ≈ {} but --time is {} (it does not checkpoint; a resubmission skips its finished stages)",
+                "warning: {name}: the analysis may need ≈ {} but --analysis-time is {} (it does not checkpoint; a resubmission skips its finished stages)",
                 hms(ana_wall),
-                options.time.as_deref().unwrap_or("")
+                ana_options.time.as_deref().unwrap_or("")
             );
             text.push(format!("    {w}"));
             warnings.push(w);
@@ -284,13 +312,18 @@ pub fn run(
                 tasks: &tasks,
                 array: false,
                 after_ok: &after,
-                options: &options,
+                options: &ana_options,
             })?);
         }
         json_jobs.push(serde_json::json!({
             "name": name, "kind": "analysis", "tasks": 1, "after_ok": after,
-            "wall_s_estimate": (ana_known > 0).then_some(ana_wall),
-            "wall_s_estimate_stages": [ana_known, ana_stages.len()],
+            "wall_s_estimate": ana_wall,
+            "cpus_per_task": ana_options.cpus_per_task,
+            "time": ana_options.time,
+            "stages_to_run": ana_stages,
+            "kept_samples": ana_cost.samples,
+            "state_points": ana_cost.points,
+            "basis": ana_cost.basis,
             "mem_bytes": ana_mem,
         }));
     }
@@ -315,10 +348,10 @@ pub fn run(
     }
     let crit = critical_path(&all_tasks);
     let (total_ps, core_h) = campaign_total(&cost);
-    let then = if ana_known == ana_stages.len() && ana_known > 0 {
-        format!("then the analysis job (≈ {}, estimate)", hms(ana_wall))
-    } else {
+    let then = if ana_stages.is_empty() {
         "then the analysis job".to_string()
+    } else {
+        format!("then the analysis job (≈ {}, estimate)", hms(ana_wall))
     };
     match &crit {
         Some((t, ps, w)) if t.len() == 1 => text.push(format!(

@@ -2,7 +2,9 @@
 //! store's `bench.json` when `jamming bench` measured one (per chain the
 //! rate and Amdahl's serial share at the nearest measured N), else `[cost]`
 //! of the campaign file, always labelled with which it is; what each chain
-//! still costs at that price; and the analysis' wall time from the run log.
+//! still costs at that price, on a cluster or on this machine's cores; and
+//! the analysis' wall time from `[cost]`'s rates per sample and per state
+//! point.
 
 use std::collections::BTreeMap;
 
@@ -173,24 +175,106 @@ pub fn chain_costs(
     cost
 }
 
-/// The analysis' expected wall seconds: the last recorded `ran` of each of
-/// `stages` in the store's log, summed; with how many of them had one.
+/// The trimmed samples the averages stage reads: every run's strain over
+/// the sampling interval, less the trimmed transient.
 #[must_use]
-pub fn analysis_wall(store: &Store, stages: &[String]) -> (f64, usize) {
-    let log = store.read_log().unwrap_or_default();
-    let mut wall = 0.0;
-    let mut known = 0;
-    for st in stages {
-        if let Some(e) = log
-            .iter()
-            .rev()
-            .find(|e| e.event == "ran" && &e.stage == st)
-        {
-            wall += e.wall_s;
-            known += 1;
-        }
+pub fn kept_samples(config: &Config) -> f64 {
+    config
+        .chains
+        .iter()
+        .flat_map(|c| &c.runs)
+        .map(|r| r.strain / config.campaign.sample_every * (1.0 - config.trim.fraction))
+        .sum()
+}
+
+/// The state points the analysis fits: the distinct (φ, γ̇, N) of the
+/// chains' runs (seeds are pooled into one averages row), or the rows of
+/// the imported CSV.
+#[must_use]
+pub fn state_points(config: &Config) -> usize {
+    if let Some(csv) = &config.source {
+        return crate::store::csv::read_averages(csv).map_or(0, |rows| rows.len());
     }
-    (wall, known)
+    let mut points: Vec<(u64, u64, u64)> = config
+        .chains
+        .iter()
+        .flat_map(|c| {
+            c.runs
+                .iter()
+                .map(|r| (c.phi.to_bits(), r.gdot.to_bits(), c.n))
+        })
+        .collect();
+    points.sort_unstable();
+    points.dedup();
+    points.len()
+}
+
+/// The analysis priced: a rate per kept sample for the averages and per
+/// state point for the stages after them, so that its wall time grows
+/// with the campaign and not with whatever ran last in a store.
+#[derive(Debug, Clone, PartialEq)]
+pub struct AnalysisCost {
+    /// Expected wall seconds of the stages still to run.
+    pub wall_s: f64,
+    /// Kept samples the averages read (0 when they are stored).
+    pub samples: f64,
+    /// State points the later stages fit (0 when every one is stored).
+    pub points: usize,
+    /// In words: the rates and where they come from.
+    pub basis: String,
+}
+
+/// What the analysis of `config` still costs on `cpus` CPUs: `averages`
+/// (or the import) when `to_run` names it, the other stages when it names
+/// any of them. The averages read serially; the fits run their windows in
+/// parallel (perfect scaling assumed).
+#[must_use]
+pub fn analysis_cost(config: &Config, to_run: &[String], cpus: f64) -> AnalysisCost {
+    let c = &config.cost;
+    let source = [super::stages::averages::NAME, super::stages::import::NAME];
+    let samples = if config.source.is_none() && to_run.iter().any(|s| s == source[0]) {
+        kept_samples(config)
+    } else {
+        0.0
+    };
+    let points = if to_run.iter().any(|s| !source.contains(&s.as_str())) {
+        state_points(config)
+    } else {
+        0
+    };
+    AnalysisCost {
+        wall_s: samples / c.analysis_samples_per_core_second
+            + points as f64 * c.analysis_core_seconds_per_point / cpus.max(1.0),
+        samples,
+        points,
+        basis: format!(
+            "[cost] of {}: {:.2e} kept samples/core-s for the averages, {} core-s per state point for the later stages (`jamming bench` measures the engine only)",
+            config.path.display(),
+            c.analysis_samples_per_core_second,
+            c.analysis_core_seconds_per_point
+        ),
+    }
+}
+
+/// Expected wall seconds of the chains in `cost` run on this machine's
+/// `cores`: the local runner gives each of up to `cores` chains at once
+/// its share of the threads, so the campaign takes its core-seconds over
+/// the cores, or its longest chain on its threads, whichever is longer.
+#[must_use]
+pub fn local_wall(cost: &BTreeMap<String, ChainCost>, cores: usize) -> f64 {
+    let todo: Vec<&ChainCost> = cost.values().filter(|c| c.particle_steps > 0).collect();
+    if todo.is_empty() {
+        return 0.0;
+    }
+    let cores = cores.max(1);
+    let per = (cores / todo.len().min(cores)).max(1) as f64;
+    let core_s = |c: &ChainCost| c.particle_steps as f64 / c.price.rate;
+    let total: f64 = todo.iter().map(|c| core_s(c)).sum();
+    let longest = todo
+        .iter()
+        .map(|c| core_s(c) / speedup(per, c.price.share.unwrap_or(0.0)))
+        .fold(0.0, f64::max);
+    (total / cores as f64).max(longest)
 }
 
 #[cfg(test)]
@@ -203,5 +287,37 @@ mod tests {
         assert_eq!(speedup(4.0, 0.0).to_bits(), 4.0f64.to_bits());
         assert_eq!(speedup(4.0, 0.5).to_bits(), 1.6f64.to_bits());
         assert_eq!(speedup(16.0, 1.0).to_bits(), 1.0f64.to_bits());
+    }
+
+    fn chain(steps: u64, rate: f64) -> ChainCost {
+        ChainCost {
+            particle_steps: steps,
+            price: Price {
+                rate,
+                share: None,
+                measured_n: None,
+            },
+            ..ChainCost::default()
+        }
+    }
+
+    #[test]
+    fn local_wall_is_the_core_seconds_over_the_cores_or_the_longest_chain() {
+        let m = |v: Vec<ChainCost>| {
+            v.into_iter()
+                .enumerate()
+                .map(|(i, c)| (i.to_string(), c))
+                .collect::<BTreeMap<_, _>>()
+        };
+        // Four chains of 100 core-s on 2 cores: 200 s (exact in binary).
+        let four = m((0..4).map(|_| chain(100, 1.0)).collect());
+        assert_eq!(local_wall(&four, 2).to_bits(), 200.0f64.to_bits());
+        // One chain of 300 s and one of 10 s: the long one on its core.
+        let two = m(vec![chain(300, 1.0), chain(10, 1.0)]);
+        assert_eq!(local_wall(&two, 2).to_bits(), 300.0f64.to_bits());
+        // One chain alone gets both cores (perfect scaling when no share).
+        let one = m(vec![chain(300, 1.0), chain(0, 1.0)]);
+        assert_eq!(local_wall(&one, 2).to_bits(), 150.0f64.to_bits());
+        assert_eq!(local_wall(&m(vec![]), 2).to_bits(), 0.0f64.to_bits());
     }
 }

@@ -212,13 +212,23 @@ impl Config {
             ));
         }
         let cost: CostSettings = section(&table, "cost", &field)?;
-        if !(cost.particle_steps_per_core_second.is_finite()
-            && cost.particle_steps_per_core_second > 0.0)
-        {
-            return Err(field(
+        for (name, v) in [
+            (
                 "[cost].particle_steps_per_core_second",
-                "must be > 0".into(),
-            ));
+                cost.particle_steps_per_core_second,
+            ),
+            (
+                "[cost].analysis_samples_per_core_second",
+                cost.analysis_samples_per_core_second,
+            ),
+            (
+                "[cost].analysis_core_seconds_per_point",
+                cost.analysis_core_seconds_per_point,
+            ),
+        ] {
+            if !(v.is_finite() && v > 0.0) {
+                return Err(field(name, "must be > 0".into()));
+            }
         }
         let report: ReportSettings = section(&table, "report", &field)?;
         if let Some(i) = report.departures.iter().position(|d| d.trim().is_empty()) {

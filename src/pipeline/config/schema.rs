@@ -214,14 +214,25 @@ pub struct CostSettings {
     /// Engine throughput per core. Used unless the store holds a
     /// measurement (`bench.json`, written by `jamming bench`).
     pub particle_steps_per_core_second: f64,
+    /// The averages stage: kept samples read and averaged per core-second.
+    pub analysis_samples_per_core_second: f64,
+    /// The analysis stages after the averages (fits, audit, Table I):
+    /// core-seconds per planned state point.
+    pub analysis_core_seconds_per_point: f64,
 }
 
 impl Default for CostSettings {
     fn default() -> Self {
         // Measured: see `jamming bench`; a conservative single-core figure
-        // for N ≈ 1000 at φ ≈ φ_J on the 2-core development machine.
+        // for N ≈ 1000 at φ ≈ φ_J on the 2-core development machine. The
+        // analysis figures: the laptop campaign's averages (3.3e5 kept
+        // samples in 1.1 s) and its other stages (154 state points in
+        // ≈ 12 s on 2 threads, 0.16 core-s a point) on the same machine,
+        // with a factor of 3 for a loaded machine.
         CostSettings {
             particle_steps_per_core_second: 5.0e6,
+            analysis_samples_per_core_second: 1.0e5,
+            analysis_core_seconds_per_point: 0.5,
         }
     }
 }

@@ -33,6 +33,11 @@ pub struct SlurmConfig {
     /// Chains per array task: bundle short chains so that a task is worth
     /// the scheduler's overhead.
     pub bundle: Option<usize>,
+    /// The analysis job's time limit (it does not take `time`: the
+    /// simulations' limit says nothing of the analysis).
+    pub analysis_time: Option<String>,
+    /// The analysis job's CPUs (it does not take `cpus_per_task`).
+    pub analysis_cpus_per_task: Option<u32>,
 }
 
 impl SlurmConfig {
@@ -53,6 +58,23 @@ impl SlurmConfig {
             },
             signal_lead_s: over.signal_lead_s.or(self.signal_lead_s),
             bundle: over.bundle.or(self.bundle),
+            analysis_time: over
+                .analysis_time
+                .clone()
+                .or_else(|| self.analysis_time.clone()),
+            analysis_cpus_per_task: over.analysis_cpus_per_task.or(self.analysis_cpus_per_task),
+        }
+    }
+
+    /// The analysis job's sbatch options: the chains' partition, account,
+    /// memory, extra flags and signal lead, but its own time limit and
+    /// CPUs (the partition's defaults when not set).
+    #[must_use]
+    pub fn analysis_options(&self) -> SbatchOptions {
+        SbatchOptions {
+            time: self.analysis_time.clone(),
+            cpus_per_task: self.analysis_cpus_per_task,
+            ..self.sbatch_options()
         }
     }
 
@@ -173,6 +195,21 @@ pub fn validate(o: &SbatchOptions) -> Result<(), ScriptError> {
     Ok(())
 }
 
+/// [`validate`] of the simulation jobs' options and of the analysis
+/// job's, a bad analysis limit named by its own field.
+///
+/// # Errors
+/// The first field whose value would break a script.
+pub fn validate_both(cfg: &SlurmConfig) -> Result<(), ScriptError> {
+    validate(&cfg.sbatch_options())?;
+    validate(&cfg.analysis_options()).map_err(|mut e| {
+        if e.field == "time" || e.field == "cpus_per_task" {
+            e.field = format!("analysis_{}", e.field);
+        }
+        e
+    })
+}
+
 /// `[slurm]` as its (deny-unknown) type, through the script checks, so a
 /// bad value exits 2 at load, not at submission.
 pub(super) fn slurm_of(
@@ -183,7 +220,7 @@ pub(super) fn slurm_of(
         .clone()
         .try_into()
         .map_err(|e: toml::de::Error| field("[slurm]", e.message().trim_end().to_string()))?;
-    if let Err(e) = validate(&cfg.sbatch_options()) {
+    if let Err(e) = validate_both(&cfg) {
         return Err(field(
             &format!("[slurm].{}", e.field),
             format!("{:?}: {}", e.value, e.reason),

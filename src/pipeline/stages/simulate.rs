@@ -16,7 +16,6 @@ use std::sync::Mutex;
 use std::sync::atomic::{AtomicUsize, Ordering};
 use std::time::Instant;
 
-use super::trim;
 use crate::pipeline::config::Chain;
 use crate::pipeline::{PipelineError, Runner, Unit, interrupt, label_of, node_key};
 use crate::sim::{Configuration, Init, Length, RunSpec, Simulation, StatePoint, TimeSeries};
@@ -184,7 +183,7 @@ impl Runner<'_> {
         let unit = Unit::Chain(ch.id());
         let (sim_on, trim_on) = (
             self.selection().wants(NAME, &unit),
-            self.selection().wants(trim::NAME, &unit),
+            self.selection().wants(names::TRIM, &unit),
         );
         for (i, run) in ch.runs.iter().enumerate() {
             let label = label_of(ch, run.gdot);
@@ -197,7 +196,7 @@ impl Runner<'_> {
                     if trim_on {
                         let later = ch.runs.len() - i - 1;
                         self.note_not_run(
-                            trim::NAME,
+                            names::TRIM,
                             &label,
                             &if later == 0 {
                                 "its simulate run is not stored".to_string()
@@ -325,7 +324,7 @@ impl Runner<'_> {
             if trim_on {
                 let trimmed = self.run_trim(&label, &k, &link, prev.as_ref(), start_strain)?;
                 out.push((trimmed, run.gdot, run.strain));
-            } else if self.stored(trim::NAME, &link.trim_key)? {
+            } else if self.stored(names::TRIM, &link.trim_key)? {
                 out.push((self.trim_ref(&label, &link.trim_key)?, run.gdot, run.strain));
             }
             prev = Some(link.previous);

@@ -1,7 +1,8 @@
 //! What a Slurm submission would cost, before anything is submitted: each
 //! job array's task wall times against `--time` (and the requeues a task
 //! that cannot finish in one allocation relies on), memory and disk per
-//! task, the analysis job's wall time (from the store's log) and memory,
+//! task, the analysis job's wall time (at `[cost]`'s analysis rates, on its
+//! own CPUs) and memory, the tasks that would outrun any time limit,
 //! and the critical path. Every chain is priced by [`crate::pipeline::pricing`];
 //! the memory and disk figures are labelled estimates from the constants
 //! below. The CLI's dry run prints these; nothing here prints or writes.
@@ -12,8 +13,7 @@ use super::decide::Unit as WorkUnit;
 use crate::pipeline::Unit;
 use crate::pipeline::config::Config;
 use crate::pipeline::plan::{Plan, Status};
-use crate::pipeline::pricing::{ChainCost, analysis_wall};
-use crate::store::Store;
+use crate::pipeline::pricing::{AnalysisCost, ChainCost, analysis_cost, kept_samples};
 
 /// Resident memory of one `jamming exec` beyond its particles: the program,
 /// the thread pool, the store's buffers (measured RSS of a small run ≈ 20
@@ -150,25 +150,24 @@ impl<'c> ArrayPrice<'c> {
     }
 }
 
-/// The analysis job priced: its stages still to run, their wall time from
-/// the store's log, its memory from the series the averages stage reads at
-/// once.
+/// The analysis job priced: its stages still to run, their wall time at
+/// `[cost]`'s analysis rates on the job's own CPUs
+/// ([`crate::pipeline::pricing::analysis_cost`]), its memory from the series
+/// the averages stage reads at once.
 #[derive(Debug, Clone)]
 pub struct AnalysisPrice {
     /// Stages of the analysis and import units still to run, in plan order.
     pub stages: Vec<String>,
-    /// Their last recorded wall times, summed.
-    pub wall_s: f64,
-    /// How many of them have one.
-    pub known: usize,
+    /// Their expected wall time, the rates and where they come from.
+    pub cost: AnalysisCost,
     /// Memory estimate.
     pub mem_bytes: f64,
 }
 
 impl AnalysisPrice {
-    /// The analysis job of `plan`.
+    /// The analysis job of `plan` on `cpus` CPUs.
     #[must_use]
-    pub fn of(plan: &Plan, store: &Store, config: &Config) -> Self {
+    pub fn of(plan: &Plan, config: &Config, cpus: f64) -> Self {
         let mut stages: Vec<String> = Vec::new();
         for i in &plan.items {
             if matches!(i.unit, Unit::Analysis | Unit::Import)
@@ -178,21 +177,19 @@ impl AnalysisPrice {
                 stages.push(i.stage.clone());
             }
         }
-        let (wall_s, known) = analysis_wall(store, &stages);
-        let kept_samples: f64 = config
-            .chains
-            .iter()
-            .flat_map(|c| &c.runs)
-            .map(|r| r.strain / config.campaign.sample_every * (1.0 - config.trim.fraction))
-            .sum();
+        let cost = analysis_cost(config, &stages, cpus);
         AnalysisPrice {
             stages,
-            wall_s,
-            known,
-            mem_bytes: BASE_MEM_BYTES + 2.0 * kept_samples * SERIES_BYTES_PER_SAMPLE,
+            cost,
+            mem_bytes: BASE_MEM_BYTES + 2.0 * kept_samples(config) * SERIES_BYTES_PER_SAMPLE,
         }
     }
 }
+
+/// A task longer than this at its CPUs is beyond what clusters allow one
+/// job (partitions commonly end jobs after one to seven days): without a
+/// `--time` that makes it checkpoint and requeue, it would be killed.
+pub const SANE_TASK_S: f64 = 7.0 * 86400.0;
 
 /// The critical path: the longest task (its chains, particle-steps and
 /// wall seconds) among those with work left; ties → more particle-steps,

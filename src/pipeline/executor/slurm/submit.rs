@@ -37,6 +37,8 @@ pub fn submit(
 ) -> Result<SubmitReport, SlurmError> {
     let options = ctx.config.sbatch_options();
     script::validate(&options)?;
+    let analysis_options = ctx.config.analysis_options();
+    script::validate(&analysis_options)?;
     let live = live_map(api)?;
     let decision = decide::decide(work, &live, ctx.config.bundle.unwrap_or(1));
     let mut report = SubmitReport {
@@ -118,7 +120,7 @@ pub fn submit(
                 tasks: &tasks,
                 array: false,
                 after_ok: &after,
-                options: &options,
+                options: &analysis_options,
             },
             "analysis",
             vec![vec![(a.target.clone(), a.id.clone())]],
