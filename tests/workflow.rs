@@ -827,6 +827,13 @@ fn slurm_dry_run_prices_each_n_at_its_nearest_rate_bundles_and_the_analysis() {
         "{ana_script}"
     );
     assert!(!ana_script.contains("--time=0:01:00"), "{ana_script}");
+    // And runs `jamming exec` on its own CPUs' threads.
+    assert!(ana_script.contains(" --threads 4 exec "), "{ana_script}");
+    let sim_script = out
+        .split("---- sbatch script ----")
+        .find(|sc| sc.contains("--job-name=jm-sim-"))
+        .unwrap_or_else(|| panic!("{out}"));
+    assert!(sim_script.contains(" --threads 2 exec "), "{sim_script}");
 }
 
 #[test]
@@ -1224,4 +1231,58 @@ fn keep_going_runs_the_independent_chains_and_lists_the_failure() {
     let runs = stored_runs(&e.store);
     assert_eq!((count(&runs, "simulate"), count(&runs, "trim")), (3, 3));
     assert_eq!(stages_of(&runs), ["simulate", "trim"]);
+}
+
+#[test]
+fn the_analysis_unit_writes_the_whole_report_as_a_local_run_does() {
+    // What a cluster's analysis job runs: the report it ends with is a
+    // local run's (figures, report.md, index.html), not the tables alone,
+    // and names the campaign file as the submitter did.
+    let local = env();
+    let c = local.write("c.toml", &tiny());
+    local.ok(&["run", "--config", s(&c)]);
+    let e = env();
+    let c = e.write("c.toml", &tiny());
+    let abs = c.canonicalize().expect("abs");
+    let out = e.ok(&[
+        "exec",
+        "--config",
+        s(&abs),
+        "--config-shown",
+        "c.toml",
+        "--target",
+        "analysis",
+    ]);
+    assert!(out.contains("exec analysis: report: "), "{out}");
+    let files = |d: &Path| -> Vec<String> {
+        let mut v: Vec<String> = walk(d)
+            .into_iter()
+            .filter_map(|p| p.strip_prefix(d).ok().map(|r| r.display().to_string()))
+            .filter(|p| p != ".report-stamp")
+            .collect();
+        v.sort();
+        v
+    };
+    let (a, b) = (files(&local.reports), files(&e.reports));
+    assert!(a.contains(&"index.html".to_string()) && a.contains(&"report.md".to_string()));
+    assert_eq!(a, b);
+    let md = std::fs::read_to_string(e.reports.join("report.md")).expect("report.md");
+    assert!(md.contains("| config file | c.toml |"), "{md}");
+}
+
+/// Every file under `d`.
+fn walk(d: &Path) -> Vec<PathBuf> {
+    let mut out = Vec::new();
+    let mut todo = vec![d.to_path_buf()];
+    while let Some(p) = todo.pop() {
+        for e in std::fs::read_dir(&p).into_iter().flatten().flatten() {
+            let path = e.path();
+            if path.is_dir() {
+                todo.push(path);
+            } else {
+                out.push(path);
+            }
+        }
+    }
+    out
 }

@@ -2,7 +2,8 @@
 # End-to-end checks of `jamming run --executor slurm` on the one-node cluster
 # of up.sh (which must be running):
 #   1. the smoke preset through Slurm gives exactly the content hashes of the
-#      local executor;
+#      local executor, and the analysis job writes the local run's report
+#      (the same files; the same bytes as `jamming report` of its store);
 #   2. a second submission, while the first is queued and after it is done,
 #      submits nothing;
 #   3. an injected failing job (JAMMING_EXEC_FAIL) is reported with its log,
@@ -80,6 +81,36 @@ t_same_hashes() {
   hashes "$WORK/slurm" >"$WORK/slurm.hashes"
   diff "$WORK/local.hashes" "$WORK/slurm.hashes" || { log "content hashes differ from the local run"; return 1; }
   log "$(wc -l <"$WORK/slurm.hashes") artefacts, identical hashes"
+}
+
+# report_files DIR: every file of a report folder but its stamp, sorted.
+report_files() { (cd "$1" && find . -type f ! -name .report-stamp | sort); }
+
+# differing A B: the files of report folder A whose bytes differ in B.
+differing() {
+  local f
+  report_files "$1" | while read -r f; do cmp -s "$1/$f" "$2/$f" || echo "$f"; done
+}
+
+t_same_reports() {
+  # The analysis job writes the whole report, as a local run does: the
+  # same files (figures, report.md, index.html, the forecast), and byte
+  # for byte what a local `jamming report` writes from the cluster's store.
+  report_files "$WORK/local-reports" >"$WORK/local.files"
+  report_files "$WORK/slurm-reports" >"$WORK/slurm.files"
+  [ -s "$WORK/local.files" ] && grep -qx './index.html' "$WORK/slurm.files" \
+    && grep -qx './report.md' "$WORK/slurm.files" || { log "no full report from the Slurm run"; return 1; }
+  diff "$WORK/local.files" "$WORK/slurm.files" || { log "the Slurm run's report files differ from the local run's"; return 1; }
+  "$JAMMING" --store "$WORK/slurm" --reports "$WORK/slurm-again" report --preset smoke >"$WORK/again.out" 2>&1 \
+    || { cat "$WORK/again.out"; return 1; }
+  local d; d=$(differing "$WORK/slurm-reports" "$WORK/slurm-again")
+  [ -z "$d" ] || { log "the Slurm run's report differs from \`jamming report\` of its store in: $d"; return 1; }
+  # Against the local run's store, only what prints the runs' recorded wall
+  # times may differ (two runs never take the same seconds).
+  d=$(differing "$WORK/local-reports" "$WORK/slurm-reports" \
+    | grep -vxE '\./(report\.md|index\.html|figures/forecast-budget\.(png|svg))' || true)
+  [ -z "$d" ] || { log "the Slurm run's report differs from the local run's in: $d"; return 1; }
+  log "$(wc -l <"$WORK/slurm.files") report files, the local run's list; bytes as \`jamming report\` of the same store"
 }
 
 t_second_submission_after_done() {
@@ -172,6 +203,7 @@ t_bad_input_exits_2() {
 check "bad slurm input exits 2 and submits nothing" t_bad_input_exits_2
 check "local reference run" t_local_reference
 check "slurm = local content hashes; resubmission while queued submits nothing" t_same_hashes
+check "slurm reports = local reports (files; bytes but the recorded wall times)" t_same_reports
 check "second submission after done submits nothing" t_second_submission_after_done
 check "failed job reported, dependents cancelled, rerun resumes" t_failure_cancels_dependents
 check "USR1 before the time limit requeues the task; it resumes" t_time_limit_requeue

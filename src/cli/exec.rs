@@ -3,7 +3,7 @@
 //! `jamming run --executor slurm` is in `slurm.rs`.
 
 use jamming::pipeline::executor::slurm;
-use jamming::pipeline::{Options, PipelineError};
+use jamming::pipeline::{Options, PipelineError, Runner, Silent, Unit};
 use jamming::store::Store;
 
 use super::Global;
@@ -23,6 +23,10 @@ pub struct Args {
     /// file that changed since, instead of computing something else.
     #[arg(long)]
     pub config_hash: Option<String>,
+    /// The campaign file as the submitter named it: what the report of the
+    /// analysis unit calls it, as a local run's does.
+    #[arg(long, hide = true)]
+    pub config_shown: Option<std::path::PathBuf>,
     /// Unit to run: a chain id, `import` or `analysis` (repeatable; run in order).
     #[arg(long = "target", required = true)]
     pub targets: Vec<String>,
@@ -66,7 +70,7 @@ pub fn run(global: &Global, args: Args) -> anyhow::Result<()> {
         }
         .into());
     }
-    let config = args.campaign.load()?;
+    let mut config = args.campaign.load()?;
     if let Some(then) = &args.config_hash {
         let now = blake3::hash(&jamming::store::read_bytes(&config.path)?)
             .to_hex()
@@ -78,6 +82,10 @@ pub fn run(global: &Global, args: Args) -> anyhow::Result<()> {
                 then: then.clone(),
             }));
         }
+    }
+    if let Some(shown) = &args.config_shown {
+        // Loaded and checked from the absolute path; named as the user did.
+        config.path.clone_from(shown);
     }
     let store = Store::open(&global.store);
     let opts = Options {
@@ -97,6 +105,19 @@ pub fn run(global: &Global, args: Args) -> anyhow::Result<()> {
                 std::process::exit(slurm::EXIT_REQUEUE);
             }
             Err(e) => return Err(classify(e)),
+        }
+        if t == Unit::Analysis.name() || t == Unit::Import.name() {
+            // The analysis is the last unit: the report it ends with is the
+            // one a local run writes (figures, report.md, index.html), so a
+            // cluster campaign needs no `jamming report` afterwards.
+            let plan = Runner::new(&store, &config, opts.clone(), &Silent)
+                .plan()
+                .map_err(classify)?;
+            let (files, _) = jamming::report::write(&store, &plan, &config, &opts.reports)?;
+            outln!(
+                "exec {t}: report: {files} files in {}",
+                opts.reports.display()
+            );
         }
         if jamming::pipeline::interrupt::stop_requested() {
             // The signal came between simulations: stop before the next.

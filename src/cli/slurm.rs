@@ -111,6 +111,8 @@ pub(crate) struct Campaign {
     store: PathBuf,
     reports: PathBuf,
     config: PathBuf,
+    /// The campaign file as the submitter named it, for the report.
+    config_shown: PathBuf,
     config_hash: String,
     preset: String,
 }
@@ -122,6 +124,7 @@ impl Campaign {
             store: slurm::absolute(&global.store)?,
             reports: slurm::absolute(&super::common::reports_dir(global, config))?,
             config: slurm::absolute(&config.path)?,
+            config_shown: config.path.clone(),
             config_hash: blake3::hash(&bytes).to_hex().to_string(),
             preset: config.preset.clone(),
         })
@@ -151,6 +154,8 @@ impl Campaign {
             self.config.display().to_string(),
             "--config-hash".into(),
             self.config_hash.clone(),
+            "--config-shown".into(),
+            self.config_shown.display().to_string(),
         ];
         if !self.preset.is_empty() {
             v.push("--preset".into());
@@ -268,12 +273,12 @@ pub fn run_slurm(
                 bad.join(", ")
             );
         }
+        let reports = super::common::reports_dir(global, config);
         outln!(
-            "slurm: all {} units done; tables in {}",
+            "slurm: all {} units done; report in {} (open {})",
             states.len(),
-            super::common::reports_dir(global, config)
-                .join("tables")
-                .display()
+            reports.display(),
+            reports.join("index.html").display()
         );
     } else if out.report.submitted.is_empty() {
         outln!("slurm: nothing to submit");

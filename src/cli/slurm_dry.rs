@@ -308,7 +308,7 @@ pub fn run(
                 name: &name,
                 comment: &slurm::decide::comment("analysis", &[vec![a.id.as_str()]]),
                 log_dir: &log_dir,
-                exec_argv: &ctx.exec_argv,
+                exec_argv: &slurm::analysis_argv(&ctx.exec_argv, ana_options.cpus_per_task),
                 tasks: &tasks,
                 array: false,
                 after_ok: &after,

@@ -31,7 +31,7 @@ pub use api::{SlurmApi, SlurmCli};
 pub use executor::{SlurmExecutor, Submission};
 pub use records::SubmitContext;
 pub use status::{status, wait_for_units};
-pub use submit::{MAX_ARRAY_TASKS, SubmitReport, submit};
+pub use submit::{MAX_ARRAY_TASKS, SubmitReport, analysis_argv, submit};
 
 use std::path::{Path, PathBuf};
 

@@ -109,6 +109,7 @@ pub fn submit(
         let mut after = decision.wait_for.clone();
         after.extend(new_chain_jobs.iter().cloned());
         let tasks = vec![vec![a.target.clone()]];
+        let argv = analysis_argv(&ctx.exec_argv, analysis_options.cpus_per_task);
         let id = submit_job(
             ctx,
             api,
@@ -116,7 +117,7 @@ pub fn submit(
                 name: &name,
                 comment: &decide::comment("analysis", &[vec![a.id.as_str()]]),
                 log_dir: &log_dir_s,
-                exec_argv: &ctx.exec_argv,
+                exec_argv: &argv,
                 tasks: &tasks,
                 array: false,
                 after_ok: &after,
@@ -128,6 +129,19 @@ pub fn submit(
         report.submitted.push((id, name, 1, vec![a.target.clone()]));
     }
     Ok(report)
+}
+
+/// The analysis job's command: the chains' with its own thread count
+/// (`--threads` follows the job's CPUs; 1 when it asks for none).
+#[must_use]
+pub fn analysis_argv(exec_argv: &[String], cpus: Option<u32>) -> Vec<String> {
+    let mut v = exec_argv.to_vec();
+    if let Some(i) = v.iter().position(|a| a == "--threads")
+        && let Some(n) = v.get_mut(i + 1)
+    {
+        *n = cpus.unwrap_or(1).to_string();
+    }
+    v
 }
 
 /// Renders `job`, submits it and records the submission (`kind`, and per
