@@ -1286,3 +1286,36 @@ fn walk(d: &Path) -> Vec<PathBuf> {
     }
     out
 }
+
+#[test]
+fn six_imported_points_read_too_few_points_and_name_no_none() {
+    let e = env();
+    let csv: Vec<&str> = include_str!("config/good/averages.csv")
+        .lines()
+        .take(7)
+        .collect();
+    std::fs::write(e.dir.join("six.csv"), csv.join("\n") + "\n").expect("csv");
+    let c = e.write("six.toml", "[source]\naverages = \"six.csv\"\n");
+    let out = e.ok(&["run", "--config", s(&c)]);
+    let lines = squash(&out);
+    let line = |name: &str| {
+        lines
+            .iter()
+            .find(|l| l.starts_with(&format!("{name}: ")))
+            .unwrap_or_else(|| panic!("no `{name}:` in {out}"))
+            .clone()
+    };
+    assert!(
+        line("plain fits").starts_with("plain fits: too few points: each of the "),
+        "{out}"
+    );
+    assert!(line("Table I").contains("too few points"), "{out}");
+    assert!(!out.contains("for N = none"), "{out}");
+    assert!(!out.contains("not converged"), "{out}");
+    // The hard-core line counts the usable points as Table I does.
+    let hc = line("hard-core");
+    let t1 = std::fs::read_to_string(e.reports.join("tables/table1.md")).expect("table1");
+    let usable = "0 usable hard-core points";
+    assert!(hc.contains(usable), "{hc}");
+    assert!(t1.contains(usable), "{t1}");
+}

@@ -339,6 +339,9 @@ fn fit_counts(t: &Frame) -> (usize, BTreeMap<String, usize>, bool) {
     // A window that repeats an earlier window's point set is one fit,
     // counted once (its own entry says so).
     let repeats = t.strs("same_points_as");
+    // A window that could not be fitted for want of points is not a fit
+    // that failed to converge: small data say so in their own words.
+    let status = t.strs("status");
     let mut m: BTreeMap<String, usize> = BTreeMap::new();
     let mut n = 0;
     for (i, x) in v.iter().enumerate() {
@@ -348,10 +351,22 @@ fn fit_counts(t: &Frame) -> (usize, BTreeMap<String, usize>, bool) {
             continue;
         }
         n += 1;
-        *m.entry(x.replace('_', " ")).or_default() += 1;
+        let too_few = x != "ok"
+            && status
+                .as_ref()
+                .is_some_and(|st| st[i].contains("too few points"));
+        let word = if too_few {
+            TOO_FEW.to_string()
+        } else {
+            x.replace('_', " ")
+        };
+        *m.entry(word).or_default() += 1;
     }
     (n, m, has)
 }
+
+/// How [`fit_counts`] names the windows with too few points to fit.
+const TOO_FEW: &str = "with too few points";
 
 fn fits_line(t: &Frame) -> String {
     let (n, m, has) = fit_counts(t);
@@ -359,6 +374,11 @@ fn fits_line(t: &Frame) -> String {
         return t.reason().unwrap_or_else(|| "no windows".into());
     }
     let ok = m.get("ok").copied().unwrap_or(0);
+    if m.get(TOO_FEW) == Some(&n) {
+        return format!(
+            "too few points: each of the {n} windows holds no more points than the fit has parameters"
+        );
+    }
     let rest: Vec<String> = m
         .iter()
         .filter(|(k, _)| k.as_str() != "ok")
@@ -488,13 +508,26 @@ pub fn verdicts(input: &ReportInput) -> Vec<Verdict> {
             let text = match row {
                 Some(i) => {
                     let s = st.get(i).cloned().unwrap_or_else(|| "no status".into());
-                    let (s, r) = match why.get(i).filter(|r| !r.is_empty()) {
+                    let (s, mut r) = match why.get(i).filter(|r| !r.is_empty()) {
                         Some(r) => (s, r.clone()),
                         None => match s.split_once(':') {
                             Some((a, b)) => (a.trim().to_string(), b.trim().to_string()),
                             None => (s, String::new()),
                         },
                     };
+                    // Small data: no corrected-fit window had enough
+                    // points to be fitted at all, which says more than
+                    // "none converged".
+                    if s != "ok"
+                        && let Some(c) = input.table("fits_corrected")
+                        && let (n, m, _) = fit_counts(c)
+                        && n > 0
+                        && m.get(TOO_FEW) == Some(&n)
+                    {
+                        r = format!(
+                            "too few points: each of the {n} corrected-fit windows holds no more points than the fit has parameters"
+                        );
+                    }
                     if r.is_empty() {
                         s
                     } else {
@@ -599,22 +632,25 @@ pub fn verdicts(input: &ReportInput) -> Vec<Verdict> {
             }
         }
         let without = distinct(&without, false);
-        push(
-            "finite size",
+        let txt = if rows.is_empty() {
+            t.reason()
+                .unwrap_or_else(|| "no N compared (the campaign has one N)".into())
+        } else {
             format!(
-                "low-γ̇ plateau (L ~ ξ; test: the lowest γ̇ of p agree within 2σ) for {}; none for N = {}",
+                "low-γ̇ plateau (L ~ ξ; test: the lowest γ̇ of p agree within 2σ) for {}{}",
                 if with.is_empty() {
                     "no N".into()
                 } else {
                     with.join(", ")
                 },
                 if without.is_empty() {
-                    "none".into()
+                    String::new()
                 } else {
-                    list(&without, fmt_num)
+                    format!("; none for N = {}", list(&without, fmt_num))
                 }
-            ),
-        );
+            )
+        };
+        push("finite size", txt);
     }
     out
 }
@@ -641,6 +677,23 @@ fn hardcore_line(input: &ReportInput) -> String {
                 .strs("status")
                 .and_then(|v| v.get(i).cloned())
                 .unwrap_or_else(|| "ok".into());
+            // Not fitted: the stage's own reason, which counts the usable
+            // points as Table I does.
+            if st != "ok"
+                && let Some(r) = t
+                    .strs("reason")
+                    .and_then(|v| v.get(i).cloned())
+                    .filter(|r| !r.is_empty())
+            {
+                let n = t
+                    .f64s("n_points")
+                    .and_then(|v| v.get(i).copied())
+                    .filter(|n| *n > 0.0);
+                return match n {
+                    Some(n) => format!("{st} from {} points: {r}", fmt_num(n)),
+                    None => format!("{st}: {r}"),
+                };
+            }
             let get = |c: &str| t.f64s(c).and_then(|v| v.get(i).copied());
             let pm = |c: &str| match (get(c), get(&format!("{c}_err"))) {
                 (Some(v), Some(e)) => super::figures::pm(v, e),
@@ -697,6 +750,127 @@ mod tests {
         );
         let old = Frame::new().with("converged", Column::Bool(vec![true, false]));
         assert!(fits_line(&old).contains("only convergence is known"));
+        // Small data: windows that could not be fitted for want of points.
+        let few = |status: [&str; 2]| {
+            Frame::new()
+                .with(
+                    "verdict",
+                    Column::Str(vec!["not_converged".into(), "not_converged".into()]),
+                )
+                .with("status", Column::Str(status.map(String::from).to_vec()))
+        };
+        let too_few = "failed: too few points: 1 points for 9 free parameters";
+        assert_eq!(
+            fits_line(&few([too_few, too_few])),
+            "too few points: each of the 2 windows holds no more points than the fit has parameters"
+        );
+        assert_eq!(
+            fits_line(&few([too_few, "failed: no convergence"])),
+            "no window gives a result (1 not converged, 1 with too few points)"
+        );
+    }
+
+    #[test]
+    fn finite_size_without_rows_or_without_misses_says_no_none() {
+        let mut input = ReportInput::default();
+        let empty = Frame::new()
+            .with("N", Column::F64(vec![]))
+            .with("has_plateau", Column::Bool(vec![]))
+            .with_meta("reason", "only one N in the averages");
+        input.tables.insert("finite_size".into(), empty);
+        let v = verdicts(&input);
+        let f = v
+            .iter()
+            .find(|v| v.analysis == "finite size")
+            .expect("line");
+        assert_eq!(f.text, "only one N in the averages");
+        let all = Frame::new()
+            .with("N", Column::F64(vec![64.0]))
+            .with("has_plateau", Column::Bool(vec![true]));
+        input.tables.insert("finite_size".into(), all);
+        let v = verdicts(&input);
+        let f = v
+            .iter()
+            .find(|v| v.analysis == "finite size")
+            .expect("line");
+        assert!(!f.text.contains("none for N"), "{}", f.text);
+        assert!(f.text.ends_with("for N = 64 ()"), "{}", f.text);
+    }
+
+    #[test]
+    fn table1_of_too_few_points_says_so() {
+        let mut input = ReportInput::default();
+        input.tables.insert(
+            "table1".into(),
+            Frame::new()
+                .with("source", Column::Str(vec!["this run (corrected)".into()]))
+                .with("status", Column::Str(vec!["empty".into()]))
+                .with(
+                    "reason",
+                    Column::Str(vec!["none of 2 windows converged".into()]),
+                ),
+        );
+        let few = "failed: too few points: 1 points for 9 free parameters";
+        input.tables.insert(
+            "fits_corrected".into(),
+            Frame::new()
+                .with(
+                    "verdict",
+                    Column::Str(vec!["not_converged".into(), "not_converged".into()]),
+                )
+                .with("status", Column::Str(vec![few.into(), few.into()])),
+        );
+        let v = verdicts(&input);
+        assert_eq!(
+            v[0].text,
+            "empty — too few points: each of the 2 corrected-fit windows holds no more points than the fit has parameters"
+        );
+        // One window that had the points but did not converge: the stage's words.
+        input.tables.insert(
+            "fits_corrected".into(),
+            Frame::new()
+                .with(
+                    "verdict",
+                    Column::Str(vec!["not_converged".into(), "not_converged".into()]),
+                )
+                .with(
+                    "status",
+                    Column::Str(vec![few.into(), "failed: no convergence".into()]),
+                ),
+        );
+        assert_eq!(
+            verdicts(&input)[0].text,
+            "empty — none of 2 windows converged"
+        );
+    }
+
+    #[test]
+    fn an_unfitted_hard_core_line_gives_the_stages_count_of_usable_points() {
+        let mut input = ReportInput::default();
+        let why = "0 usable hard-core points (need >= 4 for 3 parameters + 1 dof)";
+        input.tables.insert(
+            "hardcore".into(),
+            Frame::new()
+                .with("quantity", Column::Str(vec!["I".into()]))
+                .with("phiJ", Column::F64(vec![f64::NAN]))
+                .with("n_points", Column::F64(vec![0.0]))
+                .with("status", Column::Str(vec!["empty".into()]))
+                .with("reason", Column::Str(vec![why.into()])),
+        );
+        assert_eq!(hardcore_line(&input), format!("empty: {why}"));
+        // Fitted but rejected: how many points, and why.
+        input.tables.insert(
+            "hardcore".into(),
+            Frame::new()
+                .with("quantity", Column::Str(vec!["I".into()]))
+                .with("n_points", Column::F64(vec![6.0]))
+                .with("status", Column::Str(vec!["poor_fit".into()]))
+                .with("reason", Column::Str(vec!["p = 4.9e-6 < 1e-3".into()])),
+        );
+        assert_eq!(
+            hardcore_line(&input),
+            "poor_fit from 6 points: p = 4.9e-6 < 1e-3"
+        );
     }
 
     fn hardcore_i(phi_j: f64, phi_max: f64, status: &str) -> ReportInput {
