@@ -1319,3 +1319,83 @@ fn six_imported_points_read_too_few_points_and_name_no_none() {
     assert!(hc.contains(usable), "{hc}");
     assert!(t1.contains(usable), "{t1}");
 }
+
+/// Terminal columns of `s`: characters less combining marks (the dot of γ̇).
+fn columns(s: &str) -> usize {
+    s.chars()
+        .filter(|c| !matches!(*c as u32, 0x0300..=0x036F))
+        .count()
+}
+
+#[test]
+fn the_budget_table_is_aligned_and_small_costs_keep_their_digits() {
+    let e = env();
+    let paper = root().join("pipeline.toml");
+    let out = e.ok(&[
+        "forecast",
+        "--config",
+        s(&paper),
+        "--preset",
+        "laptop",
+        "--budget",
+    ]);
+    let table: Vec<&str> = out
+        .lines()
+        .skip_while(|l| !l.starts_with("budget ("))
+        .skip(1)
+        .take_while(|l| !l.is_empty() && !l.starts_with("forecast tables"))
+        .collect();
+    assert!(table.len() > 3, "{out}");
+    assert!(table.iter().any(|l| l.contains("γ̇")), "{out}");
+    // Every row as wide as the header, and the cost column ends where the
+    // header's does, whatever the combining dots before it.
+    let w = columns(table[0]);
+    let end =
+        columns(&table[0][..table[0].find("core-hours").expect("header") + "core-hours".len()]);
+    for l in &table {
+        assert_eq!(columns(l), w, "{l}");
+    }
+    for l in &table[1..] {
+        // The 10 columns after the cost cell's end are its separator and
+        // the next cell: a digit, '.', 'e' or '-' sits at the end column.
+        let cols: Vec<char> = l
+            .chars()
+            .filter(|c| !matches!(*c as u32, 0x0300..=0x036F))
+            .collect();
+        assert!(cols[end - 1].is_ascii_digit(), "{l}");
+        assert_eq!(cols[end], ' ', "{l}");
+    }
+    // A campaign of seconds prints its cost, not 0.0.
+    let slurm = e.ok(&[
+        "run",
+        "--config",
+        s(&good("tiny.toml")),
+        "--executor",
+        "slurm",
+        "--dry-run",
+    ]);
+    let campaign = slurm
+        .lines()
+        .find(|l| l.starts_with("campaign: "))
+        .unwrap_or_else(|| panic!("{slurm}"));
+    assert!(
+        campaign.contains("core-hours") && campaign.contains("e-5 core-hours"),
+        "{campaign}"
+    );
+    let plan = squash(&e.ok(&["run", "--config", s(&good("tiny.toml")), "--explain"]));
+    let again = squash(&e.ok(&["run", "--config", s(&good("tiny.toml")), "--explain"]));
+    assert!(
+        plan.iter()
+            .any(|l| l.starts_with("ran ") && l.ends_with(":")),
+        "{plan:#?}"
+    );
+    // Nothing ran: said so, with no list announced.
+    assert!(
+        again.contains(&"ran no stage run: every one was in the store".to_string()),
+        "{again:#?}"
+    );
+    assert!(
+        !again.iter().any(|l| l.ends_with("recomputation:")),
+        "{again:#?}"
+    );
+}

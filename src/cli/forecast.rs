@@ -13,6 +13,7 @@ use jamming::store::Store;
 
 use super::Global;
 use super::common::threads;
+use super::plan::{pad_left, pad_right};
 
 #[derive(Debug, clap::Args)]
 pub struct Args {
@@ -190,9 +191,9 @@ pub fn print_forecast(f: &Forecast, config: &Config) {
         format!(" ({variant})")
     };
     outln!(
-        "forecast: {campaign}{variant} — {} state points, {:.4} core-hours",
+        "forecast: {campaign}{variant} — {} state points, {} core-hours",
         f.points.len(),
-        f.core_hours
+        super::plan::core_hours(f.core_hours)
     );
     outln!(
         "{:>8} {:>9} {:>7} {:>8} {:>7} {:>10} {:>8} {:>10} {:>8}  note",
@@ -383,28 +384,41 @@ fn print_budget(t: &jamming::store::Table) -> anyhow::Result<()> {
     );
     outln!();
     outln!("budget (best window of the grid, Fisher):");
+    // Padded by terminal columns: the dot of γ̇ is a second character.
+    let row = |cells: [&str; 8]| {
+        let mut line = format!("{} {}", pad_right(cells[0], 14), pad_right(cells[1], 26));
+        for c in &cells[2..] {
+            line.push(' ');
+            line.push_str(&pad_left(c, 11));
+        }
+        line
+    };
     outln!(
-        "{:<14} {:<26} {:>11} {:>11} {:>11} {:>11} {:>11} {:>11}",
-        "family",
-        "variant",
-        "core-hours",
-        "β corr p",
-        "β corr σ",
-        "β plain p",
-        "ω/z corr p",
-        "ω/z corr σ"
+        "{}",
+        row([
+            "family",
+            "variant",
+            "core-hours",
+            "β corr p",
+            "β corr σ",
+            "β plain p",
+            "ω/z corr p",
+            "ω/z corr σ"
+        ])
     );
     for i in 0..fam.len() {
         outln!(
-            "{:<14} {:<26} {:>11.3} {:>11} {:>11} {:>11} {:>11} {:>11}",
-            fam[i],
-            var[i],
-            ch[i],
-            e(Some(bp[i])),
-            e(Some(bs[i])),
-            e(Some(bpl[i])),
-            e(Some(wp[i])),
-            e(Some(ws[i]))
+            "{}",
+            row([
+                &fam[i],
+                &var[i],
+                &super::plan::core_hours(ch[i]),
+                &e(Some(bp[i])),
+                &e(Some(bs[i])),
+                &e(Some(bpl[i])),
+                &e(Some(wp[i])),
+                &e(Some(ws[i]))
+            ])
         );
     }
     Ok(())

@@ -125,6 +125,27 @@ pub fn plan_json(plan: &Plan, config: &Config, store: &Store, basis: &str) -> se
     })
 }
 
+/// Columns on a terminal: characters, less the combining marks that draw
+/// on the one before (the dot of γ̇), so that a padded table stays aligned.
+#[must_use]
+pub fn width(s: &str) -> usize {
+    s.chars()
+        .filter(|c| !matches!(*c as u32, 0x0300..=0x036F | 0x1AB0..=0x1AFF | 0x20D0..=0x20FF))
+        .count()
+}
+
+/// `s` padded with spaces on the right to `w` terminal columns ([`width`]).
+#[must_use]
+pub fn pad_right(s: &str, w: usize) -> String {
+    format!("{s}{}", " ".repeat(w.saturating_sub(width(s))))
+}
+
+/// `s` padded with spaces on the left to `w` terminal columns ([`width`]).
+#[must_use]
+pub fn pad_left(s: &str, w: usize) -> String {
+    format!("{}{s}", " ".repeat(w.saturating_sub(width(s))))
+}
+
 /// Core-hours with three significant digits, so a small cost does not
 /// print as 0.000 (nothing to run prints as 0).
 pub fn core_hours(h: f64) -> String {
@@ -134,5 +155,28 @@ pub fn core_hours(h: f64) -> String {
         format!("{h:.3}")
     } else {
         format!("{h:.2e}")
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn width_counts_columns_not_combining_marks() {
+        assert_eq!(width("γ̇"), 1);
+        assert_eq!("γ̇".chars().count(), 2);
+        assert_eq!(width("drop 1 lowest γ̇"), 15);
+        assert_eq!(pad_right("γ̇", 3), "γ̇  ");
+        assert_eq!(pad_left("β", 3), "  β");
+        // Wider than asked: as it is.
+        assert_eq!(pad_left("abcd", 2), "abcd");
+    }
+
+    #[test]
+    fn small_costs_keep_their_digits() {
+        assert_eq!(core_hours(0.0), "0");
+        assert_eq!(core_hours(1.2403), "1.240");
+        assert_eq!(core_hours(7.64e-5), "7.64e-5");
     }
 }

@@ -127,13 +127,13 @@ pub fn run(_global: &Global, args: Args) -> anyhow::Result<()> {
             name.to_string()
         };
         outln!(
-            "{:<10} {:>7} {:>6} {:>15} {:>11.3e} {:>11.3}  {}",
+            "{:<10} {:>7} {:>6} {:>15} {:>11.3e} {:>11}  {}",
             shown,
             r["chains"].as_u64().unwrap_or(0),
             r["runs"].as_u64().unwrap_or(0),
             format!("{}–{}", r["n_min"], r["n_max"]),
             r["particle_steps"].as_f64().unwrap_or(0.0),
-            r["core_hours"].as_f64().unwrap_or(0.0),
+            super::plan::core_hours(r["core_hours"].as_f64().unwrap_or(0.0)),
             r["description"].as_str().unwrap_or("")
         );
     }

@@ -617,6 +617,10 @@ fn print_ran(store: &Store, from: usize) -> anyhow::Result<()> {
         .iter()
         .filter(|e| e.event == "reused" && e.reason == identical_text)
         .collect();
+    if ran.is_empty() && identical.is_empty() {
+        outln!("ran no stage run: every one was in the store");
+        return Ok(());
+    }
     outln!(
         "ran {} stage runs; {} skipped after an identical recomputation:",
         ran.len(),

@@ -378,9 +378,9 @@ pub fn run(
         .map(|b| b.measured().iter().map(|r| r.n).collect())
         .unwrap_or_default();
     text.push(format!(
-        "campaign: {:.3e} particle-steps ≈ {:.1} core-hours; throughput {rate:.2e} particle-steps/core-s, {basis}{}",
+        "campaign: {:.3e} particle-steps ≈ {} core-hours; throughput {rate:.2e} particle-steps/core-s, {basis}{}",
         total_ps as f64,
-        core_h,
+        super::plan::core_hours(core_h),
         if measured.len() > 1 {
             format!(
                 "; each chain at the rate of the nearest measured N (N = {})",
