@@ -1399,3 +1399,71 @@ fn the_budget_table_is_aligned_and_small_costs_keep_their_digits() {
         "{again:#?}"
     );
 }
+
+#[test]
+fn a_costly_local_run_asks_on_a_terminal_only() {
+    // 1.376e6 particle-steps at 10 per core-second: 38 core-hours by the
+    // estimate (the run itself takes a second).
+    let e = env();
+    let c = e.write(
+        "big.toml",
+        &format!(
+            "{}\n[cost]\nparticle_steps_per_core_second = 10.0\n",
+            tiny()
+        ),
+    );
+    // On a terminal (a pseudo-terminal from `script`), answered "n": nothing runs.
+    let cmd = format!(
+        "{BIN} --store {} --reports {} run --config {}",
+        s(&e.store),
+        s(&e.reports),
+        s(&c)
+    );
+    let mut child = Command::new("script")
+        .args(["-qec", &cmd, "/dev/null"])
+        .stdin(Stdio::piped())
+        .stdout(Stdio::piped())
+        .stderr(Stdio::piped())
+        .spawn()
+        .expect("script (util-linux) runs the command on a pseudo-terminal");
+    {
+        use std::io::Write as _;
+        let mut stdin = child.stdin.take().expect("stdin");
+        stdin.write_all(b"n\n").expect("answer");
+    }
+    let o = child.wait_with_output().expect("script");
+    let text = String::from_utf8_lossy(&o.stdout);
+    assert_eq!(o.status.code(), Some(1), "{text}");
+    assert!(
+        text.contains("this run is estimated at 38.222 core-hours, ≈ ")
+            && text.contains("start it? [y/N]")
+            && text.contains("not started (answered no)"),
+        "{text}"
+    );
+    assert!(stored_runs(&e.store).is_empty());
+    // Not a terminal (the harness's stdin is null): no question, it runs.
+    let out = e.ok(&["run", "--config", s(&c)]);
+    assert!(!out.contains("start it?"), "{out}");
+    assert_eq!(count(&stored_runs(&e.store), "simulate"), 6);
+}
+
+#[test]
+fn completions_are_generated_for_bash_zsh_and_fish() {
+    let e = env();
+    for shell in ["bash", "zsh", "fish"] {
+        let script = e.ok(&["completions", shell]);
+        assert!(script.contains("keep-going"), "{shell}: {script}");
+        assert!(script.contains("completions"), "{shell}");
+    }
+    // The bash script parses.
+    let path = e.dir.join("jamming.bash");
+    std::fs::write(&path, e.ok(&["completions", "bash"])).expect("write");
+    let o = Command::new("bash")
+        .arg("-n")
+        .arg(&path)
+        .output()
+        .expect("bash");
+    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+    let o = e.jam(&["completions", "tcsh"]);
+    assert_eq!(o.status.code(), Some(2));
+}

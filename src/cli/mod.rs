@@ -36,6 +36,7 @@ pub fn out_line(args: std::fmt::Arguments<'_>) {
 pub mod bench;
 pub mod closure;
 pub mod common;
+pub mod completions;
 pub mod diff;
 pub mod exec;
 pub mod forecast;
@@ -118,6 +119,8 @@ pub enum Command {
     Closure(closure::Args),
     /// Two campaigns side by side: settings that differ, Table I, the audit.
     Diff(diff::Args),
+    /// A completion script for bash, zsh or fish, on stdout.
+    Completions(completions::Args),
     /// Execute one store key (used by cluster jobs).
     #[command(hide = true)]
     Exec(exec::Args),
@@ -155,6 +158,7 @@ fn unused_globals(command: &Command) -> (&'static str, &'static [&'static str]) 
     match command {
         Command::Init(_) => ("init", ALL),
         Command::Presets(_) => ("presets", ALL),
+        Command::Completions(_) => ("completions", ALL),
         // `sim` runs on the thread pool; it writes only its `--out`.
         Command::Sim(_) => ("sim", &["--store", "--reports"]),
         Command::Import(_) => ("import", &["--reports", "--threads", "--oversubscribe"]),
@@ -198,6 +202,7 @@ pub fn dispatch(options: Options, given: &[&str]) -> anyhow::Result<()> {
         Command::Validate(args) => validate::run(&global, args),
         Command::Forecast(args) => forecast::run(&global, args),
         Command::Closure(args) => closure::run(&global, args),
+        Command::Completions(args) => completions::run(&args),
         Command::Diff(args) => diff::run(&global, args),
         Command::Exec(args) => exec::run(&global, args),
     }

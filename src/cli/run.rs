@@ -76,9 +76,24 @@ pub struct Args {
     /// lists the failures.
     #[arg(long)]
     pub keep_going: bool,
+    /// Run without asking, however long the estimate (a local run of more
+    /// than 10 core-hours asks first when stdin is a terminal; it never
+    /// asks when stdin is not one).
+    #[arg(long, short = 'y')]
+    pub yes: bool,
     #[command(flatten)]
     pub slurm: super::slurm::SlurmArgs,
 }
+
+/// A local run estimated above this asks before it starts (on a terminal).
+const CONFIRM_CORE_HOURS: f64 = 10.0;
+
+/// The answer to the confirmation was not yes.
+#[derive(Debug, thiserror::Error)]
+#[error(
+    "not started (answered no); `--yes` runs without asking, `--dry-run` prices without running"
+)]
+struct Declined;
 
 /// `--only`, `--until` or `--chain` with `--executor slurm`.
 #[derive(Debug, thiserror::Error)]
@@ -335,7 +350,10 @@ pub fn run(global: &Global, args: Args) -> anyhow::Result<()> {
             }
             match executor {
                 ExecutorKind::Slurm => submit_slurm(global, &args, opts, &plan, &planner),
-                ExecutorKind::Local => run_local(&args, opts, &plan, &planner),
+                ExecutorKind::Local => {
+                    confirm(global, &args, &planner, &plan)?;
+                    run_local(&args, opts, &plan, &planner)
+                }
             }
         }
     }
@@ -409,6 +427,33 @@ fn dry_run_local(
         super::forecast::dry_run(global, planner.config, plan.throughput)?;
     }
     Ok(())
+}
+
+/// Before a local run of more than [`CONFIRM_CORE_HOURS`]: its cost and
+/// wall time here, and a question, when stdin is a terminal and `--yes`
+/// is not given; anything but `y`/`yes` ends the command (exit 1) before
+/// anything runs. Never asks when stdin is not a terminal (scripts, batch
+/// jobs, pipes).
+fn confirm(global: &Global, args: &Args, planner: &Runner<'_>, plan: &Plan) -> anyhow::Result<()> {
+    use std::io::{BufRead as _, IsTerminal as _, Write as _};
+    let hours = plan.selected(planner.selection()).core_hours_to_run();
+    if args.yes || hours <= CONFIRM_CORE_HOURS || !std::io::stdin().is_terminal() {
+        return Ok(());
+    }
+    let cores = threads(global);
+    eprint!(
+        "this run is estimated at {} core-hours, ≈ {} on this machine's {cores} cores; start it? [y/N] ",
+        super::plan::core_hours(hours),
+        super::slurm_dry::hms(local_wall(planner, plan, cores))
+    );
+    std::io::stderr().flush()?;
+    let mut answer = String::new();
+    std::io::stdin().lock().read_line(&mut answer)?;
+    if matches!(answer.trim().to_lowercase().as_str(), "y" | "yes") {
+        Ok(())
+    } else {
+        Err(anyhow::Error::new(Declined))
+    }
 }
 
 /// A local run longer than this is better sent to a cluster.
