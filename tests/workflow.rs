@@ -594,9 +594,11 @@ fn slurm_dry_run_prices_jobs_requeues_and_the_critical_path() {
     );
     assert!(lines[at + 4].starts_with("job jm-ana-"), "{out}");
     assert!(lines[at + 4].contains("after afterok:jm-sim-"), "{out}");
+    // 6 state points × 0.5 core-s + 720 kept samples at 1e5/s, on the
+    // analysis job's 1 CPU (not the chains' 2).
     assert!(
         lines[at + 5].starts_with(
-            "expected wall: no estimate (none of its 9 stages to run has run in this store;"
+            "expected wall ≈ 0:00:03 at 1 CPUs (estimate: 9 stages to run, 7.200e2 kept samples, 6 state points;"
         ),
         "{out}"
     );
@@ -606,7 +608,7 @@ fn slurm_dry_run_prices_jobs_requeues_and_the_critical_path() {
     );
     assert_eq!(
         lines[at + 7],
-        "critical path: chain N=16 φ=0.82 seed=1: 6.880e5 particle-steps ≈ 0:00:34 wall at 2 CPUs (perfect scaling assumed (2x on 2 CPUs): the store's bench.json has no serial_share), then the analysis job"
+        "critical path: chain N=16 φ=0.82 seed=1: 6.880e5 particle-steps ≈ 0:00:34 wall at 2 CPUs (perfect scaling assumed (2x on 2 CPUs): the store's bench.json has no serial_share), then the analysis job (≈ 0:00:03, estimate)"
     );
     // The scripts, and the same as JSON.
     let mut with = args.to_vec();
@@ -708,18 +710,27 @@ fn slurm_dry_run_prices_each_n_at_its_nearest_rate_bundles_and_the_analysis() {
             .starts_with("expected wall per task: 0:01:09 .. 0:06:53 (limit partition default);"),
         "{out}"
     );
-    // The analysis job: no analysis has run in this store yet. Its memory:
-    // 40 MiB + 2 × (4 chains × 3 runs × 150 samples × 0.8 kept) × 128 B.
+    // The analysis job: not the chains' --cpus-per-task, priced at
+    // [cost]'s rates: 12 state points (2 φ × 3 γ̇ × 2 N) × 0.5 core-s on
+    // 1 CPU, plus 4 chains × 3 runs × 150 samples × 0.8 kept = 1440
+    // samples at 1e5/s: 6.01 s. Its memory: 40 MiB + 2 × 1440 × 128 B.
     assert!(lines[at + 3].starts_with("job jm-ana-"), "{out}");
+    assert!(
+        lines[at + 3].ends_with("; --cpus-per-task (partition default), --time (partition default) (its own: --analysis-cpus-per-task, --analysis-time)"),
+        "{out}"
+    );
     assert_eq!(
         lines[at + 4],
-        "expected wall: no estimate (none of its 9 stages to run has run in this store; a local `jamming run` records their wall times); memory ≈ 41 MiB (estimate: the program plus every run's trimmed series, twice for decoding)",
+        format!(
+            "expected wall ≈ 0:00:06 at 1 CPUs (estimate: 9 stages to run, 1.440e3 kept samples, 12 state points; [cost] of {}: 1.00e5 kept samples/core-s for the averages, 0.5 core-s per state point for the later stages (`jamming bench` measures the engine only)); memory ≈ 41 MiB (estimate: the program plus every run's trimmed series, twice for decoding)",
+            c0.display()
+        ),
         "{out}"
     );
     // The longest task, not the longest chain (206.4 s).
     assert_eq!(
         lines[at + 6],
-        "critical path: an array task of 2 chains run one after another (bundle 2), N=48 φ=0.82 seed=1 + N=48 φ=0.84 seed=1: 4.128e6 particle-steps ≈ 0:06:53 wall at 2 CPUs (perfect scaling assumed (2x on 2 CPUs): the store's bench.json has no serial_share), then the analysis job",
+        "critical path: an array task of 2 chains run one after another (bundle 2), N=48 φ=0.82 seed=1 + N=48 φ=0.84 seed=1: 4.128e6 particle-steps ≈ 0:06:53 wall at 2 CPUs (perfect scaling assumed (2x on 2 CPUs): the store's bench.json has no serial_share), then the analysis job (≈ 0:00:06, estimate)",
         "{out}"
     );
     assert!(
@@ -743,11 +754,18 @@ fn slurm_dry_run_prices_each_n_at_its_nearest_rate_bundles_and_the_analysis() {
     assert_eq!(crit["chains"][0]["rate_measured_at_n"], 64);
     assert_eq!(crit["chains"][1]["phi"], 0.84);
     assert_eq!(v["bundle"], 2);
-    assert_eq!(v["jobs"][1]["wall_s_estimate"], serde_json::Value::Null);
+    // 1440 × (0.3 / 2e-3) round-off: 1e-9 s is far below it and far above
+    // the float error of a sum of 12 terms.
+    let wall = v["jobs"][1]["wall_s_estimate"].as_f64().expect("wall");
+    assert!((wall - 6.0144).abs() < 1e-9, "{wall}");
+    assert_eq!(v["jobs"][1]["cpus_per_task"], serde_json::Value::Null);
+    assert_eq!(v["jobs"][1]["time"], serde_json::Value::Null);
 
     // After a local run of the campaign, with 10 s recorded for each
-    // analysis stage, one changed strain: the analysis reruns and is priced
-    // from the log.
+    // analysis stage, one changed strain: the analysis reruns, priced by
+    // the campaign's size whatever the log says, on its own 4 CPUs and
+    // against its own time limit: 0.0148 s for 1480 kept samples (two runs
+    // now 175 samples long) + 12 × 0.5 / 4 s.
     e.ok(&["run", "--config", s(&c0)]);
     set_analysis_walls(&e.store, 10.0);
     let c1 = e.write(
@@ -759,7 +777,16 @@ fn slurm_dry_run_prices_each_n_at_its_nearest_rate_bundles_and_the_analysis() {
     );
     let mut a1 = args.to_vec();
     a1[2] = s(&c1);
-    a1.extend(["--time", "0:01:00"]);
+    a1.extend([
+        "--time",
+        "0:01:00",
+        "--analysis-time",
+        "0:00:01",
+        "--analysis-cpus-per-task",
+        "4",
+        "--signal-lead",
+        "0",
+    ]);
     let out = e.ok(&a1);
     let lines = squash(&out);
     let ana = lines
@@ -767,19 +794,109 @@ fn slurm_dry_run_prices_each_n_at_its_nearest_rate_bundles_and_the_analysis() {
         .position(|l| l.starts_with("job jm-ana-"))
         .unwrap_or_else(|| panic!("{out}"));
     assert!(
-        lines[ana + 1].starts_with("expected wall ≈ 0:01:30 (estimate: the last recorded run of each of its 9 stages to run in this store's log); memory ≈ "),
+        lines[ana].ends_with("; --cpus-per-task 4, --time 0:00:01 (its own: --analysis-cpus-per-task, --analysis-time)"),
+        "{out}"
+    );
+    assert!(
+        lines[ana + 1].starts_with("expected wall ≈ 0:00:02 at 4 CPUs (estimate: 9 stages to run, 1.480e3 kept samples, 12 state points;"),
         "{out}"
     );
     assert!(
         lines[ana + 2].starts_with("warning: jm-ana-")
-            && lines[ana + 2].ends_with(": the analysis may need ≈ 0:01:30 but --time is 0:01:00 (it does not checkpoint; a resubmission skips its finished stages)"),
+            && lines[ana + 2].ends_with(": the analysis may need ≈ 0:00:02 but --analysis-time is 0:00:01 (it does not checkpoint; a resubmission skips its finished stages)"),
         "{out}"
     );
     assert!(
         lines.iter().any(|l| l.starts_with("critical path: ")
-            && l.ends_with(", then the analysis job (≈ 0:01:30, estimate)")),
+            && l.ends_with(", then the analysis job (≈ 0:00:02, estimate)")),
         "{out}"
     );
+    // The analysis job's script has its own limits, not the chains'.
+    a1.push("--show-scripts");
+    let out = e.ok(&a1);
+    let ana_script = out
+        .split("---- sbatch script ----")
+        .find(|sc| sc.contains("--job-name=jm-ana-"))
+        .unwrap_or_else(|| panic!("{out}"));
+    assert!(
+        ana_script.contains("#SBATCH --time=0:00:01\n"),
+        "{ana_script}"
+    );
+    assert!(
+        ana_script.contains("#SBATCH --cpus-per-task=4\n"),
+        "{ana_script}"
+    );
+    assert!(!ana_script.contains("--time=0:01:00"), "{ana_script}");
+    // And runs `jamming exec` on its own CPUs' threads.
+    assert!(ana_script.contains(" --threads 4 exec "), "{ana_script}");
+    let sim_script = out
+        .split("---- sbatch script ----")
+        .find(|sc| sc.contains("--job-name=jm-sim-"))
+        .unwrap_or_else(|| panic!("{out}"));
+    assert!(sim_script.contains(" --threads 2 exec "), "{sim_script}");
+}
+
+#[test]
+fn a_cluster_sized_campaign_warns_on_its_tasks_and_its_local_wall_time() {
+    let e = env();
+    let paper = root().join("pipeline.toml");
+    let slurm = squash(&e.ok(&[
+        "run",
+        "--config",
+        s(&paper),
+        "--preset",
+        "paper",
+        "--executor",
+        "slurm",
+        "--dry-run",
+    ]));
+    // 31 of the 33 chains need more than a week on 1 CPU; no --time given.
+    assert!(
+        slurm.iter().any(|l| l.starts_with("warning: 31 of 33 tasks of jm-sim-")
+            && l.contains(" need more than 168:00:00 at 1 CPUs (the longest ≈ ")
+            && l.ends_with(" and no --time is given: partitions end jobs after one to seven days; give --time (a task then checkpoints and requeues) and more --cpus-per-task")),
+        "{slurm:#?}"
+    );
+    let local = squash(&e.ok(&[
+        "--threads",
+        "2",
+        "run",
+        "--config",
+        s(&paper),
+        "--preset",
+        "paper",
+        "--dry-run",
+    ]));
+    assert!(
+        local.iter().any(|l| l.starts_with("wall time here: ≈ ")
+            && l.ends_with(" on this machine's 2 cores (estimate: chains side by side at the rates above, then the analysis)")),
+        "{local:#?}"
+    );
+    assert!(
+        local.iter().any(|l| l.starts_with("hint: ≈ ") && l.ends_with(&format!(
+            " days here; this is a campaign for a cluster: `jamming run --config {} --preset paper --executor slurm --dry-run` prices it as Slurm jobs",
+            paper.display()
+        ))),
+        "{local:#?}"
+    );
+    // The smoke preset: a wall time, no hint.
+    let smoke = squash(&e.ok(&[
+        "--threads",
+        "2",
+        "run",
+        "--config",
+        s(&paper),
+        "--preset",
+        "smoke",
+        "--dry-run",
+    ]));
+    assert!(
+        smoke
+            .iter()
+            .any(|l| l.starts_with("wall time here: ≈ 0:00:")),
+        "{smoke:#?}"
+    );
+    assert!(!smoke.iter().any(|l| l.starts_with("hint: ")), "{smoke:#?}");
 }
 
 #[test]
@@ -943,4 +1060,410 @@ fn validate_without_lammps_writes_the_dt_tables_and_their_reading() {
         "{readme}"
     );
     assert!(out.join("validation.svg").is_file());
+}
+
+/// (stage, key) of every primary table in `store`.
+fn stored_runs(store: &Path) -> std::collections::BTreeSet<(String, String)> {
+    let st = Store::open(store);
+    st.list()
+        .expect("ls")
+        .into_iter()
+        .filter(|e| e.path == st.primary_path(&e.stage, &e.key))
+        .map(|e| (e.stage, e.key.as_str().to_string()))
+        .collect()
+}
+
+fn stages_of(runs: &std::collections::BTreeSet<(String, String)>) -> Vec<String> {
+    let mut v: Vec<String> = runs.iter().map(|(s, _)| s.clone()).collect();
+    v.dedup();
+    v
+}
+
+fn count(runs: &std::collections::BTreeSet<(String, String)>, stage: &str) -> usize {
+    runs.iter().filter(|(s, _)| s == stage).count()
+}
+
+#[test]
+fn run_selection_runs_a_part_with_the_full_runs_keys() {
+    let full = env();
+    let c = full.write("c.toml", &tiny());
+    full.ok(&["run", "--config", s(&c)]);
+    let all = stored_runs(&full.store);
+
+    let e = env();
+    let c = e.write("c.toml", &tiny());
+    // Names that are not the campaign's: exit 2, with the valid ones.
+    for (flag, name, want) in [
+        (
+            "--only",
+            "fitz",
+            "the stages are: simulate, trim, averages,",
+        ),
+        (
+            "--until",
+            "trims",
+            "the stages are: simulate, trim, averages,",
+        ),
+        (
+            "--chain",
+            "N=16/phi=0.83",
+            "its chains: chain/N=16/phi=0.82/seed=1, chain/N=16/phi=0.84/seed=1",
+        ),
+        ("--chain", "N=16 gdot=1e-3", "leave gdot out"),
+    ] {
+        let o = e.jam(&["run", "--config", s(&c), flag, name]);
+        let err = String::from_utf8_lossy(&o.stderr);
+        assert_eq!(o.status.code(), Some(2), "{flag} {name}: {err}");
+        assert!(err.contains(want), "{flag} {name}: {err}");
+    }
+    assert!(stored_runs(&e.store).is_empty());
+
+    // A stage whose input is not stored: reported, not run, exit 0.
+    let out = squash(&e.ok(&["run", "--config", s(&c), "--only", "fits_plain"]));
+    assert!(
+        out.contains(&"fits_plain: input averages is not stored".to_string()),
+        "{out:#?}"
+    );
+    let out = squash(&e.ok(&["run", "--config", s(&c), "--only", "trim"]));
+    assert!(
+        out.contains(&"trim N=16 phi=0.82 gdot=1e-3 seed=1: its simulate run is not stored (nor those of the chain's 2 later runs)".to_string()),
+        "{out:#?}"
+    );
+    assert!(stored_runs(&e.store).is_empty());
+
+    // One chain, as the plan names its unit, or by its fields: its
+    // simulate and trim runs only, under the full run's keys.
+    let out = squash(&e.ok(&[
+        "run",
+        "--config",
+        s(&c),
+        "--chain",
+        "chain/N=16/phi=0.82/seed=1",
+    ]));
+    assert!(
+        out.iter()
+            .any(|l| l.starts_with("done (selected part): ran 6, reused 0,")),
+        "{out:#?}"
+    );
+    let part = stored_runs(&e.store);
+    assert_eq!(stages_of(&part), ["simulate", "trim"]);
+    assert_eq!((count(&part, "simulate"), count(&part, "trim")), (3, 3));
+    assert!(part.is_subset(&all), "{part:?}");
+    // Nothing of the reports is written by a part of the campaign.
+    assert!(!e.reports.exists());
+
+    // The other chain's simulations only, then its trims only.
+    e.ok(&[
+        "run",
+        "--config",
+        s(&c),
+        "--only",
+        "simulate",
+        "--chain",
+        "phi=0.84",
+    ]);
+    let part = stored_runs(&e.store);
+    assert_eq!((count(&part, "simulate"), count(&part, "trim")), (6, 3));
+    e.ok(&["run", "--config", s(&c), "--only", "trim"]);
+    let part = stored_runs(&e.store);
+    assert_eq!(stages_of(&part), ["simulate", "trim"]);
+    assert_eq!(count(&part, "trim"), 6);
+
+    // Up to the plain fits: their upstream, nothing downstream.
+    e.ok(&["run", "--config", s(&c), "--until", "fits_plain"]);
+    let part = stored_runs(&e.store);
+    assert_eq!(
+        stages_of(&part),
+        ["averages", "fits_plain", "simulate", "trim"]
+    );
+    assert!(part.is_subset(&all), "{part:?}");
+    // Then the rest: the whole run's store, key for key.
+    e.ok(&["run", "--config", s(&c)]);
+    assert_eq!(stored_runs(&e.store), all);
+}
+
+#[test]
+fn keep_going_runs_the_independent_chains_and_lists_the_failure() {
+    // The first run of the φ = 0.82 chain cannot take its lock (a folder
+    // stands where the lock file goes): that chain fails, the other does not
+    // depend on it.
+    let setup = || {
+        let e = env();
+        let c = e.write("c.toml", &tiny());
+        let plan: serde_json::Value =
+            serde_json::from_str(&e.ok(&["run", "--config", s(&c), "--dry-run", "--json"]))
+                .expect("json");
+        let key = plan["items"]
+            .as_array()
+            .expect("items")
+            .iter()
+            .find(|i| i["label"] == "N=16 phi=0.82 gdot=1e-3 seed=1" && i["stage"] == "simulate")
+            .and_then(|i| i["key"].as_str())
+            .expect("the key of the first run")
+            .to_string();
+        std::fs::create_dir_all(e.store.join("locks").join(format!("{key}.lock")))
+            .expect("block the lock");
+        (e, c)
+    };
+    // Without --keep-going (one thread: one chain at a time, the failing
+    // one first) the failure stops the run before the other chain.
+    let (e, c) = setup();
+    let o = e.jam(&["--threads", "1", "run", "--config", s(&c)]);
+    assert_eq!(o.status.code(), Some(1));
+    assert_eq!(count(&stored_runs(&e.store), "simulate"), 0);
+
+    let (e, c) = setup();
+    let o = e.jam(&["--threads", "1", "run", "--config", s(&c), "--keep-going"]);
+    let (out, err) = (
+        String::from_utf8_lossy(&o.stdout),
+        String::from_utf8_lossy(&o.stderr),
+    );
+    assert_eq!(o.status.code(), Some(1), "{out}\n{err}");
+    assert!(
+        err.contains("failed: chain/N=16/phi=0.82/seed=1: "),
+        "{err}"
+    );
+    assert!(err.contains("1 units failed"), "{err}");
+    assert!(
+        out.contains("averages: needs every run's trim; 3 of 6 are stored"),
+        "{out}"
+    );
+    let runs = stored_runs(&e.store);
+    assert_eq!((count(&runs, "simulate"), count(&runs, "trim")), (3, 3));
+    assert_eq!(stages_of(&runs), ["simulate", "trim"]);
+}
+
+#[test]
+fn the_analysis_unit_writes_the_whole_report_as_a_local_run_does() {
+    // What a cluster's analysis job runs: the report it ends with is a
+    // local run's (figures, report.md, index.html), not the tables alone,
+    // and names the campaign file as the submitter did.
+    let local = env();
+    let c = local.write("c.toml", &tiny());
+    local.ok(&["run", "--config", s(&c)]);
+    let e = env();
+    let c = e.write("c.toml", &tiny());
+    let abs = c.canonicalize().expect("abs");
+    let out = e.ok(&[
+        "exec",
+        "--config",
+        s(&abs),
+        "--config-shown",
+        "c.toml",
+        "--target",
+        "analysis",
+    ]);
+    assert!(out.contains("exec analysis: report: "), "{out}");
+    let files = |d: &Path| -> Vec<String> {
+        let mut v: Vec<String> = walk(d)
+            .into_iter()
+            .filter_map(|p| p.strip_prefix(d).ok().map(|r| r.display().to_string()))
+            .filter(|p| p != ".report-stamp")
+            .collect();
+        v.sort();
+        v
+    };
+    let (a, b) = (files(&local.reports), files(&e.reports));
+    assert!(a.contains(&"index.html".to_string()) && a.contains(&"report.md".to_string()));
+    assert_eq!(a, b);
+    let md = std::fs::read_to_string(e.reports.join("report.md")).expect("report.md");
+    assert!(md.contains("| config file | c.toml |"), "{md}");
+}
+
+/// Every file under `d`.
+fn walk(d: &Path) -> Vec<PathBuf> {
+    let mut out = Vec::new();
+    let mut todo = vec![d.to_path_buf()];
+    while let Some(p) = todo.pop() {
+        for e in std::fs::read_dir(&p).into_iter().flatten().flatten() {
+            let path = e.path();
+            if path.is_dir() {
+                todo.push(path);
+            } else {
+                out.push(path);
+            }
+        }
+    }
+    out
+}
+
+#[test]
+fn six_imported_points_read_too_few_points_and_name_no_none() {
+    let e = env();
+    let csv: Vec<&str> = include_str!("config/good/averages.csv")
+        .lines()
+        .take(7)
+        .collect();
+    std::fs::write(e.dir.join("six.csv"), csv.join("\n") + "\n").expect("csv");
+    let c = e.write("six.toml", "[source]\naverages = \"six.csv\"\n");
+    let out = e.ok(&["run", "--config", s(&c)]);
+    let lines = squash(&out);
+    let line = |name: &str| {
+        lines
+            .iter()
+            .find(|l| l.starts_with(&format!("{name}: ")))
+            .unwrap_or_else(|| panic!("no `{name}:` in {out}"))
+            .clone()
+    };
+    assert!(
+        line("plain fits").starts_with("plain fits: too few points: each of the "),
+        "{out}"
+    );
+    assert!(line("Table I").contains("too few points"), "{out}");
+    assert!(!out.contains("for N = none"), "{out}");
+    assert!(!out.contains("not converged"), "{out}");
+    // The hard-core line counts the usable points as Table I does.
+    let hc = line("hard-core");
+    let t1 = std::fs::read_to_string(e.reports.join("tables/table1.md")).expect("table1");
+    let usable = "0 usable hard-core points";
+    assert!(hc.contains(usable), "{hc}");
+    assert!(t1.contains(usable), "{t1}");
+}
+
+/// Terminal columns of `s`: characters less combining marks (the dot of γ̇).
+fn columns(s: &str) -> usize {
+    s.chars()
+        .filter(|c| !matches!(*c as u32, 0x0300..=0x036F))
+        .count()
+}
+
+#[test]
+fn the_budget_table_is_aligned_and_small_costs_keep_their_digits() {
+    let e = env();
+    let paper = root().join("pipeline.toml");
+    let out = e.ok(&[
+        "forecast",
+        "--config",
+        s(&paper),
+        "--preset",
+        "laptop",
+        "--budget",
+    ]);
+    let table: Vec<&str> = out
+        .lines()
+        .skip_while(|l| !l.starts_with("budget ("))
+        .skip(1)
+        .take_while(|l| !l.is_empty() && !l.starts_with("forecast tables"))
+        .collect();
+    assert!(table.len() > 3, "{out}");
+    assert!(table.iter().any(|l| l.contains("γ̇")), "{out}");
+    // Every row as wide as the header, and the cost column ends where the
+    // header's does, whatever the combining dots before it.
+    let w = columns(table[0]);
+    let end =
+        columns(&table[0][..table[0].find("core-hours").expect("header") + "core-hours".len()]);
+    for l in &table {
+        assert_eq!(columns(l), w, "{l}");
+    }
+    for l in &table[1..] {
+        // The 10 columns after the cost cell's end are its separator and
+        // the next cell: a digit, '.', 'e' or '-' sits at the end column.
+        let cols: Vec<char> = l
+            .chars()
+            .filter(|c| !matches!(*c as u32, 0x0300..=0x036F))
+            .collect();
+        assert!(cols[end - 1].is_ascii_digit(), "{l}");
+        assert_eq!(cols[end], ' ', "{l}");
+    }
+    // A campaign of seconds prints its cost, not 0.0.
+    let slurm = e.ok(&[
+        "run",
+        "--config",
+        s(&good("tiny.toml")),
+        "--executor",
+        "slurm",
+        "--dry-run",
+    ]);
+    let campaign = slurm
+        .lines()
+        .find(|l| l.starts_with("campaign: "))
+        .unwrap_or_else(|| panic!("{slurm}"));
+    assert!(
+        campaign.contains("core-hours") && campaign.contains("e-5 core-hours"),
+        "{campaign}"
+    );
+    let plan = squash(&e.ok(&["run", "--config", s(&good("tiny.toml")), "--explain"]));
+    let again = squash(&e.ok(&["run", "--config", s(&good("tiny.toml")), "--explain"]));
+    assert!(
+        plan.iter()
+            .any(|l| l.starts_with("ran ") && l.ends_with(":")),
+        "{plan:#?}"
+    );
+    // Nothing ran: said so, with no list announced.
+    assert!(
+        again.contains(&"ran no stage run: every one was in the store".to_string()),
+        "{again:#?}"
+    );
+    assert!(
+        !again.iter().any(|l| l.ends_with("recomputation:")),
+        "{again:#?}"
+    );
+}
+
+#[test]
+fn a_costly_local_run_asks_on_a_terminal_only() {
+    // 1.376e6 particle-steps at 10 per core-second: 38 core-hours by the
+    // estimate (the run itself takes a second).
+    let e = env();
+    let c = e.write(
+        "big.toml",
+        &format!(
+            "{}\n[cost]\nparticle_steps_per_core_second = 10.0\n",
+            tiny()
+        ),
+    );
+    // On a terminal (a pseudo-terminal from `script`), answered "n": nothing runs.
+    let cmd = format!(
+        "{BIN} --store {} --reports {} run --config {}",
+        s(&e.store),
+        s(&e.reports),
+        s(&c)
+    );
+    let mut child = Command::new("script")
+        .args(["-qec", &cmd, "/dev/null"])
+        .stdin(Stdio::piped())
+        .stdout(Stdio::piped())
+        .stderr(Stdio::piped())
+        .spawn()
+        .expect("script (util-linux) runs the command on a pseudo-terminal");
+    {
+        use std::io::Write as _;
+        let mut stdin = child.stdin.take().expect("stdin");
+        stdin.write_all(b"n\n").expect("answer");
+    }
+    let o = child.wait_with_output().expect("script");
+    let text = String::from_utf8_lossy(&o.stdout);
+    assert_eq!(o.status.code(), Some(1), "{text}");
+    assert!(
+        text.contains("this run is estimated at 38.222 core-hours, ≈ ")
+            && text.contains("start it? [y/N]")
+            && text.contains("not started (answered no)"),
+        "{text}"
+    );
+    assert!(stored_runs(&e.store).is_empty());
+    // Not a terminal (the harness's stdin is null): no question, it runs.
+    let out = e.ok(&["run", "--config", s(&c)]);
+    assert!(!out.contains("start it?"), "{out}");
+    assert_eq!(count(&stored_runs(&e.store), "simulate"), 6);
+}
+
+#[test]
+fn completions_are_generated_for_bash_zsh_and_fish() {
+    let e = env();
+    for shell in ["bash", "zsh", "fish"] {
+        let script = e.ok(&["completions", shell]);
+        assert!(script.contains("keep-going"), "{shell}: {script}");
+        assert!(script.contains("completions"), "{shell}");
+    }
+    // The bash script parses.
+    let path = e.dir.join("jamming.bash");
+    std::fs::write(&path, e.ok(&["completions", "bash"])).expect("write");
+    let o = Command::new("bash")
+        .arg("-n")
+        .arg(&path)
+        .output()
+        .expect("bash");
+    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+    let o = e.jam(&["completions", "tcsh"]);
+    assert_eq!(o.status.code(), Some(2));
 }
