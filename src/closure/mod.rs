@@ -249,8 +249,8 @@ impl Design {
     }
 
     /// The forecast's statistical error for Table I's corrected row, by
-    /// the stage's own pooling of the grid's smallest-γ̇_max corrected
-    /// windows ([`crate::forecast::tables::table1_rule_error`]).
+    /// the stage's own pooling of the grid's corrected windows
+    /// ([`crate::forecast::tables::table1_rule_error`]).
     #[must_use]
     pub fn forecast_table1_err(&self, param: Param) -> f64 {
         crate::forecast::tables::table1_rule_error(&self.forecast, param as usize)

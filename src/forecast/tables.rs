@@ -295,33 +295,30 @@ pub fn best_error(f: &Forecast, model: &str, obs: Observable, k: usize) -> Optio
 /// campaign's median is 0.94).
 pub const FORECAST_P_SIGMA_CORR: f64 = 1.0;
 
-/// The forecast error of quantity `k` by Table I's rule: the corrected
-/// fits of p and σ at the smallest γ̇_max of the grid (the windows the
-/// stability audit judges) pooled as the stage pools them, the standard
-/// error of their weighted mean from each window's response to the points
-/// it shares with the others ([`crate::analysis::table1::combine_correlated`]);
-/// the median single-window error where a window lacks its responses. The
-/// grid's best window is an optimist's pick that no Table I row reports.
-/// Statistical only: a systematic error is the data's departure from the
-/// scaling form, which a forecast at the reference form cannot know.
+/// The forecast error of quantity `k` by Table I's rule: the grid's
+/// corrected fits of p and σ pooled as the stage pools the windows the
+/// stability audit calls stable, the standard error of their weighted mean
+/// from each window's response to the points it shares with the others
+/// ([`crate::analysis::table1::combine_correlated`]); the median
+/// single-window error where a window lacks its responses. It assumes every
+/// window is found stable, as on data that follow the scaling form; where
+/// the audit keeps fewer, Table I pools fewer and states a larger error.
+/// The grid's best window is an optimist's pick that no Table I row
+/// reports. Statistical only: a systematic error is the data's departure
+/// from the scaling form, which a forecast at the reference form cannot
+/// know.
 #[must_use]
 pub fn table1_rule_error(f: &Forecast, k: usize) -> Option<f64> {
     use crate::analysis::fit::row::Estimate;
     use crate::analysis::table1::{Param, WindowFit, combine, combine_correlated};
-    let at_k =
-        |w: &&WindowForecast| w.model == "corrected" && w.errors[k].is_some_and(f64::is_finite);
-    let gmin = f
-        .windows
-        .iter()
-        .filter(at_k)
-        .map(|w| w.window.gdot_max)
-        .min_by(f64::total_cmp)?;
     let at: Vec<&WindowForecast> = f
         .windows
         .iter()
-        .filter(at_k)
-        .filter(|w| (w.window.gdot_max - gmin).abs() <= 1e-9 * gmin)
+        .filter(|w| w.model == "corrected" && w.errors[k].is_some_and(f64::is_finite))
         .collect();
+    if at.is_empty() {
+        return None;
+    }
     let param = *Param::ALL.get(k)?;
     let fits: Vec<WindowFit> = at
         .iter()
@@ -463,7 +460,7 @@ pub fn budget_table(
             .with_f64(
                 name,
                 "1",
-                "forecast statistical error by Table I's rule: the corrected fits of p and σ at the smallest γ̇_max pooled, the standard error of their weighted mean from the points they share",
+                "forecast statistical error by Table I's rule: the grid's corrected fits of p and σ pooled (every window taken as stable), the standard error of their weighted mean from the points they share",
                 rows.iter()
                     .map(|(_, _, f)| opt(table1_rule_error(f, k)))
                     .collect(),

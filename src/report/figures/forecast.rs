@@ -437,7 +437,7 @@ pub fn figure(input: &ReportInput) -> Option<Figure> {
     let spent = spent_core_hours(input);
     let mut caption = format!(
         "Forecast before you spend (`jamming forecast --budget`): predicted one-σ error of β (left) and ω/z \
-         (right) by Table I's rule (the corrected fits of p and σ at the grid's smallest γ̇_{{max}} pooled, the \
+         (right) by Table I's rule (the grid's corrected fits of p and σ pooled, every window taken as stable, the \
          standard error of their weighted mean from the points they share; not the grid's best window; statistical \
          only: a systematic error comes from the data's departure from the scaling form, which no forecast knows), from the Fisher matrix at the paper's Table I \
          exponents with point errors from the noise model calibrated on the laptop campaign, against the \
