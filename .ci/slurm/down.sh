@@ -1,5 +1,5 @@
 #!/usr/bin/env bash
-# Stop the one-node cluster started by up.sh (adapted from ../shared/ref/slurm).
+# Stop the one-node cluster started by up.sh.
 # Idempotent and bounded in time.
 # Kills only the PIDs recorded in pidfiles, after checking the command name.
 # Env: SLURM_BASE (same as up.sh), DOWN_TIMEOUT (default 20 s per daemon),

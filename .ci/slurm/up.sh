@@ -1,8 +1,9 @@
 #!/usr/bin/env bash
 # Bring up a one-node Slurm cluster (slurmctld + slurmd [+ munged]) on this host,
 # without systemd and without cgroups, for `jamming run --executor slurm` in CI.
-# Adapted from ../shared/ref/slurm/up.sh (see its NOTES.md for why each setting is
-# there). Idempotent: re-running with the daemons already up only re-checks them.
+# The settings are those a single host without systemd or cgroups needs
+# (cgroup-free plugins, proctrack/linuxproc, state under SLURM_BASE).
+# Idempotent: re-running with the daemons already up only re-checks them.
 # Bounded in time: every wait has a timeout.
 #
 # Env knobs:
