@@ -7,7 +7,7 @@
 //! only add Parquet round trips (the tests check that a scratch store gives
 //! the same Table I bit for bit).
 
-use std::collections::{BTreeMap, BTreeSet};
+use std::collections::BTreeMap;
 use std::path::Path;
 
 use crate::analysis::average::Average;
@@ -80,15 +80,10 @@ const NAN: Estimate = Estimate {
 /// The registry stages Table I reads, directly or through other stages, in
 /// registry order, with the preset's settings.
 fn needed(config: &Config) -> Vec<(&'static dyn DynStage, &StageSettings)> {
-    let all = config.stages();
-    let mut want: BTreeSet<&str> = BTreeSet::from([names::TABLE1]);
-    // Inputs come before their readers, so one backward pass closes the set.
-    for (st, _) in all.iter().rev() {
-        if want.contains(st.name()) {
-            want.extend(st.inputs().iter().copied());
-        }
-    }
-    all.into_iter()
+    let want = crate::pipeline::select::upstream(config, names::TABLE1);
+    config
+        .stages()
+        .into_iter()
         .filter(|(st, _)| want.contains(st.name()))
         .collect()
 }

@@ -308,12 +308,13 @@ impl PointIds {
     }
 
     fn of(&self, p: &DataPoint) -> usize {
-        // Every selected point comes from the planned points; one that did
-        // not would get an index of its own.
+        // Every selected point is one of the planned points the map was
+        // built from (the windows select from `model_points` of them), so
+        // the fallback, an index no planned point has, is never taken.
         self.0
             .get(&(p.phi.to_bits(), p.gdot.to_bits()))
             .copied()
-            .unwrap_or(usize::MAX - self.0.len())
+            .unwrap_or(usize::MAX)
     }
 }
 

@@ -116,10 +116,12 @@ fn stage_graph(config: &Config) -> Vec<(String, Vec<String>)> {
     g
 }
 
-/// The stage names `jamming status` lists for `config`, in the order they run.
+/// The stage `name` of `config` and every stage it reads, directly or
+/// not (`--until`'s set; the closure's analysis runs the registry stages
+/// of Table I's).
 #[must_use]
-pub fn stage_names(config: &Config) -> Vec<String> {
-    stage_graph(config).into_iter().map(|(n, _)| n).collect()
+pub fn upstream(config: &Config, name: &str) -> BTreeSet<String> {
+    upstream_of(&stage_graph(config), name)
 }
 
 /// `name` and every stage it reads, directly or not.
