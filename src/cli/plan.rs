@@ -125,13 +125,11 @@ pub fn plan_json(plan: &Plan, config: &Config, store: &Store, basis: &str) -> se
     })
 }
 
-/// Columns on a terminal: characters, less the combining marks that draw
-/// on the one before (the dot of γ̇), so that a padded table stays aligned.
+/// Columns on a terminal (combining marks such as the dot of γ̇ take
+/// none), so that a padded table stays aligned.
 #[must_use]
 pub fn width(s: &str) -> usize {
-    s.chars()
-        .filter(|c| !matches!(*c as u32, 0x0300..=0x036F | 0x1AB0..=0x1AFF | 0x20D0..=0x20FF))
-        .count()
+    unicode_width::UnicodeWidthStr::width(s)
 }
 
 /// `s` padded with spaces on the right to `w` terminal columns ([`width`]).
