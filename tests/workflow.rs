@@ -1131,6 +1131,37 @@ fn run_selection_runs_a_part_with_the_full_runs_keys() {
     );
     assert!(stored_runs(&e.store).is_empty());
 
+    // The dry run as JSON states the selection, marks each item, and
+    // totals what the selected part runs: one chain of two, so half the
+    // particle-steps of the whole plan (both chains have the same runs).
+    let dry = |extra: &[&str]| -> serde_json::Value {
+        let mut a = vec!["run", "--config", s(&c), "--dry-run", "--json"];
+        a.extend_from_slice(extra);
+        serde_json::from_str(&e.ok(&a)).expect("json")
+    };
+    let whole = dry(&[]);
+    assert_eq!(whole["selection"], serde_json::Value::Null);
+    let one = dry(&["--chain", "chain/N=16/phi=0.82/seed=1"]);
+    assert_eq!(
+        one["selection"]["chains"],
+        serde_json::json!(["chain/N=16/phi=0.82/seed=1"])
+    );
+    assert_eq!(
+        one["selection"]["stages"],
+        serde_json::json!(["simulate", "trim"])
+    );
+    let items = one["items"].as_array().expect("items");
+    let picked: Vec<_> = items.iter().filter(|i| i["selected"] == true).collect();
+    assert_eq!(picked.len(), 6, "{picked:#?}");
+    assert!(
+        picked
+            .iter()
+            .all(|i| i["unit"] == "chain/N=16/phi=0.82/seed=1")
+    );
+    assert_eq!(items.len(), whole["items"].as_array().expect("items").len());
+    let steps = |v: &serde_json::Value| v["particle_steps_to_run"].as_u64().expect("steps");
+    assert_eq!(2 * steps(&one), steps(&whole));
+
     // One chain, as the plan names its unit, or by its fields: its
     // simulate and trim runs only, under the full run's keys.
     let out = squash(&e.ok(&[

@@ -2,7 +2,7 @@
 //! runs and `jamming status` prints instead of running.
 
 use jamming::pipeline::config::Config;
-use jamming::pipeline::{Plan, PlanItem, Status};
+use jamming::pipeline::{Plan, PlanItem, Selection, Status};
 use jamming::store::Store;
 
 /// Prints the plan: counts per stage and status, stale runs by name.
@@ -87,9 +87,11 @@ pub fn print_explain(plan: &Plan) {
     }
 }
 
-/// One stage run of the plan as JSON.
-fn item_json(i: &PlanItem) -> serde_json::Value {
+/// One stage run of the plan as JSON (`selected`: whether this run
+/// computes it, under `--only`, `--until` or `--chain`).
+fn item_json(i: &PlanItem, selected: bool) -> serde_json::Value {
     serde_json::json!({
+        "selected": selected,
         "unit": i.unit.name(),
         "stage": i.stage,
         "label": i.label,
@@ -103,8 +105,15 @@ fn item_json(i: &PlanItem) -> serde_json::Value {
 }
 
 /// The plan as one JSON object: what `--dry-run --json` and `status --json`
-/// print.
-pub fn plan_json(plan: &Plan, config: &Config, store: &Store, basis: &str) -> serde_json::Value {
+/// print. Every item of the plan is listed; the totals to run are those of
+/// the items `select` computes, as the text plan's header states them.
+pub fn plan_json(
+    plan: &Plan,
+    select: &Selection,
+    config: &Config,
+    store: &Store,
+    basis: &str,
+) -> serde_json::Value {
     let mut counts = serde_json::Map::new();
     for ((stage, status), n) in plan.counts() {
         let e = counts.entry(stage).or_insert_with(
@@ -112,16 +121,22 @@ pub fn plan_json(plan: &Plan, config: &Config, store: &Store, basis: &str) -> se
         );
         e[status.name().replace(' ', "_")] = serde_json::json!(n);
     }
+    let part = plan.selected(select);
     serde_json::json!({
         "config": config.path.display().to_string(),
         "preset": config.preset,
         "store": store.root().display().to_string(),
+        "selection": select.to_json(),
         "counts": counts,
-        "particle_steps_to_run": plan.particle_steps_to_run(),
-        "core_hours_to_run": plan.core_hours_to_run(),
+        "particle_steps_to_run": part.particle_steps_to_run(),
+        "core_hours_to_run": part.core_hours_to_run(),
         "particle_steps_per_core_second": plan.throughput,
         "throughput_basis": basis,
-        "items": plan.items.iter().map(item_json).collect::<Vec<_>>(),
+        "items": plan
+            .items
+            .iter()
+            .map(|i| item_json(i, select.wants(&i.stage, &i.unit)))
+            .collect::<Vec<_>>(),
     })
 }
 

@@ -364,7 +364,13 @@ fn print_plan_json(planner: &Runner<'_>, plan: &Plan) -> anyhow::Result<()> {
     let basis = planner.throughput_basis().1;
     outln!(
         "{}",
-        serde_json::to_string_pretty(&plan_json(plan, planner.config, planner.store, &basis))?
+        serde_json::to_string_pretty(&plan_json(
+            plan,
+            planner.selection(),
+            planner.config,
+            planner.store,
+            &basis
+        ))?
     );
     Ok(())
 }

@@ -6,7 +6,7 @@
 use std::collections::BTreeMap;
 use std::path::PathBuf;
 
-use jamming::pipeline::{Options, Runner, Silent};
+use jamming::pipeline::{Options, Runner, Selection, Silent};
 use jamming::store::{ProgramId, Store};
 
 use super::Global;
@@ -97,7 +97,7 @@ pub fn run(global: &Global, args: Args) -> anyhow::Result<()> {
                 )
                 .throughput_basis()
                 .1;
-                super::plan::plan_json(p, c, &store, &basis)
+                super::plan::plan_json(p, &Selection::default(), c, &store, &basis)
             }
             _ => serde_json::Value::Null,
         };

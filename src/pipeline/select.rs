@@ -284,6 +284,20 @@ impl Selection {
         self.wants(simulate::NAME, &unit) || self.wants(trim::NAME, &unit)
     }
 
+    /// The selection as JSON, for `--dry-run --json` (`null`: everything):
+    /// the stages and chains that run (`null`: every one) and `--keep-going`.
+    #[must_use]
+    pub fn to_json(&self) -> serde_json::Value {
+        if self.is_everything() && !self.keep_going {
+            return serde_json::Value::Null;
+        }
+        serde_json::json!({
+            "stages": self.stages,
+            "chains": self.chains,
+            "keep_going": self.keep_going,
+        })
+    }
+
     /// The selection in words, for the plan's header (`None`: everything).
     #[must_use]
     pub fn describe(&self) -> Option<String> {
