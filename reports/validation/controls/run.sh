@@ -10,27 +10,26 @@
 # Stop cleanly with SIGUSR1 to the `jamming exec` processes: the running
 # simulation checkpoints before it exits.
 #
-# Priority (the order chains are taken in). On the shared 2-core machine
-# a niced worker averaged 3.7e6 particle-steps/s (1.1e6 under builds, 8.7e6
-# on a quiet machine), so the order puts three seeds at each φ (the fewest
-# whose scatter is an error) before a fourth seed anywhere:
+# Priority (the order chains are taken in). A worker's rate depends on
+# what else runs: at N = 512 on this 2-core machine a worker ran 2.5e9
+# particle-steps in 51 s on a quiet machine (20 ns each) and 40x slower
+# under parallel builds. Done first (1-4), then what the 5 % targets need:
 #   1. γ̇ ≥ 1e-4 (presets a-*), all Δt, seeds 1–3, φ by importance:
 #      0.8433 (φ_J, the fits and μ(γ̇)), 0.82 (hard-core plateau), 0.838,
 #      0.846, 0.86
 #   2. N = 2048 at Δt = 0.1, γ̇ ≥ 1e-4, seeds 1–3: the finite-size
-#      reading has no data without it, and one such tier (~1.5e10
-#      particle-steps) fits in a few hours of a niced worker, while the
-#      γ̇ ≤ 4e-5 tiers below cost ~3e10 each and the 5 % target at 1e-5
-#      (~20 seeds per Δt) is out of reach of this machine either way
+#      reading has no data without it
 #   3. γ̇ = 4e-5 near φ_J (b-*: the chains of 1. extended), seeds 1–3
 #   4. γ̇ ≥ 1e-4, seeds 4–6, the same φ order
 #   5. γ̇ = 1e-5 near φ_J (c-*): Δt = 0.1 and 0.05 for seeds 1–2 first
 #      (their difference is half the O(Δt) bias at 0.1; 6e9 particle-steps
-#      per φ and seed), then Δt = 0.025 for those seeds (8e9 each), then
-#      seeds 3–4 at every Δt
-#   6. γ̇ = 4e-5 near φ_J, seeds 4–6
-#   7. γ̇ ≥ 1e-4, seeds 7–12
-#   8. N = 2048 at Δt = 0.1, seed 4
+#      per φ and seed), then Δt = 0.025 for those seeds (8e9 each)
+#   6. γ̇ ≥ 1e-4, seeds 7–12 (~5e10 particle-steps in all): the plateau
+#      and φ = 0.838 need ~12 seeds per Δt for a 5 % error there
+#   7. γ̇ = 1e-5 near φ_J, seeds 3–8 at every Δt (5e10 per seed; the c
+#      chains contain the b runs, so b's seeds 4–6 come with them)
+#   8. N = 2048 at Δt = 0.1, seeds 4–6
+#   9. γ̇ = 1e-5 near φ_J, seeds 9–12
 set -u
 store=${1:?usage: run.sh STORE [WORKERS]}
 workers=${2:-2}
@@ -59,11 +58,11 @@ queue() {
         echo "c-dt$dt chain/N=512/phi=$phi/seed=$seed"; done; done; done
     for seed in 1 2; do for phi in $near_phi; do
         echo "c-dt0p025 chain/N=512/phi=$phi/seed=$seed"; done; done
-    for seed in 3 4; do ladder c "$seed" "$near_phi"; done
-    for phi in $near_phi; do ladder b "4 5 6" "$phi"; done
     ladder a "7 8 9 10 11 12" "$all_phi"
-    for phi in $all_phi; do
-        echo "n2048-dt0p1 chain/N=2048/phi=$phi/seed=4"; done
+    for seed in 3 4 5 6 7 8; do ladder c "$seed" "$near_phi"; done
+    for seed in 4 5 6; do for phi in $all_phi; do
+        echo "n2048-dt0p1 chain/N=2048/phi=$phi/seed=$seed"; done; done
+    for seed in 9 10 11 12; do ladder c "$seed" "$near_phi"; done
 }
 
 claims=$(mktemp -d "${TMPDIR:-/tmp}/controls-claims.XXXXXX")
