@@ -382,7 +382,8 @@ fn a_piped_run_prints_progress_lines_and_ctrl_c_says_what_it_did() {
     );
     let last = lines.last().expect("a line");
     assert!(
-        last.contains("(100.0 %), 6 of 6 simulations done"),
+        last.contains("(100.0 %), 6 of 6 simulations done")
+            && last.ends_with("ETA 0:00:00 (all done)"),
         "{last}"
     );
     // Ctrl-C during a long simulation: it checkpoints, the run says so and

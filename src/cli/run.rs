@@ -217,7 +217,11 @@ impl Lines {
             here += f(r.step) - f(r.first.unwrap_or(r.step));
         }
         let elapsed = self.start.elapsed().as_secs_f64();
-        let eta = if here > 0.0 && self.total > done {
+        // Nothing left: no estimate to make (the rate may be unknown when
+        // every run was resumed from its end).
+        let eta = if s.finished == self.sims_planned {
+            "0:00:00 (all done)".to_string()
+        } else if here > 0.0 && self.total > done {
             hms((self.total - done) * elapsed / here)
         } else {
             "unknown".to_string()
