@@ -39,7 +39,7 @@ fn te(what: &str) -> impl Fn(TableError) -> ClosureError + '_ {
 }
 
 /// `value ± error` with the error to two significant digits.
-fn pm(v: f64, e: f64) -> String {
+fn plus_minus(v: f64, e: f64) -> String {
     if !v.is_finite() {
         return "—".into();
     }
@@ -183,14 +183,14 @@ fn stat_cells(r: &Row) -> String {
     format!(
         "{} | {} | {} | {} | {} | {} | {} | {}",
         s.n,
-        pm(s.mean_pull, s.mean_pull_err),
+        plus_minus(s.mean_pull, s.mean_pull_err),
         if s.pull_sd.is_finite() {
             format!("{:.2}", s.pull_sd)
         } else {
             "—".into()
         },
-        pm(s.cover1, s.cover1_err),
-        pm(s.cover2, s.cover2_err),
+        plus_minus(s.cover1, s.cover1_err),
+        plus_minus(s.cover2, s.cover2_err),
         g3(s.value_sd),
         g3(s.median_err),
         g3(r.forecast_err)

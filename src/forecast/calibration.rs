@@ -317,7 +317,7 @@ impl Calibration {
             reason: e.to_string(),
         })?;
         Ok(format!(
-            "# Noise model and reference shapes of `jamming forecast` (issue 17).\n\
+            "# Noise model and reference shapes of `jamming forecast`.\n\
              # Regenerate: jamming forecast --calibrate <averages.csv | store dir> --write <this file>\n\
              # rel. error of a run = sqrt(tau/(N * strain_kept)),\n\
              # ln tau = coeffs . [1, ln gdot, x, x^2, ..., x^degree],  x = (phi - phiJ)/gdot^(1/znu);\n\

@@ -254,7 +254,7 @@ pub const STAMP: &str = ".report-stamp";
 /// settings, provenance: the input's whole `Debug` text) and the program
 /// that renders it. Rendering is deterministic, so an equal stamp means
 /// equal files; it lets a no-op `jamming run` skip drawing 22 figures
-/// (0.7 of its ~1 s on the laptop campaign, issue 13's budget).
+/// (0.7 of its ~1 s on the laptop campaign).
 fn stamp_of(input: &ReportInput) -> String {
     let mut h = blake3::Hasher::new();
     h.update(crate::store::ProgramId::current().source_hash.as_bytes());

@@ -204,7 +204,7 @@ fn cell_pm(t: &Frame, i: usize, c: &str) -> String {
                 crate::analysis::fit::row::Estimate { value: v, err: e },
                 sys,
             ),
-            None => super::figures::pm(v, e),
+            None => super::figures::plus_minus(v, e),
         },
         None => fmt_num(v),
     }
@@ -263,11 +263,11 @@ fn consistency(input: &ReportInput) -> Option<Grid> {
             .and_then(|v| v.get(i).copied())
             .unwrap_or(f64::NAN)
     };
-    let pm = |v: f64, e: f64| {
+    let plus_minus = |v: f64, e: f64| {
         if !v.is_finite() {
             "—".to_owned()
         } else if e.is_finite() && e > 0.0 {
-            super::figures::pm(v, e)
+            super::figures::plus_minus(v, e)
         } else {
             fmt_num(v)
         }
@@ -277,8 +277,8 @@ fn consistency(input: &ReportInput) -> Option<Grid> {
             let ns = num("n_sigma", i);
             vec![
                 q[i].clone(),
-                format!("{}: {}", a_src[i], pm(num("a", i), num("a_err", i))),
-                format!("{}: {}", b_src[i], pm(num("b", i), num("b_err", i))),
+                format!("{}: {}", a_src[i], plus_minus(num("a", i), num("a_err", i))),
+                format!("{}: {}", b_src[i], plus_minus(num("b", i), num("b_err", i))),
                 if ns.is_finite() {
                     format!("{ns:.1}σ")
                 } else {

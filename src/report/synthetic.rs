@@ -73,7 +73,7 @@ pub fn averages() -> Frame {
     let bse: Vec<f64> = bs.iter().map(|b| 0.01 * b).collect();
     let n_u: Vec<u64> = n.iter().map(|&v| v as u64).collect();
     let samples = vec![800u64; phi.len()];
-    // Issue 10's columns: the smallest γ̇ at the lowest φ failed the drift
+    // The steadiness columns: the smallest γ̇ at the lowest φ failed the drift
     // test (drawn hollow); `drift` is |drift|/error of the worse half.
     let steady: Vec<bool> = phi
         .iter()
@@ -172,7 +172,7 @@ fn windows(kind: &str) -> Frame {
                     var.push(*v);
                     // One window per observable fails, as real scans do;
                     // one is implausible and one not self-consistent
-                    // (issue 11's verdicts).
+                    // (the fit verdicts the report must draw).
                     let c = !(j == 3 && g == GDOTS[5]);
                     conv.push(c);
                     let (v, r) = if !c {
@@ -271,7 +271,7 @@ pub fn campaign() -> ReportInput {
     r.tables.insert("logcorr".into(), windows("logcorr"));
     let (pj, _, _) = TRUTH;
     // Hard-core points: below φ_J at the smallest γ̇.
-    // The last is off the B_p plateau (issue 11's `hardcore` = false).
+    // The last is off the B_p plateau (`hardcore` = false).
     let phis = [0.834, 0.836, 0.838, 0.840, 0.842];
     let i: Vec<f64> = phis
         .iter()

@@ -594,7 +594,7 @@ pub fn verdicts(input: &ReportInput) -> Vec<Verdict> {
             ),
             (_, Some(w)) if w.is_finite() => format!(
                 "ω/z = {} (paper: 0.41 ± 0.01)",
-                super::figures::pm(w, we.unwrap_or(f64::NAN))
+                super::figures::plus_minus(w, we.unwrap_or(f64::NAN))
             ),
             _ => t.reason().unwrap_or_else(|| "no fit".into()),
         };
@@ -695,8 +695,8 @@ fn hardcore_line(input: &ReportInput) -> String {
                 };
             }
             let get = |c: &str| t.f64s(c).and_then(|v| v.get(i).copied());
-            let pm = |c: &str| match (get(c), get(&format!("{c}_err"))) {
-                (Some(v), Some(e)) => super::figures::pm(v, e),
+            let plus_minus = |c: &str| match (get(c), get(&format!("{c}_err"))) {
+                (Some(v), Some(e)) => super::figures::plus_minus(v, e),
                 (Some(v), None) => fmt_num(v),
                 _ => "—".into(),
             };
@@ -704,8 +704,8 @@ fn hardcore_line(input: &ReportInput) -> String {
                 get("n_points").map_or(String::new(), |n| format!(" from {} points", fmt_num(n)));
             return format!(
                 "{st}: φ_{{J}} = {}, a = {}{n} (paper: φ_{{J}} = {}, a = {})",
-                pm("phiJ"),
-                pm("exponent"),
+                plus_minus("phiJ"),
+                plus_minus("exponent"),
                 paper::HARDCORE_I_PHIJ,
                 paper::HARDCORE_I_A.printed
             );

@@ -16,9 +16,10 @@
 //! A member that finds no block to claim spins briefly (the phases last
 //! 10–500 µs, and on an idle machine the next one opens within a few µs),
 //! then sleeps on a condition variable (a futex on Linux) so that its core
-//! goes to whoever else needs it. The earlier team met at a barrier that
-//! needed every member to arrive and yielded in a loop; under a competing
-//! `cargo build` a 2-thread run took 7× as long as a 1-thread one (issue 18).
+//! goes to whoever else needs it. A barrier that needs every member to
+//! arrive, with members yielding in a loop, does not survive a busy machine:
+//! under a competing `cargo build` a 2-thread run took 7× as long as a
+//! 1-thread one.
 //!
 //! Which member runs which block never changes a result: every particle's
 //! arithmetic is the same whoever does it (see `forces`), so the bits do not
@@ -51,7 +52,7 @@ const SPINS: u32 = 1 << 9;
 /// every step moved it between the caches (at N = 4096, where the whole
 /// state fits one core's L2, two threads each ran ~25 % slower than one
 /// alone on the same code, with under 3 % of the time idle). A member
-/// that falls behind has its blocks taken by the others, as before.
+/// that falls behind has its blocks taken by the others.
 #[derive(Debug)]
 pub(crate) struct Phases {
     blocks: u32,
@@ -203,7 +204,7 @@ impl Phases {
 }
 
 /// Picks, per chunk of steps, the whole pool or one thread, from the rates
-/// the two have measured (issue 18: on a loaded machine a thread
+/// the two have measured (on a loaded machine a thread
 /// descheduled inside a parallel section stalls it until the scheduler runs
 /// it again, and more threads can then be slower than one). Which runs
 /// never changes a bit. The faster one runs; the other is tried again after
@@ -255,7 +256,7 @@ impl Tuner {
     /// Whether the team is the better choice: only when it is clearly
     /// faster. Under load the two rates come close and each chunk's is
     /// noisy (14–23 and 15–20 M particle-steps/s at N = 4096); with ties
-    /// going to the team, a 2-thread run of issue 18's command switched
+    /// going to the team, a 2-thread run at N = 4096 under a competing build switched
     /// about 50 times in 4 s and ran at a median 0.82 of a 1-thread one
     /// (9 rounds), 0.95 with the margin. Idle, the team is 1.5–1.7× faster.
     fn team_best(&self) -> bool {
@@ -430,7 +431,7 @@ mod tests {
 
     /// A member that is not running holds nothing up: one thread finishes
     /// the whole stretch before the others start, and they then return at
-    /// once (what makes a descheduled member harmless, issue 18).
+    /// once (what makes a descheduled member harmless).
     #[test]
     fn absent_members_do_not_hold_the_phases() {
         let ph = Phases::new(4, 4);

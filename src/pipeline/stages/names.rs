@@ -1,7 +1,7 @@
 //! The stages' names, one constant each. A stage's `NAME`, the `INPUTS` of
 //! the stages that read it and their `Context::table` calls all use these,
 //! so a misspelt input is a compile error instead of a stage left pending
-//! until every simulation has run (issue 14). The names enter every key and
+//! until every simulation has run. The names enter every key and
 //! the store's layout, so the strings never change. In a file of their own
 //! so that naming another stage's output is not a use of that stage's code
 //! (`pipeline::source` derives each stage's source set from its uses).

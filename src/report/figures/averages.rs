@@ -8,7 +8,7 @@ use super::*;
 /// The x_max the campaign's scaling fits use, and where they were read:
 /// the fitted windows' own `x_max` (plain and corrected), else the `[fits]`
 /// setting, else the paper's 0.2, 0.4.
-fn campaign_xmax(c: &Ctx) -> (Vec<f64>, &'static str) {
+fn campaign_xmax(c: &FigureData) -> (Vec<f64>, &'static str) {
     let mut v: Vec<f64> = ["fits_plain", "fits_corrected"]
         .iter()
         .filter_map(|t| c.input.table(t).and_then(|f| col(f, "x_max")))
@@ -39,7 +39,7 @@ fn campaign_xmax(c: &Ctx) -> (Vec<f64>, &'static str) {
     (v, from)
 }
 
-pub(super) fn params(c: &Ctx) -> Figure {
+pub(super) fn params(c: &FigureData) -> Figure {
     let mut p = Panel::new("", Axis::lin("φ"), Axis::log(&gd_axis()));
     let cr = &c.crit;
     let (xmax, xmax_from) = campaign_xmax(c);
@@ -144,7 +144,7 @@ fn contour_reach(
 }
 
 /// p-s-raw (p, σ vs φ) or Bp-Bs (p/γ̇², σ/γ̇² vs φ).
-pub(super) fn raw(c: &Ctx, name: &str) -> Figure {
+pub(super) fn raw(c: &FigureData, name: &str) -> Figure {
     let bagnold = name == "Bp-Bs";
     let caption = if bagnold {
         format!(
@@ -207,7 +207,7 @@ pub(super) fn raw(c: &Ctx, name: &str) -> Figure {
     fig(name, caption + &unsteady_sentence(c), 2, panels)
 }
 
-pub(super) fn sop(c: &Ctx) -> Figure {
+pub(super) fn sop(c: &FigureData) -> Figure {
     let caption = format!(
         "Macroscopic friction μ ≡ σ/p vs packing fraction φ for different {GD}{}. Dashed line: φ_{{J}} = {} ({}). \
          {GD} decreases from top to bottom.",
@@ -249,7 +249,7 @@ mod tests {
     #[test]
     fn params_contours_are_the_campaigns_x_max() {
         let input = crate::report::synthetic::campaign();
-        let c = Ctx::new(&input);
+        let c = FigureData::new(&input);
         let f = params(&c);
         let p = &f.panels[0];
         let mut drawn: Vec<f64> = p

@@ -2,7 +2,7 @@
 
 use super::*;
 
-pub(super) fn finitesize(c: &Ctx) -> Figure {
+pub(super) fn finitesize(c: &FigureData) -> Figure {
     let cols = ["N", "phi", "gdot", "p", "p_err", "sigma", "sigma_err"];
     let t = c.input.find(&["finite_size_points", "finite_size"], &cols);
     let phi = t

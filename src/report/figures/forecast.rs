@@ -1,4 +1,4 @@
-//! The budget figure of `jamming forecast` (issue 17): the predicted error
+//! The budget figure of `jamming forecast`: the predicted error
 //! of β and ω/z against the core-hours of the preset and its variants, so a
 //! reader sees where the precision of a campaign comes from.
 //!

@@ -4,7 +4,7 @@
 use super::*;
 
 /// The hard-core analysis' overall verdict: the `verdict` column or
-/// metadata of the `hardcore` table (issue 11: "hard-core limit not
+/// metadata of the `hardcore` table (e.g. "hard-core limit not
 /// reached"), else `None`.
 pub(super) fn hardcore_verdict(input: &ReportInput) -> Option<String> {
     let t = input.table("hardcore")?;
@@ -20,7 +20,7 @@ pub(super) fn hardcore_verdict(input: &ReportInput) -> Option<String> {
 /// The paper's hard-core law over this run's plateau points (dotted blue),
 /// and in the caption each point's pull against it (`hardcore_paper`).
 fn paper_law_overlay(
-    c: &Ctx,
+    c: &FigureData,
     p: &mut Panel,
     caption: &mut String,
     phis: impl Iterator<Item = f64>,
@@ -69,7 +69,7 @@ fn paper_law_overlay(
     ));
 }
 
-pub(super) fn hardcore_fig(c: &Ctx, name: &str) -> Figure {
+pub(super) fn hardcore_fig(c: &FigureData, name: &str) -> Figure {
     let is_i = name == "I-vs-phi";
     let pts_tab = c
         .input
@@ -274,15 +274,16 @@ pub(super) fn hardcore_fig(c: &Ctx, name: &str) -> Figure {
                     ),
                 )
             };
-            p.notes.push(format!("φ_{{J}} = {}", pm(pj.0, pj.1)));
-            p.notes.push(format!("{sym} = {}", pm(ex.0, ex.1)));
+            p.notes
+                .push(format!("φ_{{J}} = {}", plus_minus(pj.0, pj.1)));
+            p.notes.push(format!("{sym} = {}", plus_minus(ex.0, ex.1)));
             if !ok {
                 p.notes.push(format!("fit {status}: not a result"));
             }
             caption.push_str(&format!(
                 " This run: φ_{{J}} = {}, {sym} = {} (paper: {paper}){}.",
-                pm(pj.0, pj.1),
-                pm(ex.0, ex.1),
+                plus_minus(pj.0, pj.1),
+                plus_minus(ex.0, ex.1),
                 if ok {
                     String::new()
                 } else {
@@ -318,7 +319,7 @@ mod tests {
             "selected",
             crate::report::frame::Column::Bool(vec![false, true, true, true, false]),
         );
-        let c = Ctx::new(&input);
+        let c = FigureData::new(&input);
         for name in ["I-vs-phi", "mu-vs-phi"] {
             let f = hardcore_fig(&c, name);
             let p = &f.panels[0];

@@ -145,7 +145,7 @@ struct Crit {
 
 /// Shared state for all figures: averages of the main N, the γ̇ ladder that
 /// fixes colours, the critical point.
-struct Ctx<'a> {
+struct FigureData<'a> {
     input: &'a ReportInput,
     avgs: Vec<StatePoint>,
     avg_reason: Option<String>,
@@ -205,7 +205,7 @@ fn crit_point(input: &ReportInput) -> Crit {
             let label = label.trim_start_matches('(').trim_end_matches(')');
             return Crit {
                 phi_j: p.0,
-                phi_j_txt: pm(p.0, p.1),
+                phi_j_txt: plus_minus(p.0, p.1),
                 inv_znu: z.0,
                 q: q.0,
                 source: format!("this run's Table I, {label}{status}"),
@@ -221,7 +221,7 @@ fn crit_point(input: &ReportInput) -> Crit {
     }
 }
 
-impl<'a> Ctx<'a> {
+impl<'a> FigureData<'a> {
     fn new(input: &'a ReportInput) -> Self {
         let (all, avg_reason) = match input.table("averages") {
             None => (
@@ -352,7 +352,7 @@ fn short_g(g: f64) -> String {
 /// `value ± error` with the error to two significant digits and the value to
 /// the same decimal place, as a paper prints it.
 #[must_use]
-pub fn pm(v: f64, e: f64) -> String {
+pub fn plus_minus(v: f64, e: f64) -> String {
     if !(e.is_finite() && e > 0.0 && v.is_finite()) {
         return fmt_num(v);
     }
@@ -368,7 +368,7 @@ pub fn pm(v: f64, e: f64) -> String {
 /// Builds every figure of the paper, in the paper's order.
 #[must_use]
 pub fn all(input: &ReportInput) -> Vec<Figure> {
-    let c = Ctx::new(input);
+    let c = FigureData::new(input);
     vec![
         params(&c),
         raw(&c, "p-s-raw"),
@@ -452,7 +452,7 @@ fn fig(name: &str, caption: String, columns: usize, panels: Vec<Panel>) -> Figur
 }
 
 /// The caption's sentence on hollow state points (none: nothing said).
-fn unsteady_sentence(c: &Ctx) -> String {
+fn unsteady_sentence(c: &FigureData) -> String {
     match c.n_unsteady() {
         0 => String::new(),
         n => format!(
@@ -500,10 +500,10 @@ mod tests {
 
     #[test]
     fn values_print_to_the_precision_of_their_errors() {
-        assert_eq!(pm(0.84323, 0.024178), "0.843 ± 0.024");
-        assert_eq!(pm(4.513162, 0.180526), "4.51 ± 0.18");
-        assert_eq!(pm(0.84335, 0.0001), "0.84335 ± 0.00010");
-        assert_eq!(pm(5.0, f64::NAN), "5");
+        assert_eq!(plus_minus(0.84323, 0.024178), "0.843 ± 0.024");
+        assert_eq!(plus_minus(4.513162, 0.180526), "4.51 ± 0.18");
+        assert_eq!(plus_minus(0.84335, 0.0001), "0.84335 ± 0.00010");
+        assert_eq!(plus_minus(5.0, f64::NAN), "5");
     }
 
     #[test]

@@ -51,7 +51,7 @@ fn sogdotq_fit(t: &Frame, o: Observable) -> Option<(usize, String, f64, f64, f64
 }
 
 #[allow(clippy::too_many_lines)]
-pub(super) fn sogdotq(c: &Ctx) -> Figure {
+pub(super) fn sogdotq(c: &FigureData) -> Figure {
     let all_phis: Vec<f64> = Ladder::new(c.avgs.iter().map(|a| a.phi)).values().to_vec();
     let fits = c
         .input
@@ -83,8 +83,8 @@ pub(super) fn sogdotq(c: &Ctx) -> Figure {
                         "{} {}: q = {} and φ_{{J}} = {} of the corrected fit at {GD}_{{max}} = {}, x_{{max}} = {} ({why})",
                         letter(o, 0),
                         sym(o),
-                        pm(q.0, q.1),
-                        pm(pj.0, pj.1),
+                        plus_minus(q.0, q.1),
+                        plus_minus(pj.0, pj.1),
                         short_g(get("gdot_max").0),
                         fmt_num(get("x_max").0),
                     ));
@@ -143,12 +143,12 @@ pub(super) fn sogdotq(c: &Ctx) -> Figure {
                 let (pj, qe, a0e) = (get("phiJ"), get("q"), get("a0").1);
                 let line = a0.exp();
                 p.hlines.push((line, Dash::Dashed));
-                p.notes.push(format!("φ_{{J}} = {}", pm(pj.0, pj.1)));
-                p.notes.push(format!("q = {}", pm(qe.0, qe.1)));
+                p.notes.push(format!("φ_{{J}} = {}", plus_minus(pj.0, pj.1)));
+                p.notes.push(format!("q = {}", plus_minus(qe.0, qe.1)));
                 // exp(a₀ ± δ) ≈ exp(a₀)(1 ± δ) to first order.
                 p.notes.push(format!(
                     "dashed: exp(a_{{0}}) = {}",
-                    pm(line, line * a0e)
+                    plus_minus(line, line * a0e)
                 ));
             }
             p.legend = LegendAt::UpperLeft;
@@ -169,7 +169,7 @@ pub(super) fn sogdotq(c: &Ctx) -> Figure {
     fig("p-sogdotq", caption, 2, panels)
 }
 
-pub(super) fn scaled(c: &Ctx) -> Figure {
+pub(super) fn scaled(c: &FigureData) -> Figure {
     let (window, campaigns) = c.fit_phi();
     let fits = c.input.find(
         &["fits_plain"],
@@ -279,10 +279,10 @@ pub(super) fn scaled(c: &Ctx) -> Figure {
                     short_g(gmax),
                     fmt_num(xmax)
                 ),
-                format!("φ_{{J}} = {}", pm(pj.0, pj.1)),
-                format!("q = {}", pm(q.0, q.1)),
-                format!("1/zν = {}", pm(z.0, z.1)),
-                format!("β = {}", pm(beta.0, beta.1)),
+                format!("φ_{{J}} = {}", plus_minus(pj.0, pj.1)),
+                format!("q = {}", plus_minus(q.0, q.1)),
+                format!("1/zν = {}", plus_minus(z.0, z.1)),
+                format!("β = {}", plus_minus(beta.0, beta.1)),
             ];
             if !ok {
                 p.notes
@@ -324,7 +324,7 @@ pub(super) fn scaled(c: &Ctx) -> Figure {
     fig("p-s-scaled", caption, 2, panels)
 }
 
-pub(super) fn sop_vs_gdot(c: &Ctx) -> Figure {
+pub(super) fn sop_vs_gdot(c: &FigureData) -> Figure {
     let fit = c
         .input
         .find(&["mu_at_phiJ", "mu_at_phij"], &["h1", "h2", "omega_z"]);
@@ -424,12 +424,13 @@ pub(super) fn sop_vs_gdot(c: &Ctx) -> Figure {
                     dash: Dash::Solid,
                     points: curve,
                 });
-                p.notes.push(format!("ω/z = {}", pm(w.0, w.1)));
-                p.notes.push(format!("h_{{1}} = {}", pm(h1.0, h1.1)));
+                p.notes.push(format!("ω/z = {}", plus_minus(w.0, w.1)));
+                p.notes
+                    .push(format!("h_{{1}} = {}", plus_minus(h1.0, h1.1)));
                 caption.push_str(&format!(
                     " Red: the fit of Eq. (38), μ = h_{{1}} + h_{{2}} {GD}^{{ω/z}}, over the data's {GD} range. This run: \
                      ω/z = {} (paper: {}).",
-                    pm(w.0, w.1),
+                    plus_minus(w.0, w.1),
                     paper::MU_GDOT_OMEGA_Z.printed
                 ));
                 p.legend = LegendAt::UpperLeft;
@@ -451,7 +452,7 @@ mod tests {
     #[test]
     fn the_fitted_scaling_function_is_drawn_on_top_of_the_points() {
         let input = crate::report::synthetic::campaign();
-        let c = Ctx::new(&input);
+        let c = FigureData::new(&input);
         let svg = scaled(&c).to_svg().expect("svg");
         let red = format!(
             "stroke=\"#{:02X}{:02X}{:02X}\"",
@@ -505,7 +506,7 @@ mod tests {
         let n = t.n_rows();
         // The stage writes a0_err; the synthetic table lacks it.
         t.push("a0_err", crate::report::frame::Column::F64(vec![0.05; n]));
-        let f = sogdotq(&Ctx::new(&input));
+        let f = sogdotq(&FigureData::new(&input));
         for p in &f.panels {
             for key in ["φ_{J} = ", "q = ", "dashed: exp(a_{0}) = "] {
                 let note = p
@@ -532,7 +533,7 @@ mod tests {
         let mut input = crate::report::synthetic::campaign();
         let t1 = input.tables.get_mut("table1").expect("table1");
         t1.push("q", crate::report::frame::Column::F64(vec![0.133]));
-        let c = Ctx::new(&input);
+        let c = FigureData::new(&input);
         let f = sogdotq(&c);
         let fits = &input.tables["fits_corrected"];
         for (o, p) in Observable::ALL.iter().zip(&f.panels) {

@@ -4,7 +4,7 @@
 
 use super::*;
 
-/// The fit's verdict (issue 11's `verdict`); tables without it: `ok` when
+/// The fit's verdict (the fit tables' `verdict` column); tables without it: `ok` when
 /// converged, else `not_converged`.
 /// A window that repeats an earlier window's point set (`same_points_as`)
 /// reads `repeat`: the same fit, drawn once, at the earlier window.
@@ -154,7 +154,7 @@ fn param_label(p: &str) -> String {
 /// and σ right, one row per parameter.
 #[allow(clippy::too_many_lines)]
 pub(super) fn window_fig(
-    c: &Ctx,
+    c: &FigureData,
     name: &str,
     table: &str,
     variant: Option<Variant>,
@@ -365,7 +365,7 @@ fn single_or_none(
             if param == "chi2_dof" {
                 fmt_num(v)
             } else {
-                pm(v, e)
+                plus_minus(v, e)
             },
             short_g(g[i]),
             fmt_num(x[i]),
@@ -434,8 +434,8 @@ fn derived(t: &Frame, param: &str) -> Vec<Option<(f64, f64)>> {
 mod tests {
     use super::*;
 
-    /// A window-scan column with one window or none says so in a sentence
-    /// (issue 12): which window, its value and verdict, or the commonest
+    /// A window-scan column with one window or none says so in a sentence:
+    /// which window, its value and verdict, or the commonest
     /// reason the fits failed.
     #[test]
     fn a_scan_with_one_window_or_none_gets_a_sentence() {

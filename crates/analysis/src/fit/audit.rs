@@ -388,7 +388,7 @@ fn audit_one(
             row.drift_sigma = row.slope.abs() / row.slope_err;
         }
     }
-    let pm = format_pm(row.mean, row.mean_err);
+    let value = format_pm(row.mean, row.mean_err);
     let rel_unresolved = row.mean_err > row.mean.abs();
     if n < settings.min_windows || !row.drift_sigma.is_finite() {
         row.sentence = format!(
@@ -402,10 +402,10 @@ fn audit_one(
             row.drift_sigma, row.slope
         );
     } else if rel_unresolved {
-        row.sentence = format!("{head}: unresolved ({pm}, error exceeds the value)");
+        row.sentence = format!("{head}: unresolved ({value}, error exceeds the value)");
     } else {
         row.verdict = Verdict::Stable;
-        row.sentence = format!("{head}: stable at {pm} over the {n} smallest windows");
+        row.sentence = format!("{head}: stable at {value} over the {n} smallest windows");
     }
     if row.narrow_sigma.is_finite() {
         let word = if row.narrow_sigma <= 1.0 {

@@ -23,10 +23,9 @@ impl Simulation {
     /// rebuild. Returns the steps completed and, in the second case, that
     /// step's max |Δu|². Same arithmetic per particle as
     /// [`Simulation::one_step`], so the same bits, whoever runs which block.
-    /// (The previous team ran three phases a step, drift, cross pairs and
-    /// forces; a phase's end waits for its slowest block, so each phase
-    /// cost a tail of idle members, and at 2 threads it reached 1.64× of
-    /// one thread where the engine before it reached 1.77×, issue 18.)
+    /// Two phases a step, not three (drift, cross pairs, forces): a
+    /// phase's end waits for its slowest block, so each phase costs a tail
+    /// of idle members (three phases reached 1.64× of one thread on 2).
     pub(super) fn team_steps<P: PairForce, I: Integrator>(
         &mut self,
         pot: P,
