@@ -328,6 +328,7 @@ pub fn table1_rule_error(f: &Forecast, k: usize) -> Option<f64> {
             gdot_max: w.window.gdot_max,
             x_max: w.window.x_max,
             converged: true,
+            omega_resolved: true,
             chi2_dof: 1.0,
             stable: true,
             identity: (w.n_points as u64, i as u64),

@@ -134,7 +134,10 @@ impl Stage for Table1 {
     /// the systematic one is the spread beyond what statistics gives.
     /// 4.1.0: that excess counts only where it is significant (more than
     /// two standard deviations of the spread statistics alone gives).
-    const VERSION: &'static str = "4.1.0";
+    /// 4.2.0: a window's ω/z must be resolved by the fits' rule
+    /// (`omega_resolved`), as in the audit: every stage excludes the same
+    /// windows.
+    const VERSION: &'static str = "4.2.0";
     const SETTINGS: &'static str = "table1";
     const INPUTS: &'static [&'static str] = &[
         names::FITS_CORRECTED,
@@ -286,6 +289,8 @@ fn windows(t: &Table, keys: &[StableKey]) -> Result<(Vec<WindowFit>, Vec<usize>)
     let verdict = t.str("verdict").ok();
     let n_points = t.u64("n_points").ok();
     let chi2 = t.f64("chi2").ok();
+    // The fits' own ω/z rule (tables without the column: resolved).
+    let resolved = t.bool("omega_resolved").ok();
     let mut cols: Vec<(&[f64], &[f64])> = Vec::new();
     for p in Param::ALL {
         cols.push((t.f64(p.name())?, t.f64(&format!("{}_err", p.name()))?));
@@ -322,6 +327,7 @@ fn windows(t: &Table, keys: &[StableKey]) -> Result<(Vec<WindowFit>, Vec<usize>)
             gdot_max: g[i],
             x_max: xm[i],
             converged: conv[i] && verdict.is_none_or(|v| v[i] == "ok"),
+            omega_resolved: resolved.is_none_or(|r| r[i]),
             chi2_dof: chi[i],
             identity: (
                 n_points.map_or(0, |n| n[i]),

@@ -152,6 +152,12 @@ pub struct WindowFit {
     pub x_max: f64,
     /// Converged and well conditioned.
     pub converged: bool,
+    /// ω/z inside the fits' plausible range and larger than its error: the
+    /// fits stage's `omega_resolved`, the rule the audit applies to ω/z. A
+    /// window at the corrected form's degenerate end (ω/z → 0, where
+    /// γ̇^{ω/z} is a constant the amplitude absorbs) has a small, meaningless
+    /// error there and would dominate the pooled values.
+    pub omega_resolved: bool,
     /// χ²_dof.
     pub chi2_dof: f64,
     /// Judged stable by the audit (rule 4).
@@ -189,6 +195,7 @@ impl WindowFit {
     fn usable(&self, s: &Table1Settings) -> bool {
         let w = self.get(Param::OmegaZ);
         self.converged
+            && self.omega_resolved
             && self.chi2_dof.is_finite()
             && self.chi2_dof <= s.chi2_dof_max
             && w.value.is_finite()

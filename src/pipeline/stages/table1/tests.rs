@@ -56,6 +56,11 @@ fn run(verdict: &str) -> Table {
 
 /// Both tables of the stage: `table1` and `consistency`.
 fn run_all(verdict: &str) -> Vec<Table> {
+    run_with(verdict, corrected(0.8434))
+}
+
+/// The stage's tables with `fits_corrected` given.
+fn run_with(verdict: &str, fits_corrected: Table) -> Vec<Table> {
     let avg = [averages(false)];
     let hc = run_stage(
         &Hardcore,
@@ -68,7 +73,7 @@ fn run_all(verdict: &str) -> Vec<Table> {
             ("hardcore".to_string(), &hc[..]),
         ]),
     );
-    let fc = [corrected(0.8434)];
+    let fc = [fits_corrected];
     let sb = [stability(verdict)];
     let fp = [plain()];
     let inputs = BTreeMap::from([
@@ -173,6 +178,49 @@ fn table1_stage_uses_stable_windows_and_lists_the_paper() {
         t.meta("markdown")
             .is_some_and(|m| m.contains("0.84335 ± 0.00010"))
     );
+}
+
+#[test]
+fn a_window_whose_omega_z_the_fits_call_unresolved_is_not_pooled() {
+    // The σ window sits at the corrected form's degenerate end: ω/z = 0.002
+    // with an error below its value (so `verdict` says ok), outside the
+    // fits' plausible range, `omega_resolved` false. Pooled, its error
+    // (1e-4, 200× smaller than the p window's) would set ω/z alone.
+    let with = |resolved: Vec<bool>| {
+        let n = 2;
+        let mut t = Cols::new("fits_corrected")
+            .s("model", "", vec!["corrected".into(); n])
+            .s("observable", "", vec!["p".into(), "sigma".into()])
+            .f("gdot_max", "1/tau_e", "", vec![1e-5, 1e-5])
+            .f("x_max", "1", "", vec![0.2, 0.2])
+            .f("chi2_dof", "1", "", vec![1.1, 1.2])
+            .b("converged", "", vec![true, true])
+            .b("omega_resolved", "", resolved);
+        for (p, v) in Param::ALL
+            .iter()
+            .zip([0.8434, 0.38, 0.32, 5.0, 1.19, 0.35, 1.1])
+        {
+            let (vs, es) = if *p == Param::OmegaZ {
+                (vec![0.35, 0.002], vec![0.02, 1e-4])
+            } else {
+                (vec![v, v], vec![0.1 * v, 0.1 * v])
+            };
+            t = t
+                .f(p.name(), "1", "", vs)
+                .f(&format!("{}_err", p.name()), "1", "", es);
+        }
+        run_with("stable", t.done().expect("fits_corrected")).remove(0)
+    };
+    let t1 = with(vec![true, false]);
+    assert_eq!(t1.u64("n_windows").expect("n")[0], 1);
+    let w = t1.f64("omega_z").expect("omega_z")[0];
+    assert!((w - 0.35).abs() < 1e-12, "{w}");
+    // The deliberately wrong reading, both windows taken as resolved: the
+    // degenerate window's ω/z wins the pooled value.
+    let t2 = with(vec![true, true]);
+    assert_eq!(t2.u64("n_windows").expect("n")[0], 2);
+    let w = t2.f64("omega_z").expect("omega_z")[0];
+    assert!(w < 0.01, "{w}");
 }
 
 #[test]
