@@ -24,9 +24,11 @@
 #   5. γ̇ = 1e-5 near φ_J (c-*): Δt = 0.1 and 0.05 for seeds 1–2 first
 #      (their difference is half the O(Δt) bias at 0.1; 6e9 particle-steps
 #      per φ and seed), then Δt = 0.025 for those seeds (8e9 each)
-#   6. γ̇ ≥ 1e-4, seeds 7–12 (~5e10 particle-steps in all): the plateau
+#   6. γ̇ ≥ 1e-4, seeds 7–8, then γ̇ = 1e-5 near φ_J seed 3 at every Δt
+#      (the third seed makes the seed scatter an error at 1e-5), then
+#      γ̇ ≥ 1e-4 seeds 9–12 (~5e10 particle-steps for 7–12): the plateau
 #      and φ = 0.838 need ~12 seeds per Δt for a 5 % error there
-#   7. γ̇ = 1e-5 near φ_J, seeds 3–8 at every Δt (5e10 per seed; the c
+#   7. γ̇ = 1e-5 near φ_J, seeds 4–8 at every Δt (5e10 per seed; the c
 #      chains contain the b runs, so b's seeds 4–6 come with them)
 #   8. N = 2048 at Δt = 0.1, seeds 4–6
 #   9. γ̇ = 1e-5 near φ_J, seeds 9–12
@@ -58,8 +60,10 @@ queue() {
         echo "c-dt$dt chain/N=512/phi=$phi/seed=$seed"; done; done; done
     for seed in 1 2; do for phi in $near_phi; do
         echo "c-dt0p025 chain/N=512/phi=$phi/seed=$seed"; done; done
-    ladder a "7 8 9 10 11 12" "$all_phi"
-    for seed in 3 4 5 6 7 8; do ladder c "$seed" "$near_phi"; done
+    ladder a "7 8" "$all_phi"
+    ladder c 3 "$near_phi"
+    ladder a "9 10 11 12" "$all_phi"
+    for seed in 4 5 6 7 8; do ladder c "$seed" "$near_phi"; done
     for seed in 4 5 6; do for phi in $all_phi; do
         echo "n2048-dt0p1 chain/N=2048/phi=$phi/seed=$seed"; done; done
     for seed in 9 10 11 12; do ladder c "$seed" "$near_phi"; done
