@@ -5,15 +5,21 @@ use crate::pipeline::stages::mu_at_phij::MuAtPhiJStage;
 use crate::pipeline::stages::test_support::{averages, run_stage};
 use std::collections::BTreeMap;
 
-fn corrected(stable_phij: f64) -> Table {
+/// Two converged corrected windows, p and σ, at γ̇_max = 1e-5 and
+/// x_max = 0.2: the columns before the values.
+fn two_windows() -> Cols {
     let n = 2;
-    let mut t = Cols::new("fits_corrected")
+    Cols::new("fits_corrected")
         .s("model", "", vec!["corrected".into(); n])
         .s("observable", "", vec!["p".into(), "sigma".into()])
         .f("gdot_max", "1/tau_e", "", vec![1e-5, 1e-5])
         .f("x_max", "1", "", vec![0.2, 0.2])
         .f("chi2_dof", "1", "", vec![1.1, 1.2])
-        .b("converged", "", vec![true, true]);
+        .b("converged", "", vec![true, true])
+}
+
+fn corrected(stable_phij: f64) -> Table {
+    let mut t = two_windows();
     let vals = [stable_phij, 0.38, 0.32, 5.0, 1.19, 0.35, 1.1];
     for (p, v) in Param::ALL.iter().zip(vals) {
         c_push(&mut t, p.name(), v);
@@ -187,15 +193,7 @@ fn a_window_whose_omega_z_the_fits_call_unresolved_is_not_pooled() {
     // fits' plausible range, `omega_resolved` false. Pooled, its error
     // (1e-4, 200× smaller than the p window's) would set ω/z alone.
     let with = |resolved: Vec<bool>| {
-        let n = 2;
-        let mut t = Cols::new("fits_corrected")
-            .s("model", "", vec!["corrected".into(); n])
-            .s("observable", "", vec!["p".into(), "sigma".into()])
-            .f("gdot_max", "1/tau_e", "", vec![1e-5, 1e-5])
-            .f("x_max", "1", "", vec![0.2, 0.2])
-            .f("chi2_dof", "1", "", vec![1.1, 1.2])
-            .b("converged", "", vec![true, true])
-            .b("omega_resolved", "", resolved);
+        let mut t = two_windows().b("omega_resolved", "", resolved);
         for (p, v) in Param::ALL
             .iter()
             .zip([0.8434, 0.38, 0.32, 5.0, 1.19, 0.35, 1.1])
