@@ -212,6 +212,8 @@ fn a_window_whose_omega_z_the_fits_call_unresolved_is_not_pooled() {
     let t1 = with(vec![true, false]);
     assert_eq!(t1.u64("n_windows").expect("n")[0], 1);
     let w = t1.f64("omega_z").expect("omega_z")[0];
+    // One window pooled: its own value, to the rounding of weights that
+    // sum to 1 (1e-12 is far above that and far below any other window's).
     assert!((w - 0.35).abs() < 1e-12, "{w}");
     // The deliberately wrong reading, both windows taken as resolved: the
     // degenerate window's ω/z wins the pooled value.
