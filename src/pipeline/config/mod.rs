@@ -618,7 +618,7 @@ mod tests {
                 .report
                 .departures
                 .iter()
-                .any(|d| d.contains("N = 2048") && d.contains("6.9 ± 3.0 %")),
+                .any(|d| d.contains("N = 2048") && d.contains("6.5 ± 2.4 %")),
             "{:?}",
             laptop.report.departures
         );
