@@ -919,6 +919,7 @@ fn window(obs: Observable, gdot_max: f64, stable: bool, phij: f64, beta: f64) ->
         gdot_max,
         x_max: 0.2,
         converged: true,
+        omega_resolved: true,
         chi2_dof: 1.1,
         stable,
         // Distinct fits unless a test says otherwise.
