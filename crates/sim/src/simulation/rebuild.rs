@@ -9,6 +9,7 @@ use crate::forces::{self, Inputs};
 use crate::integrator::HeunVerlet;
 use crate::lees_edwards::LeesEdwards;
 use crate::neighbours::{self, CHUNK};
+use crate::potential::PairForce;
 
 impl Simulation {
     pub(super) fn rebuild(&mut self, bx: &LeesEdwards) {
@@ -30,38 +31,31 @@ impl Simulation {
     }
 
     pub(super) fn initial_force(&mut self, bx: &LeesEdwards) {
+        match self.pot {
+            Potential::Harmonic(p) => self.initial_force_with(p, bx),
+            Potential::Power(p) => self.initial_force_with(p, bx),
+        }
+    }
+
+    /// [`Simulation::initial_force`] for one concrete pair force (the
+    /// dispatch `run_steps` and `diagnose` use too).
+    fn initial_force_with<P: PairForce>(&mut self, pot: P, bx: &LeesEdwards) {
         let inp = Inputs {
             xv: &self.xv,
             d: &self.d,
             bx: *bx,
             kd: self.kd,
         };
-        match self.pot {
-            Potential::Harmonic(p) => {
-                forces::evaluate::<_, _, false, false>(
-                    p,
-                    HeunVerlet,
-                    inp,
-                    &self.list,
-                    &mut self.vel,
-                    &mut self.acc,
-                    &mut self.fscratch,
-                    self.model.dt,
-                );
-            }
-            Potential::Power(p) => {
-                forces::evaluate::<_, _, false, false>(
-                    p,
-                    HeunVerlet,
-                    inp,
-                    &self.list,
-                    &mut self.vel,
-                    &mut self.acc,
-                    &mut self.fscratch,
-                    self.model.dt,
-                );
-            }
-        }
+        forces::evaluate::<_, _, false, false>(
+            pot,
+            HeunVerlet,
+            inp,
+            &self.list,
+            &mut self.vel,
+            &mut self.acc,
+            &mut self.fscratch,
+            self.model.dt,
+        );
     }
 
     /// The skin criterion (stated and proved in `neighbours`) for the step
