@@ -28,10 +28,17 @@
 #      (the third seed makes the seed scatter an error at 1e-5), then
 #      γ̇ ≥ 1e-4 seeds 9–12 (~5e10 particle-steps for 7–12): the plateau
 #      and φ = 0.838 need ~12 seeds per Δt for a 5 % error there
-#   7. γ̇ = 1e-5 near φ_J, seeds 4–8 at every Δt (5e10 per seed; the c
-#      chains contain the b runs, so b's seeds 4–6 come with them)
-#   8. N = 2048 at Δt = 0.1, seeds 4–6
-#   9. γ̇ = 1e-5 near φ_J, seeds 9–12
+#   7. γ̇ = 1e-5 near φ_J, seeds 4–5 at every Δt (5e10 per seed; the c
+#      chains contain the b runs, so b's seeds come with them)
+#   8. N = 2048 at Δt = 0.1, seeds 4–6: the finite-size effect below φ_J
+#      (−6.5 ± 2.4 % on three seeds) is the one reading that could change
+#      a preset, so it goes before more seeds at 1e-5
+#   9. N = 2048 near φ_J down to γ̇ = 1e-5 (n2048c), seeds 1–6: the
+#      finite-size effect where the fits take their lowest rates (an
+#      N = 2048 chain costs about 4× one at 512: ~5 min at 1e-5 on a
+#      quiet worker)
+#  10. N = 2048 at γ̇ ≥ 1e-4, seeds 7–12 (~1 min a chain)
+#  11. γ̇ = 1e-5 near φ_J, seeds 6–8, then 9–12
 set -u
 store=${1:?usage: run.sh STORE [WORKERS]}
 workers=${2:-2}
@@ -63,9 +70,14 @@ queue() {
     ladder a "7 8" "$all_phi"
     ladder c 3 "$near_phi"
     ladder a "9 10 11 12" "$all_phi"
-    for seed in 4 5 6 7 8; do ladder c "$seed" "$near_phi"; done
+    for seed in 4 5; do ladder c "$seed" "$near_phi"; done
     for seed in 4 5 6; do for phi in $all_phi; do
         echo "n2048-dt0p1 chain/N=2048/phi=$phi/seed=$seed"; done; done
+    for seed in 1 2 3 4 5 6; do for phi in $near_phi; do
+        echo "n2048c-dt0p1 chain/N=2048/phi=$phi/seed=$seed"; done; done
+    for seed in 7 8 9 10 11 12; do for phi in $all_phi; do
+        echo "n2048-dt0p1 chain/N=2048/phi=$phi/seed=$seed"; done; done
+    for seed in 6 7 8; do ladder c "$seed" "$near_phi"; done
     for seed in 9 10 11 12; do ladder c "$seed" "$near_phi"; done
 }
 

@@ -618,7 +618,9 @@ mod tests {
                 .report
                 .departures
                 .iter()
-                .any(|d| d.contains("N = 2048") && d.contains("6.5 ± 2.4 %")),
+                .any(|d| d.contains("N = 2048")
+                    && d.contains("55 ± 6 %")
+                    && d.contains("6.2 ± 1.8 %")),
             "{:?}",
             laptop.report.departures
         );
