@@ -38,7 +38,9 @@
 #      N = 2048 chain costs about 4× one at 512: ~5 min at 1e-5 on a
 #      quiet worker)
 #  10. N = 2048 at γ̇ ≥ 1e-4, seeds 7–12 (~1 min a chain)
-#  11. γ̇ = 1e-5 near φ_J, seeds 6–8, then 9–12
+#  11. the laptop grid's φ = 0.836 and 0.840 at N = 512 and 2048 down to
+#      1e-5 (d, n2048d), seeds 1–4: the size of the effect found at 0.838
+#  12. γ̇ = 1e-5 near φ_J, seeds 6–8, then 9–12
 set -u
 store=${1:?usage: run.sh STORE [WORKERS]}
 workers=${2:-2}
@@ -77,6 +79,9 @@ queue() {
         echo "n2048c-dt0p1 chain/N=2048/phi=$phi/seed=$seed"; done; done
     for seed in 7 8 9 10 11 12; do for phi in $all_phi; do
         echo "n2048-dt0p1 chain/N=2048/phi=$phi/seed=$seed"; done; done
+    for seed in 1 2 3 4; do for phi in 0.84 0.836; do
+        echo "d-dt0p1 chain/N=512/phi=$phi/seed=$seed"
+        echo "n2048d-dt0p1 chain/N=2048/phi=$phi/seed=$seed"; done; done
     for seed in 6 7 8; do ladder c "$seed" "$near_phi"; done
     for seed in 9 10 11 12; do ladder c "$seed" "$near_phi"; done
 }
