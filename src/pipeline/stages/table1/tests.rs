@@ -18,10 +18,14 @@ fn two_windows() -> Cols {
         .b("converged", "", vec![true, true])
 }
 
+/// The windows' values of `Param::ALL`, φ_J given (both windows alike).
+fn window_values(phij: f64) -> [f64; 7] {
+    [phij, 0.38, 0.32, 5.0, 1.19, 0.35, 1.1]
+}
+
 fn corrected(stable_phij: f64) -> Table {
     let mut t = two_windows();
-    let vals = [stable_phij, 0.38, 0.32, 5.0, 1.19, 0.35, 1.1];
-    for (p, v) in Param::ALL.iter().zip(vals) {
+    for (p, v) in Param::ALL.iter().zip(window_values(stable_phij)) {
         c_push(&mut t, p.name(), v);
     }
     t.done().expect("fits_corrected")
@@ -194,18 +198,17 @@ fn a_window_whose_omega_z_the_fits_call_unresolved_is_not_pooled() {
     // (1e-4, 200× smaller than the p window's) would set ω/z alone.
     let with = |resolved: Vec<bool>| {
         let mut t = two_windows().b("omega_resolved", "", resolved);
-        for (p, v) in Param::ALL
-            .iter()
-            .zip([0.8434, 0.38, 0.32, 5.0, 1.19, 0.35, 1.1])
-        {
-            let (vs, es) = if *p == Param::OmegaZ {
-                (vec![0.35, 0.002], vec![0.02, 1e-4])
+        for (p, v) in Param::ALL.iter().zip(window_values(0.8434)) {
+            if *p == Param::OmegaZ {
+                t = t.f(p.name(), "1", "", vec![0.35, 0.002]).f(
+                    &format!("{}_err", p.name()),
+                    "1",
+                    "",
+                    vec![0.02, 1e-4],
+                );
             } else {
-                (vec![v, v], vec![0.1 * v, 0.1 * v])
-            };
-            t = t
-                .f(p.name(), "1", "", vs)
-                .f(&format!("{}_err", p.name()), "1", "", es);
+                c_push(&mut t, p.name(), v);
+            }
         }
         run_with("stable", t.done().expect("fits_corrected")).remove(0)
     };
