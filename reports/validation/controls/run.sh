@@ -60,9 +60,14 @@ queue() {
         for seed in $seeds; do for phi in $phis; do for dt in $dts; do
             echo "$preset-dt$dt chain/N=512/phi=$phi/seed=$seed"; done; done; done
     }
+    # chains PRESET N SEEDS PHIS: the chains of one preset (one Δt) at size N.
+    chains() {
+        local preset=$1 n=$2 seeds=$3 phis=$4
+        for seed in $seeds; do for phi in $phis; do
+            echo "$preset chain/N=$n/phi=$phi/seed=$seed"; done; done
+    }
     for phi in $all_phi; do ladder a "1 2 3" "$phi"; done
-    for seed in 1 2 3; do for phi in $all_phi; do
-        echo "n2048-dt0p1 chain/N=2048/phi=$phi/seed=$seed"; done; done
+    chains n2048-dt0p1 2048 "1 2 3" "$all_phi"
     for phi in $near_phi; do ladder b "1 2 3" "$phi"; done
     ladder a "4 5 6" "$all_phi"
     for seed in 1 2; do for phi in $near_phi; do for dt in 0p1 0p05; do
@@ -73,15 +78,12 @@ queue() {
     ladder c 3 "$near_phi"
     ladder a "9 10 11 12" "$all_phi"
     for seed in 4 5; do ladder c "$seed" "$near_phi"; done
-    for seed in 4 5 6; do for phi in $all_phi; do
-        echo "n2048-dt0p1 chain/N=2048/phi=$phi/seed=$seed"; done; done
-    for seed in 1 2 3 4 5 6; do for phi in $near_phi; do
-        echo "n2048c-dt0p1 chain/N=2048/phi=$phi/seed=$seed"; done; done
-    for seed in 7 8 9 10 11 12; do for phi in $all_phi; do
-        echo "n2048-dt0p1 chain/N=2048/phi=$phi/seed=$seed"; done; done
+    chains n2048-dt0p1 2048 "4 5 6" "$all_phi"
+    chains n2048c-dt0p1 2048 "1 2 3 4 5 6" "$near_phi"
+    chains n2048-dt0p1 2048 "7 8 9 10 11 12" "$all_phi"
     for seed in 1 2 3 4; do for phi in 0.84 0.836; do
-        echo "d-dt0p1 chain/N=512/phi=$phi/seed=$seed"
-        echo "n2048d-dt0p1 chain/N=2048/phi=$phi/seed=$seed"; done; done
+        chains d-dt0p1 512 "$seed" "$phi"
+        chains n2048d-dt0p1 2048 "$seed" "$phi"; done; done
     for seed in 6 7 8; do ladder c "$seed" "$near_phi"; done
     for seed in 9 10 11 12; do ladder c "$seed" "$near_phi"; done
 }
