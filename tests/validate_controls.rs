@@ -120,6 +120,7 @@ fn controls_tables_from_a_toy_campaign_and_a_kept_hand_written_reading() {
     let bias = std::fs::read_to_string(out.join("controls_dt_bias.csv")).expect("bias");
     assert_eq!(bias.lines().count(), 1 + 6, "{bias}");
     assert!(out.join("controls.svg").is_file() && out.join("controls.png").is_file());
+    assert!(out.join("controls_size.svg").is_file() && out.join("controls_size.png").is_file());
     let readme = out.join("README.md");
     let text = std::fs::read_to_string(&readme).expect("readme");
     assert!(text.contains("## Reading (generated)"), "{text}");

@@ -356,15 +356,16 @@ fn run_controls(args: &Args, store_dir: &Path) -> anyhow::Result<()> {
     Store::export_table(&out, &controls::size_table(&size)?)?;
     let ratios = controls::ratio_summary(&points);
     Store::export_table(&out, &controls::ratio_table(&ratios)?)?;
-    let fig = controls::figure(&points);
-    let svg = fig.to_svg().map_err(|e| anyhow::anyhow!("figure: {e}"))?;
-    let svg_path = out.join("controls.svg");
-    atomic::write_atomic(&svg_path, svg.as_bytes())
-        .with_context(|| format!("cannot write {}", svg_path.display()))?;
-    let png = fig.to_png().map_err(|e| anyhow::anyhow!("figure: {e}"))?;
-    let png_path = out.join("controls.png");
-    atomic::write_atomic(&png_path, &png)
-        .with_context(|| format!("cannot write {}", png_path.display()))?;
+    for fig in [controls::figure(&points), controls::size_figure(&size)] {
+        let svg = fig.to_svg().map_err(|e| anyhow::anyhow!("figure: {e}"))?;
+        let svg_path = out.join(format!("{}.svg", fig.name));
+        atomic::write_atomic(&svg_path, svg.as_bytes())
+            .with_context(|| format!("cannot write {}", svg_path.display()))?;
+        let png = fig.to_png().map_err(|e| anyhow::anyhow!("figure: {e}"))?;
+        let png_path = out.join(format!("{}.png", fig.name));
+        atomic::write_atomic(&png_path, &png)
+            .with_context(|| format!("cannot write {}", png_path.display()))?;
+    }
     let readme = out.join("README.md");
     // The hand-written reading of an earlier README survives regeneration.
     let kept = read_text(&readme)
@@ -386,7 +387,8 @@ fn run_controls(args: &Args, store_dir: &Path) -> anyhow::Result<()> {
          and four Δt allow it; errors scaled by √(χ²/dof) where > 1.\n\n\
          ## Per state point and Δt\n\n{}\n\n## Δt = 0.1 bias\n\n{}\n\n## Finite size\n\n{}\n\n\
          ## Seed scatter / blocking error, pooled\n\n{}\n\n\
-         ## Reading (generated)\n\n{}\n![p, σ and μ against Δt](controls.svg)\n\n{KEPT_BELOW}",
+         ## Reading (generated)\n\n{}\n![p, σ and μ against Δt](controls.svg)\n\n\
+         ![the finite-size effect of p, σ and μ against γ̇](controls_size.svg)\n\n{KEPT_BELOW}",
         got.runs.len(),
         got.particle_steps_done as f64,
         got.runs_missing,

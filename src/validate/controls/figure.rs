@@ -1,11 +1,12 @@
-//! The controls' figure: p, σ, μ against Δt with the fitted model.
+//! The controls' figures: p, σ, μ against Δt with the fitted model, and
+//! the finite-size effect of each against γ̇.
 
 use crate::report::plot::{Axis, Dash, Figure, LegendAt, Line, Panel, Pt, Series};
 use crate::report::style;
 
-use super::effects::by_state;
+use super::effects::{SizeRow, by_state};
 use super::reading::pct;
-use super::{DT_PRODUCTION, MIN_SEEDS, Point, dt_limit};
+use super::{DT_PRODUCTION, MIN_SEEDS, N_MAIN, Point, dt_limit};
 
 /// The figure's axis labels of p, σ, μ.
 const AXIS: [&str; 3] = ["p", "σ", "μ = σ/p"];
@@ -98,6 +99,76 @@ pub fn figure(points: &[Point]) -> Figure {
                   seed means with errors from the scatter over seeds; dashed: the fitted Δt model from Δt → 0 to Δt = 0.1. \
                   The tables have every rate."
             .into(),
+        columns: 3,
+        panels,
+    }
+}
+
+/// The finite-size effect against γ̇: one panel per quantity (p, σ, μ),
+/// one joined series per (φ, N) at the production Δt, the relative
+/// difference to N = [`N_MAIN`] in per cent with its one-sigma error, and
+/// zero dashed. The rates run along a log axis, so the effect's growth
+/// towards the lowest γ̇ below φ_J reads at a glance.
+#[must_use]
+pub fn size_figure(rows: &[SizeRow]) -> Figure {
+    let prod: Vec<&SizeRow> = rows
+        .iter()
+        .filter(|r| style::same(r.dt, DT_PRODUCTION))
+        .collect();
+    let mut keys: Vec<(u64, u64)> = prod.iter().map(|r| (r.phi.to_bits(), r.n)).collect();
+    keys.sort_by(|a, b| {
+        f64::from_bits(a.0)
+            .total_cmp(&f64::from_bits(b.0))
+            .then(a.1.cmp(&b.1))
+    });
+    keys.dedup();
+    let mut panels = Vec::new();
+    for (q, axis) in ["p", "σ", "μ"].iter().enumerate() {
+        let title = format!("{axis}: N against N = {N_MAIN}, Δt = {DT_PRODUCTION}");
+        let y = format!("{axis}(N) / {axis}({N_MAIN}) − 1 (%)");
+        if keys.is_empty() {
+            panels.push(Panel::empty(
+                &title,
+                Axis::log("γ̇"),
+                Axis::lin(&y),
+                "no size pair with 3 seeds of N = 512 yet",
+            ));
+            continue;
+        }
+        let mut panel = Panel::new(&title, Axis::log("γ̇"), Axis::lin(&y));
+        panel.hlines.push((0.0, Dash::Dashed));
+        for (i, &(phi_bits, n)) in keys.iter().enumerate() {
+            let mut pts: Vec<Pt> = prod
+                .iter()
+                .filter(|r| r.q == q && r.n == n && r.phi.to_bits() == phi_bits)
+                .map(|r| Pt {
+                    x: r.gdot,
+                    y: 100.0 * r.diff.0,
+                    yerr: Some(100.0 * r.diff.1),
+                })
+                .collect();
+            pts.sort_by(|a, b| a.x.total_cmp(&b.x));
+            panel.series.push(Series {
+                label: format!("φ = {}, N = {n}", f64::from_bits(phi_bits)),
+                mark: style::mark(i),
+                points: pts,
+                connect: true,
+            });
+        }
+        panel.legend = if q == 2 {
+            LegendAt::UpperRight
+        } else {
+            LegendAt::LowerRight
+        };
+        panels.push(panel);
+    }
+    Figure {
+        name: "controls_size".into(),
+        caption: format!(
+            "The finite-size effect at Δt = {DT_PRODUCTION}: p, σ and μ = σ/p at N (2048) relative to N = {N_MAIN} \
+             in the same chains (φ, γ̇), in per cent, with one-sigma errors from the seeds' scatter \
+             (blocking errors scaled where the larger N has fewer than {MIN_SEEDS} seeds); dashed: no effect."
+        ),
         columns: 3,
         panels,
     }

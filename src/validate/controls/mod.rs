@@ -50,5 +50,6 @@ pub const MIN_SEEDS: usize = 3;
 /// The production time step whose bias is measured.
 pub const DT_PRODUCTION: f64 = 0.1;
 
-/// The laptop campaign's main size, compared with larger N.
+/// The small size the controls compare larger N with: the laptop
+/// campaign's main size until these controls moved it to 2048.
 pub const N_MAIN: u64 = 512;

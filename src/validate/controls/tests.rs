@@ -319,3 +319,49 @@ fn tables_and_reading_on_empty_and_small_inputs() {
     let f = figure(&[]);
     assert_eq!(f.panels.len(), 1);
 }
+
+/// The size figure: one panel per quantity, one series per (φ, N) at the
+/// production Δt only, the difference in per cent with its error.
+#[test]
+fn size_figure_draws_the_production_dt_rows_in_per_cent() {
+    let row = |phi: f64, gdot: f64, dt: f64, q: usize, diff: (f64, f64)| SizeRow {
+        phi,
+        gdot,
+        dt,
+        n: 2048,
+        q,
+        seeds: (5, 6),
+        diff,
+        one_run_rel: 0.2,
+        err_source: "seed scatter",
+    };
+    let mut rows = Vec::new();
+    for q in 0..3 {
+        rows.push(row(0.838, 1e-5, 0.1, q, (-0.55, 0.06)));
+        rows.push(row(0.838, 1e-4, 0.1, q, (-0.06, 0.03)));
+        rows.push(row(0.86, 1e-4, 0.1, q, (0.0, 0.004)));
+        // Another Δt: not the production one, left out.
+        rows.push(row(0.838, 1e-4, 0.05, q, (9.0, 0.1)));
+    }
+    let f = size_figure(&rows);
+    assert_eq!(f.name, "controls_size");
+    assert_eq!(f.panels.len(), 3);
+    for p in &f.panels {
+        assert!(p.empty.is_none());
+        assert_eq!(p.series.len(), 2, "φ = 0.838 and 0.86");
+        let s = &p.series[0];
+        assert!(s.label.contains("0.838"), "{}", s.label);
+        // Sorted by γ̇; in per cent (−55 %, not −0.55).
+        assert_eq!(s.points.len(), 2);
+        assert!(s.points[0].x < s.points[1].x);
+        assert!((s.points[0].y + 55.0).abs() < 1e-9, "{:?}", s.points[0]);
+        assert!((s.points[0].yerr.expect("err") - 6.0).abs() < 1e-9);
+        assert!(
+            s.points.iter().all(|pt| pt.y < 50.0),
+            "the Δt = 0.05 row drawn"
+        );
+    }
+    let empty = size_figure(&[]);
+    assert_eq!(empty.panels.len(), 3);
+    assert!(empty.panels.iter().all(|p| p.empty.is_some()));
+}
