@@ -40,7 +40,10 @@
 #  10. N = 2048 at γ̇ ≥ 1e-4, seeds 7–12 (~1 min a chain)
 #  11. the laptop grid's φ = 0.836 and 0.840 at N = 512 and 2048 down to
 #      1e-5 (d, n2048d), seeds 1–4: the size of the effect found at 0.838
-#  12. γ̇ = 1e-5 near φ_J, seeds 6–8, then 9–12
+#  12. N = 8192 at φ = 0.838 down to 1e-5 (n8192e), seeds 1–3: whether
+#      N = 2048, the laptop preset's size since item 9, is large enough
+#      where N = 512 was not (~4× an N = 2048 chain)
+#  13. γ̇ = 1e-5 near φ_J, seeds 6–8, then 9–12
 set -u
 store=${1:?usage: run.sh STORE [WORKERS]}
 workers=${2:-2}
@@ -84,6 +87,7 @@ queue() {
     for seed in 1 2 3 4; do for phi in 0.84 0.836; do
         chains d-dt0p1 512 "$seed" "$phi"
         chains n2048d-dt0p1 2048 "$seed" "$phi"; done; done
+    chains n8192e-dt0p1 8192 "1 2 3" 0.838
     for seed in 6 7 8; do ladder c "$seed" "$near_phi"; done
     for seed in 9 10 11 12; do ladder c "$seed" "$near_phi"; done
 }
