@@ -584,7 +584,7 @@ fn laptop_reference_values_match_the_committed_runs_or_are_not_given() {
         .points
         .iter()
         .find(|p| {
-            p.planned.n == 512
+            p.planned.n == 2048
                 && (p.planned.phi - 0.80).abs() < 1e-12
                 && (p.planned.gdot / 1e-5 - 1.0).abs() < 1e-9
         })

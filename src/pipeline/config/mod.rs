@@ -618,9 +618,9 @@ mod tests {
                 .report
                 .departures
                 .iter()
-                .any(|d| d.contains("N = 2048")
+                .any(|d| d.contains("runs at N = 2048")
                     && d.contains("55 ± 6 %")
-                    && d.contains("6.2 ± 1.8 %")),
+                    && d.contains("3.7×")),
             "{:?}",
             laptop.report.departures
         );
@@ -675,6 +675,17 @@ mod tests {
                 .iter()
                 .any(|c| c.n == 512 && c.phi.to_bits() == 0.8433f64.to_bits()),
             "N = 512 in the finite-size group"
+        );
+        // The main grid at N = 2048: N = 512 doubled p below φ_J at the
+        // lowest rate (the physics controls), so no chain of φ < 0.8433
+        // outside the finite-size group runs at a smaller N.
+        assert!(
+            laptop
+                .chains
+                .iter()
+                .filter(|c| c.phi < 0.8433)
+                .all(|c| c.n == 2048),
+            "a laptop chain below φ_J at N ≠ 2048"
         );
         assert!(
             paper
