@@ -429,27 +429,34 @@ fn forecast_cli_recalibrates_and_writes_its_tables() {
 }
 
 #[test]
-fn reference_from_the_campaigns_own_fits_predicts_its_widest_window_errors() {
-    // The committed laptop fits as reference: the plain fit of p on the
-    // widest window (γ̇_max = 1e-3, x_max = 1) is itself the reference, so the
-    // forecast of that window's errors must reproduce the errors that fit
-    // quoted, up to the noise model (×1.29 per point, averaged over 65
-    // points): within ×1.5.
+fn reference_from_the_campaigns_own_fits_predicts_its_own_window_errors() {
+    // The committed laptop fits as reference: the plain fit of p with the
+    // most points (the rule of `reference_from_fits`) is itself the
+    // reference, so the forecast of that fit's window must reproduce the
+    // errors that fit quoted, up to the noise model (×1.2–1.3 per point,
+    // averaged over some 50 points): within ×1.5. Which window that is
+    // depends on the campaign (the widest, γ̇_max = 1e-3 and x_max = 1, on
+    // the N = 512 campaign; 4e-4 and 1 on the N = 2048 one): it is read off
+    // the choice, not assumed.
     let dir = root().join("reports/tables");
     let cal = Calibration::shipped().expect("shipped");
     let (cal, choices) = fc::reference_from_fits(&cal, &dir).expect("reads fits");
-    assert!(
-        choices
-            .iter()
-            .any(|c| c.model == "plain" && c.window == Some((1e-3, 1.0))),
-        "{choices:?}"
-    );
+    let (gdot_max, x_max) = choices
+        .iter()
+        .find(|c| c.model == "plain" && c.observable.name() == "p")
+        .and_then(|c| c.window)
+        .unwrap_or_else(|| panic!("no plain fit of p as reference: {choices:?}"));
     let config = laptop();
     let windows: Vec<_> = fc::windows(&config)
         .expect("windows")
         .into_iter()
-        .filter(|w| (w.gdot_max - 1e-3).abs() < 1e-15 && (w.x_max - 1.0).abs() < 1e-15)
+        .filter(|w| (w.gdot_max / gdot_max - 1.0).abs() < 1e-12 && (w.x_max - x_max).abs() < 1e-12)
         .collect();
+    assert_eq!(
+        windows.len(),
+        1,
+        "the reference's window is a configured one"
+    );
     let planned = fc::planned(&config, &Variant::default());
     let opts = fc::Options {
         draws: 0,
@@ -470,16 +477,20 @@ fn reference_from_the_campaigns_own_fits_predicts_its_widest_window_errors() {
         .lines()
         .skip(1)
         .map(|l| l.split(',').collect::<Vec<_>>())
-        .find(|r| r[0] == "p" && r[1] == "0.001" && r[2] == "1.0")
-        .expect("row");
+        .find(|r| {
+            r[0] == "p"
+                && r[1]
+                    .parse::<f64>()
+                    .is_ok_and(|g| (g / gdot_max - 1.0).abs() < 1e-12)
+                && r[2].parse::<f64>().is_ok_and(|x| (x - x_max).abs() < 1e-12)
+        })
+        .expect("the reference's row");
     // The fit used fewer points than the forecast window selects: runs
     // that failed the steady-state check are left out of fits. The forecast
     // takes the window's points at the fits' N and expects the calibration's
     // steady fraction of them to survive (`expected_fit_points`): that must
     // be the fit's count, up to the chance of which runs fail (binomial sd
-    // of ~6 unsteady of ~64: ±2.4, i.e. ±4 %; 15 % allowed). The errors are
-    // compared at the fit's actual count, errors ∝ 1/√n for points of
-    // similar weight.
+    // of ~8 excluded of ~60: ±2.6, i.e. ±5 %; 15 % allowed).
     let n_fit: f64 = row[head
         .iter()
         .position(|h| *h == "n_points")
@@ -496,11 +507,40 @@ fn reference_from_the_campaigns_own_fits_predicts_its_widest_window_errors() {
         w.expected_fit_points,
         w.n_points
     );
+    // The errors are compared on the fit's own points: the forecast of the
+    // same design without the state points every stage excludes (not
+    // steady, no blocking plateau). A uniform thinning would not do: on
+    // the N = 2048 campaign the excluded points sit near φ_J at the lowest
+    // rates, the ones that fix φ_J, so the fit's φ_J error is 1.6× the
+    // uniformly thinned forecast's while q, 1/zν and β agree within 1.25×.
+    let excluded: Vec<(f64, f64, u64)> = laptop_runs()
+        .iter()
+        .filter(|r| !(r.steady && r.plateau))
+        .map(|r| (r.average.phi, r.average.gdot, r.average.n))
+        .collect();
+    let kept: Vec<_> = planned
+        .iter()
+        .copied()
+        .filter(|p| {
+            !excluded.iter().any(|&(phi, gdot, n)| {
+                p.n == n && (p.phi - phi).abs() < 1e-9 && (p.gdot / gdot - 1.0).abs() < 1e-9
+            })
+        })
+        .collect();
+    assert!(kept.len() < planned.len(), "no excluded point found");
+    let f = fc::forecast(&cal, &Variant::default(), &kept, &windows, &opts);
+    let w = f
+        .windows
+        .iter()
+        .find(|w| w.model == "plain" && w.observable.name() == "p")
+        .expect("window");
+    // The same points up to the x cut's edge (the forecast selects at the
+    // reference θ, the fit at its own, which is that θ).
     #[allow(clippy::cast_precision_loss)]
     let thin = (w.n_points as f64 / n_fit).sqrt();
     assert!(
-        (1.0..1.3).contains(&thin),
-        "forecast window {} points vs fit {n_fit}",
+        (0.95..1.05).contains(&thin),
+        "forecast window {} points on the fit's own, fit {n_fit}",
         w.n_points
     );
     for (k, q) in ["phiJ", "q", "inv_znu", "beta"].iter().enumerate() {
@@ -517,6 +557,7 @@ fn reference_from_the_campaigns_own_fits_predicts_its_widest_window_errors() {
         let measured: f64 = row[i].parse::<f64>().expect("number") / scale;
         let predicted = w.errors[k].expect("forecast") * thin;
         let r = predicted / measured;
+        eprintln!("{q}: forecast {predicted:.3e} vs fit {measured:.3e} = {r:.3}");
         assert!(
             (1.0 / 1.5..1.5).contains(&r),
             "{q}: forecast {predicted:.3e} vs fit {measured:.3e}"
@@ -616,7 +657,7 @@ fn dry_run_forecast_names_the_preset_and_writes_nothing() {
     let out = String::from_utf8_lossy(&o.stdout);
     assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
     assert!(
-        out.contains("forecast: preset `laptop` — 118 state points"),
+        out.contains("forecast: preset `laptop` — 123 state points"),
         "{out}"
     );
     assert!(out.contains("dry run: no tables written"), "{out}");
@@ -637,7 +678,7 @@ fn dry_run_forecast_names_the_preset_and_writes_nothing() {
     assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
     assert!(
         out.starts_with(
-            "noise calibration (the calibration shipped with the program): made from 118 runs of"
+            "noise calibration (the calibration shipped with the program): made from 123 runs of"
         ),
         "{out}"
     );

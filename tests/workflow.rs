@@ -452,15 +452,15 @@ fn presets_lists_the_shipped_presets_with_their_size() {
             )
         })
         .collect();
-    // laptop: 16 φ × 5 γ̇ + 3 φ × 6 γ̇ × 3 seeds + 4 N × 5 = 154 runs in
-    // 16 + 9 + 4 chains (README); smoke:
+    // laptop: 16 φ × 5 γ̇ + 3 φ × 6 γ̇ × 3 seeds + 5 N × 5 = 159 runs in
+    // 16 + 9 + 5 chains (README); smoke:
     // 11 × 5 + 3 × 5 + 5 × 3; paper: the main grid inside the window
     // |φ − φ_J| ≤ x_cover·γ̇^{1/zν} (143 runs in 17 chains) + 6 × 12 at φ_J +
     // 4 × 10 finite size + 6 hard-core chains (33 runs).
     assert_eq!(
         got,
         vec![
-            ("laptop".to_string(), 29, 154, true),
+            ("laptop".to_string(), 30, 159, true),
             ("paper".to_string(), 33, 288, false),
             ("smoke".to_string(), 19, 85, false),
         ]
@@ -470,11 +470,11 @@ fn presets_lists_the_shipped_presets_with_their_size() {
         text[0],
         "preset chains runs N part-steps core-hours description"
     );
-    assert!(text[1].starts_with("laptop* 29 154 128–1024 "), "{text:#?}");
+    assert!(text[1].starts_with("laptop* 30 159 128–2048 "), "{text:#?}");
     // The first sentence of each preset's comment, whole (the laptop's
     // spans two comment lines), never cut at a line end.
     assert!(
-        text[1].ends_with("plus sizes 128…1024 at φ = 0.8433."),
+        text[1].ends_with("plus sizes 128…2048 at φ = 0.8433."),
         "{text:#?}"
     );
     assert!(

@@ -648,13 +648,22 @@ mod tests {
     }
 
     /// The caption's N variants are the drawn ones, as factors of the
-    /// campaign's main N (the fits' N = 512 on the laptop, not its largest
-    /// chain's 1024, which made "÷4, ÷16, ×4" read ÷2, ÷8, ×8 of 512).
+    /// campaign's main N (the fits' N, not the largest chain's: with a
+    /// finite-size chain at twice the main N, "÷4, ÷16, ×4" read ÷8, ÷32,
+    /// ×2 of it). The laptop preset with one larger finite-size N added, so
+    /// that the largest chain is not the main N.
     #[test]
     fn the_caption_names_the_n_variants_drawn_as_factors_of_the_main_n() {
         let root = std::path::PathBuf::from(env!("CARGO_MANIFEST_DIR"));
-        let config =
-            Config::load(&root.join("pipeline.toml"), Some("laptop")).expect("laptop preset");
+        let path = root.join("pipeline.toml");
+        let text = std::fs::read_to_string(&path).expect("pipeline.toml");
+        let sizes = "n = [128, 256, 512, 1024, 2048]\nphi = [0.8433]";
+        assert!(text.contains(sizes), "the laptop's finite-size group moved");
+        let text = text.replace(
+            sizes,
+            "n = [128, 256, 512, 1024, 2048, 4096]\nphi = [0.8433]",
+        );
+        let config = Config::from_str(&text, &path, Some("laptop")).expect("laptop preset");
         let base = crate::forecast::budget_base_n(&config);
         let planned = crate::forecast::planned(&config, &crate::forecast::Variant::default());
         assert_eq!(base, crate::forecast::fit_n(&config, &planned));
