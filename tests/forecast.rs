@@ -465,12 +465,15 @@ fn reference_from_the_campaigns_own_fits_predicts_its_own_window_errors() {
         check_all: false,
         fit_n: fc::fit_n(&config, &planned),
     };
-    let f = fc::forecast(&cal, &Variant::default(), &planned, &windows, &opts);
-    let w = f
-        .windows
-        .iter()
-        .find(|w| w.model == "plain" && w.observable.name() == "p")
-        .expect("window");
+    // The forecast of the plain fit of p on the reference's window.
+    let plain_p = |points: &[fc::Planned]| {
+        let f = fc::forecast(&cal, &Variant::default(), points, &windows, &opts);
+        f.windows
+            .into_iter()
+            .find(|w| w.model == "plain" && w.observable.name() == "p")
+            .expect("window")
+    };
+    let w = plain_p(&planned);
     let text = std::fs::read_to_string(dir.join("fits_plain.csv")).expect("fits");
     let head: Vec<&str> = text.lines().next().expect("header").split(',').collect();
     let row: Vec<&str> = text
@@ -528,12 +531,7 @@ fn reference_from_the_campaigns_own_fits_predicts_its_own_window_errors() {
         })
         .collect();
     assert!(kept.len() < planned.len(), "no excluded point found");
-    let f = fc::forecast(&cal, &Variant::default(), &kept, &windows, &opts);
-    let w = f
-        .windows
-        .iter()
-        .find(|w| w.model == "plain" && w.observable.name() == "p")
-        .expect("window");
+    let w = plain_p(&kept);
     // The same points up to the x cut's edge (the forecast selects at the
     // reference θ, the fit at its own, which is that θ).
     #[allow(clippy::cast_precision_loss)]
