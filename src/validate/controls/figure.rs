@@ -165,7 +165,7 @@ pub fn size_figure(rows: &[SizeRow]) -> Figure {
     Figure {
         name: "controls_size".into(),
         caption: format!(
-            "The finite-size effect at Δt = {DT_PRODUCTION}: p, σ and μ = σ/p at N (2048) relative to N = {N_MAIN} \
+            "The finite-size effect at Δt = {DT_PRODUCTION}: p, σ and μ = σ/p at each larger N relative to N = {N_MAIN} \
              in the same chains (φ, γ̇), in per cent, with one-sigma errors from the seeds' scatter \
              (blocking errors scaled where the larger N has fewer than {MIN_SEEDS} seeds); dashed: no effect."
         ),
