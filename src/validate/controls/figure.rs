@@ -11,6 +11,9 @@ use super::{DT_PRODUCTION, MIN_SEEDS, N_MAIN, Point, dt_limit};
 /// The figure's axis labels of p, σ, μ.
 const AXIS: [&str; 3] = ["p", "σ", "μ = σ/p"];
 
+/// The symbols of p, σ, μ, for labels that name a ratio of each.
+const SYMBOL: [&str; 3] = ["p", "σ", "μ"];
+
 /// Largest γ̇ drawn in the figure: the fits' low-rate end (the tables
 /// have every rate).
 pub const FIGURE_GDOT_MAX: f64 = 1e-4;
@@ -123,7 +126,7 @@ pub fn size_figure(rows: &[SizeRow]) -> Figure {
     });
     keys.dedup();
     let mut panels = Vec::new();
-    for (q, axis) in ["p", "σ", "μ"].iter().enumerate() {
+    for (q, axis) in SYMBOL.iter().enumerate() {
         let title = format!("{axis}: N against N = {N_MAIN}, Δt = {DT_PRODUCTION}");
         let y = format!("{axis}(N) / {axis}({N_MAIN}) − 1 (%)");
         if keys.is_empty() {
@@ -131,7 +134,7 @@ pub fn size_figure(rows: &[SizeRow]) -> Figure {
                 &title,
                 Axis::log("γ̇"),
                 Axis::lin(&y),
-                "no size pair with 3 seeds of N = 512 yet",
+                &format!("no size pair with {MIN_SEEDS} seeds of N = {N_MAIN} yet"),
             ));
             continue;
         }
