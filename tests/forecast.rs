@@ -23,6 +23,24 @@ fn laptop_runs() -> Vec<noise::Run> {
     fc::runs_from_csv(&root().join("reports/tables/averages.csv"), 0.2).expect("laptop averages")
 }
 
+/// Two (φ, γ̇, N) are one state point: φ to 1e-9 absolute, γ̇ to 1e-9
+/// relative (values read back from CSV differ from the planned ones by
+/// round-off; distinct points of a campaign differ by 1e-4 in φ or 2× in
+/// γ̇), N exactly.
+fn same_point(a: (f64, f64, u64), b: (f64, f64, u64)) -> bool {
+    a.2 == b.2 && (a.0 - b.0).abs() < 1e-9 && (a.1 / b.1 - 1.0).abs() < 1e-9
+}
+
+#[test]
+fn same_point_tells_neighbouring_state_points_apart() {
+    let p = (0.838, 1e-5, 2048);
+    assert!(same_point(p, (0.838 + 1e-12, 1e-5 * (1.0 + 1e-12), 2048)));
+    // Deliberately wrong: another N, the next φ, a γ̇ 1e-6 off.
+    assert!(!same_point(p, (0.838, 1e-5, 512)));
+    assert!(!same_point(p, (0.8381, 1e-5, 2048)));
+    assert!(!same_point(p, (0.838, 1e-5 * (1.0 + 1e-6), 2048)));
+}
+
 fn laptop() -> Config {
     Config::load(&root().join("pipeline.toml"), Some("laptop")).expect("laptop preset")
 }
@@ -525,9 +543,9 @@ fn reference_from_the_campaigns_own_fits_predicts_its_own_window_errors() {
         .iter()
         .copied()
         .filter(|p| {
-            !excluded.iter().any(|&(phi, gdot, n)| {
-                p.n == n && (p.phi - phi).abs() < 1e-9 && (p.gdot / gdot - 1.0).abs() < 1e-9
-            })
+            !excluded
+                .iter()
+                .any(|&e| same_point((p.phi, p.gdot, p.n), e))
         })
         .collect();
     assert!(kept.len() < planned.len(), "no excluded point found");
@@ -586,7 +604,7 @@ fn laptop_reference_values_match_the_committed_runs_or_are_not_given() {
     let measured = |phi: f64, gdot: f64, n: u64| {
         runs.iter()
             .map(|r| &r.average)
-            .find(|r| r.n == n && (r.phi - phi).abs() < 1e-9 && (r.gdot / gdot - 1.0).abs() < 1e-9)
+            .find(|r| same_point((r.phi, r.gdot, r.n), (phi, gdot, n)))
             .map(|r| (r.p, r.sigma))
     };
     let (mut compared, mut unreferenced, mut off) = (0, 0, Vec::new());
