@@ -951,6 +951,52 @@ fn bench_measures_exactly_the_campaign_n() {
     );
 }
 
+/// `jamming bench --interleave` times every N in alternating rounds and
+/// prints, for each N but the smallest, its cost over the smallest N's per
+/// round (median and range); it records nothing, and it cannot be combined
+/// with `--under-load`.
+#[test]
+fn bench_interleave_prints_per_round_ratios_and_records_nothing() {
+    let e = env();
+    let out = e.ok(&[
+        "bench",
+        "--interleave",
+        "--sizes",
+        "128,64",
+        "--steps",
+        "50",
+        "--warmup",
+        "10",
+        "--repeats",
+        "3",
+        "--min-cpu-seconds",
+        "0",
+    ]);
+    let lines = squash(&out);
+    assert!(lines[0].contains("1 thread, 3 interleaved rounds"), "{out}");
+    let row = |n: &str| {
+        lines
+            .iter()
+            .find(|l| l.starts_with(&format!("{n} ")))
+            .unwrap_or_else(|| panic!("no row for N = {n}:\n{out}"))
+            .clone()
+    };
+    // Sorted by N; only the larger N has a ratio.
+    assert!(!row("64").contains('x'), "{out}");
+    assert!(row("128").contains("x ("), "{out}");
+    assert!(
+        lines.iter().position(|l| l.starts_with("64 "))
+            < lines.iter().position(|l| l.starts_with("128 ")),
+        "{out}"
+    );
+    assert!(
+        Store::open(&e.store).read_bench().expect("reads").is_none(),
+        "--interleave wrote bench.json:\n{out}"
+    );
+    let o = e.jam(&["bench", "--interleave", "--under-load", "--sizes", "64"]);
+    assert_eq!(o.status.code(), Some(2));
+}
+
 /// `jamming bench --under-load` (issue 18 item 2) starts its own busy
 /// processes, times 1 and 2 threads with and without them, and ends every
 /// one by its PID before it exits: none of the PIDs it prints is still a

@@ -14,6 +14,10 @@
 //! the Slurm dry run prices each chain with (the nearest N); `--config`
 //! (and `--preset`) measures exactly the N of a campaign.
 //!
+//! `--interleave` measures the cost's scaling with N on one thread in
+//! alternating rounds, so that the host's drift in speed cancels from the
+//! ratios.
+//!
 //! `--under-load` measures what a busy machine does to the thread team: it
 //! starts busy processes of its own (bounded in time, ended by their PIDs)
 //! and compares 1 thread with all threads, interleaved, median of repeats.
@@ -80,6 +84,14 @@ pub struct Args {
     /// recorded. Each of `--repeats` rounds times both, in alternating order.
     #[arg(long)]
     pub under_load: bool,
+    /// Time the sizes' 1-thread runs in alternating rounds instead of one N
+    /// after the other, and report each N's cost over the smallest N's per
+    /// round: the median and range over `--repeats` rounds. The host's speed
+    /// drifts (shared machines, by ±15 % over minutes here); back-to-back
+    /// rounds see the same machine, one N's repeats after another's do not.
+    /// Every N's simulation is held at once; nothing is recorded.
+    #[arg(long, conflicts_with = "under_load")]
+    pub interleave: bool,
     /// Busy processes for `--under-load` (default: one per core).
     #[arg(long)]
     pub load: Option<usize>,
@@ -216,6 +228,9 @@ pub fn run(global: &Global, mut args: Args) -> anyhow::Result<()> {
     }
     if args.under_load {
         return under_load(&args);
+    }
+    if args.interleave {
+        return interleaved(&args);
     }
     let all = std::thread::available_parallelism().map_or(1, |n| n.get());
     let all = rayon::current_num_threads()
@@ -643,6 +658,111 @@ fn under_load(args: &Args) -> anyhow::Result<()> {
     Ok(())
 }
 
+/// `--interleave`: one 1-thread run per N, all warmed up first; then
+/// `repeats` rounds, each timing every N once (the order reversed every
+/// other round), and per round each N's CPU cost per particle-step over
+/// the smallest N's.
+fn interleaved(args: &Args) -> anyhow::Result<()> {
+    let reps = args.repeats.max(1) as usize;
+    let pool = rayon::ThreadPoolBuilder::new().num_threads(1).build()?;
+    let mut sizes = args.sizes.clone();
+    sizes.sort_unstable();
+    sizes.dedup();
+    outln!(
+        "phi = {}, gdot = {}, warm-up {} steps, 1 thread, {} interleaved rounds of >= {} steps (and >= {} CPU-s) per N",
+        args.phi,
+        args.gdot,
+        args.warmup,
+        reps,
+        args.steps,
+        args.min_cpu_seconds
+    );
+    let mut runs = Vec::new();
+    for &n in &sizes {
+        let spec = RunSpec::new(
+            Model::default(),
+            StatePoint {
+                n,
+                phi: args.phi,
+                gdot: args.gdot,
+            },
+            Init::Random { seed: 1 },
+            Length::Steps(u64::MAX / 2),
+        );
+        let mut sim = Simulation::new(spec).map_err(jamming::error::BadInput::wrap)?;
+        pool.install(|| sim.advance(args.warmup));
+        // Steps per round: long enough for the CPU clock (these spans are
+        // warm-up too).
+        let mut steps = args.steps.max(1);
+        loop {
+            let c = cpu_seconds();
+            pool.install(|| sim.advance(steps));
+            match extended_steps(steps, cpu_seconds() - c, args.min_cpu_seconds) {
+                Some(more) => steps = more,
+                None => break,
+            }
+        }
+        runs.push((n, steps, sim));
+    }
+    // ns per particle-step and list builds, per N and round.
+    let mut cost = vec![Vec::with_capacity(reps); runs.len()];
+    let mut builds = vec![0u64; runs.len()];
+    for r in 0..reps {
+        for q in 0..runs.len() {
+            let q = if r % 2 == 0 { q } else { runs.len() - 1 - q };
+            let (n, steps, sim) = &mut runs[q];
+            let (c, b) = (cpu_seconds(), sim.list_builds());
+            pool.install(|| sim.advance(*steps));
+            cost[q].push(1e9 * (cpu_seconds() - c) / (*n as f64 * *steps as f64));
+            builds[q] += sim.list_builds() - b;
+        }
+    }
+    outln!(
+        "{:>8} {:>9} {:>22} {:>26} {:>16}",
+        "N",
+        "steps",
+        "CPU-ns med (range)",
+        "vs smallest N med (range)",
+        "builds/1000 st"
+    );
+    for (q, (n, steps, _)) in runs.iter().enumerate() {
+        let (m, lo, hi) = spread(&cost[q]);
+        let ratio = if q == 0 {
+            String::new()
+        } else {
+            let (m, lo, hi) = spread(&per_round_ratios(&cost[q], &cost[0]));
+            format!("{m:.3}x ({lo:.3}-{hi:.3})")
+        };
+        outln!(
+            "{:>8} {:>9} {:>22} {:>26} {:>16.2}",
+            n,
+            steps,
+            format!("{m:.1} ({lo:.1}-{hi:.1})"),
+            ratio,
+            1000.0 * builds[q] as f64 / (*steps as f64 * reps as f64)
+        );
+    }
+    outln!(
+        "CPU time per particle-step; vs smallest N: per round, this N's cost over the smallest N's in the same round (rounds alternate the order), median and range."
+    );
+    Ok(())
+}
+
+/// Per round, `a`'s value over `b`'s.
+fn per_round_ratios(a: &[f64], b: &[f64]) -> Vec<f64> {
+    a.iter().zip(b).map(|(x, y)| x / y).collect()
+}
+
+/// Median, smallest and largest of `v` (NaN for an empty `v`).
+fn spread(v: &[f64]) -> (f64, f64, f64) {
+    if v.is_empty() {
+        return (f64::NAN, f64::NAN, f64::NAN);
+    }
+    let mut w = v.to_vec();
+    let m = median(&mut w);
+    (m, w[0], w[w.len() - 1])
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;
@@ -669,6 +789,25 @@ mod tests {
             "{}",
             lines[1]
         );
+    }
+
+    /// The ratios pair each round with its own round: a host twice as slow
+    /// in round 2 for both N leaves the ratio at 1.5, where pooling the
+    /// rounds' costs first would not.
+    #[test]
+    fn interleaved_ratios_are_per_round() {
+        let small = [2.0, 4.0, 2.0];
+        let large = [3.0, 6.0, 3.0];
+        let r = per_round_ratios(&large, &small);
+        // Exact: 3/2 and 6/4 are both exactly 1.5 in binary.
+        assert_eq!(r, vec![1.5, 1.5, 1.5]);
+        assert_eq!(spread(&r), (1.5, 1.5, 1.5));
+        // Rounds paired wrongly (the slow round against a fast one) are
+        // not 1.5: the pairing matters.
+        let shifted = per_round_ratios(&large, &[4.0, 2.0, 2.0]);
+        assert_ne!(spread(&shifted), (1.5, 1.5, 1.5));
+        assert_eq!(spread(&[3.0, 1.0, 2.0, 10.0]), (2.5, 1.0, 10.0));
+        assert!(spread(&[]).0.is_nan());
     }
 
     #[test]
