@@ -22,7 +22,12 @@ pub use spec::{ForceCheck, Length, Progress, RunSpec, SimError};
 
 /// Verlet skin (in d_s). Larger means fewer rebuilds but more pairs checked
 /// per step. At N = 4096, φ = 0.8434, γ̇ = 1e-4 (CPU-time rates): 0.15 and 0.2
-/// within 4 %, 0.25 ~5 % slower, 0.3 ~10 % slower.
+/// within 4 %, 0.25 ~5 % slower, 0.3 ~10 % slower. At N = 262144, where the
+/// largest of N displacements calls the rebuild (11.7 builds per 1000 steps
+/// after 10 000 steps, against 5.8 at N = 4096), 0.3 and 0.4 cut the
+/// builds to 7.7 and 5.3 per 1000 steps but the cost per particle-step
+/// stayed within the host's noise (±15 %) of 0.2's: a skin chosen by N
+/// would change those runs' bits for no measured gain.
 pub const SKIN: f64 = 0.2;
 /// Re-sort particles spatially every this many list builds (cache locality).
 pub const RESORT_EVERY: u64 = 10;
