@@ -624,22 +624,16 @@ fn under_load(args: &Args) -> anyhow::Result<()> {
         let pids = load.pids();
         drop(load);
         let range = |v: &[f64]| {
-            let mut w = v.to_vec();
-            let m = median(&mut w);
-            format!("{m:.2} ({:.2}-{:.2})", w[0], w[w.len() - 1])
+            let (m, lo, hi) = spread(v);
+            format!("{m:.2} ({lo:.2}-{hi:.2})")
         };
         for (q, (threads, ..)) in runs.iter().enumerate() {
             let speedup = if q == 0 {
                 String::new()
             } else {
                 // Per round: this thread count's rate over 1 thread's.
-                let mut s: Vec<f64> = loaded[q]
-                    .iter()
-                    .zip(&loaded[0])
-                    .map(|(a, b)| a / b)
-                    .collect();
-                let m = median(&mut s);
-                format!("{m:.2}x ({:.2}-{:.2})", s[0], s[s.len() - 1])
+                let (m, lo, hi) = spread(&per_round_ratios(&loaded[q], &loaded[0]));
+                format!("{m:.2}x ({lo:.2}-{hi:.2})")
             };
             outln!(
                 "{:>8} {:>7} {:>25} {:>22} {:>24}",
@@ -792,8 +786,8 @@ mod tests {
     }
 
     /// The ratios pair each round with its own round: a host twice as slow
-    /// in round 2 for both N leaves the ratio at 1.5, where pooling the
-    /// rounds' costs first would not.
+    /// in round 2 for both N leaves every round's ratio at 1.5 (range
+    /// 1.5-1.5), and the same costs paired with other rounds do not.
     #[test]
     fn interleaved_ratios_are_per_round() {
         let small = [2.0, 4.0, 2.0];
