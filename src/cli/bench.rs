@@ -289,18 +289,8 @@ pub fn run(global: &Global, mut args: Args) -> anyhow::Result<()> {
                 idle,
                 steps,
             } = pool.install(|| -> anyhow::Result<Timed> {
-                let spec = RunSpec::new(
-                    Model::default(),
-                    StatePoint {
-                        n,
-                        phi: args.phi,
-                        gdot: args.gdot,
-                    },
-                    Init::Random { seed: 1 },
-                    // Unbounded: a repeat may be extended (`--min-cpu-seconds`).
-                    Length::Steps(u64::MAX / 2),
-                );
-                let mut sim = Simulation::new(spec).map_err(jamming::error::BadInput::wrap)?;
+                // Unbounded: a repeat may be extended (`--min-cpu-seconds`).
+                let mut sim = bench_sim(&args, n, u64::MAX / 2)?;
                 sim.advance(args.warmup);
                 let b0 = sim.list_builds();
                 let (mut wall, mut cpu) = (f64::INFINITY, f64::INFINITY);
@@ -585,17 +575,7 @@ fn under_load(args: &Args) -> anyhow::Result<()> {
             let pool = rayon::ThreadPoolBuilder::new()
                 .num_threads(threads)
                 .build()?;
-            let spec = RunSpec::new(
-                Model::default(),
-                StatePoint {
-                    n,
-                    phi: args.phi,
-                    gdot: args.gdot,
-                },
-                Init::Random { seed: 1 },
-                Length::Steps(args.warmup + 2 * reps * args.steps),
-            );
-            let mut sim = Simulation::new(spec).map_err(jamming::error::BadInput::wrap)?;
+            let mut sim = bench_sim(args, n, args.warmup + 2 * reps * args.steps)?;
             pool.install(|| sim.advance(args.warmup));
             runs.push((threads, pool, sim));
         }
@@ -673,17 +653,7 @@ fn interleaved(args: &Args) -> anyhow::Result<()> {
     );
     let mut runs = Vec::new();
     for &n in &sizes {
-        let spec = RunSpec::new(
-            Model::default(),
-            StatePoint {
-                n,
-                phi: args.phi,
-                gdot: args.gdot,
-            },
-            Init::Random { seed: 1 },
-            Length::Steps(u64::MAX / 2),
-        );
-        let mut sim = Simulation::new(spec).map_err(jamming::error::BadInput::wrap)?;
+        let mut sim = bench_sim(args, n, u64::MAX / 2)?;
         pool.install(|| sim.advance(args.warmup));
         // Steps per round: long enough for the CPU clock (these spans are
         // warm-up too).
@@ -740,6 +710,22 @@ fn interleaved(args: &Args) -> anyhow::Result<()> {
         "CPU time per particle-step; vs smallest N: per round, this N's cost over the smallest N's in the same round (rounds alternate the order), median and range."
     );
     Ok(())
+}
+
+/// The run every mode of the bench times: N disks at the bench's φ and
+/// γ̇ from the random start of seed 1, at most `steps` steps long.
+fn bench_sim(args: &Args, n: usize, steps: u64) -> anyhow::Result<Simulation> {
+    let spec = RunSpec::new(
+        Model::default(),
+        StatePoint {
+            n,
+            phi: args.phi,
+            gdot: args.gdot,
+        },
+        Init::Random { seed: 1 },
+        Length::Steps(steps),
+    );
+    Ok(Simulation::new(spec).map_err(jamming::error::BadInput::wrap)?)
 }
 
 /// Per round, `a`'s value over `b`'s.
