@@ -573,7 +573,6 @@ fn reference_from_the_campaigns_own_fits_predicts_its_own_window_errors() {
         let measured: f64 = row[i].parse::<f64>().expect("number") / scale;
         let predicted = w.errors[k].expect("forecast") * thin;
         let r = predicted / measured;
-        eprintln!("{q}: forecast {predicted:.3e} vs fit {measured:.3e} = {r:.3}");
         assert!(
             (1.0 / 1.5..1.5).contains(&r),
             "{q}: forecast {predicted:.3e} vs fit {measured:.3e}"

@@ -20,6 +20,16 @@ fn squash(s: &str) -> Vec<String> {
         .collect()
 }
 
+/// The first of `lines` that starts with `prefix`; a failure names it and
+/// shows the whole output `out`.
+fn line_starting(lines: &[String], prefix: &str, out: &str) -> String {
+    lines
+        .iter()
+        .find(|l| l.starts_with(prefix))
+        .unwrap_or_else(|| panic!("no line starting `{prefix}` in:\n{out}"))
+        .clone()
+}
+
 impl Env {
     fn cmd(&self, args: &[&str]) -> Command {
         let mut c = Command::new(BIN);
@@ -974,13 +984,7 @@ fn bench_interleave_prints_per_round_ratios_and_records_nothing() {
     ]);
     let lines = squash(&out);
     assert!(lines[0].contains("1 thread, 3 interleaved rounds"), "{out}");
-    let row = |n: &str| {
-        lines
-            .iter()
-            .find(|l| l.starts_with(&format!("{n} ")))
-            .unwrap_or_else(|| panic!("no row for N = {n}:\n{out}"))
-            .clone()
-    };
+    let row = |n: &str| line_starting(&lines, &format!("{n} "), &out);
     // Sorted by N; only the larger N has a ratio.
     assert!(!row("64").contains('x'), "{out}");
     assert!(row("128").contains("x ("), "{out}");
@@ -1026,13 +1030,7 @@ fn bench_under_load_ends_its_busy_processes() {
         "{out}"
     );
     // One row per thread count; only the 2-thread row has a speed-up.
-    let row = |t: &str| {
-        lines
-            .iter()
-            .find(|l| l.starts_with(&format!("64 {t} ")))
-            .unwrap_or_else(|| panic!("no {t}-thread row:\n{out}"))
-            .clone()
-    };
+    let row = |t: &str| line_starting(&lines, &format!("64 {t} "), &out);
     assert!(!row("1").contains('x'), "{out}");
     assert!(row("2").contains("x ("), "{out}");
     let pids = lines
@@ -1375,13 +1373,7 @@ fn six_imported_points_read_too_few_points_and_name_no_none() {
     let c = e.write("six.toml", "[source]\naverages = \"six.csv\"\n");
     let out = e.ok(&["run", "--config", s(&c)]);
     let lines = squash(&out);
-    let line = |name: &str| {
-        lines
-            .iter()
-            .find(|l| l.starts_with(&format!("{name}: ")))
-            .unwrap_or_else(|| panic!("no `{name}:` in {out}"))
-            .clone()
-    };
+    let line = |name: &str| line_starting(&lines, &format!("{name}: "), &out);
     assert!(
         line("plain fits").starts_with("plain fits: too few points: each of the "),
         "{out}"
