@@ -603,24 +603,19 @@ fn under_load(args: &Args) -> anyhow::Result<()> {
         let loaded = time_rounds(&mut runs);
         let pids = load.pids();
         drop(load);
-        let range = |v: &[f64]| {
-            let (m, lo, hi) = spread(v);
-            format!("{m:.2} ({lo:.2}-{hi:.2})")
-        };
         for (q, (threads, ..)) in runs.iter().enumerate() {
             let speedup = if q == 0 {
                 String::new()
             } else {
                 // Per round: this thread count's rate over 1 thread's.
-                let (m, lo, hi) = spread(&per_round_ratios(&loaded[q], &loaded[0]));
-                format!("{m:.2}x ({lo:.2}-{hi:.2})")
+                spread_cell(&per_round_ratios(&loaded[q], &loaded[0]), 2, "x")
             };
             outln!(
                 "{:>8} {:>7} {:>25} {:>22} {:>24}",
                 n,
                 threads,
-                range(&idle[q]),
-                range(&loaded[q]),
+                spread_cell(&idle[q], 2, ""),
+                spread_cell(&loaded[q], 2, ""),
                 speedup
             );
         }
@@ -690,18 +685,16 @@ fn interleaved(args: &Args) -> anyhow::Result<()> {
         "builds/1000 st"
     );
     for (q, (n, steps, _)) in runs.iter().enumerate() {
-        let (m, lo, hi) = spread(&cost[q]);
         let ratio = if q == 0 {
             String::new()
         } else {
-            let (m, lo, hi) = spread(&per_round_ratios(&cost[q], &cost[0]));
-            format!("{m:.3}x ({lo:.3}-{hi:.3})")
+            spread_cell(&per_round_ratios(&cost[q], &cost[0]), 3, "x")
         };
         outln!(
             "{:>8} {:>9} {:>22} {:>26} {:>16.2}",
             n,
             steps,
-            format!("{m:.1} ({lo:.1}-{hi:.1})"),
+            spread_cell(&cost[q], 1, ""),
             ratio,
             1000.0 * builds[q] as f64 / (*steps as f64 * reps as f64)
         );
@@ -741,6 +734,13 @@ fn spread(v: &[f64]) -> (f64, f64, f64) {
     let mut w = v.to_vec();
     let m = median(&mut w);
     (m, w[0], w[w.len() - 1])
+}
+
+/// A table cell of [`spread`]: "median<unit> (smallest-largest)", each to
+/// `digits` decimals.
+fn spread_cell(v: &[f64], digits: usize, unit: &str) -> String {
+    let (m, lo, hi) = spread(v);
+    format!("{m:.digits$}{unit} ({lo:.digits$}-{hi:.digits$})")
 }
 
 #[cfg(test)]
@@ -788,6 +788,12 @@ mod tests {
         assert_ne!(spread(&shifted), (1.5, 1.5, 1.5));
         assert_eq!(spread(&[3.0, 1.0, 2.0, 10.0]), (2.5, 1.0, 10.0));
         assert!(spread(&[]).0.is_nan());
+        // The cells the two tables print: median, unit, then the range.
+        assert_eq!(
+            spread_cell(&[1.0, 1.25, 1.5], 3, "x"),
+            "1.250x (1.000-1.500)"
+        );
+        assert_eq!(spread_cell(&[16.8, 30.7, 16.3], 1, ""), "16.8 (16.3-30.7)");
     }
 
     #[test]
